@@ -50,8 +50,8 @@ target_compile_definitions(yafrid_optimize PUBLIC YAFRID_RULES_DIR="${CMAKE_CURR
 # The grid: wire types and the HTTP client (providers and CLI), the server (never links render),
 # the provider agent (never links server).
 yafrid_library(grid PUBLIC yafrid_core nlohmann_json::nlohmann_json PRIVATE CURL::libcurl)
-yafrid_library(server PUBLIC yafrid_grid yafrid_scene PRIVATE SQLite::SQLite3 Boost::headers)
-yafrid_library(provider PUBLIC yafrid_grid yafrid_render)
+yafrid_library(server PUBLIC yafrid_grid yafrid_scene yafrid_optimize PRIVATE SQLite::SQLite3 Boost::headers)
+yafrid_library(provider PUBLIC yafrid_grid yafrid_render yafrid_optimize)
 
 add_executable(yafrid src/cli/main.cpp)
 file(GLOB _cli_srcs CONFIGURE_DEPENDS src/cli/*.cpp)

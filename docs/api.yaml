@@ -39,6 +39,23 @@ components:
         predicted_cpu_seconds:
           type: number
           description: MAgArRO's cost prediction made before the first pixel (0 = none)
+        partition:
+          type: string
+          enum: [uniform, magarro]
+          default: uniform
+          description: >
+            magarro: a provider first runs an analysis unit (a quarter-size pre-render that
+            measures every pixel's cost); the server's Analyst partitions the frame from it in
+            three levels, tunes each task with the fuzzy rules and auctions the tasks among agents.
+        optimization:
+          type: string
+          enum: [none, very-small, small, normal, big, very-big]
+          default: none
+          description: MAgArRO's optimization level (none renders exactly as without MAgArRO)
+        predicted_wall_seconds:
+          type: number
+          description: the Analyst's finish-time prediction, seconds from the plan to the last task
+        predicted_providers: {type: integer, description: providers online when it was made}
     SceneManifest:
       type: object
       required: [entry, files]
@@ -63,6 +80,9 @@ components:
         cpu_seconds: {type: number}
         wall_seconds: {type: number}
         speedup: {type: number}
+        phase: {type: string, description: "analysis while MAgArRO's analysis unit runs, else the state"}
+        analysis_seconds: {type: number}
+        render_wall_seconds: {type: number, description: first render lease to last render result}
         results: {type: array, items: {type: object}}
     WorkAssignment:
       type: object
@@ -77,6 +97,35 @@ components:
         settings: {$ref: "#/components/schemas/Settings"}
         frame: {type: integer}
         region: {type: array, items: {type: integer}, minItems: 4, maxItems: 4}
+        kind:
+          type: string
+          enum: [render, analysis]
+          description: >
+            analysis: render region of the reduced frame in settings and upload the cost image
+            (R = microseconds of thread CPU per pixel, G = rays, B = sample variance)
+        tuning:
+          type: object
+          nullable: true
+          description: >
+            MAgArRO's rule inputs for the task, so that an agent with its own rule base can tune
+            it: complexity and size in [0, 1], level, and the user's light_samples and max_depth
+    CallForProposals:
+      type: object
+      properties:
+        round: {type: integer}
+        deadline_ms: {type: integer}
+        window_ms: {type: integer, description: milliseconds left to bid}
+        tasks:
+          type: array
+          items:
+            type: object
+            properties:
+              unit_id: {type: integer}
+              project_id: {type: string}
+              work: {type: number, description: estimated benchmark Mpaths at the planned parameters}
+              pixels: {type: integer}
+              offer: {type: object, description: planned light_samples and max_depth, the rules' inputs}
+        awards: {type: array, items: {type: integer}, description: units this agent has won and not started}
 paths:
   /api/v1/health:
     get:
@@ -190,11 +239,43 @@ paths:
       responses:
         "200": {description: WorkAssignment}
         "204": {description: no work within the wait}
+  /api/v1/providers/{id}/cfp:
+    post:
+      summary: >
+        MAgArRO agents: wait (long poll up to ?wait= seconds) for a call for proposals on the
+        blackboard. Asking subscribes the agent to the auctions.
+      parameters:
+        - {name: wait, in: query, schema: {type: integer}}
+      responses:
+        "200": {description: CallForProposals}
+        "204": {description: no round for this agent within the wait}
+  /api/v1/providers/{id}/bids:
+    post:
+      summary: >
+        Bid in the open round: for each task the expected duration, and ready_s, the agent's
+        backlog. The round closes when every agent with room has bid or its window ends; each task
+        goes to the earliest expected finish (backlog + tasks won in the round + duration).
+      requestBody:
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [round, bids]
+              properties:
+                round: {type: integer}
+                ready_s: {type: number}
+                bids:
+                  type: array
+                  items: {type: object, properties: {unit_id: {type: integer}, duration_s: {type: number}}}
+      responses:
+        "200": {description: "{\"accepted\": true, \"awards\": [unit ids won, not started]}"}
+        "400": {description: a bid names a unit not in the round, or a negative time}
+        "409": {description: the round is closed (late bids lose)}
   /api/v1/providers/{id}/leave:
     post:
-      summary: A provider leaves; its leases go back to the queue
+      summary: A provider leaves; its leases go back to the queue and its awards to auction
       responses:
-        "200": {description: "{\"released\": N}"}
+        "200": {description: "{\"released\": N, \"orphaned_awards\": M}"}
   /api/v1/units/{id}/result:
     put:
       summary: Upload a rendered tile (float32 RGB); idempotent

@@ -100,61 +100,6 @@ Result<json> json_response(const Result<ClientResponse>& r, int expected, const 
 }
 }  // namespace
 
-Result<json> make_task_plan(const std::string& scene_path, const SettingsFlags& flags,
-                            int overlap_px, double* predicted_cpu_seconds) {
-    const ProjectSettings& s = flags.settings;
-    auto level = parse_optimization_level(flags.optimization);
-    if (!level.ok()) return level.error();
-    auto scene = load_scene(scene_path);
-    if (!scene.ok()) return scene.error();
-    SceneOptions so;
-    so.time = float(s.frame_first) / s.fps;
-    so.camera = s.camera;
-    auto renderer = Renderer::create(*scene, so);
-    if (!renderer.ok()) return renderer.error();
-    const int scale = 4;
-    RenderSettings pre;
-    pre.width = std::max(1, s.width / scale);
-    pre.height = std::max(1, s.height / scale);
-    pre.spp = 4;
-    pre.light_samples = s.light_samples;
-    pre.max_depth = s.max_depth;
-    pre.seed = s.seed;
-    pre.frame = s.frame_first;
-    Image analysis;
-    auto img = (*renderer)->render(pre, {}, nullptr, {}, nullptr, &analysis);
-    if (!img.ok()) return img.error();
-    // Cost prediction: the pre-render's time per pixel (one thread's time, so CPU time) scaled
-    // by the pixel and sample ratios, at the user's light samples and depth.
-    double micros = 0;
-    for (const Rgb& p : analysis.pixels()) micros += p.x;
-    double pixel_ratio = double(s.width) * s.height / (double(pre.width) * pre.height);
-    *predicted_cpu_seconds = micros * 1e-6 * pixel_ratio * (double(s.spp) / pre.spp) *
-                             double(s.frame_last - s.frame_first + 1);
-    auto tuner = FuzzyTuner::load_default();
-    if (!tuner.ok()) return tuner.error();
-    std::vector<PlannedTask> tasks =
-        plan_tasks(importance_map_from_analysis(analysis), s.width, s.height, **tuner, *level,
-                   TaskParams{s.light_samples, s.max_depth});
-    // Tasks whose parameters differ from a neighbour's get a blend band; equal ones need none,
-    // so with equal parameters everywhere the frame is bit-identical to a direct render.
-    bool all_equal = true;
-    for (const PlannedTask& t : tasks)
-        all_equal &= t.params.light_samples == tasks.front().params.light_samples &&
-                     t.params.max_depth == tasks.front().params.max_depth;
-    int band = all_equal ? 0 : overlap_px;
-    json plan = json::array();
-    for (const PlannedTask& t : tasks) {
-        Region r{std::max(t.core.x0 - band, 0), std::max(t.core.y0 - band, 0),
-                 std::min(t.core.x1 + band, s.width), std::min(t.core.y1 + band, s.height)};
-        plan.push_back({{"core", to_json(t.core)},
-                        {"region", to_json(r)},
-                        {"light_samples", t.params.light_samples},
-                        {"max_depth", t.params.max_depth}});
-    }
-    return plan;
-}
-
 Result<json> submit_project(HttpClient& client, const std::string& scene_path,
                             const SettingsFlags& flags, const std::string& name) {
     const ProjectSettings& settings = flags.settings;
@@ -194,13 +139,10 @@ Result<json> submit_project(HttpClient& client, const std::string& scene_path,
     json body = {{"name", name.empty() ? manifest.entry : name},
                  {"scene", to_json(manifest)},
                  {"settings", to_json(settings)}};
-    if (flags.partition == "magarro") {
-        double predicted = 0;
-        auto plan = make_task_plan(scene_path, flags, std::max(settings.overlap, 4), &predicted);
-        if (!plan.ok()) return plan.error().with_context("MAgArRO analysis");
-        body["units"] = std::move(plan.value());
-        body["settings"]["predicted_cpu_seconds"] = predicted;
-    }
+    // MAgArRO: the server's Analyst has a provider run the analysis unit, partitions the frame
+    // from its result and auctions the tasks.
+    body["settings"]["partition"] = flags.partition;
+    body["settings"]["optimization"] = flags.optimization;
     return json_response(client.post_json("/api/v1/projects", body.dump()), 201,
                          "submitting " + scene_path);
 }
@@ -243,17 +185,24 @@ std::string progress_line(const json& p) {
 }
 
 std::string prediction_line(const json& p) {
-    double predicted = p.contains("settings") && p["settings"].is_object()
-                           ? p["settings"].value("predicted_cpu_seconds", 0.0)
-                           : 0.0;
-    if (!(predicted > 0)) return "";
-    std::string line = fmt::format("predicted {:.1f} CPU s", predicted);
-    if (p.value("state", "") == "done") {
-        double measured = p.value("cpu_seconds", 0.0);
-        if (measured > 0) {
-            line += fmt::format(", measured {:.1f} CPU s (error {:+.1f} %)", measured,
-                                (predicted / measured - 1) * 100);
-        }
+    json settings = p.value("settings", json::object());
+    if (!settings.is_object()) return "";
+    double cpu = settings.value("predicted_cpu_seconds", 0.0);
+    double wall = settings.value("predicted_wall_seconds", 0.0);
+    int providers = settings.value("predicted_providers", 0);
+    if (!(cpu > 0)) return "";
+    bool done = p.value("state", "") == "done";
+    double measured_cpu = p.value("cpu_seconds", 0.0);
+    double measured_wall = p.value("render_wall_seconds", 0.0);
+    std::string line = fmt::format("predicted {:.1f} CPU s", cpu);
+    if (done && measured_cpu > 0)
+        line += fmt::format(", measured {:.1f} CPU s (error {:+.1f} %)", measured_cpu,
+                            (cpu / measured_cpu - 1) * 100);
+    if (wall > 0) {
+        line += fmt::format("; finish {:.1f} s after the plan on {} provider(s)", wall, providers);
+        if (done && measured_wall > 0)
+            line += fmt::format(", measured {:.1f} s (error {:+.1f} %)", measured_wall,
+                                (wall / measured_wall - 1) * 100);
     }
     return line;
 }

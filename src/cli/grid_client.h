@@ -21,15 +21,9 @@ void add_settings_flags(CLI::App* cmd, SettingsFlags* flags);
 // Applies frames/workunit text to settings; errors name the flag.
 Status finish_settings(SettingsFlags* flags);
 
-// MAgArRO's Analyst, run by the client for now: a quarter-resolution pre-render timed per pixel,
-// the three-level partition, and the fuzzy rules' light samples and depth per task. Returns the
-// task plan for POST /api/v1/projects ("units"), and in `predicted_cpu_seconds` the cost the
-// pre-render predicts for the whole project at the user's settings.
-Result<json> make_task_plan(const std::string& scene_path, const SettingsFlags& flags,
-                            int overlap_px, double* predicted_cpu_seconds);
-
 // Uploads a scene file and its dependencies (only blobs the server lacks) and creates a project,
-// with the MAgArRO task plan when flags.partition is magarro. Returns the project's JSON.
+// asking for MAgArRO (analysis, partition, auctions) when flags.partition is magarro. Returns the
+// project's JSON.
 Result<json> submit_project(HttpClient& client, const std::string& scene_path,
                             const SettingsFlags& flags, const std::string& name);
 Result<json> get_project(HttpClient& client, const std::string& id);
@@ -37,7 +31,8 @@ Result<json> get_project(HttpClient& client, const std::string& id);
 Status fetch_result(HttpClient& client, const std::string& id, const std::string& out, int frame);
 // "rendering [#######-----] 12/30 tiles  eta 4.1s"
 std::string progress_line(const json& project);
-// "predicted 12.3 CPU s, measured 11.8 CPU s (error +4.2 %)", or "" without a prediction.
+// "predicted 12.3 CPU s, measured 11.8 CPU s (error +4.2 %); finish 6.1 s after the plan on 2
+// provider(s), measured ...", or "" without a prediction.
 std::string prediction_line(const json& project);
 
 }  // namespace yafrid::cli

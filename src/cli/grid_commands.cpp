@@ -60,6 +60,9 @@ void add_grid_commands(CLI::App& app) {
             ->check(CLI::Range(1, 86400));
         cmd->add_option("--poll-seconds", o->poll_seconds, "Long-poll wait for providers")
             ->check(CLI::Range(0, 600));
+        cmd->add_option("--bid-window-ms", o->bid_window_ms,
+                        "MAgArRO: how long an auction waits for agents' bids")
+            ->check(CLI::Range(1, 60000));
         cmd->callback([listen, o] {
             auto hp = parse_listen(*listen);
             if (!hp.ok()) return set_exit_code(fail("server", hp.error()));
@@ -88,6 +91,10 @@ void add_grid_commands(CLI::App& app) {
             ->check(CLI::Range(0, 4096));
         cmd->add_option("--cache", o->cache_dir, "Scene cache folder");
         cmd->add_option("--max-units", o->max_units, "Stop after this many work units");
+        cmd->add_option(
+            "--rules", o->rules,
+            "MAgArRO: this agent's own rule base (FuzzyLite Language) for tuning tasks");
+        cmd->add_flag("!--no-bid", o->bid, "Take no part in MAgArRO auctions (queue work only)");
         cmd->add_flag("--quiet", o->quiet, "Log only problems");
         cmd->callback([o] {
             install_stop_signals();
@@ -167,7 +174,8 @@ void add_grid_commands(CLI::App& app) {
                     fmt::print("{}\n", progress_line(*p));
                 }
                 if (state == "failed") fmt::print("error: {}\n", (*p)["error"].get<std::string>());
-                if (final && !prediction_line(*p).empty()) fmt::print("{}\n", prediction_line(*p));
+                if ((final || !*watch) && !prediction_line(*p).empty())
+                    fmt::print("{}\n", prediction_line(*p));
                 if (!*watch || final || g_stop) {
                     if (*watch && isatty(STDOUT_FILENO) && final) fmt::print("\n");
                     return set_exit_code(state == "failed" ? 2 : 0);

@@ -105,7 +105,8 @@ namespace {
 Result<ClientResponse> perform(CURL* curl, const std::string& method, const std::string& url,
                                const std::string& body, const std::string& content_type,
                                const std::map<std::string, std::string>& headers,
-                               const std::string& token, int timeout_seconds, std::FILE* file) {
+                               const std::string& token, int timeout_seconds, std::FILE* file,
+                               const std::atomic<bool>* abort) {
     if (!curl) {
         return make_error(ErrorCode::kIo, "{} {}: libcurl could not create a handle", method, url);
     }
@@ -121,6 +122,16 @@ Result<ClientResponse> perform(CURL* curl, const std::string& method, const std:
     curl_easy_setopt(curl, CURLOPT_WRITEDATA, &sink);
     curl_easy_setopt(curl, CURLOPT_HEADERFUNCTION, write_header);
     curl_easy_setopt(curl, CURLOPT_HEADERDATA, &response);
+    if (abort) {
+        // Checked about once a second by libcurl, also while a long poll waits.
+        curl_easy_setopt(curl, CURLOPT_NOPROGRESS, 0L);
+        curl_easy_setopt(curl, CURLOPT_XFERINFODATA, abort);
+        curl_easy_setopt(
+            curl, CURLOPT_XFERINFOFUNCTION,
+            +[](void* flag, curl_off_t, curl_off_t, curl_off_t, curl_off_t) -> int {
+                return static_cast<const std::atomic<bool>*>(flag)->load() ? 1 : 0;
+            });
+    }
 
     bool sends_body = !body.empty() || method == "POST" || method == "PUT" || method == "PATCH";
     if (method == "GET") {
@@ -172,7 +183,7 @@ Result<ClientResponse> HttpClient::request(const std::string& method, const std:
                                            const std::string& body, const std::string& content_type,
                                            const std::map<std::string, std::string>& headers) {
     return perform(static_cast<CURL*>(curl_), method, base_url_ + path, body, content_type, headers,
-                   token_, timeout_seconds_, nullptr);
+                   token_, timeout_seconds_, nullptr, abort_);
 }
 
 Result<ClientResponse> HttpClient::download(const std::string& path, const std::string& file) {
@@ -182,8 +193,8 @@ Result<ClientResponse> HttpClient::download(const std::string& path, const std::
         return make_error(ErrorCode::kIo, "GET {}: cannot write '{}': {}", url, file,
                           std::strerror(errno));
     }
-    auto r =
-        perform(static_cast<CURL*>(curl_), "GET", url, "", "", {}, token_, timeout_seconds_, f);
+    auto r = perform(static_cast<CURL*>(curl_), "GET", url, "", "", {}, token_, timeout_seconds_, f,
+                     abort_);
     bool closed = std::fclose(f) == 0;
     int close_errno = errno;
     std::error_code ignored;

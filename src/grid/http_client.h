@@ -1,6 +1,7 @@
 // HTTP client for providers and the CLI, on libcurl (proxies and TLS come with it).
 #pragma once
 
+#include <atomic>
 #include <map>
 #include <string>
 
@@ -24,6 +25,8 @@ class HttpClient {
 
     void set_bearer_token(const std::string& token) { token_ = token; }
     void set_timeout(int seconds) { timeout_seconds_ = seconds; }
+    // A request in flight gives up (an Error of kind kIo) soon after *flag becomes true.
+    void set_abort_flag(const std::atomic<bool>* flag) { abort_ = flag; }
     const std::string& base_url() const { return base_url_; }
 
     // Any method; a transport failure (refused, timeout, DNS) is an Error of kind kIo that names
@@ -43,6 +46,7 @@ class HttpClient {
     std::string base_url_;
     std::string token_;
     int timeout_seconds_;
+    const std::atomic<bool>* abort_ = nullptr;
     void* curl_ = nullptr;  // CURL*, reused for keep-alive
 };
 

@@ -64,7 +64,11 @@ json to_json(const ProjectSettings& s) {
                 {"overlap", s.overlap},
                 {"priority", s.priority},
                 {"camera", s.camera},
-                {"predicted_cpu_seconds", s.predicted_cpu_seconds}};
+                {"predicted_cpu_seconds", s.predicted_cpu_seconds},
+                {"partition", s.partition},
+                {"optimization", s.optimization},
+                {"predicted_wall_seconds", s.predicted_wall_seconds},
+                {"predicted_providers", s.predicted_providers}};
 }
 
 Result<ProjectSettings> project_settings_from_json(const json& j) {
@@ -97,6 +101,40 @@ Result<ProjectSettings> project_settings_from_json(const json& j) {
                               "settings.predicted_cpu_seconds: expected a non-negative number");
         }
         s.predicted_cpu_seconds = v.get<double>();
+    }
+    if (j.contains("predicted_wall_seconds")) {
+        const json& v = j["predicted_wall_seconds"];
+        if (!v.is_number() || !(v.get<double>() >= 0) || !std::isfinite(v.get<double>())) {
+            return make_error(ErrorCode::kInvalidArgument,
+                              "settings.predicted_wall_seconds: expected a non-negative number");
+        }
+        s.predicted_wall_seconds = v.get<double>();
+    }
+    YAFRID_TRY(read_int(j, "predicted_providers", &s.predicted_providers, 0, 1 << 24, where));
+    if (j.contains("partition")) {
+        if (!j["partition"].is_string() ||
+            (j["partition"] != "uniform" && j["partition"] != "magarro")) {
+            return make_error(ErrorCode::kInvalidArgument,
+                              "settings.partition: expected \"uniform\" or \"magarro\"");
+        }
+        s.partition = j["partition"].get<std::string>();
+    }
+    if (j.contains("optimization")) {
+        static const char* kLevels[] = {"none", "very-small", "small", "normal", "big", "very-big"};
+        const json& v = j["optimization"];
+        bool known = false;
+        for (const char* l : kLevels) known = known || (v.is_string() && v == l);
+        if (!known) {
+            return make_error(ErrorCode::kInvalidArgument,
+                              "settings.optimization: expected none, very-small, small, normal, "
+                              "big or very-big");
+        }
+        s.optimization = v.get<std::string>();
+        if (s.optimization != "none" && s.partition != "magarro") {
+            return make_error(ErrorCode::kInvalidArgument,
+                              "settings.optimization {} needs settings.partition \"magarro\"",
+                              s.optimization);
+        }
     }
     if (j.contains("camera")) {
         if (!j["camera"].is_string()) {
@@ -178,7 +216,9 @@ json to_json(const WorkAssignment& w) {
                 {"scene", to_json(w.manifest)},
                 {"settings", to_json(w.settings)},
                 {"frame", w.frame},
-                {"region", to_json(w.region)}};
+                {"region", to_json(w.region)},
+                {"kind", w.kind},
+                {"tuning", w.tuning}};
 }
 
 Result<WorkAssignment> work_assignment_from_json(const json& j) {
@@ -200,6 +240,10 @@ Result<WorkAssignment> work_assignment_from_json(const json& j) {
         auto r = region_from_json(j.at("region"), "region");
         if (!r.ok()) return r.error();
         w.region = *r;
+        w.kind = j.value("kind", "render");
+        if (w.kind != "render" && w.kind != "analysis")
+            return make_error(ErrorCode::kParse, "work assignment: kind '{}' is unknown", w.kind);
+        if (j.contains("tuning")) w.tuning = j["tuning"];
         return w;
     } catch (const json::exception& e) {
         return make_error(ErrorCode::kParse, "work assignment: {}", e.what());

@@ -32,6 +32,14 @@ struct ProjectSettings {
     // MAgArRO's cost prediction made before the first pixel (CPU seconds; 0: none), kept with the
     // project so its error can be shown afterwards.
     double predicted_cpu_seconds = 0;
+    // MAgArRO: "uniform" tiles of `workunit` pixels, or "magarro": a provider runs an analysis
+    // unit, the server's Analyst partitions the frame from it and the tasks are auctioned.
+    std::string partition = "uniform";
+    std::string optimization = "none";  // none, very-small, small, normal, big, very-big
+    // The Analyst's finish-time prediction for the providers online when it planned (seconds
+    // from the plan to the last task; 0: none) and how many there were.
+    double predicted_wall_seconds = 0;
+    int predicted_providers = 0;
 };
 
 json to_json(const ProjectSettings& s);
@@ -61,6 +69,12 @@ struct WorkAssignment {
     ProjectSettings settings;  // render parameters (per unit; the optimizer may change them)
     int frame = 0;
     Region region;  // pixels to render
+    // "render", or "analysis": render `region` of the (reduced) frame in `settings` and upload the
+    // per-pixel cost image (R = microseconds of CPU, G = rays, B = variance) instead of colour.
+    std::string kind = "render";
+    // MAgArRO: the rules' inputs for this task, so an agent with its own rule base can tune it:
+    // {"complexity", "size", "level", "light_samples", "max_depth" (the user's)}; null if none.
+    json tuning;
 };
 
 json to_json(const WorkAssignment& w);

@@ -13,6 +13,7 @@
 
 #include "grid/http_client.h"
 #include "grid/wire.h"
+#include "optimize/fuzzy_tuner.h"
 #include "render/render.h"
 #include "scene/scene.h"
 #include "util/files.h"
@@ -50,8 +51,20 @@ class Agent {
     }
 
     int run() {
+        if (!o_.rules.empty()) {
+            auto tuner = FuzzyTuner::load(o_.rules);
+            if (!tuner.ok()) {
+                spdlog::error("--rules: {}", tuner.error().message);
+                return 2;
+            }
+            tuner_ = std::move(tuner.value());
+            if (!o_.quiet) spdlog::info("tuning tasks with the rules in {}", o_.rules);
+        }
         if (o_.benchmark) speed_ = benchmark();
         if (!register_with_backoff()) return stop_ ? 0 : 1;
+        std::atomic<bool> bidding_done{false};
+        std::thread bidder;
+        if (o_.bid) bidder = std::thread([&] { bid_loop(bidding_done); });
         int units = 0;
         int backoff_ms = 250;
         while (!stop_) {
@@ -92,6 +105,8 @@ class Agent {
             ++units;
             if (o_.max_units > 0 && units >= o_.max_units) break;
         }
+        bidding_done = true;
+        if (bidder.joinable()) bidder.join();
         auto bye = client_.request("POST", fmt::format("/api/v1/providers/{}/leave", id_), "{}");
         (void)bye;
         if (!o_.quiet) spdlog::info("provider {} stopped after {} work unit(s)", id_, units);
@@ -99,6 +114,94 @@ class Agent {
     }
 
   private:
+    // The agent's side of MAgArRO's contract net: waits for calls for proposals and bids, for
+    // each task offered, its expected time (the task's work over this machine's measured speed,
+    // at the parameters this agent's rules would use) on top of its backlog.
+    void bid_loop(const std::atomic<bool>& done) {
+        HttpClient bc(o_.server, o_.poll_seconds + 30);
+        bc.set_abort_flag(&done);
+        int backoff_ms = 250;
+        while (!stop_ && !done) {
+            bc.set_bearer_token(token());
+            auto r = bc.request(
+                "POST", fmt::format("/api/v1/providers/{}/cfp?wait={}", id_, o_.poll_seconds),
+                "{}");
+            if (!r.ok() || (r->status != 200 && r->status != 204)) {
+                if (stop_ || done) break;
+                nap(done, backoff_ms);
+                backoff_ms = std::min(backoff_ms * 2, 5000);
+                continue;
+            }
+            backoff_ms = 250;
+            if (r->status == 204) continue;
+            auto j = parse_json(r->body, "call for proposals");
+            if (!j.ok()) continue;
+            json bids = json::array();
+            double ready = 0;
+            {
+                std::lock_guard<std::mutex> lock(plan_mutex_);
+                for (const json& t : j->value("tasks", json::array())) {
+                    double duration = expected_seconds(t);
+                    int64_t unit = t.value("unit_id", int64_t(0));
+                    estimates_[unit] = duration;
+                    bids.push_back({{"unit_id", unit}, {"duration_s", duration}});
+                }
+                ready = backlog_seconds(j->value("awards", json::array()));
+            }
+            json body = {
+                {"round", j->value("round", int64_t(0))}, {"ready_s", ready}, {"bids", bids}};
+            auto b = bc.post_json(fmt::format("/api/v1/providers/{}/bids", id_), body.dump());
+            if (b.ok() && b->status != 200 && b->status != 409)
+                spdlog::warn("bids refused: HTTP {}: {}", b->status, error_message_of(*b));
+        }
+    }
+
+    // Seconds this agent expects to spend on an offered task.
+    double expected_seconds(const json& task) const {
+        double work = task.value("work", 0.0);
+        double speed = speed_ > 0 ? speed_ : 1.0;
+        const json offer = task.value("offer", json::object());
+        if (tuner_ && offer.contains("level")) {
+            // Our own rules may choose other parameters than the Analyst's: the rays per bounce
+            // scale with 1 + light samples, the bounces with the depth limit.
+            TaskParams planned{offer.value("light_samples", 1), offer.value("max_depth", 1)};
+            TaskParams ours = own_params(offer).value_or(planned);
+            double factor =
+                (1.0 + ours.light_samples) / (1.0 + planned.light_samples) *
+                std::min(1.0, double(std::max(1, ours.max_depth)) / std::max(1, planned.max_depth));
+            work *= factor;
+        }
+        return work / speed;
+    }
+
+    // The parameters our rule base gives a task (nullopt without our own rules or tuning data).
+    std::optional<TaskParams> own_params(const json& tuning) const {
+        if (!tuner_ || !tuning.is_object() || !tuning.contains("level")) return std::nullopt;
+        auto level = parse_optimization_level(tuning.value("level", "none"));
+        if (!level.ok()) return std::nullopt;
+        TaskParams user{tuning.value("user_light_samples", tuning.value("light_samples", 1)),
+                        tuning.value("user_max_depth", tuning.value("max_depth", 1))};
+        return tuner_->tune(tuning.value("complexity", 0.5), tuning.value("size", 0.5), *level,
+                            user);
+    }
+
+    // What is left of the current task plus the tasks won and not started (plan_mutex_ held).
+    double backlog_seconds(const json& awards) const {
+        double ready = 0;
+        if (current_unit_ != 0) {
+            double elapsed =
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - current_start_)
+                    .count();
+            ready += std::max(0.0, current_estimate_ - elapsed);
+        }
+        for (const json& a : awards) {
+            if (!a.is_number_integer()) continue;
+            auto it = estimates_.find(a.get<int64_t>());
+            if (it != estimates_.end() && a.get<int64_t>() != current_unit_) ready += it->second;
+        }
+        return ready;
+    }
+
     // Million paths per second on a small built-in scene (a lit diffuse box), one second at most.
     double benchmark() {
         SceneDesc scene;
@@ -250,8 +353,15 @@ class Agent {
 
     void work_on(const WorkAssignment& w) {
         if (!o_.quiet)
-            spdlog::info("unit {} of {}: frame {}, region {}", w.unit_id, w.project_id, w.frame,
-                         w.region.to_string());
+            spdlog::info("{} unit {} of {}: frame {}, region {}", w.kind, w.unit_id, w.project_id,
+                         w.frame, w.region.to_string());
+        {
+            std::lock_guard<std::mutex> lock(plan_mutex_);
+            current_unit_ = w.unit_id;
+            current_start_ = std::chrono::steady_clock::now();
+            auto it = estimates_.find(w.unit_id);
+            current_estimate_ = it == estimates_.end() ? 0.0 : it->second;
+        }
         // Heartbeats keep the lease while we work.
         std::mutex m;
         std::condition_variable cv;
@@ -292,9 +402,20 @@ class Agent {
                 s.seed = w.settings.seed;
                 s.frame = w.frame;
                 s.threads = o_.threads;
+                if (auto ours = own_params(w.tuning)) {
+                    s.light_samples = ours->light_samples;
+                    s.max_depth = ours->max_depth;
+                }
                 double cpu0 = process_cpu_seconds();
                 RenderStats stats;
-                tile = (*renderer)->render(s, w.region, &stats);
+                if (w.kind == "analysis") {
+                    // The analysis unit's result is the cost image, not the colours.
+                    Image analysis;
+                    auto img = (*renderer)->render(s, w.region, &stats, {}, nullptr, &analysis);
+                    tile = img.ok() ? Result<Image>(std::move(analysis)) : img;
+                } else {
+                    tile = (*renderer)->render(s, w.region, &stats);
+                }
                 seconds = stats.seconds;
                 cpu = process_cpu_seconds() - cpu0;
             } else {
@@ -304,6 +425,11 @@ class Agent {
             tile = entry.error();
         }
         finish_heartbeat();
+        {
+            std::lock_guard<std::mutex> lock(plan_mutex_);
+            current_unit_ = 0;
+            estimates_.erase(w.unit_id);
+        }
         if (!tile.ok()) {
             spdlog::error("unit {} failed: {}", w.unit_id, tile.error().message);
             json body = {{"lease", w.lease}, {"error", tile.error().message}};
@@ -374,7 +500,15 @@ class Agent {
     double speed_ = 0;
     std::unique_ptr<Renderer> renderer_;
     std::string renderer_key_;
-    std::set<std::string> verified_;  // manifests whose files were checked against their hashes
+    std::set<std::string> verified_;     // manifests whose files were checked against their hashes
+    std::unique_ptr<FuzzyTuner> tuner_;  // our own rules (--rules), or null
+
+    // What the bidder knows of our plan (shared by the render loop and the bidder thread).
+    std::mutex plan_mutex_;
+    std::map<int64_t, double> estimates_;  // unit -> seconds we bid
+    int64_t current_unit_ = 0;
+    std::chrono::steady_clock::time_point current_start_;
+    double current_estimate_ = 0;
 };
 
 }  // namespace

@@ -20,10 +20,14 @@ struct ProviderOptions {
     bool benchmark = true;  // measure speed at start
     bool quiet = false;
     int max_units = 0;  // stop after this many units (0: no limit)
+    // MAgArRO: the agent's own rule base (a FuzzyLite Language file); empty: use the parameters
+    // the server's Analyst chose with the shipped rules.
+    std::string rules;
+    bool bid = true;  // take part in auctions (subscribe to the blackboard)
 };
 
 // Runs until `stop` becomes true (finishing or handing back the current unit first) and
-// returns the process exit status.
+// returns the process exit status (2 for a rule file fuzzylite refuses, with its message).
 int run_provider(const ProviderOptions& options, const std::atomic<bool>& stop);
 
 }  // namespace yafrid

@@ -14,10 +14,13 @@
 #include <thread>
 
 #include "grid/wire.h"
+#include "optimize/fuzzy_tuner.h"
 #include "scene/scene.h"
+#include "server/analyst.h"
 #include "server/compose.h"
 #include "server/http/http_server.h"
 #include "server/pool.h"
+#include "server/sched/scheduler.h"
 #include "server/store/store.h"
 #include "util/files.h"
 #include "util/hash.h"
@@ -137,10 +140,19 @@ json project_json(const ProjectRecord& p, const std::vector<UnitRecord>& units,
                   const std::vector<FrameResult>& results, int64_t now_ms) {
     int done = 0, leased = 0;
     double cpu = 0;
+    // The render units' span, from the first lease to the last result (after any analysis).
+    int64_t render_first = 0, render_last = 0;
+    double analysis_seconds = 0;
     for (const UnitRecord& u : units) {
         if (u.state == UnitState::kDone) {
             ++done;
+            if (u.kind == UnitKind::kAnalysis) {
+                analysis_seconds = double(u.finished_ms - u.leased_ms) / 1000.0;
+                continue;
+            }
             cpu += u.cpu_seconds;
+            if (!render_first || u.leased_ms < render_first) render_first = u.leased_ms;
+            render_last = std::max(render_last, u.finished_ms);
         }
         if (u.state == UnitState::kLeased) ++leased;
     }
@@ -150,22 +162,28 @@ json project_json(const ProjectRecord& p, const std::vector<UnitRecord>& units,
     json frames = json::array();
     for (const FrameResult& r : results)
         frames.push_back({{"frame", r.frame}, {"exr", r.exr_hash}, {"png", r.png_hash}});
-    return json{{"id", p.id},
-                {"name", p.name},
-                {"state", project_state_name(p.state)},
-                {"priority", p.priority},
-                {"error", p.error},
-                {"settings", settings},
-                {"created_ms", p.created_ms},
-                {"started_ms", p.started_ms},
-                {"finished_ms", p.finished_ms},
-                {"units_total", int(units.size())},
-                {"units_done", done},
-                {"units_leased", leased},
-                {"cpu_seconds", cpu},
-                {"wall_seconds", wall},
-                {"speedup", wall > 0 ? cpu / wall : 0.0},
-                {"results", frames}};
+    bool analyzing = !units.empty() && units.size() == 1 && units[0].kind == UnitKind::kAnalysis &&
+                     !is_final(p.state);
+    return json{
+        {"id", p.id},
+        {"name", p.name},
+        {"state", project_state_name(p.state)},
+        {"phase", analyzing ? "analysis" : project_state_name(p.state)},
+        {"priority", p.priority},
+        {"error", p.error},
+        {"settings", settings},
+        {"created_ms", p.created_ms},
+        {"started_ms", p.started_ms},
+        {"finished_ms", p.finished_ms},
+        {"units_total", int(units.size())},
+        {"units_done", done},
+        {"units_leased", leased},
+        {"cpu_seconds", cpu},
+        {"wall_seconds", wall},
+        {"speedup", wall > 0 ? cpu / wall : 0.0},
+        {"analysis_seconds", analysis_seconds},
+        {"render_wall_seconds", render_first ? double(render_last - render_first) / 1000.0 : 0.0},
+        {"results", frames}};
 }
 
 json unit_json(const UnitRecord& u) {
@@ -180,7 +198,12 @@ json unit_json(const UnitRecord& u) {
         {"render_seconds", u.render_seconds},
         {"cpu_seconds", u.cpu_seconds},
         {"params", json::parse(u.params_json.empty() ? "{}" : u.params_json, nullptr, false)},
-        {"error", u.error}};
+        {"error", u.error},
+        {"kind", unit_kind_name(u.kind)},
+        {"scheduling", scheduling_name(u.scheduling)},
+        {"work", u.work},
+        {"leased_ms", u.leased_ms},
+        {"finished_ms", u.finished_ms}};
 }
 
 }  // namespace
@@ -189,6 +212,8 @@ struct GridServer::Impl {
     ServerOptions options;
     std::unique_ptr<Store> store;
     std::unique_ptr<Pool> pool;
+    std::unique_ptr<Scheduler> scheduler;
+    std::unique_ptr<FuzzyTuner> tuner;  // the Analyst's rule base
     HttpServer http;
     std::unique_ptr<boost::asio::steady_timer> tick_timer;
 
@@ -201,6 +226,10 @@ struct GridServer::Impl {
     };
     std::mutex waiters_mutex;
     std::list<std::shared_ptr<Waiter>> waiters;
+    // Agents waiting for a call for proposals (long polls on the blackboard).
+    std::list<std::shared_ptr<Waiter>> cfp_waiters;
+    std::unique_ptr<boost::asio::steady_timer> round_timer;
+    std::deque<int64_t> analysis_queue;  // analysis units whose result awaits the Analyst
 
     // Composition runs off the io threads.
     std::mutex compose_mutex;
@@ -260,11 +289,23 @@ struct GridServer::Impl {
         w.settings = *settings;
         w.frame = u.frame;
         w.region = u.region;
+        if (u.kind == UnitKind::kAnalysis) {
+            w.kind = "analysis";
+            w.settings = analysis_settings(*settings);
+            return w;
+        }
         // A planned task's own parameters (set at creation; the provider reports what it used).
         json params = json::parse(u.params_json.empty() ? "{}" : u.params_json, nullptr, false);
         if (params.is_object()) {
             w.settings.light_samples = params.value("light_samples", w.settings.light_samples);
             w.settings.max_depth = params.value("max_depth", w.settings.max_depth);
+            if (params.contains("level")) {
+                w.tuning = {{"complexity", params.value("complexity", 0.5)},
+                            {"size", params.value("size", 0.5)},
+                            {"level", params.value("level", "none")},
+                            {"light_samples", params.value("user_light_samples", 1)},
+                            {"max_depth", params.value("user_max_depth", 1)}};
+            }
         }
         return w;
     }
@@ -272,8 +313,7 @@ struct GridServer::Impl {
     // Tries to lease a unit to the provider; nullopt if there is none.
     Result<std::optional<WorkAssignment>> try_lease(const std::string& provider_id) {
         for (int attempt = 0; attempt < 4; ++attempt) {
-            auto u = store->lease_next_unit(provider_id, random_token(16), now(),
-                                            int64_t(options.lease_seconds) * 1000);
+            auto u = scheduler->next_unit(provider_id, random_token(16), now());
             if (!u.ok()) return u.error();
             if (!u->has_value()) return std::optional<WorkAssignment>();
             auto w = assignment_for(**u);
@@ -308,8 +348,85 @@ struct GridServer::Impl {
             std::lock_guard<std::mutex> lock(waiters_mutex);
             ws.assign(waiters.begin(), waiters.end());
         }
-        for (auto& w : ws)
-            if (!offer_work(w)) break;  // nothing left for anyone (blocklists aside)
+        // Once the queue has nothing for a provider without awards, the others without awards
+        // are not asked again (blocklists aside); providers with awards always are.
+        bool queue_empty = false;
+        for (auto& w : ws) {
+            bool has_awards = !scheduler->awards_of(w->provider_id).empty();
+            if (queue_empty && !has_awards) continue;
+            if (!offer_work(w) && !has_awards) queue_empty = true;
+        }
+    }
+
+    // Answers agents waiting on the blackboard that have a call for proposals now, and arms the
+    // round's timer so that the round closes when its bid window ends.
+    void notify_agents() {
+        std::vector<std::shared_ptr<Waiter>> ws;
+        {
+            std::lock_guard<std::mutex> lock(waiters_mutex);
+            ws.assign(cfp_waiters.begin(), cfp_waiters.end());
+        }
+        for (auto& w : ws) {
+            auto r = scheduler->call_for(w->provider_id, now());
+            if (r) finish_cfp_waiter(w, ok_json(round_json(*r, w->provider_id)));
+        }
+        arm_round_timer();
+    }
+
+    json round_json(const Blackboard::Round& r, const std::string& agent) {
+        json tasks = json::array();
+        for (const AuctionTask& t : r.tasks) {
+            tasks.push_back(
+                {{"unit_id", t.unit_id},
+                 {"project_id", t.project_id},
+                 {"work", t.work},
+                 {"pixels", t.pixels},
+                 {"offer", json::parse(t.offer.empty() ? "{}" : t.offer, nullptr, false)}});
+        }
+        return json{{"round", r.id},
+                    {"deadline_ms", r.deadline_ms},
+                    {"window_ms", std::max<int64_t>(0, r.deadline_ms - now())},
+                    {"tasks", tasks},
+                    {"awards", scheduler->awards_of(agent)}};
+    }
+
+    bool finish_cfp_waiter(const std::shared_ptr<Waiter>& w, HttpResponse r) {
+        {
+            std::lock_guard<std::mutex> lock(waiters_mutex);
+            if (w->done) return false;
+            w->done = true;
+            cfp_waiters.remove(w);
+        }
+        w->timer->cancel();
+        w->respond(std::move(r));
+        return true;
+    }
+
+    void arm_round_timer() {
+        auto deadline = scheduler->round_deadline();
+        if (!deadline || !round_timer) return;
+        int64_t delay = std::max<int64_t>(1, *deadline - now() + 1);
+        round_timer->expires_after(std::chrono::milliseconds(delay));
+        round_timer->async_wait([this](const boost::system::error_code& ec) {
+            if (ec) return;
+            on_awards(scheduler->close_if_due(now()));
+        });
+    }
+
+    // After a round closed: winners waiting for work get their award; a new round may be open.
+    void on_awards(const std::vector<Award>& awards) {
+        for (const Award& a : awards)
+            spdlog::debug("round {}: unit {} to {} (finish in {:.2f} s)", a.round, a.unit_id,
+                          a.agent, a.finish_s);
+        if (!awards.empty()) wake_waiters();
+        notify_agents();
+    }
+
+    // The scheduler and every waiter see a change of the store (new units, requeues, leaves).
+    void on_units_changed() {
+        (void)scheduler->refresh(now());
+        wake_waiters();
+        notify_agents();
     }
 
     bool finish_waiter(const std::shared_ptr<Waiter>& w, HttpResponse r) {
@@ -337,8 +454,17 @@ struct GridServer::Impl {
             std::string id;
             {
                 std::unique_lock<std::mutex> lock(compose_mutex);
-                compose_cv.wait(lock, [&] { return stopping || !compose_queue.empty(); });
+                compose_cv.wait(lock, [&] {
+                    return stopping || !compose_queue.empty() || !analysis_queue.empty();
+                });
                 if (stopping) return;
+                if (!analysis_queue.empty()) {
+                    int64_t unit = analysis_queue.front();
+                    analysis_queue.pop_front();
+                    lock.unlock();
+                    run_analyst(unit);
+                    continue;
+                }
                 id = compose_queue.front();
                 compose_queue.pop_front();
             }
@@ -351,6 +477,69 @@ struct GridServer::Impl {
             std::lock_guard<std::mutex> lock(compose_mutex);
             compose_pending.erase(id);
         }
+    }
+
+    void schedule_analyst(int64_t unit_id) {
+        std::lock_guard<std::mutex> lock(compose_mutex);
+        analysis_queue.push_back(unit_id);
+        compose_cv.notify_one();
+    }
+
+    // The Analyst: plans a project's render units from its analysis unit's result.
+    void run_analyst(int64_t unit_id) {
+        auto u = store->get_unit(unit_id);
+        if (!u.ok() || !u->has_value()) return;
+        const UnitRecord& unit = **u;
+        Status st = plan_project(unit);
+        if (!st.ok()) {
+            spdlog::error("project {}: the Analyst failed: {}", unit.project_id,
+                          st.error().message);
+            (void)store->set_project_state(unit.project_id, ProjectState::kFailed,
+                                           "MAgArRO analysis: " + st.error().message, now());
+            return;
+        }
+        boost::asio::post(http.io(), [this] { on_units_changed(); });
+    }
+
+    Status plan_project(const UnitRecord& unit) {
+        auto p = store->get_project(unit.project_id);
+        if (!p.ok()) return p.error();
+        if (!p->has_value() || is_final((*p)->state)) return {};
+        auto units = store->list_units(unit.project_id);
+        if (!units.ok()) return units.error();
+        if (units->size() > 1) return {};  // planned already (a restart replayed the result)
+        auto sj = parse_json((*p)->settings_json, "settings");
+        if (!sj.ok()) return sj.error();
+        auto s = project_settings_from_json(*sj);
+        if (!s.ok()) return s.error();
+        auto bytes = pool->get(unit.result_hash);
+        if (!bytes.ok()) return bytes.error();
+        auto analysis = decode_tile(*bytes, unit.region.width(), unit.region.height());
+        if (!analysis.ok()) return analysis.error();
+        // The analysis provider's speed per thread turns its CPU times into benchmark work.
+        double per_thread = 1.0;
+        std::vector<double> speeds;
+        auto providers = store->list_providers();
+        if (!providers.ok()) return providers.error();
+        int64_t t = now();
+        for (const ProviderRecord& pr : *providers) {
+            if (pr.id == unit.provider_id && pr.speed > 0)
+                per_thread = pr.speed / std::max(1, pr.threads);
+            bool online = !pr.left && t - pr.last_seen_ms <= int64_t(options.online_seconds) * 1000;
+            if (online && pr.speed > 0) speeds.push_back(pr.speed);
+        }
+        auto plan = plan_from_analysis(unit.project_id, *s, *analysis, *tuner, per_thread, speeds);
+        if (!plan.ok()) return plan.error();
+        s->predicted_cpu_seconds = plan->predicted_cpu_seconds;
+        s->predicted_wall_seconds = plan->predicted_wall_seconds;
+        s->predicted_providers = int(speeds.size());
+        YAFRID_TRY(store->add_units(unit.project_id, plan->units, to_json(*s).dump(), now()));
+        spdlog::info(
+            "project {}: the Analyst planned {} task(s); predicted {:.1f} CPU s, {:.1f} s "
+            "on {} provider(s)",
+            unit.project_id, plan->units.size(), plan->predicted_cpu_seconds,
+            plan->predicted_wall_seconds, speeds.size());
+        return {};
     }
 
     // Distributor::compose: blends each frame's tiles and stores EXR and PNG in the pool.
@@ -372,7 +561,7 @@ struct GridServer::Impl {
             std::vector<ComposeTile> tiles;
             images.reserve(units->size());
             for (const UnitRecord& u : *units) {
-                if (u.frame != frame) continue;
+                if (u.frame != frame || u.kind == UnitKind::kAnalysis) continue;
                 auto bytes = pool->get(u.result_hash);
                 if (!bytes.ok()) return bytes.error().with_context(fmt::format("unit {}", u.id));
                 auto img = decode_tile(*bytes, u.region.width(), u.region.height());
@@ -381,7 +570,7 @@ struct GridServer::Impl {
             }
             size_t k = 0;
             for (const UnitRecord& u : *units) {
-                if (u.frame != frame) continue;
+                if (u.frame != frame || u.kind == UnitKind::kAnalysis) continue;
                 tiles.push_back(ComposeTile{u.region, u.core, &images[k++]});
             }
             Image composed = compose_frame(s->width, s->height, tiles);
@@ -408,11 +597,12 @@ struct GridServer::Impl {
     }
 
     void tick() {
-        auto n = store->expire_leases(now());
+        auto n = scheduler->tick(now());
         if (n.ok() && *n > 0) {
             spdlog::info("{} expired lease(s) returned to the queue", *n);
             wake_waiters();
         }
+        on_awards(scheduler->close_if_due(now()));
         tick_timer->expires_after(std::chrono::milliseconds(500));
         tick_timer->async_wait([this](const boost::system::error_code& ec) {
             if (!ec) tick();
@@ -438,6 +628,14 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
     if (!store.ok()) return store.error();
     s->impl_->store = std::move(store.value());
     s->impl_->pool = std::make_unique<Pool>(options.data_dir / "pool");
+    auto tuner = FuzzyTuner::load_default();
+    if (!tuner.ok()) return tuner.error().with_context("the Analyst's rule base");
+    s->impl_->tuner = std::move(tuner.value());
+    SchedulerOptions so;
+    so.lease_ms = int64_t(options.lease_seconds) * 1000;
+    so.agent_window_ms = int64_t(std::max(options.online_seconds, options.poll_seconds + 5)) * 1000;
+    so.board.bid_window_ms = options.bid_window_ms;
+    s->impl_->scheduler = std::make_unique<Scheduler>(*s->impl_->store, so);
     s->impl_->add_routes();
     return s;
 }
@@ -453,6 +651,17 @@ Result<int> GridServer::start() {
     if (pending.ok())
         for (const std::string& id : *pending) m.schedule_compose(id);
     m.tick_timer = std::make_unique<boost::asio::steady_timer>(m.http.io());
+    m.round_timer = std::make_unique<boost::asio::steady_timer>(m.http.io());
+    // Analysis results that arrived before a restart but were not planned yet.
+    auto projects = m.store->list_projects();
+    if (projects.ok())
+        for (const ProjectRecord& p : *projects) {
+            if (is_final(p.state)) continue;
+            auto units = m.store->list_units(p.id);
+            if (units.ok() && units->size() == 1 && (*units)[0].kind == UnitKind::kAnalysis &&
+                (*units)[0].state == UnitState::kDone)
+                m.schedule_analyst((*units)[0].id);
+        }
     m.tick();
     m.http.start();
     return m.port;
@@ -579,6 +788,8 @@ void GridServer::Impl::add_routes() {
             auto planned = units_from_plan(p.id, *settings, (*j)["units"]);
             if (!planned.ok()) return respond(HttpResponse::from_error(planned.error()));
             units = std::move(planned.value());
+        } else if (settings->partition == "magarro") {
+            units = {analysis_unit(p.id, *settings)};
         } else {
             units = make_units(p.id, *settings);
         }
@@ -587,7 +798,7 @@ void GridServer::Impl::add_routes() {
         spdlog::info("project {} '{}': {} work units", p.id, p.name, units.size());
         auto stored = store->list_units(p.id);
         respond(ok_json(project_json(p, stored.ok() ? *stored : units, {}, now()), 201));
-        wake_waiters();
+        on_units_changed();
     });
     http.route("GET", api + "/projects", [this](HttpRequest&, Respond respond) {
         auto ps = store->list_projects();
@@ -747,9 +958,10 @@ void GridServer::Impl::add_routes() {
         if (!p.ok()) return respond(HttpResponse::from_error(p.error()));
         auto n = store->release_provider_units(p->id);
         (void)store->set_provider_left(p->id, true);
-        spdlog::info("provider {} left", p->id);
-        respond(ok_json({{"released", n.ok() ? *n : 0}}));
-        if (n.ok() && *n > 0) wake_waiters();
+        std::vector<int64_t> orphans = scheduler->unsubscribe(p->id);
+        spdlog::info("provider {} left ({} award(s) auctioned again)", p->id, orphans.size());
+        respond(ok_json({{"released", n.ok() ? *n : 0}, {"orphaned_awards", orphans.size()}}));
+        on_units_changed();
     });
     http.route("POST", api + "/providers/{id}/work", [this](HttpRequest& req, Respond respond) {
         auto p = authenticate(req, req.params["id"]);
@@ -786,6 +998,73 @@ void GridServer::Impl::add_routes() {
         offer_work(w);
     });
 
+    // MAgArRO's blackboard: agents long-poll for calls for proposals and answer with bids.
+    http.route("POST", api + "/providers/{id}/cfp", [this](HttpRequest& req, Respond respond) {
+        auto p = authenticate(req, req.params["id"]);
+        if (!p.ok()) return respond(HttpResponse::from_error(p.error()));
+        (void)store->touch_provider(p->id, now(), 0);
+        if (auto r = scheduler->call_for(p->id, now())) {
+            respond(ok_json(round_json(*r, p->id)));
+            arm_round_timer();
+            return;
+        }
+        int wait = options.poll_seconds;
+        if (req.query.count("wait"))
+            wait = std::clamp(std::atoi(req.query["wait"].c_str()), 0, options.poll_seconds);
+        if (wait <= 0) {
+            HttpResponse none;
+            none.status = 204;
+            return respond(none);
+        }
+        auto w = std::make_shared<Waiter>();
+        w->provider_id = p->id;
+        w->respond = std::move(respond);
+        w->timer = std::make_shared<boost::asio::steady_timer>(http.io());
+        {
+            std::lock_guard<std::mutex> lock(waiters_mutex);
+            cfp_waiters.push_back(w);
+        }
+        w->timer->expires_after(std::chrono::seconds(wait));
+        w->timer->async_wait([this, w](const boost::system::error_code& ec) {
+            if (ec) return;
+            HttpResponse none;
+            none.status = 204;
+            finish_cfp_waiter(w, none);
+        });
+        // A round that opened between the first look and the registration is not missed.
+        if (auto r = scheduler->call_for(p->id, now()))
+            finish_cfp_waiter(w, ok_json(round_json(*r, p->id)));
+    });
+    http.route("POST", api + "/providers/{id}/bids", [this](HttpRequest& req, Respond respond) {
+        auto p = authenticate(req, req.params["id"]);
+        if (!p.ok()) return respond(HttpResponse::from_error(p.error()));
+        auto j = parse_json(req.body, "request body");
+        if (!j.ok()) return respond(HttpResponse::from_error(j.error()));
+        BidSet b;
+        b.agent = p->id;
+        try {
+            b.round = j->at("round").get<int64_t>();
+            b.ready_s = j->value("ready_s", 0.0);
+            for (const json& x : j->value("bids", json::array()))
+                b.bids.push_back(
+                    Bid{x.at("unit_id").get<int64_t>(), x.at("duration_s").get<double>()});
+        } catch (const json::exception& e) {
+            return respond(bad_request(
+                fmt::format("expected {{\"round\", \"ready_s\", \"bids\": [{{\"unit_id\", "
+                            "\"duration_s\"}}]}}: {}",
+                            e.what())));
+        }
+        auto awards = scheduler->bid(b, now());
+        if (!awards.ok()) {
+            int status = awards.error().code == ErrorCode::kNotFound ? 409 : 400;
+            return respond(HttpResponse::error(status,
+                                               status == 409 ? "round_closed" : "invalid_argument",
+                                               awards.error().message));
+        }
+        respond(ok_json({{"accepted", true}, {"awards", scheduler->awards_of(p->id)}}));
+        on_awards(*awards);
+    });
+
     // Work unit results.
     http.route("PUT", api + "/units/{id}/result", [this](HttpRequest& req, Respond respond) {
         std::string provider_id = req.header("x-provider-id");
@@ -813,6 +1092,7 @@ void GridServer::Impl::add_routes() {
         const char* status = c->outcome == CompleteOutcome::kAccepted ? "accepted" : "duplicate";
         respond(ok_json({{"status", status}}));
         if (c->project_ready) schedule_compose((*u)->project_id);
+        if (c->analysis_ready) schedule_analyst(unit_id);
     });
     http.route("POST", api + "/units/{id}/fail", [this](HttpRequest& req, Respond respond) {
         std::string provider_id = req.header("x-provider-id");
@@ -828,7 +1108,7 @@ void GridServer::Impl::add_routes() {
         spdlog::warn("unit {} failed on {}: {} ({})", req.params["id"], p->id, error,
                      names[int(*f)]);
         respond(ok_json({{"outcome", names[int(*f)]}}));
-        wake_waiters();
+        on_units_changed();
     });
 
     // Statistics.

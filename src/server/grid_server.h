@@ -21,6 +21,7 @@ struct ServerOptions {
     int lease_seconds = 30;   // a work unit returns to the queue after this without heartbeat
     int poll_seconds = 20;    // how long a provider's request for work waits for some
     int online_seconds = 60;  // a provider unseen for longer is offline
+    int bid_window_ms = 250;  // how long an auction waits for agents that have not bid
     std::function<int64_t()> clock;  // milliseconds; empty: the system clock
 };
 

@@ -117,16 +117,23 @@ CREATE TABLE frame_results (
     PRIMARY KEY (project_id, frame)
 );
 )sql",
+    // 2: MAgArRO: analysis units, units scheduled by auction, and each unit's estimated work.
+    R"sql(
+ALTER TABLE work_units ADD COLUMN kind TEXT NOT NULL DEFAULT 'render';
+ALTER TABLE work_units ADD COLUMN scheduling TEXT NOT NULL DEFAULT 'queue';
+ALTER TABLE work_units ADD COLUMN work DOUBLE PRECISION NOT NULL DEFAULT 0;
+)sql",
 };
 
 // Column Lists (in the order the read_* functions expect)
 #define YAFRID_PROJECT_COLUMNS                                                          \
     "id, name, manifest_hash, settings_json, state, priority, created_ms, updated_ms, " \
     "started_ms, finished_ms, error"
-#define YAFRID_UNIT_DATA_COLUMNS                                                        \
-    "project_id, frame, region_x0, region_y0, region_x1, region_y1, core_x0, core_y0, " \
-    "core_x1, core_y1, state, attempts, provider_id, lease, deadline_ms, result_hash, " \
-    "render_seconds, cpu_seconds, params_json, leased_ms, finished_ms, error"
+#define YAFRID_UNIT_DATA_COLUMNS                                                                  \
+    "project_id, frame, region_x0, region_y0, region_x1, region_y1, core_x0, core_y0, "           \
+    "core_x1, core_y1, state, attempts, provider_id, lease, deadline_ms, result_hash, "           \
+    "render_seconds, cpu_seconds, params_json, leased_ms, finished_ms, error, kind, scheduling, " \
+    "work"
 #define YAFRID_UNIT_COLUMNS "id, " YAFRID_UNIT_DATA_COLUMNS
 #define YAFRID_PROVIDER_COLUMNS                                                  \
     "id, name, token_hash, threads, speed, created_ms, last_seen_ms, has_left, " \
@@ -139,7 +146,8 @@ constexpr const char* kNextUnitSql = R"sql(
 SELECT c.project_id, c.unit_id FROM (
     SELECT p.id AS project_id, p.priority AS priority, p.created_ms AS created_ms,
            (SELECT MIN(u.id) FROM work_units u
-             WHERE u.state = 'queued' AND u.project_id = p.id) AS unit_id
+             WHERE u.state = 'queued' AND u.project_id = p.id
+               AND u.scheduling = 'queue') AS unit_id
       FROM projects p
      WHERE p.state IN ('queued', 'rendering')
        AND NOT EXISTS (SELECT 1 FROM blocklist b
@@ -254,6 +262,17 @@ Result<UnitRecord> read_unit(sqlite3_stmt* s) {
     u.leased_ms = column_int64(s, 20);
     u.finished_ms = column_int64(s, 21);
     u.error = column_text(s, 22);
+    std::string kind = column_text(s, 23), scheduling = column_text(s, 24);
+    std::optional<UnitKind> k = parse_unit_kind(kind);
+    std::optional<Scheduling> sch = parse_scheduling(scheduling);
+    if (!k || !sch) {
+        return make_error(ErrorCode::kInternal,
+                          "work unit {} has the unknown kind '{}' or scheduling '{}'", u.id, kind,
+                          scheduling);
+    }
+    u.kind = *k;
+    u.scheduling = *sch;
+    u.work = column_double(s, 25);
     return u;
 }
 
@@ -310,6 +329,14 @@ class SqliteStore final : public Store {
     Result<std::optional<UnitRecord>> lease_next_unit(const std::string& provider_id,
                                                       const std::string& lease, int64_t now_ms,
                                                       int64_t lease_ms) override;
+    Result<std::optional<UnitRecord>> lease_unit(int64_t unit_id, const std::string& provider_id,
+                                                 const std::string& lease, int64_t now_ms,
+                                                 int64_t lease_ms) override;
+    Result<std::vector<UnitRecord>> queued_auction_units() override;
+    Result<bool> is_blocklisted(const std::string& project_id,
+                                const std::string& provider_id) override;
+    Status add_units(const std::string& project_id, const std::vector<UnitRecord>& units,
+                     const std::string& settings_json, int64_t now_ms) override;
     Result<bool> renew_lease(int64_t unit_id, const std::string& lease,
                              int64_t deadline_ms) override;
     Result<int> expire_leases(int64_t now_ms) override;
@@ -349,6 +376,14 @@ class SqliteStore final : public Store {
     Status configure(std::string_view op);
     Status migrate(std::string_view op);
     Result<std::optional<UnitRecord>> read_unit_by_id(std::string_view op, int64_t id);
+    Status insert_units(std::string_view op, const std::string& project_id,
+                        const std::vector<UnitRecord>& units);
+    // Marks a queued unit leased and its project rendering (inside a transaction).
+    Result<std::optional<UnitRecord>> lease_locked(std::string_view op, int64_t unit_id,
+                                                   const std::string& project_id,
+                                                   const std::string& provider_id,
+                                                   const std::string& lease, int64_t now_ms,
+                                                   int64_t lease_ms);
 
     // Serializes callers and turns any exception into an Error.
     template <typename F>
@@ -571,19 +606,42 @@ Status SqliteStore::create_project(const ProjectRecord& p, const std::vector<Uni
                         p.id, p.name, p.manifest_hash, p.settings_json, project_state_name(p.state),
                         p.priority, p.created_ms, p.updated_ms, p.started_ms, p.finished_ms,
                         p.error));
-        for (const UnitRecord& u : units) {
-            // The unit belongs to this project whatever its project_id says; the id is assigned.
-            YAFRID_TRY(exec(op,
-                            "INSERT INTO work_units (" YAFRID_UNIT_DATA_COLUMNS
-                            ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, "
-                            "?, ?)",
-                            p.id, u.frame, u.region.x0, u.region.y0, u.region.x1, u.region.y1,
-                            u.core.x0, u.core.y0, u.core.x1, u.core.y1, unit_state_name(u.state),
-                            u.attempts, u.provider_id, u.lease, u.deadline_ms, u.result_hash,
-                            u.render_seconds, u.cpu_seconds, u.params_json, u.leased_ms,
-                            u.finished_ms, u.error));
+        return insert_units(op, p.id, units);
+    });
+}
+
+Status SqliteStore::insert_units(std::string_view op, const std::string& project_id,
+                                 const std::vector<UnitRecord>& units) {
+    for (const UnitRecord& u : units) {
+        // The unit belongs to this project whatever its project_id says; the id is assigned.
+        YAFRID_TRY(exec(op,
+                        "INSERT INTO work_units (" YAFRID_UNIT_DATA_COLUMNS
+                        ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, "
+                        "?, ?, ?, ?, ?)",
+                        project_id, u.frame, u.region.x0, u.region.y0, u.region.x1, u.region.y1,
+                        u.core.x0, u.core.y0, u.core.x1, u.core.y1, unit_state_name(u.state),
+                        u.attempts, u.provider_id, u.lease, u.deadline_ms, u.result_hash,
+                        u.render_seconds, u.cpu_seconds, u.params_json, u.leased_ms, u.finished_ms,
+                        u.error, unit_kind_name(u.kind), scheduling_name(u.scheduling), u.work));
+    }
+    return Status();
+}
+
+Status SqliteStore::add_units(const std::string& project_id, const std::vector<UnitRecord>& units,
+                              const std::string& settings_json, int64_t now_ms) {
+    constexpr std::string_view op = "add_units";
+    return transaction(op, [&]() -> Status {
+        Result<int> changed = exec(op,
+                                   "UPDATE projects SET settings_json = ?, updated_ms = ? "
+                                   "WHERE id = ? AND state IN ('queued', 'rendering')",
+                                   settings_json, now_ms, project_id);
+        if (!changed.ok()) return changed.error();
+        if (*changed == 0) {
+            return store_error(
+                ErrorCode::kNotFound, op,
+                fmt::format("project {} is gone or no longer rendering", project_id));
         }
-        return Status();
+        return insert_units(op, project_id, units);
     });
 }
 
@@ -744,26 +802,91 @@ Result<std::optional<UnitRecord>> SqliteStore::lease_next_unit(const std::string
             },
             provider_id));
         if (!unit_id) return std::optional<UnitRecord>();
-        // BEGIN IMMEDIATE already excludes other writers; the state check keeps the update
-        // correct under weaker isolation too, as a PostgreSQL store will need.
-        Result<int> leased =
-            exec(op,
-                 "UPDATE work_units SET state = 'leased', attempts = attempts + 1, "
-                 "provider_id = ?, lease = ?, deadline_ms = ?, leased_ms = ? "
-                 "WHERE id = ? AND state = 'queued'",
-                 provider_id, lease, now_ms + lease_ms, now_ms, *unit_id);
-        if (!leased.ok()) return leased.error();
-        if (*leased != 1) {
-            return store_error(
-                ErrorCode::kInternal, op,
-                fmt::format("work unit {} was taken during the transaction", *unit_id));
-        }
-        YAFRID_TRY(exec(op,
-                        "UPDATE projects SET state = 'rendering', updated_ms = ?, "
-                        "started_ms = CASE WHEN started_ms = 0 THEN ? ELSE started_ms END "
-                        "WHERE id = ? AND (state = 'queued' OR started_ms = 0)",
-                        now_ms, now_ms, project_id));
-        return read_unit_by_id(op, *unit_id);
+        return lease_locked(op, *unit_id, project_id, provider_id, lease, now_ms, lease_ms);
+    });
+}
+
+Result<std::optional<UnitRecord>> SqliteStore::lease_locked(std::string_view op, int64_t unit_id,
+                                                            const std::string& project_id,
+                                                            const std::string& provider_id,
+                                                            const std::string& lease,
+                                                            int64_t now_ms, int64_t lease_ms) {
+    // BEGIN IMMEDIATE already excludes other writers; the state check keeps the update
+    // correct under weaker isolation too, as a PostgreSQL store will need.
+    Result<int> leased = exec(op,
+                              "UPDATE work_units SET state = 'leased', attempts = attempts + 1, "
+                              "provider_id = ?, lease = ?, deadline_ms = ?, leased_ms = ? "
+                              "WHERE id = ? AND state = 'queued'",
+                              provider_id, lease, now_ms + lease_ms, now_ms, unit_id);
+    if (!leased.ok()) return leased.error();
+    if (*leased != 1) {
+        return store_error(ErrorCode::kInternal, op,
+                           fmt::format("work unit {} was taken during the transaction", unit_id));
+    }
+    YAFRID_TRY(exec(op,
+                    "UPDATE projects SET state = 'rendering', updated_ms = ?, "
+                    "started_ms = CASE WHEN started_ms = 0 THEN ? ELSE started_ms END "
+                    "WHERE id = ? AND (state = 'queued' OR started_ms = 0)",
+                    now_ms, now_ms, project_id));
+    return read_unit_by_id(op, unit_id);
+}
+
+Result<std::optional<UnitRecord>> SqliteStore::lease_unit(int64_t unit_id,
+                                                          const std::string& provider_id,
+                                                          const std::string& lease, int64_t now_ms,
+                                                          int64_t lease_ms) {
+    constexpr std::string_view op = "lease_unit";
+    if (provider_id.empty() || lease.empty()) {
+        return store_error(ErrorCode::kInvalidArgument, op,
+                           "a lease needs a provider id and a lease token");
+    }
+    return transaction(op, [&]() -> Result<std::optional<UnitRecord>> {
+        std::optional<std::string> project_id;
+        YAFRID_TRY(query(
+            op,
+            "SELECT u.project_id FROM work_units u JOIN projects p ON p.id = u.project_id "
+            "WHERE u.id = ? AND u.state = 'queued' AND p.state IN ('queued', 'rendering') "
+            "AND NOT EXISTS (SELECT 1 FROM blocklist b "
+            "WHERE b.project_id = u.project_id AND b.provider_id = ?)",
+            [&](sqlite3_stmt* s) { project_id = column_text(s, 0); }, unit_id, provider_id));
+        if (!project_id) return std::optional<UnitRecord>();
+        return lease_locked(op, unit_id, *project_id, provider_id, lease, now_ms, lease_ms);
+    });
+}
+
+Result<std::vector<UnitRecord>> SqliteStore::queued_auction_units() {
+    constexpr std::string_view op = "queued_auction_units";
+    return locked(op, [&]() -> Result<std::vector<UnitRecord>> {
+        std::vector<UnitRecord> units;
+        YAFRID_TRY(
+            query(op,
+                  "SELECT u.id, u.project_id, u.frame, u.region_x0, u.region_y0, u.region_x1, "
+                  "u.region_y1, u.core_x0, u.core_y0, u.core_x1, u.core_y1, u.state, u.attempts, "
+                  "u.provider_id, u.lease, u.deadline_ms, u.result_hash, u.render_seconds, "
+                  "u.cpu_seconds, u.params_json, u.leased_ms, u.finished_ms, u.error, u.kind, "
+                  "u.scheduling, u.work FROM work_units u JOIN projects p ON p.id = u.project_id "
+                  "WHERE u.state = 'queued' AND u.scheduling = 'auction' "
+                  "AND p.state IN ('queued', 'rendering') "
+                  "ORDER BY p.priority DESC, p.created_ms ASC, u.id ASC",
+                  [&](sqlite3_stmt* s) -> Status {
+                      Result<UnitRecord> u = read_unit(s);
+                      if (!u.ok()) return u.error();
+                      units.push_back(std::move(*u));
+                      return Status();
+                  }));
+        return units;
+    });
+}
+
+Result<bool> SqliteStore::is_blocklisted(const std::string& project_id,
+                                         const std::string& provider_id) {
+    constexpr std::string_view op = "is_blocklisted";
+    return locked(op, [&]() -> Result<bool> {
+        bool listed = false;
+        YAFRID_TRY(query(
+            op, "SELECT 1 FROM blocklist WHERE project_id = ? AND provider_id = ?",
+            [&](sqlite3_stmt*) { listed = true; }, project_id, provider_id));
+        return listed;
     });
 }
 
@@ -799,12 +922,13 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
     return transaction(op, [&]() -> Result<CompleteResult> {
         CompleteResult result;
         std::optional<std::string> state;
-        std::string project_id;
+        std::string project_id, kind;
         YAFRID_TRY(query(
-            op, "SELECT state, project_id FROM work_units WHERE id = ?",
+            op, "SELECT state, project_id, kind FROM work_units WHERE id = ?",
             [&](sqlite3_stmt* s) {
                 state = column_text(s, 0);
                 project_id = column_text(s, 1);
+                kind = column_text(s, 2);
             },
             unit_id));
         if (!state) {
@@ -829,6 +953,12 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
                         "UPDATE providers SET units_done = units_done + 1, "
                         "cpu_seconds = cpu_seconds + ? WHERE id = ?",
                         cpu_seconds, provider_id));
+        result.outcome = CompleteOutcome::kAccepted;
+        if (kind == unit_kind_name(UnitKind::kAnalysis)) {
+            // The render units do not exist yet: the Analyst adds them from this result.
+            result.analysis_ready = true;
+            return result;
+        }
         bool any_left = false;
         YAFRID_TRY(query(
             op,

@@ -52,4 +52,22 @@ std::optional<UnitState> parse_unit_state(const std::string& s) {
     return std::nullopt;
 }
 
+const char* unit_kind_name(UnitKind k) { return k == UnitKind::kAnalysis ? "analysis" : "render"; }
+
+std::optional<UnitKind> parse_unit_kind(const std::string& s) {
+    if (s == "render") return UnitKind::kRender;
+    if (s == "analysis") return UnitKind::kAnalysis;
+    return std::nullopt;
+}
+
+const char* scheduling_name(Scheduling s) {
+    return s == Scheduling::kAuction ? "auction" : "queue";
+}
+
+std::optional<Scheduling> parse_scheduling(const std::string& s) {
+    if (s == "queue") return Scheduling::kQueue;
+    if (s == "auction") return Scheduling::kAuction;
+    return std::nullopt;
+}
+
 }  // namespace yafrid

@@ -18,11 +18,21 @@ namespace yafrid {
 
 enum class ProjectState { kQueued, kRendering, kComposing, kDone, kFailed, kCancelled };
 enum class UnitState { kQueued, kLeased, kDone, kFailed };
+// What a unit computes: pixels of the frame, or MAgArRO's analysis (a fast pre-render of the whole
+// frame whose result is the cost of every pixel, from which the Analyst plans the render units).
+enum class UnitKind { kRender, kAnalysis };
+// How a queued unit finds its provider: the queue (first come, first served, by priority and age)
+// or an auction among subscribed agents (MAgArRO's contract net, server/sched/blackboard.h).
+enum class Scheduling { kQueue, kAuction };
 
 const char* project_state_name(ProjectState s);  // "queued", "rendering", ...
 std::optional<ProjectState> parse_project_state(const std::string& s);
 const char* unit_state_name(UnitState s);
 std::optional<UnitState> parse_unit_state(const std::string& s);
+const char* unit_kind_name(UnitKind k);  // "render", "analysis"
+std::optional<UnitKind> parse_unit_kind(const std::string& s);
+const char* scheduling_name(Scheduling s);  // "queue", "auction"
+std::optional<Scheduling> parse_scheduling(const std::string& s);
 inline bool is_final(ProjectState s) {
     return s == ProjectState::kDone || s == ProjectState::kFailed || s == ProjectState::kCancelled;
 }
@@ -55,6 +65,11 @@ struct UnitRecord {
     std::string params_json;  // the render parameters the provider used (for statistics)
     int64_t leased_ms = 0, finished_ms = 0;
     std::string error;  // last failure
+    UnitKind kind = UnitKind::kRender;
+    Scheduling scheduling = Scheduling::kQueue;
+    // Estimated work in benchmark paths (millions): the unit's cost in units of the providers'
+    // benchmark, so that a provider's expected time is work / its speed. 0: unknown.
+    double work = 0;
 };
 
 struct ProviderRecord {
@@ -85,6 +100,8 @@ struct CompleteResult {
     // This result made every unit of the project done while it was rendering; the store has moved
     // the project to composing in the same transaction, so exactly one result reports it.
     bool project_ready = false;
+    // This result was the first one of an analysis unit: the Analyst can plan the render units.
+    bool analysis_ready = false;
 };
 
 enum class FailOutcome {
@@ -131,6 +148,21 @@ class Store {
     virtual Result<std::optional<UnitRecord>> lease_next_unit(const std::string& provider_id,
                                                               const std::string& lease,
                                                               int64_t now_ms, int64_t lease_ms) = 0;
+    // Leases one given unit (an auction's award) like lease_next_unit: only if it is queued, its
+    // project is queued or rendering and has not blocklisted the provider. nullopt otherwise.
+    virtual Result<std::optional<UnitRecord>> lease_unit(int64_t unit_id,
+                                                         const std::string& provider_id,
+                                                         const std::string& lease, int64_t now_ms,
+                                                         int64_t lease_ms) = 0;
+    // Queued units scheduled by auction, of projects that are queued or rendering, by project
+    // priority, age and unit id.
+    virtual Result<std::vector<UnitRecord>> queued_auction_units() = 0;
+    virtual Result<bool> is_blocklisted(const std::string& project_id,
+                                        const std::string& provider_id) = 0;
+    // The Analyst's plan: adds units to a project that is not final and replaces its settings
+    // (with the prediction), in one transaction.
+    virtual Status add_units(const std::string& project_id, const std::vector<UnitRecord>& units,
+                             const std::string& settings_json, int64_t now_ms) = 0;
     // Pushes the deadline of a unit still leased with `lease`; false if the lease moved on.
     virtual Result<bool> renew_lease(int64_t unit_id, const std::string& lease,
                                      int64_t deadline_ms) = 0;

@@ -1,0 +1,111 @@
+// MAgArRO's Analyst on the server (see analyst.h).
+#include "server/analyst.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "optimize/task_plan.h"
+#include "server/sched/blackboard.h"
+
+namespace yafrid {
+
+ProjectSettings analysis_settings(const ProjectSettings& project) {
+    ProjectSettings a = project;
+    a.width = std::max(1, project.width / kAnalysisScale);
+    a.height = std::max(1, project.height / kAnalysisScale);
+    a.spp = kAnalysisSpp;
+    a.frame_last = a.frame_first;
+    return a;
+}
+
+UnitRecord analysis_unit(const std::string& project_id, const ProjectSettings& project) {
+    ProjectSettings a = analysis_settings(project);
+    UnitRecord u;
+    u.project_id = project_id;
+    u.frame = project.frame_first;
+    u.region = u.core = Region{0, 0, a.width, a.height};
+    u.kind = UnitKind::kAnalysis;
+    u.scheduling = Scheduling::kQueue;
+    return u;
+}
+
+double cost_factor(double rays_per_path, const TaskParams& user, const TaskParams& tuned) {
+    double per_bounce_user = 1.0 + user.light_samples;
+    double bounces = std::max(1.0, rays_per_path / per_bounce_user);
+    double tuned_bounces = std::min(bounces, double(std::max(1, tuned.max_depth)));
+    return (tuned_bounces * (1.0 + tuned.light_samples)) / (bounces * per_bounce_user);
+}
+
+Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const ProjectSettings& s,
+                                       const Image& analysis, const FuzzyTuner& tuner,
+                                       double per_thread_speed, const std::vector<double>& speeds) {
+    ProjectSettings a = analysis_settings(s);
+    if (analysis.width() != a.width || analysis.height() != a.height) {
+        return make_error(ErrorCode::kInvalidArgument, "analysis result is {}x{}, expected {}x{}",
+                          analysis.width(), analysis.height(), a.width, a.height);
+    }
+    auto level = parse_optimization_level(s.optimization);
+    if (!level.ok()) return level.error();
+    ImportanceMap map = importance_map_from_analysis(analysis);
+    TaskParams user{s.light_samples, s.max_depth};
+    std::vector<PlannedTask> tasks = plan_tasks(map, s.width, s.height, tuner, *level, user);
+
+    // Costs at frame resolution: microseconds (R) and rays (G), totals kept by the resampling.
+    ImportanceMap rays(analysis.width(), analysis.height());
+    for (int y = 0; y < rays.height(); ++y)
+        for (int x = 0; x < rays.width(); ++x) rays.at(x, y) = analysis.at(x, y).y;
+    ImportanceMap micros = map.resized(s.width, s.height);
+    ImportanceMap frame_rays = rays.resized(s.width, s.height);
+    micros.build_summed_table();
+    frame_rays.build_summed_table();
+    double sample_ratio = double(s.spp) / a.spp;
+    double pixel_ratio = double(s.width) * s.height / (double(a.width) * a.height);
+
+    int band = *level == OptimizationLevel::kNone ? 0 : std::max(s.overlap, 4);
+    AnalystPlan plan;
+    std::vector<UnitRecord> frame_units;
+    std::vector<double> works;
+    for (const PlannedTask& t : tasks) {
+        UnitRecord u;
+        u.project_id = project_id;
+        u.core = t.core;
+        u.region =
+            Region{std::max(t.core.x0 - band, 0), std::max(t.core.y0 - band, 0),
+                   std::min(t.core.x1 + band, s.width), std::min(t.core.y1 + band, s.height)};
+        u.kind = UnitKind::kRender;
+        u.scheduling = Scheduling::kAuction;
+        // The map's pixels stand for pixel_ratio frame pixels each; resized() spread them.
+        double cpu = micros.sum(u.region) * 1e-6 * sample_ratio * pixel_ratio;
+        double paths = double(u.region.area()) / pixel_ratio * a.spp;
+        double rays_per_path = paths > 0 ? frame_rays.sum(u.region) / paths : 0;
+        cpu *= cost_factor(rays_per_path, user, t.params);
+        u.work = cpu * per_thread_speed;
+        u.params_json = json{
+            {"light_samples", t.params.light_samples},
+            {"max_depth", t.params.max_depth},
+            {"complexity", t.complexity01},
+            {"size", t.size01},
+            {"level", s.optimization},
+            {"user_light_samples", s.light_samples},
+            {"user_max_depth", s.max_depth},
+            {"predicted_cpu_seconds",
+             cpu}}.dump();
+        plan.predicted_cpu_seconds += cpu;
+        works.push_back(u.work);
+        frame_units.push_back(std::move(u));
+    }
+    int frames = s.frame_last - s.frame_first + 1;
+    plan.predicted_cpu_seconds *= frames;
+    std::vector<double> all_works;
+    for (int frame = s.frame_first; frame <= s.frame_last; ++frame) {
+        for (UnitRecord u : frame_units) {
+            u.frame = frame;
+            plan.units.push_back(std::move(u));
+        }
+        all_works.insert(all_works.end(), works.begin(), works.end());
+    }
+    if (!speeds.empty()) plan.predicted_wall_seconds = predict_makespan(all_works, speeds);
+    return plan;
+}
+
+}  // namespace yafrid

@@ -1,0 +1,47 @@
+// MAgArRO's Analyst on the server: the analysis unit a provider runs for a project (a fast
+// pre-render that measures every pixel's cost), and the plan made from its result: the three-level
+// partition, each task's parameters from the fuzzy rules, its estimated work, and the predictions
+// of CPU time and finish time.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/image.h"
+#include "grid/wire.h"
+#include "optimize/fuzzy_tuner.h"
+#include "server/store/store.h"
+
+namespace yafrid {
+
+// The pre-render's size: a quarter of the frame each way, 4 samples, the user's light samples
+// and depth, at the first frame. Its cost per pixel is thread CPU time, so it does not depend on
+// how many threads the provider has.
+constexpr int kAnalysisScale = 4;
+constexpr int kAnalysisSpp = 4;
+ProjectSettings analysis_settings(const ProjectSettings& project);
+// The analysis unit of a project (queued, first come first served).
+UnitRecord analysis_unit(const std::string& project_id, const ProjectSettings& project);
+
+struct AnalystPlan {
+    std::vector<UnitRecord> units;  // every frame's tasks, scheduled by auction
+    double predicted_cpu_seconds = 0;
+    double predicted_wall_seconds = 0;  // on `speeds`, 0 if none
+};
+
+// Plans the render units from an analysis image (Renderer::render's analysis output at
+// analysis_settings' size) measured on a provider of `per_thread_speed` benchmark Mpaths/s per
+// thread. Each unit's work (benchmark Mpaths) is its CPU time at its tuned parameters times that
+// speed; the finish time is the auctions' schedule on providers of the given total speeds.
+// Tasks get a blend band of max(overlap, 4) pixels when the level is not none; with none they
+// have none and the frame is bit-identical to a direct render.
+Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const ProjectSettings& s,
+                                       const Image& analysis, const FuzzyTuner& tuner,
+                                       double per_thread_speed, const std::vector<double>& speeds);
+
+// How a task's cost changes with its parameters, from the pre-render's rays per path: a path of b
+// bounces traces about b (1 + light samples) rays, and a lower depth cuts b. Returns the factor
+// from the user's parameters to the tuned ones.
+double cost_factor(double rays_per_path, const TaskParams& user, const TaskParams& tuned);
+
+}  // namespace yafrid

@@ -1,0 +1,238 @@
+// The contract-net blackboard (see blackboard.h).
+#include "server/sched/blackboard.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace yafrid {
+
+void Blackboard::subscribe(const std::string& agent, int64_t now_ms) { agents_[agent] = now_ms; }
+
+std::vector<int64_t> Blackboard::unsubscribe(const std::string& agent) {
+    std::vector<int64_t> orphans;
+    agents_.erase(agent);
+    round_bidders_.erase(agent);
+    round_bids_.erase(agent);
+    auto it = awards_.find(agent);
+    if (it != awards_.end()) {
+        for (int64_t unit : it->second) {
+            where_[unit] = Place::kOpen;
+            open_.insert(unit);
+            orphans.push_back(unit);
+        }
+        awards_.erase(it);
+    }
+    return orphans;
+}
+
+std::vector<int64_t> Blackboard::expire_agents(int64_t now_ms, int64_t window_ms) {
+    std::vector<std::string> gone;
+    for (const auto& [agent, seen] : agents_)
+        if (seen < now_ms - window_ms) gone.push_back(agent);
+    std::vector<int64_t> orphans;
+    for (const std::string& agent : gone) {
+        std::vector<int64_t> o = unsubscribe(agent);
+        orphans.insert(orphans.end(), o.begin(), o.end());
+    }
+    return orphans;
+}
+
+void Blackboard::post(const AuctionTask& task) {
+    if (where_.count(task.unit_id)) return;
+    tasks_[task.unit_id] = task;
+    where_[task.unit_id] = Place::kOpen;
+    open_.insert(task.unit_id);
+}
+
+void Blackboard::withdraw(int64_t unit_id) {
+    auto it = where_.find(unit_id);
+    if (it == where_.end()) return;
+    if (it->second == Place::kAwarded) {
+        for (auto& [agent, units] : awards_)
+            units.erase(std::remove(units.begin(), units.end(), unit_id), units.end());
+    }
+    if (it->second == Place::kRound && round_) {
+        auto& ts = round_->tasks;
+        ts.erase(std::remove_if(ts.begin(), ts.end(),
+                                [&](const AuctionTask& t) { return t.unit_id == unit_id; }),
+                 ts.end());
+    }
+    open_.erase(unit_id);
+    excluded_.erase(unit_id);
+    tasks_.erase(unit_id);
+    where_.erase(it);
+}
+
+void Blackboard::exclude(int64_t unit_id, const std::string& agent) {
+    if (where_.count(unit_id)) excluded_[unit_id].insert(agent);
+}
+
+std::vector<int64_t> Blackboard::held_units() const {
+    std::vector<int64_t> units;
+    for (const auto& [unit, place] : where_) units.push_back(unit);
+    return units;
+}
+
+int Blackboard::room_of(const std::string& agent) const {
+    auto it = awards_.find(agent);
+    int held = it == awards_.end() ? 0 : int(it->second.size());
+    return std::max(0, options_.awards_ahead - held);
+}
+
+std::vector<std::string> Blackboard::agents_with_room() const {
+    std::vector<std::string> out;
+    for (const auto& [agent, seen] : agents_)
+        if (room_of(agent) > 0) out.push_back(agent);
+    return out;
+}
+
+bool Blackboard::open_round(int64_t now_ms) {
+    if (round_) return true;
+    if (open_.empty()) return false;
+    std::vector<std::string> bidders = agents_with_room();
+    if (bidders.empty()) return false;
+    size_t room = 0;
+    for (const std::string& a : bidders) room += size_t(room_of(a));
+    // A few tasks per free place: enough for the bids to spread the costly ones, few enough that
+    // the cheap tail stays on the board for whoever frees up first.
+    size_t count = std::min(open_.size(), std::max<size_t>(4, 2 * room));
+    std::vector<int64_t> order(open_.begin(), open_.end());
+    std::stable_sort(order.begin(), order.end(), [&](int64_t a, int64_t b) {
+        return tasks_.at(a).work > tasks_.at(b).work;  // ties keep unit order (the queue's order)
+    });
+    order.resize(count);
+    Round r;
+    r.id = next_round_++;
+    r.deadline_ms = now_ms + options_.bid_window_ms;
+    for (int64_t unit : order) {
+        r.tasks.push_back(tasks_.at(unit));
+        open_.erase(unit);
+        where_[unit] = Place::kRound;
+    }
+    round_ = std::move(r);
+    round_bidders_ = std::set<std::string>(bidders.begin(), bidders.end());
+    round_bids_.clear();
+    return true;
+}
+
+std::optional<Blackboard::Round> Blackboard::call_for(const std::string& agent) const {
+    if (!round_ || !agents_.count(agent) || round_bids_.count(agent) || room_of(agent) <= 0)
+        return std::nullopt;
+    Round r;
+    r.id = round_->id;
+    r.deadline_ms = round_->deadline_ms;
+    for (const AuctionTask& t : round_->tasks) {
+        auto ex = excluded_.find(t.unit_id);
+        if (ex == excluded_.end() || !ex->second.count(agent)) r.tasks.push_back(t);
+    }
+    if (r.tasks.empty()) return std::nullopt;
+    return r;
+}
+
+Status Blackboard::bid(const BidSet& bids) {
+    if (!agents_.count(bids.agent))
+        return make_error(ErrorCode::kInvalidArgument, "agent '{}' has not subscribed", bids.agent);
+    if (!round_ || round_->id != bids.round)
+        return make_error(ErrorCode::kNotFound, "round {} is not open (late bids lose)",
+                          bids.round);
+    if (!std::isfinite(bids.ready_s) || bids.ready_s < 0)
+        return make_error(ErrorCode::kInvalidArgument, "ready_s: expected seconds >= 0");
+    std::set<int64_t> in_round;
+    for (const AuctionTask& t : round_->tasks) in_round.insert(t.unit_id);
+    for (size_t i = 0; i < bids.bids.size(); ++i) {
+        const Bid& b = bids.bids[i];
+        if (!in_round.count(b.unit_id))
+            return make_error(ErrorCode::kInvalidArgument, "bids[{}]: unit {} is not in round {}",
+                              i, b.unit_id, bids.round);
+        if (!std::isfinite(b.duration_s) || b.duration_s < 0)
+            return make_error(ErrorCode::kInvalidArgument,
+                              "bids[{}].duration_s: expected seconds >= 0", i);
+    }
+    round_bids_[bids.agent] = bids;
+    return {};
+}
+
+std::vector<Award> Blackboard::close_round_if_due(int64_t now_ms) {
+    std::vector<Award> awards;
+    if (!round_) return awards;
+    bool everyone = true;
+    for (const std::string& a : round_bidders_)
+        if (agents_.count(a) && !round_bids_.count(a)) everyone = false;
+    if (!everyone && now_ms < round_->deadline_ms) return awards;
+
+    // Costliest first (the round is in that order); each task to the earliest finish.
+    std::map<std::string, double> extra;  // durations awarded to each agent in this round
+    std::map<std::string, int> room;
+    for (const auto& [agent, b] : round_bids_) room[agent] = room_of(agent);
+    for (const AuctionTask& t : round_->tasks) {
+        const std::string* best = nullptr;
+        double best_finish = 0, best_duration = 0;
+        for (const auto& [agent, b] : round_bids_) {
+            if (room[agent] <= 0 || !agents_.count(agent)) continue;
+            auto ex = excluded_.find(t.unit_id);
+            if (ex != excluded_.end() && ex->second.count(agent)) continue;
+            for (const Bid& bid : b.bids) {
+                if (bid.unit_id != t.unit_id) continue;
+                double finish = b.ready_s + extra[agent] + bid.duration_s;
+                // Ties go to the agent first in name order (the map's order): deterministic.
+                if (!best || finish < best_finish) {
+                    best = &agent;
+                    best_finish = finish;
+                    best_duration = bid.duration_s;
+                }
+            }
+        }
+        if (!best) {
+            where_[t.unit_id] = Place::kOpen;  // unawarded: auctioned again
+            open_.insert(t.unit_id);
+            continue;
+        }
+        extra[*best] += best_duration;
+        --room[*best];
+        where_[t.unit_id] = Place::kAwarded;
+        awards_[*best].push_back(t.unit_id);
+        awards.push_back(Award{t.unit_id, *best, best_finish, round_->id});
+    }
+    round_.reset();
+    round_bidders_.clear();
+    round_bids_.clear();
+    return awards;
+}
+
+std::optional<int64_t> Blackboard::take_award(const std::string& agent) {
+    auto it = awards_.find(agent);
+    if (it == awards_.end() || it->second.empty()) return std::nullopt;
+    int64_t unit = it->second.front();
+    it->second.erase(it->second.begin());
+    excluded_.erase(unit);
+    tasks_.erase(unit);
+    where_.erase(unit);
+    return unit;
+}
+
+std::vector<int64_t> Blackboard::awards_of(const std::string& agent) const {
+    auto it = awards_.find(agent);
+    return it == awards_.end() ? std::vector<int64_t>{} : it->second;
+}
+
+double predict_makespan(std::vector<double> works, const std::vector<double>& speeds,
+                        double overhead_s) {
+    if (speeds.empty()) return 0;
+    std::sort(works.begin(), works.end(), std::greater<double>());
+    std::vector<double> ready(speeds.size(), 0.0);
+    for (double w : works) {
+        size_t best = 0;
+        double best_finish = 0;
+        for (size_t i = 0; i < speeds.size(); ++i) {
+            double finish = ready[i] + overhead_s + (speeds[i] > 0 ? w / speeds[i] : 1e30);
+            if (i == 0 || finish < best_finish) {
+                best = i;
+                best_finish = finish;
+            }
+        }
+        ready[best] = best_finish;
+    }
+    return *std::max_element(ready.begin(), ready.end());
+}
+
+}  // namespace yafrid

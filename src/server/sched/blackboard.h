@@ -1,0 +1,130 @@
+// MAgArRO's blackboard: the Master posts tasks, agents bid their expected finish time in
+// contract-net auctions, and the best bid wins. Pure logic with the clock passed in, so the server
+// and `yafrid simulate` run the very same auctions.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "util/error.h"
+
+namespace yafrid {
+
+// A task on the board: a queued work unit scheduled by auction.
+struct AuctionTask {
+    int64_t unit_id = 0;
+    std::string project_id;
+    double work = 0;    // estimated benchmark Mpaths at the planned parameters
+    int pixels = 0;     // pixels the unit renders
+    std::string offer;  // what agents need to bid and tune (JSON: params, complexity, size, ...)
+};
+
+// An agent's offer for one task: how long it expects to take.
+struct Bid {
+    int64_t unit_id = 0;
+    double duration_s = 0;
+};
+
+// An agent's answer to a call for proposals. ready_s is its backlog: when, from now, it could
+// start a new task (the rest of its current task plus the tasks it has won but not started).
+struct BidSet {
+    std::string agent;
+    int64_t round = 0;
+    double ready_s = 0;
+    std::vector<Bid> bids;
+};
+
+struct Award {
+    int64_t unit_id = 0;
+    std::string agent;
+    double finish_s = 0;  // the expected finish time that won, seconds from the round's close
+    int64_t round = 0;
+};
+
+struct BlackboardOptions {
+    // How long a round waits for the bids of agents that have not answered.
+    int64_t bid_window_ms = 250;
+    // Tasks an agent may hold won but not started. Few keep the schedule open to the bids of
+    // agents that finish early (estimates are estimates); at least one keeps an agent from idling
+    // between its tasks.
+    int awards_ahead = 1;
+};
+
+class Blackboard {
+  public:
+    struct Round {
+        int64_t id = 0;
+        int64_t deadline_ms = 0;
+        std::vector<AuctionTask> tasks;
+    };
+
+    explicit Blackboard(BlackboardOptions options = {}) : options_(options) {}
+
+    // Agents subscribe and leave at any time; a leaving agent's awards go back on the board
+    // (returned: the orphaned units).
+    void subscribe(const std::string& agent, int64_t now_ms);
+    std::vector<int64_t> unsubscribe(const std::string& agent);
+    // Agents not seen (subscribe() also touches) since now - window_ms leave.
+    std::vector<int64_t> expire_agents(int64_t now_ms, int64_t window_ms);
+    bool subscribed(const std::string& agent) const { return agents_.count(agent) > 0; }
+    size_t agent_count() const { return agents_.size(); }
+
+    // Tasks. post() ignores a task the board already holds (open, in the round, or awarded).
+    void post(const AuctionTask& task);
+    // The task left the board's hands (leased, done, cancelled): forget it wherever it is.
+    void withdraw(int64_t unit_id);
+    // The agent may not get this task (its project blocklisted it).
+    void exclude(int64_t unit_id, const std::string& agent);
+    bool holds(int64_t unit_id) const { return where_.count(unit_id) > 0; }
+    std::vector<int64_t> held_units() const;
+    size_t open_tasks() const { return open_.size(); }
+
+    // Opens a round when none is open, tasks wait and some agent has room for an award. The round
+    // offers the costliest waiting tasks first (longest-processing-time order), a few per agent.
+    // Returns whether a round is open after the call.
+    bool open_round(int64_t now_ms);
+    const std::optional<Round>& round() const { return round_; }
+    // The open round's tasks this agent may bid for, if it has room and has not bid yet.
+    std::optional<Round> call_for(const std::string& agent) const;
+    // Records an agent's bids for the open round. Errors name what is wrong (unknown round,
+    // agent not subscribed, task not in the round, negative time).
+    Status bid(const BidSet& bids);
+    // Closes the open round when every agent with room has bid or the window has passed, and
+    // awards its tasks: costliest first, each to the bid that finishes first counting the tasks
+    // already awarded to that agent in this round. Tasks nobody won go back on the board.
+    std::vector<Award> close_round_if_due(int64_t now_ms);
+
+    // The agent's oldest award, taken off the board (the caller leases it).
+    std::optional<int64_t> take_award(const std::string& agent);
+    std::vector<int64_t> awards_of(const std::string& agent) const;
+
+  private:
+    enum class Place { kOpen, kRound, kAwarded };
+    int room_of(const std::string& agent) const;
+    std::vector<std::string> agents_with_room() const;
+
+    // Blackboard Private Members
+    BlackboardOptions options_;
+    std::map<std::string, int64_t> agents_;  // agent -> last seen
+    std::map<int64_t, AuctionTask> tasks_;   // every task the board holds
+    std::map<int64_t, Place> where_;
+    std::set<int64_t> open_;
+    std::map<int64_t, std::set<std::string>> excluded_;
+    std::map<std::string, std::vector<int64_t>> awards_;  // agent -> units won, oldest first
+    std::optional<Round> round_;
+    std::set<std::string> round_bidders_;  // agents the open round waits for
+    std::map<std::string, BidSet> round_bids_;
+    int64_t next_round_ = 1;
+};
+
+// The makespan of list-scheduling tasks in longest-processing-time order on providers of the
+// given speeds, each task to the provider that would finish it first (what the auctions do when
+// every estimate is right). For the finish-time prediction. works and speeds in the same units.
+double predict_makespan(std::vector<double> works, const std::vector<double>& speeds,
+                        double overhead_s = 0);
+
+}  // namespace yafrid

@@ -1,0 +1,123 @@
+// The Distributor's scheduling decisions (see scheduler.h).
+#include "server/sched/scheduler.h"
+
+#include <set>
+
+namespace yafrid {
+
+Result<std::optional<UnitRecord>> Scheduler::next_unit(const std::string& provider_id,
+                                                       const std::string& lease, int64_t now_ms) {
+    for (;;) {
+        std::optional<int64_t> award;
+        {
+            std::lock_guard<std::mutex> lock(mu_);
+            if (board_.subscribed(provider_id)) board_.subscribe(provider_id, now_ms);
+            award = board_.take_award(provider_id);
+        }
+        if (!award) break;
+        auto u = store_.lease_unit(*award, provider_id, lease, now_ms, options_.lease_ms);
+        if (!u.ok()) return u.error();
+        if (u->has_value()) return u;
+        // Cancelled, failed, or taken meanwhile, or the project blocklisted this agent: next.
+    }
+    return store_.lease_next_unit(provider_id, lease, now_ms, options_.lease_ms);
+}
+
+Result<int> Scheduler::tick(int64_t now_ms) {
+    auto n = store_.expire_leases(now_ms);
+    if (!n.ok()) return n.error();
+    YAFRID_TRY(refresh(now_ms));
+    return *n;
+}
+
+Status Scheduler::refresh(int64_t now_ms) {
+    std::lock_guard<std::mutex> lock(mu_);
+    return refresh_locked(now_ms);
+}
+
+Status Scheduler::refresh_locked(int64_t now_ms) {
+    (void)board_.expire_agents(now_ms, options_.agent_window_ms);
+    auto queued = store_.queued_auction_units();
+    if (!queued.ok()) return queued.error();
+    std::set<int64_t> still;
+    for (const UnitRecord& u : *queued) {
+        still.insert(u.id);
+        if (board_.holds(u.id)) continue;
+        AuctionTask t;
+        t.unit_id = u.id;
+        t.project_id = u.project_id;
+        t.work = u.work;
+        t.pixels = u.region.width() * u.region.height();
+        t.offer = u.params_json;
+        board_.post(t);
+    }
+    for (int64_t unit : board_.held_units())
+        if (!still.count(unit)) board_.withdraw(unit);
+    (void)board_.open_round(now_ms);
+    return {};
+}
+
+void Scheduler::subscribe(const std::string& agent, int64_t now_ms) {
+    std::lock_guard<std::mutex> lock(mu_);
+    board_.subscribe(agent, now_ms);
+}
+
+std::vector<int64_t> Scheduler::unsubscribe(const std::string& agent) {
+    std::lock_guard<std::mutex> lock(mu_);
+    return board_.unsubscribe(agent);
+}
+
+std::optional<Blackboard::Round> Scheduler::call_for(const std::string& agent, int64_t now_ms) {
+    std::lock_guard<std::mutex> lock(mu_);
+    board_.subscribe(agent, now_ms);
+    (void)board_.open_round(now_ms);
+    auto r = board_.call_for(agent);
+    if (!r) return r;
+    // Tasks of projects that blocklisted the agent are not offered to it.
+    std::vector<AuctionTask> offered;
+    for (const AuctionTask& t : r->tasks) {
+        auto listed = store_.is_blocklisted(t.project_id, agent);
+        if (listed.ok() && *listed) {
+            board_.exclude(t.unit_id, agent);
+            continue;
+        }
+        offered.push_back(t);
+    }
+    r->tasks = std::move(offered);
+    if (r->tasks.empty()) return std::nullopt;
+    return r;
+}
+
+Result<std::vector<Award>> Scheduler::bid(const BidSet& bids, int64_t now_ms) {
+    std::lock_guard<std::mutex> lock(mu_);
+    board_.subscribe(bids.agent, now_ms);
+    YAFRID_TRY(board_.bid(bids));
+    std::vector<Award> awards = board_.close_round_if_due(now_ms);
+    (void)board_.open_round(now_ms);
+    return awards;
+}
+
+std::vector<Award> Scheduler::close_if_due(int64_t now_ms) {
+    std::lock_guard<std::mutex> lock(mu_);
+    std::vector<Award> awards = board_.close_round_if_due(now_ms);
+    (void)board_.open_round(now_ms);
+    return awards;
+}
+
+std::optional<int64_t> Scheduler::round_deadline() const {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (!board_.round()) return std::nullopt;
+    return board_.round()->deadline_ms;
+}
+
+std::vector<int64_t> Scheduler::awards_of(const std::string& agent) const {
+    std::lock_guard<std::mutex> lock(mu_);
+    return board_.awards_of(agent);
+}
+
+size_t Scheduler::agent_count() const {
+    std::lock_guard<std::mutex> lock(mu_);
+    return board_.agent_count();
+}
+
+}  // namespace yafrid
