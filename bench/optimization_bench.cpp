@@ -1,13 +1,17 @@
 // MAgArRO quality and time: for each optimization level, the Analyst partitions the frame from a
 // fast pre-render, the fuzzy rules tune each task's light samples and recursion depth, the tasks
-// are rendered and blended, and the result is compared with the unoptimised render (time, PSNR,
-// relative MSE, a difference image like the paper's Figure 7 f).
+// are rendered and blended, and the result is compared with the unoptimised render and with a
+// converged reference (median time over runs, PSNR, relative MSE, a difference image like the
+// paper's Figure 7 f). Prints a markdown table.
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
+#include <string>
+#include <vector>
 
 #include "optimize/fuzzy_tuner.h"
 #include "optimize/importance_map.h"
@@ -20,6 +24,17 @@
 using namespace yafrid;
 
 namespace {
+
+struct BenchOptions {
+    std::string scene_path = YAFRID_EXAMPLES_DIR "/mirror-glass/mirror-glass.glb";
+    RenderSettings settings;
+    int overlap = 4;
+    int runs = 3;
+    int reference_spp = 0;  // 0: 8 x settings.spp
+    float diff_scale = 8;
+    std::string diff_png;  // |very-big - none| only (the first version's option)
+    std::string diff_dir;  // every level's render and difference image
+};
 
 struct Quality {
     double psnr = 0, rel_mse = 0;
@@ -45,39 +60,80 @@ Quality compare(const Image& a, const Image& ref) {
     return q;
 }
 
-}  // namespace
+// Linear and unclamped: noise averages out over the frame, an energy loss (a depth cut) does not.
+double mean_luminance(const Image& image) {
+    double sum = 0;
+    for (const Rgb& p : image.pixels()) sum += luminance(p);
+    return sum / double(image.pixels().size());
+}
 
-int main(int argc, char** argv) {
-    CLI::App app{"MAgArRO optimization levels: time and quality"};
-    std::string scene_path = YAFRID_EXAMPLES_DIR "/mirror-glass/mirror-glass.glb";
-    RenderSettings s;
-    s.width = 512;
-    s.height = 384;
-    s.spp = 32;
-    s.light_samples = 4;
-    s.max_depth = 8;
-    s.threads = 2;
-    int overlap = 4;
-    std::string diff_png;
-    app.add_option("--scene", scene_path);
-    app.add_option("--width", s.width);
-    app.add_option("--height", s.height);
-    app.add_option("--spp", s.spp);
-    app.add_option("--light-samples", s.light_samples);
-    app.add_option("--max-depth", s.max_depth);
-    app.add_option("--threads", s.threads);
-    app.add_option("--overlap", overlap);
-    app.add_option("--diff", diff_png, "Write |very-big - none| x 8 as PNG");
-    CLI11_PARSE(app, argc, argv);
+// |a - b| of the displayed values (clamped sRGB) times `scale`, stored so that the PNG shows it:
+// a PNG value of 255 is a displayed difference of 1 / scale or more.
+Image difference_image(const Image& a, const Image& b, float scale) {
+    Image diff(a.width(), a.height());
+    for (size_t i = 0; i < diff.pixels().size(); ++i) {
+        for (int c = 0; c < 3; ++c) {
+            float d = std::abs(linear_to_srgb(a.pixels()[i][c]) - linear_to_srgb(b.pixels()[i][c]));
+            diff.pixels()[i][c] = srgb_to_linear(std::min(d * scale, 1.0f));
+        }
+    }
+    return diff;
+}
 
-    auto scene = load_scene(scene_path);
-    if (!scene.ok()) return fmt::print(stderr, "{}\n", scene.error().message), 1;
+double median(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    size_t n = v.size();
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// One optimization level: its task plan, the frame it renders and the time of every run.
+struct LevelResult {
+    OptimizationLevel level = OptimizationLevel::kNone;
+    std::vector<PlannedTask> tasks;
+    double light_samples = 0, depth = 0;  // means over the frame's pixels
+    std::vector<double> seconds;          // one per run
+    Image frame;                          // of the first run (every run renders the same pixels)
+};
+
+// Renders the tasks one after the other, each grown by `band` pixels, and blends them. `seconds`
+// receives the time of the tiles (the blending is not timed).
+Result<Image> render_plan(const Renderer& renderer, const RenderSettings& s,
+                          const std::vector<PlannedTask>& tasks, int band, double* seconds) {
+    std::vector<Image> tiles;
+    std::vector<ComposeTile> parts;
+    tiles.reserve(tasks.size());
+    auto t0 = std::chrono::steady_clock::now();
+    for (const PlannedTask& task : tasks) {
+        const Region& core = task.core;
+        RenderSettings ts = s;
+        ts.light_samples = task.params.light_samples;
+        ts.max_depth = task.params.max_depth;
+        Region region{std::max(core.x0 - band, 0), std::max(core.y0 - band, 0),
+                      std::min(core.x1 + band, s.width), std::min(core.y1 + band, s.height)};
+        auto tile = renderer.render(ts, region);
+        if (!tile.ok()) return tile.error();
+        tiles.push_back(std::move(tile.value()));
+        parts.push_back(ComposeTile{region, core, nullptr});
+    }
+    *seconds = seconds_since(t0);
+    for (size_t i = 0; i < parts.size(); ++i) parts[i].pixels = &tiles[i];
+    return compose_frame(s.width, s.height, parts);
+}
+
+Status run_bench(const BenchOptions& o) {
+    const RenderSettings& s = o.settings;
+    auto scene = load_scene(o.scene_path);
+    if (!scene.ok()) return scene.error();
     SceneOptions so;
     so.threads = s.threads;
     auto renderer = Renderer::create(*scene, so);
-    if (!renderer.ok()) return fmt::print(stderr, "{}\n", renderer.error().message), 1;
+    if (!renderer.ok()) return renderer.error();
     auto tuner = FuzzyTuner::load_default();
-    if (!tuner.ok()) return fmt::print(stderr, "{}\n", tuner.error().message), 1;
+    if (!tuner.ok()) return tuner.error();
 
     // The Analyst: a quarter-resolution, 4-sample pre-render timed per pixel.
     const int scale = 4;
@@ -87,75 +143,155 @@ int main(int argc, char** argv) {
     pre.spp = 4;
     Image analysis;
     RenderStats pre_stats;
-    if (!(*renderer)->render(pre, {}, &pre_stats, {}, nullptr, &analysis).ok()) return 1;
+    auto pre_frame = (*renderer)->render(pre, {}, &pre_stats, {}, nullptr, &analysis);
+    if (!pre_frame.ok()) return pre_frame.error().with_context("analysis pre-render");
     ImportanceMap map = importance_map_from_analysis(analysis);
     std::vector<Zone> zones = partition(map, PartitionOptions{}, 3);
-    fmt::print("scene: {} ({}x{}, {} spp, {} light samples, max depth {}, {} threads)\n",
-               scene_path, s.width, s.height, s.spp, s.light_samples, s.max_depth, s.threads);
-    fmt::print("analysis: {}x{} at 4 spp in {:.2f} s; {} zones, cost imbalance {:.2f}\n\n",
-               pre.width, pre.height, pre_stats.seconds, zones.size(), cost_imbalance(zones));
 
-    Image reference;
-    double reference_seconds = 0;
-    fmt::print(
-        "| level | seconds | speed-up | mean light samples | mean depth | PSNR (dB) | rel. MSE "
-        "|\n");
-    fmt::print("|---|---:|---:|---:|---:|---:|---:|\n");
+    std::vector<LevelResult> levels;
     for (int li = 0; li <= 5; ++li) {
-        OptimizationLevel level = OptimizationLevel(li);
-        std::vector<Image> tiles;
-        std::vector<ComposeTile> parts;
-        tiles.reserve(zones.size());
-        double seconds = 0, ls_sum = 0, depth_sum = 0;
-        int task_count = 0;
-        auto t0 = std::chrono::steady_clock::now();
-        for (const PlannedTask& task : plan_tasks(map, s.width, s.height, **tuner, level,
-                                                  TaskParams{s.light_samples, s.max_depth})) {
-            const Region& core = task.core;
-            const TaskParams& p = task.params;
-            ++task_count;
-            ls_sum += p.light_samples;
-            depth_sum += p.max_depth;
-            RenderSettings ts = s;
-            ts.light_samples = p.light_samples;
-            ts.max_depth = p.max_depth;
+        LevelResult r;
+        r.level = OptimizationLevel(li);
+        r.tasks = plan_tasks(map, s.width, s.height, **tuner, r.level,
+                             TaskParams{s.light_samples, s.max_depth});
+        for (const PlannedTask& task : r.tasks) {
+            double share = double(task.core.area()) / (double(s.width) * s.height);
+            r.light_samples += share * task.params.light_samples;
+            r.depth += share * task.params.max_depth;
+        }
+        levels.push_back(std::move(r));
+    }
+
+    // Runs go round-robin over the levels, so that a slow spell of a shared machine falls on
+    // every level alike rather than on one.
+    for (int run = 0; run < o.runs; ++run) {
+        for (LevelResult& r : levels) {
             // Level none keeps equal parameters everywhere: no band is needed and the frame is
             // bit-identical to a direct render. Otherwise tiles overlap and are blended.
-            int band = level == OptimizationLevel::kNone ? 0 : overlap;
-            Region region{std::max(core.x0 - band, 0), std::max(core.y0 - band, 0),
-                          std::min(core.x1 + band, s.width), std::min(core.y1 + band, s.height)};
-            auto tile = (*renderer)->render(ts, region);
-            if (!tile.ok()) return fmt::print(stderr, "{}\n", tile.error().message), 1;
-            tiles.push_back(std::move(tile.value()));
-            parts.push_back(ComposeTile{region, core, nullptr});
-        }
-        seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        for (size_t i = 0; i < parts.size(); ++i) parts[i].pixels = &tiles[i];
-        Image frame = compose_frame(s.width, s.height, parts);
-        if (level == OptimizationLevel::kNone) {
-            reference = frame;
-            reference_seconds = seconds;
-            auto direct = (*renderer)->render(s);
-            bool identical =
-                direct.ok() && direct->pixels().size() == frame.pixels().size() &&
-                std::equal(frame.pixels().begin(), frame.pixels().end(), direct->pixels().begin());
-            fmt::print("| none | {:.2f} | 1.00 | {:.2f} | {:.2f} | {} | 0 |\n", seconds,
-                       ls_sum / task_count, depth_sum / task_count,
-                       identical ? "= direct render, bit for bit" : "DIFFERS from direct");
-            continue;
-        }
-        Quality q = compare(frame, reference);
-        fmt::print("| {} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.5f} |\n",
-                   optimization_level_name(level), seconds, reference_seconds / seconds,
-                   ls_sum / task_count, depth_sum / task_count, q.psnr, q.rel_mse);
-        if (level == OptimizationLevel::kVeryBig && !diff_png.empty()) {
-            Image diff(s.width, s.height);
-            for (size_t i = 0; i < diff.pixels().size(); ++i) {
-                Rgb d = frame.pixels()[i] - reference.pixels()[i];
-                diff.pixels()[i] = Rgb(std::abs(d.x), std::abs(d.y), std::abs(d.z)) * 8.0f;
+            int band = r.level == OptimizationLevel::kNone ? 0 : o.overlap;
+            double seconds = 0;
+            auto frame = render_plan(**renderer, s, r.tasks, band, &seconds);
+            if (!frame.ok()) return frame.error();
+            r.seconds.push_back(seconds);
+            fmt::print(stderr, "run {}/{}: {} {:.2f} s\n", run + 1, o.runs,
+                       optimization_level_name(r.level), seconds);
+            if (run == 0) {
+                r.frame = std::move(frame.value());
+            } else if (frame->pixels() != r.frame.pixels()) {
+                fmt::print(stderr, "warning: level {} rendered different pixels in run {}\n",
+                           optimization_level_name(r.level), run + 1);
             }
-            (void)write_png(diff_png, diff);
         }
+    }
+    const Image& none = levels[0].frame;
+    auto direct = (*renderer)->render(s);
+    if (!direct.ok()) return direct.error();
+    bool none_is_direct = direct->pixels() == none.pixels();
+
+    // The converged reference: level none with many more samples, under another seed so that its
+    // samples do not include those of the renders it judges (that would favour level none).
+    RenderSettings ref_settings = s;
+    ref_settings.spp = o.reference_spp > 0 ? o.reference_spp : 8 * s.spp;
+    ref_settings.seed = s.seed + 1;
+    fmt::print(stderr, "reference: {} spp\n", ref_settings.spp);
+    RenderStats ref_stats;
+    auto reference = (*renderer)->render(ref_settings, {}, &ref_stats);
+    if (!reference.ok()) return reference.error().with_context("reference render");
+    double ref_mean = mean_luminance(*reference);
+
+    if (!o.diff_dir.empty()) {
+        std::error_code ec;
+        std::filesystem::create_directories(o.diff_dir, ec);
+        if (ec) return make_error(ErrorCode::kIo, "{}: {}", o.diff_dir, ec.message());
+        std::filesystem::path dir = o.diff_dir;
+        YAFRID_TRY(write_png(dir / "reference.png", *reference));
+        for (const LevelResult& r : levels) {
+            std::string name = optimization_level_name(r.level);
+            YAFRID_TRY(write_png(dir / (name + ".png"), r.frame));
+            YAFRID_TRY(write_png(dir / ("diff-" + name + ".png"),
+                                 difference_image(r.frame, none, o.diff_scale)));
+        }
+    }
+    if (!o.diff_png.empty()) {
+        YAFRID_TRY(
+            write_png(o.diff_png, difference_image(levels.back().frame, none, o.diff_scale)));
+    }
+
+    fmt::print("scene: {} ({}x{}, {} spp, {} light samples, max depth {}, {} threads)\n",
+               o.scene_path, s.width, s.height, s.spp, s.light_samples, s.max_depth, s.threads);
+    fmt::print("analysis: {}x{} at 4 spp in {:.2f} s; {} zones, cost imbalance {:.2f}\n", pre.width,
+               pre.height, pre_stats.seconds, zones.size(), cost_imbalance(zones));
+    fmt::print("reference: level none at {} spp, seed {}, rendered once in {:.1f} s\n",
+               ref_settings.spp, ref_settings.seed, ref_stats.seconds);
+    fmt::print("level none is bit for bit the direct render: {}\n", none_is_direct ? "yes" : "NO");
+    fmt::print(
+        "{} runs per level, round-robin; seconds: the tiles' render time (blending excluded); "
+        "speed-up: median of none / median of the level\n",
+        o.runs);
+    fmt::print(
+        "quality as displayed (clamped, sRGB); mean vs ref.: linear mean luminance against the "
+        "reference's; difference images: |level - none| as displayed x {:g}\n\n",
+        o.diff_scale);
+
+    fmt::print(
+        "| level | runs (s) | median (s) | speed-up | light samples | depth | PSNR vs none (dB) | "
+        "rel. MSE vs none | PSNR vs ref. (dB) | rel. MSE vs ref. | mean vs ref. |\n");
+    fmt::print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    double none_median = median(levels[0].seconds);
+    for (const LevelResult& r : levels) {
+        std::string runs;
+        for (double t : r.seconds) runs += fmt::format("{}{:.2f}", runs.empty() ? "" : " ", t);
+        double med = median(r.seconds);
+        Quality vs_none = compare(r.frame, none);
+        Quality vs_ref = compare(r.frame, *reference);
+        double mean_diff = 100 * (mean_luminance(r.frame) / ref_mean - 1);
+        fmt::print(
+            "| {} | {} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.5f} | {:.2f} | {:.5f} | "
+            "{:+.2f} % |\n",
+            optimization_level_name(r.level), runs, med, none_median / med, r.light_samples,
+            r.depth, vs_none.psnr, vs_none.rel_mse, vs_ref.psnr, vs_ref.rel_mse, mean_diff);
+    }
+    return {};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    CLI::App app{"MAgArRO optimization levels: time and quality"};
+    BenchOptions o;
+    RenderSettings& s = o.settings;
+    s.width = 512;
+    s.height = 384;
+    s.spp = 32;
+    s.light_samples = 4;
+    s.max_depth = 8;
+    s.threads = 2;
+    app.add_option("--scene", o.scene_path);
+    app.add_option("--width", s.width)->check(CLI::Range(4, 1 << 15));
+    app.add_option("--height", s.height)->check(CLI::Range(4, 1 << 15));
+    app.add_option("--spp", s.spp)->check(CLI::PositiveNumber);
+    app.add_option("--light-samples", s.light_samples)->check(CLI::PositiveNumber);
+    app.add_option("--max-depth", s.max_depth)->check(CLI::PositiveNumber);
+    app.add_option("--threads", s.threads);
+    app.add_option("--overlap", o.overlap)->check(CLI::NonNegativeNumber);
+    app.add_option("--runs", o.runs, "Timed runs per level (the table gives the median)")
+        ->check(CLI::Range(1, 1000));
+    app.add_option("--reference-spp", o.reference_spp,
+                   "Samples per pixel of the converged reference (level none, another seed); "
+                   "default 8 x --spp")
+        ->check(CLI::PositiveNumber);
+    app.add_option("--diff-dir", o.diff_dir,
+                   "Write <level>.png, diff-<level>.png (|level - none| x --diff-scale) and "
+                   "reference.png here");
+    app.add_option("--diff-scale", o.diff_scale, "Amplification of the difference images")
+        ->check(CLI::PositiveNumber);
+    app.add_option("--diff", o.diff_png, "Write |very-big - none| x --diff-scale as PNG");
+    CLI11_PARSE(app, argc, argv);
+
+    Status status = run_bench(o);
+    if (!status.ok()) {
+        fmt::print(stderr, "error: {}\n", status.error().message);
+        return 1;
     }
     return 0;
 }

@@ -290,6 +290,176 @@ TEST_F(GridServerTest, TaskPlanGivesEachUnitItsOwnParameters) {
     EXPECT_EQ(seen["[8,0,20,10]"], std::make_pair(4, 8));  // the project's own settings
 }
 
+// MAgArRO on the grid: a provider runs the analysis unit, the Analyst plans the tasks from its
+// cost image, the tasks are auctioned, each agent leases what it won, and the frame is composed.
+TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
+    json p = submit({{"width", 64},
+                     {"height", 48},
+                     {"spp", 8},
+                     {"partition", "magarro"},
+                     {"optimization", "normal"}});
+    EXPECT_EQ(p["phase"], "analysis");
+    EXPECT_EQ(p["units_total"], 1);
+    auto fast = register_provider("fast"), slow = register_provider("slow");
+    auto queue_only = register_provider("queue-only");
+    for (auto* prov : {&fast, &slow}) {  // their benchmarks
+        double speed = prov == &fast ? 4.0 : 1.0;
+        as_provider(*prov, "POST", fmt::format("/api/v1/providers/{}/heartbeat", prov->first),
+                    json{{"speed", speed}}.dump());
+    }
+    // The analysis unit: the whole frame at a quarter of the size, 4 samples.
+    auto w = as_provider(slow, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", slow.first));
+    ASSERT_EQ(w.status, 200) << w.body;
+    json analysis = json::parse(w.body);
+    EXPECT_EQ(analysis["kind"], "analysis");
+    EXPECT_EQ(analysis["settings"]["width"], 16);
+    EXPECT_EQ(analysis["settings"]["height"], 12);
+    EXPECT_EQ(analysis["settings"]["spp"], 4);
+    // Its cost image: the left half costs ten times the right half (R: microseconds, G: rays).
+    Image cost(16, 12);
+    for (int y = 0; y < 12; ++y)
+        for (int x = 0; x < 16; ++x) cost.at(x, y) = Rgb(x < 8 ? 1000.0f : 100.0f, 8.0f, 0.0f);
+    std::string bytes = encode_tile(cost);
+    auto up = as_provider(
+        slow, "PUT", fmt::format("/api/v1/units/{}/result", analysis["unit_id"].get<int64_t>()),
+        bytes, "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}});
+    ASSERT_EQ(up.status, 200) << up.body;
+    json planned;
+    for (int i = 0; i < 200; ++i) {
+        planned = project(p["id"]);
+        if (planned["units_total"] > 1) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ASSERT_GT(planned["units_total"].get<int>(), 2) << planned.dump();
+    EXPECT_GT(planned["settings"]["predicted_cpu_seconds"].get<double>(), 0);
+    EXPECT_GT(planned["settings"]["predicted_wall_seconds"].get<double>(), 0);
+    EXPECT_EQ(planned["settings"]["predicted_providers"], 2);
+
+    // Auctioned tasks are not in the queue: a provider that never bids gets nothing.
+    EXPECT_EQ(as_provider(queue_only, "POST",
+                          fmt::format("/api/v1/providers/{}/work?wait=0", queue_only.first))
+                  .status,
+              204);
+    std::map<std::string, int> won;
+    std::set<int64_t> rendered;
+    for (int round = 0; round < 100 && project(p["id"])["units_done"] < planned["units_total"];
+         ++round) {
+        // Both agents answer the call for proposals: duration = work / speed.
+        for (auto* prov : {&fast, &slow}) {
+            double speed = prov == &fast ? 4.0 : 1.0;
+            auto cfp = as_provider(*prov, "POST",
+                                   fmt::format("/api/v1/providers/{}/cfp?wait=0", prov->first));
+            if (cfp.status != 200) continue;
+            json c = json::parse(cfp.body);
+            json bids = json::array();
+            for (const json& t : c["tasks"]) {
+                EXPECT_TRUE(t["offer"].contains("complexity")) << t.dump();
+                bids.push_back(
+                    {{"unit_id", t["unit_id"]}, {"duration_s", t["work"].get<double>() / speed}});
+            }
+            auto b =
+                as_provider(*prov, "POST", fmt::format("/api/v1/providers/{}/bids", prov->first),
+                            json{{"round", c["round"]}, {"ready_s", 0}, {"bids", bids}}.dump());
+            EXPECT_TRUE(b.status == 200 || b.status == 409) << b.body;
+        }
+        // Each agent leases what it won and renders it.
+        for (auto* prov : {&fast, &slow}) {
+            auto work = as_provider(*prov, "POST",
+                                    fmt::format("/api/v1/providers/{}/work?wait=0", prov->first));
+            if (work.status != 200) continue;
+            json unit = json::parse(work.body);
+            EXPECT_EQ(unit["kind"], "render");
+            EXPECT_EQ(unit["tuning"]["level"], "normal");
+            EXPECT_TRUE(rendered.insert(unit["unit_id"].get<int64_t>()).second);
+            ++won[prov == &fast ? "fast" : "slow"];
+            EXPECT_EQ(upload_tile(*prov, unit).status, 200);
+        }
+    }
+    EXPECT_EQ(int(rendered.size()), planned["units_total"].get<int>() - 1);
+    // The first round's costliest task goes to the fast agent; both agents get work.
+    EXPECT_GT(won["fast"], 0);
+    EXPECT_GT(won["slow"], 0);
+    json done;
+    for (int i = 0; i < 200; ++i) {
+        done = project(p["id"]);
+        if (done["state"] == "done") break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    EXPECT_EQ(done["state"], "done") << done.dump();
+}
+
+TEST_F(GridServerTest, LeavingAgentsAwardsAreAuctionedAgain) {
+    json p = submit({{"width", 32}, {"height", 32}, {"spp", 1}, {"partition", "magarro"}});
+    auto a = register_provider("a"), b = register_provider("b");
+    auto w = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", a.first));
+    ASSERT_EQ(w.status, 200);
+    json analysis = json::parse(w.body);
+    Image cost(8, 8);
+    for (Rgb& c : cost.pixels()) c = Rgb(100.0f, 4.0f, 0.0f);
+    std::string bytes = encode_tile(cost);
+    ASSERT_EQ(
+        as_provider(a, "PUT",
+                    fmt::format("/api/v1/units/{}/result", analysis["unit_id"].get<int64_t>()),
+                    bytes, "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}})
+            .status,
+        200);
+    json c;
+    for (int i = 0; i < 200; ++i) {
+        auto cfp = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/cfp?wait=0", a.first));
+        if (cfp.status == 200) {
+            c = json::parse(cfp.body);
+            break;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ASSERT_TRUE(c.contains("round")) << "no call for proposals";
+    json bids = json::array();
+    for (const json& t : c["tasks"]) bids.push_back({{"unit_id", t["unit_id"]}, {"duration_s", 1}});
+    auto bid = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/bids", a.first),
+                           json{{"round", c["round"]}, {"ready_s", 0}, {"bids", bids}}.dump());
+    ASSERT_EQ(bid.status, 200) << bid.body;
+    json awards = json::parse(bid.body)["awards"];
+    ASSERT_EQ(awards.size(), 1u) << bid.body;
+    // a leaves before starting its award: the task is auctioned again, and b wins it.
+    auto leave = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/leave", a.first));
+    EXPECT_EQ(json::parse(leave.body)["orphaned_awards"], 1);
+    bool b_won = false;
+    for (int i = 0; i < 20 && !b_won; ++i) {
+        auto cfp = as_provider(b, "POST", fmt::format("/api/v1/providers/{}/cfp?wait=0", b.first));
+        if (cfp.status != 200) continue;
+        json cb = json::parse(cfp.body);
+        json bb = json::array();
+        for (const json& t : cb["tasks"])
+            bb.push_back({{"unit_id", t["unit_id"]}, {"duration_s", 1}});
+        auto r = as_provider(b, "POST", fmt::format("/api/v1/providers/{}/bids", b.first),
+                             json{{"round", cb["round"]}, {"ready_s", 0}, {"bids", bb}}.dump());
+        json answer = json::parse(r.body);
+        for (const json& won : answer["awards"]) b_won |= won == awards[0];
+        auto work =
+            as_provider(b, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", b.first));
+        if (work.status == 200) {
+            EXPECT_EQ(upload_tile(b, json::parse(work.body)).status, 200);
+        }
+    }
+    EXPECT_TRUE(b_won);
+}
+
+TEST_F(GridServerTest, BadBidsAreRefusedWithTheReason) {
+    auto a = register_provider("a");
+    auto r = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/bids", a.first),
+                         R"({"round": 5, "bids": [{"unit_id": 1, "duration_s": 1}]})");
+    EXPECT_EQ(r.status, 409);
+    EXPECT_NE(r.body.find("round 5 is not open"), std::string::npos) << r.body;
+    r = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/bids", a.first),
+                    R"({"bids": "none"})");
+    EXPECT_EQ(r.status, 400);
+    EXPECT_NE(r.body.find("round"), std::string::npos) << r.body;
+    json bad = submit({{"width", 8}, {"height", 8}, {"optimization", "huge"}}, 400);
+    EXPECT_NE(bad.dump().find("settings.optimization"), std::string::npos) << bad.dump();
+    bad = submit({{"width", 8}, {"height", 8}, {"optimization", "big"}}, 400);
+    EXPECT_NE(bad.dump().find("needs settings.partition"), std::string::npos) << bad.dump();
+}
+
 TEST_F(GridServerTest, RoutesMatchTheOpenApiDocument) {
     std::ifstream in(YAFRID_SOURCE_DIR "/docs/api.yaml");
     ASSERT_TRUE(in) << "docs/api.yaml missing";

@@ -727,5 +727,143 @@ TEST(StoreStateNamesTest, RoundTrip) {
     EXPECT_FALSE(parse_unit_state("").has_value());
 }
 
+// MAgArRO: units scheduled by auction, leased one by one; analysis units; the Analyst's units.
+class AuctionStoreTest : public StoreTest {
+  protected:
+    std::vector<UnitRecord> auction_units(int count) {
+        std::vector<UnitRecord> units = make_units(count);
+        for (size_t i = 0; i < units.size(); ++i) {
+            units[i].scheduling = Scheduling::kAuction;
+            units[i].work = double(i + 1);
+        }
+        return units;
+    }
+};
+
+TEST_F(AuctionStoreTest, AuctionUnitsAreNotInTheQueueButCanBeLeasedOneByOne) {
+    create(make_project("p", 0, 10), auction_units(3));
+    add_provider("a");
+    EXPECT_FALSE(lease("a", "t1").has_value());  // only an award leases them
+    auto queued = store_->queued_auction_units();
+    ASSERT_TRUE(queued.ok());
+    ASSERT_EQ(queued->size(), 3u);
+    EXPECT_EQ((*queued)[2].work, 3.0);
+    EXPECT_EQ((*queued)[0].scheduling, Scheduling::kAuction);
+    int64_t id = (*queued)[1].id;
+    auto leased = store_->lease_unit(id, "a", "t1", 1000, kLeaseMs);
+    ASSERT_TRUE(leased.ok() && leased->has_value());
+    EXPECT_EQ((*leased)->state, UnitState::kLeased);
+    EXPECT_EQ(project("p").state, ProjectState::kRendering);
+    // A unit that is no longer queued is not leased again.
+    auto again = store_->lease_unit(id, "b", "t2", 1000, kLeaseMs);
+    ASSERT_TRUE(again.ok());
+    EXPECT_FALSE(again->has_value());
+    EXPECT_EQ(store_->queued_auction_units()->size(), 2u);
+}
+
+TEST_F(AuctionStoreTest, BlocklistedProviderCannotLeaseAnAward) {
+    create(make_project("p", 0, 10), auction_units(2));
+    add_provider("a");
+    int64_t first = (*store_->queued_auction_units())[0].id;
+    for (int i = 0; i < 2; ++i) {
+        auto u = store_->lease_unit(first, "a", "t" + std::to_string(i), 1000, kLeaseMs);
+        ASSERT_TRUE(u.ok() && u->has_value());
+        fail(**u);
+    }
+    EXPECT_TRUE(*store_->is_blocklisted("p", "a"));
+    EXPECT_FALSE(*store_->is_blocklisted("p", "b"));
+    auto refused = store_->lease_unit(first, "a", "t9", 1000, kLeaseMs);
+    ASSERT_TRUE(refused.ok());
+    EXPECT_FALSE(refused->has_value());
+}
+
+TEST_F(AuctionStoreTest, AnalysisResultAsksForAPlanNotAComposition) {
+    UnitRecord analysis;
+    analysis.core = analysis.region = Region{0, 0, 16, 16};
+    analysis.kind = UnitKind::kAnalysis;
+    create(make_project("p", 0, 10), {analysis});
+    add_provider("a");
+    auto u = lease("a", "t1");
+    ASSERT_TRUE(u.has_value());
+    EXPECT_EQ(u->kind, UnitKind::kAnalysis);
+    CompleteResult r = complete(u->id, "a");
+    EXPECT_TRUE(r.analysis_ready);
+    EXPECT_FALSE(r.project_ready);
+    EXPECT_EQ(project("p").state, ProjectState::kRendering);
+
+    Status st = store_->add_units("p", auction_units(2), R"({"width":32})", 3000);
+    ASSERT_TRUE(st.ok()) << st.error().message;
+    EXPECT_EQ(project("p").settings_json, R"({"width":32})");
+    std::vector<UnitRecord> all = units("p");
+    ASSERT_EQ(all.size(), 3u);
+    EXPECT_EQ(all[1].scheduling, Scheduling::kAuction);
+    EXPECT_EQ(all[1].project_id, "p");
+    // The project is ready once its render units are done, not before.
+    EXPECT_FALSE(complete(all[1].id, "a").project_ready);
+    EXPECT_TRUE(complete(all[2].id, "a").project_ready);
+}
+
+TEST_F(AuctionStoreTest, UnitsAreNotAddedToAFinishedProject) {
+    create(make_project("p", 0, 10), make_units(1));
+    ASSERT_TRUE(*store_->cancel_project("p", 2000));
+    Status st = store_->add_units("p", auction_units(1), "{}", 3000);
+    ASSERT_FALSE(st.ok());
+    EXPECT_NE(st.error().message.find("no longer rendering"), std::string::npos)
+        << st.error().message;
+    EXPECT_EQ(units("p").size(), 1u);
+}
+
+TEST_F(AuctionStoreTest, VersionOneDatabaseIsMigratedWithDefaults) {
+    store_.reset();
+    fs::remove(db_path());
+    // A database as version 1 wrote it: no kind, scheduling or work columns.
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(db_path().c_str(), &db), SQLITE_OK);
+    const char* v1 = R"sql(
+CREATE TABLE schema_migrations (version INTEGER PRIMARY KEY);
+INSERT INTO schema_migrations VALUES (1);
+CREATE TABLE projects (id TEXT PRIMARY KEY, name TEXT NOT NULL, manifest_hash TEXT NOT NULL,
+    settings_json TEXT NOT NULL, state TEXT NOT NULL, priority INTEGER NOT NULL DEFAULT 0,
+    created_ms BIGINT NOT NULL, updated_ms BIGINT NOT NULL, started_ms BIGINT NOT NULL DEFAULT 0,
+    finished_ms BIGINT NOT NULL DEFAULT 0, error TEXT NOT NULL DEFAULT '');
+CREATE TABLE work_units (id INTEGER PRIMARY KEY AUTOINCREMENT, project_id TEXT NOT NULL,
+    frame INTEGER NOT NULL, region_x0 INTEGER NOT NULL, region_y0 INTEGER NOT NULL,
+    region_x1 INTEGER NOT NULL, region_y1 INTEGER NOT NULL, core_x0 INTEGER NOT NULL,
+    core_y0 INTEGER NOT NULL, core_x1 INTEGER NOT NULL, core_y1 INTEGER NOT NULL,
+    state TEXT NOT NULL, attempts INTEGER NOT NULL DEFAULT 0, provider_id TEXT NOT NULL DEFAULT '',
+    lease TEXT NOT NULL DEFAULT '', deadline_ms BIGINT NOT NULL DEFAULT 0,
+    result_hash TEXT NOT NULL DEFAULT '', render_seconds DOUBLE PRECISION NOT NULL DEFAULT 0,
+    cpu_seconds DOUBLE PRECISION NOT NULL DEFAULT 0, params_json TEXT NOT NULL DEFAULT '',
+    leased_ms BIGINT NOT NULL DEFAULT 0, finished_ms BIGINT NOT NULL DEFAULT 0,
+    error TEXT NOT NULL DEFAULT '');
+CREATE TABLE providers (id TEXT PRIMARY KEY, name TEXT NOT NULL, token_hash TEXT NOT NULL,
+    threads INTEGER NOT NULL DEFAULT 0, speed DOUBLE PRECISION NOT NULL DEFAULT 0,
+    created_ms BIGINT NOT NULL, last_seen_ms BIGINT NOT NULL DEFAULT 0,
+    has_left INTEGER NOT NULL DEFAULT 0, units_done BIGINT NOT NULL DEFAULT 0,
+    units_failed BIGINT NOT NULL DEFAULT 0, cpu_seconds DOUBLE PRECISION NOT NULL DEFAULT 0);
+CREATE TABLE unit_failures (unit_id BIGINT NOT NULL, provider_id TEXT NOT NULL,
+    error TEXT NOT NULL, at_ms BIGINT NOT NULL);
+CREATE TABLE blocklist (project_id TEXT NOT NULL, provider_id TEXT NOT NULL,
+    PRIMARY KEY (project_id, provider_id));
+CREATE TABLE frame_results (project_id TEXT NOT NULL, frame INTEGER NOT NULL,
+    exr_hash TEXT NOT NULL, png_hash TEXT NOT NULL, PRIMARY KEY (project_id, frame));
+INSERT INTO projects (id, name, manifest_hash, settings_json, state, created_ms, updated_ms)
+    VALUES ('old', 'old', 'aa', '{}', 'queued', 1, 1);
+INSERT INTO work_units (project_id, frame, region_x0, region_y0, region_x1, region_y1, core_x0,
+    core_y0, core_x1, core_y1, state) VALUES ('old', 0, 0, 0, 8, 8, 0, 0, 8, 8, 'queued');
+)sql";
+    ASSERT_EQ(sqlite3_exec(db, v1, nullptr, nullptr, nullptr), SQLITE_OK) << sqlite3_errmsg(db);
+    sqlite3_close(db);
+    store_ = open();
+    ASSERT_NE(store_, nullptr);
+    std::vector<UnitRecord> old = units("old");
+    ASSERT_EQ(old.size(), 1u);
+    EXPECT_EQ(old[0].kind, UnitKind::kRender);
+    EXPECT_EQ(old[0].scheduling, Scheduling::kQueue);
+    EXPECT_EQ(old[0].work, 0.0);
+    add_provider("a");
+    EXPECT_TRUE(lease("a", "t").has_value());  // still in the queue
+}
+
 }  // namespace
 }  // namespace yafrid

@@ -1,0 +1,195 @@
+// MAgArRO's contract net on the blackboard: who wins, what is auctioned again, and orphans.
+#include "server/sched/blackboard.h"
+
+#include <gtest/gtest.h>
+
+namespace yafrid {
+namespace {
+
+AuctionTask task(int64_t unit, double work) {
+    AuctionTask t;
+    t.unit_id = unit;
+    t.project_id = "p";
+    t.work = work;
+    return t;
+}
+
+// Each agent bids work / speed for every task offered, on top of `ready` seconds of backlog.
+BidSet bids_for(const Blackboard::Round& r, const std::string& agent, double speed,
+                double ready = 0) {
+    BidSet b;
+    b.agent = agent;
+    b.round = r.id;
+    b.ready_s = ready;
+    for (const AuctionTask& t : r.tasks) b.bids.push_back(Bid{t.unit_id, t.work / speed});
+    return b;
+}
+
+TEST(BlackboardTest, CostliestTaskGoesToTheEarliestFinish) {
+    Blackboard board;
+    board.subscribe("fast", 0);
+    board.subscribe("slow", 0);
+    for (int i = 1; i <= 6; ++i) board.post(task(i, double(i)));
+    ASSERT_TRUE(board.open_round(0));
+    auto fast = board.call_for("fast");
+    ASSERT_TRUE(fast.has_value());
+    // The round offers the costliest tasks first.
+    EXPECT_EQ(fast->tasks.front().unit_id, 6);
+    ASSERT_TRUE(board.bid(bids_for(*fast, "fast", 2.0)).ok());
+    EXPECT_TRUE(board.close_round_if_due(0).empty());  // slow has not bid, window open
+    ASSERT_TRUE(board.bid(bids_for(*board.call_for("slow"), "slow", 1.0)).ok());
+    std::vector<Award> awards = board.close_round_if_due(0);  // everyone bid: closes at once
+    ASSERT_EQ(awards.size(), 2u);
+    EXPECT_EQ(awards[0].unit_id, 6);
+    EXPECT_EQ(awards[0].agent, "fast");
+    EXPECT_DOUBLE_EQ(awards[0].finish_s, 3.0);
+    // fast has no room left (one award ahead), so the next costliest goes to slow.
+    EXPECT_EQ(awards[1].unit_id, 5);
+    EXPECT_EQ(awards[1].agent, "slow");
+    EXPECT_EQ(board.open_tasks(), 4u);  // the rest stays on the board
+    EXPECT_EQ(board.take_award("fast"), std::optional<int64_t>(6));
+    EXPECT_FALSE(board.holds(6));
+}
+
+TEST(BlackboardTest, BacklogCountsInTheBid) {
+    BlackboardOptions o;
+    o.awards_ahead = 2;
+    Blackboard board(o);
+    board.subscribe("busy-fast", 0);
+    board.subscribe("idle-slow", 0);
+    board.post(task(1, 4.0));
+    ASSERT_TRUE(board.open_round(0));
+    ASSERT_TRUE(board.bid(bids_for(*board.call_for("busy-fast"), "busy-fast", 4.0, 10.0)).ok());
+    ASSERT_TRUE(board.bid(bids_for(*board.call_for("idle-slow"), "idle-slow", 1.0, 0.0)).ok());
+    std::vector<Award> awards = board.close_round_if_due(0);
+    ASSERT_EQ(awards.size(), 1u);
+    EXPECT_EQ(awards[0].agent, "idle-slow");  // 0 + 4 s beats 10 + 1 s
+}
+
+TEST(BlackboardTest, TasksWonInTheSameRoundAddToTheAgentsFinish) {
+    BlackboardOptions o;
+    o.awards_ahead = 4;
+    Blackboard board(o);
+    board.subscribe("a", 0);
+    board.subscribe("b", 0);
+    for (int i = 1; i <= 4; ++i) board.post(task(i, 2.0));
+    ASSERT_TRUE(board.open_round(0));
+    ASSERT_TRUE(board.bid(bids_for(*board.call_for("a"), "a", 1.0)).ok());
+    ASSERT_TRUE(board.bid(bids_for(*board.call_for("b"), "b", 1.0)).ok());
+    std::vector<Award> awards = board.close_round_if_due(0);
+    ASSERT_EQ(awards.size(), 4u);
+    EXPECT_EQ(board.awards_of("a").size(), 2u);
+    EXPECT_EQ(board.awards_of("b").size(), 2u);
+    EXPECT_DOUBLE_EQ(awards[3].finish_s, 4.0);
+}
+
+TEST(BlackboardTest, RoundClosesAtItsWindowAndLateBidsLose) {
+    BlackboardOptions o;
+    o.bid_window_ms = 100;
+    Blackboard board(o);
+    board.subscribe("quick", 0);
+    board.subscribe("silent", 0);
+    board.post(task(1, 1.0));
+    ASSERT_TRUE(board.open_round(1000));
+    auto r = board.call_for("quick");
+    ASSERT_TRUE(board.bid(bids_for(*r, "quick", 1.0)).ok());
+    EXPECT_TRUE(board.close_round_if_due(1099).empty());
+    std::vector<Award> awards = board.close_round_if_due(1100);
+    ASSERT_EQ(awards.size(), 1u);
+    EXPECT_EQ(awards[0].agent, "quick");
+    Status late = board.bid(bids_for(*r, "silent", 10.0));
+    ASSERT_FALSE(late.ok());
+    EXPECT_EQ(late.error().code, ErrorCode::kNotFound);
+    EXPECT_NE(late.error().message.find("not open"), std::string::npos);
+}
+
+TEST(BlackboardTest, UnawardedTasksAreAuctionedAgain) {
+    BlackboardOptions o;
+    o.bid_window_ms = 50;
+    Blackboard board(o);
+    board.subscribe("a", 0);
+    board.post(task(7, 1.0));
+    ASSERT_TRUE(board.open_round(0));
+    EXPECT_TRUE(board.close_round_if_due(50).empty());  // nobody bid
+    EXPECT_EQ(board.open_tasks(), 1u);
+    ASSERT_TRUE(board.open_round(60));
+    auto r = board.call_for("a");
+    ASSERT_TRUE(r.has_value());
+    EXPECT_EQ(r->tasks[0].unit_id, 7);
+}
+
+TEST(BlackboardTest, LeavingOrSilentAgentsAwardsAreOrphansAuctionedAgain) {
+    Blackboard board;
+    board.subscribe("a", 0);
+    board.subscribe("b", 0);
+    board.post(task(1, 1.0));
+    board.post(task(2, 2.0));
+    ASSERT_TRUE(board.open_round(0));
+    ASSERT_TRUE(board.bid(bids_for(*board.call_for("a"), "a", 1.0)).ok());
+    ASSERT_TRUE(board.bid(bids_for(*board.call_for("b"), "b", 1.0)).ok());
+    ASSERT_EQ(board.close_round_if_due(0).size(), 2u);
+    EXPECT_EQ(board.open_tasks(), 0u);
+    EXPECT_EQ(board.unsubscribe("a"), std::vector<int64_t>{2});
+    EXPECT_EQ(board.open_tasks(), 1u);
+    board.subscribe("a2", 5000);
+    // b has not been heard of since 0.
+    EXPECT_EQ(board.expire_agents(5000, 1000), std::vector<int64_t>{1});
+    EXPECT_FALSE(board.subscribed("b"));
+    EXPECT_EQ(board.open_tasks(), 2u);
+}
+
+TEST(BlackboardTest, ExcludedAgentIsNeitherOfferedNorAwardedTheTask) {
+    Blackboard board;
+    board.subscribe("a", 0);
+    board.post(task(1, 1.0));
+    board.exclude(1, "a");
+    ASSERT_TRUE(board.open_round(0));
+    EXPECT_FALSE(board.call_for("a").has_value());
+    BidSet b{"a", board.round()->id, 0, {Bid{1, 1.0}}};
+    ASSERT_TRUE(board.bid(b).ok());
+    EXPECT_TRUE(board.close_round_if_due(0).empty());
+    EXPECT_EQ(board.open_tasks(), 1u);
+}
+
+TEST(BlackboardTest, BadBidsAreRefusedWithTheReason) {
+    Blackboard board;
+    board.subscribe("a", 0);
+    board.post(task(1, 1.0));
+    ASSERT_TRUE(board.open_round(0));
+    int64_t round = board.round()->id;
+    Status s = board.bid(BidSet{"a", round, 0, {Bid{99, 1.0}}});
+    ASSERT_FALSE(s.ok());
+    EXPECT_NE(s.error().message.find("unit 99 is not in round"), std::string::npos);
+    s = board.bid(BidSet{"a", round, 0, {Bid{1, -1.0}}});
+    ASSERT_FALSE(s.ok());
+    EXPECT_NE(s.error().message.find("bids[0].duration_s"), std::string::npos);
+    s = board.bid(BidSet{"stranger", round, 0, {}});
+    ASSERT_FALSE(s.ok());
+    EXPECT_NE(s.error().message.find("has not subscribed"), std::string::npos);
+}
+
+TEST(BlackboardTest, WithdrawnTaskLeavesEveryPlace) {
+    Blackboard board;
+    board.subscribe("a", 0);
+    board.post(task(1, 1.0));
+    board.post(task(2, 2.0));
+    ASSERT_TRUE(board.open_round(0));
+    board.withdraw(2);  // e.g. the project was cancelled
+    auto r = board.call_for("a");
+    ASSERT_TRUE(r.has_value());
+    ASSERT_EQ(r->tasks.size(), 1u);
+    EXPECT_EQ(r->tasks[0].unit_id, 1);
+    EXPECT_FALSE(board.holds(2));
+}
+
+TEST(BlackboardTest, PredictedMakespanIsTheLongestProcessingTimeSchedule) {
+    // LPT on two equal providers: {5, 2} and {4, 3} -> 7.
+    EXPECT_DOUBLE_EQ(predict_makespan({2, 3, 4, 5}, {1.0, 1.0}), 7.0);
+    // A provider twice as fast takes more: 8 on the fast one (4 s), 2 + 2 on the slow one (4 s).
+    EXPECT_DOUBLE_EQ(predict_makespan({8, 2, 2}, {2.0, 1.0}), 4.0);
+    EXPECT_DOUBLE_EQ(predict_makespan({1, 1}, {1.0}, 0.5), 3.0);
+    EXPECT_DOUBLE_EQ(predict_makespan({1}, {}), 0.0);
+}
+
+}  // namespace
+}  // namespace yafrid
