@@ -16,6 +16,7 @@
 #include "cli/commands.h"
 #include "cli/grid_client.h"
 #include "core/image.h"
+#include "optimize/fuzzy_tuner.h"
 #include "render/render.h"
 #include "scene/importers.h"
 #include "scene/scene.h"
@@ -44,6 +45,7 @@ struct RenderOptions {
     std::string env_map;
     float env_intensity = 1;
     bool quiet = false;
+    std::string rules;  // the local agents' own rule base
 };
 
 int fail(const Error& e) {
@@ -159,6 +161,11 @@ int run_local_grid(const RenderOptions& o) {
     }
     if (o.providers < 1)
         return fail(Error(ErrorCode::kInvalidArgument, "--providers must be at least 1"));
+    if (!o.rules.empty()) {
+        // Refused here, with fuzzylite's message, rather than by every provider.
+        auto tuner = FuzzyTuner::load(o.rules);
+        if (!tuner.ok()) return fail(tuner.error().with_context("--rules"));
+    }
     char tmpl[] = "/tmp/yafrid-render-XXXXXX";
     if (!mkdtemp(tmpl)) return fail(Error(ErrorCode::kIo, "cannot create a temporary folder"));
     fs::path tmp(tmpl);
@@ -202,9 +209,15 @@ int run_local_grid(const RenderOptions& o) {
             // Drop the server's sockets (the listening one above all): a child holding them
             // would keep connections to a stopped server hanging in its backlog.
             close_range(3, ~0U, 0);
-            execl("/proc/self/exe", "yafrid", "provider", "--server", url.c_str(), "--name",
-                  name.c_str(), "--threads", t.c_str(), "--cache", cache.c_str(), "--quiet",
-                  static_cast<char*>(nullptr));
+            if (o.rules.empty()) {
+                execl("/proc/self/exe", "yafrid", "provider", "--server", url.c_str(), "--name",
+                      name.c_str(), "--threads", t.c_str(), "--cache", cache.c_str(), "--quiet",
+                      static_cast<char*>(nullptr));
+            } else {
+                execl("/proc/self/exe", "yafrid", "provider", "--server", url.c_str(), "--name",
+                      name.c_str(), "--threads", t.c_str(), "--cache", cache.c_str(), "--quiet",
+                      "--rules", o.rules.c_str(), static_cast<char*>(nullptr));
+            }
             _exit(127);
         }
         cleanup.children.push_back(pid);
@@ -292,6 +305,8 @@ void add_render_command(CLI::App& app) {
         ->delimiter(',');
     cmd->add_option("--env", o->env_map, "Equirectangular environment map .hdr/.exr (--direct)");
     cmd->add_option("--env-intensity", o->env_intensity, "Environment scale (--direct)");
+    cmd->add_option("--rules", o->rules,
+                    "MAgArRO: the local agents' own rule base (FuzzyLite Language)");
     cmd->add_flag("-q,--quiet", o->quiet, "No summary line");
     cmd->callback([o] {
         if (o->frame >= 0) o->flags.frames = std::to_string(o->frame);

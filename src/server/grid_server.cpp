@@ -633,7 +633,8 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
     s->impl_->tuner = std::move(tuner.value());
     SchedulerOptions so;
     so.lease_ms = int64_t(options.lease_seconds) * 1000;
-    so.agent_window_ms = int64_t(std::max(options.online_seconds, options.poll_seconds + 5)) * 1000;
+    // Agents ask for proposals at least every poll and heartbeat while they render.
+    so.agent_window_ms = int64_t(options.poll_seconds + 5) * 1000;
     so.board.bid_window_ms = options.bid_window_ms;
     s->impl_->scheduler = std::make_unique<Scheduler>(*s->impl_->store, so);
     s->impl_->add_routes();
@@ -944,6 +945,7 @@ void GridServer::Impl::add_routes() {
             auto j = parse_json(req.body.empty() ? "{}" : req.body, "request body");
             if (!j.ok()) return respond(HttpResponse::from_error(j.error()));
             (void)store->touch_provider(p->id, now(), j->value("speed", 0.0));
+            scheduler->touch(p->id, now());
             json out = {{"ok", true}};
             if (j->contains("unit_id") && j->contains("lease")) {
                 auto renewed = store->renew_lease((*j)["unit_id"].get<int64_t>(),

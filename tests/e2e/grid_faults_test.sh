@@ -36,8 +36,10 @@ start_server() {  # start_server DATA PORT -> sets server_pid, url
     done
     echo "server did not start:"; cat "$work/server.log"; return 1
 }
-start_provider() {  # start_provider NAME -> sets provider_pid
-    "$yafrid" provider --server "$url" --name "$1" --threads 1 --cache "$work/cache-$1" > "$work/provider-$1.log" 2>&1 &
+start_provider() {  # start_provider NAME [PROVIDER FLAGS...] -> sets provider_pid
+    local name=$1
+    shift
+    "$yafrid" provider --server "$url" --name "$name" --threads 1 --cache "$work/cache-$name" "$@" > "$work/provider-$name.log" 2>&1 &
     provider_pid=$!
     pids+=("$provider_pid")
 }
@@ -116,6 +118,54 @@ check image_after_server_restart_equals_direct "$yafrid" compare "$work/grid3.ex
 # No finished tile was rendered again: attempts beyond the first only for units leased at the kill.
 extra=$(curl -s "$url/api/v1/projects/$id/units" | grep -o '"attempts":[0-9]*' | awk -F: '$2 > 1 {n += $2 - 1} END {print n + 0}')
 check no_finished_tile_rendered_again test "$extra" -le 2
+
+kill -9 "$pa" "$pb" "$server_pid" 2>/dev/null
+wait 2>/dev/null
+
+# 4. MAgArRO: a provider runs the analysis unit, agents win the tasks in auctions; kill -9 an
+# agent while it renders: its lease expires, it leaves the blackboard, its awards are auctioned
+# again, and the project completes. Level none keeps the image bit-identical to the direct render.
+start_server "$work/data4" 0 || exit 1
+start_provider A; pa=$provider_pid
+start_provider B; pb=$provider_pid
+id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}" --partition magarro --optimization none)
+victim=""
+for _ in $(seq 1 300); do
+    if curl -s "$url/api/v1/projects/$id/units" | grep -q '"kind":"render"'; then
+        victim=$(busy_provider_pid) && break
+    fi
+    sleep 0.05
+done
+if [ -n "$victim" ]; then
+    kill -9 "$victim"
+    echo "killed agent pid $victim while it rendered an auctioned task"
+fi
+check an_agent_was_killed_mid_task test -n "$victim"
+check magarro_project_completes_after_agent_kill wait_state "$id" done 180
+units_json=$(curl -s "$url/api/v1/projects/$id/units")
+check magarro_ran_an_analysis_unit grep -q '"kind":"analysis"' <<<"$units_json"
+check magarro_tasks_were_auctioned grep -q '"scheduling":"auction"' <<<"$units_json"
+"$yafrid" fetch "$id" -o "$work/grid4.exr" --server "$url" > /dev/null
+check magarro_image_after_agent_kill_equals_direct "$yafrid" compare "$work/grid4.exr" "$work/direct.exr"
+
+kill -9 "$pa" "$pb" "$server_pid" 2>/dev/null
+wait 2>/dev/null
+
+# 5. An agent with its own rule base tunes the tasks it renders: these rules always choose the
+# fewest light samples (half of the user's), where the shipped ones keep more for some tasks.
+sed 's/LightSamples is [A-Z]*/LightSamples is VS/g' "$(dirname "$0")/../../rules/pathtracing.fll" > "$work/frugal.fll"
+start_server "$work/data5" 0 || exit 1
+start_provider F --rules "$work/frugal.fll"; pa=$provider_pid
+id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}" --light-samples 4 --partition magarro --optimization very-big)
+check magarro_project_with_own_rules_completes wait_state "$id" done 120
+units_json=$(curl -s "$url/api/v1/projects/$id/units")
+rendered=$(grep -o '"kind":"render"' <<<"$units_json" | wc -l)
+halved=$(tr '{' '\n' <<<"$units_json" | grep -c '"light_samples":2')
+echo "$halved of $rendered tasks rendered with 2 light samples"
+check agent_tuned_every_task_with_its_own_rules test "$rendered" -gt 0 -a "$halved" -eq "$rendered"
+printf 'Engine: broken\nInputVariable: Complexity\n  range: 0 1\nRuleBlock:\n  rule: if Complexity is Nope then LightSamples is X\n' > "$work/bad.fll"
+"$yafrid" provider --server "$url" --rules "$work/bad.fll" > "$work/bad-rules.log" 2>&1
+check bad_rule_file_is_refused_with_fuzzylites_message bash -c "test $? -eq 2 && grep -q 'bad.fll.*Nope' '$work/bad-rules.log'"
 
 echo "$passed passed, $failed failed"
 [ "$failed" -eq 0 ]

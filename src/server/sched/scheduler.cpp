@@ -62,6 +62,11 @@ void Scheduler::subscribe(const std::string& agent, int64_t now_ms) {
     board_.subscribe(agent, now_ms);
 }
 
+void Scheduler::touch(const std::string& agent, int64_t now_ms) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (board_.subscribed(agent)) board_.subscribe(agent, now_ms);
+}
+
 std::vector<int64_t> Scheduler::unsubscribe(const std::string& agent) {
     std::lock_guard<std::mutex> lock(mu_);
     return board_.unsubscribe(agent);

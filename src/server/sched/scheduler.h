@@ -37,6 +37,8 @@ class Scheduler {
 
     // Agents: subscribing (or any call of theirs) keeps them on the board.
     void subscribe(const std::string& agent, int64_t now_ms);
+    // A sign of life (heartbeat) from a provider: keeps it on the board if it is an agent.
+    void touch(const std::string& agent, int64_t now_ms);
     std::vector<int64_t> unsubscribe(const std::string& agent);
     // The call for proposals this agent should answer now, if any (opens a round if it can).
     std::optional<Blackboard::Round> call_for(const std::string& agent, int64_t now_ms);
