@@ -10,6 +10,7 @@ void add_render_command(CLI::App& app);
 void add_grid_commands(CLI::App& app);
 void add_compare_command(CLI::App& app);
 void add_analyze_command(CLI::App& app);
+void add_simulate_command(CLI::App& app);
 
 // SIGINT/SIGTERM set the stop flag instead of killing the process.
 void install_stop_signals();

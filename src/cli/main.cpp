@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
     yafrid::cli::add_grid_commands(app);
     yafrid::cli::add_compare_command(app);
     yafrid::cli::add_analyze_command(app);
+    yafrid::cli::add_simulate_command(app);
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {

@@ -102,5 +102,13 @@ expect unknown_partition_is_refused nonzero "partition 'quad': uniform or magarr
 expect unknown_optimization_level_is_refused nonzero '\-\-optimization' -- \
     "$yafrid" render "$mg" -o "$work/x.png" --partition magarro --optimization huge
 
+echo '{"project": {"settings": {}}, "units": {"units": []}, "providers": {"providers": []}}' > "$work/empty-trace.json"
+expect simulate_refuses_a_trace_without_finished_units nonzero 'no finished render unit' -- \
+    "$yafrid" simulate --trace "$work/empty-trace.json"
+echo '{"project": ' > "$work/broken-trace.json"
+expect simulate_names_the_malformed_trace_file nonzero 'broken-trace.json: malformed JSON' -- \
+    "$yafrid" simulate --trace "$work/broken-trace.json"
+expect simulate_needs_a_trace_or_a_project nonzero 'give --trace FILE' -- "$yafrid" simulate
+
 echo "$passed passed, $failed failed"
 [ $failed -eq 0 ]

@@ -11,7 +11,6 @@ void Blackboard::subscribe(const std::string& agent, int64_t now_ms) { agents_[a
 std::vector<int64_t> Blackboard::unsubscribe(const std::string& agent) {
     std::vector<int64_t> orphans;
     agents_.erase(agent);
-    round_bidders_.erase(agent);
     round_bids_.erase(agent);
     auto it = awards_.find(agent);
     if (it != awards_.end()) {
@@ -110,7 +109,6 @@ bool Blackboard::open_round(int64_t now_ms) {
         where_[unit] = Place::kRound;
     }
     round_ = std::move(r);
-    round_bidders_ = std::set<std::string>(bidders.begin(), bidders.end());
     round_bids_.clear();
     return true;
 }
@@ -155,9 +153,19 @@ Status Blackboard::bid(const BidSet& bids) {
 std::vector<Award> Blackboard::close_round_if_due(int64_t now_ms) {
     std::vector<Award> awards;
     if (!round_) return awards;
+    // Every subscribed agent with room that may bid for something, including agents that
+    // subscribed after the round opened: an early closing must not hand the costliest task to
+    // whoever happened to answer first.
     bool everyone = true;
-    for (const std::string& a : round_bidders_)
-        if (agents_.count(a) && !round_bids_.count(a)) everyone = false;
+    for (const auto& [agent, seen] : agents_) {
+        if (round_bids_.count(agent) || room_of(agent) <= 0) continue;
+        bool eligible = false;
+        for (const AuctionTask& t : round_->tasks) {
+            auto ex = excluded_.find(t.unit_id);
+            if (ex == excluded_.end() || !ex->second.count(agent)) eligible = true;
+        }
+        if (eligible) everyone = false;
+    }
     if (!everyone && now_ms < round_->deadline_ms) return awards;
 
     // Costliest first (the round is in that order); each task to the earliest finish.
@@ -194,7 +202,6 @@ std::vector<Award> Blackboard::close_round_if_due(int64_t now_ms) {
         awards.push_back(Award{t.unit_id, *best, best_finish, round_->id});
     }
     round_.reset();
-    round_bidders_.clear();
     round_bids_.clear();
     return awards;
 }

@@ -93,7 +93,8 @@ class Blackboard {
     // Records an agent's bids for the open round. Errors name what is wrong (unknown round,
     // agent not subscribed, task not in the round, negative time).
     Status bid(const BidSet& bids);
-    // Closes the open round when every agent with room has bid or the window has passed, and
+    // Closes the open round when every subscribed agent with room (and a task it may take) has
+    // bid, or the window has passed, and
     // awards its tasks: costliest first, each to the bid that finishes first counting the tasks
     // already awarded to that agent in this round. Tasks nobody won go back on the board.
     std::vector<Award> close_round_if_due(int64_t now_ms);
@@ -116,7 +117,6 @@ class Blackboard {
     std::map<int64_t, std::set<std::string>> excluded_;
     std::map<std::string, std::vector<int64_t>> awards_;  // agent -> units won, oldest first
     std::optional<Round> round_;
-    std::set<std::string> round_bidders_;  // agents the open round waits for
     std::map<std::string, BidSet> round_bids_;
     int64_t next_round_ = 1;
 };

@@ -1,0 +1,86 @@
+// `yafrid simulate`: a discrete-event simulation of a project on virtual providers, on the real
+// scheduler: the server's Store (SQLite, in a temporary folder), its Scheduler and the MAgArRO
+// blackboard decide every lease, award, expiry and reassignment; only time and the providers are
+// simulated. Depends on server (never on render).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/image.h"
+#include "grid/wire.h"
+#include "optimize/importance_map.h"
+#include "util/error.h"
+
+namespace yafrid {
+
+// One work unit to simulate.
+struct SimTask {
+    int frame = 0;
+    Region core, region;
+    double work = 0;            // what it really costs: benchmark Mpaths (seconds x speed)
+    double estimated_work = 0;  // what the Analyst predicted (the agents bid with it); 0: = work
+};
+
+// A virtual provider.
+struct SimProvider {
+    std::string name;
+    double speed = 1;     // benchmark Mpaths/s of the whole provider
+    double join_s = 0;    // it registers at this time
+    double fail_s = -1;   // kill -9 at this time (< 0: never): its unit is lost, its lease expires
+    double leave_s = -1;  // asks to stop at this time (< 0: never): finishes its unit, leaves
+};
+
+struct SimOptions {
+    bool auction = false;            // MAgArRO: tasks go by auction (else the queue)
+    double latency_s = 0.0005;       // one way, per message
+    double bandwidth_bytes_s = 1e9;  // for result uploads (12 bytes a pixel) and the scene
+    double scene_bytes = 0;          // each provider downloads the scene once
+    double unit_overhead_s = 0;      // per unit on the provider, besides rendering and transfers
+    int lease_seconds = 30;
+    int bid_window_ms = 250;
+    int poll_seconds = 20;
+};
+
+struct SimProviderResult {
+    std::string name;
+    int units = 0;
+    double busy_s = 0;
+};
+
+struct SimResult {
+    double makespan_s = 0;  // first lease to last result
+    double finished_s = 0;  // time 0 to the last result
+    int units = 0;
+    int leases = 0;  // > units when some were lost and leased again
+    int rounds = 0;  // auctions closed with at least one award
+    std::vector<SimProviderResult> providers;
+};
+
+// Simulates one project of `tasks` (all frames) on `providers`. Errors: an empty input, or a
+// project that cannot finish (every provider failed or left with work left).
+Result<SimResult> simulate(const std::vector<SimTask>& tasks,
+                           const std::vector<SimProvider>& providers, const SimOptions& options);
+
+// A measured project, as the server reports it: the units (GET /projects/{id}/units), the
+// providers' speeds (GET /providers) and the project (GET /projects/{id}).
+struct SimTrace {
+    ProjectSettings settings;
+    std::vector<SimTask> tasks;      // render units, work from their measured render seconds
+    std::vector<double> speeds;      // of the providers that rendered them, in first-use order
+    double measured_makespan_s = 0;  // first render lease to last render result
+    double unit_overhead_s = 0;      // median per-unit time besides rendering, measured
+};
+// Builds a trace from the three JSON answers; errors name the field.
+Result<SimTrace> trace_from_json(const json& project, const json& units, const json& providers);
+
+// The trace's measured cost spread over the pixels (cost per pixel of each unit's region, put on
+// its core), for cutting the frame again: uniform tiles or MAgArRO's partition.
+ImportanceMap cost_density(const SimTrace& trace);
+// Uniform tiles of `size` pixels grown by `overlap` (0 or >= the frame: whole frames).
+std::vector<SimTask> uniform_tasks(const ImportanceMap& density, int size, int overlap, int frames);
+// MAgArRO's partition of the density at `levels` (1: split, 2: + join, 3: + balance); each task's
+// estimate is its cost on the density (a perfect Analyst).
+std::vector<SimTask> partition_tasks(const ImportanceMap& density, int levels, int frames);
+
+}  // namespace yafrid

@@ -1,0 +1,193 @@
+// `yafrid simulate` on the real scheduler: replays, speed-ups, failures, joins, auctions, traces.
+#include <gtest/gtest.h>
+
+#include <numeric>
+
+#include "sim/simulate.h"
+
+namespace yafrid {
+namespace {
+
+// `n` tasks of `work` each, in a row of 16-pixel tiles.
+std::vector<SimTask> row_of_tasks(int n, double work) {
+    std::vector<SimTask> tasks;
+    for (int i = 0; i < n; ++i) {
+        SimTask t;
+        t.core = t.region = Region{i * 16, 0, i * 16 + 16, 16};
+        t.work = work;
+        tasks.push_back(t);
+    }
+    return tasks;
+}
+
+SimOptions quiet_network() {
+    SimOptions o;
+    o.latency_s = 0;
+    o.bandwidth_bytes_s = 1e15;
+    return o;
+}
+
+TEST(SimulateTest, OneProviderTakesTheSumOfItsTasks) {
+    auto r = simulate(row_of_tasks(10, 3.0), {SimProvider{"a", 2.0}}, quiet_network());
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    EXPECT_NEAR(r->makespan_s, 15.0, 1e-6);  // 10 x 3 / 2
+    EXPECT_EQ(r->units, 10);
+    EXPECT_EQ(r->leases, 10);
+}
+
+TEST(SimulateTest, OverheadAndLatencyAddPerUnit) {
+    SimOptions o = quiet_network();
+    o.unit_overhead_s = 0.1;
+    o.latency_s = 0.01;  // assignment and upload each cross the network once per unit
+    auto r = simulate(row_of_tasks(4, 1.0), {SimProvider{"a", 1.0}}, o);
+    ASSERT_TRUE(r.ok());
+    // 4 x (1 + 0.1 + 2 x 0.01) plus the 3 requests for the next unit.
+    EXPECT_NEAR(r->makespan_s, 4 * 1.12 + 3 * 0.01, 1e-3);
+}
+
+TEST(SimulateTest, TwoEqualProvidersHalveTheTime) {
+    auto r = simulate(row_of_tasks(8, 1.0), {SimProvider{"a", 1.0}, SimProvider{"b", 1.0}},
+                      quiet_network());
+    ASSERT_TRUE(r.ok());
+    EXPECT_NEAR(r->makespan_s, 4.0, 1e-6);
+    EXPECT_EQ(r->providers[0].units, 4);
+    EXPECT_EQ(r->providers[1].units, 4);
+}
+
+TEST(SimulateTest, KilledProvidersUnitIsLeasedAgainAfterItsLeaseRunsOut) {
+    SimOptions o = quiet_network();
+    o.lease_seconds = 5;
+    SimProvider dies{"dies", 1.0};
+    dies.fail_s = 0.5;  // in the middle of its first unit
+    auto r = simulate(row_of_tasks(2, 2.0), {dies, SimProvider{"lives", 1.0}}, o);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    EXPECT_EQ(r->units, 2);
+    EXPECT_EQ(r->leases, 3);  // the lost unit was leased twice
+    // The lease (5 s from 0) expires at the next tick after 5 s; then 2 s more on "lives".
+    EXPECT_GE(r->makespan_s, 7.0);
+    EXPECT_LT(r->makespan_s, 8.0);
+    EXPECT_EQ(r->providers[1].units, 2);
+}
+
+TEST(SimulateTest, ProjectThatNobodyCanFinishIsAnError) {
+    SimProvider dies{"dies", 1.0};
+    dies.fail_s = 0.1;
+    auto r = simulate(row_of_tasks(3, 1.0), {dies}, quiet_network());
+    ASSERT_FALSE(r.ok());
+    EXPECT_NE(r.error().message.find("cannot finish"), std::string::npos) << r.error().message;
+    EXPECT_FALSE(simulate({}, {SimProvider{"a", 1.0}}, quiet_network()).ok());
+    EXPECT_FALSE(simulate(row_of_tasks(1, 1.0), {SimProvider{"a", 0.0}}, quiet_network()).ok());
+}
+
+TEST(SimulateTest, JoiningProviderTakesItsShare) {
+    SimProvider late{"late", 1.0};
+    late.join_s = 2.0;
+    auto r = simulate(row_of_tasks(6, 1.0), {SimProvider{"early", 1.0}, late}, quiet_network());
+    ASSERT_TRUE(r.ok());
+    // early does 0-2 alone (2 units), then both share the last 4.
+    EXPECT_NEAR(r->makespan_s, 4.0, 1e-6);
+    EXPECT_EQ(r->providers[1].units, 2);
+}
+
+TEST(SimulateTest, AuctionsGiveTheCostliestTaskToTheFastestAgent) {
+    std::vector<SimTask> tasks = row_of_tasks(3, 1.0);
+    tasks[0].work = 8.0;  // one costly task first, then cheap ones
+    SimOptions o = quiet_network();
+    o.auction = true;
+    auto r = simulate(tasks, {SimProvider{"slow", 1.0}, SimProvider{"fast", 4.0}}, o);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    EXPECT_EQ(r->units, 3);
+    EXPECT_GE(r->rounds, 1);
+    // The queue gives the costly task to whoever asks first (8 s on slow); the auction gives it
+    // to fast (2 s) and the cheap ones to slow.
+    EXPECT_LT(r->makespan_s, 3.0);
+    o.auction = false;
+    auto q = simulate(tasks, {SimProvider{"slow", 1.0}, SimProvider{"fast", 4.0}}, o);
+    ASSERT_TRUE(q.ok());
+    EXPECT_GT(q->makespan_s, r->makespan_s);
+}
+
+TEST(SimulateTest, DeadAgentsAwardsAreAuctionedAgain) {
+    SimOptions o = quiet_network();
+    o.auction = true;
+    o.poll_seconds = 1;  // agents are forgotten 6 s after their last sign of life
+    o.lease_seconds = 2;
+    SimProvider dies{"dies", 1.0};
+    dies.fail_s = 0.5;
+    auto r = simulate(row_of_tasks(6, 1.0), {dies, SimProvider{"lives", 1.0}}, o);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    EXPECT_EQ(r->units, 6);
+    EXPECT_EQ(r->providers[1].units, 6);
+}
+
+TEST(SimulateTest, TraceGivesWorkFromMeasuredSecondsAndTheOverhead) {
+    json project = {{"settings", {{"width", 32}, {"height", 16}, {"workunit", 16}}}};
+    json units = {{"units",
+                   {{{"id", 1},
+                     {"kind", "render"},
+                     {"state", "done"},
+                     {"frame", 0},
+                     {"core", {0, 0, 16, 16}},
+                     {"region", {0, 0, 16, 16}},
+                     {"render_seconds", 2.0},
+                     {"provider_id", "p"},
+                     {"leased_ms", 1000},
+                     {"finished_ms", 3100}},
+                    {{"id", 2},
+                     {"kind", "render"},
+                     {"state", "done"},
+                     {"frame", 0},
+                     {"core", {16, 0, 32, 16}},
+                     {"region", {16, 0, 32, 16}},
+                     {"render_seconds", 1.0},
+                     {"provider_id", "p"},
+                     {"leased_ms", 3150},
+                     {"finished_ms", 4250}}}}};
+    json providers = {{"providers", {{{"id", "p"}, {"speed", 1.5}}}}};
+    auto t = trace_from_json(project, units, providers);
+    ASSERT_TRUE(t.ok()) << t.error().message;
+    ASSERT_EQ(t->tasks.size(), 2u);
+    EXPECT_DOUBLE_EQ(t->tasks[0].work, 3.0);
+    EXPECT_DOUBLE_EQ(t->measured_makespan_s, 3.25);
+    EXPECT_NEAR(t->unit_overhead_s, 0.1 + 0.05, 1e-9);  // on the unit + between units
+    // Cut again: the density keeps the total, whatever the tiles.
+    ImportanceMap density = cost_density(*t);
+    for (int size : {4, 8, 32}) {
+        std::vector<SimTask> tiles = uniform_tasks(density, size, 0, 1);
+        double total = 0;
+        for (const SimTask& s : tiles) total += s.work;
+        EXPECT_NEAR(total, 4.5, 1e-4) << size;
+    }
+    // Replaying the trace on its own provider gives the measured span back (no overhead lost).
+    SimOptions o = quiet_network();
+    o.unit_overhead_s = t->unit_overhead_s;
+    auto r = simulate(t->tasks, {SimProvider{"p", 1.5}}, o);
+    ASSERT_TRUE(r.ok());
+    EXPECT_NEAR(r->makespan_s, 3.25 + 0.15 - 0.05, 0.06);
+    json bad = units;
+    bad["units"][0]["provider_id"] = "ghost";
+    auto refused = trace_from_json(project, bad, providers);
+    ASSERT_FALSE(refused.ok());
+    EXPECT_NE(refused.error().message.find("'ghost'"), std::string::npos);
+}
+
+TEST(SimulateTest, PartitionLevelsTileTheFrameAndKeepTheCost) {
+    ImportanceMap density(64, 48);
+    for (int y = 0; y < 48; ++y)
+        for (int x = 0; x < 64; ++x) density.at(x, y) = x < 16 ? 10.0f : 1.0f;
+    density.build_summed_table();
+    for (int level = 1; level <= 3; ++level) {
+        std::vector<SimTask> tasks = partition_tasks(density, level, 1);
+        long long area = 0;
+        double total = 0;
+        for (const SimTask& t : tasks) {
+            area += t.core.area();
+            total += t.work;
+        }
+        EXPECT_EQ(area, 64 * 48) << level;
+        EXPECT_NEAR(total, density.total(), 1e-3) << level;
+    }
+}
+
+}  // namespace
+}  // namespace yafrid
