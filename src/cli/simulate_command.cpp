@@ -8,6 +8,7 @@
 #include "cli/commands.h"
 #include "grid/http_client.h"
 #include "grid/wire.h"
+#include "server/analyst.h"
 #include "sim/simulate.h"
 #include "util/files.h"
 
@@ -24,7 +25,7 @@ struct SimulateFlags {
     int overlap = 0;
     int levels = -1;                   // re-cut with MAgArRO's partition at this level (1..3)
     std::string scheduling = "trace";  // trace | queue | auction
-    double latency_ms = 0.5, bandwidth_mbps = 1000, overhead_ms = -1, scene_mb = 0;
+    double latency_ms = 0.5, bandwidth_mbps = 1000, overhead_ms = -1, setup_ms = -1, scene_mb = 0;
     std::vector<std::string> fails, joins;
     bool json_out = false;
 };
@@ -120,6 +121,8 @@ int run_simulate(const SimulateFlags& f) {
             return fail(Error(ErrorCode::kInvalidArgument, "--levels: 1, 2 or 3"));
         tasks = partition_tasks(cost_density(*trace), f.levels, frames);
         cut = fmt::format("MAgArRO partition, level {}", f.levels);
+        if (f.levels == 3)
+            cut += fmt::format(", at least {} tasks per provider", kTasksPerProvider);
     }
 
     SimOptions o;
@@ -133,6 +136,7 @@ int run_simulate(const SimulateFlags& f) {
     o.bandwidth_bytes_s = f.bandwidth_mbps * 1e6 / 8.0;
     o.scene_bytes = f.scene_mb * 1e6;
     o.unit_overhead_s = f.overhead_ms >= 0 ? f.overhead_ms / 1000.0 : trace->unit_overhead_s;
+    o.scene_setup_s = f.setup_ms >= 0 ? f.setup_ms / 1000.0 : trace->scene_setup_s;
 
     // The provider sets to simulate: the trace's own, given speeds, or N of one speed.
     std::vector<std::vector<double>> sets;
@@ -154,12 +158,15 @@ int run_simulate(const SimulateFlags& f) {
 
     json rows = json::array();
     if (!f.json_out) {
-        fmt::print("# {} task(s), {}; {}; per-unit overhead {:.1f} ms{}; latency {:.2f} ms\n",
-                   tasks.size(), cut, o.auction ? "auctions" : "queue", o.unit_overhead_s * 1000.0,
-                   f.overhead_ms >= 0 ? "" : " (measured)", f.latency_ms);
         fmt::print(
-            "| providers | simulated (s) | measured (s) | error | leases | per provider |\n");
-        fmt::print("|---:|---:|---:|---:|---:|---|\n");
+            "# {} task(s), {}; {}; per-unit overhead {:.1f} ms, scene setup {:.0f} ms per "
+            "provider{}; latency {:.2f} ms\n",
+            tasks.size(), cut, o.auction ? "auctions" : "queue", o.unit_overhead_s * 1000.0,
+            o.scene_setup_s * 1000.0, f.overhead_ms >= 0 ? "" : " (measured)", f.latency_ms);
+        fmt::print(
+            "| providers | tasks | simulated (s) | measured (s) | error | leases | units per "
+            "provider |\n");
+        fmt::print("|---:|---:|---:|---:|---:|---:|---|\n");
     }
     for (const std::vector<double>& speeds : sets) {
         std::vector<SimProvider> providers;
@@ -183,22 +190,24 @@ int run_simulate(const SimulateFlags& f) {
                 providers.push_back(p);
             }
         }
+        // Level 3 is cut for the providers online, as the Analyst does.
+        if (f.levels == 3)
+            tasks = partition_tasks(cost_density(*trace), 3, frames,
+                                    kTasksPerProvider * int(providers.size()));
         auto r = simulate(tasks, providers, o);
         if (!r.ok()) return fail(r.error());
         double measured = as_measured && cut == "as measured" ? trace->measured_makespan_s : 0;
         std::string per;
         for (const SimProviderResult& p : r->providers) per += fmt::format("{} ", p.units);
-        json row = {{"providers", providers.size()},
-                    {"simulated_s", r->makespan_s},
-                    {"leases", r->leases},
-                    {"units", r->units},
-                    {"rounds", r->rounds}};
+        json row = {{"providers", providers.size()}, {"simulated_s", r->makespan_s},
+                    {"leases", r->leases},           {"units", r->units},
+                    {"tasks", tasks.size()},         {"rounds", r->rounds}};
         if (measured > 0) row["measured_s"] = measured;
         rows.push_back(row);
         if (!f.json_out)
             fmt::print(
-                "| {} | {:.2f} | {} | {} | {} | {}|\n", providers.size(), r->makespan_s,
-                measured > 0 ? fmt::format("{:.2f}", measured) : "",
+                "| {} | {} | {:.2f} | {} | {} | {} | {}|\n", providers.size(), tasks.size(),
+                r->makespan_s, measured > 0 ? fmt::format("{:.2f}", measured) : "",
                 measured > 0 ? fmt::format("{:+.1f} %", (r->makespan_s / measured - 1) * 100) : "",
                 r->leases, per);
     }
@@ -229,6 +238,8 @@ void add_simulate_command(CLI::App& app) {
     cmd->add_option("--scene-mb", f->scene_mb, "Scene size each provider downloads once");
     cmd->add_option("--overhead-ms", f->overhead_ms,
                     "Per-unit time besides rendering (default: measured from the trace)");
+    cmd->add_option("--setup-ms", f->setup_ms,
+                    "Each provider's scene setup before its first unit (default: measured)");
     cmd->add_option("--fail", f->fails, "SECONDS:K: provider K is killed at that time");
     cmd->add_option("--join", f->joins, "SECONDS:N: N more providers join at that time");
     cmd->add_flag("--json", f->json_out, "Print JSON instead of a table");

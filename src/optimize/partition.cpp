@@ -235,6 +235,7 @@ std::vector<Zone> level3(const CostTable& t, const ImportanceMap& map, std::vect
         // The prototype's rule: halve zones at the mean cost, quarter those at 1.5x.
         double mean = total / double(zones.size());
         for (const Zone& z : zones) target += z.cost >= 1.5 * mean ? 4 : z.cost >= mean ? 2 : 1;
+        target = std::max(target, size_t(std::max(o.min_tasks, 0)));
     }
     size_t cap = balance ? std::max(target, zones.size()) * 16 : target;
 

@@ -34,6 +34,10 @@ struct PartitionOptions {
     int target_tasks = 0;
     // Level 3 with target_tasks == 0 stops once max cost / mean cost is at most this.
     double max_imbalance = 1.5;
+    // Level 3 with target_tasks == 0 splits on until there are at least this many zones (within
+    // the minimum size): the Analyst asks for a few tasks per provider online, so that many
+    // providers are not left idle by a partition made for few.
+    int min_tasks = 0;
 };
 
 // Level 1: recursive split (quadrants, or halves along the axis that still allows it) while the

@@ -48,7 +48,9 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
     if (!level.ok()) return level.error();
     ImportanceMap map = importance_map_from_analysis(analysis);
     TaskParams user{s.light_samples, s.max_depth};
-    std::vector<PlannedTask> tasks = plan_tasks(map, s.width, s.height, tuner, *level, user);
+    PartitionOptions po;
+    po.min_tasks = kTasksPerProvider * int(speeds.size());
+    std::vector<PlannedTask> tasks = plan_tasks(map, s.width, s.height, tuner, *level, user, po);
 
     // Costs at frame resolution: microseconds (R) and rays (G), totals kept by the resampling.
     ImportanceMap rays(analysis.width(), analysis.height());

@@ -19,6 +19,8 @@ namespace yafrid {
 // how many threads the provider has.
 constexpr int kAnalysisScale = 4;
 constexpr int kAnalysisSpp = 4;
+// The partition makes at least this many tasks per provider online (within its minimum size).
+constexpr int kTasksPerProvider = 2;
 ProjectSettings analysis_settings(const ProjectSettings& project);
 // The analysis unit of a project (queued, first come first served).
 UnitRecord analysis_unit(const std::string& project_id, const ProjectSettings& project);

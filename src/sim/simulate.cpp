@@ -281,7 +281,7 @@ class Simulation {
                           options_.unit_overhead_s + double(unit.region.area()) * 12.0 / bw +
                           options_.latency_s;
         if (!p.scene_loaded) {
-            duration += options_.scene_bytes / bw;
+            duration += options_.scene_bytes / bw + options_.scene_setup_s;
             p.scene_loaded = true;
         }
         push(now_ + duration, EventType::kFinish, index, unit.id, p.render_token);
@@ -417,6 +417,12 @@ Result<SimTrace> trace_from_json(const json& project, const json& units, const j
             }
         }
         trace.unit_overhead_s = std::max(0.0, median(on_unit) + median(between));
+        // A provider's first unit also loads the scene and builds its BVH.
+        std::vector<double> setup;
+        for (auto& [prov, ds] : by_provider)
+            setup.push_back(double(ds[0].finished - ds[0].leased) / 1000.0 - ds[0].render -
+                            median(on_unit));
+        trace.scene_setup_s = std::max(0.0, median(setup));
     } catch (const json::exception& e) {
         return make_error(ErrorCode::kParse, "trace: {}", e.what());
     }
@@ -456,8 +462,11 @@ std::vector<SimTask> uniform_tasks(const ImportanceMap& density, int size, int o
     return tasks;
 }
 
-std::vector<SimTask> partition_tasks(const ImportanceMap& density, int levels, int frames) {
-    std::vector<Zone> zones = partition(density, PartitionOptions{}, levels);
+std::vector<SimTask> partition_tasks(const ImportanceMap& density, int levels, int frames,
+                                     int min_tasks) {
+    PartitionOptions o;
+    o.min_tasks = min_tasks;
+    std::vector<Zone> zones = partition(density, o, levels);
     std::vector<SimTask> tasks;
     for (int f = 0; f < frames; ++f)
         for (const Zone& z : zones) {

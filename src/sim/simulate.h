@@ -37,6 +37,7 @@ struct SimOptions {
     double bandwidth_bytes_s = 1e9;  // for result uploads (12 bytes a pixel) and the scene
     double scene_bytes = 0;          // each provider downloads the scene once
     double unit_overhead_s = 0;      // per unit on the provider, besides rendering and transfers
+    double scene_setup_s = 0;        // each provider once, before its first unit (BVH build)
     int lease_seconds = 30;
     int bid_window_ms = 250;
     int poll_seconds = 20;
@@ -70,6 +71,7 @@ struct SimTrace {
     std::vector<double> speeds;      // of the providers that rendered them, in first-use order
     double measured_makespan_s = 0;  // first render lease to last render result
     double unit_overhead_s = 0;      // median per-unit time besides rendering, measured
+    double scene_setup_s = 0;        // median extra time of a provider's first unit
 };
 // Builds a trace from the three JSON answers; errors name the field.
 Result<SimTrace> trace_from_json(const json& project, const json& units, const json& providers);
@@ -79,8 +81,10 @@ Result<SimTrace> trace_from_json(const json& project, const json& units, const j
 ImportanceMap cost_density(const SimTrace& trace);
 // Uniform tiles of `size` pixels grown by `overlap` (0 or >= the frame: whole frames).
 std::vector<SimTask> uniform_tasks(const ImportanceMap& density, int size, int overlap, int frames);
-// MAgArRO's partition of the density at `levels` (1: split, 2: + join, 3: + balance); each task's
-// estimate is its cost on the density (a perfect Analyst).
-std::vector<SimTask> partition_tasks(const ImportanceMap& density, int levels, int frames);
+// MAgArRO's partition of the density at `levels` (1: split, 2: + join, 3: + balance, with at
+// least `min_tasks` zones as the Analyst asks for the providers online); each task's estimate is
+// its cost on the density (a perfect Analyst).
+std::vector<SimTask> partition_tasks(const ImportanceMap& density, int levels, int frames,
+                                     int min_tasks = 0);
 
 }  // namespace yafrid
