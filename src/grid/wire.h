@@ -73,7 +73,8 @@ struct WorkAssignment {
     // per-pixel cost image (R = microseconds of CPU, G = rays, B = variance) instead of colour.
     std::string kind = "render";
     // MAgArRO: the rules' inputs for this task, so an agent with its own rule base can tune it:
-    // {"complexity", "size", "level", "light_samples", "max_depth" (the user's)}; null if none.
+    // {"complexity", "size", "level", "light_samples", "max_depth" (the user's), "band" (its blend
+    // band in pixels: an agent changes only tasks with one)}; null if none.
     json tuning;
 };
 

@@ -177,6 +177,8 @@ class Agent {
     // The parameters our rule base gives a task (nullopt without our own rules or tuning data).
     std::optional<TaskParams> own_params(const json& tuning) const {
         if (!tuner_ || !tuning.is_object() || !tuning.contains("level")) return std::nullopt;
+        // Our rules may only change a task whose blend band can hide the seam with neighbours.
+        if (tuning.value("band", 0) <= 0) return std::nullopt;
         auto level = parse_optimization_level(tuning.value("level", "none"));
         if (!level.ok()) return std::nullopt;
         TaskParams user{tuning.value("user_light_samples", tuning.value("light_samples", 1)),

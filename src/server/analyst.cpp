@@ -63,11 +63,21 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
     double sample_ratio = double(s.spp) / a.spp;
     double pixel_ratio = double(s.width) * s.height / (double(a.width) * a.height);
 
-    int band = *level == OptimizationLevel::kNone ? 0 : std::max(s.overlap, 4);
+    // A task gets a blend band when its parameters differ from a neighbour's (cores that share
+    // an edge); with equal parameters the pixels agree and no band is needed.
+    int blend = std::max(s.overlap, 4);
+    auto touch = [](const Region& a, const Region& b) {
+        bool side = (a.x1 == b.x0 || b.x1 == a.x0) && a.y0 < b.y1 && b.y0 < a.y1;
+        bool top = (a.y1 == b.y0 || b.y1 == a.y0) && a.x0 < b.x1 && b.x0 < a.x1;
+        return side || top;
+    };
     AnalystPlan plan;
     std::vector<UnitRecord> frame_units;
     std::vector<double> works;
     for (const PlannedTask& t : tasks) {
+        int band = 0;
+        for (const PlannedTask& n : tasks)
+            if (&n != &t && !(n.params == t.params) && touch(n.core, t.core)) band = blend;
         UnitRecord u;
         u.project_id = project_id;
         u.core = t.core;
@@ -90,8 +100,8 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
             {"level", s.optimization},
             {"user_light_samples", s.light_samples},
             {"user_max_depth", s.max_depth},
-            {"predicted_cpu_seconds",
-             cpu}}.dump();
+            {"predicted_cpu_seconds", cpu},
+            {"band", band}}.dump();
         plan.predicted_cpu_seconds += cpu;
         works.push_back(u.work);
         frame_units.push_back(std::move(u));

@@ -304,7 +304,8 @@ struct GridServer::Impl {
                             {"size", params.value("size", 0.5)},
                             {"level", params.value("level", "none")},
                             {"light_samples", params.value("user_light_samples", 1)},
-                            {"max_depth", params.value("user_max_depth", 1)}};
+                            {"max_depth", params.value("user_max_depth", 1)},
+                            {"band", params.value("band", 0)}};
             }
         }
         return w;
@@ -1087,9 +1088,14 @@ void GridServer::Impl::add_routes() {
         if (!h.ok()) return respond(HttpResponse::from_error(h.error()));
         double seconds = std::atof(req.header("x-render-seconds").c_str());
         double cpu = std::atof(req.header("x-cpu-seconds").c_str());
-        std::string params = req.header("x-render-params");
-        if (!params.empty() && !json::accept(params)) params.clear();
-        auto c = store->complete_unit(unit_id, p->id, *h, seconds, cpu, params, now());
+        // What the provider used, over what was planned (the plan keeps the rules' inputs).
+        json params =
+            json::parse((*u)->params_json.empty() ? "{}" : (*u)->params_json, nullptr, false);
+        if (!params.is_object()) params = json::object();
+        json used = json::parse(req.header("x-render-params"), nullptr, false);
+        if (used.is_object())
+            for (auto& [key, value] : used.items()) params[key] = value;
+        auto c = store->complete_unit(unit_id, p->id, *h, seconds, cpu, params.dump(), now());
         if (!c.ok()) return respond(HttpResponse::from_error(c.error()));
         const char* status = c->outcome == CompleteOutcome::kAccepted ? "accepted" : "duplicate";
         respond(ok_json({{"status", status}}));

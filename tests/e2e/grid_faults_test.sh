@@ -151,18 +151,19 @@ check magarro_image_after_agent_kill_equals_direct "$yafrid" compare "$work/grid
 kill -9 "$pa" "$pb" "$server_pid" 2>/dev/null
 wait 2>/dev/null
 
-# 5. An agent with its own rule base tunes the tasks it renders: these rules always choose the
-# fewest light samples (half of the user's), where the shipped ones keep more for some tasks.
+# 5. An agent with its own rule base tunes the tasks it renders that have a blend band: these
+# rules always choose the fewest light samples (half of the user's), where the shipped ones keep
+# more for some tasks.
 sed 's/LightSamples is [A-Z]*/LightSamples is VS/g' "$(dirname "$0")/../../rules/pathtracing.fll" > "$work/frugal.fll"
 start_server "$work/data5" 0 || exit 1
 start_provider F --rules "$work/frugal.fll"; pa=$provider_pid
 id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}" --light-samples 4 --partition magarro --optimization very-big)
 check magarro_project_with_own_rules_completes wait_state "$id" done 120
 units_json=$(curl -s "$url/api/v1/projects/$id/units")
-rendered=$(grep -o '"kind":"render"' <<<"$units_json" | wc -l)
-halved=$(tr '{' '\n' <<<"$units_json" | grep -c '"light_samples":2')
-echo "$halved of $rendered tasks rendered with 2 light samples"
-check agent_tuned_every_task_with_its_own_rules test "$rendered" -gt 0 -a "$halved" -eq "$rendered"
+banded=$(tr '{' '\n' <<<"$units_json" | grep '"band":[1-9]' | grep -c .)
+halved=$(tr '{' '\n' <<<"$units_json" | grep '"band":[1-9]' | grep -c '"light_samples":2')
+echo "$halved of $banded tasks with a blend band rendered with 2 light samples"
+check agent_tuned_every_banded_task_with_its_own_rules test "$banded" -gt 0 -a "$halved" -eq "$banded"
 printf 'Engine: broken\nInputVariable: Complexity\n  range: 0 1\nRuleBlock:\n  rule: if Complexity is Nope then LightSamples is X\n' > "$work/bad.fll"
 "$yafrid" provider --server "$url" --rules "$work/bad.fll" > "$work/bad-rules.log" 2>&1
 check bad_rule_file_is_refused_with_fuzzylites_message bash -c "test $? -eq 2 && grep -q 'bad.fll.*Nope' '$work/bad-rules.log'"
