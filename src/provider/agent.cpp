@@ -204,7 +204,8 @@ class Agent {
         return ready;
     }
 
-    // Million paths per second on a small built-in scene (a lit diffuse box), one second at most.
+    // Million paths per second on a small built-in scene (a lit diffuse box), a third of a second
+    // at most.
     double benchmark() {
         SceneDesc scene;
         MaterialDesc white;
@@ -241,10 +242,21 @@ class Agent {
         s.width = s.height = 64;
         s.spp = 4;
         s.threads = o_.threads;
-        RenderStats stats;
-        auto img = (*renderer)->render(s, {}, &stats);
-        if (!img.ok() || stats.seconds <= 0) return 0;
-        return stats.mpaths_per_second();
+        // The best of repeated short runs: the first pays for warming up, and any run can be
+        // slowed by whatever else the machine does; the auctions and the Analyst's finish-time
+        // prediction compare these speeds between providers, so they must not be noise.
+        double best = 0;
+        auto start = std::chrono::steady_clock::now();
+        for (int run = 0; run < 20; ++run) {
+            RenderStats stats;
+            auto img = (*renderer)->render(s, {}, &stats);
+            if (!img.ok() || stats.seconds <= 0) return best;
+            best = std::max(best, stats.mpaths_per_second());
+            if (run >= 4 &&
+                std::chrono::steady_clock::now() - start > std::chrono::milliseconds(300))
+                break;
+        }
+        return best;
     }
 
     bool register_with_backoff() {
