@@ -11,6 +11,7 @@
 #include <set>
 #include <thread>
 
+#include "grid/bid_model.h"
 #include "grid/http_client.h"
 #include "grid/wire.h"
 #include "optimize/fuzzy_tuner.h"
@@ -61,6 +62,7 @@ class Agent {
             if (!o_.quiet) spdlog::info("tuning tasks with the rules in {}", o_.rules);
         }
         if (o_.benchmark) speed_ = benchmark();
+        bid_model_.set_speed(speed_);
         if (!register_with_backoff()) return stop_ ? 0 : 1;
         std::atomic<bool> bidding_done{false};
         std::thread bidder;
@@ -140,11 +142,22 @@ class Agent {
             double ready = 0;
             {
                 std::lock_guard<std::mutex> lock(plan_mutex_);
+                // Estimates of tasks we did not win are dropped; ours are kept for the backlog.
+                json awards = j->value("awards", json::array());
+                std::map<int64_t, double> kept;
+                for (const json& a : awards) {
+                    if (!a.is_number_integer()) continue;
+                    auto it = estimates_.find(a.get<int64_t>());
+                    if (it != estimates_.end()) kept.insert(*it);
+                }
+                if (current_unit_ && estimates_.count(current_unit_))
+                    kept[current_unit_] = estimates_[current_unit_];
+                estimates_ = std::move(kept);
                 for (const json& t : j->value("tasks", json::array())) {
-                    double duration = expected_seconds(t);
+                    double work = expected_work(t);
                     int64_t unit = t.value("unit_id", int64_t(0));
-                    estimates_[unit] = duration;
-                    bids.push_back({{"unit_id", unit}, {"duration_s", duration}});
+                    estimates_[unit] = work;
+                    bids.push_back({{"unit_id", unit}, {"duration_s", bid_model_.seconds(work)}});
                 }
                 ready = backlog_seconds(j->value("awards", json::array()));
             }
@@ -156,10 +169,9 @@ class Agent {
         }
     }
 
-    // Seconds this agent expects to spend on an offered task.
-    double expected_seconds(const json& task) const {
+    // The work (benchmark Mpaths) this agent expects an offered task to be, at its parameters.
+    double expected_work(const json& task) const {
         double work = task.value("work", 0.0);
-        double speed = speed_ > 0 ? speed_ : 1.0;
         const json offer = task.value("offer", json::object());
         if (tuner_ && offer.contains("level")) {
             // Our own rules may choose other parameters than the Analyst's: the rays per bounce
@@ -171,7 +183,7 @@ class Agent {
                 std::min(1.0, double(std::max(1, ours.max_depth)) / std::max(1, planned.max_depth));
             work *= factor;
         }
-        return work / speed;
+        return work;
     }
 
     // The parameters our rule base gives a task (nullopt without our own rules or tuning data).
@@ -194,12 +206,13 @@ class Agent {
             double elapsed =
                 std::chrono::duration<double>(std::chrono::steady_clock::now() - current_start_)
                     .count();
-            ready += std::max(0.0, current_estimate_ - elapsed);
+            ready += std::max(0.0, bid_model_.seconds(current_work_) - elapsed);
         }
         for (const json& a : awards) {
             if (!a.is_number_integer()) continue;
             auto it = estimates_.find(a.get<int64_t>());
-            if (it != estimates_.end() && a.get<int64_t>() != current_unit_) ready += it->second;
+            if (it != estimates_.end() && a.get<int64_t>() != current_unit_)
+                ready += bid_model_.seconds(it->second);
         }
         return ready;
     }
@@ -374,7 +387,7 @@ class Agent {
             current_unit_ = w.unit_id;
             current_start_ = std::chrono::steady_clock::now();
             auto it = estimates_.find(w.unit_id);
-            current_estimate_ = it == estimates_.end() ? 0.0 : it->second;
+            current_work_ = it == estimates_.end() ? 0.0 : it->second;
         }
         // Heartbeats keep the lease while we work.
         std::mutex m;
@@ -441,6 +454,8 @@ class Agent {
         finish_heartbeat();
         {
             std::lock_guard<std::mutex> lock(plan_mutex_);
+            // Our measured speed on real work calibrates the next bids.
+            if (tile.ok() && w.kind == "render") bid_model_.observe(current_work_, seconds);
             current_unit_ = 0;
             estimates_.erase(w.unit_id);
         }
@@ -519,10 +534,11 @@ class Agent {
 
     // What the bidder knows of our plan (shared by the render loop and the bidder thread).
     std::mutex plan_mutex_;
-    std::map<int64_t, double> estimates_;  // unit -> seconds we bid
+    std::map<int64_t, double> estimates_;  // unit -> the work we bid for (benchmark Mpaths)
+    BidModel bid_model_;
     int64_t current_unit_ = 0;
     std::chrono::steady_clock::time_point current_start_;
-    double current_estimate_ = 0;
+    double current_work_ = 0;
 };
 
 }  // namespace

@@ -222,6 +222,7 @@ struct GridServer::Impl {
         std::string provider_id;
         Respond respond;
         std::shared_ptr<boost::asio::steady_timer> timer;
+        std::mutex timer_mutex;  // a timer is not safe to arm and cancel from two threads at once
         bool done = false;
     };
     std::mutex waiters_mutex;
@@ -229,6 +230,7 @@ struct GridServer::Impl {
     // Agents waiting for a call for proposals (long polls on the blackboard).
     std::list<std::shared_ptr<Waiter>> cfp_waiters;
     std::unique_ptr<boost::asio::steady_timer> round_timer;
+    std::mutex round_timer_mutex;
     std::deque<int64_t> analysis_queue;  // analysis units whose result awaits the Analyst
 
     // Composition runs off the io threads.
@@ -398,7 +400,10 @@ struct GridServer::Impl {
             w->done = true;
             cfp_waiters.remove(w);
         }
-        w->timer->cancel();
+        {
+            std::lock_guard<std::mutex> lock(w->timer_mutex);
+            w->timer->cancel();
+        }
         w->respond(std::move(r));
         return true;
     }
@@ -407,6 +412,7 @@ struct GridServer::Impl {
         auto deadline = scheduler->round_deadline();
         if (!deadline || !round_timer) return;
         int64_t delay = std::max<int64_t>(1, *deadline - now() + 1);
+        std::lock_guard<std::mutex> lock(round_timer_mutex);
         round_timer->expires_after(std::chrono::milliseconds(delay));
         round_timer->async_wait([this](const boost::system::error_code& ec) {
             if (ec) return;
@@ -437,7 +443,10 @@ struct GridServer::Impl {
             w->done = true;
             waiters.remove(w);
         }
-        w->timer->cancel();
+        {
+            std::lock_guard<std::mutex> lock(w->timer_mutex);
+            w->timer->cancel();
+        }
         w->respond(std::move(r));
         return true;
     }
@@ -986,16 +995,19 @@ void GridServer::Impl::add_routes() {
         w->respond = std::move(respond);
         w->timer = std::make_shared<boost::asio::steady_timer>(http.io());
         {
+            std::lock_guard<std::mutex> lock(w->timer_mutex);
+            w->timer->expires_after(std::chrono::seconds(wait));
+            w->timer->async_wait([this, w](const boost::system::error_code& ec) {
+                if (ec) return;
+                HttpResponse none;
+                none.status = 204;
+                finish_waiter(w, none);
+            });
+        }
+        {
             std::lock_guard<std::mutex> lock(waiters_mutex);
             waiters.push_back(w);
         }
-        w->timer->expires_after(std::chrono::seconds(wait));
-        w->timer->async_wait([this, w](const boost::system::error_code& ec) {
-            if (ec) return;
-            HttpResponse none;
-            none.status = 204;
-            finish_waiter(w, none);
-        });
         // Work that arrived between the first try and the registration is not missed; only this
         // waiter needs another try (the others were offered that work when it arrived).
         offer_work(w);
@@ -1024,16 +1036,19 @@ void GridServer::Impl::add_routes() {
         w->respond = std::move(respond);
         w->timer = std::make_shared<boost::asio::steady_timer>(http.io());
         {
+            std::lock_guard<std::mutex> lock(w->timer_mutex);
+            w->timer->expires_after(std::chrono::seconds(wait));
+            w->timer->async_wait([this, w](const boost::system::error_code& ec) {
+                if (ec) return;
+                HttpResponse none;
+                none.status = 204;
+                finish_cfp_waiter(w, none);
+            });
+        }
+        {
             std::lock_guard<std::mutex> lock(waiters_mutex);
             cfp_waiters.push_back(w);
         }
-        w->timer->expires_after(std::chrono::seconds(wait));
-        w->timer->async_wait([this, w](const boost::system::error_code& ec) {
-            if (ec) return;
-            HttpResponse none;
-            none.status = 204;
-            finish_cfp_waiter(w, none);
-        });
         // A round that opened between the first look and the registration is not missed.
         if (auto r = scheduler->call_for(p->id, now()))
             finish_cfp_waiter(w, ok_json(round_json(*r, p->id)));

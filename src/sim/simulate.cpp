@@ -7,6 +7,7 @@
 #include <map>
 #include <queue>
 
+#include "grid/bid_model.h"
 #include "optimize/partition.h"
 #include "server/sched/scheduler.h"
 #include "server/store/store.h"
@@ -38,8 +39,9 @@ struct ProviderState {
     int64_t unit = 0;  // rendering this unit (0: none)
     std::string lease;
     int64_t render_token = 0;
-    double start_t = 0, estimate_s = 0;
+    double start_t = 0;
     int64_t bid_round = 0;
+    BidModel bids;  // the agent's own arithmetic, as in the provider
     SimProviderResult result;
 };
 
@@ -68,6 +70,7 @@ class Simulation {
         for (const SimProvider& p : providers) {
             ProviderState s;
             s.spec = p;
+            s.bids.set_speed(p.speed);
             if (s.spec.name.empty()) s.spec.name = fmt::format("sim-{}", providers_.size() + 1);
             s.result.name = s.spec.name;
             providers_.push_back(s);
@@ -175,6 +178,7 @@ class Simulation {
                 if (c->project_ready) done_ = true;
                 ++p->result.units;
                 p->result.busy_s += now_ - p->start_t;
+                p->bids.observe(estimate_of(e.unit), render_s);
                 p->unit = 0;
                 if (p->leaving) {
                     YAFRID_TRY(leave(*p));
@@ -202,7 +206,7 @@ class Simulation {
                 b.round = e.token;
                 b.ready_s = backlog(*p);
                 for (const AuctionTask& t : it->second)
-                    b.bids.push_back(Bid{t.unit_id, t.work / p->spec.speed});
+                    b.bids.push_back(Bid{t.unit_id, p->bids.seconds(t.work)});
                 auto awards = scheduler_.bid(b, to_ms(now_));
                 if (awards.ok() && !awards->empty()) ++result_.rounds;
                 break;
@@ -231,8 +235,9 @@ class Simulation {
     // What the agent still has to do: the rest of its current task and the tasks it has won.
     double backlog(const ProviderState& p) {
         double ready = 0;
-        if (p.unit) ready += std::max(0.0, p.estimate_s - (now_ - p.start_t));
-        for (int64_t u : scheduler_.awards_of(p.spec.name)) ready += estimate_of(u) / p.spec.speed;
+        if (p.unit)
+            ready += std::max(0.0, p.bids.seconds(estimate_of(p.unit)) - (now_ - p.start_t));
+        for (int64_t u : scheduler_.awards_of(p.spec.name)) ready += p.bids.seconds(estimate_of(u));
         return ready;
     }
 
@@ -272,7 +277,6 @@ class Simulation {
         p.lease = lease;
         p.render_token = ++next_render_;
         p.start_t = now_;
-        p.estimate_s = unit.work / p.spec.speed;
         estimates_[unit.id] = unit.work;
         ++result_.leases;
         if (result_.leases == 1) first_lease_ = now_;
