@@ -201,6 +201,15 @@ paths:
       summary: Per-work-unit statistics (time, provider, parameters)
       responses:
         "200": {description: "{\"units\": [...]}"}
+  /api/v1/projects/{id}/analysis:
+    get:
+      summary: >
+        The paper's Figure 5: the importance map measured by the project's analysis unit, at the
+        frame's size, with the Analyst's partition (the tasks' cores) drawn in orange
+      responses:
+        "200": {description: PNG}
+        "404": {description: no such project, or it was not submitted with partition magarro}
+        "409": {description: the analysis unit has not finished}
   /api/v1/projects/{id}/cancel:
     post:
       summary: Cancel a project

@@ -169,6 +169,24 @@ Status fetch_result(HttpClient& client, const std::string& id, const std::string
     return {};
 }
 
+Status fetch_analysis(HttpClient& client, const std::string& id, const std::string& out) {
+    if (fs::path(out).extension() != ".png")
+        return make_error(ErrorCode::kInvalidArgument, "{}: the analysis picture is a .png", out);
+    auto r = client.download("/api/v1/projects/" + id + "/analysis", out);
+    if (!r.ok()) return r.error();
+    if (r->status != 200) {
+        // The body (the server's JSON error) went to the file: say what it says.
+        auto body = read_text_file(out);
+        std::error_code ec;
+        fs::remove(out, ec);
+        ClientResponse answer;
+        answer.body = body.ok() ? *body : "";
+        return make_error(r->status == 404 ? ErrorCode::kNotFound : ErrorCode::kInvalidArgument,
+                          "analysis of {}: HTTP {}: {}", id, r->status, error_message_of(answer));
+    }
+    return {};
+}
+
 std::string progress_line(const json& p) {
     int total = p.value("units_total", 0), done = p.value("units_done", 0);
     std::string state = p.value("state", "?");

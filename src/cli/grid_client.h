@@ -29,6 +29,8 @@ Result<json> submit_project(HttpClient& client, const std::string& scene_path,
 Result<json> get_project(HttpClient& client, const std::string& id);
 // Downloads a frame's result to `out` (.png or .exr by extension).
 Status fetch_result(HttpClient& client, const std::string& id, const std::string& out, int frame);
+// Downloads the project's importance map with its partition (GET /projects/{id}/analysis).
+Status fetch_analysis(HttpClient& client, const std::string& id, const std::string& out);
 // "rendering [#######-----] 12/30 tiles  eta 4.1s"
 std::string progress_line(const json& project);
 // "predicted 12.3 CPU s, measured 11.8 CPU s (error +4.2 %); finish 6.1 s after the plan on 2

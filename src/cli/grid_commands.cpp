@@ -190,14 +190,18 @@ void add_grid_commands(CLI::App& app) {
         auto id = std::make_shared<std::string>();
         auto out = std::make_shared<std::string>();
         auto frame = std::make_shared<int>(-1);
+        auto analysis = std::make_shared<bool>(false);
         CLI::App* cmd = app.add_subcommand("fetch", "Download a finished project's image");
         cmd->add_option("id", *id, "Project id")->required();
         cmd->add_option("-o,--output", *out, "OUT.png or OUT.exr")->required();
         cmd->add_option("--frame", *frame, "Frame (default: the first)");
+        cmd->add_flag("--analysis", *analysis,
+                      "MAgArRO: the importance map with the partition drawn on it (PNG)");
         cmd->add_option("--server", *url, "Server URL");
-        cmd->callback([url, id, out, frame] {
+        cmd->callback([url, id, out, frame, analysis] {
             HttpClient client(*url);
-            Status st = fetch_result(client, *id, *out, *frame);
+            Status st = *analysis ? fetch_analysis(client, *id, *out)
+                                  : fetch_result(client, *id, *out, *frame);
             if (!st.ok()) return set_exit_code(fail("fetch", st.error()));
             fmt::print("{}\n", *out);
             set_exit_code(0);

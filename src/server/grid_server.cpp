@@ -15,6 +15,8 @@
 
 #include "grid/wire.h"
 #include "optimize/fuzzy_tuner.h"
+#include "optimize/importance_map.h"
+#include "optimize/partition.h"
 #include "scene/scene.h"
 #include "server/analyst.h"
 #include "server/compose.h"
@@ -552,6 +554,60 @@ struct GridServer::Impl {
         return {};
     }
 
+    HttpResponse analysis_picture(const ProjectRecord& p) {
+        auto units = store->list_units(p.id);
+        if (!units.ok()) return HttpResponse::from_error(units.error());
+        const UnitRecord* analysis = nullptr;
+        for (const UnitRecord& u : *units)
+            if (u.kind == UnitKind::kAnalysis) analysis = &u;
+        if (!analysis)
+            return HttpResponse::error(
+                404, "not_found",
+                fmt::format("project {} has no analysis (it was not submitted with partition "
+                            "magarro)",
+                            p.id));
+        if (analysis->state != UnitState::kDone)
+            return HttpResponse::error(409, "not_ready",
+                                       fmt::format("project {}: the analysis unit is {}", p.id,
+                                                   unit_state_name(analysis->state)));
+        auto picture = draw_analysis(p, analysis, *units);
+        if (!picture.ok()) return HttpResponse::from_error(picture.error());
+        HttpResponse out;
+        out.content_type = "image/png";
+        out.body = std::move(picture.value());
+        return out;
+    }
+
+    Result<std::string> draw_analysis(const ProjectRecord& p, const UnitRecord* analysis_unit,
+                                      const std::vector<UnitRecord>& units_list) {
+        const UnitRecord* analysis = analysis_unit;
+        const std::vector<UnitRecord>* units = &units_list;
+        auto sj = parse_json(p.settings_json, "settings");
+        if (!sj.ok()) return sj.error();
+        auto s = project_settings_from_json(*sj);
+        if (!s.ok()) return s.error();
+        auto bytes = pool->get(analysis->result_hash);
+        if (!bytes.ok()) return bytes.error();
+        auto image = decode_tile(*bytes, analysis->region.width(), analysis->region.height());
+        if (!image.ok()) return image.error();
+        ImportanceMap map(image->width(), image->height());
+        for (int y = 0; y < map.height(); ++y)
+            for (int x = 0; x < map.width(); ++x) map.at(x, y) = image->at(x, y).x;
+        ImportanceMap frame = map.resized(s->width, s->height);
+        std::vector<Zone> zones;
+        for (const UnitRecord& u : *units)
+            if (u.kind == UnitKind::kRender && u.frame == s->frame_first)
+                zones.push_back(Zone{u.core, 0, 0});
+        fs::path tmp = options.data_dir / "tmp";
+        std::error_code ec;
+        fs::create_directories(tmp, ec);
+        fs::path file = tmp / ("analysis-" + p.id + "-" + random_token(4) + ".png");
+        YAFRID_TRY(write_png(file.string(), draw_partition(frame, zones)));
+        auto data = read_text_file(file);
+        fs::remove(file, ec);
+        return data;
+    }
+
     // Distributor::compose: blends each frame's tiles and stores EXR and PNG in the pool.
     Status compose_project(const std::string& id) {
         auto p = store->get_project(id);
@@ -849,6 +905,14 @@ void GridServer::Impl::add_routes() {
                    json list = json::array();
                    for (const UnitRecord& u : *units) list.push_back(unit_json(u));
                    respond(ok_json({{"units", list}}));
+               });
+    // The paper's Figure 5: the importance map the analysis unit measured, with the Analyst's
+    // partition (the render units' cores) drawn on it, at the frame's size.
+    http.route("GET", api + "/projects/{id}/analysis",
+               [this, find_project](HttpRequest& req, Respond respond) {
+                   auto p = find_project(req.params["id"]);
+                   if (!p.ok()) return respond(HttpResponse::from_error(p.error()));
+                   respond(analysis_picture(*p));
                });
     http.route(
         "POST", api + "/projects/{id}/cancel",

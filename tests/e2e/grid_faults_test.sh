@@ -147,6 +147,8 @@ check magarro_ran_an_analysis_unit grep -q '"kind":"analysis"' <<<"$units_json"
 check magarro_tasks_were_auctioned grep -q '"scheduling":"auction"' <<<"$units_json"
 "$yafrid" fetch "$id" -o "$work/grid4.exr" --server "$url" > /dev/null
 check magarro_image_after_agent_kill_equals_direct "$yafrid" compare "$work/grid4.exr" "$work/direct.exr"
+"$yafrid" fetch "$id" --analysis -o "$work/analysis.png" --server "$url" > /dev/null
+check magarro_analysis_picture_is_a_png bash -c "head -c 4 '$work/analysis.png' | grep -q PNG"
 
 kill -9 "$pa" "$pb" "$server_pid" 2>/dev/null
 wait 2>/dev/null

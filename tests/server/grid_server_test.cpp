@@ -300,6 +300,10 @@ TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
                      {"optimization", "normal"}});
     EXPECT_EQ(p["phase"], "analysis");
     EXPECT_EQ(p["units_total"], 1);
+    std::string analysis_path = "/api/v1/projects/" + p["id"].get<std::string>() + "/analysis";
+    auto early = call("GET", analysis_path);
+    EXPECT_EQ(early.status, 409);
+    EXPECT_NE(early.body.find("the analysis unit is queued"), std::string::npos) << early.body;
     auto fast = register_provider("fast"), slow = register_provider("slow");
     auto queue_only = register_provider("queue-only");
     for (auto* prov : {&fast, &slow}) {  // their benchmarks
@@ -334,6 +338,10 @@ TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
     EXPECT_GT(planned["settings"]["predicted_cpu_seconds"].get<double>(), 0);
     EXPECT_GT(planned["settings"]["predicted_wall_seconds"].get<double>(), 0);
     EXPECT_EQ(planned["settings"]["predicted_providers"], 2);
+    // Figure 5: the map at the frame's size with the partition drawn on it.
+    auto picture = call("GET", analysis_path);
+    EXPECT_EQ(picture.status, 200);
+    EXPECT_EQ(picture.body.substr(1, 3), "PNG");
 
     // Auctioned tasks are not in the queue: a provider that never bids gets nothing.
     EXPECT_EQ(as_provider(queue_only, "POST",
@@ -386,6 +394,11 @@ TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
         std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
     EXPECT_EQ(done["state"], "done") << done.dump();
+    // A project cut in uniform tiles has no analysis to show.
+    json uniform = submit({{"width", 8}, {"height", 8}});
+    auto none = call("GET", "/api/v1/projects/" + uniform["id"].get<std::string>() + "/analysis");
+    EXPECT_EQ(none.status, 404);
+    EXPECT_NE(none.body.find("partition magarro"), std::string::npos) << none.body;
 }
 
 TEST_F(GridServerTest, LeavingAgentsAwardsAreAuctionedAgain) {
