@@ -301,6 +301,13 @@ paths:
       summary: Report that a unit failed on this provider
       responses:
         "200": {description: "{\"outcome\": \"requeued\" | \"provider_blocklisted\" | \"project_failed\" | \"stale\"}"}
+  /api/v1/blackboard:
+    get:
+      summary: >
+        MAgArRO's blackboard: the subscribed agents (last seen, the tasks they have won and not
+        started, whether they bid in the open round), the open round and the tasks waiting for one
+      responses:
+        "200": {description: "{\"agents\": [...], \"round\": {...} | null, \"open\": [unit ids]}"}
   /api/v1/system:
     get:
       summary: System statistics (providers by state, queue length)

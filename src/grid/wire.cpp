@@ -71,6 +71,20 @@ json to_json(const ProjectSettings& s) {
                 {"predicted_providers", s.predicted_providers}};
 }
 
+namespace {
+// A non-negative, finite number of seconds, if present.
+Status read_seconds(const json& j, const char* name, double* out) {
+    if (!j.contains(name)) return {};
+    const json& v = j[name];
+    if (!v.is_number() || !(v.get<double>() >= 0) || !std::isfinite(v.get<double>())) {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "settings.{}: expected a non-negative number", name);
+    }
+    *out = v.get<double>();
+    return {};
+}
+}  // namespace
+
 Result<ProjectSettings> project_settings_from_json(const json& j) {
     const std::string where = "settings";
     if (!j.is_object())
@@ -94,22 +108,8 @@ Result<ProjectSettings> project_settings_from_json(const json& j) {
         }
         s.fps = j["fps"].get<float>();
     }
-    if (j.contains("predicted_cpu_seconds")) {
-        const json& v = j["predicted_cpu_seconds"];
-        if (!v.is_number() || !(v.get<double>() >= 0) || !std::isfinite(v.get<double>())) {
-            return make_error(ErrorCode::kInvalidArgument,
-                              "settings.predicted_cpu_seconds: expected a non-negative number");
-        }
-        s.predicted_cpu_seconds = v.get<double>();
-    }
-    if (j.contains("predicted_wall_seconds")) {
-        const json& v = j["predicted_wall_seconds"];
-        if (!v.is_number() || !(v.get<double>() >= 0) || !std::isfinite(v.get<double>())) {
-            return make_error(ErrorCode::kInvalidArgument,
-                              "settings.predicted_wall_seconds: expected a non-negative number");
-        }
-        s.predicted_wall_seconds = v.get<double>();
-    }
+    YAFRID_TRY(read_seconds(j, "predicted_cpu_seconds", &s.predicted_cpu_seconds));
+    YAFRID_TRY(read_seconds(j, "predicted_wall_seconds", &s.predicted_wall_seconds));
     YAFRID_TRY(read_int(j, "predicted_providers", &s.predicted_providers, 0, 1 << 24, where));
     if (j.contains("partition")) {
         if (!j["partition"].is_string() ||

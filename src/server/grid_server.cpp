@@ -225,6 +225,7 @@ struct GridServer::Impl {
         Respond respond;
         std::shared_ptr<boost::asio::steady_timer> timer;
         std::mutex timer_mutex;  // a timer is not safe to arm and cancel from two threads at once
+        std::list<std::shared_ptr<Waiter>>* list = nullptr;  // waiters or cfp_waiters
         bool done = false;
     };
     std::mutex waiters_mutex;
@@ -373,7 +374,7 @@ struct GridServer::Impl {
         }
         for (auto& w : ws) {
             auto r = scheduler->call_for(w->provider_id, now());
-            if (r) finish_cfp_waiter(w, ok_json(round_json(*r, w->provider_id)));
+            if (r) finish_waiter(w, ok_json(round_json(*r, w->provider_id)));
         }
         arm_round_timer();
     }
@@ -393,21 +394,6 @@ struct GridServer::Impl {
                     {"window_ms", std::max<int64_t>(0, r.deadline_ms - now())},
                     {"tasks", tasks},
                     {"awards", scheduler->awards_of(agent)}};
-    }
-
-    bool finish_cfp_waiter(const std::shared_ptr<Waiter>& w, HttpResponse r) {
-        {
-            std::lock_guard<std::mutex> lock(waiters_mutex);
-            if (w->done) return false;
-            w->done = true;
-            cfp_waiters.remove(w);
-        }
-        {
-            std::lock_guard<std::mutex> lock(w->timer_mutex);
-            w->timer->cancel();
-        }
-        w->respond(std::move(r));
-        return true;
     }
 
     void arm_round_timer() {
@@ -438,12 +424,47 @@ struct GridServer::Impl {
         notify_agents();
     }
 
+    // Parks a long poll (?wait= seconds, at most poll_seconds) in `list`: whoever finishes the
+    // waiter first answers it, else 204 when its time is up. Answers 204 at once and returns null
+    // when the request does not want to wait.
+    std::shared_ptr<Waiter> park(std::list<std::shared_ptr<Waiter>>& list,
+                                 const std::string& provider_id, HttpRequest& req,
+                                 Respond respond) {
+        int wait = options.poll_seconds;
+        if (req.query.count("wait"))
+            wait = std::clamp(std::atoi(req.query["wait"].c_str()), 0, options.poll_seconds);
+        if (wait <= 0) {
+            HttpResponse none;
+            none.status = 204;
+            respond(none);
+            return nullptr;
+        }
+        auto w = std::make_shared<Waiter>();
+        w->provider_id = provider_id;
+        w->respond = std::move(respond);
+        w->list = &list;
+        w->timer = std::make_shared<boost::asio::steady_timer>(http.io());
+        {
+            std::lock_guard<std::mutex> lock(w->timer_mutex);
+            w->timer->expires_after(std::chrono::seconds(wait));
+            w->timer->async_wait([this, w](const boost::system::error_code& ec) {
+                if (ec) return;
+                HttpResponse none;
+                none.status = 204;
+                finish_waiter(w, none);
+            });
+        }
+        std::lock_guard<std::mutex> lock(waiters_mutex);
+        list.push_back(w);
+        return w;
+    }
+
     bool finish_waiter(const std::shared_ptr<Waiter>& w, HttpResponse r) {
         {
             std::lock_guard<std::mutex> lock(waiters_mutex);
             if (w->done) return false;
             w->done = true;
-            waiters.remove(w);
+            w->list->remove(w);
         }
         {
             std::lock_guard<std::mutex> lock(w->timer_mutex);
@@ -1046,32 +1067,8 @@ void GridServer::Impl::add_routes() {
         auto a = try_lease(p->id);
         if (!a.ok()) return respond(HttpResponse::from_error(a.error()));
         if (a->has_value()) return respond(ok_json(to_json(**a)));
-        int wait = options.poll_seconds;
-        if (req.query.count("wait"))
-            wait = std::clamp(std::atoi(req.query["wait"].c_str()), 0, options.poll_seconds);
-        if (wait <= 0) {
-            HttpResponse none;
-            none.status = 204;
-            return respond(none);
-        }
-        auto w = std::make_shared<Waiter>();
-        w->provider_id = p->id;
-        w->respond = std::move(respond);
-        w->timer = std::make_shared<boost::asio::steady_timer>(http.io());
-        {
-            std::lock_guard<std::mutex> lock(w->timer_mutex);
-            w->timer->expires_after(std::chrono::seconds(wait));
-            w->timer->async_wait([this, w](const boost::system::error_code& ec) {
-                if (ec) return;
-                HttpResponse none;
-                none.status = 204;
-                finish_waiter(w, none);
-            });
-        }
-        {
-            std::lock_guard<std::mutex> lock(waiters_mutex);
-            waiters.push_back(w);
-        }
+        auto w = park(waiters, p->id, req, std::move(respond));
+        if (!w) return;
         // Work that arrived between the first try and the registration is not missed; only this
         // waiter needs another try (the others were offered that work when it arrived).
         offer_work(w);
@@ -1087,35 +1084,11 @@ void GridServer::Impl::add_routes() {
             arm_round_timer();
             return;
         }
-        int wait = options.poll_seconds;
-        if (req.query.count("wait"))
-            wait = std::clamp(std::atoi(req.query["wait"].c_str()), 0, options.poll_seconds);
-        if (wait <= 0) {
-            HttpResponse none;
-            none.status = 204;
-            return respond(none);
-        }
-        auto w = std::make_shared<Waiter>();
-        w->provider_id = p->id;
-        w->respond = std::move(respond);
-        w->timer = std::make_shared<boost::asio::steady_timer>(http.io());
-        {
-            std::lock_guard<std::mutex> lock(w->timer_mutex);
-            w->timer->expires_after(std::chrono::seconds(wait));
-            w->timer->async_wait([this, w](const boost::system::error_code& ec) {
-                if (ec) return;
-                HttpResponse none;
-                none.status = 204;
-                finish_cfp_waiter(w, none);
-            });
-        }
-        {
-            std::lock_guard<std::mutex> lock(waiters_mutex);
-            cfp_waiters.push_back(w);
-        }
+        auto w = park(cfp_waiters, p->id, req, std::move(respond));
+        if (!w) return;
         // A round that opened between the first look and the registration is not missed.
         if (auto r = scheduler->call_for(p->id, now()))
-            finish_cfp_waiter(w, ok_json(round_json(*r, p->id)));
+            finish_waiter(w, ok_json(round_json(*r, p->id)));
     });
     http.route("POST", api + "/providers/{id}/bids", [this](HttpRequest& req, Respond respond) {
         auto p = authenticate(req, req.params["id"]);
@@ -1196,6 +1169,26 @@ void GridServer::Impl::add_routes() {
                      names[int(*f)]);
         respond(ok_json({{"outcome", names[int(*f)]}}));
         on_units_changed();
+    });
+
+    // The blackboard as the Master sees it: agents, their awards, the open round, waiting tasks.
+    http.route("GET", api + "/blackboard", [this](HttpRequest&, Respond respond) {
+        Blackboard::Snapshot b = scheduler->snapshot();
+        json agents = json::array();
+        for (const auto& [agent, seen] : b.last_seen)
+            agents.push_back(
+                {{"id", agent},
+                 {"last_seen_ms", seen},
+                 {"awards", b.awards[agent]},
+                 {"bid_in_round", std::find(b.round_bidders.begin(), b.round_bidders.end(),
+                                            agent) != b.round_bidders.end()}});
+        json round = nullptr;
+        if (b.round) {
+            json units = json::array();
+            for (const AuctionTask& t : b.round->tasks) units.push_back(t.unit_id);
+            round = {{"id", b.round->id}, {"deadline_ms", b.round->deadline_ms}, {"units", units}};
+        }
+        respond(ok_json({{"agents", agents}, {"round", round}, {"open", b.open}}));
     });
 
     // Statistics.

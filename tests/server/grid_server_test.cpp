@@ -433,6 +433,10 @@ TEST_F(GridServerTest, LeavingAgentsAwardsAreAuctionedAgain) {
     ASSERT_EQ(bid.status, 200) << bid.body;
     json awards = json::parse(bid.body)["awards"];
     ASSERT_EQ(awards.size(), 1u) << bid.body;
+    json board = json::parse(call("GET", "/api/v1/blackboard").body);
+    ASSERT_EQ(board["agents"].size(), 1u) << board.dump();
+    EXPECT_EQ(board["agents"][0]["id"], a.first);
+    EXPECT_EQ(board["agents"][0]["awards"], awards);
     // a leaves before starting its award: the task is auctioned again, and b wins it.
     auto leave = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/leave", a.first));
     EXPECT_EQ(json::parse(leave.body)["orphaned_awards"], 1);

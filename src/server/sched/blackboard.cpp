@@ -206,6 +206,20 @@ std::vector<Award> Blackboard::close_round_if_due(int64_t now_ms) {
     return awards;
 }
 
+Blackboard::Snapshot Blackboard::snapshot() const {
+    Snapshot snap;
+    snap.open.assign(open_.begin(), open_.end());
+    std::stable_sort(snap.open.begin(), snap.open.end(),
+                     [&](int64_t a, int64_t b) { return tasks_.at(a).work > tasks_.at(b).work; });
+    snap.round = round_;
+    for (const auto& [agent, bids] : round_bids_) snap.round_bidders.push_back(agent);
+    for (const auto& [agent, seen] : agents_) {
+        snap.last_seen[agent] = seen;
+        snap.awards[agent] = awards_of(agent);
+    }
+    return snap;
+}
+
 std::optional<int64_t> Blackboard::take_award(const std::string& agent) {
     auto it = awards_.find(agent);
     if (it == awards_.end() || it->second.empty()) return std::nullopt;

@@ -99,6 +99,16 @@ class Blackboard {
     // already awarded to that agent in this round. Tasks nobody won go back on the board.
     std::vector<Award> close_round_if_due(int64_t now_ms);
 
+    // What the board holds, for statistics and the administrator.
+    struct Snapshot {
+        std::vector<int64_t> open;  // waiting for a round, costliest first
+        std::optional<Round> round;
+        std::vector<std::string> round_bidders;  // agents that have bid in the open round
+        std::map<std::string, std::vector<int64_t>> awards;  // every subscribed agent's awards
+        std::map<std::string, int64_t> last_seen;
+    };
+    Snapshot snapshot() const;
+
     // The agent's oldest award, taken off the board (the caller leases it).
     std::optional<int64_t> take_award(const std::string& agent);
     std::vector<int64_t> awards_of(const std::string& agent) const;

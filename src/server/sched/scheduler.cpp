@@ -120,6 +120,11 @@ std::vector<int64_t> Scheduler::awards_of(const std::string& agent) const {
     return board_.awards_of(agent);
 }
 
+Blackboard::Snapshot Scheduler::snapshot() const {
+    std::lock_guard<std::mutex> lock(mu_);
+    return board_.snapshot();
+}
+
 size_t Scheduler::agent_count() const {
     std::lock_guard<std::mutex> lock(mu_);
     return board_.agent_count();

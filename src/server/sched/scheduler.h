@@ -49,6 +49,7 @@ class Scheduler {
     // When the open round's window closes, if a round is open.
     std::optional<int64_t> round_deadline() const;
     std::vector<int64_t> awards_of(const std::string& agent) const;
+    Blackboard::Snapshot snapshot() const;
     size_t agent_count() const;
 
   private:
