@@ -5,6 +5,7 @@
 
 #include <boost/asio.hpp>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <deque>
 #include <fstream>
@@ -1136,6 +1137,19 @@ void GridServer::Impl::add_routes() {
             return respond(bad_request("header X-Checksum: expected the SHA-256 of the body"));
         auto tile = decode_tile(req.body, (*u)->region.width(), (*u)->region.height());
         if (!tile.ok()) return respond(HttpResponse::from_error(tile.error()));
+        if ((*u)->kind == UnitKind::kAnalysis) {
+            // The Analyst plans from these costs: a broken provider must not spoil the plan.
+            for (int y = 0; y < tile->height(); ++y)
+                for (int x = 0; x < tile->width(); ++x) {
+                    const Rgb& c = tile->at(x, y);
+                    for (int k = 0; k < 3; ++k)
+                        if (!std::isfinite(c[k]) || c[k] < 0)
+                            return respond(bad_request(fmt::format(
+                                "analysis result of unit {}: pixel {},{} has cost {} (expected "
+                                "finite costs >= 0)",
+                                unit_id, x, y, c[k])));
+                }
+        }
         auto h = pool->put(req.body, checksum);
         if (!h.ok()) return respond(HttpResponse::from_error(h.error()));
         double seconds = std::atof(req.header("x-render-seconds").c_str());

@@ -319,6 +319,16 @@ TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
     EXPECT_EQ(analysis["settings"]["width"], 16);
     EXPECT_EQ(analysis["settings"]["height"], 12);
     EXPECT_EQ(analysis["settings"]["spp"], 4);
+    // A broken cost image is refused with the pixel at fault, and nothing is planned from it.
+    Image broken(16, 12);
+    broken.at(3, 2) = Rgb(std::nanf(""), 1.0f, 0.0f);
+    std::string broken_bytes = encode_tile(broken);
+    auto refused = as_provider(
+        slow, "PUT", fmt::format("/api/v1/units/{}/result", analysis["unit_id"].get<int64_t>()),
+        broken_bytes, "application/octet-stream", {{"X-Checksum", sha256_hex(broken_bytes)}});
+    EXPECT_EQ(refused.status, 400);
+    EXPECT_NE(refused.body.find("pixel 3,2"), std::string::npos) << refused.body;
+    EXPECT_EQ(project(p["id"])["units_total"], 1);
     // Its cost image: the left half costs ten times the right half (R: microseconds, G: rays).
     Image cost(16, 12);
     for (int y = 0; y < 12; ++y)
