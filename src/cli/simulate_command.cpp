@@ -172,6 +172,11 @@ int run_simulate(const SimulateFlags& f) {
         std::vector<SimProvider> providers;
         for (size_t i = 0; i < speeds.size(); ++i)
             providers.push_back(SimProvider{fmt::format("sim-{}", i + 1), speeds[i]});
+        // In a MAgArRO project one provider ran the analysis and has the scene loaded already.
+        if (trace->had_analysis) {
+            int k = as_measured && trace->analysis_provider >= 0 ? trace->analysis_provider : 0;
+            providers[size_t(k)].has_scene = true;
+        }
         for (const std::string& e : f.fails) {
             auto ev = parse_event(e, "--fail");
             if (!ev.ok()) return fail(ev.error());

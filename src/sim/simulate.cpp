@@ -70,6 +70,7 @@ class Simulation {
         for (const SimProvider& p : providers) {
             ProviderState s;
             s.spec = p;
+            s.scene_loaded = p.has_scene;
             s.bids.set_speed(p.speed);
             if (s.spec.name.empty()) s.spec.name = fmt::format("sim-{}", providers_.size() + 1);
             s.result.name = s.spec.name;
@@ -376,7 +377,19 @@ Result<SimTrace> trace_from_json(const json& project, const json& units, const j
         std::map<std::string, std::vector<Done>> by_provider;
         std::vector<std::string> order;
         int64_t first = 0, last = 0;
+        std::string analysis_provider;
+        double analysis_extra = 0;
         for (const json& u : units.at("units")) {
+            if (u.value("kind", "render") == "analysis" && u.at("state") == "done") {
+                // The analysis unit loaded the scene on its provider: it pays no setup later.
+                trace.had_analysis = true;
+                analysis_provider = u.at("provider_id").get<std::string>();
+                analysis_extra =
+                    double(u.at("finished_ms").get<int64_t>() - u.at("leased_ms").get<int64_t>()) /
+                        1000.0 -
+                    u.at("render_seconds").get<double>();
+                continue;
+            }
             if (u.value("kind", "render") != "render" || u.at("state") != "done") continue;
             std::string prov = u.at("provider_id").get<std::string>();
             auto sp = speed.find(prov);
@@ -406,7 +419,10 @@ Result<SimTrace> trace_from_json(const json& project, const json& units, const j
         if (trace.tasks.empty())
             return make_error(ErrorCode::kInvalidArgument,
                               "units: no finished render unit to learn costs from");
-        for (const std::string& p : order) trace.speeds.push_back(speed[p]);
+        for (size_t i = 0; i < order.size(); ++i) {
+            trace.speeds.push_back(speed[order[i]]);
+            if (order[i] == analysis_provider) trace.analysis_provider = int(i);
+        }
         trace.measured_makespan_s = double(last - first) / 1000.0;
         // Per unit, the time a provider spends besides rendering: on the unit (download, upload)
         // and between units (asking for the next one).
@@ -421,12 +437,14 @@ Result<SimTrace> trace_from_json(const json& project, const json& units, const j
             }
         }
         trace.unit_overhead_s = std::max(0.0, median(on_unit) + median(between));
-        // A provider's first unit also loads the scene and builds its BVH.
-        std::vector<double> setup;
+        // A provider's first unit also loads the scene and builds its BVH (or its analysis unit
+        // did): the longest such extra is what a provider new to the scene pays.
+        double setup = analysis_extra - median(on_unit);
         for (auto& [prov, ds] : by_provider)
-            setup.push_back(double(ds[0].finished - ds[0].leased) / 1000.0 - ds[0].render -
-                            median(on_unit));
-        trace.scene_setup_s = std::max(0.0, median(setup));
+            if (prov != analysis_provider)
+                setup = std::max(setup, double(ds[0].finished - ds[0].leased) / 1000.0 -
+                                            ds[0].render - median(on_unit));
+        trace.scene_setup_s = std::max(0.0, setup);
     } catch (const json::exception& e) {
         return make_error(ErrorCode::kParse, "trace: {}", e.what());
     }

@@ -29,6 +29,7 @@ struct SimProvider {
     double join_s = 0;    // it registers at this time
     double fail_s = -1;   // kill -9 at this time (< 0: never): its unit is lost, its lease expires
     double leave_s = -1;  // asks to stop at this time (< 0: never): finishes its unit, leaves
+    bool has_scene = false;  // it loaded the scene already (it ran the analysis unit)
 };
 
 struct SimOptions {
@@ -71,7 +72,9 @@ struct SimTrace {
     std::vector<double> speeds;      // of the providers that rendered them, in first-use order
     double measured_makespan_s = 0;  // first render lease to last render result
     double unit_overhead_s = 0;      // median per-unit time besides rendering, measured
-    double scene_setup_s = 0;        // median extra time of a provider's first unit
+    double scene_setup_s = 0;        // the longest extra time of a first unit (scene load, BVH)
+    int analysis_provider = -1;      // index in `speeds` of who ran the analysis unit, or -1
+    bool had_analysis = false;       // a MAgArRO project: one provider loaded the scene early
 };
 // Builds a trace from the three JSON answers; errors name the field.
 Result<SimTrace> trace_from_json(const json& project, const json& units, const json& providers);

@@ -171,6 +171,45 @@ TEST(SimulateTest, TraceGivesWorkFromMeasuredSecondsAndTheOverhead) {
     EXPECT_NE(refused.error().message.find("'ghost'"), std::string::npos);
 }
 
+TEST(SimulateTest, ProviderThatRanTheAnalysisHasTheSceneAlready) {
+    json project = {{"settings", {{"width", 16}, {"height", 16}, {"partition", "magarro"}}}};
+    auto unit = [](int id, const char* kind, const char* prov, int64_t leased, int64_t finished,
+                   double render) {
+        return json{{"id", id},
+                    {"kind", kind},
+                    {"state", "done"},
+                    {"frame", 0},
+                    {"core", {0, 0, 16, 16}},
+                    {"region", {0, 0, 16, 16}},
+                    {"render_seconds", render},
+                    {"provider_id", prov},
+                    {"leased_ms", leased},
+                    {"finished_ms", finished}};
+    };
+    // The analysis (on "a") took 0.3 s more than its render: the scene load. b's first unit too.
+    json units = {{"units",
+                   {unit(1, "analysis", "a", 0, 400, 0.1), unit(2, "render", "a", 500, 1510, 1.0),
+                    unit(3, "render", "b", 500, 1810, 1.0), unit(4, "render", "a", 1520, 2530, 1.0),
+                    unit(5, "render", "b", 1820, 2830, 1.0)}}};
+    json providers = {
+        {"providers", {{{"id", "a"}, {"speed", 1.0}}, {{"id", "b"}, {"speed", 1.0}}}}};
+    auto t = trace_from_json(project, units, providers);
+    ASSERT_TRUE(t.ok()) << t.error().message;
+    EXPECT_TRUE(t->had_analysis);
+    EXPECT_EQ(t->analysis_provider, 0);
+    EXPECT_EQ(t->tasks.size(), 4u);
+    EXPECT_NEAR(t->scene_setup_s, 0.3, 0.02);
+    SimOptions o;
+    o.latency_s = 0;
+    o.scene_setup_s = t->scene_setup_s;
+    SimProvider a{"a", 1.0}, b{"b", 1.0};
+    a.has_scene = true;
+    auto r = simulate(t->tasks, {a, b}, o);
+    ASSERT_TRUE(r.ok());
+    // b pays the scene setup once; a does not.
+    EXPECT_NEAR(r->makespan_s, 2.0 + t->scene_setup_s, 0.05);
+}
+
 TEST(SimulateTest, PartitionLevelsTileTheFrameAndKeepTheCost) {
     ImportanceMap density(64, 48);
     for (int y = 0; y < 48; ++y)
