@@ -124,10 +124,11 @@ class Agent {
         bc.set_abort_flag(&done);
         int backoff_ms = 250;
         while (!stop_ && !done) {
-            bc.set_bearer_token(token());
+            auto [id, token] = identity();
+            bc.set_bearer_token(token);
+            auto asked = std::chrono::steady_clock::now();
             auto r = bc.request(
-                "POST", fmt::format("/api/v1/providers/{}/cfp?wait={}", id_, o_.poll_seconds),
-                "{}");
+                "POST", fmt::format("/api/v1/providers/{}/cfp?wait={}", id, o_.poll_seconds), "{}");
             if (!r.ok() || (r->status != 200 && r->status != 204)) {
                 if (stop_ || done) break;
                 nap(done, backoff_ms);
@@ -135,7 +136,12 @@ class Agent {
                 continue;
             }
             backoff_ms = 250;
-            if (r->status == 204) continue;
+            if (r->status == 204) {
+                // A server that does not hold long polls (--poll-seconds 0) answers at once.
+                if (std::chrono::steady_clock::now() - asked < std::chrono::milliseconds(100))
+                    nap(done, 500);
+                continue;
+            }
             auto j = parse_json(r->body, "call for proposals");
             if (!j.ok()) continue;
             json bids = json::array();
@@ -163,7 +169,7 @@ class Agent {
             }
             json body = {
                 {"round", j->value("round", int64_t(0))}, {"ready_s", ready}, {"bids", bids}};
-            auto b = bc.post_json(fmt::format("/api/v1/providers/{}/bids", id_), body.dump());
+            auto b = bc.post_json(fmt::format("/api/v1/providers/{}/bids", id), body.dump());
             if (b.ok() && b->status != 200 && b->status != 409)
                 spdlog::warn("bids refused: HTTP {}: {}", b->status, error_message_of(*b));
         }
@@ -206,7 +212,9 @@ class Agent {
             double elapsed =
                 std::chrono::duration<double>(std::chrono::steady_clock::now() - current_start_)
                     .count();
-            ready += std::max(0.0, bid_model_.seconds(current_work_) - elapsed);
+            // A queue unit has no estimate: guess it half done (as long again as it has taken).
+            ready += current_work_ > 0 ? std::max(0.0, bid_model_.seconds(current_work_) - elapsed)
+                                       : elapsed;
         }
         for (const json& a : awards) {
             if (!a.is_number_integer()) continue;
@@ -275,11 +283,16 @@ class Agent {
     bool register_with_backoff() {
         int backoff_ms = 250;
         while (!stop_) {
-            json body = {{"name", o_.name}, {"threads", o_.threads}, {"speed", speed_}};
+            // The threads we really render with (0 means all), which the Analyst divides our
+            // speed by to turn CPU time into work.
+            int threads = o_.threads > 0 ? o_.threads
+                                         : int(std::max(1u, std::thread::hardware_concurrency()));
+            json body = {{"name", o_.name}, {"threads", threads}, {"speed", speed_}};
             auto r = client_.post_json("/api/v1/providers", body.dump());
             if (r.ok() && r->status == 201) {
                 auto j = parse_json(r->body, "registration");
                 if (j.ok() && j->contains("id") && j->contains("token")) {
+                    std::lock_guard<std::mutex> lock(identity_mutex_);
                     id_ = (*j)["id"].get<std::string>();
                     token_cache_ = (*j)["token"].get<std::string>();
                     client_.set_bearer_token(token_cache_);
@@ -518,13 +531,22 @@ class Agent {
         }
     }
 
-    std::string token() const { return token_cache_; }
+    std::string token() const {
+        std::lock_guard<std::mutex> lock(identity_mutex_);
+        return token_cache_;
+    }
+    // The id and token, read together (the bidder thread runs while we may register again).
+    std::pair<std::string, std::string> identity() const {
+        std::lock_guard<std::mutex> lock(identity_mutex_);
+        return {id_, token_cache_};
+    }
 
     ProviderOptions o_;
     const std::atomic<bool>& stop_;
     HttpClient client_;
     std::string id_;
     std::string token_cache_;
+    mutable std::mutex identity_mutex_;  // guards id_ and token_cache_ against the bidder
     int lease_seconds_ = 30;
     double speed_ = 0;
     std::unique_ptr<Renderer> renderer_;

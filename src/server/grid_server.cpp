@@ -228,6 +228,8 @@ struct GridServer::Impl {
         std::mutex timer_mutex;  // a timer is not safe to arm and cancel from two threads at once
         std::list<std::shared_ptr<Waiter>>* list = nullptr;  // waiters or cfp_waiters
         bool done = false;
+        bool offering = false;     // a thread is leasing for this waiter
+        bool offer_again = false;  // work came meanwhile: that thread tries again
     };
     std::mutex waiters_mutex;
     std::list<std::shared_ptr<Waiter>> waiters;
@@ -236,6 +238,7 @@ struct GridServer::Impl {
     std::unique_ptr<boost::asio::steady_timer> round_timer;
     std::mutex round_timer_mutex;
     std::deque<int64_t> analysis_queue;  // analysis units whose result awaits the Analyst
+    std::set<int64_t> analysis_pending;
 
     // Composition runs off the io threads.
     std::mutex compose_mutex;
@@ -245,6 +248,7 @@ struct GridServer::Impl {
     std::thread compose_thread;
     bool stopping = false;
     int port = 0;
+    int64_t ticks = 0;
 
     explicit Impl(const ServerOptions& o)
         : options(o), http(HttpServerOptions{o.threads, size_t(1) << 30, 300}) {}
@@ -336,15 +340,37 @@ struct GridServer::Impl {
     // Hands work to waiting providers (after a submit, a requeue, or a timer tick).
     // Offers a waiting provider work; false when there is none for it.
     bool offer_work(const std::shared_ptr<Waiter>& w) {
-        auto a = try_lease(w->provider_id);
+        // One offer at a time per waiter: two threads waking it must not lease two units.
+        {
+            std::lock_guard<std::mutex> lock(waiters_mutex);
+            if (w->done) return true;
+            if (w->offering) {
+                w->offer_again = true;  // the thread at it tries once more before giving up
+                return true;
+            }
+            w->offering = true;
+        }
+        Result<std::optional<WorkAssignment>> a = std::optional<WorkAssignment>();
+        for (;;) {
+            a = try_lease(w->provider_id);
+            std::lock_guard<std::mutex> lock(waiters_mutex);
+            if (a.ok() && !a->has_value() && w->offer_again && !w->done) {
+                w->offer_again = false;
+                continue;
+            }
+            w->offering = false;
+            w->offer_again = false;
+            break;
+        }
         if (!a.ok()) {
             finish_waiter(w, HttpResponse::from_error(a.error()));
             return true;  // answered; others may still be served
         }
         if (!a->has_value()) return false;
         if (!finish_waiter(w, ok_json(to_json(**a)))) {
-            // The waiter timed out meanwhile: hand the unit back at once.
-            (void)store->release_provider_units(w->provider_id);
+            // The waiter timed out meanwhile: hand this unit (only this one) back at once.
+            (void)store->release_lease((*a)->unit_id, (*a)->lease);
+            boost::asio::post(http.io(), [this] { on_units_changed(); });
         }
         return true;
     }
@@ -497,6 +523,8 @@ struct GridServer::Impl {
                     analysis_queue.pop_front();
                     lock.unlock();
                     run_analyst(unit);
+                    std::lock_guard<std::mutex> done(compose_mutex);
+                    analysis_pending.erase(unit);
                     continue;
                 }
                 id = compose_queue.front();
@@ -515,8 +543,22 @@ struct GridServer::Impl {
 
     void schedule_analyst(int64_t unit_id) {
         std::lock_guard<std::mutex> lock(compose_mutex);
+        if (!analysis_pending.insert(unit_id).second) return;
         analysis_queue.push_back(unit_id);
         compose_cv.notify_one();
+    }
+
+    // Analysis results not planned yet (a restart, or a store error in the Analyst): planned now.
+    void resume_analyses() {
+        auto projects = store->list_projects();
+        if (!projects.ok()) return;
+        for (const ProjectRecord& p : *projects) {
+            if (is_final(p.state)) continue;
+            auto units = store->list_units(p.id);
+            if (units.ok() && units->size() == 1 && (*units)[0].kind == UnitKind::kAnalysis &&
+                (*units)[0].state == UnitState::kDone)
+                schedule_analyst((*units)[0].id);
+        }
     }
 
     // The Analyst: plans a project's render units from its analysis unit's result.
@@ -691,6 +733,7 @@ struct GridServer::Impl {
             wake_waiters();
         }
         on_awards(scheduler->close_if_due(now()));
+        if (++ticks % 20 == 0) resume_analyses();  // every 10 s
         tick_timer->expires_after(std::chrono::milliseconds(500));
         tick_timer->async_wait([this](const boost::system::error_code& ec) {
             if (!ec) tick();
@@ -724,6 +767,7 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
     // Agents ask for proposals at least every poll and heartbeat while they render.
     so.agent_window_ms = int64_t(options.poll_seconds + 5) * 1000;
     so.board.bid_window_ms = options.bid_window_ms;
+    so.board.award_timeout_ms = 2 * so.lease_ms;
     s->impl_->scheduler = std::make_unique<Scheduler>(*s->impl_->store, so);
     s->impl_->add_routes();
     return s;
@@ -741,16 +785,7 @@ Result<int> GridServer::start() {
         for (const std::string& id : *pending) m.schedule_compose(id);
     m.tick_timer = std::make_unique<boost::asio::steady_timer>(m.http.io());
     m.round_timer = std::make_unique<boost::asio::steady_timer>(m.http.io());
-    // Analysis results that arrived before a restart but were not planned yet.
-    auto projects = m.store->list_projects();
-    if (projects.ok())
-        for (const ProjectRecord& p : *projects) {
-            if (is_final(p.state)) continue;
-            auto units = m.store->list_units(p.id);
-            if (units.ok() && units->size() == 1 && (*units)[0].kind == UnitKind::kAnalysis &&
-                (*units)[0].state == UnitState::kDone)
-                m.schedule_analyst((*units)[0].id);
-        }
+    m.resume_analyses();
     m.tick();
     m.http.start();
     return m.port;
@@ -1040,6 +1075,11 @@ void GridServer::Impl::add_routes() {
             if (!p.ok()) return respond(HttpResponse::from_error(p.error()));
             auto j = parse_json(req.body.empty() ? "{}" : req.body, "request body");
             if (!j.ok()) return respond(HttpResponse::from_error(j.error()));
+            if (!j->is_object() || (j->contains("speed") && !(*j)["speed"].is_number()) ||
+                (j->contains("unit_id") && !(*j)["unit_id"].is_number_integer()) ||
+                (j->contains("lease") && !(*j)["lease"].is_string()))
+                return respond(bad_request(
+                    "expected {\"speed\": number, \"unit_id\": integer, \"lease\": string}"));
             (void)store->touch_provider(p->id, now(), j->value("speed", 0.0));
             scheduler->touch(p->id, now());
             json out = {{"ok", true}};
@@ -1056,6 +1096,18 @@ void GridServer::Impl::add_routes() {
         if (!p.ok()) return respond(HttpResponse::from_error(p.error()));
         auto n = store->release_provider_units(p->id);
         (void)store->set_provider_left(p->id, true);
+        // Its parked calls for proposals end first, so none of them counts it in again.
+        std::vector<std::shared_ptr<Waiter>> parked;
+        {
+            std::lock_guard<std::mutex> lock(waiters_mutex);
+            for (auto& w : cfp_waiters)
+                if (w->provider_id == p->id) parked.push_back(w);
+        }
+        for (auto& w : parked) {
+            HttpResponse none;
+            none.status = 204;
+            finish_waiter(w, none);
+        }
         std::vector<int64_t> orphans = scheduler->unsubscribe(p->id);
         spdlog::info("provider {} left ({} award(s) auctioned again)", p->id, orphans.size());
         respond(ok_json({{"released", n.ok() ? *n : 0}, {"orphaned_awards", orphans.size()}}));
@@ -1080,6 +1132,7 @@ void GridServer::Impl::add_routes() {
         auto p = authenticate(req, req.params["id"]);
         if (!p.ok()) return respond(HttpResponse::from_error(p.error()));
         (void)store->touch_provider(p->id, now(), 0);
+        scheduler->subscribe(p->id, now());  // asking for proposals is what subscribes an agent
         if (auto r = scheduler->call_for(p->id, now())) {
             respond(ok_json(round_json(*r, p->id)));
             arm_round_timer();

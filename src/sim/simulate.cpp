@@ -118,8 +118,12 @@ class Simulation {
                                   "the project cannot finish: at {:.1f} s every provider has "
                                   "failed or left with {} unit(s) not done",
                                   now_, int(tasks_.size()) - result_.units);
-            if (now_ > 1e8)
-                return make_error(ErrorCode::kInternal, "the simulation ran past 10^8 s");
+            if (e.type == EventType::kTick && now_ - last_progress_ > 3600)
+                return make_error(ErrorCode::kInvalidArgument,
+                                  "the project made no progress for an hour of simulated time "
+                                  "at {:.1f} s ({} of {} unit(s) done): no provider may take "
+                                  "what is left",
+                                  now_, result_.units, int(tasks_.size()));
         }
         result_.makespan_s = last_result_ - first_lease_;
         result_.finished_s = last_result_;
@@ -159,6 +163,7 @@ class Simulation {
                 r.created_ms = r.last_seen_ms = to_ms(now_);
                 YAFRID_TRY(store_.create_provider(r));
                 p->joined = true;
+                last_progress_ = now_;  // a newcomer may take what nobody could
                 if (options_.auction) scheduler_.subscribe(p->spec.name, to_ms(now_));
                 push(now_ + options_.latency_s, EventType::kRequest, e.provider);
                 break;
@@ -174,7 +179,7 @@ class Simulation {
                 if (!c.ok()) return c.error();
                 if (c->outcome == CompleteOutcome::kAccepted) {
                     ++result_.units;
-                    last_result_ = now_;
+                    last_result_ = last_progress_ = now_;
                 }
                 if (c->project_ready) done_ = true;
                 ++p->result.units;
@@ -331,6 +336,7 @@ class Simulation {
     int64_t next_seq_ = 0, next_lease_ = 0, next_render_ = 0;
     int64_t watched_deadline_ = -1;
     double now_ = 0, first_lease_ = 0, last_result_ = 0;
+    double last_progress_ = 0;  // the last accepted result (or the start)
     bool done_ = false;
     SimResult result_;
 };

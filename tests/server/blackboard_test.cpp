@@ -7,11 +7,7 @@ namespace yafrid {
 namespace {
 
 AuctionTask task(int64_t unit, double work) {
-    AuctionTask t;
-    t.unit_id = unit;
-    t.project_id = "p";
-    t.work = work;
-    return t;
+    return AuctionTask{unit, std::string("p"), work, 0, 0, std::string()};
 }
 
 // Each agent bids work / speed for every task offered, on top of `ready` seconds of backlog.
@@ -139,16 +135,87 @@ TEST(BlackboardTest, LeavingOrSilentAgentsAwardsAreOrphansAuctionedAgain) {
 }
 
 TEST(BlackboardTest, ExcludedAgentIsNeitherOfferedNorAwardedTheTask) {
-    Blackboard board;
+    BlackboardOptions o;
+    o.awards_ahead = 2;
+    Blackboard board(o);
     board.subscribe("a", 0);
+    board.subscribe("b", 0);
     board.post(task(1, 1.0));
+    board.post(task(2, 0.5));
     board.exclude(1, "a");
     ASSERT_TRUE(board.open_round(0));
-    EXPECT_FALSE(board.call_for("a").has_value());
-    BidSet b{"a", board.round()->id, 0, {Bid{1, 1.0}}};
-    ASSERT_TRUE(board.bid(b).ok());
-    EXPECT_TRUE(board.close_round_if_due(0).empty());
+    auto r = board.call_for("a");
+    ASSERT_TRUE(r.has_value());
+    ASSERT_EQ(r->tasks.size(), 1u);  // only the task it may take
+    EXPECT_EQ(r->tasks[0].unit_id, 2);
+    // a bids for both anyway, much faster than b: it still cannot win task 1.
+    ASSERT_TRUE(board.bid(BidSet{"a", board.round()->id, 0, {Bid{1, 0.1}, Bid{2, 0.1}}}).ok());
+    ASSERT_TRUE(board.bid(BidSet{"b", board.round()->id, 0, {Bid{1, 5.0}}}).ok());
+    std::vector<Award> awards = board.close_round_if_due(0);
+    ASSERT_EQ(awards.size(), 2u);
+    EXPECT_EQ(awards[0].unit_id, 1);
+    EXPECT_EQ(awards[0].agent, "b");
+    EXPECT_EQ(awards[1].agent, "a");
+}
+
+TEST(BlackboardTest, TasksNoAgentMayTakeDoNotBlockTheOthers) {
+    Blackboard board;
+    board.subscribe("a", 0);
+    // Five costly tasks of a project that blocklisted a, then a cheap one a may take.
+    for (int i = 1; i <= 5; ++i) {
+        board.post(task(i, 10.0));
+        board.exclude(i, "a");
+    }
+    board.post(task(6, 1.0));
+    ASSERT_TRUE(board.open_round(0));
+    auto r = board.call_for("a");
+    ASSERT_TRUE(r.has_value());
+    ASSERT_EQ(r->tasks.size(), 1u);
+    EXPECT_EQ(r->tasks[0].unit_id, 6);
+    // With nothing it may take, no round opens for it at all.
+    Blackboard only_excluded;
+    only_excluded.subscribe("a", 0);
+    only_excluded.post(task(1, 1.0));
+    only_excluded.exclude(1, "a");
+    EXPECT_FALSE(only_excluded.open_round(0));
+}
+
+TEST(BlackboardTest, HigherPriorityProjectsAreAuctionedFirst) {
+    Blackboard board;
+    board.subscribe("a", 0);
+    AuctionTask cheap_urgent = task(1, 1.0);
+    cheap_urgent.priority = 10;
+    board.post(task(2, 50.0));
+    board.post(cheap_urgent);
+    ASSERT_TRUE(board.open_round(0));
+    EXPECT_EQ(board.call_for("a")->tasks[0].unit_id, 1);
+}
+
+TEST(BlackboardTest, AwardsNotTakenInTimeAreAuctionedAgain) {
+    BlackboardOptions o;
+    o.award_timeout_ms = 1000;
+    Blackboard board(o);
+    board.subscribe("a", 0);
+    board.post(task(1, 1.0));
+    ASSERT_TRUE(board.open_round(0));
+    ASSERT_TRUE(board.bid(bids_for(*board.call_for("a"), "a", 1.0)).ok());
+    ASSERT_EQ(board.close_round_if_due(0).size(), 1u);
+    EXPECT_TRUE(board.expire_awards(1000).empty());
+    EXPECT_EQ(board.expire_awards(1001), std::vector<int64_t>{1});
+    EXPECT_TRUE(board.awards_of("a").empty());
     EXPECT_EQ(board.open_tasks(), 1u);
+}
+
+TEST(BlackboardTest, ProviderThatDoesNotBidTakesWhatIsOpen) {
+    Blackboard board;
+    board.post(task(1, 1.0));
+    board.post(task(2, 3.0));
+    board.exclude(2, "q");
+    auto t = board.take_open("q");
+    ASSERT_TRUE(t.has_value());
+    EXPECT_EQ(t->unit_id, 1);  // 2 is costlier, but q may not take it
+    EXPECT_FALSE(board.holds(1));
+    EXPECT_FALSE(board.take_open("q").has_value());
 }
 
 TEST(BlackboardTest, BadBidsAreRefusedWithTheReason) {

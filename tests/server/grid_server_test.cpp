@@ -195,6 +195,12 @@ TEST_F(GridServerTest, BadRequestsGetJsonErrorsAndChangeNothing) {
     EXPECT_EQ(r.status, 400);
     EXPECT_NE(json::parse(r.body)["error"]["message"].get<std::string>().find("malformed JSON"),
               std::string::npos);
+    // A heartbeat with fields of the wrong type.
+    auto hb = register_provider("typed");
+    r = as_provider(hb, "POST", fmt::format("/api/v1/providers/{}/heartbeat", hb.first),
+                    R"({"unit_id": "seven", "lease": 3})");
+    EXPECT_EQ(r.status, 400);
+    EXPECT_NE(r.body.find("unit_id"), std::string::npos) << r.body;
     // A blob whose content does not match its announced hash.
     r = call("PUT", "/api/v1/blobs/" + sha256_hex("something else"), "data",
              "application/octet-stream");
@@ -353,13 +359,17 @@ TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
     EXPECT_EQ(picture.status, 200);
     EXPECT_EQ(picture.body.substr(1, 3), "PNG");
 
-    // Auctioned tasks are not in the queue: a provider that never bids gets nothing.
-    EXPECT_EQ(as_provider(queue_only, "POST",
-                          fmt::format("/api/v1/providers/{}/work?wait=0", queue_only.first))
-                  .status,
-              204);
-    std::map<std::string, int> won;
     std::set<int64_t> rendered;
+    // A provider that never bids still takes a task no agent has won (here none has bid yet), so
+    // that auctioned projects are rendered without agents too.
+    auto taken = as_provider(queue_only, "POST",
+                             fmt::format("/api/v1/providers/{}/work?wait=0", queue_only.first));
+    ASSERT_EQ(taken.status, 200) << taken.body;
+    json taken_unit = json::parse(taken.body);
+    EXPECT_EQ(taken_unit["kind"], "render");
+    rendered.insert(taken_unit["unit_id"].get<int64_t>());
+    EXPECT_EQ(upload_tile(queue_only, taken_unit).status, 200);
+    std::map<std::string, int> won;
     for (int round = 0; round < 100 && project(p["id"])["units_done"] < planned["units_total"];
          ++round) {
         // Both agents answer the call for proposals: duration = work / speed.
@@ -447,9 +457,21 @@ TEST_F(GridServerTest, LeavingAgentsAwardsAreAuctionedAgain) {
     ASSERT_EQ(board["agents"].size(), 1u) << board.dump();
     EXPECT_EQ(board["agents"][0]["id"], a.first);
     EXPECT_EQ(board["agents"][0]["awards"], awards);
-    // a leaves before starting its award: the task is auctioned again, and b wins it.
+    // a leaves before starting its award (with a call for proposals still parked, as its bidder
+    // thread leaves one): the task is auctioned again, and b wins it.
+    std::thread parked([&] {
+        HttpClient other(client_->base_url(), 10);
+        other.set_bearer_token(a.second);
+        auto r =
+            other.request("POST", fmt::format("/api/v1/providers/{}/cfp?wait=1", a.first), "{}");
+        EXPECT_TRUE(r.ok() && r->status == 204);
+    });
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
     auto leave = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/leave", a.first));
     EXPECT_EQ(json::parse(leave.body)["orphaned_awards"], 1);
+    parked.join();
+    // The parked request was answered at the goodbye and did not subscribe a again.
+    EXPECT_EQ(json::parse(call("GET", "/api/v1/blackboard").body)["agents"].size(), 0u);
     bool b_won = false;
     for (int i = 0; i < 20 && !b_won; ++i) {
         auto cfp = as_provider(b, "POST", fmt::format("/api/v1/providers/{}/cfp?wait=0", b.first));

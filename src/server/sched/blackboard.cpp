@@ -17,6 +17,7 @@ std::vector<int64_t> Blackboard::unsubscribe(const std::string& agent) {
         for (int64_t unit : it->second) {
             where_[unit] = Place::kOpen;
             open_.insert(unit);
+            awarded_at_.erase(unit);
             orphans.push_back(unit);
         }
         awards_.erase(it);
@@ -49,6 +50,7 @@ void Blackboard::withdraw(int64_t unit_id) {
     if (it->second == Place::kAwarded) {
         for (auto& [agent, units] : awards_)
             units.erase(std::remove(units.begin(), units.end(), unit_id), units.end());
+        awarded_at_.erase(unit_id);
     }
     if (it->second == Place::kRound && round_) {
         auto& ts = round_->tasks;
@@ -78,6 +80,21 @@ int Blackboard::room_of(const std::string& agent) const {
     return std::max(0, options_.awards_ahead - held);
 }
 
+bool Blackboard::may_take(int64_t unit, const std::string& agent) const {
+    auto ex = excluded_.find(unit);
+    return ex == excluded_.end() || !ex->second.count(agent);
+}
+
+std::vector<int64_t> Blackboard::open_in_order() const {
+    std::vector<int64_t> order(open_.begin(), open_.end());
+    std::stable_sort(order.begin(), order.end(), [&](int64_t a, int64_t b) {
+        const AuctionTask &x = tasks_.at(a), &y = tasks_.at(b);
+        if (x.priority != y.priority) return x.priority > y.priority;
+        return x.work > y.work;  // ties keep unit order (the queue's order)
+    });
+    return order;
+}
+
 std::vector<std::string> Blackboard::agents_with_room() const {
     std::vector<std::string> out;
     for (const auto& [agent, seen] : agents_)
@@ -94,12 +111,17 @@ bool Blackboard::open_round(int64_t now_ms) {
     for (const std::string& a : bidders) room += size_t(room_of(a));
     // A few tasks per free place: enough for the bids to spread the costly ones, few enough that
     // the cheap tail stays on the board for whoever frees up first.
-    size_t count = std::min(open_.size(), std::max<size_t>(4, 2 * room));
-    std::vector<int64_t> order(open_.begin(), open_.end());
-    std::stable_sort(order.begin(), order.end(), [&](int64_t a, int64_t b) {
-        return tasks_.at(a).work > tasks_.at(b).work;  // ties keep unit order (the queue's order)
-    });
-    order.resize(count);
+    size_t count = std::max<size_t>(4, 2 * room);
+    // Only tasks some agent with room may take: a project that blocklisted every bidder must not
+    // fill the rounds and starve the others.
+    std::vector<int64_t> order;
+    for (int64_t unit : open_in_order()) {
+        if (order.size() >= count) break;
+        bool someone = false;
+        for (const std::string& a : bidders) someone = someone || may_take(unit, a);
+        if (someone) order.push_back(unit);
+    }
+    if (order.empty()) return false;
     Round r;
     r.id = next_round_++;
     r.deadline_ms = now_ms + options_.bid_window_ms;
@@ -119,10 +141,8 @@ std::optional<Blackboard::Round> Blackboard::call_for(const std::string& agent) 
     Round r;
     r.id = round_->id;
     r.deadline_ms = round_->deadline_ms;
-    for (const AuctionTask& t : round_->tasks) {
-        auto ex = excluded_.find(t.unit_id);
-        if (ex == excluded_.end() || !ex->second.count(agent)) r.tasks.push_back(t);
-    }
+    for (const AuctionTask& t : round_->tasks)
+        if (may_take(t.unit_id, agent)) r.tasks.push_back(t);
     if (r.tasks.empty()) return std::nullopt;
     return r;
 }
@@ -160,10 +180,8 @@ std::vector<Award> Blackboard::close_round_if_due(int64_t now_ms) {
     for (const auto& [agent, seen] : agents_) {
         if (round_bids_.count(agent) || room_of(agent) <= 0) continue;
         bool eligible = false;
-        for (const AuctionTask& t : round_->tasks) {
-            auto ex = excluded_.find(t.unit_id);
-            if (ex == excluded_.end() || !ex->second.count(agent)) eligible = true;
-        }
+        for (const AuctionTask& t : round_->tasks)
+            eligible = eligible || may_take(t.unit_id, agent);
         if (eligible) everyone = false;
     }
     if (!everyone && now_ms < round_->deadline_ms) return awards;
@@ -176,9 +194,7 @@ std::vector<Award> Blackboard::close_round_if_due(int64_t now_ms) {
         const std::string* best = nullptr;
         double best_finish = 0, best_duration = 0;
         for (const auto& [agent, b] : round_bids_) {
-            if (room[agent] <= 0 || !agents_.count(agent)) continue;
-            auto ex = excluded_.find(t.unit_id);
-            if (ex != excluded_.end() && ex->second.count(agent)) continue;
+            if (room[agent] <= 0 || !agents_.count(agent) || !may_take(t.unit_id, agent)) continue;
             for (const Bid& bid : b.bids) {
                 if (bid.unit_id != t.unit_id) continue;
                 double finish = b.ready_s + extra[agent] + bid.duration_s;
@@ -199,6 +215,7 @@ std::vector<Award> Blackboard::close_round_if_due(int64_t now_ms) {
         --room[*best];
         where_[t.unit_id] = Place::kAwarded;
         awards_[*best].push_back(t.unit_id);
+        awarded_at_[t.unit_id] = now_ms;
         awards.push_back(Award{t.unit_id, *best, best_finish, round_->id});
     }
     round_.reset();
@@ -206,11 +223,36 @@ std::vector<Award> Blackboard::close_round_if_due(int64_t now_ms) {
     return awards;
 }
 
+std::vector<int64_t> Blackboard::expire_awards(int64_t now_ms) {
+    std::vector<int64_t> expired;
+    for (const auto& [unit, at] : awarded_at_)
+        if (at < now_ms - options_.award_timeout_ms) expired.push_back(unit);
+    for (int64_t unit : expired) {
+        for (auto& [agent, units] : awards_)
+            units.erase(std::remove(units.begin(), units.end(), unit), units.end());
+        awarded_at_.erase(unit);
+        where_[unit] = Place::kOpen;
+        open_.insert(unit);
+    }
+    return expired;
+}
+
+std::optional<AuctionTask> Blackboard::take_open(const std::string& provider) {
+    for (int64_t unit : open_in_order()) {
+        if (!may_take(unit, provider)) continue;
+        AuctionTask t = tasks_.at(unit);
+        open_.erase(unit);
+        excluded_.erase(unit);
+        tasks_.erase(unit);
+        where_.erase(unit);
+        return t;
+    }
+    return std::nullopt;
+}
+
 Blackboard::Snapshot Blackboard::snapshot() const {
     Snapshot snap;
-    snap.open.assign(open_.begin(), open_.end());
-    std::stable_sort(snap.open.begin(), snap.open.end(),
-                     [&](int64_t a, int64_t b) { return tasks_.at(a).work > tasks_.at(b).work; });
+    snap.open = open_in_order();
     snap.round = round_;
     for (const auto& [agent, bids] : round_bids_) snap.round_bidders.push_back(agent);
     for (const auto& [agent, seen] : agents_) {
@@ -225,6 +267,7 @@ std::optional<int64_t> Blackboard::take_award(const std::string& agent) {
     if (it == awards_.end() || it->second.empty()) return std::nullopt;
     int64_t unit = it->second.front();
     it->second.erase(it->second.begin());
+    awarded_at_.erase(unit);
     excluded_.erase(unit);
     tasks_.erase(unit);
     where_.erase(unit);

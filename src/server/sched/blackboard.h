@@ -20,6 +20,7 @@ struct AuctionTask {
     std::string project_id;
     double work = 0;    // estimated benchmark Mpaths at the planned parameters
     int pixels = 0;     // pixels the unit renders
+    int priority = 0;   // the project's: higher first, then costlier first
     std::string offer;  // what agents need to bid and tune (JSON: params, complexity, size, ...)
 };
 
@@ -52,6 +53,9 @@ struct BlackboardOptions {
     // agents that finish early (estimates are estimates); at least one keeps an agent from idling
     // between its tasks.
     int awards_ahead = 1;
+    // An award not taken (leased) within this time goes back on the board: its agent is busy
+    // with something that takes longer than it said, or cannot reach us.
+    int64_t award_timeout_ms = 60000;
 };
 
 class Blackboard {
@@ -84,7 +88,8 @@ class Blackboard {
     size_t open_tasks() const { return open_.size(); }
 
     // Opens a round when none is open, tasks wait and some agent has room for an award. The round
-    // offers the costliest waiting tasks first (longest-processing-time order), a few per agent.
+    // offers, of the tasks some agent with room may take, those of the highest project priority
+    // and, among them, the costliest first (longest-processing-time order), a few per agent.
     // Returns whether a round is open after the call.
     bool open_round(int64_t now_ms);
     const std::optional<Round>& round() const { return round_; }
@@ -109,6 +114,12 @@ class Blackboard {
     };
     Snapshot snapshot() const;
 
+    // Awards older than award_timeout_ms go back on the board (returned: the units).
+    std::vector<int64_t> expire_awards(int64_t now_ms);
+    // For a provider that does not bid: the first open task it may take, in round order, taken
+    // off the board (so that a project is rendered even when no agent bids for it).
+    std::optional<AuctionTask> take_open(const std::string& provider);
+
     // The agent's oldest award, taken off the board (the caller leases it).
     std::optional<int64_t> take_award(const std::string& agent);
     std::vector<int64_t> awards_of(const std::string& agent) const;
@@ -116,6 +127,9 @@ class Blackboard {
   private:
     enum class Place { kOpen, kRound, kAwarded };
     int room_of(const std::string& agent) const;
+    bool may_take(int64_t unit, const std::string& agent) const;
+    // Open tasks in round order: priority, then work, then unit id.
+    std::vector<int64_t> open_in_order() const;
     std::vector<std::string> agents_with_room() const;
 
     // Blackboard Private Members
@@ -126,6 +140,7 @@ class Blackboard {
     std::set<int64_t> open_;
     std::map<int64_t, std::set<std::string>> excluded_;
     std::map<std::string, std::vector<int64_t>> awards_;  // agent -> units won, oldest first
+    std::map<int64_t, int64_t> awarded_at_;               // unit -> when it was won
     std::optional<Round> round_;
     std::map<std::string, BidSet> round_bids_;
     int64_t next_round_ = 1;

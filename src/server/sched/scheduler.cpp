@@ -1,6 +1,7 @@
 // The Distributor's scheduling decisions (see scheduler.h).
 #include "server/sched/scheduler.h"
 
+#include <map>
 #include <set>
 
 namespace yafrid {
@@ -20,7 +21,22 @@ Result<std::optional<UnitRecord>> Scheduler::next_unit(const std::string& provid
         if (u->has_value()) return u;
         // Cancelled, failed, or taken meanwhile, or the project blocklisted this agent: next.
     }
-    return store_.lease_next_unit(provider_id, lease, now_ms, options_.lease_ms);
+    auto queued = store_.lease_next_unit(provider_id, lease, now_ms, options_.lease_ms);
+    if (!queued.ok() || queued->has_value()) return queued;
+    // A provider that does not bid takes what the agents have not won, so that an auctioned
+    // project is rendered even when no agent takes part.
+    for (;;) {
+        std::optional<AuctionTask> open;
+        {
+            std::lock_guard<std::mutex> lock(mu_);
+            if (board_.subscribed(provider_id)) break;
+            open = board_.take_open(provider_id);
+        }
+        if (!open) break;
+        auto u = store_.lease_unit(open->unit_id, provider_id, lease, now_ms, options_.lease_ms);
+        if (!u.ok() || u->has_value()) return u;
+    }
+    return std::optional<UnitRecord>();
 }
 
 Result<int> Scheduler::tick(int64_t now_ms) {
@@ -37,19 +53,35 @@ Status Scheduler::refresh(int64_t now_ms) {
 
 Status Scheduler::refresh_locked(int64_t now_ms) {
     (void)board_.expire_agents(now_ms, options_.agent_window_ms);
+    (void)board_.expire_awards(now_ms);
     auto queued = store_.queued_auction_units();
     if (!queued.ok()) return queued.error();
+    auto blocklist = store_.blocklist();
+    if (!blocklist.ok()) return blocklist.error();
+    std::map<std::string, std::vector<std::string>> blocked;  // project -> providers
+    for (const auto& [project, provider] : *blocklist) blocked[project].push_back(provider);
+    std::map<std::string, int> priority;
     std::set<int64_t> still;
     for (const UnitRecord& u : *queued) {
         still.insert(u.id);
-        if (board_.holds(u.id)) continue;
-        AuctionTask t;
-        t.unit_id = u.id;
-        t.project_id = u.project_id;
-        t.work = u.work;
-        t.pixels = u.region.width() * u.region.height();
-        t.offer = u.params_json;
-        board_.post(t);
+        if (!board_.holds(u.id)) {
+            if (!priority.count(u.project_id)) {
+                auto p = store_.get_project(u.project_id);
+                priority[u.project_id] = p.ok() && p->has_value() ? (*p)->priority : 0;
+            }
+            AuctionTask t;
+            t.unit_id = u.id;
+            t.project_id = u.project_id;
+            t.work = u.work;
+            t.pixels = u.region.width() * u.region.height();
+            t.priority = priority[u.project_id];
+            t.offer = u.params_json;
+            board_.post(t);
+        }
+        // Providers the project blocklisted neither get the task offered nor win it.
+        auto b = blocked.find(u.project_id);
+        if (b != blocked.end())
+            for (const std::string& provider : b->second) board_.exclude(u.id, provider);
     }
     for (int64_t unit : board_.held_units())
         if (!still.count(unit)) board_.withdraw(unit);
@@ -74,23 +106,8 @@ std::vector<int64_t> Scheduler::unsubscribe(const std::string& agent) {
 
 std::optional<Blackboard::Round> Scheduler::call_for(const std::string& agent, int64_t now_ms) {
     std::lock_guard<std::mutex> lock(mu_);
-    board_.subscribe(agent, now_ms);
     (void)board_.open_round(now_ms);
-    auto r = board_.call_for(agent);
-    if (!r) return r;
-    // Tasks of projects that blocklisted the agent are not offered to it.
-    std::vector<AuctionTask> offered;
-    for (const AuctionTask& t : r->tasks) {
-        auto listed = store_.is_blocklisted(t.project_id, agent);
-        if (listed.ok() && *listed) {
-            board_.exclude(t.unit_id, agent);
-            continue;
-        }
-        offered.push_back(t);
-    }
-    r->tasks = std::move(offered);
-    if (r->tasks.empty()) return std::nullopt;
-    return r;
+    return board_.call_for(agent);
 }
 
 Result<std::vector<Award>> Scheduler::bid(const BidSet& bids, int64_t now_ms) {

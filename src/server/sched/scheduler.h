@@ -20,16 +20,19 @@ struct SchedulerOptions {
     // gone: its awards are orphans and are auctioned again.
     int64_t agent_window_ms = 60000;
 };
+// (options.board.award_timeout_ms: awards not taken in time are auctioned again.)
 
 class Scheduler {
   public:
     Scheduler(Store& store, SchedulerOptions options) : store_(store), options_(options) {}
 
     // The provider's next unit, leased to it with `lease`: its oldest award that can still be
-    // leased, else the queue's next unit. nullopt when there is nothing for it.
+    // leased, else the queue's next unit, else (for a provider that does not bid) an auctioned
+    // task no agent has won. nullopt when there is nothing for it.
     Result<std::optional<UnitRecord>> next_unit(const std::string& provider_id,
                                                 const std::string& lease, int64_t now_ms);
-    // Expires leases, drops silent agents, posts queued auction units the board does not hold and
+    // Expires leases, drops silent agents and awards not taken in time, posts queued auction
+    // units the board does not hold (excluding the providers their project blocklisted) and
     // withdraws those no longer queued, opens a round if it can. Returns the leases expired.
     Result<int> tick(int64_t now_ms);
     // Brings the board up to date with the store (tick without the expiry).
@@ -40,7 +43,8 @@ class Scheduler {
     // A sign of life (heartbeat) from a provider: keeps it on the board if it is an agent.
     void touch(const std::string& agent, int64_t now_ms);
     std::vector<int64_t> unsubscribe(const std::string& agent);
-    // The call for proposals this agent should answer now, if any (opens a round if it can).
+    // The call for proposals this agent should answer now, if any (opens a round if it can). Only
+    // for subscribed agents: asking does not subscribe.
     std::optional<Blackboard::Round> call_for(const std::string& agent, int64_t now_ms);
     // Records bids, then closes the round if every agent with room has bid.
     Result<std::vector<Award>> bid(const BidSet& bids, int64_t now_ms);

@@ -339,6 +339,8 @@ class SqliteStore final : public Store {
                      const std::string& settings_json, int64_t now_ms) override;
     Result<bool> renew_lease(int64_t unit_id, const std::string& lease,
                              int64_t deadline_ms) override;
+    Result<bool> release_lease(int64_t unit_id, const std::string& lease) override;
+    Result<std::vector<std::pair<std::string, std::string>>> blocklist() override;
     Result<int> expire_leases(int64_t now_ms) override;
     Result<CompleteResult> complete_unit(int64_t unit_id, const std::string& provider_id,
                                          const std::string& result_hash, double render_seconds,
@@ -900,6 +902,30 @@ Result<bool> SqliteStore::renew_lease(int64_t unit_id, const std::string& lease,
                                    deadline_ms, unit_id, lease);
         if (!changed.ok()) return changed.error();
         return *changed > 0;
+    });
+}
+
+Result<bool> SqliteStore::release_lease(int64_t unit_id, const std::string& lease) {
+    constexpr std::string_view op = "release_lease";
+    return locked(op, [&]() -> Result<bool> {
+        Result<int> changed =
+            exec(op,
+                 "UPDATE work_units SET state = 'queued', lease = '', "
+                 "deadline_ms = 0 WHERE id = ? AND state = 'leased' AND lease = ?",
+                 unit_id, lease);
+        if (!changed.ok()) return changed.error();
+        return *changed > 0;
+    });
+}
+
+Result<std::vector<std::pair<std::string, std::string>>> SqliteStore::blocklist() {
+    constexpr std::string_view op = "blocklist";
+    return locked(op, [&]() -> Result<std::vector<std::pair<std::string, std::string>>> {
+        std::vector<std::pair<std::string, std::string>> pairs;
+        YAFRID_TRY(query(
+            op, "SELECT project_id, provider_id FROM blocklist ORDER BY 1, 2",
+            [&](sqlite3_stmt* s) { pairs.emplace_back(column_text(s, 0), column_text(s, 1)); }));
+        return pairs;
     });
 }
 

@@ -166,6 +166,10 @@ class Store {
     // Pushes the deadline of a unit still leased with `lease`; false if the lease moved on.
     virtual Result<bool> renew_lease(int64_t unit_id, const std::string& lease,
                                      int64_t deadline_ms) = 0;
+    // Hands one lease back (the unit goes back to the queue) if it is still held with `lease`.
+    virtual Result<bool> release_lease(int64_t unit_id, const std::string& lease) = 0;
+    // Every (project, provider) pair of the blocklist.
+    virtual Result<std::vector<std::pair<std::string, std::string>>> blocklist() = 0;
     // Units whose lease ran out go back to the queue. Returns how many.
     virtual Result<int> expire_leases(int64_t now_ms) = 0;
     // Stores a result. Any result for a unit that is not done is accepted, even from an expired
