@@ -190,6 +190,7 @@ Status fetch_analysis(HttpClient& client, const std::string& id, const std::stri
 std::string progress_line(const json& p) {
     int total = p.value("units_total", 0), done = p.value("units_done", 0);
     std::string state = p.value("state", "?");
+    if (p.value("phase", "") == "analysis") state = "analysing";  // MAgArRO's analysis unit
     constexpr int kWidth = 30;
     int filled = total > 0 ? done * kWidth / total : 0;
     std::string bar(size_t(filled), '#');

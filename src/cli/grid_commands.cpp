@@ -162,6 +162,7 @@ void add_grid_commands(CLI::App& app) {
                 return set_exit_code(0);
             }
             install_stop_signals();
+            bool shown_prediction = false;
             for (;;) {
                 auto p = get_project(client, *id);
                 if (!p.ok()) return set_exit_code(fail("status", p.error()));
@@ -173,11 +174,23 @@ void add_grid_commands(CLI::App& app) {
                 } else {
                     fmt::print("{}\n", progress_line(*p));
                 }
-                if (state == "failed") fmt::print("error: {}\n", (*p)["error"].get<std::string>());
-                if ((final || !*watch) && !prediction_line(*p).empty())
-                    fmt::print("{}\n", prediction_line(*p));
+                bool tty_line = *watch && isatty(STDOUT_FILENO);
+                if (state == "failed") {
+                    if (tty_line) fmt::print("\n");
+                    fmt::print("error: {}\n", (*p)["error"].get<std::string>());
+                    tty_line = false;
+                }
+                // MAgArRO's prediction as soon as the Analyst has made it, and with its errors
+                // at the end.
+                std::string prediction = prediction_line(*p);
+                if (!prediction.empty() && (!*watch || final || !shown_prediction)) {
+                    if (tty_line) fmt::print("\n");
+                    fmt::print("{}\n", prediction);
+                    shown_prediction = true;
+                    tty_line = false;
+                }
                 if (!*watch || final || g_stop) {
-                    if (*watch && isatty(STDOUT_FILENO) && final) fmt::print("\n");
+                    if (tty_line && final) fmt::print("\n");
                     return set_exit_code(state == "failed" ? 2 : 0);
                 }
                 std::this_thread::sleep_for(std::chrono::milliseconds(500));
