@@ -114,6 +114,10 @@ FuzzyTuner::FuzzyTuner(std::unique_ptr<fl::Engine> engine, std::string path)
     optimization_ = engine_->getInputVariable(kOptimization);
     light_samples_ = engine_->getOutputVariable(kLightSamples);
     recursion_level_ = engine_->getOutputVariable(kRecursionLevel);
+    if (engine_->hasInputVariable(kNeighbours))
+        neighbours_ = engine_->getInputVariable(kNeighbours);
+    if (engine_->hasOutputVariable(kInterpolationBand))
+        interpolation_band_ = engine_->getOutputVariable(kInterpolationBand);
 }
 
 FuzzyTuner::~FuzzyTuner() = default;
@@ -135,6 +139,13 @@ Result<std::unique_ptr<FuzzyTuner>> FuzzyTuner::load(const std::string& fll_path
         if (s.ok()) s = check_input(*engine, kOptimization, 0.0, 5.0);
         if (s.ok()) s = check_output(*engine, kLightSamples);
         if (s.ok()) s = check_output(*engine, kRecursionLevel);
+        // The band's input and output come together or not at all.
+        bool nd = engine->hasInputVariable(kNeighbours);
+        bool ibs = engine->hasOutputVariable(kInterpolationBand);
+        if (s.ok() && nd != ibs)
+            s = make_error(ErrorCode::kParse, "{} and {} must be defined together", kNeighbours,
+                           kInterpolationBand);
+        if (s.ok() && nd) s = check_input(*engine, kNeighbours, 0.0, 1.0);
         if (!s.ok()) return s.error().with_context(where);
         std::string status;
         if (!engine->isReady(&status)) {
@@ -153,22 +164,25 @@ Result<std::unique_ptr<FuzzyTuner>> FuzzyTuner::load_default() {
 }
 
 // FuzzyTuner Evaluation
-TuneFractions FuzzyTuner::fractions(double complexity01, double size01,
-                                    OptimizationLevel level) const {
+TuneFractions FuzzyTuner::fractions(double complexity01, double size01, OptimizationLevel level,
+                                    double neighbours01) const {
     if (level == OptimizationLevel::kNone) return {};
-    double light = fl::nan, recursion = fl::nan;
+    double light = fl::nan, recursion = fl::nan, band = fl::nan;
     try {
         std::lock_guard<std::mutex> lock(mutex_);
         complexity_->setValue(clamp01(complexity01));
         size_->setValue(clamp01(size01));
         optimization_->setValue(level_value(level));
+        if (neighbours_) neighbours_->setValue(clamp01(neighbours01));
         engine_->process();
         light = light_samples_->getValue();
         recursion = recursion_level_->getValue();
+        if (interpolation_band_) band = interpolation_band_->getValue();
     } catch (const std::exception&) {
         // A loaded, ready engine should not throw; if it does, keep the user's settings.
     }
-    return {output_fraction(light), output_fraction(recursion)};
+    double band_fraction = std::isfinite(band) ? std::clamp(band, 0.25, 1.0) : 1.0;
+    return {output_fraction(light), output_fraction(recursion), band_fraction};
 }
 
 TaskParams FuzzyTuner::tune(double complexity01, double size01, OptimizationLevel level,

@@ -33,10 +33,12 @@ struct TaskParams {
     bool operator==(const TaskParams&) const = default;
 };
 
-// The fractions of the user's settings a task keeps, each in [0.5, 1].
+// The fractions of the user's settings a task keeps, each in [0.5, 1], and the fraction of the
+// largest blend band it gets where its parameters differ from a neighbour's, in [0.25, 1].
 struct TuneFractions {
     double light_samples = 1.0;
     double recursion_level = 1.0;
+    double interpolation_band = 1.0;
 };
 
 // Owns one fuzzylite engine. Thread-safe: evaluation is serialised by a mutex because
@@ -49,6 +51,11 @@ class FuzzyTuner {
     static constexpr const char* kOptimization = "Optimization";
     static constexpr const char* kLightSamples = "LightSamples";
     static constexpr const char* kRecursionLevel = "RecursionLevel";
+    // Optional (the original's Nd input and Ibs output): how much the task's complexity differs
+    // from its neighbours', and the size of its interpolation band. A rule base without them
+    // gives every band its full size.
+    static constexpr const char* kNeighbours = "Neighbours";
+    static constexpr const char* kInterpolationBand = "InterpolationBand";
 
     // Reads a FuzzyLite Language file; a malformed or incomplete one is refused with the file's
     // name and fuzzylite's message. Never throws.
@@ -62,7 +69,8 @@ class FuzzyTuner {
 
     // The fractions for a task: inputs are clamped to [0,1]; kNone gives exactly {1, 1}; an output
     // no rule fired for keeps 1. Results are clamped to [0.5, 1].
-    TuneFractions fractions(double complexity01, double size01, OptimizationLevel level) const;
+    TuneFractions fractions(double complexity01, double size01, OptimizationLevel level,
+                            double neighbours01 = 0.0) const;
     double light_fraction(double complexity01, double size01, OptimizationLevel level) const {
         return fractions(complexity01, size01, level).light_samples;
     }
@@ -88,6 +96,8 @@ class FuzzyTuner {
     fl::InputVariable* optimization_ = nullptr;
     fl::OutputVariable* light_samples_ = nullptr;
     fl::OutputVariable* recursion_level_ = nullptr;
+    fl::InputVariable* neighbours_ = nullptr;           // optional
+    fl::OutputVariable* interpolation_band_ = nullptr;  // optional
     mutable std::mutex mutex_;  // guards the engine's state during process()
 };
 

@@ -2,6 +2,7 @@
 #include "optimize/task_plan.h"
 
 #include <algorithm>
+#include <cmath>
 
 namespace yafrid {
 
@@ -27,8 +28,21 @@ std::vector<PlannedTask> plan_tasks(const ImportanceMap& map, int width, int hei
         return v >= map_size ? frame_size
                              : std::min(frame_size, int(int64_t(v) * frame_size / map_size));
     };
+    // Nd: each zone's largest complexity difference to a zone it shares an edge with.
+    auto touch = [](const Region& a, const Region& b) {
+        bool side = (a.x1 == b.x0 || b.x1 == a.x0) && a.y0 < b.y1 && b.y0 < a.y1;
+        bool top = (a.y1 == b.y0 || b.y1 == a.y0) && a.x0 < b.x1 && b.x0 < a.x1;
+        return side || top;
+    };
+    std::vector<double> neighbours(zones.size(), 0.0);
+    for (size_t i = 0; i < zones.size(); ++i)
+        for (size_t j = 0; j < zones.size(); ++j)
+            if (i != j && touch(zones[i].region, zones[j].region))
+                neighbours[i] =
+                    std::max(neighbours[i], std::abs(zones[i].complexity - zones[j].complexity));
     std::vector<PlannedTask> tasks;
-    for (const Zone& z : zones) {
+    for (size_t zi = 0; zi < zones.size(); ++zi) {
+        const Zone& z = zones[zi];
         PlannedTask t;
         t.core = Region{
             to_frame(z.region.x0, map.width(), width), to_frame(z.region.y0, map.height(), height),
@@ -36,7 +50,10 @@ std::vector<PlannedTask> plan_tasks(const ImportanceMap& map, int width, int hei
         if (t.core.empty()) continue;
         t.complexity01 = cmax > cmin ? (z.complexity - cmin) / (cmax - cmin) : 0.5;
         t.size01 = amax > amin ? (double(z.region.area()) - amin) / (amax - amin) : 0.5;
+        t.neighbours01 = cmax > cmin ? neighbours[zi] / (cmax - cmin) : 0.0;
         t.params = tuner.tune(t.complexity01, t.size01, level, user);
+        t.band01 =
+            tuner.fractions(t.complexity01, t.size01, level, t.neighbours01).interpolation_band;
         tasks.push_back(t);
     }
     return tasks;

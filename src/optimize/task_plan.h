@@ -15,6 +15,8 @@ struct PlannedTask {
     Region core;                          // frame pixels of the zone
     TaskParams params;                    // light samples and depth after the fuzzy rules
     double complexity01 = 0, size01 = 0;  // the rules' inputs
+    double neighbours01 = 0;              // the largest complexity difference to a neighbour
+    double band01 = 1;  // the rules' interpolation band: a fraction of the largest blend band
 };
 
 // The importance map of an analysis render (Renderer::render's `analysis` image: R is the time

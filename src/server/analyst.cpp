@@ -65,7 +65,8 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
 
     // A task gets a blend band when its parameters differ from a neighbour's (cores that share
     // an edge); with equal parameters the pixels agree and no band is needed.
-    int blend = std::max(s.overlap, 4);
+    // The band's width comes from the rules (the original's Ibs): a fraction of the largest band.
+    int widest = 2 * std::max(s.overlap, 4);
     auto touch = [](const Region& a, const Region& b) {
         bool side = (a.x1 == b.x0 || b.x1 == a.x0) && a.y0 < b.y1 && b.y0 < a.y1;
         bool top = (a.y1 == b.y0 || b.y1 == a.y0) && a.x0 < b.x1 && b.x0 < a.x1;
@@ -77,7 +78,8 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
     for (const PlannedTask& t : tasks) {
         int band = 0;
         for (const PlannedTask& n : tasks)
-            if (&n != &t && !(n.params == t.params) && touch(n.core, t.core)) band = blend;
+            if (&n != &t && !(n.params == t.params) && touch(n.core, t.core))
+                band = std::max(1, int(std::lround(t.band01 * widest)));
         UnitRecord u;
         u.project_id = project_id;
         u.core = t.core;
@@ -92,16 +94,17 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
         double rays_per_path = paths > 0 ? frame_rays.sum(u.region) / paths : 0;
         cpu *= cost_factor(rays_per_path, user, t.params);
         u.work = cpu * per_thread_speed;
-        u.params_json = json{
-            {"light_samples", t.params.light_samples},
-            {"max_depth", t.params.max_depth},
-            {"complexity", t.complexity01},
-            {"size", t.size01},
-            {"level", s.optimization},
-            {"user_light_samples", s.light_samples},
-            {"user_max_depth", s.max_depth},
-            {"predicted_cpu_seconds", cpu},
-            {"band", band}}.dump();
+        u.params_json = json{{"light_samples", t.params.light_samples},
+                             {"max_depth", t.params.max_depth},
+                             {"complexity", t.complexity01},
+                             {"size", t.size01},
+                             {"level", s.optimization},
+                             {"user_light_samples", s.light_samples},
+                             {"user_max_depth", s.max_depth},
+                             {"predicted_cpu_seconds", cpu},
+                             {"band", band},
+                             {"neighbours", t.neighbours01}}
+                            .dump();
         plan.predicted_cpu_seconds += cpu;
         works.push_back(u.work);
         frame_units.push_back(std::move(u));

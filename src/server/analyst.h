@@ -35,7 +35,8 @@ struct AnalystPlan {
 // analysis_settings' size) measured on a provider of `per_thread_speed` benchmark Mpaths/s per
 // thread. Each unit's work (benchmark Mpaths) is its CPU time at its tuned parameters times that
 // speed; the finish time is the auctions' schedule on providers of the given total speeds.
-// A task whose parameters differ from a neighbour's gets a blend band of max(overlap, 4) pixels;
+// A task whose parameters differ from a neighbour's gets a blend band: the rules' interpolation
+// band (from how much its complexity differs from its neighbours') times 2 max(overlap, 4) px;
 // with level none no parameters differ, so no task has one and the frame is bit-identical to a
 // direct render.
 Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const ProjectSettings& s,

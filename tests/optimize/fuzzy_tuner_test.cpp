@@ -195,6 +195,48 @@ RuleBlock: mamdani
         << tuner.error().message;
 }
 
+TEST(FuzzyTunerTest, InterpolationBandWidensWithTheNeighboursDifference) {
+    auto tuner = default_tuner();
+    ASSERT_NE(tuner, nullptr);
+    for (OptimizationLevel level : kCuttingLevels) {
+        double alike = tuner->fractions(0.5, 0.5, level, 0.0).interpolation_band;
+        double some = tuner->fractions(0.5, 0.5, level, 0.5).interpolation_band;
+        double unlike = tuner->fractions(0.5, 0.5, level, 1.0).interpolation_band;
+        EXPECT_GE(alike, 0.25);
+        EXPECT_LT(alike, 0.45) << optimization_level_name(level);
+        EXPECT_LT(alike, some);
+        EXPECT_LT(some, unlike);
+        EXPECT_GT(unlike, 0.85) << optimization_level_name(level);
+    }
+}
+
+TEST(FuzzyTunerTest, RulesWithoutTheBandGiveEveryBandItsFullSize) {
+    // The shipped rules without Neighbours, InterpolationBand and their three rules.
+    std::string text = read_default_rules();
+    size_t a = text.find("InputVariable: Neighbours");
+    size_t b = text.find("# The rules partition");
+    ASSERT_TRUE(a != std::string::npos && b != std::string::npos && a < b);
+    text.erase(a, b - a);
+    size_t rules = text.find("  # The interpolation band follows");
+    ASSERT_NE(rules, std::string::npos);
+    text.erase(rules);  // its three rules close the file
+    TempFile file("noband.fll", text);
+    auto tuner = FuzzyTuner::load(file.path());
+    ASSERT_TRUE(tuner.ok()) << tuner.error().message;
+    EXPECT_DOUBLE_EQ((*tuner)->fractions(0.5, 0.5, OptimizationLevel::kBig, 0.0).interpolation_band,
+                     1.0);
+    // One without the other is refused.
+    std::string half = read_default_rules();
+    size_t out = half.find("OutputVariable: InterpolationBand");
+    half.erase(out, half.find("# The rules partition") - out);
+    half.erase(half.find("  # The interpolation band follows"));
+    TempFile half_file("halfband.fll", half);
+    auto refused = FuzzyTuner::load(half_file.path());
+    ASSERT_FALSE(refused.ok());
+    EXPECT_NE(refused.error().message.find("defined together"), std::string::npos)
+        << refused.error().message;
+}
+
 TEST(FuzzyTunerTest, MissingFileIsNotFound) {
     auto tuner = FuzzyTuner::load("/nonexistent/yafrid/rules.fll");
     ASSERT_FALSE(tuner.ok());
