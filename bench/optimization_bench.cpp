@@ -99,16 +99,19 @@ struct LevelResult {
     Image frame;                          // of the first run (every run renders the same pixels)
 };
 
-// Renders the tasks one after the other, each grown by `band` pixels, and blends them. `seconds`
-// receives the time of the tiles (the blending is not timed).
+// Renders the tasks one after the other, each grown by its blend band as the Analyst gives it on
+// the grid (only where a neighbour's parameters differ), and blends them. `seconds` receives the
+// time of the tiles (the blending is not timed).
 Result<Image> render_plan(const Renderer& renderer, const RenderSettings& s,
-                          const std::vector<PlannedTask>& tasks, int band, double* seconds) {
+                          const std::vector<PlannedTask>& tasks, int overlap, double* seconds) {
     std::vector<Image> tiles;
     std::vector<ComposeTile> parts;
     tiles.reserve(tasks.size());
     auto t0 = std::chrono::steady_clock::now();
-    for (const PlannedTask& task : tasks) {
+    for (size_t i = 0; i < tasks.size(); ++i) {
+        const PlannedTask& task = tasks[i];
         const Region& core = task.core;
+        int band = blend_band(tasks, i, overlap);
         RenderSettings ts = s;
         ts.light_samples = task.params.light_samples;
         ts.max_depth = task.params.max_depth;
@@ -167,10 +170,9 @@ Status run_bench(const BenchOptions& o) {
     for (int run = 0; run < o.runs; ++run) {
         for (LevelResult& r : levels) {
             // Level none keeps equal parameters everywhere: no band is needed and the frame is
-            // bit-identical to a direct render. Otherwise tiles overlap and are blended.
-            int band = r.level == OptimizationLevel::kNone ? 0 : o.overlap;
+            // bit-identical to a direct render. Otherwise differing tiles overlap and blend.
             double seconds = 0;
-            auto frame = render_plan(**renderer, s, r.tasks, band, &seconds);
+            auto frame = render_plan(**renderer, s, r.tasks, o.overlap, &seconds);
             if (!frame.ok()) return frame.error();
             r.seconds.push_back(seconds);
             fmt::print(stderr, "run {}/{}: {} {:.2f} s\n", run + 1, o.runs,

@@ -13,6 +13,22 @@ ImportanceMap importance_map_from_analysis(const Image& analysis) {
     return map;
 }
 
+namespace {
+bool share_an_edge(const Region& a, const Region& b) {
+    bool side = (a.x1 == b.x0 || b.x1 == a.x0) && a.y0 < b.y1 && b.y0 < a.y1;
+    bool top = (a.y1 == b.y0 || b.y1 == a.y0) && a.x0 < b.x1 && b.x0 < a.x1;
+    return side || top;
+}
+}  // namespace
+
+int blend_band(const std::vector<PlannedTask>& tasks, size_t i, int overlap) {
+    const PlannedTask& t = tasks[i];
+    for (size_t j = 0; j < tasks.size(); ++j)
+        if (j != i && !(tasks[j].params == t.params) && share_an_edge(tasks[j].core, t.core))
+            return std::max(1, int(std::lround(t.band01 * 2 * std::max(overlap, 4))));
+    return 0;
+}
+
 std::vector<PlannedTask> plan_tasks(const ImportanceMap& map, int width, int height,
                                     const FuzzyTuner& tuner, OptimizationLevel level,
                                     const TaskParams& user, const PartitionOptions& options) {
@@ -29,15 +45,10 @@ std::vector<PlannedTask> plan_tasks(const ImportanceMap& map, int width, int hei
                              : std::min(frame_size, int(int64_t(v) * frame_size / map_size));
     };
     // Nd: each zone's largest complexity difference to a zone it shares an edge with.
-    auto touch = [](const Region& a, const Region& b) {
-        bool side = (a.x1 == b.x0 || b.x1 == a.x0) && a.y0 < b.y1 && b.y0 < a.y1;
-        bool top = (a.y1 == b.y0 || b.y1 == a.y0) && a.x0 < b.x1 && b.x0 < a.x1;
-        return side || top;
-    };
     std::vector<double> neighbours(zones.size(), 0.0);
     for (size_t i = 0; i < zones.size(); ++i)
         for (size_t j = 0; j < zones.size(); ++j)
-            if (i != j && touch(zones[i].region, zones[j].region))
+            if (i != j && share_an_edge(zones[i].region, zones[j].region))
                 neighbours[i] =
                     std::max(neighbours[i], std::abs(zones[i].complexity - zones[j].complexity));
     std::vector<PlannedTask> tasks;

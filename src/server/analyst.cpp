@@ -63,23 +63,14 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
     double sample_ratio = double(s.spp) / a.spp;
     double pixel_ratio = double(s.width) * s.height / (double(a.width) * a.height);
 
-    // A task gets a blend band when its parameters differ from a neighbour's (cores that share
-    // an edge); with equal parameters the pixels agree and no band is needed.
-    // The band's width comes from the rules (the original's Ibs): a fraction of the largest band.
-    int widest = 2 * std::max(s.overlap, 4);
-    auto touch = [](const Region& a, const Region& b) {
-        bool side = (a.x1 == b.x0 || b.x1 == a.x0) && a.y0 < b.y1 && b.y0 < a.y1;
-        bool top = (a.y1 == b.y0 || b.y1 == a.y0) && a.x0 < b.x1 && b.x0 < a.x1;
-        return side || top;
-    };
     AnalystPlan plan;
     std::vector<UnitRecord> frame_units;
     std::vector<double> works;
-    for (const PlannedTask& t : tasks) {
-        int band = 0;
-        for (const PlannedTask& n : tasks)
-            if (&n != &t && !(n.params == t.params) && touch(n.core, t.core))
-                band = std::max(1, int(std::lround(t.band01 * widest)));
+    for (size_t i = 0; i < tasks.size(); ++i) {
+        const PlannedTask& t = tasks[i];
+        // Tasks whose parameters differ from a neighbour's get the rules' blend band; with
+        // equal parameters the pixels agree and none is needed.
+        int band = blend_band(tasks, i, s.overlap);
         UnitRecord u;
         u.project_id = project_id;
         u.core = t.core;
