@@ -25,7 +25,7 @@ int blend_band(const std::vector<PlannedTask>& tasks, size_t i, int overlap) {
     const PlannedTask& t = tasks[i];
     for (size_t j = 0; j < tasks.size(); ++j)
         if (j != i && !(tasks[j].params == t.params) && share_an_edge(tasks[j].core, t.core))
-            return std::max(1, int(std::lround(t.band01 * 2 * std::max(overlap, 4))));
+            return std::max(1, int(std::lround(t.band01 * std::max(overlap, 4))));
     return 0;
 }
 

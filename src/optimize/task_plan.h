@@ -32,7 +32,7 @@ std::vector<PlannedTask> plan_tasks(const ImportanceMap& map, int width, int hei
                                     const PartitionOptions& options = PartitionOptions{});
 
 // The blend band of tasks[i] in pixels: none where its parameters equal every neighbour's
-// (cores sharing an edge), else the rules' interpolation band times 2 max(overlap, 4), at least 1.
+// (cores sharing an edge), else the rules' interpolation band times max(overlap, 4), at least 1.
 int blend_band(const std::vector<PlannedTask>& tasks, size_t i, int overlap);
 
 }  // namespace yafrid

@@ -36,7 +36,7 @@ struct AnalystPlan {
 // thread. Each unit's work (benchmark Mpaths) is its CPU time at its tuned parameters times that
 // speed; the finish time is the auctions' schedule on providers of the given total speeds.
 // A task whose parameters differ from a neighbour's gets a blend band: the rules' interpolation
-// band (from how much its complexity differs from its neighbours') times 2 max(overlap, 4) px;
+// band (from how much its complexity differs from its neighbours') times max(overlap, 4) px;
 // with level none no parameters differ, so no task has one and the frame is bit-identical to a
 // direct render.
 Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const ProjectSettings& s,

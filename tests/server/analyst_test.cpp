@@ -84,7 +84,7 @@ TEST(AnalystTest, BandsGrowTheCoreWhereParametersDiffer) {
     };
     int widest = band_of(20.0f);
     EXPECT_GT(widest, 0);
-    EXPECT_LE(widest, 8);  // at most 2 x max(overlap, 4)
+    EXPECT_LE(widest, 4);  // at most max(overlap, 4)
 }
 
 TEST(AnalystTest, AWrongSizedAnalysisIsRefused) {
