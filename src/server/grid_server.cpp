@@ -550,15 +550,9 @@ struct GridServer::Impl {
 
     // Analysis results not planned yet (a restart, or a store error in the Analyst): planned now.
     void resume_analyses() {
-        auto projects = store->list_projects();
-        if (!projects.ok()) return;
-        for (const ProjectRecord& p : *projects) {
-            if (is_final(p.state)) continue;
-            auto units = store->list_units(p.id);
-            if (units.ok() && units->size() == 1 && (*units)[0].kind == UnitKind::kAnalysis &&
-                (*units)[0].state == UnitState::kDone)
-                schedule_analyst((*units)[0].id);
-        }
+        auto ids = store->unplanned_analyses();
+        if (ids.ok())
+            for (int64_t id : *ids) schedule_analyst(id);
     }
 
     // The Analyst: plans a project's render units from its analysis unit's result.

@@ -790,9 +790,11 @@ TEST_F(AuctionStoreTest, AnalysisResultAsksForAPlanNotAComposition) {
     EXPECT_TRUE(r.analysis_ready);
     EXPECT_FALSE(r.project_ready);
     EXPECT_EQ(project("p").state, ProjectState::kRendering);
+    EXPECT_EQ(*store_->unplanned_analyses(), std::vector<int64_t>{u->id});
 
     Status st = store_->add_units("p", auction_units(2), R"({"width":32})", 3000);
     ASSERT_TRUE(st.ok()) << st.error().message;
+    EXPECT_TRUE(store_->unplanned_analyses()->empty());
     EXPECT_EQ(project("p").settings_json, R"({"width":32})");
     std::vector<UnitRecord> all = units("p");
     ASSERT_EQ(all.size(), 3u);

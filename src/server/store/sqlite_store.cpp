@@ -333,6 +333,7 @@ class SqliteStore final : public Store {
                                                  const std::string& lease, int64_t now_ms,
                                                  int64_t lease_ms) override;
     Result<std::vector<UnitRecord>> queued_auction_units() override;
+    Result<std::vector<int64_t>> unplanned_analyses() override;
     Result<bool> is_blocklisted(const std::string& project_id,
                                 const std::string& provider_id) override;
     Status add_units(const std::string& project_id, const std::vector<UnitRecord>& units,
@@ -853,6 +854,21 @@ Result<std::optional<UnitRecord>> SqliteStore::lease_unit(int64_t unit_id,
             [&](sqlite3_stmt* s) { project_id = column_text(s, 0); }, unit_id, provider_id));
         if (!project_id) return std::optional<UnitRecord>();
         return lease_locked(op, unit_id, *project_id, provider_id, lease, now_ms, lease_ms);
+    });
+}
+
+Result<std::vector<int64_t>> SqliteStore::unplanned_analyses() {
+    constexpr std::string_view op = "unplanned_analyses";
+    return locked(op, [&]() -> Result<std::vector<int64_t>> {
+        std::vector<int64_t> ids;
+        YAFRID_TRY(query(op,
+                         "SELECT u.id FROM work_units u JOIN projects p ON p.id = u.project_id "
+                         "WHERE u.kind = 'analysis' AND u.state = 'done' "
+                         "AND p.state IN ('queued', 'rendering') "
+                         "AND NOT EXISTS (SELECT 1 FROM work_units r "
+                         "WHERE r.project_id = u.project_id AND r.kind = 'render') ORDER BY u.id",
+                         [&](sqlite3_stmt* s) { ids.push_back(column_int64(s, 0)); }));
+        return ids;
     });
 }
 

@@ -157,6 +157,9 @@ class Store {
     // Queued units scheduled by auction, of projects that are queued or rendering, by project
     // priority, age and unit id.
     virtual Result<std::vector<UnitRecord>> queued_auction_units() = 0;
+    // Finished analysis units of projects that are not final and have no render unit yet: their
+    // results await the Analyst (after a restart, or a failed attempt).
+    virtual Result<std::vector<int64_t>> unplanned_analyses() = 0;
     virtual Result<bool> is_blocklisted(const std::string& project_id,
                                         const std::string& provider_id) = 0;
     // The Analyst's plan: adds units to a project that is not final and replaces its settings
