@@ -31,6 +31,12 @@ std::vector<PlannedTask> plan_tasks(const ImportanceMap& map, int width, int hei
                                     const TaskParams& user,
                                     const PartitionOptions& options = PartitionOptions{});
 
+// How a task's cost changes with its parameters, from the pre-render's rays per path (measured at
+// the user's parameters): a path of b bounces traces about b (1 + light samples) rays, and a lower
+// depth cuts b. Returns the factor from the user's parameters to the tuned ones. The Analyst
+// estimates tasks with it, and agents whose own rules choose other parameters.
+double cost_factor(double rays_per_path, const TaskParams& user, const TaskParams& tuned);
+
 // The blend band of tasks[i] in pixels: none where its parameters equal every neighbour's
 // (cores sharing an edge), else the rules' interpolation band times max(overlap, 4), at least 1.
 int blend_band(const std::vector<PlannedTask>& tasks, size_t i, int overlap);

@@ -15,6 +15,7 @@
 #include "grid/http_client.h"
 #include "grid/wire.h"
 #include "optimize/fuzzy_tuner.h"
+#include "optimize/task_plan.h"
 #include "render/render.h"
 #include "scene/scene.h"
 #include "util/files.h"
@@ -180,14 +181,15 @@ class Agent {
         double work = task.value("work", 0.0);
         const json offer = task.value("offer", json::object());
         if (tuner_ && offer.contains("level")) {
-            // Our own rules may choose other parameters than the Analyst's: the rays per bounce
-            // scale with 1 + light samples, the bounces with the depth limit.
+            // Our own rules may choose other parameters than the Analyst's: the estimate moves
+            // by the same cost model, from the planned parameters to ours.
             TaskParams planned{offer.value("light_samples", 1), offer.value("max_depth", 1)};
+            TaskParams user{offer.value("user_light_samples", planned.light_samples),
+                            offer.value("user_max_depth", planned.max_depth)};
             TaskParams ours = own_params(offer).value_or(planned);
-            double factor =
-                (1.0 + ours.light_samples) / (1.0 + planned.light_samples) *
-                std::min(1.0, double(std::max(1, ours.max_depth)) / std::max(1, planned.max_depth));
-            work *= factor;
+            double rays = offer.value("rays_per_path", 0.0);
+            double to_planned = cost_factor(rays, user, planned);
+            if (to_planned > 0) work *= cost_factor(rays, user, ours) / to_planned;
         }
         return work;
     }

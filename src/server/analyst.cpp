@@ -29,13 +29,6 @@ UnitRecord analysis_unit(const std::string& project_id, const ProjectSettings& p
     return u;
 }
 
-double cost_factor(double rays_per_path, const TaskParams& user, const TaskParams& tuned) {
-    double per_bounce_user = 1.0 + user.light_samples;
-    double bounces = std::max(1.0, rays_per_path / per_bounce_user);
-    double tuned_bounces = std::min(bounces, double(std::max(1, tuned.max_depth)));
-    return (tuned_bounces * (1.0 + tuned.light_samples)) / (bounces * per_bounce_user);
-}
-
 Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const ProjectSettings& s,
                                        const Image& analysis, const FuzzyTuner& tuner,
                                        double per_thread_speed, const std::vector<double>& speeds) {
@@ -94,6 +87,7 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
                              {"user_max_depth", s.max_depth},
                              {"predicted_cpu_seconds", cpu},
                              {"band", band},
+                             {"rays_per_path", rays_per_path},
                              {"neighbours", t.neighbours01}}
                             .dump();
         plan.predicted_cpu_seconds += cpu;

@@ -43,9 +43,4 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
                                        const Image& analysis, const FuzzyTuner& tuner,
                                        double per_thread_speed, const std::vector<double>& speeds);
 
-// How a task's cost changes with its parameters, from the pre-render's rays per path: a path of b
-// bounces traces about b (1 + light samples) rays, and a lower depth cuts b. Returns the factor
-// from the user's parameters to the tuned ones.
-double cost_factor(double rays_per_path, const TaskParams& user, const TaskParams& tuned);
-
 }  // namespace yafrid

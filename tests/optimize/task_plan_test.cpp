@@ -39,6 +39,16 @@ TEST(TaskPlanTest, ZonesNextToVeryDifferentOnesGetWiderBands) {
     EXPECT_LT(left_band + 0.2, right_band) << left_band << " " << right_band;
 }
 
+TEST(TaskPlanTest, CostFactorFollowsRaysPerBounceAndTheDepthCut) {
+    TaskParams user{3, 8};
+    EXPECT_DOUBLE_EQ(cost_factor(20.0, user, user), 1.0);
+    // 20 rays a path at 1 + 3 rays a bounce: 5 bounces. One light sample: 2 rays a bounce.
+    EXPECT_DOUBLE_EQ(cost_factor(20.0, user, TaskParams{1, 8}), 0.5);
+    // A depth of 4 cuts the 5 bounces to 4; a depth of 6 does not bind.
+    EXPECT_DOUBLE_EQ(cost_factor(20.0, user, TaskParams{3, 4}), 0.8);
+    EXPECT_DOUBLE_EQ(cost_factor(20.0, user, TaskParams{3, 6}), 1.0);
+}
+
 TEST(TaskPlanTest, LevelNoneKeepsTheUsersParametersEverywhere) {
     ImportanceMap map(64, 32);
     for (int y = 0; y < 32; ++y)
