@@ -656,12 +656,18 @@ struct GridServer::Impl {
         for (const UnitRecord& u : *units)
             if (u.kind == UnitKind::kRender && u.frame == s->frame_first)
                 zones.push_back(Zone{u.core, 0, 0});
+        return encoded(draw_partition(frame, zones), ".png");
+    }
+
+    // An image as EXR (".exr") or PNG (".png") bytes. The image writers write files, so it goes
+    // through a temporary file in the data folder, removed at once.
+    Result<std::string> encoded(const Image& image, const std::string& ext) {
         fs::path tmp = options.data_dir / "tmp";
         std::error_code ec;
         fs::create_directories(tmp, ec);
-        fs::path file = tmp / ("analysis-" + p.id + "-" + random_token(4) + ".png");
-        YAFRID_TRY(write_png(file.string(), draw_partition(frame, zones)));
-        auto data = read_text_file(file);
+        fs::path file = tmp / (random_token(8) + ext);
+        Status written = ext == ".exr" ? write_exr(file, image) : write_png(file, image);
+        auto data = written.ok() ? read_text_file(file) : Result<std::string>(written.error());
         fs::remove(file, ec);
         return data;
     }
@@ -677,13 +683,10 @@ struct GridServer::Impl {
         if (!s.ok()) return s.error();
         auto units = store->list_units(id);
         if (!units.ok()) return units.error();
-        fs::path tmp_dir = options.data_dir / "tmp";
-        std::error_code ec;
-        fs::create_directories(tmp_dir, ec);
         for (int frame = s->frame_first; frame <= s->frame_last; ++frame) {
             std::vector<Image> images;
             std::vector<ComposeTile> tiles;
-            images.reserve(units->size());
+            images.reserve(units->size());  // no reallocation: tiles point into it
             for (const UnitRecord& u : *units) {
                 if (u.frame != frame || u.kind == UnitKind::kAnalysis) continue;
                 auto bytes = pool->get(u.result_hash);
@@ -691,22 +694,13 @@ struct GridServer::Impl {
                 auto img = decode_tile(*bytes, u.region.width(), u.region.height());
                 if (!img.ok()) return img.error().with_context(fmt::format("unit {}", u.id));
                 images.push_back(std::move(img.value()));
-            }
-            size_t k = 0;
-            for (const UnitRecord& u : *units) {
-                if (u.frame != frame || u.kind == UnitKind::kAnalysis) continue;
-                tiles.push_back(ComposeTile{u.region, u.core, &images[k++]});
+                tiles.push_back(ComposeTile{u.region, u.core, &images.back()});
             }
             Image composed = compose_frame(s->width, s->height, tiles);
-            std::string stem =
-                (tmp_dir / (id + "-" + std::to_string(frame) + "-" + random_token(4))).string();
-            YAFRID_TRY(write_exr(stem + ".exr", composed));
-            YAFRID_TRY(write_png(stem + ".png", composed));
             FrameResult r;
             r.frame = frame;
             for (const char* ext : {".exr", ".png"}) {
-                auto data = read_text_file(stem + ext);
-                fs::remove(stem + ext, ec);
+                auto data = encoded(composed, ext);
                 if (!data.ok()) return data.error();
                 auto h = pool->put(*data);
                 if (!h.ok()) return h.error();
