@@ -16,7 +16,7 @@ std::vector<int64_t> Blackboard::unsubscribe(const std::string& agent) {
     if (it != awards_.end()) {
         for (int64_t unit : it->second) {
             where_[unit] = Place::kOpen;
-            open_.insert(unit);
+            open_.insert(key_of(unit));
             awarded_at_.erase(unit);
             orphans.push_back(unit);
         }
@@ -41,7 +41,7 @@ void Blackboard::post(const AuctionTask& task) {
     if (where_.count(task.unit_id)) return;
     tasks_[task.unit_id] = task;
     where_[task.unit_id] = Place::kOpen;
-    open_.insert(task.unit_id);
+    open_.insert(key_of(task.unit_id));
 }
 
 void Blackboard::withdraw(int64_t unit_id) {
@@ -58,7 +58,7 @@ void Blackboard::withdraw(int64_t unit_id) {
                                 [&](const AuctionTask& t) { return t.unit_id == unit_id; }),
                  ts.end());
     }
-    open_.erase(unit_id);
+    open_.erase(key_of(unit_id));
     excluded_.erase(unit_id);
     tasks_.erase(unit_id);
     where_.erase(it);
@@ -85,13 +85,14 @@ bool Blackboard::may_take(int64_t unit, const std::string& agent) const {
     return ex == excluded_.end() || !ex->second.count(agent);
 }
 
+Blackboard::OpenKey Blackboard::key_of(int64_t unit) const {
+    const AuctionTask& t = tasks_.at(unit);
+    return OpenKey{t.priority, t.work, unit};
+}
+
 std::vector<int64_t> Blackboard::open_in_order() const {
-    std::vector<int64_t> order(open_.begin(), open_.end());
-    std::stable_sort(order.begin(), order.end(), [&](int64_t a, int64_t b) {
-        const AuctionTask &x = tasks_.at(a), &y = tasks_.at(b);
-        if (x.priority != y.priority) return x.priority > y.priority;
-        return x.work > y.work;  // ties keep unit order (the queue's order)
-    });
+    std::vector<int64_t> order;
+    for (const OpenKey& k : open_) order.push_back(k.unit);
     return order;
 }
 
@@ -115,11 +116,11 @@ bool Blackboard::open_round(int64_t now_ms) {
     // Only tasks some agent with room may take: a project that blocklisted every bidder must not
     // fill the rounds and starve the others.
     std::vector<int64_t> order;
-    for (int64_t unit : open_in_order()) {
+    for (const OpenKey& k : open_) {
         if (order.size() >= count) break;
         bool someone = false;
-        for (const std::string& a : bidders) someone = someone || may_take(unit, a);
-        if (someone) order.push_back(unit);
+        for (const std::string& a : bidders) someone = someone || may_take(k.unit, a);
+        if (someone) order.push_back(k.unit);
     }
     if (order.empty()) return false;
     Round r;
@@ -127,7 +128,7 @@ bool Blackboard::open_round(int64_t now_ms) {
     r.deadline_ms = now_ms + options_.bid_window_ms;
     for (int64_t unit : order) {
         r.tasks.push_back(tasks_.at(unit));
-        open_.erase(unit);
+        open_.erase(key_of(unit));
         where_[unit] = Place::kRound;
     }
     round_ = std::move(r);
@@ -208,7 +209,7 @@ std::vector<Award> Blackboard::close_round_if_due(int64_t now_ms) {
         }
         if (!best) {
             where_[t.unit_id] = Place::kOpen;  // unawarded: auctioned again
-            open_.insert(t.unit_id);
+            open_.insert(key_of(t.unit_id));
             continue;
         }
         extra[*best] += best_duration;
@@ -232,16 +233,17 @@ std::vector<int64_t> Blackboard::expire_awards(int64_t now_ms) {
             units.erase(std::remove(units.begin(), units.end(), unit), units.end());
         awarded_at_.erase(unit);
         where_[unit] = Place::kOpen;
-        open_.insert(unit);
+        open_.insert(key_of(unit));
     }
     return expired;
 }
 
 std::optional<AuctionTask> Blackboard::take_open(const std::string& provider) {
-    for (int64_t unit : open_in_order()) {
-        if (!may_take(unit, provider)) continue;
+    for (auto it = open_.begin(); it != open_.end(); ++it) {
+        if (!may_take(it->unit, provider)) continue;
+        int64_t unit = it->unit;
         AuctionTask t = tasks_.at(unit);
-        open_.erase(unit);
+        open_.erase(it);  // the loop ends here
         excluded_.erase(unit);
         tasks_.erase(unit);
         where_.erase(unit);

@@ -128,7 +128,18 @@ class Blackboard {
     enum class Place { kOpen, kRound, kAwarded };
     int room_of(const std::string& agent) const;
     bool may_take(int64_t unit, const std::string& agent) const;
-    // Open tasks in round order: priority, then work, then unit id.
+    // Round order: higher project priority, then costlier, then lower unit id (the queue's).
+    struct OpenKey {
+        int priority = 0;
+        double work = 0;
+        int64_t unit = 0;
+        bool operator<(const OpenKey& o) const {
+            if (priority != o.priority) return priority > o.priority;
+            if (work != o.work) return work > o.work;
+            return unit < o.unit;
+        }
+    };
+    OpenKey key_of(int64_t unit) const;  // the unit must be in tasks_
     std::vector<int64_t> open_in_order() const;
     std::vector<std::string> agents_with_room() const;
 
@@ -137,7 +148,7 @@ class Blackboard {
     std::map<std::string, int64_t> agents_;  // agent -> last seen
     std::map<int64_t, AuctionTask> tasks_;   // every task the board holds
     std::map<int64_t, Place> where_;
-    std::set<int64_t> open_;
+    std::set<OpenKey> open_;  // in round order, so a round takes the first few
     std::map<int64_t, std::set<std::string>> excluded_;
     std::map<std::string, std::vector<int64_t>> awards_;  // agent -> units won, oldest first
     std::map<int64_t, int64_t> awarded_at_;               // unit -> when it was won
