@@ -4,6 +4,7 @@
 # Usage: bench/grid_bench.sh [RUNS] [extra render flags...]  (default: Cornell box 512x512, 64 spp)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source bench/lib.sh
 runs=${1:-3}
 shift || true
 yafrid=build/yafrid
@@ -19,7 +20,6 @@ time_run() {  # prints wall seconds of one command
     t1=$(date +%s.%N)
     awk -v a="$t0" -v b="$t1" 'BEGIN {print b - a}'
 }
-median() { sort -g | awk '{a[NR] = $1} END {if (NR % 2) print a[(NR + 1) / 2]; else print (a[NR / 2] + a[NR / 2 + 1]) / 2}'; }
 
 declare -A results
 configs=("direct-1t" "grid-1p-1t" "grid-2p-1t")

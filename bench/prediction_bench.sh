@@ -5,11 +5,11 @@
 # Usage: bench/prediction_bench.sh [RUNS]
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source bench/lib.sh
 runs=${1:-3}
 yafrid=build/yafrid
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-median() { sort -g | awk '{a[NR] = $1} END {if (NR % 2) print a[(NR + 1) / 2]; else print (a[NR / 2] + a[NR / 2 + 1]) / 2}'; }
 echo "| scene | level | CPU predicted / measured (s) | CPU errors | median | finish predicted / measured (s) | finish errors | median |"
 echo "|---|---|---|---|---:|---|---|---:|"
 for scene in cornell-box/cornell-box.gltf mirror-glass/mirror-glass.glb; do

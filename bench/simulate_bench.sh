@@ -10,6 +10,7 @@
 # Usage: bench/simulate_bench.sh [RUNS] [FIGURES_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source bench/lib.sh
 runs=${1:-3}
 figures=${2:-bench/figures}
 yafrid=$PWD/build/yafrid
@@ -24,7 +25,6 @@ cleanup() {
 }
 trap cleanup EXIT
 command -v gnuplot > /dev/null || apt-get install -y -qq gnuplot-nox > /dev/null
-median() { sort -g | awk '{a[NR] = $1} END {if (NR % 2) print a[(NR + 1) / 2]; else print (a[NR / 2] + a[NR / 2 + 1]) / 2}'; }
 field() { sed -n "s/.*\"$1\":\([0-9.e+-]*\).*/\1/p"; }
 
 # run_project N PARTITION-FLAGS... -> prints the trace file of a finished project

@@ -4,6 +4,7 @@
 # Usage: bench/workunit_bench.sh [RUNS] [extra render flags...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source bench/lib.sh
 runs=${1:-3}
 shift || true
 yafrid=build/yafrid
@@ -11,7 +12,6 @@ scene=build/examples/mirror-glass/mirror-glass.glb
 common=(--width 512 --height 384 --spp 16 --max-depth 8 --providers 2 --threads 1 -q "$@")
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-median() { sort -g | awk '{a[NR] = $1} END {if (NR % 2) print a[(NR + 1) / 2]; else print (a[NR / 2] + a[NR / 2 + 1]) / 2}'; }
 echo "| work unit (px) | units | runs (s) | median (s) |"
 echo "|---:|---:|---|---:|"
 for size in 16 32 64 128 256 512; do
