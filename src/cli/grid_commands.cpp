@@ -9,6 +9,7 @@
 
 #include "cli/commands.h"
 #include "cli/grid_client.h"
+#include "optimize/fuzzy_tuner.h"
 #include "provider/agent.h"
 #include "server/grid_server.h"
 #include "util/progress.h"
@@ -63,11 +64,20 @@ void add_grid_commands(CLI::App& app) {
         cmd->add_option("--bid-window-ms", o->bid_window_ms,
                         "MAgArRO: how long an auction waits for agents' bids")
             ->check(CLI::Range(1, 60000));
+        cmd->add_option("--rules", o->rules,
+                        "MAgArRO: the Analyst's fuzzy rule base (.fll; default: the shipped one)");
         cmd->callback([listen, o] {
             auto hp = parse_listen(*listen);
             if (!hp.ok()) return set_exit_code(fail("server", hp.error()));
             o->host = hp->first;
             o->port = hp->second;
+            if (!o->rules.empty()) {  // a bad argument: exit 2, as for the provider's --rules
+                auto rules = FuzzyTuner::load(o->rules.string());
+                if (!rules.ok()) {
+                    fail("server", rules.error().with_context("--rules"));
+                    return set_exit_code(2);
+                }
+            }
             auto server = GridServer::create(*o);
             if (!server.ok()) return set_exit_code(fail("server", server.error()));
             auto port = (*server)->start();

@@ -747,7 +747,8 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
     if (!store.ok()) return store.error();
     s->impl_->store = std::move(store.value());
     s->impl_->pool = std::make_unique<Pool>(options.data_dir / "pool");
-    auto tuner = FuzzyTuner::load_default();
+    auto tuner = options.rules.empty() ? FuzzyTuner::load_default()
+                                       : FuzzyTuner::load(options.rules.string());
     if (!tuner.ok()) return tuner.error().with_context("the Analyst's rule base");
     s->impl_->tuner = std::move(tuner.value());
     SchedulerOptions so;

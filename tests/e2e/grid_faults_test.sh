@@ -25,8 +25,10 @@ cornell=$examples/cornell-box/cornell-box.gltf
 settings=(--width 96 --height 96 --spp 24 --max-depth 4 --workunit 24 --overlap 4)
 
 # A free port: bind 0 through the server itself and read what it says.
-start_server() {  # start_server DATA PORT -> sets server_pid, url
-    "$yafrid" server --listen "127.0.0.1:$2" --data "$1" --lease-seconds 2 --poll-seconds 1 > "$work/server.log" 2>&1 &
+start_server() {  # start_server DATA PORT [SERVER FLAGS...] -> sets server_pid, url
+    local data=$1 port=$2
+    shift 2
+    "$yafrid" server --listen "127.0.0.1:$port" --data "$data" --lease-seconds 2 --poll-seconds 1 "$@" > "$work/server.log" 2>&1 &
     server_pid=$!
     pids+=("$server_pid")
     for _ in $(seq 1 100); do
@@ -161,9 +163,18 @@ wait 2>/dev/null
 
 # 5. An agent with its own rule base tunes the tasks it renders that have a blend band: these
 # rules always choose the fewest light samples (half of the user's), where the shipped ones keep
-# more for some tasks.
-sed 's/LightSamples is [A-Z]*/LightSamples is VS/g' "$(dirname "$0")/../../rules/pathtracing.fll" > "$work/frugal.fll"
-start_server "$work/data5" 0 || exit 1
+# more for some tasks. The server's Analyst gets its own rule base too, one that keeps all light
+# samples in the simplest task and half in the most complex, so that the plan always has tasks
+# whose parameters differ from a neighbour's (with the shipped rules a frame whose costliest zone
+# is also its smallest gets one parameter set everywhere, and no bands, in about 1 run in 100).
+rules=$(dirname "$0")/../../rules/pathtracing.fll
+sed 's/LightSamples is [A-Z]*/LightSamples is VS/g' "$rules" > "$work/frugal.fll"
+sed '/^  rule:/d' "$rules" > "$work/analyst.fll"
+cat >> "$work/analyst.fll" <<'FLL'
+  rule: if Complexity is VS or Complexity is S or Complexity is N then LightSamples is VB and RecursionLevel is VB
+  rule: if Complexity is B or Complexity is VB then LightSamples is VS and RecursionLevel is VB
+FLL
+start_server "$work/data5" 0 --rules "$work/analyst.fll" || exit 1
 start_provider F --rules "$work/frugal.fll"; pa=$provider_pid
 id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}" --light-samples 4 --partition magarro --optimization very-big)
 check magarro_project_with_own_rules_completes wait_state "$id" done 120
@@ -175,6 +186,8 @@ check agent_tuned_every_banded_task_with_its_own_rules test "$banded" -gt 0 -a "
 printf 'Engine: broken\nInputVariable: Complexity\n  range: 0 1\nRuleBlock:\n  rule: if Complexity is Nope then LightSamples is X\n' > "$work/bad.fll"
 "$yafrid" provider --server "$url" --rules "$work/bad.fll" > "$work/bad-rules.log" 2>&1
 check bad_rule_file_is_refused_with_fuzzylites_message bash -c "test $? -eq 2 && grep -q 'bad.fll.*Nope' '$work/bad-rules.log'"
+"$yafrid" server --listen 127.0.0.1:0 --data "$work/data6" --rules "$work/bad.fll" > "$work/bad-server-rules.log" 2>&1
+check server_refuses_a_bad_analyst_rule_base bash -c "test $? -eq 2 && grep -q 'rules.*bad.fll.*Nope' '$work/bad-server-rules.log'"
 
 echo "$passed passed, $failed failed"
 [ "$failed" -eq 0 ]

@@ -6,7 +6,9 @@
 
 #include <chrono>
 #include <fstream>
+#include <regex>
 #include <set>
+#include <sstream>
 #include <thread>
 
 #include "grid/http_client.h"
@@ -38,8 +40,11 @@ class GridServerTest : public ::testing::Test {
     void TearDown() override {
         if (server_) server_->stop();
     }
-    void start(int lease_seconds = 30) {
+    void start(int lease_seconds = 30, const std::filesystem::path& rules = {}) {
+        if (server_) server_->stop();
+        server_.reset();
         ServerOptions o;
+        o.rules = rules;
         o.data_dir = dir_.path / "data";
         o.port = 0;
         o.poll_seconds = 1;
@@ -419,6 +424,63 @@ TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
     auto none = call("GET", "/api/v1/projects/" + uniform["id"].get<std::string>() + "/analysis");
     EXPECT_EQ(none.status, 404);
     EXPECT_NE(none.body.find("partition magarro"), std::string::npos) << none.body;
+}
+
+TEST_F(GridServerTest, AnalystPlansWithTheRuleBaseItIsGiven) {
+    std::ifstream in(std::string(YAFRID_SOURCE_DIR) + "/rules/pathtracing.fll");
+    std::stringstream shipped;
+    shipped << in.rdbuf();
+    // These rules keep the fewest light samples in every task, whatever it costs.
+    std::string frugal = std::regex_replace(shipped.str(), std::regex("LightSamples is [A-Z]+"),
+                                            "LightSamples is VS");
+    std::filesystem::path rules = dir_.path / "frugal.fll";
+    std::ofstream(rules) << frugal;
+    start(30, rules);
+    json p = submit({{"width", 64},
+                     {"height", 48},
+                     {"spp", 8},
+                     {"light_samples", 4},
+                     {"partition", "magarro"},
+                     {"optimization", "normal"}});
+    auto prov = register_provider("analyst");
+    auto w = as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
+    ASSERT_EQ(w.status, 200) << w.body;
+    json analysis = json::parse(w.body);
+    Image cost(16, 12);
+    for (int y = 0; y < 12; ++y)
+        for (int x = 0; x < 16; ++x) cost.at(x, y) = Rgb(x < 8 ? 1000.0f : 100.0f, 8.0f, 0.0f);
+    std::string bytes = encode_tile(cost);
+    auto up = as_provider(
+        prov, "PUT", fmt::format("/api/v1/units/{}/result", analysis["unit_id"].get<int64_t>()),
+        bytes, "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}});
+    ASSERT_EQ(up.status, 200) << up.body;
+    json units;
+    for (int i = 0; i < 200; ++i) {
+        units = json::parse(
+            call("GET", "/api/v1/projects/" + p["id"].get<std::string>() + "/units").body);
+        if (units["units"].size() > 2) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    int render_units = 0;
+    for (const json& u : units["units"]) {
+        if (u["kind"] != "render") continue;
+        ++render_units;
+        EXPECT_EQ(u["params"]["light_samples"], 2) << u.dump();
+    }
+    EXPECT_GT(render_units, 2);
+    // A rule base that does not load keeps the server from starting, and says which file.
+    server_->stop();
+    server_.reset();
+    std::ofstream(dir_.path / "broken.fll")
+        << "Engine: broken\nRuleBlock:\n  rule: if X is Y then Z is W\n";
+    ServerOptions o;
+    o.data_dir = dir_.path / "data2";
+    o.port = 0;
+    o.rules = dir_.path / "broken.fll";
+    auto refused = GridServer::create(o);
+    ASSERT_FALSE(refused.ok());
+    EXPECT_NE(refused.error().message.find("broken.fll"), std::string::npos)
+        << refused.error().message;
 }
 
 TEST_F(GridServerTest, LeavingAgentsAwardsAreAuctionedAgain) {
