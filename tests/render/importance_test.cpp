@@ -72,9 +72,15 @@ void check_scene(const std::string& path) {
             double cost = 0;
             for (int my = y / scale; my < (y + tile) / scale; ++my)
                 for (int mx = x / scale; mx < (x + tile) / scale; ++mx) cost += map.at(mx, my).x;
-            double t0 = process_cpu_seconds();
-            ASSERT_TRUE((*renderer)->render(s, Region{x, y, x + tile, y + tile}).ok());
-            measured.push_back(process_cpu_seconds() - t0);
+            // The tile's time is the least of three renders: other work on the machine (a test
+            // running beside this one) only ever adds to it.
+            double best = 1e300;
+            for (int run = 0; run < 3; ++run) {
+                double t0 = process_cpu_seconds();
+                ASSERT_TRUE((*renderer)->render(s, Region{x, y, x + tile, y + tile}).ok());
+                best = std::min(best, process_cpu_seconds() - t0);
+            }
+            measured.push_back(best);
             predicted.push_back(cost);
         }
     }
