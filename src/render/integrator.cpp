@@ -4,6 +4,8 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <ctime>
 #include <mutex>
@@ -35,6 +37,19 @@ double thread_cpu_micros() {
     timespec ts;
     clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
     return double(ts.tv_sec) * 1e6 + double(ts.tv_nsec) * 1e-3;
+}
+
+// What two back-to-back reads of that clock differ by (the median of a few pairs): each pixel's
+// measured time includes it once, which is about 0.35 us on our development machine, 4-5 % of a
+// 4-sample pixel, and it is no part of the render's cost.
+double thread_clock_overhead_micros() {
+    std::array<double, 15> d;
+    for (double& v : d) {
+        double a = thread_cpu_micros();
+        v = thread_cpu_micros() - a;
+    }
+    std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+    return d[d.size() / 2];
 }
 
 Rgb exp_rgb(const Rgb& v) { return {det::exp(v.x), det::exp(v.y), det::exp(v.z)}; }
@@ -208,6 +223,7 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
         int y0 = std::max(region.y0, ty * kTileSize),
             y1 = std::min(region.y1, (ty + 1) * kTileSize);
         RayCounts counts;
+        double clock_overhead = analysis ? thread_clock_overhead_micros() : 0.0;
         for (int y = y0; y < y1; ++y) {
             for (int x = x0; x < x1; ++x) {
                 PixelSampler sampler(x, y, uint32_t(s.frame), s.seed);
@@ -237,7 +253,8 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
                     double mean = lum_sum / s.spp;
                     double var =
                         s.spp > 1 ? std::max(0.0, (lum_sq - lum_sum * mean) / (s.spp - 1)) : 0.0;
-                    double micros = thread_cpu_micros() - pixel_start;
+                    double micros =
+                        std::max(0.0, thread_cpu_micros() - pixel_start - clock_overhead);
                     analysis->at(x - region.x0, y - region.y0) =
                         Rgb(float(micros), float(rays), float(var));
                 }
