@@ -22,10 +22,11 @@ bool share_an_edge(const Region& a, const Region& b) {
 }  // namespace
 
 double cost_factor(double rays_per_path, const TaskParams& user, const TaskParams& tuned) {
-    double per_bounce_user = 1.0 + user.light_samples;
-    double bounces = std::max(1.0, rays_per_path / per_bounce_user);
+    double bounces = std::max(1.0, rays_per_path / (1.0 + user.light_samples));
     double tuned_bounces = std::min(bounces, double(std::max(1, tuned.max_depth)));
-    return (tuned_bounces * (1.0 + tuned.light_samples)) / (bounces * per_bounce_user);
+    auto per_bounce = [](int light_samples) { return 1.0 + kLightSampleCost * light_samples; };
+    return (tuned_bounces * per_bounce(tuned.light_samples)) /
+           (bounces * per_bounce(user.light_samples));
 }
 
 int blend_band(const std::vector<PlannedTask>& tasks, size_t i, int overlap) {

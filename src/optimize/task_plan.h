@@ -31,10 +31,16 @@ std::vector<PlannedTask> plan_tasks(const ImportanceMap& map, int width, int hei
                                     const TaskParams& user,
                                     const PartitionOptions& options = PartitionOptions{});
 
+// What one light sample (a shadow ray and the light's evaluation) costs next to the rest of a
+// bounce (its closest-hit ray, shading and sampling): 0.33 on the Cornell box and 0.29 on the
+// paper-like scene, measured by bench/shadow_ray_bench.sh (bench/RESULTS.md).
+inline constexpr double kLightSampleCost = 0.3;
+
 // How a task's cost changes with its parameters, from the pre-render's rays per path (measured at
-// the user's parameters): a path of b bounces traces about b (1 + light samples) rays, and a lower
-// depth cuts b. Returns the factor from the user's parameters to the tuned ones. The Analyst
-// estimates tasks with it, and agents whose own rules choose other parameters.
+// the user's parameters): a path of b bounces traces about b (1 + light samples) rays and costs
+// about b (1 + kLightSampleCost * light samples), and a lower depth cuts b. Returns the factor
+// from the user's parameters to the tuned ones. The Analyst estimates tasks with it, and agents
+// whose own rules choose other parameters.
 double cost_factor(double rays_per_path, const TaskParams& user, const TaskParams& tuned);
 
 // The blend band of tasks[i] in pixels: none where its parameters equal every neighbour's

@@ -39,11 +39,13 @@ TEST(TaskPlanTest, ZonesNextToVeryDifferentOnesGetWiderBands) {
     EXPECT_LT(left_band + 0.2, right_band) << left_band << " " << right_band;
 }
 
-TEST(TaskPlanTest, CostFactorFollowsRaysPerBounceAndTheDepthCut) {
+TEST(TaskPlanTest, CostFactorFollowsTheLightSamplesAndTheDepthCut) {
     TaskParams user{3, 8};
     EXPECT_DOUBLE_EQ(cost_factor(20.0, user, user), 1.0);
-    // 20 rays a path at 1 + 3 rays a bounce: 5 bounces. One light sample: 2 rays a bounce.
-    EXPECT_DOUBLE_EQ(cost_factor(20.0, user, TaskParams{1, 8}), 0.5);
+    // 20 rays a path at 1 + 3 rays a bounce: 5 bounces. One light sample instead of three: a
+    // bounce costs 1 + w instead of 1 + 3 w.
+    const double w = kLightSampleCost;
+    EXPECT_DOUBLE_EQ(cost_factor(20.0, user, TaskParams{1, 8}), (1 + w) / (1 + 3 * w));
     // A depth of 4 cuts the 5 bounces to 4; a depth of 6 does not bind.
     EXPECT_DOUBLE_EQ(cost_factor(20.0, user, TaskParams{3, 4}), 0.8);
     EXPECT_DOUBLE_EQ(cost_factor(20.0, user, TaskParams{3, 6}), 1.0);
