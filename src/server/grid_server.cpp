@@ -381,13 +381,23 @@ struct GridServer::Impl {
             std::lock_guard<std::mutex> lock(waiters_mutex);
             ws.assign(waiters.begin(), waiters.end());
         }
-        // Once the queue has nothing for a provider without awards, the others without awards
-        // are not asked again (blocklists aside); providers with awards always are.
-        bool queue_empty = false;
+        // Once there is nothing for a provider without awards that no project blocklisted, the
+        // others without awards are not asked again: nothing for a provider that does not bid
+        // (the queue and the tasks no agent won) is nothing for anyone; nothing for an agent
+        // (the queue) is nothing for the other agents. A blocklisted provider that gets nothing
+        // says nothing of the others, and providers with awards are always asked.
+        std::set<std::string> blocked;
+        auto blocklist = store->blocklist();
+        if (blocklist.ok())
+            for (const auto& entry : *blocklist) blocked.insert(entry.second);
+        bool nothing_for_plain = false, nothing_for_agents = false;
         for (auto& w : ws) {
             bool has_awards = !scheduler->awards_of(w->provider_id).empty();
-            if (queue_empty && !has_awards) continue;
-            if (!offer_work(w) && !has_awards) queue_empty = true;
+            bool agent = scheduler->bids(w->provider_id);
+            if (!has_awards && (nothing_for_plain || (agent && nothing_for_agents))) continue;
+            if (offer_work(w) || has_awards || !blocklist.ok() || blocked.count(w->provider_id))
+                continue;
+            (agent ? nothing_for_agents : nothing_for_plain) = true;
         }
     }
 

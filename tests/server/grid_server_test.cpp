@@ -40,14 +40,15 @@ class GridServerTest : public ::testing::Test {
     void TearDown() override {
         if (server_) server_->stop();
     }
-    void start(int lease_seconds = 30, const std::filesystem::path& rules = {}) {
+    void start(int lease_seconds = 30, const std::filesystem::path& rules = {},
+               int poll_seconds = 1) {
         if (server_) server_->stop();
         server_.reset();
         ServerOptions o;
         o.rules = rules;
         o.data_dir = dir_.path / "data";
         o.port = 0;
-        o.poll_seconds = 1;
+        o.poll_seconds = poll_seconds;
         o.lease_seconds = lease_seconds;
         o.clock = [this] { return now_ms_.load(); };
         auto s = GridServer::create(o);
@@ -173,6 +174,54 @@ TEST_F(GridServerTest, SilentProviderLosesItsLeaseAndTheUnitIsReassigned) {
     // The late result of a is accepted (tiles are deterministic); b's copy is then a duplicate.
     EXPECT_EQ(json::parse(upload_tile(a, json::parse(w1.body)).body)["status"], "accepted");
     EXPECT_EQ(json::parse(upload_tile(b, work2).body)["status"], "duplicate");
+}
+
+TEST_F(GridServerTest, BlocklistedProviderFirstInLineDoesNotHoldBackTheOthers) {
+    start(30, {}, 2);
+    json p = submit({{"width", 16}, {"height", 8}, {"workunit", 8}});
+    ASSERT_EQ(p["units_total"], 2);
+    auto a = register_provider("a"), b = register_provider("b"), c = register_provider("c");
+    auto lease = [&](const std::pair<std::string, std::string>& prov) {
+        auto r =
+            as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
+        EXPECT_EQ(r.status, 200) << r.body;
+        return r.status == 200 ? json::parse(r.body) : json();
+    };
+    auto fail = [&](const std::pair<std::string, std::string>& prov, const json& work) {
+        auto r = as_provider(prov, "POST",
+                             fmt::format("/api/v1/units/{}/fail", work["unit_id"].get<int64_t>()),
+                             json{{"lease", work["lease"]}, {"error", "out of memory"}}.dump());
+        EXPECT_EQ(r.status, 200) << r.body;
+        return json::parse(r.body)["outcome"].get<std::string>();
+    };
+    json kept = lease(c);  // c holds one unit all along
+    json first = lease(a);
+    EXPECT_EQ(fail(a, first), "requeued");
+    json again = lease(a);  // the same unit, the only one queued
+    ASSERT_EQ(again["unit_id"], first["unit_id"]);
+    // a, then b wait for work: there is none.
+    auto park = [&](const std::pair<std::string, std::string>& prov, int* status) {
+        return std::thread([this, prov, status] {
+            HttpClient other(client_->base_url(), 10);
+            other.set_bearer_token(prov.second);
+            auto r =
+                other.request("POST", fmt::format("/api/v1/providers/{}/work?wait=2", prov.first),
+                              "{}", "application/json", {{"X-Provider-Id", prov.first}});
+            *status = r.ok() ? r->status : -1;
+        });
+    };
+    int a_status = 0, b_status = 0;
+    std::thread a_waits = park(a, &a_status);
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    std::thread b_waits = park(b, &b_status);
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    // a fails the unit a second time: the project blocklists a and queues the unit again. a is
+    // first in line and gets nothing; b must still be offered the unit now, not after its wait.
+    EXPECT_EQ(fail(a, again), "provider_blocklisted");
+    b_waits.join();
+    a_waits.join();
+    EXPECT_EQ(b_status, 200);
+    EXPECT_EQ(a_status, 204);
 }
 
 TEST_F(GridServerTest, HeartbeatsKeepTheLease) {

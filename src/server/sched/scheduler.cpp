@@ -104,6 +104,11 @@ std::vector<int64_t> Scheduler::unsubscribe(const std::string& agent) {
     return board_.unsubscribe(agent);
 }
 
+bool Scheduler::bids(const std::string& provider) const {
+    std::lock_guard<std::mutex> lock(mu_);
+    return board_.subscribed(provider);
+}
+
 std::optional<Blackboard::Round> Scheduler::call_for(const std::string& agent, int64_t now_ms) {
     std::lock_guard<std::mutex> lock(mu_);
     (void)board_.open_round(now_ms);

@@ -53,6 +53,8 @@ class Scheduler {
     // When the open round's window closes, if a round is open.
     std::optional<int64_t> round_deadline() const;
     std::vector<int64_t> awards_of(const std::string& agent) const;
+    // Whether this provider takes part in the auctions (is subscribed on the board).
+    bool bids(const std::string& provider) const;
     Blackboard::Snapshot snapshot() const;
     size_t agent_count() const;
 
