@@ -224,6 +224,56 @@ TEST_F(GridServerTest, BlocklistedProviderFirstInLineDoesNotHoldBackTheOthers) {
     EXPECT_EQ(a_status, 204);
 }
 
+TEST_F(GridServerTest, AgentFirstInLineDoesNotHoldBackAProviderThatDoesNotBid) {
+    start(30, {}, 2);
+    json p = submit({{"width", 64},
+                     {"height", 48},
+                     {"spp", 8},
+                     {"partition", "magarro"},
+                     {"optimization", "normal"}});
+    auto analyst = register_provider("analyst"), agent = register_provider("agent"),
+         plain = register_provider("plain");
+    auto w = as_provider(analyst, "POST",
+                         fmt::format("/api/v1/providers/{}/work?wait=0", analyst.first));
+    ASSERT_EQ(w.status, 200) << w.body;
+    json analysis = json::parse(w.body);
+    // The agent subscribes (its call for proposals finds no task yet); then the agent, and
+    // behind it the provider that does not bid, wait for work.
+    EXPECT_EQ(
+        as_provider(agent, "POST", fmt::format("/api/v1/providers/{}/cfp?wait=0", agent.first))
+            .status,
+        204);
+    auto park = [&](const std::pair<std::string, std::string>& prov, int* status) {
+        return std::thread([this, prov, status] {
+            HttpClient other(client_->base_url(), 10);
+            other.set_bearer_token(prov.second);
+            auto r =
+                other.request("POST", fmt::format("/api/v1/providers/{}/work?wait=2", prov.first),
+                              "{}", "application/json", {{"X-Provider-Id", prov.first}});
+            *status = r.ok() ? r->status : -1;
+        });
+    };
+    int agent_status = 0, plain_status = 0;
+    std::thread agent_waits = park(agent, &agent_status);
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    std::thread plain_waits = park(plain, &plain_status);
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    // The analysis result: the Analyst plans auctioned tasks. The agent has won none, so it gets
+    // nothing; the provider behind it takes a task no agent has won, now.
+    Image cost(16, 12);
+    for (int y = 0; y < 12; ++y)
+        for (int x = 0; x < 16; ++x) cost.at(x, y) = Rgb(x < 8 ? 1000.0f : 100.0f, 8.0f, 0.0f);
+    std::string bytes = encode_tile(cost);
+    auto up = as_provider(
+        analyst, "PUT", fmt::format("/api/v1/units/{}/result", analysis["unit_id"].get<int64_t>()),
+        bytes, "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}});
+    ASSERT_EQ(up.status, 200) << up.body;
+    agent_waits.join();
+    plain_waits.join();
+    EXPECT_EQ(plain_status, 200);
+    EXPECT_EQ(agent_status, 204);
+}
+
 TEST_F(GridServerTest, HeartbeatsKeepTheLease) {
     submit({{"width", 16}, {"height", 16}, {"workunit", 0}});
     auto a = register_provider("a"), b = register_provider("b");
