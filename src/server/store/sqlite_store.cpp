@@ -878,14 +878,14 @@ Result<std::vector<UnitRecord>> SqliteStore::queued_auction_units() {
         std::vector<UnitRecord> units;
         YAFRID_TRY(
             query(op,
-                  "SELECT u.id, u.project_id, u.frame, u.region_x0, u.region_y0, u.region_x1, "
-                  "u.region_y1, u.core_x0, u.core_y0, u.core_x1, u.core_y1, u.state, u.attempts, "
-                  "u.provider_id, u.lease, u.deadline_ms, u.result_hash, u.render_seconds, "
-                  "u.cpu_seconds, u.params_json, u.leased_ms, u.finished_ms, u.error, u.kind, "
-                  "u.scheduling, u.work FROM work_units u JOIN projects p ON p.id = u.project_id "
+                  // The inner select joins the projects; the outer one reads the unit columns
+                  // by their own names, in read_unit's order.
+                  "SELECT " YAFRID_UNIT_COLUMNS " FROM ("
+                  "SELECT u.*, p.priority AS project_priority, p.created_ms AS project_created_ms "
+                  "FROM work_units u JOIN projects p ON p.id = u.project_id "
                   "WHERE u.state = 'queued' AND u.scheduling = 'auction' "
-                  "AND p.state IN ('queued', 'rendering') "
-                  "ORDER BY p.priority DESC, p.created_ms ASC, u.id ASC",
+                  "AND p.state IN ('queued', 'rendering')) "
+                  "ORDER BY project_priority DESC, project_created_ms ASC, id ASC",
                   [&](sqlite3_stmt* s) -> Status {
                       Result<UnitRecord> u = read_unit(s);
                       if (!u.ok()) return u.error();
