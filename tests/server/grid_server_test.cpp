@@ -98,14 +98,39 @@ class GridServerTest : public ::testing::Test {
         client_->set_bearer_token("");
         return r;
     }
+    // Uploads `image` as the result of the work unit `work` names.
+    ClientResponse upload_result(const std::pair<std::string, std::string>& p, const json& work,
+                                 const Image& image) {
+        std::string bytes = encode_tile(image);
+        return as_provider(p, "PUT",
+                           fmt::format("/api/v1/units/{}/result", work["unit_id"].get<int64_t>()),
+                           bytes, "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}});
+    }
     ClientResponse upload_tile(const std::pair<std::string, std::string>& p, const json& work) {
         Region r = *region_from_json(work["region"], "region");
         Image tile(r.width(), r.height());
         for (Rgb& c : tile.pixels()) c = Rgb(float(work["unit_id"].get<int>()));
-        std::string bytes = encode_tile(tile);
-        return as_provider(p, "PUT",
-                           fmt::format("/api/v1/units/{}/result", work["unit_id"].get<int64_t>()),
-                           bytes, "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}});
+        return upload_result(p, work, tile);
+    }
+    // The analysis of a 64x48 frame (16x12): the left half costs ten times the right half
+    // (R: microseconds, G: rays).
+    static Image left_heavy_cost() {
+        Image cost(16, 12);
+        for (int y = 0; y < 12; ++y)
+            for (int x = 0; x < 16; ++x) cost.at(x, y) = Rgb(x < 8 ? 1000.0f : 100.0f, 8.0f, 0.0f);
+        return cost;
+    }
+    // A long poll for work (?wait=wait_s) in a thread of its own; *status gets the answer's.
+    std::thread wait_for_work(const std::pair<std::string, std::string>& prov, int wait_s,
+                              int* status) {
+        return std::thread([this, prov, wait_s, status] {
+            HttpClient other(client_->base_url(), 10);
+            other.set_bearer_token(prov.second);
+            auto r = other.request(
+                "POST", fmt::format("/api/v1/providers/{}/work?wait={}", prov.first, wait_s), "{}",
+                "application/json", {{"X-Provider-Id", prov.first}});
+            *status = r.ok() ? r->status : -1;
+        });
     }
     json project(const std::string& id) {
         return json::parse(call("GET", "/api/v1/projects/" + id).body);
@@ -200,20 +225,10 @@ TEST_F(GridServerTest, BlocklistedProviderFirstInLineDoesNotHoldBackTheOthers) {
     json again = lease(a);  // the same unit, the only one queued
     ASSERT_EQ(again["unit_id"], first["unit_id"]);
     // a, then b wait for work: there is none.
-    auto park = [&](const std::pair<std::string, std::string>& prov, int* status) {
-        return std::thread([this, prov, status] {
-            HttpClient other(client_->base_url(), 10);
-            other.set_bearer_token(prov.second);
-            auto r =
-                other.request("POST", fmt::format("/api/v1/providers/{}/work?wait=2", prov.first),
-                              "{}", "application/json", {{"X-Provider-Id", prov.first}});
-            *status = r.ok() ? r->status : -1;
-        });
-    };
     int a_status = 0, b_status = 0;
-    std::thread a_waits = park(a, &a_status);
+    std::thread a_waits = wait_for_work(a, 2, &a_status);
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    std::thread b_waits = park(b, &b_status);
+    std::thread b_waits = wait_for_work(b, 2, &b_status);
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
     // a fails the unit a second time: the project blocklists a and queues the unit again. a is
     // first in line and gets nothing; b must still be offered the unit now, not after its wait.
@@ -243,30 +258,14 @@ TEST_F(GridServerTest, AgentFirstInLineDoesNotHoldBackAProviderThatDoesNotBid) {
         as_provider(agent, "POST", fmt::format("/api/v1/providers/{}/cfp?wait=0", agent.first))
             .status,
         204);
-    auto park = [&](const std::pair<std::string, std::string>& prov, int* status) {
-        return std::thread([this, prov, status] {
-            HttpClient other(client_->base_url(), 10);
-            other.set_bearer_token(prov.second);
-            auto r =
-                other.request("POST", fmt::format("/api/v1/providers/{}/work?wait=2", prov.first),
-                              "{}", "application/json", {{"X-Provider-Id", prov.first}});
-            *status = r.ok() ? r->status : -1;
-        });
-    };
     int agent_status = 0, plain_status = 0;
-    std::thread agent_waits = park(agent, &agent_status);
+    std::thread agent_waits = wait_for_work(agent, 2, &agent_status);
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    std::thread plain_waits = park(plain, &plain_status);
+    std::thread plain_waits = wait_for_work(plain, 2, &plain_status);
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
     // The analysis result: the Analyst plans auctioned tasks. The agent has won none, so it gets
     // nothing; the provider behind it takes a task no agent has won, now.
-    Image cost(16, 12);
-    for (int y = 0; y < 12; ++y)
-        for (int x = 0; x < 16; ++x) cost.at(x, y) = Rgb(x < 8 ? 1000.0f : 100.0f, 8.0f, 0.0f);
-    std::string bytes = encode_tile(cost);
-    auto up = as_provider(
-        analyst, "PUT", fmt::format("/api/v1/units/{}/result", analysis["unit_id"].get<int64_t>()),
-        bytes, "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}});
+    auto up = upload_result(analyst, analysis, left_heavy_cost());
     ASSERT_EQ(up.status, 200) << up.body;
     agent_waits.join();
     plain_waits.join();
@@ -432,21 +431,12 @@ TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
     // A broken cost image is refused with the pixel at fault, and nothing is planned from it.
     Image broken(16, 12);
     broken.at(3, 2) = Rgb(std::nanf(""), 1.0f, 0.0f);
-    std::string broken_bytes = encode_tile(broken);
-    auto refused = as_provider(
-        slow, "PUT", fmt::format("/api/v1/units/{}/result", analysis["unit_id"].get<int64_t>()),
-        broken_bytes, "application/octet-stream", {{"X-Checksum", sha256_hex(broken_bytes)}});
+    auto refused = upload_result(slow, analysis, broken);
     EXPECT_EQ(refused.status, 400);
     EXPECT_NE(refused.body.find("pixel 3,2"), std::string::npos) << refused.body;
     EXPECT_EQ(project(p["id"])["units_total"], 1);
     // Its cost image: the left half costs ten times the right half (R: microseconds, G: rays).
-    Image cost(16, 12);
-    for (int y = 0; y < 12; ++y)
-        for (int x = 0; x < 16; ++x) cost.at(x, y) = Rgb(x < 8 ? 1000.0f : 100.0f, 8.0f, 0.0f);
-    std::string bytes = encode_tile(cost);
-    auto up = as_provider(
-        slow, "PUT", fmt::format("/api/v1/units/{}/result", analysis["unit_id"].get<int64_t>()),
-        bytes, "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}});
+    auto up = upload_result(slow, analysis, left_heavy_cost());
     ASSERT_EQ(up.status, 200) << up.body;
     json planned;
     for (int i = 0; i < 200; ++i) {
@@ -545,13 +535,7 @@ TEST_F(GridServerTest, AnalystPlansWithTheRuleBaseItIsGiven) {
     auto w = as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
     ASSERT_EQ(w.status, 200) << w.body;
     json analysis = json::parse(w.body);
-    Image cost(16, 12);
-    for (int y = 0; y < 12; ++y)
-        for (int x = 0; x < 16; ++x) cost.at(x, y) = Rgb(x < 8 ? 1000.0f : 100.0f, 8.0f, 0.0f);
-    std::string bytes = encode_tile(cost);
-    auto up = as_provider(
-        prov, "PUT", fmt::format("/api/v1/units/{}/result", analysis["unit_id"].get<int64_t>()),
-        bytes, "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}});
+    auto up = upload_result(prov, analysis, left_heavy_cost());
     ASSERT_EQ(up.status, 200) << up.body;
     json units;
     for (int i = 0; i < 200; ++i) {
@@ -590,13 +574,7 @@ TEST_F(GridServerTest, LeavingAgentsAwardsAreAuctionedAgain) {
     json analysis = json::parse(w.body);
     Image cost(8, 8);
     for (Rgb& c : cost.pixels()) c = Rgb(100.0f, 4.0f, 0.0f);
-    std::string bytes = encode_tile(cost);
-    ASSERT_EQ(
-        as_provider(a, "PUT",
-                    fmt::format("/api/v1/units/{}/result", analysis["unit_id"].get<int64_t>()),
-                    bytes, "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}})
-            .status,
-        200);
+    ASSERT_EQ(upload_result(a, analysis, cost).status, 200);
     json c;
     for (int i = 0; i < 200; ++i) {
         auto cfp = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/cfp?wait=0", a.first));
