@@ -381,6 +381,7 @@ struct GridServer::Impl {
             std::lock_guard<std::mutex> lock(waiters_mutex);
             ws.assign(waiters.begin(), waiters.end());
         }
+        if (ws.empty()) return;  // no one waits: no blocklist to read
         // Once there is nothing for a provider without awards that no project blocklisted, the
         // others without awards are not asked again: nothing for a provider that does not bid
         // (the queue and the tasks no agent won) is nothing for anyone; nothing for an agent
