@@ -104,11 +104,70 @@ components:
             analysis: render region of the reduced frame in settings and upload the cost image
             (R = microseconds of thread CPU per pixel, G = rays, B = sample variance)
         tuning:
-          type: object
+          allOf: [{$ref: "#/components/schemas/TaskTuning"}]
           nullable: true
-          description: >
-            MAgArRO's rule inputs for the task, so that an agent with its own rule base can tune
-            it: complexity and size in [0, 1], level, and the user's light_samples and max_depth
+          description: MAgArRO's tasks; null otherwise
+    TaskTuning:
+      type: object
+      description: >
+        MAgArRO: the fuzzy rules' inputs for a task and what the plan made of them, so that an
+        agent with its own rule base can tune it again (only tasks with a band) and re-estimate it
+      required: [level, complexity, size, user_light_samples, user_max_depth]
+      properties:
+        level: {type: string, enum: [none, very-small, small, normal, big, very-big]}
+        complexity: {type: number, minimum: 0, maximum: 1}
+        size: {type: number, minimum: 0, maximum: 1}
+        neighbours: {type: number, minimum: 0, maximum: 1}
+        user_light_samples: {type: integer, minimum: 0, maximum: 1024}
+        user_max_depth: {type: integer, minimum: 0, maximum: 1024}
+        band: {type: integer, minimum: 0, description: blend band in pixels}
+        rays_per_path: {type: number, minimum: 0}
+        predicted_cpu_seconds: {type: number, minimum: 0}
+    UnitParams:
+      type: object
+      description: a unit's planned parameters; where set they replace the project's
+      properties:
+        light_samples: {type: integer, minimum: 0, maximum: 1024}
+        max_depth: {type: integer, minimum: 0, maximum: 1024}
+        tuning: {$ref: "#/components/schemas/TaskTuning"}
+    UsedParams:
+      type: object
+      description: what a provider rendered a unit with (header X-Render-Params of a result)
+      required: [spp, light_samples, max_depth]
+      properties:
+        spp: {type: integer, minimum: 1}
+        light_samples: {type: integer, minimum: 0, maximum: 1024}
+        max_depth: {type: integer, minimum: 0, maximum: 1024}
+        threads: {type: integer, minimum: 0}
+    ProviderRegistration:
+      type: object
+      properties:
+        name: {type: string, maxLength: 128}
+        threads: {type: integer, minimum: 0}
+        speed: {type: number, minimum: 0, description: benchmark Mpaths/s}
+        bids: {type: boolean, default: false, description: "an agent: on the blackboard from the start"}
+    Unit:
+      type: object
+      properties:
+        id: {type: integer}
+        frame: {type: integer}
+        region: {type: array, items: {type: integer}, minItems: 4, maxItems: 4}
+        core: {type: array, items: {type: integer}, minItems: 4, maxItems: 4}
+        state: {type: string, enum: [queued, leased, done, failed]}
+        attempts: {type: integer}
+        provider_id: {type: string}
+        render_seconds: {type: number}
+        cpu_seconds: {type: number}
+        params: {$ref: "#/components/schemas/UnitParams"}
+        used:
+          allOf: [{$ref: "#/components/schemas/UsedParams"}]
+          nullable: true
+        error: {type: string}
+        kind: {type: string, enum: [render, analysis]}
+        scheduling: {type: string, enum: [queue, auction]}
+        work: {type: number}
+        leased_ms: {type: integer}
+        finished_ms: {type: integer}
     CallForProposals:
       type: object
       properties:
@@ -124,7 +183,7 @@ components:
               project_id: {type: string}
               work: {type: number, description: estimated benchmark Mpaths at the planned parameters}
               pixels: {type: integer}
-              offer: {type: object, description: planned light_samples and max_depth, the rules' inputs}
+              params: {$ref: "#/components/schemas/UnitParams"}
         awards: {type: array, items: {type: integer}, description: units this agent has won and not started}
 paths:
   /api/v1/health:
@@ -200,7 +259,7 @@ paths:
     get:
       summary: Per-work-unit statistics (time, provider, parameters)
       responses:
-        "200": {description: "{\"units\": [...]}"}
+        "200": {description: "{\"units\": [Unit]}"}
   /api/v1/projects/{id}/analysis:
     get:
       summary: >
@@ -228,6 +287,10 @@ paths:
   /api/v1/providers:
     post:
       summary: Register a provider (the Identifier creates its controller)
+      requestBody:
+        content:
+          application/json:
+            schema: {$ref: "#/components/schemas/ProviderRegistration"}
       responses:
         "201": {description: "{\"id\", \"token\", \"lease_seconds\"}"}
     get:
@@ -248,6 +311,7 @@ paths:
       responses:
         "200": {description: WorkAssignment}
         "204": {description: no work within the wait}
+        "403": {description: "missing or wrong token (Authorization: Bearer TOKEN)"}
   /api/v1/providers/{id}/cfp:
     post:
       summary: >
@@ -258,6 +322,7 @@ paths:
       responses:
         "200": {description: CallForProposals}
         "204": {description: no round for this agent within the wait}
+        "403": {description: "missing or wrong token (Authorization: Bearer TOKEN)"}
   /api/v1/providers/{id}/bids:
     post:
       summary: >
@@ -280,11 +345,13 @@ paths:
         "200": {description: "{\"accepted\": true, \"awards\": [unit ids won, not started]}"}
         "400": {description: a bid names a unit not in the round, or a negative time}
         "409": {description: the round is closed (late bids lose)}
+        "403": {description: "missing or wrong token (Authorization: Bearer TOKEN)"}
   /api/v1/providers/{id}/leave:
     post:
       summary: A provider leaves; its leases go back to the queue and its awards to auction
       responses:
         "200": {description: "{\"released\": N, \"orphaned_awards\": M}"}
+        "403": {description: "missing or wrong token (Authorization: Bearer TOKEN)"}
   /api/v1/units/{id}/result:
     put:
       summary: Upload a rendered tile (float32 RGB); idempotent
@@ -296,11 +363,13 @@ paths:
       responses:
         "200": {description: "{\"status\": \"accepted\" | \"duplicate\"}"}
         "400": {description: checksum or size mismatch}
+        "403": {description: "missing or wrong token (Authorization: Bearer TOKEN)"}
   /api/v1/units/{id}/fail:
     post:
       summary: Report that a unit failed on this provider
       responses:
         "200": {description: "{\"outcome\": \"requeued\" | \"provider_blocklisted\" | \"project_failed\" | \"stale\"}"}
+        "403": {description: "missing or wrong token (Authorization: Bearer TOKEN)"}
   /api/v1/blackboard:
     get:
       summary: >

@@ -57,13 +57,24 @@ void add_grid_commands(CLI::App& app) {
         cmd->add_option("--listen", *listen, "HOST:PORT to listen on (port 0: any free port)");
         cmd->add_option("--data", o->data_dir, "Data folder (store.db, pool/)")->required();
         cmd->add_option("--threads", o->threads, "IO threads")->check(CLI::Range(1, 256));
-        cmd->add_option("--lease-seconds", o->lease_seconds, "Work-unit lease without heartbeat")
+        DistributorSettings& d = o->distributor;
+        cmd->add_option("--lease-seconds", d.lease_seconds, "Work-unit lease without heartbeat")
             ->check(CLI::Range(1, 86400));
-        cmd->add_option("--poll-seconds", o->poll_seconds, "Long-poll wait for providers")
+        cmd->add_option("--poll-seconds", d.poll_seconds, "Long-poll wait for providers")
             ->check(CLI::Range(0, 600));
-        cmd->add_option("--bid-window-ms", o->bid_window_ms,
+        cmd->add_option("--online-seconds", d.online_seconds,
+                        "A provider unseen for longer is offline")
+            ->check(CLI::Range(1, 86400));
+        cmd->add_option("--bid-window-ms", d.bid_window_ms,
                         "MAgArRO: how long an auction waits for agents' bids")
             ->check(CLI::Range(1, 60000));
+        cmd->add_option("--failures-before-blocklist", d.failures.failures_before_blocklist,
+                        "Failures of one provider on one project that blocklist it there")
+            ->check(CLI::Range(1, 1000));
+        cmd->add_option("--providers-before-project-fails",
+                        d.failures.providers_before_project_fails,
+                        "Distinct providers one unit may fail on before its project fails")
+            ->check(CLI::Range(1, 1000));
         cmd->add_option("--rules", o->rules,
                         "MAgArRO: the Analyst's fuzzy rule base (.fll; default: the shipped one)");
         cmd->callback([listen, o] {

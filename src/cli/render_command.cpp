@@ -189,7 +189,7 @@ int run_local_grid(const RenderOptions& o) {
     so.data_dir = tmp / "data";
     so.host = "127.0.0.1";
     so.port = 0;
-    so.poll_seconds = 2;
+    so.distributor.poll_seconds = 2;
     auto server = GridServer::create(so);
     if (!server.ok()) return fail(server.error());
     cleanup.server = std::move(server.value());

@@ -5,15 +5,18 @@
 #include <ImfChannelList.h>
 #include <ImfFrameBuffer.h>
 #include <ImfHeader.h>
+#include <ImfIO.h>
 #include <ImfInputFile.h>
 #include <ImfOutputFile.h>
 #include <png.h>
 
 #include <cstdio>
+#include <cstring>
 #include <memory>
 #include <sstream>
 
 #include "core/detmath.h"
+#include "util/files.h"
 
 namespace yafrid {
 
@@ -62,24 +65,60 @@ float srgb_to_linear(float v) {
     return v <= 0.04045f ? v / 12.92f : det::pow((v + 0.055f) / 1.055f, 2.4f);
 }
 
-Status write_exr(const std::filesystem::path& path, const Image& image) {
+namespace {
+
+// An EXR written into memory.
+class StringOStream : public Imf::OStream {
+  public:
+    StringOStream() : Imf::OStream("memory") {}
+    void write(const char c[], int n) override {
+        if (pos_ + size_t(n) > out_.size()) out_.resize(pos_ + size_t(n));
+        std::memcpy(out_.data() + pos_, c, size_t(n));
+        pos_ += size_t(n);
+    }
+    uint64_t tellp() override { return pos_; }
+    void seekp(uint64_t pos) override { pos_ = size_t(pos); }
+    std::string take() { return std::move(out_); }
+
+  private:
+    std::string out_;
+    size_t pos_ = 0;
+};
+
+void append_png_bytes(png_structp png, png_bytep data, png_size_t n) {
+    static_cast<std::string*>(png_get_io_ptr(png))->append(reinterpret_cast<char*>(data), n);
+}
+void flush_png_bytes(png_structp) {}
+
+}  // namespace
+
+Result<std::string> encode_exr(const Image& image) {
     try {
         Imf::Header header(image.width(), image.height());
         header.compression() = Imf::ZIP_COMPRESSION;
         for (const char* c : {"R", "G", "B"}) header.channels().insert(c, Imf::Channel(Imf::FLOAT));
-        Imf::OutputFile file(path.c_str(), header);
-        Imf::FrameBuffer fb;
-        char* base = reinterpret_cast<char*>(const_cast<Rgb*>(image.pixels().data()));
-        size_t xs = sizeof(Rgb), ys = sizeof(Rgb) * image.width();
-        fb.insert("R", Imf::Slice(Imf::FLOAT, base, xs, ys));
-        fb.insert("G", Imf::Slice(Imf::FLOAT, base + sizeof(float), xs, ys));
-        fb.insert("B", Imf::Slice(Imf::FLOAT, base + 2 * sizeof(float), xs, ys));
-        file.setFrameBuffer(fb);
-        file.writePixels(image.height());
+        StringOStream out;
+        {
+            Imf::OutputFile file(out, header);
+            Imf::FrameBuffer fb;
+            char* base = reinterpret_cast<char*>(const_cast<Rgb*>(image.pixels().data()));
+            size_t xs = sizeof(Rgb), ys = sizeof(Rgb) * image.width();
+            fb.insert("R", Imf::Slice(Imf::FLOAT, base, xs, ys));
+            fb.insert("G", Imf::Slice(Imf::FLOAT, base + sizeof(float), xs, ys));
+            fb.insert("B", Imf::Slice(Imf::FLOAT, base + 2 * sizeof(float), xs, ys));
+            file.setFrameBuffer(fb);
+            file.writePixels(image.height());
+        }  // the file's destructor writes the line offset table
+        return out.take();
     } catch (const std::exception& e) {
-        return make_error(ErrorCode::kIo, "{}: cannot write EXR: {}", path.string(), e.what());
+        return make_error(ErrorCode::kInternal, "cannot encode EXR: {}", e.what());
     }
-    return {};
+}
+
+Status write_exr(const std::filesystem::path& path, const Image& image) {
+    auto bytes = encode_exr(image);
+    if (!bytes.ok()) return bytes.error().with_context(path.string());
+    return write_binary_file(path, bytes->data(), bytes->size());
 }
 
 Result<Image> read_exr(const std::filesystem::path& path) {
@@ -115,21 +154,20 @@ Result<Image> read_exr(const std::filesystem::path& path) {
     }
 }
 
-Status write_png(const std::filesystem::path& path, const Image& image, float exposure) {
-    std::unique_ptr<FILE, int (*)(FILE*)> fp(std::fopen(path.c_str(), "wb"), &std::fclose);
-    if (!fp) return make_error(ErrorCode::kIo, "{}: cannot open for writing", path.string());
+Result<std::string> encode_png(const Image& image, float exposure) {
     png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
     png_infop info = png ? png_create_info_struct(png) : nullptr;
     if (!png || !info) {
         png_destroy_write_struct(&png, &info);
         return make_error(ErrorCode::kInternal, "libpng: out of memory");
     }
+    std::string out;
     std::vector<uint8_t> row(size_t(image.width()) * 3);
     if (setjmp(png_jmpbuf(png))) {
         png_destroy_write_struct(&png, &info);
-        return make_error(ErrorCode::kIo, "{}: PNG write failed", path.string());
+        return make_error(ErrorCode::kInternal, "cannot encode PNG");
     }
-    png_init_io(png, fp.get());
+    png_set_write_fn(png, &out, &append_png_bytes, &flush_png_bytes);
     png_set_IHDR(png, info, image.width(), image.height(), 8, PNG_COLOR_TYPE_RGB,
                  PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
     png_set_sRGB(png, info, PNG_sRGB_INTENT_PERCEPTUAL);
@@ -147,10 +185,13 @@ Status write_png(const std::filesystem::path& path, const Image& image, float ex
     }
     png_write_end(png, nullptr);
     png_destroy_write_struct(&png, &info);
-    if (std::fflush(fp.get()) != 0) {
-        return make_error(ErrorCode::kIo, "{}: PNG write failed", path.string());
-    }
-    return {};
+    return out;
+}
+
+Status write_png(const std::filesystem::path& path, const Image& image, float exposure) {
+    auto bytes = encode_png(image, exposure);
+    if (!bytes.ok()) return bytes.error().with_context(path.string());
+    return write_binary_file(path, bytes->data(), bytes->size());
 }
 
 }  // namespace yafrid

@@ -48,11 +48,13 @@ class Image {
     std::vector<Rgb> pixels_;
 };
 
-// OpenEXR, half-free: 32-bit float RGB, ZIP compression.
+// OpenEXR, half-free: 32-bit float RGB, ZIP compression; in memory or to a file.
+Result<std::string> encode_exr(const Image& image);
 Status write_exr(const std::filesystem::path& path, const Image& image);
 Result<Image> read_exr(const std::filesystem::path& path);
 
 // 8-bit sRGB PNG. `exposure` is in stops (pixel * 2^exposure before the sRGB curve).
+Result<std::string> encode_png(const Image& image, float exposure = 0);
 Status write_png(const std::filesystem::path& path, const Image& image, float exposure = 0);
 
 float linear_to_srgb(float v);

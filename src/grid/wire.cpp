@@ -206,6 +206,269 @@ Result<Region> region_from_json(const json& j, const std::string& where) {
     return r;
 }
 
+namespace {
+
+// Reads the fields of one JSON object strictly: wrong types, out-of-range or non-finite numbers
+// are errors that name the field as `where.name`.
+class FieldReader {
+  public:
+    FieldReader(const json& j, std::string where) : j_(j), where_(std::move(where)) {}
+    Status object() const {
+        if (!j_.is_object())
+            return make_error(ErrorCode::kInvalidArgument, "{}: expected an object", where_);
+        return {};
+    }
+    bool has(const char* name) const { return j_.is_object() && j_.contains(name); }
+    template <typename T>
+    Status integer(const char* name, T* out, long long lo, long long hi, bool required) const {
+        if (!has(name)) return missing(name, required);
+        const json& v = j_.at(name);
+        if (!v.is_number_integer())
+            return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected an integer", where_,
+                              name);
+        // Unsigned values beyond int64 compare as out of range too.
+        if (v.is_number_unsigned() && v.get<unsigned long long>() > (unsigned long long)(hi))
+            return range(name, lo, hi, v.dump());
+        long long x = v.get<long long>();
+        if (x < lo || x > hi) return range(name, lo, hi, v.dump());
+        *out = static_cast<T>(x);
+        return {};
+    }
+    Status number(const char* name, double* out, double lo, double hi, bool required) const {
+        if (!has(name)) return missing(name, required);
+        const json& v = j_.at(name);
+        if (!v.is_number() || !std::isfinite(v.get<double>()))
+            return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected a finite number",
+                              where_, name);
+        double x = v.get<double>();
+        if (x < lo || x > hi) return range(name, lo, hi, v.dump());
+        *out = x;
+        return {};
+    }
+    Status string(const char* name, std::string* out, size_t max_size, bool required) const {
+        if (!has(name)) return missing(name, required);
+        const json& v = j_.at(name);
+        if (!v.is_string())
+            return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected a string", where_,
+                              name);
+        if (v.get_ref<const std::string&>().size() > max_size)
+            return make_error(ErrorCode::kInvalidArgument, "{}.{}: at most {} characters", where_,
+                              name, max_size);
+        *out = v.get<std::string>();
+        return {};
+    }
+    const json& at(const char* name) const { return j_.at(name); }
+    std::string where(const char* name) const { return where_ + "." + name; }
+
+  private:
+    Status missing(const char* name, bool required) const {
+        if (!required) return {};
+        return make_error(ErrorCode::kInvalidArgument, "{}.{}: missing", where_, name);
+    }
+    template <typename V>
+    Status range(const char* name, V lo, V hi, const std::string& got) const {
+        return make_error(ErrorCode::kInvalidArgument, "{}.{}: must be between {} and {} (got {})",
+                          where_, name, lo, hi, got);
+    }
+    const json& j_;
+    std::string where_;
+};
+
+constexpr int kMaxParam = 1024;  // light samples, depth
+constexpr int64_t kMaxId = int64_t(1) << 53;
+
+json tuning_json(const TaskTuning& t) {
+    return json{{"level", t.level},
+                {"complexity", t.complexity},
+                {"size", t.size},
+                {"neighbours", t.neighbours},
+                {"user_light_samples", t.user_light_samples},
+                {"user_max_depth", t.user_max_depth},
+                {"band", t.band},
+                {"rays_per_path", t.rays_per_path},
+                {"predicted_cpu_seconds", t.predicted_cpu_seconds}};
+}
+
+Result<TaskTuning> tuning_from_json(const json& j, const std::string& where) {
+    FieldReader r(j, where);
+    YAFRID_TRY(r.object());
+    TaskTuning t;
+    YAFRID_TRY(r.string("level", &t.level, 32, true));
+    static const char* kLevels[] = {"none", "very-small", "small", "normal", "big", "very-big"};
+    bool known = false;
+    for (const char* l : kLevels) known = known || t.level == l;
+    if (!known)
+        return make_error(ErrorCode::kInvalidArgument,
+                          "{}.level: '{}' is not an optimization level", where, t.level);
+    YAFRID_TRY(r.number("complexity", &t.complexity, 0, 1, true));
+    YAFRID_TRY(r.number("size", &t.size, 0, 1, true));
+    YAFRID_TRY(r.number("neighbours", &t.neighbours, 0, 1, false));
+    YAFRID_TRY(r.integer("user_light_samples", &t.user_light_samples, 0, kMaxParam, true));
+    YAFRID_TRY(r.integer("user_max_depth", &t.user_max_depth, 0, kMaxParam, true));
+    YAFRID_TRY(r.integer("band", &t.band, 0, 16384, false));
+    YAFRID_TRY(r.number("rays_per_path", &t.rays_per_path, 0, 1e9, false));
+    YAFRID_TRY(r.number("predicted_cpu_seconds", &t.predicted_cpu_seconds, 0, 1e12, false));
+    return t;
+}
+
+}  // namespace
+
+const char* work_kind_name(WorkKind k) { return k == WorkKind::kAnalysis ? "analysis" : "render"; }
+
+std::optional<WorkKind> parse_work_kind(const std::string& s) {
+    if (s == "render") return WorkKind::kRender;
+    if (s == "analysis") return WorkKind::kAnalysis;
+    return std::nullopt;
+}
+
+bool operator==(const TaskTuning& a, const TaskTuning& b) {
+    return tuning_json(a) == tuning_json(b);
+}
+
+json to_json(const UnitParams& p) {
+    json j = json::object();
+    if (p.light_samples) j["light_samples"] = *p.light_samples;
+    if (p.max_depth) j["max_depth"] = *p.max_depth;
+    if (p.tuning) j["tuning"] = tuning_json(*p.tuning);
+    return j;
+}
+
+Result<UnitParams> unit_params_from_json(const json& j, const std::string& where) {
+    FieldReader r(j, where);
+    YAFRID_TRY(r.object());
+    UnitParams p;
+    int v = 0;
+    if (r.has("light_samples")) {
+        YAFRID_TRY(r.integer("light_samples", &v, 0, kMaxParam, true));
+        p.light_samples = v;
+    }
+    if (r.has("max_depth")) {
+        YAFRID_TRY(r.integer("max_depth", &v, 0, kMaxParam, true));
+        p.max_depth = v;
+    }
+    if (r.has("tuning") && !r.at("tuning").is_null()) {
+        auto t = tuning_from_json(r.at("tuning"), r.where("tuning"));
+        if (!t.ok()) return t.error();
+        p.tuning = *t;
+    }
+    return p;
+}
+
+json to_json(const UsedParams& p) {
+    return json{{"spp", p.spp},
+                {"light_samples", p.light_samples},
+                {"max_depth", p.max_depth},
+                {"threads", p.threads}};
+}
+
+Result<UsedParams> used_params_from_json(const json& j, const std::string& where) {
+    FieldReader r(j, where);
+    YAFRID_TRY(r.object());
+    UsedParams p;
+    YAFRID_TRY(r.integer("spp", &p.spp, 1, 1 << 20, true));
+    YAFRID_TRY(r.integer("light_samples", &p.light_samples, 0, kMaxParam, true));
+    YAFRID_TRY(r.integer("max_depth", &p.max_depth, 0, kMaxParam, true));
+    YAFRID_TRY(r.integer("threads", &p.threads, 0, 1 << 16, false));
+    return p;
+}
+
+json to_json(const ProviderRegistration& r) {
+    return json{{"name", r.name}, {"threads", r.threads}, {"speed", r.speed}, {"bids", r.bids}};
+}
+
+Result<ProviderRegistration> provider_registration_from_json(const json& j) {
+    FieldReader r(j, "provider");
+    YAFRID_TRY(r.object());
+    ProviderRegistration p;
+    YAFRID_TRY(r.string("name", &p.name, 128, false));
+    YAFRID_TRY(r.integer("threads", &p.threads, 0, 1 << 16, false));
+    YAFRID_TRY(r.number("speed", &p.speed, 0, 1e9, false));
+    if (r.has("bids")) {
+        if (!r.at("bids").is_boolean())
+            return make_error(ErrorCode::kInvalidArgument, "provider.bids: expected true or false");
+        p.bids = r.at("bids").get<bool>();
+    }
+    return p;
+}
+
+json to_json(const Heartbeat& h) {
+    json j = {{"speed", h.speed}};
+    if (h.unit_id) {
+        j["unit_id"] = *h.unit_id;
+        j["lease"] = h.lease;
+    }
+    return j;
+}
+
+Result<Heartbeat> heartbeat_from_json(const json& j) {
+    FieldReader r(j, "heartbeat");
+    YAFRID_TRY(r.object());
+    Heartbeat h;
+    YAFRID_TRY(r.number("speed", &h.speed, 0, 1e9, false));
+    if (r.has("unit_id") || r.has("lease")) {
+        int64_t unit = 0;
+        YAFRID_TRY(r.integer("unit_id", &unit, 1, kMaxId, true));
+        YAFRID_TRY(r.string("lease", &h.lease, 256, true));
+        h.unit_id = unit;
+    }
+    return h;
+}
+
+json to_json(const CallForProposals& c) {
+    json tasks = json::array();
+    for (const OfferedTask& t : c.tasks)
+        tasks.push_back({{"unit_id", t.unit_id},
+                         {"project_id", t.project_id},
+                         {"work", t.work},
+                         {"pixels", t.pixels},
+                         {"params", to_json(t.params)}});
+    return json{{"round", c.round},
+                {"deadline_ms", c.deadline_ms},
+                {"window_ms", c.window_ms},
+                {"tasks", tasks},
+                {"awards", c.awards}};
+}
+
+Result<CallForProposals> call_for_proposals_from_json(const json& j) {
+    FieldReader r(j, "call for proposals");
+    YAFRID_TRY(r.object());
+    CallForProposals c;
+    YAFRID_TRY(r.integer("round", &c.round, 1, kMaxId, true));
+    YAFRID_TRY(r.integer("deadline_ms", &c.deadline_ms, 0, INT64_MAX, false));
+    YAFRID_TRY(r.integer("window_ms", &c.window_ms, 0, INT64_MAX, false));
+    if (!r.has("tasks") || !r.at("tasks").is_array())
+        return make_error(ErrorCode::kInvalidArgument,
+                          "call for proposals.tasks: expected an array");
+    for (size_t i = 0; i < r.at("tasks").size(); ++i) {
+        std::string where = fmt::format("call for proposals.tasks[{}]", i);
+        FieldReader t(r.at("tasks")[i], where);
+        YAFRID_TRY(t.object());
+        OfferedTask o;
+        YAFRID_TRY(t.integer("unit_id", &o.unit_id, 1, kMaxId, true));
+        YAFRID_TRY(t.string("project_id", &o.project_id, 256, true));
+        YAFRID_TRY(t.number("work", &o.work, 0, 1e15, true));
+        YAFRID_TRY(t.integer("pixels", &o.pixels, 0, INT32_MAX, false));
+        if (t.has("params")) {
+            auto p = unit_params_from_json(t.at("params"), where + ".params");
+            if (!p.ok()) return p.error();
+            o.params = *p;
+        }
+        c.tasks.push_back(std::move(o));
+    }
+    if (r.has("awards")) {
+        if (!r.at("awards").is_array())
+            return make_error(ErrorCode::kInvalidArgument,
+                              "call for proposals.awards: expected an array of unit ids");
+        for (const json& a : r.at("awards")) {
+            if (!a.is_number_integer())
+                return make_error(ErrorCode::kInvalidArgument,
+                                  "call for proposals.awards: expected unit ids");
+            c.awards.push_back(a.get<int64_t>());
+        }
+    }
+    return c;
+}
+
 json to_json(const WorkAssignment& w) {
     return json{{"unit_id", w.unit_id},
                 {"project_id", w.project_id},
@@ -217,8 +480,8 @@ json to_json(const WorkAssignment& w) {
                 {"settings", to_json(w.settings)},
                 {"frame", w.frame},
                 {"region", to_json(w.region)},
-                {"kind", w.kind},
-                {"tuning", w.tuning}};
+                {"kind", work_kind_name(w.kind)},
+                {"tuning", w.tuning ? tuning_json(*w.tuning) : json()}};
 }
 
 Result<WorkAssignment> work_assignment_from_json(const json& j) {
@@ -240,10 +503,15 @@ Result<WorkAssignment> work_assignment_from_json(const json& j) {
         auto r = region_from_json(j.at("region"), "region");
         if (!r.ok()) return r.error();
         w.region = *r;
-        w.kind = j.value("kind", "render");
-        if (w.kind != "render" && w.kind != "analysis")
-            return make_error(ErrorCode::kParse, "work assignment: kind '{}' is unknown", w.kind);
-        if (j.contains("tuning")) w.tuning = j["tuning"];
+        std::string kind = j.at("kind").get<std::string>();
+        auto k = parse_work_kind(kind);
+        if (!k) return make_error(ErrorCode::kParse, "work assignment: kind '{}' is unknown", kind);
+        w.kind = *k;
+        if (j.contains("tuning") && !j["tuning"].is_null()) {
+            auto t = tuning_from_json(j["tuning"], "work assignment.tuning");
+            if (!t.ok()) return t.error();
+            w.tuning = *t;
+        }
         return w;
     } catch (const json::exception& e) {
         return make_error(ErrorCode::kParse, "work assignment: {}", e.what());

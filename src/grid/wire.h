@@ -5,7 +5,9 @@
 #include <cstdint>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "core/image.h"
 #include "util/error.h"
@@ -57,6 +59,96 @@ json to_json(const SceneManifest& m);
 // Validates paths (relative, no "..", no absolute, no backslashes) and hashes.
 Result<SceneManifest> scene_manifest_from_json(const json& j);
 
+// What a work unit computes: pixels of the frame, or MAgArRO's analysis (render `region` of the
+// reduced frame and upload the per-pixel cost image: R = microseconds of CPU, G = rays,
+// B = variance). An unknown kind on the wire is refused.
+enum class WorkKind { kRender, kAnalysis };
+const char* work_kind_name(WorkKind k);  // "render", "analysis"
+std::optional<WorkKind> parse_work_kind(const std::string& s);
+
+// MAgArRO: the fuzzy rules' inputs for a task and what the plan made of them, so that an agent
+// with a rule base of its own can tune the task again and re-estimate its cost.
+struct TaskTuning {
+    std::string level = "none";  // the user's optimization level
+    double complexity = 0.5;     // the task's complexity in the frame, [0, 1]
+    double size = 0.5;           // its size in the frame, [0, 1]
+    double neighbours = 0;       // its largest complexity difference to a neighbour, [0, 1]
+    int user_light_samples = 1;  // the project's own parameters, before the rules
+    int user_max_depth = 1;
+    int band = 0;              // its blend band in pixels: an agent changes only tasks with one
+    double rays_per_path = 0;  // measured by the analysis, for the cost model
+    double predicted_cpu_seconds = 0;  // the Analyst's estimate at the planned parameters
+};
+
+// A unit's planned render parameters: where set, they replace the project's.
+struct UnitParams {
+    std::optional<int> light_samples, max_depth;
+    std::optional<TaskTuning> tuning;  // MAgArRO's tasks
+    bool operator==(const UnitParams&) const = default;
+};
+bool operator==(const TaskTuning& a, const TaskTuning& b);
+
+json to_json(const UnitParams& p);
+// Errors name `where` and the field ("units[3].light_samples: must be between 0 and 1024").
+Result<UnitParams> unit_params_from_json(const json& j, const std::string& where);
+
+// The parameters a provider rendered a unit with (statistics, and the check that an agent's own
+// rules stayed within the plan).
+struct UsedParams {
+    int spp = 1, light_samples = 1, max_depth = 1, threads = 0;
+};
+json to_json(const UsedParams& p);
+Result<UsedParams> used_params_from_json(const json& j, const std::string& where);
+
+// What a provider reports with a result.
+struct RenderReport {
+    double render_seconds = 0;  // wall time of the render
+    double cpu_seconds = 0;     // process CPU time of the render
+    std::optional<UsedParams> used;
+};
+
+// A provider's sign of life; with a unit and its lease it renews the lease.
+struct Heartbeat {
+    std::string provider_id;
+    double speed = 0;  // benchmark Mpaths/s, 0: unchanged
+    std::optional<int64_t> unit_id;
+    std::string lease;
+};
+json to_json(const Heartbeat& h);  // without provider_id (it is in the path)
+Result<Heartbeat> heartbeat_from_json(const json& j);
+
+// A task offered in an auction: its estimated work (benchmark Mpaths) and its planned parameters.
+struct OfferedTask {
+    int64_t unit_id = 0;
+    std::string project_id;
+    double work = 0;
+    int pixels = 0;
+    UnitParams params;
+};
+
+// MAgArRO's call for proposals to one agent: the round's tasks it may bid for, and its awards.
+struct CallForProposals {
+    int64_t round = 0;
+    int64_t deadline_ms = 0;  // server clock
+    int64_t window_ms = 0;    // how long the round still waits for bids
+    std::vector<OfferedTask> tasks;
+    std::vector<int64_t> awards;  // the agent's awards not started yet
+};
+json to_json(const CallForProposals& c);
+Result<CallForProposals> call_for_proposals_from_json(const json& j);
+
+// A provider introducing itself to the Identifier.
+struct ProviderRegistration {
+    std::string name;  // empty: its id
+    int threads = 0;
+    double speed = 0;  // benchmark Mpaths/s (0: not measured yet)
+    // It takes part in MAgArRO's auctions: it is on the blackboard from the start, so it never
+    // takes an auctioned task as a provider that does not bid would.
+    bool bids = false;
+};
+json to_json(const ProviderRegistration& r);
+Result<ProviderRegistration> provider_registration_from_json(const json& j);
+
 // A work unit as handed to a provider.
 struct WorkAssignment {
     int64_t unit_id = 0;
@@ -69,13 +161,8 @@ struct WorkAssignment {
     ProjectSettings settings;  // render parameters (per unit; the optimizer may change them)
     int frame = 0;
     Region region;  // pixels to render
-    // "render", or "analysis": render `region` of the (reduced) frame in `settings` and upload the
-    // per-pixel cost image (R = microseconds of CPU, G = rays, B = variance) instead of colour.
-    std::string kind = "render";
-    // MAgArRO: the rules' inputs for this task, so an agent with its own rule base can tune it:
-    // {"complexity", "size", "level", "light_samples", "max_depth" (the user's), "band" (its blend
-    // band in pixels: an agent changes only tasks with one)}; null if none.
-    json tuning;
+    WorkKind kind = WorkKind::kRender;
+    std::optional<TaskTuning> tuning;  // MAgArRO's tasks: the rules' inputs
 };
 
 json to_json(const WorkAssignment& w);

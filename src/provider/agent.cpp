@@ -144,32 +144,34 @@ class Agent {
                 continue;
             }
             auto j = parse_json(r->body, "call for proposals");
-            if (!j.ok()) continue;
+            auto c =
+                j.ok() ? call_for_proposals_from_json(*j) : Result<CallForProposals>(j.error());
+            if (!c.ok()) {
+                spdlog::warn("a call for proposals the agent cannot read: {}", c.error().message);
+                continue;
+            }
             json bids = json::array();
             double ready = 0;
             {
                 std::lock_guard<std::mutex> lock(plan_mutex_);
                 // Estimates of tasks we did not win are dropped; ours are kept for the backlog.
-                json awards = j->value("awards", json::array());
                 std::map<int64_t, double> kept;
-                for (const json& a : awards) {
-                    if (!a.is_number_integer()) continue;
-                    auto it = estimates_.find(a.get<int64_t>());
+                for (int64_t a : c->awards) {
+                    auto it = estimates_.find(a);
                     if (it != estimates_.end()) kept.insert(*it);
                 }
                 if (current_unit_ && estimates_.count(current_unit_))
                     kept[current_unit_] = estimates_[current_unit_];
                 estimates_ = std::move(kept);
-                for (const json& t : j->value("tasks", json::array())) {
+                for (const OfferedTask& t : c->tasks) {
                     double work = expected_work(t);
-                    int64_t unit = t.value("unit_id", int64_t(0));
-                    estimates_[unit] = work;
-                    bids.push_back({{"unit_id", unit}, {"duration_s", bid_model_.seconds(work)}});
+                    estimates_[t.unit_id] = work;
+                    bids.push_back(
+                        {{"unit_id", t.unit_id}, {"duration_s", bid_model_.seconds(work)}});
                 }
-                ready = backlog_seconds(j->value("awards", json::array()));
+                ready = backlog_seconds(c->awards);
             }
-            json body = {
-                {"round", j->value("round", int64_t(0))}, {"ready_s", ready}, {"bids", bids}};
+            json body = {{"round", c->round}, {"ready_s", ready}, {"bids", bids}};
             auto b = bc.post_json(fmt::format("/api/v1/providers/{}/bids", id), body.dump());
             if (b.ok() && b->status != 200 && b->status != 409)
                 spdlog::warn("bids refused: HTTP {}: {}", b->status, error_message_of(*b));
@@ -177,38 +179,34 @@ class Agent {
     }
 
     // The work (benchmark Mpaths) this agent expects an offered task to be, at its parameters.
-    double expected_work(const json& task) const {
-        double work = task.value("work", 0.0);
-        const json offer = task.value("offer", json::object());
-        if (tuner_ && offer.contains("level")) {
+    double expected_work(const OfferedTask& task) const {
+        double work = task.work;
+        const std::optional<TaskTuning>& tuning = task.params.tuning;
+        if (tuner_ && tuning) {
             // Our own rules may choose other parameters than the Analyst's: the estimate moves
             // by the same cost model, from the planned parameters to ours.
-            TaskParams planned{offer.value("light_samples", 1), offer.value("max_depth", 1)};
-            TaskParams user{offer.value("user_light_samples", planned.light_samples),
-                            offer.value("user_max_depth", planned.max_depth)};
-            TaskParams ours = own_params(offer).value_or(planned);
-            double rays = offer.value("rays_per_path", 0.0);
-            double to_planned = cost_factor(rays, user, planned);
-            if (to_planned > 0) work *= cost_factor(rays, user, ours) / to_planned;
+            TaskParams user{tuning->user_light_samples, tuning->user_max_depth};
+            TaskParams planned{task.params.light_samples.value_or(user.light_samples),
+                               task.params.max_depth.value_or(user.max_depth)};
+            TaskParams ours = own_params(tuning).value_or(planned);
+            double to_planned = cost_factor(tuning->rays_per_path, user, planned);
+            if (to_planned > 0) work *= cost_factor(tuning->rays_per_path, user, ours) / to_planned;
         }
         return work;
     }
 
     // The parameters our rule base gives a task (nullopt without our own rules or tuning data).
-    std::optional<TaskParams> own_params(const json& tuning) const {
-        if (!tuner_ || !tuning.is_object() || !tuning.contains("level")) return std::nullopt;
+    std::optional<TaskParams> own_params(const std::optional<TaskTuning>& tuning) const {
         // Our rules may only change a task whose blend band can hide the seam with neighbours.
-        if (tuning.value("band", 0) <= 0) return std::nullopt;
-        auto level = parse_optimization_level(tuning.value("level", "none"));
+        if (!tuner_ || !tuning || tuning->band <= 0) return std::nullopt;
+        auto level = parse_optimization_level(tuning->level);
         if (!level.ok()) return std::nullopt;
-        TaskParams user{tuning.value("user_light_samples", tuning.value("light_samples", 1)),
-                        tuning.value("user_max_depth", tuning.value("max_depth", 1))};
-        return tuner_->tune(tuning.value("complexity", 0.5), tuning.value("size", 0.5), *level,
-                            user);
+        TaskParams user{tuning->user_light_samples, tuning->user_max_depth};
+        return tuner_->tune(tuning->complexity, tuning->size, *level, user);
     }
 
     // What is left of the current task plus the tasks won and not started (plan_mutex_ held).
-    double backlog_seconds(const json& awards) const {
+    double backlog_seconds(const std::vector<int64_t>& awards) const {
         double ready = 0;
         if (current_unit_ != 0) {
             double elapsed =
@@ -218,10 +216,9 @@ class Agent {
             ready += current_work_ > 0 ? std::max(0.0, bid_model_.seconds(current_work_) - elapsed)
                                        : elapsed;
         }
-        for (const json& a : awards) {
-            if (!a.is_number_integer()) continue;
-            auto it = estimates_.find(a.get<int64_t>());
-            if (it != estimates_.end() && a.get<int64_t>() != current_unit_)
+        for (int64_t a : awards) {
+            auto it = estimates_.find(a);
+            if (it != estimates_.end() && a != current_unit_)
                 ready += bid_model_.seconds(it->second);
         }
         return ready;
@@ -289,7 +286,7 @@ class Agent {
             // speed by to turn CPU time into work.
             int threads = o_.threads > 0 ? o_.threads
                                          : int(std::max(1u, std::thread::hardware_concurrency()));
-            json body = {{"name", o_.name}, {"threads", threads}, {"speed", speed_}};
+            json body = to_json(ProviderRegistration{o_.name, threads, speed_, o_.bid});
             auto r = client_.post_json("/api/v1/providers", body.dump());
             if (r.ok() && r->status == 201) {
                 auto j = parse_json(r->body, "registration");
@@ -395,8 +392,8 @@ class Agent {
 
     void work_on(const WorkAssignment& w) {
         if (!o_.quiet)
-            spdlog::info("{} unit {} of {}: frame {}, region {}", w.kind, w.unit_id, w.project_id,
-                         w.frame, w.region.to_string());
+            spdlog::info("{} unit {} of {}: frame {}, region {}", work_kind_name(w.kind), w.unit_id,
+                         w.project_id, w.frame, w.region.to_string());
         {
             std::lock_guard<std::mutex> lock(plan_mutex_);
             current_unit_ = w.unit_id;
@@ -450,7 +447,7 @@ class Agent {
                 }
                 double cpu0 = process_cpu_seconds();
                 RenderStats stats;
-                if (w.kind == "analysis") {
+                if (w.kind == WorkKind::kAnalysis) {
                     // The analysis unit's result is the cost image, not the colours.
                     Image analysis;
                     auto img = (*renderer)->render(s, w.region, &stats, {}, nullptr, &analysis);
@@ -470,7 +467,8 @@ class Agent {
         {
             std::lock_guard<std::mutex> lock(plan_mutex_);
             // Our measured speed on real work calibrates the next bids.
-            if (tile.ok() && w.kind == "render") bid_model_.observe(current_work_, seconds);
+            if (tile.ok() && w.kind == WorkKind::kRender)
+                bid_model_.observe(current_work_, seconds);
             current_unit_ = 0;
             estimates_.erase(w.unit_id);
         }
@@ -494,16 +492,13 @@ class Agent {
                 double cpu) {
         std::string body = encode_tile(tile);
         std::string checksum = sha256_hex(body);
-        json params = {{"spp", s.spp},
-                       {"light_samples", s.light_samples},
-                       {"max_depth", s.max_depth},
-                       {"threads", o_.threads}};
+        UsedParams used{s.spp, s.light_samples, s.max_depth, o_.threads};
         std::map<std::string, std::string> headers = {
             {"X-Provider-Id", id_},
             {"X-Checksum", checksum},
             {"X-Render-Seconds", fmt::format("{:.6f}", seconds)},
             {"X-Cpu-Seconds", fmt::format("{:.6f}", cpu)},
-            {"X-Render-Params", params.dump()}};
+            {"X-Render-Params", to_json(used).dump()}};
         int backoff_ms = 250;
         int tries_after_stop = 0;
         for (;;) {

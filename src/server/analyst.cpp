@@ -78,18 +78,19 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
         double rays_per_path = paths > 0 ? frame_rays.sum(u.region) / paths : 0;
         cpu *= cost_factor(rays_per_path, user, t.params);
         u.work = cpu * per_thread_speed;
-        u.params_json = json{{"light_samples", t.params.light_samples},
-                             {"max_depth", t.params.max_depth},
-                             {"complexity", t.complexity01},
-                             {"size", t.size01},
-                             {"level", s.optimization},
-                             {"user_light_samples", s.light_samples},
-                             {"user_max_depth", s.max_depth},
-                             {"predicted_cpu_seconds", cpu},
-                             {"band", band},
-                             {"rays_per_path", rays_per_path},
-                             {"neighbours", t.neighbours01}}
-                            .dump();
+        u.params.light_samples = t.params.light_samples;
+        u.params.max_depth = t.params.max_depth;
+        TaskTuning tuning;
+        tuning.level = s.optimization;
+        tuning.complexity = t.complexity01;
+        tuning.size = t.size01;
+        tuning.neighbours = t.neighbours01;
+        tuning.user_light_samples = s.light_samples;
+        tuning.user_max_depth = s.max_depth;
+        tuning.band = band;
+        tuning.rays_per_path = rays_per_path;
+        tuning.predicted_cpu_seconds = cpu;
+        u.params.tuning = tuning;
         plan.predicted_cpu_seconds += cpu;
         works.push_back(u.work);
         frame_units.push_back(std::move(u));

@@ -1,6 +1,6 @@
-// The Yafrid server: the HTTP API over the store and the pool, with the Distributor (projects →
-// work units, leases, timeouts, composition), the Identifier (provider controllers) and the
-// Statistics module.
+// The Yafrid server: the composition root that wires the store, the pool, the Distributor (with
+// the Identifier and Statistics) and the HTTP routes together, and runs the Distributor's timers
+// and background jobs.
 #pragma once
 
 #include <cstdint>
@@ -8,7 +8,10 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
+#include "server/distributor.h"
+#include "server/http/route_table.h"
 #include "util/error.h"
 
 namespace yafrid {
@@ -16,14 +19,11 @@ namespace yafrid {
 struct ServerOptions {
     std::filesystem::path data_dir;  // store.db, pool/, scenes/ live here
     std::string host = "127.0.0.1";
-    int port = 8080;              // 0: any free port
-    int threads = 2;              // io threads
-    int lease_seconds = 30;       // a work unit returns to the queue after this without heartbeat
-    int poll_seconds = 20;        // how long a provider's request for work waits for some
-    int online_seconds = 60;      // a provider unseen for longer is offline
-    int bid_window_ms = 250;      // how long an auction waits for agents that have not bid
-    std::filesystem::path rules;  // the Analyst's rule base (.fll); empty: the shipped one
-    std::function<int64_t()> clock;  // milliseconds; empty: the system clock
+    int port = 8080;                  // 0: any free port
+    int threads = 2;                  // io threads
+    DistributorSettings distributor;  // leases, polls, auctions, failure thresholds
+    std::filesystem::path rules;      // the Analyst's rule base (.fll); empty: the shipped one
+    std::function<int64_t()> clock;   // milliseconds; empty: the system clock
 };
 
 class GridServer {
@@ -35,7 +35,10 @@ class GridServer {
     Result<int> start();
     void stop();
     int port() const;
-    std::vector<std::string> routes() const;
+    // Every route with who may call it.
+    const RouteTable& route_table() const;
+    // The Distributor behind the routes (tests tick it and wait for its jobs).
+    Distributor& distributor();
 
   private:
     GridServer();

@@ -6,10 +6,11 @@
 #include <filesystem>
 #include <map>
 #include <queue>
+#include <set>
 
 #include "grid/bid_model.h"
 #include "optimize/partition.h"
-#include "server/sched/scheduler.h"
+#include "server/distributor.h"
 #include "server/store/store.h"
 #include "util/hash.h"
 
@@ -19,28 +20,27 @@ namespace fs = std::filesystem;
 
 namespace {
 
-enum class EventType { kJoin, kRequest, kFinish, kFail, kLeave, kBid, kRoundClose, kTick };
+enum class EventType { kJoin, kRequest, kCall, kFinish, kFail, kLeave, kBid, kHeartbeat, kTimer };
 
 struct Event {
     double t = 0;
     int64_t seq = 0;
-    EventType type = EventType::kTick;
+    EventType type = EventType::kTimer;
     int provider = -1;
     int64_t unit = 0;
-    int64_t token = 0;  // kFinish: the render it ends; kBid: the round
+    int64_t token = 0;  // kFinish: the render it ends
     bool operator>(const Event& o) const { return t != o.t ? t > o.t : seq > o.seq; }
 };
 
 struct ProviderState {
     SimProvider spec;
+    std::string id;  // the Identifier's
     bool joined = false, alive = true, leaving = false, left = false;
-    bool waiting = false;
     bool scene_loaded = false;
     int64_t unit = 0;  // rendering this unit (0: none)
     std::string lease;
     int64_t render_token = 0;
     double start_t = 0;
-    int64_t bid_round = 0;
     BidModel bids;  // the agent's own arithmetic, as in the provider
     SimProviderResult result;
 };
@@ -62,11 +62,30 @@ struct TempFolder {
     }
 };
 
+DistributorSettings distributor_settings(const SimOptions& o) {
+    DistributorSettings d;
+    d.lease_seconds = o.lease_seconds;
+    d.poll_seconds = o.poll_seconds;
+    d.bid_window_ms = o.bid_window_ms;
+    return d;
+}
+
+// The virtual providers and the event queue around the server's own Distributor: every lease,
+// wait, award, expiry and reassignment is the Distributor's decision, on virtual time.
 class Simulation {
   public:
     Simulation(const std::vector<SimTask>& tasks, const std::vector<SimProvider>& providers,
-               const SimOptions& options, Store& store)
-        : tasks_(tasks), options_(options), store_(store), scheduler_(store, scheduler_options()) {
+               const SimOptions& options, Store& store, Pool& pool, const FuzzyTuner& tuner,
+               const fs::path& dir)
+        : tasks_(tasks),
+          options_(options),
+          distributor_(
+              DistributorContext{store, pool, dir / "scenes", tuner, [this] { return to_ms(now_); },
+                                 [this](size_t) { return fmt::format("{}", ++tokens_); },
+                                 [this](int64_t at) { wake_at(at); }},
+              distributor_settings(options)),
+          store_(store),
+          pool_(pool) {
         for (const SimProvider& p : providers) {
             ProviderState s;
             s.spec = p;
@@ -79,11 +98,15 @@ class Simulation {
     }
 
     Result<SimResult> run() {
+        // A project the Distributor can hand out: a manifest in the pool, default settings.
+        SceneManifest scene{"sim.obj", {{"sim.obj", sha256_hex("")}}};
+        auto manifest = pool_.put(to_json(scene).dump());
+        if (!manifest.ok()) return manifest.error();
         ProjectRecord project;
         project.id = "sim";
         project.name = "simulation";
-        project.manifest_hash = std::string(64, '0');
-        project.settings_json = "{}";
+        project.manifest_hash = *manifest;
+        project.settings_json = to_json(ProjectSettings{}).dump();
         std::vector<UnitRecord> units;
         for (const SimTask& t : tasks_) {
             UnitRecord u;
@@ -94,11 +117,13 @@ class Simulation {
             u.work = t.estimated_work > 0 ? t.estimated_work : t.work;
             units.push_back(u);
         }
-        YAFRID_TRY(store_.create_project(project, units));
+        YAFRID_TRY(distributor_.add_project(project, units));
         auto stored = store_.list_units("sim");
         if (!stored.ok()) return stored.error();
-        for (size_t i = 0; i < stored->size(); ++i) work_of_[(*stored)[i].id] = tasks_[i].work;
-        YAFRID_TRY(scheduler_.refresh(0));
+        for (size_t i = 0; i < stored->size(); ++i) {
+            work_of_[(*stored)[i].id] = tasks_[i].work;
+            estimate_of_[(*stored)[i].id] = (*stored)[i].work;
+        }
 
         for (size_t i = 0; i < providers_.size(); ++i) {
             const SimProvider& p = providers_[i].spec;
@@ -106,19 +131,20 @@ class Simulation {
             if (p.fail_s >= 0) push(p.fail_s, EventType::kFail, int(i));
             if (p.leave_s >= 0) push(p.leave_s, EventType::kLeave, int(i));
         }
-        push(0.5, EventType::kTick);
+        push(0.5, EventType::kHeartbeat);
 
         while (!events_.empty() && !done_) {
             Event e = events_.top();
             events_.pop();
             now_ = e.t;
             YAFRID_TRY(handle(e));
-            if (!done_ && e.type == EventType::kTick && !anyone_can_work())
+            if (done_ || e.type != EventType::kHeartbeat) continue;
+            if (!anyone_can_work())
                 return make_error(ErrorCode::kInvalidArgument,
                                   "the project cannot finish: at {:.1f} s every provider has "
                                   "failed or left with {} unit(s) not done",
                                   now_, int(tasks_.size()) - result_.units);
-            if (e.type == EventType::kTick && now_ - last_progress_ > 3600)
+            if (now_ - last_progress_ > 3600)
                 return make_error(ErrorCode::kInvalidArgument,
                                   "the project made no progress for an hour of simulated time "
                                   "at {:.1f} s ({} of {} unit(s) done): no provider may take "
@@ -132,16 +158,14 @@ class Simulation {
     }
 
   private:
-    SchedulerOptions scheduler_options() const {
-        SchedulerOptions so;
-        so.lease_ms = int64_t(options_.lease_seconds) * 1000;
-        so.agent_window_ms = int64_t(options_.poll_seconds + 5) * 1000;
-        so.board.bid_window_ms = options_.bid_window_ms;
-        return so;
-    }
-
     void push(double t, EventType type, int provider = -1, int64_t unit = 0, int64_t token = 0) {
         events_.push(Event{t, next_seq_++, type, provider, unit, token});
+    }
+
+    // The Distributor asks to be ticked then (a wait or an auction round ends).
+    void wake_at(int64_t at_ms) {
+        if (!timers_.insert(at_ms).second) return;
+        push(std::max(now_, double(at_ms) / 1000.0), EventType::kTimer);
     }
 
     bool anyone_can_work() const {
@@ -150,41 +174,43 @@ class Simulation {
         return false;
     }
 
+    bool active(const ProviderState& p) const { return p.alive && !p.left && p.joined; }
+
     Status handle(const Event& e) {
         ProviderState* p = e.provider >= 0 ? &providers_[size_t(e.provider)] : nullptr;
         switch (e.type) {
             case EventType::kJoin: {
-                ProviderRecord r;
-                r.id = p->spec.name;
-                r.name = p->spec.name;
-                r.token_hash = std::string(64, '0');
-                r.threads = 1;
-                r.speed = p->spec.speed;
-                r.created_ms = r.last_seen_ms = to_ms(now_);
-                YAFRID_TRY(store_.create_provider(r));
+                auto c = distributor_.register_provider(
+                    ProviderRegistration{p->spec.name, 1, p->spec.speed, options_.auction});
+                if (!c.ok()) return c.error();
+                p->id = c->id;
                 p->joined = true;
                 last_progress_ = now_;  // a newcomer may take what nobody could
-                if (options_.auction) scheduler_.subscribe(p->spec.name, to_ms(now_));
                 push(now_ + options_.latency_s, EventType::kRequest, e.provider);
+                if (options_.auction) push(now_ + options_.latency_s, EventType::kCall, e.provider);
                 break;
             }
             case EventType::kRequest:
-                YAFRID_TRY(offer(e.provider));
+                if (active(*p) && !p->leaving && !p->unit) request_work(e.provider);
+                break;
+            case EventType::kCall:
+                if (active(*p) && !p->leaving) request_call(e.provider);
                 break;
             case EventType::kFinish: {
                 if (!p->alive || p->render_token != e.token) break;  // lost with its provider
                 double render_s = work_of_[e.unit] / p->spec.speed;
-                auto c = store_.complete_unit(e.unit, p->spec.name, "sim", render_s, render_s, "{}",
-                                              to_ms(now_));
+                RenderReport report;
+                report.render_seconds = report.cpu_seconds = render_s;
+                auto c = distributor_.complete(p->id, e.unit, "sim", report);
                 if (!c.ok()) return c.error();
-                if (c->outcome == CompleteOutcome::kAccepted) {
+                if (*c == CompleteOutcome::kAccepted) {
                     ++result_.units;
                     last_result_ = last_progress_ = now_;
+                    if (result_.units == int(tasks_.size())) done_ = true;
                 }
-                if (c->project_ready) done_ = true;
                 ++p->result.units;
                 p->result.busy_s += now_ - p->start_t;
-                p->bids.observe(estimate_of(e.unit), render_s);
+                p->bids.observe(estimate_of_[e.unit], render_s);
                 p->unit = 0;
                 if (p->leaving) {
                     YAFRID_TRY(leave(*p));
@@ -196,7 +222,6 @@ class Simulation {
             case EventType::kFail:
                 // kill -9: no result, no goodbye; the lease runs out, the board forgets it later.
                 p->alive = false;
-                p->waiting = false;
                 break;
             case EventType::kLeave:
                 if (!p->alive || p->left) break;
@@ -204,141 +229,138 @@ class Simulation {
                 if (!p->unit) YAFRID_TRY(leave(*p));
                 break;
             case EventType::kBid: {
-                if (!p->alive || p->left) break;
-                auto it = rounds_.find(e.token);
-                if (it == rounds_.end()) break;
+                if (!active(*p)) break;
+                auto it = calls_.find(e.token);
+                if (it == calls_.end()) break;
                 BidSet b;
-                b.agent = p->spec.name;
-                b.round = e.token;
+                b.agent = p->id;
+                b.round = it->second.round;
                 b.ready_s = backlog(*p);
-                for (const AuctionTask& t : it->second)
+                for (const OfferedTask& t : it->second.tasks)
                     b.bids.push_back(Bid{t.unit_id, p->bids.seconds(t.work)});
-                auto awards = scheduler_.bid(b, to_ms(now_));
-                if (awards.ok() && !awards->empty()) ++result_.rounds;
+                calls_.erase(it);
+                // A round closed before the bid came (409) is an agent's lot, as on the grid.
+                if (distributor_.bid(b).ok()) rounds_bid_.insert(b.round);
+                result_.rounds = int(rounds_bid_.size());
+                push(now_ + options_.latency_s, EventType::kCall, e.provider);
                 break;
             }
-            case EventType::kRoundClose:
-                if (!scheduler_.close_if_due(to_ms(now_)).empty()) ++result_.rounds;
-                break;
-            case EventType::kTick: {
+            case EventType::kHeartbeat: {
                 for (ProviderState& q : providers_) {
-                    if (!q.alive || q.left || !q.joined) continue;
+                    if (!active(q)) continue;
                     // Heartbeats: leases of live providers are renewed, agents stay subscribed.
-                    if (q.unit)
-                        (void)store_.renew_lease(
-                            q.unit, q.lease, to_ms(now_) + int64_t(options_.lease_seconds) * 1000);
-                    if (options_.auction) scheduler_.touch(q.spec.name, to_ms(now_));
+                    Heartbeat beat;
+                    beat.provider_id = q.id;
+                    if (q.unit) {
+                        beat.unit_id = q.unit;
+                        beat.lease = q.lease;
+                    }
+                    auto renewed = distributor_.heartbeat(beat);
+                    if (!renewed.ok()) return renewed.error();
                 }
-                auto n = scheduler_.tick(to_ms(now_));
-                if (!n.ok()) return n.error();
-                push(now_ + 0.5, EventType::kTick);
+                distributor_.tick();
+                push(now_ + 0.5, EventType::kHeartbeat);
                 break;
             }
+            case EventType::kTimer:
+                timers_.erase(to_ms(now_));
+                distributor_.tick();
+                break;
         }
-        return kick();
+        return {};
+    }
+
+    // The provider asks for work (its request reached the server now) and waits for it.
+    void request_work(int index) {
+        distributor_.request_work(
+            providers_[size_t(index)].id, int64_t(options_.poll_seconds) * 1000,
+            [this, index](Result<std::optional<WorkAssignment>> work) {
+                ProviderState& p = providers_[size_t(index)];
+                if (!active(p)) return;  // killed: the lease runs out
+                if (!work.ok() || !work->has_value()) {
+                    // Nothing (or an error): it asks again, as the provider does.
+                    push(now_ + options_.latency_s, EventType::kRequest, index);
+                    return;
+                }
+                start(p, index, **work);
+            });
+    }
+
+    void start(ProviderState& p, int index, const WorkAssignment& w) {
+        p.unit = w.unit_id;
+        p.lease = w.lease;
+        p.render_token = ++next_render_;
+        p.start_t = now_;
+        ++result_.leases;
+        if (result_.leases == 1) first_lease_ = now_;
+        decisions_.push_back(SimDecision{now_, p.spec.name, w.unit_id});
+        double bw = options_.bandwidth_bytes_s;
+        double duration = options_.latency_s + work_of_[w.unit_id] / p.spec.speed +
+                          options_.unit_overhead_s + double(w.region.area()) * 12.0 / bw +
+                          options_.latency_s;
+        if (!p.scene_loaded) {
+            duration += options_.scene_bytes / bw + options_.scene_setup_s;
+            p.scene_loaded = true;
+        }
+        push(now_ + duration, EventType::kFinish, index, w.unit_id, p.render_token);
+    }
+
+    // The agent asks for a call for proposals and waits for one; its bid comes back later.
+    void request_call(int index) {
+        distributor_.request_call(
+            providers_[size_t(index)].id, int64_t(options_.poll_seconds) * 1000,
+            [this, index](std::optional<CallForProposals> c) {
+                if (!active(providers_[size_t(index)])) return;
+                if (!c) {
+                    push(now_ + options_.latency_s, EventType::kCall, index);
+                    return;
+                }
+                int64_t token = ++next_call_;
+                calls_[token] = std::move(*c);
+                // The call reaches the agent and its bid comes back.
+                push(now_ + 2 * options_.latency_s, EventType::kBid, index, 0, token);
+            });
     }
 
     // What the agent still has to do: the rest of its current task and the tasks it has won.
     double backlog(const ProviderState& p) {
         double ready = 0;
         if (p.unit)
-            ready += std::max(0.0, p.bids.seconds(estimate_of(p.unit)) - (now_ - p.start_t));
-        for (int64_t u : scheduler_.awards_of(p.spec.name)) ready += p.bids.seconds(estimate_of(u));
+            ready += std::max(0.0, p.bids.seconds(estimate_of_[p.unit]) - (now_ - p.start_t));
+        for (int64_t u : distributor_.scheduler().awards_of(p.id))
+            ready += p.bids.seconds(estimate_of_[u]);
         return ready;
-    }
-
-    double estimate_of(int64_t unit) {
-        auto it = estimates_.find(unit);
-        if (it != estimates_.end()) return it->second;
-        auto u = store_.get_unit(unit);
-        double w = u.ok() && u->has_value() ? (*u)->work : 0.0;
-        estimates_[unit] = w;
-        return w;
     }
 
     Status leave(ProviderState& p) {
         p.left = true;
-        p.waiting = false;
-        auto released = store_.release_provider_units(p.spec.name);
-        if (!released.ok()) return released.error();
-        if (options_.auction) (void)scheduler_.unsubscribe(p.spec.name);
-        YAFRID_TRY(scheduler_.refresh(to_ms(now_)));
-        return {};
-    }
-
-    // The provider asks for work (its request reached the server now).
-    Status offer(int index) {
-        ProviderState& p = providers_[size_t(index)];
-        if (!p.alive || p.left || p.leaving || p.unit || !p.joined) return {};
-        std::string lease = fmt::format("lease-{}", ++next_lease_);
-        auto u = scheduler_.next_unit(p.spec.name, lease, to_ms(now_));
-        if (!u.ok()) return u.error();
-        if (!u->has_value()) {
-            p.waiting = true;
-            return {};
-        }
-        const UnitRecord& unit = **u;
-        p.waiting = false;
-        p.unit = unit.id;
-        p.lease = lease;
-        p.render_token = ++next_render_;
-        p.start_t = now_;
-        estimates_[unit.id] = unit.work;
-        ++result_.leases;
-        if (result_.leases == 1) first_lease_ = now_;
-        double bw = options_.bandwidth_bytes_s;
-        double duration = options_.latency_s + work_of_[unit.id] / p.spec.speed +
-                          options_.unit_overhead_s + double(unit.region.area()) * 12.0 / bw +
-                          options_.latency_s;
-        if (!p.scene_loaded) {
-            duration += options_.scene_bytes / bw + options_.scene_setup_s;
-            p.scene_loaded = true;
-        }
-        push(now_ + duration, EventType::kFinish, index, unit.id, p.render_token);
-        return {};
-    }
-
-    // After every event: waiting providers are offered work, agents get calls for proposals, and
-    // the open round's window is watched.
-    Status kick() {
-        if (done_) return {};
-        for (size_t i = 0; i < providers_.size(); ++i)
-            if (providers_[i].waiting) YAFRID_TRY(offer(int(i)));
-        if (!options_.auction) return {};
-        for (size_t i = 0; i < providers_.size(); ++i) {
-            ProviderState& p = providers_[i];
-            if (!p.alive || p.left || !p.joined || p.leaving) continue;
-            auto r = scheduler_.call_for(p.spec.name, to_ms(now_));
-            if (!r || r->id == p.bid_round) continue;
-            p.bid_round = r->id;
-            rounds_[r->id] = r->tasks;  // the tasks offered (the same for every agent)
-            // The call reaches the agent and its bid comes back.
-            push(now_ + 2 * options_.latency_s, EventType::kBid, int(i), 0, r->id);
-        }
-        auto deadline = scheduler_.round_deadline();
-        if (deadline && *deadline != watched_deadline_) {
-            watched_deadline_ = *deadline;
-            push(double(*deadline) / 1000.0 + 1e-6, EventType::kRoundClose);
-        }
+        auto left = distributor_.leave(p.id);
+        if (!left.ok()) return left.error();
         return {};
     }
 
     // Simulation Private Members
     const std::vector<SimTask>& tasks_;
     SimOptions options_;
+    int64_t tokens_ = 0;
+    Distributor distributor_;
     Store& store_;
-    Scheduler scheduler_;
+    Pool& pool_;
     std::vector<ProviderState> providers_;
     std::priority_queue<Event, std::vector<Event>, std::greater<Event>> events_;
-    std::map<int64_t, double> work_of_;    // unit -> real work
-    std::map<int64_t, double> estimates_;  // unit -> estimated work
-    std::map<int64_t, std::vector<AuctionTask>> rounds_;
-    int64_t next_seq_ = 0, next_lease_ = 0, next_render_ = 0;
-    int64_t watched_deadline_ = -1;
+    std::set<int64_t> timers_;                   // ticks asked for, not run yet
+    std::set<int64_t> rounds_bid_;               // auctions some agent bid in
+    std::map<int64_t, double> work_of_;          // unit -> real work
+    std::map<int64_t, double> estimate_of_;      // unit -> estimated work
+    std::map<int64_t, CallForProposals> calls_;  // calls on their way to their agents
+    int64_t next_seq_ = 0, next_render_ = 0, next_call_ = 0;
     double now_ = 0, first_lease_ = 0, last_result_ = 0;
     double last_progress_ = 0;  // the last accepted result (or the start)
     bool done_ = false;
+
+  public:
     SimResult result_;
+    std::vector<SimDecision> decisions_;
 };
 
 double median(std::vector<double> v) {
@@ -362,8 +384,14 @@ Result<SimResult> simulate(const std::vector<SimTask>& tasks,
     TempFolder dir;
     auto store = open_sqlite_store(dir.path / "sim.db");
     if (!store.ok()) return store.error();
-    Simulation sim(tasks, providers, options, **store);
-    return sim.run();
+    Pool pool(dir.path / "pool");
+    // The Analyst does not run here (the tasks are given), but the Distributor holds a rule base.
+    auto tuner = FuzzyTuner::load_default();
+    if (!tuner.ok()) return tuner.error();
+    Simulation sim(tasks, providers, options, **store, pool, **tuner, dir.path);
+    auto result = sim.run();
+    if (result.ok()) result->decisions = std::move(sim.decisions_);
+    return result;
 }
 
 Result<SimTrace> trace_from_json(const json& project, const json& units, const json& providers) {

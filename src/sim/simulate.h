@@ -1,7 +1,7 @@
-// `yafrid simulate`: a discrete-event simulation of a project on virtual providers, on the real
-// scheduler: the server's Store (SQLite, in a temporary folder), its Scheduler and the MAgArRO
-// blackboard decide every lease, award, expiry and reassignment; only time and the providers are
-// simulated. Depends on server (never on render).
+// `yafrid simulate`: a discrete-event simulation of a project on virtual providers, driving the
+// server's own Distributor on virtual time (with its Store, SQLite in a temporary folder, its
+// Scheduler and the MAgArRO blackboard): it decides every lease, wait, award, expiry and
+// reassignment; only time and the providers are simulated. Depends on server (never on render).
 #pragma once
 
 #include <string>
@@ -50,13 +50,22 @@ struct SimProviderResult {
     double busy_s = 0;
 };
 
+// One of the Distributor's decisions: this unit leased to this provider at this time.
+struct SimDecision {
+    double t = 0;
+    std::string provider;  // its name
+    int64_t unit_id = 0;
+    bool operator==(const SimDecision&) const = default;
+};
+
 struct SimResult {
     double makespan_s = 0;  // first lease to last result
     double finished_s = 0;  // time 0 to the last result
     int units = 0;
     int leases = 0;  // > units when some were lost and leased again
-    int rounds = 0;  // auctions closed with at least one award
+    int rounds = 0;  // auctions the agents bid in
     std::vector<SimProviderResult> providers;
+    std::vector<SimDecision> decisions;  // every lease, in order
 };
 
 // Simulates one project of `tasks` (all frames) on `providers`. Errors: an empty input, or a

@@ -17,6 +17,8 @@ const char* error_code_name(ErrorCode code) {
             return "permission_denied";
         case ErrorCode::kIo:
             return "io_error";
+        case ErrorCode::kConflict:
+            return "conflict";
         case ErrorCode::kInternal:
             return "internal";
     }

@@ -16,6 +16,7 @@ enum class ErrorCode {
     kUnsupported,      // well-formed but uses a feature we do not implement
     kPermission,       // refused by policy (e.g. a path leaving the scene folder)
     kIo,               // the operating system failed a read or write
+    kConflict,         // the request does not fit the object's state (a closed round, not done)
     kInternal,         // a bug: should not happen
 };
 

@@ -179,8 +179,13 @@ start_provider F --rules "$work/frugal.fll"; pa=$provider_pid
 id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}" --light-samples 4 --partition magarro --optimization very-big)
 check magarro_project_with_own_rules_completes wait_state "$id" done 120
 units_json=$(curl -s "$url/api/v1/projects/$id/units")
-banded=$(tr '{' '\n' <<<"$units_json" | grep '"band":[1-9]' | grep -c .)
-halved=$(tr '{' '\n' <<<"$units_json" | grep '"band":[1-9]' | grep -c '"light_samples":2')
+# Tasks with a blend band, and of them those the agent rendered with 2 light samples.
+read -r banded halved < <(python3 -c '
+import json, sys
+units = [u for u in json.load(sys.stdin)["units"]
+         if ((u["params"].get("tuning") or {}).get("band") or 0) > 0]
+print(len(units), sum(1 for u in units if (u["used"] or {}).get("light_samples") == 2))
+' <<<"$units_json")
 echo "$halved of $banded tasks with a blend band rendered with 2 light samples"
 check agent_tuned_every_banded_task_with_its_own_rules test "$banded" -gt 0 -a "$halved" -eq "$banded"
 printf 'Engine: broken\nInputVariable: Complexity\n  range: 0 1\nRuleBlock:\n  rule: if Complexity is Nope then LightSamples is X\n' > "$work/bad.fll"

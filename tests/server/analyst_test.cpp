@@ -41,9 +41,10 @@ TEST(AnalystTest, LevelNoneGivesTheUsersParametersAndNoBands) {
     for (const UnitRecord& u : plan->units) {
         EXPECT_EQ(u.region, u.core);
         EXPECT_EQ(u.scheduling, Scheduling::kAuction);
-        json p = json::parse(u.params_json);
-        EXPECT_EQ(p["light_samples"], 4);
-        EXPECT_EQ(p["max_depth"], 8);
+        EXPECT_EQ(u.params.light_samples, 4);
+        EXPECT_EQ(u.params.max_depth, 8);
+        ASSERT_TRUE(u.params.tuning);
+        EXPECT_EQ(u.params.tuning->level, "none");
     }
 }
 
@@ -71,8 +72,11 @@ TEST(AnalystTest, BandsGrowTheCoreWhereParametersDiffer) {
         int widest = 0;
         bool some_without = false;
         for (const UnitRecord& u : plan->units) {
-            json p = json::parse(u.params_json);
-            int band = p["band"];
+            if (!u.params.tuning) {
+                ADD_FAILURE() << "a planned task without tuning";
+                continue;
+            }
+            int band = u.params.tuning->band;
             widest = std::max(widest, band);
             // The region is the core grown by the band, clipped to the frame.
             EXPECT_EQ(u.region.x0, std::max(0, u.core.x0 - band));

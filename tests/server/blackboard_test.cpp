@@ -7,7 +7,7 @@ namespace yafrid {
 namespace {
 
 AuctionTask task(int64_t unit, double work) {
-    return AuctionTask{unit, std::string("p"), work, 0, 0, std::string()};
+    return AuctionTask{unit, std::string("p"), work, 0, 0, UnitParams{}};
 }
 
 // Each agent bids work / speed for every task offered, on top of `ready` seconds of backlog.

@@ -48,8 +48,8 @@ class GridServerTest : public ::testing::Test {
         o.rules = rules;
         o.data_dir = dir_.path / "data";
         o.port = 0;
-        o.poll_seconds = poll_seconds;
-        o.lease_seconds = lease_seconds;
+        o.distributor.poll_seconds = poll_seconds;
+        o.distributor.lease_seconds = lease_seconds;
         o.clock = [this] { return now_ms_.load(); };
         auto s = GridServer::create(o);
         ASSERT_TRUE(s.ok()) << s.error().message;
@@ -135,6 +135,12 @@ class GridServerTest : public ::testing::Test {
     json project(const std::string& id) {
         return json::parse(call("GET", "/api/v1/projects/" + id).body);
     }
+    Distributor& distributor() { return server_->distributor(); }
+    // Moves the server's clock and runs its timers at once.
+    void advance(int64_t ms) {
+        now_ms_ += ms;
+        distributor().tick();
+    }
 
     TempDir dir_;
     std::atomic<int64_t> now_ms_{1'000'000};
@@ -162,12 +168,8 @@ TEST_F(GridServerTest, ProjectIsCutIntoTilesRenderedAndComposed) {
     auto none =
         as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
     EXPECT_EQ(none.status, 204);
-    json done;
-    for (int i = 0; i < 200; ++i) {
-        done = project(p["id"]);
-        if (done["state"] == "done") break;
-        std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
+    distributor().wait_idle();  // the composition the last result queued
+    json done = project(p["id"]);
     ASSERT_EQ(done["state"], "done") << done.dump();
     EXPECT_EQ(done["units_done"], 6);
     auto png = call("GET", "/api/v1/projects/" + p["id"].get<std::string>() + "/result?format=png");
@@ -186,13 +188,13 @@ TEST_F(GridServerTest, SilentProviderLosesItsLeaseAndTheUnitIsReassigned) {
     EXPECT_EQ(
         as_provider(b, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", b.first)).status,
         204);
-    now_ms_ += 31'000;  // a says nothing for longer than the lease
-    ClientResponse w2;
-    for (int i = 0; i < 50; ++i) {  // the server's timer returns the unit to the queue
-        w2 = as_provider(b, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", b.first));
-        if (w2.status == 200) break;
-        std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
+    advance(29'000);  // within the lease: nothing changes
+    EXPECT_EQ(
+        as_provider(b, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", b.first)).status,
+        204);
+    advance(2'000);  // a has said nothing for longer than the lease: the unit goes back
+    ClientResponse w2 =
+        as_provider(b, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", b.first));
     ASSERT_EQ(w2.status, 200);
     json work2 = json::parse(w2.body);
     EXPECT_EQ(work2["unit_id"], json::parse(w1.body)["unit_id"]);
@@ -227,13 +229,15 @@ TEST_F(GridServerTest, BlocklistedProviderFirstInLineDoesNotHoldBackTheOthers) {
     // a, then b wait for work: there is none.
     int a_status = 0, b_status = 0;
     std::thread a_waits = wait_for_work(a, 2, &a_status);
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    distributor().wait_for_waiting(1);
     std::thread b_waits = wait_for_work(b, 2, &b_status);
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    distributor().wait_for_waiting(2);
     // a fails the unit a second time: the project blocklists a and queues the unit again. a is
     // first in line and gets nothing; b must still be offered the unit now, not after its wait.
     EXPECT_EQ(fail(a, again), "provider_blocklisted");
-    b_waits.join();
+    b_waits.join();                          // on the server's clock no time has passed
+    EXPECT_EQ(distributor().waiting(), 1u);  // a still waits
+    advance(2'000);                          // until its wait ends
     a_waits.join();
     EXPECT_EQ(b_status, 200);
     EXPECT_EQ(a_status, 204);
@@ -260,15 +264,16 @@ TEST_F(GridServerTest, AgentFirstInLineDoesNotHoldBackAProviderThatDoesNotBid) {
         204);
     int agent_status = 0, plain_status = 0;
     std::thread agent_waits = wait_for_work(agent, 2, &agent_status);
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    distributor().wait_for_waiting(1);
     std::thread plain_waits = wait_for_work(plain, 2, &plain_status);
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    distributor().wait_for_waiting(2);
     // The analysis result: the Analyst plans auctioned tasks. The agent has won none, so it gets
     // nothing; the provider behind it takes a task no agent has won, now.
     auto up = upload_result(analyst, analysis, left_heavy_cost());
     ASSERT_EQ(up.status, 200) << up.body;
+    plain_waits.join();  // on the server's clock no time has passed
+    advance(2'000);      // the agent's wait ends
     agent_waits.join();
-    plain_waits.join();
     EXPECT_EQ(plain_status, 200);
     EXPECT_EQ(agent_status, 204);
 }
@@ -278,16 +283,23 @@ TEST_F(GridServerTest, HeartbeatsKeepTheLease) {
     auto a = register_provider("a"), b = register_provider("b");
     json work = json::parse(
         as_provider(a, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", a.first)).body);
-    for (int i = 0; i < 4; ++i) {
-        now_ms_ += 20'000;
+    for (int i = 0; i < 4; ++i) {  // 80 s, more than twice the lease, with a heartbeat every 20
+        advance(20'000);
         auto hb = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/heartbeat", a.first),
                               json{{"unit_id", work["unit_id"]}, {"lease", work["lease"]}}.dump());
         EXPECT_EQ(json::parse(hb.body)["lease_valid"], true);
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(700));  // a timer tick
+    advance(20'000);  // the timers ran: a still holds the unit
     EXPECT_EQ(
         as_provider(b, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", b.first)).status,
         204);
+    advance(11'000);  // 31 s since a's last heartbeat: now the lease runs out
+    auto taken = as_provider(b, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", b.first));
+    ASSERT_EQ(taken.status, 200);
+    EXPECT_EQ(json::parse(taken.body)["unit_id"], work["unit_id"]);
+    auto late = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/heartbeat", a.first),
+                            json{{"unit_id", work["unit_id"]}, {"lease", work["lease"]}}.dump());
+    EXPECT_EQ(json::parse(late.body)["lease_valid"], false);
 }
 
 TEST_F(GridServerTest, BadRequestsGetJsonErrorsAndChangeNothing) {
@@ -438,12 +450,8 @@ TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
     // Its cost image: the left half costs ten times the right half (R: microseconds, G: rays).
     auto up = upload_result(slow, analysis, left_heavy_cost());
     ASSERT_EQ(up.status, 200) << up.body;
-    json planned;
-    for (int i = 0; i < 200; ++i) {
-        planned = project(p["id"]);
-        if (planned["units_total"] > 1) break;
-        std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
+    distributor().wait_idle();  // the Analyst's plan
+    json planned = project(p["id"]);
     ASSERT_GT(planned["units_total"].get<int>(), 2) << planned.dump();
     EXPECT_GT(planned["settings"]["predicted_cpu_seconds"].get<double>(), 0);
     EXPECT_GT(planned["settings"]["predicted_wall_seconds"].get<double>(), 0);
@@ -475,7 +483,7 @@ TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
             json c = json::parse(cfp.body);
             json bids = json::array();
             for (const json& t : c["tasks"]) {
-                EXPECT_TRUE(t["offer"].contains("complexity")) << t.dump();
+                EXPECT_TRUE(t["params"]["tuning"].contains("complexity")) << t.dump();
                 bids.push_back(
                     {{"unit_id", t["unit_id"]}, {"duration_s", t["work"].get<double>() / speed}});
             }
@@ -501,12 +509,8 @@ TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
     // The first round's costliest task goes to the fast agent; both agents get work.
     EXPECT_GT(won["fast"], 0);
     EXPECT_GT(won["slow"], 0);
-    json done;
-    for (int i = 0; i < 200; ++i) {
-        done = project(p["id"]);
-        if (done["state"] == "done") break;
-        std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
+    distributor().wait_idle();  // the composition
+    json done = project(p["id"]);
     EXPECT_EQ(done["state"], "done") << done.dump();
     // A project cut in uniform tiles has no analysis to show.
     json uniform = submit({{"width", 8}, {"height", 8}});
@@ -537,18 +541,15 @@ TEST_F(GridServerTest, AnalystPlansWithTheRuleBaseItIsGiven) {
     json analysis = json::parse(w.body);
     auto up = upload_result(prov, analysis, left_heavy_cost());
     ASSERT_EQ(up.status, 200) << up.body;
-    json units;
-    for (int i = 0; i < 200; ++i) {
-        units = json::parse(
-            call("GET", "/api/v1/projects/" + p["id"].get<std::string>() + "/units").body);
-        if (units["units"].size() > 2) break;
-        std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
+    distributor().wait_idle();  // the Analyst's plan
+    json units =
+        json::parse(call("GET", "/api/v1/projects/" + p["id"].get<std::string>() + "/units").body);
     int render_units = 0;
     for (const json& u : units["units"]) {
         if (u["kind"] != "render") continue;
         ++render_units;
         EXPECT_EQ(u["params"]["light_samples"], 2) << u.dump();
+        EXPECT_EQ(u["params"]["tuning"]["level"], "normal") << u.dump();
     }
     EXPECT_GT(render_units, 2);
     // A rule base that does not load keeps the server from starting, and says which file.
@@ -575,16 +576,10 @@ TEST_F(GridServerTest, LeavingAgentsAwardsAreAuctionedAgain) {
     Image cost(8, 8);
     for (Rgb& c : cost.pixels()) c = Rgb(100.0f, 4.0f, 0.0f);
     ASSERT_EQ(upload_result(a, analysis, cost).status, 200);
-    json c;
-    for (int i = 0; i < 200; ++i) {
-        auto cfp = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/cfp?wait=0", a.first));
-        if (cfp.status == 200) {
-            c = json::parse(cfp.body);
-            break;
-        }
-        std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    ASSERT_TRUE(c.contains("round")) << "no call for proposals";
+    distributor().wait_idle();  // the Analyst's plan
+    auto cfp = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/cfp?wait=0", a.first));
+    ASSERT_EQ(cfp.status, 200) << "no call for proposals";
+    json c = json::parse(cfp.body);
     json bids = json::array();
     for (const json& t : c["tasks"]) bids.push_back({{"unit_id", t["unit_id"]}, {"duration_s", 1}});
     auto bid = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/bids", a.first),
@@ -605,7 +600,7 @@ TEST_F(GridServerTest, LeavingAgentsAwardsAreAuctionedAgain) {
             other.request("POST", fmt::format("/api/v1/providers/{}/cfp?wait=1", a.first), "{}");
         EXPECT_TRUE(r.ok() && r->status == 204);
     });
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    distributor().wait_for_waiting(1);
     auto leave = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/leave", a.first));
     EXPECT_EQ(json::parse(leave.body)["orphaned_awards"], 1);
     parked.join();
@@ -648,11 +643,13 @@ TEST_F(GridServerTest, BadBidsAreRefusedWithTheReason) {
     EXPECT_NE(bad.dump().find("needs settings.partition"), std::string::npos) << bad.dump();
 }
 
+// The route table drives the check: every route is documented and nothing else is, and every
+// route a provider must authenticate for documents its 403.
 TEST_F(GridServerTest, RoutesMatchTheOpenApiDocument) {
     std::ifstream in(YAFRID_SOURCE_DIR "/docs/api.yaml");
     ASSERT_TRUE(in) << "docs/api.yaml missing";
-    std::set<std::string> documented;
-    std::string line, path;
+    std::set<std::string> documented, with_403;
+    std::string line, path, operation;
     bool in_paths = false;
     while (std::getline(in, line)) {
         if (line == "paths:") {
@@ -666,12 +663,20 @@ TEST_F(GridServerTest, RoutesMatchTheOpenApiDocument) {
                    line.back() == ':') {
             std::string method = line.substr(4, line.size() - 5);
             for (char& c : method) c = char(std::toupper(static_cast<unsigned char>(c)));
-            documented.insert(method + " " + path);
+            operation = method + " " + path;
+            documented.insert(operation);
+        } else if (line.find("\"403\":") != std::string::npos) {
+            with_403.insert(operation);
         }
     }
-    std::vector<std::string> routes = server_->routes();
-    std::set<std::string> served(routes.begin(), routes.end());
+    std::set<std::string> served, authenticated;
+    for (const Route& r : server_->route_table().routes()) {
+        served.insert(r.method + " " + r.path);
+        if (r.access != Access::kPublic) authenticated.insert(r.method + " " + r.path);
+    }
     EXPECT_EQ(documented, served);
+    for (const std::string& op : authenticated)
+        EXPECT_TRUE(with_403.count(op)) << op << " takes a provider's token: document its 403";
 }
 
 TEST_F(GridServerTest, ProjectsSurviveARestartOfTheServer) {

@@ -102,14 +102,14 @@ class StoreTest : public ::testing::Test {
     }
 
     CompleteResult complete(int64_t unit_id, const std::string& provider, int64_t now_ms = 2000) {
-        auto r = store_->complete_unit(unit_id, provider, std::string(64, 'c'), 1.25, 9.5,
-                                       R"({"spp":16})", now_ms);
+        RenderReport report{1.25, 9.5, UsedParams{16, 2, 5, 4}};
+        auto r = store_->complete_unit(unit_id, provider, std::string(64, 'c'), report, now_ms);
         EXPECT_TRUE(r.ok()) << r.error().message;
         return r.ok() ? *r : CompleteResult{};
     }
 
     FailOutcome fail(const UnitRecord& u, const std::string& error = "out of memory") {
-        auto r = store_->fail_unit(u.id, u.provider_id, u.lease, error, 3000);
+        auto r = store_->fail_unit(u.id, u.provider_id, u.lease, error, FailurePolicy{}, 3000);
         EXPECT_TRUE(r.ok()) << r.error().message;
         return r.ok() ? *r : FailOutcome::kStale;
     }
@@ -283,13 +283,13 @@ TEST_F(StoreTest, StaleFailureChangesNothing) {
     auto u = lease("p1", "right");
     ASSERT_TRUE(u.has_value());
 
-    auto wrong_lease = store_->fail_unit(u->id, "p1", "wrong", "boom", 3000);
+    auto wrong_lease = store_->fail_unit(u->id, "p1", "wrong", "boom", FailurePolicy{}, 3000);
     ASSERT_TRUE(wrong_lease.ok());
     EXPECT_EQ(*wrong_lease, FailOutcome::kStale);
-    auto wrong_provider = store_->fail_unit(u->id, "p2", "right", "boom", 3000);
+    auto wrong_provider = store_->fail_unit(u->id, "p2", "right", "boom", FailurePolicy{}, 3000);
     ASSERT_TRUE(wrong_provider.ok());
     EXPECT_EQ(*wrong_provider, FailOutcome::kStale);
-    auto unknown = store_->fail_unit(u->id + 99, "p1", "right", "boom", 3000);
+    auto unknown = store_->fail_unit(u->id + 99, "p1", "right", "boom", FailurePolicy{}, 3000);
     ASSERT_TRUE(unknown.ok());
     EXPECT_EQ(*unknown, FailOutcome::kStale);
 
@@ -375,7 +375,11 @@ TEST_F(StoreTest, LateResultFromExpiredLeaseIsAcceptedAndSecondIsDuplicate) {
     EXPECT_EQ(done.result_hash, std::string(64, 'c'));
     EXPECT_DOUBLE_EQ(done.render_seconds, 1.25);
     EXPECT_DOUBLE_EQ(done.cpu_seconds, 9.5);
-    EXPECT_EQ(done.params_json, R"({"spp":16})");
+    ASSERT_TRUE(done.used.has_value());
+    EXPECT_EQ(done.used->spp, 16);
+    EXPECT_EQ(done.used->light_samples, 2);
+    EXPECT_EQ(done.used->max_depth, 5);
+    EXPECT_EQ(done.used->threads, 4);
     EXPECT_EQ(done.finished_ms, 2100);
 
     // The current holder's renewal fails (so it stops), and its result is a duplicate.
@@ -388,7 +392,8 @@ TEST_F(StoreTest, LateResultFromExpiredLeaseIsAcceptedAndSecondIsDuplicate) {
     EXPECT_EQ(provider("slow").units_done, 1);
     EXPECT_DOUBLE_EQ(provider("slow").cpu_seconds, 9.5);
     EXPECT_EQ(provider("fast").units_done, 0);
-    EXPECT_EQ(*store_->fail_unit(second->id, "fast", "l2", "late", 2300), FailOutcome::kStale);
+    EXPECT_EQ(*store_->fail_unit(second->id, "fast", "l2", "late", FailurePolicy{}, 2300),
+              FailOutcome::kStale);
 
     CompleteResult unknown = complete(first->id + 1000, "fast");
     EXPECT_EQ(unknown.outcome, CompleteOutcome::kUnknownUnit);
@@ -459,7 +464,7 @@ TEST_F(StoreTest, ConcurrentCompletionsTriggerOneComposition) {
         threads.emplace_back([&, t] {
             for (int i = 0; i < kUnits; ++i) {
                 int64_t id = (t % 2 == 0) ? ids[i] : ids[kUnits - 1 - i];
-                auto r = store_->complete_unit(id, "prov", "hash", 1, 1, "{}", 5000);
+                auto r = store_->complete_unit(id, "prov", "hash", RenderReport{1, 1, {}}, 5000);
                 if (!r.ok()) {
                     ++errors;
                     continue;

@@ -490,6 +490,9 @@ HttpResponse HttpResponse::from_error(const Error& e) {
         case ErrorCode::kUnsupported:
             status = 422;
             break;
+        case ErrorCode::kConflict:
+            status = 409;
+            break;
         case ErrorCode::kIo:
         case ErrorCode::kInternal:
             status = 500;

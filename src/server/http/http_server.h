@@ -44,7 +44,7 @@ struct HttpResponse {
     // {"error": {"code": code, "message": message}}
     static HttpResponse error(int status, const std::string& code, const std::string& message);
     // Maps an Error's code to a status (invalid_argument/parse → 400, not_found → 404,
-    // permission → 403, unsupported → 422, others → 500).
+    // permission → 403, conflict → 409, unsupported → 422, others → 500).
     static HttpResponse from_error(const Error& e);
 };
 

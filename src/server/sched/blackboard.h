@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "grid/wire.h"
 #include "util/error.h"
 
 namespace yafrid {
@@ -21,7 +22,7 @@ struct AuctionTask {
     double work = 0;    // estimated benchmark Mpaths at the planned parameters
     int pixels = 0;     // pixels the unit renders
     int priority = 0;   // the project's: higher first, then costlier first
-    std::string offer;  // what agents need to bid and tune (JSON: params, complexity, size, ...)
+    UnitParams params;  // what agents need to bid and tune: the planned parameters and tuning
 };
 
 // An agent's offer for one task: how long it expects to take.

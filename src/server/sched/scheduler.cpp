@@ -75,7 +75,7 @@ Status Scheduler::refresh_locked(int64_t now_ms) {
             t.work = u.work;
             t.pixels = u.region.width() * u.region.height();
             t.priority = priority[u.project_id];
-            t.offer = u.params_json;
+            t.params = u.params;
             board_.post(t);
         }
         // Providers the project blocklisted neither get the task offered nor win it.

@@ -20,10 +20,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Store Policy
-constexpr int kBusyTimeoutMs = 5000;             // wait this long for another process's write lock
-constexpr int kFailuresBeforeBlocklist = 2;      // failures of one provider on one project
-constexpr int kProvidersBeforeProjectFails = 3;  // distinct providers one unit failed on
+constexpr int kBusyTimeoutMs = 5000;  // wait this long for another process's write lock
 
 // Schema Migrations
 // Applied in order at open, each in its own transaction; schema_migrations holds the versions
@@ -123,6 +120,10 @@ ALTER TABLE work_units ADD COLUMN kind TEXT NOT NULL DEFAULT 'render';
 ALTER TABLE work_units ADD COLUMN scheduling TEXT NOT NULL DEFAULT 'queue';
 ALTER TABLE work_units ADD COLUMN work DOUBLE PRECISION NOT NULL DEFAULT 0;
 )sql",
+    // 3: what a provider used, beside what was planned (params_json keeps the plan only).
+    R"sql(
+ALTER TABLE work_units ADD COLUMN used_json TEXT NOT NULL DEFAULT '';
+)sql",
 };
 
 // Column Lists (in the order the read_* functions expect)
@@ -133,7 +134,7 @@ ALTER TABLE work_units ADD COLUMN work DOUBLE PRECISION NOT NULL DEFAULT 0;
     "project_id, frame, region_x0, region_y0, region_x1, region_y1, core_x0, core_y0, "           \
     "core_x1, core_y1, state, attempts, provider_id, lease, deadline_ms, result_hash, "           \
     "render_seconds, cpu_seconds, params_json, leased_ms, finished_ms, error, kind, scheduling, " \
-    "work"
+    "work, used_json"
 #define YAFRID_UNIT_COLUMNS "id, " YAFRID_UNIT_DATA_COLUMNS
 #define YAFRID_PROVIDER_COLUMNS                                                  \
     "id, name, token_hash, threads, speed, created_ms, last_seen_ms, has_left, " \
@@ -258,7 +259,7 @@ Result<UnitRecord> read_unit(sqlite3_stmt* s) {
     u.result_hash = column_text(s, 16);
     u.render_seconds = column_double(s, 17);
     u.cpu_seconds = column_double(s, 18);
-    u.params_json = column_text(s, 19);
+    std::string planned = column_text(s, 19);
     u.leased_ms = column_int64(s, 20);
     u.finished_ms = column_int64(s, 21);
     u.error = column_text(s, 22);
@@ -273,6 +274,19 @@ Result<UnitRecord> read_unit(sqlite3_stmt* s) {
     u.kind = *k;
     u.scheduling = *sch;
     u.work = column_double(s, 25);
+    // Both are written by this store from the wire codecs; a row that does not decode is damage.
+    auto params =
+        unit_params_from_json(json::parse(planned.empty() ? "{}" : planned, nullptr, false),
+                              fmt::format("work unit {} params", u.id));
+    if (!params.ok()) return make_error(ErrorCode::kInternal, "{}", params.error().message);
+    u.params = *params;
+    std::string used = column_text(s, 26);
+    if (!used.empty()) {
+        auto p = used_params_from_json(json::parse(used, nullptr, false),
+                                       fmt::format("work unit {} used params", u.id));
+        if (!p.ok()) return make_error(ErrorCode::kInternal, "{}", p.error().message);
+        u.used = *p;
+    }
     return u;
 }
 
@@ -344,12 +358,11 @@ class SqliteStore final : public Store {
     Result<std::vector<std::pair<std::string, std::string>>> blocklist() override;
     Result<int> expire_leases(int64_t now_ms) override;
     Result<CompleteResult> complete_unit(int64_t unit_id, const std::string& provider_id,
-                                         const std::string& result_hash, double render_seconds,
-                                         double cpu_seconds, const std::string& params_json,
+                                         const std::string& result_hash, const RenderReport& report,
                                          int64_t now_ms) override;
     Result<FailOutcome> fail_unit(int64_t unit_id, const std::string& provider_id,
                                   const std::string& lease, const std::string& error,
-                                  int64_t now_ms) override;
+                                  const FailurePolicy& policy, int64_t now_ms) override;
     Result<int> release_provider_units(const std::string& provider_id) override;
 
     Status create_provider(const ProviderRecord& p) override;
@@ -620,12 +633,14 @@ Status SqliteStore::insert_units(std::string_view op, const std::string& project
         YAFRID_TRY(exec(op,
                         "INSERT INTO work_units (" YAFRID_UNIT_DATA_COLUMNS
                         ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, "
-                        "?, ?, ?, ?, ?)",
+                        "?, ?, ?, ?, ?, ?)",
                         project_id, u.frame, u.region.x0, u.region.y0, u.region.x1, u.region.y1,
                         u.core.x0, u.core.y0, u.core.x1, u.core.y1, unit_state_name(u.state),
                         u.attempts, u.provider_id, u.lease, u.deadline_ms, u.result_hash,
-                        u.render_seconds, u.cpu_seconds, u.params_json, u.leased_ms, u.finished_ms,
-                        u.error, unit_kind_name(u.kind), scheduling_name(u.scheduling), u.work));
+                        u.render_seconds, u.cpu_seconds, to_json(u.params).dump(), u.leased_ms,
+                        u.finished_ms, u.error, unit_kind_name(u.kind),
+                        scheduling_name(u.scheduling), u.work,
+                        u.used ? to_json(*u.used).dump() : std::string()));
     }
     return Status();
 }
@@ -958,8 +973,7 @@ Result<int> SqliteStore::expire_leases(int64_t now_ms) {
 
 Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::string& provider_id,
                                                   const std::string& result_hash,
-                                                  double render_seconds, double cpu_seconds,
-                                                  const std::string& params_json, int64_t now_ms) {
+                                                  const RenderReport& report, int64_t now_ms) {
     constexpr std::string_view op = "complete_unit";
     return transaction(op, [&]() -> Result<CompleteResult> {
         CompleteResult result;
@@ -977,6 +991,7 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
             result.outcome = CompleteOutcome::kUnknownUnit;
             return result;
         }
+        result.project_id = project_id;
         if (*state == unit_state_name(UnitState::kDone)) {
             result.outcome = CompleteOutcome::kDuplicate;
             return result;
@@ -988,13 +1003,14 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
         YAFRID_TRY(exec(op,
                         "UPDATE work_units SET state = 'done', provider_id = ?, lease = '', "
                         "deadline_ms = 0, result_hash = ?, render_seconds = ?, cpu_seconds = ?, "
-                        "params_json = ?, finished_ms = ? WHERE id = ?",
-                        provider_id, result_hash, render_seconds, cpu_seconds, params_json, now_ms,
+                        "used_json = ?, finished_ms = ? WHERE id = ?",
+                        provider_id, result_hash, report.render_seconds, report.cpu_seconds,
+                        report.used ? to_json(*report.used).dump() : std::string(), now_ms,
                         unit_id));
         YAFRID_TRY(exec(op,
                         "UPDATE providers SET units_done = units_done + 1, "
                         "cpu_seconds = cpu_seconds + ? WHERE id = ?",
-                        cpu_seconds, provider_id));
+                        report.cpu_seconds, provider_id));
         result.outcome = CompleteOutcome::kAccepted;
         if (kind == unit_kind_name(UnitKind::kAnalysis)) {
             // The render units do not exist yet: the Analyst adds them from this result.
@@ -1024,7 +1040,7 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
 
 Result<FailOutcome> SqliteStore::fail_unit(int64_t unit_id, const std::string& provider_id,
                                            const std::string& lease, const std::string& error,
-                                           int64_t now_ms) {
+                                           const FailurePolicy& policy, int64_t now_ms) {
     constexpr std::string_view op = "fail_unit";
     return transaction(op, [&]() -> Result<FailOutcome> {
         bool holds_lease = false;
@@ -1055,7 +1071,7 @@ Result<FailOutcome> SqliteStore::fail_unit(int64_t unit_id, const std::string& p
         YAFRID_TRY(query(
             op, "SELECT COUNT(DISTINCT provider_id) FROM unit_failures WHERE unit_id = ?",
             [&](sqlite3_stmt* s) { providers_failed = column_int64(s, 0); }, unit_id));
-        if (providers_failed >= kProvidersBeforeProjectFails) {
+        if (providers_failed >= policy.providers_before_project_fails) {
             std::string message =
                 fmt::format("work unit {} failed on {} providers; last error from {}: {}", unit_id,
                             providers_failed, provider_id, error);
@@ -1078,7 +1094,7 @@ Result<FailOutcome> SqliteStore::fail_unit(int64_t unit_id, const std::string& p
             "WHERE f.provider_id = ? AND u.project_id = ?",
             [&](sqlite3_stmt* s) { provider_failures = column_int64(s, 0); }, provider_id,
             project_id));
-        if (provider_failures >= kFailuresBeforeBlocklist) {
+        if (provider_failures >= policy.failures_before_blocklist) {
             YAFRID_TRY(exec(op,
                             "INSERT INTO blocklist (project_id, provider_id) VALUES (?, ?) "
                             "ON CONFLICT (project_id, provider_id) DO NOTHING",

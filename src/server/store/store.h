@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "core/image.h"
+#include "grid/wire.h"
 #include "util/error.h"
 
 namespace yafrid {
@@ -62,7 +63,8 @@ struct UnitRecord {
     int64_t deadline_ms = 0;  // lease deadline
     std::string result_hash;  // pool blob of the float tile, when done
     double render_seconds = 0, cpu_seconds = 0;
-    std::string params_json;  // the render parameters the provider used (for statistics)
+    UnitParams params;               // planned parameters (over the project's)
+    std::optional<UsedParams> used;  // what the provider that rendered it used
     int64_t leased_ms = 0, finished_ms = 0;
     std::string error;  // last failure
     UnitKind kind = UnitKind::kRender;
@@ -102,6 +104,7 @@ struct CompleteResult {
     bool project_ready = false;
     // This result was the first one of an analysis unit: the Analyst can plan the render units.
     bool analysis_ready = false;
+    std::string project_id;  // the unit's project (when known)
 };
 
 enum class FailOutcome {
@@ -109,6 +112,13 @@ enum class FailOutcome {
     kProviderBlocklisted,  // second failure of this provider on the project: it gets no more
     kProjectFailed,        // the unit failed on 3 different providers
     kStale,                // the lease had already moved on; nothing changed
+};
+
+// When failures blocklist a provider or fail a project: the Distributor's policy, which the store
+// applies in the failure's transaction.
+struct FailurePolicy {
+    int failures_before_blocklist = 2;       // failures of one provider on one project
+    int providers_before_project_fails = 3;  // distinct providers one unit failed on
 };
 
 struct SystemStats {
@@ -181,13 +191,12 @@ class Store {
     // unit's provider_id becomes the provider that sent the result).
     virtual Result<CompleteResult> complete_unit(int64_t unit_id, const std::string& provider_id,
                                                  const std::string& result_hash,
-                                                 double render_seconds, double cpu_seconds,
-                                                 const std::string& params_json,
-                                                 int64_t now_ms) = 0;
-    // Records a failure of the unit on the provider (only while the provider holds `lease`).
+                                                 const RenderReport& report, int64_t now_ms) = 0;
+    // Records a failure of the unit on the provider (only while the provider holds `lease`),
+    // blocklisting the provider or failing the project as `policy` says.
     virtual Result<FailOutcome> fail_unit(int64_t unit_id, const std::string& provider_id,
                                           const std::string& lease, const std::string& error,
-                                          int64_t now_ms) = 0;
+                                          const FailurePolicy& policy, int64_t now_ms) = 0;
     // A provider that leaves hands back its leases.
     virtual Result<int> release_provider_units(const std::string& provider_id) = 0;
 

@@ -1,0 +1,434 @@
+// The Distributor's scheduling side: leases, long polls, auctions, results, timers (see
+// distributor.h). Projects are in distributor_projects.cpp, the Analyst and composition in
+// distributor_jobs.cpp.
+#include "server/distributor.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "server/analyst.h"
+#include "util/hash.h"
+
+namespace yafrid {
+
+SchedulerOptions scheduler_options(const DistributorSettings& s) {
+    SchedulerOptions so;
+    so.lease_ms = int64_t(s.lease_seconds) * 1000;
+    // Agents ask for proposals at least every poll and heartbeat while they render.
+    so.agent_window_ms = int64_t(s.poll_seconds + 5) * 1000;
+    so.board.bid_window_ms = s.bid_window_ms;
+    so.board.award_timeout_ms = 2 * so.lease_ms;
+    return so;
+}
+
+// A parked request: for work (on_work) or for a call for proposals (on_call).
+struct Distributor::Waiter {
+    std::string provider_id;
+    int64_t deadline_ms = 0;
+    WorkCallback on_work;
+    CallCallback on_call;
+    std::list<std::shared_ptr<Waiter>>* list = nullptr;  // work_waiters_ or call_waiters_
+    bool done = false;
+    bool offering = false;     // a thread is leasing for this waiter
+    bool offer_again = false;  // work came meanwhile: that thread tries again
+};
+
+Distributor::Distributor(DistributorContext context, DistributorSettings settings)
+    : context_(std::move(context)),
+      settings_(settings),
+      identifier_(context_.store, context_.clock, context_.token),
+      statistics_(context_.store, context_.clock, int64_t(settings.online_seconds) * 1000),
+      scheduler_(context_.store, scheduler_options(settings)) {}
+
+Distributor::~Distributor() { stop(); }
+
+// Distributor Leases
+
+Result<WorkAssignment> Distributor::assignment_for(const UnitRecord& u) {
+    auto p = context_.store.get_project(u.project_id);
+    if (!p.ok()) return p.error();
+    if (!p->has_value()) return make_error(ErrorCode::kNotFound, "project vanished");
+    auto manifest_text = context_.pool.get((*p)->manifest_hash);
+    if (!manifest_text.ok()) return manifest_text.error();
+    auto mj = parse_json(*manifest_text, "manifest");
+    if (!mj.ok()) return mj.error();
+    auto manifest = scene_manifest_from_json(*mj);
+    if (!manifest.ok()) return manifest.error();
+    auto sj = parse_json((*p)->settings_json, "settings");
+    if (!sj.ok()) return sj.error();
+    auto settings = project_settings_from_json(*sj);
+    if (!settings.ok()) return settings.error();
+    WorkAssignment w;
+    w.unit_id = u.id;
+    w.project_id = u.project_id;
+    w.lease = u.lease;
+    w.deadline_ms = u.deadline_ms;
+    w.lease_seconds = settings_.lease_seconds;
+    w.manifest_hash = (*p)->manifest_hash;
+    w.manifest = std::move(manifest.value());
+    w.settings = *settings;
+    w.frame = u.frame;
+    w.region = u.region;
+    if (u.kind == UnitKind::kAnalysis) {
+        w.kind = WorkKind::kAnalysis;
+        w.settings = analysis_settings(*settings);
+        return w;
+    }
+    // A planned task's own parameters (set at creation; the provider reports what it used).
+    if (u.params.light_samples) w.settings.light_samples = *u.params.light_samples;
+    if (u.params.max_depth) w.settings.max_depth = *u.params.max_depth;
+    w.tuning = u.params.tuning;
+    return w;
+}
+
+void Distributor::set_failed(const std::string& project_id, const std::string& why) {
+    auto set = context_.store.set_project_state(project_id, ProjectState::kFailed, why, now());
+    if (!set.ok())
+        spdlog::error("project {}: could not record its failure ({}): {}", project_id, why,
+                      set.error().message);
+}
+
+Result<std::optional<WorkAssignment>> Distributor::try_lease(const std::string& provider_id) {
+    for (int attempt = 0; attempt < 4; ++attempt) {
+        auto u = scheduler_.next_unit(provider_id, context_.token(16), now());
+        if (!u.ok()) return u.error();
+        if (!u->has_value()) return std::optional<WorkAssignment>();
+        auto w = assignment_for(**u);
+        if (w.ok()) return std::optional<WorkAssignment>(std::move(w.value()));
+        // The project's data is unusable: fail it rather than hand out broken work.
+        spdlog::error("project {}: {}", (*u)->project_id, w.error().message);
+        set_failed((*u)->project_id, w.error().message);
+    }
+    return std::optional<WorkAssignment>();
+}
+
+// Distributor Waiting Providers
+
+std::shared_ptr<Distributor::Waiter> Distributor::park(std::list<std::shared_ptr<Waiter>>& list,
+                                                       const std::string& provider_id,
+                                                       int64_t wait_ms, WorkCallback on_work,
+                                                       CallCallback on_call) {
+    auto w = std::make_shared<Waiter>();
+    w->provider_id = provider_id;
+    w->deadline_ms = now() + std::min<int64_t>(wait_ms, int64_t(settings_.poll_seconds) * 1000);
+    w->on_work = std::move(on_work);
+    w->on_call = std::move(on_call);
+    w->list = &list;
+    {
+        std::lock_guard<std::mutex> lock(waiters_mutex_);
+        list.push_back(w);
+    }
+    waiters_cv_.notify_all();
+    if (context_.wake_at) context_.wake_at(w->deadline_ms);
+    return w;
+}
+
+bool Distributor::finish(const std::shared_ptr<Waiter>& w,
+                         Result<std::optional<WorkAssignment>> work,
+                         std::optional<CallForProposals> call) {
+    {
+        std::lock_guard<std::mutex> lock(waiters_mutex_);
+        if (w->done) return false;
+        w->done = true;
+        w->list->remove(w);
+    }
+    if (w->on_work) w->on_work(std::move(work));
+    if (w->on_call) w->on_call(std::move(call));
+    return true;
+}
+
+bool Distributor::offer_work(const std::shared_ptr<Waiter>& w) {
+    // One offer at a time per waiter: two threads waking it must not lease two units.
+    {
+        std::lock_guard<std::mutex> lock(waiters_mutex_);
+        if (w->done) return true;
+        if (w->offering) {
+            w->offer_again = true;  // the thread at it tries once more before giving up
+            return true;
+        }
+        w->offering = true;
+    }
+    Result<std::optional<WorkAssignment>> a = std::optional<WorkAssignment>();
+    for (;;) {
+        a = try_lease(w->provider_id);
+        std::lock_guard<std::mutex> lock(waiters_mutex_);
+        if (a.ok() && !a->has_value() && w->offer_again && !w->done) {
+            w->offer_again = false;
+            continue;
+        }
+        w->offering = false;
+        w->offer_again = false;
+        break;
+    }
+    if (a.ok() && !a->has_value()) return false;
+    std::optional<int64_t> unit;
+    std::string lease;
+    if (a.ok()) {
+        unit = (*a)->unit_id;
+        lease = (*a)->lease;
+    }
+    if (!finish(w, std::move(a), std::nullopt) && unit) {
+        // The wait ended meanwhile: hand this unit (only this one) back at once.
+        auto released = context_.store.release_lease(*unit, lease);
+        if (!released.ok())
+            spdlog::error("unit {}: could not hand back a lease nobody took: {}", *unit,
+                          released.error().message);
+        on_units_changed();
+    }
+    return true;  // answered (with work or an error); others may still be served
+}
+
+void Distributor::wake_waiters() {
+    std::vector<std::shared_ptr<Waiter>> ws;
+    {
+        std::lock_guard<std::mutex> lock(waiters_mutex_);
+        ws.assign(work_waiters_.begin(), work_waiters_.end());
+    }
+    if (ws.empty()) return;  // no one waits: no blocklist to read
+    // Once there is nothing for a provider without awards that no project blocklisted, the
+    // others without awards are not asked again: nothing for a provider that does not bid (the
+    // queue and the tasks no agent won) is nothing for anyone; nothing for an agent (the queue) is
+    // nothing for the other agents. A blocklisted provider that gets nothing says nothing of the
+    // others, and providers with awards are always asked.
+    std::set<std::string> blocked;
+    auto blocklist = context_.store.blocklist();
+    if (blocklist.ok())
+        for (const auto& entry : *blocklist) blocked.insert(entry.second);
+    bool nothing_for_plain = false, nothing_for_agents = false;
+    for (auto& w : ws) {
+        bool has_awards = !scheduler_.awards_of(w->provider_id).empty();
+        bool agent = scheduler_.bids(w->provider_id);
+        if (!has_awards && (nothing_for_plain || (agent && nothing_for_agents))) continue;
+        if (offer_work(w) || has_awards || !blocklist.ok() || blocked.count(w->provider_id))
+            continue;
+        (agent ? nothing_for_agents : nothing_for_plain) = true;
+    }
+}
+
+CallForProposals Distributor::call_for_proposals(const Blackboard::Round& r,
+                                                 const std::string& agent) {
+    CallForProposals c;
+    c.round = r.id;
+    c.deadline_ms = r.deadline_ms;
+    c.window_ms = std::max<int64_t>(0, r.deadline_ms - now());
+    for (const AuctionTask& t : r.tasks)
+        c.tasks.push_back(OfferedTask{t.unit_id, t.project_id, t.work, t.pixels, t.params});
+    c.awards = scheduler_.awards_of(agent);
+    return c;
+}
+
+void Distributor::notify_agents() {
+    std::vector<std::shared_ptr<Waiter>> ws;
+    {
+        std::lock_guard<std::mutex> lock(waiters_mutex_);
+        ws.assign(call_waiters_.begin(), call_waiters_.end());
+    }
+    for (auto& w : ws) {
+        auto r = scheduler_.call_for(w->provider_id, now());
+        if (r) finish(w, std::optional<WorkAssignment>(), call_for_proposals(*r, w->provider_id));
+    }
+    // The round closes when its window ends, if not all agents bid before.
+    auto deadline = scheduler_.round_deadline();
+    if (deadline && context_.wake_at) context_.wake_at(*deadline + 1);
+}
+
+void Distributor::on_awards(const std::vector<Award>& awards) {
+    for (const Award& a : awards)
+        spdlog::debug("round {}: unit {} to {} (finish in {:.2f} s)", a.round, a.unit_id, a.agent,
+                      a.finish_s);
+    if (!awards.empty()) wake_waiters();
+    notify_agents();
+}
+
+void Distributor::on_units_changed() {
+    auto refreshed = scheduler_.refresh(now());
+    if (!refreshed.ok())
+        spdlog::error("the blackboard could not read the queue: {}", refreshed.error().message);
+    wake_waiters();
+    notify_agents();
+}
+
+void Distributor::end_waits_of(const std::string& provider_id) {
+    std::vector<std::shared_ptr<Waiter>> parked;
+    {
+        std::lock_guard<std::mutex> lock(waiters_mutex_);
+        for (auto* list : {&work_waiters_, &call_waiters_})
+            for (auto& w : *list)
+                if (w->provider_id == provider_id) parked.push_back(w);
+    }
+    for (auto& w : parked) finish(w, std::optional<WorkAssignment>(), std::nullopt);
+}
+
+size_t Distributor::waiting() const {
+    std::lock_guard<std::mutex> lock(waiters_mutex_);
+    return work_waiters_.size() + call_waiters_.size();
+}
+
+void Distributor::wait_for_waiting(size_t n) {
+    std::unique_lock<std::mutex> lock(waiters_mutex_);
+    waiters_cv_.wait(lock, [&] { return work_waiters_.size() + call_waiters_.size() >= n; });
+}
+
+// Distributor Provider Calls
+
+Result<Credentials> Distributor::register_provider(const ProviderRegistration& registration) {
+    auto c = identifier_.register_provider(registration);
+    if (c.ok() && registration.bids) scheduler_.subscribe(c->id, now());
+    return c;
+}
+
+void Distributor::request_work(const std::string& provider_id, int64_t wait_ms, WorkCallback done) {
+    auto touched = context_.store.touch_provider(provider_id, now(), 0);
+    if (!touched.ok()) return done(touched.error());
+    auto a = try_lease(provider_id);
+    if (!a.ok() || a->has_value() || wait_ms <= 0) return done(std::move(a));
+    auto w = park(work_waiters_, provider_id, wait_ms, std::move(done), nullptr);
+    // Work that arrived between the first try and the registration is not missed; only this
+    // waiter needs another try (the others were offered that work when it arrived).
+    offer_work(w);
+}
+
+void Distributor::request_call(const std::string& agent, int64_t wait_ms, CallCallback done) {
+    auto touched = context_.store.touch_provider(agent, now(), 0);
+    if (!touched.ok()) spdlog::warn("provider {}: {}", agent, touched.error().message);
+    scheduler_.subscribe(agent, now());  // asking for proposals is what subscribes an agent
+    if (auto r = scheduler_.call_for(agent, now())) {
+        done(call_for_proposals(*r, agent));
+        notify_agents();  // the round may have opened now: the others hear of it, its timer runs
+        return;
+    }
+    if (wait_ms <= 0) return done(std::nullopt);
+    auto w = park(call_waiters_, agent, wait_ms, nullptr, std::move(done));
+    // A round that opened between the first look and the registration is not missed.
+    if (auto r = scheduler_.call_for(agent, now()))
+        finish(w, std::optional<WorkAssignment>(), call_for_proposals(*r, agent));
+}
+
+Result<std::vector<int64_t>> Distributor::bid(const BidSet& bids) {
+    auto awards = scheduler_.bid(bids, now());
+    if (!awards.ok()) {
+        if (awards.error().code == ErrorCode::kNotFound)
+            return Error(ErrorCode::kConflict, awards.error().message);
+        return awards.error();
+    }
+    on_awards(*awards);
+    return scheduler_.awards_of(bids.agent);
+}
+
+Result<std::optional<bool>> Distributor::heartbeat(const Heartbeat& beat) {
+    YAFRID_TRY(context_.store.touch_provider(beat.provider_id, now(), beat.speed));
+    scheduler_.touch(beat.provider_id, now());
+    if (!beat.unit_id) return std::optional<bool>();
+    auto renewed = context_.store.renew_lease(*beat.unit_id, beat.lease,
+                                              now() + int64_t(settings_.lease_seconds) * 1000);
+    if (!renewed.ok()) return renewed.error();
+    return std::optional<bool>(*renewed);
+}
+
+Result<LeaveOutcome> Distributor::leave(const std::string& provider_id) {
+    auto released = context_.store.release_provider_units(provider_id);
+    if (!released.ok()) return released.error();
+    YAFRID_TRY(context_.store.set_provider_left(provider_id, true));
+    // Its parked requests end first, so none of them counts it in again.
+    end_waits_of(provider_id);
+    LeaveOutcome out;
+    out.released = *released;
+    out.orphaned_awards = scheduler_.unsubscribe(provider_id).size();
+    spdlog::info("provider {} left ({} award(s) auctioned again)", provider_id,
+                 out.orphaned_awards);
+    on_units_changed();
+    return out;
+}
+
+Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
+    auto u = context_.store.get_unit(upload.unit_id);
+    if (!u.ok()) return u.error();
+    if (!u->has_value()) return make_error(ErrorCode::kNotFound, "no work unit {}", upload.unit_id);
+    if (!is_sha256_hex(upload.checksum))
+        return make_error(ErrorCode::kInvalidArgument,
+                          "checksum: expected the SHA-256 of the result (64 lower-case hex "
+                          "digits)");
+    auto tile = decode_tile(upload.bytes, (*u)->region.width(), (*u)->region.height());
+    if (!tile.ok()) return tile.error();
+    if ((*u)->kind == UnitKind::kAnalysis) {
+        // The Analyst plans from these costs: a broken provider must not spoil the plan.
+        for (int y = 0; y < tile->height(); ++y)
+            for (int x = 0; x < tile->width(); ++x) {
+                const Rgb& c = tile->at(x, y);
+                for (int k = 0; k < 3; ++k)
+                    if (!std::isfinite(c[k]) || c[k] < 0)
+                        return make_error(ErrorCode::kInvalidArgument,
+                                          "analysis result of unit {}: pixel {},{} has cost {} "
+                                          "(expected finite costs >= 0)",
+                                          upload.unit_id, x, y, c[k]);
+            }
+    }
+    auto h = context_.pool.put(upload.bytes, upload.checksum);
+    if (!h.ok()) return h.error();
+    return complete(upload.provider_id, upload.unit_id, *h, upload.report);
+}
+
+Result<CompleteOutcome> Distributor::complete(const std::string& provider_id, int64_t unit_id,
+                                              const std::string& result_hash,
+                                              const RenderReport& report) {
+    auto c = context_.store.complete_unit(unit_id, provider_id, result_hash, report, now());
+    if (!c.ok()) return c.error();
+    if (c->outcome == CompleteOutcome::kUnknownUnit)
+        return make_error(ErrorCode::kNotFound, "no work unit {}", unit_id);
+    if (c->project_ready) schedule_compose(c->project_id);
+    if (c->analysis_ready) schedule_analyst(unit_id);
+    return c->outcome;
+}
+
+Result<FailOutcome> Distributor::fail(const std::string& provider_id, int64_t unit_id,
+                                      const std::string& lease, const std::string& error) {
+    auto f =
+        context_.store.fail_unit(unit_id, provider_id, lease, error, settings_.failures, now());
+    if (!f.ok()) return f.error();
+    const char* names[] = {"requeued", "provider blocklisted", "project failed", "stale"};
+    spdlog::warn("unit {} failed on {}: {} ({})", unit_id, provider_id, error, names[int(*f)]);
+    on_units_changed();
+    return *f;
+}
+
+// Distributor Timers
+
+int64_t Distributor::tick() {
+    std::lock_guard<std::mutex> ticking(tick_mutex_);
+    int64_t t = now();
+    if (t >= next_expiry_ms_) {
+        next_expiry_ms_ = t + settings_.tick_ms;
+        auto n = scheduler_.tick(t);
+        if (!n.ok()) {
+            spdlog::error("lease expiry: {}", n.error().message);
+        } else if (*n > 0) {
+            spdlog::info("{} expired lease(s) returned to the queue", *n);
+            wake_waiters();
+        }
+    }
+    on_awards(scheduler_.close_if_due(t));
+    if (t >= next_analysis_retry_ms_) {
+        if (next_analysis_retry_ms_ > 0) resume_analyses();
+        next_analysis_retry_ms_ = t + settings_.analysis_retry_ms;
+    }
+    // Waits that ran out end empty.
+    std::vector<std::shared_ptr<Waiter>> due;
+    int64_t next = std::min(next_expiry_ms_, next_analysis_retry_ms_);
+    {
+        std::lock_guard<std::mutex> lock(waiters_mutex_);
+        for (auto* list : {&work_waiters_, &call_waiters_})
+            for (auto& w : *list) {
+                if (w->deadline_ms <= t)
+                    due.push_back(w);
+                else
+                    next = std::min(next, w->deadline_ms);
+            }
+    }
+    for (auto& w : due) finish(w, std::optional<WorkAssignment>(), std::nullopt);
+    if (auto deadline = scheduler_.round_deadline()) next = std::min(next, *deadline + 1);
+    return next;
+}
+
+}  // namespace yafrid

@@ -1,0 +1,220 @@
+// The Distributor: projects → work units, leases and timeouts, the long polls of waiting
+// providers and agents, MAgArRO's auctions, the Analyst and composition queue. It knows nothing of
+// HTTP or JSON: the server's routes and `yafrid simulate` call the same typed methods, and every
+// timer runs from tick(now), so tests and the simulator drive it on virtual time.
+#pragma once
+
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <filesystem>
+#include <functional>
+#include <list>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "grid/wire.h"
+#include "optimize/fuzzy_tuner.h"
+#include "server/identifier.h"
+#include "server/pool.h"
+#include "server/sched/scheduler.h"
+#include "server/statistics.h"
+#include "server/store/store.h"
+
+namespace yafrid {
+
+// The Distributor's policy: timeouts and thresholds (the store only counts; it decides nothing).
+struct DistributorSettings {
+    int lease_seconds = 30;   // a unit returns to the queue after this without a heartbeat
+    int poll_seconds = 20;    // the longest a provider's request for work (or proposals) waits
+    int online_seconds = 60;  // a provider unseen for longer is offline
+    int bid_window_ms = 250;  // how long an auction waits for agents that have not bid
+    int tick_ms = 500;        // how often leases and awards are checked
+    int analysis_retry_ms = 10000;  // analyses left unplanned (a store error) are tried again
+    FailurePolicy failures;         // blocklist and project-failure thresholds
+};
+
+// The one derivation of the scheduler's options from the Distributor's settings.
+SchedulerOptions scheduler_options(const DistributorSettings& s);
+
+// A task of a client's own plan (MAgArRO's partition made by the client): its core, the region it
+// renders (core plus blend band) and, if given, its own light samples and depth.
+struct PlannedTask {
+    Region core, region;
+    std::optional<int> light_samples, max_depth;
+};
+
+struct ProjectRequest {
+    std::string name;  // empty: the scene's entry file
+    SceneManifest scene;
+    ProjectSettings settings;
+    std::vector<PlannedTask> plan;  // empty: the Distributor cuts the frame
+};
+
+// A project with its units and results, as the clients see it.
+struct ProjectStatus {
+    ProjectRecord project;
+    std::vector<UnitRecord> units;
+    std::vector<FrameResult> results;
+    int64_t now_ms = 0;
+};
+
+// A result as a provider uploads it: the float tile and what it measured.
+struct UnitUpload {
+    std::string provider_id;
+    int64_t unit_id = 0;
+    std::string bytes;     // encode_tile() bytes
+    std::string checksum;  // their SHA-256, as the provider announced it
+    RenderReport report;   // seconds and the parameters it used
+};
+
+struct LeaveOutcome {
+    int released = 0;  // leases handed back
+    size_t orphaned_awards = 0;
+};
+
+// A blob with its media type (an image result, the analysis picture).
+struct Blob {
+    std::string content_type;
+    std::string bytes;
+};
+
+struct DistributorContext {
+    Store& store;
+    Pool& pool;
+    std::filesystem::path scenes_dir;  // scenes unpacked from the pool, to check them once
+    const FuzzyTuner& tuner;           // the Analyst's rule base
+    std::function<int64_t()> clock;    // milliseconds
+    // Ids and lease tokens (random in the server; a counter in the simulator).
+    std::function<std::string(size_t bytes)> token;
+    // Asks for tick() at this time of the clock (a wait or an auction round ends then); empty:
+    // the caller ticks on its own schedule.
+    std::function<void(int64_t at_ms)> wake_at;
+};
+
+class Distributor {
+  public:
+    // Called once with a provider's work, or nullopt when its wait ends empty.
+    using WorkCallback = std::function<void(Result<std::optional<WorkAssignment>>)>;
+    // Called with an agent's call for proposals (nullopt when its wait ends empty).
+    using CallCallback = std::function<void(std::optional<CallForProposals>)>;
+
+    Distributor(DistributorContext context, DistributorSettings settings);
+    ~Distributor();
+    Distributor(const Distributor&) = delete;
+    Distributor& operator=(const Distributor&) = delete;
+
+    const DistributorSettings& settings() const { return settings_; }
+    int64_t now() const { return context_.clock(); }
+    Identifier& identifier() { return identifier_; }
+    Statistics& statistics() { return statistics_; }
+    Scheduler& scheduler() { return scheduler_; }
+
+    // Projects
+    // Checks the scene (parsed once, so a bad one is refused with the engine's message), cuts the
+    // project into units (tiles or frames, the client's plan, or MAgArRO's analysis unit).
+    Result<ProjectStatus> create_project(const ProjectRequest& request);
+    // A project whose units are made already (the simulator's): stored and offered.
+    Status add_project(const ProjectRecord& project, const std::vector<UnitRecord>& units);
+    Result<std::vector<ProjectStatus>> list_projects();
+    Result<ProjectStatus> project(const std::string& id);
+    Status cancel(const std::string& id);
+    Status remove(const std::string& id);
+    // A frame of a finished project, "png" or "exr" (frame: the first when not given).
+    Result<Blob> result(const std::string& id, std::optional<int> frame, const std::string& format);
+    // The paper's Figure 5: the measured importance map with the partition drawn on it.
+    Result<Blob> analysis_picture(const std::string& id);
+
+    // Providers and agents
+    // The Identifier registers the provider; an agent (one that bids) joins the blackboard now.
+    Result<Credentials> register_provider(const ProviderRegistration& registration);
+    // A request for work: answered at once if there is some (or wait_ms is 0), else parked until
+    // work comes or wait_ms (at most poll_seconds) passes.
+    void request_work(const std::string& provider_id, int64_t wait_ms, WorkCallback done);
+    // Subscribes the agent and answers with a call for proposals when a round has tasks for it,
+    // or nullopt after wait_ms.
+    void request_call(const std::string& agent, int64_t wait_ms, CallCallback done);
+    Result<std::vector<int64_t>> bid(const BidSet& bids);
+    // A sign of life; renews the lease on `unit` if it is still held with `lease` (its answer).
+    Result<std::optional<bool>> heartbeat(const Heartbeat& beat);
+    Result<LeaveOutcome> leave(const std::string& provider_id);
+    // A result: checked (size, checksum; an analysis's costs finite and >= 0), stored, recorded.
+    Result<CompleteOutcome> submit_result(const UnitUpload& upload);
+    // A result already checked and stored in the pool (the simulator's).
+    Result<CompleteOutcome> complete(const std::string& provider_id, int64_t unit_id,
+                                     const std::string& result_hash, const RenderReport& report);
+    Result<FailOutcome> fail(const std::string& provider_id, int64_t unit_id,
+                             const std::string& lease, const std::string& error);
+
+    // Timers: lease expiry, ends of waits, auction rounds, unplanned analyses. Returns when it
+    // should run next (milliseconds of the clock).
+    int64_t tick();
+
+    // The Analyst and composition run here, one job at a time, off the request threads.
+    // Runs queued jobs until the queue is empty (tests and the simulator call it directly).
+    void run_pending();
+    // Runs jobs as they come until stop() (the server's composition thread).
+    void run_background();
+    void stop();
+    // After a restart: compositions and Analyst plans that were interrupted are queued again.
+    void recover();
+    // Blocks until no job is queued or running.
+    void wait_idle();
+    // Providers (and agents) parked now.
+    size_t waiting() const;
+    // Blocks until at least n requests are parked (tests order events with it, not with sleeps).
+    void wait_for_waiting(size_t n);
+
+  private:
+    struct Waiter;
+    Result<WorkAssignment> assignment_for(const UnitRecord& unit);
+    Result<std::optional<WorkAssignment>> try_lease(const std::string& provider_id);
+    bool offer_work(const std::shared_ptr<Waiter>& w);
+    bool finish(const std::shared_ptr<Waiter>& w, Result<std::optional<WorkAssignment>> work,
+                std::optional<CallForProposals> call);
+    std::shared_ptr<Waiter> park(std::list<std::shared_ptr<Waiter>>& list,
+                                 const std::string& provider_id, int64_t wait_ms,
+                                 WorkCallback on_work, CallCallback on_call);
+    void end_waits_of(const std::string& provider_id);
+    CallForProposals call_for_proposals(const Blackboard::Round& r, const std::string& agent);
+    void wake_waiters();
+    void notify_agents();
+    void on_awards(const std::vector<Award>& awards);
+    void on_units_changed();
+    void set_failed(const std::string& project_id, const std::string& why);
+    void schedule_compose(const std::string& project_id);
+    void schedule_analyst(int64_t unit_id);
+    void resume_analyses();
+    bool run_one(std::unique_lock<std::mutex>& lock);
+    Status plan_project(const UnitRecord& analysis);
+    Status compose_project(const std::string& id);
+
+    // Distributor Private Members
+    DistributorContext context_;
+    DistributorSettings settings_;
+    Identifier identifier_;
+    Statistics statistics_;
+    Scheduler scheduler_;
+
+    mutable std::mutex waiters_mutex_;
+    std::condition_variable waiters_cv_;
+    std::list<std::shared_ptr<Waiter>> work_waiters_, call_waiters_;
+
+    std::mutex jobs_mutex_;
+    std::condition_variable jobs_cv_;
+    std::deque<std::string> compose_queue_;
+    std::set<std::string> compose_pending_;
+    std::deque<int64_t> analysis_queue_;
+    std::set<int64_t> analysis_pending_;
+    int running_jobs_ = 0;
+    bool stopping_ = false;
+
+    std::mutex tick_mutex_;
+    int64_t next_expiry_ms_ = 0, next_analysis_retry_ms_ = 0;
+};
+
+}  // namespace yafrid

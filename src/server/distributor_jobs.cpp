@@ -1,0 +1,204 @@
+// The Distributor's background jobs: MAgArRO's Analyst plans a project from its analysis result,
+// and composition blends each frame's tiles (see distributor.h). One job at a time, off the
+// request threads.
+#include <spdlog/spdlog.h>
+
+#include "server/analyst.h"
+#include "server/compose.h"
+#include "server/distributor.h"
+
+namespace yafrid {
+
+void Distributor::schedule_compose(const std::string& project_id) {
+    std::lock_guard<std::mutex> lock(jobs_mutex_);
+    if (compose_pending_.insert(project_id).second) {
+        compose_queue_.push_back(project_id);
+        jobs_cv_.notify_all();
+    }
+}
+
+void Distributor::schedule_analyst(int64_t unit_id) {
+    std::lock_guard<std::mutex> lock(jobs_mutex_);
+    if (!analysis_pending_.insert(unit_id).second) return;
+    analysis_queue_.push_back(unit_id);
+    jobs_cv_.notify_all();
+}
+
+void Distributor::resume_analyses() {
+    auto ids = context_.store.unplanned_analyses();
+    if (!ids.ok()) {
+        spdlog::error("looking for unplanned analyses: {}", ids.error().message);
+        return;
+    }
+    for (int64_t id : *ids) schedule_analyst(id);
+}
+
+void Distributor::recover() {
+    auto pending = context_.store.projects_to_compose();
+    if (pending.ok()) {
+        for (const std::string& id : *pending) schedule_compose(id);
+    } else {
+        spdlog::error("looking for interrupted compositions: {}", pending.error().message);
+    }
+    resume_analyses();
+}
+
+// Runs the next job (Analyst plans first: they let providers start); false if there is none.
+// Called with jobs_mutex_ held; releases it while the job runs.
+bool Distributor::run_one(std::unique_lock<std::mutex>& lock) {
+    if (!analysis_queue_.empty()) {
+        int64_t unit_id = analysis_queue_.front();
+        analysis_queue_.pop_front();
+        ++running_jobs_;
+        lock.unlock();
+        auto u = context_.store.get_unit(unit_id);
+        if (!u.ok()) {
+            spdlog::error("unit {}: {}", unit_id, u.error().message);
+        } else if (u->has_value()) {
+            Status st = plan_project(**u);
+            if (!st.ok()) {
+                spdlog::error("project {}: the Analyst failed: {}", (*u)->project_id,
+                              st.error().message);
+                set_failed((*u)->project_id, "MAgArRO analysis: " + st.error().message);
+            }
+            on_units_changed();
+        }
+        lock.lock();
+        analysis_pending_.erase(unit_id);
+    } else if (!compose_queue_.empty()) {
+        std::string id = compose_queue_.front();
+        compose_queue_.pop_front();
+        ++running_jobs_;
+        lock.unlock();
+        Status st = compose_project(id);
+        if (!st.ok()) {
+            spdlog::error("composing project {}: {}", id, st.error().message);
+            set_failed(id, "composition failed: " + st.error().message);
+        }
+        lock.lock();
+        compose_pending_.erase(id);
+    } else {
+        return false;
+    }
+    --running_jobs_;
+    jobs_cv_.notify_all();
+    return true;
+}
+
+void Distributor::run_pending() {
+    std::unique_lock<std::mutex> lock(jobs_mutex_);
+    while (run_one(lock)) {
+    }
+}
+
+void Distributor::run_background() {
+    std::unique_lock<std::mutex> lock(jobs_mutex_);
+    for (;;) {
+        jobs_cv_.wait(
+            lock, [&] { return stopping_ || !compose_queue_.empty() || !analysis_queue_.empty(); });
+        if (stopping_) return;
+        run_one(lock);
+    }
+}
+
+void Distributor::stop() {
+    std::lock_guard<std::mutex> lock(jobs_mutex_);
+    stopping_ = true;
+    jobs_cv_.notify_all();
+}
+
+void Distributor::wait_idle() {
+    std::unique_lock<std::mutex> lock(jobs_mutex_);
+    jobs_cv_.wait(lock, [&] {
+        return stopping_ ||
+               (compose_queue_.empty() && analysis_queue_.empty() && running_jobs_ == 0);
+    });
+}
+
+// The Analyst: plans a project's render units from its analysis unit's result.
+Status Distributor::plan_project(const UnitRecord& unit) {
+    auto p = context_.store.get_project(unit.project_id);
+    if (!p.ok()) return p.error();
+    if (!p->has_value() || is_final((*p)->state)) return {};
+    auto units = context_.store.list_units(unit.project_id);
+    if (!units.ok()) return units.error();
+    if (units->size() > 1) return {};  // planned already (a restart replayed the result)
+    auto sj = parse_json((*p)->settings_json, "settings");
+    if (!sj.ok()) return sj.error();
+    auto s = project_settings_from_json(*sj);
+    if (!s.ok()) return s.error();
+    auto bytes = context_.pool.get(unit.result_hash);
+    if (!bytes.ok()) return bytes.error();
+    auto analysis = decode_tile(*bytes, unit.region.width(), unit.region.height());
+    if (!analysis.ok()) return analysis.error();
+    // The analysis provider's speed per thread turns its CPU times into benchmark work.
+    double per_thread = 1.0;
+    std::vector<double> speeds;
+    auto providers = context_.store.list_providers();
+    if (!providers.ok()) return providers.error();
+    for (const ProviderRecord& pr : *providers) {
+        if (pr.id == unit.provider_id && pr.speed > 0)
+            per_thread = pr.speed / std::max(1, pr.threads);
+        if (statistics_.online(pr) && pr.speed > 0) speeds.push_back(pr.speed);
+    }
+    auto plan =
+        plan_from_analysis(unit.project_id, *s, *analysis, context_.tuner, per_thread, speeds);
+    if (!plan.ok()) return plan.error();
+    s->predicted_cpu_seconds = plan->predicted_cpu_seconds;
+    s->predicted_wall_seconds = plan->predicted_wall_seconds;
+    s->predicted_providers = int(speeds.size());
+    YAFRID_TRY(context_.store.add_units(unit.project_id, plan->units, to_json(*s).dump(), now()));
+    spdlog::info(
+        "project {}: the Analyst planned {} task(s); predicted {:.1f} CPU s, {:.1f} s on {} "
+        "provider(s)",
+        unit.project_id, plan->units.size(), plan->predicted_cpu_seconds,
+        plan->predicted_wall_seconds, speeds.size());
+    return {};
+}
+
+// Distributor::compose: blends each frame's tiles and stores EXR and PNG in the pool.
+Status Distributor::compose_project(const std::string& id) {
+    auto p = context_.store.get_project(id);
+    if (!p.ok()) return p.error();
+    if (!p->has_value() || (*p)->state != ProjectState::kComposing) return {};
+    auto sj = parse_json((*p)->settings_json, "settings");
+    if (!sj.ok()) return sj.error();
+    auto s = project_settings_from_json(*sj);
+    if (!s.ok()) return s.error();
+    auto units = context_.store.list_units(id);
+    if (!units.ok()) return units.error();
+    for (int frame = s->frame_first; frame <= s->frame_last; ++frame) {
+        std::vector<Image> images;
+        std::vector<ComposeTile> tiles;
+        images.reserve(units->size());  // no reallocation: tiles point into it
+        for (const UnitRecord& u : *units) {
+            if (u.frame != frame || u.kind == UnitKind::kAnalysis) continue;
+            auto bytes = context_.pool.get(u.result_hash);
+            if (!bytes.ok()) return bytes.error().with_context(fmt::format("unit {}", u.id));
+            auto img = decode_tile(*bytes, u.region.width(), u.region.height());
+            if (!img.ok()) return img.error().with_context(fmt::format("unit {}", u.id));
+            images.push_back(std::move(img.value()));
+            tiles.push_back(ComposeTile{u.region, u.core, &images.back()});
+        }
+        Image composed = compose_frame(s->width, s->height, tiles);
+        FrameResult r;
+        r.frame = frame;
+        auto exr = encode_exr(composed);
+        if (!exr.ok()) return exr.error();
+        auto png = encode_png(composed);
+        if (!png.ok()) return png.error();
+        auto exr_hash = context_.pool.put(*exr);
+        if (!exr_hash.ok()) return exr_hash.error();
+        auto png_hash = context_.pool.put(*png);
+        if (!png_hash.ok()) return png_hash.error();
+        r.exr_hash = *exr_hash;
+        r.png_hash = *png_hash;
+        YAFRID_TRY(context_.store.set_frame_result(id, r));
+    }
+    auto set = context_.store.set_project_state(id, ProjectState::kDone, "", now());
+    if (!set.ok()) return set.error();
+    spdlog::info("project {} done", id);
+    return {};
+}
+
+}  // namespace yafrid

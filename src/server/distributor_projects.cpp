@@ -1,0 +1,281 @@
+// The Distributor's projects: creation (the scene checked once, the frame cut into units),
+// listing, cancelling, deleting, results and the analysis picture (see distributor.h).
+#include <spdlog/spdlog.h>
+
+#include "optimize/importance_map.h"
+#include "optimize/partition.h"
+#include "scene/scene.h"
+#include "server/analyst.h"
+#include "server/distributor.h"
+#include "util/files.h"
+
+namespace yafrid {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// Cuts a frame into work units: tiles of `workunit` pixels grown by `overlap`, or one unit per
+// frame when workunit is 0 or covers the frame (coarse-grained, for animations).
+std::vector<UnitRecord> make_units(const std::string& project_id, const ProjectSettings& s) {
+    std::vector<UnitRecord> units;
+    for (int frame = s.frame_first; frame <= s.frame_last; ++frame) {
+        int size = s.workunit;
+        if (size <= 0 || (size >= s.width && size >= s.height)) {
+            UnitRecord u;
+            u.project_id = project_id;
+            u.frame = frame;
+            u.region = u.core = Region{0, 0, s.width, s.height};
+            units.push_back(u);
+            continue;
+        }
+        for (int y = 0; y < s.height; y += size) {
+            for (int x = 0; x < s.width; x += size) {
+                UnitRecord u;
+                u.project_id = project_id;
+                u.frame = frame;
+                u.core = Region{x, y, std::min(x + size, s.width), std::min(y + size, s.height)};
+                u.region =
+                    Region{std::max(u.core.x0 - s.overlap, 0), std::max(u.core.y0 - s.overlap, 0),
+                           std::min(u.core.x1 + s.overlap, s.width),
+                           std::min(u.core.y1 + s.overlap, s.height)};
+                units.push_back(u);
+            }
+        }
+    }
+    return units;
+}
+
+// A client's own task plan: the cores must tile the frame exactly, each region hold its core;
+// the plan applies to every frame of the project.
+Result<std::vector<UnitRecord>> units_from_plan(const std::string& project_id,
+                                                const ProjectSettings& s,
+                                                const std::vector<PlannedTask>& plan) {
+    if (plan.size() > 100000)
+        return make_error(ErrorCode::kInvalidArgument, "units: expected 1 to 100000 tasks");
+    std::vector<uint8_t> covered(size_t(s.width) * s.height, 0);
+    std::vector<UnitRecord> tasks;
+    for (size_t i = 0; i < plan.size(); ++i) {
+        std::string where = fmt::format("units[{}]", i);
+        const Region& core = plan[i].core;
+        const Region& region = plan[i].region;
+        if (core.x1 > s.width || core.y1 > s.height || region.x1 > s.width || region.y1 > s.height)
+            return make_error(ErrorCode::kInvalidArgument, "{}: outside the {}x{} frame", where,
+                              s.width, s.height);
+        if (core.x0 < region.x0 || core.y0 < region.y0 || core.x1 > region.x1 ||
+            core.y1 > region.y1)
+            return make_error(ErrorCode::kInvalidArgument,
+                              "{}: the core must lie inside the region", where);
+        for (int y = core.y0; y < core.y1; ++y)
+            for (int x = core.x0; x < core.x1; ++x)
+                if (covered[size_t(y) * s.width + x]++)
+                    return make_error(ErrorCode::kInvalidArgument,
+                                      "{}: overlaps another task's core at pixel {},{}", where, x,
+                                      y);
+        UnitRecord u;
+        u.project_id = project_id;
+        u.core = core;
+        u.region = region;
+        u.params.light_samples = plan[i].light_samples.value_or(s.light_samples);
+        u.params.max_depth = plan[i].max_depth.value_or(s.max_depth);
+        tasks.push_back(u);
+    }
+    for (size_t i = 0; i < covered.size(); ++i)
+        if (!covered[i])
+            return make_error(ErrorCode::kInvalidArgument,
+                              "units: pixel {},{} is in no task's core", int(i % s.width),
+                              int(i / s.width));
+    std::vector<UnitRecord> units;
+    for (int frame = s.frame_first; frame <= s.frame_last; ++frame)
+        for (UnitRecord u : tasks) {
+            u.frame = frame;
+            units.push_back(std::move(u));
+        }
+    return units;
+}
+
+Result<ProjectSettings> settings_of(const ProjectRecord& p) {
+    auto sj = parse_json(p.settings_json, "settings");
+    if (!sj.ok()) return sj.error();
+    return project_settings_from_json(*sj);
+}
+
+}  // namespace
+
+// Distributor Projects
+
+Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request) {
+    for (const auto& [path, hash] : request.scene.files)
+        if (!context_.pool.contains(hash))
+            return make_error(ErrorCode::kInvalidArgument,
+                              "scene.files['{}']: blob {} has not been uploaded (PUT "
+                              "/api/v1/blobs/{})",
+                              path, hash, hash);
+    // The scene is parsed once, here, so a bad one is refused with the engine's message.
+    auto mh = context_.pool.put(to_json(request.scene).dump());
+    if (!mh.ok()) return mh.error();
+    fs::path dir = context_.scenes_dir / *mh;
+    for (const auto& [path, hash] : request.scene.files) {
+        fs::path target = dir / path;
+        std::error_code ec;
+        if (fs::exists(target, ec)) continue;
+        fs::create_directories(target.parent_path(), ec);
+        auto data = context_.pool.get(hash);
+        if (!data.ok()) return data.error();
+        YAFRID_TRY(write_binary_file(target, data->data(), data->size()));
+    }
+    auto scene = load_scene(dir / request.scene.entry);
+    if (!scene.ok()) {
+        std::string msg = scene.error().message;
+        // Name the file as the client knows it, not our folder.
+        std::string prefix = dir.string() + "/";
+        for (size_t at; (at = msg.find(prefix)) != std::string::npos;) msg.erase(at, prefix.size());
+        return Error(ErrorCode::kUnsupported, msg);
+    }
+    const ProjectSettings& settings = request.settings;
+    if (!settings.camera.empty()) {
+        bool found = false;
+        for (const CameraDesc& c : scene->cameras) found |= c.name == settings.camera;
+        if (!found)
+            return make_error(ErrorCode::kUnsupported,
+                              "settings.camera: the scene has no camera named '{}'",
+                              settings.camera);
+    }
+    ProjectRecord p;
+    p.id = "p-" + context_.token(6);
+    p.name = request.name.empty() ? request.scene.entry : request.name;
+    p.manifest_hash = *mh;
+    p.settings_json = to_json(settings).dump();
+    p.priority = settings.priority;
+    p.created_ms = p.updated_ms = now();
+    std::vector<UnitRecord> units;
+    if (!request.plan.empty()) {
+        auto planned = units_from_plan(p.id, settings, request.plan);
+        if (!planned.ok()) return planned.error();
+        units = std::move(planned.value());
+    } else if (settings.partition == "magarro") {
+        units = {analysis_unit(p.id, settings)};
+    } else {
+        units = make_units(p.id, settings);
+    }
+    YAFRID_TRY(add_project(p, units));
+    spdlog::info("project {} '{}': {} work units", p.id, p.name, units.size());
+    return project(p.id);
+}
+
+Status Distributor::add_project(const ProjectRecord& project,
+                                const std::vector<UnitRecord>& units) {
+    YAFRID_TRY(context_.store.create_project(project, units));
+    on_units_changed();
+    return {};
+}
+
+Result<ProjectStatus> Distributor::project(const std::string& id) {
+    auto p = context_.store.get_project(id);
+    if (!p.ok()) return p.error();
+    if (!p->has_value()) return make_error(ErrorCode::kNotFound, "no project '{}'", id);
+    ProjectStatus status;
+    status.project = std::move(**p);
+    auto units = context_.store.list_units(id);
+    if (!units.ok()) return units.error();
+    auto results = context_.store.frame_results(id);
+    if (!results.ok()) return results.error();
+    status.units = std::move(units.value());
+    status.results = std::move(results.value());
+    status.now_ms = now();
+    return status;
+}
+
+Result<std::vector<ProjectStatus>> Distributor::list_projects() {
+    auto ps = context_.store.list_projects();
+    if (!ps.ok()) return ps.error();
+    std::vector<ProjectStatus> out;
+    for (const ProjectRecord& p : *ps) {
+        auto s = project(p.id);
+        if (s.ok()) {
+            out.push_back(std::move(s.value()));
+        } else if (s.error().code != ErrorCode::kNotFound) {  // deleted meanwhile: not listed
+            return s.error();
+        }
+    }
+    return out;
+}
+
+Status Distributor::cancel(const std::string& id) {
+    auto p = project(id);
+    if (!p.ok()) return p.error();
+    if (is_final(p->project.state))
+        return make_error(ErrorCode::kConflict, "project {} is already {}", id,
+                          project_state_name(p->project.state));
+    auto c = context_.store.cancel_project(id, now());
+    if (!c.ok()) return c.error();
+    on_units_changed();  // its auctioned tasks leave the board
+    return {};
+}
+
+Status Distributor::remove(const std::string& id) {
+    auto p = project(id);
+    if (!p.ok()) return p.error();
+    if (!is_final(p->project.state)) {
+        auto c = context_.store.cancel_project(id, now());
+        if (!c.ok()) return c.error();
+    }
+    auto d = context_.store.delete_project(id);
+    if (!d.ok()) return d.error();
+    on_units_changed();
+    return {};
+}
+
+Result<Blob> Distributor::result(const std::string& id, std::optional<int> frame,
+                                 const std::string& format) {
+    if (format != "png" && format != "exr")
+        return make_error(ErrorCode::kInvalidArgument, "format: png or exr");
+    auto p = project(id);
+    if (!p.ok()) return p.error();
+    if (p->project.state != ProjectState::kDone)
+        return make_error(ErrorCode::kConflict, "project {} is {}, not done", id,
+                          project_state_name(p->project.state));
+    int wanted = frame.value_or(p->results.empty() ? 0 : p->results.front().frame);
+    for (const FrameResult& r : p->results) {
+        if (r.frame != wanted) continue;
+        auto data = context_.pool.get(format == "png" ? r.png_hash : r.exr_hash);
+        if (!data.ok()) return data.error();
+        return Blob{format == "png" ? "image/png" : "image/x-exr", std::move(data.value())};
+    }
+    return make_error(ErrorCode::kNotFound, "project {} has no frame {}", id, wanted);
+}
+
+Result<Blob> Distributor::analysis_picture(const std::string& id) {
+    auto p = project(id);
+    if (!p.ok()) return p.error();
+    const UnitRecord* analysis = nullptr;
+    for (const UnitRecord& u : p->units)
+        if (u.kind == UnitKind::kAnalysis) analysis = &u;
+    if (!analysis)
+        return make_error(ErrorCode::kNotFound,
+                          "project {} has no analysis (it was not submitted with partition "
+                          "magarro)",
+                          id);
+    if (analysis->state != UnitState::kDone)
+        return make_error(ErrorCode::kConflict, "project {}: the analysis unit is {}", id,
+                          unit_state_name(analysis->state));
+    auto s = settings_of(p->project);
+    if (!s.ok()) return s.error();
+    auto bytes = context_.pool.get(analysis->result_hash);
+    if (!bytes.ok()) return bytes.error();
+    auto image = decode_tile(*bytes, analysis->region.width(), analysis->region.height());
+    if (!image.ok()) return image.error();
+    ImportanceMap map(image->width(), image->height());
+    for (int y = 0; y < map.height(); ++y)
+        for (int x = 0; x < map.width(); ++x) map.at(x, y) = image->at(x, y).x;
+    ImportanceMap frame = map.resized(s->width, s->height);
+    std::vector<Zone> zones;
+    for (const UnitRecord& u : p->units)
+        if (u.kind == UnitKind::kRender && u.frame == s->frame_first)
+            zones.push_back(Zone{u.core, 0, 0});
+    auto png = encode_png(draw_partition(frame, zones));
+    if (!png.ok()) return png.error();
+    return Blob{"image/png", std::move(png.value())};
+}
+
+}  // namespace yafrid

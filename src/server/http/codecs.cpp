@@ -1,0 +1,240 @@
+// JSON codecs of the server's types (see codecs.h).
+#include "server/http/codecs.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace yafrid {
+
+namespace {
+
+constexpr size_t kMaxText = 64 * 1024;  // names, errors, leases
+
+Status expect_string(const json& j, const char* name, size_t max, std::string* out,
+                     const std::string& where, bool required) {
+    if (!j.contains(name)) {
+        if (!required) return {};
+        return make_error(ErrorCode::kInvalidArgument, "{}.{}: missing", where, name);
+    }
+    const json& v = j[name];
+    if (!v.is_string())
+        return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected a string", where, name);
+    if (v.get_ref<const std::string&>().size() > max)
+        return make_error(ErrorCode::kInvalidArgument, "{}.{}: at most {} characters", where, name,
+                          max);
+    *out = v.get<std::string>();
+    return {};
+}
+
+Status expect_integer(const json& j, const char* name, int lo, int hi, std::optional<int>* out,
+                      const std::string& where) {
+    if (!j.contains(name)) return {};
+    const json& v = j[name];
+    if (!v.is_number_integer() || v.get<long long>() < lo || v.get<long long>() > hi)
+        return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected an integer in {}..{}",
+                          where, name, lo, hi);
+    *out = v.get<int>();
+    return {};
+}
+
+}  // namespace
+
+json to_json(const UnitRecord& u) {
+    return json{{"id", u.id},
+                {"frame", u.frame},
+                {"region", to_json(u.region)},
+                {"core", to_json(u.core)},
+                {"state", unit_state_name(u.state)},
+                {"attempts", u.attempts},
+                {"provider_id", u.provider_id},
+                {"render_seconds", u.render_seconds},
+                {"cpu_seconds", u.cpu_seconds},
+                {"params", to_json(u.params)},
+                {"used", u.used ? to_json(*u.used) : json()},
+                {"error", u.error},
+                {"kind", unit_kind_name(u.kind)},
+                {"scheduling", scheduling_name(u.scheduling)},
+                {"work", u.work},
+                {"leased_ms", u.leased_ms},
+                {"finished_ms", u.finished_ms}};
+}
+
+json to_json(const ProjectStatus& status) {
+    const ProjectRecord& p = status.project;
+    int done = 0, leased = 0;
+    double cpu = 0;
+    // The render units' span, from the first lease to the last result (after any analysis).
+    int64_t render_first = 0, render_last = 0;
+    double analysis_seconds = 0;
+    for (const UnitRecord& u : status.units) {
+        if (u.state == UnitState::kDone) {
+            ++done;
+            if (u.kind == UnitKind::kAnalysis) {
+                analysis_seconds = double(u.finished_ms - u.leased_ms) / 1000.0;
+                continue;
+            }
+            cpu += u.cpu_seconds;
+            if (!render_first || u.leased_ms < render_first) render_first = u.leased_ms;
+            render_last = std::max(render_last, u.finished_ms);
+        }
+        if (u.state == UnitState::kLeased) ++leased;
+    }
+    json settings = json::parse(p.settings_json, nullptr, false);
+    int64_t end = p.finished_ms ? p.finished_ms : status.now_ms;
+    double wall = p.started_ms ? double(end - p.started_ms) / 1000.0 : 0.0;
+    json frames = json::array();
+    for (const FrameResult& r : status.results)
+        frames.push_back({{"frame", r.frame}, {"exr", r.exr_hash}, {"png", r.png_hash}});
+    bool analyzing = status.units.size() == 1 && status.units[0].kind == UnitKind::kAnalysis &&
+                     !is_final(p.state);
+    return json{
+        {"id", p.id},
+        {"name", p.name},
+        {"state", project_state_name(p.state)},
+        {"phase", analyzing ? "analysis" : project_state_name(p.state)},
+        {"priority", p.priority},
+        {"error", p.error},
+        {"settings", settings},
+        {"created_ms", p.created_ms},
+        {"started_ms", p.started_ms},
+        {"finished_ms", p.finished_ms},
+        {"units_total", int(status.units.size())},
+        {"units_done", done},
+        {"units_leased", leased},
+        {"cpu_seconds", cpu},
+        {"wall_seconds", wall},
+        {"speedup", wall > 0 ? cpu / wall : 0.0},
+        {"analysis_seconds", analysis_seconds},
+        {"render_wall_seconds", render_first ? double(render_last - render_first) / 1000.0 : 0.0},
+        {"results", frames}};
+}
+
+json to_json(const ProviderStatus& s) {
+    const ProviderRecord& p = s.record;
+    return json{{"id", p.id},
+                {"name", p.name},
+                {"state", s.state},
+                {"threads", p.threads},
+                {"speed", p.speed},
+                {"units_done", p.units_done},
+                {"units_failed", p.units_failed},
+                {"cpu_seconds", p.cpu_seconds},
+                {"last_seen_ms", p.last_seen_ms}};
+}
+
+json to_json(const SystemStats& s) {
+    return json{{"providers",
+                 {{"total", s.providers_total},
+                  {"online", s.providers_online},
+                  {"busy", s.providers_busy},
+                  {"idle", s.providers_online - s.providers_busy}}},
+                {"projects",
+                 {{"queued", s.projects_queued},
+                  {"rendering", s.projects_rendering},
+                  {"done", s.projects_done},
+                  {"failed", s.projects_failed}}},
+                {"queue", {{"units_queued", s.units_queued}, {"units_leased", s.units_leased}}}};
+}
+
+json to_json(const Blackboard::Snapshot& b) {
+    json agents = json::array();
+    for (const auto& [agent, seen] : b.last_seen) {
+        auto awards = b.awards.find(agent);
+        agents.push_back(
+            {{"id", agent},
+             {"last_seen_ms", seen},
+             {"awards", awards == b.awards.end() ? std::vector<int64_t>{} : awards->second},
+             {"bid_in_round", std::find(b.round_bidders.begin(), b.round_bidders.end(), agent) !=
+                                  b.round_bidders.end()}});
+    }
+    json round = nullptr;
+    if (b.round) {
+        json units = json::array();
+        for (const AuctionTask& t : b.round->tasks) units.push_back(t.unit_id);
+        round = {{"id", b.round->id}, {"deadline_ms", b.round->deadline_ms}, {"units", units}};
+    }
+    return json{{"agents", agents}, {"round", round}, {"open", b.open}};
+}
+
+Result<ProjectRequest> project_request_from_json(const json& j) {
+    if (!j.is_object() || !j.contains("scene"))
+        return make_error(ErrorCode::kInvalidArgument,
+                          "expected {{\"name\", \"scene\": {{...}}, \"settings\": {{...}}}}");
+    ProjectRequest r;
+    YAFRID_TRY(expect_string(j, "name", 256, &r.name, "project", false));
+    auto manifest = scene_manifest_from_json(j["scene"]);
+    if (!manifest.ok()) return manifest.error();
+    r.scene = std::move(manifest.value());
+    auto settings =
+        project_settings_from_json(j.contains("settings") ? j["settings"] : json::object());
+    if (!settings.ok()) return settings.error();
+    r.settings = *settings;
+    if (!j.contains("units")) return r;
+    const json& plan = j["units"];
+    if (!plan.is_array() || plan.empty() || plan.size() > 100000)
+        return make_error(ErrorCode::kInvalidArgument, "units: expected 1 to 100000 tasks");
+    for (size_t i = 0; i < plan.size(); ++i) {
+        std::string where = fmt::format("units[{}]", i);
+        const json& t = plan[i];
+        if (!t.is_object() || !t.contains("core"))
+            return make_error(ErrorCode::kInvalidArgument, "{}: expected {{\"core\", \"region\"}}",
+                              where);
+        PlannedTask task;
+        auto core = region_from_json(t["core"], where + ".core");
+        if (!core.ok()) return core.error();
+        auto region =
+            region_from_json(t.contains("region") ? t["region"] : t["core"], where + ".region");
+        if (!region.ok()) return region.error();
+        task.core = *core;
+        task.region = *region;
+        YAFRID_TRY(expect_integer(t, "light_samples", 0, 1024, &task.light_samples, where));
+        YAFRID_TRY(expect_integer(t, "max_depth", 0, 1024, &task.max_depth, where));
+        r.plan.push_back(task);
+    }
+    return r;
+}
+
+Result<BidSet> bid_set_from_json(const json& j, const std::string& agent) {
+    const char* shape =
+        "expected {\"round\", \"ready_s\", \"bids\": [{\"unit_id\", \"duration_s\"}]}";
+    if (!j.is_object() || !j.contains("round") || !j["round"].is_number_integer())
+        return make_error(ErrorCode::kInvalidArgument, "round: {}", shape);
+    BidSet b;
+    b.agent = agent;
+    b.round = j["round"].get<int64_t>();
+    if (j.contains("ready_s")) {
+        const json& v = j["ready_s"];
+        if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < 0)
+            return make_error(ErrorCode::kInvalidArgument,
+                              "ready_s: expected a finite number of seconds >= 0");
+        b.ready_s = v.get<double>();
+    }
+    if (!j.contains("bids")) return b;
+    if (!j["bids"].is_array() || j["bids"].size() > 100000)
+        return make_error(ErrorCode::kInvalidArgument, "bids: {}", shape);
+    for (size_t i = 0; i < j["bids"].size(); ++i) {
+        const json& x = j["bids"][i];
+        if (!x.is_object() || !x.contains("unit_id") || !x["unit_id"].is_number_integer() ||
+            !x.contains("duration_s") || !x["duration_s"].is_number() ||
+            !std::isfinite(x["duration_s"].get<double>()))
+            return make_error(ErrorCode::kInvalidArgument,
+                              "bids[{}]: expected {{\"unit_id\": integer, \"duration_s\": finite "
+                              "number}}",
+                              i);
+        b.bids.push_back(Bid{x["unit_id"].get<int64_t>(), x["duration_s"].get<double>()});
+    }
+    return b;
+}
+
+Result<FailureReport> failure_report_from_json(const json& j) {
+    if (!j.is_object())
+        return make_error(ErrorCode::kInvalidArgument,
+                          "expected {{\"lease\": string, \"error\": string}}");
+    FailureReport f;
+    YAFRID_TRY(expect_string(j, "lease", 256, &f.lease, "failure", true));
+    f.error = "unknown error";
+    YAFRID_TRY(expect_string(j, "error", kMaxText, &f.error, "failure", false));
+    return f;
+}
+
+}  // namespace yafrid

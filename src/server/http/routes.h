@@ -1,0 +1,34 @@
+// The server's routes, one file per resource, each handler short: decode and validate the request
+// into a typed value, call the Distributor, encode the answer.
+#pragma once
+
+#include "server/distributor.h"
+#include "server/http/route_table.h"
+
+namespace yafrid {
+
+void add_system_routes(RouteTable& table, Distributor& d);      // health, system figures
+void add_blob_routes(RouteTable& table, Pool& pool);            // the file pool
+void add_project_routes(RouteTable& table, Distributor& d);     // clients' projects
+void add_provider_routes(RouteTable& table, Distributor& d);    // the Identifier, work
+void add_blackboard_routes(RouteTable& table, Distributor& d);  // MAgArRO's auctions
+void add_unit_routes(RouteTable& table, Distributor& d);        // results and failures
+
+// Every route of the server, in one table.
+RouteTable server_routes(Distributor& d, Pool& pool);
+
+// Helpers for handlers.
+HttpResponse ok_json(const json& j, int status = 200);
+HttpResponse no_content();
+// The request body as JSON (an empty body is `{}` where `empty_is_object`).
+Result<json> body_json(const HttpRequest& req, bool empty_is_object = false);
+// ?wait= seconds (strict: an integer 0..3600; absent: the longest poll), in milliseconds.
+Result<int64_t> wait_ms_of(const HttpRequest& req, const Distributor& d);
+// Answers with the value's JSON, or the error's.
+template <typename T>
+void reply(Call& call, const Result<T>& r, int status = 200) {
+    if (!r.ok()) return call.respond(HttpResponse::from_error(r.error()));
+    call.respond(ok_json(to_json(*r), status));
+}
+
+}  // namespace yafrid

@@ -1,0 +1,43 @@
+// Routes: the file pool's blobs, by SHA-256.
+#include "server/http/routes.h"
+#include "util/hash.h"
+
+namespace yafrid {
+
+void add_blob_routes(RouteTable& table, Pool& pool) {
+    table.add("PUT", "/api/v1/blobs/{hash}", Access::kPublic, [&pool](Call& call) {
+        const std::string& hash = call.request.params["hash"];
+        if (!is_sha256_hex(hash))
+            return call.respond(HttpResponse::error(
+                400, "invalid_argument",
+                "'" + hash + "' is not a SHA-256 hash (64 lower-case hex digits)"));
+        auto h = pool.put(call.request.body, hash);
+        if (!h.ok()) return call.respond(HttpResponse::from_error(h.error()));
+        call.respond(ok_json({{"hash", *h}, {"size", call.request.body.size()}}, 201));
+    });
+    table.add("GET", "/api/v1/blobs/{hash}", Access::kPublic, [&pool](Call& call) {
+        auto data = pool.get(call.request.params["hash"]);
+        if (!data.ok()) return call.respond(HttpResponse::from_error(data.error()));
+        HttpResponse r;
+        r.content_type = "application/octet-stream";
+        r.body = std::move(data.value());
+        call.respond(std::move(r));
+    });
+    table.add("POST", "/api/v1/blobs/missing", Access::kPublic, [&pool](Call& call) {
+        auto j = body_json(call.request);
+        if (!j.ok()) return call.respond(HttpResponse::from_error(j.error()));
+        if (!j->is_object() || !j->contains("hashes") || !(*j)["hashes"].is_array())
+            return call.respond(
+                HttpResponse::error(400, "invalid_argument", "expected {\"hashes\": [...]}"));
+        json missing = json::array();
+        for (const json& h : (*j)["hashes"]) {
+            if (!h.is_string())
+                return call.respond(
+                    HttpResponse::error(400, "invalid_argument", "hashes: expected strings"));
+            if (!pool.contains(h.get<std::string>())) missing.push_back(h);
+        }
+        call.respond(ok_json({{"missing", missing}}));
+    });
+}
+
+}  // namespace yafrid

@@ -1,0 +1,58 @@
+// Routes: the Identifier (registration), provider figures, heartbeats, leaving, and the long
+// poll for work.
+#include "server/http/codecs.h"
+#include "server/http/routes.h"
+
+namespace yafrid {
+
+void add_provider_routes(RouteTable& table, Distributor& d) {
+    const std::string providers = "/api/v1/providers";
+    table.add("POST", providers, Access::kPublic, [&d](Call& call) {
+        auto j = body_json(call.request, true);
+        if (!j.ok()) return call.respond(HttpResponse::from_error(j.error()));
+        auto registration = provider_registration_from_json(*j);
+        if (!registration.ok()) return call.respond(HttpResponse::from_error(registration.error()));
+        auto c = d.register_provider(*registration);
+        if (!c.ok()) return call.respond(HttpResponse::from_error(c.error()));
+        call.respond(ok_json(
+            {{"id", c->id}, {"token", c->token}, {"lease_seconds", d.settings().lease_seconds}},
+            201));
+    });
+    table.add("GET", providers, Access::kPublic, [&d](Call& call) {
+        auto ps = d.statistics().providers();
+        if (!ps.ok()) return call.respond(HttpResponse::from_error(ps.error()));
+        json list = json::array();
+        for (const ProviderStatus& p : *ps) list.push_back(to_json(p));
+        call.respond(ok_json({{"providers", list}}));
+    });
+    table.add("POST", providers + "/{id}/heartbeat", Access::kProviderInPath, [&d](Call& call) {
+        auto j = body_json(call.request, true);
+        if (!j.ok()) return call.respond(HttpResponse::from_error(j.error()));
+        auto beat = heartbeat_from_json(*j);
+        if (!beat.ok()) return call.respond(HttpResponse::from_error(beat.error()));
+        beat->provider_id = call.provider.id;
+        auto valid = d.heartbeat(*beat);
+        if (!valid.ok()) return call.respond(HttpResponse::from_error(valid.error()));
+        json out = {{"ok", true}};
+        if (valid->has_value()) out["lease_valid"] = **valid;
+        call.respond(ok_json(out));
+    });
+    table.add("POST", providers + "/{id}/leave", Access::kProviderInPath, [&d](Call& call) {
+        auto left = d.leave(call.provider.id);
+        if (!left.ok()) return call.respond(HttpResponse::from_error(left.error()));
+        call.respond(
+            ok_json({{"released", left->released}, {"orphaned_awards", left->orphaned_awards}}));
+    });
+    table.add("POST", providers + "/{id}/work", Access::kProviderInPath, [&d](Call& call) {
+        auto wait = wait_ms_of(call.request, d);
+        if (!wait.ok()) return call.respond(HttpResponse::from_error(wait.error()));
+        d.request_work(call.provider.id, *wait,
+                       [respond = call.respond](Result<std::optional<WorkAssignment>> work) {
+                           if (!work.ok()) return respond(HttpResponse::from_error(work.error()));
+                           if (!work->has_value()) return respond(no_content());
+                           respond(ok_json(to_json(**work)));
+                       });
+    });
+}
+
+}  // namespace yafrid

@@ -1,0 +1,71 @@
+// Routes: a provider's result for a work unit (the float tile, with what it measured) and its
+// report that it could not render one.
+#include "server/http/codecs.h"
+#include "server/http/routes.h"
+#include "util/hash.h"
+#include "util/parse.h"
+
+namespace yafrid {
+
+namespace {
+
+constexpr double kMaxSeconds = 1e7;  // a render of more than ~4 months is a lie
+
+Result<int64_t> unit_id_of(HttpRequest& req) {
+    return parse_integer(req.params["id"], "unit id (path)", 1, int64_t(1) << 53);
+}
+
+Result<RenderReport> report_of(const HttpRequest& req) {
+    RenderReport r;
+    for (auto [header, out] : {std::pair{"x-render-seconds", &r.render_seconds},
+                               std::pair{"x-cpu-seconds", &r.cpu_seconds}}) {
+        std::string v = req.header(header);
+        if (v.empty()) continue;
+        auto x = parse_number(v, fmt::format("header {}", header), 0, kMaxSeconds);
+        if (!x.ok()) return x.error();
+        *out = *x;
+    }
+    std::string used = req.header("x-render-params");
+    if (!used.empty()) {
+        auto j = parse_json(used, "header X-Render-Params");
+        if (!j.ok()) return j.error();
+        auto p = used_params_from_json(*j, "header X-Render-Params");
+        if (!p.ok()) return p.error();
+        r.used = *p;
+    }
+    return r;
+}
+
+}  // namespace
+
+void add_unit_routes(RouteTable& table, Distributor& d) {
+    table.add("PUT", "/api/v1/units/{id}/result", Access::kProviderInHeader, [&d](Call& call) {
+        auto unit = unit_id_of(call.request);
+        if (!unit.ok()) return call.respond(HttpResponse::from_error(unit.error()));
+        auto report = report_of(call.request);
+        if (!report.ok()) return call.respond(HttpResponse::from_error(report.error()));
+        std::string checksum = call.request.header("x-checksum");
+        if (!is_sha256_hex(checksum))
+            return call.respond(HttpResponse::error(
+                400, "invalid_argument", "header X-Checksum: expected the SHA-256 of the body"));
+        UnitUpload upload{call.provider.id, *unit, std::move(call.request.body), checksum, *report};
+        auto c = d.submit_result(upload);
+        if (!c.ok()) return call.respond(HttpResponse::from_error(c.error()));
+        call.respond(
+            ok_json({{"status", *c == CompleteOutcome::kAccepted ? "accepted" : "duplicate"}}));
+    });
+    table.add("POST", "/api/v1/units/{id}/fail", Access::kProviderInHeader, [&d](Call& call) {
+        auto unit = unit_id_of(call.request);
+        if (!unit.ok()) return call.respond(HttpResponse::from_error(unit.error()));
+        auto j = body_json(call.request);
+        if (!j.ok()) return call.respond(HttpResponse::from_error(j.error()));
+        auto report = failure_report_from_json(*j);
+        if (!report.ok()) return call.respond(HttpResponse::from_error(report.error()));
+        auto f = d.fail(call.provider.id, *unit, report->lease, report->error);
+        if (!f.ok()) return call.respond(HttpResponse::from_error(f.error()));
+        const char* names[] = {"requeued", "provider_blocklisted", "project_failed", "stale"};
+        call.respond(ok_json({{"outcome", names[int(*f)]}}));
+    });
+}
+
+}  // namespace yafrid

@@ -1,0 +1,36 @@
+// The Identifier (see identifier.h).
+#include "server/identifier.h"
+
+#include <spdlog/spdlog.h>
+
+#include "util/hash.h"
+
+namespace yafrid {
+
+Result<Credentials> Identifier::register_provider(const ProviderRegistration& registration) {
+    ProviderRecord p;
+    p.id = "prov-" + token_(6);
+    p.name = registration.name.empty() ? p.id : registration.name;
+    p.threads = registration.threads;
+    p.speed = registration.speed;
+    p.created_ms = p.last_seen_ms = clock_();
+    Credentials c{p.id, token_(24)};
+    p.token_hash = sha256_hex(c.token);
+    YAFRID_TRY(store_.create_provider(p));
+    spdlog::info("provider {} '{}' registered ({} threads)", p.id, p.name, p.threads);
+    return c;
+}
+
+Result<ProviderRecord> Identifier::authenticate(const std::string& provider_id,
+                                                const std::string& token) {
+    auto p = store_.get_provider(provider_id);
+    if (!p.ok()) return p.error();
+    if (!p->has_value())
+        return make_error(ErrorCode::kNotFound, "unknown provider '{}': register again",
+                          provider_id);
+    if (!secure_equal(sha256_hex(token), (*p)->token_hash))
+        return make_error(ErrorCode::kPermission, "wrong token for provider '{}'", provider_id);
+    return std::move(**p);
+}
+
+}  // namespace yafrid

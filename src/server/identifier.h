@@ -1,0 +1,36 @@
+// The Identifier: meets each provider the first time it connects, gives it its own controller
+// (an id and a secret token, of which the store keeps only the hash) and recognises it after.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "grid/wire.h"
+#include "server/store/store.h"
+
+namespace yafrid {
+
+struct Credentials {
+    std::string id;
+    std::string token;  // shown once; the store keeps its SHA-256
+};
+
+class Identifier {
+  public:
+    Identifier(Store& store, std::function<int64_t()> clock,
+               std::function<std::string(size_t)> token)
+        : store_(store), clock_(std::move(clock)), token_(std::move(token)) {}
+
+    Result<Credentials> register_provider(const ProviderRegistration& registration);
+    // The provider `provider_id` if `token` is its token (kPermission otherwise, kNotFound if
+    // there is no such provider).
+    Result<ProviderRecord> authenticate(const std::string& provider_id, const std::string& token);
+
+  private:
+    Store& store_;
+    std::function<int64_t()> clock_;
+    std::function<std::string(size_t)> token_;
+};
+
+}  // namespace yafrid

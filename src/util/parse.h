@@ -1,0 +1,19 @@
+// Strict parsing of numbers from text (query parameters, headers, path segments): the whole text
+// must be the number, within bounds, finite; errors name the field.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+
+#include "util/error.h"
+
+namespace yafrid {
+
+// A decimal integer in [lo, hi] ("unit id: expected an integer, got '12x'").
+Result<int64_t> parse_integer(std::string_view text, const std::string& field, int64_t lo,
+                              int64_t hi);
+// A finite decimal number in [lo, hi] (no NaN, no infinity, no hex).
+Result<double> parse_number(std::string_view text, const std::string& field, double lo, double hi);
+
+}  // namespace yafrid
