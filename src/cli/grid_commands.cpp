@@ -12,6 +12,8 @@
 #include "optimize/fuzzy_tuner.h"
 #include "provider/agent.h"
 #include "server/grid_server.h"
+#include "util/files.h"
+#include "util/parse.h"
 #include "util/progress.h"
 
 namespace yafrid::cli {
@@ -31,13 +33,9 @@ Result<std::pair<std::string, int>> parse_listen(const std::string& s) {
     if (colon == std::string::npos) {
         return make_error(ErrorCode::kInvalidArgument, "--listen '{}': expected HOST:PORT", s);
     }
-    try {
-        int port = std::stoi(s.substr(colon + 1));
-        if (port < 0 || port > 65535) throw std::out_of_range("port");
-        return std::make_pair(s.substr(0, colon), port);
-    } catch (const std::exception&) {
-        return make_error(ErrorCode::kInvalidArgument, "--listen '{}': bad port", s);
-    }
+    auto port = parse_integer(s.substr(colon + 1), fmt::format("--listen '{}': port", s), 0, 65535);
+    if (!port.ok()) return port.error();
+    return std::make_pair(s.substr(0, colon), int(*port));
 }
 
 }  // namespace
@@ -234,7 +232,8 @@ void add_grid_commands(CLI::App& app) {
         cmd->add_option("--server", *url, "Server URL");
         cmd->callback([url, id, out, frame, analysis] {
             HttpClient client(*url);
-            Status st = *analysis ? fetch_analysis(client, *id, *out)
+            Status st = prepare_output(*out);
+            if (st.ok()) st = *analysis ? fetch_analysis(client, *id, *out)
                                   : fetch_result(client, *id, *out, *frame);
             if (!st.ok()) return set_exit_code(fail("fetch", st.error()));
             fmt::print("{}\n", *out);

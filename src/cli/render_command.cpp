@@ -21,6 +21,7 @@
 #include "scene/importers.h"
 #include "scene/scene.h"
 #include "server/grid_server.h"
+#include "util/files.h"
 #include "util/progress.h"
 
 namespace yafrid::cli {
@@ -57,6 +58,11 @@ int run_render(const RenderOptions& o) {
     if (o.png.empty() && o.exr.empty()) {
         return fail(
             Error(ErrorCode::kInvalidArgument, "give an output: -o OUT.png and/or --exr OUT.exr"));
+    }
+    for (const std::string& out : {o.png, o.exr}) {
+        if (out.empty()) continue;
+        Status st = prepare_output(out);  // before the render, not after
+        if (!st.ok()) return fail(st.error());
     }
     auto scene = load_scene(o.scene);
     if (!scene.ok()) return fail(scene.error());
@@ -161,6 +167,18 @@ int run_local_grid(const RenderOptions& o) {
     }
     if (o.providers < 1)
         return fail(Error(ErrorCode::kInvalidArgument, "--providers must be at least 1"));
+    {
+        // Every frame's outputs can be written, before any frame is rendered.
+        const ProjectSettings& s = o.flags.settings;
+        bool several = s.frame_last > s.frame_first;
+        for (int frame = s.frame_first; frame <= s.frame_last; ++frame)
+            for (const std::string& out :
+                 {frame_path(o.png, frame, several), frame_path(o.exr, frame, several)}) {
+                if (out.empty()) continue;
+                Status st = prepare_output(out);
+                if (!st.ok()) return fail(st.error());
+            }
+    }
     if (!o.rules.empty()) {
         // Refused here, with fuzzylite's message, rather than by every provider.
         auto tuner = FuzzyTuner::load(o.rules);

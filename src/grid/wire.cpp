@@ -521,7 +521,7 @@ Result<WorkAssignment> work_assignment_from_json(const json& j) {
 Result<json> parse_json(const std::string& text, const std::string& where) {
     try {
         return json::parse(text);
-    } catch (const json::parse_error& e) {
+    } catch (const json::exception& e) {  // a syntax error, or a number out of range
         return make_error(ErrorCode::kParse, "{}: malformed JSON: {}", where, e.what());
     }
 }

@@ -1,6 +1,8 @@
 // File helpers.
 #include "util/files.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
@@ -59,6 +61,28 @@ Status write_binary_file(const fs::path& path, const void* data, size_t size) {
     }
     out.write(static_cast<const char*>(data), static_cast<std::streamsize>(size));
     if (!out) return make_error(ErrorCode::kIo, "{}: write failed", path.string());
+    return {};
+}
+
+Status prepare_output(const fs::path& path) {
+    if (path.empty()) return make_error(ErrorCode::kInvalidArgument, "an empty output path");
+    std::error_code ec;
+    if (fs::is_directory(path, ec))
+        return make_error(ErrorCode::kInvalidArgument, "{}: is a folder, not a file",
+                          path.string());
+    fs::path dir = path.parent_path().empty() ? fs::path(".") : path.parent_path();
+    fs::create_directories(dir, ec);
+    if (ec)
+        return make_error(ErrorCode::kIo, "{}: cannot create the folder {}: {}", path.string(),
+                          dir.string(), ec.message());
+    fs::path probe = dir / (".yafrid-write-test-" + std::to_string(::getpid()));
+    {
+        std::ofstream out(probe, std::ios::binary | std::ios::trunc);
+        if (!out)
+            return make_error(ErrorCode::kIo, "{}: cannot write in {}: {}", path.string(),
+                              dir.string(), std::strerror(errno));
+    }
+    fs::remove(probe, ec);
     return {};
 }
 

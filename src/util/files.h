@@ -13,6 +13,9 @@ namespace yafrid {
 Result<std::string> read_text_file(const std::filesystem::path& path);
 Result<std::vector<uint8_t>> read_binary_file(const std::filesystem::path& path);
 Status write_binary_file(const std::filesystem::path& path, const void* data, size_t size);
+// Makes sure a file can be written at `path` before the work that produces it: creates missing
+// folders, and writes and removes a probe file beside it. The error says why not.
+Status prepare_output(const std::filesystem::path& path);
 
 // Resolves `relative` (as written in a scene file) against `root`, the scene's folder. Refuses
 // absolute paths, paths that climb out of `root` with "..", and symbolic links whose target lies

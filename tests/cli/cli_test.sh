@@ -70,7 +70,7 @@ expect unknown_camera_is_refused nonzero "no camera named 'side'" -- \
 
 expect no_output_is_refused nonzero 'give an output' -- "$yafrid" render "$cornell" --direct
 
-expect unwritable_output_is_an_error nonzero 'cannot open for writing' -- \
+expect missing_output_folders_are_created 0 'rendered 8x8 .* -> .*no/such/dir/x.png' -- \
     "$yafrid" render "$cornell" --direct -o "$work/no/such/dir/x.png" --width 8 --height 8 --spp 1
 
 expect local_grid_renders_with_providers 0 'rendered 32x24 at 2 spp on 2 provider\(s\) .* 4 work units' -- \
@@ -78,6 +78,20 @@ expect local_grid_renders_with_providers 0 'rendered 32x24 at 2 spp on 2 provide
     --providers 2 --workunit 16 --overlap 2
 expect local_grid_equals_direct_render 0 'identical' -- "$yafrid" compare "$work/grid.exr" "$work/out.exr"
 
+# Outputs are checked before anything is rendered: missing folders are made, an unwritable place
+# is refused at once (no provider is started: the error comes before the progress bar).
+expect grid_animation_creates_missing_output_folders 0 'rendered 16x12 .* -> .*new/sub/f-0000.png, .*new/sub/f-0001.png' -- \
+    "$yafrid" render "$cornell" -o "$work/new/sub/f.png" --frames 0-1 --width 16 --height 12 --spp 1 --providers 1
+touch "$work/a-file"
+expect grid_refuses_an_unwritable_output_before_rendering nonzero 'a-file/f-0000.png: cannot create the folder' -- \
+    "$yafrid" render "$cornell" -o "$work/a-file/f.png" --frames 0-3 --width 16 --height 12 --spp 1 --providers 1
+expect direct_refuses_an_unwritable_output_before_rendering nonzero 'a-file/x.exr: cannot create the folder' -- \
+    "$yafrid" render "$cornell" --direct -o "$work/ok.png" --exr "$work/a-file/x.exr" --width 16 --height 12 --spp 1
+if [ ! -e "$work/ok.png" ]; then
+    passed=$((passed + 1)); echo "PASS direct_wrote_nothing_when_one_output_is_unwritable"
+else
+    failed=$((failed + 1)); echo "FAIL direct_wrote_nothing_when_one_output_is_unwritable"
+fi
 expect grid_refuses_a_bad_scene_with_its_message nonzero 'bad.obj:3: ' -- \
     "$yafrid" render "$work/bad.obj" -o "$work/x.png" --providers 1
 

@@ -370,6 +370,73 @@ TEST_F(GridServerTest, BadRequestsGetJsonErrorsAndChangeNothing) {
     EXPECT_EQ(call("GET", "/api/v1/nothing/here").status, 404);
 }
 
+// Numbers, ids and headers from providers are parsed strictly: NaN, negative, overflowing or
+// malformed values get 400 naming the field, and nothing changes.
+TEST_F(GridServerTest, HostileNumbersAndHeadersAreRefusedNamingTheField) {
+    auto prov = register_provider("p");
+    submit({{"width", 16}, {"height", 16}, {"workunit", 0}});
+    auto expect_400 = [&](const ClientResponse& r, const std::string& field) {
+        EXPECT_EQ(r.status, 400) << field << ": " << r.body;
+        EXPECT_NE(r.body.find(field), std::string::npos) << field << ": " << r.body;
+    };
+    std::string work = fmt::format("/api/v1/providers/{}/work", prov.first);
+    for (const char* wait : {"abc", "-1", "99999999999999999999", "1.5", "", "3601"})
+        expect_400(as_provider(prov, "POST", work + "?wait=" + wait), "wait");
+    std::string beat = fmt::format("/api/v1/providers/{}/heartbeat", prov.first);
+    expect_400(as_provider(prov, "POST", beat, R"({"speed": -1})"), "speed");
+    expect_400(as_provider(prov, "POST", beat, R"({"speed": 1e400})"), "1e400");
+    expect_400(as_provider(prov, "POST", beat, R"({"speed": "fast"})"), "speed");
+    expect_400(as_provider(prov, "POST", beat, R"({"unit_id": -5, "lease": "x"})"), "unit_id");
+    expect_400(as_provider(prov, "POST", beat, R"({"unit_id": 18446744073709551615, "lease": "x"})"),
+               "unit_id");
+    expect_400(as_provider(prov, "POST", beat, R"({"unit_id": 3})"), "lease");
+    EXPECT_EQ(as_provider(prov, "POST", beat, "NaN").status, 400);
+
+    json w = json::parse(as_provider(prov, "POST", work + "?wait=0").body);
+    std::string bytes = encode_tile(Image(16, 16));
+    auto put = [&](const std::string& unit, std::map<std::string, std::string> headers) {
+        headers["X-Checksum"] = sha256_hex(bytes);
+        return as_provider(prov, "PUT", "/api/v1/units/" + unit + "/result", bytes,
+                           "application/octet-stream", headers);
+    };
+    std::string unit = std::to_string(w["unit_id"].get<int64_t>());
+    for (const char* id : {"abc", "-1", "0", "99999999999999999999999", "7x"})
+        expect_400(put(id, {}), "unit id");
+    for (const char* seconds : {"nan", "-1", "1e999", "inf", "2s", "0x10"})
+        expect_400(put(unit, {{"X-Render-Seconds", seconds}}), "x-render-seconds");
+    expect_400(put(unit, {{"X-Cpu-Seconds", "NaN"}}), "x-cpu-seconds");
+    expect_400(put(unit, {{"X-Render-Params", "{not json"}}), "X-Render-Params");
+    expect_400(put(unit, {{"X-Render-Params", R"({"spp": -1, "light_samples": 1, "max_depth": 1})"}}),
+               "spp");
+    auto fail = as_provider(prov, "POST", "/api/v1/units/" + unit + "/fail", R"({"lease": 5})");
+    expect_400(fail, "lease");
+    // Without X-Provider-Id a unit route cannot tell whose token it is.
+    client_->set_bearer_token(prov.second);
+    auto anonymous = call("PUT", "/api/v1/units/" + unit + "/result", bytes,
+                          "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}});
+    client_->set_bearer_token("");
+    expect_400(anonymous, "X-Provider-Id");
+
+    expect_400(call("POST", "/api/v1/providers", R"({"threads": -3})"), "threads");
+    expect_400(call("POST", "/api/v1/providers", R"({"name": 5})"), "name");
+    expect_400(call("POST", "/api/v1/providers", json{{"name", std::string(5000, 'n')}}.dump()),
+               "name");
+    expect_400(call("POST", "/api/v1/providers", R"({"bids": "yes"})"), "bids");
+    std::string bids = fmt::format("/api/v1/providers/{}/bids", prov.first);
+    expect_400(as_provider(prov, "POST", bids, R"({"round": 1, "ready_s": -1})"), "ready_s");
+    expect_400(as_provider(prov, "POST", bids,
+                           R"({"round": 1, "bids": [{"unit_id": 1, "duration_s": "x"}]})"),
+               "bids[0]");
+    json p = json::parse(call("GET", "/api/v1/projects").body)["projects"][0];
+    expect_400(call("GET", "/api/v1/projects/" + p["id"].get<std::string>() + "/result?frame=x"),
+               "frame");
+    // Nothing changed: one provider, the unit still leased, no result.
+    EXPECT_EQ(json::parse(call("GET", "/api/v1/providers").body)["providers"].size(), 1u);
+    p = json::parse(call("GET", "/api/v1/projects").body)["projects"][0];
+    EXPECT_EQ(p["units_done"], 0);
+    EXPECT_EQ(p["units_leased"], 1);
+}
+
 // MAgArRO's task plan: the client's partition with per-task parameters, checked to tile the frame.
 TEST_F(GridServerTest, TaskPlanGivesEachUnitItsOwnParameters) {
     std::string h = upload(kTriangleObj);

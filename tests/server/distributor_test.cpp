@@ -1,0 +1,301 @@
+// The Distributor on virtual time, without HTTP: leases expire, waits end and auction rounds close
+// when the clock says so and tick() runs, never by sleeping.
+#include "server/distributor.h"
+
+#include <gtest/gtest.h>
+
+#include "util/hash.h"
+
+namespace yafrid {
+namespace {
+
+namespace fs = std::filesystem;
+
+class DistributorTest : public ::testing::Test {
+  protected:
+    void SetUp() override {
+        dir_ = fs::temp_directory_path() / ("yafrid-distributor-test-" + random_token(6));
+        fs::create_directories(dir_);
+        auto store = open_sqlite_store(dir_ / "store.db");
+        ASSERT_TRUE(store.ok()) << store.error().message;
+        store_ = std::move(store.value());
+        pool_ = std::make_unique<Pool>(dir_ / "pool");
+        auto tuner = FuzzyTuner::load_default();
+        ASSERT_TRUE(tuner.ok());
+        tuner_ = std::move(tuner.value());
+        make({});
+    }
+    void TearDown() override {
+        distributor_.reset();
+        std::error_code ec;
+        fs::remove_all(dir_, ec);
+    }
+    void make(DistributorSettings settings) {
+        distributor_.reset();
+        DistributorContext c{*store_,
+                             *pool_,
+                             dir_ / "scenes",
+                             *tuner_,
+                             [this] { return now_; },
+                             [this](size_t) { return fmt::format("t{}", ++tokens_); },
+                             [this](int64_t at) { wakes_.push_back(at); }};
+        distributor_ = std::make_unique<Distributor>(c, settings);
+    }
+    Distributor& d() { return *distributor_; }
+
+    // A project of `n` 8x8 units (queue or auction), with its scene in the pool.
+    std::string project(int n, Scheduling scheduling = Scheduling::kQueue, int priority = 0) {
+        auto obj = pool_->put("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+        EXPECT_TRUE(obj.ok());
+        SceneManifest m{"tri.obj", {{"tri.obj", *obj}}};
+        auto manifest = pool_->put(to_json(m).dump());
+        EXPECT_TRUE(manifest.ok());
+        ProjectRecord p;
+        p.id = fmt::format("p{}", ++projects_);
+        p.name = p.id;
+        p.manifest_hash = *manifest;
+        p.priority = priority;
+        p.settings_json = to_json(ProjectSettings{}).dump();
+        std::vector<UnitRecord> units;
+        for (int i = 0; i < n; ++i) {
+            UnitRecord u;
+            u.region = u.core = Region{8 * i, 0, 8 * i + 8, 8};
+            u.scheduling = scheduling;
+            u.work = double(n - i);  // the first costs most
+            units.push_back(u);
+        }
+        EXPECT_TRUE(d().add_project(p, units).ok());
+        return p.id;
+    }
+    std::string provider(const std::string& name, bool bids = false) {
+        auto c = d().register_provider(ProviderRegistration{name, 1, 1.0, bids});
+        EXPECT_TRUE(c.ok());
+        return c.ok() ? c->id : "";
+    }
+    // Asks for work; the answer lands in *out when it comes (now or later).
+    struct Answer {
+        bool answered = false;
+        std::optional<WorkAssignment> work;
+    };
+    std::shared_ptr<Answer> ask(const std::string& provider, int64_t wait_ms = 0) {
+        auto a = std::make_shared<Answer>();
+        d().request_work(provider, wait_ms, [a](Result<std::optional<WorkAssignment>> w) {
+            EXPECT_TRUE(w.ok()) << w.error().message;
+            a->answered = true;
+            if (w.ok()) a->work = *w;
+        });
+        return a;
+    }
+    void advance(int64_t ms) {
+        now_ += ms;
+        d().tick();
+    }
+
+    fs::path dir_;
+    std::unique_ptr<Store> store_;
+    std::unique_ptr<Pool> pool_;
+    std::unique_ptr<FuzzyTuner> tuner_;
+    std::unique_ptr<Distributor> distributor_;
+    int64_t now_ = 1'000'000;
+    int64_t tokens_ = 0;
+    int projects_ = 0;
+    std::vector<int64_t> wakes_;
+};
+
+TEST_F(DistributorTest, SchedulerOptionsComeFromTheSettingsInOnePlace) {
+    DistributorSettings s;
+    s.lease_seconds = 7;
+    s.poll_seconds = 3;
+    s.bid_window_ms = 90;
+    SchedulerOptions o = scheduler_options(s);
+    EXPECT_EQ(o.lease_ms, 7000);
+    EXPECT_EQ(o.board.award_timeout_ms, 14000);  // two leases
+    EXPECT_EQ(o.agent_window_ms, 8000);          // a poll and 5 s
+    EXPECT_EQ(o.board.bid_window_ms, 90);
+}
+
+TEST_F(DistributorTest, ExpiredLeaseIsReassignedWhenTheTimerRuns) {
+    project(1);
+    std::string a = provider("a"), b = provider("b");
+    auto first = ask(a);
+    ASSERT_TRUE(first->work);
+    advance(29'999);  // within the lease
+    EXPECT_FALSE(ask(b)->work);
+    now_ += 2;  // past the lease, but no timer ran yet: the unit is still a's
+    EXPECT_FALSE(ask(b)->work);
+    advance(500);  // leases are checked every tick_ms
+    auto second = ask(b);
+    ASSERT_TRUE(second->work);
+    EXPECT_EQ(second->work->unit_id, first->work->unit_id);
+    EXPECT_NE(second->work->lease, first->work->lease);
+}
+
+TEST_F(DistributorTest, HeartbeatsKeepTheLeaseAcrossTimers) {
+    project(1);
+    std::string a = provider("a"), b = provider("b");
+    auto held = ask(a);
+    ASSERT_TRUE(held->work);
+    for (int i = 0; i < 5; ++i) {
+        advance(20'000);
+        Heartbeat beat{a, 0, held->work->unit_id, held->work->lease};
+        auto valid = d().heartbeat(beat);
+        ASSERT_TRUE(valid.ok());
+        EXPECT_EQ(*valid, std::optional<bool>(true));
+    }
+    EXPECT_FALSE(ask(b)->work);
+    advance(30'001);  // silent for longer than the lease
+    EXPECT_TRUE(ask(b)->work);
+    Heartbeat late{a, 0, held->work->unit_id, held->work->lease};
+    EXPECT_EQ(*d().heartbeat(late), std::optional<bool>(false));  // told to stop
+}
+
+TEST_F(DistributorTest, AWaitEndsEmptyAtItsDeadlineAndNotBefore) {
+    std::string a = provider("a");
+    auto waiting = ask(a, 2000);
+    EXPECT_FALSE(waiting->answered);
+    EXPECT_EQ(d().waiting(), 1u);
+    ASSERT_FALSE(wakes_.empty());
+    EXPECT_EQ(wakes_.back(), now_ + 2000);  // the timer is asked for the deadline
+    advance(1999);
+    EXPECT_FALSE(waiting->answered);
+    advance(1);
+    EXPECT_TRUE(waiting->answered);
+    EXPECT_FALSE(waiting->work);
+    EXPECT_EQ(d().waiting(), 0u);
+}
+
+TEST_F(DistributorTest, AWaitIsNeverLongerThanThePoll) {
+    DistributorSettings s;
+    s.poll_seconds = 3;
+    make(s);
+    auto waiting = ask(provider("a"), 3'600'000);
+    advance(3000);
+    EXPECT_TRUE(waiting->answered);
+}
+
+TEST_F(DistributorTest, AWaitingProviderGetsNewWorkAtOnce) {
+    std::string a = provider("a");
+    auto waiting = ask(a, 20'000);
+    EXPECT_FALSE(waiting->answered);
+    project(1);  // no time passes
+    EXPECT_TRUE(waiting->answered);
+    ASSERT_TRUE(waiting->work);
+    EXPECT_EQ(waiting->work->kind, WorkKind::kRender);
+}
+
+TEST_F(DistributorTest, LeavingEndsTheProvidersWaitsAndHandsBackItsLease) {
+    project(2);
+    std::string a = provider("a"), b = provider("b");
+    auto held = ask(a);
+    ASSERT_TRUE(held->work);
+    auto waiting = ask(a, 20'000);  // its second request: nothing left but the other unit...
+    ASSERT_TRUE(waiting->work);
+    auto parked = ask(a, 20'000);
+    EXPECT_FALSE(parked->answered);
+    auto left = d().leave(a);
+    ASSERT_TRUE(left.ok());
+    EXPECT_EQ(left->released, 2);
+    EXPECT_TRUE(parked->answered);
+    EXPECT_FALSE(parked->work);
+    EXPECT_TRUE(ask(b)->work);
+    EXPECT_TRUE(ask(b)->work);
+}
+
+TEST_F(DistributorTest, FailureThresholdsAreTheDistributorsPolicy) {
+    DistributorSettings s;
+    s.failures.failures_before_blocklist = 1;
+    s.failures.providers_before_project_fails = 2;
+    make(s);
+    std::string id = project(1);
+    std::string a = provider("a"), b = provider("b");
+    auto w = ask(a);
+    ASSERT_TRUE(w->work);
+    auto f = d().fail(a, w->work->unit_id, w->work->lease, "out of memory");
+    ASSERT_TRUE(f.ok());
+    EXPECT_EQ(*f, FailOutcome::kProviderBlocklisted);  // the first failure, with this policy
+    EXPECT_FALSE(ask(a)->work);
+    auto w2 = ask(b);
+    ASSERT_TRUE(w2->work);
+    EXPECT_EQ(*d().fail(b, w2->work->unit_id, w2->work->lease, "disk full"),
+              FailOutcome::kProjectFailed);  // two providers
+    auto p = d().project(id);
+    ASSERT_TRUE(p.ok());
+    EXPECT_EQ(p->project.state, ProjectState::kFailed);
+    EXPECT_NE(p->project.error.find("disk full"), std::string::npos);
+}
+
+TEST_F(DistributorTest, AuctionRoundClosesWhenItsWindowEndsOnTheClock) {
+    std::string fast = provider("fast", true), slow = provider("slow", true);
+    project(2, Scheduling::kAuction);
+    std::optional<CallForProposals> call;
+    d().request_call(fast, 0, [&](std::optional<CallForProposals> c) { call = c; });
+    ASSERT_TRUE(call);
+    ASSERT_EQ(call->tasks.size(), 2u);
+    EXPECT_EQ(call->window_ms, 250);
+    EXPECT_GT(call->tasks[0].work, call->tasks[1].work);  // the costliest first
+    BidSet b{fast, call->round, 0, {}};
+    for (const OfferedTask& t : call->tasks) b.bids.push_back(Bid{t.unit_id, t.work / 4});
+    auto awards = d().bid(b);
+    ASSERT_TRUE(awards.ok()) << awards.error().message;
+    EXPECT_TRUE(awards->empty());  // slow has not bid: the round waits for it
+    ASSERT_FALSE(wakes_.empty());
+    EXPECT_EQ(wakes_.back(), call->deadline_ms + 1);  // the timer is asked for the round's end
+    advance(249);
+    EXPECT_TRUE(d().scheduler().awards_of(fast).empty());
+    advance(2);
+    auto won = d().scheduler().awards_of(fast);
+    ASSERT_EQ(won.size(), 1u);  // one award ahead at most
+    EXPECT_EQ(won[0], call->tasks[0].unit_id);
+    // The winner's next request for work is its award; the other agent has none yet.
+    auto w = ask(fast);
+    ASSERT_TRUE(w->work);
+    EXPECT_EQ(w->work->unit_id, call->tasks[0].unit_id);
+    EXPECT_FALSE(ask(slow)->work);
+    // A late bid for the closed round is a conflict, not a malformed request.
+    auto late = d().bid(BidSet{slow, call->round, 0, {}});
+    ASSERT_FALSE(late.ok());
+    EXPECT_EQ(late.error().code, ErrorCode::kConflict);
+}
+
+TEST_F(DistributorTest, AnAgentRegisteredToBidNeverTakesAnUnwonTask) {
+    std::string agent = provider("agent", true), plain = provider("plain");
+    project(1, Scheduling::kAuction);
+    EXPECT_FALSE(ask(agent)->work);  // it must win the task first
+    EXPECT_FALSE(ask(plain)->work);  // the task is offered in the open round
+    advance(251);  // the round closes without a bid, and the next one offers the task again
+    EXPECT_FALSE(ask(plain)->work);
+    // The agent has not asked, bid or beaten for longer than its window (a poll and 5 s): it is
+    // gone, no round holds the task, and one that does not bid takes what nobody won.
+    advance(25'000);
+    EXPECT_TRUE(ask(plain)->work);
+}
+
+TEST_F(DistributorTest, ResultsAreCheckedBeforeAnythingIsStored) {
+    project(1);
+    std::string a = provider("a");
+    auto w = ask(a);
+    ASSERT_TRUE(w->work);
+    Image tile(8, 8);
+    std::string bytes = encode_tile(tile);
+    UnitUpload wrong_size{a, w->work->unit_id, "short", sha256_hex("short"), {}};
+    auto r = d().submit_result(wrong_size);
+    ASSERT_FALSE(r.ok());
+    EXPECT_NE(r.error().message.find("RGB float tile"), std::string::npos);
+    UnitUpload unknown{a, 424242, bytes, sha256_hex(bytes), {}};
+    r = d().submit_result(unknown);
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.error().code, ErrorCode::kNotFound);
+    UnitUpload good{a, w->work->unit_id, bytes, sha256_hex(bytes), {}};
+    r = d().submit_result(good);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    EXPECT_EQ(*r, CompleteOutcome::kAccepted);
+    EXPECT_EQ(*d().submit_result(good), CompleteOutcome::kDuplicate);
+    // The project is composed by the job queue, run here on this thread.
+    d().run_pending();
+    auto png = d().result("p1", std::nullopt, "png");
+    ASSERT_TRUE(png.ok()) << png.error().message;
+    EXPECT_EQ(png->bytes.substr(1, 3), "PNG");
+}
+
+}  // namespace
+}  // namespace yafrid
