@@ -233,8 +233,9 @@ void add_grid_commands(CLI::App& app) {
         cmd->callback([url, id, out, frame, analysis] {
             HttpClient client(*url);
             Status st = prepare_output(*out);
-            if (st.ok()) st = *analysis ? fetch_analysis(client, *id, *out)
-                                  : fetch_result(client, *id, *out, *frame);
+            if (st.ok())
+                st = *analysis ? fetch_analysis(client, *id, *out)
+                               : fetch_result(client, *id, *out, *frame);
             if (!st.ok()) return set_exit_code(fail("fetch", st.error()));
             fmt::print("{}\n", *out);
             set_exit_code(0);

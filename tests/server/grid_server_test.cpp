@@ -387,8 +387,9 @@ TEST_F(GridServerTest, HostileNumbersAndHeadersAreRefusedNamingTheField) {
     expect_400(as_provider(prov, "POST", beat, R"({"speed": 1e400})"), "1e400");
     expect_400(as_provider(prov, "POST", beat, R"({"speed": "fast"})"), "speed");
     expect_400(as_provider(prov, "POST", beat, R"({"unit_id": -5, "lease": "x"})"), "unit_id");
-    expect_400(as_provider(prov, "POST", beat, R"({"unit_id": 18446744073709551615, "lease": "x"})"),
-               "unit_id");
+    expect_400(
+        as_provider(prov, "POST", beat, R"({"unit_id": 18446744073709551615, "lease": "x"})"),
+        "unit_id");
     expect_400(as_provider(prov, "POST", beat, R"({"unit_id": 3})"), "lease");
     EXPECT_EQ(as_provider(prov, "POST", beat, "NaN").status, 400);
 
@@ -406,8 +407,9 @@ TEST_F(GridServerTest, HostileNumbersAndHeadersAreRefusedNamingTheField) {
         expect_400(put(unit, {{"X-Render-Seconds", seconds}}), "x-render-seconds");
     expect_400(put(unit, {{"X-Cpu-Seconds", "NaN"}}), "x-cpu-seconds");
     expect_400(put(unit, {{"X-Render-Params", "{not json"}}), "X-Render-Params");
-    expect_400(put(unit, {{"X-Render-Params", R"({"spp": -1, "light_samples": 1, "max_depth": 1})"}}),
-               "spp");
+    expect_400(
+        put(unit, {{"X-Render-Params", R"({"spp": -1, "light_samples": 1, "max_depth": 1})"}}),
+        "spp");
     auto fail = as_provider(prov, "POST", "/api/v1/units/" + unit + "/fail", R"({"lease": 5})");
     expect_400(fail, "lease");
     // Without X-Provider-Id a unit route cannot tell whose token it is.
