@@ -71,6 +71,7 @@ class Agent {
         int units = 0;
         int backoff_ms = 250;
         while (!stop_) {
+            auto asked = std::chrono::steady_clock::now();
             auto r = client_.request(
                 "POST", fmt::format("/api/v1/providers/{}/work?wait={}", id_, o_.poll_seconds));
             if (!r.ok()) {
@@ -82,7 +83,12 @@ class Agent {
                 continue;
             }
             backoff_ms = 250;
-            if (r->status == 204) continue;
+            if (r->status == 204) {
+                // A server that does not hold long polls (--poll-seconds 0) answers at once.
+                if (std::chrono::steady_clock::now() - asked < std::chrono::milliseconds(100))
+                    nap(stop_, 500);
+                continue;
+            }
             if (r->status == 404 || r->status == 403) {
                 // The server forgot us (e.g. a new database): register again.
                 spdlog::warn("server does not know this provider: {}", error_message_of(*r));

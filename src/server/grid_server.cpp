@@ -106,11 +106,13 @@ Result<int> GridServer::start() {
     m.port = *port;
     m.distributor->recover();  // compositions and plans a restart interrupted
     m.jobs = std::thread([&m] { m.distributor->run_background(); });
-    {
-        std::lock_guard<std::mutex> lock(m.timer_mutex);
-        m.timer = std::make_unique<boost::asio::steady_timer>(m.http.io());
+    if (m.options.timers) {
+        {
+            std::lock_guard<std::mutex> lock(m.timer_mutex);
+            m.timer = std::make_unique<boost::asio::steady_timer>(m.http.io());
+        }
+        m.arm(m.distributor->tick());
     }
-    m.arm(m.distributor->tick());
     m.http.start();
     return m.port;
 }

@@ -24,6 +24,8 @@ struct ServerOptions {
     DistributorSettings distributor;  // leases, polls, auctions, failure thresholds
     std::filesystem::path rules;      // the Analyst's rule base (.fll); empty: the shipped one
     std::function<int64_t()> clock;   // milliseconds; empty: the system clock
+    // Run the Distributor's timers (false: the caller ticks it, as a replay on virtual time does).
+    bool timers = true;
 };
 
 class GridServer {

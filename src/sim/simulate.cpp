@@ -47,6 +47,9 @@ struct ProviderState {
 
 int64_t to_ms(double t) { return int64_t(std::llround(t * 1000.0)); }
 
+// A provider whose request for work is answered empty at once naps this long (as the agent does).
+constexpr double kNapWhenNotHeldS = 0.5;
+
 // A folder that is removed with the simulation.
 struct TempFolder {
     fs::path path;
@@ -158,6 +161,17 @@ class Simulation {
     }
 
   private:
+    void record(SimAction::Kind kind, const ProviderState* p, int64_t unit = 0, double x = 0) {
+        if (!options_.record_actions) return;
+        SimAction a;
+        a.kind = kind;
+        a.t_ms = to_ms(now_);
+        if (p) a.provider = p->spec.name;
+        a.unit_id = unit;
+        (kind == SimAction::kRegister ? a.speed : a.render_s) = x;
+        actions_.push_back(a);
+    }
+
     void push(double t, EventType type, int provider = -1, int64_t unit = 0, int64_t token = 0) {
         events_.push(Event{t, next_seq_++, type, provider, unit, token});
     }
@@ -180,6 +194,7 @@ class Simulation {
         ProviderState* p = e.provider >= 0 ? &providers_[size_t(e.provider)] : nullptr;
         switch (e.type) {
             case EventType::kJoin: {
+                record(SimAction::kRegister, p, 0, p->spec.speed);
                 auto c = distributor_.register_provider(
                     ProviderRegistration{p->spec.name, 1, p->spec.speed, options_.auction});
                 if (!c.ok()) return c.error();
@@ -201,6 +216,7 @@ class Simulation {
                 double render_s = work_of_[e.unit] / p->spec.speed;
                 RenderReport report;
                 report.render_seconds = report.cpu_seconds = render_s;
+                record(SimAction::kComplete, p, e.unit, render_s);
                 auto c = distributor_.complete(p->id, e.unit, "sim", report);
                 if (!c.ok()) return c.error();
                 if (*c == CompleteOutcome::kAccepted) {
@@ -239,6 +255,10 @@ class Simulation {
                 for (const OfferedTask& t : it->second.tasks)
                     b.bids.push_back(Bid{t.unit_id, p->bids.seconds(t.work)});
                 calls_.erase(it);
+                if (options_.record_actions) {
+                    record(SimAction::kBid, p);
+                    actions_.back().bids = b;
+                }
                 // A round closed before the bid came (409) is an agent's lot, as on the grid.
                 if (distributor_.bid(b).ok()) rounds_bid_.insert(b.round);
                 result_.rounds = int(rounds_bid_.size());
@@ -255,15 +275,18 @@ class Simulation {
                         beat.unit_id = q.unit;
                         beat.lease = q.lease;
                     }
+                    record(SimAction::kHeartbeat, &q, q.unit);
                     auto renewed = distributor_.heartbeat(beat);
                     if (!renewed.ok()) return renewed.error();
                 }
+                record(SimAction::kTick, nullptr);
                 distributor_.tick();
                 push(now_ + 0.5, EventType::kHeartbeat);
                 break;
             }
             case EventType::kTimer:
                 timers_.erase(to_ms(now_));
+                record(SimAction::kTick, nullptr);
                 distributor_.tick();
                 break;
         }
@@ -272,14 +295,18 @@ class Simulation {
 
     // The provider asks for work (its request reached the server now) and waits for it.
     void request_work(int index) {
+        record(SimAction::kRequestWork, &providers_[size_t(index)]);
+        double asked = now_;
         distributor_.request_work(
             providers_[size_t(index)].id, int64_t(options_.poll_seconds) * 1000,
-            [this, index](Result<std::optional<WorkAssignment>> work) {
+            [this, index, asked](Result<std::optional<WorkAssignment>> work) {
                 ProviderState& p = providers_[size_t(index)];
                 if (!active(p)) return;  // killed: the lease runs out
                 if (!work.ok() || !work->has_value()) {
-                    // Nothing (or an error): it asks again, as the provider does.
-                    push(now_ + options_.latency_s, EventType::kRequest, index);
+                    // Nothing (or an error): it asks again, as the provider does; an answer that
+                    // came at once (a server that holds no long polls) makes it nap first.
+                    double nap = now_ == asked ? kNapWhenNotHeldS : 0.0;
+                    push(now_ + std::max(options_.latency_s, nap), EventType::kRequest, index);
                     return;
                 }
                 start(p, index, **work);
@@ -293,7 +320,7 @@ class Simulation {
         p.start_t = now_;
         ++result_.leases;
         if (result_.leases == 1) first_lease_ = now_;
-        decisions_.push_back(SimDecision{now_, p.spec.name, w.unit_id});
+        decisions_.push_back(SimDecision{to_ms(now_), p.spec.name, w.unit_id});
         double bw = options_.bandwidth_bytes_s;
         double duration = options_.latency_s + work_of_[w.unit_id] / p.spec.speed +
                           options_.unit_overhead_s + double(w.region.area()) * 12.0 / bw +
@@ -307,12 +334,16 @@ class Simulation {
 
     // The agent asks for a call for proposals and waits for one; its bid comes back later.
     void request_call(int index) {
+        record(SimAction::kCall, &providers_[size_t(index)]);
+        double asked = now_;
         distributor_.request_call(
             providers_[size_t(index)].id, int64_t(options_.poll_seconds) * 1000,
-            [this, index](std::optional<CallForProposals> c) {
+            [this, index, asked](std::optional<CallForProposals> c) {
                 if (!active(providers_[size_t(index)])) return;
                 if (!c) {
-                    push(now_ + options_.latency_s, EventType::kCall, index);
+                    // As for work: an empty answer that came at once makes the agent nap first.
+                    double nap = now_ == asked ? kNapWhenNotHeldS : 0.0;
+                    push(now_ + std::max(options_.latency_s, nap), EventType::kCall, index);
                     return;
                 }
                 int64_t token = ++next_call_;
@@ -334,6 +365,7 @@ class Simulation {
 
     Status leave(ProviderState& p) {
         p.left = true;
+        record(SimAction::kLeave, &p);
         auto left = distributor_.leave(p.id);
         if (!left.ok()) return left.error();
         return {};
@@ -361,6 +393,7 @@ class Simulation {
   public:
     SimResult result_;
     std::vector<SimDecision> decisions_;
+    std::vector<SimAction> actions_;
 };
 
 double median(std::vector<double> v) {
@@ -390,7 +423,10 @@ Result<SimResult> simulate(const std::vector<SimTask>& tasks,
     if (!tuner.ok()) return tuner.error();
     Simulation sim(tasks, providers, options, **store, pool, **tuner, dir.path);
     auto result = sim.run();
-    if (result.ok()) result->decisions = std::move(sim.decisions_);
+    if (result.ok()) {
+        result->decisions = std::move(sim.decisions_);
+        result->actions = std::move(sim.actions_);
+    }
     return result;
 }
 

@@ -10,6 +10,7 @@
 #include "core/image.h"
 #include "grid/wire.h"
 #include "optimize/importance_map.h"
+#include "server/sched/blackboard.h"
 #include "util/error.h"
 
 namespace yafrid {
@@ -42,6 +43,20 @@ struct SimOptions {
     int lease_seconds = 30;
     int bid_window_ms = 250;
     int poll_seconds = 20;
+    bool record_actions = false;  // SimResult::actions: what the providers did, to replay it
+};
+
+// What a virtual provider (or the server's timer) did, in order: replaying these against a real
+// server on the same clock must give the same decisions.
+struct SimAction {
+    enum Kind { kRegister, kRequestWork, kComplete, kHeartbeat, kLeave, kTick, kCall, kBid };
+    Kind kind = kTick;
+    int64_t t_ms = 0;
+    std::string provider;  // its name (ids differ between servers)
+    int64_t unit_id = 0;   // kComplete, kHeartbeat
+    double speed = 0;      // kRegister
+    double render_s = 0;   // kComplete
+    BidSet bids;           // kBid (its agent is the provider's id in the simulation)
 };
 
 struct SimProviderResult {
@@ -52,7 +67,7 @@ struct SimProviderResult {
 
 // One of the Distributor's decisions: this unit leased to this provider at this time.
 struct SimDecision {
-    double t = 0;
+    int64_t t_ms = 0;      // the Distributor's clock
     std::string provider;  // its name
     int64_t unit_id = 0;
     bool operator==(const SimDecision&) const = default;
@@ -66,6 +81,7 @@ struct SimResult {
     int rounds = 0;  // auctions the agents bid in
     std::vector<SimProviderResult> providers;
     std::vector<SimDecision> decisions;  // every lease, in order
+    std::vector<SimAction> actions;      // with SimOptions::record_actions
 };
 
 // Simulates one project of `tasks` (all frames) on `providers`. Errors: an empty input, or a
