@@ -3,6 +3,7 @@
 // level.
 #pragma once
 
+#include <filesystem>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -60,7 +61,10 @@ class FuzzyTuner {
     // Reads a FuzzyLite Language file; a malformed or incomplete one is refused with the file's
     // name and fuzzylite's message. Never throws.
     static Result<std::unique_ptr<FuzzyTuner>> load(const std::string& fll_path);
-    // The rules shipped with Yafrid: YAFRID_RULES_DIR "/pathtracing.fll".
+    // The rules shipped with Yafrid, found beside the program: PREFIX/share/yafrid/rules/
+    // pathtracing.fll for an installed one (or BUILD/share/... in the build tree), or the file
+    // YAFRID_RULES names.
+    static Result<std::filesystem::path> default_rules_path();
     static Result<std::unique_ptr<FuzzyTuner>> load_default();
 
     ~FuzzyTuner();

@@ -124,5 +124,19 @@ expect simulate_names_the_malformed_trace_file nonzero 'broken-trace.json: malfo
     "$yafrid" simulate --trace "$work/broken-trace.json"
 expect simulate_needs_a_trace_or_a_project nonzero 'give --trace FILE' -- "$yafrid" simulate
 
+# An installed binary finds its rule base under PREFIX/share/yafrid, not in the source tree.
+build=$(dirname "$yafrid")
+if cmake --install "$build" --prefix "$work/prefix" > "$work/install.log" 2>&1; then
+    expect installed_binary_plans_with_its_shipped_rules 0 'rendered 32x24 .* work units' -- \
+        "$work/prefix/bin/yafrid" render "$cornell" -o "$work/installed.png" --width 32 --height 24 \
+        --spp 1 --providers 1 --partition magarro --optimization normal
+    rm -r "$work/prefix/share/yafrid"
+    expect installed_binary_without_rules_says_where_it_looked nonzero 'prefix/share/yafrid/rules/pathtracing.fll.*YAFRID_RULES' -- \
+        "$work/prefix/bin/yafrid" render "$cornell" -o "$work/installed.png" --width 32 --height 24 \
+        --spp 1 --providers 1 --partition magarro --optimization normal
+else
+    failed=$((failed + 1)); echo "FAIL cmake_install"; sed 's/^/    /' "$work/install.log"
+fi
+
 echo "$passed passed, $failed failed"
 [ $failed -eq 0 ]

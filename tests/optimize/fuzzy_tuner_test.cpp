@@ -37,7 +37,7 @@ class TempFile {
 };
 
 std::string read_default_rules() {
-    std::ifstream in(std::string(YAFRID_RULES_DIR) + "/pathtracing.fll");
+    std::ifstream in(std::string(YAFRID_SOURCE_DIR) + "/rules/pathtracing.fll");
     return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
 }
 
