@@ -16,6 +16,8 @@
 #include "grid/wire.h"
 #include "optimize/fuzzy_tuner.h"
 #include "optimize/task_plan.h"
+#include "provider/http_port.h"
+#include "provider/machine.h"
 #include "render/render.h"
 #include "scene/scene.h"
 #include "util/files.h"
@@ -39,10 +41,10 @@ void nap(const std::atomic<bool>& stop, int ms) {
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
 }
 
-class Agent {
+class Agent : public UnitRenderer {
   public:
     Agent(const ProviderOptions& o, const std::atomic<bool>& stop)
-        : o_(o), stop_(stop), client_(o.server, 120) {
+        : o_(o), stop_(stop), port_(o.server, o.poll_seconds, stop), client_(o.server, 120) {
         if (o_.name.empty()) {
             char host[256] = {0};
             gethostname(host, sizeof host - 1);
@@ -64,62 +66,86 @@ class Agent {
         }
         if (o_.benchmark) speed_ = benchmark();
         bid_model_.set_speed(speed_);
-        if (!register_with_backoff()) return stop_ ? 0 : 1;
+        // The threads we really render with (0 means all), which the Analyst divides our speed
+        // by to turn CPU time into work.
+        int threads =
+            o_.threads > 0 ? o_.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+        MachineOptions mo;
+        mo.registration = ProviderRegistration{o_.name, threads, speed_, o_.bid};
+        mo.poll_seconds = o_.poll_seconds;
+        mo.max_units = o_.max_units;
+        mo.speed = speed_;
+        ProviderMachine machine(
+            port_, *this, mo, stop_, [this](int ms) { nap(stop_, ms); },
+            [] {
+                return std::chrono::duration_cast<std::chrono::milliseconds>(
+                           std::chrono::steady_clock::now().time_since_epoch())
+                    .count();
+            });
+        machine.on_start = [this](const WorkAssignment& w) {
+            if (!o_.quiet)
+                spdlog::info("{} unit {} of {}: frame {}, region {}", work_kind_name(w.kind),
+                             w.unit_id, w.project_id, w.frame, w.region.to_string());
+            std::lock_guard<std::mutex> lock(plan_mutex_);
+            current_unit_ = w.unit_id;
+            current_start_ = std::chrono::steady_clock::now();
+            auto it = estimates_.find(w.unit_id);
+            current_work_ = it == estimates_.end() ? 0.0 : it->second;
+        };
+        machine.on_rendered = [this](const WorkAssignment& w, bool rendered, double seconds) {
+            std::lock_guard<std::mutex> lock(plan_mutex_);
+            // Our measured speed on real work calibrates the next bids.
+            if (rendered && w.kind == WorkKind::kRender) bid_model_.observe(current_work_, seconds);
+            current_unit_ = 0;
+            estimates_.erase(w.unit_id);
+        };
         std::atomic<bool> bidding_done{false};
         std::thread bidder;
         if (o_.bid) bidder = std::thread([&] { bid_loop(bidding_done); });
-        int units = 0;
-        int backoff_ms = 250;
-        while (!stop_) {
-            auto asked = std::chrono::steady_clock::now();
-            auto r = client_.request(
-                "POST", fmt::format("/api/v1/providers/{}/work?wait={}", id_, o_.poll_seconds));
-            if (!r.ok()) {
-                if (stop_) break;  // the server went away because everything is stopping
-                spdlog::warn("server unreachable ({}); retrying in {} ms", r.error().message,
-                             backoff_ms);
-                nap(stop_, backoff_ms);
-                backoff_ms = std::min(backoff_ms * 2, 5000);
-                continue;
-            }
-            backoff_ms = 250;
-            if (r->status == 204) {
-                // A server that does not hold long polls (--poll-seconds 0) answers at once.
-                if (std::chrono::steady_clock::now() - asked < std::chrono::milliseconds(100))
-                    nap(stop_, 500);
-                continue;
-            }
-            if (r->status == 404 || r->status == 403) {
-                // The server forgot us (e.g. a new database): register again.
-                spdlog::warn("server does not know this provider: {}", error_message_of(*r));
-                if (!register_with_backoff()) break;
-                continue;
-            }
-            if (r->status != 200) {
-                spdlog::warn("asking for work: HTTP {}: {}", r->status, error_message_of(*r));
-                nap(stop_, 1000);
-                continue;
-            }
-            auto j = parse_json(r->body, "work assignment");
-            if (!j.ok()) {
-                spdlog::error("{}", j.error().message);
-                continue;
-            }
-            auto w = work_assignment_from_json(*j);
-            if (!w.ok()) {
-                spdlog::error("{}", w.error().message);
-                continue;
-            }
-            work_on(*w);
-            ++units;
-            if (o_.max_units > 0 && units >= o_.max_units) break;
-        }
+        int status = machine.run();
         bidding_done = true;
         if (bidder.joinable()) bidder.join();
-        auto bye = client_.request("POST", fmt::format("/api/v1/providers/{}/leave", id_), "{}");
-        (void)bye;
-        if (!o_.quiet) spdlog::info("provider {} stopped after {} work unit(s)", id_, units);
-        return 0;
+        if (!o_.quiet && !machine.id().empty())
+            spdlog::info("provider {} stopped after {} work unit(s)", machine.id(),
+                         machine.units_done());
+        return status;
+    }
+
+    // UnitRenderer: fetches the scene into the cache and renders the unit with all our threads.
+    Result<Rendered> render(const WorkAssignment& w, const std::atomic<bool>& cancel) override {
+        auto entry = fetch_scene(w);
+        if (!entry.ok()) return entry.error();
+        auto renderer = renderer_for(w, *entry);
+        if (!renderer.ok()) return renderer.error();
+        RenderSettings s;
+        s.width = w.settings.width;
+        s.height = w.settings.height;
+        s.spp = w.settings.spp;
+        s.light_samples = w.settings.light_samples;
+        s.max_depth = w.settings.max_depth;
+        s.seed = w.settings.seed;
+        s.frame = w.frame;
+        s.threads = o_.threads;
+        if (auto ours = own_params(w.tuning)) {
+            s.light_samples = ours->light_samples;
+            s.max_depth = ours->max_depth;
+        }
+        double cpu0 = process_cpu_seconds();
+        RenderStats stats;
+        Rendered out;
+        if (w.kind == WorkKind::kAnalysis) {
+            // The analysis unit's result is the cost image, not the colours.
+            auto img = (*renderer)->render(s, w.region, &stats, {}, &cancel, &out.tile);
+            if (!img.ok()) return img.error();
+        } else {
+            auto img = (*renderer)->render(s, w.region, &stats, {}, &cancel);
+            if (!img.ok()) return img.error();
+            out.tile = std::move(img.value());
+        }
+        out.report.render_seconds = stats.seconds;
+        out.report.cpu_seconds = process_cpu_seconds() - cpu0;
+        out.report.used = UsedParams{s.spp, s.light_samples, s.max_depth, o_.threads};
+        return out;
     }
 
   private:
@@ -131,7 +157,11 @@ class Agent {
         bc.set_abort_flag(&done);
         int backoff_ms = 250;
         while (!stop_ && !done) {
-            auto [id, token] = identity();
+            auto [id, token] = port_.identity();
+            if (id.empty()) {  // not registered yet
+                nap(done, 100);
+                continue;
+            }
             bc.set_bearer_token(token);
             auto asked = std::chrono::steady_clock::now();
             auto r = bc.request(
@@ -285,39 +315,6 @@ class Agent {
         return best;
     }
 
-    bool register_with_backoff() {
-        int backoff_ms = 250;
-        while (!stop_) {
-            // The threads we really render with (0 means all), which the Analyst divides our
-            // speed by to turn CPU time into work.
-            int threads = o_.threads > 0 ? o_.threads
-                                         : int(std::max(1u, std::thread::hardware_concurrency()));
-            json body = to_json(ProviderRegistration{o_.name, threads, speed_, o_.bid});
-            auto r = client_.post_json("/api/v1/providers", body.dump());
-            if (r.ok() && r->status == 201) {
-                auto j = parse_json(r->body, "registration");
-                if (j.ok() && j->contains("id") && j->contains("token")) {
-                    std::lock_guard<std::mutex> lock(identity_mutex_);
-                    id_ = (*j)["id"].get<std::string>();
-                    token_cache_ = (*j)["token"].get<std::string>();
-                    client_.set_bearer_token(token_cache_);
-                    lease_seconds_ = j->value("lease_seconds", 30);
-                    if (!o_.quiet)
-                        spdlog::info("registered as {} ({}) at {} ({:.2f} Mpaths/s)", id_, o_.name,
-                                     o_.server, speed_);
-                    return true;
-                }
-            }
-            std::string why = r.ok() ? fmt::format("HTTP {}: {}", r->status, error_message_of(*r))
-                                     : r.error().message;
-            spdlog::warn("cannot register with {}: {}; retrying in {} ms", o_.server, why,
-                         backoff_ms);
-            nap(stop_, backoff_ms);
-            backoff_ms = std::min(backoff_ms * 2, 5000);
-        }
-        return false;
-    }
-
     // Downloads the scene's files into the cache (by manifest hash); returns the entry path.
     Result<fs::path> fetch_scene(const WorkAssignment& w) {
         fs::path dir = o_.cache_dir / w.manifest_hash;
@@ -396,161 +393,10 @@ class Agent {
         return renderer_.get();
     }
 
-    void work_on(const WorkAssignment& w) {
-        if (!o_.quiet)
-            spdlog::info("{} unit {} of {}: frame {}, region {}", work_kind_name(w.kind), w.unit_id,
-                         w.project_id, w.frame, w.region.to_string());
-        {
-            std::lock_guard<std::mutex> lock(plan_mutex_);
-            current_unit_ = w.unit_id;
-            current_start_ = std::chrono::steady_clock::now();
-            auto it = estimates_.find(w.unit_id);
-            current_work_ = it == estimates_.end() ? 0.0 : it->second;
-        }
-        // Heartbeats keep the lease while we work.
-        std::mutex m;
-        std::condition_variable cv;
-        bool done = false;
-        std::thread heartbeat([&] {
-            HttpClient hb(o_.server, 10);
-            hb.set_bearer_token(token());
-            int period_ms = std::max(500, lease_seconds_ * 1000 / 3);
-            std::unique_lock<std::mutex> lock(m);
-            while (!cv.wait_for(lock, std::chrono::milliseconds(period_ms), [&] { return done; })) {
-                lock.unlock();
-                json body = {{"unit_id", w.unit_id}, {"lease", w.lease}, {"speed", speed_}};
-                (void)hb.post_json(fmt::format("/api/v1/providers/{}/heartbeat", id_), body.dump());
-                lock.lock();
-            }
-        });
-        auto finish_heartbeat = [&] {
-            {
-                std::lock_guard<std::mutex> lock(m);
-                done = true;
-            }
-            cv.notify_all();
-            heartbeat.join();
-        };
-
-        auto entry = fetch_scene(w);
-        Result<Image> tile = make_error(ErrorCode::kInternal, "not rendered");
-        RenderSettings s;
-        double seconds = 0, cpu = 0;
-        if (entry.ok()) {
-            auto renderer = renderer_for(w, *entry);
-            if (renderer.ok()) {
-                s.width = w.settings.width;
-                s.height = w.settings.height;
-                s.spp = w.settings.spp;
-                s.light_samples = w.settings.light_samples;
-                s.max_depth = w.settings.max_depth;
-                s.seed = w.settings.seed;
-                s.frame = w.frame;
-                s.threads = o_.threads;
-                if (auto ours = own_params(w.tuning)) {
-                    s.light_samples = ours->light_samples;
-                    s.max_depth = ours->max_depth;
-                }
-                double cpu0 = process_cpu_seconds();
-                RenderStats stats;
-                if (w.kind == WorkKind::kAnalysis) {
-                    // The analysis unit's result is the cost image, not the colours.
-                    Image analysis;
-                    auto img = (*renderer)->render(s, w.region, &stats, {}, nullptr, &analysis);
-                    tile = img.ok() ? Result<Image>(std::move(analysis)) : img;
-                } else {
-                    tile = (*renderer)->render(s, w.region, &stats);
-                }
-                seconds = stats.seconds;
-                cpu = process_cpu_seconds() - cpu0;
-            } else {
-                tile = renderer.error();
-            }
-        } else {
-            tile = entry.error();
-        }
-        finish_heartbeat();
-        {
-            std::lock_guard<std::mutex> lock(plan_mutex_);
-            // Our measured speed on real work calibrates the next bids.
-            if (tile.ok() && w.kind == WorkKind::kRender)
-                bid_model_.observe(current_work_, seconds);
-            current_unit_ = 0;
-            estimates_.erase(w.unit_id);
-        }
-        if (!tile.ok()) {
-            spdlog::error("unit {} failed: {}", w.unit_id, tile.error().message);
-            json body = {{"lease", w.lease}, {"error", tile.error().message}};
-            for (int attempt = 0; attempt < 20 && !stop_; ++attempt) {
-                auto r = client_.request("POST", fmt::format("/api/v1/units/{}/fail", w.unit_id),
-                                         body.dump(), "application/json", {{"X-Provider-Id", id_}});
-                if (r.ok()) break;
-                nap(stop_, 1000);
-            }
-            return;
-        }
-        upload(w, *tile, s, seconds, cpu);
-    }
-
-    // Uploads until accepted (or refused for good); a finished tile is never dropped because the
-    // server is briefly away.
-    void upload(const WorkAssignment& w, const Image& tile, const RenderSettings& s, double seconds,
-                double cpu) {
-        std::string body = encode_tile(tile);
-        std::string checksum = sha256_hex(body);
-        UsedParams used{s.spp, s.light_samples, s.max_depth, o_.threads};
-        std::map<std::string, std::string> headers = {
-            {"X-Provider-Id", id_},
-            {"X-Checksum", checksum},
-            {"X-Render-Seconds", fmt::format("{:.6f}", seconds)},
-            {"X-Cpu-Seconds", fmt::format("{:.6f}", cpu)},
-            {"X-Render-Params", to_json(used).dump()}};
-        int backoff_ms = 250;
-        int tries_after_stop = 0;
-        for (;;) {
-            auto r = client_.request("PUT", fmt::format("/api/v1/units/{}/result", w.unit_id), body,
-                                     "application/octet-stream", headers);
-            if (r.ok() && r->status / 100 == 2) {
-                if (!o_.quiet) spdlog::info("unit {} uploaded ({:.2f} s)", w.unit_id, seconds);
-                return;
-            }
-            if (r.ok() && (r->status == 400 || r->status == 404 || r->status == 409)) {
-                spdlog::error("unit {} refused: HTTP {}: {}", w.unit_id, r->status,
-                              error_message_of(*r));
-                return;
-            }
-            if (r.ok() && r->status == 403) {
-                // Our registration is gone (server data reset): nothing more to do with this tile.
-                spdlog::error("unit {}: {}", w.unit_id, error_message_of(*r));
-                return;
-            }
-            std::string why = r.ok() ? fmt::format("HTTP {}", r->status) : r.error().message;
-            spdlog::warn("upload of unit {} failed ({}); retrying in {} ms", w.unit_id, why,
-                         backoff_ms);
-            // Keep trying even when asked to stop: the tile is finished work.
-            std::this_thread::sleep_for(std::chrono::milliseconds(backoff_ms));
-            backoff_ms = std::min(backoff_ms * 2, 5000);
-            if (stop_ && ++tries_after_stop > 24) return;  // about two minutes after a stop
-        }
-    }
-
-    std::string token() const {
-        std::lock_guard<std::mutex> lock(identity_mutex_);
-        return token_cache_;
-    }
-    // The id and token, read together (the bidder thread runs while we may register again).
-    std::pair<std::string, std::string> identity() const {
-        std::lock_guard<std::mutex> lock(identity_mutex_);
-        return {id_, token_cache_};
-    }
-
     ProviderOptions o_;
     const std::atomic<bool>& stop_;
-    HttpClient client_;
-    std::string id_;
-    std::string token_cache_;
-    mutable std::mutex identity_mutex_;  // guards id_ and token_cache_ against the bidder
-    int lease_seconds_ = 30;
+    HttpGridPort port_;
+    HttpClient client_;  // scene downloads (blobs need no token)
     double speed_ = 0;
     std::unique_ptr<Renderer> renderer_;
     std::string renderer_key_;

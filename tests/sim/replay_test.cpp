@@ -212,8 +212,10 @@ void expect_same_decisions(bool auction) {
     ASSERT_EQ(sim->decisions.size(), 12u);
     std::set<std::string> who;
     for (const SimDecision& d : sim->decisions) who.insert(d.provider);
-    EXPECT_EQ(who.size(), 3u);               // every provider took part, the late one too
-    if (auction) EXPECT_GE(sim->rounds, 3);  // the tasks went by auction
+    EXPECT_EQ(who.size(), 3u);  // every provider took part, the late one too
+    if (auction) {
+        EXPECT_GE(sim->rounds, 3);  // the tasks went by auction
+    }
 
     TempDir dir;
     Replay replay(dir.path);

@@ -1,0 +1,104 @@
+// The provider's GridPort over HTTP (see http_port.h).
+#include "provider/http_port.h"
+
+#include "util/hash.h"
+
+namespace yafrid {
+
+HttpGridPort::HttpGridPort(const std::string& server, int poll_seconds,
+                           const std::atomic<bool>& stop)
+    : server_(server), client_(server, std::max(120, poll_seconds + 30)), hb_client_(server, 10) {
+    client_.set_abort_flag(&stop);
+}
+
+std::pair<std::string, std::string> HttpGridPort::identity() const {
+    std::lock_guard<std::mutex> lock(identity_mutex_);
+    return {id_, token_};
+}
+
+Result<PortReply> HttpGridPort::call(HttpClient& c, const std::string& method,
+                                     const std::string& path, const std::string& body,
+                                     const std::string& type,
+                                     std::map<std::string, std::string> headers) {
+    auto [id, token] = identity();
+    c.set_bearer_token(token);
+    headers["X-Provider-Id"] = id;
+    auto r = c.request(method, path, body, type, headers);
+    if (!r.ok()) return r.error();
+    PortReply reply{r->status, r->status / 100 == 2 ? std::string() : error_message_of(*r)};
+    last_body_ = std::move(r->body);
+    return reply;
+}
+
+Result<std::pair<PortReply, std::optional<GridPort::Registered>>> HttpGridPort::register_provider(
+    const ProviderRegistration& registration) {
+    auto r = client_.post_json("/api/v1/providers", to_json(registration).dump());
+    if (!r.ok()) return r.error();
+    PortReply reply{r->status, r->status == 201 ? std::string() : error_message_of(*r)};
+    if (r->status != 201) return std::make_pair(reply, std::optional<Registered>());
+    auto j = parse_json(r->body, "registration");
+    if (!j.ok()) return j.error();
+    if (!j->is_object() || !(*j)["id"].is_string() || !(*j)["token"].is_string())
+        return make_error(ErrorCode::kParse, "registration: expected {{\"id\", \"token\"}}");
+    Registered out;
+    out.id = (*j)["id"].get<std::string>();
+    out.lease_seconds = j->value("lease_seconds", 30);
+    {
+        std::lock_guard<std::mutex> lock(identity_mutex_);
+        id_ = out.id;
+        token_ = (*j)["token"].get<std::string>();
+    }
+    return std::make_pair(reply, std::optional<Registered>(out));
+}
+
+Result<std::pair<PortReply, std::optional<WorkAssignment>>> HttpGridPort::request_work(int wait_s) {
+    auto reply = call(client_, "POST",
+                      fmt::format("/api/v1/providers/{}/work?wait={}", identity().first, wait_s),
+                      "{}", "application/json");
+    if (!reply.ok()) return reply.error();
+    if (reply->status != 200) return std::make_pair(*reply, std::optional<WorkAssignment>());
+    auto j = parse_json(last_body_, "work assignment");
+    if (!j.ok()) return j.error();
+    auto w = work_assignment_from_json(*j);
+    if (!w.ok()) return w.error();
+    return std::make_pair(*reply, std::optional<WorkAssignment>(std::move(w.value())));
+}
+
+Result<PortReply> HttpGridPort::upload(const WorkAssignment& w, const std::string& tile,
+                                       const RenderReport& report) {
+    std::map<std::string, std::string> headers = {
+        {"X-Checksum", sha256_hex(tile)},
+        {"X-Render-Seconds", fmt::format("{:.6f}", report.render_seconds)},
+        {"X-Cpu-Seconds", fmt::format("{:.6f}", report.cpu_seconds)}};
+    if (report.used) headers["X-Render-Params"] = to_json(*report.used).dump();
+    return call(client_, "PUT", fmt::format("/api/v1/units/{}/result", w.unit_id), tile,
+                "application/octet-stream", headers);
+}
+
+Result<PortReply> HttpGridPort::report_failure(const WorkAssignment& w, const std::string& error) {
+    json body = {{"lease", w.lease}, {"error", error}};
+    return call(client_, "POST", fmt::format("/api/v1/units/{}/fail", w.unit_id), body.dump(),
+                "application/json");
+}
+
+Result<std::optional<bool>> HttpGridPort::heartbeat(const WorkAssignment& w, double speed) {
+    Heartbeat beat{identity().first, speed, w.unit_id, w.lease};
+    std::lock_guard<std::mutex> lock(hb_mutex_);
+    auto [id, token] = identity();
+    hb_client_.set_bearer_token(token);
+    auto r = hb_client_.post_json(fmt::format("/api/v1/providers/{}/heartbeat", id),
+                                  to_json(beat).dump());
+    if (!r.ok()) return r.error();
+    if (r->status != 200) return std::optional<bool>();
+    auto j = json::parse(r->body, nullptr, false);
+    if (j.is_object() && j.contains("lease_valid") && j["lease_valid"].is_boolean())
+        return std::optional<bool>(j["lease_valid"].get<bool>());
+    return std::optional<bool>();
+}
+
+Result<PortReply> HttpGridPort::leave() {
+    return call(client_, "POST", fmt::format("/api/v1/providers/{}/leave", identity().first), "{}",
+                "application/json");
+}
+
+}  // namespace yafrid

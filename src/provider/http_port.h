@@ -1,0 +1,46 @@
+// The provider's GridPort over HTTP (libcurl): the server's API as docs/api.yaml describes it.
+#pragma once
+
+#include <memory>
+#include <mutex>
+#include <string>
+#include <utility>
+
+#include "grid/http_client.h"
+#include "provider/machine.h"
+
+namespace yafrid {
+
+class HttpGridPort : public GridPort {
+  public:
+    // `stop` aborts requests in flight (long polls) when it becomes true.
+    HttpGridPort(const std::string& server, int poll_seconds, const std::atomic<bool>& stop);
+
+    Result<std::pair<PortReply, std::optional<Registered>>> register_provider(
+        const ProviderRegistration& registration) override;
+    Result<std::pair<PortReply, std::optional<WorkAssignment>>> request_work(int wait_s) override;
+    Result<PortReply> upload(const WorkAssignment& w, const std::string& tile,
+                             const RenderReport& report) override;
+    Result<PortReply> report_failure(const WorkAssignment& w, const std::string& error) override;
+    Result<std::optional<bool>> heartbeat(const WorkAssignment& w, double speed) override;
+    Result<PortReply> leave() override;
+
+    // The id and token, read together (the bidder runs while the machine may register again).
+    std::pair<std::string, std::string> identity() const;
+    const std::string& server() const { return server_; }
+
+  private:
+    Result<PortReply> call(HttpClient& c, const std::string& method, const std::string& path,
+                           const std::string& body, const std::string& type,
+                           std::map<std::string, std::string> headers = {});
+
+    std::string server_;
+    mutable std::mutex identity_mutex_;
+    std::string id_, token_;
+    HttpClient client_;      // the machine's thread
+    std::string last_body_;  // of the last call() on client_
+    std::mutex hb_mutex_;    // guards hb_client_
+    HttpClient hb_client_;   // heartbeats, while the machine's thread renders
+};
+
+}  // namespace yafrid

@@ -1,0 +1,136 @@
+// The provider's work cycle as an explicit state machine: registering, idle (asking for work),
+// rendering (with heartbeats), uploading, reporting a failure, backing off, leaving. The server is
+// behind GridPort and the renderer behind UnitRenderer, so the machine is tested against a fake
+// server (tests/provider/); naps go through an injected function, so tests do not sleep.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/image.h"
+#include "grid/wire.h"
+#include "util/error.h"
+
+namespace yafrid {
+
+// An HTTP answer as the machine needs it: the status and the server's error message.
+struct PortReply {
+    int status = 0;
+    std::string message;
+};
+
+// The server as a provider sees it. Transport failures (no connection, a timeout) are Errors;
+// answers of any status are PortReplies. Thread-safe: heartbeat() is called while the machine's
+// thread renders.
+class GridPort {
+  public:
+    virtual ~GridPort() = default;
+    struct Registered {
+        std::string id;
+        int lease_seconds = 30;
+    };
+    // 201: registered (the port keeps the id and token for the calls that follow).
+    virtual Result<std::pair<PortReply, std::optional<Registered>>> register_provider(
+        const ProviderRegistration& registration) = 0;
+    // 200 with work, 204 without (after up to wait_s seconds), 403/404 when the server does not
+    // know this provider.
+    virtual Result<std::pair<PortReply, std::optional<WorkAssignment>>> request_work(
+        int wait_s) = 0;
+    virtual Result<PortReply> upload(const WorkAssignment& w, const std::string& tile,
+                                     const RenderReport& report) = 0;
+    virtual Result<PortReply> report_failure(const WorkAssignment& w, const std::string& error) = 0;
+    // Whether the lease on w is still ours (nullopt: the server did not say).
+    virtual Result<std::optional<bool>> heartbeat(const WorkAssignment& w, double speed) = 0;
+    virtual Result<PortReply> leave() = 0;
+};
+
+// What renders a unit on this machine: the tile (or the analysis cost image) and what it measured.
+class UnitRenderer {
+  public:
+    virtual ~UnitRenderer() = default;
+    struct Rendered {
+        Image tile;
+        RenderReport report;
+    };
+    // Stops early with an error when `cancel` becomes true.
+    virtual Result<Rendered> render(const WorkAssignment& w, const std::atomic<bool>& cancel) = 0;
+};
+
+enum class ProviderState {
+    kRegistering,
+    kIdle,       // asking for work
+    kRendering,  // with heartbeats
+    kUploading,
+    kReportingFailure,
+    kBackingOff,  // the server was away or answered 5xx: wait, then try the same step again
+    kLeaving,
+    kStopped,
+};
+const char* provider_state_name(ProviderState s);
+
+struct MachineOptions {
+    ProviderRegistration registration;
+    int poll_seconds = 20;
+    int max_units = 0;     // stop after this many units (0: no limit)
+    int heartbeat_ms = 0;  // 0: a third of the lease, at least 500 ms
+    double speed = 0;      // sent with heartbeats
+    int first_backoff_ms = 250, max_backoff_ms = 5000;
+    int upload_tries_after_stop = 24;  // a finished tile is kept for about two minutes after a stop
+    int failure_report_tries = 20;
+};
+
+class ProviderMachine {
+  public:
+    using Nap = std::function<void(int ms)>;  // sleeps (waking early on stop)
+    using Clock = std::function<int64_t()>;   // milliseconds
+    ProviderMachine(GridPort& port, UnitRenderer& renderer, MachineOptions options,
+                    const std::atomic<bool>& stop, Nap nap, Clock clock);
+
+    // Runs one step and returns the state it leads to.
+    ProviderState step();
+    // Steps until kStopped; returns the exit status (0; 1 if it never registered).
+    int run();
+
+    ProviderState state() const { return state_; }
+    const std::string& id() const { return id_; }
+    int units_done() const { return units_done_; }
+    const std::vector<ProviderState>& history() const { return history_; }
+
+    // Told when a unit starts and when its render ends (the bidder's bookkeeping).
+    std::function<void(const WorkAssignment&)> on_start;
+    std::function<void(const WorkAssignment&, bool rendered, double seconds)> on_rendered;
+
+  private:
+    ProviderState back_off(ProviderState retry);
+    ProviderState registering();
+    ProviderState idle();
+    ProviderState rendering();
+    ProviderState uploading();
+    ProviderState reporting_failure();
+
+    // ProviderMachine Private Members
+    GridPort& port_;
+    UnitRenderer& renderer_;
+    MachineOptions o_;
+    const std::atomic<bool>& stop_;
+    Nap nap_;
+    Clock clock_;
+    ProviderState state_ = ProviderState::kRegistering;
+    ProviderState retry_ = ProviderState::kRegistering;  // what kBackingOff goes back to
+    std::vector<ProviderState> history_;
+    std::string id_;
+    int lease_seconds_ = 30;
+    int backoff_ms_ = 0;
+    int attempts_ = 0;  // of the step being retried
+    int units_done_ = 0, units_taken_ = 0;
+    std::optional<WorkAssignment> work_;
+    std::optional<UnitRenderer::Rendered> rendered_;
+    std::string failure_;  // why the render failed
+    bool registered_once_ = false;
+};
+
+}  // namespace yafrid

@@ -1,0 +1,279 @@
+// The provider's state machine against a fake server: lost connections, 5xx, a lease lost while
+// rendering, a cancelled project, a server that forgot us. Naps are recorded, never slept.
+#include "provider/machine.h"
+
+#include <gtest/gtest.h>
+
+#include <deque>
+#include <mutex>
+#include <thread>
+
+namespace yafrid {
+namespace {
+
+using Registered = GridPort::Registered;
+
+// A server whose answers each test scripts; it records what the provider sent.
+class FakeServer : public GridPort {
+  public:
+    std::deque<Result<PortReply>> work_answers;  // 200 hands out the next unit in `units`
+    std::deque<WorkAssignment> units;
+    std::deque<Result<PortReply>> upload_answers;  // empty: 200
+    std::deque<Result<PortReply>> failure_answers;
+    std::optional<bool> lease_valid = true;  // what heartbeats answer
+    int registrations = 0, heartbeats = 0, leaves = 0;
+    std::vector<std::pair<int64_t, std::string>> uploads;   // unit, tile bytes
+    std::vector<std::pair<int64_t, std::string>> failures;  // unit, error
+
+    Result<std::pair<PortReply, std::optional<Registered>>> register_provider(
+        const ProviderRegistration&) override {
+        ++registrations;
+        return std::make_pair(PortReply{201, ""},
+                              std::optional<Registered>(Registered{"prov-1", 30}));
+    }
+    Result<std::pair<PortReply, std::optional<WorkAssignment>>> request_work(int) override {
+        if (work_answers.empty()) return std::make_pair(PortReply{204, ""}, no_work());
+        auto a = work_answers.front();
+        work_answers.pop_front();
+        if (!a.ok()) return a.error();
+        if (a->status != 200 || units.empty()) return std::make_pair(*a, no_work());
+        WorkAssignment w = units.front();
+        units.pop_front();
+        return std::make_pair(*a, std::optional<WorkAssignment>(w));
+    }
+    Result<PortReply> upload(const WorkAssignment& w, const std::string& tile,
+                             const RenderReport&) override {
+        uploads.emplace_back(w.unit_id, tile);
+        return next(upload_answers);
+    }
+    Result<PortReply> report_failure(const WorkAssignment& w, const std::string& error) override {
+        failures.emplace_back(w.unit_id, error);
+        return next(failure_answers);
+    }
+    Result<std::optional<bool>> heartbeat(const WorkAssignment&, double) override {
+        std::lock_guard<std::mutex> lock(mu);
+        ++heartbeats;
+        return lease_valid;
+    }
+    Result<PortReply> leave() override {
+        ++leaves;
+        return PortReply{200, ""};
+    }
+    std::mutex mu;
+
+  private:
+    static std::optional<WorkAssignment> no_work() { return std::nullopt; }
+    static Result<PortReply> next(std::deque<Result<PortReply>>& q) {
+        if (q.empty()) return PortReply{200, ""};
+        auto a = q.front();
+        q.pop_front();
+        return a;
+    }
+};
+
+// Renders a 2x2 tile of the unit's id at once; or fails; or waits for its cancel flag.
+class FakeRenderer : public UnitRenderer {
+  public:
+    enum Mode { kRender, kFail, kUntilCancelled } mode = kRender;
+    std::function<bool()> until;  // kRender: renders until this holds (or it is cancelled)
+    int renders = 0;
+    Result<Rendered> render(const WorkAssignment& w, const std::atomic<bool>& cancel) override {
+        ++renders;
+        if (mode == kFail) return make_error(ErrorCode::kParse, "scene.gltf: line 3: broken");
+        if (mode == kRender && until) {
+            for (int i = 0; i < 100000 && !cancel && !until(); ++i)
+                std::this_thread::sleep_for(std::chrono::microseconds(100));
+            if (cancel) return make_error(ErrorCode::kInternal, "cancelled");
+        }
+        if (mode == kUntilCancelled) {
+            // The machine's heartbeat thread sets the flag when the server says the lease is
+            // gone; a bound keeps a broken machine from hanging the test.
+            for (int i = 0; i < 100000 && !cancel; ++i)
+                std::this_thread::sleep_for(std::chrono::microseconds(100));
+            if (cancel) return make_error(ErrorCode::kInternal, "cancelled");
+        }
+        Rendered r;
+        r.tile = Image(2, 2);
+        for (Rgb& c : r.tile.pixels()) c = Rgb(float(w.unit_id));
+        r.report.render_seconds = 1.5;
+        return r;
+    }
+};
+
+WorkAssignment unit(int64_t id) {
+    WorkAssignment w;
+    w.unit_id = id;
+    w.lease = fmt::format("lease-{}", id);
+    w.region = Region{0, 0, 2, 2};
+    return w;
+}
+
+class MachineTest : public ::testing::Test {
+  protected:
+    std::unique_ptr<ProviderMachine> machine(int max_units = 0) {
+        MachineOptions o;
+        o.max_units = max_units;
+        o.heartbeat_ms = 1;
+        auto m = std::make_unique<ProviderMachine>(
+            server_, renderer_, o, stop_, [this](int ms) { naps_.push_back(ms); },
+            [] { return int64_t(0); });
+        return m;
+    }
+    // Steps until the machine is in `state` (at most `limit` steps).
+    static bool run_until(ProviderMachine& m, ProviderState state, int limit = 100) {
+        for (int i = 0; i < limit; ++i)
+            if (m.step() == state) return true;
+        return false;
+    }
+
+    FakeServer server_;
+    FakeRenderer renderer_;
+    std::atomic<bool> stop_{false};
+    std::vector<int> naps_;
+};
+
+TEST_F(MachineTest, RegistersRendersUploadsAndLeavesAfterItsUnits) {
+    server_.units = {unit(7)};
+    server_.work_answers = {PortReply{200, ""}};
+    auto m = machine(1);
+    EXPECT_EQ(m->run(), 0);
+    EXPECT_EQ(server_.registrations, 1);
+    ASSERT_EQ(server_.uploads.size(), 1u);
+    EXPECT_EQ(server_.uploads[0].first, 7);
+    Image seven(2, 2);
+    for (Rgb& c : seven.pixels()) c = Rgb(7.0f);
+    EXPECT_EQ(server_.uploads[0].second, encode_tile(seven));
+    EXPECT_EQ(server_.leaves, 1);
+    EXPECT_EQ(m->units_done(), 1);
+    std::vector<ProviderState> expected = {ProviderState::kIdle,      ProviderState::kRendering,
+                                           ProviderState::kUploading, ProviderState::kIdle,
+                                           ProviderState::kLeaving,   ProviderState::kStopped};
+    EXPECT_EQ(m->history(), expected);
+}
+
+TEST_F(MachineTest, LostConnectionMidUploadKeepsTheTileAndRetriesWithBackoff) {
+    server_.units = {unit(3)};
+    server_.work_answers = {PortReply{200, ""}};
+    server_.upload_answers = {Error(ErrorCode::kIo, "connection reset"),
+                              Error(ErrorCode::kIo, "connection refused"),
+                              Error(ErrorCode::kIo, "timeout"), PortReply{200, ""}};
+    auto m = machine(1);
+    EXPECT_EQ(m->run(), 0);
+    ASSERT_EQ(server_.uploads.size(), 4u);
+    for (const auto& up : server_.uploads) EXPECT_EQ(up.second, server_.uploads[0].second);
+    EXPECT_EQ(naps_, (std::vector<int>{250, 500, 1000}));  // doubling back-off
+    EXPECT_EQ(m->units_done(), 1);
+    EXPECT_EQ(renderer_.renders, 1);  // never rendered again
+}
+
+TEST_F(MachineTest, ServerErrorsAreRetriedAndTheBackoffResetsAfterASuccess) {
+    server_.units = {unit(1), unit(2)};
+    server_.work_answers = {PortReply{200, ""}, Error(ErrorCode::kIo, "refused"),
+                            PortReply{200, ""}};
+    server_.upload_answers = {PortReply{503, "busy"}, PortReply{200, ""},
+                              PortReply{500, "disk full"}, PortReply{200, ""}};
+    auto m = machine(2);
+    EXPECT_EQ(m->run(), 0);
+    EXPECT_EQ(m->units_done(), 2);
+    EXPECT_EQ(server_.uploads.size(), 4u);
+    EXPECT_EQ(naps_, (std::vector<int>{250, 250, 250}));
+}
+
+TEST_F(MachineTest, ALeaseLostWhileRenderingStopsTheRenderAndUploadsNothing) {
+    server_.units = {unit(5)};
+    server_.work_answers = {PortReply{200, ""}};
+    server_.lease_valid = false;  // the unit went to someone else meanwhile
+    renderer_.mode = FakeRenderer::kUntilCancelled;
+    auto m = machine(1);
+    EXPECT_EQ(m->run(), 0);
+    EXPECT_GE(server_.heartbeats, 1);
+    EXPECT_TRUE(server_.uploads.empty());
+    EXPECT_TRUE(server_.failures.empty());  // not a failure of ours: nothing to report
+    EXPECT_EQ(m->units_done(), 0);
+}
+
+TEST_F(MachineTest, HeartbeatsWhileRenderingKeepTheUnit) {
+    server_.units = {unit(5)};
+    server_.work_answers = {PortReply{200, ""}};
+    // A long render: it ends after the server has seen three heartbeats, each answered valid.
+    renderer_.until = [this] {
+        std::lock_guard<std::mutex> lock(server_.mu);
+        return server_.heartbeats >= 3;
+    };
+    auto m = machine(1);
+    ASSERT_TRUE(run_until(*m, ProviderState::kRendering));
+    m->step();
+    EXPECT_EQ(m->state(), ProviderState::kUploading);
+    EXPECT_GE(server_.heartbeats, 3);
+    m->run();
+    EXPECT_EQ(m->units_done(), 1);
+}
+
+TEST_F(MachineTest, ACancelledProjectsTileIsDroppedNotRetried) {
+    server_.units = {unit(4), unit(6)};
+    server_.work_answers = {PortReply{200, ""}, PortReply{200, ""}};
+    server_.upload_answers = {PortReply{409, "project p-1 is cancelled"}, PortReply{200, ""}};
+    auto m = machine(2);
+    EXPECT_EQ(m->run(), 0);
+    ASSERT_EQ(server_.uploads.size(), 2u);
+    EXPECT_EQ(server_.uploads[0].first, 4);
+    EXPECT_EQ(server_.uploads[1].first, 6);  // went on with the next unit
+    EXPECT_TRUE(naps_.empty());
+    EXPECT_EQ(m->units_done(), 1);
+}
+
+TEST_F(MachineTest, AServerRestartedWithANewDatabaseIsJoinedAgain) {
+    server_.units = {unit(9)};
+    server_.work_answers = {PortReply{404, "unknown provider 'prov-1': register again"},
+                            PortReply{200, ""}};
+    auto m = machine(1);
+    EXPECT_EQ(m->run(), 0);
+    EXPECT_EQ(server_.registrations, 2);
+    EXPECT_EQ(m->units_done(), 1);
+}
+
+TEST_F(MachineTest, AServerAwayIsAskedAgainWithBackoffUpToItsBound) {
+    for (int i = 0; i < 8; ++i) server_.work_answers.push_back(Error(ErrorCode::kIo, "refused"));
+    server_.work_answers.push_back(PortReply{200, ""});
+    server_.units = {unit(2)};
+    auto m = machine(1);
+    EXPECT_EQ(m->run(), 0);
+    EXPECT_EQ(naps_, (std::vector<int>{250, 500, 1000, 2000, 4000, 5000, 5000, 5000}));
+    EXPECT_EQ(m->units_done(), 1);
+}
+
+TEST_F(MachineTest, ARenderFailureIsReportedWithItsMessageAndTheLease) {
+    server_.units = {unit(8)};
+    server_.work_answers = {PortReply{200, ""}};
+    server_.failure_answers = {Error(ErrorCode::kIo, "refused"), PortReply{200, ""}};
+    renderer_.mode = FakeRenderer::kFail;
+    auto m = machine(1);
+    EXPECT_EQ(m->run(), 0);
+    ASSERT_EQ(server_.failures.size(), 2u);  // retried once the server was back
+    EXPECT_EQ(server_.failures[0].first, 8);
+    EXPECT_EQ(server_.failures[0].second, "scene.gltf: line 3: broken");
+    EXPECT_TRUE(server_.uploads.empty());
+}
+
+TEST_F(MachineTest, EmptyAnswersThatComeAtOnceMakeItNap) {
+    server_.work_answers = {PortReply{204, ""}, PortReply{204, ""}};
+    auto m = machine();
+    ASSERT_TRUE(run_until(*m, ProviderState::kIdle));  // registered
+    m->step();
+    m->step();
+    EXPECT_EQ(naps_, (std::vector<int>{500, 500}));  // no spinning against --poll-seconds 0
+}
+
+TEST_F(MachineTest, AStopFinishesTheUnitInHandThenLeaves) {
+    server_.units = {unit(1), unit(2)};
+    server_.work_answers = {PortReply{200, ""}, PortReply{200, ""}};
+    auto m = machine();
+    ASSERT_TRUE(run_until(*m, ProviderState::kRendering));
+    stop_ = true;
+    EXPECT_EQ(m->run(), 0);
+    ASSERT_EQ(server_.uploads.size(), 1u);  // the unit in hand, not the next one
+    EXPECT_EQ(server_.leaves, 1);
+}
+
+}  // namespace
+}  // namespace yafrid
