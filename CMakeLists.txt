@@ -13,6 +13,27 @@ endif()
 # whichever code path (tile or full frame) computes it. -fno-math-errno lets sqrt inline (it is
 # exact in IEEE arithmetic, so pixels do not change).
 add_compile_options(-Wall -Wextra -ffp-contract=off -fno-math-errno)
+# CI builds treat warnings as errors.
+option(YAFRID_WERROR "Treat compiler warnings as errors" OFF)
+if(YAFRID_WERROR)
+    add_compile_options(-Werror)
+endif()
+# Sanitizer builds (each in a build folder of its own): "address" (AddressSanitizer with
+# UndefinedBehaviorSanitizer) or "thread" (ThreadSanitizer).
+set(YAFRID_SANITIZE "" CACHE STRING "Sanitizers: address (ASan + UBSan), thread (TSan) or empty")
+if(YAFRID_SANITIZE STREQUAL "address")
+    add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined
+                        -fno-omit-frame-pointer)
+    add_link_options(-fsanitize=address,undefined)
+    # GCC's flow analysis under ASan reports Boost.Beast's optionals as maybe-uninitialized
+    # (false positives in the library's headers, not in our code).
+    add_compile_options(-Wno-maybe-uninitialized)
+elseif(YAFRID_SANITIZE STREQUAL "thread")
+    add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+    add_link_options(-fsanitize=thread)
+elseif(NOT YAFRID_SANITIZE STREQUAL "")
+    message(FATAL_ERROR "YAFRID_SANITIZE must be address, thread or empty")
+endif()
 
 find_package(Threads REQUIRED)
 find_package(fmt REQUIRED)
@@ -85,7 +106,11 @@ if(YAFRID_BUILD_TESTS)
     enable_testing()
     find_package(GTest REQUIRED)
     include(GoogleTest)
-    foreach(folder util core scene render optimize grid server provider sim)
+    # The test folders to build (a ThreadSanitizer build leaves out the renderer's, whose threads
+    # are oneTBB's and Embree's, libraries TSan cannot see into).
+    set(YAFRID_TEST_FOLDERS "util;core;scene;render;optimize;grid;server;provider;sim"
+        CACHE STRING "Test folders to build")
+    foreach(folder ${YAFRID_TEST_FOLDERS})
         file(GLOB _tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/${folder}/*_test.cpp)
         if(_tests)
             add_executable(${folder}_test ${_tests})
@@ -94,7 +119,7 @@ if(YAFRID_BUILD_TESTS)
                 YAFRID_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/tests/data"
                 YAFRID_EXAMPLES_DIR="${YAFRID_EXAMPLES_DIR}"
                 YAFRID_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
-            gtest_discover_tests(${folder}_test DISCOVERY_TIMEOUT 60)
+            gtest_discover_tests(${folder}_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${folder})
         endif()
     endforeach()
     add_test(NAME cli_test
@@ -104,6 +129,7 @@ if(YAFRID_BUILD_TESTS)
              COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/e2e/grid_faults_test.sh
                      $<TARGET_FILE:yafrid> ${YAFRID_EXAMPLES_DIR})
     set_tests_properties(grid_faults_test PROPERTIES TIMEOUT 900)
+    set_tests_properties(cli_test grid_faults_test PROPERTIES LABELS e2e)
     if(TARGET render_test)
         add_dependencies(render_test examples)
     endif()

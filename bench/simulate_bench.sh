@@ -113,10 +113,10 @@ for size in 16 32 64 128 256 512; do
     row="| $size |"
     line="$size"
     out=$("$yafrid" simulate --trace "$trace" --workunit "$size" --scheduling queue --providers "$counts" --json)
-    for s in $(grep -o '"simulated_s":[0-9.e+-]*' <<<"$out" | cut -d: -f2); do
+    while read -r s; do
         row+=" $(printf '%.2f' "$s") |"
         line+=" $s"
-    done
+    done < <(grep -o '"simulated_s":[0-9.e+-]*' <<<"$out" | cut -d: -f2)
     echo "$row"
     echo "$line" >> "$work/left.dat"
 done

@@ -3,7 +3,7 @@
 set -euo pipefail
 
 PACKAGES=(
-    build-essential cmake ninja-build pkg-config git clang-format curl python3
+    build-essential cmake ninja-build pkg-config git clang-format curl python3 shellcheck
     libembree-dev libtbb-dev
     libtinygltf-dev nlohmann-json3-dev libstb-dev
     libopenexr-dev libpng-dev

@@ -27,7 +27,7 @@ expect() {
     else
         failed=$((failed + 1))
         echo "FAIL $name (exit $rc), output:"
-        echo "$out" | sed 's/^/    /'
+        while IFS= read -r l; do echo "    $l"; done <<<"$out"
     fi
 }
 

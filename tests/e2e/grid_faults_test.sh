@@ -73,7 +73,7 @@ start_provider A; pa=$provider_pid
 start_provider B; pb=$provider_pid
 id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}")
 check submit_prints_a_project_id test -n "$id"
-check project_completes wait_state "$id" done 120
+check project_completes wait_state "$id" "done" 120
 "$yafrid" fetch "$id" -o "$work/grid.exr" --server "$url" > /dev/null
 check grid_image_equals_direct_render "$yafrid" compare "$work/grid.exr" "$work/direct.exr"
 check status_prints_state_word_and_progress bash -c "'$yafrid' status '$id' --server '$url' | grep -Eq '^done \[#+\] 16/16 work units'"
@@ -90,7 +90,7 @@ if [ -n "$victim" ]; then
     echo "killed provider pid $victim mid-tile"
 fi
 check a_provider_was_killed_mid_tile test -n "$victim"
-check project_completes_after_provider_kill wait_state "$id" done 180
+check project_completes_after_provider_kill wait_state "$id" "done" 180
 "$yafrid" fetch "$id" -o "$work/grid2.exr" --server "$url" > /dev/null
 check image_after_provider_kill_equals_direct "$yafrid" compare "$work/grid2.exr" "$work/direct.exr"
 kill -9 "$pa" "$pb" "$server_pid" 2>/dev/null
@@ -114,7 +114,7 @@ sleep 1
 start_server "$work/data3" "$port" || exit 1
 after=$(curl -s "$url/api/v1/projects/$id" | sed -n 's/.*"units_done":\([0-9]*\).*/\1/p')
 check finished_tiles_survive_the_server_kill test "${after:-0}" -ge "${done_units:-1}"
-check project_completes_after_server_restart wait_state "$id" done 180
+check project_completes_after_server_restart wait_state "$id" "done" 180
 "$yafrid" fetch "$id" -o "$work/grid3.exr" --server "$url" > /dev/null
 check image_after_server_restart_equals_direct "$yafrid" compare "$work/grid3.exr" "$work/direct.exr"
 # No finished tile was rendered again: attempts beyond the first only for units leased at the kill.
@@ -143,7 +143,7 @@ if [ -n "$victim" ]; then
     echo "killed agent pid $victim while it rendered an auctioned task"
 fi
 check an_agent_was_killed_mid_task test -n "$victim"
-check magarro_project_completes_after_agent_kill wait_state "$id" done 180
+check magarro_project_completes_after_agent_kill wait_state "$id" "done" 180
 units_json=$(curl -s "$url/api/v1/projects/$id/units")
 check magarro_ran_an_analysis_unit grep -q '"kind":"analysis"' <<<"$units_json"
 check magarro_tasks_were_auctioned grep -q '"scheduling":"auction"' <<<"$units_json"
@@ -177,7 +177,7 @@ FLL
 start_server "$work/data5" 0 --rules "$work/analyst.fll" || exit 1
 start_provider F --rules "$work/frugal.fll"; pa=$provider_pid
 id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}" --light-samples 4 --partition magarro --optimization very-big)
-check magarro_project_with_own_rules_completes wait_state "$id" done 120
+check magarro_project_with_own_rules_completes wait_state "$id" "done" 120
 units_json=$(curl -s "$url/api/v1/projects/$id/units")
 # Tasks with a blend band, and of them those the agent rendered with 2 light samples.
 read -r banded halved < <(python3 -c '

@@ -15,6 +15,7 @@
 #include <memory>
 #include <mutex>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -309,21 +310,18 @@ TEST(HttpServerTest, IdleConnectionIsClosed) {
 }
 
 // HttpServer Long Poll Tests
-TEST(HttpServerTest, LongPollAnswersFromATimerWhileOthersAreServedOnOneThread) {
+TEST(HttpServerTest, ALongPollParkedOnTheOnlyThreadDoesNotHoldUpOthers) {
     HttpServerOptions options;
     options.threads = 1;
-    std::atomic<bool> waiting{false};
-    HttpServer* server_ptr = nullptr;
+    std::mutex mutex;
+    std::condition_variable cv;
+    std::optional<Respond> parked;
     TestServer t(
         [&](HttpServer& s) {
-            server_ptr = &s;
             s.route("GET", "/wait", [&](HttpRequest&, Respond respond) {
-                auto timer = std::make_shared<boost::asio::steady_timer>(server_ptr->io());
-                timer->expires_after(std::chrono::milliseconds(200));
-                timer->async_wait([timer, respond](const boost::system::error_code&) {
-                    respond(HttpResponse::json(200, "{\"work\":\"later\"}"));
-                });
-                waiting = true;
+                std::lock_guard<std::mutex> lock(mutex);
+                parked = std::move(respond);
+                cv.notify_all();
             });
             s.route("GET", "/ping", [](HttpRequest&, Respond respond) {
                 respond(HttpResponse::json(200, "{\"pong\":true}"));
@@ -331,28 +329,27 @@ TEST(HttpServerTest, LongPollAnswersFromATimerWhileOthersAreServedOnOneThread) {
         },
         options);
 
-    auto t0 = Clock::now();
-    double wait_done = 0;
-    int wait_status = 0;
+    std::atomic<int> wait_status{0};
     std::thread poller([&] {
         HttpClient client(t.url());
         auto r = client.get("/wait");
-        wait_done = seconds_since(t0);
         wait_status = r.ok() ? r->status : -1;
     });
-    while (!waiting) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    {
+        std::unique_lock<std::mutex> lock(mutex);
+        cv.wait(lock, [&] { return parked.has_value(); });
+    }
+    // The only io thread serves others while the long poll waits.
     HttpClient client(t.url());
     for (int i = 0; i < 5; ++i) {
         auto r = client.get("/ping");
         ASSERT_TRUE(r.ok()) << r.error().message;
         EXPECT_EQ(r->status, 200);
     }
-    double pings_done = seconds_since(t0);
+    EXPECT_EQ(wait_status, 0);  // still waiting
+    (*parked)(HttpResponse::json(200, "{\"work\":\"later\"}"));
     poller.join();
     EXPECT_EQ(wait_status, 200);
-    EXPECT_LT(pings_done, 0.15);  // served while the long poll waited
-    EXPECT_GE(wait_done, 0.19);
-    EXPECT_GT(wait_done, pings_done);
 }
 
 TEST(HttpServerTest, TwoHundredWaitingLongPollsOnOneThreadAreAllAnswered) {
@@ -403,15 +400,23 @@ TEST(HttpServerTest, TwoHundredWaitingLongPollsOnOneThreadAreAllAnswered) {
 
 TEST(HttpServerTest, RespondFromAnotherThreadWorks) {
     std::mutex mutex;
+    std::condition_variable cv;
     std::vector<std::thread> threads;
+    int handled = 0;
     TestServer t([&](HttpServer& s) {
         s.route("GET", "/later", [&](HttpRequest& req, Respond respond) {
             std::string id = req.query["id"];
             std::lock_guard<std::mutex> lock(mutex);
-            threads.emplace_back([respond, id] {
-                std::this_thread::sleep_for(std::chrono::milliseconds(20));
+            int n = ++handled;
+            // The thread answers once the handler has done all it does (it may have returned).
+            threads.emplace_back([respond, id, n, &mutex, &cv, &handled] {
+                {
+                    std::unique_lock<std::mutex> l(mutex);
+                    cv.wait(l, [&] { return handled >= n; });
+                }
                 respond(HttpResponse::json(200, "{\"id\":\"" + id + "\"}"));
             });
+            cv.notify_all();
         });
     });
     HttpClient client(t.url());
@@ -443,22 +448,21 @@ TEST(HttpServerTest, RespondTwiceIsHarmless) {
 
 TEST(HttpServerTest, StopWithOpenConnectionsReturnsPromptly) {
     std::mutex mutex;
+    std::condition_variable parked;
     std::vector<Respond> stash;  // outlives the server on purpose
     TestServer t([&](HttpServer& s) {
         s.route("GET", "/wait", [&](HttpRequest&, Respond respond) {
             std::lock_guard<std::mutex> lock(mutex);
             stash.push_back(std::move(respond));
+            parked.notify_all();
         });
     });
     int idle = connect_raw(t.port);
     int polling = connect_raw(t.port);
     send_all(polling, "GET /wait HTTP/1.1\r\nHost: x\r\n\r\n");
-    for (int i = 0; i < 5000; ++i) {
-        {
-            std::lock_guard<std::mutex> lock(mutex);
-            if (!stash.empty()) break;
-        }
-        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    {
+        std::unique_lock<std::mutex> lock(mutex);
+        parked.wait(lock, [&] { return !stash.empty(); });
     }
     auto t0 = Clock::now();
     t.server->stop();
