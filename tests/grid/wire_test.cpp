@@ -1,0 +1,106 @@
+// The wire types' codecs: one per type, strict on what comes in, lossless on the way out.
+#include "grid/wire.h"
+
+#include <gtest/gtest.h>
+
+namespace yafrid {
+namespace {
+
+WorkAssignment assignment() {
+    WorkAssignment w;
+    w.unit_id = 12;
+    w.project_id = "p-1";
+    w.lease = "l";
+    w.manifest_hash = std::string(64, 'a');
+    w.manifest = SceneManifest{"a.obj", {{"a.obj", std::string(64, 'b')}}};
+    w.region = Region{0, 0, 8, 8};
+    return w;
+}
+
+TEST(WireTest, WorkAssignmentRoundTripsWithItsKindAndTuning) {
+    WorkAssignment w = assignment();
+    w.kind = WorkKind::kAnalysis;
+    TaskTuning t;
+    t.level = "big";
+    t.complexity = 0.25;
+    t.band = 3;
+    w.tuning = t;
+    auto back = work_assignment_from_json(to_json(w));
+    ASSERT_TRUE(back.ok()) << back.error().message;
+    EXPECT_EQ(back->kind, WorkKind::kAnalysis);
+    ASSERT_TRUE(back->tuning);
+    EXPECT_EQ(*back->tuning, t);
+}
+
+TEST(WireTest, AnUnknownUnitKindIsRefused) {
+    json j = to_json(assignment());
+    j["kind"] = "photon-map";
+    auto r = work_assignment_from_json(j);
+    ASSERT_FALSE(r.ok());
+    EXPECT_NE(r.error().message.find("kind 'photon-map' is unknown"), std::string::npos);
+    j.erase("kind");
+    EXPECT_FALSE(work_assignment_from_json(j).ok());  // no default guessed
+}
+
+TEST(WireTest, UnitParamsKeepOnlyWhatIsSetAndCheckTheTuning) {
+    UnitParams p;
+    p.light_samples = 2;
+    EXPECT_EQ(to_json(p), json({{"light_samples", 2}}));
+    auto back = unit_params_from_json(to_json(p), "params");
+    ASSERT_TRUE(back.ok());
+    EXPECT_EQ(*back, p);
+    auto bad = unit_params_from_json(json{{"max_depth", 5000}}, "units[3]");
+    ASSERT_FALSE(bad.ok());
+    EXPECT_NE(bad.error().message.find("units[3].max_depth"), std::string::npos);
+    json tuning = {{"tuning",
+                    {{"level", "huge"},
+                     {"complexity", 0.5},
+                     {"size", 0.5},
+                     {"user_light_samples", 1},
+                     {"user_max_depth", 1}}}};
+    bad = unit_params_from_json(tuning, "params");
+    ASSERT_FALSE(bad.ok());
+    EXPECT_NE(bad.error().message.find("params.tuning.level"), std::string::npos);
+    tuning["tuning"]["level"] = "normal";
+    tuning["tuning"]["complexity"] = 1.5;
+    bad = unit_params_from_json(tuning, "params");
+    ASSERT_FALSE(bad.ok());
+    EXPECT_NE(bad.error().message.find("params.tuning.complexity"), std::string::npos);
+}
+
+TEST(WireTest, UsedParamsAndHeartbeatsAreStrict) {
+    EXPECT_TRUE(used_params_from_json(to_json(UsedParams{16, 2, 8, 4}), "used").ok());
+    EXPECT_FALSE(used_params_from_json(json{{"spp", 16}}, "used").ok());  // all are required
+    EXPECT_FALSE(
+        used_params_from_json(json{{"spp", 1.5}, {"light_samples", 1}, {"max_depth", 1}}, "used")
+            .ok());
+    auto h = heartbeat_from_json(json{{"speed", 2.5}, {"unit_id", 7}, {"lease", "x"}});
+    ASSERT_TRUE(h.ok());
+    EXPECT_EQ(h->unit_id, std::optional<int64_t>(7));
+    EXPECT_FALSE(heartbeat_from_json(json{{"lease", "x"}}).ok());  // a lease without its unit
+    EXPECT_FALSE(heartbeat_from_json(json::array()).ok());
+}
+
+TEST(WireTest, CallForProposalsRoundTrips) {
+    CallForProposals c;
+    c.round = 3;
+    c.deadline_ms = 1000;
+    c.window_ms = 250;
+    OfferedTask t{41, "p-1", 2.5, 64, {}};
+    t.params.light_samples = 1;
+    c.tasks = {t};
+    c.awards = {40};
+    auto back = call_for_proposals_from_json(to_json(c));
+    ASSERT_TRUE(back.ok()) << back.error().message;
+    EXPECT_EQ(back->round, 3);
+    ASSERT_EQ(back->tasks.size(), 1u);
+    EXPECT_EQ(back->tasks[0].unit_id, 41);
+    EXPECT_EQ(back->tasks[0].params, t.params);
+    EXPECT_EQ(back->awards, std::vector<int64_t>{40});
+    json j = to_json(c);
+    j["tasks"][0]["work"] = -1;
+    EXPECT_FALSE(call_for_proposals_from_json(j).ok());
+}
+
+}  // namespace
+}  // namespace yafrid
