@@ -31,6 +31,9 @@ if(YAFRID_SANITIZE STREQUAL "address")
 elseif(YAFRID_SANITIZE STREQUAL "thread")
     add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
     add_link_options(-fsanitize=thread)
+    # Boost.Asio orders handler memory with std::atomic_thread_fence, which TSan does not model;
+    # without the fences the io_context's queue is ordered by its mutex, which TSan sees.
+    add_compile_definitions(BOOST_ASIO_DISABLE_FENCED_BLOCK)
 elseif(NOT YAFRID_SANITIZE STREQUAL "")
     message(FATAL_ERROR "YAFRID_SANITIZE must be address, thread or empty")
 endif()

@@ -8,7 +8,10 @@ cd "$(dirname "$0")/.."
 BUILD_DIR=${BUILD_DIR:-build}
 args=(-DCMAKE_BUILD_TYPE=Release "-DYAFRID_SANITIZE=${YAFRID_SANITIZE:-}")
 if [ "${CI:-}" = true ]; then args+=(-DYAFRID_WERROR=ON); fi
-if [ -n "${YAFRID_SANITIZE:-}" ]; then args+=(-DYAFRID_BUILD_BENCH=OFF); fi
+# Sanitizer builds: -O1 (quicker to compile than -O3, tests still quick), no benches.
+if [ -n "${YAFRID_SANITIZE:-}" ]; then
+    args+=(-DYAFRID_BUILD_BENCH=OFF "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -DNDEBUG")
+fi
 # ThreadSanitizer cannot see into oneTBB and Embree, the renderer's threads: their tests stay out.
 if [ "${YAFRID_SANITIZE:-}" = thread ]; then
     args+=("-DYAFRID_TEST_FOLDERS=util;core;optimize;grid;server;provider;sim")

@@ -101,26 +101,10 @@ class Simulation {
     }
 
     Result<SimResult> run() {
-        // A project the Distributor can hand out: a manifest in the pool, default settings.
-        SceneManifest scene{"sim.obj", {{"sim.obj", sha256_hex("")}}};
-        auto manifest = pool_.put(to_json(scene).dump());
+        SimProject project = sim_project(tasks_, options_.auction);
+        auto manifest = pool_.put(project.manifest);
         if (!manifest.ok()) return manifest.error();
-        ProjectRecord project;
-        project.id = "sim";
-        project.name = "simulation";
-        project.manifest_hash = *manifest;
-        project.settings_json = to_json(ProjectSettings{}).dump();
-        std::vector<UnitRecord> units;
-        for (const SimTask& t : tasks_) {
-            UnitRecord u;
-            u.frame = t.frame;
-            u.core = t.core;
-            u.region = t.region;
-            u.scheduling = options_.auction ? Scheduling::kAuction : Scheduling::kQueue;
-            u.work = t.estimated_work > 0 ? t.estimated_work : t.work;
-            units.push_back(u);
-        }
-        YAFRID_TRY(distributor_.add_project(project, units));
+        YAFRID_TRY(distributor_.add_project(project.record, project.units));
         auto stored = store_.list_units("sim");
         if (!stored.ok()) return stored.error();
         for (size_t i = 0; i < stored->size(); ++i) {
@@ -404,6 +388,26 @@ double median(std::vector<double> v) {
 }
 
 }  // namespace
+
+SimProject sim_project(const std::vector<SimTask>& tasks, bool auction) {
+    SimProject p;
+    // A project the Distributor can hand out: a manifest (to put in the pool), default settings.
+    p.manifest = to_json(SceneManifest{"sim.obj", {{"sim.obj", sha256_hex("")}}}).dump();
+    p.record.id = "sim";
+    p.record.name = "simulation";
+    p.record.manifest_hash = sha256_hex(p.manifest);
+    p.record.settings_json = to_json(ProjectSettings{}).dump();
+    for (const SimTask& t : tasks) {
+        UnitRecord u;
+        u.frame = t.frame;
+        u.core = t.core;
+        u.region = t.region;
+        u.scheduling = auction ? Scheduling::kAuction : Scheduling::kQueue;
+        u.work = t.estimated_work > 0 ? t.estimated_work : t.work;
+        p.units.push_back(u);
+    }
+    return p;
+}
 
 Result<SimResult> simulate(const std::vector<SimTask>& tasks,
                            const std::vector<SimProvider>& providers, const SimOptions& options) {

@@ -11,6 +11,7 @@
 #include "grid/wire.h"
 #include "optimize/importance_map.h"
 #include "server/sched/blackboard.h"
+#include "server/store/store.h"
 #include "util/error.h"
 
 namespace yafrid {
@@ -83,6 +84,15 @@ struct SimResult {
     std::vector<SimDecision> decisions;  // every lease, in order
     std::vector<SimAction> actions;      // with SimOptions::record_actions
 };
+
+// The project a simulation runs: its record, its units and the scene manifest (pool bytes) the
+// Distributor hands out with each unit.
+struct SimProject {
+    ProjectRecord record;
+    std::vector<UnitRecord> units;
+    std::string manifest;
+};
+SimProject sim_project(const std::vector<SimTask>& tasks, bool auction);
 
 // Simulates one project of `tasks` (all frames) on `providers`. Errors: an empty input, or a
 // project that cannot finish (every provider failed or left with work left).

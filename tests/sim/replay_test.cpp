@@ -46,28 +46,12 @@ class Replay {
     // The same project as the simulator's, with the same units (the Distributor's own call: the
     // decisions under test are the providers' requests, made over HTTP).
     Status submit(const std::vector<SimTask>& tasks, bool auction) {
+        SimProject project = sim_project(tasks, auction);
         HttpClient c(url_);
-        SceneManifest scene{"sim.obj", {{"sim.obj", sha256_hex("")}}};
-        std::string manifest = to_json(scene).dump();
-        auto up = c.request("PUT", "/api/v1/blobs/" + sha256_hex(manifest), manifest,
-                            "application/octet-stream");
+        auto up = c.request("PUT", "/api/v1/blobs/" + project.record.manifest_hash,
+                            project.manifest, "application/octet-stream");
         if (!up.ok()) return up.error();
-        ProjectRecord project;
-        project.id = "sim";
-        project.name = "replay";
-        project.manifest_hash = sha256_hex(manifest);
-        project.settings_json = to_json(ProjectSettings{}).dump();
-        std::vector<UnitRecord> units;
-        for (const SimTask& t : tasks) {
-            UnitRecord u;
-            u.frame = t.frame;
-            u.core = t.core;
-            u.region = t.region;
-            u.scheduling = auction ? Scheduling::kAuction : Scheduling::kQueue;
-            u.work = t.estimated_work > 0 ? t.estimated_work : t.work;
-            units.push_back(u);
-        }
-        return server_->distributor().add_project(project, units);
+        return server_->distributor().add_project(project.record, project.units);
     }
 
     Status run(const std::vector<SimAction>& actions) {
