@@ -43,7 +43,7 @@ SchedulerOptions scheduler_options(const DistributorSettings& s);
 
 // A task of a client's own plan (MAgArRO's partition made by the client): its core, the region it
 // renders (core plus blend band) and, if given, its own light samples and depth.
-struct PlannedTask {
+struct ClientTask {
     Region core, region;
     std::optional<int> light_samples, max_depth;
 };
@@ -52,7 +52,7 @@ struct ProjectRequest {
     std::string name;  // empty: the scene's entry file
     SceneManifest scene;
     ProjectSettings settings;
-    std::vector<PlannedTask> plan;  // empty: the Distributor cuts the frame
+    std::vector<ClientTask> plan;  // empty: the Distributor cuts the frame
 };
 
 // A project with its units and results, as the clients see it.

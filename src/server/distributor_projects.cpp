@@ -50,7 +50,7 @@ std::vector<UnitRecord> make_units(const std::string& project_id, const ProjectS
 // the plan applies to every frame of the project.
 Result<std::vector<UnitRecord>> units_from_plan(const std::string& project_id,
                                                 const ProjectSettings& s,
-                                                const std::vector<PlannedTask>& plan) {
+                                                const std::vector<ClientTask>& plan) {
     if (plan.size() > 100000)
         return make_error(ErrorCode::kInvalidArgument, "units: expected 1 to 100000 tasks");
     std::vector<uint8_t> covered(size_t(s.width) * s.height, 0);

@@ -32,7 +32,7 @@ struct Event {
     bool operator>(const Event& o) const { return t != o.t ? t > o.t : seq > o.seq; }
 };
 
-struct ProviderState {
+struct VirtualProvider {
     SimProvider spec;
     std::string id;  // the Identifier's
     bool joined = false, alive = true, leaving = false, left = false;
@@ -90,7 +90,7 @@ class Simulation {
           store_(store),
           pool_(pool) {
         for (const SimProvider& p : providers) {
-            ProviderState s;
+            VirtualProvider s;
             s.spec = p;
             s.scene_loaded = p.has_scene;
             s.bids.set_speed(p.speed);
@@ -140,12 +140,12 @@ class Simulation {
         }
         result_.makespan_s = last_result_ - first_lease_;
         result_.finished_s = last_result_;
-        for (const ProviderState& p : providers_) result_.providers.push_back(p.result);
+        for (const VirtualProvider& p : providers_) result_.providers.push_back(p.result);
         return result_;
     }
 
   private:
-    void record(SimAction::Kind kind, const ProviderState* p, int64_t unit = 0, double x = 0) {
+    void record(SimAction::Kind kind, const VirtualProvider* p, int64_t unit = 0, double x = 0) {
         if (!options_.record_actions) return;
         SimAction a;
         a.kind = kind;
@@ -167,15 +167,15 @@ class Simulation {
     }
 
     bool anyone_can_work() const {
-        for (const ProviderState& p : providers_)
+        for (const VirtualProvider& p : providers_)
             if (p.alive && !p.left && (!p.joined || !p.leaving || p.unit)) return true;
         return false;
     }
 
-    bool active(const ProviderState& p) const { return p.alive && !p.left && p.joined; }
+    bool active(const VirtualProvider& p) const { return p.alive && !p.left && p.joined; }
 
     Status handle(const Event& e) {
-        ProviderState* p = e.provider >= 0 ? &providers_[size_t(e.provider)] : nullptr;
+        VirtualProvider* p = e.provider >= 0 ? &providers_[size_t(e.provider)] : nullptr;
         switch (e.type) {
             case EventType::kJoin: {
                 record(SimAction::kRegister, p, 0, p->spec.speed);
@@ -250,7 +250,7 @@ class Simulation {
                 break;
             }
             case EventType::kHeartbeat: {
-                for (ProviderState& q : providers_) {
+                for (VirtualProvider& q : providers_) {
                     if (!active(q)) continue;
                     // Heartbeats: leases of live providers are renewed, agents stay subscribed.
                     Heartbeat beat;
@@ -284,7 +284,7 @@ class Simulation {
         distributor_.request_work(
             providers_[size_t(index)].id, int64_t(options_.poll_seconds) * 1000,
             [this, index, asked](Result<std::optional<WorkAssignment>> work) {
-                ProviderState& p = providers_[size_t(index)];
+                VirtualProvider& p = providers_[size_t(index)];
                 if (!active(p)) return;  // killed: the lease runs out
                 if (!work.ok() || !work->has_value()) {
                     // Nothing (or an error): it asks again, as the provider does; an answer that
@@ -297,7 +297,7 @@ class Simulation {
             });
     }
 
-    void start(ProviderState& p, int index, const WorkAssignment& w) {
+    void start(VirtualProvider& p, int index, const WorkAssignment& w) {
         p.unit = w.unit_id;
         p.lease = w.lease;
         p.render_token = ++next_render_;
@@ -338,7 +338,7 @@ class Simulation {
     }
 
     // What the agent still has to do: the rest of its current task and the tasks it has won.
-    double backlog(const ProviderState& p) {
+    double backlog(const VirtualProvider& p) {
         double ready = 0;
         if (p.unit)
             ready += std::max(0.0, p.bids.seconds(estimate_of_[p.unit]) - (now_ - p.start_t));
@@ -347,7 +347,7 @@ class Simulation {
         return ready;
     }
 
-    Status leave(ProviderState& p) {
+    Status leave(VirtualProvider& p) {
         p.left = true;
         record(SimAction::kLeave, &p);
         auto left = distributor_.leave(p.id);
@@ -362,7 +362,7 @@ class Simulation {
     Distributor distributor_;
     Store& store_;
     Pool& pool_;
-    std::vector<ProviderState> providers_;
+    std::vector<VirtualProvider> providers_;
     std::priority_queue<Event, std::vector<Event>, std::greater<Event>> events_;
     std::set<int64_t> timers_;                   // ticks asked for, not run yet
     std::set<int64_t> rounds_bid_;               // auctions some agent bid in

@@ -179,7 +179,7 @@ Result<ProjectRequest> project_request_from_json(const json& j) {
         if (!t.is_object() || !t.contains("core"))
             return make_error(ErrorCode::kInvalidArgument, "{}: expected {{\"core\", \"region\"}}",
                               where);
-        PlannedTask task;
+        ClientTask task;
         auto core = region_from_json(t["core"], where + ".core");
         if (!core.ok()) return core.error();
         auto region =
