@@ -11,11 +11,24 @@ ctest --test-dir build --output-on-failure --parallel "$(nproc)" --timeout 600
 ./scripts/check-shell.sh
 [ "${YAFRID_SANITIZERS:-1}" = 0 ] && exit 0
 sanitizers=$PWD/tests/sanitizers
-# Leaks are errors too; the symbolizer names the lines of a report.
-export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1"
-export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
-export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$sanitizers/tsan.supp"
+# Reports go to files as well, so that one from a process a test started (a provider, a server)
+# fails the run even when the test itself did not notice.
+reports=$(mktemp -d)
+trap 'rm -rf "$reports"' EXIT
+export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:log_path=$reports/asan"
+export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:log_path=$reports/ubsan"
+export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$sanitizers/tsan.supp:log_path=$reports/tsan"
+no_reports() {
+    if compgen -G "$reports/*" > /dev/null; then
+        echo "sanitizer reports:" >&2
+        cat "$reports"/* >&2
+        exit 1
+    fi
+    echo "$1: no sanitizer reports"
+}
 BUILD_DIR=build-asan YAFRID_SANITIZE=address ./scripts/build.sh
 ctest --test-dir build-asan --output-on-failure --parallel "$(nproc)" --timeout 900
+no_reports "AddressSanitizer + UndefinedBehaviorSanitizer"
 BUILD_DIR=build-tsan YAFRID_SANITIZE=thread ./scripts/build.sh
 ctest --test-dir build-tsan --output-on-failure --parallel "$(nproc)" --timeout 900
+no_reports ThreadSanitizer
