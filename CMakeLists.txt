@@ -115,6 +115,21 @@ if(YAFRID_BUILD_TESTS)
         CACHE STRING "Test folders to build")
     foreach(folder ${YAFRID_TEST_FOLDERS})
         file(GLOB _tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/${folder}/*_test.cpp)
+        # Tests that compare measured CPU times run alone (RUN_SERIAL): a test beside them on
+        # the other core moves their timings (the importance map's Spearman fell to 0.788 once).
+        set(_timed ${_tests})
+        list(FILTER _timed INCLUDE REGEX "/importance_test\\.cpp$")
+        list(FILTER _tests EXCLUDE REGEX "/importance_test\\.cpp$")
+        if(_timed)
+            add_executable(${folder}_timed_test ${_timed})
+            target_link_libraries(${folder}_timed_test PRIVATE yafrid_${folder} GTest::gtest
+                                                              GTest::gtest_main)
+            target_compile_definitions(${folder}_timed_test PRIVATE
+                YAFRID_EXAMPLES_DIR="${YAFRID_EXAMPLES_DIR}")
+            add_dependencies(${folder}_timed_test examples)
+            gtest_discover_tests(${folder}_timed_test DISCOVERY_TIMEOUT 60
+                                 PROPERTIES LABELS ${folder} RUN_SERIAL TRUE)
+        endif()
         if(_tests)
             add_executable(${folder}_test ${_tests})
             target_link_libraries(${folder}_test PRIVATE yafrid_${folder} GTest::gtest GTest::gtest_main)

@@ -59,29 +59,45 @@ void check_scene(const std::string& path) {
     pre.height = H / scale;
     pre.spp = 4;
     pre.threads = 1;
+    // Each pixel's cost is the least of three pre-renders, as each tile's time below is the least
+    // of three renders: anything else the machine does (or a timer interrupt landing on a pixel)
+    // only ever adds time.
     Image map;
-    ASSERT_TRUE((*renderer)->render(pre, {}, nullptr, {}, nullptr, &map).ok());
+    for (int run = 0; run < 3; ++run) {
+        Image one;
+        ASSERT_TRUE((*renderer)->render(pre, {}, nullptr, {}, nullptr, &one).ok());
+        if (run == 0) {
+            map = one;
+            continue;
+        }
+        for (int y = 0; y < map.height(); ++y)
+            for (int x = 0; x < map.width(); ++x)
+                map.at(x, y).x = std::min(map.at(x, y).x, one.at(x, y).x);
+    }
     RenderSettings s;
     s.width = W;
     s.height = H;
     s.spp = 16;
     s.threads = 1;
-    std::vector<double> predicted, measured;
+    std::vector<double> predicted;
+    std::vector<Region> tiles;
     for (int y = 0; y < H; y += tile) {
         for (int x = 0; x < W; x += tile) {
             double cost = 0;
             for (int my = y / scale; my < (y + tile) / scale; ++my)
                 for (int mx = x / scale; mx < (x + tile) / scale; ++mx) cost += map.at(mx, my).x;
-            // The tile's time is the least of three renders: other work on the machine (a test
-            // running beside this one) only ever adds to it.
-            double best = 1e300;
-            for (int run = 0; run < 3; ++run) {
-                double t0 = process_cpu_seconds();
-                ASSERT_TRUE((*renderer)->render(s, Region{x, y, x + tile, y + tile}).ok());
-                best = std::min(best, process_cpu_seconds() - t0);
-            }
-            measured.push_back(best);
             predicted.push_back(cost);
+            tiles.push_back(Region{x, y, x + tile, y + tile});
+        }
+    }
+    // Each tile's time is the least of three renders, made in three passes over all the tiles,
+    // so that a pause of the machine lands on different tiles each pass.
+    std::vector<double> measured(tiles.size(), 1e300);
+    for (int run = 0; run < 3; ++run) {
+        for (size_t i = 0; i < tiles.size(); ++i) {
+            double t0 = process_cpu_seconds();
+            ASSERT_TRUE((*renderer)->render(s, tiles[i]).ok());
+            measured[i] = std::min(measured[i], process_cpu_seconds() - t0);
         }
     }
     double rho = spearman(predicted, measured);
