@@ -76,7 +76,14 @@ class Agent : public UnitRenderer {
         mo.max_units = o_.max_units;
         mo.speed = speed_;
         ProviderMachine machine(
-            port_, *this, mo, stop_, [this](int ms) { nap(stop_, ms); },
+            port_, *this, mo, stop_,
+            [this](int ms, bool wake_on_stop) {
+                if (wake_on_stop) {
+                    nap(stop_, ms);
+                } else {
+                    std::this_thread::sleep_for(std::chrono::milliseconds(ms));
+                }
+            },
             [] {
                 return std::chrono::duration_cast<std::chrono::milliseconds>(
                            std::chrono::steady_clock::now().time_since_epoch())

@@ -7,8 +7,11 @@ namespace yafrid {
 
 HttpGridPort::HttpGridPort(const std::string& server, int poll_seconds,
                            const std::atomic<bool>& stop)
-    : server_(server), client_(server, std::max(120, poll_seconds + 30)), hb_client_(server, 10) {
-    client_.set_abort_flag(&stop);
+    : server_(server),
+      poll_client_(server, std::max(120, poll_seconds + 30)),
+      client_(server, 120),
+      hb_client_(server, 10) {
+    poll_client_.set_abort_flag(&stop);
 }
 
 std::pair<std::string, std::string> HttpGridPort::identity() const {
@@ -52,7 +55,7 @@ Result<std::pair<PortReply, std::optional<GridPort::Registered>>> HttpGridPort::
 }
 
 Result<std::pair<PortReply, std::optional<WorkAssignment>>> HttpGridPort::request_work(int wait_s) {
-    auto reply = call(client_, "POST",
+    auto reply = call(poll_client_, "POST",
                       fmt::format("/api/v1/providers/{}/work?wait={}", identity().first, wait_s),
                       "{}", "application/json");
     if (!reply.ok()) return reply.error();

@@ -37,10 +37,11 @@ class HttpGridPort : public GridPort {
     std::string server_;
     mutable std::mutex identity_mutex_;
     std::string id_, token_;
-    HttpClient client_;      // the machine's thread
-    std::string last_body_;  // of the last call() on client_
-    std::mutex hb_mutex_;    // guards hb_client_
-    HttpClient hb_client_;   // heartbeats, while the machine's thread renders
+    HttpClient poll_client_;  // the long polls for work, which a stop aborts
+    HttpClient client_;       // uploads, failure reports, leaving: they go on after a stop
+    std::string last_body_;   // of the last call() on client_
+    std::mutex hb_mutex_;     // guards hb_client_
+    HttpClient hb_client_;    // heartbeats, while the machine's thread renders
 };
 
 }  // namespace yafrid

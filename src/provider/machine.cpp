@@ -66,13 +66,13 @@ ProviderState ProviderMachine::step() {
             next = reporting_failure();
             break;
         case ProviderState::kBackingOff:
-            nap_(backoff_ms_);
+            nap_(backoff_ms_, retry_ != ProviderState::kUploading);
             backoff_ms_ = std::min(backoff_ms_ * 2, o_.max_backoff_ms);
             next = retry_;
             break;
         case ProviderState::kLeaving: {
             auto bye = port_.leave();  // once: the server hands our leases back anyway
-            if (!bye.ok()) spdlog::warn("leaving: {}", bye.error().message);
+            if (!bye.ok()) spdlog::info("leaving: {}", bye.error().message);  // leases expire
             next = ProviderState::kStopped;
             break;
         }
@@ -128,7 +128,7 @@ ProviderState ProviderMachine::idle() {
     }
     if (reply.status == 204) {
         // A server that does not hold long polls (--poll-seconds 0) answers at once.
-        if (clock_() - asked < 100) nap_(500);
+        if (clock_() - asked < 100) nap_(500, true);
         return ProviderState::kIdle;
     }
     if (reply.status == 403 || reply.status == 404) {
@@ -137,7 +137,7 @@ ProviderState ProviderMachine::idle() {
         return ProviderState::kRegistering;
     }
     spdlog::warn("asking for work: HTTP {}: {}", reply.status, reply.message);
-    nap_(1000);
+    nap_(1000, true);
     return ProviderState::kIdle;
 }
 

@@ -85,8 +85,10 @@ struct MachineOptions {
 
 class ProviderMachine {
   public:
-    using Nap = std::function<void(int ms)>;  // sleeps (waking early on stop)
-    using Clock = std::function<int64_t()>;   // milliseconds
+    // Sleeps `ms`; when wake_on_stop, it returns early once stop is set (a finished tile's upload
+    // keeps its back-off after a stop).
+    using Nap = std::function<void(int ms, bool wake_on_stop)>;
+    using Clock = std::function<int64_t()>;  // milliseconds
     ProviderMachine(GridPort& port, UnitRenderer& renderer, MachineOptions options,
                     const std::atomic<bool>& stop, Nap nap, Clock clock);
 

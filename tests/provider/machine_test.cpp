@@ -115,7 +115,11 @@ class MachineTest : public ::testing::Test {
         o.max_units = max_units;
         o.heartbeat_ms = 1;
         auto m = std::make_unique<ProviderMachine>(
-            server_, renderer_, o, stop_, [this](int ms) { naps_.push_back(ms); },
+            server_, renderer_, o, stop_,
+            [this](int ms, bool wake_on_stop) {
+                naps_.push_back(ms);
+                if (!wake_on_stop) sleeps_through_stop_.push_back(ms);
+            },
             [] { return int64_t(0); });
         return m;
     }
@@ -130,6 +134,7 @@ class MachineTest : public ::testing::Test {
     FakeRenderer renderer_;
     std::atomic<bool> stop_{false};
     std::vector<int> naps_;
+    std::vector<int> sleeps_through_stop_;  // back-offs a stop does not cut short
 };
 
 TEST_F(MachineTest, RegistersRendersUploadsAndLeavesAfterItsUnits) {
@@ -162,6 +167,7 @@ TEST_F(MachineTest, LostConnectionMidUploadKeepsTheTileAndRetriesWithBackoff) {
     ASSERT_EQ(server_.uploads.size(), 4u);
     for (const auto& up : server_.uploads) EXPECT_EQ(up.second, server_.uploads[0].second);
     EXPECT_EQ(naps_, (std::vector<int>{250, 500, 1000}));  // doubling back-off
+    EXPECT_EQ(sleeps_through_stop_, naps_);  // a finished tile's retries wait even after a stop
     EXPECT_EQ(m->units_done(), 1);
     EXPECT_EQ(renderer_.renders, 1);  // never rendered again
 }
@@ -272,6 +278,20 @@ TEST_F(MachineTest, AStopFinishesTheUnitInHandThenLeaves) {
     stop_ = true;
     EXPECT_EQ(m->run(), 0);
     ASSERT_EQ(server_.uploads.size(), 1u);  // the unit in hand, not the next one
+    EXPECT_EQ(server_.leaves, 1);
+}
+
+TEST_F(MachineTest, AFinishedTileIsStillUploadedWhenTheServerIsBackAfterAStop) {
+    server_.units = {unit(3)};
+    server_.work_answers = {PortReply{200, ""}};
+    server_.upload_answers = {Error(ErrorCode::kIo, "refused"), Error(ErrorCode::kIo, "refused"),
+                              PortReply{200, ""}};
+    auto m = machine();
+    ASSERT_TRUE(run_until(*m, ProviderState::kRendering));
+    stop_ = true;  // asked to stop while the tile renders
+    EXPECT_EQ(m->run(), 0);
+    EXPECT_EQ(m->units_done(), 1);
+    EXPECT_EQ(sleeps_through_stop_, (std::vector<int>{250, 500}));  // real waits, not cut short
     EXPECT_EQ(server_.leaves, 1);
 }
 
