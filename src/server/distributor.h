@@ -171,6 +171,8 @@ class Distributor {
 
   private:
     struct Waiter;
+    Result<ProjectRecord> find_project(const std::string& id);
+    Result<ProjectStatus> status_of(ProjectRecord project);  // with its units and results
     Result<WorkAssignment> assignment_for(const UnitRecord& unit);
     Result<std::optional<WorkAssignment>> try_lease(const std::string& provider_id);
     bool offer_work(const std::shared_ptr<Waiter>& w);

@@ -160,7 +160,7 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
     }
     YAFRID_TRY(add_project(p, units));
     spdlog::info("project {} '{}': {} work units", p.id, p.name, units.size());
-    return project(p.id);
+    return status_of(std::move(p));
 }
 
 Status Distributor::add_project(const ProjectRecord& project,
@@ -170,43 +170,50 @@ Status Distributor::add_project(const ProjectRecord& project,
     return {};
 }
 
-Result<ProjectStatus> Distributor::project(const std::string& id) {
+Result<ProjectRecord> Distributor::find_project(const std::string& id) {
     auto p = context_.store.get_project(id);
     if (!p.ok()) return p.error();
     if (!p->has_value()) return make_error(ErrorCode::kNotFound, "no project '{}'", id);
+    return std::move(**p);
+}
+
+Result<ProjectStatus> Distributor::status_of(ProjectRecord project) {
     ProjectStatus status;
-    status.project = std::move(**p);
-    auto units = context_.store.list_units(id);
+    auto units = context_.store.list_units(project.id);
     if (!units.ok()) return units.error();
-    auto results = context_.store.frame_results(id);
+    auto results = context_.store.frame_results(project.id);
     if (!results.ok()) return results.error();
+    status.project = std::move(project);
     status.units = std::move(units.value());
     status.results = std::move(results.value());
     status.now_ms = now();
     return status;
 }
 
+Result<ProjectStatus> Distributor::project(const std::string& id) {
+    auto p = find_project(id);
+    if (!p.ok()) return p.error();
+    return status_of(std::move(p.value()));
+}
+
 Result<std::vector<ProjectStatus>> Distributor::list_projects() {
     auto ps = context_.store.list_projects();
     if (!ps.ok()) return ps.error();
     std::vector<ProjectStatus> out;
-    for (const ProjectRecord& p : *ps) {
-        auto s = project(p.id);
-        if (s.ok()) {
-            out.push_back(std::move(s.value()));
-        } else if (s.error().code != ErrorCode::kNotFound) {  // deleted meanwhile: not listed
-            return s.error();
-        }
+    for (ProjectRecord& p : *ps) {
+        auto s = status_of(std::move(p));
+        if (!s.ok()) return s.error();
+        out.push_back(std::move(s.value()));
     }
     return out;
 }
 
 Status Distributor::cancel(const std::string& id) {
-    auto p = project(id);
+    auto p = find_project(id);
     if (!p.ok()) return p.error();
-    if (is_final(p->project.state))
+    if (is_final(p->state))
         return make_error(ErrorCode::kConflict, "project {} is already {}", id,
-                          project_state_name(p->project.state));
+                          project_state_name(p->state));
     auto c = context_.store.cancel_project(id, now());
     if (!c.ok()) return c.error();
     on_units_changed();  // its auctioned tasks leave the board
@@ -214,9 +221,9 @@ Status Distributor::cancel(const std::string& id) {
 }
 
 Status Distributor::remove(const std::string& id) {
-    auto p = project(id);
+    auto p = find_project(id);
     if (!p.ok()) return p.error();
-    if (!is_final(p->project.state)) {
+    if (!is_final(p->state)) {
         auto c = context_.store.cancel_project(id, now());
         if (!c.ok()) return c.error();
     }
@@ -230,13 +237,15 @@ Result<Blob> Distributor::result(const std::string& id, std::optional<int> frame
                                  const std::string& format) {
     if (format != "png" && format != "exr")
         return make_error(ErrorCode::kInvalidArgument, "format: png or exr");
-    auto p = project(id);
+    auto p = find_project(id);
     if (!p.ok()) return p.error();
-    if (p->project.state != ProjectState::kDone)
+    if (p->state != ProjectState::kDone)
         return make_error(ErrorCode::kConflict, "project {} is {}, not done", id,
-                          project_state_name(p->project.state));
-    int wanted = frame.value_or(p->results.empty() ? 0 : p->results.front().frame);
-    for (const FrameResult& r : p->results) {
+                          project_state_name(p->state));
+    auto results = context_.store.frame_results(id);
+    if (!results.ok()) return results.error();
+    int wanted = frame.value_or(results->empty() ? 0 : results->front().frame);
+    for (const FrameResult& r : *results) {
         if (r.frame != wanted) continue;
         auto data = context_.pool.get(format == "png" ? r.png_hash : r.exr_hash);
         if (!data.ok()) return data.error();
