@@ -4,27 +4,11 @@
 #include <cmath>
 #include <cstring>
 
+#include "grid/field_reader.h"
+
 namespace yafrid {
 
 namespace {
-
-// Reads an optional integer field within [lo, hi].
-template <typename T>
-Status read_int(const json& j, const char* name, T* out, long long lo, long long hi,
-                const std::string& where) {
-    if (!j.contains(name)) return {};
-    const json& v = j.at(name);
-    if (!v.is_number_integer()) {
-        return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected an integer", where, name);
-    }
-    long long x = v.get<long long>();
-    if (x < lo || x > hi) {
-        return make_error(ErrorCode::kInvalidArgument, "{}.{}: must be between {} and {} (got {})",
-                          where, name, lo, hi, x);
-    }
-    *out = static_cast<T>(x);
-    return {};
-}
 
 bool safe_relative_path(const std::string& p) {
     if (p.empty() || p.front() == '/' || p.find('\\') != std::string::npos ||
@@ -90,17 +74,18 @@ Result<ProjectSettings> project_settings_from_json(const json& j) {
     if (!j.is_object())
         return make_error(ErrorCode::kInvalidArgument, "settings: expected an object");
     ProjectSettings s;
-    YAFRID_TRY(read_int(j, "width", &s.width, 1, 16384, where));
-    YAFRID_TRY(read_int(j, "height", &s.height, 1, 16384, where));
-    YAFRID_TRY(read_int(j, "spp", &s.spp, 1, 1 << 20, where));
-    YAFRID_TRY(read_int(j, "light_samples", &s.light_samples, 0, 1024, where));
-    YAFRID_TRY(read_int(j, "max_depth", &s.max_depth, 0, 1024, where));
-    YAFRID_TRY(read_int(j, "seed", &s.seed, 0, 0xffffffffLL, where));
-    YAFRID_TRY(read_int(j, "frame_first", &s.frame_first, 0, 1 << 24, where));
-    YAFRID_TRY(read_int(j, "frame_last", &s.frame_last, 0, 1 << 24, where));
-    YAFRID_TRY(read_int(j, "workunit", &s.workunit, 0, 16384, where));
-    YAFRID_TRY(read_int(j, "overlap", &s.overlap, 0, 1024, where));
-    YAFRID_TRY(read_int(j, "priority", &s.priority, -1000000, 1000000, where));
+    FieldReader r(j, where);
+    YAFRID_TRY(r.integer("width", &s.width, 1, 16384, false));
+    YAFRID_TRY(r.integer("height", &s.height, 1, 16384, false));
+    YAFRID_TRY(r.integer("spp", &s.spp, 1, 1 << 20, false));
+    YAFRID_TRY(r.integer("light_samples", &s.light_samples, 0, 1024, false));
+    YAFRID_TRY(r.integer("max_depth", &s.max_depth, 0, 1024, false));
+    YAFRID_TRY(r.integer("seed", &s.seed, 0, 0xffffffffLL, false));
+    YAFRID_TRY(r.integer("frame_first", &s.frame_first, 0, 1 << 24, false));
+    YAFRID_TRY(r.integer("frame_last", &s.frame_last, 0, 1 << 24, false));
+    YAFRID_TRY(r.integer("workunit", &s.workunit, 0, 16384, false));
+    YAFRID_TRY(r.integer("overlap", &s.overlap, 0, 1024, false));
+    YAFRID_TRY(r.integer("priority", &s.priority, -1000000, 1000000, false));
     if (j.contains("fps")) {
         if (!j["fps"].is_number() || !(j["fps"].get<double>() > 0)) {
             return make_error(ErrorCode::kInvalidArgument,
@@ -110,7 +95,7 @@ Result<ProjectSettings> project_settings_from_json(const json& j) {
     }
     YAFRID_TRY(read_seconds(j, "predicted_cpu_seconds", &s.predicted_cpu_seconds));
     YAFRID_TRY(read_seconds(j, "predicted_wall_seconds", &s.predicted_wall_seconds));
-    YAFRID_TRY(read_int(j, "predicted_providers", &s.predicted_providers, 0, 1 << 24, where));
+    YAFRID_TRY(r.integer("predicted_providers", &s.predicted_providers, 0, 1 << 24, false));
     if (j.contains("partition")) {
         if (!j["partition"].is_string() ||
             (j["partition"] != "uniform" && j["partition"] != "magarro")) {
@@ -208,72 +193,6 @@ Result<Region> region_from_json(const json& j, const std::string& where) {
 
 namespace {
 
-// Reads the fields of one JSON object strictly: wrong types, out-of-range or non-finite numbers
-// are errors that name the field as `where.name`.
-class FieldReader {
-  public:
-    FieldReader(const json& j, std::string where) : j_(j), where_(std::move(where)) {}
-    Status object() const {
-        if (!j_.is_object())
-            return make_error(ErrorCode::kInvalidArgument, "{}: expected an object", where_);
-        return {};
-    }
-    bool has(const char* name) const { return j_.is_object() && j_.contains(name); }
-    template <typename T>
-    Status integer(const char* name, T* out, long long lo, long long hi, bool required) const {
-        if (!has(name)) return missing(name, required);
-        const json& v = j_.at(name);
-        if (!v.is_number_integer())
-            return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected an integer", where_,
-                              name);
-        // Unsigned values beyond int64 compare as out of range too.
-        if (v.is_number_unsigned() && v.get<unsigned long long>() > (unsigned long long)(hi))
-            return range(name, lo, hi, v.dump());
-        long long x = v.get<long long>();
-        if (x < lo || x > hi) return range(name, lo, hi, v.dump());
-        *out = static_cast<T>(x);
-        return {};
-    }
-    Status number(const char* name, double* out, double lo, double hi, bool required) const {
-        if (!has(name)) return missing(name, required);
-        const json& v = j_.at(name);
-        if (!v.is_number() || !std::isfinite(v.get<double>()))
-            return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected a finite number",
-                              where_, name);
-        double x = v.get<double>();
-        if (x < lo || x > hi) return range(name, lo, hi, v.dump());
-        *out = x;
-        return {};
-    }
-    Status string(const char* name, std::string* out, size_t max_size, bool required) const {
-        if (!has(name)) return missing(name, required);
-        const json& v = j_.at(name);
-        if (!v.is_string())
-            return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected a string", where_,
-                              name);
-        if (v.get_ref<const std::string&>().size() > max_size)
-            return make_error(ErrorCode::kInvalidArgument, "{}.{}: at most {} characters", where_,
-                              name, max_size);
-        *out = v.get<std::string>();
-        return {};
-    }
-    const json& at(const char* name) const { return j_.at(name); }
-    std::string where(const char* name) const { return where_ + "." + name; }
-
-  private:
-    Status missing(const char* name, bool required) const {
-        if (!required) return {};
-        return make_error(ErrorCode::kInvalidArgument, "{}.{}: missing", where_, name);
-    }
-    template <typename V>
-    Status range(const char* name, V lo, V hi, const std::string& got) const {
-        return make_error(ErrorCode::kInvalidArgument, "{}.{}: must be between {} and {} (got {})",
-                          where_, name, lo, hi, got);
-    }
-    const json& j_;
-    std::string where_;
-};
-
 constexpr int kMaxParam = 1024;  // light samples, depth
 constexpr int64_t kMaxId = int64_t(1) << 53;
 
@@ -337,15 +256,8 @@ Result<UnitParams> unit_params_from_json(const json& j, const std::string& where
     FieldReader r(j, where);
     YAFRID_TRY(r.object());
     UnitParams p;
-    int v = 0;
-    if (r.has("light_samples")) {
-        YAFRID_TRY(r.integer("light_samples", &v, 0, kMaxParam, true));
-        p.light_samples = v;
-    }
-    if (r.has("max_depth")) {
-        YAFRID_TRY(r.integer("max_depth", &v, 0, kMaxParam, true));
-        p.max_depth = v;
-    }
+    YAFRID_TRY(r.integer("light_samples", &p.light_samples, 0, kMaxParam));
+    YAFRID_TRY(r.integer("max_depth", &p.max_depth, 0, kMaxParam));
     if (r.has("tuning") && !r.at("tuning").is_null()) {
         auto t = tuning_from_json(r.at("tuning"), r.where("tuning"));
         if (!t.ok()) return t.error();

@@ -4,38 +4,13 @@
 #include <algorithm>
 #include <cmath>
 
+#include "grid/field_reader.h"
+
 namespace yafrid {
 
 namespace {
 
 constexpr size_t kMaxText = 64 * 1024;  // names, errors, leases
-
-Status expect_string(const json& j, const char* name, size_t max, std::string* out,
-                     const std::string& where, bool required) {
-    if (!j.contains(name)) {
-        if (!required) return {};
-        return make_error(ErrorCode::kInvalidArgument, "{}.{}: missing", where, name);
-    }
-    const json& v = j[name];
-    if (!v.is_string())
-        return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected a string", where, name);
-    if (v.get_ref<const std::string&>().size() > max)
-        return make_error(ErrorCode::kInvalidArgument, "{}.{}: at most {} characters", where, name,
-                          max);
-    *out = v.get<std::string>();
-    return {};
-}
-
-Status expect_integer(const json& j, const char* name, int lo, int hi, std::optional<int>* out,
-                      const std::string& where) {
-    if (!j.contains(name)) return {};
-    const json& v = j[name];
-    if (!v.is_number_integer() || v.get<long long>() < lo || v.get<long long>() > hi)
-        return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected an integer in {}..{}",
-                          where, name, lo, hi);
-    *out = v.get<int>();
-    return {};
-}
 
 }  // namespace
 
@@ -161,7 +136,7 @@ Result<ProjectRequest> project_request_from_json(const json& j) {
         return make_error(ErrorCode::kInvalidArgument,
                           "expected {{\"name\", \"scene\": {{...}}, \"settings\": {{...}}}}");
     ProjectRequest r;
-    YAFRID_TRY(expect_string(j, "name", 256, &r.name, "project", false));
+    YAFRID_TRY(FieldReader(j, "project").string("name", &r.name, 256, false));
     auto manifest = scene_manifest_from_json(j["scene"]);
     if (!manifest.ok()) return manifest.error();
     r.scene = std::move(manifest.value());
@@ -187,8 +162,9 @@ Result<ProjectRequest> project_request_from_json(const json& j) {
         if (!region.ok()) return region.error();
         task.core = *core;
         task.region = *region;
-        YAFRID_TRY(expect_integer(t, "light_samples", 0, 1024, &task.light_samples, where));
-        YAFRID_TRY(expect_integer(t, "max_depth", 0, 1024, &task.max_depth, where));
+        FieldReader fields(t, where);
+        YAFRID_TRY(fields.integer("light_samples", &task.light_samples, 0, 1024));
+        YAFRID_TRY(fields.integer("max_depth", &task.max_depth, 0, 1024));
         r.plan.push_back(task);
     }
     return r;
@@ -231,9 +207,10 @@ Result<FailureReport> failure_report_from_json(const json& j) {
         return make_error(ErrorCode::kInvalidArgument,
                           "expected {{\"lease\": string, \"error\": string}}");
     FailureReport f;
-    YAFRID_TRY(expect_string(j, "lease", 256, &f.lease, "failure", true));
+    FieldReader r(j, "failure");
+    YAFRID_TRY(r.string("lease", &f.lease, 256, true));
     f.error = "unknown error";
-    YAFRID_TRY(expect_string(j, "error", kMaxText, &f.error, "failure", false));
+    YAFRID_TRY(r.string("error", &f.error, kMaxText, false));
     return f;
 }
 
