@@ -85,9 +85,9 @@ Result<PortReply> HttpGridPort::report_failure(const WorkAssignment& w, const st
 }
 
 Result<std::optional<bool>> HttpGridPort::heartbeat(const WorkAssignment& w, double speed) {
-    Heartbeat beat{identity().first, speed, w.unit_id, w.lease};
-    std::lock_guard<std::mutex> lock(hb_mutex_);
     auto [id, token] = identity();
+    Heartbeat beat{id, speed, w.unit_id, w.lease};
+    std::lock_guard<std::mutex> lock(hb_mutex_);
     hb_client_.set_bearer_token(token);
     auto r = hb_client_.post_json(fmt::format("/api/v1/providers/{}/heartbeat", id),
                                   to_json(beat).dump());
