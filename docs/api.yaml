@@ -336,14 +336,20 @@ paths:
               type: object
               required: [round, bids]
               properties:
-                round: {type: integer}
-                ready_s: {type: number}
+                round: {type: integer, minimum: 1}
+                ready_s: {type: number, minimum: 0}
                 bids:
                   type: array
-                  items: {type: object, properties: {unit_id: {type: integer}, duration_s: {type: number}}}
+                  maxItems: 100000
+                  items:
+                    type: object
+                    required: [unit_id, duration_s]
+                    properties:
+                      unit_id: {type: integer, minimum: 1}
+                      duration_s: {type: number, minimum: 0}
       responses:
         "200": {description: "{\"accepted\": true, \"awards\": [unit ids won, not started]}"}
-        "400": {description: a bid names a unit not in the round, or a negative time}
+        "400": {description: "a field out of range or of the wrong type (named), or a bid for a unit not in the round"}
         "409": {description: the round is closed (late bids lose)}
         "403": {description: "missing or wrong token (Authorization: Bearer TOKEN)"}
   /api/v1/providers/{id}/leave:

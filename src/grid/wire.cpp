@@ -381,6 +381,36 @@ Result<CallForProposals> call_for_proposals_from_json(const json& j) {
     return c;
 }
 
+json to_json(const BidSet& b) {
+    json bids = json::array();
+    for (const Bid& x : b.bids)
+        bids.push_back({{"unit_id", x.unit_id}, {"duration_s", x.duration_s}});
+    return {{"round", b.round}, {"ready_s", b.ready_s}, {"bids", bids}};
+}
+
+Result<BidSet> bid_set_from_json(const json& j, const std::string& agent) {
+    FieldReader r(j, "bids");
+    YAFRID_TRY(r.object());
+    BidSet b;
+    b.agent = agent;
+    YAFRID_TRY(r.integer("round", &b.round, 1, kMaxId, true));
+    YAFRID_TRY(r.number("ready_s", &b.ready_s, 0, 1e12, false));
+    if (!r.has("bids")) return b;
+    if (!r.at("bids").is_array() || r.at("bids").size() > 100000)
+        return make_error(ErrorCode::kInvalidArgument,
+                          "bids.bids: expected an array of at most 100000 {{\"unit_id\", "
+                          "\"duration_s\"}}");
+    for (size_t i = 0; i < r.at("bids").size(); ++i) {
+        FieldReader x(r.at("bids")[i], fmt::format("bids[{}]", i));
+        YAFRID_TRY(x.object());
+        Bid bid;
+        YAFRID_TRY(x.integer("unit_id", &bid.unit_id, 1, kMaxId, true));
+        YAFRID_TRY(x.number("duration_s", &bid.duration_s, 0, 1e12, true));
+        b.bids.push_back(bid);
+    }
+    return b;
+}
+
 json to_json(const WorkAssignment& w) {
     return json{{"unit_id", w.unit_id},
                 {"project_id", w.project_id},

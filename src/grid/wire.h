@@ -137,6 +137,23 @@ struct CallForProposals {
 json to_json(const CallForProposals& c);
 Result<CallForProposals> call_for_proposals_from_json(const json& j);
 
+// An agent's offer for one task: how long it expects to take.
+struct Bid {
+    int64_t unit_id = 0;
+    double duration_s = 0;
+};
+
+// An agent's answer to a call for proposals. ready_s is its backlog: when, from now, it could
+// start a new task (the rest of its current task plus the tasks it has won but not started).
+struct BidSet {
+    std::string agent;  // not on the wire: the provider named by the request's path
+    int64_t round = 0;
+    double ready_s = 0;
+    std::vector<Bid> bids;
+};
+json to_json(const BidSet& b);  // without the agent
+Result<BidSet> bid_set_from_json(const json& j, const std::string& agent);
+
 // A provider introducing itself to the Identifier.
 struct ProviderRegistration {
     std::string name;  // empty: its id

@@ -5,17 +5,15 @@
 #include <unistd.h>
 
 #include <chrono>
-#include <condition_variable>
 #include <ctime>
-#include <mutex>
 #include <set>
 #include <thread>
 
-#include "grid/bid_model.h"
 #include "grid/http_client.h"
 #include "grid/wire.h"
 #include "optimize/fuzzy_tuner.h"
 #include "optimize/task_plan.h"
+#include "provider/bidder.h"
 #include "provider/http_port.h"
 #include "provider/machine.h"
 #include "render/render.h"
@@ -65,7 +63,6 @@ class Agent : public UnitRenderer {
             if (!o_.quiet) spdlog::info("tuning tasks with the rules in {}", o_.rules);
         }
         if (o_.benchmark) speed_ = benchmark();
-        bid_model_.set_speed(speed_);
         // The threads we really render with (0 means all), which the Analyst divides our speed
         // by to turn CPU time into work.
         int threads =
@@ -75,6 +72,11 @@ class Agent : public UnitRenderer {
         mo.poll_seconds = o_.poll_seconds;
         mo.max_units = o_.max_units;
         mo.speed = speed_;
+        auto now_ms = [] {
+            return std::chrono::duration_cast<std::chrono::milliseconds>(
+                       std::chrono::steady_clock::now().time_since_epoch())
+                .count();
+        };
         ProviderMachine machine(
             port_, *this, mo, stop_,
             [this](int ms, bool wake_on_stop) {
@@ -84,34 +86,27 @@ class Agent : public UnitRenderer {
                     std::this_thread::sleep_for(std::chrono::milliseconds(ms));
                 }
             },
-            [] {
-                return std::chrono::duration_cast<std::chrono::milliseconds>(
-                           std::chrono::steady_clock::now().time_since_epoch())
-                    .count();
-            });
+            now_ms);
         machine.on_start = [this](const WorkAssignment& w) {
             if (!o_.quiet)
                 spdlog::info("{} unit {} of {}: frame {}, region {}", work_kind_name(w.kind),
                              w.unit_id, w.project_id, w.frame, w.region.to_string());
-            std::lock_guard<std::mutex> lock(plan_mutex_);
-            current_unit_ = w.unit_id;
-            current_start_ = std::chrono::steady_clock::now();
-            auto it = estimates_.find(w.unit_id);
-            current_work_ = it == estimates_.end() ? 0.0 : it->second;
         };
-        machine.on_rendered = [this](const WorkAssignment& w, bool rendered, double seconds) {
-            std::lock_guard<std::mutex> lock(plan_mutex_);
-            // Our measured speed on real work calibrates the next bids.
-            if (rendered && w.kind == WorkKind::kRender) bid_model_.observe(current_work_, seconds);
-            current_unit_ = 0;
-            estimates_.erase(w.unit_id);
-        };
-        std::atomic<bool> bidding_done{false};
-        std::thread bidder;
-        if (o_.bid) bidder = std::thread([&] { bid_loop(bidding_done); });
+        BidderOptions bo;
+        bo.poll_seconds = o_.poll_seconds;
+        bo.speed = speed_;
+        std::unique_ptr<Bidder> bidder;
+        if (o_.bid) {
+            bidder = std::make_unique<Bidder>(
+                port_, bo, stop_,
+                [this, &bidder](int ms) {
+                    for (int t = 0; t < ms && !bidder->finishing(); t += 50)
+                        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+                },
+                now_ms, [this](const OfferedTask& t) { return expected_work(t); });
+            machine.attach(bidder.get());
+        }
         int status = machine.run();
-        bidding_done = true;
-        if (bidder.joinable()) bidder.join();
         if (!o_.quiet && !machine.id().empty())
             spdlog::info("provider {} stopped after {} work unit(s)", machine.id(),
                          machine.units_done());
@@ -156,71 +151,6 @@ class Agent : public UnitRenderer {
     }
 
   private:
-    // The agent's side of MAgArRO's contract net: waits for calls for proposals and bids, for
-    // each task offered, its expected time (the task's work over this machine's measured speed,
-    // at the parameters this agent's rules would use) on top of its backlog.
-    void bid_loop(const std::atomic<bool>& done) {
-        HttpClient bc(o_.server, o_.poll_seconds + 30);
-        bc.set_abort_flag(&done);
-        int backoff_ms = 250;
-        while (!stop_ && !done) {
-            auto [id, token] = port_.identity();
-            if (id.empty()) {  // not registered yet
-                nap(done, 100);
-                continue;
-            }
-            bc.set_bearer_token(token);
-            auto asked = std::chrono::steady_clock::now();
-            auto r = bc.request(
-                "POST", fmt::format("/api/v1/providers/{}/cfp?wait={}", id, o_.poll_seconds), "{}");
-            if (!r.ok() || (r->status != 200 && r->status != 204)) {
-                if (stop_ || done) break;
-                nap(done, backoff_ms);
-                backoff_ms = std::min(backoff_ms * 2, 5000);
-                continue;
-            }
-            backoff_ms = 250;
-            if (r->status == 204) {
-                // A server that does not hold long polls (--poll-seconds 0) answers at once.
-                if (std::chrono::steady_clock::now() - asked < std::chrono::milliseconds(100))
-                    nap(done, 500);
-                continue;
-            }
-            auto j = parse_json(r->body, "call for proposals");
-            auto c =
-                j.ok() ? call_for_proposals_from_json(*j) : Result<CallForProposals>(j.error());
-            if (!c.ok()) {
-                spdlog::warn("a call for proposals the agent cannot read: {}", c.error().message);
-                continue;
-            }
-            json bids = json::array();
-            double ready = 0;
-            {
-                std::lock_guard<std::mutex> lock(plan_mutex_);
-                // Estimates of tasks we did not win are dropped; ours are kept for the backlog.
-                std::map<int64_t, double> kept;
-                for (int64_t a : c->awards) {
-                    auto it = estimates_.find(a);
-                    if (it != estimates_.end()) kept.insert(*it);
-                }
-                if (current_unit_ && estimates_.count(current_unit_))
-                    kept[current_unit_] = estimates_[current_unit_];
-                estimates_ = std::move(kept);
-                for (const OfferedTask& t : c->tasks) {
-                    double work = expected_work(t);
-                    estimates_[t.unit_id] = work;
-                    bids.push_back(
-                        {{"unit_id", t.unit_id}, {"duration_s", bid_model_.seconds(work)}});
-                }
-                ready = backlog_seconds(c->awards);
-            }
-            json body = {{"round", c->round}, {"ready_s", ready}, {"bids", bids}};
-            auto b = bc.post_json(fmt::format("/api/v1/providers/{}/bids", id), body.dump());
-            if (b.ok() && b->status != 200 && b->status != 409)
-                spdlog::warn("bids refused: HTTP {}: {}", b->status, error_message_of(*b));
-        }
-    }
-
     // The work (benchmark Mpaths) this agent expects an offered task to be, at its parameters.
     double expected_work(const OfferedTask& task) const {
         double work = task.work;
@@ -246,25 +176,6 @@ class Agent : public UnitRenderer {
         if (!level.ok()) return std::nullopt;
         TaskParams user{tuning->user_light_samples, tuning->user_max_depth};
         return tuner_->tune(tuning->complexity, tuning->size, *level, user);
-    }
-
-    // What is left of the current task plus the tasks won and not started (plan_mutex_ held).
-    double backlog_seconds(const std::vector<int64_t>& awards) const {
-        double ready = 0;
-        if (current_unit_ != 0) {
-            double elapsed =
-                std::chrono::duration<double>(std::chrono::steady_clock::now() - current_start_)
-                    .count();
-            // A queue unit has no estimate: guess it half done (as long again as it has taken).
-            ready += current_work_ > 0 ? std::max(0.0, bid_model_.seconds(current_work_) - elapsed)
-                                       : elapsed;
-        }
-        for (int64_t a : awards) {
-            auto it = estimates_.find(a);
-            if (it != estimates_.end() && a != current_unit_)
-                ready += bid_model_.seconds(it->second);
-        }
-        return ready;
     }
 
     // Million paths per second on a small built-in scene (a lit diffuse box), a third of a second
@@ -409,14 +320,6 @@ class Agent : public UnitRenderer {
     std::string renderer_key_;
     std::set<std::string> verified_;     // manifests whose files were checked against their hashes
     std::unique_ptr<FuzzyTuner> tuner_;  // our own rules (--rules), or null
-
-    // What the bidder knows of our plan (shared by the render loop and the bidder thread).
-    std::mutex plan_mutex_;
-    std::map<int64_t, double> estimates_;  // unit -> the work we bid for (benchmark Mpaths)
-    BidModel bid_model_;
-    int64_t current_unit_ = 0;
-    std::chrono::steady_clock::time_point current_start_;
-    double current_work_ = 0;
 };
 
 }  // namespace

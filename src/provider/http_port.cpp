@@ -10,7 +10,8 @@ HttpGridPort::HttpGridPort(const std::string& server, int poll_seconds,
     : server_(server),
       poll_client_(server, std::max(120, poll_seconds + 30)),
       client_(server, 120),
-      hb_client_(server, 10) {
+      hb_client_(server, 10),
+      bid_client_(server, std::max(120, poll_seconds + 30)) {
     poll_client_.set_abort_flag(&stop);
 }
 
@@ -102,6 +103,35 @@ Result<std::optional<bool>> HttpGridPort::heartbeat(const WorkAssignment& w, dou
 Result<PortReply> HttpGridPort::leave() {
     return call(client_, "POST", fmt::format("/api/v1/providers/{}/leave", identity().first), "{}",
                 "application/json");
+}
+
+Result<std::pair<PortReply, std::optional<CallForProposals>>> HttpGridPort::request_call(
+    int wait_s, const std::atomic<bool>& abort) {
+    std::lock_guard<std::mutex> lock(bid_mutex_);
+    bid_client_.set_abort_flag(&abort);
+    auto [id, token] = identity();
+    bid_client_.set_bearer_token(token);
+    auto r =
+        bid_client_.request("POST", fmt::format("/api/v1/providers/{}/cfp?wait={}", id, wait_s),
+                            "{}", "application/json");
+    if (!r.ok()) return r.error();
+    PortReply reply{r->status, r->status / 100 == 2 ? std::string() : error_message_of(*r)};
+    if (r->status != 200) return std::make_pair(reply, std::optional<CallForProposals>());
+    auto j = parse_json(r->body, "call for proposals");
+    if (!j.ok()) return j.error();
+    auto c = call_for_proposals_from_json(*j);
+    if (!c.ok()) return c.error();
+    return std::make_pair(reply, std::optional<CallForProposals>(std::move(c.value())));
+}
+
+Result<PortReply> HttpGridPort::send_bids(const BidSet& bids) {
+    std::lock_guard<std::mutex> lock(bid_mutex_);
+    auto [id, token] = identity();
+    bid_client_.set_bearer_token(token);
+    auto r =
+        bid_client_.post_json(fmt::format("/api/v1/providers/{}/bids", id), to_json(bids).dump());
+    if (!r.ok()) return r.error();
+    return PortReply{r->status, r->status / 100 == 2 ? std::string() : error_message_of(*r)};
 }
 
 }  // namespace yafrid

@@ -24,6 +24,9 @@ class HttpGridPort : public GridPort {
     Result<PortReply> report_failure(const WorkAssignment& w, const std::string& error) override;
     Result<std::optional<bool>> heartbeat(const WorkAssignment& w, double speed) override;
     Result<PortReply> leave() override;
+    Result<std::pair<PortReply, std::optional<CallForProposals>>> request_call(
+        int wait_s, const std::atomic<bool>& abort) override;
+    Result<PortReply> send_bids(const BidSet& bids) override;
 
     // The id and token, read together (the bidder runs while the machine may register again).
     std::pair<std::string, std::string> identity() const;
@@ -42,6 +45,8 @@ class HttpGridPort : public GridPort {
     std::string last_body_;   // of the last call() on client_
     std::mutex hb_mutex_;     // guards hb_client_
     HttpClient hb_client_;    // heartbeats, while the machine's thread renders
+    std::mutex bid_mutex_;    // guards bid_client_
+    HttpClient bid_client_;   // calls for proposals and bids, from the bidder's thread
 };
 
 }  // namespace yafrid

@@ -8,6 +8,8 @@
 #include <mutex>
 #include <thread>
 
+#include "provider/bidder.h"
+
 namespace yafrid {
 
 const char* provider_state_name(ProviderState s) {
@@ -43,7 +45,13 @@ ProviderMachine::ProviderMachine(GridPort& port, UnitRenderer& renderer, Machine
       backoff_ms_(o_.first_backoff_ms) {}
 
 int ProviderMachine::run() {
+    std::thread bidding;
+    if (bidder_) bidding = std::thread([this] { bidder_->run(); });
     while (state_ != ProviderState::kStopped) step();
+    if (bidder_) {
+        bidder_->finish();
+        bidding.join();
+    }
     return registered_once_ ? 0 : (stop_ ? 0 : 1);
 }
 
@@ -100,6 +108,7 @@ ProviderState ProviderMachine::registering() {
         id_ = r->second->id;
         lease_seconds_ = r->second->lease_seconds;
         registered_once_ = true;
+        if (bidder_) bidder_->registered();
         backoff_ms_ = o_.first_backoff_ms;
         return ProviderState::kIdle;
     }
@@ -144,6 +153,7 @@ ProviderState ProviderMachine::idle() {
 ProviderState ProviderMachine::rendering() {
     const WorkAssignment& w = *work_;
     if (on_start) on_start(w);
+    if (bidder_) bidder_->started(w);
     // Heartbeats keep the lease while we render; a lease the server says we lost stops the
     // render (the unit went to someone else, or its project was cancelled).
     std::atomic<bool> cancel{false}, lease_lost{false};
@@ -171,8 +181,8 @@ ProviderState ProviderMachine::rendering() {
     }
     cv.notify_all();
     heartbeat.join();
-    if (on_rendered)
-        on_rendered(w, rendered.ok(), rendered.ok() ? rendered->report.render_seconds : 0.0);
+    if (bidder_)
+        bidder_->rendered(w, rendered.ok(), rendered.ok() ? rendered->report.render_seconds : 0.0);
     if (lease_lost) {
         spdlog::warn("unit {}: the server says our lease is gone; dropped", w.unit_id);
         work_.reset();

@@ -17,6 +17,8 @@
 
 namespace yafrid {
 
+class Bidder;
+
 // An HTTP answer as the machine needs it: the status and the server's error message.
 struct PortReply {
     int status = 0;
@@ -46,6 +48,12 @@ class GridPort {
     // Whether the lease on w is still ours (nullopt: the server did not say).
     virtual Result<std::optional<bool>> heartbeat(const WorkAssignment& w, double speed) = 0;
     virtual Result<PortReply> leave() = 0;
+    // MAgArRO's contract net (providers that bid): 200 with a call for proposals, 204 without
+    // (after up to wait_s seconds, or sooner once `abort` is set); a bid set answers one call
+    // (409: its round has closed). Called from the bidder's thread.
+    virtual Result<std::pair<PortReply, std::optional<CallForProposals>>> request_call(
+        int wait_s, const std::atomic<bool>& abort) = 0;
+    virtual Result<PortReply> send_bids(const BidSet& bids) = 0;
 };
 
 // What renders a unit on this machine: the tile (or the analysis cost image) and what it measured.
@@ -94,17 +102,20 @@ class ProviderMachine {
 
     // Runs one step and returns the state it leads to.
     ProviderState step();
-    // Steps until kStopped; returns the exit status (0; 1 if it never registered).
+    // Steps until kStopped, with the attached bidder (if any) in a thread of its own beside the
+    // work cycle; returns the exit status (0; 1 if it never registered).
     int run();
+    // The bidding region (provider/bidder.h): told when we register and when units start and
+    // end, and run by run().
+    void attach(Bidder* bidder) { bidder_ = bidder; }
 
     ProviderState state() const { return state_; }
     const std::string& id() const { return id_; }
     int units_done() const { return units_done_; }
     const std::vector<ProviderState>& history() const { return history_; }
 
-    // Told when a unit starts and when its render ends (the bidder's bookkeeping).
+    // Told when a unit starts (for the log).
     std::function<void(const WorkAssignment&)> on_start;
-    std::function<void(const WorkAssignment&, bool rendered, double seconds)> on_rendered;
 
   private:
     ProviderState back_off(ProviderState retry);
@@ -133,6 +144,7 @@ class ProviderMachine {
     std::optional<UnitRenderer::Rendered> rendered_;
     std::string failure_;  // why the render failed
     bool registered_once_ = false;
+    Bidder* bidder_ = nullptr;
 };
 
 }  // namespace yafrid

@@ -102,5 +102,31 @@ TEST(WireTest, CallForProposalsRoundTrips) {
     EXPECT_FALSE(call_for_proposals_from_json(j).ok());
 }
 
+TEST(WireTest, BidSetsRoundTripAndOutOfRangeFieldsAreNamed) {
+    BidSet b{"agent-1", 4, 2.5, {Bid{7, 1.25}, Bid{9, 0}}};
+    auto back = bid_set_from_json(to_json(b), "agent-1");
+    ASSERT_TRUE(back.ok()) << back.error().message;
+    EXPECT_EQ(back->agent, "agent-1");
+    EXPECT_EQ(back->round, 4);
+    EXPECT_DOUBLE_EQ(back->ready_s, 2.5);
+    ASSERT_EQ(back->bids.size(), 2u);
+    EXPECT_EQ(back->bids[1].unit_id, 9);
+    EXPECT_DOUBLE_EQ(back->bids[0].duration_s, 1.25);
+    EXPECT_FALSE(to_json(b).contains("agent"));  // the path names the agent
+
+    auto refused = [](const char* text, const char* field) {
+        auto r = bid_set_from_json(json::parse(text), "a");
+        ASSERT_FALSE(r.ok()) << text;
+        EXPECT_NE(r.error().message.find(field), std::string::npos) << r.error().message;
+    };
+    refused(R"({"ready_s": 1})", "round");
+    refused(R"({"round": 0})", "round");
+    refused(R"({"round": 1, "ready_s": -1})", "ready_s");
+    refused(R"({"round": 1, "bids": {}})", "bids.bids");
+    refused(R"({"round": 1, "bids": [{"unit_id": 1, "duration_s": -2}]})", "bids[0].duration_s");
+    refused(R"({"round": 1, "bids": [{"unit_id": 1}]})", "bids[0].duration_s");
+    refused(R"({"round": 1, "bids": [3]})", "bids[0]");
+}
+
 }  // namespace
 }  // namespace yafrid

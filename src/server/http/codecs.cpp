@@ -170,38 +170,6 @@ Result<ProjectRequest> project_request_from_json(const json& j) {
     return r;
 }
 
-Result<BidSet> bid_set_from_json(const json& j, const std::string& agent) {
-    const char* shape =
-        "expected {\"round\", \"ready_s\", \"bids\": [{\"unit_id\", \"duration_s\"}]}";
-    if (!j.is_object() || !j.contains("round") || !j["round"].is_number_integer())
-        return make_error(ErrorCode::kInvalidArgument, "round: {}", shape);
-    BidSet b;
-    b.agent = agent;
-    b.round = j["round"].get<int64_t>();
-    if (j.contains("ready_s")) {
-        const json& v = j["ready_s"];
-        if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < 0)
-            return make_error(ErrorCode::kInvalidArgument,
-                              "ready_s: expected a finite number of seconds >= 0");
-        b.ready_s = v.get<double>();
-    }
-    if (!j.contains("bids")) return b;
-    if (!j["bids"].is_array() || j["bids"].size() > 100000)
-        return make_error(ErrorCode::kInvalidArgument, "bids: {}", shape);
-    for (size_t i = 0; i < j["bids"].size(); ++i) {
-        const json& x = j["bids"][i];
-        if (!x.is_object() || !x.contains("unit_id") || !x["unit_id"].is_number_integer() ||
-            !x.contains("duration_s") || !x["duration_s"].is_number() ||
-            !std::isfinite(x["duration_s"].get<double>()))
-            return make_error(ErrorCode::kInvalidArgument,
-                              "bids[{}]: expected {{\"unit_id\": integer, \"duration_s\": finite "
-                              "number}}",
-                              i);
-        b.bids.push_back(Bid{x["unit_id"].get<int64_t>(), x["duration_s"].get<double>()});
-    }
-    return b;
-}
-
 Result<FailureReport> failure_report_from_json(const json& j) {
     if (!j.is_object())
         return make_error(ErrorCode::kInvalidArgument,

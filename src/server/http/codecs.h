@@ -19,8 +19,6 @@ json to_json(const Blackboard::Snapshot& b);
 // {"name", "scene": {...}, "settings": {...}, "units": [{"core", "region", "light_samples",
 // "max_depth"}]}: errors name the field.
 Result<ProjectRequest> project_request_from_json(const json& j);
-// {"round", "ready_s", "bids": [{"unit_id", "duration_s"}]} from `agent`.
-Result<BidSet> bid_set_from_json(const json& j, const std::string& agent);
 // {"lease", "error"}: a provider's report that it could not render a unit.
 struct FailureReport {
     std::string lease;

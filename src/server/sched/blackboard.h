@@ -25,21 +25,6 @@ struct AuctionTask {
     UnitParams params;  // what agents need to bid and tune: the planned parameters and tuning
 };
 
-// An agent's offer for one task: how long it expects to take.
-struct Bid {
-    int64_t unit_id = 0;
-    double duration_s = 0;
-};
-
-// An agent's answer to a call for proposals. ready_s is its backlog: when, from now, it could
-// start a new task (the rest of its current task plus the tasks it has won but not started).
-struct BidSet {
-    std::string agent;
-    int64_t round = 0;
-    double ready_s = 0;
-    std::vector<Bid> bids;
-};
-
 struct Award {
     int64_t unit_id = 0;
     std::string agent;
