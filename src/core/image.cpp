@@ -10,6 +10,9 @@
 #include <ImfOutputFile.h>
 #include <png.h>
 
+#include <algorithm>
+#include <array>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <memory>
@@ -63,6 +66,33 @@ float linear_to_srgb(float v) {
 
 float srgb_to_linear(float v) {
     return v <= 0.04045f ? v / 12.92f : det::pow((v + 0.055f) / 1.055f, 2.4f);
+}
+
+uint8_t linear_to_srgb8(float v) {
+    // thresholds[k]: the least float whose 8-bit sRGB code is k + 1 or more, found once by
+    // bisection over the bit patterns of positive floats (which order like the floats), so the
+    // table gives exactly what lround(linear_to_srgb(v) * 255) gives, without a pow per channel.
+    static const std::array<float, 255> thresholds = [] {
+        std::array<float, 255> t{};
+        auto code = [](float x) { return std::lround(linear_to_srgb(x) * 255.0f); };
+        for (int k = 1; k <= 255; ++k) {
+            uint32_t lo = 0, hi = 0x3f800000u;  // 0 and 1.0f: code(1) = 255
+            while (lo < hi) {
+                uint32_t mid = lo + (hi - lo) / 2;
+                float x;
+                std::memcpy(&x, &mid, sizeof x);
+                if (code(x) >= k) {
+                    hi = mid;
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            std::memcpy(&t[size_t(k - 1)], &lo, sizeof lo);
+        }
+        return t;
+    }();
+    if (!(v > 0)) return 0;  // also NaN
+    return uint8_t(std::upper_bound(thresholds.begin(), thresholds.end(), v) - thresholds.begin());
 }
 
 namespace {
@@ -176,10 +206,7 @@ Result<std::string> encode_png(const Image& image, float exposure) {
     for (int y = 0; y < image.height(); ++y) {
         for (int x = 0; x < image.width(); ++x) {
             const Rgb& p = image.at(x, y);
-            for (int c = 0; c < 3; ++c) {
-                float v = linear_to_srgb(p[c] * scale);
-                row[size_t(x) * 3 + c] = static_cast<uint8_t>(std::lround(v * 255.0f));
-            }
+            for (int c = 0; c < 3; ++c) row[size_t(x) * 3 + c] = linear_to_srgb8(p[c] * scale);
         }
         png_write_row(png, row.data());
     }

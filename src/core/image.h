@@ -59,5 +59,7 @@ Status write_png(const std::filesystem::path& path, const Image& image, float ex
 
 float linear_to_srgb(float v);
 float srgb_to_linear(float v);
+// lround(linear_to_srgb(v) * 255) by table: the 8-bit code of a PNG's channel.
+uint8_t linear_to_srgb8(float v);
 
 }  // namespace yafrid

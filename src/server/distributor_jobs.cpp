@@ -3,6 +3,8 @@
 // request threads.
 #include <spdlog/spdlog.h>
 
+#include <future>
+
 #include "server/analyst.h"
 #include "server/compose.h"
 #include "server/distributor.h"
@@ -183,9 +185,12 @@ Status Distributor::compose_project(const std::string& id) {
         Image composed = compose_frame(s->width, s->height, tiles);
         FrameResult r;
         r.frame = frame;
+        // The two encodings (~0.1 s each for 512x512) run side by side: composition is on the
+        // critical path between the last tile and the client's result.
+        auto png_job = std::async(std::launch::async, [&composed] { return encode_png(composed); });
         auto exr = encode_exr(composed);
+        auto png = png_job.get();
         if (!exr.ok()) return exr.error();
-        auto png = encode_png(composed);
         if (!png.ok()) return png.error();
         auto exr_hash = context_.pool.put(*exr);
         if (!exr_hash.ok()) return exr_hash.error();
