@@ -32,6 +32,10 @@ run_project() {
     local n=$1
     shift
     local data=$work/data-$RANDOM
+    mkdir -p "$data"
+    "$yafrid" admin create-user admin --role administrator --no-password --data "$data" > /dev/null
+    "$yafrid" admin create-token admin --data "$data" -o "$work/token" > /dev/null
+    export YAFRID_TOKEN_FILE=$work/token
     "$yafrid" server --listen 127.0.0.1:0 --data "$data" > "$work/server.log" 2>&1 &
     local server=$!
     pids+=("$server")
@@ -47,7 +51,7 @@ run_project() {
         provs+=($!)
         pids+=($!)
     done
-    until [ "$(curl -s "$url/api/v1/system" | sed -n 's/.*"online":\([0-9]*\).*/\1/p')" = "$n" ]; do sleep 0.1; done
+    until [ "$(curl -s -H "Authorization: Bearer $(cat "$work/token")" "$url/api/v1/system" | sed -n 's/.*"online":\([0-9]*\).*/\1/p')" = "$n" ]; do sleep 0.1; done
     local id
     id=$("$yafrid" submit "$scene" --server "$url" "${settings[@]}" "$@")
     "$yafrid" status "$id" --server "$url" --watch > /dev/null

@@ -5,9 +5,15 @@ info:
   description: |
     The HTTP/1.1 + JSON API of a Yafrid server. Errors are JSON objects
     {"error": {"code": "...", "message": "..."}} whose message says what was wrong.
-    Provider endpoints take "Authorization: Bearer TOKEN" (the token returned at registration);
-    unit endpoints also take "X-Provider-Id". tests/server/api_spec_test.cpp keeps this file and
-    the server's routes in step.
+    Who may call an operation is its x-access: public (anyone); user (anyone signed in); client
+    (clients, for their own projects, and administrators); provider user (provider accounts, for
+    their own machines, and administrators); administrator; provider machine (a registered
+    machine with its own token). Users send "Authorization: Bearer TOKEN" (an API token from
+    POST /api/v1/login or POST /api/v1/tokens), or the web session's cookie together with the
+    header X-CSRF-Token on requests that change anything. Provider machines send the token their
+    registration returned; unit and blob endpoints also take "X-Provider-Id". Another client's
+    project answers 404, as if it did not exist. tests/server/grid_server_test.cpp keeps this
+    file and the server's route table in step, x-access included.
 servers:
   - url: http://127.0.0.1:8080
 components:
@@ -189,19 +195,28 @@ paths:
   /api/v1/health:
     get:
       summary: Liveness
+      x-access: public
       responses:
         "200": {description: "{\"status\": \"ok\"}"}
   /api/v1/blobs/{hash}:
     put:
       summary: Upload a blob to the pool; the path's hash must be the body's SHA-256
+      x-access: client
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "201": {description: stored}
         "400": {description: checksum mismatch or bad hash}
     get:
-      summary: Download a blob (its hash is checked on read)
+      summary: >
+        Download a blob (its hash is checked on read): only a file of the scene of the unit this
+        machine holds now (send X-Provider-Id)
+      x-access: provider machine
       responses:
+        "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
+        "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
         "200": {description: the bytes}
-        "404": {description: not in the pool}
+        "404": {description: "not in the pool, or not a file of the unit this machine holds"}
   /api/v1/blobs/missing:
     post:
       summary: Which of these hashes the pool lacks
@@ -209,7 +224,10 @@ paths:
         content:
           application/json:
             schema: {type: object, properties: {hashes: {type: array, items: {type: string}}}}
+      x-access: client
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "200": {description: "{\"missing\": [...]}"}
   /api/v1/projects:
     post:
@@ -237,42 +255,63 @@ paths:
                       region: {type: array, items: {type: integer}, minItems: 4, maxItems: 4}
                       light_samples: {type: integer}
                       max_depth: {type: integer}
+      x-access: client
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "201": {description: created, content: {application/json: {schema: {$ref: "#/components/schemas/Project"}}}}
         "400": {description: bad request or missing blobs}
         "422": {description: the scene does not load (the engine's message)}
     get:
-      summary: List projects
+      summary: List projects (an administrator's: all; a client's: its own)
+      x-access: client
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "200": {description: "{\"projects\": [Project]}"}
   /api/v1/projects/{id}:
     get:
       summary: A project with progress and statistics
+      x-access: client
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "200": {description: Project}
         "404": {description: no such project}
     delete:
       summary: Cancel (if needed) and delete a project
+      x-access: client
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "200": {description: deleted}
   /api/v1/projects/{id}/units:
     get:
       summary: Per-work-unit statistics (time, provider, parameters)
+      x-access: client
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "200": {description: "{\"units\": [Unit]}"}
   /api/v1/projects/{id}/analysis:
     get:
       summary: >
         The paper's Figure 5: the importance map measured by the project's analysis unit, at the
         frame's size, with the Analyst's partition (the tasks' cores) drawn in orange
+      x-access: client
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "200": {description: PNG}
         "404": {description: no such project, or it was not submitted with partition magarro}
         "409": {description: the analysis unit has not finished}
   /api/v1/projects/{id}/cancel:
     post:
       summary: Cancel a project
+      x-access: client
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "200": {description: cancelled}
         "409": {description: already final}
   /api/v1/projects/{id}/result:
@@ -281,37 +320,54 @@ paths:
       parameters:
         - {name: format, in: query, schema: {type: string, enum: [png, exr]}}
         - {name: frame, in: query, schema: {type: integer}}
+      x-access: client
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "200": {description: image bytes}
         "409": {description: not done yet}
   /api/v1/providers:
     post:
-      summary: Register a provider (the Identifier creates its controller)
+      summary: >
+        Register a provider machine of the caller's account (the Identifier creates its
+        controller: an id and a token for the machine's own calls)
       requestBody:
         content:
           application/json:
             schema: {$ref: "#/components/schemas/ProviderRegistration"}
+      x-access: provider user
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than provider or administrator, or a session request without its X-CSRF-Token"}
         "201": {description: "{\"id\", \"token\", \"lease_seconds\"}"}
     get:
-      summary: Providers with state (idle, busy, offline) and figures
+      summary: >
+        Provider machines with state (idle, busy, offline) and figures: every machine for an
+        administrator, a provider account's own machines
+      x-access: provider user
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than provider or administrator, or a session request without its X-CSRF-Token"}
         "200": {description: "{\"providers\": [...]}"}
   /api/v1/providers/{id}/heartbeat:
     post:
       summary: Heartbeat; renews the lease of the unit being rendered
+      x-access: provider machine
       responses:
+        "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
+        "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
         "200": {description: "{\"ok\": true, \"lease_valid\": bool}"}
-        "403": {description: wrong token}
   /api/v1/providers/{id}/work:
     post:
       summary: Ask for a work unit (long poll up to ?wait= seconds)
       parameters:
         - {name: wait, in: query, schema: {type: integer}}
+      x-access: provider machine
       responses:
+        "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
+        "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
         "200": {description: WorkAssignment}
         "204": {description: no work within the wait}
-        "403": {description: "missing or wrong token (Authorization: Bearer TOKEN)"}
   /api/v1/providers/{id}/cfp:
     post:
       summary: >
@@ -319,10 +375,12 @@ paths:
         blackboard. Asking subscribes the agent to the auctions.
       parameters:
         - {name: wait, in: query, schema: {type: integer}}
+      x-access: provider machine
       responses:
+        "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
+        "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
         "200": {description: CallForProposals}
         "204": {description: no round for this agent within the wait}
-        "403": {description: "missing or wrong token (Authorization: Bearer TOKEN)"}
   /api/v1/providers/{id}/bids:
     post:
       summary: >
@@ -347,17 +405,21 @@ paths:
                     properties:
                       unit_id: {type: integer, minimum: 1}
                       duration_s: {type: number, minimum: 0}
+      x-access: provider machine
       responses:
+        "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
+        "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
         "200": {description: "{\"accepted\": true, \"awards\": [unit ids won, not started]}"}
         "400": {description: "a field out of range or of the wrong type (named), or a bid for a unit not in the round"}
         "409": {description: the round is closed (late bids lose)}
-        "403": {description: "missing or wrong token (Authorization: Bearer TOKEN)"}
   /api/v1/providers/{id}/leave:
     post:
       summary: A provider leaves; its leases go back to the queue and its awards to auction
+      x-access: provider machine
       responses:
+        "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
+        "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
         "200": {description: "{\"released\": N, \"orphaned_awards\": M}"}
-        "403": {description: "missing or wrong token (Authorization: Bearer TOKEN)"}
   /api/v1/units/{id}/result:
     put:
       summary: Upload a rendered tile (float32 RGB); idempotent
@@ -366,25 +428,156 @@ paths:
         - {name: X-Render-Seconds, in: header, schema: {type: number}}
         - {name: X-Cpu-Seconds, in: header, schema: {type: number}}
         - {name: X-Render-Params, in: header, schema: {type: string}}
+      x-access: provider machine
       responses:
+        "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
+        "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
         "200": {description: "{\"status\": \"accepted\" | \"duplicate\"}"}
         "400": {description: checksum or size mismatch}
-        "403": {description: "missing or wrong token (Authorization: Bearer TOKEN)"}
   /api/v1/units/{id}/fail:
     post:
       summary: Report that a unit failed on this provider
+      x-access: provider machine
       responses:
+        "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
+        "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
         "200": {description: "{\"outcome\": \"requeued\" | \"provider_blocklisted\" | \"project_failed\" | \"stale\"}"}
-        "403": {description: "missing or wrong token (Authorization: Bearer TOKEN)"}
   /api/v1/blackboard:
     get:
       summary: >
         MAgArRO's blackboard: the subscribed agents (last seen, the tasks they have won and not
         started, whether they bid in the open round), the open round and the tasks waiting for one
+      x-access: user
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
         "200": {description: "{\"agents\": [...], \"round\": {...} | null, \"open\": [unit ids]}"}
   /api/v1/system:
     get:
       summary: System statistics (providers by state, queue length)
+      x-access: user
       responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
         "200": {description: figures}
+  /api/v1/login:
+    post:
+      summary: >
+        Sign in with name and password. Gives an API token (shown once), or with "session": true
+        a web session: the cookie yafrid_session (HttpOnly, SameSite=Strict) and a CSRF token to
+        send as X-CSRF-Token with every request that changes anything
+      requestBody:
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [name, password]
+              properties:
+                name: {type: string, maxLength: 64}
+                password: {type: string, maxLength: 1024}
+                session: {type: boolean, default: false}
+                label: {type: string, maxLength: 200}
+      x-access: public
+      responses:
+        "200": {description: "{\"user\", \"token_id\", \"expires_ms\", \"token\" | \"csrf_token\"}"}
+        "400": {description: a field missing or of the wrong type (named)}
+        "401": {description: "wrong user name or password (the same answer for an unknown name and a disabled account)"}
+        "429": {description: too many sign-ins at once (each costs an Argon2id computation)}
+  /api/v1/logout:
+    post:
+      summary: Revoke the token or session of this request
+      x-access: user
+      responses:
+        "200": {description: "{\"signed_out\": true}"}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
+  /api/v1/me:
+    get:
+      summary: The signed-in user
+      x-access: user
+      responses:
+        "200": {description: "{\"id\", \"name\", \"role\", \"disabled\", \"has_password\", \"created_ms\"}"}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
+  /api/v1/tokens:
+    get:
+      summary: The caller's API tokens and sessions (never their secrets)
+      x-access: user
+      responses:
+        "200": {description: "{\"tokens\": [{\"id\", \"label\", \"session\", \"created_ms\", \"expires_ms\", \"current\"}]}"}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
+    post:
+      summary: A new API token for the caller (shown once)
+      requestBody:
+        content:
+          application/json:
+            schema:
+              type: object
+              properties:
+                label: {type: string, maxLength: 200}
+                days: {type: integer, minimum: 1, maximum: 3650, default: 90}
+      x-access: user
+      responses:
+        "201": {description: "{\"id\", \"token\", \"label\", \"expires_ms\", ...}"}
+        "400": {description: a field out of range (named)}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
+  /api/v1/tokens/{id}:
+    delete:
+      summary: Revoke one of the caller's tokens or sessions
+      x-access: user
+      responses:
+        "200": {description: "{\"id\", \"revoked\": true}"}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
+        "404": {description: the caller has no such token}
+  /api/v1/users:
+    get:
+      summary: Every user
+      x-access: administrator
+      responses:
+        "200": {description: "{\"users\": [User]}"}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "not an administrator, or a session request without its X-CSRF-Token"}
+    post:
+      summary: Create a user (no password -- an account that signs in only with tokens)
+      requestBody:
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [name, role]
+              properties:
+                name: {type: string, maxLength: 64, pattern: "^[A-Za-z0-9._-]+$"}
+                role: {type: string, enum: [client, provider, administrator]}
+                password: {type: string, minLength: 8, maxLength: 1024}
+      x-access: administrator
+      responses:
+        "201": {description: User}
+        "400": {description: a field missing, out of range or of the wrong type (named)}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "not an administrator, or a session request without its X-CSRF-Token"}
+        "409": {description: the name is taken}
+  /api/v1/users/{id}:
+    patch:
+      summary: >
+        Change a user's role, disable or enable it, or reset its password; disabling and a new
+        password revoke its tokens and sessions, and a disabled owner's machines get no work
+      requestBody:
+        content:
+          application/json:
+            schema:
+              type: object
+              properties:
+                role: {type: string, enum: [client, provider, administrator]}
+                disabled: {type: boolean}
+                password: {type: string, minLength: 8, maxLength: 1024}
+      x-access: administrator
+      responses:
+        "200": {description: User}
+        "400": {description: a field of the wrong type (named)}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "not an administrator, or a session request without its X-CSRF-Token"}
+        "404": {description: no such user}
+        "409": {description: an administrator disabling itself or dropping its own role}

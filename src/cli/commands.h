@@ -8,6 +8,7 @@ namespace yafrid::cli {
 
 void add_render_command(CLI::App& app);
 void add_grid_commands(CLI::App& app);
+void add_account_commands(CLI::App& app);  // login, logout, admin
 void add_compare_command(CLI::App& app);
 void add_analyze_command(CLI::App& app);
 void add_simulate_command(CLI::App& app);

@@ -3,6 +3,7 @@
 
 #include <filesystem>
 
+#include "cli/credentials.h"
 #include "optimize/task_plan.h"
 #include "render/render.h"
 #include "scene/dependencies.h"
@@ -14,6 +15,26 @@
 namespace yafrid::cli {
 
 namespace fs = std::filesystem;
+
+void add_server_flags(CLI::App* cmd, ServerFlags* f) {
+    cmd->add_option("--server", f->url, "Server URL");
+    cmd->add_option("--token-file", f->token_file,
+                    "File holding your API token (default: $YAFRID_TOKEN_FILE, or the token "
+                    "`yafrid login` saved for this server)");
+}
+
+Result<std::unique_ptr<HttpClient>> connect(const ServerFlags& f, int timeout_seconds) {
+    auto token = find_token(f.url, f.token_file);
+    if (!token.ok()) return token.error();
+    if (token->empty())
+        return make_error(ErrorCode::kUnauthenticated,
+                          "no API token for {}: sign in with `yafrid login --server {}`, or give "
+                          "--token-file",
+                          f.url, f.url);
+    auto c = std::make_unique<HttpClient>(f.url, timeout_seconds);
+    c->set_bearer_token(*token);
+    return c;
+}
 
 void add_settings_flags(CLI::App* cmd, SettingsFlags* f) {
     ProjectSettings& s = f->settings;

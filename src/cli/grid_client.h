@@ -2,12 +2,23 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <memory>
 #include <string>
 
 #include "grid/http_client.h"
 #include "grid/wire.h"
 
 namespace yafrid::cli {
+
+// --server and --token-file, which every command that talks to a server has.
+struct ServerFlags {
+    std::string url = "http://127.0.0.1:8080";
+    std::string token_file;
+};
+void add_server_flags(CLI::App* cmd, ServerFlags* flags);
+// A client for the server carrying the user's token (credentials.h says where it is looked for);
+// an error that says how to sign in when there is none.
+Result<std::unique_ptr<HttpClient>> connect(const ServerFlags& flags, int timeout_seconds = 60);
 
 // The settings flags that `render` and `submit` share.
 struct SettingsFlags {

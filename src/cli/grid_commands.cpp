@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "cli/commands.h"
+#include "cli/credentials.h"
 #include "cli/grid_client.h"
 #include "optimize/fuzzy_tuner.h"
 #include "provider/agent.h"
@@ -103,8 +104,12 @@ void add_grid_commands(CLI::App& app) {
     // provider
     {
         auto o = std::make_shared<ProviderOptions>();
+        auto token_file = std::make_shared<std::string>();
         CLI::App* cmd = app.add_subcommand("provider", "Donate this machine's CPU to a server");
         cmd->add_option("--server", o->server, "Server URL")->required();
+        cmd->add_option("--token-file", *token_file,
+                        "File holding a provider account's API token (default: "
+                        "$YAFRID_TOKEN_FILE, or the token `yafrid login` saved for this server)");
         cmd->add_option("--name", o->name, "Provider name");
         cmd->add_option("--threads", o->threads, "Render threads (0: all)")
             ->check(CLI::Range(0, 4096));
@@ -115,7 +120,18 @@ void add_grid_commands(CLI::App& app) {
             "MAgArRO: this agent's own rule base (FuzzyLite Language) for tuning tasks");
         cmd->add_flag("!--no-bid", o->bid, "Take no part in MAgArRO auctions (queue work only)");
         cmd->add_flag("--quiet", o->quiet, "Log only problems");
-        cmd->callback([o] {
+        cmd->callback([o, token_file] {
+            auto token = find_token(o->server, *token_file);
+            if (!token.ok()) return set_exit_code(fail("provider", token.error()));
+            if (token->empty())
+                return set_exit_code(fail(
+                    "provider",
+                    Error(ErrorCode::kUnauthenticated,
+                          fmt::format("no API token for {}: a provider machine registers with a "
+                                      "provider account's token (--token-file, or `yafrid login "
+                                      "--server {}`)",
+                                      o->server, o->server))));
+            o->token = *token;
             install_stop_signals();
             if (o->quiet) spdlog::set_level(spdlog::level::warn);
             set_exit_code(run_provider(*o, g_stop));
@@ -123,19 +139,21 @@ void add_grid_commands(CLI::App& app) {
     }
     // submit
     {
-        auto url = std::make_shared<std::string>("http://127.0.0.1:8080");
+        auto server = std::make_shared<ServerFlags>();
         auto scene = std::make_shared<std::string>();
         auto name = std::make_shared<std::string>();
         auto flags = std::make_shared<SettingsFlags>();
         CLI::App* cmd = app.add_subcommand("submit", "Submit a scene as a project; prints its id");
         cmd->add_option("scene", *scene, "Scene file")->required();
-        cmd->add_option("--server", *url, "Server URL");
+        add_server_flags(cmd, server.get());
         cmd->add_option("--name", *name, "Project name");
         add_settings_flags(cmd, flags.get());
-        cmd->callback([url, scene, name, flags] {
+        cmd->callback([server, scene, name, flags] {
             Status st = finish_settings(flags.get());
             if (!st.ok()) return set_exit_code(fail("submit", st.error()));
-            HttpClient client(*url);
+            auto connected = connect(*server);
+            if (!connected.ok()) return set_exit_code(fail("submit", connected.error()));
+            HttpClient& client = **connected;
             auto p = submit_project(client, *scene, *flags, *name);
             if (!p.ok()) return set_exit_code(fail("submit", p.error()));
             fmt::print("{}\n", (*p)["id"].get<std::string>());
@@ -144,17 +162,19 @@ void add_grid_commands(CLI::App& app) {
     }
     // status
     {
-        auto url = std::make_shared<std::string>("http://127.0.0.1:8080");
+        auto server = std::make_shared<ServerFlags>();
         auto id = std::make_shared<std::string>();
         auto watch = std::make_shared<bool>(false);
         auto units = std::make_shared<bool>(false);
         CLI::App* cmd = app.add_subcommand("status", "A project's state and progress");
         cmd->add_option("id", *id, "Project id")->required();
-        cmd->add_option("--server", *url, "Server URL");
+        add_server_flags(cmd, server.get());
         cmd->add_flag("--watch", *watch, "Follow until the project ends");
         cmd->add_flag("--units", *units, "Also list each work unit's statistics");
-        cmd->callback([url, id, watch, units] {
-            HttpClient client(*url);
+        cmd->callback([server, id, watch, units] {
+            auto connected = connect(*server);
+            if (!connected.ok()) return set_exit_code(fail("status", connected.error()));
+            HttpClient& client = **connected;
             if (*units) {
                 auto p = get_project(client, *id);
                 if (!p.ok()) return set_exit_code(fail("status", p.error()));
@@ -218,7 +238,7 @@ void add_grid_commands(CLI::App& app) {
     }
     // fetch
     {
-        auto url = std::make_shared<std::string>("http://127.0.0.1:8080");
+        auto server = std::make_shared<ServerFlags>();
         auto id = std::make_shared<std::string>();
         auto out = std::make_shared<std::string>();
         auto frame = std::make_shared<int>(-1);
@@ -229,9 +249,11 @@ void add_grid_commands(CLI::App& app) {
         cmd->add_option("--frame", *frame, "Frame (default: the first)");
         cmd->add_flag("--analysis", *analysis,
                       "MAgArRO: the importance map with the partition drawn on it (PNG)");
-        cmd->add_option("--server", *url, "Server URL");
-        cmd->callback([url, id, out, frame, analysis] {
-            HttpClient client(*url);
+        add_server_flags(cmd, server.get());
+        cmd->callback([server, id, out, frame, analysis] {
+            auto connected = connect(*server);
+            if (!connected.ok()) return set_exit_code(fail("fetch", connected.error()));
+            HttpClient& client = **connected;
             Status st = prepare_output(*out);
             if (st.ok())
                 st = *analysis ? fetch_analysis(client, *id, *out)
@@ -243,11 +265,13 @@ void add_grid_commands(CLI::App& app) {
     }
     // projects, providers
     {
-        auto url = std::make_shared<std::string>("http://127.0.0.1:8080");
+        auto server = std::make_shared<ServerFlags>();
         CLI::App* cmd = app.add_subcommand("projects", "List projects");
-        cmd->add_option("--server", *url, "Server URL");
-        cmd->callback([url] {
-            HttpClient client(*url);
+        add_server_flags(cmd, server.get());
+        cmd->callback([server] {
+            auto connected = connect(*server);
+            if (!connected.ok()) return set_exit_code(fail("projects", connected.error()));
+            HttpClient& client = **connected;
             auto r = client.get("/api/v1/projects");
             if (!r.ok()) return set_exit_code(fail("projects", r.error()));
             auto j = parse_json(r->body, "projects");
@@ -266,11 +290,13 @@ void add_grid_commands(CLI::App& app) {
         });
     }
     {
-        auto url = std::make_shared<std::string>("http://127.0.0.1:8080");
+        auto server = std::make_shared<ServerFlags>();
         CLI::App* cmd = app.add_subcommand("providers", "List providers and their figures");
-        cmd->add_option("--server", *url, "Server URL");
-        cmd->callback([url] {
-            HttpClient client(*url);
+        add_server_flags(cmd, server.get());
+        cmd->callback([server] {
+            auto connected = connect(*server);
+            if (!connected.ok()) return set_exit_code(fail("providers", connected.error()));
+            HttpClient& client = **connected;
             auto r = client.get("/api/v1/providers");
             if (!r.ok()) return set_exit_code(fail("providers", r.error()));
             auto j = parse_json(r->body, "providers");
@@ -291,12 +317,14 @@ void add_grid_commands(CLI::App& app) {
     }
     // system
     {
-        auto url = std::make_shared<std::string>("http://127.0.0.1:8080");
+        auto server = std::make_shared<ServerFlags>();
         CLI::App* cmd =
             app.add_subcommand("system", "System statistics: providers by state, queue");
-        cmd->add_option("--server", *url, "Server URL");
-        cmd->callback([url] {
-            HttpClient client(*url);
+        add_server_flags(cmd, server.get());
+        cmd->callback([server] {
+            auto connected = connect(*server);
+            if (!connected.ok()) return set_exit_code(fail("system", connected.error()));
+            HttpClient& client = **connected;
             auto r = client.get("/api/v1/system");
             if (!r.ok()) return set_exit_code(fail("system", r.error()));
             auto j = parse_json(r->body, "system");
@@ -316,13 +344,15 @@ void add_grid_commands(CLI::App& app) {
     }
     // cancel
     {
-        auto url = std::make_shared<std::string>("http://127.0.0.1:8080");
+        auto server = std::make_shared<ServerFlags>();
         auto id = std::make_shared<std::string>();
         CLI::App* cmd = app.add_subcommand("cancel", "Cancel a project");
         cmd->add_option("id", *id, "Project id")->required();
-        cmd->add_option("--server", *url, "Server URL");
-        cmd->callback([url, id] {
-            HttpClient client(*url);
+        add_server_flags(cmd, server.get());
+        cmd->callback([server, id] {
+            auto connected = connect(*server);
+            if (!connected.ok()) return set_exit_code(fail("cancel", connected.error()));
+            HttpClient& client = **connected;
             auto r = client.request("POST", "/api/v1/projects/" + *id + "/cancel", "{}");
             if (!r.ok()) return set_exit_code(fail("cancel", r.error()));
             if (r->status != 200)

@@ -11,6 +11,7 @@ int main(int argc, char** argv) {
     app.set_version_flag("--version", "yafrid 0.1.0");
     yafrid::cli::add_render_command(app);
     yafrid::cli::add_grid_commands(app);
+    yafrid::cli::add_account_commands(app);
     yafrid::cli::add_compare_command(app);
     yafrid::cli::add_analyze_command(app);
     yafrid::cli::add_simulate_command(app);

@@ -14,6 +14,7 @@
 #include <thread>
 
 #include "cli/commands.h"
+#include "cli/credentials.h"
 #include "cli/grid_client.h"
 #include "core/image.h"
 #include "optimize/fuzzy_tuner.h"
@@ -214,6 +215,15 @@ int run_local_grid(const RenderOptions& o) {
     auto port = cleanup.server->start();
     if (!port.ok()) return fail(port.error());
     std::string url = fmt::format("http://127.0.0.1:{}", *port);
+    // No accounts to set up: a throw-away administrator of this loopback server, whose token the
+    // local providers and this client use (it dies with the temporary folder).
+    auto admin = cleanup.server->accounts().create_user("local-render", Role::kAdministrator, "");
+    if (!admin.ok()) return fail(admin.error());
+    auto token = cleanup.server->accounts().issue_token(admin->id, "yafrid render");
+    if (!token.ok()) return fail(token.error());
+    std::string token_file = (tmp / "token").string();
+    Status written = write_token_file(token_file, token->token);
+    if (!written.ok()) return fail(written.error());
 
     int hw = int(std::thread::hardware_concurrency());
     int threads = o.threads > 0 ? o.threads : std::max(1, hw / o.providers);
@@ -230,11 +240,12 @@ int run_local_grid(const RenderOptions& o) {
             if (o.rules.empty()) {
                 execl("/proc/self/exe", "yafrid", "provider", "--server", url.c_str(), "--name",
                       name.c_str(), "--threads", t.c_str(), "--cache", cache.c_str(), "--quiet",
-                      static_cast<char*>(nullptr));
+                      "--token-file", token_file.c_str(), static_cast<char*>(nullptr));
             } else {
                 execl("/proc/self/exe", "yafrid", "provider", "--server", url.c_str(), "--name",
                       name.c_str(), "--threads", t.c_str(), "--cache", cache.c_str(), "--quiet",
-                      "--rules", o.rules.c_str(), static_cast<char*>(nullptr));
+                      "--token-file", token_file.c_str(), "--rules", o.rules.c_str(),
+                      static_cast<char*>(nullptr));
             }
             _exit(127);
         }
@@ -242,6 +253,7 @@ int run_local_grid(const RenderOptions& o) {
     }
 
     HttpClient client(url);
+    client.set_bearer_token(token->token);
     auto project = submit_project(client, o.scene, o.flags, "");
     if (!project.ok()) return fail(project.error());
     std::string id = (*project)["id"];

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "cli/commands.h"
+#include "cli/grid_client.h"
 #include "grid/http_client.h"
 #include "grid/wire.h"
 #include "server/analyst.h"
@@ -17,7 +18,8 @@ namespace yafrid::cli {
 namespace {
 
 struct SimulateFlags {
-    std::string trace_file, server = "http://127.0.0.1:8080", project, save_trace;
+    std::string trace_file, project, save_trace;
+    ServerFlags server;     // with --project
     std::string providers;  // "1,2,4": provider counts to simulate
     std::string speeds;     // "1.2,0.6": one provider of each speed
     double speed = 0;       // each virtual provider's speed (0: the trace's median)
@@ -84,7 +86,9 @@ int run_simulate(const SimulateFlags& f) {
         if (f.project.empty())
             return fail(Error(ErrorCode::kInvalidArgument,
                               "give --trace FILE, or --server URL and --project ID"));
-        HttpClient client(f.server, 30);
+        auto connected = connect(f.server, 30);
+        if (!connected.ok()) return fail(connected.error());
+        HttpClient& client = **connected;
         auto p = fetch_json(client, "/api/v1/projects/" + f.project);
         auto u = fetch_json(client, "/api/v1/projects/" + f.project + "/units");
         auto pr = fetch_json(client, "/api/v1/providers");
@@ -227,7 +231,7 @@ void add_simulate_command(CLI::App& app) {
     CLI::App* cmd = app.add_subcommand(
         "simulate", "Replay a project's measured task costs on virtual providers (real scheduler)");
     cmd->add_option("--trace", f->trace_file, "A saved trace (JSON from --save-trace)");
-    cmd->add_option("--server", f->server, "Server URL (with --project)");
+    add_server_flags(cmd, &f->server);  // with --project
     cmd->add_option("--project", f->project, "A finished project to learn costs from");
     cmd->add_option("--save-trace", f->save_trace, "Save the project's trace to this file");
     cmd->add_option("--providers", f->providers, "Provider counts to simulate, e.g. 1,2,4,8");

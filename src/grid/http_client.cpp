@@ -186,15 +186,16 @@ Result<ClientResponse> HttpClient::request(const std::string& method, const std:
                    token_, timeout_seconds_, nullptr, abort_);
 }
 
-Result<ClientResponse> HttpClient::download(const std::string& path, const std::string& file) {
+Result<ClientResponse> HttpClient::download(const std::string& path, const std::string& file,
+                                            const std::map<std::string, std::string>& headers) {
     std::string url = base_url_ + path;
     std::FILE* f = std::fopen(file.c_str(), "wb");
     if (!f) {
         return make_error(ErrorCode::kIo, "GET {}: cannot write '{}': {}", url, file,
                           std::strerror(errno));
     }
-    auto r = perform(static_cast<CURL*>(curl_), "GET", url, "", "", {}, token_, timeout_seconds_, f,
-                     abort_);
+    auto r = perform(static_cast<CURL*>(curl_), "GET", url, "", "", headers, token_,
+                     timeout_seconds_, f, abort_);
     bool closed = std::fclose(f) == 0;
     int close_errno = errno;
     std::error_code ignored;

@@ -40,7 +40,8 @@ class HttpClient {
         return request("POST", path, json);
     }
     // Downloads to a file (streamed; the file is removed on failure).
-    Result<ClientResponse> download(const std::string& path, const std::string& file);
+    Result<ClientResponse> download(const std::string& path, const std::string& file,
+                                    const std::map<std::string, std::string>& headers = {});
 
   private:
     std::string base_url_;

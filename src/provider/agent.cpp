@@ -42,7 +42,7 @@ void nap(const std::atomic<bool>& stop, int ms) {
 class Agent : public UnitRenderer {
   public:
     Agent(const ProviderOptions& o, const std::atomic<bool>& stop)
-        : o_(o), stop_(stop), port_(o.server, o.poll_seconds, stop), client_(o.server, 120) {
+        : o_(o), stop_(stop), port_(o.server, o.poll_seconds, stop, o.token) {
         if (o_.name.empty()) {
             char host[256] = {0};
             gethostname(host, sizeof host - 1);
@@ -246,7 +246,7 @@ class Agent : public UnitRenderer {
             if (fs::exists(target, ec) && sha256_file_hex(target.string()) == hash) continue;
             fs::create_directories(target.parent_path(), ec);
             for (int attempt = 0;; ++attempt) {
-                auto r = client_.download("/api/v1/blobs/" + hash, target.string());
+                auto r = port_.download_blob(hash, target.string());
                 if (r.ok() && r->status == 200 && sha256_file_hex(target.string()) == hash) break;
                 fs::remove(target, ec);
                 if (stop_ || attempt >= 5) {
@@ -314,7 +314,6 @@ class Agent : public UnitRenderer {
     ProviderOptions o_;
     const std::atomic<bool>& stop_;
     HttpGridPort port_;
-    HttpClient client_;  // scene downloads (blobs need no token)
     double speed_ = 0;
     std::unique_ptr<Renderer> renderer_;
     std::string renderer_key_;

@@ -12,9 +12,10 @@ namespace yafrid {
 
 struct ProviderOptions {
     std::string server = "http://127.0.0.1:8080";
-    std::string name;                          // default: host name and pid
-    int threads = 0;                           // 0: all
-    std::filesystem::path cache_dir;           // scenes by hash; default: a folder under /tmp
+    std::string token;                // a provider account's API token (it registers this machine)
+    std::string name;                 // default: host name and pid
+    int threads = 0;                  // 0: all
+    std::filesystem::path cache_dir;  // scenes by hash; default: a folder under /tmp
     uint64_t cache_bytes = uint64_t(4) << 30;  // oldest scenes are evicted above this
     int poll_seconds = 20;
     bool benchmark = true;  // measure speed at start

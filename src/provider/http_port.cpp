@@ -6,11 +6,13 @@
 namespace yafrid {
 
 HttpGridPort::HttpGridPort(const std::string& server, int poll_seconds,
-                           const std::atomic<bool>& stop)
+                           const std::atomic<bool>& stop, std::string account_token)
     : server_(server),
+      account_token_(std::move(account_token)),
       poll_client_(server, std::max(120, poll_seconds + 30)),
       client_(server, 120),
       hb_client_(server, 10),
+      blob_client_(server, 120),
       bid_client_(server, std::max(120, poll_seconds + 30)) {
     poll_client_.set_abort_flag(&stop);
 }
@@ -36,6 +38,7 @@ Result<PortReply> HttpGridPort::call(HttpClient& c, const std::string& method,
 
 Result<std::pair<PortReply, std::optional<GridPort::Registered>>> HttpGridPort::register_provider(
     const ProviderRegistration& registration) {
+    client_.set_bearer_token(account_token_);
     auto r = client_.post_json("/api/v1/providers", to_json(registration).dump());
     if (!r.ok()) return r.error();
     PortReply reply{r->status, r->status == 201 ? std::string() : error_message_of(*r)};
@@ -53,6 +56,14 @@ Result<std::pair<PortReply, std::optional<GridPort::Registered>>> HttpGridPort::
         token_ = (*j)["token"].get<std::string>();
     }
     return std::make_pair(reply, std::optional<Registered>(out));
+}
+
+Result<ClientResponse> HttpGridPort::download_blob(const std::string& hash,
+                                                   const std::string& file) {
+    auto [id, token] = identity();
+    std::lock_guard<std::mutex> lock(blob_mutex_);
+    blob_client_.set_bearer_token(token);
+    return blob_client_.download("/api/v1/blobs/" + hash, file, {{"X-Provider-Id", id}});
 }
 
 Result<std::pair<PortReply, std::optional<WorkAssignment>>> HttpGridPort::request_work(int wait_s) {

@@ -13,8 +13,11 @@ namespace yafrid {
 
 class HttpGridPort : public GridPort {
   public:
-    // `stop` aborts requests in flight (long polls) when it becomes true.
-    HttpGridPort(const std::string& server, int poll_seconds, const std::atomic<bool>& stop);
+    // `stop` aborts requests in flight (long polls) when it becomes true. `account_token` is the
+    // provider account's API token, which registers machines; the machine then calls with the
+    // id and token its registration gave it.
+    HttpGridPort(const std::string& server, int poll_seconds, const std::atomic<bool>& stop,
+                 std::string account_token);
 
     Result<std::pair<PortReply, std::optional<Registered>>> register_provider(
         const ProviderRegistration& registration) override;
@@ -28,6 +31,9 @@ class HttpGridPort : public GridPort {
         int wait_s, const std::atomic<bool>& abort) override;
     Result<PortReply> send_bids(const BidSet& bids) override;
 
+    // Downloads a file of the scene of the unit this machine holds (GET /blobs/{hash}).
+    Result<ClientResponse> download_blob(const std::string& hash, const std::string& file);
+
     // The id and token, read together (the bidder runs while the machine may register again).
     std::pair<std::string, std::string> identity() const;
     const std::string& server() const { return server_; }
@@ -38,6 +44,7 @@ class HttpGridPort : public GridPort {
                            std::map<std::string, std::string> headers = {});
 
     std::string server_;
+    std::string account_token_;
     mutable std::mutex identity_mutex_;
     std::string id_, token_;
     HttpClient poll_client_;  // the long polls for work, which a stop aborts
@@ -45,6 +52,8 @@ class HttpGridPort : public GridPort {
     std::string last_body_;   // of the last call() on client_
     std::mutex hb_mutex_;     // guards hb_client_
     HttpClient hb_client_;    // heartbeats, while the machine's thread renders
+    std::mutex blob_mutex_;   // guards blob_client_
+    HttpClient blob_client_;  // scene downloads
     std::mutex bid_mutex_;    // guards bid_client_
     HttpClient bid_client_;   // calls for proposals and bids, from the bidder's thread
 };

@@ -273,10 +273,26 @@ void Distributor::wait_for_waiting(size_t n) {
 
 // Distributor Provider Calls
 
-Result<Credentials> Distributor::register_provider(const ProviderRegistration& registration) {
-    auto c = identifier_.register_provider(registration);
+Result<Credentials> Distributor::register_provider(const ProviderRegistration& registration,
+                                                   const std::string& owner_id) {
+    auto c = identifier_.register_provider(registration, owner_id);
     if (c.ok() && registration.bids) scheduler_.subscribe(c->id, now());
     return c;
+}
+
+Result<bool> Distributor::may_download(const std::string& provider_id, const std::string& hash) {
+    auto unit = context_.store.leased_unit_of(provider_id);
+    if (!unit.ok()) return unit.error();
+    if (!unit->has_value()) return false;
+    auto u = context_.store.get_unit(**unit);
+    if (!u.ok()) return u.error();
+    if (!u->has_value()) return false;
+    auto w = assignment_for(**u);
+    if (!w.ok()) return false;  // its project is gone, or its manifest cannot be read
+    if (w->manifest_hash == hash) return true;
+    for (const auto& [path, h] : w->manifest.files)
+        if (h == hash) return true;
+    return false;
 }
 
 void Distributor::request_work(const std::string& provider_id, int64_t wait_ms, WorkCallback done) {

@@ -49,7 +49,8 @@ struct ClientTask {
 };
 
 struct ProjectRequest {
-    std::string name;  // empty: the scene's entry file
+    std::string name;      // empty: the scene's entry file
+    std::string owner_id;  // the user submitting it
     SceneManifest scene;
     ProjectSettings settings;
     std::vector<ClientTask> plan;  // empty: the Distributor cuts the frame
@@ -120,8 +121,11 @@ class Distributor {
     Result<ProjectStatus> create_project(const ProjectRequest& request);
     // A project whose units are made already (the simulator's): stored and offered.
     Status add_project(const ProjectRecord& project, const std::vector<UnitRecord>& units);
-    Result<std::vector<ProjectStatus>> list_projects();
+    // Every project, or those of one owner.
+    Result<std::vector<ProjectStatus>> list_projects(const std::string& owner_id = "");
     Result<ProjectStatus> project(const std::string& id);
+    // The project's record alone (kNotFound when there is none).
+    Result<ProjectRecord> project_record(const std::string& id);
     Status cancel(const std::string& id);
     Status remove(const std::string& id);
     // A frame of a finished project, "png" or "exr" (frame: the first when not given).
@@ -130,8 +134,12 @@ class Distributor {
     Result<Blob> analysis_picture(const std::string& id);
 
     // Providers and agents
-    // The Identifier registers the provider; an agent (one that bids) joins the blackboard now.
-    Result<Credentials> register_provider(const ProviderRegistration& registration);
+    // The Identifier registers the provider machine of the user `owner_id`; an agent (one that
+    // bids) joins the blackboard now.
+    Result<Credentials> register_provider(const ProviderRegistration& registration,
+                                          const std::string& owner_id = "");
+    // Whether the provider may download this pool blob: a file of the scene of the unit it holds.
+    Result<bool> may_download(const std::string& provider_id, const std::string& hash);
     // A request for work: answered at once if there is some (or wait_ms is 0), else parked until
     // work comes or wait_ms (at most poll_seconds) passes.
     void request_work(const std::string& provider_id, int64_t wait_ms, WorkCallback done);
@@ -171,7 +179,6 @@ class Distributor {
 
   private:
     struct Waiter;
-    Result<ProjectRecord> find_project(const std::string& id);
     Result<ProjectStatus> status_of(ProjectRecord project);  // with its units and results
     Result<WorkAssignment> assignment_for(const UnitRecord& unit);
     Result<std::optional<WorkAssignment>> try_lease(const std::string& provider_id);

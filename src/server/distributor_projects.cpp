@@ -144,6 +144,7 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
     ProjectRecord p;
     p.id = "p-" + context_.token(6);
     p.name = request.name.empty() ? request.scene.entry : request.name;
+    p.owner_id = request.owner_id;
     p.manifest_hash = *mh;
     p.settings_json = to_json(settings).dump();
     p.priority = settings.priority;
@@ -170,7 +171,7 @@ Status Distributor::add_project(const ProjectRecord& project,
     return {};
 }
 
-Result<ProjectRecord> Distributor::find_project(const std::string& id) {
+Result<ProjectRecord> Distributor::project_record(const std::string& id) {
     auto p = context_.store.get_project(id);
     if (!p.ok()) return p.error();
     if (!p->has_value()) return make_error(ErrorCode::kNotFound, "no project '{}'", id);
@@ -191,16 +192,17 @@ Result<ProjectStatus> Distributor::status_of(ProjectRecord project) {
 }
 
 Result<ProjectStatus> Distributor::project(const std::string& id) {
-    auto p = find_project(id);
+    auto p = project_record(id);
     if (!p.ok()) return p.error();
     return status_of(std::move(p.value()));
 }
 
-Result<std::vector<ProjectStatus>> Distributor::list_projects() {
+Result<std::vector<ProjectStatus>> Distributor::list_projects(const std::string& owner_id) {
     auto ps = context_.store.list_projects();
     if (!ps.ok()) return ps.error();
     std::vector<ProjectStatus> out;
     for (ProjectRecord& p : *ps) {
+        if (!owner_id.empty() && p.owner_id != owner_id) continue;
         auto s = status_of(std::move(p));
         if (!s.ok()) return s.error();
         out.push_back(std::move(s.value()));
@@ -209,7 +211,7 @@ Result<std::vector<ProjectStatus>> Distributor::list_projects() {
 }
 
 Status Distributor::cancel(const std::string& id) {
-    auto p = find_project(id);
+    auto p = project_record(id);
     if (!p.ok()) return p.error();
     if (is_final(p->state))
         return make_error(ErrorCode::kConflict, "project {} is already {}", id,
@@ -221,7 +223,7 @@ Status Distributor::cancel(const std::string& id) {
 }
 
 Status Distributor::remove(const std::string& id) {
-    auto p = find_project(id);
+    auto p = project_record(id);
     if (!p.ok()) return p.error();
     if (!is_final(p->state)) {
         auto c = context_.store.cancel_project(id, now());
@@ -237,7 +239,7 @@ Result<Blob> Distributor::result(const std::string& id, std::optional<int> frame
                                  const std::string& format) {
     if (format != "png" && format != "exr")
         return make_error(ErrorCode::kInvalidArgument, "format: png or exr");
-    auto p = find_project(id);
+    auto p = project_record(id);
     if (!p.ok()) return p.error();
     if (p->state != ProjectState::kDone)
         return make_error(ErrorCode::kConflict, "project {} is {}, not done", id,

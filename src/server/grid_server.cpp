@@ -30,6 +30,7 @@ struct GridServer::Impl {
     std::unique_ptr<Pool> pool;
     std::unique_ptr<FuzzyTuner> tuner;  // the Analyst's rule base
     std::unique_ptr<Distributor> distributor;
+    std::unique_ptr<Accounts> accounts;
     RouteTable routes;
     HttpServer http;  // last: its handlers use everything above
     std::thread jobs;
@@ -94,8 +95,9 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
                                [](size_t bytes) { return random_token(bytes); },
                                [&m](int64_t at) { m.arm(at); }};
     m.distributor = std::make_unique<Distributor>(context, options.distributor);
-    m.routes = server_routes(*m.distributor, *m.pool);
-    m.routes.install(m.http, m.distributor->identifier());
+    m.accounts = std::make_unique<Accounts>(*m.store, m.options.clock, options.accounts);
+    m.routes = server_routes(*m.distributor, *m.pool, *m.accounts);
+    m.routes.install(m.http, m.distributor->identifier(), *m.accounts);
     return s;
 }
 
@@ -128,5 +130,6 @@ void GridServer::stop() {
 int GridServer::port() const { return impl_->port; }
 const RouteTable& GridServer::route_table() const { return impl_->routes; }
 Distributor& GridServer::distributor() { return *impl_->distributor; }
+Accounts& GridServer::accounts() { return *impl_->accounts; }
 
 }  // namespace yafrid

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "server/accounts.h"
 #include "server/distributor.h"
 #include "server/http/route_table.h"
 #include "util/error.h"
@@ -22,6 +23,7 @@ struct ServerOptions {
     int port = 8080;                  // 0: any free port
     int threads = 2;                  // io threads
     DistributorSettings distributor;  // leases, polls, auctions, failure thresholds
+    AccountSettings accounts;         // token and session lifetimes, password rules
     std::filesystem::path rules;      // the Analyst's rule base (.fll); empty: the shipped one
     std::function<int64_t()> clock;   // milliseconds; empty: the system clock
     // Run the Distributor's timers (false: the caller ticks it, as a replay on virtual time does).
@@ -41,6 +43,8 @@ class GridServer {
     const RouteTable& route_table() const;
     // The Distributor behind the routes (tests tick it and wait for its jobs).
     Distributor& distributor();
+    // Users and tokens (the local render's throw-away administrator, tests).
+    Accounts& accounts();
 
   private:
     GridServer();

@@ -7,9 +7,11 @@
 
 namespace yafrid {
 
-Result<Credentials> Identifier::register_provider(const ProviderRegistration& registration) {
+Result<Credentials> Identifier::register_provider(const ProviderRegistration& registration,
+                                                  const std::string& owner_id) {
     ProviderRecord p;
     p.id = "prov-" + token_(6);
+    p.owner_id = owner_id;
     p.name = registration.name.empty() ? p.id : registration.name;
     p.threads = registration.threads;
     p.speed = registration.speed;
@@ -30,6 +32,15 @@ Result<ProviderRecord> Identifier::authenticate(const std::string& provider_id,
                           provider_id);
     if (!secure_equal(sha256_hex(token), (*p)->token_hash))
         return make_error(ErrorCode::kPermission, "wrong token for provider '{}'", provider_id);
+    if (!(*p)->owner_id.empty()) {
+        // A disabled account's machines get no more work.
+        auto owner = store_.get_user((*p)->owner_id);
+        if (!owner.ok()) return owner.error();
+        if (!owner->has_value() || (*owner)->disabled)
+            return make_error(ErrorCode::kPermission,
+                              "provider '{}': its owner's account is disabled or gone",
+                              provider_id);
+    }
     return std::move(**p);
 }
 

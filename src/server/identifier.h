@@ -22,9 +22,11 @@ class Identifier {
                std::function<std::string(size_t)> token)
         : store_(store), clock_(std::move(clock)), token_(std::move(token)) {}
 
-    Result<Credentials> register_provider(const ProviderRegistration& registration);
+    // A new machine of the user `owner_id` (a provider account or an administrator).
+    Result<Credentials> register_provider(const ProviderRegistration& registration,
+                                          const std::string& owner_id);
     // The provider `provider_id` if `token` is its token (kPermission otherwise, kNotFound if
-    // there is no such provider).
+    // there is no such provider, kPermission if its owner's account is disabled).
     Result<ProviderRecord> authenticate(const std::string& provider_id, const std::string& token);
 
   private:

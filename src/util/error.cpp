@@ -19,6 +19,10 @@ const char* error_code_name(ErrorCode code) {
             return "io_error";
         case ErrorCode::kConflict:
             return "conflict";
+        case ErrorCode::kUnauthenticated:
+            return "unauthenticated";
+        case ErrorCode::kExhausted:
+            return "resource_exhausted";
         case ErrorCode::kInternal:
             return "internal";
     }

@@ -17,6 +17,8 @@ enum class ErrorCode {
     kPermission,       // refused by policy (e.g. a path leaving the scene folder)
     kIo,               // the operating system failed a read or write
     kConflict,         // the request does not fit the object's state (a closed round, not done)
+    kUnauthenticated,  // no credentials, or credentials that name no one (HTTP 401)
+    kExhausted,        // a limit was reached: too many requests, too much at once (HTTP 429)
     kInternal,         // a bug: should not happen
 };
 

@@ -71,4 +71,21 @@ bool secure_equal(std::string_view a, std::string_view b) {
     return sodium_memcmp(a.data(), b.data(), a.size()) == 0;
 }
 
+std::string password_hash(std::string_view password) {
+    ensure_sodium();
+    char out[crypto_pwhash_STRBYTES];
+    if (crypto_pwhash_str_alg(
+            out, password.data(), password.size(), crypto_pwhash_OPSLIMIT_INTERACTIVE,
+            crypto_pwhash_MEMLIMIT_INTERACTIVE, crypto_pwhash_ALG_ARGON2ID13) != 0)
+        return {};
+    return out;
+}
+
+bool password_verify(std::string_view hash, std::string_view password) {
+    ensure_sodium();
+    if (hash.empty() || hash.size() >= crypto_pwhash_STRBYTES) return false;
+    std::string h(hash);  // NUL-terminated
+    return crypto_pwhash_str_verify(h.c_str(), password.data(), password.size()) == 0;
+}
+
 }  // namespace yafrid

@@ -24,10 +24,22 @@ check() {  # check NAME CONDITION-COMMAND...
 cornell=$examples/cornell-box/cornell-box.gltf
 settings=(--width 96 --height 96 --spp 24 --max-depth 4 --workunit 24 --overlap 4)
 
+# Every command below calls as the data folder's administrator, whose token file
+# $YAFRID_TOKEN_FILE names (the providers register their machines with it too).
+export YAFRID_TOKEN_FILE=$work/token
+api() {  # api PATH: GET as the administrator
+    curl -s -H "Authorization: Bearer $(cat "$YAFRID_TOKEN_FILE")" "$url$1"
+}
+
 # A free port: bind 0 through the server itself and read what it says.
 start_server() {  # start_server DATA PORT [SERVER FLAGS...] -> sets server_pid, url
     local data=$1 port=$2
     shift 2
+    if [ ! -f "$data/store.db" ]; then
+        mkdir -p "$data"
+        "$yafrid" admin create-user admin --role administrator --no-password --data "$data" > /dev/null || return 1
+    fi
+    "$yafrid" admin create-token admin --data "$data" -o "$YAFRID_TOKEN_FILE" > /dev/null || return 1
     "$yafrid" server --listen "127.0.0.1:$port" --data "$data" --lease-seconds 2 --poll-seconds 1 "$@" > "$work/server.log" 2>&1 &
     server_pid=$!
     pids+=("$server_pid")
@@ -55,7 +67,7 @@ wait_state() {  # wait_state ID WORD SECONDS
 }
 busy_provider_pid() {  # prints the pid of a provider that holds a lease, if any
     local line
-    line=$(curl -s "$url/api/v1/providers" 2>/dev/null | tr '{' '\n' | grep '"state":"busy"' | head -1)
+    line=$(api /api/v1/providers 2>/dev/null | tr '{' '\n' | grep '"state":"busy"' | head -1)
     [ -n "$line" ] || return 1
     local name
     name=$(sed -n 's/.*"name":"\([^"]*\)".*/\1/p' <<<"$line")
@@ -103,7 +115,7 @@ start_provider A; pa=$provider_pid
 start_provider B; pb=$provider_pid
 id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}")
 for _ in $(seq 1 300); do
-    done_units=$(curl -s "$url/api/v1/projects/$id" | sed -n 's/.*"units_done":\([0-9]*\).*/\1/p')
+    done_units=$(api "/api/v1/projects/$id" | sed -n 's/.*"units_done":\([0-9]*\).*/\1/p')
     [ "${done_units:-0}" -ge 4 ] && break
     sleep 0.05
 done
@@ -112,13 +124,13 @@ wait "$server_pid" 2>/dev/null
 echo "killed the server with $done_units units done"
 sleep 1
 start_server "$work/data3" "$port" || exit 1
-after=$(curl -s "$url/api/v1/projects/$id" | sed -n 's/.*"units_done":\([0-9]*\).*/\1/p')
+after=$(api "/api/v1/projects/$id" | sed -n 's/.*"units_done":\([0-9]*\).*/\1/p')
 check finished_tiles_survive_the_server_kill test "${after:-0}" -ge "${done_units:-1}"
 check project_completes_after_server_restart wait_state "$id" "done" 180
 "$yafrid" fetch "$id" -o "$work/grid3.exr" --server "$url" > /dev/null
 check image_after_server_restart_equals_direct "$yafrid" compare "$work/grid3.exr" "$work/direct.exr"
 # No finished tile was rendered again: attempts beyond the first only for units leased at the kill.
-extra=$(curl -s "$url/api/v1/projects/$id/units" | grep -o '"attempts":[0-9]*' | awk -F: '$2 > 1 {n += $2 - 1} END {print n + 0}')
+extra=$(api "/api/v1/projects/$id/units" | grep -o '"attempts":[0-9]*' | awk -F: '$2 > 1 {n += $2 - 1} END {print n + 0}')
 check no_finished_tile_rendered_again test "$extra" -le 2
 
 kill -9 "$pa" "$pb" "$server_pid" 2>/dev/null
@@ -133,7 +145,7 @@ start_provider B; pb=$provider_pid
 id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}" --partition magarro --optimization none)
 victim=""
 for _ in $(seq 1 300); do
-    if curl -s "$url/api/v1/projects/$id/units" | grep -q '"kind":"render"'; then
+    if api "/api/v1/projects/$id/units" | grep -q '"kind":"render"'; then
         victim=$(busy_provider_pid) && break
     fi
     sleep 0.05
@@ -144,7 +156,7 @@ if [ -n "$victim" ]; then
 fi
 check an_agent_was_killed_mid_task test -n "$victim"
 check magarro_project_completes_after_agent_kill wait_state "$id" "done" 180
-units_json=$(curl -s "$url/api/v1/projects/$id/units")
+units_json=$(api "/api/v1/projects/$id/units")
 check magarro_ran_an_analysis_unit grep -q '"kind":"analysis"' <<<"$units_json"
 check magarro_tasks_were_auctioned grep -q '"scheduling":"auction"' <<<"$units_json"
 "$yafrid" fetch "$id" -o "$work/grid4.exr" --server "$url" > /dev/null
@@ -178,7 +190,7 @@ start_server "$work/data5" 0 --rules "$work/analyst.fll" || exit 1
 start_provider F --rules "$work/frugal.fll"; pa=$provider_pid
 id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}" --light-samples 4 --partition magarro --optimization very-big)
 check magarro_project_with_own_rules_completes wait_state "$id" "done" 120
-units_json=$(curl -s "$url/api/v1/projects/$id/units")
+units_json=$(api "/api/v1/projects/$id/units")
 # Tasks with a blend band, and of them those the agent rendered with 2 light samples.
 read -r banded halved < <(python3 -c '
 import json, sys
@@ -193,6 +205,29 @@ printf 'Engine: broken\nInputVariable: Complexity\n  range: 0 1\nRuleBlock:\n  r
 check bad_rule_file_is_refused_with_fuzzylites_message bash -c "test $? -eq 2 && grep -q 'bad.fll.*Nope' '$work/bad-rules.log'"
 "$yafrid" server --listen 127.0.0.1:0 --data "$work/data6" --rules "$work/bad.fll" > "$work/bad-server-rules.log" 2>&1
 check server_refuses_a_bad_analyst_rule_base bash -c "test $? -eq 2 && grep -q 'rules.*bad.fll.*Nope' '$work/bad-server-rules.log'"
+
+# 6. Accounts through the CLI: an administrator makes a client on the data folder; the client signs
+# in (its token kept 0600), sees only its own projects, may not list provider machines, and
+# signs out; nobody without a token gets in.
+data=$work/data5
+printf 'correct horse\n' | "$yafrid" admin create-user ana --role client --data "$data" > /dev/null
+check admin_lists_the_new_client bash -c "'$yafrid' admin users --data '$data' | grep -Eq 'client +active +ana'"
+as_ana() { env -u YAFRID_TOKEN_FILE XDG_CONFIG_HOME="$work/config" "$@"; }
+printf 'wrong horse\n' | as_ana "$yafrid" login --server "$url" --user ana > "$work/login.log" 2>&1
+check a_wrong_password_is_refused bash -c "test $? -ne 0 && grep -q 'wrong user name or password' '$work/login.log'"
+printf 'correct horse\n' | as_ana "$yafrid" login --server "$url" --user ana > "$work/login.log" 2>&1
+check login_keeps_the_token_for_its_owner_only bash -c "grep -q 'signed in to .* as ana (client)' '$work/login.log' && test \"\$(stat -c %a '$work/config/yafrid/credentials.json')\" = 600"
+n_before=$(as_ana "$yafrid" projects --server "$url" | wc -l)
+check a_client_sees_none_of_the_others_projects test "$n_before" -eq 1
+as_ana "$yafrid" submit "$cornell" --server "$url" --width 8 --height 8 --spp 1 > /dev/null
+check a_client_sees_its_own_project test "$(as_ana "$yafrid" projects --server "$url" | wc -l)" -eq 2
+as_ana "$yafrid" providers --server "$url" > "$work/providers.log" 2>&1
+check a_client_may_not_list_provider_machines bash -c "test $? -ne 0 && grep -q \"not for the role 'client'\" '$work/providers.log'"
+as_ana "$yafrid" logout --server "$url" > /dev/null
+as_ana "$yafrid" projects --server "$url" > "$work/after-logout.log" 2>&1
+check after_logout_no_token_is_left bash -c "test $? -ne 0 && grep -q 'no API token for' '$work/after-logout.log'"
+as_ana "$yafrid" provider --server "$url" > "$work/anonymous-provider.log" 2>&1
+check a_provider_without_a_token_is_refused bash -c "test $? -ne 0 && grep -q 'provider account' '$work/anonymous-provider.log'"
 
 echo "$passed passed, $failed failed"
 [ "$failed" -eq 0 ]

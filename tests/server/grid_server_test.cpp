@@ -57,6 +57,16 @@ class GridServerTest : public ::testing::Test {
         auto port = server_->start();
         ASSERT_TRUE(port.ok()) << port.error().message;
         client_ = std::make_unique<HttpClient>(fmt::format("http://127.0.0.1:{}", *port), 10);
+        // The tests call as an administrator (who may do everything), and as provider machines
+        // with their own tokens; tests/server/authorization_test.cpp checks who may do what.
+        Accounts& accounts = server_->accounts();
+        auto admin = accounts.user_by_name("admin");
+        if (!admin.ok()) admin = accounts.create_user("admin", Role::kAdministrator, "");
+        ASSERT_TRUE(admin.ok()) << admin.error().message;
+        auto token = accounts.issue_token(admin->id, "test");
+        ASSERT_TRUE(token.ok()) << token.error().message;
+        admin_token_ = token->token;
+        client_->set_bearer_token(admin_token_);
     }
     ClientResponse call(const std::string& method, const std::string& path,
                         const std::string& body = "", const std::string& type = "application/json",
@@ -95,7 +105,7 @@ class GridServerTest : public ::testing::Test {
         client_->set_bearer_token(p.second);
         headers["X-Provider-Id"] = p.first;
         auto r = call(method, path, body, type, headers);
-        client_->set_bearer_token("");
+        client_->set_bearer_token(admin_token_);
         return r;
     }
     // Uploads `image` as the result of the work unit `work` names.
@@ -146,6 +156,7 @@ class GridServerTest : public ::testing::Test {
     std::atomic<int64_t> now_ms_{1'000'000};
     std::unique_ptr<GridServer> server_;
     std::unique_ptr<HttpClient> client_;
+    std::string admin_token_;
 };
 
 TEST_F(GridServerTest, ProjectIsCutIntoTilesRenderedAndComposed) {
@@ -348,7 +359,7 @@ TEST_F(GridServerTest, BadRequestsGetJsonErrorsAndChangeNothing) {
     client_->set_bearer_token("wrong");
     r = call("POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
     EXPECT_EQ(r.status, 403);
-    client_->set_bearer_token("");
+    client_->set_bearer_token(admin_token_);
     // A tile with the wrong checksum or size is refused and the unit stays leased.
     submit({{"width", 16}, {"height", 16}, {"workunit", 0}});
     json work = json::parse(
@@ -416,7 +427,7 @@ TEST_F(GridServerTest, HostileNumbersAndHeadersAreRefusedNamingTheField) {
     client_->set_bearer_token(prov.second);
     auto anonymous = call("PUT", "/api/v1/units/" + unit + "/result", bytes,
                           "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}});
-    client_->set_bearer_token("");
+    client_->set_bearer_token(admin_token_);
     expect_400(anonymous, "X-Provider-Id");
 
     expect_400(call("POST", "/api/v1/providers", R"({"threads": -3})"), "threads");
@@ -717,7 +728,8 @@ TEST_F(GridServerTest, BadBidsAreRefusedWithTheReason) {
 TEST_F(GridServerTest, RoutesMatchTheOpenApiDocument) {
     std::ifstream in(YAFRID_SOURCE_DIR "/docs/api.yaml");
     ASSERT_TRUE(in) << "docs/api.yaml missing";
-    std::set<std::string> documented, with_403;
+    std::set<std::string> documented, with_401, with_403;
+    std::map<std::string, std::string> access;  // operation -> its x-access
     std::string line, path, operation;
     bool in_paths = false;
     while (std::getline(in, line)) {
@@ -734,18 +746,24 @@ TEST_F(GridServerTest, RoutesMatchTheOpenApiDocument) {
             for (char& c : method) c = char(std::toupper(static_cast<unsigned char>(c)));
             operation = method + " " + path;
             documented.insert(operation);
+        } else if (line.rfind("      x-access: ", 0) == 0) {
+            access[operation] = line.substr(16);
+        } else if (line.find("\"401\":") != std::string::npos) {
+            with_401.insert(operation);
         } else if (line.find("\"403\":") != std::string::npos) {
             with_403.insert(operation);
         }
     }
-    std::set<std::string> served, authenticated;
+    std::set<std::string> served;
     for (const Route& r : server_->route_table().routes()) {
-        served.insert(r.method + " " + r.path);
-        if (r.access != Access::kPublic) authenticated.insert(r.method + " " + r.path);
+        std::string op = r.method + " " + r.path;
+        served.insert(op);
+        EXPECT_EQ(access[op], access_name(r.access)) << op << ": x-access differs from the route";
+        if (r.access == Access::kPublic) continue;
+        EXPECT_TRUE(with_401.count(op)) << op << " needs credentials: document its 401";
+        EXPECT_TRUE(with_403.count(op)) << op << " checks who calls: document its 403";
     }
     EXPECT_EQ(documented, served);
-    for (const std::string& op : authenticated)
-        EXPECT_TRUE(with_403.count(op)) << op << " takes a provider's token: document its 403";
 }
 
 TEST_F(GridServerTest, ProjectsSurviveARestartOfTheServer) {

@@ -868,6 +868,9 @@ INSERT INTO work_units (project_id, frame, region_x0, region_y0, region_x1, regi
     EXPECT_EQ(old[0].kind, UnitKind::kRender);
     EXPECT_EQ(old[0].scheduling, Scheduling::kQueue);
     EXPECT_EQ(old[0].work, 0.0);
+    auto project = store_->get_project("old");
+    ASSERT_TRUE(project.ok() && project->has_value());
+    EXPECT_EQ((*project)->owner_id, "");  // from before accounts: only administrators see it
     add_provider("a");
     EXPECT_TRUE(lease("a", "t").has_value());  // still in the queue
 }

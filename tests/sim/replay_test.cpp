@@ -37,6 +37,12 @@ class Replay {
         auto port = server_->start();
         if (!port.ok()) return port.error();
         url_ = fmt::format("http://127.0.0.1:{}", *port);
+        // Uploads and registrations go as an administrator (a client and a provider account).
+        auto admin = server_->accounts().create_user("admin", Role::kAdministrator, "");
+        if (!admin.ok()) return admin.error();
+        auto token = server_->accounts().issue_token(admin->id, "replay");
+        if (!token.ok()) return token.error();
+        admin_token_ = token->token;
         return {};
     }
     void stop() {
@@ -48,6 +54,7 @@ class Replay {
     Status submit(const std::vector<SimTask>& tasks, bool auction) {
         SimProject project = sim_project(tasks, auction);
         HttpClient c(url_);
+        c.set_bearer_token(admin_token_);
         auto up = c.request("PUT", "/api/v1/blobs/" + project.record.manifest_hash,
                             project.manifest, "application/octet-stream");
         if (!up.ok()) return up.error();
@@ -65,6 +72,7 @@ class Replay {
     std::vector<SimDecision> decisions;
 
   private:
+    std::string admin_token_;
     struct Provider {
         std::string id, token, lease;
         int64_t unit = 0;
@@ -85,6 +93,7 @@ class Replay {
         switch (a.kind) {
             case SimAction::kRegister: {
                 HttpClient c(url_);
+                c.set_bearer_token(admin_token_);
                 json body = to_json(ProviderRegistration{a.provider, 1, a.speed, bids_});
                 auto r = c.request("POST", "/api/v1/providers", body.dump(), "application/json");
                 if (!r.ok()) return r.error();

@@ -182,4 +182,96 @@ Result<FailureReport> failure_report_from_json(const json& j) {
     return f;
 }
 
+json to_json(const UserRecord& u) {
+    return {{"id", u.id},
+            {"name", u.name},
+            {"role", role_name(u.role)},
+            {"disabled", u.disabled},
+            {"has_password", !u.password_hash.empty()},
+            {"created_ms", u.created_ms}};
+}
+
+json to_json(const TokenRecord& t) {
+    return {{"id", t.id},
+            {"label", t.label},
+            {"session", t.session},
+            {"created_ms", t.created_ms},
+            {"expires_ms", t.expires_ms}};
+}
+
+namespace {
+
+Status read_bool(const json& j, const char* where, const char* name, std::optional<bool>* out) {
+    if (!j.contains(name)) return {};
+    if (!j[name].is_boolean())
+        return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected true or false", where,
+                          name);
+    *out = j[name].get<bool>();
+    return {};
+}
+
+Status read_role(const json& j, const char* where, std::optional<Role>* out) {
+    if (!j.contains("role")) return {};
+    const json& v = j["role"];
+    std::optional<Role> r = v.is_string() ? parse_role(v.get<std::string>()) : std::nullopt;
+    if (!r)
+        return make_error(ErrorCode::kInvalidArgument,
+                          "{}.role: expected \"client\", \"provider\" or \"administrator\"", where);
+    *out = r;
+    return {};
+}
+
+}  // namespace
+
+Result<LoginRequest> login_request_from_json(const json& j) {
+    FieldReader r(j, "login");
+    YAFRID_TRY(r.object());
+    LoginRequest out;
+    YAFRID_TRY(r.string("name", &out.name, 64, true));
+    YAFRID_TRY(r.string("password", &out.password, 1024, true));
+    YAFRID_TRY(r.string("label", &out.label, 200, false));
+    std::optional<bool> session;
+    YAFRID_TRY(read_bool(j, "login", "session", &session));
+    out.session = session.value_or(false);
+    return out;
+}
+
+Result<TokenRequest> token_request_from_json(const json& j) {
+    FieldReader r(j, "token");
+    YAFRID_TRY(r.object());
+    TokenRequest out;
+    YAFRID_TRY(r.string("label", &out.label, 200, false));
+    YAFRID_TRY(r.integer("days", &out.days, 1, 3650, false));
+    return out;
+}
+
+Result<NewUser> new_user_from_json(const json& j) {
+    FieldReader r(j, "user");
+    YAFRID_TRY(r.object());
+    NewUser out;
+    YAFRID_TRY(r.string("name", &out.name, 64, true));
+    YAFRID_TRY(r.string("password", &out.password, 1024, false));
+    if (!r.has("role"))
+        return make_error(ErrorCode::kInvalidArgument,
+                          "user.role: required (client, provider or administrator)");
+    std::optional<Role> role;
+    YAFRID_TRY(read_role(j, "user", &role));
+    out.role = *role;
+    return out;
+}
+
+Result<Accounts::Change> user_change_from_json(const json& j) {
+    FieldReader r(j, "user");
+    YAFRID_TRY(r.object());
+    Accounts::Change out;
+    YAFRID_TRY(read_role(j, "user", &out.role));
+    YAFRID_TRY(read_bool(j, "user", "disabled", &out.disabled));
+    if (r.has("password")) {
+        std::string p;
+        YAFRID_TRY(r.string("password", &p, 1024, true));
+        out.password = p;
+    }
+    return out;
+}
+
 }  // namespace yafrid

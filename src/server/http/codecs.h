@@ -4,6 +4,7 @@
 #pragma once
 
 #include "grid/wire.h"
+#include "server/accounts.h"
 #include "server/distributor.h"
 #include "server/sched/blackboard.h"
 #include "server/statistics.h"
@@ -25,5 +26,26 @@ struct FailureReport {
     std::string error;
 };
 Result<FailureReport> failure_report_from_json(const json& j);
+
+// Accounts: users and tokens without their hashes.
+json to_json(const UserRecord& u);
+json to_json(const TokenRecord& t);
+struct LoginRequest {
+    std::string name, password;
+    bool session = false;  // a web session (cookie) instead of an API token
+    std::string label = "login";
+};
+Result<LoginRequest> login_request_from_json(const json& j);
+struct TokenRequest {
+    std::string label = "api";
+    int64_t days = 90;
+};
+Result<TokenRequest> token_request_from_json(const json& j);
+struct NewUser {
+    std::string name, password;
+    Role role = Role::kClient;
+};
+Result<NewUser> new_user_from_json(const json& j);
+Result<Accounts::Change> user_change_from_json(const json& j);
 
 }  // namespace yafrid

@@ -493,6 +493,12 @@ HttpResponse HttpResponse::from_error(const Error& e) {
         case ErrorCode::kConflict:
             status = 409;
             break;
+        case ErrorCode::kUnauthenticated:
+            status = 401;
+            break;
+        case ErrorCode::kExhausted:
+            status = 429;
+            break;
         case ErrorCode::kIo:
         case ErrorCode::kInternal:
             status = 500;

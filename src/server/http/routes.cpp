@@ -5,10 +5,11 @@
 
 namespace yafrid {
 
-RouteTable server_routes(Distributor& d, Pool& pool) {
+RouteTable server_routes(Distributor& d, Pool& pool, Accounts& accounts) {
     RouteTable table;
     add_system_routes(table, d);
-    add_blob_routes(table, pool);
+    add_account_routes(table, accounts);
+    add_blob_routes(table, pool, d);
     add_project_routes(table, d);
     add_provider_routes(table, d);
     add_blackboard_routes(table, d);

@@ -7,15 +7,16 @@
 
 namespace yafrid {
 
-void add_system_routes(RouteTable& table, Distributor& d);      // health, system figures
-void add_blob_routes(RouteTable& table, Pool& pool);            // the file pool
-void add_project_routes(RouteTable& table, Distributor& d);     // clients' projects
-void add_provider_routes(RouteTable& table, Distributor& d);    // the Identifier, work
-void add_blackboard_routes(RouteTable& table, Distributor& d);  // MAgArRO's auctions
-void add_unit_routes(RouteTable& table, Distributor& d);        // results and failures
+void add_system_routes(RouteTable& table, Distributor& d);            // health, system figures
+void add_blob_routes(RouteTable& table, Pool& pool, Distributor& d);  // the file pool
+void add_project_routes(RouteTable& table, Distributor& d);           // clients' projects
+void add_provider_routes(RouteTable& table, Distributor& d);          // the Identifier, work
+void add_blackboard_routes(RouteTable& table, Distributor& d);        // MAgArRO's auctions
+void add_unit_routes(RouteTable& table, Distributor& d);              // results and failures
+void add_account_routes(RouteTable& table, Accounts& accounts);       // sign-in, tokens, users
 
 // Every route of the server, in one table.
-RouteTable server_routes(Distributor& d, Pool& pool);
+RouteTable server_routes(Distributor& d, Pool& pool, Accounts& accounts);
 
 // Helpers for handlers.
 HttpResponse ok_json(const json& j, int status = 200);

@@ -24,7 +24,7 @@ void add_blackboard_routes(RouteTable& table, Distributor& d) {
         if (!awards.ok()) return call.respond(HttpResponse::from_error(awards.error()));
         call.respond(ok_json({{"accepted", true}, {"awards", *awards}}));
     });
-    table.add("GET", "/api/v1/blackboard", Access::kPublic,
+    table.add("GET", "/api/v1/blackboard", Access::kUser,
               [&d](Call& call) { call.respond(ok_json(to_json(d.scheduler().snapshot()))); });
 }
 

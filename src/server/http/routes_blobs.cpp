@@ -4,8 +4,10 @@
 
 namespace yafrid {
 
-void add_blob_routes(RouteTable& table, Pool& pool) {
-    table.add("PUT", "/api/v1/blobs/{hash}", Access::kPublic, [&pool](Call& call) {
+void add_blob_routes(RouteTable& table, Pool& pool, Distributor& d) {
+    // Clients upload their scenes' files; provider machines download the files of the unit they
+    // hold, and nothing else.
+    table.add("PUT", "/api/v1/blobs/{hash}", Access::kClient, [&pool](Call& call) {
         const std::string& hash = call.request.params["hash"];
         if (!is_sha256_hex(hash))
             return call.respond(HttpResponse::error(
@@ -15,15 +17,23 @@ void add_blob_routes(RouteTable& table, Pool& pool) {
         if (!h.ok()) return call.respond(HttpResponse::from_error(h.error()));
         call.respond(ok_json({{"hash", *h}, {"size", call.request.body.size()}}, 201));
     });
-    table.add("GET", "/api/v1/blobs/{hash}", Access::kPublic, [&pool](Call& call) {
-        auto data = pool.get(call.request.params["hash"]);
+    table.add("GET", "/api/v1/blobs/{hash}", Access::kProviderInHeader, [&pool, &d](Call& call) {
+        const std::string& hash = call.request.params["hash"];
+        auto allowed = d.may_download(call.provider.id, hash);
+        if (!allowed.ok()) return call.respond(HttpResponse::from_error(allowed.error()));
+        if (!*allowed)
+            return call.respond(HttpResponse::error(
+                404, "not_found",
+                fmt::format("blob {}: not a file of the scene of a unit this provider holds",
+                            hash)));
+        auto data = pool.get(hash);
         if (!data.ok()) return call.respond(HttpResponse::from_error(data.error()));
         HttpResponse r;
         r.content_type = "application/octet-stream";
         r.body = std::move(data.value());
         call.respond(std::move(r));
     });
-    table.add("POST", "/api/v1/blobs/missing", Access::kPublic, [&pool](Call& call) {
+    table.add("POST", "/api/v1/blobs/missing", Access::kClient, [&pool](Call& call) {
         auto j = body_json(call.request);
         if (!j.ok()) return call.respond(HttpResponse::from_error(j.error()));
         if (!j->is_object() || !j->contains("hashes") || !(*j)["hashes"].is_array())

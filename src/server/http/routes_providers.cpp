@@ -7,22 +7,27 @@ namespace yafrid {
 
 void add_provider_routes(RouteTable& table, Distributor& d) {
     const std::string providers = "/api/v1/providers";
-    table.add("POST", providers, Access::kPublic, [&d](Call& call) {
+    // A provider account (or an administrator) registers a machine; the machine then calls with
+    // its own id and token.
+    table.add("POST", providers, Access::kProviderUser, [&d](Call& call) {
         auto j = body_json(call.request, true);
         if (!j.ok()) return call.respond(HttpResponse::from_error(j.error()));
         auto registration = provider_registration_from_json(*j);
         if (!registration.ok()) return call.respond(HttpResponse::from_error(registration.error()));
-        auto c = d.register_provider(*registration);
+        auto c = d.register_provider(*registration, call.me().user_id);
         if (!c.ok()) return call.respond(HttpResponse::from_error(c.error()));
         call.respond(ok_json(
             {{"id", c->id}, {"token", c->token}, {"lease_seconds", d.settings().lease_seconds}},
             201));
     });
-    table.add("GET", providers, Access::kPublic, [&d](Call& call) {
+    // Administrators see every machine; a provider account its own.
+    table.add("GET", providers, Access::kProviderUser, [&d](Call& call) {
         auto ps = d.statistics().providers();
         if (!ps.ok()) return call.respond(HttpResponse::from_error(ps.error()));
         json list = json::array();
-        for (const ProviderStatus& p : *ps) list.push_back(to_json(p));
+        for (const ProviderStatus& p : *ps)
+            if (call.is_admin() || p.record.owner_id == call.me().user_id)
+                list.push_back(to_json(p));
         call.respond(ok_json({{"providers", list}}));
     });
     table.add("POST", providers + "/{id}/heartbeat", Access::kProviderInPath, [&d](Call& call) {

@@ -124,12 +124,38 @@ ALTER TABLE work_units ADD COLUMN work DOUBLE PRECISION NOT NULL DEFAULT 0;
     R"sql(
 ALTER TABLE work_units ADD COLUMN used_json TEXT NOT NULL DEFAULT '';
 )sql",
+    // 4: accounts (users with a role, their API tokens and web sessions); who owns each project
+    // and each provider machine.
+    R"sql(
+CREATE TABLE users (
+    id TEXT PRIMARY KEY,
+    name TEXT NOT NULL UNIQUE,
+    role TEXT NOT NULL,
+    password_hash TEXT NOT NULL DEFAULT '',
+    disabled INTEGER NOT NULL DEFAULT 0,
+    created_ms BIGINT NOT NULL
+);
+CREATE TABLE api_tokens (
+    id TEXT PRIMARY KEY,
+    user_id TEXT NOT NULL REFERENCES users (id) ON DELETE CASCADE,
+    token_hash TEXT NOT NULL UNIQUE,
+    label TEXT NOT NULL DEFAULT '',
+    session INTEGER NOT NULL DEFAULT 0,
+    csrf_hash TEXT NOT NULL DEFAULT '',
+    created_ms BIGINT NOT NULL,
+    expires_ms BIGINT NOT NULL
+);
+CREATE INDEX api_tokens_by_user ON api_tokens (user_id);
+ALTER TABLE projects ADD COLUMN owner_id TEXT NOT NULL DEFAULT '';
+CREATE INDEX projects_by_owner ON projects (owner_id);
+ALTER TABLE providers ADD COLUMN owner_id TEXT NOT NULL DEFAULT '';
+)sql",
 };
 
 // Column Lists (in the order the read_* functions expect)
 #define YAFRID_PROJECT_COLUMNS                                                          \
     "id, name, manifest_hash, settings_json, state, priority, created_ms, updated_ms, " \
-    "started_ms, finished_ms, error"
+    "started_ms, finished_ms, error, owner_id"
 #define YAFRID_UNIT_DATA_COLUMNS                                                                  \
     "project_id, frame, region_x0, region_y0, region_x1, region_y1, core_x0, core_y0, "           \
     "core_x1, core_y1, state, attempts, provider_id, lease, deadline_ms, result_hash, "           \
@@ -138,7 +164,10 @@ ALTER TABLE work_units ADD COLUMN used_json TEXT NOT NULL DEFAULT '';
 #define YAFRID_UNIT_COLUMNS "id, " YAFRID_UNIT_DATA_COLUMNS
 #define YAFRID_PROVIDER_COLUMNS                                                  \
     "id, name, token_hash, threads, speed, created_ms, last_seen_ms, has_left, " \
-    "units_done, units_failed, cpu_seconds"
+    "units_done, units_failed, cpu_seconds, owner_id"
+#define YAFRID_USER_COLUMNS "id, name, role, password_hash, disabled, created_ms"
+#define YAFRID_TOKEN_COLUMNS \
+    "id, user_id, token_hash, label, session, csrf_hash, created_ms, expires_ms"
 
 // The queued unit to lease next. Per eligible project, the first queued unit is one index lookup,
 // so a lease costs O(active projects), not a sort of every queued unit. Ordering by the project's
@@ -235,6 +264,7 @@ Result<ProjectRecord> read_project(sqlite3_stmt* s) {
     p.started_ms = column_int64(s, 8);
     p.finished_ms = column_int64(s, 9);
     p.error = column_text(s, 10);
+    p.owner_id = column_text(s, 11);
     return p;
 }
 
@@ -303,7 +333,36 @@ ProviderRecord read_provider(sqlite3_stmt* s) {
     p.units_done = column_int64(s, 8);
     p.units_failed = column_int64(s, 9);
     p.cpu_seconds = column_double(s, 10);
+    p.owner_id = column_text(s, 11);
     return p;
+}
+
+Result<UserRecord> read_user(sqlite3_stmt* s) {
+    UserRecord u;
+    u.id = column_text(s, 0);
+    u.name = column_text(s, 1);
+    std::string role = column_text(s, 2);
+    std::optional<Role> r = parse_role(role);
+    if (!r)
+        return make_error(ErrorCode::kInternal, "user {} has the unknown role '{}'", u.id, role);
+    u.role = *r;
+    u.password_hash = column_text(s, 3);
+    u.disabled = column_int(s, 4) != 0;
+    u.created_ms = column_int64(s, 5);
+    return u;
+}
+
+TokenRecord read_token(sqlite3_stmt* s) {
+    TokenRecord t;
+    t.id = column_text(s, 0);
+    t.user_id = column_text(s, 1);
+    t.token_hash = column_text(s, 2);
+    t.label = column_text(s, 3);
+    t.session = column_int(s, 4) != 0;
+    t.csrf_hash = column_text(s, 5);
+    t.created_ms = column_int64(s, 6);
+    t.expires_ms = column_int64(s, 7);
+    return t;
 }
 
 // Resets a borrowed statement (and clears its bindings) when it goes out of scope.
@@ -371,6 +430,18 @@ class SqliteStore final : public Store {
     Result<bool> touch_provider(const std::string& id, int64_t now_ms, double speed) override;
     Result<bool> set_provider_left(const std::string& id, bool left) override;
     Result<std::optional<int64_t>> leased_unit_of(const std::string& provider_id) override;
+
+    Status create_user(const UserRecord& u) override;
+    Result<std::optional<UserRecord>> get_user(const std::string& id) override;
+    Result<std::optional<UserRecord>> find_user(const std::string& name) override;
+    Result<std::vector<UserRecord>> list_users() override;
+    Result<bool> update_user(const UserRecord& u) override;
+    Status create_token(const TokenRecord& t) override;
+    Result<std::optional<TokenRecord>> find_token(const std::string& token_hash) override;
+    Result<std::vector<TokenRecord>> list_tokens(const std::string& user_id) override;
+    Result<bool> delete_token(const std::string& user_id, const std::string& token_id) override;
+    Result<int> delete_user_tokens(const std::string& user_id) override;
+    Result<int> delete_expired_tokens(int64_t now_ms) override;
 
     Result<SystemStats> system_stats(int64_t now_ms, int64_t online_window_ms) override;
 
@@ -618,10 +689,10 @@ Status SqliteStore::create_project(const ProjectRecord& p, const std::vector<Uni
     return transaction(op, [&]() -> Status {
         YAFRID_TRY(exec(op,
                         "INSERT INTO projects (" YAFRID_PROJECT_COLUMNS
-                        ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                        ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                         p.id, p.name, p.manifest_hash, p.settings_json, project_state_name(p.state),
                         p.priority, p.created_ms, p.updated_ms, p.started_ms, p.finished_ms,
-                        p.error));
+                        p.error, p.owner_id));
         return insert_units(op, p.id, units);
     });
 }
@@ -1122,9 +1193,10 @@ Status SqliteStore::create_provider(const ProviderRecord& p) {
     return locked(op, [&]() -> Status {
         YAFRID_TRY(exec(op,
                         "INSERT INTO providers (" YAFRID_PROVIDER_COLUMNS
-                        ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                        ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                         p.id, p.name, p.token_hash, p.threads, p.speed, p.created_ms,
-                        p.last_seen_ms, p.left, p.units_done, p.units_failed, p.cpu_seconds));
+                        p.last_seen_ms, p.left, p.units_done, p.units_failed, p.cpu_seconds,
+                        p.owner_id));
         return Status();
     });
 }
@@ -1186,6 +1258,144 @@ Result<std::optional<int64_t>> SqliteStore::leased_unit_of(const std::string& pr
 }
 
 // SqliteStore Statistics
+// Accounts
+
+Status SqliteStore::create_user(const UserRecord& u) {
+    constexpr std::string_view op = "create_user";
+    if (u.id.empty() || u.name.empty())
+        return store_error(ErrorCode::kInvalidArgument, op, "a user needs an id and a name");
+    return locked(op, [&]() -> Status {
+        bool taken = false;
+        YAFRID_TRY(query(
+            op, "SELECT 1 FROM users WHERE name = ?", [&](sqlite3_stmt*) { taken = true; },
+            u.name));
+        if (taken) return make_error(ErrorCode::kConflict, "the user name '{}' is taken", u.name);
+        YAFRID_TRY(exec(op, "INSERT INTO users (" YAFRID_USER_COLUMNS ") VALUES (?, ?, ?, ?, ?, ?)",
+                        u.id, u.name, role_name(u.role), u.password_hash, u.disabled,
+                        u.created_ms));
+        return Status();
+    });
+}
+
+Result<std::optional<UserRecord>> SqliteStore::get_user(const std::string& id) {
+    constexpr std::string_view op = "get_user";
+    return locked(op, [&]() -> Result<std::optional<UserRecord>> {
+        std::optional<UserRecord> user;
+        YAFRID_TRY(query(
+            op, "SELECT " YAFRID_USER_COLUMNS " FROM users WHERE id = ?",
+            [&](sqlite3_stmt* s) -> Status {
+                auto u = read_user(s);
+                if (!u.ok()) return u.error();
+                user = std::move(u.value());
+                return Status();
+            },
+            id));
+        return user;
+    });
+}
+
+Result<std::optional<UserRecord>> SqliteStore::find_user(const std::string& name) {
+    constexpr std::string_view op = "find_user";
+    return locked(op, [&]() -> Result<std::optional<UserRecord>> {
+        std::optional<UserRecord> user;
+        YAFRID_TRY(query(
+            op, "SELECT " YAFRID_USER_COLUMNS " FROM users WHERE name = ?",
+            [&](sqlite3_stmt* s) -> Status {
+                auto u = read_user(s);
+                if (!u.ok()) return u.error();
+                user = std::move(u.value());
+                return Status();
+            },
+            name));
+        return user;
+    });
+}
+
+Result<std::vector<UserRecord>> SqliteStore::list_users() {
+    constexpr std::string_view op = "list_users";
+    return locked(op, [&]() -> Result<std::vector<UserRecord>> {
+        std::vector<UserRecord> users;
+        YAFRID_TRY(query(op, "SELECT " YAFRID_USER_COLUMNS " FROM users ORDER BY created_ms, name",
+                         [&](sqlite3_stmt* s) -> Status {
+                             auto u = read_user(s);
+                             if (!u.ok()) return u.error();
+                             users.push_back(std::move(u.value()));
+                             return Status();
+                         }));
+        return users;
+    });
+}
+
+Result<bool> SqliteStore::update_user(const UserRecord& u) {
+    constexpr std::string_view op = "update_user";
+    return locked(op, [&]() -> Result<bool> {
+        Result<int> changed =
+            exec(op, "UPDATE users SET role = ?, password_hash = ?, disabled = ? WHERE id = ?",
+                 role_name(u.role), u.password_hash, u.disabled, u.id);
+        if (!changed.ok()) return changed.error();
+        return *changed > 0;
+    });
+}
+
+Status SqliteStore::create_token(const TokenRecord& t) {
+    constexpr std::string_view op = "create_token";
+    return locked(op, [&]() -> Status {
+        YAFRID_TRY(exec(
+            op, "INSERT INTO api_tokens (" YAFRID_TOKEN_COLUMNS ") VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            t.id, t.user_id, t.token_hash, t.label, t.session, t.csrf_hash, t.created_ms,
+            t.expires_ms));
+        return Status();
+    });
+}
+
+Result<std::optional<TokenRecord>> SqliteStore::find_token(const std::string& token_hash) {
+    constexpr std::string_view op = "find_token";
+    return locked(op, [&]() -> Result<std::optional<TokenRecord>> {
+        std::optional<TokenRecord> token;
+        YAFRID_TRY(query(
+            op, "SELECT " YAFRID_TOKEN_COLUMNS " FROM api_tokens WHERE token_hash = ?",
+            [&](sqlite3_stmt* s) { token = read_token(s); }, token_hash));
+        return token;
+    });
+}
+
+Result<std::vector<TokenRecord>> SqliteStore::list_tokens(const std::string& user_id) {
+    constexpr std::string_view op = "list_tokens";
+    return locked(op, [&]() -> Result<std::vector<TokenRecord>> {
+        std::vector<TokenRecord> tokens;
+        YAFRID_TRY(query(
+            op,
+            "SELECT " YAFRID_TOKEN_COLUMNS
+            " FROM api_tokens WHERE user_id = ? ORDER BY created_ms, id",
+            [&](sqlite3_stmt* s) { tokens.push_back(read_token(s)); }, user_id));
+        return tokens;
+    });
+}
+
+Result<bool> SqliteStore::delete_token(const std::string& user_id, const std::string& token_id) {
+    constexpr std::string_view op = "delete_token";
+    return locked(op, [&]() -> Result<bool> {
+        Result<int> changed =
+            exec(op, "DELETE FROM api_tokens WHERE user_id = ? AND id = ?", user_id, token_id);
+        if (!changed.ok()) return changed.error();
+        return *changed > 0;
+    });
+}
+
+Result<int> SqliteStore::delete_user_tokens(const std::string& user_id) {
+    constexpr std::string_view op = "delete_user_tokens";
+    return locked(op, [&]() -> Result<int> {
+        return exec(op, "DELETE FROM api_tokens WHERE user_id = ?", user_id);
+    });
+}
+
+Result<int> SqliteStore::delete_expired_tokens(int64_t now_ms) {
+    constexpr std::string_view op = "delete_expired_tokens";
+    return locked(op, [&]() -> Result<int> {
+        return exec(op, "DELETE FROM api_tokens WHERE expires_ms <= ?", now_ms);
+    });
+}
+
 Result<SystemStats> SqliteStore::system_stats(int64_t now_ms, int64_t online_window_ms) {
     constexpr std::string_view op = "system_stats";
     const int64_t seen_since = now_ms - online_window_ms;
@@ -1227,6 +1437,8 @@ SELECT
 #undef YAFRID_UNIT_DATA_COLUMNS
 #undef YAFRID_UNIT_COLUMNS
 #undef YAFRID_PROVIDER_COLUMNS
+#undef YAFRID_USER_COLUMNS
+#undef YAFRID_TOKEN_COLUMNS
 
 }  // namespace
 

@@ -70,4 +70,22 @@ std::optional<Scheduling> parse_scheduling(const std::string& s) {
     return std::nullopt;
 }
 
+const char* role_name(Role r) {
+    switch (r) {
+        case Role::kClient:
+            return "client";
+        case Role::kProvider:
+            return "provider";
+        case Role::kAdministrator:
+            return "administrator";
+    }
+    return "unknown";
+}
+
+std::optional<Role> parse_role(const std::string& s) {
+    for (Role r : {Role::kClient, Role::kProvider, Role::kAdministrator})
+        if (s == role_name(r)) return r;
+    return std::nullopt;
+}
+
 }  // namespace yafrid

@@ -41,6 +41,7 @@ inline bool is_final(ProjectState s) {
 struct ProjectRecord {
     std::string id;
     std::string name;
+    std::string owner_id;       // the user who submitted it (empty: from before accounts)
     std::string manifest_hash;  // pool blob: the scene manifest (entry file + files by hash)
     std::string settings_json;  // ProjectSettings as JSON (grid/wire.h)
     ProjectState state = ProjectState::kQueued;
@@ -77,6 +78,7 @@ struct UnitRecord {
 struct ProviderRecord {
     std::string id;
     std::string name;
+    std::string owner_id;    // the user account that registered this machine
     std::string token_hash;  // SHA-256 of the provider's secret token
     int threads = 0;
     double speed = 0;  // benchmark, million paths per second
@@ -84,6 +86,32 @@ struct ProviderRecord {
     bool left = false;  // said goodbye
     int64_t units_done = 0, units_failed = 0;
     double cpu_seconds = 0;
+};
+
+// Accounts: the paper's three roles.
+enum class Role { kClient, kProvider, kAdministrator };
+const char* role_name(Role r);  // "client", "provider", "administrator"
+std::optional<Role> parse_role(const std::string& s);
+
+struct UserRecord {
+    std::string id;
+    std::string name;  // unique
+    Role role = Role::kClient;
+    std::string password_hash;  // Argon2id string (util/hash.h); empty: no password login
+    bool disabled = false;
+    int64_t created_ms = 0;
+};
+
+// An API token or a web session of a user. The token itself is shown once; the store keeps its
+// SHA-256 (tokens are 192-bit random, so a fast hash is enough).
+struct TokenRecord {
+    std::string id;  // public handle, for listing and revoking
+    std::string user_id;
+    std::string token_hash;
+    std::string label;
+    bool session = false;   // a web session (cookie, with a CSRF token)
+    std::string csrf_hash;  // sessions: SHA-256 of the CSRF token
+    int64_t created_ms = 0, expires_ms = 0;
 };
 
 struct FrameResult {
@@ -209,6 +237,24 @@ class Store {
     virtual Result<bool> set_provider_left(const std::string& id, bool left) = 0;
     // The unit a provider holds a lease on now, if any (for the busy/idle state).
     virtual Result<std::optional<int64_t>> leased_unit_of(const std::string& provider_id) = 0;
+
+    // Accounts
+    // kConflict when the name is taken.
+    virtual Status create_user(const UserRecord& u) = 0;
+    virtual Result<std::optional<UserRecord>> get_user(const std::string& id) = 0;
+    virtual Result<std::optional<UserRecord>> find_user(const std::string& name) = 0;
+    virtual Result<std::vector<UserRecord>> list_users() = 0;
+    // Replaces role, password hash and disabled; false if the user is unknown.
+    virtual Result<bool> update_user(const UserRecord& u) = 0;
+    virtual Status create_token(const TokenRecord& t) = 0;
+    virtual Result<std::optional<TokenRecord>> find_token(const std::string& token_hash) = 0;
+    virtual Result<std::vector<TokenRecord>> list_tokens(const std::string& user_id) = 0;
+    // Revokes one token of the user; false if it has no such token.
+    virtual Result<bool> delete_token(const std::string& user_id, const std::string& token_id) = 0;
+    // Revokes every token of the user (a disabled account, a reset password). Returns how many.
+    virtual Result<int> delete_user_tokens(const std::string& user_id) = 0;
+    // Forgets tokens that expired before now. Returns how many.
+    virtual Result<int> delete_expired_tokens(int64_t now_ms) = 0;
 
     // Statistics: online = seen within online_window_ms of now.
     virtual Result<SystemStats> system_stats(int64_t now_ms, int64_t online_window_ms) = 0;

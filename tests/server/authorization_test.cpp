@@ -1,0 +1,380 @@
+// The authorization matrix: every route of the server's route table, called by each kind of
+// caller (anonymous, two clients, a provider account, its registered machine, another machine,
+// an administrator), must get the status its access rule and ownership say. A route without a
+// sample request here fails the test, so a new route cannot come without its rule being tested.
+// Each route runs on a fresh server, so that revoking, leaving or deleting in one does not change
+// another.
+#include <gtest/gtest.h>
+
+#include <functional>
+#include <map>
+#include <set>
+
+#include "grid/http_client.h"
+#include "grid/wire.h"
+#include "server/grid_server.h"
+#include "util/hash.h"
+
+namespace yafrid {
+namespace {
+
+namespace fs = std::filesystem;
+
+const char* kTriangleObj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+
+enum Caller { kAnonymous, kClientA, kClientB, kProviderUser, kMachine, kOtherMachine, kAdmin };
+const char* caller_name(Caller c) {
+    const char* names[] = {"anonymous",   "client A (owner)", "client B",     "provider user",
+                           "its machine", "another machine",  "administrator"};
+    return names[c];
+}
+
+// One server with a user of each role, client A's project, and the provider user's machine
+// holding the lease of that project's only unit.
+struct World {
+    fs::path dir;
+    std::unique_ptr<GridServer> server;
+    std::string url;
+    std::map<Caller, std::string> token;
+    std::string machine, other_machine;  // ids
+    std::string project, scene_hash, user_b_id;
+    int64_t unit = 0;
+    std::string lease;
+
+    World() {
+        dir = fs::temp_directory_path() / ("yafrid-authz-test-" + random_token(6));
+        ServerOptions o;
+        o.data_dir = dir;
+        o.port = 0;
+        o.distributor.poll_seconds = 0;
+        auto s = GridServer::create(o);
+        EXPECT_TRUE(s.ok()) << s.error().message;
+        server = std::move(s.value());
+        auto port = server->start();
+        EXPECT_TRUE(port.ok());
+        url = fmt::format("http://127.0.0.1:{}", *port);
+        Accounts& a = server->accounts();
+        auto user = [&](const char* name, Role role, Caller c) {
+            auto u = a.create_user(name, role, "");
+            EXPECT_TRUE(u.ok()) << u.error().message;
+            token[c] = a.issue_token(u->id, "test")->token;
+            return u->id;
+        };
+        user("alice", Role::kClient, kClientA);
+        user_b_id = user("bob", Role::kClient, kClientB);
+        user("pat", Role::kProvider, kProviderUser);
+        user("root", Role::kAdministrator, kAdmin);
+
+        scene_hash = sha256_hex(kTriangleObj);
+        EXPECT_EQ(call(kClientA, "PUT", "/api/v1/blobs/" + scene_hash, kTriangleObj).status, 201);
+        auto p = call(kClientA, "POST", "/api/v1/projects", project_body());
+        EXPECT_EQ(p.status, 201) << p.body;
+        project = json::parse(p.body)["id"];
+        for (auto [who, id] : {std::pair{kMachine, &machine}, {kOtherMachine, &other_machine}}) {
+            auto r = call(kProviderUser, "POST", "/api/v1/providers", R"({"name": "m"})");
+            EXPECT_EQ(r.status, 201) << r.body;
+            json j = json::parse(r.body);
+            *id = j["id"];
+            token[who] = j["token"];
+        }
+        auto w = call(kMachine, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", machine));
+        EXPECT_EQ(w.status, 200) << w.body;
+        json work = json::parse(w.body);
+        unit = work["unit_id"];
+        lease = work["lease"];
+    }
+    ~World() {
+        server->stop();
+        std::error_code ec;
+        fs::remove_all(dir, ec);
+    }
+    std::string project_body() const {
+        return json{{"name", "tri"},
+                    {"scene", {{"entry", "tri.obj"}, {"files", {{"tri.obj", scene_hash}}}}},
+                    {"settings", {{"width", 8}, {"height", 8}, {"workunit", 0}}}}
+            .dump();
+    }
+    // Machines name themselves with X-Provider-Id; users send only their token.
+    ClientResponse call(Caller who, const std::string& method, const std::string& path,
+                        const std::string& body = "{}") {
+        HttpClient c(url, 10);
+        std::map<std::string, std::string> headers;
+        if (who != kAnonymous) c.set_bearer_token(token[who]);
+        if (who == kMachine) headers["X-Provider-Id"] = machine;
+        if (who == kOtherMachine) headers["X-Provider-Id"] = other_machine;
+        std::string type =
+            method == "PUT" ? "application/octet-stream" : std::string("application/json");
+        auto r = c.request(method, path, body, type, headers);
+        EXPECT_TRUE(r.ok()) << (r.ok() ? "" : r.error().message);
+        return r.ok() ? *r : ClientResponse{};
+    }
+};
+
+// For each route, the rule it must have (this table is the specification: a route whose rule
+// changes fails here until the table says so), and a request: its path with the world's ids, and
+// a body.
+struct Sample {
+    Access access = Access::kPublic;
+    std::function<std::string(const World&)> path;
+    std::function<std::string(const World&)> body;  // empty: "{}"
+    bool owned = false;                             // a client's project: another client gets 404
+    std::function<void(World&)> prepare;            // runs before the call
+};
+
+Sample sample(Access access, std::function<std::string(const World&)> path,
+              std::function<std::string(const World&)> body = {}, bool owned = false,
+              std::function<void(World&)> prepare = {}) {
+    return Sample{access, std::move(path), std::move(body), owned, std::move(prepare)};
+}
+
+std::map<std::string, Sample> samples() {
+    auto fixed = [](std::string p) { return [p](const World&) { return p; }; };
+    auto project = [](std::string suffix) {
+        return [suffix](const World& w) { return "/api/v1/projects/" + w.project + suffix; };
+    };
+    auto machine = [](std::string suffix) {
+        return [suffix](const World& w) { return "/api/v1/providers/" + w.machine + suffix; };
+    };
+    std::map<std::string, Sample> m;
+    m["GET /api/v1/health"] = sample(Access::kPublic, fixed("/api/v1/health"));
+    m["GET /api/v1/system"] = sample(Access::kUser, fixed("/api/v1/system"));
+    m["GET /api/v1/blackboard"] = sample(Access::kUser, fixed("/api/v1/blackboard"));
+    m["POST /api/v1/login"] = sample(
+        Access::kPublic, fixed("/api/v1/login"),
+        [](const World&) { return R"({"name": "lee", "password": "correct horse"})"; }, false,
+        [](World& w) {
+            EXPECT_TRUE(
+                w.server->accounts().create_user("lee", Role::kClient, "correct horse").ok());
+        });
+    m["POST /api/v1/logout"] = sample(Access::kUser, fixed("/api/v1/logout"));
+    m["GET /api/v1/me"] = sample(Access::kUser, fixed("/api/v1/me"));
+    m["GET /api/v1/tokens"] = sample(Access::kUser, fixed("/api/v1/tokens"));
+    m["POST /api/v1/tokens"] = sample(Access::kUser, fixed("/api/v1/tokens"));
+    m["DELETE /api/v1/tokens/{id}"] = sample(Access::kUser, fixed("/api/v1/tokens/tok-none"));
+    m["GET /api/v1/users"] = sample(Access::kAdministrator, fixed("/api/v1/users"));
+    m["POST /api/v1/users"] =
+        sample(Access::kAdministrator, fixed("/api/v1/users"),
+               [](const World&) { return R"({"name": "carol", "role": "client"})"; });
+    m["PATCH /api/v1/users/{id}"] = sample(
+        Access::kAdministrator, [](const World& w) { return "/api/v1/users/" + w.user_b_id; },
+        [](const World&) { return R"({"role": "client"})"; });
+    m["PUT /api/v1/blobs/{hash}"] = sample(
+        Access::kClient, [](const World&) { return "/api/v1/blobs/" + sha256_hex("more bytes"); },
+        [](const World&) { return "more bytes"; });
+    m["GET /api/v1/blobs/{hash}"] = sample(
+        Access::kProviderInHeader, [](const World& w) { return "/api/v1/blobs/" + w.scene_hash; });
+    m["POST /api/v1/blobs/missing"] = sample(Access::kClient, fixed("/api/v1/blobs/missing"),
+                                             [](const World&) { return R"({"hashes": []})"; });
+    m["POST /api/v1/projects"] = sample(Access::kClient, fixed("/api/v1/projects"),
+                                        [](const World& w) { return w.project_body(); });
+    m["GET /api/v1/projects"] = sample(Access::kClient, fixed("/api/v1/projects"));
+    m["GET /api/v1/projects/{id}"] = sample(Access::kClient, project(""), {}, true);
+    m["DELETE /api/v1/projects/{id}"] = sample(Access::kClient, project(""), {}, true);
+    m["GET /api/v1/projects/{id}/units"] = sample(Access::kClient, project("/units"), {}, true);
+    m["GET /api/v1/projects/{id}/analysis"] =
+        sample(Access::kClient, project("/analysis"), {}, true);
+    m["POST /api/v1/projects/{id}/cancel"] = sample(Access::kClient, project("/cancel"), {}, true);
+    m["GET /api/v1/projects/{id}/result"] = sample(Access::kClient, project("/result"), {}, true);
+    m["POST /api/v1/providers"] = sample(Access::kProviderUser, fixed("/api/v1/providers"));
+    m["GET /api/v1/providers"] = sample(Access::kProviderUser, fixed("/api/v1/providers"));
+    m["POST /api/v1/providers/{id}/heartbeat"] =
+        sample(Access::kProviderInPath, machine("/heartbeat"));
+    m["POST /api/v1/providers/{id}/work"] =
+        sample(Access::kProviderInPath, machine("/work?wait=0"));
+    m["POST /api/v1/providers/{id}/cfp"] = sample(Access::kProviderInPath, machine("/cfp?wait=0"));
+    m["POST /api/v1/providers/{id}/bids"] = sample(Access::kProviderInPath, machine("/bids"),
+                                                   [](const World&) { return R"({"round": 1})"; });
+    m["POST /api/v1/providers/{id}/leave"] = sample(Access::kProviderInPath, machine("/leave"));
+    m["PUT /api/v1/units/{id}/result"] = sample(
+        Access::kProviderInHeader,
+        [](const World& w) { return fmt::format("/api/v1/units/{}/result", w.unit); },
+        [](const World&) { return "not a tile"; });
+    m["POST /api/v1/units/{id}/fail"] = sample(
+        Access::kProviderInHeader,
+        [](const World& w) { return fmt::format("/api/v1/units/{}/fail", w.unit); },
+        [](const World& w) {
+            return json{{"lease", w.lease}, {"error", "e"}}.dump();
+        });
+    return m;
+}
+
+// What the rule gives each caller: 0 means "let through" (any status but 401 and 403, and for an
+// owned project not the "no project" that another client gets).
+int expected(Access a, bool owned, Caller c) {
+    bool machine = c == kMachine || c == kOtherMachine;
+    switch (a) {
+        case Access::kPublic:
+            return 0;
+        case Access::kUser:
+            return c == kAnonymous || machine ? 401 : 0;
+        case Access::kClient:
+            if (c == kAnonymous || machine) return 401;
+            if (c == kProviderUser) return 403;
+            return owned && c == kClientB ? 404 : 0;
+        case Access::kProviderUser:
+            if (c == kAnonymous || machine) return 401;
+            return c == kClientA || c == kClientB ? 403 : 0;
+        case Access::kAdministrator:
+            if (c == kAnonymous || machine) return 401;
+            return c == kAdmin ? 0 : 403;
+        case Access::kProviderInPath:
+            if (c == kAnonymous) return 401;
+            return c == kMachine ? 0 : 403;  // a user's token is not the machine's
+        case Access::kProviderInHeader:
+            if (c == kAnonymous) return 401;
+            // Users send no X-Provider-Id: refused before any token is looked at.
+            if (!machine) return 400;
+            return 0;
+    }
+    return -1;
+}
+
+TEST(AuthorizationTest, EveryRouteAnswersEachCallerAsItsRuleSays) {
+    std::map<std::string, Sample> table = samples();
+    std::set<std::string> seen;
+    World probe;
+    const auto routes = probe.server->route_table().routes();
+    for (const Route& route : routes) {
+        std::string op = route.method + " " + route.path;
+        seen.insert(op);
+        auto it = table.find(op);
+        ASSERT_NE(it, table.end()) << op << ": a route without a case in the authorization matrix";
+        const Sample& sample = it->second;
+        EXPECT_EQ(int(route.access), int(sample.access))
+            << op << ": the route's rule (" << access_name(route.access)
+            << ") is not the one the matrix expects";
+        for (Caller c :
+             {kAnonymous, kClientA, kClientB, kProviderUser, kMachine, kOtherMachine, kAdmin}) {
+            World w;
+            if (sample.prepare) sample.prepare(w);
+            auto r = w.call(c, route.method, sample.path(w), sample.body ? sample.body(w) : "{}");
+            int want = expected(sample.access, sample.owned, c);
+            std::string what = fmt::format("{} by {} ({}): HTTP {} {}", op, caller_name(c),
+                                           access_name(route.access), r.status, r.body);
+            if (want == 0) {
+                EXPECT_NE(r.status, 401) << what;
+                EXPECT_NE(r.status, 403) << what;
+                // Not the answer another client gets (a project's own 404s, such as "no
+                // analysis", are fine).
+                if (sample.owned) {
+                    EXPECT_EQ(r.body.find("no project '" + w.project + "'"), std::string::npos)
+                        << what;
+                }
+                EXPECT_NE(r.status, 0) << what;
+            } else {
+                EXPECT_EQ(r.status, want) << what;
+                if (want == 404) {
+                    EXPECT_NE(r.body.find("no project '" + w.project + "'"), std::string::npos)
+                        << what;
+                }
+            }
+        }
+    }
+    for (const auto& [op, s] : table)
+        EXPECT_TRUE(seen.count(op)) << op << ": a case for a route the server does not have";
+}
+
+// Ownership beyond the route's role: what each caller sees in lists and may download.
+TEST(AuthorizationTest, ListsShowOnlyWhatTheCallerOwnsAndBlobsOnlyTheLeaseHoldersScene) {
+    World w;
+    auto b = w.call(kClientB, "POST", "/api/v1/projects", w.project_body());
+    ASSERT_EQ(b.status, 201);
+    auto count = [&](Caller c, const std::string& path, const char* key) {
+        auto r = w.call(c, "GET", path);
+        EXPECT_EQ(r.status, 200) << r.body;
+        return json::parse(r.body)[key].size();
+    };
+    EXPECT_EQ(count(kClientA, "/api/v1/projects", "projects"), 1u);
+    EXPECT_EQ(count(kClientB, "/api/v1/projects", "projects"), 1u);
+    EXPECT_EQ(count(kAdmin, "/api/v1/projects", "projects"), 2u);
+    EXPECT_EQ(count(kProviderUser, "/api/v1/providers", "providers"), 2u);
+    EXPECT_EQ(count(kAdmin, "/api/v1/providers", "providers"), 2u);
+    // A second provider account sees none of pat's machines.
+    auto other = w.server->accounts().create_user("quinn", Role::kProvider, "");
+    w.token[kProviderUser] = w.server->accounts().issue_token(other->id, "t")->token;
+    EXPECT_EQ(count(kProviderUser, "/api/v1/providers", "providers"), 0u);
+
+    // The scene: to the machine that holds the unit, not to another machine; and not after the
+    // lease is handed back.
+    EXPECT_EQ(w.call(kMachine, "GET", "/api/v1/blobs/" + w.scene_hash).body, kTriangleObj);
+    EXPECT_EQ(w.call(kOtherMachine, "GET", "/api/v1/blobs/" + w.scene_hash).status, 404);
+    ASSERT_EQ(w.call(kMachine, "POST", "/api/v1/providers/" + w.machine + "/leave").status, 200);
+    EXPECT_EQ(w.call(kMachine, "GET", "/api/v1/blobs/" + w.scene_hash).status, 404);
+}
+
+// The web interface's way in: a session cookie (HttpOnly, SameSite=Strict) that reads but does
+// not change anything without the session's CSRF token; signing out ends it.
+TEST(AuthorizationTest, ASessionCookieNeedsItsCsrfTokenToChangeAnything) {
+    World w;
+    ASSERT_TRUE(w.server->accounts().create_user("lee", Role::kClient, "correct horse").ok());
+    HttpClient c(w.url, 10);
+    auto bad = c.post_json("/api/v1/login", R"({"name": "lee", "password": "wrong horse"})");
+    ASSERT_TRUE(bad.ok());
+    EXPECT_EQ(bad->status, 401);
+    EXPECT_EQ(bad->headers.count("set-cookie"), 0u);
+    auto r = c.post_json("/api/v1/login",
+                         R"({"name": "lee", "password": "correct horse", "session": true})");
+    ASSERT_TRUE(r.ok());
+    ASSERT_EQ(r->status, 200) << r->body;
+    json j = json::parse(r->body);
+    EXPECT_FALSE(j.contains("token"));  // the secret is only in the cookie
+    std::string csrf = j["csrf_token"];
+    std::string cookie = r->headers["set-cookie"];
+    EXPECT_NE(cookie.find("HttpOnly"), std::string::npos) << cookie;
+    EXPECT_NE(cookie.find("SameSite=Strict"), std::string::npos) << cookie;
+    std::string session = cookie.substr(0, cookie.find(';'));  // yafrid_session=...
+
+    auto me = c.request("GET", "/api/v1/me", "", "", {{"Cookie", session}});
+    ASSERT_EQ(me->status, 200) << me->body;
+    EXPECT_EQ(json::parse(me->body)["name"], "lee");
+    auto forged = c.request("POST", "/api/v1/projects", w.project_body(), "application/json",
+                            {{"Cookie", session}});
+    EXPECT_EQ(forged->status, 403) << forged->body;
+    EXPECT_NE(forged->body.find("X-CSRF-Token"), std::string::npos);
+    auto wrong = c.request("POST", "/api/v1/projects", w.project_body(), "application/json",
+                           {{"Cookie", session}, {"X-CSRF-Token", csrf + "0"}});
+    EXPECT_EQ(wrong->status, 403);
+    auto made = c.request("POST", "/api/v1/projects", w.project_body(), "application/json",
+                          {{"Cookie", session}, {"X-CSRF-Token", csrf}});
+    EXPECT_EQ(made->status, 201) << made->body;
+
+    auto out = c.request("POST", "/api/v1/logout", "{}", "application/json",
+                         {{"Cookie", session}, {"X-CSRF-Token", csrf}});
+    ASSERT_EQ(out->status, 200);
+    EXPECT_NE(out->headers["set-cookie"].find("Max-Age=0"), std::string::npos);
+    EXPECT_EQ(c.request("GET", "/api/v1/me", "", "", {{"Cookie", session}})->status, 401);
+}
+
+// An administrator manages users over the API; a new user's token works at once and stops
+// working when the user is disabled.
+TEST(AuthorizationTest, AdministratorsCreateAndDisableUsers) {
+    World w;
+    auto made = w.call(kAdmin, "POST", "/api/v1/users",
+                       R"({"name": "carol", "role": "client", "password": "correct horse"})");
+    ASSERT_EQ(made.status, 201) << made.body;
+    std::string id = json::parse(made.body)["id"];
+    EXPECT_FALSE(json::parse(made.body).contains("password_hash"));
+    EXPECT_EQ(
+        w.call(kAdmin, "POST", "/api/v1/users", R"({"name": "carol", "role": "client"})").status,
+        409);
+    auto bad_role = w.call(kAdmin, "POST", "/api/v1/users", R"({"name": "d", "role": "root"})");
+    EXPECT_EQ(bad_role.status, 400);
+    EXPECT_NE(bad_role.body.find("user.role"), std::string::npos);
+
+    HttpClient c(w.url, 10);
+    auto login = c.post_json("/api/v1/login", R"({"name": "carol", "password": "correct horse"})");
+    ASSERT_EQ(login->status, 200);
+    c.set_bearer_token(json::parse(login->body)["token"]);
+    EXPECT_EQ(c.get("/api/v1/me")->status, 200);
+    auto off = w.call(kAdmin, "PATCH", "/api/v1/users/" + id, R"({"disabled": true})");
+    ASSERT_EQ(off.status, 200) << off.body;
+    EXPECT_EQ(c.get("/api/v1/me")->status, 401);
+    // An administrator cannot lock itself out.
+    auto me = json::parse(w.call(kAdmin, "GET", "/api/v1/me").body);
+    auto self = w.call(kAdmin, "PATCH", "/api/v1/users/" + me["id"].get<std::string>(),
+                       R"({"role": "client"})");
+    EXPECT_EQ(self.status, 409);
+}
+
+}  // namespace
+}  // namespace yafrid
