@@ -260,8 +260,8 @@ paths:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
         "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "201": {description: created, content: {application/json: {schema: {$ref: "#/components/schemas/Project"}}}}
-        "400": {description: bad request or missing blobs}
-        "422": {description: the scene does not load (the engine's message)}
+        "400": {description: "bad request, missing blobs, JSON nested too deep, or a project over the server's limits (work units, paths: the limit named)"}
+        "422": {description: "the scene does not load (the engine's message: malformed, nested too deep, coordinates beyond 1e15)"}
     get:
       summary: List projects (an administrator's: all; a client's: its own)
       x-access: client
@@ -433,7 +433,8 @@ paths:
         "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
         "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
         "200": {description: "{\"status\": \"accepted\" | \"duplicate\"}"}
-        "400": {description: checksum or size mismatch}
+        "400": {description: "checksum or size mismatch, or a pixel that is NaN or infinite (named)"}
+        "409": {description: the unit was never leased to this provider}
   /api/v1/units/{id}/fail:
     post:
       summary: Report that a unit failed on this provider

@@ -74,6 +74,12 @@ void add_grid_commands(CLI::App& app) {
                         d.failures.providers_before_project_fails,
                         "Distinct providers one unit may fail on before its project fails")
             ->check(CLI::Range(1, 1000));
+        cmd->add_option("--max-units-per-project", d.max_units_per_project,
+                        "Refuse projects that would need more work units")
+            ->check(CLI::Range(int64_t(1), int64_t(1) << 40));
+        cmd->add_option("--max-paths-per-project", d.max_paths_per_project,
+                        "Refuse projects of more paths (width x height x spp x frames)")
+            ->check(CLI::Range(1.0, 1e18));
         cmd->add_option("--rules", o->rules,
                         "MAgArRO: the Analyst's fuzzy rule base (.fll; default: the shipped one)");
         cmd->callback([listen, o] {

@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "grid/field_reader.h"
+#include "util/parse.h"
 
 namespace yafrid {
 
@@ -461,6 +462,10 @@ Result<WorkAssignment> work_assignment_from_json(const json& j) {
 }
 
 Result<json> parse_json(const std::string& text, const std::string& where) {
+    constexpr int kMaxDepth = 64;  // ours nest 4 deep; the parser and its tree's destructor recurse
+    if (int depth = json_nesting_depth(text); depth > kMaxDepth)
+        return make_error(ErrorCode::kParse, "{}: JSON nested {} levels deep (at most {})", where,
+                          depth, kMaxDepth);
     try {
         return json::parse(text);
     } catch (const json::exception& e) {  // a syntax error, or a number out of range

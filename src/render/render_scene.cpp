@@ -248,6 +248,8 @@ Result<std::unique_ptr<RenderScene>> RenderScene::build(const SceneDesc& desc,
                                                         const SceneOptions& options) {
     std::unique_ptr<RenderScene> s(new RenderScene());
     FlatScene flat = flatten(desc, options.time);
+    // A coordinate Embree cannot take would abort the process in the middle of a render.
+    YAFRID_TRY(check_world_bounds(desc, flat));
     s->materials_ = desc.materials;
     MaterialDesc fallback;  // meshes without a material: a neutral grey diffuse
     fallback.name = "default";

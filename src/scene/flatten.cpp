@@ -164,4 +164,40 @@ FlatScene flatten(const SceneDesc& scene, float time) {
     return flat;
 }
 
+namespace {
+
+bool inside(const Vec3f& p) {
+    for (int k = 0; k < 3; ++k)
+        if (!(std::fabs(p[k]) <= kMaxWorldCoordinate)) return false;  // also NaN
+    return true;
+}
+
+}  // namespace
+
+Status check_world_bounds(const SceneDesc& scene, const FlatScene& flat) {
+    for (const MeshInstance& inst : flat.meshes) {
+        if (inst.mesh < 0 || inst.mesh >= int(scene.meshes.size())) continue;
+        const MeshDesc& m = scene.meshes[size_t(inst.mesh)];
+        for (size_t i = 0; i < m.positions.size(); ++i) {
+            Vec3f p = inst.to_world.transform_point(m.positions[i]);
+            if (!inside(p))
+                return make_error(
+                    ErrorCode::kUnsupported,
+                    "{}: mesh '{}' vertex {} lies at ({:g}, {:g}, {:g}) in the world: "
+                    "coordinates beyond +-{:g} (or not finite) are not supported",
+                    scene.source.string(), m.name, i, p.x, p.y, p.z, kMaxWorldCoordinate);
+        }
+    }
+    for (const CameraInstance& c : flat.cameras) {
+        Vec3f eye = c.to_world.transform_point(Vec3f(0.0f));
+        if (!inside(eye))
+            return make_error(ErrorCode::kUnsupported,
+                              "{}: camera '{}' lies at ({:g}, {:g}, {:g}): coordinates beyond "
+                              "+-{:g} (or not finite) are not supported",
+                              scene.source.string(), c.camera.name, eye.x, eye.y, eye.z,
+                              kMaxWorldCoordinate);
+    }
+    return {};
+}
+
 }  // namespace yafrid

@@ -36,4 +36,11 @@ std::vector<Mat4> evaluate_local_transforms(const SceneDesc& scene, float time);
 
 FlatScene flatten(const SceneDesc& scene, float time);
 
+// World coordinates beyond this are refused: ray tracing needs finite rays well inside float
+// range (Embree rejects rays past ~1.8e18), and no real scene spans 1e15 units.
+inline constexpr float kMaxWorldCoordinate = 1e15f;
+// Every used vertex and every camera of the scene at `time` inside +-kMaxWorldCoordinate and
+// finite; the error names the mesh (or camera), the vertex and where it lies.
+Status check_world_bounds(const SceneDesc& scene, const FlatScene& flat);
+
 }  // namespace yafrid

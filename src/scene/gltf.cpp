@@ -21,6 +21,7 @@
 
 #include "scene/importers.h"
 #include "util/files.h"
+#include "util/parse.h"
 
 namespace yafrid {
 
@@ -484,6 +485,12 @@ class GltfImporter {
     // to report.
     Status prescan(std::string_view text, bool binary) {
         if (text.empty()) return {};
+        // tinygltf turns extras and extensions into its own values recursively: a file nested
+        // thousands deep would overflow the stack of whoever loads it (the server included).
+        constexpr int kMaxDepth = 256;
+        if (int depth = json_nesting_depth(text); depth > kMaxDepth)
+            return fail(ErrorCode::kParse, "JSON nested {} levels deep (at most {})", depth,
+                        kMaxDepth);
         // Data URIs are not needed here: keep just their "data:" so they need no second copy.
         json::parser_callback_t shorten_data_uris = [](int, json::parse_event_t event, json& v) {
             if (event == json::parse_event_t::value && v.is_string() &&

@@ -366,9 +366,31 @@ Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
         return make_error(ErrorCode::kInvalidArgument,
                           "checksum: expected the SHA-256 of the result (64 lower-case hex "
                           "digits)");
+    // Only a provider the unit was leased to may deliver it (its lease may have run out: a late
+    // copy of a deterministic tile is as good as a fresh one). Anyone else's result for it, or
+    // for a unit never leased, is refused.
+    if ((*u)->provider_id != upload.provider_id) {
+        auto leased = context_.store.was_leased_to(upload.unit_id, upload.provider_id);
+        if (!leased.ok()) return leased.error();
+        if (!*leased)
+            return make_error(ErrorCode::kConflict, "work unit {} is not leased to provider {}",
+                              upload.unit_id, upload.provider_id);
+    }
     auto tile = decode_tile(upload.bytes, (*u)->region.width(), (*u)->region.height());
     if (!tile.ok()) return tile.error();
-    if ((*u)->kind == UnitKind::kAnalysis) {
+    if ((*u)->kind == UnitKind::kRender) {
+        // Light is finite: a NaN or an infinity would spread through the blend into the image.
+        for (int y = 0; y < tile->height(); ++y)
+            for (int x = 0; x < tile->width(); ++x) {
+                const Rgb& c = tile->at(x, y);
+                for (int k = 0; k < 3; ++k)
+                    if (!std::isfinite(c[k]))
+                        return make_error(ErrorCode::kInvalidArgument,
+                                          "result of unit {}: pixel {},{} is {} (expected finite "
+                                          "values)",
+                                          upload.unit_id, x, y, c[k]);
+            }
+    } else {
         // The Analyst plans from these costs: a broken provider must not spoil the plan.
         for (int y = 0; y < tile->height(); ++y)
             for (int x = 0; x < tile->width(); ++x) {

@@ -36,6 +36,9 @@ struct DistributorSettings {
     int tick_ms = 500;        // how often leases and awards are checked
     int analysis_retry_ms = 10000;  // analyses left unplanned (a store error) are tried again
     FailurePolicy failures;         // blocklist and project-failure thresholds
+    // Limits on one project (each refusal names its limit).
+    int64_t max_units_per_project = 100000;
+    double max_paths_per_project = 1e12;  // width x height x spp x frames
 };
 
 // The one derivation of the scheduler's options from the Distributor's settings.

@@ -105,6 +105,29 @@ Result<ProjectSettings> settings_of(const ProjectRecord& p) {
 // Distributor Projects
 
 Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request) {
+    // The limits first: they cost nothing, and a huge request must not reach the store.
+    const ProjectSettings& s = request.settings;
+    int64_t frames = int64_t(s.frame_last) - s.frame_first + 1;
+    double paths = double(s.width) * s.height * double(s.spp) * double(frames);
+    if (paths > settings_.max_paths_per_project)
+        return make_error(ErrorCode::kInvalidArgument,
+                          "settings: {}x{} pixels x {} spp x {} frame(s) = {:.3g} paths, over this "
+                          "server's limit of {:.3g} per project",
+                          s.width, s.height, s.spp, frames, paths, settings_.max_paths_per_project);
+    int64_t per_frame = 1;
+    if (!request.plan.empty()) {
+        per_frame = int64_t(request.plan.size());
+    } else if (s.partition != "magarro" && s.workunit > 0 &&
+               (s.workunit < s.width || s.workunit < s.height)) {
+        per_frame = ((int64_t(s.width) + s.workunit - 1) / s.workunit) *
+                    ((int64_t(s.height) + s.workunit - 1) / s.workunit);
+    }
+    if (s.partition != "magarro" && per_frame * frames > settings_.max_units_per_project)
+        return make_error(
+            ErrorCode::kInvalidArgument,
+            "settings.workunit: {} work units ({} per frame x {} frame(s)), over this "
+            "server's limit of {} per project: choose larger tiles",
+            per_frame * frames, per_frame, frames, settings_.max_units_per_project);
     for (const auto& [path, hash] : request.scene.files)
         if (!context_.pool.contains(hash))
             return make_error(ErrorCode::kInvalidArgument,

@@ -1,6 +1,7 @@
 // Strict number parsing (see parse.h).
 #include "util/parse.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 
@@ -40,6 +41,31 @@ Result<double> parse_number(std::string_view text, const std::string& field, dou
         return make_error(ErrorCode::kInvalidArgument, "{}: must be between {} and {} (got '{}')",
                           field, lo, hi, shown(text));
     return v;
+}
+
+int json_nesting_depth(std::string_view text) {
+    int depth = 0, deepest = 0;
+    bool in_string = false, escaped = false;
+    for (char c : text) {
+        if (in_string) {
+            if (escaped) {
+                escaped = false;
+            } else if (c == '\\') {
+                escaped = true;
+            } else if (c == '"') {
+                in_string = false;
+            }
+            continue;
+        }
+        if (c == '"') {
+            in_string = true;
+        } else if (c == '[' || c == '{') {
+            deepest = std::max(deepest, ++depth);
+        } else if ((c == ']' || c == '}') && depth > 0) {
+            --depth;
+        }
+    }
+    return deepest;
 }
 
 }  // namespace yafrid

@@ -16,4 +16,9 @@ Result<int64_t> parse_integer(std::string_view text, const std::string& field, i
 // A finite decimal number in [lo, hi] (no NaN, no infinity, no hex).
 Result<double> parse_number(std::string_view text, const std::string& field, double lo, double hi);
 
+// How deeply JSON text nests arrays and objects (brackets inside strings do not count), found
+// without parsing: parsers and the code that walks their trees recurse, so untrusted JSON is
+// measured before it is parsed. Malformed text gives a number too; the parser then refuses it.
+int json_nesting_depth(std::string_view text);
+
 }  // namespace yafrid

@@ -688,6 +688,40 @@ TEST_F(GltfTest, RejectsMalformedJson) {
     EXPECT_TRUE(fails_with(r, ErrorCode::kParse, {"scene.gltf: ", "parse error"}));
 }
 
+// tinygltf walks extras and extensions recursively: a file nested 20,000 deep used to overflow
+// the stack of whatever loaded it (the server too, which parses every uploaded scene).
+TEST_F(GltfTest, RejectsJsonNestedThousandsOfLevelsDeep) {
+    std::string deep = R"({"asset": {"version": "2.0"}, "extras": )" + std::string(20000, '[') +
+                       std::string(20000, ']') + "}";
+    auto r = load_gltf(write("scene.gltf", deep));
+    EXPECT_TRUE(fails_with(r, ErrorCode::kParse, {"scene.gltf: ", "nested 20001 levels deep"}));
+    // A bracket inside a string is not nesting.
+    std::string text =
+        R"({"asset": {"version": "2.0", "generator": ")" + std::string(5000, '[') + R"("}})";
+    EXPECT_TRUE(load_gltf(write("strings.gltf", text)).ok());
+}
+
+// Embree aborts the process on a ray it cannot take (a vertex or camera near 1e19 makes them):
+// such scenes are refused when they load, naming what lies where.
+TEST_F(GltfTest, RefusesWorldCoordinatesTheRayTracerCannotTake) {
+    auto far = load_scene(write("far.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1e19 0 0\nf 1 4 3\n"));
+    EXPECT_TRUE(fails_with(far, ErrorCode::kUnsupported, {"far.obj", "vertex 1 ", "1e+19"}));
+    // A camera far away makes every camera ray one Embree refuses.
+    GltfBuilder b;
+    int pos = b.add_floats(kTriangle, "VEC3");
+    b.add_mesh({{"POSITION", pos}}, b.add_scalars<uint16_t>({0, 1, 2}, kUnsignedShort));
+    b.add_node({{"mesh", 0}});
+    b.push("cameras", {{"type", "perspective"}, {"perspective", {{"yfov", 0.5}, {"znear", 0.1}}}});
+    b.add_node({{"camera", 0}, {"translation", {0, 3e19, 0}}});
+    b.set_scene({0, 1});
+    write("scene.bin", b.bin());
+    auto far_camera = load_scene(write("scene.gltf", b.gltf("scene.bin").dump()));
+    EXPECT_TRUE(fails_with(far_camera, ErrorCode::kUnsupported, {"scene.gltf", "camera", "3e+19"}));
+    auto nan = load_scene(write("nan.obj", "v 0 0 0\nv 1 0 0\nv 0 nan 0\nf 1 2 3\n"));
+    EXPECT_FALSE(nan.ok());
+    EXPECT_TRUE(load_scene(write("near.obj", "v 0 0 0\nv 1e14 0 0\nv 0 1 0\nf 1 2 3\n")).ok());
+}
+
 TEST_F(GltfTest, RejectsMissingBin) {
     GltfBuilder b;
     b.add_mesh({{"POSITION", b.add_floats(kTriangle, "VEC3")}});

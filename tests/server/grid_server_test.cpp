@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <limits>
 #include <regex>
 #include <set>
 #include <sstream>
@@ -383,6 +384,45 @@ TEST_F(GridServerTest, BadRequestsGetJsonErrorsAndChangeNothing) {
 
 // Numbers, ids and headers from providers are parsed strictly: NaN, negative, overflowing or
 // malformed values get 400 naming the field, and nothing changes.
+// A provider may lie: a result for a unit it was never leased, or a tile with NaN or infinite
+// light, is refused and changes nothing; a request nested deeper than any of ours, or a project
+// past the server's limits, is refused before it costs anything.
+TEST_F(GridServerTest, ForeignOrNonFiniteResultsAndOversizedRequestsAreRefused) {
+    auto a = register_provider("a");
+    auto b = register_provider("b");
+    json p = submit({{"width", 16}, {"height", 16}, {"workunit", 0}});
+    json work = json::parse(
+        as_provider(a, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", a.first)).body);
+    Image tile(16, 16);
+    for (Rgb& c : tile.pixels()) c = Rgb(0.5f);
+    auto foreign = upload_result(b, work, tile);
+    EXPECT_EQ(foreign.status, 409) << foreign.body;
+    EXPECT_NE(foreign.body.find("not leased to provider " + b.first), std::string::npos);
+    tile.at(3, 5) = Rgb(0.5f, std::numeric_limits<float>::quiet_NaN(), 0.5f);
+    auto nan = upload_result(a, work, tile);
+    EXPECT_EQ(nan.status, 400);
+    EXPECT_NE(nan.body.find("pixel 3,5 is nan"), std::string::npos) << nan.body;
+    tile.at(3, 5) = Rgb(std::numeric_limits<float>::infinity());
+    EXPECT_EQ(upload_result(a, work, tile).status, 400);
+    EXPECT_EQ(project(p["id"])["units_done"], 0);
+    tile.at(3, 5) = Rgb(0.5f);
+    EXPECT_EQ(upload_result(a, work, tile).status, 200);
+    EXPECT_EQ(project(p["id"])["units_done"], 1);
+
+    std::string deep = std::string(100, '[') + std::string(100, ']');
+    auto nested = call("POST", "/api/v1/projects", deep);
+    EXPECT_EQ(nested.status, 400);
+    EXPECT_NE(nested.body.find("nested 100 levels deep"), std::string::npos) << nested.body;
+    json many = submit({{"width", 16384}, {"height", 16384}, {"workunit", 8}, {"spp", 1}}, 400);
+    EXPECT_NE(many["error"]["message"].get<std::string>().find("4194304 work units"),
+              std::string::npos)
+        << many;
+    json costly = submit({{"width", 16384}, {"height", 16384}, {"spp", 1 << 20}}, 400);
+    EXPECT_NE(costly["error"]["message"].get<std::string>().find("paths"), std::string::npos)
+        << costly;
+    EXPECT_EQ(json::parse(call("GET", "/api/v1/projects").body)["projects"].size(), 1u);
+}
+
 TEST_F(GridServerTest, HostileNumbersAndHeadersAreRefusedNamingTheField) {
     auto prov = register_provider("p");
     submit({{"width", 16}, {"height", 16}, {"workunit", 0}});

@@ -41,4 +41,15 @@ TEST(ParseTest, NumbersMustBeFiniteAndInBounds) {
 }
 
 }  // namespace
+TEST(ParseTest, JsonNestingDepthCountsBracketsOutsideStrings) {
+    EXPECT_EQ(json_nesting_depth(""), 0);
+    EXPECT_EQ(json_nesting_depth("42"), 0);
+    EXPECT_EQ(json_nesting_depth(R"({"a": [1, {"b": []}]})"), 4);
+    EXPECT_EQ(json_nesting_depth(R"({"a": "[[[[{{{{"})"), 1);
+    EXPECT_EQ(json_nesting_depth(R"({"a": "\"[[[", "b": [[]]})"), 3);  // an escaped quote
+    EXPECT_EQ(json_nesting_depth(R"(["\\", [[]]])"), 3);               // an escaped backslash
+    EXPECT_EQ(json_nesting_depth(std::string(20000, '[')), 20000);     // unclosed: still counted
+    EXPECT_EQ(json_nesting_depth("]]][[]"), 2);  // stray closers do not go below zero
+}
+
 }  // namespace yafrid

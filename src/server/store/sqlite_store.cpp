@@ -150,6 +150,18 @@ ALTER TABLE projects ADD COLUMN owner_id TEXT NOT NULL DEFAULT '';
 CREATE INDEX projects_by_owner ON projects (owner_id);
 ALTER TABLE providers ADD COLUMN owner_id TEXT NOT NULL DEFAULT '';
 )sql",
+    // 5: every provider a unit was ever leased to (a late result from an earlier holder is
+    // accepted, a result from anyone else is not).
+    R"sql(
+CREATE TABLE unit_leases (
+    unit_id BIGINT NOT NULL REFERENCES work_units (id) ON DELETE CASCADE,
+    provider_id TEXT NOT NULL,
+    leased_ms BIGINT NOT NULL,
+    PRIMARY KEY (unit_id, provider_id)
+);
+INSERT INTO unit_leases (unit_id, provider_id, leased_ms)
+    SELECT id, provider_id, leased_ms FROM work_units WHERE provider_id <> '';
+)sql",
 };
 
 // Column Lists (in the order the read_* functions expect)
@@ -423,6 +435,7 @@ class SqliteStore final : public Store {
                                   const std::string& lease, const std::string& error,
                                   const FailurePolicy& policy, int64_t now_ms) override;
     Result<int> release_provider_units(const std::string& provider_id) override;
+    Result<bool> was_leased_to(int64_t unit_id, const std::string& provider_id) override;
 
     Status create_provider(const ProviderRecord& p) override;
     Result<std::optional<ProviderRecord>> get_provider(const std::string& id) override;
@@ -913,6 +926,10 @@ Result<std::optional<UnitRecord>> SqliteStore::lease_locked(std::string_view op,
                            fmt::format("work unit {} was taken during the transaction", unit_id));
     }
     YAFRID_TRY(exec(op,
+                    "INSERT INTO unit_leases (unit_id, provider_id, leased_ms) VALUES (?, ?, ?) "
+                    "ON CONFLICT (unit_id, provider_id) DO NOTHING",
+                    unit_id, provider_id, now_ms));
+    YAFRID_TRY(exec(op,
                     "UPDATE projects SET state = 'rendering', updated_ms = ?, "
                     "started_ms = CASE WHEN started_ms = 0 THEN ? ELSE started_ms END "
                     "WHERE id = ? AND (state = 'queued' OR started_ms = 0)",
@@ -1187,6 +1204,17 @@ Result<int> SqliteStore::release_provider_units(const std::string& provider_id) 
 }
 
 // SqliteStore Providers
+Result<bool> SqliteStore::was_leased_to(int64_t unit_id, const std::string& provider_id) {
+    constexpr std::string_view op = "was_leased_to";
+    return locked(op, [&]() -> Result<bool> {
+        bool found = false;
+        YAFRID_TRY(query(
+            op, "SELECT 1 FROM unit_leases WHERE unit_id = ? AND provider_id = ?",
+            [&](sqlite3_stmt*) { found = true; }, unit_id, provider_id));
+        return found;
+    });
+}
+
 Status SqliteStore::create_provider(const ProviderRecord& p) {
     constexpr std::string_view op = "create_provider";
     if (p.id.empty()) return store_error(ErrorCode::kInvalidArgument, op, "the provider has no id");

@@ -213,10 +213,11 @@ class Store {
     virtual Result<std::vector<std::pair<std::string, std::string>>> blocklist() = 0;
     // Units whose lease ran out go back to the queue. Returns how many.
     virtual Result<int> expire_leases(int64_t now_ms) = 0;
-    // Stores a result. Any result for a unit that is not done is accepted, even from an expired
-    // lease (tiles are deterministic, so a late copy is as good as a fresh one); a second result
-    // for a done unit is a duplicate and changes nothing. Updates the provider's figures (the
-    // unit's provider_id becomes the provider that sent the result).
+    // Stores a result (the Distributor checks first that the unit was leased to the provider).
+    // Any result for a unit that is not done is accepted, even from an expired lease (tiles are
+    // deterministic, so a late copy is as good as a fresh one); a second result for a done unit is
+    // a duplicate and changes nothing. Updates the provider's figures (the unit's provider_id
+    // becomes the provider that sent the result).
     virtual Result<CompleteResult> complete_unit(int64_t unit_id, const std::string& provider_id,
                                                  const std::string& result_hash,
                                                  const RenderReport& report, int64_t now_ms) = 0;
@@ -227,6 +228,8 @@ class Store {
                                           const FailurePolicy& policy, int64_t now_ms) = 0;
     // A provider that leaves hands back its leases.
     virtual Result<int> release_provider_units(const std::string& provider_id) = 0;
+    // Whether the unit was ever leased to the provider (each lease is recorded).
+    virtual Result<bool> was_leased_to(int64_t unit_id, const std::string& provider_id) = 0;
 
     // Providers (the Identifier)
     virtual Status create_provider(const ProviderRecord& p) = 0;
