@@ -83,6 +83,7 @@ install(FILES ${_rule_files} DESTINATION share/yafrid/rules)
 yafrid_library(grid PUBLIC yafrid_core nlohmann_json::nlohmann_json PRIVATE CURL::libcurl)
 yafrid_library(server PUBLIC yafrid_grid yafrid_scene yafrid_optimize PRIVATE SQLite::SQLite3 Boost::headers)
 yafrid_library(provider PUBLIC yafrid_grid yafrid_render yafrid_optimize)
+target_compile_definitions(yafrid_provider PRIVATE YAFRID_VERSION_STRING="${PROJECT_VERSION}")
 # `yafrid simulate`: discrete events on the server's real scheduler (never links render).
 yafrid_library(sim PUBLIC yafrid_server)
 

@@ -36,7 +36,8 @@ run_project() {
     "$yafrid" admin create-user admin --role administrator --no-password --data "$data" > /dev/null
     "$yafrid" admin create-token admin --data "$data" -o "$work/token" > /dev/null
     export YAFRID_TOKEN_FILE=$work/token
-    "$yafrid" server --listen 127.0.0.1:0 --data "$data" > "$work/server.log" 2>&1 &
+    # No validation copies: the simulator models each unit rendered once.
+    "$yafrid" server --listen 127.0.0.1:0 --data "$data" --validate-first 0 --validate-fraction 0 > "$work/server.log" 2>&1 &
     local server=$!
     pids+=("$server")
     local url=""

@@ -152,6 +152,10 @@ components:
         threads: {type: integer, minimum: 0}
         speed: {type: number, minimum: 0, description: benchmark Mpaths/s}
         bids: {type: boolean, default: false, description: "an agent: on the blackboard from the start"}
+        build:
+          type: string
+          maxLength: 128
+          description: "the engine build (version and binary hash): results are compared only within one build (docs/validation.md)"
     Unit:
       type: object
       properties:
@@ -342,8 +346,9 @@ paths:
         "201": {description: "{\"id\", \"token\", \"lease_seconds\"}"}
     get:
       summary: >
-        Provider machines with state (idle, busy, offline) and figures: every machine for an
-        administrator, a provider account's own machines
+        Provider machines with state (idle, busy, offline, blocked), figures, build and trust
+        (agreed and disagreed validation copies): every machine for an administrator, a provider
+        account's own machines
       x-access: provider user
       responses:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
@@ -455,7 +460,7 @@ paths:
         "200": {description: "{\"agents\": [...], \"round\": {...} | null, \"open\": [unit ids]}"}
   /api/v1/system:
     get:
-      summary: System statistics (providers by state, queue length)
+      summary: System statistics (providers by state, queue length, validation checks and disagreements)
       x-access: user
       responses:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}

@@ -74,6 +74,13 @@ void add_grid_commands(CLI::App& app) {
                         d.failures.providers_before_project_fails,
                         "Distinct providers one unit may fail on before its project fails")
             ->check(CLI::Range(1, 1000));
+        cmd->add_option("--validate-first", d.validate_first,
+                        "Exact validation: check every unit of a provider against another "
+                        "provider's copy until it has this many agreeing results")
+            ->check(CLI::Range(0, 1000000));
+        cmd->add_option("--validate-fraction", d.validate_fraction,
+                        "Exact validation: then check this share of its units (0-1)")
+            ->check(CLI::Range(0.0, 1.0));
         cmd->add_option("--max-units-per-project", d.max_units_per_project,
                         "Refuse projects that would need more work units")
             ->check(CLI::Range(int64_t(1), int64_t(1) << 40));
@@ -125,6 +132,10 @@ void add_grid_commands(CLI::App& app) {
             "--rules", o->rules,
             "MAgArRO: this agent's own rule base (FuzzyLite Language) for tuning tasks");
         cmd->add_flag("!--no-bid", o->bid, "Take no part in MAgArRO auctions (queue work only)");
+        // Hidden: the validation tests' liar (tests/e2e/grid_faults_test.sh).
+        cmd->add_option("--lie", o->lie, "Deliver wrong results: black, ulp or swap")
+            ->check(CLI::IsMember({"black", "ulp", "swap"}))
+            ->group("");
         cmd->add_flag("--quiet", o->quiet, "Log only problems");
         cmd->callback([o, token_file] {
             auto token = find_token(o->server, *token_file);
@@ -309,14 +320,15 @@ void add_grid_commands(CLI::App& app) {
             if (!j.ok() || r->status != 200)
                 return set_exit_code(
                     fail("providers", Error(ErrorCode::kIo, error_message_of(*r))));
-            fmt::print("{:<16} {:<8} {:>7} {:>9} {:>6} {:>7} {:>9}  {}\n", "ID", "STATE", "THREADS",
-                       "MPATHS/S", "DONE", "FAILED", "CPU s", "NAME");
+            fmt::print("{:<16} {:<8} {:>7} {:>9} {:>6} {:>7} {:>9} {:>9}  {}\n", "ID", "STATE",
+                       "THREADS", "MPATHS/S", "DONE", "FAILED", "CPU s", "AGREED", "NAME");
             for (const json& p : (*j)["providers"]) {
-                fmt::print("{:<16} {:<8} {:>7} {:>9.2f} {:>6} {:>7} {:>9.1f}  {}\n",
+                fmt::print("{:<16} {:<8} {:>7} {:>9.2f} {:>6} {:>7} {:>9.1f} {:>5}/{:<3}  {}\n",
                            p["id"].get<std::string>(), p["state"].get<std::string>(),
                            p["threads"].get<int>(), p["speed"].get<double>(),
                            p["units_done"].get<int64_t>(), p["units_failed"].get<int64_t>(),
-                           p["cpu_seconds"].get<double>(), p["name"].get<std::string>());
+                           p["cpu_seconds"].get<double>(), p["trust"]["agreed"].get<int64_t>(),
+                           p["trust"]["disagreed"].get<int64_t>(), p["name"].get<std::string>());
             }
             set_exit_code(0);
         });
@@ -345,6 +357,9 @@ void add_grid_commands(CLI::App& app) {
                        q["failed"].get<int>());
             fmt::print("queue:     {} work units waiting, {} leased\n",
                        u["units_queued"].get<int>(), u["units_leased"].get<int>());
+            fmt::print("validation: {} work units checked, {} disagreements\n",
+                       (*j)["validation"]["units_checked"].get<int64_t>(),
+                       (*j)["validation"]["disagreements"].get<int64_t>());
             set_exit_code(0);
         });
     }

@@ -209,6 +209,9 @@ int run_local_grid(const RenderOptions& o) {
     so.host = "127.0.0.1";
     so.port = 0;
     so.distributor.poll_seconds = 2;
+    // Its providers are this machine's own processes: nothing to validate.
+    so.distributor.validate_first = 0;
+    so.distributor.validate_fraction = 0;
     auto server = GridServer::create(so);
     if (!server.ok()) return fail(server.error());
     cleanup.server = std::move(server.value());

@@ -286,7 +286,11 @@ Result<UsedParams> used_params_from_json(const json& j, const std::string& where
 }
 
 json to_json(const ProviderRegistration& r) {
-    return json{{"name", r.name}, {"threads", r.threads}, {"speed", r.speed}, {"bids", r.bids}};
+    return json{{"name", r.name},
+                {"threads", r.threads},
+                {"speed", r.speed},
+                {"bids", r.bids},
+                {"build", r.build}};
 }
 
 Result<ProviderRegistration> provider_registration_from_json(const json& j) {
@@ -294,7 +298,9 @@ Result<ProviderRegistration> provider_registration_from_json(const json& j) {
     YAFRID_TRY(r.object());
     ProviderRegistration p;
     YAFRID_TRY(r.string("name", &p.name, 128, false));
+    YAFRID_TRY(r.string("build", &p.build, 128, false));
     YAFRID_TRY(r.integer("threads", &p.threads, 0, 1 << 16, false));
+    YAFRID_TRY(r.string("build", &p.build, 128, false));
     YAFRID_TRY(r.number("speed", &p.speed, 0, 1e9, false));
     if (r.has("bids")) {
         if (!r.at("bids").is_boolean())

@@ -162,6 +162,9 @@ struct ProviderRegistration {
     // It takes part in MAgArRO's auctions: it is on the blackboard from the start, so it never
     // takes an auctioned task as a provider that does not bid would.
     bool bids = false;
+    // The engine build (version and a hash of the binary): results are compared for exact
+    // validation only between providers of one build.
+    std::string build;
 };
 json to_json(const ProviderRegistration& r);
 Result<ProviderRegistration> provider_registration_from_json(const json& j);

@@ -5,7 +5,9 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <ctime>
+#include <map>
 #include <set>
 #include <thread>
 
@@ -31,6 +33,18 @@ double process_cpu_seconds() {
     timespec ts;
     clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
     return double(ts.tv_sec) + double(ts.tv_nsec) * 1e-9;
+}
+
+// This engine's build: the version and the start of the binary's SHA-256. Tiles are bit-identical
+// across machines for one build; another build may differ, so results are compared only within
+// one (docs/validation.md).
+std::string build_id() {
+    static const std::string id = [] {
+        std::string h = sha256_file_hex("/proc/self/exe");
+        return fmt::format("yafrid {} {}", YAFRID_VERSION_STRING,
+                           h.empty() ? "unknown" : h.substr(0, 16));
+    }();
+    return id;
 }
 
 // Sleeps up to `ms`, waking early if stop is set.
@@ -68,7 +82,7 @@ class Agent : public UnitRenderer {
         int threads =
             o_.threads > 0 ? o_.threads : int(std::max(1u, std::thread::hardware_concurrency()));
         MachineOptions mo;
-        mo.registration = ProviderRegistration{o_.name, threads, speed_, o_.bid};
+        mo.registration = ProviderRegistration{o_.name, threads, speed_, o_.bid, build_id()};
         mo.poll_seconds = o_.poll_seconds;
         mo.max_units = o_.max_units;
         mo.speed = speed_;
@@ -144,6 +158,7 @@ class Agent : public UnitRenderer {
             if (!img.ok()) return img.error();
             out.tile = std::move(img.value());
         }
+        if (!o_.lie.empty() && w.kind == WorkKind::kRender) lie(w, &out.tile);
         out.report.render_seconds = stats.seconds;
         out.report.cpu_seconds = process_cpu_seconds() - cpu0;
         out.report.used = UsedParams{s.spp, s.light_samples, s.max_depth, o_.threads};
@@ -151,6 +166,25 @@ class Agent : public UnitRenderer {
     }
 
   private:
+    // A liar's result (validation tests): what a broken or malicious provider could send.
+    void lie(const WorkAssignment& w, Image* tile) {
+        if (o_.lie == "black") {
+            for (Rgb& c : tile->pixels()) c = Rgb(0.0f);
+        } else if (o_.lie == "ulp") {
+            float& v = tile->pixels()[0].x;
+            v = std::nextafter(v, 1e30f);
+        } else if (o_.lie == "swap") {
+            // Another unit's tile of this size, once it has one (its first such tile is true).
+            std::string key = fmt::format("{}x{}", tile->width(), tile->height());
+            auto it = swap_tiles_.find(key);
+            if (it == swap_tiles_.end() || it->second.first == w.unit_id) {
+                swap_tiles_[key] = {w.unit_id, *tile};
+            } else {
+                *tile = it->second.second;
+            }
+        }
+    }
+
     // The work (benchmark Mpaths) this agent expects an offered task to be, at its parameters.
     double expected_work(const OfferedTask& task) const {
         double work = task.work;
@@ -319,6 +353,7 @@ class Agent : public UnitRenderer {
     std::string renderer_key_;
     std::set<std::string> verified_;     // manifests whose files were checked against their hashes
     std::unique_ptr<FuzzyTuner> tuner_;  // our own rules (--rules), or null
+    std::map<std::string, std::pair<int64_t, Image>> swap_tiles_;  // --lie swap
 };
 
 }  // namespace

@@ -25,6 +25,9 @@ struct ProviderOptions {
     // the server's Analyst chose with the shipped rules.
     std::string rules;
     bool bid = true;  // take part in auctions (subscribe to the blackboard)
+    // For validation tests only: deliver wrong results on purpose ("black": black tiles, "ulp":
+    // one channel of one pixel one ulp off, "swap": the tile of another unit of its size).
+    std::string lie;
 };
 
 // Runs until `stop` becomes true (finishing or handing back the current unit first) and

@@ -408,13 +408,55 @@ Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
     return complete(upload.provider_id, upload.unit_id, *h, upload.report);
 }
 
+// Whether this result should be checked against another provider's copy: always until the
+// provider has validate_first agreeing results, then for validate_fraction of its units (chosen
+// by the unit's lease token, which the provider cannot choose), and only when another provider
+// of the same build is online to make the copy.
+Result<int> Distributor::copies_for(const std::string& provider_id, int64_t unit_id,
+                                    const std::string& lease) {
+    if (settings_.validate_first <= 0 && settings_.validate_fraction <= 0) return 1;
+    auto me = context_.store.get_provider(provider_id);
+    if (!me.ok()) return me.error();
+    if (!me->has_value()) return 1;
+    bool check = (*me)->agreed < settings_.validate_first;
+    if (!check && settings_.validate_fraction > 0) {
+        std::string h = sha256_hex(fmt::format("{}/{}", unit_id, lease));
+        double u = double(std::stoull(h.substr(0, 8), nullptr, 16)) / 4294967296.0;
+        check = u < settings_.validate_fraction;
+    }
+    if (!check) return 1;
+    auto all = context_.store.list_providers();
+    if (!all.ok()) return all.error();
+    // Heard from within a lease (heartbeats come three times a lease): one that was killed does
+    // not hold a copy up.
+    int64_t online_after = now() - int64_t(settings_.lease_seconds) * 1000;
+    for (const ProviderRecord& p : *all)
+        if (p.id != provider_id && !p.blocked && !p.left && p.build == (*me)->build &&
+            p.last_seen_ms >= online_after)
+            return 2;
+    return 1;
+}
+
 Result<CompleteOutcome> Distributor::complete(const std::string& provider_id, int64_t unit_id,
                                               const std::string& result_hash,
                                               const RenderReport& report) {
-    auto c = context_.store.complete_unit(unit_id, provider_id, result_hash, report, now());
+    int copies = 1;
+    if (auto u = context_.store.get_unit(unit_id);
+        u.ok() && u->has_value() && (*u)->kind == UnitKind::kRender && (*u)->attempts > 0) {
+        auto c = copies_for(provider_id, unit_id, (*u)->lease);
+        if (!c.ok()) return c.error();
+        copies = *c;
+    }
+    auto c = context_.store.complete_unit(unit_id, provider_id, result_hash, report, now(), copies);
     if (!c.ok()) return c.error();
     if (c->outcome == CompleteOutcome::kUnknownUnit)
         return make_error(ErrorCode::kNotFound, "no work unit {}", unit_id);
+    for (const std::string& liar : c->liars)
+        spdlog::error(
+            "provider {} delivered a result that other providers' copies contradict: it is "
+            "blocklisted, and {} unit(s) it rendered alone go back to the queue",
+            liar, c->units_reset);
+    if (c->outcome == CompleteOutcome::kAwaitingCopy || !c->liars.empty()) on_units_changed();
     if (c->project_ready) schedule_compose(c->project_id);
     if (c->analysis_ready) schedule_analyst(unit_id);
     return c->outcome;
@@ -444,6 +486,15 @@ int64_t Distributor::tick() {
         } else if (*n > 0) {
             spdlog::info("{} expired lease(s) returned to the queue", *n);
             wake_waiters();
+        }
+        // Units whose validation copy no second provider came for are taken as they are.
+        int64_t wait = settings_.validation_wait_ms > 0 ? settings_.validation_wait_ms
+                                                        : int64_t(settings_.lease_seconds) * 2000;
+        auto settled = context_.store.settle_waiting_units(t - wait);
+        if (!settled.ok()) {
+            spdlog::error("validation: {}", settled.error().message);
+        } else {
+            for (const std::string& project : *settled) schedule_compose(project);
         }
     }
     on_awards(scheduler_.close_if_due(t));

@@ -36,6 +36,13 @@ struct DistributorSettings {
     int tick_ms = 500;        // how often leases and awards are checked
     int analysis_retry_ms = 10000;  // analyses left unplanned (a store error) are tried again
     FailurePolicy failures;         // blocklist and project-failure thresholds
+    // Exact validation: every render unit of a provider is rendered again by another provider of
+    // the same build until the first has this many agreeing results, then a random share of
+    // them; a unit no second provider comes for within validation_wait_ms (0: two leases) is
+    // taken as it is.
+    int validate_first = 3;
+    double validate_fraction = 0.05;
+    int64_t validation_wait_ms = 0;
     // Limits on one project (each refusal names its limit).
     int64_t max_units_per_project = 100000;
     double max_paths_per_project = 1e12;  // width x height x spp x frames
@@ -182,6 +189,8 @@ class Distributor {
 
   private:
     struct Waiter;
+    Result<int> copies_for(const std::string& provider_id, int64_t unit_id,
+                           const std::string& lease);
     Result<ProjectStatus> status_of(ProjectRecord project);  // with its units and results
     Result<WorkAssignment> assignment_for(const UnitRecord& unit);
     Result<std::optional<WorkAssignment>> try_lease(const std::string& provider_id);

@@ -15,6 +15,7 @@ Result<Credentials> Identifier::register_provider(const ProviderRegistration& re
     p.name = registration.name.empty() ? p.id : registration.name;
     p.threads = registration.threads;
     p.speed = registration.speed;
+    p.build = registration.build;
     p.created_ms = p.last_seen_ms = clock_();
     Credentials c{p.id, token_(24)};
     p.token_hash = sha256_hex(c.token);
@@ -32,6 +33,11 @@ Result<ProviderRecord> Identifier::authenticate(const std::string& provider_id,
                           provider_id);
     if (!secure_equal(sha256_hex(token), (*p)->token_hash))
         return make_error(ErrorCode::kPermission, "wrong token for provider '{}'", provider_id);
+    if ((*p)->blocked)
+        return make_error(ErrorCode::kPermission,
+                          "provider '{}' is blocklisted: a result of it disagreed with other "
+                          "providers' copies",
+                          provider_id);
     if (!(*p)->owner_id.empty()) {
         // A disabled account's machines get no more work.
         auto owner = store_.get_user((*p)->owner_id);

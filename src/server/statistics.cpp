@@ -14,12 +14,22 @@ Result<std::vector<ProviderStatus>> Statistics::providers() {
     for (ProviderRecord& p : *ps) {
         auto unit = store_.leased_unit_of(p.id);
         if (!unit.ok()) return unit.error();
-        std::string state = !online(p) ? "offline" : (unit->has_value() ? "busy" : "idle");
+        std::string state = p.blocked    ? "blocked"
+                            : !online(p) ? "offline"
+                                         : (unit->has_value() ? "busy" : "idle");
         out.push_back(ProviderStatus{std::move(p), std::move(state)});
     }
     return out;
 }
 
-Result<SystemStats> Statistics::system() { return store_.system_stats(clock_(), online_ms_); }
+Result<SystemStats> Statistics::system() {
+    auto s = store_.system_stats(clock_(), online_ms_);
+    if (!s.ok()) return s;
+    auto v = store_.validation_counts();
+    if (!v.ok()) return v.error();
+    s->units_validated = v->first;
+    s->validation_failures = v->second;
+    return s;
+}
 
 }  // namespace yafrid

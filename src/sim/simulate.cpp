@@ -70,6 +70,10 @@ DistributorSettings distributor_settings(const SimOptions& o) {
     d.lease_seconds = o.lease_seconds;
     d.poll_seconds = o.poll_seconds;
     d.bid_window_ms = o.bid_window_ms;
+    // Virtual providers do not lie; a validation copy would be one more unit to render, which
+    // the traces the simulator learns from do not have (their servers ran without validation).
+    d.validate_first = 0;
+    d.validate_fraction = 0;
     return d;
 }
 
@@ -180,7 +184,7 @@ class Simulation {
             case EventType::kJoin: {
                 record(SimAction::kRegister, p, 0, p->spec.speed);
                 auto c = distributor_.register_provider(
-                    ProviderRegistration{p->spec.name, 1, p->spec.speed, options_.auction});
+                    ProviderRegistration{p->spec.name, 1, p->spec.speed, options_.auction, ""});
                 if (!c.ok()) return c.error();
                 p->id = c->id;
                 p->joined = true;

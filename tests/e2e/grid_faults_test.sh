@@ -109,7 +109,7 @@ kill -9 "$pa" "$pb" "$server_pid" 2>/dev/null
 wait 2>/dev/null
 
 # 3. kill -9 the server mid-project and start it again on the same data folder and port.
-start_server "$work/data3" 0 || exit 1
+start_server "$work/data3" 0 --validate-first 0 || exit 1  # counts every extra render
 port=${url##*:}
 start_provider A; pa=$provider_pid
 start_provider B; pb=$provider_pid
@@ -123,7 +123,7 @@ kill -9 "$server_pid"
 wait "$server_pid" 2>/dev/null
 echo "killed the server with $done_units units done"
 sleep 1
-start_server "$work/data3" "$port" || exit 1
+start_server "$work/data3" "$port" --validate-first 0 || exit 1
 after=$(api "/api/v1/projects/$id" | sed -n 's/.*"units_done":\([0-9]*\).*/\1/p')
 check finished_tiles_survive_the_server_kill test "${after:-0}" -ge "${done_units:-1}"
 check project_completes_after_server_restart wait_state "$id" "done" 180
@@ -139,7 +139,7 @@ wait 2>/dev/null
 # 4. MAgArRO: a provider runs the analysis unit, agents win the tasks in auctions; kill -9 an
 # agent while it renders: its lease expires, it leaves the blackboard, its awards are auctioned
 # again, and the project completes. Level none keeps the image bit-identical to the direct render.
-start_server "$work/data4" 0 || exit 1
+start_server "$work/data4" 0 --validate-first 0 || exit 1  # every task by auction
 start_provider A; pa=$provider_pid
 start_provider B; pb=$provider_pid
 id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}" --partition magarro --optimization none)
@@ -206,9 +206,34 @@ check bad_rule_file_is_refused_with_fuzzylites_message bash -c "test $? -eq 2 &&
 "$yafrid" server --listen 127.0.0.1:0 --data "$work/data6" --rules "$work/bad.fll" > "$work/bad-server-rules.log" 2>&1
 check server_refuses_a_bad_analyst_rule_base bash -c "test $? -eq 2 && grep -q 'rules.*bad.fll.*Nope' '$work/bad-server-rules.log'"
 
-# 6. Accounts through the CLI: an administrator makes a client on the data folder; the client signs
+kill -9 "$pa" "$server_pid" 2>/dev/null
+wait "$pa" "$server_pid" 2>/dev/null
+
+# 6. Exact validation: two honest providers and a liar
+# (black tiles, one value one ulp off, or another unit's tile). The first 8 units of a new
+# provider are each checked against another provider's copy, so a provider that lies within its
+# first 8 units is caught on the first unit it lies on (the swap liar is honest on its first tile
+# of each size, three here): it is blocklisted, what it rendered alone is rendered again, and the
+# image is still the direct render, bit for bit.
+for mode in black ulp swap; do
+    start_server "$work/data-lie-$mode" 0 --validate-first 8 || exit 1
+    start_provider A; la=$provider_pid
+    start_provider B; lb=$provider_pid
+    start_provider "L$mode" --lie "$mode"; ll=$provider_pid
+    id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}")
+    check "validation_${mode}_liar_project_completes" wait_state "$id" "done" 120
+    "$yafrid" fetch "$id" -o "$work/lie-$mode.exr" --server "$url" > /dev/null
+    check "validation_${mode}_liar_image_equals_direct" "$yafrid" compare "$work/lie-$mode.exr" "$work/direct.exr"
+    check "validation_${mode}_liar_is_blocklisted" bash -c "'$yafrid' providers --server '$url' | grep -Eq '^prov-[0-9a-f]+ +blocked .* L$mode\$'"
+    check "validation_${mode}_disagreement_is_counted" bash -c "'$yafrid' system --server '$url' | grep -Eq 'validation: [0-9]+ work units checked, [1-9][0-9]* disagreements'"
+    kill -9 "$la" "$lb" "$ll" "$server_pid" 2>/dev/null
+    wait "$la" "$lb" "$ll" "$server_pid" 2>/dev/null
+done
+
+# 7. Accounts through the CLI: an administrator makes a client on the data folder; the client signs
 # in (its token kept 0600), sees only its own projects, may not list provider machines, and
 # signs out; nobody without a token gets in.
+start_server "$work/data5" 0 || exit 1
 data=$work/data5
 printf 'correct horse\n' | "$yafrid" admin create-user ana --role client --data "$data" > /dev/null
 check admin_lists_the_new_client bash -c "'$yafrid' admin users --data '$data' | grep -Eq 'client +active +ana'"

@@ -198,7 +198,7 @@ TEST_F(AccountsTest, ADisabledOwnersMachinesAreRefused) {
     int n = 0;
     Identifier identifier(
         *store_, [this] { return now_; }, [&n](size_t) { return fmt::format("tok{}", ++n); });
-    auto c = identifier.register_provider(ProviderRegistration{"m", 1, 1.0, false}, pat.id);
+    auto c = identifier.register_provider(ProviderRegistration{"m", 1, 1.0, false, ""}, pat.id);
     ASSERT_TRUE(c.ok());
     ASSERT_TRUE(identifier.authenticate(c->id, c->token).ok());
     Accounts::Change off;

@@ -32,6 +32,10 @@ class DistributorTest : public ::testing::Test {
     }
     void make(DistributorSettings settings) {
         distributor_.reset();
+        if (!validating_) {  // validation copies only in the tests about them
+            settings.validate_first = 0;
+            settings.validate_fraction = 0;
+        }
         DistributorContext c{*store_,
                              *pool_,
                              dir_ / "scenes",
@@ -42,6 +46,7 @@ class DistributorTest : public ::testing::Test {
         distributor_ = std::make_unique<Distributor>(c, settings);
     }
     Distributor& d() { return *distributor_; }
+    bool validating_ = false;
 
     // A project of `n` 8x8 units (queue or auction), with its scene in the pool.
     std::string project(int n, Scheduling scheduling = Scheduling::kQueue, int priority = 0) {
@@ -68,7 +73,7 @@ class DistributorTest : public ::testing::Test {
         return p.id;
     }
     std::string provider(const std::string& name, bool bids = false) {
-        auto c = d().register_provider(ProviderRegistration{name, 1, 1.0, bids});
+        auto c = d().register_provider(ProviderRegistration{name, 1, 1.0, bids, ""});
         EXPECT_TRUE(c.ok());
         return c.ok() ? c->id : "";
     }
@@ -295,6 +300,107 @@ TEST_F(DistributorTest, ResultsAreCheckedBeforeAnythingIsStored) {
     auto png = d().result("p1", std::nullopt, "png");
     ASSERT_TRUE(png.ok()) << png.error().message;
     EXPECT_EQ(png->bytes.substr(1, 3), "PNG");
+}
+
+// Exact validation
+
+// A unit's result from a provider not yet trusted waits for another provider's copy (never its
+// own); equal hashes finish the unit and count for both.
+TEST_F(DistributorTest, AValidationCopyGoesToAnotherProviderAndAgreementFinishesTheUnit) {
+    validating_ = true;
+    DistributorSettings s;
+    s.validate_first = 1;
+    s.validate_fraction = 0;
+    make(s);
+    std::string p = project(1);
+    std::string a = provider("a"), b = provider("b");
+    auto wa = ask(a);
+    ASSERT_TRUE(wa->work);
+    int64_t unit = wa->work->unit_id;
+    const std::string h(64, '1');
+    auto first = d().complete(a, unit, h, RenderReport{});
+    ASSERT_TRUE(first.ok());
+    EXPECT_EQ(*first, CompleteOutcome::kAwaitingCopy);
+    EXPECT_FALSE(ask(a)->work);  // not its own copy
+    auto wb = ask(b);
+    ASSERT_TRUE(wb->work);
+    EXPECT_EQ(wb->work->unit_id, unit);
+    EXPECT_EQ(*d().complete(b, unit, h, RenderReport{}), CompleteOutcome::kAccepted);
+    EXPECT_EQ(d().project(p)->project.state, ProjectState::kComposing);
+    for (const std::string& id : {a, b}) EXPECT_EQ((*store_->get_provider(id))->agreed, 1);
+    auto stats = d().statistics().system();
+    EXPECT_EQ(stats->units_validated, 1);
+    EXPECT_EQ(stats->validation_failures, 0);
+}
+
+// Two providers outvote a liar: it is blocklisted everywhere, and a result it delivered
+// unchecked earlier (no one else was online then) is reset, its project back to rendering.
+TEST_F(DistributorTest, ALiarOutvotedByTwoIsBlocklistedAndItsUncheckedResultsRenderedAgain) {
+    validating_ = true;
+    DistributorSettings s;
+    s.validate_first = 1;
+    s.validate_fraction = 0;
+    make(s);
+    const std::string good(64, 'a'), bad(64, 'b');
+    std::string early = project(1);
+    auto credentials = d().register_provider(ProviderRegistration{"liar", 1, 1.0, false, ""});
+    ASSERT_TRUE(credentials.ok());
+    std::string liar = credentials->id;
+    auto w0 = ask(liar);
+    ASSERT_TRUE(w0->work);
+    EXPECT_EQ(*d().complete(liar, w0->work->unit_id, bad, {}), CompleteOutcome::kAccepted);
+    EXPECT_EQ(d().project(early)->project.state, ProjectState::kComposing);
+
+    std::string a = provider("a"), b = provider("b");
+    std::string p = project(1);
+    auto w1 = ask(liar);
+    ASSERT_TRUE(w1->work);
+    int64_t unit = w1->work->unit_id;
+    EXPECT_EQ(*d().complete(liar, unit, bad, {}), CompleteOutcome::kAwaitingCopy);
+    ASSERT_EQ(ask(a)->work->unit_id, unit);
+    // Two results that differ: neither has a majority, a third provider decides.
+    EXPECT_EQ(*d().complete(a, unit, good, {}), CompleteOutcome::kAwaitingCopy);
+    ASSERT_EQ(ask(b)->work->unit_id, unit);
+    EXPECT_EQ(*d().complete(b, unit, good, {}), CompleteOutcome::kAccepted);
+
+    auto done = d().project(p);
+    EXPECT_EQ(done->units[0].result_hash, good);
+    EXPECT_EQ(done->project.state, ProjectState::kComposing);
+    auto l = *store_->get_provider(liar);
+    EXPECT_TRUE(l->blocked);
+    EXPECT_EQ(l->disagreed, 1);
+    auto refused = d().identifier().authenticate(liar, credentials->token);
+    ASSERT_FALSE(refused.ok());
+    EXPECT_NE(refused.error().message.find("blocklisted"), std::string::npos);
+    // The early project's unit is rendered again, by an honest provider.
+    auto again = d().project(early);
+    EXPECT_EQ(again->project.state, ProjectState::kRendering);
+    EXPECT_EQ(again->units[0].state, UnitState::kQueued);
+    EXPECT_EQ(ask(a)->work->unit_id, again->units[0].id);
+    auto stats = d().statistics().system();
+    EXPECT_EQ(stats->validation_failures, 1);
+}
+
+// When no second provider comes for a copy (the other one went away), the unit is taken with
+// the result it has after two leases, instead of holding the project up.
+TEST_F(DistributorTest, AUnitNoSecondProviderComesForIsTakenAfterTwoLeases) {
+    validating_ = true;
+    DistributorSettings s;
+    s.validate_first = 1;
+    s.lease_seconds = 10;
+    make(s);
+    std::string p = project(1);
+    std::string a = provider("a");
+    provider("b");  // online now, never asks
+    auto w = ask(a);
+    ASSERT_TRUE(w->work);
+    EXPECT_EQ(*d().complete(a, w->work->unit_id, std::string(64, 'c'), {}),
+              CompleteOutcome::kAwaitingCopy);
+    advance(19'000);
+    EXPECT_EQ(d().project(p)->units[0].state, UnitState::kQueued);
+    advance(2'000);
+    EXPECT_EQ(d().project(p)->units[0].state, UnitState::kDone);
+    EXPECT_EQ(d().project(p)->project.state, ProjectState::kComposing);
 }
 
 }  // namespace

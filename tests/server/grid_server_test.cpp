@@ -51,6 +51,9 @@ class GridServerTest : public ::testing::Test {
         o.port = 0;
         o.distributor.poll_seconds = poll_seconds;
         o.distributor.lease_seconds = lease_seconds;
+        // Validation copies only where a test asks for them (validation_test.cpp and below).
+        o.distributor.validate_first = validate_first_;
+        o.distributor.validate_fraction = 0;
         o.clock = [this] { return now_ms_.load(); };
         auto s = GridServer::create(o);
         ASSERT_TRUE(s.ok()) << s.error().message;
@@ -158,6 +161,7 @@ class GridServerTest : public ::testing::Test {
     std::unique_ptr<GridServer> server_;
     std::unique_ptr<HttpClient> client_;
     std::string admin_token_;
+    int validate_first_ = 0;
 };
 
 TEST_F(GridServerTest, ProjectIsCutIntoTilesRenderedAndComposed) {

@@ -29,6 +29,8 @@ class Replay {
         so.distributor.lease_seconds = o.lease_seconds;
         so.distributor.poll_seconds = o.poll_seconds;
         so.distributor.bid_window_ms = o.bid_window_ms;
+        so.distributor.validate_first = 0;  // as the simulator's Distributor
+        so.distributor.validate_fraction = 0;
         so.clock = [this] { return now_ms_.load(); };
         so.timers = false;
         auto s = GridServer::create(so);
@@ -94,7 +96,7 @@ class Replay {
             case SimAction::kRegister: {
                 HttpClient c(url_);
                 c.set_bearer_token(admin_token_);
-                json body = to_json(ProviderRegistration{a.provider, 1, a.speed, bids_});
+                json body = to_json(ProviderRegistration{a.provider, 1, a.speed, bids_, ""});
                 auto r = c.request("POST", "/api/v1/providers", body.dump(), "application/json");
                 if (!r.ok()) return r.error();
                 json j = json::parse(r->body);

@@ -94,7 +94,10 @@ json to_json(const ProviderStatus& s) {
                 {"units_done", p.units_done},
                 {"units_failed", p.units_failed},
                 {"cpu_seconds", p.cpu_seconds},
-                {"last_seen_ms", p.last_seen_ms}};
+                {"last_seen_ms", p.last_seen_ms},
+                {"build", p.build},
+                {"trust", {{"agreed", p.agreed}, {"disagreed", p.disagreed}}},
+                {"blocked", p.blocked}};
 }
 
 json to_json(const SystemStats& s) {
@@ -108,7 +111,9 @@ json to_json(const SystemStats& s) {
                   {"rendering", s.projects_rendering},
                   {"done", s.projects_done},
                   {"failed", s.projects_failed}}},
-                {"queue", {{"units_queued", s.units_queued}, {"units_leased", s.units_leased}}}};
+                {"queue", {{"units_queued", s.units_queued}, {"units_leased", s.units_leased}}},
+                {"validation",
+                 {{"units_checked", s.units_validated}, {"disagreements", s.validation_failures}}}};
 }
 
 json to_json(const Blackboard::Snapshot& b) {

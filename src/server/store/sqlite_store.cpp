@@ -5,9 +5,12 @@
 #include <cstdint>
 #include <exception>
 #include <iterator>
+#include <map>
 #include <mutex>
+#include <set>
 #include <string>
 #include <string_view>
+#include <tuple>
 #include <type_traits>
 #include <unordered_map>
 #include <utility>
@@ -162,6 +165,33 @@ CREATE TABLE unit_leases (
 INSERT INTO unit_leases (unit_id, provider_id, leased_ms)
     SELECT id, provider_id, leased_ms FROM work_units WHERE provider_id <> '';
 )sql",
+    // 6: exact validation. Each result a provider delivered; how many agreeing results a unit
+    // needs (1: none asked for); each provider's engine build, its agreements and disagreements,
+    // and whether it is blocklisted everywhere for a wrong result.
+    R"sql(
+CREATE TABLE unit_results (
+    unit_id BIGINT NOT NULL REFERENCES work_units (id) ON DELETE CASCADE,
+    provider_id TEXT NOT NULL,
+    result_hash TEXT NOT NULL,
+    render_seconds DOUBLE PRECISION NOT NULL DEFAULT 0,
+    cpu_seconds DOUBLE PRECISION NOT NULL DEFAULT 0,
+    used_json TEXT NOT NULL DEFAULT '',
+    at_ms BIGINT NOT NULL,
+    PRIMARY KEY (unit_id, provider_id)
+);
+CREATE INDEX unit_results_by_provider ON unit_results (provider_id);
+ALTER TABLE work_units ADD COLUMN copies INTEGER NOT NULL DEFAULT 1;
+ALTER TABLE providers ADD COLUMN build TEXT NOT NULL DEFAULT '';
+ALTER TABLE providers ADD COLUMN agreed BIGINT NOT NULL DEFAULT 0;
+ALTER TABLE providers ADD COLUMN disagreed BIGINT NOT NULL DEFAULT 0;
+ALTER TABLE providers ADD COLUMN blocked INTEGER NOT NULL DEFAULT 0;
+CREATE TABLE validation_events (
+    at_ms BIGINT NOT NULL,
+    unit_id BIGINT NOT NULL,
+    provider_id TEXT NOT NULL,
+    outcome TEXT NOT NULL
+);
+)sql",
 };
 
 // Column Lists (in the order the read_* functions expect)
@@ -176,7 +206,7 @@ INSERT INTO unit_leases (unit_id, provider_id, leased_ms)
 #define YAFRID_UNIT_COLUMNS "id, " YAFRID_UNIT_DATA_COLUMNS
 #define YAFRID_PROVIDER_COLUMNS                                                  \
     "id, name, token_hash, threads, speed, created_ms, last_seen_ms, has_left, " \
-    "units_done, units_failed, cpu_seconds, owner_id"
+    "units_done, units_failed, cpu_seconds, owner_id, build, agreed, disagreed, blocked"
 #define YAFRID_USER_COLUMNS "id, name, role, password_hash, disabled, created_ms"
 #define YAFRID_TOKEN_COLUMNS \
     "id, user_id, token_hash, label, session, csrf_hash, created_ms, expires_ms"
@@ -189,11 +219,18 @@ SELECT c.project_id, c.unit_id FROM (
     SELECT p.id AS project_id, p.priority AS priority, p.created_ms AS created_ms,
            (SELECT MIN(u.id) FROM work_units u
              WHERE u.state = 'queued' AND u.project_id = p.id
-               AND u.scheduling = 'queue') AS unit_id
+               AND u.scheduling = 'queue'
+               -- a validation copy goes to a provider that has not rendered the unit, of the
+               -- same engine build as those that have
+               AND NOT EXISTS (SELECT 1 FROM unit_results r
+                                WHERE r.unit_id = u.id AND r.provider_id = ?1)
+               AND NOT EXISTS (SELECT 1 FROM unit_results r JOIN providers q
+                                   ON q.id = r.provider_id
+                                WHERE r.unit_id = u.id AND q.build <> ?2)) AS unit_id
       FROM projects p
      WHERE p.state IN ('queued', 'rendering')
        AND NOT EXISTS (SELECT 1 FROM blocklist b
-                        WHERE b.project_id = p.id AND b.provider_id = ?)
+                        WHERE b.project_id = p.id AND b.provider_id = ?1)
 ) c
 WHERE c.unit_id IS NOT NULL
 ORDER BY c.priority DESC, c.created_ms ASC, c.unit_id ASC
@@ -346,6 +383,10 @@ ProviderRecord read_provider(sqlite3_stmt* s) {
     p.units_failed = column_int64(s, 9);
     p.cpu_seconds = column_double(s, 10);
     p.owner_id = column_text(s, 11);
+    p.build = column_text(s, 12);
+    p.agreed = column_int64(s, 13);
+    p.disagreed = column_int64(s, 14);
+    p.blocked = column_int(s, 15) != 0;
     return p;
 }
 
@@ -430,7 +471,9 @@ class SqliteStore final : public Store {
     Result<int> expire_leases(int64_t now_ms) override;
     Result<CompleteResult> complete_unit(int64_t unit_id, const std::string& provider_id,
                                          const std::string& result_hash, const RenderReport& report,
-                                         int64_t now_ms) override;
+                                         int64_t now_ms, int copies) override;
+    Result<std::vector<std::string>> settle_waiting_units(int64_t before_ms) override;
+    Result<std::pair<int64_t, int64_t>> validation_counts() override;
     Result<FailOutcome> fail_unit(int64_t unit_id, const std::string& provider_id,
                                   const std::string& lease, const std::string& error,
                                   const FailurePolicy& policy, int64_t now_ms) override;
@@ -476,6 +519,15 @@ class SqliteStore final : public Store {
     Status configure(std::string_view op);
     Status migrate(std::string_view op);
     Result<std::optional<UnitRecord>> read_unit_by_id(std::string_view op, int64_t id);
+    // Marks the unit done with the result of `provider_id` (from unit_results) and, if that was
+    // the project's last unit, moves the project to composing: true then.
+    Result<bool> finish_unit_locked(std::string_view op, int64_t unit_id,
+                                    const std::string& project_id, const std::string& provider_id,
+                                    int64_t now_ms);
+    // A provider found wrong: blocklisted everywhere, and its results no one else confirmed are
+    // reset (the units queued again, their projects back to rendering).
+    Status convict_locked(std::string_view op, const std::string& provider_id, int64_t now_ms,
+                          CompleteResult* out);
     Status insert_units(std::string_view op, const std::string& project_id,
                         const std::vector<UnitRecord>& units);
     // Marks a queued unit leased and its project rendering (inside a transaction).
@@ -896,13 +948,17 @@ Result<std::optional<UnitRecord>> SqliteStore::lease_next_unit(const std::string
     return transaction(op, [&]() -> Result<std::optional<UnitRecord>> {
         std::optional<int64_t> unit_id;
         std::string project_id;
+        std::string build;
+        YAFRID_TRY(query(
+            op, "SELECT build FROM providers WHERE id = ?",
+            [&](sqlite3_stmt* s) { build = column_text(s, 0); }, provider_id));
         YAFRID_TRY(query(
             op, kNextUnitSql,
             [&](sqlite3_stmt* s) {
                 project_id = column_text(s, 0);
                 unit_id = column_int64(s, 1);
             },
-            provider_id));
+            provider_id, build));
         if (!unit_id) return std::optional<UnitRecord>();
         return lease_locked(op, *unit_id, project_id, provider_id, lease, now_ms, lease_ms);
     });
@@ -1059,20 +1115,99 @@ Result<int> SqliteStore::expire_leases(int64_t now_ms) {
     });
 }
 
+Result<bool> SqliteStore::finish_unit_locked(std::string_view op, int64_t unit_id,
+                                             const std::string& project_id,
+                                             const std::string& provider_id, int64_t now_ms) {
+    YAFRID_TRY(
+        exec(op,
+             "UPDATE work_units SET state = 'done', provider_id = r.provider_id, lease = '', "
+             "deadline_ms = 0, result_hash = r.result_hash, "
+             "render_seconds = r.render_seconds, cpu_seconds = r.cpu_seconds, "
+             "used_json = r.used_json, finished_ms = ? "
+             "FROM (SELECT * FROM unit_results WHERE unit_id = ? AND provider_id = ?) r "
+             "WHERE work_units.id = ?",
+             now_ms, unit_id, provider_id, unit_id));
+    std::string kind;
+    YAFRID_TRY(query(
+        op, "SELECT kind FROM work_units WHERE id = ?",
+        [&](sqlite3_stmt* s) { kind = column_text(s, 0); }, unit_id));
+    if (kind == unit_kind_name(UnitKind::kAnalysis)) return false;  // the Analyst is told
+    bool any_left = false;
+    YAFRID_TRY(query(
+        op,
+        "SELECT 1 FROM work_units WHERE state IN ('queued', 'leased', 'failed') "
+        "AND project_id = ? LIMIT 1",
+        [&](sqlite3_stmt*) { any_left = true; }, project_id));
+    if (any_left) return false;
+    // Only the completion that moves the project from rendering to composing reports it ready,
+    // so two completions racing for the last units trigger one composition.
+    Result<int> changed = exec(op,
+                               "UPDATE projects SET state = 'composing', updated_ms = ? "
+                               "WHERE id = ? AND state = 'rendering'",
+                               now_ms, project_id);
+    if (!changed.ok()) return changed.error();
+    return *changed > 0;
+}
+
+Status SqliteStore::convict_locked(std::string_view op, const std::string& provider_id,
+                                   int64_t now_ms, CompleteResult* out) {
+    YAFRID_TRY(exec(op, "UPDATE providers SET blocked = 1, disagreed = disagreed + 1 WHERE id = ?",
+                    provider_id));
+    out->liars.push_back(provider_id);
+    // Its results that still wait for a copy are dropped: an honest copy will be the first.
+    YAFRID_TRY(exec(op,
+                    "DELETE FROM unit_results WHERE provider_id = ? AND unit_id IN "
+                    "(SELECT id FROM work_units WHERE state IN ('queued', 'leased'))",
+                    provider_id));
+    // Its done units that no other provider's result confirms go back to the queue.
+    std::vector<std::pair<int64_t, std::string>> units;
+    YAFRID_TRY(query(
+        op,
+        "SELECT u.id, u.project_id FROM work_units u "
+        "WHERE u.state = 'done' AND u.provider_id = ? AND u.kind = 'render' "
+        "AND NOT EXISTS (SELECT 1 FROM unit_results r WHERE r.unit_id = u.id "
+        "AND r.provider_id <> u.provider_id AND r.result_hash = u.result_hash)",
+        [&](sqlite3_stmt* s) { units.emplace_back(column_int64(s, 0), column_text(s, 1)); },
+        provider_id));
+    std::set<std::string> projects;
+    for (const auto& [id, project] : units) {
+        YAFRID_TRY(exec(op, "DELETE FROM unit_results WHERE unit_id = ? AND provider_id = ?", id,
+                        provider_id));
+        YAFRID_TRY(exec(op,
+                        "UPDATE work_units SET state = 'queued', lease = '', deadline_ms = 0, "
+                        "result_hash = '', finished_ms = 0, scheduling = 'queue' WHERE id = ?",
+                        id));
+        projects.insert(project);
+    }
+    out->units_reset += int(units.size());
+    for (const std::string& project : projects) {
+        Result<int> changed = exec(op,
+                                   "UPDATE projects SET state = 'rendering', finished_ms = 0, "
+                                   "updated_ms = ? WHERE id = ? AND state IN ('composing', 'done')",
+                                   now_ms, project);
+        if (!changed.ok()) return changed.error();
+        if (*changed > 0) out->projects_reset.push_back(project);
+    }
+    return {};
+}
+
 Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::string& provider_id,
                                                   const std::string& result_hash,
-                                                  const RenderReport& report, int64_t now_ms) {
+                                                  const RenderReport& report, int64_t now_ms,
+                                                  int copies) {
     constexpr std::string_view op = "complete_unit";
     return transaction(op, [&]() -> Result<CompleteResult> {
         CompleteResult result;
         std::optional<std::string> state;
         std::string project_id, kind;
+        int wanted = 1;
         YAFRID_TRY(query(
-            op, "SELECT state, project_id, kind FROM work_units WHERE id = ?",
+            op, "SELECT state, project_id, kind, copies FROM work_units WHERE id = ?",
             [&](sqlite3_stmt* s) {
                 state = column_text(s, 0);
                 project_id = column_text(s, 1);
                 kind = column_text(s, 2);
+                wanted = column_int(s, 3);
             },
             unit_id));
         if (!state) {
@@ -1080,49 +1215,120 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
             return result;
         }
         result.project_id = project_id;
-        if (*state == unit_state_name(UnitState::kDone)) {
+        bool already = false;
+        YAFRID_TRY(query(
+            op, "SELECT 1 FROM unit_results WHERE unit_id = ? AND provider_id = ?",
+            [&](sqlite3_stmt*) { already = true; }, unit_id, provider_id));
+        if (*state == unit_state_name(UnitState::kDone) || already) {
             result.outcome = CompleteOutcome::kDuplicate;
             return result;
         }
-        // Accepted whoever holds the lease now, even if this provider's lease expired or the unit
-        // moved to another provider: tiles are deterministic, so a late copy is as good as the one
-        // still being rendered. The unit records who rendered it; the current holder's later
-        // upload is a duplicate and its renewals fail, which tells it to stop.
         YAFRID_TRY(exec(op,
-                        "UPDATE work_units SET state = 'done', provider_id = ?, lease = '', "
-                        "deadline_ms = 0, result_hash = ?, render_seconds = ?, cpu_seconds = ?, "
-                        "used_json = ?, finished_ms = ? WHERE id = ?",
-                        provider_id, result_hash, report.render_seconds, report.cpu_seconds,
-                        report.used ? to_json(*report.used).dump() : std::string(), now_ms,
-                        unit_id));
+                        "INSERT INTO unit_results (unit_id, provider_id, result_hash, "
+                        "render_seconds, cpu_seconds, used_json, at_ms) "
+                        "VALUES (?, ?, ?, ?, ?, ?, ?)",
+                        unit_id, provider_id, result_hash, report.render_seconds,
+                        report.cpu_seconds,
+                        report.used ? to_json(*report.used).dump() : std::string(), now_ms));
         YAFRID_TRY(exec(op,
                         "UPDATE providers SET units_done = units_done + 1, "
                         "cpu_seconds = cpu_seconds + ? WHERE id = ?",
                         report.cpu_seconds, provider_id));
-        result.outcome = CompleteOutcome::kAccepted;
-        if (kind == unit_kind_name(UnitKind::kAnalysis)) {
-            // The render units do not exist yet: the Analyst adds them from this result.
-            result.analysis_ready = true;
-            return result;
-        }
-        bool any_left = false;
+        // The results so far, by hash.
+        std::vector<std::pair<std::string, std::string>> results;  // provider, hash
         YAFRID_TRY(query(
             op,
-            "SELECT 1 FROM work_units WHERE state IN ('queued', 'leased', 'failed') "
-            "AND project_id = ? LIMIT 1",
-            [&](sqlite3_stmt*) { any_left = true; }, project_id));
-        if (!any_left) {
-            // Only the completion that moves the project from rendering to composing reports it
-            // ready, so two completions racing for the last units trigger one composition.
-            Result<int> changed = exec(op,
-                                       "UPDATE projects SET state = 'composing', updated_ms = ? "
-                                       "WHERE id = ? AND state = 'rendering'",
-                                       now_ms, project_id);
-            if (!changed.ok()) return changed.error();
-            result.project_ready = *changed > 0;
+            "SELECT provider_id, result_hash FROM unit_results WHERE unit_id = ? ORDER BY at_ms",
+            [&](sqlite3_stmt* s) { results.emplace_back(column_text(s, 0), column_text(s, 1)); },
+            unit_id));
+        std::map<std::string, int> votes;
+        for (const auto& r : results) ++votes[r.second];
+        std::string best;
+        int best_votes = 0;
+        for (const auto& [hash, n] : votes)
+            if (n > best_votes) best = hash, best_votes = n;
+        int n = int(results.size());
+        wanted = std::max(wanted, kind == unit_kind_name(UnitKind::kAnalysis) ? 1 : copies);
+        if (best_votes < n && best_votes * 2 <= n) {
+            // A disagreement without a majority: one more provider decides.
+            wanted = std::max(wanted, n + 1);
         }
+        if (n < wanted) {
+            // Back to the queue for a provider that has not rendered it (the lease path keeps
+            // this provider and other builds away).
+            YAFRID_TRY(exec(op,
+                            "UPDATE work_units SET state = 'queued', lease = '', deadline_ms = 0, "
+                            "copies = ?, scheduling = 'queue', result_hash = ? WHERE id = ?",
+                            wanted, results.front().second, unit_id));
+            result.outcome = CompleteOutcome::kAwaitingCopy;
+            return result;
+        }
+        if (n > 1) {
+            for (const auto& [who, hash] : results) {
+                bool agrees = hash == best;
+                YAFRID_TRY(
+                    exec(op,
+                         "INSERT INTO validation_events (at_ms, unit_id, provider_id, outcome) "
+                         "VALUES (?, ?, ?, ?)",
+                         now_ms, unit_id, who, agrees ? "agreed" : "disagreed"));
+                if (agrees) {
+                    YAFRID_TRY(
+                        exec(op, "UPDATE providers SET agreed = agreed + 1 WHERE id = ?", who));
+                } else {
+                    YAFRID_TRY(convict_locked(op, who, now_ms, &result));
+                }
+            }
+        }
+        std::string winner;
+        for (const auto& [who, hash] : results)
+            if (hash == best && winner.empty()) winner = who;
+        auto ready = finish_unit_locked(op, unit_id, project_id, winner, now_ms);
+        if (!ready.ok()) return ready.error();
+        result.project_ready = *ready;
+        result.analysis_ready = kind == unit_kind_name(UnitKind::kAnalysis);
         result.outcome = CompleteOutcome::kAccepted;
         return result;
+    });
+}
+
+Result<std::vector<std::string>> SqliteStore::settle_waiting_units(int64_t before_ms) {
+    constexpr std::string_view op = "settle_waiting_units";
+    return transaction(op, [&]() -> Result<std::vector<std::string>> {
+        // Queued units that have results, all equal, the last older than before_ms.
+        std::vector<std::tuple<int64_t, std::string, std::string>> waiting;
+        YAFRID_TRY(query(
+            op,
+            "SELECT u.id, u.project_id, MIN(r.provider_id) FROM work_units u "
+            "JOIN unit_results r ON r.unit_id = u.id "
+            "WHERE u.state = 'queued' GROUP BY u.id, u.project_id "
+            "HAVING COUNT(DISTINCT r.result_hash) = 1 AND MAX(r.at_ms) < ?",
+            [&](sqlite3_stmt* s) {
+                waiting.emplace_back(column_int64(s, 0), column_text(s, 1), column_text(s, 2));
+            },
+            before_ms));
+        std::vector<std::string> ready;
+        for (const auto& [unit, project, provider] : waiting) {
+            auto r = finish_unit_locked(op, unit, project, provider, before_ms);
+            if (!r.ok()) return r.error();
+            if (*r) ready.push_back(project);
+        }
+        return ready;
+    });
+}
+
+Result<std::pair<int64_t, int64_t>> SqliteStore::validation_counts() {
+    constexpr std::string_view op = "validation_counts";
+    return locked(op, [&]() -> Result<std::pair<int64_t, int64_t>> {
+        std::pair<int64_t, int64_t> out{0, 0};
+        YAFRID_TRY(query(op,
+                         "SELECT COUNT(DISTINCT unit_id), "
+                         "COALESCE(SUM(CASE WHEN outcome = 'disagreed' THEN 1 ELSE 0 END), 0) "
+                         "FROM validation_events",
+                         [&](sqlite3_stmt* s) {
+                             out.first = column_int64(s, 0);
+                             out.second = column_int64(s, 1);
+                         }));
+        return out;
     });
 }
 
@@ -1221,10 +1427,10 @@ Status SqliteStore::create_provider(const ProviderRecord& p) {
     return locked(op, [&]() -> Status {
         YAFRID_TRY(exec(op,
                         "INSERT INTO providers (" YAFRID_PROVIDER_COLUMNS
-                        ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                        ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                         p.id, p.name, p.token_hash, p.threads, p.speed, p.created_ms,
                         p.last_seen_ms, p.left, p.units_done, p.units_failed, p.cpu_seconds,
-                        p.owner_id));
+                        p.owner_id, p.build, p.agreed, p.disagreed, p.blocked));
         return Status();
     });
 }

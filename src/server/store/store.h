@@ -86,6 +86,9 @@ struct ProviderRecord {
     bool left = false;  // said goodbye
     int64_t units_done = 0, units_failed = 0;
     double cpu_seconds = 0;
+    std::string build;  // the engine build it reported: results are compared within one build
+    int64_t agreed = 0, disagreed = 0;  // exact validation: results checked against others'
+    bool blocked = false;               // a wrong result: blocklisted on every project
 };
 
 // Accounts: the paper's three roles.
@@ -120,9 +123,10 @@ struct FrameResult {
 };
 
 enum class CompleteOutcome {
-    kAccepted,   // first result for this unit
-    kDuplicate,  // the unit was already done: tiles are deterministic, so nothing changes
+    kAccepted,   // the unit is done with this result
+    kDuplicate,  // the unit was already done (or this provider's result is in): nothing changes
     kUnknownUnit,
+    kAwaitingCopy,  // kept; the unit waits for another provider's copy to compare it with
 };
 
 struct CompleteResult {
@@ -133,6 +137,11 @@ struct CompleteResult {
     // This result was the first one of an analysis unit: the Analyst can plan the render units.
     bool analysis_ready = false;
     std::string project_id;  // the unit's project (when known)
+    // Exact validation: providers whose result lost to the majority (now blocklisted everywhere)
+    // and the units of theirs that were reset to be rendered again.
+    std::vector<std::string> liars;
+    int units_reset = 0;
+    std::vector<std::string> projects_reset;  // projects that went back to rendering
 };
 
 enum class FailOutcome {
@@ -153,6 +162,7 @@ struct SystemStats {
     int providers_total = 0, providers_online = 0, providers_busy = 0;
     int projects_queued = 0, projects_rendering = 0, projects_done = 0, projects_failed = 0;
     int units_queued = 0, units_leased = 0;
+    int64_t units_validated = 0, validation_failures = 0;  // exact validation so far
 };
 
 class Store {
@@ -218,9 +228,21 @@ class Store {
     // deterministic, so a late copy is as good as a fresh one); a second result for a done unit is
     // a duplicate and changes nothing. Updates the provider's figures (the unit's provider_id
     // becomes the provider that sent the result).
+    //
+    // Exact validation: `copies` (the Distributor's choice for a unit's first result) is how many
+    // agreeing results the unit needs. Until it has them it goes back to the queue for a
+    // provider that has not rendered it, of the same build. Equal SHA-256s agree; on a
+    // disagreement one more copy is asked for, and when a hash has the majority the others'
+    // providers are blocklisted everywhere and their unchecked results reset for re-rendering.
     virtual Result<CompleteResult> complete_unit(int64_t unit_id, const std::string& provider_id,
                                                  const std::string& result_hash,
-                                                 const RenderReport& report, int64_t now_ms) = 0;
+                                                 const RenderReport& report, int64_t now_ms,
+                                                 int copies = 1) = 0;
+    // Units that wait for a validation copy since before `before_ms` (no other provider came) are
+    // taken with the results they have, if those agree. Returns the projects made ready.
+    virtual Result<std::vector<std::string>> settle_waiting_units(int64_t before_ms) = 0;
+    // Validation figures: results compared, and disagreements found.
+    virtual Result<std::pair<int64_t, int64_t>> validation_counts() = 0;
     // Records a failure of the unit on the provider (only while the provider holds `lease`),
     // blocklisting the provider or failing the project as `policy` says.
     virtual Result<FailOutcome> fail_unit(int64_t unit_id, const std::string& provider_id,
