@@ -243,6 +243,7 @@ paths:
               type: object
               properties:
                 name: {type: string}
+                group: {type: string, description: "a render group's id: only its provider members render it"}
                 scene: {$ref: "#/components/schemas/SceneManifest"}
                 settings: {$ref: "#/components/schemas/Settings"}
                 units:
@@ -498,6 +499,18 @@ paths:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
         "403": {description: "a session request without its X-CSRF-Token"}
   /api/v1/me:
+    patch:
+      summary: "The caller's settings: public_work (false: a provider account's machines take only its groups' projects)"
+      requestBody:
+        content:
+          application/json:
+            schema: {type: object, required: [public_work], properties: {public_work: {type: boolean}}}
+      x-access: user
+      responses:
+        "200": {description: User}
+        "400": {description: public_work missing or not a boolean}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
     get:
       summary: The signed-in user
       x-access: user
@@ -505,6 +518,84 @@ paths:
         "200": {description: "{\"id\", \"name\", \"role\", \"disabled\", \"has_password\", \"created_ms\"}"}
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
         "403": {description: "a session request without its X-CSRF-Token"}
+  /api/v1/groups:
+    post:
+      summary: A new render group owned by the caller (its projects go only to its provider members)
+      requestBody:
+        content:
+          application/json:
+            schema: {type: object, required: [name], properties: {name: {type: string, maxLength: 64}}}
+      x-access: client
+      responses:
+        "201": {description: "{\"id\", \"name\", \"owner_id\", \"created_ms\"}"}
+        "400": {description: a bad name (named)}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
+        "409": {description: the name is taken}
+    get:
+      summary: The groups the caller owns or belongs to, with their members (the owner sees invitations and requests)
+      x-access: user
+      responses:
+        "200": {description: "{\"groups\": [{..., \"members\": [{\"user_id\", \"name\", \"role\", \"state\"}]}]}"}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
+  /api/v1/groups/{id}/invite:
+    post:
+      summary: The owner invites a user by name (one who asked to join is let in)
+      requestBody:
+        content:
+          application/json:
+            schema: {type: object, required: [user], properties: {user: {type: string}}}
+      x-access: client
+      responses:
+        "200": {description: "{\"ok\": true}"}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "not the group's owner (or an administrator), or a session request without its X-CSRF-Token"}
+        "404": {description: no such group or user}
+  /api/v1/groups/{id}/approve:
+    post:
+      summary: The owner lets in a user who asked to join
+      requestBody:
+        content:
+          application/json:
+            schema: {type: object, required: [user], properties: {user: {type: string}}}
+      x-access: client
+      responses:
+        "200": {description: "{\"ok\": true}"}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "not the group's owner (or an administrator), or a session request without its X-CSRF-Token"}
+        "409": {description: the user has not asked to join}
+  /api/v1/groups/{id}/remove:
+    post:
+      summary: The owner removes a member
+      requestBody:
+        content:
+          application/json:
+            schema: {type: object, required: [user], properties: {user: {type: string}}}
+      x-access: client
+      responses:
+        "200": {description: "{\"ok\": true}"}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "not the group's owner (or an administrator), or a session request without its X-CSRF-Token"}
+        "404": {description: not a member}
+  /api/v1/groups/{id}/join:
+    post:
+      summary: Accept an invitation, or ask to join
+      x-access: user
+      responses:
+        "200": {description: "{\"state\": \"active\" | \"requested\"}"}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
+        "404": {description: no such group}
+  /api/v1/groups/{id}/leave:
+    post:
+      summary: Leave a group
+      x-access: user
+      responses:
+        "200": {description: "{\"ok\": true}"}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
+        "404": {description: not a member}
   /api/v1/tokens:
     get:
       summary: The caller's API tokens and sessions (never their secrets)

@@ -162,6 +162,7 @@ Result<json> submit_project(HttpClient& client, const std::string& scene_path,
                  {"settings", to_json(settings)}};
     // MAgArRO: the server's Analyst has a provider run the analysis unit, partitions the frame
     // from its result and auctions the tasks.
+    if (!flags.group.empty()) body["group"] = flags.group;
     body["settings"]["partition"] = flags.partition;
     body["settings"]["optimization"] = flags.optimization;
     return json_response(client.post_json("/api/v1/projects", body.dump()), 201,

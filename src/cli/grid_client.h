@@ -27,6 +27,7 @@ struct SettingsFlags {
     std::string workunit;               // pixels, "frame", or "auto" (= --partition magarro)
     std::string partition = "uniform";  // uniform | magarro
     std::string optimization = "none";  // none | very-small | small | normal | big | very-big
+    std::string group;                  // a render group's id (submit only)
 };
 void add_settings_flags(CLI::App* cmd, SettingsFlags* flags);
 // Applies frames/workunit text to settings; errors name the flag.

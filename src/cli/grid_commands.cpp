@@ -164,6 +164,8 @@ void add_grid_commands(CLI::App& app) {
         cmd->add_option("scene", *scene, "Scene file")->required();
         add_server_flags(cmd, server.get());
         cmd->add_option("--name", *name, "Project name");
+        cmd->add_option("--group", flags->group,
+                        "A render group's id: only its provider members render the project");
         add_settings_flags(cmd, flags.get());
         cmd->callback([server, scene, name, flags] {
             Status st = finish_settings(flags.get());
@@ -360,6 +362,61 @@ void add_grid_commands(CLI::App& app) {
             fmt::print("validation: {} work units checked, {} disagreements\n",
                        (*j)["validation"]["units_checked"].get<int64_t>(),
                        (*j)["validation"]["disagreements"].get<int64_t>());
+            set_exit_code(0);
+        });
+    }
+    // groups
+    {
+        auto server = std::make_shared<ServerFlags>();
+        auto action = std::make_shared<std::string>();
+        auto target = std::make_shared<std::string>();
+        auto user = std::make_shared<std::string>();
+        CLI::App* cmd = app.add_subcommand(
+            "group",
+            "Render groups: list | create NAME | invite ID USER | approve ID USER | remove ID "
+            "USER | join ID | leave ID");
+        cmd->add_option("action", *action, "list, create, invite, approve, remove, join, leave")
+            ->check(
+                CLI::IsMember({"list", "create", "invite", "approve", "remove", "join", "leave"}));
+        cmd->add_option("target", *target, "The group's id (its name for create)");
+        cmd->add_option("user", *user, "A user's name (invite, approve, remove)");
+        add_server_flags(cmd, server.get());
+        cmd->callback([server, action, target, user] {
+            auto connected = connect(*server);
+            if (!connected.ok()) return set_exit_code(fail("group", connected.error()));
+            HttpClient& client = **connected;
+            bool needs_user = *action == "invite" || *action == "approve" || *action == "remove";
+            if ((*action != "list" && target->empty()) || (needs_user && user->empty()))
+                return set_exit_code(
+                    fail("group", Error(ErrorCode::kInvalidArgument,
+                                        fmt::format("group {}: give the group{}", *action,
+                                                    needs_user ? " and the user" : ""))));
+            Result<ClientResponse> r =
+                *action == "list" ? client.get("/api/v1/groups")
+                : *action == "create"
+                    ? client.post_json("/api/v1/groups", json{{"name", *target}}.dump())
+                    : client.post_json("/api/v1/groups/" + *target + "/" + *action,
+                                       needs_user ? json{{"user", *user}}.dump() : "{}");
+            if (!r.ok()) return set_exit_code(fail("group", r.error()));
+            if (r->status / 100 != 2)
+                return set_exit_code(fail(
+                    "group", Error(ErrorCode::kInvalidArgument,
+                                   fmt::format("HTTP {}: {}", r->status, error_message_of(*r)))));
+            auto j = parse_json(r->body, "group");
+            if (!j.ok()) return set_exit_code(fail("group", j.error()));
+            if (*action == "list") {
+                for (const json& g : (*j)["groups"]) {
+                    fmt::print("{}  {}\n", g["id"].get<std::string>(),
+                               g["name"].get<std::string>());
+                    for (const json& m : g["members"])
+                        fmt::print("    {:<24} {:<14} {}\n", m["name"].get<std::string>(),
+                                   m["role"].get<std::string>(), m["state"].get<std::string>());
+                }
+            } else if (*action == "create") {
+                fmt::print("{}\n", (*j)["id"].get<std::string>());
+            } else {
+                fmt::print("{}\n", j->contains("state") ? (*j)["state"].get<std::string>() : "ok");
+            }
             set_exit_code(0);
         });
     }

@@ -184,6 +184,7 @@ Result<UserRecord> Accounts::change(const std::string& user_id, const Change& ch
     if (!u.ok()) return u.error();
     bool revoke_all = false;
     if (change.role) u->role = *change.role;
+    if (change.public_work) u->public_work = *change.public_work;
     if (change.disabled) {
         revoke_all |= *change.disabled && !u->disabled;
         u->disabled = *change.disabled;

@@ -71,6 +71,7 @@ class Accounts {
         std::optional<Role> role;
         std::optional<bool> disabled;
         std::optional<std::string> password;
+        std::optional<bool> public_work;  // provider accounts: take public projects too
     };
     Result<UserRecord> change(const std::string& user_id, const Change& change);
 

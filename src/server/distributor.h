@@ -61,6 +61,7 @@ struct ClientTask {
 struct ProjectRequest {
     std::string name;      // empty: the scene's entry file
     std::string owner_id;  // the user submitting it
+    std::string group_id;  // a render group (checked by the caller), or empty: public
     SceneManifest scene;
     ProjectSettings settings;
     std::vector<ClientTask> plan;  // empty: the Distributor cuts the frame
@@ -131,8 +132,9 @@ class Distributor {
     Result<ProjectStatus> create_project(const ProjectRequest& request);
     // A project whose units are made already (the simulator's): stored and offered.
     Status add_project(const ProjectRecord& project, const std::vector<UnitRecord>& units);
-    // Every project, or those of one owner.
-    Result<std::vector<ProjectStatus>> list_projects(const std::string& owner_id = "");
+    // Every project, or those of one owner and of the given groups.
+    Result<std::vector<ProjectStatus>> list_projects(const std::string& owner_id = "",
+                                                     const std::set<std::string>& groups = {});
     Result<ProjectStatus> project(const std::string& id);
     // The project's record alone (kNotFound when there is none).
     Result<ProjectRecord> project_record(const std::string& id);

@@ -168,6 +168,7 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
     p.id = "p-" + context_.token(6);
     p.name = request.name.empty() ? request.scene.entry : request.name;
     p.owner_id = request.owner_id;
+    p.group_id = request.group_id;
     p.manifest_hash = *mh;
     p.settings_json = to_json(settings).dump();
     p.priority = settings.priority;
@@ -220,12 +221,13 @@ Result<ProjectStatus> Distributor::project(const std::string& id) {
     return status_of(std::move(p.value()));
 }
 
-Result<std::vector<ProjectStatus>> Distributor::list_projects(const std::string& owner_id) {
+Result<std::vector<ProjectStatus>> Distributor::list_projects(const std::string& owner_id,
+                                                              const std::set<std::string>& groups) {
     auto ps = context_.store.list_projects();
     if (!ps.ok()) return ps.error();
     std::vector<ProjectStatus> out;
     for (ProjectRecord& p : *ps) {
-        if (!owner_id.empty() && p.owner_id != owner_id) continue;
+        if (!owner_id.empty() && p.owner_id != owner_id && !groups.count(p.group_id)) continue;
         auto s = status_of(std::move(p));
         if (!s.ok()) return s.error();
         out.push_back(std::move(s.value()));

@@ -31,6 +31,7 @@ struct GridServer::Impl {
     std::unique_ptr<FuzzyTuner> tuner;  // the Analyst's rule base
     std::unique_ptr<Distributor> distributor;
     std::unique_ptr<Accounts> accounts;
+    std::unique_ptr<Groups> groups;
     RouteTable routes;
     HttpServer http;  // last: its handlers use everything above
     std::thread jobs;
@@ -96,7 +97,8 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
                                [&m](int64_t at) { m.arm(at); }};
     m.distributor = std::make_unique<Distributor>(context, options.distributor);
     m.accounts = std::make_unique<Accounts>(*m.store, m.options.clock, options.accounts);
-    m.routes = server_routes(*m.distributor, *m.pool, *m.accounts);
+    m.groups = std::make_unique<Groups>(*m.store, *m.accounts, m.options.clock);
+    m.routes = server_routes(*m.distributor, *m.pool, *m.accounts, *m.groups);
     m.routes.install(m.http, m.distributor->identifier(), *m.accounts);
     return s;
 }

@@ -248,6 +248,13 @@ as_ana "$yafrid" submit "$cornell" --server "$url" --width 8 --height 8 --spp 1 
 check a_client_sees_its_own_project test "$(as_ana "$yafrid" projects --server "$url" | wc -l)" -eq 2
 as_ana "$yafrid" providers --server "$url" > "$work/providers.log" 2>&1
 check a_client_may_not_list_provider_machines bash -c "test $? -ne 0 && grep -q \"not for the role 'client'\" '$work/providers.log'"
+group=$(as_ana "$yafrid" group create studio --server "$url")
+as_ana "$yafrid" group list --server "$url" > "$work/groups.log"
+check a_client_creates_a_render_group grep -q "^$group  studio" "$work/groups.log"
+as_ana "$yafrid" submit "$cornell" --server "$url" --width 8 --height 8 --spp 1 --group "$group" > /dev/null
+check a_client_submits_to_its_group test "$(as_ana "$yafrid" projects --server "$url" | wc -l)" -eq 3
+as_ana "$yafrid" submit "$cornell" --server "$url" --width 8 --height 8 --spp 1 --group grp-none > "$work/nogroup.log" 2>&1
+check an_unknown_group_is_refused bash -c "test $? -ne 0 && grep -q \"group: no group 'grp-none'\" '$work/nogroup.log'"
 as_ana "$yafrid" logout --server "$url" > /dev/null
 as_ana "$yafrid" projects --server "$url" > "$work/after-logout.log" 2>&1
 check after_logout_no_token_is_left bash -c "test $? -ne 0 && grep -q 'no API token for' '$work/after-logout.log'"

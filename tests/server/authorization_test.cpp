@@ -37,7 +37,7 @@ struct World {
     std::string url;
     std::map<Caller, std::string> token;
     std::string machine, other_machine;  // ids
-    std::string project, scene_hash, user_b_id;
+    std::string project, scene_hash, user_b_id, group;
     int64_t unit = 0;
     std::string lease;
 
@@ -77,6 +77,11 @@ struct World {
             *id = j["id"];
             token[who] = j["token"];
         }
+        // Client A's render group, which bob has asked to join.
+        auto g = call(kClientA, "POST", "/api/v1/groups", R"({"name": "studio"})");
+        EXPECT_EQ(g.status, 201) << g.body;
+        group = json::parse(g.body)["id"];
+        EXPECT_EQ(call(kClientB, "POST", "/api/v1/groups/" + group + "/join").status, 200);
         auto w = call(kMachine, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", machine));
         EXPECT_EQ(w.status, 200) << w.body;
         json work = json::parse(w.body);
@@ -119,12 +124,13 @@ struct Sample {
     std::function<std::string(const World&)> body;  // empty: "{}"
     bool owned = false;                             // a client's project: another client gets 404
     std::function<void(World&)> prepare;            // runs before the call
+    bool group_owner = false;                       // client A's group: another client gets 403
 };
 
 Sample sample(Access access, std::function<std::string(const World&)> path,
               std::function<std::string(const World&)> body = {}, bool owned = false,
               std::function<void(World&)> prepare = {}) {
-    return Sample{access, std::move(path), std::move(body), owned, std::move(prepare)};
+    return Sample{access, std::move(path), std::move(body), owned, std::move(prepare), false};
 }
 
 std::map<std::string, Sample> samples() {
@@ -151,6 +157,22 @@ std::map<std::string, Sample> samples() {
     m["GET /api/v1/tokens"] = sample(Access::kUser, fixed("/api/v1/tokens"));
     m["POST /api/v1/tokens"] = sample(Access::kUser, fixed("/api/v1/tokens"));
     m["DELETE /api/v1/tokens/{id}"] = sample(Access::kUser, fixed("/api/v1/tokens/tok-none"));
+    m["PATCH /api/v1/me"] = sample(Access::kUser, fixed("/api/v1/me"),
+                                   [](const World&) { return R"({"public_work": true})"; });
+    auto group = [](std::string suffix) {
+        return [suffix](const World& w) { return "/api/v1/groups/" + w.group + suffix; };
+    };
+    auto bob = [](const World&) { return R"({"user": "bob"})"; };
+    m["POST /api/v1/groups"] = sample(Access::kClient, fixed("/api/v1/groups"),
+                                      [](const World&) { return R"({"name": "other"})"; });
+    m["GET /api/v1/groups"] = sample(Access::kUser, fixed("/api/v1/groups"));
+    for (const char* action : {"/invite", "/approve", "/remove"}) {
+        Sample g = sample(Access::kClient, group(action), bob);
+        g.group_owner = true;
+        m[std::string("POST /api/v1/groups/{id}") + action] = g;
+    }
+    m["POST /api/v1/groups/{id}/join"] = sample(Access::kUser, group("/join"));
+    m["POST /api/v1/groups/{id}/leave"] = sample(Access::kUser, group("/leave"));
     m["GET /api/v1/users"] = sample(Access::kAdministrator, fixed("/api/v1/users"));
     m["POST /api/v1/users"] =
         sample(Access::kAdministrator, fixed("/api/v1/users"),
@@ -249,6 +271,7 @@ TEST(AuthorizationTest, EveryRouteAnswersEachCallerAsItsRuleSays) {
             if (sample.prepare) sample.prepare(w);
             auto r = w.call(c, route.method, sample.path(w), sample.body ? sample.body(w) : "{}");
             int want = expected(sample.access, sample.owned, c);
+            if (sample.group_owner && c == kClientB) want = 403;
             std::string what = fmt::format("{} by {} ({}): HTTP {} {}", op, caller_name(c),
                                            access_name(route.access), r.status, r.body);
             if (want == 0) {
@@ -374,6 +397,81 @@ TEST(AuthorizationTest, AdministratorsCreateAndDisableUsers) {
     auto self = w.call(kAdmin, "PATCH", "/api/v1/users/" + me["id"].get<std::string>(),
                        R"({"role": "client"})");
     EXPECT_EQ(self.status, 409);
+}
+
+// Render groups: a group's project goes only to the machines of its provider members, and its
+// client members see it (read-only) once they are in; a provider account can decline public work.
+TEST(AuthorizationTest, AGroupsProjectIsRenderedOnlyByItsMembersMachines) {
+    World w;
+    Accounts& a = w.server->accounts();
+    auto quinn = a.create_user("quinn", Role::kProvider, "");
+    std::string quinn_token = a.issue_token(quinn->id, "t")->token;
+    HttpClient q(w.url, 10);
+    q.set_bearer_token(quinn_token);
+    auto reg = q.post_json("/api/v1/providers", R"({"name": "outsider"})");
+    ASSERT_EQ(reg->status, 201);
+    std::string outsider = json::parse(reg->body)["id"];
+    std::string outsider_token = json::parse(reg->body)["token"];
+    auto outsider_work = [&] {
+        HttpClient c(w.url, 10);
+        c.set_bearer_token(outsider_token);
+        return c
+            .request("POST", "/api/v1/providers/" + outsider + "/work?wait=0", "{}",
+                     "application/json", {{"X-Provider-Id", outsider}})
+            ->status;
+    };
+
+    // A group project by client A; pat (the provider account) is invited and accepts.
+    json body = json::parse(w.project_body());
+    body["group"] = w.group;
+    auto made = w.call(kClientA, "POST", "/api/v1/projects", body.dump());
+    ASSERT_EQ(made.status, 201) << made.body;
+    std::string project = json::parse(made.body)["id"];
+    EXPECT_EQ(outsider_work(), 204);  // not for a machine outside the group
+    ASSERT_EQ(
+        w.call(kClientA, "POST", "/api/v1/groups/" + w.group + "/invite", R"({"user": "pat"})")
+            .status,
+        200);
+    EXPECT_EQ(w.call(kProviderUser, "POST", "/api/v1/groups/" + w.group + "/join").body,
+              R"({"state":"active"})");
+    EXPECT_EQ(outsider_work(), 204);
+    auto inside =
+        w.call(kOtherMachine, "POST", "/api/v1/providers/" + w.other_machine + "/work?wait=0");
+    ASSERT_EQ(inside.status, 200) << inside.body;
+    EXPECT_EQ(json::parse(inside.body)["project_id"], project);
+    // The outsider can download none of its files; the member's machine can.
+    HttpClient c(w.url, 10);
+    c.set_bearer_token(outsider_token);
+    EXPECT_EQ(
+        c.request("GET", "/api/v1/blobs/" + w.scene_hash, "", "", {{"X-Provider-Id", outsider}})
+            ->status,
+        404);
+    EXPECT_EQ(w.call(kOtherMachine, "GET", "/api/v1/blobs/" + w.scene_hash).status, 200);
+
+    // Client B asked to join: it sees the project once approved, and may not cancel it.
+    EXPECT_EQ(w.call(kClientB, "GET", "/api/v1/projects/" + project).status, 404);
+    ASSERT_EQ(
+        w.call(kClientA, "POST", "/api/v1/groups/" + w.group + "/approve", R"({"user": "bob"})")
+            .status,
+        200);
+    EXPECT_EQ(w.call(kClientB, "GET", "/api/v1/projects/" + project).status, 200);
+    EXPECT_EQ(json::parse(w.call(kClientB, "GET", "/api/v1/projects").body)["projects"].size(), 1u);
+    EXPECT_EQ(w.call(kClientB, "POST", "/api/v1/projects/" + project + "/cancel").status, 404);
+    // An outsider may not submit to the group.
+    auto foreign = w.call(kClientB, "POST", "/api/v1/projects", body.dump());
+    EXPECT_EQ(foreign.status, 201);  // bob is a member now
+    ASSERT_EQ(w.call(kClientB, "POST", "/api/v1/groups/" + w.group + "/leave").status, 200);
+    foreign = w.call(kClientB, "POST", "/api/v1/projects", body.dump());
+    EXPECT_EQ(foreign.status, 403) << foreign.body;
+    EXPECT_EQ(w.call(kClientB, "GET", "/api/v1/projects/" + project).status, 404);
+
+    // A provider account that declines public work gets only its groups' units.
+    ASSERT_EQ(q.request("PATCH", "/api/v1/me", R"({"public_work": false})")->status, 200);
+    auto pub = w.call(kClientA, "POST", "/api/v1/projects", w.project_body());
+    ASSERT_EQ(pub.status, 201);
+    EXPECT_EQ(outsider_work(), 204);
+    ASSERT_EQ(q.request("PATCH", "/api/v1/me", R"({"public_work": true})")->status, 200);
+    EXPECT_EQ(outsider_work(), 200);
 }
 
 }  // namespace

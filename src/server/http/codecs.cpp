@@ -68,6 +68,7 @@ json to_json(const ProjectStatus& status) {
         {"state", project_state_name(p.state)},
         {"phase", analyzing ? "analysis" : project_state_name(p.state)},
         {"priority", p.priority},
+        {"group", p.group_id},
         {"error", p.error},
         {"settings", settings},
         {"created_ms", p.created_ms},
@@ -142,6 +143,7 @@ Result<ProjectRequest> project_request_from_json(const json& j) {
                           "expected {{\"name\", \"scene\": {{...}}, \"settings\": {{...}}}}");
     ProjectRequest r;
     YAFRID_TRY(FieldReader(j, "project").string("name", &r.name, 256, false));
+    YAFRID_TRY(FieldReader(j, "project").string("group", &r.group_id, 64, false));
     auto manifest = scene_manifest_from_json(j["scene"]);
     if (!manifest.ok()) return manifest.error();
     r.scene = std::move(manifest.value());
@@ -193,6 +195,7 @@ json to_json(const UserRecord& u) {
             {"role", role_name(u.role)},
             {"disabled", u.disabled},
             {"has_password", !u.password_hash.empty()},
+            {"public_work", u.public_work},
             {"created_ms", u.created_ms}};
 }
 
@@ -277,6 +280,17 @@ Result<Accounts::Change> user_change_from_json(const json& j) {
         out.password = p;
     }
     return out;
+}
+
+json to_json(const GroupRecord& g) {
+    return {{"id", g.id}, {"name", g.name}, {"owner_id", g.owner_id}, {"created_ms", g.created_ms}};
+}
+
+json to_json(const GroupMember& m) {
+    return {{"user_id", m.user_id},
+            {"name", m.user_name},
+            {"role", role_name(m.role)},
+            {"state", member_state_name(m.state)}};
 }
 
 }  // namespace yafrid

@@ -27,8 +27,11 @@ struct FailureReport {
 };
 Result<FailureReport> failure_report_from_json(const json& j);
 
+// Render groups and their members.
+json to_json(const GroupRecord& g);
+json to_json(const GroupMember& m);
 // Accounts: users and tokens without their hashes.
-json to_json(const UserRecord& u);
+json to_json(const UserRecord& u);  // with public_work
 json to_json(const TokenRecord& t);
 struct LoginRequest {
     std::string name, password;

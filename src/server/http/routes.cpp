@@ -5,12 +5,13 @@
 
 namespace yafrid {
 
-RouteTable server_routes(Distributor& d, Pool& pool, Accounts& accounts) {
+RouteTable server_routes(Distributor& d, Pool& pool, Accounts& accounts, Groups& groups) {
     RouteTable table;
     add_system_routes(table, d);
     add_account_routes(table, accounts);
     add_blob_routes(table, pool, d);
-    add_project_routes(table, d);
+    add_project_routes(table, d, groups);
+    add_group_routes(table, groups);
     add_provider_routes(table, d);
     add_blackboard_routes(table, d);
     add_unit_routes(table, d);

@@ -46,6 +46,18 @@ void add_account_routes(RouteTable& table, Accounts& accounts) {
     });
     table.add("GET", "/api/v1/me", Access::kUser,
               [&accounts](Call& call) { reply(call, accounts.user(call.me().user_id)); });
+    // A user's own settings: for now whether a provider account's machines also take public
+    // projects (false: only its groups').
+    table.add("PATCH", "/api/v1/me", Access::kUser, [&accounts](Call& call) {
+        auto j = body_json(call.request);
+        if (!j.ok()) return call.respond(HttpResponse::from_error(j.error()));
+        if (!j->is_object() || !j->contains("public_work") || !(*j)["public_work"].is_boolean())
+            return call.respond(HttpResponse::error(400, "invalid_argument",
+                                                    "me.public_work: expected true or false"));
+        Accounts::Change change;
+        change.public_work = (*j)["public_work"].get<bool>();
+        reply(call, accounts.change(call.me().user_id, change));
+    });
     table.add("GET", "/api/v1/tokens", Access::kUser, [&accounts](Call& call) {
         auto ts = accounts.tokens(call.me().user_id);
         if (!ts.ok()) return call.respond(HttpResponse::from_error(ts.error()));

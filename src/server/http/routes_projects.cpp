@@ -15,49 +15,69 @@ void reply_blob(Call& call, Result<Blob> blob) {
     call.respond(std::move(out));
 }
 
-// The project of the path if the caller may see it: its owner, or an administrator. Another
-// client's project is "not found", as if it did not exist.
-Status may_see(Call& call, Distributor& d) {
+// The project of the path if the caller may see it: its owner, an administrator, or (to read
+// only) a member of its group. Another client's project is "not found", as if it did not exist.
+Status may_see(Call& call, Distributor& d, Groups& groups, bool to_read) {
     const std::string& id = call.request.params["id"];
     auto p = d.project_record(id);
     if (!p.ok()) return p.error();
-    if (!call.is_admin() && p->owner_id != call.me().user_id)
-        return make_error(ErrorCode::kNotFound, "no project '{}'", id);
-    return {};
+    if (call.is_admin() || p->owner_id == call.me().user_id) return {};
+    if (to_read && !p->group_id.empty()) {
+        auto visible = groups.visible(call.me());
+        if (!visible.ok()) return visible.error();
+        if (visible->count(p->group_id)) return {};
+    }
+    return make_error(ErrorCode::kNotFound, "no project '{}'", id);
 }
 
-// Runs the handler only for a caller who may see the project.
-RouteHandler owned(Distributor& d, RouteHandler handler) {
-    return [&d, handler = std::move(handler)](Call& call) {
-        Status st = may_see(call, d);
+// Runs the handler only for a caller who may see the project (read) or change it (owner).
+RouteHandler owned(Distributor& d, Groups& groups, RouteHandler handler, bool to_read = false) {
+    return [&d, &groups, handler = std::move(handler), to_read](Call& call) {
+        Status st = may_see(call, d, groups, to_read);
         if (!st.ok()) return call.respond(HttpResponse::from_error(st.error()));
         handler(call);
     };
 }
+RouteHandler readable(Distributor& d, Groups& groups, RouteHandler handler) {
+    return owned(d, groups, std::move(handler), true);
+}
 
 }  // namespace
 
-void add_project_routes(RouteTable& table, Distributor& d) {
+void add_project_routes(RouteTable& table, Distributor& d, Groups& groups) {
     const std::string projects = "/api/v1/projects";
-    table.add("POST", projects, Access::kClient, [&d](Call& call) {
+    table.add("POST", projects, Access::kClient, [&d, &groups](Call& call) {
         auto j = body_json(call.request);
         if (!j.ok()) return call.respond(HttpResponse::from_error(j.error()));
         auto request = project_request_from_json(*j);
         if (!request.ok()) return call.respond(HttpResponse::from_error(request.error()));
         request->owner_id = call.me().user_id;
+        if (!request->group_id.empty()) {
+            Status st = groups.may_submit(call.me(), request->group_id);
+            if (!st.ok())
+                return call.respond(HttpResponse::from_error(st.error().with_context("group")));
+        }
         reply(call, d.create_project(*request), 201);
     });
     // Administrators list every project; a client its own.
-    table.add("GET", projects, Access::kClient, [&d](Call& call) {
-        auto ps = d.list_projects(call.is_admin() ? "" : call.me().user_id);
+    table.add("GET", projects, Access::kClient, [&d, &groups](Call& call) {
+        std::set<std::string> visible;
+        if (!call.is_admin()) {
+            auto v = groups.visible(call.me());
+            if (!v.ok()) return call.respond(HttpResponse::from_error(v.error()));
+            visible = std::move(v.value());
+        }
+        auto ps = d.list_projects(call.is_admin() ? "" : call.me().user_id, visible);
         if (!ps.ok()) return call.respond(HttpResponse::from_error(ps.error()));
         json list = json::array();
         for (const ProjectStatus& p : *ps) list.push_back(to_json(p));
         call.respond(ok_json({{"projects", list}}));
     });
-    table.add("GET", projects + "/{id}", Access::kClient,
-              owned(d, [&d](Call& call) { reply(call, d.project(call.request.params["id"])); }));
-    table.add("GET", projects + "/{id}/units", Access::kClient, owned(d, [&d](Call& call) {
+    table.add("GET", projects + "/{id}", Access::kClient, readable(d, groups, [&d](Call& call) {
+                  reply(call, d.project(call.request.params["id"]));
+              }));
+    table.add("GET", projects + "/{id}/units", Access::kClient,
+              readable(d, groups, [&d](Call& call) {
                   auto p = d.project(call.request.params["id"]);
                   if (!p.ok()) return call.respond(HttpResponse::from_error(p.error()));
                   json list = json::array();
@@ -66,22 +86,25 @@ void add_project_routes(RouteTable& table, Distributor& d) {
               }));
     // The paper's Figure 5: the importance map the analysis unit measured, with the Analyst's
     // partition (the render units' cores) drawn on it, at the frame's size.
-    table.add("GET", projects + "/{id}/analysis", Access::kClient, owned(d, [&d](Call& call) {
+    table.add("GET", projects + "/{id}/analysis", Access::kClient,
+              readable(d, groups, [&d](Call& call) {
                   reply_blob(call, d.analysis_picture(call.request.params["id"]));
               }));
-    table.add("POST", projects + "/{id}/cancel", Access::kClient, owned(d, [&d](Call& call) {
+    table.add("POST", projects + "/{id}/cancel", Access::kClient,
+              owned(d, groups, [&d](Call& call) {
                   const std::string& id = call.request.params["id"];
                   Status st = d.cancel(id);
                   if (!st.ok()) return call.respond(HttpResponse::from_error(st.error()));
                   call.respond(ok_json({{"id", id}, {"state", "cancelled"}}));
               }));
-    table.add("DELETE", projects + "/{id}", Access::kClient, owned(d, [&d](Call& call) {
+    table.add("DELETE", projects + "/{id}", Access::kClient, owned(d, groups, [&d](Call& call) {
                   const std::string& id = call.request.params["id"];
                   Status st = d.remove(id);
                   if (!st.ok()) return call.respond(HttpResponse::from_error(st.error()));
                   call.respond(ok_json({{"id", id}, {"deleted", true}}));
               }));
-    table.add("GET", projects + "/{id}/result", Access::kClient, owned(d, [&d](Call& call) {
+    table.add("GET", projects + "/{id}/result", Access::kClient,
+              readable(d, groups, [&d](Call& call) {
                   auto& query = call.request.query;
                   std::string format = query.count("format") ? query["format"] : "png";
                   std::optional<int> frame;

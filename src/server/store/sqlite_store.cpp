@@ -192,12 +192,31 @@ CREATE TABLE validation_events (
     outcome TEXT NOT NULL
 );
 )sql",
+    // 7: render groups: a group's projects go only to the machines of its provider members; a
+    // provider account may decline public projects.
+    R"sql(
+CREATE TABLE render_groups (
+    id TEXT PRIMARY KEY,
+    name TEXT NOT NULL UNIQUE,
+    owner_id TEXT NOT NULL REFERENCES users (id) ON DELETE CASCADE,
+    created_ms BIGINT NOT NULL
+);
+CREATE TABLE group_members (
+    group_id TEXT NOT NULL REFERENCES render_groups (id) ON DELETE CASCADE,
+    user_id TEXT NOT NULL REFERENCES users (id) ON DELETE CASCADE,
+    state TEXT NOT NULL,
+    PRIMARY KEY (group_id, user_id)
+);
+CREATE INDEX group_members_by_user ON group_members (user_id, state);
+ALTER TABLE projects ADD COLUMN group_id TEXT NOT NULL DEFAULT '';
+ALTER TABLE users ADD COLUMN public_work INTEGER NOT NULL DEFAULT 1;
+)sql",
 };
 
 // Column Lists (in the order the read_* functions expect)
 #define YAFRID_PROJECT_COLUMNS                                                          \
     "id, name, manifest_hash, settings_json, state, priority, created_ms, updated_ms, " \
-    "started_ms, finished_ms, error, owner_id"
+    "started_ms, finished_ms, error, owner_id, group_id"
 #define YAFRID_UNIT_DATA_COLUMNS                                                                  \
     "project_id, frame, region_x0, region_y0, region_x1, region_y1, core_x0, core_y0, "           \
     "core_x1, core_y1, state, attempts, provider_id, lease, deadline_ms, result_hash, "           \
@@ -207,7 +226,7 @@ CREATE TABLE validation_events (
 #define YAFRID_PROVIDER_COLUMNS                                                  \
     "id, name, token_hash, threads, speed, created_ms, last_seen_ms, has_left, " \
     "units_done, units_failed, cpu_seconds, owner_id, build, agreed, disagreed, blocked"
-#define YAFRID_USER_COLUMNS "id, name, role, password_hash, disabled, created_ms"
+#define YAFRID_USER_COLUMNS "id, name, role, password_hash, disabled, created_ms, public_work"
 #define YAFRID_TOKEN_COLUMNS \
     "id, user_id, token_hash, label, session, csrf_hash, created_ms, expires_ms"
 
@@ -231,6 +250,16 @@ SELECT c.project_id, c.unit_id FROM (
      WHERE p.state IN ('queued', 'rendering')
        AND NOT EXISTS (SELECT 1 FROM blocklist b
                         WHERE b.project_id = p.id AND b.provider_id = ?1)
+       -- a group's project only to its provider members' machines; a public one to machines
+       -- whose account takes public work (machines of no account: from before accounts)
+       AND (CASE WHEN p.group_id = ''
+                 THEN NOT EXISTS (SELECT 1 FROM providers q JOIN users o ON o.id = q.owner_id
+                                   WHERE q.id = ?1 AND o.public_work = 0)
+                 ELSE EXISTS (SELECT 1 FROM providers q JOIN group_members m
+                                  ON m.user_id = q.owner_id
+                               WHERE q.id = ?1 AND m.group_id = p.group_id
+                                 AND m.state = 'active')
+            END)
 ) c
 WHERE c.unit_id IS NOT NULL
 ORDER BY c.priority DESC, c.created_ms ASC, c.unit_id ASC
@@ -314,6 +343,7 @@ Result<ProjectRecord> read_project(sqlite3_stmt* s) {
     p.finished_ms = column_int64(s, 9);
     p.error = column_text(s, 10);
     p.owner_id = column_text(s, 11);
+    p.group_id = column_text(s, 12);
     return p;
 }
 
@@ -402,6 +432,7 @@ Result<UserRecord> read_user(sqlite3_stmt* s) {
     u.password_hash = column_text(s, 3);
     u.disabled = column_int(s, 4) != 0;
     u.created_ms = column_int64(s, 5);
+    u.public_work = column_int(s, 6) != 0;
     return u;
 }
 
@@ -487,6 +518,15 @@ class SqliteStore final : public Store {
     Result<bool> set_provider_left(const std::string& id, bool left) override;
     Result<std::optional<int64_t>> leased_unit_of(const std::string& provider_id) override;
 
+    Status create_group(const GroupRecord& g) override;
+    Result<std::optional<GroupRecord>> get_group(const std::string& id) override;
+    Result<std::vector<GroupRecord>> groups_of(const std::string& user_id) override;
+    Result<std::vector<GroupMember>> members(const std::string& group_id) override;
+    Status set_member(const std::string& group_id, const std::string& user_id,
+                      MemberState state) override;
+    Result<bool> remove_member(const std::string& group_id, const std::string& user_id) override;
+    Result<std::optional<MemberState>> membership(const std::string& group_id,
+                                                  const std::string& user_id) override;
     Status create_user(const UserRecord& u) override;
     Result<std::optional<UserRecord>> get_user(const std::string& id) override;
     Result<std::optional<UserRecord>> find_user(const std::string& name) override;
@@ -754,10 +794,10 @@ Status SqliteStore::create_project(const ProjectRecord& p, const std::vector<Uni
     return transaction(op, [&]() -> Status {
         YAFRID_TRY(exec(op,
                         "INSERT INTO projects (" YAFRID_PROJECT_COLUMNS
-                        ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                        ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                         p.id, p.name, p.manifest_hash, p.settings_json, project_state_name(p.state),
                         p.priority, p.created_ms, p.updated_ms, p.started_ms, p.finished_ms,
-                        p.error, p.owner_id));
+                        p.error, p.owner_id, p.group_id));
         return insert_units(op, p.id, units);
     });
 }
@@ -1008,6 +1048,7 @@ Result<std::optional<UnitRecord>> SqliteStore::lease_unit(int64_t unit_id,
             op,
             "SELECT u.project_id FROM work_units u JOIN projects p ON p.id = u.project_id "
             "WHERE u.id = ? AND u.state = 'queued' AND p.state IN ('queued', 'rendering') "
+            "AND p.group_id = '' "  // a group's units go by the queue, to its members
             "AND NOT EXISTS (SELECT 1 FROM blocklist b "
             "WHERE b.project_id = u.project_id AND b.provider_id = ?)",
             [&](sqlite3_stmt* s) { project_id = column_text(s, 0); }, unit_id, provider_id));
@@ -1492,6 +1533,123 @@ Result<std::optional<int64_t>> SqliteStore::leased_unit_of(const std::string& pr
 }
 
 // SqliteStore Statistics
+// Render Groups
+
+namespace {
+std::optional<MemberState> parse_member_state(const std::string& s) {
+    for (MemberState m : {MemberState::kInvited, MemberState::kRequested, MemberState::kActive})
+        if (s == member_state_name(m)) return m;
+    return std::nullopt;
+}
+GroupRecord read_group(sqlite3_stmt* s) {
+    return GroupRecord{column_text(s, 0), column_text(s, 1), column_text(s, 2), column_int64(s, 3)};
+}
+}  // namespace
+
+Status SqliteStore::create_group(const GroupRecord& g) {
+    constexpr std::string_view op = "create_group";
+    return locked(op, [&]() -> Status {
+        bool taken = false;
+        YAFRID_TRY(query(
+            op, "SELECT 1 FROM render_groups WHERE name = ?", [&](sqlite3_stmt*) { taken = true; },
+            g.name));
+        if (taken) return make_error(ErrorCode::kConflict, "the group name '{}' is taken", g.name);
+        YAFRID_TRY(exec(op,
+                        "INSERT INTO render_groups (id, name, owner_id, created_ms) "
+                        "VALUES (?, ?, ?, ?)",
+                        g.id, g.name, g.owner_id, g.created_ms));
+        return Status();
+    });
+}
+
+Result<std::optional<GroupRecord>> SqliteStore::get_group(const std::string& id) {
+    constexpr std::string_view op = "get_group";
+    return locked(op, [&]() -> Result<std::optional<GroupRecord>> {
+        std::optional<GroupRecord> g;
+        YAFRID_TRY(query(
+            op, "SELECT id, name, owner_id, created_ms FROM render_groups WHERE id = ?",
+            [&](sqlite3_stmt* s) { g = read_group(s); }, id));
+        return g;
+    });
+}
+
+Result<std::vector<GroupRecord>> SqliteStore::groups_of(const std::string& user_id) {
+    constexpr std::string_view op = "groups_of";
+    return locked(op, [&]() -> Result<std::vector<GroupRecord>> {
+        std::vector<GroupRecord> out;
+        YAFRID_TRY(query(
+            op,
+            "SELECT id, name, owner_id, created_ms FROM render_groups g WHERE owner_id = ? "
+            "OR EXISTS (SELECT 1 FROM group_members m WHERE m.group_id = g.id AND m.user_id = ?) "
+            "ORDER BY created_ms, id",
+            [&](sqlite3_stmt* s) { out.push_back(read_group(s)); }, user_id, user_id));
+        return out;
+    });
+}
+
+Result<std::vector<GroupMember>> SqliteStore::members(const std::string& group_id) {
+    constexpr std::string_view op = "members";
+    return locked(op, [&]() -> Result<std::vector<GroupMember>> {
+        std::vector<GroupMember> out;
+        YAFRID_TRY(query(
+            op,
+            "SELECT m.group_id, m.user_id, u.name, u.role, m.state FROM group_members m "
+            "JOIN users u ON u.id = m.user_id WHERE m.group_id = ? ORDER BY u.name",
+            [&](sqlite3_stmt* s) -> Status {
+                GroupMember m;
+                m.group_id = column_text(s, 0);
+                m.user_id = column_text(s, 1);
+                m.user_name = column_text(s, 2);
+                auto role = parse_role(column_text(s, 3));
+                auto state = parse_member_state(column_text(s, 4));
+                if (!role || !state)
+                    return make_error(ErrorCode::kInternal, "group {}: a damaged membership",
+                                      group_id);
+                m.role = *role;
+                m.state = *state;
+                out.push_back(std::move(m));
+                return Status();
+            },
+            group_id));
+        return out;
+    });
+}
+
+Status SqliteStore::set_member(const std::string& group_id, const std::string& user_id,
+                               MemberState state) {
+    constexpr std::string_view op = "set_member";
+    return locked(op, [&]() -> Status {
+        YAFRID_TRY(exec(op,
+                        "INSERT INTO group_members (group_id, user_id, state) VALUES (?, ?, ?) "
+                        "ON CONFLICT (group_id, user_id) DO UPDATE SET state = excluded.state",
+                        group_id, user_id, member_state_name(state)));
+        return Status();
+    });
+}
+
+Result<bool> SqliteStore::remove_member(const std::string& group_id, const std::string& user_id) {
+    constexpr std::string_view op = "remove_member";
+    return locked(op, [&]() -> Result<bool> {
+        Result<int> n = exec(op, "DELETE FROM group_members WHERE group_id = ? AND user_id = ?",
+                             group_id, user_id);
+        if (!n.ok()) return n.error();
+        return *n > 0;
+    });
+}
+
+Result<std::optional<MemberState>> SqliteStore::membership(const std::string& group_id,
+                                                           const std::string& user_id) {
+    constexpr std::string_view op = "membership";
+    return locked(op, [&]() -> Result<std::optional<MemberState>> {
+        std::optional<MemberState> out;
+        YAFRID_TRY(query(
+            op, "SELECT state FROM group_members WHERE group_id = ? AND user_id = ?",
+            [&](sqlite3_stmt* s) { out = parse_member_state(column_text(s, 0)); }, group_id,
+            user_id));
+        return out;
+    });
+}
+
 // Accounts
 
 Status SqliteStore::create_user(const UserRecord& u) {
@@ -1504,9 +1662,9 @@ Status SqliteStore::create_user(const UserRecord& u) {
             op, "SELECT 1 FROM users WHERE name = ?", [&](sqlite3_stmt*) { taken = true; },
             u.name));
         if (taken) return make_error(ErrorCode::kConflict, "the user name '{}' is taken", u.name);
-        YAFRID_TRY(exec(op, "INSERT INTO users (" YAFRID_USER_COLUMNS ") VALUES (?, ?, ?, ?, ?, ?)",
-                        u.id, u.name, role_name(u.role), u.password_hash, u.disabled,
-                        u.created_ms));
+        YAFRID_TRY(exec(
+            op, "INSERT INTO users (" YAFRID_USER_COLUMNS ") VALUES (?, ?, ?, ?, ?, ?, ?)", u.id,
+            u.name, role_name(u.role), u.password_hash, u.disabled, u.created_ms, u.public_work));
         return Status();
     });
 }
@@ -1564,8 +1722,10 @@ Result<bool> SqliteStore::update_user(const UserRecord& u) {
     constexpr std::string_view op = "update_user";
     return locked(op, [&]() -> Result<bool> {
         Result<int> changed =
-            exec(op, "UPDATE users SET role = ?, password_hash = ?, disabled = ? WHERE id = ?",
-                 role_name(u.role), u.password_hash, u.disabled, u.id);
+            exec(op,
+                 "UPDATE users SET role = ?, password_hash = ?, disabled = ?, public_work = ? "
+                 "WHERE id = ?",
+                 role_name(u.role), u.password_hash, u.disabled, u.public_work, u.id);
         if (!changed.ok()) return changed.error();
         return *changed > 0;
     });

@@ -88,4 +88,16 @@ std::optional<Role> parse_role(const std::string& s) {
     return std::nullopt;
 }
 
+const char* member_state_name(MemberState s) {
+    switch (s) {
+        case MemberState::kInvited:
+            return "invited";
+        case MemberState::kRequested:
+            return "requested";
+        case MemberState::kActive:
+            return "active";
+    }
+    return "unknown";
+}
+
 }  // namespace yafrid

@@ -42,6 +42,7 @@ struct ProjectRecord {
     std::string id;
     std::string name;
     std::string owner_id;       // the user who submitted it (empty: from before accounts)
+    std::string group_id;       // a render group: only its providers render it (empty: public)
     std::string manifest_hash;  // pool blob: the scene manifest (entry file + files by hash)
     std::string settings_json;  // ProjectSettings as JSON (grid/wire.h)
     ProjectState state = ProjectState::kQueued;
@@ -103,6 +104,22 @@ struct UserRecord {
     std::string password_hash;  // Argon2id string (util/hash.h); empty: no password login
     bool disabled = false;
     int64_t created_ms = 0;
+    bool public_work = true;  // provider accounts: its machines also take public projects
+};
+
+// A render group: its projects are rendered only by the machines of its provider members.
+struct GroupRecord {
+    std::string id;
+    std::string name;
+    std::string owner_id;  // the client who made it
+    int64_t created_ms = 0;
+};
+enum class MemberState { kInvited, kRequested, kActive };
+const char* member_state_name(MemberState s);  // "invited", "requested", "active"
+struct GroupMember {
+    std::string group_id, user_id, user_name;
+    Role role = Role::kClient;
+    MemberState state = MemberState::kActive;
 };
 
 // An API token or a web session of a user. The token itself is shown once; the store keeps its
@@ -280,6 +297,19 @@ class Store {
     virtual Result<int> delete_user_tokens(const std::string& user_id) = 0;
     // Forgets tokens that expired before now. Returns how many.
     virtual Result<int> delete_expired_tokens(int64_t now_ms) = 0;
+
+    // Render groups
+    virtual Status create_group(const GroupRecord& g) = 0;  // kConflict when the name is taken
+    virtual Result<std::optional<GroupRecord>> get_group(const std::string& id) = 0;
+    // Groups the user owns or belongs to (any member state).
+    virtual Result<std::vector<GroupRecord>> groups_of(const std::string& user_id) = 0;
+    virtual Result<std::vector<GroupMember>> members(const std::string& group_id) = 0;
+    // Adds or changes a membership.
+    virtual Status set_member(const std::string& group_id, const std::string& user_id,
+                              MemberState state) = 0;
+    virtual Result<bool> remove_member(const std::string& group_id, const std::string& user_id) = 0;
+    virtual Result<std::optional<MemberState>> membership(const std::string& group_id,
+                                                          const std::string& user_id) = 0;
 
     // Statistics: online = seen within online_window_ms of now.
     virtual Result<SystemStats> system_stats(int64_t now_ms, int64_t online_window_ms) = 0;
