@@ -7,8 +7,6 @@
 
 namespace yafrid {
 
-namespace {
-
 bool valid_name(const std::string& name) {
     if (name.empty() || name.size() > 64) return false;
     for (char c : name)
@@ -16,6 +14,8 @@ bool valid_name(const std::string& name) {
             return false;
     return true;
 }
+
+namespace {
 
 // Tokens start with a tag, so that a leaked one is recognisable (secret scanners) and a
 // provider machine's token is not mistaken for a user's.

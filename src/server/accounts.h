@@ -16,6 +16,9 @@
 
 namespace yafrid {
 
+// A name of a user or a group: 1-64 letters, digits, '.', '-' or '_'.
+bool valid_name(const std::string& name);
+
 // The user behind a request, once authenticated.
 struct Principal {
     std::string user_id;

@@ -7,14 +7,6 @@ namespace yafrid {
 
 namespace {
 
-bool valid_name(const std::string& name) {
-    if (name.empty() || name.size() > 64) return false;
-    for (char c : name)
-        if (!std::isalnum(static_cast<unsigned char>(c)) && c != '.' && c != '-' && c != '_')
-            return false;
-    return true;
-}
-
 bool is_admin(const Principal& me) { return me.role == Role::kAdministrator; }
 
 }  // namespace
