@@ -489,7 +489,7 @@ paths:
         "200": {description: "{\"user\", \"token_id\", \"expires_ms\", \"token\" | \"csrf_token\"}"}
         "400": {description: a field missing or of the wrong type (named)}
         "401": {description: "wrong user name or password (the same answer for an unknown name and a disabled account)"}
-        "429": {description: too many sign-ins at once (each costs an Argon2id computation)}
+        "429": {description: "too many sign-in attempts from this address or for this name (10 a minute), or too many at once (each costs an Argon2id computation)"}
   /api/v1/logout:
     post:
       summary: Revoke the token or session of this request

@@ -97,9 +97,34 @@ Result<IssuedToken> Accounts::issue_token(const std::string& user_id, const std:
     return out;
 }
 
+Status Accounts::note_attempt(const std::vector<std::string>& keys) {
+    if (settings_.logins_per_minute <= 0) return {};
+    constexpr int64_t kMinute = 60'000;
+    int64_t now = clock_();
+    std::lock_guard<std::mutex> lock(attempts_mutex_);
+    if (attempts_.size() > 100000) {  // many addresses: forget those quiet for a minute
+        for (auto it = attempts_.begin(); it != attempts_.end();)
+            it = it->second.empty() || it->second.back() <= now - kMinute ? attempts_.erase(it)
+                                                                          : std::next(it);
+    }
+    for (const std::string& key : keys) {
+        std::deque<int64_t>& times = attempts_[key];
+        while (!times.empty() && times.front() <= now - kMinute) times.pop_front();
+        if (int(times.size()) >= settings_.logins_per_minute)
+            return make_error(ErrorCode::kExhausted,
+                              "too many sign-in attempts ({} a minute at most); try again in {} s",
+                              settings_.logins_per_minute,
+                              (times.front() + kMinute - now + 999) / 1000);
+    }
+    for (const std::string& key : keys) attempts_[key].push_back(now);
+    return {};
+}
+
 Result<IssuedToken> Accounts::login(const std::string& name, const std::string& password,
-                                    bool session, const std::string& label) {
+                                    bool session, const std::string& label,
+                                    const std::string& address) {
     const Error refused(ErrorCode::kUnauthenticated, "wrong user name or password");
+    YAFRID_TRY(note_attempt({"address " + address, "name " + name}));
     if (password.empty() || password.size() > settings_.max_password) return refused;
     auto u = store_.find_user(name);
     if (!u.ok()) return u.error();

@@ -5,7 +5,9 @@
 #pragma once
 
 #include <cstdint>
+#include <deque>
 #include <functional>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -40,7 +42,8 @@ struct AccountSettings {
     int64_t token_ttl_ms = int64_t(90) * 24 * 3600 * 1000;  // API tokens: 90 days by default
     int64_t session_ttl_ms = int64_t(12) * 3600 * 1000;     // web sessions: 12 hours
     size_t min_password = 8, max_password = 1024;
-    int concurrent_hashes = 2;  // Argon2id takes 64 MiB each: more logins at once wait or get 429
+    int concurrent_hashes = 2;   // Argon2id takes 64 MiB each: more logins at once wait or get 429
+    int logins_per_minute = 10;  // sign-in attempts per address and per user name (0: no limit)
 };
 
 class Accounts {
@@ -55,8 +58,10 @@ class Accounts {
                                     int64_t ttl_ms = 0, bool session = false);
     // Name and password -> a token (or a web session). The same kUnauthenticated error for an
     // unknown name, a wrong password and a disabled account.
+    // `address` is the caller's (attempts are limited per address and per name: kExhausted).
     Result<IssuedToken> login(const std::string& name, const std::string& password,
-                              bool session = false, const std::string& label = "login");
+                              bool session = false, const std::string& label = "login",
+                              const std::string& address = "");
     // Who holds this token (kUnauthenticated: unknown, expired or revoked; or a disabled user).
     Result<Principal> authenticate(const std::string& token);
     // Whether a request of this session carries its CSRF token.
@@ -82,6 +87,8 @@ class Accounts {
 
   private:
     Status check_password(const std::string& password) const;
+    // Counts a sign-in attempt for each key; kExhausted when one is over the limit.
+    Status note_attempt(const std::vector<std::string>& keys);
     Result<std::string> hash_password(const std::string& password);
 
     Store& store_;
@@ -89,6 +96,8 @@ class Accounts {
     AccountSettings settings_;
     std::mutex hash_mutex_;
     int hashing_ = 0;  // Argon2id computations running now
+    std::mutex attempts_mutex_;
+    std::map<std::string, std::deque<int64_t>> attempts_;  // key -> times in the last minute
 };
 
 }  // namespace yafrid

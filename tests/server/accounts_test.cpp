@@ -110,6 +110,27 @@ TEST_F(AccountsTest, LoginGivesATokenThatNamesTheUserAndWrongAnswersLookTheSame)
     EXPECT_FALSE(accounts_->login("machines", "anything at all").ok());
 }
 
+// Guessing passwords is slow: ten attempts a minute per address and per name.
+TEST_F(AccountsTest, SignInAttemptsAreLimitedPerAddressAndPerName) {
+    user("alice", Role::kClient, "correct horse");
+    for (int i = 0; i < 10; ++i) {
+        auto r = accounts_->login("alice", "guess " + std::to_string(i), false, "l", "10.0.0.1");
+        ASSERT_FALSE(r.ok());
+        ASSERT_EQ(r.error().code, ErrorCode::kUnauthenticated);
+    }
+    auto limited = accounts_->login("alice", "correct horse", false, "l", "10.0.0.1");
+    ASSERT_FALSE(limited.ok());
+    EXPECT_EQ(limited.error().code, ErrorCode::kExhausted);
+    EXPECT_NE(limited.error().message.find("too many sign-in attempts"), std::string::npos);
+    // From another address the name is still limited; another name from there is not.
+    EXPECT_EQ(accounts_->login("alice", "correct horse", false, "l", "10.0.0.2").error().code,
+              ErrorCode::kExhausted);
+    user("bob", Role::kClient, "battery staple");
+    EXPECT_TRUE(accounts_->login("bob", "battery staple", false, "l", "10.0.0.2").ok());
+    now_ += 60'000;
+    EXPECT_TRUE(accounts_->login("alice", "correct horse", false, "l", "10.0.0.1").ok());
+}
+
 TEST_F(AccountsTest, TokensExpireAndCanBeListedAndRevoked) {
     UserRecord a = user("alice", Role::kClient);
     auto t1 = accounts_->issue_token(a.id, "ci");
