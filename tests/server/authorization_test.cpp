@@ -474,5 +474,45 @@ TEST(AuthorizationTest, AGroupsProjectIsRenderedOnlyByItsMembersMachines) {
     EXPECT_EQ(outsider_work(), 200);
 }
 
+// The accounts' and groups' routes take only what they document: malformed, huge or mistyped
+// fields get 400 naming the field, and nothing changes.
+TEST(AuthorizationTest, HostileBodiesOnAccountAndGroupRoutesAreRefusedNamingTheField) {
+    World w;
+    auto expect_400 = [&](Caller c, const char* method, const std::string& path,
+                          const std::string& body, const std::string& field) {
+        auto r = w.call(c, method, path, body);
+        EXPECT_EQ(r.status, 400) << path << " " << body << ": " << r.body;
+        EXPECT_NE(r.body.find(field), std::string::npos) << path << " " << body << ": " << r.body;
+    };
+    expect_400(kAnonymous, "POST", "/api/v1/login", R"({"name": "alice"})", "login.password");
+    expect_400(kAnonymous, "POST", "/api/v1/login", R"({"name": 5, "password": "x"})",
+               "login.name");
+    expect_400(kAnonymous, "POST", "/api/v1/login",
+               json{{"name", std::string(100, 'a')}, {"password", "x"}}.dump(), "login.name");
+    expect_400(kAnonymous, "POST", "/api/v1/login",
+               R"({"name": "a", "password": "x", "session": "yes"})", "login.session");
+    expect_400(kAnonymous, "POST", "/api/v1/login", "[[[[", "malformed JSON");
+    expect_400(kClientA, "POST", "/api/v1/tokens", R"({"days": 0})", "token.days");
+    expect_400(kClientA, "POST", "/api/v1/tokens", R"({"days": 1e400})", "1e400");
+    expect_400(kClientA, "POST", "/api/v1/tokens", R"({"label": 7})", "token.label");
+    expect_400(kClientA, "PATCH", "/api/v1/me", R"({"public_work": "no"})", "me.public_work");
+    expect_400(kAdmin, "POST", "/api/v1/users", R"({"name": "x y", "role": "client"})",
+               "name 'x y'");
+    expect_400(kAdmin, "PATCH", "/api/v1/users/" + w.user_b_id, R"({"disabled": 1})",
+               "user.disabled");
+    expect_400(kClientA, "POST", "/api/v1/groups", R"({"name": "../etc"})", "group.name");
+    expect_400(kClientA, "POST", "/api/v1/groups", R"({})", "group.name");
+    expect_400(kClientA, "POST", "/api/v1/groups/" + w.group + "/invite", R"({"user": []})",
+               "member.user");
+    EXPECT_EQ(
+        w.call(kClientA, "POST", "/api/v1/groups/" + w.group + "/invite", R"({"user": "nobody"})")
+            .status,
+        404);
+    auto groups = json::parse(w.call(kClientA, "GET", "/api/v1/groups").body)["groups"];
+    ASSERT_EQ(groups.size(), 1u);
+    EXPECT_EQ(groups[0]["members"].size(), 1u);  // bob's request, nothing else
+    EXPECT_EQ(json::parse(w.call(kAdmin, "GET", "/api/v1/users").body)["users"].size(), 4u);
+}
+
 }  // namespace
 }  // namespace yafrid
