@@ -54,6 +54,15 @@ class FieldReader {
         *out = x;
         return {};
     }
+    Status boolean(const char* name, std::optional<bool>* out, bool required) const {
+        if (!has(name)) return missing(name, required);
+        const nlohmann::json& v = j_.at(name);
+        if (!v.is_boolean())
+            return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected true or false", where_,
+                              name);
+        *out = v.get<bool>();
+        return {};
+    }
     Status string(const char* name, std::string* out, size_t max_size, bool required) const {
         if (!has(name)) return missing(name, required);
         const nlohmann::json& v = j_.at(name);

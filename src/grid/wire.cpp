@@ -300,13 +300,10 @@ Result<ProviderRegistration> provider_registration_from_json(const json& j) {
     YAFRID_TRY(r.string("name", &p.name, 128, false));
     YAFRID_TRY(r.string("build", &p.build, 128, false));
     YAFRID_TRY(r.integer("threads", &p.threads, 0, 1 << 16, false));
-    YAFRID_TRY(r.string("build", &p.build, 128, false));
     YAFRID_TRY(r.number("speed", &p.speed, 0, 1e9, false));
-    if (r.has("bids")) {
-        if (!r.at("bids").is_boolean())
-            return make_error(ErrorCode::kInvalidArgument, "provider.bids: expected true or false");
-        p.bids = r.at("bids").get<bool>();
-    }
+    std::optional<bool> bids;
+    YAFRID_TRY(r.boolean("bids", &bids, false));
+    p.bids = bids.value_or(false);
     return p;
 }
 

@@ -36,8 +36,9 @@ Status Accounts::check_password(const std::string& password) const {
     return {};
 }
 
-// Argon2id with a bound on how many run at once (each takes 64 MiB and ~0.1 s of a core).
-Result<std::string> Accounts::hash_password(const std::string& password) {
+// Runs an Argon2id computation (64 MiB and ~0.1 s of a core each) if fewer than
+// concurrent_hashes are running, else refuses with kExhausted.
+Status Accounts::hashing(const std::function<void()>& work) {
     {
         std::lock_guard<std::mutex> lock(hash_mutex_);
         if (hashing_ >= settings_.concurrent_hashes)
@@ -45,9 +46,15 @@ Result<std::string> Accounts::hash_password(const std::string& password) {
                               "too many sign-ins at once; try again in a moment");
         ++hashing_;
     }
-    std::string h = password_hash(password);
+    work();
     std::lock_guard<std::mutex> lock(hash_mutex_);
     --hashing_;
+    return {};
+}
+
+Result<std::string> Accounts::hash_password(const std::string& password) {
+    std::string h;
+    YAFRID_TRY(hashing([&] { h = password_hash(password); }));
     if (h.empty()) return make_error(ErrorCode::kIo, "out of memory hashing a password");
     return h;
 }
@@ -128,23 +135,13 @@ Result<IssuedToken> Accounts::login(const std::string& name, const std::string& 
     if (password.empty() || password.size() > settings_.max_password) return refused;
     auto u = store_.find_user(name);
     if (!u.ok()) return u.error();
-    {
-        std::lock_guard<std::mutex> lock(hash_mutex_);
-        if (hashing_ >= settings_.concurrent_hashes)
-            return make_error(ErrorCode::kExhausted,
-                              "too many sign-ins at once; try again in a moment");
-        ++hashing_;
-    }
     // An unknown name costs the same Argon2id computation as a known one, so that timing does not
     // tell which names exist.
     static const std::string dummy = password_hash("not a password of anyone");
     const std::string& hash =
         u->has_value() && !(*u)->password_hash.empty() ? (*u)->password_hash : dummy;
-    bool ok = password_verify(hash, password);
-    {
-        std::lock_guard<std::mutex> lock(hash_mutex_);
-        --hashing_;
-    }
+    bool ok = false;
+    YAFRID_TRY(hashing([&] { ok = password_verify(hash, password); }));
     if (!ok || !u->has_value() || (*u)->password_hash.empty() || (*u)->disabled) return refused;
     return issue_token((*u)->id, label, 0, session);
 }

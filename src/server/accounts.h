@@ -89,6 +89,7 @@ class Accounts {
     Status check_password(const std::string& password) const;
     // Counts a sign-in attempt for each key; kExhausted when one is over the limit.
     Status note_attempt(const std::vector<std::string>& keys);
+    Status hashing(const std::function<void()>& work);
     Result<std::string> hash_password(const std::string& password);
 
     Store& store_;

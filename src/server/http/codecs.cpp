@@ -209,15 +209,6 @@ json to_json(const TokenRecord& t) {
 
 namespace {
 
-Status read_bool(const json& j, const char* where, const char* name, std::optional<bool>* out) {
-    if (!j.contains(name)) return {};
-    if (!j[name].is_boolean())
-        return make_error(ErrorCode::kInvalidArgument, "{}.{}: expected true or false", where,
-                          name);
-    *out = j[name].get<bool>();
-    return {};
-}
-
 Status read_role(const json& j, const char* where, std::optional<Role>* out) {
     if (!j.contains("role")) return {};
     const json& v = j["role"];
@@ -239,7 +230,7 @@ Result<LoginRequest> login_request_from_json(const json& j) {
     YAFRID_TRY(r.string("password", &out.password, 1024, true));
     YAFRID_TRY(r.string("label", &out.label, 200, false));
     std::optional<bool> session;
-    YAFRID_TRY(read_bool(j, "login", "session", &session));
+    YAFRID_TRY(r.boolean("session", &session, false));
     out.session = session.value_or(false);
     return out;
 }
@@ -273,7 +264,7 @@ Result<Accounts::Change> user_change_from_json(const json& j) {
     YAFRID_TRY(r.object());
     Accounts::Change out;
     YAFRID_TRY(read_role(j, "user", &out.role));
-    YAFRID_TRY(read_bool(j, "user", "disabled", &out.disabled));
+    YAFRID_TRY(r.boolean("disabled", &out.disabled, false));
     if (r.has("password")) {
         std::string p;
         YAFRID_TRY(r.string("password", &p, 1024, true));

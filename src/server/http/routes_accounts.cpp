@@ -1,5 +1,6 @@
 // Routes: signing in and out, the caller's own account and API tokens, and the administrators'
 // user management.
+#include "grid/field_reader.h"
 #include "server/http/codecs.h"
 #include "server/http/routes.h"
 
@@ -52,11 +53,11 @@ void add_account_routes(RouteTable& table, Accounts& accounts) {
     table.add("PATCH", "/api/v1/me", Access::kUser, [&accounts](Call& call) {
         auto j = body_json(call.request);
         if (!j.ok()) return call.respond(HttpResponse::from_error(j.error()));
-        if (!j->is_object() || !j->contains("public_work") || !(*j)["public_work"].is_boolean())
-            return call.respond(HttpResponse::error(400, "invalid_argument",
-                                                    "me.public_work: expected true or false"));
+        FieldReader r(*j, "me");
         Accounts::Change change;
-        change.public_work = (*j)["public_work"].get<bool>();
+        Status st = r.object();
+        if (st.ok()) st = r.boolean("public_work", &change.public_work, true);
+        if (!st.ok()) return call.respond(HttpResponse::from_error(st.error()));
         reply(call, accounts.change(call.me().user_id, change));
     });
     table.add("GET", "/api/v1/tokens", Access::kUser, [&accounts](Call& call) {
