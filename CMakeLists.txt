@@ -55,6 +55,7 @@ find_library(FUZZYLITE_LIBRARY NAMES fuzzylite REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(CURL REQUIRED)
 find_package(Boost 1.74 REQUIRED)
+find_package(OpenSSL REQUIRED)
 
 # One library per folder; arrows only point down the list in shared/ARCHITECTURE.md.
 function(yafrid_library name)
@@ -81,7 +82,7 @@ install(FILES ${_rule_files} DESTINATION share/yafrid/rules)
 # The grid: wire types and the HTTP client (providers and CLI), the server (never links render),
 # the provider agent (never links server).
 yafrid_library(grid PUBLIC yafrid_core nlohmann_json::nlohmann_json PRIVATE CURL::libcurl)
-yafrid_library(server PUBLIC yafrid_grid yafrid_scene yafrid_optimize PRIVATE SQLite::SQLite3 Boost::headers)
+yafrid_library(server PUBLIC yafrid_grid yafrid_scene yafrid_optimize PRIVATE SQLite::SQLite3 Boost::headers OpenSSL::SSL)
 yafrid_library(provider PUBLIC yafrid_grid yafrid_render yafrid_optimize)
 target_compile_definitions(yafrid_provider PRIVATE YAFRID_VERSION_STRING="${PROJECT_VERSION}")
 # `yafrid simulate`: discrete events on the server's real scheduler (never links render).

@@ -9,7 +9,7 @@ PACKAGES=(
     libopenexr-dev libpng-dev
     libfmt-dev libspdlog-dev libcli11-dev
     libgtest-dev libgmock-dev
-    libboost-dev libcurl4-openssl-dev libsqlite3-dev libsodium-dev libfuzzylite-dev
+    libboost-dev libssl-dev openssl libcurl4-openssl-dev libsqlite3-dev libsodium-dev libfuzzylite-dev
 )
 
 missing=()

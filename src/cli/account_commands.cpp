@@ -52,14 +52,19 @@ void add_account_commands(CLI::App& app) {
     {
         auto server = std::make_shared<std::string>("http://127.0.0.1:8080");
         auto user = std::make_shared<std::string>();
+        auto tls = std::make_shared<ClientTls>();
         CLI::App* cmd =
             app.add_subcommand("login", "Sign in to a server; its API token is kept for you");
         cmd->add_option("--server", *server, "Server URL");
         cmd->add_option("--user", *user, "User name")->required();
-        cmd->callback([server, user] {
+        add_tls_flags(cmd, tls.get());
+        cmd->callback([server, user, tls] {
+            // Before the password is asked for, not after it was sent in the clear.
+            if (auto st = check_server_url(*server, *tls); !st.ok())
+                return set_exit_code(fail("login", st.error()));
             auto password = read_password(fmt::format("password for {}: ", *user));
             if (!password.ok()) return set_exit_code(fail("login", password.error()));
-            HttpClient client(*server, 30);
+            HttpClient client(*server, 30, *tls);
             json body = {{"name", *user}, {"password", *password}, {"label", "yafrid login"}};
             auto r = client.post_json("/api/v1/login", body.dump());
             if (!r.ok()) return set_exit_code(fail("login", r.error()));

@@ -21,9 +21,19 @@ void add_server_flags(CLI::App* cmd, ServerFlags* f) {
     cmd->add_option("--token-file", f->token_file,
                     "File holding your API token (default: $YAFRID_TOKEN_FILE, or the token "
                     "`yafrid login` saved for this server)");
+    add_tls_flags(cmd, &f->tls);
+}
+
+void add_tls_flags(CLI::App* cmd, ClientTls* tls) {
+    cmd->add_option("--ca-file", tls->ca_file,
+                    "HTTPS: trust the certificate authorities in this PEM file (default: the "
+                    "system's)");
+    cmd->add_flag("--insecure", tls->insecure,
+                  "Allow plain HTTP to a server that is not on this machine");
 }
 
 Result<std::unique_ptr<HttpClient>> connect(const ServerFlags& f, int timeout_seconds) {
+    if (auto st = check_server_url(f.url, f.tls); !st.ok()) return st.error();
     auto token = find_token(f.url, f.token_file);
     if (!token.ok()) return token.error();
     if (token->empty())
@@ -31,7 +41,8 @@ Result<std::unique_ptr<HttpClient>> connect(const ServerFlags& f, int timeout_se
                           "no API token for {}: sign in with `yafrid login --server {}`, or give "
                           "--token-file",
                           f.url, f.url);
-    auto c = std::make_unique<HttpClient>(f.url, timeout_seconds);
+    if (auto st = check_server_url(f.url, f.tls); !st.ok()) return st.error();
+    auto c = std::make_unique<HttpClient>(f.url, timeout_seconds, f.tls);
     c->set_bearer_token(*token);
     return c;
 }

@@ -14,8 +14,11 @@ namespace yafrid::cli {
 struct ServerFlags {
     std::string url = "http://127.0.0.1:8080";
     std::string token_file;
+    ClientTls tls;  // --ca-file, --insecure
 };
 void add_server_flags(CLI::App* cmd, ServerFlags* flags);
+// --ca-file and --insecure.
+void add_tls_flags(CLI::App* cmd, ClientTls* tls);
 // A client for the server carrying the user's token (credentials.h says where it is looked for);
 // an error that says how to sign in when there is none.
 Result<std::unique_ptr<HttpClient>> connect(const ServerFlags& flags, int timeout_seconds = 60);

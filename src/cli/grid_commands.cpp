@@ -89,6 +89,28 @@ void add_grid_commands(CLI::App& app) {
             ->check(CLI::Range(1.0, 1e18));
         cmd->add_option("--rules", o->rules,
                         "MAgArRO: the Analyst's fuzzy rule base (.fll; default: the shipped one)");
+        cmd->add_option("--tls-cert", o->tls.cert_chain,
+                        "HTTPS: the server's certificate chain (PEM)");
+        cmd->add_option("--tls-key", o->tls.private_key, "HTTPS: the certificate's key (PEM)");
+        cmd->add_flag("--insecure", o->insecure,
+                      "Allow plain HTTP on an address other than loopback (behind a TLS proxy)");
+        HttpServerOptions& h = o->http;
+        cmd->add_option("--max-request-bytes", h.body_limit.bytes, "Largest JSON request body")
+            ->check(CLI::Range(size_t(1024), size_t(1) << 40));
+        cmd->add_option("--max-upload-bytes", o->max_upload_bytes,
+                        "Largest upload (a scene file, a result)")
+            ->check(CLI::Range(size_t(1024), size_t(1) << 44));
+        cmd->add_option("--max-connections", h.max_connections, "Open connections in all")
+            ->check(CLI::Range(1, 1 << 20));
+        cmd->add_option("--max-connections-per-address", h.max_connections_per_address,
+                        "Open connections from one address")
+            ->check(CLI::Range(1, 1 << 20));
+        cmd->add_option("--header-timeout", h.header_timeout_seconds,
+                        "Seconds a request's header may take to arrive")
+            ->check(CLI::Range(1, 3600));
+        cmd->add_option("--min-body-rate", h.min_body_rate,
+                        "Bytes/s a request body must average after its first 10 s")
+            ->check(CLI::Range(size_t(0), size_t(1) << 30));
         cmd->callback([listen, o] {
             auto hp = parse_listen(*listen);
             if (!hp.ok()) return set_exit_code(fail("server", hp.error()));
@@ -106,8 +128,8 @@ void add_grid_commands(CLI::App& app) {
             auto port = (*server)->start();
             if (!port.ok()) return set_exit_code(fail("server", port.error()));
             install_stop_signals();
-            fmt::print("yafrid server listening on http://{}:{} (data in {})\n", o->host, *port,
-                       o->data_dir.string());
+            fmt::print("yafrid server listening on {}://{}:{} (data in {})\n",
+                       (*server)->tls() ? "https" : "http", o->host, *port, o->data_dir.string());
             std::fflush(stdout);
             while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
             (*server)->stop();
@@ -137,7 +159,10 @@ void add_grid_commands(CLI::App& app) {
             ->check(CLI::IsMember({"black", "ulp", "swap"}))
             ->group("");
         cmd->add_flag("--quiet", o->quiet, "Log only problems");
+        add_tls_flags(cmd, &o->tls);
         cmd->callback([o, token_file] {
+            if (auto st = check_server_url(o->server, o->tls); !st.ok())
+                return set_exit_code(fail("provider", st.error()));
             auto token = find_token(o->server, *token_file);
             if (!token.ok()) return set_exit_code(fail("provider", token.error()));
             if (token->empty())

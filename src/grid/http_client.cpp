@@ -89,8 +89,50 @@ size_t write_header(char* data, size_t size, size_t count, void* user) {
 }  // namespace
 
 // HttpClient Methods
-HttpClient::HttpClient(std::string base_url, int timeout_seconds)
-    : base_url_(std::move(base_url)), timeout_seconds_(timeout_seconds) {
+bool is_loopback_host(const std::string& host) {
+    if (host == "localhost" || host == "::1" || host == "[::1]") return true;
+    return host.rfind("127.", 0) == 0 && host.find_first_not_of("0123456789.") == std::string::npos;
+}
+
+Status check_server_url(const std::string& url, const ClientTls& tls) {
+    init_curl_once();
+    CURLU* u = curl_url();
+    if (!u) return make_error(ErrorCode::kInternal, "libcurl could not parse URLs");
+    std::string scheme, host;
+    char* part = nullptr;
+    bool parsed = curl_url_set(u, CURLUPART_URL, url.c_str(), 0) == CURLUE_OK;
+    if (parsed && curl_url_get(u, CURLUPART_SCHEME, &part, 0) == CURLUE_OK) {
+        scheme = part;
+        curl_free(part);
+    }
+    if (parsed && curl_url_get(u, CURLUPART_HOST, &part, 0) == CURLUE_OK) {
+        host = part;
+        curl_free(part);
+    }
+    curl_url_cleanup(u);
+    if (!parsed || host.empty())
+        return make_error(ErrorCode::kInvalidArgument,
+                          "server URL '{}': expected https://HOST:PORT or http://HOST:PORT", url);
+    if (scheme != "http" && scheme != "https")
+        return make_error(ErrorCode::kInvalidArgument,
+                          "server URL '{}': the scheme must be https or http, not '{}'", url,
+                          scheme);
+    if (scheme == "http" && !tls.insecure && !is_loopback_host(host))
+        return make_error(ErrorCode::kInvalidArgument,
+                          "server URL '{}': plain HTTP to another machine would send your token "
+                          "in the clear; use https:// (with --ca-file for a private certificate "
+                          "authority), or --insecure on a trusted network",
+                          url);
+    if (!tls.ca_file.empty() && !std::filesystem::is_regular_file(tls.ca_file))
+        return make_error(ErrorCode::kInvalidArgument, "--ca-file {}: no such file", tls.ca_file);
+    return {};
+}
+
+HttpClient::HttpClient(std::string base_url, int timeout_seconds, ClientTls tls)
+    : base_url_(std::move(base_url)),
+      tls_(std::move(tls)),
+      url_ok_(check_server_url(base_url_, tls_)),
+      timeout_seconds_(timeout_seconds) {
     init_curl_once();
     curl_ = curl_easy_init();
 }
@@ -106,7 +148,7 @@ Result<ClientResponse> perform(CURL* curl, const std::string& method, const std:
                                const std::string& body, const std::string& content_type,
                                const std::map<std::string, std::string>& headers,
                                const std::string& token, int timeout_seconds, std::FILE* file,
-                               const std::atomic<bool>* abort) {
+                               const std::atomic<bool>* abort, const ClientTls& tls) {
     if (!curl) {
         return make_error(ErrorCode::kIo, "{} {}: libcurl could not create a handle", method, url);
     }
@@ -122,6 +164,12 @@ Result<ClientResponse> perform(CURL* curl, const std::string& method, const std:
     curl_easy_setopt(curl, CURLOPT_WRITEDATA, &sink);
     curl_easy_setopt(curl, CURLOPT_HEADERFUNCTION, write_header);
     curl_easy_setopt(curl, CURLOPT_HEADERDATA, &response);
+    // Only our two schemes, also after a redirect; TLS 1.2 at least, the peer always verified.
+    curl_easy_setopt(curl, CURLOPT_PROTOCOLS_STR, "http,https");
+    curl_easy_setopt(curl, CURLOPT_SSLVERSION, long(CURL_SSLVERSION_TLSv1_2));
+    curl_easy_setopt(curl, CURLOPT_SSL_VERIFYPEER, 1L);
+    curl_easy_setopt(curl, CURLOPT_SSL_VERIFYHOST, 2L);
+    if (!tls.ca_file.empty()) curl_easy_setopt(curl, CURLOPT_CAINFO, tls.ca_file.c_str());
     if (abort) {
         // Checked about once a second by libcurl, also while a long poll waits.
         curl_easy_setopt(curl, CURLOPT_NOPROGRESS, 0L);
@@ -169,6 +217,12 @@ Result<ClientResponse> perform(CURL* curl, const std::string& method, const std:
             return make_error(ErrorCode::kIo, "{} {}: writing the file failed: {}", method, url,
                               std::strerror(sink.file_errno));
         }
+        if (rc == CURLE_PEER_FAILED_VERIFICATION || rc == CURLE_SSL_CACERT_BADFILE) {
+            return make_error(ErrorCode::kIo,
+                              "{} {}: {} (the server's certificate is not trusted: give the "
+                              "certificate authority's file with --ca-file)",
+                              method, url, curl_easy_strerror(rc));
+        }
         return make_error(ErrorCode::kIo, "{} {}: {}", method, url, curl_easy_strerror(rc));
     }
     long status = 0;
@@ -182,12 +236,14 @@ Result<ClientResponse> perform(CURL* curl, const std::string& method, const std:
 Result<ClientResponse> HttpClient::request(const std::string& method, const std::string& path,
                                            const std::string& body, const std::string& content_type,
                                            const std::map<std::string, std::string>& headers) {
+    if (!url_ok_.ok()) return url_ok_.error();
     return perform(static_cast<CURL*>(curl_), method, base_url_ + path, body, content_type, headers,
-                   token_, timeout_seconds_, nullptr, abort_);
+                   token_, timeout_seconds_, nullptr, abort_, tls_);
 }
 
 Result<ClientResponse> HttpClient::download(const std::string& path, const std::string& file,
                                             const std::map<std::string, std::string>& headers) {
+    if (!url_ok_.ok()) return url_ok_.error();
     std::string url = base_url_ + path;
     std::FILE* f = std::fopen(file.c_str(), "wb");
     if (!f) {
@@ -195,7 +251,7 @@ Result<ClientResponse> HttpClient::download(const std::string& path, const std::
                           std::strerror(errno));
     }
     auto r = perform(static_cast<CURL*>(curl_), "GET", url, "", "", headers, token_,
-                     timeout_seconds_, f, abort_);
+                     timeout_seconds_, f, abort_, tls_);
     bool closed = std::fclose(f) == 0;
     int close_errno = errno;
     std::error_code ignored;

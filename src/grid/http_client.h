@@ -15,10 +15,24 @@ struct ClientResponse {
     std::map<std::string, std::string> headers;  // names in lower case
 };
 
+// How a client checks the server. HTTPS always verifies the server's certificate, against the
+// system's certificate authorities or `ca_file`; plain HTTP goes only to loopback addresses
+// unless `insecure` (it would send tokens in the clear).
+struct ClientTls {
+    std::string ca_file;  // PEM file of the certificate authorities to trust
+    bool insecure = false;
+};
+
+// "localhost", 127.x.y.z, ::1 (with or without brackets).
+bool is_loopback_host(const std::string& host);
+// Whether a client with `tls` may call `url`: an https or http URL, and http only to loopback
+// unless insecure. The error says what to do instead.
+Status check_server_url(const std::string& url, const ClientTls& tls);
+
 class HttpClient {
   public:
     // `base_url` like "http://127.0.0.1:8080"; paths passed to request() are appended.
-    explicit HttpClient(std::string base_url, int timeout_seconds = 60);
+    explicit HttpClient(std::string base_url, int timeout_seconds = 60, ClientTls tls = {});
     ~HttpClient();
     HttpClient(const HttpClient&) = delete;
     HttpClient& operator=(const HttpClient&) = delete;
@@ -45,6 +59,8 @@ class HttpClient {
 
   private:
     std::string base_url_;
+    ClientTls tls_;
+    Status url_ok_;  // check_server_url of base_url_, refused on every request
     std::string token_;
     int timeout_seconds_;
     const std::atomic<bool>* abort_ = nullptr;

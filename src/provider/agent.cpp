@@ -56,7 +56,7 @@ void nap(const std::atomic<bool>& stop, int ms) {
 class Agent : public UnitRenderer {
   public:
     Agent(const ProviderOptions& o, const std::atomic<bool>& stop)
-        : o_(o), stop_(stop), port_(o.server, o.poll_seconds, stop, o.token) {
+        : o_(o), stop_(stop), port_(o.server, o.poll_seconds, stop, o.token, o.tls) {
         if (o_.name.empty()) {
             char host[256] = {0};
             gethostname(host, sizeof host - 1);

@@ -8,6 +8,8 @@
 #include <filesystem>
 #include <string>
 
+#include "grid/http_client.h"
+
 namespace yafrid {
 
 struct ProviderOptions {
@@ -28,6 +30,7 @@ struct ProviderOptions {
     // For validation tests only: deliver wrong results on purpose ("black": black tiles, "ulp":
     // one channel of one pixel one ulp off, "swap": the tile of another unit of its size).
     std::string lie;
+    ClientTls tls;  // how the server's certificate is checked
 };
 
 // Runs until `stop` becomes true (finishing or handing back the current unit first) and

@@ -6,14 +6,15 @@
 namespace yafrid {
 
 HttpGridPort::HttpGridPort(const std::string& server, int poll_seconds,
-                           const std::atomic<bool>& stop, std::string account_token)
+                           const std::atomic<bool>& stop, std::string account_token,
+                           const ClientTls& tls)
     : server_(server),
       account_token_(std::move(account_token)),
-      poll_client_(server, std::max(120, poll_seconds + 30)),
-      client_(server, 120),
-      hb_client_(server, 10),
-      blob_client_(server, 120),
-      bid_client_(server, std::max(120, poll_seconds + 30)) {
+      poll_client_(server, std::max(120, poll_seconds + 30), tls),
+      client_(server, 120, tls),
+      hb_client_(server, 10, tls),
+      blob_client_(server, 120, tls),
+      bid_client_(server, std::max(120, poll_seconds + 30), tls) {
     poll_client_.set_abort_flag(&stop);
 }
 

@@ -17,7 +17,7 @@ class HttpGridPort : public GridPort {
     // provider account's API token, which registers machines; the machine then calls with the
     // id and token its registration gave it.
     HttpGridPort(const std::string& server, int poll_seconds, const std::atomic<bool>& stop,
-                 std::string account_token);
+                 std::string account_token, const ClientTls& tls = {});
 
     Result<std::pair<PortReply, std::optional<Registered>>> register_provider(
         const ProviderRegistration& registration) override;

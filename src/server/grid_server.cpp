@@ -8,6 +8,7 @@
 #include <mutex>
 #include <thread>
 
+#include "grid/http_client.h"
 #include "server/http/http_server.h"
 #include "server/http/routes.h"
 #include "util/hash.h"
@@ -44,8 +45,13 @@ struct GridServer::Impl {
     bool armed = false;
     int64_t armed_at = 0;
 
-    explicit Impl(const ServerOptions& o)
-        : options(o), http(HttpServerOptions{o.threads, size_t(1) << 30, 300}) {
+    static HttpServerOptions http_options(const ServerOptions& o) {
+        HttpServerOptions h = o.http;
+        h.threads = o.threads;
+        return h;
+    }
+
+    explicit Impl(const ServerOptions& o) : options(o), http(http_options(o)) {
         if (!options.clock) options.clock = system_now_ms;
     }
 
@@ -68,6 +74,12 @@ struct GridServer::Impl {
     }
 };
 
+HttpServerOptions default_http_options() {
+    HttpServerOptions h;
+    h.idle_timeout_seconds = 300;
+    return h;
+}
+
 GridServer::GridServer() = default;
 GridServer::~GridServer() { stop(); }
 
@@ -77,6 +89,16 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
     if (ec)
         return make_error(ErrorCode::kIo, "cannot create data folder {}: {}",
                           options.data_dir.string(), ec.message());
+    bool tls = !options.tls.cert_chain.empty() || !options.tls.private_key.empty();
+    if (tls && (options.tls.cert_chain.empty() || options.tls.private_key.empty()))
+        return make_error(ErrorCode::kInvalidArgument,
+                          "TLS needs both --tls-cert and --tls-key (one of them is missing)");
+    if (!tls && !options.insecure && !is_loopback_host(options.host))
+        return make_error(ErrorCode::kInvalidArgument,
+                          "--listen {}: plain HTTP on an address other than loopback would send "
+                          "passwords and tokens in the clear; give --tls-cert and --tls-key, or "
+                          "--insecure (behind a TLS proxy, or on a trusted network)",
+                          options.host);
     std::unique_ptr<GridServer> s(new GridServer());
     s->impl_ = std::make_unique<Impl>(options);
     Impl& m = *s->impl_;
@@ -99,7 +121,11 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
     m.accounts = std::make_unique<Accounts>(*m.store, m.options.clock, options.accounts);
     m.groups = std::make_unique<Groups>(*m.store, *m.accounts, m.options.clock);
     m.routes = server_routes(*m.distributor, *m.pool, *m.accounts, *m.groups);
-    m.routes.install(m.http, m.distributor->identifier(), *m.accounts);
+    m.routes.install(m.http, m.distributor->identifier(), *m.accounts,
+                     BodyLimit{options.max_upload_bytes, "max-upload-bytes"});
+    if (tls) {
+        if (auto st = m.http.use_tls(options.tls); !st.ok()) return st.error();
+    }
     return s;
 }
 
@@ -130,6 +156,7 @@ void GridServer::stop() {
 }
 
 int GridServer::port() const { return impl_->port; }
+bool GridServer::tls() const { return impl_->http.tls(); }
 const RouteTable& GridServer::route_table() const { return impl_->routes; }
 Distributor& GridServer::distributor() { return *impl_->distributor; }
 Accounts& GridServer::accounts() { return *impl_->accounts; }

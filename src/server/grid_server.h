@@ -12,16 +12,28 @@
 
 #include "server/accounts.h"
 #include "server/distributor.h"
+#include "server/http/http_server.h"
 #include "server/http/route_table.h"
 #include "util/error.h"
 
 namespace yafrid {
 
+// The server's HTTP defaults: idle connections are closed after 300 s (long polls do not count).
+HttpServerOptions default_http_options();
+
 struct ServerOptions {
     std::filesystem::path data_dir;  // store.db, pool/, scenes/ live here
     std::string host = "127.0.0.1";
-    int port = 8080;                  // 0: any free port
-    int threads = 2;                  // io threads
+    int port = 8080;  // 0: any free port
+    int threads = 2;  // io threads
+    // Network limits: request bodies (JSON), uploads (scene files, results), connections, slow
+    // clients (its `threads` is ignored: `threads` above counts).
+    HttpServerOptions http = default_http_options();
+    size_t max_upload_bytes = size_t(1) << 30;
+    // HTTPS with this certificate and key; without them plain HTTP, which listens only on a
+    // loopback address unless `insecure`.
+    TlsFiles tls;
+    bool insecure = false;
     DistributorSettings distributor;  // leases, polls, auctions, failure thresholds
     AccountSettings accounts;         // token and session lifetimes, password rules
     std::filesystem::path rules;      // the Analyst's rule base (.fll); empty: the shipped one
@@ -39,6 +51,7 @@ class GridServer {
     Result<int> start();
     void stop();
     int port() const;
+    bool tls() const;  // HTTPS
     // Every route with who may call it.
     const RouteTable& route_table() const;
     // The Distributor behind the routes (tests tick it and wait for its jobs).

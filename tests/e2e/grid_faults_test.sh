@@ -23,6 +23,7 @@ check() {  # check NAME CONDITION-COMMAND...
 
 cornell=$examples/cornell-box/cornell-box.gltf
 settings=(--width 96 --height 96 --spp 24 --max-depth 4 --workunit 24 --overlap 4)
+client_tls=()  # --ca-file for an HTTPS server (section 8)
 
 # Every command below calls as the data folder's administrator, whose token file
 # $YAFRID_TOKEN_FILE names (the providers register their machines with it too).
@@ -44,7 +45,7 @@ start_server() {  # start_server DATA PORT [SERVER FLAGS...] -> sets server_pid,
     server_pid=$!
     pids+=("$server_pid")
     for _ in $(seq 1 100); do
-        url=$(grep -o 'http://127.0.0.1:[0-9]*' "$work/server.log" | head -1)
+        url=$(grep -o 'https\?://127.0.0.1:[0-9]*' "$work/server.log" | head -1)
         [ -n "$url" ] && return 0
         sleep 0.05
     done
@@ -59,10 +60,10 @@ start_provider() {  # start_provider NAME [PROVIDER FLAGS...] -> sets provider_p
 }
 wait_state() {  # wait_state ID WORD SECONDS
     for _ in $(seq 1 $(($3 * 10))); do
-        "$yafrid" status "$1" --server "$url" 2>/dev/null | grep -q "^$2 " && return 0
+        "$yafrid" status "$1" --server "$url" "${client_tls[@]}" 2>/dev/null | grep -q "^$2 " && return 0
         sleep 0.1
     done
-    "$yafrid" status "$1" --server "$url"
+    "$yafrid" status "$1" --server "$url" "${client_tls[@]}"
     return 1
 }
 busy_provider_pid() {  # prints the pid of a provider that holds a lease, if any
@@ -260,6 +261,32 @@ as_ana "$yafrid" projects --server "$url" > "$work/after-logout.log" 2>&1
 check after_logout_no_token_is_left bash -c "test $? -ne 0 && grep -q 'no API token for' '$work/after-logout.log'"
 as_ana "$yafrid" provider --server "$url" > "$work/anonymous-provider.log" 2>&1
 check a_provider_without_a_token_is_refused bash -c "test $? -ne 0 && grep -q 'provider account' '$work/anonymous-provider.log'"
+
+kill -9 "$server_pid" 2>/dev/null
+wait "$server_pid" 2>/dev/null
+
+# 8. HTTPS: the server has a certificate of its own certificate authority; providers and the CLI
+# trust it through --ca-file, and the image is still the direct render's. Without the file they
+# refuse the server; plain HTTP on an address other than loopback is refused at both ends.
+openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 2 -subj /CN=localhost \
+    -addext subjectAltName=DNS:localhost,IP:127.0.0.1 -keyout "$work/key.pem" -out "$work/cert.pem" 2> /dev/null
+start_server "$work/data8" 0 --tls-cert "$work/cert.pem" --tls-key "$work/key.pem" || exit 1
+check server_announces_https bash -c "test '${url%%:*}' = https"
+client_tls=(--ca-file "$work/cert.pem")
+start_provider A "${client_tls[@]}"; pa=$provider_pid
+id=$("$yafrid" submit "$cornell" --server "$url" "${client_tls[@]}" "${settings[@]}")
+check https_project_completes wait_state "$id" "done" 120
+"$yafrid" fetch "$id" -o "$work/tls.exr" --server "$url" "${client_tls[@]}" > /dev/null
+check https_image_equals_direct "$yafrid" compare "$work/tls.exr" "$work/direct.exr"
+"$yafrid" projects --server "$url" > "$work/untrusted.log" 2>&1
+check a_client_refuses_an_untrusted_certificate bash -c "test $? -ne 0 && grep -q 'not trusted.*--ca-file' '$work/untrusted.log'"
+"$yafrid" projects --server "http://192.0.2.1:8080" > "$work/plain.log" 2>&1
+check a_client_refuses_plain_http_to_another_machine bash -c "test $? -ne 0 && grep -q 'in the clear' '$work/plain.log'"
+"$yafrid" server --listen 0.0.0.0:0 --data "$work/data8b" > "$work/plain-server.log" 2>&1
+check a_server_refuses_plain_http_on_a_public_address bash -c "test $? -ne 0 && grep -q 'in the clear' '$work/plain-server.log'"
+kill -9 "$pa" "$server_pid" 2>/dev/null
+wait "$pa" "$server_pid" 2>/dev/null
+client_tls=()
 
 echo "$passed passed, $failed failed"
 [ "$failed" -eq 0 ]

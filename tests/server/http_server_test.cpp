@@ -12,6 +12,8 @@
 #include <boost/asio.hpp>
 #include <chrono>
 #include <condition_variable>
+#include <cstdlib>
+#include <filesystem>
 #include <memory>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -201,7 +203,7 @@ TEST(HttpServerTest, WrongMethodIs405WithAllow) {
 
 TEST(HttpServerTest, BodyOverTheLimitIs413) {
     HttpServerOptions options;
-    options.body_limit = 1024;
+    options.body_limit.bytes = 1024;
     TestServer t(echo_routes, options);
     HttpClient client(t.url());
     auto at_limit = client.post_json("/api/v1/blobs/missing", std::string(1024, 'a'));
@@ -278,7 +280,8 @@ TEST(HttpServerTest, HandlerThatThrowsGives500) {
     ASSERT_TRUE(r.ok()) << r.error().message;
     EXPECT_EQ(r->status, 500);
     EXPECT_EQ(body_json(*r)["error"]["code"], "internal");
-    EXPECT_EQ(error_message_of(*r), "the handler broke");
+    // What went wrong inside stays in the server's log.
+    EXPECT_EQ(error_message_of(*r), "the server failed on this request");
     auto again = client.get("/boom");  // the server is still serving
     ASSERT_TRUE(again.ok()) << again.error().message;
     EXPECT_EQ(again->status, 500);
@@ -487,6 +490,259 @@ TEST(HttpServerTest, ListenOnAPortInUseIsAnError) {
     ASSERT_FALSE(r.ok());
     EXPECT_EQ(r.error().code, ErrorCode::kIo);
     EXPECT_NE(r.error().message.find(std::to_string(t.port)), std::string::npos);
+}
+
+// HttpServer Limit Tests
+TEST(HttpServerTest, ARouteWithItsOwnLimitTakesLargerBodiesThanTheDefault) {
+    HttpServerOptions options;
+    options.body_limit.bytes = 1024;
+    TestServer t(
+        [](HttpServer& s) {
+            echo_routes(s);
+            s.route(
+                "PUT", "/api/v1/blobs/{hash}",
+                [](HttpRequest& req, Respond respond) {
+                    respond(HttpResponse::json(200, json{{"size", req.body.size()}}.dump()));
+                },
+                BodyLimit{8192, "max-upload-bytes"});
+        },
+        options);
+    HttpClient client(t.url());
+    auto upload = client.request("PUT", "/api/v1/blobs/abc", std::string(8192, 'u'),
+                                 "application/octet-stream");
+    ASSERT_TRUE(upload.ok()) << upload.error().message;
+    EXPECT_EQ(upload->status, 200);
+    EXPECT_EQ(body_json(*upload)["size"], 8192);
+    // The same size on a route without a limit of its own: the default's 413, naming it.
+    auto json_body = client.post_json("/api/v1/blobs/missing", std::string(4096, 'a'));
+    ASSERT_TRUE(json_body.ok()) << json_body.error().message;
+    EXPECT_EQ(json_body->status, 413);
+    EXPECT_NE(error_message_of(*json_body).find("--max-request-bytes"), std::string::npos)
+        << error_message_of(*json_body);
+    auto over = client.request("PUT", "/api/v1/blobs/abc", std::string(8193, 'u'),
+                               "application/octet-stream");
+    ASSERT_TRUE(over.ok()) << over.error().message;
+    EXPECT_EQ(over->status, 413);
+    EXPECT_NE(error_message_of(*over).find("8192 bytes for PUT /api/v1/blobs/{hash}"),
+              std::string::npos)
+        << error_message_of(*over);
+    EXPECT_NE(error_message_of(*over).find("--max-upload-bytes"), std::string::npos);
+}
+
+TEST(HttpServerTest, AChunkedBodyOverTheRouteLimitIs413) {
+    HttpServerOptions options;
+    options.body_limit.bytes = 1024;
+    TestServer t(echo_routes, options);
+    int fd = connect_raw(t.port);
+    std::string chunk(800, 'c');
+    send_all(fd,
+             "POST /api/v1/blobs/missing HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n"
+             "\r\n320\r\n" +
+                 chunk + "\r\n320\r\n" + chunk + "\r\n0\r\n\r\n");
+    std::string response = read_response(fd);
+    EXPECT_EQ(response.rfind("HTTP/1.1 413", 0), 0u) << response;
+    ::close(fd);
+}
+
+TEST(HttpServerTest, AHeaderThatTricklesInIsCutAtTheHeaderDeadline) {
+    HttpServerOptions options;
+    options.header_timeout_seconds = 1;
+    options.idle_timeout_seconds = 60;  // each byte comes well within the idle timeout
+    TestServer t(echo_routes, options);
+    int fd = connect_raw(t.port);
+    const std::string header = "GET /api/v1/health HTTP/1.1\r\nHost: x\r\nX-Slow: ";
+    auto t0 = Clock::now();
+    bool cut = false;
+    // One byte every 100 ms, for up to 10 s: a slowloris client.
+    for (int i = 0; i < 100 && !cut; ++i) {
+        char c = i < int(header.size()) ? header[size_t(i)] : 'a';
+        cut = ::send(fd, &c, 1, MSG_NOSIGNAL) != 1;
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        char buf[16];
+        ssize_t n = ::recv(fd, buf, sizeof(buf), MSG_DONTWAIT);
+        if (n == 0) cut = true;
+    }
+    EXPECT_TRUE(cut) << "the connection stayed open while the header trickled in";
+    EXPECT_LT(seconds_since(t0), 5.0);
+    ::close(fd);
+    // Others are still served.
+    HttpClient client(t.url());
+    auto ok = client.get("/api/v1/health");
+    ASSERT_TRUE(ok.ok()) << ok.error().message;
+    EXPECT_EQ(ok->status, 200);
+}
+
+TEST(HttpServerTest, ABodyThatTricklesInIs408) {
+    HttpServerOptions options;
+    options.body_grace_seconds = 1;
+    options.min_body_rate = 1000;
+    TestServer t(echo_routes, options);
+    int fd = connect_raw(t.port);
+    send_all(fd,
+             "POST /api/v1/blobs/missing HTTP/1.1\r\nHost: x\r\nContent-Length: 100000\r\n\r\n");
+    std::string response;
+    for (int i = 0; i < 50 && response.empty(); ++i) {  // 10 bytes every 100 ms: 100 bytes/s
+        if (::send(fd, "0123456789", 10, MSG_NOSIGNAL) != 10) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        char buf[4096];
+        ssize_t n = ::recv(fd, buf, sizeof(buf), MSG_DONTWAIT);
+        if (n > 0) response.assign(buf, size_t(n));
+    }
+    EXPECT_EQ(response.rfind("HTTP/1.1 408", 0), 0u) << response;
+    EXPECT_NE(response.find("too slowly"), std::string::npos) << response;
+    ::close(fd);
+}
+
+TEST(HttpServerTest, ConnectionsOverThePerAddressLimitAre503) {
+    HttpServerOptions options;
+    options.max_connections_per_address = 2;
+    TestServer t(echo_routes, options);
+    int a = connect_raw(t.port);
+    int b = connect_raw(t.port);
+    // Both are served (and so counted) before the third comes.
+    for (int fd : {a, b}) {
+        send_all(fd, "GET /api/v1/health HTTP/1.1\r\nHost: x\r\n\r\n");
+        EXPECT_EQ(read_response(fd).rfind("HTTP/1.1 200", 0), 0u);
+    }
+    int c = connect_raw(t.port);
+    send_all(c, "GET /api/v1/health HTTP/1.1\r\nHost: x\r\n\r\n");
+    std::string refused = read_response(c);
+    EXPECT_EQ(refused.rfind("HTTP/1.1 503", 0), 0u) << refused;
+    EXPECT_NE(refused.find("too many connections from 127.0.0.1"), std::string::npos) << refused;
+    ::close(c);
+    // A closed connection frees its place.
+    ::close(a);
+    std::string served;
+    for (int i = 0; i < 50 && served.rfind("HTTP/1.1 200", 0) != 0; ++i) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        int d = connect_raw(t.port);
+        send_all(d, "GET /api/v1/health HTTP/1.1\r\nHost: x\r\n\r\n");
+        served = read_response(d);
+        ::close(d);
+    }
+    EXPECT_EQ(served.rfind("HTTP/1.1 200", 0), 0u) << served;
+    ::close(b);
+}
+
+// HttpServer TLS Tests
+// A self-signed certificate for localhost and 127.0.0.1, made by the openssl command.
+struct TestCertificate {
+    std::filesystem::path dir;
+    std::filesystem::path cert, key;
+    bool made = false;
+    TestCertificate() {
+        dir = std::filesystem::temp_directory_path() /
+              ("yafrid-tls-" + std::to_string(::getpid()) + "-" +
+               std::to_string(Clock::now().time_since_epoch().count()));
+        std::filesystem::create_directories(dir);
+        cert = dir / "cert.pem";
+        key = dir / "key.pem";
+        std::string cmd =
+            "openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 "
+            "-nodes -days 2 -subj /CN=localhost "
+            "-addext subjectAltName=DNS:localhost,IP:127.0.0.1 -keyout '" +
+            key.string() + "' -out '" + cert.string() + "' 2>/dev/null";
+        made = std::system(cmd.c_str()) == 0;
+    }
+    ~TestCertificate() {
+        std::error_code ec;
+        std::filesystem::remove_all(dir, ec);
+    }
+};
+
+TEST(HttpServerTlsTest, ServesHttpsToAClientThatTrustsTheCertificate) {
+    TestCertificate c;
+    ASSERT_TRUE(c.made) << "openssl could not make a test certificate";
+    HttpServer server;
+    echo_routes(server);
+    ASSERT_TRUE(server.use_tls({c.cert.string(), c.key.string()}).ok());
+    EXPECT_TRUE(server.tls());
+    auto port = server.listen("127.0.0.1", 0);
+    ASSERT_TRUE(port.ok());
+    server.start();
+    std::string url = "https://127.0.0.1:" + std::to_string(*port);
+
+    HttpClient trusting(url, 10, ClientTls{c.cert.string(), false});
+    for (int i = 0; i < 3; ++i) {  // keep-alive over TLS
+        auto r = trusting.post_json("/api/v1/blobs/missing", "hello");
+        ASSERT_TRUE(r.ok()) << r.error().message;
+        EXPECT_EQ(r->status, 200);
+        EXPECT_EQ(body_json(*r)["body"], "hello");
+    }
+    // Without the certificate authority the client refuses the server, and says why.
+    HttpClient doubting(url, 10);
+    auto refused = doubting.get("/api/v1/health");
+    ASSERT_FALSE(refused.ok());
+    EXPECT_NE(refused.error().message.find("--ca-file"), std::string::npos)
+        << refused.error().message;
+    // Plain HTTP to the TLS port gets nowhere, and the server goes on.
+    HttpClient plain("http://127.0.0.1:" + std::to_string(*port), 5);
+    auto garbled = plain.get("/api/v1/health");
+    EXPECT_TRUE(!garbled.ok() || garbled->status != 200);
+    auto still = trusting.get("/api/v1/health");
+    ASSERT_TRUE(still.ok()) << still.error().message;
+    EXPECT_EQ(still->status, 200);
+    server.stop();
+}
+
+TEST(HttpServerTlsTest, OldProtocolVersionsAreRefused) {
+    TestCertificate c;
+    ASSERT_TRUE(c.made);
+    HttpServer server;
+    echo_routes(server);
+    ASSERT_TRUE(server.use_tls({c.cert.string(), c.key.string()}).ok());
+    auto port = server.listen("127.0.0.1", 0);
+    ASSERT_TRUE(port.ok());
+    server.start();
+    auto handshake = [&](const std::string& version) {
+        std::string cmd = "openssl s_client -connect 127.0.0.1:" + std::to_string(*port) + " " +
+                          version + " </dev/null >/dev/null 2>&1";
+        return std::system(cmd.c_str()) == 0;
+    };
+    EXPECT_TRUE(handshake("-tls1_2"));
+    EXPECT_TRUE(handshake("-tls1_3"));
+    EXPECT_FALSE(handshake("-tls1_1"));
+    server.stop();
+}
+
+TEST(HttpServerTlsTest, BadCertificateOrKeyFilesAreNamed) {
+    TestCertificate c;
+    ASSERT_TRUE(c.made);
+    HttpServer server;
+    auto missing = server.use_tls({(c.dir / "nope.pem").string(), c.key.string()});
+    ASSERT_FALSE(missing.ok());
+    EXPECT_NE(missing.error().message.find("--tls-cert"), std::string::npos);
+    EXPECT_NE(missing.error().message.find("nope.pem"), std::string::npos);
+    auto swapped = server.use_tls({c.cert.string(), c.cert.string()});
+    ASSERT_FALSE(swapped.ok());
+    EXPECT_NE(swapped.error().message.find("--tls-key"), std::string::npos);
+    TestCertificate other;
+    ASSERT_TRUE(other.made);
+    auto mismatched = server.use_tls({c.cert.string(), other.key.string()});
+    ASSERT_FALSE(mismatched.ok());
+    EXPECT_NE(mismatched.error().message.find("--tls-key"), std::string::npos);
+    EXPECT_NE(mismatched.error().message.find("key of the certificate in"), std::string::npos)
+        << mismatched.error().message;
+}
+
+TEST(ClientUrlTest, PlainHttpOnlyToLoopbackUnlessInsecure) {
+    EXPECT_TRUE(check_server_url("http://127.0.0.1:8080", {}).ok());
+    EXPECT_TRUE(check_server_url("http://localhost:8080", {}).ok());
+    EXPECT_TRUE(check_server_url("http://[::1]:8080", {}).ok());
+    EXPECT_TRUE(check_server_url("https://render.example.org", {}).ok());
+    auto remote = check_server_url("http://render.example.org:8080", {});
+    ASSERT_FALSE(remote.ok());
+    EXPECT_NE(remote.error().message.find("in the clear"), std::string::npos);
+    EXPECT_TRUE(check_server_url("http://render.example.org:8080", {"", true}).ok());
+    EXPECT_FALSE(check_server_url("http://127.0.0.1.example.org", {}).ok());
+    EXPECT_FALSE(check_server_url("file:///etc/passwd", {}).ok());
+    EXPECT_FALSE(check_server_url("not a url", {}).ok());
+    EXPECT_FALSE(check_server_url("https://x.org", {"/no/such/ca.pem", false}).ok());
+    // A client with a refused URL sends nothing and says why.
+    HttpClient client("http://render.example.org:8080");
+    auto r = client.get("/api/v1/health");
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.error().code, ErrorCode::kInvalidArgument);
 }
 
 // HttpResponse Tests

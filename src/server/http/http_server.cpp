@@ -7,7 +7,9 @@
 #include <algorithm>
 #include <atomic>
 #include <boost/asio.hpp>
+#include <boost/asio/ssl.hpp>
 #include <boost/beast.hpp>
+#include <boost/beast/ssl.hpp>
 #include <chrono>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -15,6 +17,7 @@
 #include <shared_mutex>
 #include <string_view>
 #include <thread>
+#include <type_traits>
 #include <unordered_map>
 
 #include "util/check.h"
@@ -114,91 +117,239 @@ struct Route {
     std::vector<std::string> segments;  // literal text, or the parameter name
     std::vector<bool> is_param;
     int literals = 0;  // more literal segments win over parameters ("/blobs/missing")
+    std::optional<BodyLimit> body_limit;
     Handler handler;
 };
 
-class Session;
+// What stop() needs of a session, whatever its stream.
+class SessionBase {
+  public:
+    virtual ~SessionBase() = default;
+    virtual void release_io() = 0;
+};
 
 // What the sessions share with the server. Owned jointly, so that a Respond a handler still holds
 // after the server is gone finds `closed` set instead of a dangling server.
 struct Shared {
     HttpServerOptions options;
+    std::optional<asio::ssl::context> tls;
 
     mutable std::shared_mutex routes_mutex;
     std::vector<std::shared_ptr<const Route>> routes;
+    size_t largest_body_limit = 0;  // of the default and every route's
 
-    std::mutex mutex;     // guards closed and sessions
+    std::mutex mutex;     // guards closed, sessions and the connection counts
     bool closed = false;  // set by stop(): nothing may be posted to the io_context any more
-    std::unordered_map<Session*, std::weak_ptr<Session>> sessions;
+    std::unordered_map<SessionBase*, std::weak_ptr<SessionBase>> sessions;
+    int connections = 0;
+    std::unordered_map<std::string, int> per_address;
+
+    // The best route for `method` (HEAD falls back to GET); else null, with the methods of the
+    // routes whose pattern matched in `allowed`.
+    std::shared_ptr<const Route> find_route(const std::string& method,
+                                            const std::vector<std::string>& segments,
+                                            std::vector<std::string>& allowed) const {
+        std::shared_ptr<const Route> best;
+        std::shared_lock<std::shared_mutex> lock(routes_mutex);
+        for (const std::string& m : {method, std::string(method == "HEAD" ? "GET" : "")}) {
+            if (m.empty() || best) break;
+            for (const auto& route : routes) {
+                if (route->segments.size() != segments.size()) continue;
+                bool match = true;
+                for (size_t i = 0; i < segments.size() && match; ++i) {
+                    match = route->is_param[i] ? !segments[i].empty()
+                                               : segments[i] == route->segments[i];
+                }
+                if (!match) continue;
+                if (route->method != m) {
+                    if (std::find(allowed.begin(), allowed.end(), route->method) == allowed.end()) {
+                        allowed.push_back(route->method);
+                    }
+                    continue;
+                }
+                if (!best || route->literals > best->literals) best = route;
+            }
+        }
+        if (best) allowed.clear();
+        return best;
+    }
 };
 
-// One connection. Every member is touched only on the stream's strand, except deliver() (any
-// thread, under Shared::mutex) and release_io() (stop(), after the io threads have ended).
-class Session : public std::enable_shared_from_this<Session> {
+// Splits a request target into its decoded path, segments and query; false on a bad escape.
+bool decode_target(std::string_view target, std::string& path, std::vector<std::string>& segments,
+                   std::map<std::string, std::string>& query) {
+    size_t question = target.find('?');
+    std::string_view raw_path = target.substr(0, question);
+    std::string_view raw_query =
+        question == std::string_view::npos ? std::string_view() : target.substr(question + 1);
+    bool decoded = percent_decode(raw_path, false, path) && parse_query(raw_query, query);
+    for (std::string_view raw : split_path(raw_path)) {
+        std::string segment;
+        decoded = decoded && percent_decode(raw, false, segment);
+        segments.push_back(std::move(segment));
+    }
+    return decoded;
+}
+
+using TlsStream = beast::ssl_stream<beast::tcp_stream>;
+
+// One connection over a plain TCP stream or a TLS stream. Every member is touched only on the
+// stream's strand, except deliver() (any thread, under Shared::mutex) and release_io() (stop(),
+// after the io threads have ended).
+template <class Stream>
+class Session : public SessionBase, public std::enable_shared_from_this<Session<Stream>> {
+    static constexpr bool kTls = std::is_same_v<Stream, TlsStream>;
+    using Clock = std::chrono::steady_clock;
+
   public:
     Session(tcp::socket socket, std::shared_ptr<Shared> shared) : shared_(std::move(shared)) {
         beast::error_code ec;
         auto ep = socket.remote_endpoint(ec);
-        if (!ec) remote_ = ep.address().to_string() + ":" + std::to_string(ep.port());
+        if (!ec) {
+            address_ = ep.address().to_string();
+            remote_ = address_ + ":" + std::to_string(ep.port());
+        }
         socket.set_option(tcp::no_delay(true), ec);  // small answers go out at once
-        stream_.emplace(std::move(socket));
+        if constexpr (kTls) {
+            stream_.emplace(std::move(socket), *shared_->tls);
+        } else {
+            stream_.emplace(std::move(socket));
+        }
     }
 
-    ~Session() {
+    ~Session() override {
         std::lock_guard<std::mutex> lock(shared_->mutex);
         shared_->sessions.erase(this);
+        if (!counted_) return;
+        --shared_->connections;
+        auto it = shared_->per_address.find(address_);
+        if (it != shared_->per_address.end() && --it->second <= 0) shared_->per_address.erase(it);
     }
 
-    // Registers with the server; false once it has stopped.
+    // Registers with the server and counts the connection; false once it has stopped. A
+    // connection over the limits is kept to be told so (503) and is not counted.
     bool enroll() {
         std::lock_guard<std::mutex> lock(shared_->mutex);
         if (shared_->closed) return false;
-        shared_->sessions[this] = weak_from_this();
+        shared_->sessions[this] = this->weak_from_this();
+        const HttpServerOptions& o = shared_->options;
+        int& mine = shared_->per_address[address_];
+        if (mine >= o.max_connections_per_address) {
+            refusal_ = fmt::format("too many connections from {} (the limit is {} per address)",
+                                   address_, o.max_connections_per_address);
+        } else if (shared_->connections >= o.max_connections) {
+            refusal_ = fmt::format("too many connections (the limit is {})", o.max_connections);
+        }
+        if (!refusal_.empty()) {
+            if (mine == 0) shared_->per_address.erase(address_);
+            return true;
+        }
+        ++mine;
+        ++shared_->connections;
+        counted_ = true;
         return true;
     }
 
     void start() {
         asio::dispatch(stream_->get_executor(),
-                       beast::bind_front_handler(&Session::read_request, shared_from_this()));
+                       beast::bind_front_handler(&Session::begin, this->shared_from_this()));
     }
 
     // Called from stop() once no io thread runs: closes the socket and drops every io object, so
     // that a Session kept alive by a stashed Respond no longer refers to the io_context.
-    void release_io() {
+    void release_io() override {
         if (!stream_) return;
         beast::error_code ec;
-        stream_->socket().close(ec);
+        tcp_stream().socket().close(ec);
         stream_.reset();
+    }
+
+  private:
+    beast::tcp_stream& tcp_stream() { return beast::get_lowest_layer(*stream_); }
+
+    void begin() {
+        if constexpr (kTls) {
+            // The handshake counts against the first request's header time.
+            tcp_stream().expires_after(
+                std::chrono::seconds(shared_->options.header_timeout_seconds));
+            stream_->async_handshake(
+                asio::ssl::stream_base::server,
+                [self = this->shared_from_this()](beast::error_code ec) {
+                    if (ec) return self->tcp_stream().close();  // not TLS, or no time: drop
+                    self->after_handshake();
+                });
+        } else {
+            after_handshake();
+        }
+    }
+
+    void after_handshake() {
+        if (refusal_.empty()) return read_request();
+        HttpResponse r = HttpResponse::error(503, "too_many_connections", refusal_);
+        r.headers.emplace_back("Retry-After", "5");
+        answer_and_close(std::move(r));
     }
 
     // HTTP Session Reading
     void read_request() {
         parser_.emplace();
-        parser_->body_limit(std::uint64_t(shared_->options.body_limit));
+        // The largest limit of any route until the header says which route this is.
+        parser_->body_limit(std::uint64_t(shared_->largest_body_limit));
         parser_->header_limit(kHeaderLimit);
         continue_sent_ = false;
+        limit_checked_ = false;
+        body_bytes_ = 0;
+        header_deadline_ =
+            Clock::now() + std::chrono::seconds(shared_->options.header_timeout_seconds);
         read_some();
     }
 
     void read_some() {
-        // Renewed for every read, so this is an idle timeout, not a limit on a long upload.
-        stream_->expires_after(std::chrono::seconds(shared_->options.idle_timeout_seconds));
-        http::async_read_some(*stream_, buffer_, *parser_,
-                              beast::bind_front_handler(&Session::on_read, shared_from_this()));
+        auto idle = std::chrono::seconds(shared_->options.idle_timeout_seconds);
+        if (!parser_->is_header_done()) {
+            // A fixed deadline for the whole header, however slowly it trickles in (and the idle
+            // timeout for a connection that sends nothing).
+            tcp_stream().expires_at(std::min(header_deadline_, Clock::now() + idle));
+        } else {
+            // Renewed for every read, so this is an idle timeout, not a limit on a long upload
+            // (the rate check in on_read bounds a slow one).
+            tcp_stream().expires_after(idle);
+        }
+        http::async_read_some(
+            *stream_, buffer_, *parser_,
+            beast::bind_front_handler(&Session::on_read, this->shared_from_this()));
     }
 
-    void on_read(beast::error_code ec, size_t) {
+    void on_read(beast::error_code ec, size_t n) {
         if (ec) return on_read_error(ec);
+        if (parser_->is_header_done() && !limit_checked_) {
+            limit_checked_ = true;
+            body_start_ = Clock::now();
+            if (!apply_body_limit()) return;
+        } else if (parser_->is_header_done()) {
+            body_bytes_ += n;
+            double seconds = std::chrono::duration<double>(Clock::now() - body_start_).count();
+            const HttpServerOptions& o = shared_->options;
+            if (seconds > o.body_grace_seconds && body_bytes_ < o.min_body_rate * seconds) {
+                return answer_and_close(HttpResponse::error(
+                    408, "request_timeout",
+                    fmt::format("the request body arrives too slowly ({:.0f} bytes/s; at least "
+                                "{} bytes/s are needed after the first {} s)",
+                                double(body_bytes_) / seconds, o.min_body_rate,
+                                o.body_grace_seconds)));
+            }
+        }
         if (parser_->is_done()) return handle_request();
         if (parser_->is_header_done() && !continue_sent_) {
             continue_sent_ = true;
             const auto& header = parser_->get();
             if (header.version() >= 11 &&
                 beast::iequals(header[http::field::expect], "100-continue")) {
-                // The body is within the limit (else body_limit had failed the header).
-                stream_->expires_after(std::chrono::seconds(shared_->options.idle_timeout_seconds));
+                // The body is within the limit (else apply_body_limit had answered 413).
+                tcp_stream().expires_after(
+                    std::chrono::seconds(shared_->options.idle_timeout_seconds));
                 asio::async_write(*stream_, asio::buffer(kContinue.data(), kContinue.size()),
-                                  [self = shared_from_this()](beast::error_code e, size_t) {
+                                  [self = this->shared_from_this()](beast::error_code e, size_t) {
                                       if (e) return self->close();
                                       self->read_some();
                                   });
@@ -208,12 +359,54 @@ class Session : public std::enable_shared_from_this<Session> {
         read_some();
     }
 
+    // The body limit of the route the parsed header names (the default for unknown paths), and
+    // "METHOD PATTERN" of that route.
+    std::pair<BodyLimit, std::string> header_route_limit() const {
+        const auto& header = parser_->get();
+        std::string path;
+        std::vector<std::string> segments;
+        std::map<std::string, std::string> query;
+        std::vector<std::string> allowed;
+        std::shared_ptr<const Route> route;
+        if (decode_target(view(header.target()), path, segments, query)) {
+            route = shared_->find_route(std::string(header.method_string()), segments, allowed);
+        }
+        BodyLimit limit =
+            route && route->body_limit ? *route->body_limit : shared_->options.body_limit;
+        return {limit, route ? route->method + " " + route->pattern : ""};
+    }
+
+    // Once the header is in: the route's own body limit. False when it answered 413.
+    bool apply_body_limit() {
+        auto [limit, pattern] = header_route_limit();
+        auto length = parser_->content_length();
+        if (length && *length > limit.bytes) {
+            answer_too_large(limit, pattern);
+            return false;
+        }
+        // Chunked bodies count down from here as their chunks arrive.
+        parser_->body_limit(std::uint64_t(limit.bytes));
+        route_limit_ = limit;
+        route_pattern_ = pattern;
+        return true;
+    }
+
+    void answer_too_large(const BodyLimit& limit, const std::string& pattern) {
+        std::string where = pattern.empty() ? "" : " for " + pattern;
+        answer_and_close(HttpResponse::error(
+            413, "payload_too_large",
+            fmt::format("the request body is larger than the limit of {} bytes{} (the server's "
+                        "--{})",
+                        limit.bytes, where, limit.name)));
+    }
+
     void on_read_error(beast::error_code ec) {
         if (ec == http::error::body_limit) {
-            return answer_and_close(HttpResponse::error(
-                413, "payload_too_large",
-                fmt::format("the request body is larger than the limit of {} bytes",
-                            shared_->options.body_limit)));
+            // Over the largest limit of all (the header names the route), or the route's own
+            // limit (a chunked body, counted as it came).
+            if (limit_checked_) return answer_too_large(route_limit_, route_pattern_);
+            auto [limit, pattern] = header_route_limit();
+            return answer_too_large(limit, pattern);
         }
         if (ec == http::error::header_limit) {
             return answer_and_close(HttpResponse::error(
@@ -235,7 +428,7 @@ class Session : public std::enable_shared_from_this<Session> {
         auto message = parser_->release();
         parser_.reset();
         // Waiting for the handler is not idleness: a long poll may take minutes.
-        stream_->expires_never();
+        tcp_stream().expires_never();
         keep_alive_ = message.keep_alive();
         version_ = message.version();
 
@@ -250,20 +443,8 @@ class Session : public std::enable_shared_from_this<Session> {
         }
         request_.body = std::move(message.body());
 
-        std::string_view target = view(message.target());
-        size_t question = target.find('?');
-        std::string_view raw_path = target.substr(0, question);
-        std::string_view raw_query =
-            question == std::string_view::npos ? std::string_view() : target.substr(question + 1);
         std::vector<std::string> segments;
-        bool decoded = percent_decode(raw_path, false, request_.path) &&
-                       parse_query(raw_query, request_.query);
-        for (std::string_view raw : split_path(raw_path)) {
-            std::string segment;
-            decoded = decoded && percent_decode(raw, false, segment);
-            segments.push_back(std::move(segment));
-        }
-        if (!decoded) {
+        if (!decode_target(view(message.target()), request_.path, segments, request_.query)) {
             return respond_now(HttpResponse::error(
                 400, "bad_request",
                 fmt::format("malformed percent-encoding in '{}'", request_.target)));
@@ -271,8 +452,7 @@ class Session : public std::enable_shared_from_this<Session> {
 
         head_ = request_.method == "HEAD";
         std::vector<std::string> allowed;
-        auto route = find_route(request_.method, segments, allowed);
-        if (!route && head_) route = find_route("GET", segments, allowed);
+        auto route = shared_->find_route(request_.method, segments, allowed);
         if (!route) {
             if (allowed.empty()) {
                 return respond_now(HttpResponse::error(
@@ -287,57 +467,29 @@ class Session : public std::enable_shared_from_this<Session> {
             r.headers.emplace_back("Allow", allow);
             return respond_now(std::move(r));
         }
+        request_.params.clear();
+        for (size_t i = 0; i < segments.size(); ++i) {
+            if (route->is_param[i]) request_.params[route->segments[i]] = segments[i];
+        }
 
         Respond respond = make_respond();
         try {
             route->handler(request_, respond);
         } catch (const std::exception& e) {
-            spdlog::error("http: {} {}: handler threw: {}", request_.method, request_.target,
+            spdlog::error("http: {} {}: handler threw: {}", request_.method, request_.path,
                           e.what());
-            respond(HttpResponse::error(500, "internal", e.what()));
+            respond(HttpResponse::error(500, "internal", "the server failed on this request"));
         } catch (...) {
-            spdlog::error("http: {} {}: handler threw", request_.method, request_.target);
-            respond(HttpResponse::error(500, "internal", "the handler failed"));
+            spdlog::error("http: {} {}: handler threw", request_.method, request_.path);
+            respond(HttpResponse::error(500, "internal", "the server failed on this request"));
         }
-    }
-
-    // The best route for `method`, filling its parameters into request_.params; else null, with
-    // the methods of the routes whose pattern matched in `allowed`.
-    std::shared_ptr<const Route> find_route(const std::string& method,
-                                            const std::vector<std::string>& segments,
-                                            std::vector<std::string>& allowed) {
-        std::shared_ptr<const Route> best;
-        std::shared_lock<std::shared_mutex> lock(shared_->routes_mutex);
-        for (const auto& route : shared_->routes) {
-            if (route->segments.size() != segments.size()) continue;
-            bool match = true;
-            for (size_t i = 0; i < segments.size() && match; ++i) {
-                match =
-                    route->is_param[i] ? !segments[i].empty() : segments[i] == route->segments[i];
-            }
-            if (!match) continue;
-            if (route->method != method) {
-                if (std::find(allowed.begin(), allowed.end(), route->method) == allowed.end()) {
-                    allowed.push_back(route->method);
-                }
-                continue;
-            }
-            if (!best || route->literals > best->literals) best = route;
-        }
-        if (best) {
-            request_.params.clear();
-            for (size_t i = 0; i < segments.size(); ++i) {
-                if (best->is_param[i]) request_.params[best->segments[i]] = segments[i];
-            }
-        }
-        return best;
     }
 
     // A Respond that may be called from any thread, at most once to effect; it keeps the session
     // alive until then.
     Respond make_respond() {
         auto once = std::make_shared<std::atomic<bool>>(false);
-        return [self = shared_from_this(), once](HttpResponse r) {
+        return [self = this->shared_from_this(), once](HttpResponse r) {
             if (once->exchange(true)) return;
             self->deliver(std::move(r));
         };
@@ -347,7 +499,7 @@ class Session : public std::enable_shared_from_this<Session> {
         std::lock_guard<std::mutex> lock(shared_->mutex);
         if (shared_->closed) return;  // the server stopped: the connection is gone
         asio::post(stream_->get_executor(),
-                   [self = shared_from_this(), r = std::move(r)]() mutable {
+                   [self = this->shared_from_this(), r = std::move(r)]() mutable {
                        self->write_response(std::move(r), false);
                    });
     }
@@ -366,8 +518,8 @@ class Session : public std::enable_shared_from_this<Session> {
         if (!stream_) return;
         int status = r.status;
         if (status < 200 || status > 999) {
-            spdlog::error("http: {} {}: handler answered status {}", request_.method,
-                          request_.target, status);
+            spdlog::error("http: {} {}: handler answered status {}", request_.method, request_.path,
+                          status);
             r = HttpResponse::error(500, "internal",
                                     fmt::format("the handler answered status {}", status));
             status = 500;
@@ -396,9 +548,10 @@ class Session : public std::enable_shared_from_this<Session> {
     }
 
     void write_some() {
-        stream_->expires_after(std::chrono::seconds(shared_->options.idle_timeout_seconds));
-        http::async_write_some(*stream_, *serializer_,
-                               beast::bind_front_handler(&Session::on_write, shared_from_this()));
+        tcp_stream().expires_after(std::chrono::seconds(shared_->options.idle_timeout_seconds));
+        http::async_write_some(
+            *stream_, *serializer_,
+            beast::bind_front_handler(&Session::on_write, this->shared_from_this()));
     }
 
     void on_write(beast::error_code ec, size_t) {
@@ -409,51 +562,68 @@ class Session : public std::enable_shared_from_this<Session> {
         request_ = HttpRequest{};
         head_ = false;
         if (!close_after_) return read_request();
-        if (linger_) return drain();
-        beast::error_code ignored;
-        stream_->socket().shutdown(tcp::socket::shutdown_send, ignored);
-        close();
+        if constexpr (kTls) {
+            // close_notify, waiting a little for the client's (which also reads what it still
+            // sends, as the drain below does for plain connections).
+            tcp_stream().expires_after(kDrainTime);
+            stream_->async_shutdown(
+                [self = this->shared_from_this()](beast::error_code) { self->close(); });
+        } else {
+            if (linger_) return drain();
+            beast::error_code ignored;
+            tcp_stream().socket().shutdown(tcp::socket::shutdown_send, ignored);
+            close();
+        }
     }
 
     // HTTP Session Closing
     void drain() {
         beast::error_code ignored;
-        stream_->socket().shutdown(tcp::socket::shutdown_send, ignored);
-        stream_->expires_after(kDrainTime);
+        tcp_stream().socket().shutdown(tcp::socket::shutdown_send, ignored);
+        tcp_stream().expires_after(kDrainTime);
         drain_buffer_.resize(16 * 1024);
         drained_ = 0;
         drain_some();
     }
 
     void drain_some() {
-        stream_->async_read_some(asio::buffer(drain_buffer_),
-                                 [self = shared_from_this()](beast::error_code ec, size_t n) {
-                                     self->drained_ += n;
-                                     if (ec || self->drained_ > kDrainLimit) return self->close();
-                                     self->drain_some();
-                                 });
+        tcp_stream().async_read_some(
+            asio::buffer(drain_buffer_),
+            [self = this->shared_from_this()](beast::error_code ec, size_t n) {
+                self->drained_ += n;
+                if (ec || self->drained_ > kDrainLimit) return self->close();
+                self->drain_some();
+            });
     }
 
     void close() {
         if (!stream_) return;
-        stream_->close();
+        tcp_stream().close();
     }
 
-  private:
     std::shared_ptr<Shared> shared_;
-    std::optional<beast::tcp_stream> stream_;  // reset by release_io()
+    std::optional<Stream> stream_;  // reset by release_io()
     beast::flat_buffer buffer_;
     std::optional<http::request_parser<http::string_body>> parser_;
     std::optional<http::response<http::string_body>> response_;
     std::optional<http::response_serializer<http::string_body>> serializer_;
     HttpRequest request_;  // lives until its answer is written
-    std::string remote_;
+    std::string address_;  // the peer's address, for the per-address limit
+    std::string remote_;   // address:port, for handlers
+    bool counted_ = false;
+    std::string refusal_;  // why the connection is over the limits, if it is
     unsigned version_ = 11;
     bool keep_alive_ = true;
     bool close_after_ = false;
     bool linger_ = false;
     bool continue_sent_ = false;
     bool head_ = false;
+    bool limit_checked_ = false;
+    BodyLimit route_limit_;
+    std::string route_pattern_;
+    Clock::time_point header_deadline_;
+    Clock::time_point body_start_;
+    size_t body_bytes_ = 0;
     std::vector<char> drain_buffer_;
     size_t drained_ = 0;
 };
@@ -536,8 +706,13 @@ struct HttpServer::Impl {
             });
             return;
         }
-        auto session = std::make_shared<Session>(std::move(socket), shared);
-        if (session->enroll()) session->start();
+        if (shared->tls) {
+            auto session = std::make_shared<Session<TlsStream>>(std::move(socket), shared);
+            if (session->enroll()) session->start();
+        } else {
+            auto session = std::make_shared<Session<beast::tcp_stream>>(std::move(socket), shared);
+            if (session->enroll()) session->start();
+        }
         accept();
     }
 
@@ -560,13 +735,19 @@ struct HttpServer::Impl {
 HttpServer::HttpServer(HttpServerOptions options) : impl_(std::make_unique<Impl>()) {
     if (options.threads < 1) options.threads = 1;
     if (options.idle_timeout_seconds < 1) options.idle_timeout_seconds = 1;
+    if (options.header_timeout_seconds < 1) options.header_timeout_seconds = 1;
+    if (options.max_connections < 1) options.max_connections = 1;
+    if (options.max_connections_per_address < 1) options.max_connections_per_address = 1;
     impl_->shared->options = options;
+    impl_->shared->largest_body_limit = options.body_limit.bytes;
 }
 
 HttpServer::~HttpServer() { stop(); }
 
-void HttpServer::route(const std::string& method, const std::string& pattern, Handler handler) {
+void HttpServer::route(const std::string& method, const std::string& pattern, Handler handler,
+                       std::optional<BodyLimit> body_limit) {
     auto route = std::make_shared<Route>();
+    route->body_limit = std::move(body_limit);
     route->method = method;
     route->pattern = pattern;
     for (std::string_view segment : split_path(pattern)) {
@@ -577,8 +758,47 @@ void HttpServer::route(const std::string& method, const std::string& pattern, Ha
     }
     route->handler = std::move(handler);
     std::unique_lock<std::shared_mutex> lock(impl_->shared->routes_mutex);
+    if (route->body_limit) {
+        impl_->shared->largest_body_limit =
+            std::max(impl_->shared->largest_body_limit, route->body_limit->bytes);
+    }
     impl_->shared->routes.push_back(std::move(route));
 }
+
+Status HttpServer::use_tls(const TlsFiles& files) {
+    Impl& m = *impl_;
+    std::lock_guard<std::mutex> lock(m.lifecycle_mutex);
+    if (m.acceptor)
+        return make_error(ErrorCode::kInvalidArgument, "TLS: the server listens already");
+    asio::ssl::context ctx(asio::ssl::context::tls_server);
+    // TLS 1.2 and 1.3 only.
+    ctx.set_options(asio::ssl::context::default_workarounds | asio::ssl::context::no_sslv2 |
+                    asio::ssl::context::no_sslv3 | asio::ssl::context::no_tlsv1 |
+                    asio::ssl::context::no_tlsv1_1 | asio::ssl::context::single_dh_use);
+    beast::error_code ec;
+    ctx.use_certificate_chain_file(files.cert_chain, ec);
+    if (ec) {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "--tls-cert {}: not a readable PEM certificate chain ({})",
+                          files.cert_chain, ec.message());
+    }
+    ctx.use_private_key_file(files.private_key, asio::ssl::context::pem, ec);
+    if (ec) {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "--tls-key {}: not the readable PEM private key of the certificate in "
+                          "{} ({})",
+                          files.private_key, files.cert_chain, ec.message());
+    }
+    if (SSL_CTX_check_private_key(ctx.native_handle()) != 1) {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "--tls-key {}: not the private key of the certificate in {}",
+                          files.private_key, files.cert_chain);
+    }
+    m.shared->tls.emplace(std::move(ctx));
+    return {};
+}
+
+bool HttpServer::tls() const { return impl_->shared->tls.has_value(); }
 
 Result<int> HttpServer::listen(const std::string& host, int port) {
     Impl& m = *impl_;
@@ -660,7 +880,7 @@ void HttpServer::stop() {
     beast::error_code ec;
     if (m.acceptor) m.acceptor->close(ec);
     if (m.accept_retry) m.accept_retry->cancel();
-    std::vector<std::shared_ptr<Session>> live;
+    std::vector<std::shared_ptr<SessionBase>> live;
     {
         std::lock_guard<std::mutex> lock(m.shared->mutex);
         for (auto& [ptr, weak] : m.shared->sessions) {

@@ -6,6 +6,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -52,10 +53,33 @@ struct HttpResponse {
 using Respond = std::function<void(HttpResponse)>;
 using Handler = std::function<void(HttpRequest& request, Respond respond)>;
 
+// A limit on request bodies, with the name of the setting that changes it (413 answers quote it).
+struct BodyLimit {
+    size_t bytes = size_t(4) << 20;
+    std::string name = "max-request-bytes";
+};
+
 struct HttpServerOptions {
-    int threads = 2;                      // io threads
-    size_t body_limit = size_t(1) << 30;  // bytes; larger bodies get 413
-    int idle_timeout_seconds = 120;       // a silent connection is closed after this
+    int threads = 2;       // io threads
+    BodyLimit body_limit;  // for routes without a limit of their own; larger bodies get 413
+    // Between requests, and between two reads of a body or two writes of an answer.
+    int idle_timeout_seconds = 120;
+    // A request's line and header fields must all arrive within this of the connection (or the
+    // previous answer), however slowly they trickle in (slowloris).
+    int header_timeout_seconds = 30;
+    // A body must arrive at this average rate (bytes/s) once it has taken more than
+    // body_grace_seconds, or the connection is answered 408 and closed.
+    size_t min_body_rate = 4096;
+    int body_grace_seconds = 10;
+    // Open connections in all and per peer address; more are answered 503 and closed.
+    int max_connections = 4096;
+    int max_connections_per_address = 256;
+};
+
+// TLS for the server: a PEM certificate chain and its private key. TLS 1.2 and 1.3 only.
+struct TlsFiles {
+    std::string cert_chain;
+    std::string private_key;
 };
 
 class HttpServer {
@@ -67,7 +91,13 @@ class HttpServer {
 
     // Pattern segments in braces are parameters: "/api/v1/projects/{id}/cancel".
     // Unknown paths answer 404, known paths with another method 405 (both JSON).
-    void route(const std::string& method, const std::string& pattern, Handler handler);
+    // A route may take larger (or smaller) bodies than the server's default limit.
+    void route(const std::string& method, const std::string& pattern, Handler handler,
+               std::optional<BodyLimit> body_limit = std::nullopt);
+
+    // Serves HTTPS instead of HTTP (before listen). Errors name the file that is wrong.
+    Status use_tls(const TlsFiles& files);
+    bool tls() const;
 
     // Binds and listens; port 0 picks a free port. Returns the bound port.
     Result<int> listen(const std::string& host, int port);

@@ -94,7 +94,12 @@ Result<Principal> authenticate_user(HttpRequest& req, Accounts& accounts) {
 }  // namespace
 
 void RouteTable::add(std::string method, std::string path, Access access, RouteHandler handler) {
-    routes_.push_back(Route{std::move(method), std::move(path), access, std::move(handler)});
+    routes_.push_back(Route{std::move(method), std::move(path), access, std::move(handler), false});
+}
+
+void RouteTable::add_upload(std::string method, std::string path, Access access,
+                            RouteHandler handler) {
+    routes_.push_back(Route{std::move(method), std::move(path), access, std::move(handler), true});
 }
 
 std::vector<std::string> RouteTable::names() const {
@@ -103,7 +108,8 @@ std::vector<std::string> RouteTable::names() const {
     return out;
 }
 
-void RouteTable::install(HttpServer& http, Identifier& identifier, Accounts& accounts) const {
+void RouteTable::install(HttpServer& http, Identifier& identifier, Accounts& accounts,
+                         const BodyLimit& upload_limit) const {
     for (const Route& route : routes_) {
         Access access = route.access;
         RouteHandler handler = route.handler;
@@ -147,7 +153,8 @@ void RouteTable::install(HttpServer& http, Identifier& identifier, Accounts& acc
                     call.provider = std::move(p.value());
                 }
                 handler(call);
-            });
+            },
+            route.upload ? std::optional<BodyLimit>(upload_limit) : std::nullopt);
     }
 }
 

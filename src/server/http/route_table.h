@@ -57,18 +57,23 @@ struct Route {
     std::string path;  // pattern, "{name}" segments are parameters
     Access access = Access::kPublic;
     RouteHandler handler;
+    bool upload = false;  // takes files (up to the upload limit), not a JSON body
 };
 
 class RouteTable {
   public:
     void add(std::string method, std::string path, Access access, RouteHandler handler);
+    // A route whose body is a file: scene files, results.
+    void add_upload(std::string method, std::string path, Access access, RouteHandler handler);
     const std::vector<Route>& routes() const { return routes_; }
     // "METHOD PATH" of every route.
     std::vector<std::string> names() const;
     // Installs every route; routes that are not public authenticate the caller and check its
     // role before their handler runs (401 without valid credentials, 403 for a role the route
     // does not allow or a session request without its CSRF token, 404 for an unknown provider).
-    void install(HttpServer& http, Identifier& identifier, Accounts& accounts) const;
+    // Upload routes take bodies up to `upload_limit`, the others the server's default limit.
+    void install(HttpServer& http, Identifier& identifier, Accounts& accounts,
+                 const BodyLimit& upload_limit) const;
 
   private:
     std::vector<Route> routes_;

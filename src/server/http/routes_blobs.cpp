@@ -7,7 +7,7 @@ namespace yafrid {
 void add_blob_routes(RouteTable& table, Pool& pool, Distributor& d) {
     // Clients upload their scenes' files; provider machines download the files of the unit they
     // hold, and nothing else.
-    table.add("PUT", "/api/v1/blobs/{hash}", Access::kClient, [&pool](Call& call) {
+    table.add_upload("PUT", "/api/v1/blobs/{hash}", Access::kClient, [&pool](Call& call) {
         const std::string& hash = call.request.params["hash"];
         if (!is_sha256_hex(hash))
             return call.respond(HttpResponse::error(

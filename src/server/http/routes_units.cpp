@@ -39,21 +39,24 @@ Result<RenderReport> report_of(const HttpRequest& req) {
 }  // namespace
 
 void add_unit_routes(RouteTable& table, Distributor& d) {
-    table.add("PUT", "/api/v1/units/{id}/result", Access::kProviderInHeader, [&d](Call& call) {
-        auto unit = unit_id_of(call.request);
-        if (!unit.ok()) return call.respond(HttpResponse::from_error(unit.error()));
-        auto report = report_of(call.request);
-        if (!report.ok()) return call.respond(HttpResponse::from_error(report.error()));
-        std::string checksum = call.request.header("x-checksum");
-        if (!is_sha256_hex(checksum))
-            return call.respond(HttpResponse::error(
-                400, "invalid_argument", "header X-Checksum: expected the SHA-256 of the body"));
-        UnitUpload upload{call.provider.id, *unit, std::move(call.request.body), checksum, *report};
-        auto c = d.submit_result(upload);
-        if (!c.ok()) return call.respond(HttpResponse::from_error(c.error()));
-        call.respond(
-            ok_json({{"status", *c == CompleteOutcome::kAccepted ? "accepted" : "duplicate"}}));
-    });
+    table.add_upload(
+        "PUT", "/api/v1/units/{id}/result", Access::kProviderInHeader, [&d](Call& call) {
+            auto unit = unit_id_of(call.request);
+            if (!unit.ok()) return call.respond(HttpResponse::from_error(unit.error()));
+            auto report = report_of(call.request);
+            if (!report.ok()) return call.respond(HttpResponse::from_error(report.error()));
+            std::string checksum = call.request.header("x-checksum");
+            if (!is_sha256_hex(checksum))
+                return call.respond(
+                    HttpResponse::error(400, "invalid_argument",
+                                        "header X-Checksum: expected the SHA-256 of the body"));
+            UnitUpload upload{call.provider.id, *unit, std::move(call.request.body), checksum,
+                              *report};
+            auto c = d.submit_result(upload);
+            if (!c.ok()) return call.respond(HttpResponse::from_error(c.error()));
+            call.respond(
+                ok_json({{"status", *c == CompleteOutcome::kAccepted ? "accepted" : "duplicate"}}));
+        });
     table.add("POST", "/api/v1/units/{id}/fail", Access::kProviderInHeader, [&d](Call& call) {
         auto unit = unit_id_of(call.request);
         if (!unit.ok()) return call.respond(HttpResponse::from_error(unit.error()));
