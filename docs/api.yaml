@@ -14,6 +14,11 @@ info:
     registration returned; unit and blob endpoints also take "X-Provider-Id". Another client's
     project answers 404, as if it did not exist. tests/server/grid_server_test.cpp keeps this
     file and the server's route table in step, x-access included.
+    Any request may also be answered 413 (a body over --max-request-bytes, or --max-upload-bytes
+    on the upload routes, blobs and results), 431 (a header over 64 KiB), 408 (a body arriving
+    slower than --min-body-rate) or 503 (over --max-connections or
+    --max-connections-per-address; Retry-After says when to come back). A server on a public
+    address speaks HTTPS (--tls-cert, --tls-key).
 servers:
   - url: http://127.0.0.1:8080
 components:
@@ -267,6 +272,7 @@ paths:
         "201": {description: created, content: {application/json: {schema: {$ref: "#/components/schemas/Project"}}}}
         "400": {description: "bad request, missing blobs, JSON nested too deep, or a project over the server's limits (work units, paths: the limit named)"}
         "422": {description: "the scene does not load (the engine's message: malformed, nested too deep, coordinates beyond 1e15)"}
+        "429": {description: "over a per-client limit: open projects (--max-open-projects-per-client) or work units not done (--max-queued-units-per-client)"}
     get:
       summary: List projects (an administrator's: all; a client's: its own)
       x-access: client
@@ -345,6 +351,7 @@ paths:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
         "403": {description: "a role other than provider or administrator, or a session request without its X-CSRF-Token"}
         "201": {description: "{\"id\", \"token\", \"lease_seconds\"}"}
+        "429": {description: "too many new machines this hour from this account or address (--registrations-per-hour)"}
     get:
       summary: >
         Provider machines with state (idle, busy, offline, blocked), figures, build and trust

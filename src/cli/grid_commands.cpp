@@ -87,6 +87,15 @@ void add_grid_commands(CLI::App& app) {
         cmd->add_option("--max-paths-per-project", d.max_paths_per_project,
                         "Refuse projects of more paths (width x height x spp x frames)")
             ->check(CLI::Range(1.0, 1e18));
+        cmd->add_option("--max-open-projects-per-client", d.max_open_projects_per_client,
+                        "Refuse a client's project while it has this many open")
+            ->check(CLI::Range(int64_t(1), int64_t(1) << 40));
+        cmd->add_option("--max-queued-units-per-client", d.max_queued_units_per_client,
+                        "Refuse a client's project that would leave more work units undone")
+            ->check(CLI::Range(int64_t(1), int64_t(1) << 40));
+        cmd->add_option("--registrations-per-hour", d.registrations_per_hour,
+                        "New provider machines an hour per account and per address (0: any)")
+            ->check(CLI::Range(0, 1 << 30));
         cmd->add_option("--rules", o->rules,
                         "MAgArRO: the Analyst's fuzzy rule base (.fll; default: the shipped one)");
         cmd->add_option("--tls-cert", o->tls.cert_chain,

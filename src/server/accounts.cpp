@@ -24,7 +24,10 @@ constexpr const char* kTokenTag = "yft_";
 }  // namespace
 
 Accounts::Accounts(Store& store, std::function<int64_t()> clock, AccountSettings settings)
-    : store_(store), clock_(std::move(clock)), settings_(settings) {}
+    : store_(store),
+      clock_(std::move(clock)),
+      settings_(settings),
+      attempts_(settings.logins_per_minute, 60000) {}
 
 Status Accounts::check_password(const std::string& password) const {
     if (password.size() < settings_.min_password)
@@ -105,26 +108,11 @@ Result<IssuedToken> Accounts::issue_token(const std::string& user_id, const std:
 }
 
 Status Accounts::note_attempt(const std::vector<std::string>& keys) {
-    if (settings_.logins_per_minute <= 0) return {};
-    constexpr int64_t kMinute = 60'000;
-    int64_t now = clock_();
-    std::lock_guard<std::mutex> lock(attempts_mutex_);
-    if (attempts_.size() > 100000) {  // many addresses: forget those quiet for a minute
-        for (auto it = attempts_.begin(); it != attempts_.end();)
-            it = it->second.empty() || it->second.back() <= now - kMinute ? attempts_.erase(it)
-                                                                          : std::next(it);
-    }
-    for (const std::string& key : keys) {
-        std::deque<int64_t>& times = attempts_[key];
-        while (!times.empty() && times.front() <= now - kMinute) times.pop_front();
-        if (int(times.size()) >= settings_.logins_per_minute)
-            return make_error(ErrorCode::kExhausted,
-                              "too many sign-in attempts ({} a minute at most); try again in {} s",
-                              settings_.logins_per_minute,
-                              (times.front() + kMinute - now + 999) / 1000);
-    }
-    for (const std::string& key : keys) attempts_[key].push_back(now);
-    return {};
+    auto wait = attempts_.note(keys, clock_());
+    if (!wait) return {};
+    return make_error(ErrorCode::kExhausted,
+                      "too many sign-in attempts ({} a minute at most); try again in {} s",
+                      settings_.logins_per_minute, (*wait + 999) / 1000);
 }
 
 Result<IssuedToken> Accounts::login(const std::string& name, const std::string& password,

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "server/rate_limiter.h"
 #include "server/store/store.h"
 #include "util/error.h"
 
@@ -96,9 +97,8 @@ class Accounts {
     std::function<int64_t()> clock_;
     AccountSettings settings_;
     std::mutex hash_mutex_;
-    int hashing_ = 0;  // Argon2id computations running now
-    std::mutex attempts_mutex_;
-    std::map<std::string, std::deque<int64_t>> attempts_;  // key -> times in the last minute
+    int hashing_ = 0;       // Argon2id computations running now
+    RateLimiter attempts_;  // sign-ins per address and per name, in the last minute
 };
 
 }  // namespace yafrid

@@ -38,7 +38,7 @@ struct Distributor::Waiter {
 Distributor::Distributor(DistributorContext context, DistributorSettings settings)
     : context_(std::move(context)),
       settings_(settings),
-      identifier_(context_.store, context_.clock, context_.token),
+      identifier_(context_.store, context_.clock, context_.token, settings.registrations_per_hour),
       statistics_(context_.store, context_.clock, int64_t(settings.online_seconds) * 1000),
       scheduler_(context_.store, scheduler_options(settings)) {}
 
@@ -274,8 +274,9 @@ void Distributor::wait_for_waiting(size_t n) {
 // Distributor Provider Calls
 
 Result<Credentials> Distributor::register_provider(const ProviderRegistration& registration,
-                                                   const std::string& owner_id) {
-    auto c = identifier_.register_provider(registration, owner_id);
+                                                   const std::string& owner_id,
+                                                   const std::string& address) {
+    auto c = identifier_.register_provider(registration, owner_id, address);
     if (c.ok() && registration.bids) scheduler_.subscribe(c->id, now());
     return c;
 }

@@ -46,6 +46,11 @@ struct DistributorSettings {
     // Limits on one project (each refusal names its limit).
     int64_t max_units_per_project = 100000;
     double max_paths_per_project = 1e12;  // width x height x spp x frames
+    // Per client (administrators too): open projects, and their work units not yet done.
+    int64_t max_open_projects_per_client = 100;
+    int64_t max_queued_units_per_client = 1000000;
+    // New provider machines an hour, per account and per address (0: no limit).
+    int registrations_per_hour = 120;
 };
 
 // The one derivation of the scheduler's options from the Distributor's settings.
@@ -149,7 +154,8 @@ class Distributor {
     // The Identifier registers the provider machine of the user `owner_id`; an agent (one that
     // bids) joins the blackboard now.
     Result<Credentials> register_provider(const ProviderRegistration& registration,
-                                          const std::string& owner_id = "");
+                                          const std::string& owner_id = "",
+                                          const std::string& address = "");
     // Whether the provider may download this pool blob: a file of the scene of the unit it holds.
     Result<bool> may_download(const std::string& provider_id, const std::string& hash);
     // A request for work: answered at once if there is some (or wait_ms is 0), else parked until

@@ -128,6 +128,25 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
             "settings.workunit: {} work units ({} per frame x {} frame(s)), over this "
             "server's limit of {} per project: choose larger tiles",
             per_frame * frames, per_frame, frames, settings_.max_units_per_project);
+    if (!request.owner_id.empty()) {
+        auto open = context_.store.open_work_of(request.owner_id);
+        if (!open.ok()) return open.error();
+        auto [projects, units] = *open;
+        if (projects >= settings_.max_open_projects_per_client)
+            return make_error(ErrorCode::kExhausted,
+                              "you have {} open projects, this server's limit per client "
+                              "(--max-open-projects-per-client); wait for one to finish or "
+                              "cancel one",
+                              projects);
+        // A MAgArRO project's units are planned later; its analysis unit counts now.
+        int64_t adding = s.partition == "magarro" ? 1 : per_frame * frames;
+        if (units + adding > settings_.max_queued_units_per_client)
+            return make_error(ErrorCode::kExhausted,
+                              "{} work units of yours are not done yet and this project adds {}, "
+                              "over this server's limit of {} per client "
+                              "(--max-queued-units-per-client)",
+                              units, adding, settings_.max_queued_units_per_client);
+    }
     for (const auto& [path, hash] : request.scene.files)
         if (!context_.pool.contains(hash))
             return make_error(ErrorCode::kInvalidArgument,

@@ -8,7 +8,15 @@
 namespace yafrid {
 
 Result<Credentials> Identifier::register_provider(const ProviderRegistration& registration,
-                                                  const std::string& owner_id) {
+                                                  const std::string& owner_id,
+                                                  const std::string& address) {
+    std::vector<std::string> keys = {"account " + owner_id};
+    if (!address.empty()) keys.push_back("address " + address);
+    if (auto wait = registrations_.note(keys, clock_()))
+        return make_error(ErrorCode::kExhausted,
+                          "too many provider registrations ({} an hour per account and per "
+                          "address, the server's --registrations-per-hour); try again in {} s",
+                          registrations_.max_events(), (*wait + 999) / 1000);
     ProviderRecord p;
     p.id = "prov-" + token_(6);
     p.owner_id = owner_id;

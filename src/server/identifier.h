@@ -7,6 +7,7 @@
 #include <string>
 
 #include "grid/wire.h"
+#include "server/rate_limiter.h"
 #include "server/store/store.h"
 
 namespace yafrid {
@@ -18,13 +19,21 @@ struct Credentials {
 
 class Identifier {
   public:
+    // At most `registrations_per_hour` new machines an hour per account and per address (<= 0:
+    // no limit).
     Identifier(Store& store, std::function<int64_t()> clock,
-               std::function<std::string(size_t)> token)
-        : store_(store), clock_(std::move(clock)), token_(std::move(token)) {}
+               std::function<std::string(size_t)> token, int registrations_per_hour = 0)
+        : store_(store),
+          clock_(std::move(clock)),
+          token_(std::move(token)),
+          registrations_(registrations_per_hour, 3'600'000) {}
 
-    // A new machine of the user `owner_id` (a provider account or an administrator).
+    // A new machine of the user `owner_id` (a provider account or an administrator), calling
+    // from `address` (empty for callers inside the server, as the simulator, which only the
+    // account's limit counts). kExhausted over the limits.
     Result<Credentials> register_provider(const ProviderRegistration& registration,
-                                          const std::string& owner_id);
+                                          const std::string& owner_id,
+                                          const std::string& address = "");
     // The provider `provider_id` if `token` is its token (kPermission otherwise, kNotFound if
     // there is no such provider, kPermission if its owner's account is disabled).
     Result<ProviderRecord> authenticate(const std::string& provider_id, const std::string& token);
@@ -33,6 +42,7 @@ class Identifier {
     Store& store_;
     std::function<int64_t()> clock_;
     std::function<std::string(size_t)> token_;
+    RateLimiter registrations_;
 };
 
 }  // namespace yafrid

@@ -74,6 +74,7 @@ DistributorSettings distributor_settings(const SimOptions& o) {
     // the traces the simulator learns from do not have (their servers ran without validation).
     d.validate_first = 0;
     d.validate_fraction = 0;
+    d.registrations_per_hour = 0;  // the virtual providers are our own
     return d;
 }
 

@@ -231,5 +231,20 @@ TEST_F(AccountsTest, ADisabledOwnersMachinesAreRefused) {
     EXPECT_NE(refused.error().message.find("disabled"), std::string::npos);
 }
 
+TEST(RateLimiterTest, CountsPerKeyInASlidingWindowAndRefusesAllOrNothing) {
+    RateLimiter limiter(2, 1000);
+    EXPECT_FALSE(limiter.note({"a", "b"}, 0));
+    EXPECT_FALSE(limiter.note({"a"}, 100));
+    // "a" is full until its first event leaves the window; "c" is not counted either.
+    auto wait = limiter.note({"c", "a"}, 500);
+    ASSERT_TRUE(wait);
+    EXPECT_EQ(*wait, 500);
+    EXPECT_FALSE(limiter.note({"c"}, 500));
+    EXPECT_FALSE(limiter.note({"c"}, 501));
+    EXPECT_TRUE(limiter.note({"c"}, 502));    // "c" had two: the refused call counted nothing
+    EXPECT_FALSE(limiter.note({"a"}, 1000));  // the event at 0 has left the window
+    EXPECT_FALSE(RateLimiter(0, 1000).note({"a"}, 0));  // no limit
+}
+
 }  // namespace
 }  // namespace yafrid

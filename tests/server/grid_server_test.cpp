@@ -55,6 +55,7 @@ class GridServerTest : public ::testing::Test {
         o.distributor.validate_first = validate_first_;
         o.distributor.validate_fraction = 0;
         o.clock = [this] { return now_ms_.load(); };
+        if (configure_) configure_(o);
         auto s = GridServer::create(o);
         ASSERT_TRUE(s.ok()) << s.error().message;
         server_ = std::move(s.value());
@@ -162,6 +163,7 @@ class GridServerTest : public ::testing::Test {
     std::unique_ptr<HttpClient> client_;
     std::string admin_token_;
     int validate_first_ = 0;
+    std::function<void(ServerOptions&)> configure_;  // a test's own settings, before start()
 };
 
 TEST_F(GridServerTest, ProjectIsCutIntoTilesRenderedAndComposed) {
@@ -425,6 +427,54 @@ TEST_F(GridServerTest, ForeignOrNonFiniteResultsAndOversizedRequestsAreRefused) 
     EXPECT_NE(costly["error"]["message"].get<std::string>().find("paths"), std::string::npos)
         << costly;
     EXPECT_EQ(json::parse(call("GET", "/api/v1/projects").body)["projects"].size(), 1u);
+}
+
+TEST_F(GridServerTest, PerClientLimitsAndTheRegistrationRateAreEnforcedNamingTheLimit) {
+    configure_ = [](ServerOptions& o) {
+        o.distributor.max_open_projects_per_client = 2;
+        o.distributor.max_queued_units_per_client = 20;
+        o.distributor.registrations_per_hour = 3;
+    };
+    start();
+    // Units: 4 + 16 = 20 is the limit; one more unit is over it.
+    submit({{"width", 16}, {"height", 16}, {"workunit", 8}});
+    json over = submit({{"width", 32}, {"height", 40}, {"workunit", 8}}, 429);
+    EXPECT_NE(over["error"]["message"].get<std::string>().find("--max-queued-units-per-client"),
+              std::string::npos)
+        << over;
+    submit({{"width", 32}, {"height", 32}, {"workunit", 8}});
+    json third = submit({{"width", 8}, {"height", 8}}, 429);
+    EXPECT_NE(third["error"]["message"].get<std::string>().find("--max-open-projects-per-client"),
+              std::string::npos)
+        << third;
+    EXPECT_EQ(json::parse(call("GET", "/api/v1/projects").body)["projects"].size(), 2u);
+    // A cancelled project is no longer open.
+    std::string first = json::parse(call("GET", "/api/v1/projects").body)["projects"][0]["id"];
+    EXPECT_EQ(call("POST", "/api/v1/projects/" + first + "/cancel").status, 200);
+    submit({{"width", 8}, {"height", 8}});
+
+    for (int i = 0; i < 3; ++i) register_provider(fmt::format("m{}", i));
+    auto fourth = call("POST", "/api/v1/providers", json{{"name", "m3"}}.dump());
+    EXPECT_EQ(fourth.status, 429) << fourth.body;
+    EXPECT_NE(fourth.body.find("--registrations-per-hour"), std::string::npos) << fourth.body;
+    now_ms_ += 3'600'000;  // an hour later there is room again
+    register_provider("m4");
+}
+
+TEST_F(GridServerTest, SignInsAreCountedPerAddressAcrossConnections) {
+    // Each attempt on a connection of its own (another port): the address is what counts.
+    int status = 0;
+    for (int i = 0; i < 11 && status != 429; ++i) {
+        HttpClient fresh(client_->base_url(), 10);
+        json body = {{"name", fmt::format("nobody{}", i)}, {"password", "wrong password"}};
+        auto r = fresh.post_json("/api/v1/login", body.dump());
+        ASSERT_TRUE(r.ok()) << r.error().message;
+        status = r->status;
+        if (i < 10) {
+            EXPECT_EQ(status, 401) << r->body;
+        }
+    }
+    EXPECT_EQ(status, 429);
 }
 
 TEST_F(GridServerTest, HostileNumbersAndHeadersAreRefusedNamingTheField) {

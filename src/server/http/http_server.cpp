@@ -436,6 +436,7 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
         request_.method = std::string(message.method_string());
         request_.target = std::string(message.target());
         request_.remote = remote_;
+        request_.address = address_;
         for (const auto& field : message) {
             std::string name = lower(view(field.name_string()));
             auto [it, inserted] = request_.headers.emplace(name, std::string(field.value()));

@@ -27,7 +27,8 @@ struct HttpRequest {
     std::map<std::string, std::string> headers;  // names in lower case
     std::map<std::string, std::string> params;   // path parameters from the route pattern
     std::string body;
-    std::string remote;  // peer address
+    std::string remote;   // peer address and port
+    std::string address;  // peer address (what per-address limits count)
 
     std::string header(const std::string& lower_name) const {
         auto it = headers.find(lower_name);

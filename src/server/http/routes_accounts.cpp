@@ -15,7 +15,7 @@ void add_account_routes(RouteTable& table, Accounts& accounts) {
         auto login = login_request_from_json(*j);
         if (!login.ok()) return call.respond(HttpResponse::from_error(login.error()));
         auto t = accounts.login(login->name, login->password, login->session, login->label,
-                                call.request.remote);
+                                call.request.address);
         if (!t.ok()) return call.respond(HttpResponse::from_error(t.error()));
         auto u = accounts.user(t->record.user_id);
         if (!u.ok()) return call.respond(HttpResponse::from_error(u.error()));

@@ -14,7 +14,7 @@ void add_provider_routes(RouteTable& table, Distributor& d) {
         if (!j.ok()) return call.respond(HttpResponse::from_error(j.error()));
         auto registration = provider_registration_from_json(*j);
         if (!registration.ok()) return call.respond(HttpResponse::from_error(registration.error()));
-        auto c = d.register_provider(*registration, call.me().user_id);
+        auto c = d.register_provider(*registration, call.me().user_id, call.request.address);
         if (!c.ok()) return call.respond(HttpResponse::from_error(c.error()));
         call.respond(ok_json(
             {{"id", c->id}, {"token", c->token}, {"lease_seconds", d.settings().lease_seconds}},

@@ -505,6 +505,7 @@ class SqliteStore final : public Store {
                                          int64_t now_ms, int copies) override;
     Result<std::vector<std::string>> settle_waiting_units(int64_t before_ms) override;
     Result<std::pair<int64_t, int64_t>> validation_counts() override;
+    Result<std::pair<int64_t, int64_t>> open_work_of(const std::string& owner_id) override;
     Result<FailOutcome> fail_unit(int64_t unit_id, const std::string& provider_id,
                                   const std::string& lease, const std::string& error,
                                   const FailurePolicy& policy, int64_t now_ms) override;
@@ -1369,6 +1370,25 @@ Result<std::pair<int64_t, int64_t>> SqliteStore::validation_counts() {
                              out.first = column_int64(s, 0);
                              out.second = column_int64(s, 1);
                          }));
+        return out;
+    });
+}
+
+Result<std::pair<int64_t, int64_t>> SqliteStore::open_work_of(const std::string& owner_id) {
+    constexpr std::string_view op = "open_work_of";
+    return locked(op, [&]() -> Result<std::pair<int64_t, int64_t>> {
+        std::pair<int64_t, int64_t> out{0, 0};
+        YAFRID_TRY(query(
+            op,
+            "SELECT COUNT(*), COALESCE(SUM((SELECT COUNT(*) FROM work_units u "
+            "WHERE u.project_id = p.id AND u.state IN ('queued', 'leased'))), 0) "
+            "FROM projects p WHERE p.owner_id = ? AND p.state IN ('queued', 'rendering', "
+            "'composing')",
+            [&](sqlite3_stmt* s) {
+                out.first = column_int64(s, 0);
+                out.second = column_int64(s, 1);
+            },
+            owner_id));
         return out;
     });
 }

@@ -260,6 +260,9 @@ class Store {
     virtual Result<std::vector<std::string>> settle_waiting_units(int64_t before_ms) = 0;
     // Validation figures: results compared, and disagreements found.
     virtual Result<std::pair<int64_t, int64_t>> validation_counts() = 0;
+    // A user's open projects (queued, rendering or composing) and their work units not yet done
+    // (queued or leased): what the per-client limits count.
+    virtual Result<std::pair<int64_t, int64_t>> open_work_of(const std::string& owner_id) = 0;
     // Records a failure of the unit on the provider (only while the provider holds `lease`),
     // blocklisting the provider or failing the project as `policy` says.
     virtual Result<FailOutcome> fail_unit(int64_t unit_id, const std::string& provider_id,
