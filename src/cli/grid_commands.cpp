@@ -93,6 +93,9 @@ void add_grid_commands(CLI::App& app) {
         cmd->add_option("--max-queued-units-per-client", d.max_queued_units_per_client,
                         "Refuse a client's project that would leave more work units undone")
             ->check(CLI::Range(int64_t(1), int64_t(1) << 40));
+        cmd->add_option("--max-scene-bytes", d.max_scene_bytes,
+                        "Refuse scenes whose files together are larger")
+            ->check(CLI::Range(uint64_t(1024), uint64_t(1) << 50));
         cmd->add_option("--registrations-per-hour", d.registrations_per_hour,
                         "New provider machines an hour per account and per address (0: any)")
             ->check(CLI::Range(0, 1 << 30));

@@ -15,6 +15,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <fstream>
 #include <memory>
 #include <sstream>
 
@@ -151,11 +152,64 @@ Status write_exr(const std::filesystem::path& path, const Image& image) {
     return write_binary_file(path, bytes->data(), bytes->size());
 }
 
+// OpenEXR reads a file's offset table (one entry per line or tile) when it opens it, so the
+// size is read here from the header's attributes (name, type, size, value; an empty name ends
+// them), which allocates nothing the file can size.
+Result<std::pair<int64_t, int64_t>> exr_dimensions(const std::filesystem::path& path) {
+    std::ifstream in(path, std::ios::binary);
+    auto bad = [&](const char* why) -> Error {
+        return Error(ErrorCode::kParse, fmt::format("{}: cannot read EXR: {}", path.string(), why));
+    };
+    if (!in) return bad("cannot open the file");
+    auto read_le32 = [&](int32_t& v) {
+        unsigned char b[4];
+        if (!in.read(reinterpret_cast<char*>(b), 4)) return false;
+        v = int32_t(uint32_t(b[0]) | uint32_t(b[1]) << 8 | uint32_t(b[2]) << 16 |
+                    uint32_t(b[3]) << 24);
+        return true;
+    };
+    auto read_name = [&](std::string& s) {  // at most 255 characters and its NUL
+        s.clear();
+        for (char c; in.get(c);) {
+            if (c == '\0') return true;
+            if (s.size() >= 255) return false;
+            s.push_back(c);
+        }
+        return false;
+    };
+    int32_t magic = 0, version = 0;
+    if (!read_le32(magic) || magic != 20000630) return bad("not an OpenEXR file");
+    if (!read_le32(version)) return bad("truncated header");
+    for (int attributes = 0; attributes < 10000; ++attributes) {
+        std::string name, type;
+        if (!read_name(name)) return bad("truncated header");
+        if (name.empty()) break;
+        int32_t size = 0;
+        if (!read_name(type) || !read_le32(size) || size < 0) return bad("truncated header");
+        if (name == "dataWindow" && type == "box2i" && size == 16) {
+            int32_t box[4];
+            for (int32_t& v : box)
+                if (!read_le32(v)) return bad("truncated header");
+            return std::pair<int64_t, int64_t>{int64_t(box[2]) - box[0] + 1,
+                                               int64_t(box[3]) - box[1] + 1};
+        }
+        in.seekg(size, std::ios::cur);
+        if (!in) return bad("truncated header");
+    }
+    return bad("no dataWindow in the header");
+}
+
 Result<Image> read_exr(const std::filesystem::path& path) {
     try {
         Imf::InputFile file(path.c_str());
         Imath::Box2i dw = file.header().dataWindow();
-        int w = dw.max.x - dw.min.x + 1, h = dw.max.y - dw.min.y + 1;
+        int64_t w64 = int64_t(dw.max.x) - dw.min.x + 1, h64 = int64_t(dw.max.y) - dw.min.y + 1;
+        // 2^30 pixels (12 GiB as floats) is beyond any frame we render or texture we take.
+        if (w64 < 1 || h64 < 1 || w64 * h64 > (int64_t(1) << 30))
+            return make_error(ErrorCode::kUnsupported,
+                              "{}: EXR data window of {} x {} pixels is empty or too large",
+                              path.string(), w64, h64);
+        int w = int(w64), h = int(h64);
         Image image(w, h);
         Imf::FrameBuffer fb;
         char* base = reinterpret_cast<char*>(image.pixels().data()) -

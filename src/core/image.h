@@ -3,6 +3,7 @@
 
 #include <filesystem>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/vecmath.h"
@@ -52,6 +53,9 @@ class Image {
 Result<std::string> encode_exr(const Image& image);
 Status write_exr(const std::filesystem::path& path, const Image& image);
 Result<Image> read_exr(const std::filesystem::path& path);
+// The width and height of an EXR's data window, from its header alone (nothing is allocated for
+// the pixels).
+Result<std::pair<int64_t, int64_t>> exr_dimensions(const std::filesystem::path& path);
 
 // 8-bit sRGB PNG. `exposure` is in stops (pixel * 2^exposure before the sRGB curve).
 Result<std::string> encode_png(const Image& image, float exposure = 0);

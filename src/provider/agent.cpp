@@ -275,10 +275,21 @@ class Agent : public UnitRenderer {
         if (verified_.count(w.manifest_hash) && fs::is_directory(dir, ec)) {
             return dir / w.manifest.entry;
         }
+        std::map<std::string, fs::path> have;  // hash -> a file of this scene that holds it
         for (const auto& [path, hash] : w.manifest.files) {
             fs::path target = dir / path;
-            if (fs::exists(target, ec) && sha256_file_hex(target.string()) == hash) continue;
+            if (fs::exists(target, ec) && sha256_file_hex(target.string()) == hash) {
+                have.emplace(hash, target);
+                continue;
+            }
             fs::create_directories(target.parent_path(), ec);
+            // A blob listed under several names is downloaded once and linked under the others.
+            if (auto it = have.find(hash); it != have.end()) {
+                fs::remove(target, ec);
+                fs::create_hard_link(it->second, target, ec);
+                if (!ec) continue;
+            }
+            have.emplace(hash, target);
             for (int attempt = 0;; ++attempt) {
                 auto r = port_.download_blob(hash, target.string());
                 if (r.ok() && r->status == 200 && sha256_file_hex(target.string()) == hash) break;

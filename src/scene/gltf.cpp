@@ -4,6 +4,7 @@
 // through the callbacks below, which confine it to the scene's folder. tinygltf is lenient (it
 // skips malformed optional fields and does not bound-check buffer views), so the raw JSON is
 // checked first and every accessor is validated here before a byte of it is read.
+#include <stb_image.h>
 #include <tiny_gltf.h>
 
 #include <algorithm>
@@ -40,8 +41,10 @@ constexpr std::array<std::string_view, 6> kSupportedExtensions = {
     "KHR_materials_volume",       "KHR_materials_specular",
 };
 
-// An accessor without a buffer view (all zeros, maybe sparse) is allocated whole: cap it.
-constexpr size_t kMaxZeroAccessorElements = size_t(1) << 28;
+// An accessor without a buffer view (all zeros, maybe sparse) is allocated whole from a count a
+// few bytes declare: it may hold no more elements than the file's largest accessor that has data
+// behind it, or this many, whichever is more (so a 2-KB file cannot ask for gigabytes).
+constexpr size_t kMaxZeroAccessorElements = size_t(1) << 20;
 
 // glTF Enumerations
 
@@ -603,6 +606,18 @@ class GltfImporter {
                 return false;
             }
         }
+        // The declared size first: a small file may claim a huge image.
+        int w = 0, h = 0, channels = 0;
+        if (stbi_info_from_memory(bytes, size, &w, &h, &channels)) {
+            Status st =
+                check_texture_size(fmt::format("images[{}]", index), w, h,
+                                   stbi_is_hdr_from_memory(bytes, size) ? 12 : channels, size);
+            if (!st.ok()) {
+                self->image_errors_[index] = st.error().message;
+                image->image.clear();
+                return true;
+            }
+        }
         ImageOption option;
         option.preserve_channels = true;
         std::string decode_error;
@@ -712,9 +727,11 @@ class GltfImporter {
                             needed, acc.bufferView, bv.byteLength, context);
             }
             base = *view + acc.byteOffset;
-        } else if (acc.count > kMaxZeroAccessorElements) {
-            return fail(ErrorCode::kUnsupported, "accessors[{}]: count {} is too large{}", index,
-                        acc.count, context);
+        } else if (acc.count > std::max(kMaxZeroAccessorElements, largest_backed_count())) {
+            return fail(ErrorCode::kUnsupported,
+                        "accessors[{}]: count {} without a bufferView is larger than any accessor "
+                        "with data in this file (and than {}){}",
+                        index, acc.count, kMaxZeroAccessorElements, context);
         }
 
         std::vector<Out> out(acc.count * n, Out(0));
@@ -1475,6 +1492,22 @@ class GltfImporter {
         return {};
     }
 
+    // The largest count of an accessor whose elements are all in its buffer view's bytes.
+    size_t largest_backed_count() const {
+        if (largest_backed_) return *largest_backed_;
+        size_t largest = 0;
+        for (const tinygltf::Accessor& a : model_.accessors) {
+            if (a.bufferView < 0 || size_t(a.bufferView) >= model_.bufferViews.size()) continue;
+            const tinygltf::BufferView& bv = model_.bufferViews[size_t(a.bufferView)];
+            size_t elem = component_count(a.type) * component_size(a.componentType);
+            if (elem == 0 || a.count == 0 || a.byteOffset > bv.byteLength) continue;
+            if ((bv.byteLength - a.byteOffset) / elem >= a.count)
+                largest = std::max(largest, a.count);
+        }
+        largest_backed_ = largest;
+        return largest;
+    }
+
     // Importer Members
 
     struct UriEntry {
@@ -1487,6 +1520,7 @@ class GltfImporter {
     fs::path root_;
     std::string file_;  // the file's name, starting every message
     tinygltf::Model model_;
+    mutable std::optional<size_t> largest_backed_;  // of largest_backed_count()
     SceneDesc scene_;
     std::map<std::string, UriEntry> uris_;  // keyed by tinygltf's decoding of the URI
     std::map<std::string, fs::path> resolved_;

@@ -17,6 +17,13 @@ Result<SceneDesc> load_ply(const std::filesystem::path& path);
 // Reads a PNG or JPEG (8-bit) or Radiance .hdr / OpenEXR (float) image into a texture.
 Result<TextureDesc> load_texture_file(const std::filesystem::path& path);
 
+// Limits on a texture's declared size, checked before it is decoded: at most 2^27 texels, and at
+// most 256 MiB or 1024 times the file's size once decoded, whichever is more (a 10-KB file may
+// not claim 20000 x 20000 texels). kUnsupported naming `where` and the sizes.
+inline constexpr int64_t kMaxTextureTexels = int64_t(1) << 27;
+Status check_texture_size(const std::string& where, int64_t width, int64_t height,
+                          int64_t bytes_per_texel, int64_t file_bytes);
+
 // Fills in missing per-vertex normals of `mesh` (area-weighted face normals) so every mesh has
 // them; validates indices. `where` names the mesh in error messages.
 Status finish_mesh(MeshDesc& mesh, const std::string& where);

@@ -60,13 +60,42 @@ Status check_float_texels(const std::filesystem::path& path, const TextureDesc& 
 
 }  // namespace
 
+Status check_texture_size(const std::string& where, int64_t width, int64_t height,
+                          int64_t bytes_per_texel, int64_t file_bytes) {
+    if (width < 1 || height < 1)
+        return make_error(ErrorCode::kParse, "{}: image of {} x {} texels", where, width, height);
+    constexpr int64_t kFloor = int64_t(256) << 20;
+    constexpr int64_t kRatio = 1024;
+    // Below 2^27 texels of at most 16 bytes nothing overflows.
+    if (width > kMaxTextureTexels || height > kMaxTextureTexels ||
+        width * height > kMaxTextureTexels)
+        return make_error(ErrorCode::kUnsupported,
+                          "{}: {} x {} texels, over the limit of {} texels per texture", where,
+                          width, height, kMaxTextureTexels);
+    int64_t decoded = width * height * bytes_per_texel;
+    int64_t allowed = std::max(kFloor, file_bytes > kFloor / kRatio ? file_bytes * kRatio : 0);
+    if (decoded > allowed)
+        return make_error(ErrorCode::kUnsupported,
+                          "{}: {} x {} texels would take {} bytes from a file of {} bytes (at most "
+                          "{} bytes, or {} times the file's size)",
+                          where, width, height, decoded, file_bytes, kFloor, kRatio);
+    return {};
+}
+
 Result<TextureDesc> load_texture_file(const std::filesystem::path& path) {
     TextureDesc tex;
     tex.name = path.filename().string();
     const std::string ext = lowercase_extension(path);
     YAFRID_TRY(check_regular_file(path));
+    std::error_code size_ec;
+    const int64_t file_bytes = int64_t(std::filesystem::file_size(path, size_ec));
 
     if (ext == ".exr") {
+        // The header's data window, checked before a pixel is allocated.
+        auto dims = exr_dimensions(path);
+        if (!dims.ok()) return dims.error();
+        YAFRID_TRY(check_texture_size(path.string(), dims->first, dims->second, 12,
+                                      size_ec ? 0 : file_bytes));
         Result<Image> image = read_exr(path);
         if (!image.ok()) return image.error();
         tex.width = image->width();
@@ -94,7 +123,15 @@ Result<TextureDesc> load_texture_file(const std::filesystem::path& path) {
 
     // Radiance files keep linear floats; anything else stb decodes (PNG, JPEG, BMP, TGA) keeps
     // its 8-bit texels and channel count.
-    if (ext == ".hdr" || stbi_is_hdr_from_memory(data, size)) {
+    int declared_channels = 0;
+    if (!stbi_info_from_memory(data, size, &w, &h, &declared_channels)) {
+        return make_error(ErrorCode::kParse, "{}: cannot decode image: {}", path.string(),
+                          stb_reason());
+    }
+    const bool hdr = ext == ".hdr" || stbi_is_hdr_from_memory(data, size);
+    YAFRID_TRY(check_texture_size(path.string(), w, h, hdr ? 12 : std::max(1, declared_channels),
+                                  int64_t(bytes->size())));
+    if (hdr) {
         std::unique_ptr<float, StbFree> pixels(
             stbi_loadf_from_memory(data, size, &w, &h, &file_channels, 3));
         if (!pixels) {

@@ -49,6 +49,8 @@ struct DistributorSettings {
     // Per client (administrators too): open projects, and their work units not yet done.
     int64_t max_open_projects_per_client = 100;
     int64_t max_queued_units_per_client = 1000000;
+    // The files of one scene together (a blob listed under several names counts each time).
+    uint64_t max_scene_bytes = uint64_t(4) << 30;
     // New provider machines an hour, per account and per address (0: no limit).
     int registrations_per_hour = 120;
 };

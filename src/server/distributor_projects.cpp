@@ -147,12 +147,23 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
                               "(--max-queued-units-per-client)",
                               units, adding, settings_.max_queued_units_per_client);
     }
-    for (const auto& [path, hash] : request.scene.files)
+    // The files' sizes, from the pool, before anything is written: one blob listed under many
+    // names counts once per name.
+    uint64_t scene_bytes = 0;
+    for (const auto& [path, hash] : request.scene.files) {
         if (!context_.pool.contains(hash))
             return make_error(ErrorCode::kInvalidArgument,
                               "scene.files['{}']: blob {} has not been uploaded (PUT "
                               "/api/v1/blobs/{})",
                               path, hash, hash);
+        std::error_code ec;
+        scene_bytes += fs::file_size(context_.pool.path_of(hash), ec);
+    }
+    if (scene_bytes > settings_.max_scene_bytes)
+        return make_error(ErrorCode::kInvalidArgument,
+                          "scene.files: {} files of {} bytes in all, over this server's limit of "
+                          "{} bytes per scene (--max-scene-bytes)",
+                          request.scene.files.size(), scene_bytes, settings_.max_scene_bytes);
     // The scene is parsed once, here, so a bad one is refused with the engine's message.
     auto mh = context_.pool.put(to_json(request.scene).dump());
     if (!mh.ok()) return mh.error();
@@ -162,6 +173,10 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
         std::error_code ec;
         if (fs::exists(target, ec)) continue;
         fs::create_directories(target.parent_path(), ec);
+        // A hard link to the pool's blob writes nothing (its hash was checked when it came);
+        // where links are not possible, a checked copy.
+        fs::create_hard_link(context_.pool.path_of(hash), target, ec);
+        if (!ec) continue;
         auto data = context_.pool.get(hash);
         if (!data.ok()) return data.error();
         YAFRID_TRY(write_binary_file(target, data->data(), data->size()));

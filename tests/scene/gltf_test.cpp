@@ -470,6 +470,28 @@ TEST_F(GltfTest, AppliesSparseAccessorOverBufferViewAndOverZeros) {
     expect_vec(m.normals[1], 0, 0, 1);
 }
 
+// A few bytes may declare an accessor of 2^28 zeros (3 GB as floats, twice that once copied):
+// an accessor without data may be no larger than the file's largest one with data (or 2^20).
+TEST_F(GltfTest, RefusesAnAccessorOfZerosLargerThanAnyWithData) {
+    GltfBuilder b;
+    int pos = b.add_floats(kTriangle, "VEC3");
+    int zeros = b.add_accessor(-1, kFloat, 3, "VEC3");
+    b.doc()["accessors"][zeros]["count"] = 1 << 28;
+    b.add_mesh({{"POSITION", pos}, {"NORMAL", zeros}},
+               b.add_scalars<uint16_t>({0, 1, 2}, kUnsignedShort));
+    b.add_node({{"mesh", 0}});
+    b.set_scene({0});
+    write("scene.bin", b.bin());
+    std::string text = b.gltf("scene.bin").dump();
+    EXPECT_LT(text.size(), 2048u);
+    auto r = load_gltf(write("scene.gltf", text));
+    EXPECT_TRUE(fails_with(r, ErrorCode::kUnsupported,
+                           {"scene.gltf", "count 268435456 without a bufferView"}));
+    // As many zeros as a backed accessor holds is fine.
+    b.doc()["accessors"][zeros]["count"] = 3;
+    EXPECT_TRUE(load_gltf(write("ok.gltf", b.gltf("scene.bin").dump())).ok());
+}
+
 // Cameras and Lights
 
 TEST_F(GltfTest, ReadsPerspectiveCameraYfovAndAspect) {

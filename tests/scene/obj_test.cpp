@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -12,6 +13,7 @@
 #include "core/image.h"
 #include "scene/importers.h"
 #include "test_util.h"
+#include "util/files.h"
 
 namespace yafrid {
 namespace {
@@ -562,6 +564,56 @@ TEST_F(ObjTextureFileTest, UndecodableFileNamesTheFileAndTheReason) {
     EXPECT_EQ(tex.error().code, ErrorCode::kParse);
     Result<TextureDesc> missing = load_texture_file(dir_.path() / "missing.png");
     EXPECT_TRUE(contains(message_of(missing), "missing.png: no such file"));
+}
+
+// A small file that declares a huge image is refused from its header, before any texel is
+// allocated (20000 x 20000 would take 4.7 GB as floats).
+TEST_F(ObjTextureFileTest, AHugeDeclaredSizeIsRefusedBeforeDecoding) {
+    // An EXR whose header says 20000 x 20000: its data window patched in a 4 x 4 file.
+    fs::path exr = dir_.path() / "huge.exr";
+    ASSERT_TRUE(write_exr(exr, Image(4, 4)).ok());
+    auto bytes = read_binary_file(exr);
+    ASSERT_TRUE(bytes.ok());
+    std::string data(bytes->begin(), bytes->end());
+    size_t at = data.find(std::string("dataWindow\0box2i\0", 17));
+    ASSERT_NE(at, std::string::npos);
+    int32_t box[4] = {0, 0, 19999, 19999};
+    std::memcpy(&data[at + 17 + 4], box, sizeof(box));
+    ASSERT_TRUE(write_binary_file(exr, data.data(), data.size()).ok());
+    ASSERT_LT(fs::file_size(exr), 10000u);
+    Result<TextureDesc> tex = load_texture_file(exr);
+    ASSERT_FALSE(tex.ok());
+    EXPECT_EQ(tex.error().code, ErrorCode::kUnsupported);
+    EXPECT_TRUE(contains(message_of(tex), "huge.exr: 20000 x 20000 texels, over the limit"))
+        << message_of(tex);
+
+    // A PNG whose IHDR says 20000 x 20000 (stb reads the size before any pixel).
+    fs::path png = dir_.path() / "huge.png";
+    write_png(png, 3);
+    auto pbytes = read_binary_file(png);
+    ASSERT_TRUE(pbytes.ok());
+    std::string p(pbytes->begin(), pbytes->end());
+    size_t ihdr = p.find("IHDR");
+    ASSERT_NE(ihdr, std::string::npos);
+    // 10000 x 10000 x 3 bytes (300 MB from a file of a few hundred bytes): under stb's own limit
+    // of 1 GiB, over ours.
+    const unsigned char side[4] = {0x00, 0x00, 0x27, 0x10};  // big-endian
+    std::memcpy(&p[ihdr + 4], side, 4);
+    std::memcpy(&p[ihdr + 8], side, 4);
+    ASSERT_TRUE(write_binary_file(png, p.data(), p.size()).ok());
+    Result<TextureDesc> ptex = load_texture_file(png);
+    ASSERT_FALSE(ptex.ok());
+    EXPECT_TRUE(contains(message_of(ptex), "huge.png: 10000 x 10000 texels would take"))
+        << message_of(ptex);
+}
+
+TEST(TextureSizeTest, LimitsTexelsAndTheRatioToTheFileSize) {
+    EXPECT_TRUE(check_texture_size("t", 8192, 8192, 4, 100).ok());  // 256 MiB: the floor
+    EXPECT_FALSE(check_texture_size("t", 8192, 8193, 4, 100).ok());
+    EXPECT_TRUE(check_texture_size("t", 8192, 8192, 12, 1 << 20).ok());             // 1 MiB x 1024
+    EXPECT_FALSE(check_texture_size("t", 16384, 16384, 1, int64_t(1) << 30).ok());  // 2^28 texels
+    EXPECT_FALSE(check_texture_size("t", 0, 4, 3, 100).ok());
+    EXPECT_FALSE(check_texture_size("t", int64_t(1) << 40, int64_t(1) << 40, 3, 100).ok());
 }
 
 }  // namespace

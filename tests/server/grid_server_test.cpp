@@ -461,6 +461,33 @@ TEST_F(GridServerTest, PerClientLimitsAndTheRegistrationRateAreEnforcedNamingThe
     register_provider("m4");
 }
 
+TEST_F(GridServerTest, OneBlobUnderManyNamesCountsOncePerNameAndIsLinkedNotCopied) {
+    configure_ = [](ServerOptions& o) { o.distributor.max_scene_bytes = 64 * 1024; };
+    start();
+    std::string obj = kTriangleObj;
+    obj += "# " + std::string(1000, 'x') + "\n";  // about 1 KB
+    std::string h = upload(obj);
+    json files = {{"tri.obj", h}};
+    for (int i = 0; i < 200; ++i) files[fmt::format("copy{}.obj", i)] = h;
+    json body = {{"scene", {{"entry", "tri.obj"}, {"files", files}}},
+                 {"settings", {{"width", 8}, {"height", 8}}}};
+    auto r = call("POST", "/api/v1/projects", body.dump());
+    EXPECT_EQ(r.status, 400) << r.body;
+    EXPECT_NE(r.body.find("201 files of"), std::string::npos) << r.body;
+    EXPECT_NE(r.body.find("--max-scene-bytes"), std::string::npos) << r.body;
+    EXPECT_FALSE(fs::exists(dir_.path / "data" / "scenes") &&
+                 !fs::is_empty(dir_.path / "data" / "scenes"));
+    // Under the limit the scene's files are links to the pool's blob: nothing is copied.
+    files = {{"tri.obj", h}, {"again.obj", h}};
+    body["scene"]["files"] = files;
+    r = call("POST", "/api/v1/projects", body.dump());
+    ASSERT_EQ(r.status, 201) << r.body;
+    size_t linked = 0;
+    for (const auto& e : fs::recursive_directory_iterator(dir_.path / "data" / "scenes"))
+        if (e.is_regular_file() && fs::hard_link_count(e.path()) >= 3) ++linked;
+    EXPECT_EQ(linked, 2u);  // the blob, tri.obj and again.obj: one file
+}
+
 TEST_F(GridServerTest, SignInsAreCountedPerAddressAcrossConnections) {
     // Each attempt on a connection of its own (another port): the address is what counts.
     int status = 0;
