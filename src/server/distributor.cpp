@@ -9,6 +9,7 @@
 #include <cmath>
 
 #include "server/analyst.h"
+#include "util/files.h"
 #include "util/hash.h"
 
 namespace yafrid {
@@ -281,19 +282,43 @@ Result<Credentials> Distributor::register_provider(const ProviderRegistration& r
     return c;
 }
 
-Result<bool> Distributor::may_download(const std::string& provider_id, const std::string& hash) {
+Result<std::string> Distributor::scene_blob(const std::string& provider_id,
+                                            const std::string& hash) {
     auto unit = context_.store.leased_unit_of(provider_id);
     if (!unit.ok()) return unit.error();
-    if (!unit->has_value()) return false;
+    const Error refused(
+        ErrorCode::kNotFound,
+        fmt::format("blob {}: not a file of the scene of a unit this provider holds", hash));
+    if (!unit->has_value()) return refused;
     auto u = context_.store.get_unit(**unit);
     if (!u.ok()) return u.error();
-    if (!u->has_value()) return false;
+    if (!u->has_value()) return refused;
     auto w = assignment_for(**u);
-    if (!w.ok()) return false;  // its project is gone, or its manifest cannot be read
-    if (w->manifest_hash == hash) return true;
+    if (!w.ok()) return refused;  // its project is gone, or its manifest cannot be read
+    std::vector<std::string> paths;
     for (const auto& [path, h] : w->manifest.files)
-        if (h == hash) return true;
-    return false;
+        if (h == hash) paths.push_back(path);
+    if (paths.empty() && w->manifest_hash != hash) return refused;
+    auto data = context_.pool.get(hash);
+    if (data.ok() || data.error().code != ErrorCode::kInternal) return data;
+    // Corrupt on disk (and moved aside): the unpacked scene holds a copy of every file.
+    spdlog::error("{}", data.error().message);
+    for (const std::string& path : paths) {
+        auto copy = read_text_file(context_.scenes_dir / w->manifest_hash / path);
+        if (!copy.ok() || sha256_hex(*copy) != hash) continue;
+        auto put = context_.pool.put(*copy, hash);
+        if (!put.ok()) return put.error();
+        spdlog::warn("blob {} restored from the unpacked scene's '{}'", hash, path);
+        return std::move(copy.value());
+    }
+    std::string what = paths.empty() ? "its scene's manifest" : "scene file '" + paths[0] + "'";
+    set_failed(w->project_id, fmt::format("{} ({}) is corrupt on the server's disk and no good "
+                                          "copy is left: submit the project again",
+                                          what, hash));
+    return make_error(ErrorCode::kInternal,
+                      "blob {} is corrupt on the server and cannot be restored; its project has "
+                      "failed",
+                      hash);
 }
 
 void Distributor::request_work(const std::string& provider_id, int64_t wait_ms, WorkCallback done) {
@@ -499,6 +524,10 @@ int64_t Distributor::tick() {
         }
     }
     on_awards(scheduler_.close_if_due(t));
+    if (settings_.gc_interval_ms > 0 && t >= next_gc_ms_) {
+        if (next_gc_ms_ > 0) schedule_gc();
+        next_gc_ms_ = t + settings_.gc_interval_ms;
+    }
     if (t >= next_analysis_retry_ms_) {
         if (next_analysis_retry_ms_ > 0) resume_analyses();
         next_analysis_retry_ms_ = t + settings_.analysis_retry_ms;

@@ -14,6 +14,7 @@
 #include <mutex>
 #include <optional>
 #include <set>
+#include <shared_mutex>
 #include <string>
 #include <vector>
 
@@ -49,6 +50,9 @@ struct DistributorSettings {
     // Per client (administrators too): open projects, and their work units not yet done.
     int64_t max_open_projects_per_client = 100;
     int64_t max_queued_units_per_client = 1000000;
+    // Garbage collection of the pool (see Distributor::collect_garbage).
+    int64_t blob_grace_ms = 3'600'000;
+    int64_t gc_interval_ms = 3'600'000;
     // The files of one scene together (a blob listed under several names counts each time).
     uint64_t max_scene_bytes = uint64_t(4) << 30;
     // New provider machines an hour, per account and per address (0: no limit).
@@ -158,8 +162,20 @@ class Distributor {
     Result<Credentials> register_provider(const ProviderRegistration& registration,
                                           const std::string& owner_id = "",
                                           const std::string& address = "");
-    // Whether the provider may download this pool blob: a file of the scene of the unit it holds.
-    Result<bool> may_download(const std::string& provider_id, const std::string& hash);
+    // The bytes of a pool blob for the provider: a file of the scene of the unit it holds
+    // (kNotFound for anything else). A blob
+    // found corrupt on disk is restored from the scene's unpacked copy; if that is bad too, the
+    // project fails, saying so (the provider is not blamed).
+    Result<std::string> scene_blob(const std::string& provider_id, const std::string& hash);
+    // Removes pool blobs, and unpacked scenes, that no project refers to any more and that are
+    // older than the settings' blob_grace_ms (an upload whose project is still to come). Runs
+    // as a background job after a project is deleted and every gc_interval_ms.
+    struct Collected {
+        int blobs = 0;
+        uint64_t bytes = 0;
+        int scenes = 0;
+    };
+    Result<Collected> collect_garbage();
     // A request for work: answered at once if there is some (or wait_ms is 0), else parked until
     // work comes or wait_ms (at most poll_seconds) passes.
     void request_work(const std::string& provider_id, int64_t wait_ms, WorkCallback done);
@@ -218,6 +234,7 @@ class Distributor {
     void on_units_changed();
     void set_failed(const std::string& project_id, const std::string& why);
     void schedule_compose(const std::string& project_id);
+    void schedule_gc();
     void schedule_analyst(int64_t unit_id);
     void resume_analyses();
     bool run_one(std::unique_lock<std::mutex>& lock);
@@ -243,9 +260,13 @@ class Distributor {
     std::set<int64_t> analysis_pending_;
     int running_jobs_ = 0;
     bool stopping_ = false;
+    bool gc_pending_ = false;
 
     std::mutex tick_mutex_;
-    int64_t next_expiry_ms_ = 0, next_analysis_retry_ms_ = 0;
+    int64_t next_expiry_ms_ = 0, next_analysis_retry_ms_ = 0, next_gc_ms_ = 0;
+    // Held shared while a project takes its blobs (create_project), exclusively while the
+    // garbage collector decides what to remove.
+    std::shared_mutex blobs_mutex_;
 };
 
 }  // namespace yafrid

@@ -3,13 +3,20 @@
 // request threads.
 #include <spdlog/spdlog.h>
 
+#include <chrono>
+#include <filesystem>
 #include <future>
+#include <set>
 
 #include "server/analyst.h"
 #include "server/compose.h"
 #include "server/distributor.h"
+#include "util/hash.h"
+#include "util/parse.h"
 
 namespace yafrid {
+
+namespace fs = std::filesystem;
 
 void Distributor::schedule_compose(const std::string& project_id) {
     std::lock_guard<std::mutex> lock(jobs_mutex_);
@@ -17,6 +24,60 @@ void Distributor::schedule_compose(const std::string& project_id) {
         compose_queue_.push_back(project_id);
         jobs_cv_.notify_all();
     }
+}
+
+void Distributor::schedule_gc() {
+    std::lock_guard<std::mutex> lock(jobs_mutex_);
+    gc_pending_ = true;
+    jobs_cv_.notify_all();
+}
+
+Result<Distributor::Collected> Distributor::collect_garbage() {
+    std::unique_lock<std::shared_mutex> exclusive(blobs_mutex_);
+    auto refs = context_.store.blob_references();
+    if (!refs.ok()) return refs.error();
+    std::set<std::string> keep(refs->results.begin(), refs->results.end());
+    std::set<std::string> manifests;
+    for (const std::string& m : refs->manifests) {
+        keep.insert(m);
+        manifests.insert(m);
+        auto text = context_.pool.get(m);
+        if (!text.ok()) {
+            // A project whose manifest cannot be read: keep everything rather than guess.
+            if (text.error().code != ErrorCode::kNotFound) return text.error();
+            continue;
+        }
+        auto j = parse_json(*text, "manifest " + m);
+        if (!j.ok()) return j.error();
+        auto manifest = scene_manifest_from_json(*j);
+        if (!manifest.ok()) return manifest.error();
+        for (const auto& [path, hash] : manifest->files) keep.insert(hash);
+    }
+    const int64_t wall_now = std::chrono::duration_cast<std::chrono::milliseconds>(
+                                 std::chrono::system_clock::now().time_since_epoch())
+                                 .count();
+    Collected c;
+    for (const Pool::Entry& e : context_.pool.list()) {
+        if (keep.count(e.hash) || e.mtime_ms > wall_now - settings_.blob_grace_ms) continue;
+        if (context_.pool.remove(e.hash).ok()) {
+            ++c.blobs;
+            c.bytes += e.bytes;
+        }
+    }
+    std::error_code ec;
+    for (fs::directory_iterator it(context_.scenes_dir, ec), end; !ec && it != end;
+         it.increment(ec)) {
+        std::string name = it->path().filename().string();
+        if (manifests.count(name) || !is_sha256_hex(name)) continue;
+        std::error_code rm;
+        fs::remove_all(it->path(), rm);
+        if (!rm) ++c.scenes;
+    }
+    if (c.blobs > 0 || c.scenes > 0)
+        spdlog::info(
+            "pool: removed {} blob(s) of {} bytes and {} unpacked scene(s) no project uses",
+            c.blobs, c.bytes, c.scenes);
+    return c;
 }
 
 void Distributor::schedule_analyst(int64_t unit_id) {
@@ -67,6 +128,13 @@ bool Distributor::run_one(std::unique_lock<std::mutex>& lock) {
         }
         lock.lock();
         analysis_pending_.erase(unit_id);
+    } else if (gc_pending_ && compose_queue_.empty()) {
+        gc_pending_ = false;
+        ++running_jobs_;
+        lock.unlock();
+        auto c = collect_garbage();
+        if (!c.ok()) spdlog::error("pool garbage collection: {}", c.error().message);
+        lock.lock();
     } else if (!compose_queue_.empty()) {
         std::string id = compose_queue_.front();
         compose_queue_.pop_front();
@@ -96,8 +164,9 @@ void Distributor::run_pending() {
 void Distributor::run_background() {
     std::unique_lock<std::mutex> lock(jobs_mutex_);
     for (;;) {
-        jobs_cv_.wait(
-            lock, [&] { return stopping_ || !compose_queue_.empty() || !analysis_queue_.empty(); });
+        jobs_cv_.wait(lock, [&] {
+            return stopping_ || !compose_queue_.empty() || !analysis_queue_.empty() || gc_pending_;
+        });
         if (stopping_) return;
         run_one(lock);
     }
@@ -112,8 +181,8 @@ void Distributor::stop() {
 void Distributor::wait_idle() {
     std::unique_lock<std::mutex> lock(jobs_mutex_);
     jobs_cv_.wait(lock, [&] {
-        return stopping_ ||
-               (compose_queue_.empty() && analysis_queue_.empty() && running_jobs_ == 0);
+        return stopping_ || (compose_queue_.empty() && analysis_queue_.empty() && !gc_pending_ &&
+                             running_jobs_ == 0);
     });
 }
 
@@ -172,6 +241,26 @@ Status Distributor::compose_project(const std::string& id) {
     if (!s.ok()) return s.error();
     auto units = context_.store.list_units(id);
     if (!units.ok()) return units.error();
+    // Tiles whose blobs are lost (corrupt on disk, or gone) are rendered again: the project goes
+    // back to rendering rather than failing.
+    std::vector<int64_t> lost;
+    for (const UnitRecord& u : *units) {
+        if (u.kind == UnitKind::kAnalysis) continue;
+        auto bytes = context_.pool.get(u.result_hash);
+        if (bytes.ok()) continue;
+        if (bytes.error().code != ErrorCode::kInternal &&
+            bytes.error().code != ErrorCode::kNotFound)
+            return bytes.error().with_context(fmt::format("unit {}", u.id));
+        spdlog::error("project {}: the result of unit {} is lost ({}); it is rendered again", id,
+                      u.id, bytes.error().message);
+        lost.push_back(u.id);
+    }
+    if (!lost.empty()) {
+        auto n = context_.store.requeue_units(id, lost, now());
+        if (!n.ok()) return n.error();
+        on_units_changed();
+        return {};
+    }
     for (int frame = s->frame_first; frame <= s->frame_last; ++frame) {
         std::vector<Image> images;
         std::vector<ComposeTile> tiles;

@@ -147,6 +147,8 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
                               "(--max-queued-units-per-client)",
                               units, adding, settings_.max_queued_units_per_client);
     }
+    // From here until the project is stored the garbage collector leaves its blobs alone.
+    std::shared_lock<std::shared_mutex> taking_blobs(blobs_mutex_);
     // The files' sizes, from the pool, before anything is written: one blob listed under many
     // names counts once per name.
     uint64_t scene_bytes = 0;
@@ -168,18 +170,22 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
     auto mh = context_.pool.put(to_json(request.scene).dump());
     if (!mh.ok()) return mh.error();
     fs::path dir = context_.scenes_dir / *mh;
+    std::map<std::string, fs::path> copied;  // blob -> its first copy here
     for (const auto& [path, hash] : request.scene.files) {
         fs::path target = dir / path;
         std::error_code ec;
         if (fs::exists(target, ec)) continue;
         fs::create_directories(target.parent_path(), ec);
-        // A hard link to the pool's blob writes nothing (its hash was checked when it came);
-        // where links are not possible, a checked copy.
-        fs::create_hard_link(context_.pool.path_of(hash), target, ec);
-        if (!ec) continue;
+        // One copy of each blob, a second one beside the pool's (Distributor::scene_blob restores
+        // a corrupt blob from it); a blob under several names is linked to its first copy.
+        if (auto it = copied.find(hash); it != copied.end()) {
+            fs::create_hard_link(it->second, target, ec);
+            if (!ec) continue;
+        }
         auto data = context_.pool.get(hash);
         if (!data.ok()) return data.error();
         YAFRID_TRY(write_binary_file(target, data->data(), data->size()));
+        copied.emplace(hash, target);
     }
     auto scene = load_scene(dir / request.scene.entry);
     if (!scene.ok()) {
@@ -291,6 +297,7 @@ Status Distributor::remove(const std::string& id) {
     auto d = context_.store.delete_project(id);
     if (!d.ok()) return d.error();
     on_units_changed();
+    schedule_gc();  // its files and results, unless another project shares them
     return {};
 }
 

@@ -461,7 +461,7 @@ TEST_F(GridServerTest, PerClientLimitsAndTheRegistrationRateAreEnforcedNamingThe
     register_provider("m4");
 }
 
-TEST_F(GridServerTest, OneBlobUnderManyNamesCountsOncePerNameAndIsLinkedNotCopied) {
+TEST_F(GridServerTest, OneBlobUnderManyNamesCountsOncePerNameAndIsCopiedOnce) {
     configure_ = [](ServerOptions& o) { o.distributor.max_scene_bytes = 64 * 1024; };
     start();
     std::string obj = kTriangleObj;
@@ -477,15 +477,128 @@ TEST_F(GridServerTest, OneBlobUnderManyNamesCountsOncePerNameAndIsLinkedNotCopie
     EXPECT_NE(r.body.find("--max-scene-bytes"), std::string::npos) << r.body;
     EXPECT_FALSE(fs::exists(dir_.path / "data" / "scenes") &&
                  !fs::is_empty(dir_.path / "data" / "scenes"));
-    // Under the limit the scene's files are links to the pool's blob: nothing is copied.
+    // Under the limit the scene holds one copy of the blob (beside the pool's, to restore it
+    // from), linked under both names.
     files = {{"tri.obj", h}, {"again.obj", h}};
     body["scene"]["files"] = files;
     r = call("POST", "/api/v1/projects", body.dump());
     ASSERT_EQ(r.status, 201) << r.body;
     size_t linked = 0;
     for (const auto& e : fs::recursive_directory_iterator(dir_.path / "data" / "scenes"))
-        if (e.is_regular_file() && fs::hard_link_count(e.path()) >= 3) ++linked;
-    EXPECT_EQ(linked, 2u);  // the blob, tri.obj and again.obj: one file
+        if (e.is_regular_file() && fs::hard_link_count(e.path()) == 2) ++linked;
+    EXPECT_EQ(linked, 2u);  // tri.obj and again.obj: one file
+    EXPECT_EQ(fs::hard_link_count(dir_.path / "data" / "pool" / h.substr(0, 2) / h.substr(2)), 1u);
+}
+
+// Pool Recovery and Collection Tests
+fs::path pool_file(const fs::path& data, const std::string& hash) {
+    return data / "pool" / hash.substr(0, 2) / hash.substr(2);
+}
+
+void overwrite(const fs::path& file, const std::string& bytes) {
+    fs::permissions(file, fs::perms::owner_write, fs::perm_options::add);
+    std::ofstream(file, std::ios::binary | std::ios::trunc) << bytes;
+}
+
+TEST_F(GridServerTest, ACorruptSceneBlobIsRestoredFromTheUnpackedSceneOrFailsItsProject) {
+    json p = submit({{"width", 8}, {"height", 8}, {"workunit", 0}});
+    std::string h = sha256_hex(std::string(kTriangleObj));
+    auto prov = register_provider("a");
+    auto w = as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
+    ASSERT_EQ(w.status, 200) << w.body;
+    fs::path data = dir_.path / "data";
+    overwrite(pool_file(data, h), "v 9 9 9\n");  // a bit flip on the disk, say
+    auto blob = as_provider(prov, "GET", "/api/v1/blobs/" + h, "");
+    EXPECT_EQ(blob.status, 200) << blob.body;
+    EXPECT_EQ(blob.body, kTriangleObj);
+    EXPECT_EQ(sha256_file_hex(pool_file(data, h).string()), h);  // restored in the pool
+    EXPECT_FALSE(fs::is_empty(data / "pool" / "corrupt"));       // the bad copy kept aside
+
+    // Both copies bad: the project fails saying so, and the provider is not blamed.
+    overwrite(pool_file(data, h), "v 9 9 9\n");
+    for (const auto& e : fs::recursive_directory_iterator(data / "scenes"))
+        if (e.is_regular_file() && e.path().filename() == "tri.obj") overwrite(e.path(), "x");
+    auto lost = as_provider(prov, "GET", "/api/v1/blobs/" + h, "");
+    EXPECT_EQ(lost.status, 500) << lost.body;
+    EXPECT_EQ(lost.body.find(data.string()), std::string::npos) << "no server paths to clients";
+    json failed = project(p["id"]);
+    EXPECT_EQ(failed["state"], "failed");
+    EXPECT_NE(failed["error"].get<std::string>().find("scene file 'tri.obj'"), std::string::npos)
+        << failed;
+    auto providers = json::parse(call("GET", "/api/v1/providers").body)["providers"];
+    EXPECT_EQ(providers[0]["blocked"], false) << providers;
+}
+
+TEST_F(GridServerTest, ATileCorruptOnDiskBeforeCompositionIsRenderedAgain) {
+    json p = submit({{"width", 16}, {"height", 8}, {"workunit", 8}});
+    auto prov = register_provider("a");
+    auto next = [&] {
+        auto w =
+            as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
+        EXPECT_EQ(w.status, 200) << w.body;
+        return json::parse(w.body);
+    };
+    json first = next();
+    ASSERT_EQ(upload_tile(prov, first).status, 200);
+    // The tile upload_tile sent, as the pool keeps it.
+    Region r = *region_from_json(first["region"], "region");
+    Image tile(r.width(), r.height());
+    for (Rgb& c : tile.pixels()) c = Rgb(float(first["unit_id"].get<int>()));
+    std::string tile_hash = sha256_hex(encode_tile(tile));
+    ASSERT_TRUE(fs::exists(pool_file(dir_.path / "data", tile_hash)));
+    overwrite(pool_file(dir_.path / "data", tile_hash), "garbage");
+    ASSERT_EQ(upload_tile(prov, next()).status, 200);
+    distributor().wait_idle();  // the composition finds the lost tile
+    json again = project(p["id"]);
+    EXPECT_EQ(again["state"], "rendering") << again;
+    EXPECT_EQ(again["units_done"], 1);
+    json redo = next();
+    EXPECT_EQ(redo["unit_id"], first["unit_id"]);
+    ASSERT_EQ(upload_tile(prov, redo).status, 200);
+    distributor().wait_idle();
+    EXPECT_EQ(project(p["id"])["state"], "done");
+}
+
+TEST_F(GridServerTest, ADeletedProjectsBlobsAndSceneGoUnlessAnotherProjectUsesThem) {
+    configure_ = [](ServerOptions& o) { o.distributor.blob_grace_ms = 0; };
+    start();
+    fs::path data = dir_.path / "data";
+    std::string shared = upload(kTriangleObj);
+    std::string own = upload("# only the first project's\n");
+    std::string orphan = upload("# uploaded, never used\n");
+    json body = {
+        {"scene", {{"entry", "tri.obj"}, {"files", {{"tri.obj", shared}, {"notes.txt", own}}}}},
+        {"settings", {{"width", 8}, {"height", 8}}}};
+    auto a = call("POST", "/api/v1/projects", body.dump());
+    ASSERT_EQ(a.status, 201) << a.body;
+    json b = submit({{"width", 8}, {"height", 8}});  // tri.obj alone
+    auto scenes = [&] {
+        size_t n = 0;
+        for (const auto& e : fs::directory_iterator(data / "scenes")) n += e.is_directory();
+        return n;
+    };
+    EXPECT_EQ(scenes(), 2u);
+    std::string a_id = json::parse(a.body)["id"];
+    EXPECT_EQ(call("DELETE", "/api/v1/projects/" + a_id).status, 200);
+    distributor().wait_idle();                         // the collection the deletion queued
+    EXPECT_TRUE(fs::exists(pool_file(data, shared)));  // the second project uses it
+    EXPECT_FALSE(fs::exists(pool_file(data, own)));
+    EXPECT_FALSE(fs::exists(pool_file(data, orphan)));
+    EXPECT_EQ(scenes(), 1u);
+    // The remaining project still renders.
+    auto prov = register_provider("a");
+    auto w = as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
+    ASSERT_EQ(w.status, 200) << w.body;
+    EXPECT_EQ(as_provider(prov, "GET", "/api/v1/blobs/" + shared, "").status, 200);
+    EXPECT_EQ(json::parse(w.body)["project_id"], b["id"]);
+}
+
+TEST_F(GridServerTest, BlobsYoungerThanTheGraceAreKept) {
+    std::string orphan = upload("# uploaded a moment ago\n");
+    auto c = distributor().collect_garbage();
+    ASSERT_TRUE(c.ok()) << c.error().message;
+    EXPECT_EQ(c->blobs, 0);
+    EXPECT_TRUE(fs::exists(pool_file(dir_.path / "data", orphan)));
 }
 
 TEST_F(GridServerTest, SignInsAreCountedPerAddressAcrossConnections) {

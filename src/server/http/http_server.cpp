@@ -672,8 +672,11 @@ HttpResponse HttpResponse::from_error(const Error& e) {
             break;
         case ErrorCode::kIo:
         case ErrorCode::kInternal:
-            status = 500;
-            break;
+            // The server's own trouble (its disk, its database): the details, which name paths
+            // and SQL, go to its log, not to the caller.
+            spdlog::error("http: answered 500: {}", e.message);
+            return error(500, error_code_name(e.code),
+                         "the server failed on this request (its log says why)");
     }
     return error(status, error_code_name(e.code), e.message);
 }

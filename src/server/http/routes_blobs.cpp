@@ -17,16 +17,8 @@ void add_blob_routes(RouteTable& table, Pool& pool, Distributor& d) {
         if (!h.ok()) return call.respond(HttpResponse::from_error(h.error()));
         call.respond(ok_json({{"hash", *h}, {"size", call.request.body.size()}}, 201));
     });
-    table.add("GET", "/api/v1/blobs/{hash}", Access::kProviderInHeader, [&pool, &d](Call& call) {
-        const std::string& hash = call.request.params["hash"];
-        auto allowed = d.may_download(call.provider.id, hash);
-        if (!allowed.ok()) return call.respond(HttpResponse::from_error(allowed.error()));
-        if (!*allowed)
-            return call.respond(HttpResponse::error(
-                404, "not_found",
-                fmt::format("blob {}: not a file of the scene of a unit this provider holds",
-                            hash)));
-        auto data = pool.get(hash);
+    table.add("GET", "/api/v1/blobs/{hash}", Access::kProviderInHeader, [&d](Call& call) {
+        auto data = d.scene_blob(call.provider.id, call.request.params["hash"]);
         if (!data.ok()) return call.respond(HttpResponse::from_error(data.error()));
         HttpResponse r;
         r.content_type = "application/octet-stream";
@@ -44,7 +36,12 @@ void add_blob_routes(RouteTable& table, Pool& pool, Distributor& d) {
             if (!h.is_string())
                 return call.respond(
                     HttpResponse::error(400, "invalid_argument", "hashes: expected strings"));
-            if (!pool.contains(h.get<std::string>())) missing.push_back(h);
+            // A blob the client will count on is touched: the garbage collector's grace starts
+            // again, so it is still there when the project comes.
+            if (!pool.contains(h.get<std::string>()))
+                missing.push_back(h);
+            else
+                pool.touch(h.get<std::string>());
         }
         call.respond(ok_json({{"missing", missing}}));
     });

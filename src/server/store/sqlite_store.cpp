@@ -506,6 +506,9 @@ class SqliteStore final : public Store {
     Result<std::vector<std::string>> settle_waiting_units(int64_t before_ms) override;
     Result<std::pair<int64_t, int64_t>> validation_counts() override;
     Result<std::pair<int64_t, int64_t>> open_work_of(const std::string& owner_id) override;
+    Result<int> requeue_units(const std::string& project_id, const std::vector<int64_t>& unit_ids,
+                              int64_t now_ms) override;
+    Result<BlobReferences> blob_references() override;
     Result<FailOutcome> fail_unit(int64_t unit_id, const std::string& provider_id,
                                   const std::string& lease, const std::string& error,
                                   const FailurePolicy& policy, int64_t now_ms) override;
@@ -1370,6 +1373,48 @@ Result<std::pair<int64_t, int64_t>> SqliteStore::validation_counts() {
                              out.first = column_int64(s, 0);
                              out.second = column_int64(s, 1);
                          }));
+        return out;
+    });
+}
+
+Result<int> SqliteStore::requeue_units(const std::string& project_id,
+                                       const std::vector<int64_t>& unit_ids, int64_t now_ms) {
+    constexpr std::string_view op = "requeue_units";
+    return transaction(op, [&]() -> Result<int> {
+        int n = 0;
+        for (int64_t id : unit_ids) {
+            YAFRID_TRY(exec(op, "DELETE FROM unit_results WHERE unit_id = ?", id));
+            Result<int> changed =
+                exec(op,
+                     "UPDATE work_units SET state = 'queued', lease = '', deadline_ms = 0, "
+                     "result_hash = '', finished_ms = 0, scheduling = 'queue' "
+                     "WHERE id = ? AND project_id = ?",
+                     id, project_id);
+            if (!changed.ok()) return changed.error();
+            n += *changed;
+        }
+        if (n > 0) {
+            YAFRID_TRY(exec(op,
+                            "UPDATE projects SET state = 'rendering', finished_ms = 0, "
+                            "updated_ms = ? WHERE id = ? AND state IN ('composing', 'done')",
+                            now_ms, project_id));
+        }
+        return n;
+    });
+}
+
+Result<BlobReferences> SqliteStore::blob_references() {
+    constexpr std::string_view op = "blob_references";
+    return locked(op, [&]() -> Result<BlobReferences> {
+        BlobReferences out;
+        YAFRID_TRY(query(op, "SELECT DISTINCT manifest_hash FROM projects",
+                         [&](sqlite3_stmt* s) { out.manifests.push_back(column_text(s, 0)); }));
+        YAFRID_TRY(query(op,
+                         "SELECT result_hash FROM work_units WHERE result_hash <> '' "
+                         "UNION SELECT result_hash FROM unit_results "
+                         "UNION SELECT exr_hash FROM frame_results "
+                         "UNION SELECT png_hash FROM frame_results",
+                         [&](sqlite3_stmt* s) { out.results.push_back(column_text(s, 0)); }));
         return out;
     });
 }

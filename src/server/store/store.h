@@ -134,6 +134,11 @@ struct TokenRecord {
     int64_t created_ms = 0, expires_ms = 0;
 };
 
+struct BlobReferences {
+    std::vector<std::string> manifests;  // projects' scene manifests
+    std::vector<std::string> results;    // tiles, analysis maps, composed frames
+};
+
 struct FrameResult {
     int frame = 0;
     std::string exr_hash, png_hash;
@@ -260,6 +265,13 @@ class Store {
     virtual Result<std::vector<std::string>> settle_waiting_units(int64_t before_ms) = 0;
     // Validation figures: results compared, and disagreements found.
     virtual Result<std::pair<int64_t, int64_t>> validation_counts() = 0;
+    // Units whose results were lost (a blob corrupt on disk) go back to the queue with their
+    // results forgotten, and their project (composing or done) back to rendering. How many.
+    virtual Result<int> requeue_units(const std::string& project_id,
+                                      const std::vector<int64_t>& unit_ids, int64_t now_ms) = 0;
+    // Every pool blob the store refers to: projects' manifests, and results (of units, of
+    // validation copies, of frames). The files a manifest lists are the caller's to add.
+    virtual Result<BlobReferences> blob_references() = 0;
     // A user's open projects (queued, rendering or composing) and their work units not yet done
     // (queued or leased): what the per-client limits count.
     virtual Result<std::pair<int64_t, int64_t>> open_work_of(const std::string& owner_id) = 0;
