@@ -34,8 +34,16 @@ elseif(YAFRID_SANITIZE STREQUAL "thread")
     # Boost.Asio orders handler memory with std::atomic_thread_fence, which TSan does not model;
     # without the fences the io_context's queue is ordered by its mutex, which TSan sees.
     add_compile_definitions(BOOST_ASIO_DISABLE_FENCED_BLOCK)
+elseif(YAFRID_SANITIZE STREQUAL "fuzzer")
+    # libFuzzer targets (tests/fuzz, scripts/fuzz.sh): clang, with ASan and UBSan.
+    if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+        message(FATAL_ERROR "YAFRID_SANITIZE=fuzzer needs clang (CXX=clang++)")
+    endif()
+    add_compile_options(-fsanitize=fuzzer-no-link,address,undefined
+                        -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+    add_link_options(-fsanitize=address,undefined)
 elseif(NOT YAFRID_SANITIZE STREQUAL "")
-    message(FATAL_ERROR "YAFRID_SANITIZE must be address, thread or empty")
+    message(FATAL_ERROR "YAFRID_SANITIZE must be address, thread, fuzzer or empty")
 endif()
 
 find_package(Threads REQUIRED)
@@ -105,6 +113,27 @@ add_custom_command(
     DEPENDS yafrid-make-examples
     COMMENT "Generating example scenes")
 add_custom_target(examples ALL DEPENDS ${YAFRID_EXAMPLES_DIR}/cornell-box/cornell-box.gltf)
+
+# The libFuzzer targets, in a fuzzer build only (scripts/fuzz.sh builds and runs them).
+if(YAFRID_SANITIZE STREQUAL "fuzzer")
+    set(_fuzz ${CMAKE_CURRENT_SOURCE_DIR}/tests/fuzz)
+    foreach(format gltf obj ply)
+        add_executable(fuzz_${format} ${_fuzz}/fuzz_scene.cpp)
+        target_compile_definitions(fuzz_${format} PRIVATE FUZZ_FORMAT=${format})
+        target_link_libraries(fuzz_${format} PRIVATE yafrid_scene)
+    endforeach()
+    add_executable(fuzz_texture ${_fuzz}/fuzz_texture.cpp)
+    target_link_libraries(fuzz_texture PRIVATE yafrid_scene yafrid_grid)
+    add_executable(fuzz_http ${_fuzz}/fuzz_http.cpp)
+    target_link_libraries(fuzz_http PRIVATE yafrid_server Boost::headers)
+    add_executable(fuzz_requests ${_fuzz}/fuzz_requests.cpp)
+    target_link_libraries(fuzz_requests PRIVATE yafrid_server)
+    set(YAFRID_FUZZ_TARGETS fuzz_gltf fuzz_obj fuzz_ply fuzz_texture fuzz_http fuzz_requests)
+    foreach(t ${YAFRID_FUZZ_TARGETS})
+        target_link_options(${t} PRIVATE -fsanitize=fuzzer)
+    endforeach()
+    add_custom_target(fuzz_targets DEPENDS ${YAFRID_FUZZ_TARGETS})
+endif()
 
 option(YAFRID_BUILD_TESTS "Build the tests" ON)
 if(YAFRID_BUILD_TESTS)

@@ -4,6 +4,7 @@ set -euo pipefail
 
 PACKAGES=(
     build-essential cmake ninja-build pkg-config git clang-format curl python3 shellcheck
+    clang libclang-rt-14-dev
     libembree-dev libtbb-dev
     libtinygltf-dev nlohmann-json3-dev libstb-dev
     libopenexr-dev libpng-dev

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Runs every test: builds (installing what is needed), then CTest, the format and shellcheck
 # checks; then the unit and end-to-end tests again in an AddressSanitizer + UndefinedBehavior-
-# Sanitizer build (build-asan/) and a ThreadSanitizer build (build-tsan/).
+# Sanitizer build (build-asan/) and a ThreadSanitizer build (build-tsan/), and a short libFuzzer
+# run of the importers, decoders and request parsing (scripts/fuzz.sh, build-fuzz/).
 # YAFRID_SANITIZERS=0 skips the sanitizer builds (a quick local run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -32,3 +33,6 @@ no_reports "AddressSanitizer + UndefinedBehaviorSanitizer"
 BUILD_DIR=build-tsan YAFRID_SANITIZE=thread ./scripts/build.sh
 ctest --test-dir build-tsan --output-on-failure --parallel "$(nproc)" --timeout 900
 no_reports ThreadSanitizer
+# libFuzzer: the inputs that once crashed, then 10 s of fuzzing of each importer and decoder.
+unset ASAN_OPTIONS UBSAN_OPTIONS
+./scripts/fuzz.sh 10

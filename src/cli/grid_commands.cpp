@@ -96,6 +96,8 @@ void add_grid_commands(CLI::App& app) {
         cmd->add_option("--max-scene-bytes", d.max_scene_bytes,
                         "Refuse scenes whose files together are larger")
             ->check(CLI::Range(uint64_t(1024), uint64_t(1) << 50));
+        cmd->add_option("--min-provider-version", d.min_provider_version,
+                        "Refuse provider machines of an older yafrid (e.g. 0.2.0)");
         cmd->add_option("--registrations-per-hour", d.registrations_per_hour,
                         "New provider machines an hour per account and per address (0: any)")
             ->check(CLI::Range(0, 1 << 30));
@@ -272,7 +274,7 @@ void add_grid_commands(CLI::App& app) {
                 bool tty_line = *watch && isatty(STDOUT_FILENO);
                 if (state == "failed") {
                     if (tty_line) fmt::print("\n");
-                    fmt::print("error: {}\n", (*p)["error"].get<std::string>());
+                    fmt::print("error: {}\n", terminal_safe((*p)["error"].get<std::string>()));
                     tty_line = false;
                 }
                 // MAgArRO's prediction as soon as the Analyst has made it, and with its errors
@@ -340,7 +342,7 @@ void add_grid_commands(CLI::App& app) {
                            p["id"].get<std::string>(), p["state"].get<std::string>(),
                            p["units_done"].get<int>(), p["units_total"].get<int>(),
                            p["cpu_seconds"].get<double>(), p["wall_seconds"].get<double>(),
-                           p["name"].get<std::string>());
+                           terminal_safe(p["name"].get<std::string>()));
             }
             set_exit_code(0);
         });
@@ -367,7 +369,8 @@ void add_grid_commands(CLI::App& app) {
                            p["threads"].get<int>(), p["speed"].get<double>(),
                            p["units_done"].get<int64_t>(), p["units_failed"].get<int64_t>(),
                            p["cpu_seconds"].get<double>(), p["trust"]["agreed"].get<int64_t>(),
-                           p["trust"]["disagreed"].get<int64_t>(), p["name"].get<std::string>());
+                           p["trust"]["disagreed"].get<int64_t>(),
+                           terminal_safe(p["name"].get<std::string>()));
             }
             set_exit_code(0);
         });
@@ -444,9 +447,10 @@ void add_grid_commands(CLI::App& app) {
             if (*action == "list") {
                 for (const json& g : (*j)["groups"]) {
                     fmt::print("{}  {}\n", g["id"].get<std::string>(),
-                               g["name"].get<std::string>());
+                               terminal_safe(g["name"].get<std::string>()));
                     for (const json& m : g["members"])
-                        fmt::print("    {:<24} {:<14} {}\n", m["name"].get<std::string>(),
+                        fmt::print("    {:<24} {:<14} {}\n",
+                                   terminal_safe(m["name"].get<std::string>()),
                                    m["role"].get<std::string>(), m["state"].get<std::string>());
                 }
             } else if (*action == "create") {

@@ -23,6 +23,7 @@
 #include "scene/scene.h"
 #include "server/grid_server.h"
 #include "util/files.h"
+#include "util/parse.h"
 #include "util/progress.h"
 
 namespace yafrid::cli {
@@ -275,8 +276,9 @@ int run_local_grid(const RenderOptions& o) {
         if (state == "done") break;
         if (state == "failed" || state == "cancelled") {
             bar.finish();
-            return fail(Error(ErrorCode::kInternal, fmt::format("project {} {}: {}", id, state,
-                                                                p["error"].get<std::string>())));
+            return fail(Error(ErrorCode::kInternal,
+                              fmt::format("project {} {}: {}", id, state,
+                                          terminal_safe(p["error"].get<std::string>()))));
         }
         if (stop_flag()) {
             bar.finish();

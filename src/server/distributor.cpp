@@ -39,7 +39,8 @@ struct Distributor::Waiter {
 Distributor::Distributor(DistributorContext context, DistributorSettings settings)
     : context_(std::move(context)),
       settings_(settings),
-      identifier_(context_.store, context_.clock, context_.token, settings.registrations_per_hour),
+      identifier_(context_.store, context_.clock, context_.token, settings.registrations_per_hour,
+                  settings.min_provider_version),
       statistics_(context_.store, context_.clock, int64_t(settings.online_seconds) * 1000),
       scheduler_(context_.store, scheduler_options(settings)) {}
 

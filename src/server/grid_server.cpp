@@ -99,6 +99,10 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
                           "passwords and tokens in the clear; give --tls-cert and --tls-key, or "
                           "--insecure (behind a TLS proxy, or on a trusted network)",
                           options.host);
+    const std::string& min = options.distributor.min_provider_version;
+    if (!min.empty() && !compare_versions(min, min))
+        return make_error(ErrorCode::kInvalidArgument,
+                          "--min-provider-version '{}': expected a version such as 0.2.0", min);
     std::unique_ptr<GridServer> s(new GridServer());
     s->impl_ = std::make_unique<Impl>(options);
     Impl& m = *s->impl_;

@@ -3,6 +3,9 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
+#include <vector>
+
 #include "util/hash.h"
 
 namespace yafrid {
@@ -17,6 +20,21 @@ Result<Credentials> Identifier::register_provider(const ProviderRegistration& re
                           "too many provider registrations ({} an hour per account and per "
                           "address, the server's --registrations-per-hour); try again in {} s",
                           registrations_.max_events(), (*wait + 999) / 1000);
+    if (!min_version_.empty()) {
+        // The build reads "yafrid VERSION HASH".
+        std::string version;
+        if (registration.build.rfind("yafrid ", 0) == 0) {
+            version = registration.build.substr(7);
+            version = version.substr(0, version.find(' '));
+        }
+        auto order = compare_versions(version, min_version_);
+        if (!order || *order < 0)
+            return make_error(ErrorCode::kPermission,
+                              "build: this server takes providers of version {} or later, and this "
+                              "machine reports '{}': upgrade yafrid",
+                              min_version_,
+                              registration.build.empty() ? "no build" : registration.build);
+    }
     ProviderRecord p;
     p.id = "prov-" + token_(6);
     p.owner_id = owner_id;
@@ -56,6 +74,32 @@ Result<ProviderRecord> Identifier::authenticate(const std::string& provider_id,
                               provider_id);
     }
     return std::move(**p);
+}
+
+std::optional<int> compare_versions(const std::string& a, const std::string& b) {
+    auto parts = [](const std::string& v) -> std::optional<std::vector<int64_t>> {
+        std::vector<int64_t> out;
+        size_t at = 0;
+        if (v.empty()) return std::nullopt;
+        for (;;) {
+            size_t dot = v.find('.', at);
+            std::string part =
+                v.substr(at, dot == std::string::npos ? std::string::npos : dot - at);
+            if (part.empty() || part.size() > 9 ||
+                part.find_first_not_of("0123456789") != std::string::npos)
+                return std::nullopt;
+            out.push_back(std::stoll(part));
+            if (dot == std::string::npos) return out;
+            at = dot + 1;
+        }
+    };
+    auto pa = parts(a), pb = parts(b);
+    if (!pa || !pb) return std::nullopt;
+    size_t n = std::max(pa->size(), pb->size());
+    pa->resize(n, 0);
+    pb->resize(n, 0);
+    if (*pa < *pb) return -1;
+    return *pa > *pb ? 1 : 0;
 }
 
 }  // namespace yafrid

@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 
 #include "grid/wire.h"
@@ -21,12 +22,15 @@ class Identifier {
   public:
     // At most `registrations_per_hour` new machines an hour per account and per address (<= 0:
     // no limit).
+    // Machines whose build is older than `min_version` ("0.2.0"; empty: any) are refused.
     Identifier(Store& store, std::function<int64_t()> clock,
-               std::function<std::string(size_t)> token, int registrations_per_hour = 0)
+               std::function<std::string(size_t)> token, int registrations_per_hour = 0,
+               std::string min_version = "")
         : store_(store),
           clock_(std::move(clock)),
           token_(std::move(token)),
-          registrations_(registrations_per_hour, 3'600'000) {}
+          registrations_(registrations_per_hour, 3'600'000),
+          min_version_(std::move(min_version)) {}
 
     // A new machine of the user `owner_id` (a provider account or an administrator), calling
     // from `address` (empty for callers inside the server, as the simulator, which only the
@@ -43,6 +47,11 @@ class Identifier {
     std::function<int64_t()> clock_;
     std::function<std::string(size_t)> token_;
     RateLimiter registrations_;
+    std::string min_version_;
 };
+
+// Compares dotted versions ("0.10.1" > "0.9"); missing parts are 0. Nullopt if either is not
+// made of dot-separated numbers.
+std::optional<int> compare_versions(const std::string& a, const std::string& b);
 
 }  // namespace yafrid

@@ -21,4 +21,9 @@ Result<double> parse_number(std::string_view text, const std::string& field, dou
 // measured before it is parsed. Malformed text gives a number too; the parser then refuses it.
 int json_nesting_depth(std::string_view text);
 
+// Text from others (a provider's error message, a project's name) made safe to print on a
+// terminal: control characters (C0, DEL, and C1 as UTF-8), which could move the cursor or retitle
+// the window, become \xNN; everything else, UTF-8 included, is kept.
+std::string terminal_safe(std::string_view text);
+
 }  // namespace yafrid

@@ -231,6 +231,26 @@ TEST_F(AccountsTest, ADisabledOwnersMachinesAreRefused) {
     EXPECT_NE(refused.error().message.find("disabled"), std::string::npos);
 }
 
+TEST_F(AccountsTest, MachinesOfAnOlderBuildThanTheServersMinimumAreRefused) {
+    UserRecord pat = user("pat", Role::kProvider);
+    int n = 0;
+    Identifier identifier(
+        *store_, [this] { return now_; }, [&n](size_t) { return fmt::format("tok{}", ++n); }, 0,
+        "0.2.0");
+    auto old = identifier.register_provider(
+        ProviderRegistration{"m", 1, 1.0, false, "yafrid 0.1.9 0123456789abcdef"}, pat.id);
+    ASSERT_FALSE(old.ok());
+    EXPECT_EQ(old.error().code, ErrorCode::kPermission);
+    EXPECT_NE(old.error().message.find("version 0.2.0 or later"), std::string::npos);
+    EXPECT_FALSE(identifier.register_provider(ProviderRegistration{"m", 1, 1.0, false, ""}, pat.id)
+                     .ok());  // no build: no version to trust
+    EXPECT_TRUE(
+        identifier
+            .register_provider(
+                ProviderRegistration{"m", 1, 1.0, false, "yafrid 0.10.0 0123456789abcdef"}, pat.id)
+            .ok());
+}
+
 TEST(RateLimiterTest, CountsPerKeyInASlidingWindowAndRefusesAllOrNothing) {
     RateLimiter limiter(2, 1000);
     EXPECT_FALSE(limiter.note({"a", "b"}, 0));
@@ -244,6 +264,15 @@ TEST(RateLimiterTest, CountsPerKeyInASlidingWindowAndRefusesAllOrNothing) {
     EXPECT_TRUE(limiter.note({"c"}, 502));    // "c" had two: the refused call counted nothing
     EXPECT_FALSE(limiter.note({"a"}, 1000));  // the event at 0 has left the window
     EXPECT_FALSE(RateLimiter(0, 1000).note({"a"}, 0));  // no limit
+}
+
+TEST(VersionTest, DottedVersionsCompareByNumber) {
+    EXPECT_EQ(compare_versions("0.10.1", "0.9"), 1);
+    EXPECT_EQ(compare_versions("0.2", "0.2.0"), 0);
+    EXPECT_EQ(compare_versions("1.0.0", "1.0.1"), -1);
+    EXPECT_FALSE(compare_versions("", "0.1"));
+    EXPECT_FALSE(compare_versions("0.1-rc1", "0.1"));
+    EXPECT_FALSE(compare_versions("0..1", "0.1"));
 }
 
 }  // namespace

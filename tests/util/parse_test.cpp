@@ -52,4 +52,15 @@ TEST(ParseTest, JsonNestingDepthCountsBracketsOutsideStrings) {
     EXPECT_EQ(json_nesting_depth("]]][[]"), 2);  // stray closers do not go below zero
 }
 
+// A provider's error text reaches a client's terminal: no escape sequence may pass.
+TEST(TerminalSafeTest, ControlCharactersAreShownNotObeyed) {
+    EXPECT_EQ(terminal_safe("plain text, ünïcode ✓"), "plain text, ünïcode ✓");
+    EXPECT_EQ(terminal_safe("\x1b[2J\x1b]0;owned\x07"), "\\x1b[2J\\x1b]0;owned\\x07");
+    EXPECT_EQ(terminal_safe("a\nb\rc\td\x7f"), "a\\x0ab\\x0dc\\x09d\\x7f");
+    EXPECT_EQ(terminal_safe("\xc2\x9b"
+                            "31m"),
+              "\\x9b31m");  // C1 CSI in UTF-8
+    EXPECT_EQ(terminal_safe(std::string("nul\0end", 7)), "nul\\x00end");
+}
+
 }  // namespace yafrid

@@ -175,22 +175,6 @@ struct Shared {
     }
 };
 
-// Splits a request target into its decoded path, segments and query; false on a bad escape.
-bool decode_target(std::string_view target, std::string& path, std::vector<std::string>& segments,
-                   std::map<std::string, std::string>& query) {
-    size_t question = target.find('?');
-    std::string_view raw_path = target.substr(0, question);
-    std::string_view raw_query =
-        question == std::string_view::npos ? std::string_view() : target.substr(question + 1);
-    bool decoded = percent_decode(raw_path, false, path) && parse_query(raw_query, query);
-    for (std::string_view raw : split_path(raw_path)) {
-        std::string segment;
-        decoded = decoded && percent_decode(raw, false, segment);
-        segments.push_back(std::move(segment));
-    }
-    return decoded;
-}
-
 using TlsStream = beast::ssl_stream<beast::tcp_stream>;
 
 // One connection over a plain TCP stream or a TLS stream. Every member is touched only on the
@@ -368,7 +352,7 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
         std::map<std::string, std::string> query;
         std::vector<std::string> allowed;
         std::shared_ptr<const Route> route;
-        if (decode_target(view(header.target()), path, segments, query)) {
+        if (decode_request_target(view(header.target()), path, segments, query)) {
             route = shared_->find_route(std::string(header.method_string()), segments, allowed);
         }
         BodyLimit limit =
@@ -445,7 +429,8 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
         request_.body = std::move(message.body());
 
         std::vector<std::string> segments;
-        if (!decode_target(view(message.target()), request_.path, segments, request_.query)) {
+        if (!decode_request_target(view(message.target()), request_.path, segments,
+                                   request_.query)) {
             return respond_now(HttpResponse::error(
                 400, "bad_request",
                 fmt::format("malformed percent-encoding in '{}'", request_.target)));
@@ -630,6 +615,23 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
 };
 
 }  // namespace
+
+// HTTP Request Targets
+bool decode_request_target(std::string_view target, std::string& path,
+                           std::vector<std::string>& segments,
+                           std::map<std::string, std::string>& query) {
+    size_t question = target.find('?');
+    std::string_view raw_path = target.substr(0, question);
+    std::string_view raw_query =
+        question == std::string_view::npos ? std::string_view() : target.substr(question + 1);
+    bool decoded = percent_decode(raw_path, false, path) && parse_query(raw_query, query);
+    for (std::string_view raw : split_path(raw_path)) {
+        std::string segment;
+        decoded = decoded && percent_decode(raw, false, segment);
+        segments.push_back(std::move(segment));
+    }
+    return decoded;
+}
 
 // HttpResponse Methods
 HttpResponse HttpResponse::json(int status, std::string body) {

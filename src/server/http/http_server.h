@@ -8,6 +8,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -35,6 +36,12 @@ struct HttpRequest {
         return it == headers.end() ? "" : it->second;
     }
 };
+
+// Splits a request target into its percent-decoded path, path segments and query parameters
+// ('+' is a space in the query); false on a malformed escape.
+bool decode_request_target(std::string_view target, std::string& path,
+                           std::vector<std::string>& segments,
+                           std::map<std::string, std::string>& query);
 
 struct HttpResponse {
     int status = 200;
