@@ -288,5 +288,38 @@ kill -9 "$pa" "$server_pid" 2>/dev/null
 wait "$pa" "$server_pid" 2>/dev/null
 client_tls=()
 
+# 9. Group isolation: a client's group has one provider account as a member. Its machine IN
+# renders the group's project alone (the image is the direct render's); OUT, a machine of a provider
+# account outside the group, gets none of its units and may download none of its files.
+start_server "$work/data9" 0 || exit 1
+data=$work/data9
+for u in ana:client pia:provider pat:provider; do
+    "$yafrid" admin create-user "${u%%:*}" --role "${u##*:}" --no-password --data "$data" > /dev/null
+    "$yafrid" admin create-token "${u%%:*}" --data "$data" -o "$work/${u%%:*}.token" > /dev/null
+done
+as() { local who=$1; shift; "$@" --server "$url" --token-file "$work/$who.token"; }
+group=$(as ana "$yafrid" group create studio)
+as ana "$yafrid" group invite "$group" pia > /dev/null
+as pia "$yafrid" group join "$group" > /dev/null
+start_provider IN --token-file "$work/pia.token"; pin=$provider_pid
+start_provider OUT --token-file "$work/pat.token"; pout=$provider_pid
+id=$(as ana "$yafrid" submit "$cornell" "${settings[@]}" --group "$group")
+check group_project_completes bash -c "for _ in \$(seq 1 1200); do '$yafrid' status '$id' --server '$url' | grep -q '^done ' && exit 0; sleep 0.1; done; exit 1"
+"$yafrid" fetch "$id" -o "$work/group.exr" --server "$url" > /dev/null
+check group_image_equals_direct "$yafrid" compare "$work/group.exr" "$work/direct.exr"
+in_id=$(api /api/v1/providers | tr '{' '\n' | grep '"name":"IN"' | sed -n 's/.*"id":"\(prov-[0-9a-f]*\)".*/\1/p')
+units=$(api "/api/v1/projects/$id/units" | grep -o '"provider_id":"[^"]*"' | sort | uniq -c)
+echo "group units by provider: $units"
+check only_the_group_member_rendered bash -c "test -n '$in_id' && test \"\$(echo '$units' | grep -c .)\" -eq 1 && echo '$units' | grep -q '$in_id'"
+# OUT's owner registers another machine and asks for the scene's file by its hash.
+machine=$(curl -s -X POST -H "Authorization: Bearer $(cat "$work/pat.token")" -d '{"name":"probe"}' "$url/api/v1/providers")
+probe_id=$(sed -n 's/.*"id":"\([^"]*\)".*/\1/p' <<<"$machine")
+probe_token=$(sed -n 's/.*"token":"\([^"]*\)".*/\1/p' <<<"$machine")
+scene_hash=$(sha256sum "$cornell" | cut -d' ' -f1)
+status=$(curl -s -o /dev/null -w '%{http_code}' -H "Authorization: Bearer $probe_token" -H "X-Provider-Id: $probe_id" "$url/api/v1/blobs/$scene_hash")
+check an_outsider_downloads_none_of_the_groups_files test "$status" = 404
+kill -9 "$pin" "$pout" "$server_pid" 2>/dev/null
+wait "$pin" "$pout" "$server_pid" 2>/dev/null
+
 echo "$passed passed, $failed failed"
 [ "$failed" -eq 0 ]
