@@ -48,6 +48,9 @@ struct SceneOptions {
     float time = 0;      // seconds: animations are evaluated here
     std::string camera;  // a camera's name; empty: the first camera, or a default view
     int threads = 0;     // for the BVH build
+    // Embree's highest instruction set. Pixels are the same on every machine only with one
+    // choice (docs/validation.md): tests alone change it, to show which others agree.
+    std::string embree_max_isa = "sse4.2";
 };
 
 // Owns the Embree device and BVH, world-space geometry, materials, textures and lights.

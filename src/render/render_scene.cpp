@@ -265,7 +265,7 @@ Result<std::unique_ptr<RenderScene>> RenderScene::build(const SceneDesc& desc,
 
     // Pin Embree's kernels: which triangle wins a tie or a grazing edge depends on the ISA (AVX2
     // builds differ from SSE/AVX ones), and pixels must not depend on the machine.
-    std::string config = "max_isa=sse4.2";
+    std::string config = "max_isa=" + options.embree_max_isa;
     if (options.threads > 0) config += fmt::format(",threads={}", options.threads);
     s->device_ = rtcNewDevice(config.c_str());
     if (!s->device_) {

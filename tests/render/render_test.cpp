@@ -381,6 +381,29 @@ TEST(RenderTest, TileRenderMatchesFullFrameBitwise) {
     }
 }
 
+// Embree runs at most its SSE4.2 kernels, so that a machine's CPU does not change its pixels. A
+// machine without SSE4.2 gets the SSE2 kernels: the same pixels, bit for bit.
+TEST(RenderTest, EmbreesSse2KernelsGiveTheSamePixelsAsItsSse42Ones) {
+    SceneDesc scene = make_mixed_scene();
+    RenderSettings s;
+    s.width = 64;
+    s.height = 48;
+    s.spp = 8;
+    s.max_depth = 8;
+    std::vector<Image> images;
+    for (const char* isa : {"sse4.2", "sse2"}) {
+        SceneOptions o;
+        o.embree_max_isa = isa;
+        auto r = Renderer::create(scene, o);
+        ASSERT_TRUE(r.ok()) << r.error().message;
+        auto img = (*r)->render(s);
+        ASSERT_TRUE(img.ok());
+        images.push_back(std::move(img.value()));
+    }
+    EXPECT_GT(images[0].mean().x, 0.01f);
+    expect_bitwise_equal(images[1], images[0]);
+}
+
 // The analysis output (the Analyst's raw importance map) records time and rays per pixel without
 // changing the image; its deterministic channels (rays, variance) are the same whichever region is
 // rendered.
