@@ -96,6 +96,10 @@ void add_grid_commands(CLI::App& app) {
         cmd->add_option("--max-scene-bytes", d.max_scene_bytes,
                         "Refuse scenes whose files together are larger")
             ->check(CLI::Range(uint64_t(1024), uint64_t(1) << 50));
+        cmd->add_option("--max-convicted-machines", d.max_convicted_machines,
+                        "An account with this many machines caught lying registers no more "
+                        "(0: no limit)")
+            ->check(CLI::Range(0, 1 << 20));
         cmd->add_option("--min-provider-version", d.min_provider_version,
                         "Refuse provider machines of an older yafrid (e.g. 0.2.0)");
         cmd->add_option("--registrations-per-hour", d.registrations_per_hour,

@@ -40,7 +40,7 @@ Distributor::Distributor(DistributorContext context, DistributorSettings setting
     : context_(std::move(context)),
       settings_(settings),
       identifier_(context_.store, context_.clock, context_.token, settings.registrations_per_hour,
-                  settings.min_provider_version),
+                  settings.min_provider_version, settings.max_convicted_machines),
       statistics_(context_.store, context_.clock, int64_t(settings.online_seconds) * 1000),
       scheduler_(context_.store, scheduler_options(settings)) {}
 

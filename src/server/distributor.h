@@ -55,6 +55,8 @@ struct DistributorSettings {
     int64_t gc_interval_ms = 3'600'000;
     // The files of one scene together (a blob listed under several names counts each time).
     uint64_t max_scene_bytes = uint64_t(4) << 30;
+    // An account with this many machines caught lying registers no more (0: no limit).
+    int max_convicted_machines = 3;
     // Providers of older builds are refused at registration (empty: any version).
     std::string min_provider_version;
     // New provider machines an hour, per account and per address (0: no limit).

@@ -35,6 +35,16 @@ Result<Credentials> Identifier::register_provider(const ProviderRegistration& re
                               min_version_,
                               registration.build.empty() ? "no build" : registration.build);
     }
+    if (max_convicted_ > 0 && !owner_id.empty()) {
+        auto convicted = store_.blocked_machines_of(owner_id);
+        if (!convicted.ok()) return convicted.error();
+        if (*convicted >= max_convicted_)
+            return make_error(ErrorCode::kPermission,
+                              "{} machines of this account were caught delivering wrong results "
+                              "(the server's limit, --max-convicted-machines, is {}): it may "
+                              "register no more",
+                              *convicted, max_convicted_);
+    }
     ProviderRecord p;
     p.id = "prov-" + token_(6);
     p.owner_id = owner_id;

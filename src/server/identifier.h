@@ -23,14 +23,16 @@ class Identifier {
     // At most `registrations_per_hour` new machines an hour per account and per address (<= 0:
     // no limit).
     // Machines whose build is older than `min_version` ("0.2.0"; empty: any) are refused.
+    // An account with `max_convicted` blocked machines registers no more (0: no limit).
     Identifier(Store& store, std::function<int64_t()> clock,
                std::function<std::string(size_t)> token, int registrations_per_hour = 0,
-               std::string min_version = "")
+               std::string min_version = "", int max_convicted = 0)
         : store_(store),
           clock_(std::move(clock)),
           token_(std::move(token)),
           registrations_(registrations_per_hour, 3'600'000),
-          min_version_(std::move(min_version)) {}
+          min_version_(std::move(min_version)),
+          max_convicted_(max_convicted) {}
 
     // A new machine of the user `owner_id` (a provider account or an administrator), calling
     // from `address` (empty for callers inside the server, as the simulator, which only the
@@ -48,6 +50,7 @@ class Identifier {
     std::function<std::string(size_t)> token_;
     RateLimiter registrations_;
     std::string min_version_;
+    int max_convicted_;
 };
 
 // Compares dotted versions ("0.10.1" > "0.9"); missing parts are 0. Nullopt if either is not

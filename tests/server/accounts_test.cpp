@@ -231,6 +231,30 @@ TEST_F(AccountsTest, ADisabledOwnersMachinesAreRefused) {
     EXPECT_NE(refused.error().message.find("disabled"), std::string::npos);
 }
 
+TEST_F(AccountsTest, AnAccountWhoseMachinesWereCaughtLyingRegistersNoMore) {
+    UserRecord pat = user("pat", Role::kProvider);
+    UserRecord pia = user("pia", Role::kProvider);
+    int n = 0;
+    Identifier identifier(
+        *store_, [this] { return now_; }, [&n](size_t) { return fmt::format("tok{}", ++n); }, 0, "",
+        2);
+    for (int i = 0; i < 2; ++i) {
+        ProviderRecord caught;
+        caught.id = fmt::format("prov-liar{}", i);
+        caught.owner_id = pat.id;
+        caught.blocked = true;
+        ASSERT_TRUE(store_->create_provider(caught).ok());
+    }
+    auto refused =
+        identifier.register_provider(ProviderRegistration{"m", 1, 1.0, false, ""}, pat.id);
+    ASSERT_FALSE(refused.ok());
+    EXPECT_EQ(refused.error().code, ErrorCode::kPermission);
+    EXPECT_NE(refused.error().message.find("--max-convicted-machines"), std::string::npos);
+    // Another account is not touched.
+    EXPECT_TRUE(
+        identifier.register_provider(ProviderRegistration{"m", 1, 1.0, false, ""}, pia.id).ok());
+}
+
 TEST_F(AccountsTest, MachinesOfAnOlderBuildThanTheServersMinimumAreRefused) {
     UserRecord pat = user("pat", Role::kProvider);
     int n = 0;

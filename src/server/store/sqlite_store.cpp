@@ -521,6 +521,7 @@ class SqliteStore final : public Store {
     Result<bool> touch_provider(const std::string& id, int64_t now_ms, double speed) override;
     Result<bool> set_provider_left(const std::string& id, bool left) override;
     Result<std::optional<int64_t>> leased_unit_of(const std::string& provider_id) override;
+    Result<int> blocked_machines_of(const std::string& owner_id) override;
 
     Status create_group(const GroupRecord& g) override;
     Result<std::optional<GroupRecord>> get_group(const std::string& id) override;
@@ -1524,6 +1525,17 @@ Result<bool> SqliteStore::was_leased_to(int64_t unit_id, const std::string& prov
             op, "SELECT 1 FROM unit_leases WHERE unit_id = ? AND provider_id = ?",
             [&](sqlite3_stmt*) { found = true; }, unit_id, provider_id));
         return found;
+    });
+}
+
+Result<int> SqliteStore::blocked_machines_of(const std::string& owner_id) {
+    constexpr std::string_view op = "blocked_machines_of";
+    return locked(op, [&]() -> Result<int> {
+        int n = 0;
+        YAFRID_TRY(query(
+            op, "SELECT COUNT(*) FROM providers WHERE owner_id = ? AND blocked = 1",
+            [&](sqlite3_stmt* s) { n = column_int(s, 0); }, owner_id));
+        return n;
     });
 }
 

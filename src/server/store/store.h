@@ -294,6 +294,8 @@ class Store {
     virtual Result<bool> set_provider_left(const std::string& id, bool left) = 0;
     // The unit a provider holds a lease on now, if any (for the busy/idle state).
     virtual Result<std::optional<int64_t>> leased_unit_of(const std::string& provider_id) = 0;
+    // How many of a user's machines are blocked (caught delivering a wrong result).
+    virtual Result<int> blocked_machines_of(const std::string& owner_id) = 0;
 
     // Accounts
     // kConflict when the name is taken.
