@@ -349,7 +349,7 @@ paths:
       x-access: provider user
       responses:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
-        "403": {description: "a role other than provider or administrator, or a session request without its X-CSRF-Token"}
+        "403": {description: "a role other than provider or administrator, a session request without its X-CSRF-Token, a build older than --min-provider-version, or an account with --max-convicted-machines machines caught lying"}
         "201": {description: "{\"id\", \"token\", \"lease_seconds\"}"}
         "429": {description: "too many new machines this hour from this account or address (--registrations-per-hour)"}
     get:
