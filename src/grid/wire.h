@@ -80,13 +80,15 @@ struct TaskTuning {
     double predicted_cpu_seconds = 0;  // the Analyst's estimate at the planned parameters
 };
 
+// Declared before UnitParams, whose defaulted == needs it (clang insists).
+bool operator==(const TaskTuning& a, const TaskTuning& b);
+
 // A unit's planned render parameters: where set, they replace the project's.
 struct UnitParams {
     std::optional<int> light_samples, max_depth;
     std::optional<TaskTuning> tuning;  // MAgArRO's tasks
     bool operator==(const UnitParams&) const = default;
 };
-bool operator==(const TaskTuning& a, const TaskTuning& b);
 
 json to_json(const UnitParams& p);
 // Errors name `where` and the field ("units[3].light_samples: must be between 0 and 1024").
