@@ -88,11 +88,13 @@ Result<ProjectSettings> project_settings_from_json(const json& j) {
     YAFRID_TRY(r.integer("overlap", &s.overlap, 0, 1024, false));
     YAFRID_TRY(r.integer("priority", &s.priority, -1000000, 1000000, false));
     if (j.contains("fps")) {
-        if (!j["fps"].is_number() || !(j["fps"].get<double>() > 0)) {
+        // Read as a double and bounded first: a double beyond float's range converts to UB.
+        double fps = 0;
+        YAFRID_TRY(r.number("fps", &fps, 0, 1000, true));
+        if (!(fps > 0))
             return make_error(ErrorCode::kInvalidArgument,
                               "settings.fps: expected a positive number");
-        }
-        s.fps = j["fps"].get<float>();
+        s.fps = float(fps);
     }
     YAFRID_TRY(read_seconds(j, "predicted_cpu_seconds", &s.predicted_cpu_seconds));
     YAFRID_TRY(read_seconds(j, "predicted_wall_seconds", &s.predicted_wall_seconds));
@@ -182,9 +184,12 @@ Result<Region> region_from_json(const json& j, const std::string& where) {
     if (!j.is_array() || j.size() != 4) {
         return make_error(ErrorCode::kInvalidArgument, "{}: expected [x0, y0, x1, y1]", where);
     }
+    constexpr int64_t kMaxCoordinate = int64_t(1) << 24;  // frames are at most 16384 wide
     for (const json& v : j)
-        if (!v.is_number_integer())
-            return make_error(ErrorCode::kInvalidArgument, "{}: expected integers", where);
+        if (!v.is_number_integer() || (v.is_number_unsigned() && v.get<uint64_t>() > 1u << 24) ||
+            v.get<int64_t>() < 0 || v.get<int64_t>() > kMaxCoordinate)
+            return make_error(ErrorCode::kInvalidArgument, "{}: expected integers from 0 to {}",
+                              where, kMaxCoordinate);
     Region r{j[0].get<int>(), j[1].get<int>(), j[2].get<int>(), j[3].get<int>()};
     if (r.x0 < 0 || r.y0 < 0 || r.empty()) {
         return make_error(ErrorCode::kInvalidArgument, "{}: empty or negative region", where);
@@ -432,24 +437,29 @@ json to_json(const WorkAssignment& w) {
 
 Result<WorkAssignment> work_assignment_from_json(const json& j) {
     try {
+        // The server's answer, read as strictly as a request: a number out of range must not
+        // reach a conversion (a double beyond int64 converts to UB).
         WorkAssignment w;
-        w.unit_id = j.at("unit_id").get<int64_t>();
-        w.project_id = j.at("project_id").get<std::string>();
-        w.lease = j.at("lease").get<std::string>();
-        w.deadline_ms = j.at("deadline_ms").get<int64_t>();
-        w.lease_seconds = j.at("lease_seconds").get<int>();
-        w.manifest_hash = j.at("manifest_hash").get<std::string>();
+        FieldReader r(j, "work assignment");
+        YAFRID_TRY(r.object());
+        YAFRID_TRY(r.integer("unit_id", &w.unit_id, 1, INT64_MAX, true));
+        YAFRID_TRY(r.string("project_id", &w.project_id, 256, true));
+        YAFRID_TRY(r.string("lease", &w.lease, 256, true));
+        YAFRID_TRY(r.integer("deadline_ms", &w.deadline_ms, 0, INT64_MAX, true));
+        YAFRID_TRY(r.integer("lease_seconds", &w.lease_seconds, 0, 86400 * 365, true));
+        YAFRID_TRY(r.string("manifest_hash", &w.manifest_hash, 64, true));
         auto m = scene_manifest_from_json(j.at("scene"));
         if (!m.ok()) return m.error();
         w.manifest = std::move(m.value());
         auto s = project_settings_from_json(j.at("settings"));
         if (!s.ok()) return s.error();
         w.settings = *s;
-        w.frame = j.at("frame").get<int>();
-        auto r = region_from_json(j.at("region"), "region");
-        if (!r.ok()) return r.error();
-        w.region = *r;
-        std::string kind = j.at("kind").get<std::string>();
+        YAFRID_TRY(r.integer("frame", &w.frame, 0, 1 << 24, true));
+        auto region = region_from_json(j.at("region"), "region");
+        if (!region.ok()) return region.error();
+        w.region = *region;
+        std::string kind;
+        YAFRID_TRY(r.string("kind", &kind, 64, true));
         auto k = parse_work_kind(kind);
         if (!k) return make_error(ErrorCode::kParse, "work assignment: kind '{}' is unknown", kind);
         w.kind = *k;

@@ -42,6 +42,29 @@ TEST(WireTest, AnUnknownUnitKindIsRefused) {
     EXPECT_FALSE(work_assignment_from_json(j).ok());  // no default guessed
 }
 
+// Found by fuzz_requests (tests/fuzz/regressions): numbers beyond a type's range used to reach a
+// conversion whose result is undefined (a double beyond int64, beyond float).
+TEST(WireTest, NumbersBeyondTheirTypesRangeAreRefusedNotConverted) {
+    json j = to_json(assignment());
+    j["deadline_ms"] = 5.7e124;
+    auto r = work_assignment_from_json(j);
+    ASSERT_FALSE(r.ok());
+    EXPECT_NE(r.error().message.find("work assignment.deadline_ms"), std::string::npos)
+        << r.error().message;
+    j = to_json(assignment());
+    j["unit_id"] = 1e300;
+    EXPECT_FALSE(work_assignment_from_json(j).ok());
+    j = to_json(assignment());
+    j["region"] = {0, 0, int64_t(1) << 40, 8};
+    EXPECT_FALSE(work_assignment_from_json(j).ok());
+    j = to_json(assignment());
+    j["settings"]["fps"] = 1e300;
+    auto fps = work_assignment_from_json(j);
+    ASSERT_FALSE(fps.ok());
+    EXPECT_NE(fps.error().message.find("fps"), std::string::npos) << fps.error().message;
+    EXPECT_TRUE(work_assignment_from_json(to_json(assignment())).ok());
+}
+
 TEST(WireTest, UnitParamsKeepOnlyWhatIsSetAndCheckTheTuning) {
     UnitParams p;
     p.light_samples = 2;
