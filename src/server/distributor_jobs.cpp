@@ -242,25 +242,9 @@ Status Distributor::compose_project(const std::string& id) {
     auto units = context_.store.list_units(id);
     if (!units.ok()) return units.error();
     // Tiles whose blobs are lost (corrupt on disk, or gone) are rendered again: the project goes
-    // back to rendering rather than failing.
+    // back to rendering rather than failing. Each tile is read once; once one is lost, the
+    // remaining frames are only read, to find every lost tile, not composed.
     std::vector<int64_t> lost;
-    for (const UnitRecord& u : *units) {
-        if (u.kind == UnitKind::kAnalysis) continue;
-        auto bytes = context_.pool.get(u.result_hash);
-        if (bytes.ok()) continue;
-        if (bytes.error().code != ErrorCode::kInternal &&
-            bytes.error().code != ErrorCode::kNotFound)
-            return bytes.error().with_context(fmt::format("unit {}", u.id));
-        spdlog::error("project {}: the result of unit {} is lost ({}); it is rendered again", id,
-                      u.id, bytes.error().message);
-        lost.push_back(u.id);
-    }
-    if (!lost.empty()) {
-        auto n = context_.store.requeue_units(id, lost, now());
-        if (!n.ok()) return n.error();
-        on_units_changed();
-        return {};
-    }
     for (int frame = s->frame_first; frame <= s->frame_last; ++frame) {
         std::vector<Image> images;
         std::vector<ComposeTile> tiles;
@@ -268,12 +252,23 @@ Status Distributor::compose_project(const std::string& id) {
         for (const UnitRecord& u : *units) {
             if (u.frame != frame || u.kind == UnitKind::kAnalysis) continue;
             auto bytes = context_.pool.get(u.result_hash);
-            if (!bytes.ok()) return bytes.error().with_context(fmt::format("unit {}", u.id));
+            if (!bytes.ok()) {
+                ErrorCode code = bytes.error().code;
+                if (code != ErrorCode::kInternal && code != ErrorCode::kNotFound)
+                    return bytes.error().with_context(fmt::format("unit {}", u.id));
+                spdlog::error(
+                    "project {}: the result of unit {} is lost ({}); it is rendered again", id,
+                    u.id, bytes.error().message);
+                lost.push_back(u.id);
+                continue;
+            }
+            if (!lost.empty()) continue;
             auto img = decode_tile(*bytes, u.region.width(), u.region.height());
             if (!img.ok()) return img.error().with_context(fmt::format("unit {}", u.id));
             images.push_back(std::move(img.value()));
             tiles.push_back(ComposeTile{u.region, u.core, &images.back()});
         }
+        if (!lost.empty()) continue;
         Image composed = compose_frame(s->width, s->height, tiles);
         FrameResult r;
         r.frame = frame;
@@ -291,6 +286,12 @@ Status Distributor::compose_project(const std::string& id) {
         r.exr_hash = *exr_hash;
         r.png_hash = *png_hash;
         YAFRID_TRY(context_.store.set_frame_result(id, r));
+    }
+    if (!lost.empty()) {
+        auto n = context_.store.requeue_units(id, lost, now());
+        if (!n.ok()) return n.error();
+        on_units_changed();
+        return {};
     }
     auto set = context_.store.set_project_state(id, ProjectState::kDone, "", now());
     if (!set.ok()) return set.error();
