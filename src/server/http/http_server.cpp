@@ -345,16 +345,17 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
 
     // The body limit of the route the parsed header names (the default for unknown paths), and
     // "METHOD PATTERN" of that route.
-    std::pair<BodyLimit, std::string> header_route_limit() const {
+    // The target is decoded and its route found here, once: handle_request uses them.
+    std::pair<BodyLimit, std::string> header_route_limit() {
         const auto& header = parser_->get();
-        std::string path;
-        std::vector<std::string> segments;
-        std::map<std::string, std::string> query;
-        std::vector<std::string> allowed;
-        std::shared_ptr<const Route> route;
-        if (decode_request_target(view(header.target()), path, segments, query)) {
-            route = shared_->find_route(std::string(header.method_string()), segments, allowed);
+        target_ = Target{};
+        target_.decoded = decode_request_target(view(header.target()), target_.path,
+                                                target_.segments, target_.query);
+        if (target_.decoded) {
+            target_.route = shared_->find_route(std::string(header.method_string()),
+                                                target_.segments, target_.allowed);
         }
+        const auto& route = target_.route;
         BodyLimit limit =
             route && route->body_limit ? *route->body_limit : shared_->options.body_limit;
         return {limit, route ? route->method + " " + route->pattern : ""};
@@ -428,17 +429,19 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
         }
         request_.body = std::move(message.body());
 
-        std::vector<std::string> segments;
-        if (!decode_request_target(view(message.target()), request_.path, segments,
-                                   request_.query)) {
+        // Decoded and routed when the header came (header_route_limit).
+        if (!target_.decoded) {
             return respond_now(HttpResponse::error(
                 400, "bad_request",
                 fmt::format("malformed percent-encoding in '{}'", request_.target)));
         }
+        request_.path = std::move(target_.path);
+        request_.query = std::move(target_.query);
+        const std::vector<std::string>& segments = target_.segments;
+        const std::vector<std::string>& allowed = target_.allowed;
+        auto route = target_.route;
 
         head_ = request_.method == "HEAD";
-        std::vector<std::string> allowed;
-        auto route = shared_->find_route(request_.method, segments, allowed);
         if (!route) {
             if (allowed.empty()) {
                 return respond_now(HttpResponse::error(
@@ -605,6 +608,15 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
     bool continue_sent_ = false;
     bool head_ = false;
     bool limit_checked_ = false;
+    struct Target {
+        bool decoded = false;
+        std::string path;
+        std::vector<std::string> segments;
+        std::map<std::string, std::string> query;
+        std::shared_ptr<const Route> route;
+        std::vector<std::string> allowed;  // methods of matching patterns, without a route
+    };
+    Target target_;  // the request's, from its header
     BodyLimit route_limit_;
     std::string route_pattern_;
     Clock::time_point header_deadline_;
