@@ -123,7 +123,7 @@ if(YAFRID_SANITIZE STREQUAL "fuzzer")
         target_link_libraries(fuzz_${format} PRIVATE yafrid_scene)
     endforeach()
     add_executable(fuzz_texture ${_fuzz}/fuzz_texture.cpp)
-    target_link_libraries(fuzz_texture PRIVATE yafrid_scene yafrid_grid)
+    target_link_libraries(fuzz_texture PRIVATE yafrid_scene yafrid_grid PkgConfig::STB)
     add_executable(fuzz_http ${_fuzz}/fuzz_http.cpp)
     target_link_libraries(fuzz_http PRIVATE yafrid_server Boost::headers)
     add_executable(fuzz_requests ${_fuzz}/fuzz_requests.cpp)
@@ -171,6 +171,9 @@ if(YAFRID_BUILD_TESTS)
             gtest_discover_tests(${folder}_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${folder})
         endif()
     endforeach()
+    if(TARGET core_test)  # exr_header_test writes tiled files with OpenEXR itself
+        target_link_libraries(core_test PRIVATE OpenEXR::OpenEXR)
+    endif()
     add_test(NAME cli_test
              COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/cli/cli_test.sh $<TARGET_FILE:yafrid>
                      ${YAFRID_EXAMPLES_DIR})

@@ -152,54 +152,8 @@ Status write_exr(const std::filesystem::path& path, const Image& image) {
     return write_binary_file(path, bytes->data(), bytes->size());
 }
 
-// OpenEXR reads a file's offset table (one entry per line or tile) when it opens it, so the
-// size is read here from the header's attributes (name, type, size, value; an empty name ends
-// them), which allocates nothing the file can size.
-Result<std::pair<int64_t, int64_t>> exr_dimensions(const std::filesystem::path& path) {
-    std::ifstream in(path, std::ios::binary);
-    auto bad = [&](const char* why) -> Error {
-        return Error(ErrorCode::kParse, fmt::format("{}: cannot read EXR: {}", path.string(), why));
-    };
-    if (!in) return bad("cannot open the file");
-    auto read_le32 = [&](int32_t& v) {
-        unsigned char b[4];
-        if (!in.read(reinterpret_cast<char*>(b), 4)) return false;
-        v = int32_t(uint32_t(b[0]) | uint32_t(b[1]) << 8 | uint32_t(b[2]) << 16 |
-                    uint32_t(b[3]) << 24);
-        return true;
-    };
-    auto read_name = [&](std::string& s) {  // at most 255 characters and its NUL
-        s.clear();
-        for (char c; in.get(c);) {
-            if (c == '\0') return true;
-            if (s.size() >= 255) return false;
-            s.push_back(c);
-        }
-        return false;
-    };
-    int32_t magic = 0, version = 0;
-    if (!read_le32(magic) || magic != 20000630) return bad("not an OpenEXR file");
-    if (!read_le32(version)) return bad("truncated header");
-    for (int attributes = 0; attributes < 10000; ++attributes) {
-        std::string name, type;
-        if (!read_name(name)) return bad("truncated header");
-        if (name.empty()) break;
-        int32_t size = 0;
-        if (!read_name(type) || !read_le32(size) || size < 0) return bad("truncated header");
-        if (name == "dataWindow" && type == "box2i" && size == 16) {
-            int32_t box[4];
-            for (int32_t& v : box)
-                if (!read_le32(v)) return bad("truncated header");
-            return std::pair<int64_t, int64_t>{int64_t(box[2]) - box[0] + 1,
-                                               int64_t(box[3]) - box[1] + 1};
-        }
-        in.seekg(size, std::ios::cur);
-        if (!in) return bad("truncated header");
-    }
-    return bad("no dataWindow in the header");
-}
-
 Result<Image> read_exr(const std::filesystem::path& path) {
+    if (auto header = read_exr_header(path); !header.ok()) return header.error();
     try {
         Imf::InputFile file(path.c_str());
         Imath::Box2i dw = file.header().dataWindow();
@@ -212,18 +166,22 @@ Result<Image> read_exr(const std::filesystem::path& path) {
         int w = int(w64), h = int(h64);
         Image image(w, h);
         Imf::FrameBuffer fb;
-        char* base = reinterpret_cast<char*>(image.pixels().data()) -
-                     (size_t(dw.min.x) + size_t(dw.min.y) * w) * sizeof(Rgb);
-        size_t xs = sizeof(Rgb), ys = sizeof(Rgb) * w;
+        // Slice::Make offsets the base pointer by the data window's origin without the pointer
+        // arithmetic overflowing (a window at -1 once did, which UBSan reports).
+        char* base = reinterpret_cast<char*>(image.pixels().data());
+        const size_t xs = sizeof(Rgb), ys = sizeof(Rgb) * size_t(w);
+        auto slice = [&](int channel) {
+            return Imf::Slice::Make(Imf::FLOAT, base + channel * sizeof(float), dw, xs, ys);
+        };
         const Imf::ChannelList& channels = file.header().channels();
         bool has_rgb =
             channels.findChannel("R") && channels.findChannel("G") && channels.findChannel("B");
         if (has_rgb) {
-            fb.insert("R", Imf::Slice(Imf::FLOAT, base, xs, ys, 1, 1, 0.0));
-            fb.insert("G", Imf::Slice(Imf::FLOAT, base + sizeof(float), xs, ys, 1, 1, 0.0));
-            fb.insert("B", Imf::Slice(Imf::FLOAT, base + 2 * sizeof(float), xs, ys, 1, 1, 0.0));
+            fb.insert("R", slice(0));
+            fb.insert("G", slice(1));
+            fb.insert("B", slice(2));
         } else if (channels.findChannel("Y")) {
-            fb.insert("Y", Imf::Slice(Imf::FLOAT, base, xs, ys, 1, 1, 0.0));
+            fb.insert("Y", slice(0));
         } else {
             return make_error(ErrorCode::kUnsupported, "{}: EXR has no R,G,B or Y channels",
                               path.string());

@@ -53,9 +53,17 @@ class Image {
 Result<std::string> encode_exr(const Image& image);
 Status write_exr(const std::filesystem::path& path, const Image& image);
 Result<Image> read_exr(const std::filesystem::path& path);
-// The width and height of an EXR's data window, from its header alone (nothing is allocated for
-// the pixels).
-Result<std::pair<int64_t, int64_t>> exr_dimensions(const std::filesystem::path& path);
+// What an OpenEXR file's header declares, read and checked before OpenEXR opens the file
+// (exr_header.cpp): OpenEXR 3.1 allocates what a header declares (attributes, the offset table,
+// line and tile buffers) before it reads the bytes, so a file of a few hundred bytes could make
+// it take gigabytes. read_exr() calls this first.
+struct ExrHeader {
+    int64_t width = 0, height = 0;  // of the data window
+    int bytes_per_pixel = 0;        // all channels together
+    int64_t chunks = 0;             // entries of the offset table (lines or tiles)
+    int64_t chunk_bytes = 0;        // the largest chunk, uncompressed
+};
+Result<ExrHeader> read_exr_header(const std::filesystem::path& path);
 
 // 8-bit sRGB PNG. `exposure` is in stops (pixel * 2^exposure before the sRGB curve).
 Result<std::string> encode_png(const Image& image, float exposure = 0);

@@ -92,9 +92,9 @@ Result<TextureDesc> load_texture_file(const std::filesystem::path& path) {
 
     if (ext == ".exr") {
         // The header's data window, checked before a pixel is allocated.
-        auto dims = exr_dimensions(path);
-        if (!dims.ok()) return dims.error();
-        YAFRID_TRY(check_texture_size(path.string(), dims->first, dims->second, 12,
+        auto header = read_exr_header(path);
+        if (!header.ok()) return header.error();
+        YAFRID_TRY(check_texture_size(path.string(), header->width, header->height, 12,
                                       size_ec ? 0 : file_bytes));
         Result<Image> image = read_exr(path);
         if (!image.ok()) return image.error();

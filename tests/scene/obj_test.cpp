@@ -581,10 +581,14 @@ TEST_F(ObjTextureFileTest, AHugeDeclaredSizeIsRefusedBeforeDecoding) {
     std::memcpy(&data[at + 17 + 4], box, sizeof(box));
     ASSERT_TRUE(write_binary_file(exr, data.data(), data.size()).ok());
     ASSERT_LT(fs::file_size(exr), 10000u);
+    // Its offset table alone would be larger than the file (a true 20000 x 20000 file is refused
+    // by the texel limit, TextureSizeTest).
     Result<TextureDesc> tex = load_texture_file(exr);
     ASSERT_FALSE(tex.ok());
-    EXPECT_EQ(tex.error().code, ErrorCode::kUnsupported);
-    EXPECT_TRUE(contains(message_of(tex), "huge.exr: 20000 x 20000 texels, over the limit"))
+    EXPECT_EQ(tex.error().code, ErrorCode::kParse);
+    EXPECT_TRUE(contains(message_of(tex),
+                         "huge.exr: cannot read EXR: 1250 chunks declared, but "
+                         "the file has room for the offsets of 3"))
         << message_of(tex);
 
     // A PNG whose IHDR says 20000 x 20000 (stb reads the size before any pixel).
@@ -605,6 +609,36 @@ TEST_F(ObjTextureFileTest, AHugeDeclaredSizeIsRefusedBeforeDecoding) {
     ASSERT_FALSE(ptex.ok());
     EXPECT_TRUE(contains(message_of(ptex), "huge.png: 10000 x 10000 texels would take"))
         << message_of(ptex);
+}
+
+// OpenEXR allocates an attribute of a type it does not know at the size the header declares:
+// a 400-byte file could make it take 2 GB. Every declared size is checked against the file's.
+TEST_F(ObjTextureFileTest, AnExrAttributeLargerThanTheFileIsRefusedBeforeOpenExrReadsIt) {
+    fs::path exr = dir_.path() / "opaque.exr";
+    ASSERT_TRUE(write_exr(exr, Image(4, 4)).ok());
+    auto bytes = read_binary_file(exr);
+    ASSERT_TRUE(bytes.ok());
+    std::string data(bytes->begin(), bytes->end());
+    // An attribute of an unknown type, declaring 2^30 bytes, first in the header (after the magic
+    // number and version).
+    std::string attribute("junk\0mystery\0", 13);
+    const int32_t declared = int32_t(1) << 30;
+    attribute.append(reinterpret_cast<const char*>(&declared), 4);
+    attribute += "xyz";
+    data.insert(8, attribute);
+    ASSERT_TRUE(write_binary_file(exr, data.data(), data.size()).ok());
+    for (const std::string& message :
+         {message_of(load_texture_file(exr)), message_of(read_exr(exr))}) {
+        EXPECT_TRUE(contains(message,
+                             "opaque.exr: cannot read EXR: header attribute 'junk' "
+                             "declares 1073741824 bytes, the file has"))
+            << message;
+    }
+    // The file as OpenEXR wrote it (every attribute walked) reads.
+    ASSERT_TRUE(write_exr(exr, Image(4, 4)).ok());
+    Result<Image> image = read_exr(exr);
+    ASSERT_TRUE(image.ok()) << message_of(image);
+    EXPECT_EQ(image->width(), 4);
 }
 
 TEST(TextureSizeTest, LimitsTexelsAndTheRatioToTheFileSize) {
