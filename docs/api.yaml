@@ -433,6 +433,16 @@ paths:
         "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
         "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
         "200": {description: "{\"released\": N, \"orphaned_awards\": M}"}
+  /api/v1/providers/{id}/unblock:
+    post:
+      summary: Clear the block of a machine caught with a wrong result; it takes work again, checked on every unit until it has agreed again (its disagreements stay on record)
+      x-access: administrator
+      responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "not an administrator, or a session request without its X-CSRF-Token"}
+        "200": {description: "{\"id\": ID, \"blocked\": false}"}
+        "404": {description: no such provider machine}
+        "409": {description: the machine is not blocked}
   /api/v1/units/{id}/result:
     put:
       summary: Upload a rendered tile (float32 RGB); idempotent

@@ -11,6 +11,7 @@
 #include "cli/grid_client.h"
 #include "server/accounts.h"
 #include "server/store/store.h"
+#include "util/parse.h"
 
 namespace yafrid::cli {
 
@@ -169,6 +170,36 @@ void add_account_commands(CLI::App& app) {
                 if (!st.ok()) return set_exit_code(fail("admin create-token", st.error()));
                 fmt::print("token {} for {} written to {}\n", t->record.id, u->name, *out);
             }
+            set_exit_code(0);
+        });
+    }
+    {
+        auto data = std::make_shared<std::string>();
+        auto id = std::make_shared<std::string>();
+        CLI::App* cmd = admin->add_subcommand(
+            "unblock-provider",
+            "Clear the block of a provider machine caught with a wrong result (it is checked on "
+            "every unit again)");
+        cmd->add_option("id", *id, "The machine's id (as `yafrid providers` lists it)")->required();
+        cmd->add_option("--data", *data, "The server's data folder")->required();
+        cmd->callback([data, id] {
+            auto store = open_data(*data);
+            if (!store.ok()) return set_exit_code(fail("admin unblock-provider", store.error()));
+            auto p = (*store)->get_provider(*id);
+            if (!p.ok()) return set_exit_code(fail("admin unblock-provider", p.error()));
+            if (!p->has_value())
+                return set_exit_code(
+                    fail("admin unblock-provider",
+                         Error(ErrorCode::kNotFound, fmt::format("no provider '{}'", *id))));
+            auto cleared = (*store)->unblock_provider(*id);
+            if (!cleared.ok())
+                return set_exit_code(fail("admin unblock-provider", cleared.error()));
+            if (!*cleared)
+                return set_exit_code(fail(
+                    "admin unblock-provider",
+                    Error(ErrorCode::kConflict, fmt::format("provider '{}' is not blocked", *id))));
+            fmt::print("provider {} '{}' unblocked: it takes work again, checked on every unit\n",
+                       *id, terminal_safe((*p)->name));
             set_exit_code(0);
         });
     }

@@ -385,6 +385,21 @@ Result<LeaveOutcome> Distributor::leave(const std::string& provider_id) {
     return out;
 }
 
+Status Distributor::unblock_provider(const std::string& provider_id) {
+    auto p = context_.store.get_provider(provider_id);
+    if (!p.ok()) return p.error();
+    if (!p->has_value()) return make_error(ErrorCode::kNotFound, "no provider '{}'", provider_id);
+    auto cleared = context_.store.unblock_provider(provider_id);
+    if (!cleared.ok()) return cleared.error();
+    if (!*cleared)
+        return make_error(ErrorCode::kConflict, "provider '{}' is not blocked", provider_id);
+    spdlog::info(
+        "provider {} '{}' unblocked by an administrator; it is checked on every unit again",
+        provider_id, (*p)->name);
+    on_units_changed();
+    return {};
+}
+
 Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
     auto u = context_.store.get_unit(upload.unit_id);
     if (!u.ok()) return u.error();

@@ -190,6 +190,9 @@ class Distributor {
     // A sign of life; renews the lease on `unit` if it is still held with `lease` (its answer).
     Result<std::optional<bool>> heartbeat(const Heartbeat& beat);
     Result<LeaveOutcome> leave(const std::string& provider_id);
+    // An administrator clears a machine's block (Store::unblock_provider): kNotFound if there is
+    // no such machine, kConflict if it is not blocked.
+    Status unblock_provider(const std::string& provider_id);
     // A result: checked (size, checksum; an analysis's costs finite and >= 0), stored, recorded.
     Result<CompleteOutcome> submit_result(const UnitUpload& upload);
     // A result already checked and stored in the pool (the simulator's).

@@ -215,9 +215,6 @@ Status Distributor::plan_project(const UnitRecord& unit) {
     auto plan =
         plan_from_analysis(unit.project_id, *s, *analysis, context_.tuner, per_thread, speeds);
     if (!plan.ok()) return plan.error();
-    // A group's tasks go by the queue to its members (auctions are among every agent).
-    if (!(*p)->group_id.empty())
-        for (UnitRecord& u : plan->units) u.scheduling = Scheduling::kQueue;
     s->predicted_cpu_seconds = plan->predicted_cpu_seconds;
     s->predicted_wall_seconds = plan->predicted_wall_seconds;
     s->predicted_providers = int(speeds.size());

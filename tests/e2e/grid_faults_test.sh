@@ -227,6 +227,14 @@ for mode in black ulp swap; do
     check "validation_${mode}_liar_image_equals_direct" "$yafrid" compare "$work/lie-$mode.exr" "$work/direct.exr"
     check "validation_${mode}_liar_is_blocklisted" bash -c "'$yafrid' providers --server '$url' | grep -Eq '^prov-[0-9a-f]+ +blocked .* L$mode\$'"
     check "validation_${mode}_disagreement_is_counted" bash -c "'$yafrid' system --server '$url' | grep -Eq 'validation: [0-9]+ work units checked, [1-9][0-9]* disagreements'"
+    if [ "$mode" = black ]; then
+        # An administrator clears the block (on the data folder, while the server runs).
+        # (The liar registered a new machine after each block: the first is unblocked.)
+        liar=$("$yafrid" providers --server "$url" | awk -v name="L$mode" '$NF == name {print $1; exit}')
+        check admin_unblocks_the_liar bash -c "'$yafrid' admin unblock-provider '$liar' --data '$work/data-lie-$mode' | grep -q 'unblocked'"
+        check the_unblocked_liar_is_listed_again bash -c "! '$yafrid' providers --server '$url' | grep -Eq '^$liar +blocked'"
+        check unblocking_twice_is_refused bash -c "! '$yafrid' admin unblock-provider '$liar' --data '$work/data-lie-$mode' 2>&1 | grep -q unblocked"
+    fi
     kill -9 "$la" "$lb" "$ll" "$server_pid" 2>/dev/null
     wait "$la" "$lb" "$ll" "$server_pid" 2>/dev/null
 done

@@ -5,6 +5,7 @@
 // Each route runs on a fresh server, so that revoking, leaving or deleting in one does not change
 // another.
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 
 #include <functional>
 #include <map>
@@ -207,6 +208,7 @@ std::map<std::string, Sample> samples() {
     m["POST /api/v1/providers/{id}/bids"] = sample(Access::kProviderInPath, machine("/bids"),
                                                    [](const World&) { return R"({"round": 1})"; });
     m["POST /api/v1/providers/{id}/leave"] = sample(Access::kProviderInPath, machine("/leave"));
+    m["POST /api/v1/providers/{id}/unblock"] = sample(Access::kAdministrator, machine("/unblock"));
     m["PUT /api/v1/units/{id}/result"] = sample(
         Access::kProviderInHeader,
         [](const World& w) { return fmt::format("/api/v1/units/{}/result", w.unit); },
@@ -472,6 +474,44 @@ TEST(AuthorizationTest, AGroupsProjectIsRenderedOnlyByItsMembersMachines) {
     EXPECT_EQ(outsider_work(), 204);
     ASSERT_EQ(q.request("PATCH", "/api/v1/me", R"({"public_work": true})")->status, 200);
     EXPECT_EQ(outsider_work(), 200);
+}
+
+// A machine blocked for a wrong result (set here as a conviction sets it) gets no work and cannot
+// authenticate; an administrator unblocks it and it works again, checked on every unit.
+TEST(AuthorizationTest, AnAdministratorUnblocksAMachine) {
+    World w;
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open((w.dir / "store.db").c_str(), &db), SQLITE_OK);
+    const std::string sql =
+        "UPDATE providers SET blocked = 1, agreed = 5, disagreed = 1 WHERE id = '" +
+        w.other_machine + "'";
+    ASSERT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
+    sqlite3_close(db);
+    auto work = [&] {
+        return w.call(kOtherMachine, "POST",
+                      "/api/v1/providers/" + w.other_machine + "/work?wait=0");
+    };
+    auto refused = work();
+    EXPECT_EQ(refused.status, 403);
+    EXPECT_NE(refused.body.find("is blocklisted"), std::string::npos) << refused.body;
+
+    const std::string unblock = "/api/v1/providers/" + w.other_machine + "/unblock";
+    EXPECT_EQ(w.call(kProviderUser, "POST", unblock).status, 403);  // not its owner's to clear
+    auto cleared = w.call(kAdmin, "POST", unblock);
+    EXPECT_EQ(cleared.status, 200) << cleared.body;
+    EXPECT_EQ(w.call(kAdmin, "POST", unblock).status, 409);  // not blocked any more
+    EXPECT_EQ(w.call(kAdmin, "POST", "/api/v1/providers/nobody/unblock").status, 404);
+    EXPECT_NE(work().status, 403);
+    auto list = json::parse(w.call(kAdmin, "GET", "/api/v1/providers").body)["providers"];
+    bool found = false;
+    for (const json& p : list) {
+        if (p["id"] != w.other_machine) continue;
+        found = true;
+        EXPECT_EQ(p["blocked"], false);
+        EXPECT_EQ(p["trust"]["agreed"], 0);
+        EXPECT_EQ(p["trust"]["disagreed"], 1);
+    }
+    EXPECT_TRUE(found);
 }
 
 // The accounts' and groups' routes take only what they document: malformed, huge or mistyped

@@ -7,7 +7,7 @@ namespace yafrid {
 namespace {
 
 AuctionTask task(int64_t unit, double work) {
-    return AuctionTask{unit, std::string("p"), work, 0, 0, UnitParams{}};
+    return AuctionTask{unit, std::string("p"), work, 0, 0, UnitParams{}, std::string()};
 }
 
 // Each agent bids work / speed for every task offered, on top of `ready` seconds of backlog.
@@ -211,11 +211,54 @@ TEST(BlackboardTest, ProviderThatDoesNotBidTakesWhatIsOpen) {
     board.post(task(1, 1.0));
     board.post(task(2, 3.0));
     board.exclude(2, "q");
-    auto t = board.take_open("q");
+    auto t = board.take_open("q", WorkScope{});
     ASSERT_TRUE(t.has_value());
     EXPECT_EQ(t->unit_id, 1);  // 2 is costlier, but q may not take it
     EXPECT_FALSE(board.holds(1));
-    EXPECT_FALSE(board.take_open("q").has_value());
+    EXPECT_FALSE(board.take_open("q", WorkScope{}).has_value());
+}
+
+// A group's task is for the agents whose scope has the group: others are neither called for it nor
+// awarded it, an agent whose scope was never set takes public tasks only, and an agent whose scope
+// loses the group hands its award back.
+TEST(BlackboardTest, AGroupsTasksGoOnlyToAgentsOfThatGroup) {
+    Blackboard board;
+    board.subscribe("member", 0);
+    board.subscribe("outsider", 0);
+    board.subscribe("unknown", 0);
+    board.set_scope("member", WorkScope{false, {"g"}});
+    board.set_scope("outsider", WorkScope{true, {"other"}});
+    AuctionTask grouped = task(1, 5.0);
+    grouped.group_id = "g";
+    board.post(grouped);
+    board.post(task(2, 1.0));
+    ASSERT_TRUE(board.open_round(0));
+    auto member = board.call_for("member");
+    ASSERT_TRUE(member.has_value());
+    ASSERT_EQ(member->tasks.size(), 1u);
+    EXPECT_EQ(member->tasks[0].unit_id, 1);
+    for (const char* agent : {"outsider", "unknown"}) {
+        auto r = board.call_for(agent);
+        ASSERT_TRUE(r.has_value()) << agent;
+        ASSERT_EQ(r->tasks.size(), 1u) << agent;
+        EXPECT_EQ(r->tasks[0].unit_id, 2) << agent;
+    }
+    // Everyone bids for both; the outsiders' bids for the group's task are far better, and lose.
+    for (const char* agent : {"member", "outsider", "unknown"}) {
+        double t1 = std::string(agent) == "member" ? 100.0 : 0.001;
+        ASSERT_TRUE(board.bid(BidSet{agent, board.round()->id, 0, {Bid{1, t1}, Bid{2, 1.0}}}).ok())
+            << agent;
+    }
+    auto awards = board.close_round_if_due(0);
+    ASSERT_EQ(awards.size(), 2u);
+    EXPECT_EQ(board.awards_of("member"), std::vector<int64_t>{1});
+    // The member's account leaves the group: its award goes back on the board, for no one.
+    board.set_scope("member", WorkScope{false, {}});
+    EXPECT_TRUE(board.awards_of("member").empty());
+    EXPECT_EQ(board.open_tasks(), 1u);
+    EXPECT_FALSE(board.open_round(0));
+    EXPECT_FALSE(board.take_open("q", WorkScope{}).has_value());
+    EXPECT_EQ(board.take_open("q", WorkScope{false, {"g"}})->unit_id, 1);
 }
 
 TEST(BlackboardTest, BadBidsAreRefusedWithTheReason) {

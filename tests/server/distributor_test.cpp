@@ -49,7 +49,8 @@ class DistributorTest : public ::testing::Test {
     bool validating_ = false;
 
     // A project of `n` 8x8 units (queue or auction), with its scene in the pool.
-    std::string project(int n, Scheduling scheduling = Scheduling::kQueue, int priority = 0) {
+    std::string project(int n, Scheduling scheduling = Scheduling::kQueue, int priority = 0,
+                        const std::string& group = "") {
         auto obj = pool_->put("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
         EXPECT_TRUE(obj.ok());
         SceneManifest m{"tri.obj", {{"tri.obj", *obj}}};
@@ -60,6 +61,7 @@ class DistributorTest : public ::testing::Test {
         p.name = p.id;
         p.manifest_hash = *manifest;
         p.priority = priority;
+        p.group_id = group;
         p.settings_json = to_json(ProjectSettings{}).dump();
         std::vector<UnitRecord> units;
         for (int i = 0; i < n; ++i) {
@@ -72,8 +74,9 @@ class DistributorTest : public ::testing::Test {
         EXPECT_TRUE(d().add_project(p, units).ok());
         return p.id;
     }
-    std::string provider(const std::string& name, bool bids = false) {
-        auto c = d().register_provider(ProviderRegistration{name, 1, 1.0, bids, ""});
+    std::string provider(const std::string& name, bool bids = false,
+                         const std::string& owner = "") {
+        auto c = d().register_provider(ProviderRegistration{name, 1, 1.0, bids, ""}, owner);
         EXPECT_TRUE(c.ok());
         return c.ok() ? c->id : "";
     }
@@ -273,6 +276,70 @@ TEST_F(DistributorTest, AnAgentRegisteredToBidNeverTakesAnUnwonTask) {
     // gone, no round holds the task, and one that does not bid takes what nobody won.
     advance(25'000);
     EXPECT_TRUE(ask(plain)->work);
+}
+
+// A group's project is auctioned among its members' agents only: no other agent is called for
+// its tasks or wins them, no machine outside takes them unwon, and a member that leaves the group
+// hands back what it had won.
+TEST_F(DistributorTest, AGroupsAuctionedTasksGoOnlyToItsMembersMachines) {
+    auto user = [&](const std::string& name) {
+        UserRecord u;
+        u.id = "u-" + name;
+        u.name = name;
+        u.role = Role::kProvider;
+        EXPECT_TRUE(store_->create_user(u).ok());
+        return u.id;
+    };
+    std::string member_user = user("member"), outsider_user = user("outsider");
+    std::string owner = user("owner");
+    Status made = store_->create_group(GroupRecord{"g1", "studio", owner, now_});
+    ASSERT_TRUE(made.ok()) << made.error().message;
+    ASSERT_TRUE(store_->set_member("g1", member_user, MemberState::kActive).ok());
+    std::string member = provider("member", true, member_user);
+    std::string outsider = provider("outsider", true, outsider_user);
+    std::string plain = provider("plain", false, outsider_user);
+    project(3, Scheduling::kAuction, 0, "g1");
+
+    std::optional<CallForProposals> outsider_call, member_call;
+    d().request_call(outsider, 0, [&](std::optional<CallForProposals> c) { outsider_call = c; });
+    EXPECT_FALSE(outsider_call) << "an agent outside the group is called for its tasks";
+    d().request_call(member, 0, [&](std::optional<CallForProposals> c) { member_call = c; });
+    ASSERT_TRUE(member_call);
+    ASSERT_EQ(member_call->tasks.size(), 3u);
+    // The outsider has nothing it may bid for, so the member's bids close the round at once.
+    BidSet b{member, member_call->round, 0, {}};
+    for (const OfferedTask& t : member_call->tasks) b.bids.push_back(Bid{t.unit_id, t.work});
+    auto awards = d().bid(b);
+    ASSERT_TRUE(awards.ok()) << awards.error().message;
+    ASSERT_EQ(awards->size(), 1u);  // one award ahead
+    EXPECT_FALSE(ask(outsider)->work);
+    EXPECT_FALSE(ask(plain)->work) << "a machine outside the group took an unwon task";
+    // The store refuses the lease too, whoever asks for it.
+    auto direct = store_->lease_unit(member_call->tasks[1].unit_id, plain, "x", now_, 30000);
+    ASSERT_TRUE(direct.ok());
+    EXPECT_FALSE(direct->has_value());
+    auto w = ask(member);
+    ASSERT_TRUE(w->work);
+    EXPECT_EQ(w->work->unit_id, (*awards)[0]);
+
+    // The member wins a second task, then its account leaves the group: the award goes back, and
+    // nobody outside is offered it.
+    advance(251);
+    member_call.reset();
+    d().request_call(member, 0, [&](std::optional<CallForProposals> c) { member_call = c; });
+    ASSERT_TRUE(member_call);
+    b = BidSet{member, member_call->round, 0, {}};
+    for (const OfferedTask& t : member_call->tasks) b.bids.push_back(Bid{t.unit_id, t.work});
+    ASSERT_TRUE(d().bid(b).ok());
+    ASSERT_EQ(d().scheduler().awards_of(member).size(), 1u);
+    ASSERT_TRUE(store_->remove_member("g1", member_user).ok());
+    advance(d().settings().tick_ms);  // the scheduler reads memberships again each tick
+    EXPECT_TRUE(d().scheduler().awards_of(member).empty());
+    EXPECT_EQ(d().scheduler().snapshot().open.size(), 2u);
+    EXPECT_FALSE(ask(plain)->work);
+    outsider_call.reset();
+    d().request_call(outsider, 0, [&](std::optional<CallForProposals> c) { outsider_call = c; });
+    EXPECT_FALSE(outsider_call);
 }
 
 TEST_F(DistributorTest, ResultsAreCheckedBeforeAnythingIsStored) {

@@ -277,6 +277,34 @@ TEST_F(StoreTest, BlocklistedProviderIsSkipped) {
     EXPECT_EQ(good->project_id, "urgent");
 }
 
+// A machine caught with a wrong result leases nothing, whatever the project; an administrator's
+// unblock lets it work again, untrusted (no agreeing results), its disagreement kept on record.
+TEST_F(StoreTest, ABlockedMachineLeasesNothingUntilUnblocked) {
+    create(make_project("p", 0, 100), make_units(2));
+    ProviderRecord m;
+    m.id = m.name = "m1";
+    m.blocked = true;
+    m.agreed = 7;
+    m.disagreed = 1;
+    ASSERT_TRUE(store_->create_provider(m).ok());
+    EXPECT_FALSE(lease("m1", "l1").has_value());
+    auto scope = store_->work_scope_of("m1");
+    ASSERT_TRUE(scope.ok());
+    EXPECT_FALSE(scope->allows(""));
+    EXPECT_FALSE(store_->work_scope_of("nobody")->allows(""));
+
+    EXPECT_EQ(store_->unblock_provider("m1").value(), true);
+    EXPECT_EQ(store_->unblock_provider("m1").value(), false);  // not blocked any more
+    EXPECT_EQ(store_->unblock_provider("nobody").value(), false);
+    ProviderRecord after = provider("m1");
+    EXPECT_FALSE(after.blocked);
+    EXPECT_EQ(after.agreed, 0);
+    EXPECT_EQ(after.disagreed, 1);
+    EXPECT_TRUE(store_->work_scope_of("m1")->allows(""));
+    EXPECT_FALSE(store_->work_scope_of("m1")->allows("some-group"));
+    EXPECT_TRUE(lease("m1", "l2").has_value());
+}
+
 TEST_F(StoreTest, StaleFailureChangesNothing) {
     add_provider("p1");
     create(make_project("p", 0, 100), make_units(1));

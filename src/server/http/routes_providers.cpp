@@ -30,6 +30,13 @@ void add_provider_routes(RouteTable& table, Distributor& d) {
                 list.push_back(to_json(p));
         call.respond(ok_json({{"providers", list}}));
     });
+    // An administrator clears a machine's block (it was caught with a wrong result, and its
+    // owner has fixed it): it works again, checked on every unit until it has agreed again.
+    table.add("POST", providers + "/{id}/unblock", Access::kAdministrator, [&d](Call& call) {
+        Status st = d.unblock_provider(call.request.params["id"]);
+        if (!st.ok()) return call.respond(HttpResponse::from_error(st.error()));
+        call.respond(ok_json({{"id", call.request.params["id"]}, {"blocked", false}}));
+    });
     table.add("POST", providers + "/{id}/heartbeat", Access::kProviderInPath, [&d](Call& call) {
         auto j = body_json(call.request, true);
         if (!j.ok()) return call.respond(HttpResponse::from_error(j.error()));

@@ -11,6 +11,7 @@ void Blackboard::subscribe(const std::string& agent, int64_t now_ms) { agents_[a
 std::vector<int64_t> Blackboard::unsubscribe(const std::string& agent) {
     std::vector<int64_t> orphans;
     agents_.erase(agent);
+    scopes_.erase(agent);
     round_bids_.erase(agent);
     auto it = awards_.find(agent);
     if (it != awards_.end()) {
@@ -80,7 +81,40 @@ int Blackboard::room_of(const std::string& agent) const {
     return std::max(0, options_.awards_ahead - held);
 }
 
+void Blackboard::set_scope(const std::string& agent, WorkScope scope) {
+    if (!agents_.count(agent)) return;
+    scopes_[agent] = std::move(scope);
+    // Awards of projects the machine may no longer render (it left the group) go back.
+    auto it = awards_.find(agent);
+    if (it == awards_.end()) return;
+    std::vector<int64_t> kept;
+    for (int64_t unit : it->second) {
+        if (may_take(unit, agent)) {
+            kept.push_back(unit);
+            continue;
+        }
+        where_[unit] = Place::kOpen;
+        open_.insert(key_of(unit));
+        awarded_at_.erase(unit);
+    }
+    it->second = std::move(kept);
+}
+
+std::vector<std::string> Blackboard::agents() const {
+    std::vector<std::string> out;
+    for (const auto& [agent, seen] : agents_) out.push_back(agent);
+    return out;
+}
+
 bool Blackboard::may_take(int64_t unit, const std::string& agent) const {
+    static const WorkScope kPublicOnly;
+    auto scope = scopes_.find(agent);
+    return may_take(unit, agent, scope == scopes_.end() ? kPublicOnly : scope->second);
+}
+
+bool Blackboard::may_take(int64_t unit, const std::string& agent, const WorkScope& scope) const {
+    auto task = tasks_.find(unit);
+    if (task == tasks_.end() || !scope.allows(task->second.group_id)) return false;
     auto ex = excluded_.find(unit);
     return ex == excluded_.end() || !ex->second.count(agent);
 }
@@ -238,9 +272,10 @@ std::vector<int64_t> Blackboard::expire_awards(int64_t now_ms) {
     return expired;
 }
 
-std::optional<AuctionTask> Blackboard::take_open(const std::string& provider) {
+std::optional<AuctionTask> Blackboard::take_open(const std::string& provider,
+                                                 const WorkScope& scope) {
     for (auto it = open_.begin(); it != open_.end(); ++it) {
-        if (!may_take(it->unit, provider)) continue;
+        if (!may_take(it->unit, provider, scope)) continue;
         int64_t unit = it->unit;
         AuctionTask t = tasks_.at(unit);
         open_.erase(it);  // the loop ends here

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "grid/wire.h"
+#include "server/store/store.h"
 #include "util/error.h"
 
 namespace yafrid {
@@ -19,10 +20,11 @@ namespace yafrid {
 struct AuctionTask {
     int64_t unit_id = 0;
     std::string project_id;
-    double work = 0;    // estimated benchmark Mpaths at the planned parameters
-    int pixels = 0;     // pixels the unit renders
-    int priority = 0;   // the project's: higher first, then costlier first
-    UnitParams params;  // what agents need to bid and tune: the planned parameters and tuning
+    double work = 0;       // estimated benchmark Mpaths at the planned parameters
+    int pixels = 0;        // pixels the unit renders
+    int priority = 0;      // the project's: higher first, then costlier first
+    UnitParams params;     // what agents need to bid and tune: the planned parameters and tuning
+    std::string group_id;  // the project's render group: only its members' machines may take it
 };
 
 struct Award {
@@ -69,6 +71,9 @@ class Blackboard {
     void withdraw(int64_t unit_id);
     // The agent may not get this task (its project blocklisted it).
     void exclude(int64_t unit_id, const std::string& agent);
+    // Which projects the agent's machine may render (WorkScope: public ones, its groups'). An
+    // agent whose scope was never set may take public tasks only.
+    void set_scope(const std::string& agent, WorkScope scope);
     bool holds(int64_t unit_id) const { return where_.count(unit_id) > 0; }
     std::vector<int64_t> held_units() const;
     size_t open_tasks() const { return open_.size(); }
@@ -102,9 +107,11 @@ class Blackboard {
 
     // Awards older than award_timeout_ms go back on the board (returned: the units).
     std::vector<int64_t> expire_awards(int64_t now_ms);
-    // For a provider that does not bid: the first open task it may take, in round order, taken
-    // off the board (so that a project is rendered even when no agent bids for it).
-    std::optional<AuctionTask> take_open(const std::string& provider);
+    // For a provider that does not bid: the first open task it may take (`scope` and the
+    // exclusions), in round order, taken off the board (so that a project is rendered even when
+    // no agent bids for it).
+    std::optional<AuctionTask> take_open(const std::string& provider, const WorkScope& scope);
+    std::vector<std::string> agents() const;
 
     // The agent's oldest award, taken off the board (the caller leases it).
     std::optional<int64_t> take_award(const std::string& agent);
@@ -114,6 +121,7 @@ class Blackboard {
     enum class Place { kOpen, kRound, kAwarded };
     int room_of(const std::string& agent) const;
     bool may_take(int64_t unit, const std::string& agent) const;
+    bool may_take(int64_t unit, const std::string& agent, const WorkScope& scope) const;
     // Round order: higher project priority, then costlier, then lower unit id (the queue's).
     struct OpenKey {
         int priority = 0;
@@ -136,6 +144,7 @@ class Blackboard {
     std::map<int64_t, Place> where_;
     std::set<OpenKey> open_;  // in round order, so a round takes the first few
     std::map<int64_t, std::set<std::string>> excluded_;
+    std::map<std::string, WorkScope> scopes_;             // agent -> what its machine may render
     std::map<std::string, std::vector<int64_t>> awards_;  // agent -> units won, oldest first
     std::map<int64_t, int64_t> awarded_at_;               // unit -> when it was won
     std::optional<Round> round_;

@@ -23,14 +23,24 @@ Result<std::optional<UnitRecord>> Scheduler::next_unit(const std::string& provid
     }
     auto queued = store_.lease_next_unit(provider_id, lease, now_ms, options_.lease_ms);
     if (!queued.ok() || queued->has_value()) return queued;
-    // A provider that does not bid takes what the agents have not won, so that an auctioned
-    // project is rendered even when no agent takes part.
+    // A provider that does not bid takes what the agents have not won (of the projects it may
+    // render), so that an auctioned project is rendered even when no agent takes part.
+    std::optional<WorkScope> scope;
     for (;;) {
         std::optional<AuctionTask> open;
         {
             std::lock_guard<std::mutex> lock(mu_);
             if (board_.subscribed(provider_id)) break;
-            open = board_.take_open(provider_id);
+        }
+        if (!scope) {
+            auto s = store_.work_scope_of(provider_id);
+            if (!s.ok()) return s.error();
+            scope = std::move(*s);
+        }
+        {
+            std::lock_guard<std::mutex> lock(mu_);
+            if (board_.subscribed(provider_id)) break;
+            open = board_.take_open(provider_id, *scope);
         }
         if (!open) break;
         auto u = store_.lease_unit(open->unit_id, provider_id, lease, now_ms, options_.lease_ms);
@@ -54,27 +64,41 @@ Status Scheduler::refresh(int64_t now_ms) {
 Status Scheduler::refresh_locked(int64_t now_ms) {
     (void)board_.expire_agents(now_ms, options_.agent_window_ms);
     (void)board_.expire_awards(now_ms);
+    // Group memberships, opt-outs and blocks change: each agent's scope is read again.
+    for (const std::string& agent : board_.agents()) {
+        auto scope = store_.work_scope_of(agent);
+        if (!scope.ok()) return scope.error();
+        board_.set_scope(agent, std::move(*scope));
+    }
     auto queued = store_.queued_auction_units();
     if (!queued.ok()) return queued.error();
     auto blocklist = store_.blocklist();
     if (!blocklist.ok()) return blocklist.error();
     std::map<std::string, std::vector<std::string>> blocked;  // project -> providers
     for (const auto& [project, provider] : *blocklist) blocked[project].push_back(provider);
-    std::map<std::string, int> priority;
+    struct ProjectFacts {
+        int priority = 0;
+        std::string group_id;
+    };
+    std::map<std::string, ProjectFacts> projects;
     std::set<int64_t> still;
     for (const UnitRecord& u : *queued) {
         still.insert(u.id);
         if (!board_.holds(u.id)) {
-            if (!priority.count(u.project_id)) {
+            if (!projects.count(u.project_id)) {
                 auto p = store_.get_project(u.project_id);
-                priority[u.project_id] = p.ok() && p->has_value() ? (*p)->priority : 0;
+                if (!p.ok()) return p.error();
+                if (!p->has_value()) continue;  // deleted meanwhile
+                projects[u.project_id] = {(*p)->priority, (*p)->group_id};
             }
+            const ProjectFacts& facts = projects[u.project_id];
             AuctionTask t;
             t.unit_id = u.id;
             t.project_id = u.project_id;
             t.work = u.work;
             t.pixels = u.region.width() * u.region.height();
-            t.priority = priority[u.project_id];
+            t.priority = facts.priority;
+            t.group_id = facts.group_id;
             t.params = u.params;
             board_.post(t);
         }
@@ -90,8 +114,12 @@ Status Scheduler::refresh_locked(int64_t now_ms) {
 }
 
 void Scheduler::subscribe(const std::string& agent, int64_t now_ms) {
+    auto scope = store_.work_scope_of(agent);
     std::lock_guard<std::mutex> lock(mu_);
     board_.subscribe(agent, now_ms);
+    // Until the store answers (an error here), the agent may take public tasks only, and the
+    // lease's own check still applies.
+    if (scope.ok()) board_.set_scope(agent, std::move(*scope));
 }
 
 void Scheduler::touch(const std::string& agent, int64_t now_ms) {

@@ -233,6 +233,27 @@ ALTER TABLE users ADD COLUMN public_work INTEGER NOT NULL DEFAULT 1;
 // The queued unit to lease next. Per eligible project, the first queued unit is one index lookup,
 // so a lease costs O(active projects), not a sort of every queued unit. Ordering by the project's
 // first unit id last gives the same order as priority DESC, created_ms, unit id over all units.
+// Whether the provider (the parameter `provider`) may take work of project p: not blocked, not on
+// the project's blocklist, and, for a group's project, a machine of a provider member of the group;
+// for a public one, of an account that takes public work (machines of no account: from before
+// accounts). WorkScope (store.h) states the same rule for the auctions.
+#define YAFRID_MAY_TAKE_SQL(provider)                                                         \
+    " NOT EXISTS (SELECT 1 FROM providers q WHERE q.id = " provider                           \
+    " AND q.blocked = 1)"                                                                     \
+    " AND NOT EXISTS (SELECT 1 FROM blocklist b"                                              \
+    "                 WHERE b.project_id = p.id AND b.provider_id = " provider                \
+    ")"                                                                                       \
+    " AND (CASE WHEN p.group_id = ''"                                                         \
+    "           THEN NOT EXISTS (SELECT 1 FROM providers q JOIN users o ON o.id = q.owner_id" \
+    "                             WHERE q.id = " provider                                     \
+    " AND o.public_work = 0)"                                                                 \
+    "           ELSE EXISTS (SELECT 1 FROM providers q JOIN group_members m"                  \
+    "                            ON m.user_id = q.owner_id"                                   \
+    "                         WHERE q.id = " provider                                         \
+    " AND m.group_id = p.group_id"                                                            \
+    "                           AND m.state = 'active')"                                      \
+    "      END)"
+
 constexpr const char* kNextUnitSql = R"sql(
 SELECT c.project_id, c.unit_id FROM (
     SELECT p.id AS project_id, p.priority AS priority, p.created_ms AS created_ms,
@@ -247,19 +268,7 @@ SELECT c.project_id, c.unit_id FROM (
                                    ON q.id = r.provider_id
                                 WHERE r.unit_id = u.id AND q.build <> ?2)) AS unit_id
       FROM projects p
-     WHERE p.state IN ('queued', 'rendering')
-       AND NOT EXISTS (SELECT 1 FROM blocklist b
-                        WHERE b.project_id = p.id AND b.provider_id = ?1)
-       -- a group's project only to its provider members' machines; a public one to machines
-       -- whose account takes public work (machines of no account: from before accounts)
-       AND (CASE WHEN p.group_id = ''
-                 THEN NOT EXISTS (SELECT 1 FROM providers q JOIN users o ON o.id = q.owner_id
-                                   WHERE q.id = ?1 AND o.public_work = 0)
-                 ELSE EXISTS (SELECT 1 FROM providers q JOIN group_members m
-                                  ON m.user_id = q.owner_id
-                               WHERE q.id = ?1 AND m.group_id = p.group_id
-                                 AND m.state = 'active')
-            END)
+     WHERE p.state IN ('queued', 'rendering') AND )sql" YAFRID_MAY_TAKE_SQL("?1") R"sql(
 ) c
 WHERE c.unit_id IS NOT NULL
 ORDER BY c.priority DESC, c.created_ms ASC, c.unit_id ASC
@@ -522,6 +531,8 @@ class SqliteStore final : public Store {
     Result<bool> set_provider_left(const std::string& id, bool left) override;
     Result<std::optional<int64_t>> leased_unit_of(const std::string& provider_id) override;
     Result<int> blocked_machines_of(const std::string& owner_id) override;
+    Result<bool> unblock_provider(const std::string& id) override;
+    Result<WorkScope> work_scope_of(const std::string& provider_id) override;
 
     Status create_group(const GroupRecord& g) override;
     Result<std::optional<GroupRecord>> get_group(const std::string& id) override;
@@ -1052,10 +1063,8 @@ Result<std::optional<UnitRecord>> SqliteStore::lease_unit(int64_t unit_id,
         YAFRID_TRY(query(
             op,
             "SELECT u.project_id FROM work_units u JOIN projects p ON p.id = u.project_id "
-            "WHERE u.id = ? AND u.state = 'queued' AND p.state IN ('queued', 'rendering') "
-            "AND p.group_id = '' "  // a group's units go by the queue, to its members
-            "AND NOT EXISTS (SELECT 1 FROM blocklist b "
-            "WHERE b.project_id = u.project_id AND b.provider_id = ?)",
+            "WHERE u.id = ?1 AND u.state = 'queued' AND p.state IN ('queued', 'rendering') "
+            "AND " YAFRID_MAY_TAKE_SQL("?2"),
             [&](sqlite3_stmt* s) { project_id = column_text(s, 0); }, unit_id, provider_id));
         if (!project_id) return std::optional<UnitRecord>();
         return lease_locked(op, unit_id, *project_id, provider_id, lease, now_ms, lease_ms);
@@ -1536,6 +1545,41 @@ Result<int> SqliteStore::blocked_machines_of(const std::string& owner_id) {
             op, "SELECT COUNT(*) FROM providers WHERE owner_id = ? AND blocked = 1",
             [&](sqlite3_stmt* s) { n = column_int(s, 0); }, owner_id));
         return n;
+    });
+}
+
+Result<bool> SqliteStore::unblock_provider(const std::string& id) {
+    constexpr std::string_view op = "unblock_provider";
+    return locked(op, [&]() -> Result<bool> {
+        auto n = exec(
+            op, "UPDATE providers SET blocked = 0, agreed = 0 WHERE id = ? AND blocked = 1", id);
+        if (!n.ok()) return n.error();
+        return *n == 1;
+    });
+}
+
+Result<WorkScope> SqliteStore::work_scope_of(const std::string& provider_id) {
+    constexpr std::string_view op = "work_scope_of";
+    return locked(op, [&]() -> Result<WorkScope> {
+        WorkScope scope;
+        bool known = false, blocked = false;
+        YAFRID_TRY(query(
+            op,
+            "SELECT q.blocked, COALESCE(o.public_work, 1) FROM providers q "
+            "LEFT JOIN users o ON o.id = q.owner_id WHERE q.id = ?",
+            [&](sqlite3_stmt* s) {
+                known = true;
+                blocked = column_int(s, 0) != 0;
+                scope.public_work = column_int(s, 1) != 0;
+            },
+            provider_id));
+        if (!known || blocked) return WorkScope{false, {}};
+        YAFRID_TRY(query(
+            op,
+            "SELECT m.group_id FROM providers q JOIN group_members m ON m.user_id = q.owner_id "
+            "WHERE q.id = ? AND m.state = 'active'",
+            [&](sqlite3_stmt* s) { scope.groups.insert(column_text(s, 0)); }, provider_id));
+        return scope;
     });
 }
 

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -120,6 +121,16 @@ struct GroupMember {
     std::string group_id, user_id, user_name;
     Role role = Role::kClient;
     MemberState state = MemberState::kActive;
+};
+
+// Which projects a provider machine may render: public ones unless its account opted out, and
+// those of the groups whose active provider member its account is. A blocked machine none.
+struct WorkScope {
+    bool public_work = true;
+    std::set<std::string> groups;
+    bool allows(const std::string& group_id) const {
+        return group_id.empty() ? public_work : groups.count(group_id) > 0;
+    }
 };
 
 // An API token or a web session of a user. The token itself is shown once; the store keeps its
@@ -296,6 +307,13 @@ class Store {
     virtual Result<std::optional<int64_t>> leased_unit_of(const std::string& provider_id) = 0;
     // How many of a user's machines are blocked (caught delivering a wrong result).
     virtual Result<int> blocked_machines_of(const std::string& owner_id) = 0;
+    // An administrator clears a machine's block: it takes work again, untrusted (its agreeing
+    // results start from zero, so validation checks every unit of it again); its disagreements
+    // stay on record. False if the provider is unknown or was not blocked.
+    virtual Result<bool> unblock_provider(const std::string& id) = 0;
+    // What the machine may render now (the lease queries apply the same rule). An unknown or
+    // blocked machine: nothing.
+    virtual Result<WorkScope> work_scope_of(const std::string& provider_id) = 0;
 
     // Accounts
     // kConflict when the name is taken.
