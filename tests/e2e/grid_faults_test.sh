@@ -298,8 +298,11 @@ client_tls=()
 
 # 9. Group isolation: a client's group has one provider account as a member. Its machine IN
 # renders the group's project alone (the image is the direct render's); OUT, a machine of a provider
-# account outside the group, gets none of its units and may download none of its files.
-start_server "$work/data9" 0 || exit 1
+# account outside the group, gets none of its units and may download none of its files. The project
+# is partitioned by MAgArRO, so its tasks are auctioned: both machines are agents, only IN may bid.
+# (No validation copies: with one member there is no second machine to make them, and a unit
+# waiting for its copy goes back to the queue.)
+start_server "$work/data9" 0 --validate-first 0 --validate-fraction 0 || exit 1
 data=$work/data9
 for u in ana:client pia:provider pat:provider; do
     "$yafrid" admin create-user "${u%%:*}" --role "${u##*:}" --no-password --data "$data" > /dev/null
@@ -311,12 +314,14 @@ as ana "$yafrid" group invite "$group" pia > /dev/null
 as pia "$yafrid" group join "$group" > /dev/null
 start_provider IN --token-file "$work/pia.token"; pin=$provider_pid
 start_provider OUT --token-file "$work/pat.token"; pout=$provider_pid
-id=$(as ana "$yafrid" submit "$cornell" "${settings[@]}" --group "$group")
+id=$(as ana "$yafrid" submit "$cornell" "${settings[@]}" --group "$group" --partition magarro --optimization none)
 check group_project_completes bash -c "for _ in \$(seq 1 1200); do '$yafrid' status '$id' --server '$url' | grep -q '^done ' && exit 0; sleep 0.1; done; exit 1"
 "$yafrid" fetch "$id" -o "$work/group.exr" --server "$url" > /dev/null
 check group_image_equals_direct "$yafrid" compare "$work/group.exr" "$work/direct.exr"
 in_id=$(api /api/v1/providers | tr '{' '\n' | grep '"name":"IN"' | sed -n 's/.*"id":"\(prov-[0-9a-f]*\)".*/\1/p')
-units=$(api "/api/v1/projects/$id/units" | grep -o '"provider_id":"[^"]*"' | sort | uniq -c)
+units_json=$(api "/api/v1/projects/$id/units")
+check group_tasks_were_auctioned grep -q '"scheduling":"auction"' <<<"$units_json"
+units=$(grep -o '"provider_id":"[^"]*"' <<<"$units_json" | sort | uniq -c)
 echo "group units by provider: $units"
 check only_the_group_member_rendered bash -c "test -n '$in_id' && test \"\$(echo '$units' | grep -c .)\" -eq 1 && echo '$units' | grep -q '$in_id'"
 # OUT's owner registers another machine and asks for the scene's file by its hash.
