@@ -198,5 +198,11 @@ if(YAFRID_BUILD_BENCH)
     target_compile_definitions(bench_optimization PRIVATE
                                YAFRID_EXAMPLES_DIR="${YAFRID_EXAMPLES_DIR}")
     add_dependencies(bench_optimization examples)
+    add_executable(bench_analysis_tolerance bench/analysis_tolerance_bench.cpp)
+    target_link_libraries(bench_analysis_tolerance PRIVATE yafrid_render yafrid_optimize
+                                                           CLI11::CLI11)
+    target_compile_definitions(bench_analysis_tolerance PRIVATE
+                               YAFRID_EXAMPLES_DIR="${YAFRID_EXAMPLES_DIR}")
+    add_dependencies(bench_analysis_tolerance examples)
     add_dependencies(bench_render examples)
 endif()

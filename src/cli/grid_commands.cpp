@@ -81,6 +81,10 @@ void add_grid_commands(CLI::App& app) {
         cmd->add_option("--validate-fraction", d.validate_fraction,
                         "Exact validation: then check this share of its units (0-1)")
             ->check(CLI::Range(0.0, 1.0));
+        cmd->add_option("--analysis-tolerance", d.analysis_tolerance,
+                        "MAgArRO analysis copies agree when their measured times' distributions "
+                        "differ by at most this (total-variation distance, 0-1)")
+            ->check(CLI::Range(0.0, 1.0));
         cmd->add_option("--max-units-per-project", d.max_units_per_project,
                         "Refuse projects that would need more work units")
             ->check(CLI::Range(int64_t(1), int64_t(1) << 40));

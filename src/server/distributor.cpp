@@ -447,7 +447,51 @@ Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
     }
     auto h = context_.pool.put(upload.bytes, upload.checksum);
     if (!h.ok()) return h.error();
-    return complete(upload.provider_id, upload.unit_id, *h, upload.report);
+    std::string agreement;
+    if ((*u)->kind == UnitKind::kAnalysis) {
+        auto key = analysis_agreement(**u, upload.provider_id, *tile, *h);
+        if (!key.ok()) return key.error();
+        agreement = *key;
+    }
+    return complete(upload.provider_id, upload.unit_id, *h, upload.report, agreement);
+}
+
+// An analysis result's agreement key: "EXACT|SOFT", EXACT the SHA-256 of its computed channels
+// (rays and variance, the same bits on every machine), SOFT the hash of the first earlier result
+// with the same EXACT whose measured times agree within the tolerance, else its own hash.
+Result<std::string> Distributor::analysis_agreement(const UnitRecord& unit,
+                                                    const std::string& provider_id,
+                                                    const Image& result,
+                                                    const std::string& result_hash) {
+    std::string exact;
+    exact.reserve(result.pixels().size() * 2 * sizeof(float));
+    for (const Rgb& p : result.pixels()) {
+        exact.append(reinterpret_cast<const char*>(&p.y), sizeof(float));
+        exact.append(reinterpret_cast<const char*>(&p.z), sizeof(float));
+    }
+    const std::string exact_hash = sha256_hex(exact);
+    auto earlier = context_.store.unit_results(unit.id);
+    if (!earlier.ok()) return earlier.error();
+    for (const UnitResult& r : *earlier) {
+        if (r.provider_id == provider_id) continue;
+        const std::string key = r.agreement.empty() ? r.result_hash : r.agreement;
+        const size_t bar = key.find('|');
+        if (bar == std::string::npos || key.substr(0, bar) != exact_hash) continue;
+        auto bytes = context_.pool.get(r.result_hash);
+        if (!bytes.ok()) {
+            // Not compared: this result then stands on its own, and a third provider decides.
+            spdlog::error("unit {}: the analysis result of {} cannot be read to compare with: {}",
+                          unit.id, r.provider_id, bytes.error().message);
+            continue;
+        }
+        auto other = decode_tile(*bytes, unit.region.width(), unit.region.height());
+        if (!other.ok()) continue;
+        AnalysisComparison c = compare_analyses(result, *other, settings_.analysis_tolerance);
+        if (c.agree()) return exact_hash + key.substr(bar);
+        spdlog::warn("unit {}: the analysis of {} and that of {} disagree: {}", unit.id,
+                     provider_id, r.provider_id, c.disagreement);
+    }
+    return exact_hash + "|" + result_hash;
 }
 
 // Whether this result should be checked against another provider's copy: always until the
@@ -467,29 +511,40 @@ Result<int> Distributor::copies_for(const std::string& provider_id, int64_t unit
         check = u < settings_.validate_fraction;
     }
     if (!check) return 1;
+    // The copy must come from a machine that may render the project (its group's, if any).
+    std::string group;
+    if (auto u = context_.store.get_unit(unit_id); u.ok() && u->has_value()) {
+        auto p = context_.store.get_project((*u)->project_id);
+        if (p.ok() && p->has_value()) group = (*p)->group_id;
+    }
     auto all = context_.store.list_providers();
     if (!all.ok()) return all.error();
     // Heard from within a lease (heartbeats come three times a lease): one that was killed does
     // not hold a copy up.
     int64_t online_after = now() - int64_t(settings_.lease_seconds) * 1000;
-    for (const ProviderRecord& p : *all)
-        if (p.id != provider_id && !p.blocked && !p.left && p.build == (*me)->build &&
-            p.last_seen_ms >= online_after)
-            return 2;
+    for (const ProviderRecord& p : *all) {
+        if (p.id == provider_id || p.blocked || p.left || p.build != (*me)->build ||
+            p.last_seen_ms < online_after)
+            continue;
+        auto scope = context_.store.work_scope_of(p.id);
+        if (!scope.ok()) return scope.error();
+        if (scope->allows(group)) return 2;
+    }
     return 1;
 }
 
 Result<CompleteOutcome> Distributor::complete(const std::string& provider_id, int64_t unit_id,
                                               const std::string& result_hash,
-                                              const RenderReport& report) {
+                                              const RenderReport& report,
+                                              const std::string& agreement) {
     int copies = 1;
-    if (auto u = context_.store.get_unit(unit_id);
-        u.ok() && u->has_value() && (*u)->kind == UnitKind::kRender && (*u)->attempts > 0) {
+    if (auto u = context_.store.get_unit(unit_id); u.ok() && u->has_value() && (*u)->attempts > 0) {
         auto c = copies_for(provider_id, unit_id, (*u)->lease);
         if (!c.ok()) return c.error();
         copies = *c;
     }
-    auto c = context_.store.complete_unit(unit_id, provider_id, result_hash, report, now(), copies);
+    auto c = context_.store.complete_unit(unit_id, provider_id, result_hash, report, now(), copies,
+                                          agreement);
     if (!c.ok()) return c.error();
     if (c->outcome == CompleteOutcome::kUnknownUnit)
         return make_error(ErrorCode::kNotFound, "no work unit {}", unit_id);
@@ -498,6 +553,11 @@ Result<CompleteOutcome> Distributor::complete(const std::string& provider_id, in
             "provider {} delivered a result that other providers' copies contradict: it is "
             "blocklisted, and {} unit(s) it rendered alone go back to the queue",
             liar, c->units_reset);
+    for (const std::string& p : c->outvoted)
+        spdlog::warn(
+            "provider {}: its analysis of unit {} was outvoted on its measured times (not "
+            "blamed: times are not reproducible)",
+            p, unit_id);
     if (c->outcome == CompleteOutcome::kAwaitingCopy || !c->liars.empty()) on_units_changed();
     if (c->project_ready) schedule_compose(c->project_id);
     if (c->analysis_ready) schedule_analyst(unit_id);

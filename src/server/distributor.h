@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "grid/wire.h"
+#include "optimize/analysis_check.h"
 #include "optimize/fuzzy_tuner.h"
 #include "server/identifier.h"
 #include "server/pool.h"
@@ -44,6 +45,9 @@ struct DistributorSettings {
     int validate_first = 3;
     double validate_fraction = 0.05;
     int64_t validation_wait_ms = 0;
+    // MAgArRO's analysis units are validated the same way, their measured times by tolerance
+    // (optimize/analysis_check.h); outvoted on the times alone, a provider is not blocklisted.
+    double analysis_tolerance = kAnalysisTimeTolerance;
     // Limits on one project (each refusal names its limit).
     int64_t max_units_per_project = 100000;
     double max_paths_per_project = 1e12;  // width x height x spp x frames
@@ -195,9 +199,11 @@ class Distributor {
     Status unblock_provider(const std::string& provider_id);
     // A result: checked (size, checksum; an analysis's costs finite and >= 0), stored, recorded.
     Result<CompleteOutcome> submit_result(const UnitUpload& upload);
-    // A result already checked and stored in the pool (the simulator's).
+    // A result already checked and stored in the pool (the simulator's); `agreement` as in
+    // Store::complete_unit.
     Result<CompleteOutcome> complete(const std::string& provider_id, int64_t unit_id,
-                                     const std::string& result_hash, const RenderReport& report);
+                                     const std::string& result_hash, const RenderReport& report,
+                                     const std::string& agreement = "");
     Result<FailOutcome> fail(const std::string& provider_id, int64_t unit_id,
                              const std::string& lease, const std::string& error);
 
@@ -222,6 +228,9 @@ class Distributor {
 
   private:
     struct Waiter;
+    // The key an analysis result is compared by (Store::complete_unit's `agreement`).
+    Result<std::string> analysis_agreement(const UnitRecord& unit, const std::string& provider_id,
+                                           const Image& result, const std::string& result_hash);
     Result<int> copies_for(const std::string& provider_id, int64_t unit_id,
                            const std::string& lease);
     Result<ProjectStatus> status_of(ProjectRecord project);  // with its units and results

@@ -400,6 +400,99 @@ TEST_F(DistributorTest, AValidationCopyGoesToAnotherProviderAndAgreementFinishes
     EXPECT_EQ(stats->validation_failures, 0);
 }
 
+// MAgArRO's analysis units are validated too: their computed channels (rays, variance) bit for
+// bit, their measured times by tolerance. A slower machine's honest copy agrees; a copy with other
+// rays is proven wrong (a third provider decides) and blocklists its provider; a copy whose times
+// were made up is outvoted, but its provider, not proven wrong, is not blocklisted.
+TEST_F(DistributorTest, AnalysisUnitsAreValidatedTheirTimesByTolerance) {
+    validating_ = true;
+    DistributorSettings settings;
+    settings.validate_first = 5;
+    settings.validate_fraction = 0;
+    make(settings);
+    auto obj = pool_->put("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    auto manifest = pool_->put(to_json(SceneManifest{"tri.obj", {{"tri.obj", *obj}}}).dump());
+    auto analysis_project = [&] {
+        ProjectRecord p;
+        p.id = fmt::format("p{}", ++projects_);
+        p.name = p.id;
+        p.manifest_hash = *manifest;
+        p.settings_json = to_json(ProjectSettings{}).dump();
+        UnitRecord u;
+        u.region = u.core = Region{0, 0, 16, 16};
+        u.kind = UnitKind::kAnalysis;
+        EXPECT_TRUE(d().add_project(p, {u}).ok());
+        return p.id;
+    };
+    // Costs: the left half four times the right's; rays and variance computed from the pixel.
+    Image honest(16, 16);
+    for (int y = 0; y < 16; ++y)
+        for (int x = 0; x < 16; ++x)
+            honest.at(x, y) = Rgb(x < 8 ? 40.0f + float(y % 3) : 10.0f, float(x + y), 0.5f * x);
+    Image slower = honest;  // the same work on a machine 2.5 times slower, with some noise
+    for (int i = 0; auto& p : slower.pixels()) p.x = p.x * 2.5f + float(i++ % 5);
+    Image other_rays = honest;
+    other_rays.at(3, 4).y += 1;
+    Image made_up = honest;  // flattened: every pixel the mean cost
+    for (auto& p : made_up.pixels()) p.x = 25.0f;
+    auto upload = [&](const std::string& provider, const Image& result) {
+        auto w = ask(provider);
+        EXPECT_TRUE(w->work);
+        if (!w->work) return CompleteOutcome::kUnknownUnit;
+        EXPECT_EQ(w->work->kind, WorkKind::kAnalysis);
+        std::string bytes = encode_tile(result);
+        auto r =
+            d().submit_result(UnitUpload{provider, w->work->unit_id, bytes, sha256_hex(bytes), {}});
+        EXPECT_TRUE(r.ok()) << r.error().message;
+        return r.ok() ? *r : CompleteOutcome::kUnknownUnit;
+    };
+    std::string a = provider("a"), b = provider("b"), wrong = provider("wrong"),
+                dreamer = provider("dreamer");
+
+    std::string first = analysis_project();
+    EXPECT_EQ(upload(a, honest), CompleteOutcome::kAwaitingCopy);
+    EXPECT_EQ(upload(b, slower), CompleteOutcome::kAccepted);
+    EXPECT_EQ((*store_->get_provider(a))->agreed, 1);
+    EXPECT_EQ((*store_->get_provider(b))->agreed, 1);
+    EXPECT_EQ(d().project(first)->units[0].state, UnitState::kDone);
+
+    analysis_project();
+    EXPECT_EQ(upload(wrong, other_rays), CompleteOutcome::kAwaitingCopy);
+    EXPECT_EQ(upload(a, honest), CompleteOutcome::kAwaitingCopy);  // one against one
+    EXPECT_EQ(upload(b, slower), CompleteOutcome::kAccepted);
+    EXPECT_TRUE((*store_->get_provider(wrong))->blocked);
+
+    std::string third = analysis_project();
+    EXPECT_EQ(upload(dreamer, made_up), CompleteOutcome::kAwaitingCopy);
+    EXPECT_EQ(upload(a, honest), CompleteOutcome::kAwaitingCopy);
+    EXPECT_EQ(upload(b, slower), CompleteOutcome::kAccepted);
+    auto d_record = *store_->get_provider(dreamer);
+    EXPECT_FALSE(d_record->blocked);
+    EXPECT_EQ(d_record->disagreed, 0);
+    EXPECT_EQ(d_record->agreed, 0);
+    // The unit's result is one of the agreeing two, not the made-up one.
+    auto unit = d().project(third)->units[0];
+    std::string made_up_bytes = encode_tile(made_up);
+    EXPECT_NE(unit.result_hash, sha256_hex(made_up_bytes));
+
+    // Three copies whose times all disagree (and whose computed channels agree): too noisy to
+    // decide, the first is taken (here all came at the same clock), no one is blamed, and the unit
+    // does not wait for ever.
+    Image moved = honest;
+    for (int y = 0; y < 16; ++y)
+        for (int x = 0; x < 16; ++x) moved.at(x, y).x = honest.at(15 - x, y).x;
+    std::string mover = provider("mover");
+    std::string fourth = analysis_project();
+    EXPECT_EQ(upload(dreamer, made_up), CompleteOutcome::kAwaitingCopy);
+    EXPECT_EQ(upload(a, honest), CompleteOutcome::kAwaitingCopy);
+    EXPECT_EQ(upload(mover, moved), CompleteOutcome::kAccepted);
+    const std::string taken = d().project(fourth)->units[0].result_hash;
+    EXPECT_TRUE(taken == sha256_hex(made_up_bytes) || taken == sha256_hex(encode_tile(honest)))
+        << "the first result (by time, then provider) is taken: " << taken;
+    for (const std::string& p : {dreamer, a, mover})
+        EXPECT_FALSE((*store_->get_provider(p))->blocked);
+}
+
 // Two providers outvote a liar: it is blocklisted everywhere, and a result it delivered
 // unchecked earlier (no one else was online then) is reset, its project back to rendering.
 TEST_F(DistributorTest, ALiarOutvotedByTwoIsBlocklistedAndItsUncheckedResultsRenderedAgain) {

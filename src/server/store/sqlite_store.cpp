@@ -211,6 +211,11 @@ CREATE INDEX group_members_by_user ON group_members (user_id, state);
 ALTER TABLE projects ADD COLUMN group_id TEXT NOT NULL DEFAULT '';
 ALTER TABLE users ADD COLUMN public_work INTEGER NOT NULL DEFAULT 1;
 )sql",
+    // 8: results compared by an agreement key where they are not bit-reproducible (MAgArRO's
+    // analysis: the exact channels' hash and the class of the measured times); '' is the hash.
+    R"sql(
+ALTER TABLE unit_results ADD COLUMN agreement TEXT NOT NULL DEFAULT '';
+)sql",
 };
 
 // Column Lists (in the order the read_* functions expect)
@@ -511,7 +516,9 @@ class SqliteStore final : public Store {
     Result<int> expire_leases(int64_t now_ms) override;
     Result<CompleteResult> complete_unit(int64_t unit_id, const std::string& provider_id,
                                          const std::string& result_hash, const RenderReport& report,
-                                         int64_t now_ms, int copies) override;
+                                         int64_t now_ms, int copies,
+                                         const std::string& agreement) override;
+    Result<std::vector<UnitResult>> unit_results(int64_t unit_id) override;
     Result<std::vector<std::string>> settle_waiting_units(int64_t before_ms) override;
     Result<std::pair<int64_t, int64_t>> validation_counts() override;
     Result<std::pair<int64_t, int64_t>> open_work_of(const std::string& owner_id) override;
@@ -1246,10 +1253,26 @@ Status SqliteStore::convict_locked(std::string_view op, const std::string& provi
     return {};
 }
 
+Result<std::vector<UnitResult>> SqliteStore::unit_results(int64_t unit_id) {
+    constexpr std::string_view op = "unit_results";
+    return locked(op, [&]() -> Result<std::vector<UnitResult>> {
+        std::vector<UnitResult> out;
+        YAFRID_TRY(query(
+            op,
+            "SELECT provider_id, result_hash, agreement FROM unit_results WHERE unit_id = ? "
+            "ORDER BY at_ms, provider_id",
+            [&](sqlite3_stmt* s) {
+                out.push_back(UnitResult{column_text(s, 0), column_text(s, 1), column_text(s, 2)});
+            },
+            unit_id));
+        return out;
+    });
+}
+
 Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::string& provider_id,
                                                   const std::string& result_hash,
                                                   const RenderReport& report, int64_t now_ms,
-                                                  int copies) {
+                                                  int copies, const std::string& agreement) {
     constexpr std::string_view op = "complete_unit";
     return transaction(op, [&]() -> Result<CompleteResult> {
         CompleteResult result;
@@ -1278,33 +1301,44 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
             result.outcome = CompleteOutcome::kDuplicate;
             return result;
         }
-        YAFRID_TRY(exec(op,
-                        "INSERT INTO unit_results (unit_id, provider_id, result_hash, "
-                        "render_seconds, cpu_seconds, used_json, at_ms) "
-                        "VALUES (?, ?, ?, ?, ?, ?, ?)",
-                        unit_id, provider_id, result_hash, report.render_seconds,
-                        report.cpu_seconds,
-                        report.used ? to_json(*report.used).dump() : std::string(), now_ms));
+        YAFRID_TRY(
+            exec(op,
+                 "INSERT INTO unit_results (unit_id, provider_id, result_hash, "
+                 "render_seconds, cpu_seconds, used_json, at_ms, agreement) "
+                 "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                 unit_id, provider_id, result_hash, report.render_seconds, report.cpu_seconds,
+                 report.used ? to_json(*report.used).dump() : std::string(), now_ms, agreement));
         YAFRID_TRY(exec(op,
                         "UPDATE providers SET units_done = units_done + 1, "
                         "cpu_seconds = cpu_seconds + ? WHERE id = ?",
                         report.cpu_seconds, provider_id));
-        // The results so far, by hash.
-        std::vector<std::pair<std::string, std::string>> results;  // provider, hash
+        // The results so far, by agreement key (the hash, unless the caller gave a key).
+        std::vector<std::pair<std::string, std::string>> results;  // provider, key
         YAFRID_TRY(query(
             op,
-            "SELECT provider_id, result_hash FROM unit_results WHERE unit_id = ? ORDER BY at_ms",
+            "SELECT provider_id, CASE WHEN agreement = '' THEN result_hash ELSE agreement END "
+            "FROM unit_results WHERE unit_id = ? ORDER BY at_ms, provider_id",
             [&](sqlite3_stmt* s) { results.emplace_back(column_text(s, 0), column_text(s, 1)); },
             unit_id));
         std::map<std::string, int> votes;
         for (const auto& r : results) ++votes[r.second];
         std::string best;
         int best_votes = 0;
-        for (const auto& [hash, n] : votes)
-            if (n > best_votes) best = hash, best_votes = n;
+        for (const auto& [key, n] : votes)
+            if (n > best_votes) best = key, best_votes = n;
         int n = int(results.size());
-        wanted = std::max(wanted, kind == unit_kind_name(UnitKind::kAnalysis) ? 1 : copies);
-        if (best_votes < n && best_votes * 2 <= n) {
+        wanted = std::max(wanted, copies);
+        // A key "EXACT|SOFT" has a bit-reproducible part and a part compared by tolerance.
+        auto exact_part = [](const std::string& key) { return key.substr(0, key.find('|')); };
+        bool exact_agree = true;
+        for (const auto& r : results)
+            exact_agree = exact_agree && exact_part(r.second) == exact_part(results.front().second);
+        if (exact_agree && n >= 3 && best_votes * 2 <= n) {
+            // Three results whose computed parts agree and whose measured parts have no
+            // majority: the measurements are too noisy to decide; the first is taken, no one
+            // blamed (more copies would not end it).
+            best = results.front().second;
+        } else if (best_votes < n && best_votes * 2 <= n) {
             // A disagreement without a majority: one more provider decides.
             wanted = std::max(wanted, n + 1);
         }
@@ -1313,30 +1347,40 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
             // this provider and other builds away).
             YAFRID_TRY(exec(op,
                             "UPDATE work_units SET state = 'queued', lease = '', deadline_ms = 0, "
-                            "copies = ?, scheduling = 'queue', result_hash = ? WHERE id = ?",
-                            wanted, results.front().second, unit_id));
+                            "copies = ?1, scheduling = 'queue', result_hash = (SELECT result_hash "
+                            "FROM unit_results WHERE unit_id = ?2 AND provider_id = ?3) "
+                            "WHERE id = ?2",
+                            wanted, unit_id, results.front().first));
             result.outcome = CompleteOutcome::kAwaitingCopy;
             return result;
         }
         if (n > 1) {
-            for (const auto& [who, hash] : results) {
-                bool agrees = hash == best;
+            // Only a result whose exact part lost is proof of a fault and convicts; one outvoted
+            // on the tolerance alone is dropped, its provider not blamed.
+            for (const auto& [who, key] : results) {
+                const bool agrees = key == best;
+                const bool proven = !agrees && exact_part(key) != exact_part(best);
                 YAFRID_TRY(
                     exec(op,
                          "INSERT INTO validation_events (at_ms, unit_id, provider_id, outcome) "
                          "VALUES (?, ?, ?, ?)",
-                         now_ms, unit_id, who, agrees ? "agreed" : "disagreed"));
+                         now_ms, unit_id, who,
+                         agrees   ? "agreed"
+                         : proven ? "disagreed"
+                                  : "outvoted"));
                 if (agrees) {
                     YAFRID_TRY(
                         exec(op, "UPDATE providers SET agreed = agreed + 1 WHERE id = ?", who));
-                } else {
+                } else if (proven) {
                     YAFRID_TRY(convict_locked(op, who, now_ms, &result));
+                } else {
+                    result.outvoted.push_back(who);
                 }
             }
         }
         std::string winner;
-        for (const auto& [who, hash] : results)
-            if (hash == best && winner.empty()) winner = who;
+        for (const auto& [who, key] : results)
+            if (key == best && winner.empty()) winner = who;
         auto ready = finish_unit_locked(op, unit_id, project_id, winner, now_ms);
         if (!ready.ok()) return ready.error();
         result.project_ready = *ready;
@@ -1356,7 +1400,12 @@ Result<std::vector<std::string>> SqliteStore::settle_waiting_units(int64_t befor
             "SELECT u.id, u.project_id, MIN(r.provider_id) FROM work_units u "
             "JOIN unit_results r ON r.unit_id = u.id "
             "WHERE u.state = 'queued' GROUP BY u.id, u.project_id "
-            "HAVING COUNT(DISTINCT r.result_hash) = 1 AND MAX(r.at_ms) < ?",
+            // (by the agreement keys' exact parts: results that differ only in measured times
+            // settle too, with one of them)
+            "HAVING COUNT(DISTINCT CASE WHEN r.agreement = '' THEN r.result_hash "
+            "WHEN instr(r.agreement, '|') > 0 "
+            "THEN substr(r.agreement, 1, instr(r.agreement, '|') - 1) "
+            "ELSE r.agreement END) = 1 AND MAX(r.at_ms) < ?",
             [&](sqlite3_stmt* s) {
                 waiting.emplace_back(column_int64(s, 0), column_text(s, 1), column_text(s, 2));
             },

@@ -162,6 +162,11 @@ enum class CompleteOutcome {
     kAwaitingCopy,  // kept; the unit waits for another provider's copy to compare it with
 };
 
+// One provider's result of a unit: its blob, and the key it was compared by ('' : the hash).
+struct UnitResult {
+    std::string provider_id, result_hash, agreement;
+};
+
 struct CompleteResult {
     CompleteOutcome outcome = CompleteOutcome::kUnknownUnit;
     // This result made every unit of the project done while it was rendering; the store has moved
@@ -173,6 +178,8 @@ struct CompleteResult {
     // Exact validation: providers whose result lost to the majority (now blocklisted everywhere)
     // and the units of theirs that were reset to be rendered again.
     std::vector<std::string> liars;
+    // Providers outvoted on a tolerance only (their result dropped, they are not blamed).
+    std::vector<std::string> outvoted;
     int units_reset = 0;
     std::vector<std::string> projects_reset;  // projects that went back to rendering
 };
@@ -267,10 +274,18 @@ class Store {
     // provider that has not rendered it, of the same build. Equal SHA-256s agree; on a
     // disagreement one more copy is asked for, and when a hash has the majority the others'
     // providers are blocklisted everywhere and their unchecked results reset for re-rendering.
+    //
+    // `agreement`, when given, is what results are compared by instead of the hash: results that
+    // are not bit-reproducible (MAgArRO's analysis) are given the key of an earlier result they
+    // agree with by tolerance (Distributor::analysis_agreement). A key "EXACT|SOFT" convicts
+    // only a provider whose EXACT part lost; one outvoted on SOFT alone is dropped, unblamed.
     virtual Result<CompleteResult> complete_unit(int64_t unit_id, const std::string& provider_id,
                                                  const std::string& result_hash,
                                                  const RenderReport& report, int64_t now_ms,
-                                                 int copies = 1) = 0;
+                                                 int copies = 1,
+                                                 const std::string& agreement = "") = 0;
+    // The results delivered for a unit (first first).
+    virtual Result<std::vector<UnitResult>> unit_results(int64_t unit_id) = 0;
     // Units that wait for a validation copy since before `before_ms` (no other provider came) are
     // taken with the results they have, if those agree. Returns the projects made ready.
     virtual Result<std::vector<std::string>> settle_waiting_units(int64_t before_ms) = 0;
