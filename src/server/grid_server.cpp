@@ -34,6 +34,8 @@ struct GridServer::Impl {
     std::unique_ptr<Accounts> accounts;
     std::unique_ptr<Groups> groups;
     RouteTable routes;
+    // New projects' scenes are unpacked and parsed here, one at a time, off the io threads.
+    boost::asio::thread_pool intake{1};
     HttpServer http;  // last: its handlers use everything above
     std::thread jobs;
     int port = 0;
@@ -124,7 +126,11 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
     m.distributor = std::make_unique<Distributor>(context, options.distributor);
     m.accounts = std::make_unique<Accounts>(*m.store, m.options.clock, options.accounts);
     m.groups = std::make_unique<Groups>(*m.store, *m.accounts, m.options.clock);
-    m.routes = server_routes(*m.distributor, *m.pool, *m.accounts, *m.groups);
+    m.routes = server_routes(*m.distributor, *m.pool, *m.accounts, *m.groups,
+                             [&m](std::function<void()> job) {
+                                 if (m.options.intake) return m.options.intake(std::move(job));
+                                 boost::asio::post(m.intake, std::move(job));
+                             });
     m.routes.install(m.http, m.distributor->identifier(), *m.accounts,
                      BodyLimit{options.max_upload_bytes, "max-upload-bytes"});
     if (tls) {
@@ -156,6 +162,10 @@ void GridServer::stop() {
     Impl& m = *impl_;
     if (m.distributor) m.distributor->stop();
     m.http.stop();
+    // A submission being parsed finishes (its answer goes nowhere); queued ones are dropped
+    // unanswered, their clients' connections closed: nothing of theirs was stored yet.
+    m.intake.stop();
+    m.intake.join();
     if (m.jobs.joinable()) m.jobs.join();
 }
 

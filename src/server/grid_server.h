@@ -40,6 +40,9 @@ struct ServerOptions {
     std::function<int64_t()> clock;   // milliseconds; empty: the system clock
     // Run the Distributor's timers (false: the caller ticks it, as a replay on virtual time does).
     bool timers = true;
+    // Where new projects' scenes are unpacked and parsed, off the io threads; empty: the server's
+    // own intake thread (tests pass their own, to hold a submission).
+    std::function<void(std::function<void()>)> intake;
 };
 
 class GridServer {

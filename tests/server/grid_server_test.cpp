@@ -4,9 +4,12 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <fstream>
 #include <limits>
+#include <mutex>
 #include <regex>
 #include <set>
 #include <sstream>
@@ -318,6 +321,46 @@ TEST_F(GridServerTest, HeartbeatsKeepTheLease) {
     auto late = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/heartbeat", a.first),
                             json{{"unit_id", work["unit_id"]}, {"lease", work["lease"]}}.dump());
     EXPECT_EQ(json::parse(late.body)["lease_valid"], false);
+}
+
+// A submission's scene is unpacked and parsed off the io threads: with one io thread and the
+// submission held before it is parsed, the server still answers everyone else; released, the
+// submission gets its answer.
+TEST_F(GridServerTest, ASubmissionBeingParsedHoldsNoOtherRequest) {
+    std::mutex mu;
+    std::condition_variable cv;
+    std::vector<std::function<void()>> held;
+    configure_ = [&](ServerOptions& o) {
+        o.threads = 1;
+        o.intake = [&](std::function<void()> job) {
+            std::lock_guard<std::mutex> lock(mu);
+            held.push_back(std::move(job));
+            cv.notify_all();
+        };
+    };
+    start();
+    std::string h = upload(kTriangleObj);
+    json body = {{"name", "tri"},
+                 {"scene", {{"entry", "tri.obj"}, {"files", {{"tri.obj", h}}}}},
+                 {"settings", {{"width", 16}, {"height", 16}}}};
+    std::atomic<int> status{0};
+    std::thread submitter([&] {
+        HttpClient c(fmt::format("http://127.0.0.1:{}", server_->port()), 30);
+        c.set_bearer_token(admin_token_);
+        auto r = c.post_json("/api/v1/projects", body.dump());
+        status = r.ok() ? r->status : -1;
+    });
+    {
+        std::unique_lock<std::mutex> lock(mu);
+        ASSERT_TRUE(cv.wait_for(lock, std::chrono::seconds(20), [&] { return !held.empty(); }));
+    }
+    EXPECT_EQ(call("GET", "/api/v1/health").status, 200);
+    EXPECT_EQ(call("GET", "/api/v1/projects").status, 200);
+    EXPECT_EQ(status.load(), 0);  // still waiting for its answer
+    held.front()();               // the intake runs it (here, on this thread)
+    submitter.join();
+    EXPECT_EQ(status.load(), 201);
+    EXPECT_EQ(json::parse(call("GET", "/api/v1/projects").body)["projects"].size(), 1u);
 }
 
 TEST_F(GridServerTest, BadRequestsGetJsonErrorsAndChangeNothing) {

@@ -5,12 +5,13 @@
 
 namespace yafrid {
 
-RouteTable server_routes(Distributor& d, Pool& pool, Accounts& accounts, Groups& groups) {
+RouteTable server_routes(Distributor& d, Pool& pool, Accounts& accounts, Groups& groups,
+                         Offload offload) {
     RouteTable table;
     add_system_routes(table, d);
     add_account_routes(table, accounts);
     add_blob_routes(table, pool, d);
-    add_project_routes(table, d, groups);
+    add_project_routes(table, d, groups, std::move(offload));
     add_group_routes(table, groups);
     add_provider_routes(table, d);
     add_blackboard_routes(table, d);

@@ -2,6 +2,8 @@
 // into a typed value, call the Distributor, encode the answer.
 #pragma once
 
+#include <functional>
+
 #include "server/distributor.h"
 #include "server/groups.h"
 #include "server/http/route_table.h"
@@ -10,15 +12,21 @@ namespace yafrid {
 
 void add_system_routes(RouteTable& table, Distributor& d);            // health, system figures
 void add_blob_routes(RouteTable& table, Pool& pool, Distributor& d);  // the file pool
-void add_project_routes(RouteTable& table, Distributor& d, Groups& groups);  // projects
-void add_provider_routes(RouteTable& table, Distributor& d);                 // the Identifier, work
-void add_blackboard_routes(RouteTable& table, Distributor& d);               // MAgArRO's auctions
-void add_unit_routes(RouteTable& table, Distributor& d);                     // results and failures
+// Runs a job off the io threads (the server's intake thread: scenes are parsed there, so that a
+// large or slow one holds no connection of anyone else's).
+using Offload = std::function<void(std::function<void()>)>;
+
+void add_project_routes(RouteTable& table, Distributor& d, Groups& groups,
+                        Offload offload);                        // projects
+void add_provider_routes(RouteTable& table, Distributor& d);     // the Identifier, work
+void add_blackboard_routes(RouteTable& table, Distributor& d);   // MAgArRO's auctions
+void add_unit_routes(RouteTable& table, Distributor& d);         // results and failures
 void add_account_routes(RouteTable& table, Accounts& accounts);  // sign-in, tokens, users
 void add_group_routes(RouteTable& table, Groups& groups);        // render groups
 
 // Every route of the server, in one table.
-RouteTable server_routes(Distributor& d, Pool& pool, Accounts& accounts, Groups& groups);
+RouteTable server_routes(Distributor& d, Pool& pool, Accounts& accounts, Groups& groups,
+                         Offload offload);
 
 // Helpers for handlers.
 HttpResponse ok_json(const json& j, int status = 200);

@@ -1,4 +1,6 @@
 // Routes: clients' projects (submit, list, show, units, analysis picture, cancel, delete, result).
+#include <spdlog/spdlog.h>
+
 #include "server/http/codecs.h"
 #include "server/http/routes.h"
 #include "util/parse.h"
@@ -44,9 +46,9 @@ RouteHandler readable(Distributor& d, Groups& groups, RouteHandler handler) {
 
 }  // namespace
 
-void add_project_routes(RouteTable& table, Distributor& d, Groups& groups) {
+void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offload offload) {
     const std::string projects = "/api/v1/projects";
-    table.add("POST", projects, Access::kClient, [&d, &groups](Call& call) {
+    table.add("POST", projects, Access::kClient, [&d, &groups, offload](Call& call) {
         auto j = body_json(call.request);
         if (!j.ok()) return call.respond(HttpResponse::from_error(j.error()));
         auto request = project_request_from_json(*j);
@@ -57,7 +59,18 @@ void add_project_routes(RouteTable& table, Distributor& d, Groups& groups) {
             if (!st.ok())
                 return call.respond(HttpResponse::from_error(st.error().with_context("group")));
         }
-        reply(call, d.create_project(*request), 201);
+        // The scene is unpacked and parsed on the intake thread; the answer comes from there.
+        offload([&d, request = std::move(*request), respond = call.respond] {
+            try {
+                auto made = d.create_project(request);
+                if (!made.ok()) return respond(HttpResponse::from_error(made.error()));
+                respond(ok_json(to_json(*made), 201));
+            } catch (const std::exception& e) {
+                spdlog::error("POST /api/v1/projects: {}", e.what());
+                respond(HttpResponse::from_error(
+                    Error(ErrorCode::kInternal, "internal error while creating the project")));
+            }
+        });
     });
     // Administrators list every project; a client its own.
     table.add("GET", projects, Access::kClient, [&d, &groups](Call& call) {
