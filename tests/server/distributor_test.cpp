@@ -49,8 +49,16 @@ class DistributorTest : public ::testing::Test {
     bool validating_ = false;
 
     // A project of `n` 8x8 units (queue or auction), with its scene in the pool.
-    std::string project(int n, Scheduling scheduling = Scheduling::kQueue, int priority = 0,
-                        const std::string& group = "") {
+    // Validation copies for the first `first` results of each provider, then none.
+    void make_validating(int first) {
+        validating_ = true;
+        DistributorSettings s;
+        s.validate_first = first;
+        s.validate_fraction = 0;
+        make(s);
+    }
+    // A project record whose scene (one triangle) is in the pool.
+    ProjectRecord project_record() {
         auto obj = pool_->put("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
         EXPECT_TRUE(obj.ok());
         SceneManifest m{"tri.obj", {{"tri.obj", *obj}}};
@@ -60,9 +68,14 @@ class DistributorTest : public ::testing::Test {
         p.id = fmt::format("p{}", ++projects_);
         p.name = p.id;
         p.manifest_hash = *manifest;
+        p.settings_json = to_json(ProjectSettings{}).dump();
+        return p;
+    }
+    std::string project(int n, Scheduling scheduling = Scheduling::kQueue, int priority = 0,
+                        const std::string& group = "") {
+        ProjectRecord p = project_record();
         p.priority = priority;
         p.group_id = group;
-        p.settings_json = to_json(ProjectSettings{}).dump();
         std::vector<UnitRecord> units;
         for (int i = 0; i < n; ++i) {
             UnitRecord u;
@@ -374,11 +387,7 @@ TEST_F(DistributorTest, ResultsAreCheckedBeforeAnythingIsStored) {
 // A unit's result from a provider not yet trusted waits for another provider's copy (never its
 // own); equal hashes finish the unit and count for both.
 TEST_F(DistributorTest, AValidationCopyGoesToAnotherProviderAndAgreementFinishesTheUnit) {
-    validating_ = true;
-    DistributorSettings s;
-    s.validate_first = 1;
-    s.validate_fraction = 0;
-    make(s);
+    make_validating(1);
     std::string p = project(1);
     std::string a = provider("a"), b = provider("b");
     auto wa = ask(a);
@@ -405,19 +414,9 @@ TEST_F(DistributorTest, AValidationCopyGoesToAnotherProviderAndAgreementFinishes
 // rays is proven wrong (a third provider decides) and blocklists its provider; a copy whose times
 // were made up is outvoted, but its provider, not proven wrong, is not blocklisted.
 TEST_F(DistributorTest, AnalysisUnitsAreValidatedTheirTimesByTolerance) {
-    validating_ = true;
-    DistributorSettings settings;
-    settings.validate_first = 5;
-    settings.validate_fraction = 0;
-    make(settings);
-    auto obj = pool_->put("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
-    auto manifest = pool_->put(to_json(SceneManifest{"tri.obj", {{"tri.obj", *obj}}}).dump());
+    make_validating(5);
     auto analysis_project = [&] {
-        ProjectRecord p;
-        p.id = fmt::format("p{}", ++projects_);
-        p.name = p.id;
-        p.manifest_hash = *manifest;
-        p.settings_json = to_json(ProjectSettings{}).dump();
+        ProjectRecord p = project_record();
         UnitRecord u;
         u.region = u.core = Region{0, 0, 16, 16};
         u.kind = UnitKind::kAnalysis;
@@ -496,11 +495,7 @@ TEST_F(DistributorTest, AnalysisUnitsAreValidatedTheirTimesByTolerance) {
 // Two providers outvote a liar: it is blocklisted everywhere, and a result it delivered
 // unchecked earlier (no one else was online then) is reset, its project back to rendering.
 TEST_F(DistributorTest, ALiarOutvotedByTwoIsBlocklistedAndItsUncheckedResultsRenderedAgain) {
-    validating_ = true;
-    DistributorSettings s;
-    s.validate_first = 1;
-    s.validate_fraction = 0;
-    make(s);
+    make_validating(1);
     const std::string good(64, 'a'), bad(64, 'b');
     std::string early = project(1);
     auto credentials = d().register_provider(ProviderRegistration{"liar", 1, 1.0, false, ""});
