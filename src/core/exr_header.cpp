@@ -140,7 +140,8 @@ Result<ExrHeader> read_exr_header(const std::filesystem::path& path) {
     if ((version & 0xff) != 2) return bad(fmt::format("file format version {}", version & 0xff));
     if (version & 0x1800) return bad("multi-part and deep files are not supported");
     const bool tiled = version & 0x200;
-    const size_t max_name = (version & 0x400) ? 255 : 31;
+    // OpenEXR 3.1 reads names of up to 255 characters whatever the long-names flag says.
+    const size_t max_name = 255;
 
     std::optional<std::pair<int64_t, int64_t>> window;
     std::optional<int> compression;
@@ -211,7 +212,9 @@ Result<ExrHeader> read_exr_header(const std::filesystem::path& path) {
         } else if (type == "preview") {
             int32_t w = 0, h = 0;
             if (size < 8 || !in.le32(w) || !in.le32(h)) return wrong("truncated preview");
-            if (w < 0 || h < 0 || int64_t(w) * h * 4 != int64_t(size) - 8)
+            const int64_t texels = (int64_t(size) - 8) / 4;  // what the bytes hold
+            if (w < 0 || h < 0 || (int64_t(size) - 8) % 4 != 0 ||
+                (h == 0 ? texels != 0 : (w > texels / h || int64_t(w) * h != texels)))
                 return wrong(
                     fmt::format("a {} x {} preview in {} bytes", uint32_t(w), uint32_t(h), size));
         } else if (type == "stringvector") {
@@ -263,11 +266,18 @@ Result<ExrHeader> read_exr_header(const std::filesystem::path& path) {
                 across += ceil_div(level_side(header.width, l, rounding), tile->first);
             for (int l = 0; l < levels_of(header.height, rounding); ++l)
                 down += ceil_div(level_side(header.height, l, rounding), tile->second);
-            chunks = across > max_chunks || down > max_chunks ? max_chunks + 1 : across * down;
+            chunks = across > max_chunks || down > max_chunks || across > max_chunks / down
+                         ? max_chunks + 1
+                         : across * down;
         }
         header.chunks = chunks;
         const int64_t texels = tile->first * tile->second;
         header.chunk_bytes = texels > kMaxChunkBytes ? texels : texels * header.bytes_per_pixel;
+        // Reading a tiled file through InputFile (read_exr) caches a whole row of tiles for each
+        // of the frame buffer's channels (three floats a pixel).
+        const int64_t row = header.width * tile->second;
+        header.chunk_bytes = std::max(
+            header.chunk_bytes, row > kMaxChunkBytes ? row : row * int64_t(3 * sizeof(float)));
     } else {
         const int lines = kLinesPerChunk[*compression];
         header.chunks = ceil_div(header.height, lines);

@@ -14,8 +14,9 @@ namespace {
 bool same_bits(float a, float b) { return std::memcmp(&a, &b, sizeof a) == 0; }
 
 // The map's times summed per block and divided by their total (uniform if the total is 0). Each
-// pixel's time is capped at kSpikeCap times the map's median first: a pause of the machine (an
-// interrupt, another process) lands on one pixel and can weigh more than a whole block.
+// pixel's time is capped at kSpikeCap times the median of the map's non-zero times first: a pause
+// of the machine (an interrupt, another process) lands on one pixel and can weigh more than a
+// whole block.
 constexpr double kSpikeCap = 8;
 
 std::vector<double> time_distribution(const Image& m, int bx, int by) {
@@ -23,7 +24,9 @@ std::vector<double> time_distribution(const Image& m, int bx, int by) {
     std::vector<float> times;
     times.reserve(m.pixels().size());
     for (const Rgb& p : m.pixels()) times.push_back(std::isfinite(p.x) ? std::max(0.0f, p.x) : 0);
-    std::vector<float> sorted = times;
+    std::vector<float> sorted;
+    for (float t : times)
+        if (t > 0) sorted.push_back(t);
     std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
     const double cap = sorted.empty() ? 0 : kSpikeCap * sorted[sorted.size() / 2];
     double total = 0;

@@ -513,9 +513,12 @@ Result<int> Distributor::copies_for(const std::string& provider_id, int64_t unit
     if (!check) return 1;
     // The copy must come from a machine that may render the project (its group's, if any).
     std::string group;
-    if (auto u = context_.store.get_unit(unit_id); u.ok() && u->has_value()) {
+    auto u = context_.store.get_unit(unit_id);
+    if (!u.ok()) return u.error();
+    if (u->has_value()) {
         auto p = context_.store.get_project((*u)->project_id);
-        if (p.ok() && p->has_value()) group = (*p)->group_id;
+        if (!p.ok()) return p.error();
+        if (p->has_value()) group = (*p)->group_id;
     }
     auto all = context_.store.list_providers();
     if (!all.ok()) return all.error();

@@ -160,12 +160,13 @@ Result<int> GridServer::start() {
 void GridServer::stop() {
     if (!impl_) return;
     Impl& m = *impl_;
-    if (m.distributor) m.distributor->stop();
-    m.http.stop();
-    // A submission being parsed finishes (its answer goes nowhere); queued ones are dropped
-    // unanswered, their clients' connections closed: nothing of theirs was stored yet.
+    // A submission being parsed finishes, and its client gets the answer, before anything stops;
+    // queued ones are dropped unanswered (their connections then close): nothing of theirs was
+    // stored yet.
     m.intake.stop();
     m.intake.join();
+    if (m.distributor) m.distributor->stop();
+    m.http.stop();
     if (m.jobs.joinable()) m.jobs.join();
 }
 

@@ -228,6 +228,18 @@ TEST_F(ExrHeaderTest, TablesAndBuffersLargerThanTheFileAllowsAreRefused) {
     EXPECT_NE(refusal(write("rip.exr", rip.bytes())).find("chunks declared, but the file has"),
               std::string::npos);
 
+    // One line of 2^21 pixels in tiles of 8192 x 1024: 256 tiles (their offsets fit), but reading
+    // it caches a row of tiles, 2^31 pixels, for each channel.
+    Forged row = minimal(1 << 21, 1);
+    row.version |= 0x200;
+    std::string wide_tiles;
+    put32(wide_tiles, 8192);
+    put32(wide_tiles, 1024);
+    wide_tiles += char(0);  // ONE_LEVEL
+    row.add("tiles", "tiledesc", wide_tiles);
+    EXPECT_NE(refusal(write("row.exr", row.bytes(256))).find("uncompressed, over the limit"),
+              std::string::npos);
+
     Forged untiled = minimal();
     untiled.version |= 0x200;
     EXPECT_NE(refusal(write("untiled.exr", untiled.bytes()))

@@ -490,6 +490,18 @@ TEST_F(DistributorTest, AnalysisUnitsAreValidatedTheirTimesByTolerance) {
         << "the first result (by time, then provider) is taken: " << taken;
     for (const std::string& p : {dreamer, a, mover})
         EXPECT_FALSE((*store_->get_provider(p))->blocked);
+
+    // One copy proven wrong beside two honest ones whose times differ: the exact majority
+    // convicts the wrong one at once (no fourth copy is needed), and the first honest copy is
+    // taken.
+    std::string wrong2 = provider("wrong2"), mover2 = provider("mover2");
+    std::string fifth = analysis_project();
+    EXPECT_EQ(upload(a, honest), CompleteOutcome::kAwaitingCopy);
+    EXPECT_EQ(upload(wrong2, other_rays), CompleteOutcome::kAwaitingCopy);
+    EXPECT_EQ(upload(mover2, moved), CompleteOutcome::kAccepted);
+    EXPECT_TRUE((*store_->get_provider(wrong2))->blocked);
+    EXPECT_FALSE((*store_->get_provider(mover2))->blocked);
+    EXPECT_EQ(d().project(fifth)->units[0].result_hash, sha256_hex(encode_tile(honest)));
 }
 
 // Two providers outvote a liar: it is blocklisted everywhere, and a result it delivered

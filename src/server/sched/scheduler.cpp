@@ -57,19 +57,27 @@ Result<int> Scheduler::tick(int64_t now_ms) {
 }
 
 Status Scheduler::refresh(int64_t now_ms) {
+    // Group memberships, opt-outs and blocks change: each agent's scope is read again, from the
+    // store, without holding the board (the agents asking for work meanwhile need it).
+    std::vector<std::string> agents;
+    {
+        std::lock_guard<std::mutex> lock(mu_);
+        agents = board_.agents();
+    }
+    std::vector<std::pair<std::string, WorkScope>> scopes;
+    for (const std::string& agent : agents) {
+        auto scope = store_.work_scope_of(agent);
+        if (!scope.ok()) return scope.error();
+        scopes.emplace_back(agent, std::move(*scope));
+    }
     std::lock_guard<std::mutex> lock(mu_);
+    for (auto& [agent, scope] : scopes) board_.set_scope(agent, std::move(scope));
     return refresh_locked(now_ms);
 }
 
 Status Scheduler::refresh_locked(int64_t now_ms) {
     (void)board_.expire_agents(now_ms, options_.agent_window_ms);
     (void)board_.expire_awards(now_ms);
-    // Group memberships, opt-outs and blocks change: each agent's scope is read again.
-    for (const std::string& agent : board_.agents()) {
-        auto scope = store_.work_scope_of(agent);
-        if (!scope.ok()) return scope.error();
-        board_.set_scope(agent, std::move(*scope));
-    }
     auto queued = store_.queued_auction_units();
     if (!queued.ok()) return queued.error();
     auto blocklist = store_.blocklist();
@@ -144,8 +152,15 @@ std::optional<Blackboard::Round> Scheduler::call_for(const std::string& agent, i
 }
 
 Result<std::vector<Award>> Scheduler::bid(const BidSet& bids, int64_t now_ms) {
+    // An agent that had gone silent (and left the board) comes back with its scope.
+    std::optional<WorkScope> scope;
+    if (!this->bids(bids.agent)) {
+        auto s = store_.work_scope_of(bids.agent);
+        if (s.ok()) scope = std::move(*s);
+    }
     std::lock_guard<std::mutex> lock(mu_);
     board_.subscribe(bids.agent, now_ms);
+    if (scope) board_.set_scope(bids.agent, std::move(*scope));
     YAFRID_TRY(board_.bid(bids));
     std::vector<Award> awards = board_.close_round_if_due(now_ms);
     (void)board_.open_round(now_ms);

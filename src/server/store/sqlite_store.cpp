@@ -1320,27 +1320,43 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
             "FROM unit_results WHERE unit_id = ? ORDER BY at_ms, provider_id",
             [&](sqlite3_stmt* s) { results.emplace_back(column_text(s, 0), column_text(s, 1)); },
             unit_id));
-        std::map<std::string, int> votes;
-        for (const auto& r : results) ++votes[r.second];
-        std::string best;
-        int best_votes = 0;
-        for (const auto& [key, n] : votes)
-            if (n > best_votes) best = key, best_votes = n;
-        int n = int(results.size());
-        wanted = std::max(wanted, copies);
-        // A key "EXACT|SOFT" has a bit-reproducible part and a part compared by tolerance.
+        // A key "EXACT|SOFT" has a bit-reproducible part and a part compared by tolerance (a
+        // plain hash is all exact). The exact parts are voted on first: a strict majority
+        // decides, and only a result whose exact part lost is proof of a fault. Within that
+        // majority the soft parts decide which result is taken.
         auto exact_part = [](const std::string& key) { return key.substr(0, key.find('|')); };
-        bool exact_agree = true;
-        for (const auto& r : results)
-            exact_agree = exact_agree && exact_part(r.second) == exact_part(results.front().second);
-        if (exact_agree && n >= 3 && best_votes * 2 <= n) {
-            // Three results whose computed parts agree and whose measured parts have no
-            // majority: the measurements are too noisy to decide; the first is taken, no one
-            // blamed (more copies would not end it).
-            best = results.front().second;
-        } else if (best_votes < n && best_votes * 2 <= n) {
-            // A disagreement without a majority: one more provider decides.
-            wanted = std::max(wanted, n + 1);
+        const int n = int(results.size());
+        std::map<std::string, int> exact_votes;
+        for (const auto& r : results) ++exact_votes[exact_part(r.second)];
+        std::string best_exact;
+        int majority = 0;
+        for (const auto& [key, votes] : exact_votes)
+            if (votes > majority) best_exact = key, majority = votes;
+        wanted = std::max(wanted, copies);
+        std::string best;        // the key taken, once decided
+        bool undecided = false;  // the soft parts could not decide: no one is blamed for them
+        if (majority * 2 <= n) {
+            wanted = std::max(wanted, n + 1);  // no majority: one more provider decides
+        } else {
+            std::map<std::string, int> soft_votes;
+            for (const auto& r : results)
+                if (exact_part(r.second) == best_exact) ++soft_votes[r.second];
+            int soft_best = 0;
+            for (const auto& [key, votes] : soft_votes)
+                if (votes > soft_best) best = key, soft_best = votes;
+            if (soft_best * 2 <= majority) {
+                best.clear();
+                if (majority >= 3 || majority < n) {
+                    // Three copies whose measured parts have no majority, or two beside a result
+                    // proven wrong: the measurements are too noisy to decide, and more copies
+                    // would not end it. The first of the majority is taken.
+                    for (const auto& r : results)
+                        if (best.empty() && exact_part(r.second) == best_exact) best = r.second;
+                    undecided = true;
+                } else {
+                    wanted = std::max(wanted, n + 1);  // two that differ in their times alone
+                }
+            }
         }
         if (n < wanted) {
             // Back to the queue for a provider that has not rendered it (the lease path keeps
@@ -1355,25 +1371,27 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
             return result;
         }
         if (n > 1) {
-            // Only a result whose exact part lost is proof of a fault and convicts; one outvoted
-            // on the tolerance alone is dropped, its provider not blamed.
+            // A result whose exact part lost convicts its provider; one that lost on the
+            // tolerance alone is dropped (outvoted), or, undecided, just not taken: neither is
+            // blamed.
             for (const auto& [who, key] : results) {
                 const bool agrees = key == best;
-                const bool proven = !agrees && exact_part(key) != exact_part(best);
+                const bool proven = exact_part(key) != best_exact;
+                const char* outcome = agrees      ? "agreed"
+                                      : proven    ? "disagreed"
+                                      : undecided ? "undecided"
+                                                  : "outvoted";
                 YAFRID_TRY(
                     exec(op,
                          "INSERT INTO validation_events (at_ms, unit_id, provider_id, outcome) "
                          "VALUES (?, ?, ?, ?)",
-                         now_ms, unit_id, who,
-                         agrees   ? "agreed"
-                         : proven ? "disagreed"
-                                  : "outvoted"));
+                         now_ms, unit_id, who, outcome));
                 if (agrees) {
                     YAFRID_TRY(
                         exec(op, "UPDATE providers SET agreed = agreed + 1 WHERE id = ?", who));
                 } else if (proven) {
                     YAFRID_TRY(convict_locked(op, who, now_ms, &result));
-                } else {
+                } else if (!undecided) {
                     result.outvoted.push_back(who);
                 }
             }
