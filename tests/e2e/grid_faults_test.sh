@@ -77,6 +77,22 @@ busy_provider_pid() {  # prints the pid of a provider that holds a lease, if any
     return 1
 }
 
+# kill_busy_provider: freezes both providers (SIGSTOP) so that none can finish its unit while we
+# look, kills -9 one that holds a lease, lets the other go on, and prints the killed pid. Without
+# the freeze a fast machine finishes a small project between two looks.
+kill_busy_provider() {
+    local v
+    kill -STOP "$pa" "$pb" 2>/dev/null
+    if v=$(busy_provider_pid); then
+        kill -9 "$v"
+        kill -CONT "$pa" "$pb" 2>/dev/null
+        echo "$v"
+        return 0
+    fi
+    kill -CONT "$pa" "$pb" 2>/dev/null
+    return 1
+}
+
 # The reference: the engine alone.
 "$yafrid" render "$cornell" --direct --exr "$work/direct.exr" -q "${settings[@]}" --threads 1 || exit 1
 
@@ -97,11 +113,9 @@ check status_units_lists_each_tile bash -c "'$yafrid' status '$id' --units --ser
 # 2. kill -9 a provider in the middle of a tile: the project still completes, same image.
 id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}")
 victim=""
-for _ in $(seq 1 200); do victim=$(busy_provider_pid) && break; sleep 0.05; done
-if [ -n "$victim" ]; then
-    kill -9 "$victim"
-    echo "killed provider pid $victim mid-tile"
-fi
+end=$((SECONDS + 60))  # by the clock, not a count of looks: a loaded machine looks slowly
+while [ $SECONDS -lt $end ]; do victim=$(kill_busy_provider) && break; sleep 0.02; done
+[ -n "$victim" ] && echo "killed provider pid $victim mid-tile"
 check a_provider_was_killed_mid_tile test -n "$victim"
 check project_completes_after_provider_kill wait_state "$id" "done" 180
 "$yafrid" fetch "$id" -o "$work/grid2.exr" --server "$url" > /dev/null
@@ -145,16 +159,14 @@ start_provider A; pa=$provider_pid
 start_provider B; pb=$provider_pid
 id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}" --partition magarro --optimization none)
 victim=""
-for _ in $(seq 1 300); do
+end=$((SECONDS + 60))
+while [ $SECONDS -lt $end ]; do
     if api "/api/v1/projects/$id/units" | grep -q '"kind":"render"'; then
-        victim=$(busy_provider_pid) && break
+        victim=$(kill_busy_provider) && break
     fi
-    sleep 0.05
+    sleep 0.02
 done
-if [ -n "$victim" ]; then
-    kill -9 "$victim"
-    echo "killed agent pid $victim while it rendered an auctioned task"
-fi
+[ -n "$victim" ] && echo "killed agent pid $victim while it rendered an auctioned task"
 check an_agent_was_killed_mid_task test -n "$victim"
 check magarro_project_completes_after_agent_kill wait_state "$id" "done" 180
 units_json=$(api "/api/v1/projects/$id/units")
