@@ -87,6 +87,13 @@ foreach(_rules ${_rule_files})
     configure_file(${_rules} ${CMAKE_BINARY_DIR}/share/yafrid/rules/${_name} COPYONLY)
 endforeach()
 install(FILES ${_rule_files} DESTINATION share/yafrid/rules)
+# The web interface (plain files, no build step) travels the same way: share/yafrid/web.
+file(GLOB _web_files CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/web/*)
+foreach(_web ${_web_files})
+    get_filename_component(_name ${_web} NAME)
+    configure_file(${_web} ${CMAKE_BINARY_DIR}/share/yafrid/web/${_name} COPYONLY)
+endforeach()
+install(FILES ${_web_files} DESTINATION share/yafrid/web)
 # The grid: wire types and the HTTP client (providers and CLI), the server (never links render),
 # the provider agent (never links server).
 yafrid_library(grid PUBLIC yafrid_core nlohmann_json::nlohmann_json PRIVATE CURL::libcurl)

@@ -201,6 +201,42 @@ components:
               params: {$ref: "#/components/schemas/UnitParams"}
         awards: {type: array, items: {type: integer}, description: units this agent has won and not started}
 paths:
+  /:
+    get:
+      summary: >
+        The web interface (Yafrid-WEB): one page that routes by the URL's fragment
+        (#/projects/ID). Served from the server's web folder (share/yafrid/web, or --web) with
+        ETag and Cache-Control no-cache, and a Content-Security-Policy that allows only this
+        origin.
+      x-access: public
+      responses:
+        "200": {description: HTML}
+        "304": {description: the browser's copy (If-None-Match) is current}
+        "404": {description: the server has no web interface installed}
+  /app/{file}:
+    get:
+      summary: A file of the web interface (its scripts, style sheet, icons), with its media type
+      x-access: public
+      responses:
+        "200": {description: the file}
+        "304": {description: the browser's copy (If-None-Match) is current}
+        "404": {description: no such file}
+  /api/v1/events:
+    get:
+      summary: >
+        Server-sent events (text/event-stream) of the projects the caller sees: first one
+        "projects" event with all of them, then {"changed": [project...], "removed": [id...]}
+        whenever they change; "signed-out" when the session or token ends. The stream ends after
+        ?seconds= (at most, and by default, 300); the browser's EventSource reconnects by itself.
+      parameters:
+        - {name: seconds, in: query, schema: {type: integer, minimum: 1, maximum: 300}}
+      x-access: user
+      responses:
+        "200": {description: text/event-stream}
+        "400": {description: seconds out of range}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
+        "429": {description: too many streams open for this user (16) or on the server}
   /api/v1/health:
     get:
       summary: Liveness
@@ -304,6 +340,35 @@ paths:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
         "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "200": {description: "{\"units\": [Unit]}"}
+  /api/v1/projects/{id}/units/{unit}/image:
+    get:
+      summary: A finished render unit's pixels (its region, overlap band included) as PNG
+      x-access: client
+      responses:
+        "200": {description: PNG}
+        "400": {description: unit is not a positive integer}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
+        "404": {description: no such project, no such unit of it, or the unit is the analysis}
+        "409": {description: the unit has not finished}
+  /api/v1/projects/{id}/events:
+    get:
+      summary: >
+        Server-sent events (text/event-stream) of one project: "project" (its figures, as GET
+        /api/v1/projects/{id}) and "units" ({"units": [unit...]}, those that changed; the first
+        has all) whenever they change; "gone" when it is deleted or the caller may no longer see
+        it; "signed-out" when the session ends. Ends after ?seconds= (at most, and by default,
+        300); the browser's EventSource reconnects by itself.
+      parameters:
+        - {name: seconds, in: query, schema: {type: integer, minimum: 1, maximum: 300}}
+      x-access: client
+      responses:
+        "200": {description: text/event-stream}
+        "400": {description: seconds out of range}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
+        "404": {description: no such project}
+        "429": {description: too many streams open for this user (16) or on the server}
   /api/v1/projects/{id}/analysis:
     get:
       summary: >
@@ -535,6 +600,23 @@ paths:
         "200": {description: "{\"id\", \"name\", \"role\", \"disabled\", \"has_password\", \"created_ms\"}"}
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
         "403": {description: "a session request without its X-CSRF-Token"}
+  /api/v1/me/password:
+    post:
+      summary: >
+        The caller's new password, given its current one (limited like sign-ins). Every other
+        token and session of the user is revoked; the one this request came with stays.
+      requestBody:
+        content:
+          application/json:
+            schema: {type: object, required: [current_password, password], properties: {current_password: {type: string}, password: {type: string, minLength: 8, maxLength: 1024}}}
+      x-access: user
+      responses:
+        "200": {description: "{\"changed\": true}"}
+        "400": {description: "a field missing, the current password wrong (current_password: ...), or the new one too short (password: ...)"}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
+        "409": {description: the account signs in with tokens only}
+        "429": {description: too many attempts in the last minute}
   /api/v1/groups:
     post:
       summary: A new render group owned by the caller (its projects go only to its provider members)

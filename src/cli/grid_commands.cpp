@@ -111,6 +111,8 @@ void add_grid_commands(CLI::App& app) {
             ->check(CLI::Range(0, 1 << 30));
         cmd->add_option("--rules", o->rules,
                         "MAgArRO: the Analyst's fuzzy rule base (.fll; default: the shipped one)");
+        cmd->add_option("--web", o->web,
+                        "The web interface's folder (default: the shipped one, share/yafrid/web)");
         cmd->add_option("--tls-cert", o->tls.cert_chain,
                         "HTTPS: the server's certificate chain (PEM)");
         cmd->add_option("--tls-key", o->tls.private_key, "HTTPS: the certificate's key (PEM)");
@@ -150,8 +152,11 @@ void add_grid_commands(CLI::App& app) {
             auto port = (*server)->start();
             if (!port.ok()) return set_exit_code(fail("server", port.error()));
             install_stop_signals();
-            fmt::print("yafrid server listening on {}://{}:{} (data in {})\n",
-                       (*server)->tls() ? "https" : "http", o->host, *port, o->data_dir.string());
+            fmt::print(
+                "yafrid server listening on {}://{}:{} (data in {}); web interface at "
+                "{}://{}:{}/\n",
+                (*server)->tls() ? "https" : "http", o->host, *port, o->data_dir.string(),
+                (*server)->tls() ? "https" : "http", o->host, *port);
             std::fflush(stdout);
             while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
             (*server)->stop();

@@ -10,6 +10,8 @@
 #include <fstream>
 #include <utility>
 
+#include "util/files.h"
+
 namespace yafrid {
 
 // OptimizationLevel Names
@@ -162,24 +164,9 @@ Result<std::unique_ptr<FuzzyTuner>> FuzzyTuner::load(const std::string& fll_path
 }
 
 Result<std::filesystem::path> FuzzyTuner::default_rules_path() {
-    namespace fs = std::filesystem;
-    if (const char* env = std::getenv("YAFRID_RULES")) return fs::path(env);
-    std::error_code ec;
-    fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-    if (ec)
-        return make_error(ErrorCode::kIo, "cannot find this program's folder to find its rules: {}",
-                          ec.message());
-    // Installed: PREFIX/bin/yafrid and PREFIX/share/yafrid/rules; in the build tree the build
-    // copies the rules to BUILD/share/yafrid/rules beside the programs.
-    std::vector<fs::path> tried;
-    for (const fs::path& dir : {exe.parent_path().parent_path(), exe.parent_path()}) {
-        fs::path p = dir / "share" / "yafrid" / "rules" / "pathtracing.fll";
-        if (fs::is_regular_file(p, ec)) return p;
-        tried.push_back(p);
-    }
-    return make_error(ErrorCode::kNotFound,
-                      "the shipped rule base is in neither {} nor {} (set YAFRID_RULES=FILE.fll)",
-                      tried[0].string(), tried[1].string());
+    auto p = shipped_path("rules/pathtracing.fll", "YAFRID_RULES");
+    if (!p.ok()) return p.error().with_context("the shipped rule base");
+    return p;
 }
 
 Result<std::unique_ptr<FuzzyTuner>> FuzzyTuner::load_default() {

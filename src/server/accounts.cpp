@@ -156,6 +156,50 @@ Result<Principal> Accounts::authenticate(const std::string& token) {
     return p;
 }
 
+Result<bool> Accounts::still_signed_in(const Principal& p) {
+    auto u = store_.get_user(p.user_id);
+    if (!u.ok()) return u.error();
+    if (!u->has_value() || (*u)->disabled) return false;
+    auto ts = store_.list_tokens(p.user_id);
+    if (!ts.ok()) return ts.error();
+    int64_t now = clock_();
+    for (const TokenRecord& t : *ts)
+        if (t.id == p.token_id) return t.expires_ms > now;
+    return false;
+}
+
+Status Accounts::change_password(const Principal& p, const std::string& current,
+                                 const std::string& password, const std::string& address) {
+    // Not kUnauthenticated: the session is fine, a field of the form is wrong.
+    const Error refused(ErrorCode::kInvalidArgument, "current_password: wrong password");
+    YAFRID_TRY(note_attempt({"address " + address, "name " + p.name}));
+    auto u = user(p.user_id);
+    if (!u.ok()) return u.error();
+    if (u->password_hash.empty())
+        return make_error(ErrorCode::kConflict,
+                          "the account '{}' signs in with tokens only (an administrator sets a "
+                          "password)",
+                          u->name);
+    if (current.empty() || current.size() > settings_.max_password) return refused;
+    bool ok = false;
+    YAFRID_TRY(hashing([&] { ok = password_verify(u->password_hash, current); }));
+    if (!ok) return refused;
+    YAFRID_TRY(check_password(password));
+    auto h = hash_password(password);
+    if (!h.ok()) return h.error();
+    u->password_hash = *h;
+    auto updated = store_.update_user(*u);
+    if (!updated.ok()) return updated.error();
+    auto ts = store_.list_tokens(p.user_id);
+    if (!ts.ok()) return ts.error();
+    for (const TokenRecord& t : *ts) {
+        if (t.id == p.token_id) continue;
+        auto gone = store_.delete_token(p.user_id, t.id);
+        if (!gone.ok()) return gone.error();
+    }
+    return {};
+}
+
 bool Accounts::csrf_matches(const Principal& p, const std::string& csrf_token) {
     return !p.csrf_hash.empty() && !csrf_token.empty() &&
            secure_equal(sha256_hex(csrf_token), p.csrf_hash);

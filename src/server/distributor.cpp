@@ -90,6 +90,7 @@ void Distributor::set_failed(const std::string& project_id, const std::string& w
     if (!set.ok())
         spdlog::error("project {}: could not record its failure ({}): {}", project_id, why,
                       set.error().message);
+    notify_changed();
 }
 
 Result<std::optional<WorkAssignment>> Distributor::try_lease(const std::string& provider_id) {
@@ -98,7 +99,10 @@ Result<std::optional<WorkAssignment>> Distributor::try_lease(const std::string& 
         if (!u.ok()) return u.error();
         if (!u->has_value()) return std::optional<WorkAssignment>();
         auto w = assignment_for(**u);
-        if (w.ok()) return std::optional<WorkAssignment>(std::move(w.value()));
+        if (w.ok()) {
+            notify_changed();  // a unit is leased: the web interface shows who renders it
+            return std::optional<WorkAssignment>(std::move(w.value()));
+        }
         // The project's data is unusable: fail it rather than hand out broken work.
         spdlog::error("project {}: {}", (*u)->project_id, w.error().message);
         set_failed((*u)->project_id, w.error().message);
@@ -244,7 +248,12 @@ void Distributor::on_awards(const std::vector<Award>& awards) {
     notify_agents();
 }
 
+void Distributor::notify_changed() {
+    if (context_.changed) context_.changed();
+}
+
 void Distributor::on_units_changed() {
+    notify_changed();
     auto refreshed = scheduler_.refresh(now());
     if (!refreshed.ok())
         spdlog::error("the blackboard could not read the queue: {}", refreshed.error().message);
@@ -561,7 +570,10 @@ Result<CompleteOutcome> Distributor::complete(const std::string& provider_id, in
             "provider {}: its analysis of unit {} was outvoted on its measured times (not "
             "blamed: times are not reproducible)",
             p, unit_id);
-    if (c->outcome == CompleteOutcome::kAwaitingCopy || !c->liars.empty()) on_units_changed();
+    if (c->outcome == CompleteOutcome::kAwaitingCopy || !c->liars.empty())
+        on_units_changed();
+    else
+        notify_changed();
     if (c->project_ready) schedule_compose(c->project_id);
     if (c->analysis_ready) schedule_analyst(unit_id);
     return c->outcome;
@@ -590,6 +602,7 @@ int64_t Distributor::tick() {
             spdlog::error("lease expiry: {}", n.error().message);
         } else if (*n > 0) {
             spdlog::info("{} expired lease(s) returned to the queue", *n);
+            notify_changed();
             wake_waiters();
         }
         // Units whose validation copy no second provider came for are taken as they are.

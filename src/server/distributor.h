@@ -125,6 +125,9 @@ struct DistributorContext {
     // Asks for tick() at this time of the clock (a wait or an auction round ends then); empty:
     // the caller ticks on its own schedule.
     std::function<void(int64_t at_ms)> wake_at;
+    // Told (from any thread, with no lock of the Distributor's held) that a project or unit may
+    // have changed: the web interface's live updates read the store again.
+    std::function<void()> changed;
 };
 
 class Distributor {
@@ -163,6 +166,8 @@ class Distributor {
     Result<Blob> result(const std::string& id, std::optional<int> frame, const std::string& format);
     // The paper's Figure 5: the measured importance map with the partition drawn on it.
     Result<Blob> analysis_picture(const std::string& id);
+    // A finished render unit's pixels (its region, overlap included) as PNG.
+    Result<Blob> unit_image(const std::string& id, int64_t unit_id);
 
     // Providers and agents
     // The Identifier registers the provider machine of the user `owner_id`; an agent (one that
@@ -248,6 +253,7 @@ class Distributor {
     void notify_agents();
     void on_awards(const std::vector<Award>& awards);
     void on_units_changed();
+    void notify_changed();  // context_.changed, if set
     void set_failed(const std::string& project_id, const std::string& why);
     void schedule_compose(const std::string& project_id);
     void schedule_gc();

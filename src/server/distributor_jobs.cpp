@@ -293,6 +293,7 @@ Status Distributor::compose_project(const std::string& id) {
     auto set = context_.store.set_project_state(id, ProjectState::kDone, "", now());
     if (!set.ok()) return set.error();
     spdlog::info("project {} done", id);
+    notify_changed();
     return {};
 }
 

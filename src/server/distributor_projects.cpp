@@ -322,6 +322,29 @@ Result<Blob> Distributor::result(const std::string& id, std::optional<int> frame
     return make_error(ErrorCode::kNotFound, "project {} has no frame {}", id, wanted);
 }
 
+Result<Blob> Distributor::unit_image(const std::string& id, int64_t unit_id) {
+    auto u = context_.store.get_unit(unit_id);
+    if (!u.ok()) return u.error();
+    if (!u->has_value() || (*u)->project_id != id)
+        return make_error(ErrorCode::kNotFound, "project {} has no unit {}", id, unit_id);
+    const UnitRecord& unit = **u;
+    if (unit.kind != UnitKind::kRender)
+        return make_error(
+            ErrorCode::kNotFound,
+            "unit {} is the analysis (its picture is GET /api/v1/projects/{}/analysis)", unit_id,
+            id);
+    if (unit.state != UnitState::kDone || unit.result_hash.empty())
+        return make_error(ErrorCode::kConflict, "unit {} is {}, not done", unit_id,
+                          unit_state_name(unit.state));
+    auto bytes = context_.pool.get(unit.result_hash);
+    if (!bytes.ok()) return bytes.error();
+    auto image = decode_tile(*bytes, unit.region.width(), unit.region.height());
+    if (!image.ok()) return image.error();
+    auto png = encode_png(*image);
+    if (!png.ok()) return png.error();
+    return Blob{"image/png", std::move(png.value())};
+}
+
 Result<Blob> Distributor::analysis_picture(const std::string& id) {
     auto p = project(id);
     if (!p.ok()) return p.error();

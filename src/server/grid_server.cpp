@@ -6,6 +6,7 @@
 #include <boost/asio.hpp>
 #include <chrono>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 #include "grid/http_client.h"
@@ -33,6 +34,8 @@ struct GridServer::Impl {
     std::unique_ptr<Distributor> distributor;
     std::unique_ptr<Accounts> accounts;
     std::unique_ptr<Groups> groups;
+    std::unique_ptr<LiveUpdates> live;
+    std::optional<WebAssets> web;
     RouteTable routes;
     // New projects' scenes are unpacked and parsed here, one at a time, off the io threads.
     boost::asio::thread_pool intake{1};
@@ -122,15 +125,34 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
                                *m.tuner,
                                m.options.clock,
                                [](size_t bytes) { return random_token(bytes); },
-                               [&m](int64_t at) { m.arm(at); }};
+                               [&m](int64_t at) { m.arm(at); },
+                               [&m] {
+                                   if (m.live) m.live->changed();
+                               }};
     m.distributor = std::make_unique<Distributor>(context, options.distributor);
     m.accounts = std::make_unique<Accounts>(*m.store, m.options.clock, options.accounts);
     m.groups = std::make_unique<Groups>(*m.store, *m.accounts, m.options.clock);
-    m.routes = server_routes(*m.distributor, *m.pool, *m.accounts, *m.groups,
-                             [&m](std::function<void()> job) {
-                                 if (m.options.intake) return m.options.intake(std::move(job));
-                                 boost::asio::post(m.intake, std::move(job));
-                             });
+    m.live = std::make_unique<LiveUpdates>(*m.distributor, *m.groups, *m.accounts, options.live);
+    auto web_dir = options.web.empty() ? WebAssets::default_path() : Result<fs::path>(options.web);
+    auto web = web_dir.ok() ? WebAssets::load(*web_dir) : Result<WebAssets>(web_dir.error());
+    if (web.ok()) {
+        m.web.emplace(std::move(web.value()));
+    } else if (!options.web.empty()) {
+        return web.error().with_context("--web");
+    } else {
+        spdlog::warn("serving no web interface: {}", web.error().message);
+    }
+    RouteContext routes{*m.distributor,
+                        *m.pool,
+                        *m.accounts,
+                        *m.groups,
+                        [&m](std::function<void()> job) {
+                            if (m.options.intake) return m.options.intake(std::move(job));
+                            boost::asio::post(m.intake, std::move(job));
+                        },
+                        *m.live,
+                        m.web ? &*m.web : nullptr};
+    m.routes = server_routes(routes);
     m.routes.install(m.http, m.distributor->identifier(), *m.accounts,
                      BodyLimit{options.max_upload_bytes, "max-upload-bytes"});
     if (tls) {
@@ -166,6 +188,7 @@ void GridServer::stop() {
     m.intake.stop();
     m.intake.join();
     if (m.distributor) m.distributor->stop();
+    if (m.live) m.live->stop();
     m.http.stop();
     if (m.jobs.joinable()) m.jobs.join();
 }

@@ -13,6 +13,7 @@
 #include "server/accounts.h"
 #include "server/distributor.h"
 #include "server/http/http_server.h"
+#include "server/http/live_updates.h"
 #include "server/http/route_table.h"
 #include "util/error.h"
 
@@ -37,7 +38,11 @@ struct ServerOptions {
     DistributorSettings distributor;  // leases, polls, auctions, failure thresholds
     AccountSettings accounts;         // token and session lifetimes, password rules
     std::filesystem::path rules;      // the Analyst's rule base (.fll); empty: the shipped one
-    std::function<int64_t()> clock;   // milliseconds; empty: the system clock
+    // The web interface's files; empty: the shipped ones (the server runs without them, saying
+    // so, if they are not installed).
+    std::filesystem::path web;
+    LiveSettings live;               // the web interface's live updates
+    std::function<int64_t()> clock;  // milliseconds; empty: the system clock
     // Run the Distributor's timers (false: the caller ticks it, as a replay on virtual time does).
     bool timers = true;
     // Where new projects' scenes are unpacked and parsed, off the io threads; empty: the server's

@@ -90,7 +90,7 @@ class Simulation {
           distributor_(
               DistributorContext{store, pool, dir / "scenes", tuner, [this] { return to_ms(now_); },
                                  [this](size_t) { return fmt::format("{}", ++tokens_); },
-                                 [this](int64_t at) { wake_at(at); }},
+                                 [this](int64_t at) { wake_at(at); }, nullptr},
               distributor_settings(options)),
           store_(store),
           pool_(pool) {

@@ -144,4 +144,22 @@ Result<fs::path> resolve_asset_path(const fs::path& root, const std::string& rel
     return canonical;
 }
 
+Result<std::filesystem::path> shipped_path(const std::string& relative, const char* env) {
+    namespace fs = std::filesystem;
+    if (const char* value = std::getenv(env)) return fs::path(value);
+    std::error_code ec;
+    fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+    if (ec)
+        return make_error(ErrorCode::kIo, "cannot find this program's folder to find {}: {}",
+                          relative, ec.message());
+    std::vector<fs::path> tried;
+    for (const fs::path& dir : {exe.parent_path().parent_path(), exe.parent_path()}) {
+        fs::path p = dir / "share" / "yafrid" / relative;
+        if (fs::exists(p, ec)) return p;
+        tried.push_back(p);
+    }
+    return make_error(ErrorCode::kNotFound, "{} is in neither {} nor {} (set {})", relative,
+                      tried[0].string(), tried[1].string(), env);
+}
+
 }  // namespace yafrid

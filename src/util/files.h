@@ -23,6 +23,12 @@ Status prepare_output(const std::filesystem::path& path);
 Result<std::filesystem::path> resolve_asset_path(const std::filesystem::path& root,
                                                  const std::string& relative);
 
+// A file or folder shipped with Yafrid (the rule bases, the web interface), found beside this
+// program: PREFIX/share/yafrid/RELATIVE when installed (PREFIX/bin/yafrid), or
+// BUILD/share/yafrid/RELATIVE in the build tree. The environment variable `env`, when set, names
+// it instead. The error names the places it looked and the variable.
+Result<std::filesystem::path> shipped_path(const std::string& relative, const char* env);
+
 // Decodes percent-escapes (%20) as used in glTF URIs.
 std::string percent_decode(const std::string& s);
 

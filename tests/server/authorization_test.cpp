@@ -144,6 +144,21 @@ std::map<std::string, Sample> samples() {
     };
     std::map<std::string, Sample> m;
     m["GET /api/v1/health"] = sample(Access::kPublic, fixed("/api/v1/health"));
+    m["GET /"] = sample(Access::kPublic, fixed("/"));
+    m["GET /app/{file}"] = sample(Access::kPublic, fixed("/app/app.js"));
+    // Event streams end after ?seconds=1 so that the matrix gets whole answers.
+    m["GET /api/v1/events"] = sample(Access::kUser, fixed("/api/v1/events?seconds=1"));
+    m["GET /api/v1/projects/{id}/events"] =
+        sample(Access::kClient, project("/events?seconds=1"), {}, true);
+    m["GET /api/v1/projects/{id}/units/{unit}/image"] = sample(
+        Access::kClient,
+        [](const World& w) {
+            return fmt::format("/api/v1/projects/{}/units/{}/image", w.project, w.unit);
+        },
+        {}, true);
+    m["POST /api/v1/me/password"] = sample(
+        Access::kUser, fixed("/api/v1/me/password"),
+        [](const World&) { return R"({"current_password": "x", "password": "long enough"})"; });
     m["GET /api/v1/system"] = sample(Access::kUser, fixed("/api/v1/system"));
     m["GET /api/v1/blackboard"] = sample(Access::kUser, fixed("/api/v1/blackboard"));
     m["POST /api/v1/login"] = sample(

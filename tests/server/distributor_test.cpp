@@ -42,7 +42,8 @@ class DistributorTest : public ::testing::Test {
                              *tuner_,
                              [this] { return now_; },
                              [this](size_t) { return fmt::format("t{}", ++tokens_); },
-                             [this](int64_t at) { wakes_.push_back(at); }};
+                             [this](int64_t at) { wakes_.push_back(at); },
+                             nullptr};
         distributor_ = std::make_unique<Distributor>(c, settings);
     }
     Distributor& d() { return *distributor_; }

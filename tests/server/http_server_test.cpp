@@ -312,6 +312,132 @@ TEST(HttpServerTest, IdleConnectionIsClosed) {
     ::close(fd);
 }
 
+// HttpServer Event Stream Tests
+// Reads until `needle` has arrived (or the connection ends or times out); returns all read.
+std::string read_until(int fd, const std::string& needle, std::string so_far = "") {
+    char buf[4096];
+    while (so_far.find(needle) == std::string::npos) {
+        ssize_t n = ::recv(fd, buf, sizeof(buf), 0);
+        if (n <= 0) break;
+        so_far.append(buf, size_t(n));
+    }
+    return so_far;
+}
+
+// A route whose handler answers with an event stream and keeps it for the test.
+struct StreamRoute {
+    std::mutex mutex;
+    std::condition_variable cv;
+    std::shared_ptr<EventStream> stream;
+    void add(HttpServer& s) {
+        s.route("GET", "/events", [this](HttpRequest&, Respond respond) {
+            HttpResponse r = HttpResponse::event_stream([this](std::shared_ptr<EventStream> e) {
+                e->send("hello", "first line\nsecond line");
+                std::lock_guard<std::mutex> lock(mutex);
+                stream = std::move(e);
+                cv.notify_all();
+            });
+            r.headers.emplace_back("X-Custom", "kept");
+            r.headers.emplace_back("X-Bad\r\nInjected", "dropped");
+            respond(std::move(r));
+        });
+    }
+    std::shared_ptr<EventStream> wait() {
+        std::unique_lock<std::mutex> lock(mutex);
+        cv.wait_for(lock, std::chrono::seconds(5), [&] { return stream != nullptr; });
+        return stream;
+    }
+};
+
+TEST(HttpServerTest, AnEventStreamSendsItsHeaderThenEachEventInOrder) {
+    StreamRoute route;
+    TestServer t([&](HttpServer& s) { route.add(s); });
+    int fd = connect_raw(t.port);
+    send_all(fd, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n");
+    auto stream = route.wait();
+    ASSERT_TRUE(stream);
+    std::string got = read_until(fd, "second line\n\n");
+    EXPECT_EQ(got.rfind("HTTP/1.1 200 OK\r\n", 0), 0u) << got;
+    EXPECT_NE(got.find("Content-Type: text/event-stream\r\n"), std::string::npos) << got;
+    EXPECT_NE(got.find("Cache-Control: no-store\r\n"), std::string::npos) << got;
+    EXPECT_NE(got.find("X-Custom: kept\r\n"), std::string::npos) << got;
+    EXPECT_EQ(got.find("Injected"), std::string::npos) << got;
+    EXPECT_EQ(got.find("Content-Length"), std::string::npos) << got;
+    // A multi-line payload is one event of several data lines.
+    EXPECT_NE(got.find("\r\n\r\nevent: hello\ndata: first line\ndata: second line\n\n"),
+              std::string::npos)
+        << got;
+    // Events from another thread arrive in order.
+    std::thread other([&] {
+        for (int i = 0; i < 50; ++i) EXPECT_TRUE(stream->send("n", std::to_string(i)));
+        EXPECT_TRUE(stream->comment("keepalive"));
+    });
+    other.join();
+    got = read_until(fd, ": keepalive\n\n", got);
+    size_t at = 0;
+    for (int i = 0; i < 50; ++i) {
+        size_t next = got.find("event: n\ndata: " + std::to_string(i) + "\n\n", at);
+        ASSERT_NE(next, std::string::npos) << i << " missing or out of order";
+        at = next;
+    }
+    // close() ends the connection.
+    stream->close();
+    EXPECT_TRUE(closed_by_peer(fd));
+    EXPECT_FALSE(stream->open());
+    EXPECT_FALSE(stream->send("late", "x"));
+    ::close(fd);
+}
+
+TEST(HttpServerTest, AnEventStreamClosesWhenItsClientLeaves) {
+    StreamRoute route;
+    TestServer t([&](HttpServer& s) { route.add(s); });
+    int fd = connect_raw(t.port);
+    send_all(fd, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n");
+    auto stream = route.wait();
+    ASSERT_TRUE(stream);
+    read_until(fd, "second line\n\n");
+    ::close(fd);
+    auto t0 = Clock::now();
+    while (stream->open() && seconds_since(t0) < 5)
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    EXPECT_FALSE(stream->open()) << "the stream did not see its client leave";
+}
+
+TEST(HttpServerTest, AnEventStreamWhoseClientDoesNotReadIsClosedAtTheBacklogLimit) {
+    HttpServerOptions options;
+    options.max_stream_backlog = 64 * 1024;
+    StreamRoute route;
+    TestServer t([&](HttpServer& s) { route.add(s); }, options);
+    int fd = connect_raw(t.port);
+    int small = 4096;
+    ::setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &small, sizeof(small));
+    send_all(fd, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n");
+    auto stream = route.wait();
+    ASSERT_TRUE(stream);
+    // Nobody reads: the socket buffers fill, then the queue, then the server gives up.
+    std::string chunk(16 * 1024, 'x');
+    bool refused = false;
+    for (int i = 0; i < 10000 && !refused; ++i) refused = !stream->send("big", chunk);
+    EXPECT_TRUE(refused);
+    EXPECT_FALSE(stream->open());
+    ::close(fd);
+}
+
+TEST(HttpServerTest, StopClosesOpenEventStreams) {
+    StreamRoute route;
+    auto t = std::make_unique<TestServer>([&](HttpServer& s) { route.add(s); });
+    int fd = connect_raw(t->port);
+    send_all(fd, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n");
+    auto stream = route.wait();
+    ASSERT_TRUE(stream);
+    auto t0 = Clock::now();
+    t->server->stop();
+    EXPECT_LT(seconds_since(t0), 3.0);
+    EXPECT_TRUE(closed_by_peer(fd));
+    EXPECT_FALSE(stream->send("after", "stop"));  // nothing is posted to a stopped server
+    ::close(fd);
+}
+
 // HttpServer Long Poll Tests
 TEST(HttpServerTest, ALongPollParkedOnTheOnlyThreadDoesNotHoldUpOthers) {
     HttpServerOptions options;

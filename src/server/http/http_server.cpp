@@ -11,6 +11,7 @@
 #include <boost/beast.hpp>
 #include <boost/beast/ssl.hpp>
 #include <chrono>
+#include <deque>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -177,6 +178,108 @@ struct Shared {
 
 using TlsStream = beast::ssl_stream<beast::tcp_stream>;
 
+// An event stream's queue, shared by the handler's side (send, any thread) and the connection
+// (which writes the queue out on its strand). `wake` asks the connection to write, `shut` to close.
+class StreamState : public EventStream {
+  public:
+    explicit StreamState(size_t limit) : limit_(limit) {}
+
+    bool send(std::string_view event, std::string_view data) override {
+        std::string out = "event: " + std::string(event) + "\n";
+        for (;;) {
+            size_t nl = data.find('\n');
+            out += "data: " + std::string(data.substr(0, nl)) + "\n";
+            if (nl == std::string_view::npos) break;
+            data.remove_prefix(nl + 1);
+        }
+        out += "\n";
+        return enqueue(std::move(out));
+    }
+    bool comment(std::string_view text) override {
+        return enqueue(": " + std::string(text) + "\n\n");
+    }
+    bool retry(int milliseconds) override {
+        return enqueue("retry: " + std::to_string(milliseconds) + "\n\n");
+    }
+    bool open() const override {
+        std::lock_guard<std::mutex> lock(mutex_);
+        return !closed_ && !closing_;
+    }
+    // What is queued still goes out; then the connection closes.
+    void close() override {
+        bool now = false;
+        {
+            std::lock_guard<std::mutex> lock(mutex_);
+            if (closed_ || closing_) return;
+            closing_ = true;
+            now = !writing_;
+            if (now) closed_ = true;
+        }
+        if (now) shut();
+    }
+
+    // The connection's side.
+    bool enqueue(std::string item) {
+        bool wake_writer = false, over = false;
+        {
+            std::lock_guard<std::mutex> lock(mutex_);
+            if (closed_ || closing_) return false;
+            if (bytes_ + item.size() > limit_) {
+                closed_ = over = true;
+            } else {
+                bytes_ += item.size();
+                queue_.push_back(std::move(item));
+                wake_writer = !writing_;
+                writing_ = true;
+            }
+        }
+        if (over) {
+            spdlog::warn(
+                "http: an event stream's client reads too slowly ({} bytes queued): closed",
+                limit_);
+            shut();
+            return false;
+        }
+        if (wake_writer) wake();
+        return true;
+    }
+    // The next item to write, or nullopt: the writer stops until enqueue wakes it again, or, when
+    // `*finished` is set, the stream was closed and everything queued is written.
+    std::optional<std::string> next(bool* finished) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        *finished = false;
+        if (queue_.empty() || closed_) {
+            writing_ = false;
+            if (closing_ && !closed_) closed_ = *finished = true;
+            return std::nullopt;
+        }
+        std::string item = std::move(queue_.front());
+        queue_.pop_front();
+        bytes_ -= item.size();
+        return item;
+    }
+    // True if this call closed it.
+    bool mark_closed() {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (closed_) return false;
+        closed_ = true;
+        queue_.clear();
+        bytes_ = 0;
+        return true;
+    }
+
+    std::function<void()> wake, shut;
+
+  private:
+    mutable std::mutex mutex_;
+    std::deque<std::string> queue_;
+    size_t bytes_ = 0;
+    size_t limit_;
+    bool writing_ = false;
+    bool closing_ = false;  // close() was called: no more items, the queue still goes out
+    bool closed_ = false;
+};
+
 // One connection over a plain TCP stream or a TLS stream. Every member is touched only on the
 // stream's strand, except deliver() (any thread, under Shared::mutex) and release_io() (stop(),
 // after the io threads have ended).
@@ -202,6 +305,7 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
     }
 
     ~Session() override {
+        if (stream_state_) stream_state_->mark_closed();
         std::lock_guard<std::mutex> lock(shared_->mutex);
         shared_->sessions.erase(this);
         if (!counted_) return;
@@ -242,6 +346,7 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
     // Called from stop() once no io thread runs: closes the socket and drops every io object, so
     // that a Session kept alive by a stashed Respond no longer refers to the io_context.
     void release_io() override {
+        if (stream_state_) stream_state_->mark_closed();
         if (!stream_) return;
         beast::error_code ec;
         tcp_stream().socket().close(ec);
@@ -513,6 +618,7 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
                                     fmt::format("the handler answered status {}", status));
             status = 500;
         }
+        if (r.on_stream && status == 200) return start_stream(std::move(r));
         response_.emplace();
         auto& res = *response_;
         res.version(version_);
@@ -563,6 +669,78 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
             tcp_stream().socket().shutdown(tcp::socket::shutdown_send, ignored);
             close();
         }
+    }
+
+    // HTTP Session Event Streams
+    // The header, then whatever the stream is sent; the connection ends with the stream.
+    void start_stream(HttpResponse r) {
+        std::string header = fmt::format(
+            "HTTP/1.1 200 OK\r\nServer: yafrid\r\nContent-Type: text/event-stream\r\n"
+            "Cache-Control: no-store\r\nConnection: close\r\n");
+        for (auto& [name, value] : r.headers) {
+            std::string n = lower(name);
+            if (n == "content-length" || n == "transfer-encoding" || n == "connection" ||
+                n == "content-type" || n == "cache-control")
+                continue;
+            if (name.find_first_of("\r\n:") != std::string::npos ||
+                value.find_first_of("\r\n") != std::string::npos)
+                continue;  // never a header split by a handler's text
+            header += name + ": " + value + "\r\n";
+        }
+        header += "\r\n";
+        keep_alive_ = false;
+        tcp_stream().expires_never();  // a stream is idle for as long as nothing happens
+        auto state = std::make_shared<StreamState>(shared_->options.max_stream_backlog);
+        std::weak_ptr<Session> weak = this->shared_from_this();
+        std::shared_ptr<Shared> shared = shared_;
+        auto post = [weak, shared](auto fn) {
+            // Declared before the lock: if this is the session's last reference, its destructor
+            // (which takes the same mutex) runs after the lock is released.
+            std::shared_ptr<Session> self = weak.lock();
+            if (!self) return;
+            std::lock_guard<std::mutex> lock(shared->mutex);
+            if (shared->closed || !self->stream_) return;
+            asio::post(self->stream_->get_executor(), [self, fn] { (self.get()->*fn)(); });
+        };
+        state->wake = [post] { post(&Session::write_stream); };
+        state->shut = [post] { post(&Session::close); };
+        stream_state_ = state;
+        state->enqueue(std::move(header));
+        watch_stream();
+        if (r.on_stream) r.on_stream(state);
+    }
+
+    void write_stream() {
+        if (!stream_ || !stream_state_) return;
+        bool finished = false;
+        auto item = stream_state_->next(&finished);
+        if (!item) {
+            if (finished) close();
+            return;
+        }
+        stream_item_ = std::move(*item);
+        asio::async_write(*stream_, asio::buffer(stream_item_),
+                          [self = this->shared_from_this()](beast::error_code ec, size_t) {
+                              if (ec) {
+                                  self->stream_state_->mark_closed();
+                                  return self->close();
+                              }
+                              self->write_stream();
+                          });
+    }
+
+    // Reads (and drops) what the client sends, to see it leave.
+    void watch_stream() {
+        drain_buffer_.resize(4096);
+        stream_->async_read_some(asio::buffer(drain_buffer_),
+                                 [self = this->shared_from_this()](beast::error_code ec, size_t n) {
+                                     self->drained_ += n;
+                                     if (ec || self->drained_ > kDrainLimit) {
+                                         self->stream_state_->mark_closed();
+                                         return self->close();
+                                     }
+                                     self->watch_stream();
+                                 });
     }
 
     // HTTP Session Closing
@@ -624,6 +802,8 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
     size_t body_bytes_ = 0;
     std::vector<char> drain_buffer_;
     size_t drained_ = 0;
+    std::shared_ptr<StreamState> stream_state_;  // an event stream's, once it answered with one
+    std::string stream_item_;                    // being written
 };
 
 }  // namespace
@@ -646,6 +826,13 @@ bool decode_request_target(std::string_view target, std::string& path,
 }
 
 // HttpResponse Methods
+HttpResponse HttpResponse::event_stream(std::function<void(std::shared_ptr<EventStream>)> on_open) {
+    HttpResponse r;
+    r.content_type = "text/event-stream";
+    r.on_stream = std::move(on_open);
+    return r;
+}
+
 HttpResponse HttpResponse::json(int status, std::string body) {
     HttpResponse r;
     r.status = status;

@@ -43,11 +43,33 @@ bool decode_request_target(std::string_view target, std::string& path,
                            std::vector<std::string>& segments,
                            std::map<std::string, std::string>& query);
 
+// A stream of server-sent events (text/event-stream) that a handler answers with (see
+// HttpResponse::event_stream): what is sent goes out in order until the client leaves, the server
+// stops or close() is called. Any thread may call it.
+class EventStream {
+  public:
+    virtual ~EventStream() = default;
+    // Queues "event: NAME" with DATA (each line of it a "data:" line); false once the stream is
+    // closed, or when the client reads so slowly that too much is queued (it is closed then).
+    virtual bool send(std::string_view event, std::string_view data) = 0;
+    // A comment line (": TEXT"), which keeps idle connections and proxies alive.
+    virtual bool comment(std::string_view text) = 0;
+    // Tells the browser how long to wait before it reconnects a dropped stream.
+    virtual bool retry(int milliseconds) = 0;
+    virtual bool open() const = 0;
+    virtual void close() = 0;
+};
+
 struct HttpResponse {
     int status = 200;
     std::string content_type = "application/json";
     std::string body;
     std::vector<std::pair<std::string, std::string>> headers;
+    // Set: the answer is an event stream. Its header (status 200, `headers`, Connection: close)
+    // goes out at once; then this is called, on the connection's strand, with the stream.
+    std::function<void(std::shared_ptr<EventStream>)> on_stream;
+    // An event-stream answer.
+    static HttpResponse event_stream(std::function<void(std::shared_ptr<EventStream>)> on_open);
 
     static HttpResponse json(int status, std::string body);
     // {"error": {"code": code, "message": message}}
@@ -79,6 +101,8 @@ struct HttpServerOptions {
     // body_grace_seconds, or the connection is answered 408 and closed.
     size_t min_body_rate = 4096;
     int body_grace_seconds = 10;
+    // An event stream whose client lets more than this wait unread is closed.
+    size_t max_stream_backlog = size_t(1) << 20;
     // Open connections in all and per peer address; more are answered 503 and closed.
     int max_connections = 4096;
     int max_connections_per_address = 256;

@@ -5,18 +5,38 @@
 
 namespace yafrid {
 
-RouteTable server_routes(Distributor& d, Pool& pool, Accounts& accounts, Groups& groups,
-                         Offload offload) {
+RouteTable server_routes(const RouteContext& c) {
     RouteTable table;
+    Distributor& d = c.distributor;
+    add_web_routes(table, c.web, c.live);
     add_system_routes(table, d);
-    add_account_routes(table, accounts);
-    add_blob_routes(table, pool, d);
-    add_project_routes(table, d, groups, std::move(offload));
-    add_group_routes(table, groups);
+    add_account_routes(table, c.accounts);
+    add_blob_routes(table, c.pool, d);
+    add_project_routes(table, d, c.groups, c.offload, c.live);
+    add_group_routes(table, c.groups);
     add_provider_routes(table, d);
     add_blackboard_routes(table, d);
     add_unit_routes(table, d);
     return table;
+}
+
+void open_live_stream(Call& call, LiveUpdates& live, const std::string& project_id) {
+    int64_t lifetime_ms = 0;
+    auto it = call.request.query.find("seconds");
+    if (it != call.request.query.end()) {
+        auto s = parse_integer(it->second, "query parameter seconds", 1,
+                               std::max<int64_t>(1, live.settings().stream_lifetime_ms / 1000));
+        if (!s.ok()) return call.respond(HttpResponse::from_error(s.error()));
+        lifetime_ms = *s * 1000;
+    }
+    Status st = live.may_open(call.me());
+    if (!st.ok()) return call.respond(HttpResponse::from_error(st.error()));
+    call.respond(HttpResponse::event_stream(
+        [&live, who = call.me(), project_id, lifetime_ms](std::shared_ptr<EventStream> stream) {
+            // The browser's EventSource reconnects by itself after this many milliseconds.
+            stream->retry(2000);
+            live.add(who, project_id, std::move(stream), lifetime_ms);
+        }));
 }
 
 HttpResponse ok_json(const json& j, int status) { return HttpResponse::json(status, j.dump()); }

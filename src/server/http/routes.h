@@ -6,7 +6,9 @@
 
 #include "server/distributor.h"
 #include "server/groups.h"
+#include "server/http/live_updates.h"
 #include "server/http/route_table.h"
+#include "server/http/web_assets.h"
 
 namespace yafrid {
 
@@ -16,17 +18,31 @@ void add_blob_routes(RouteTable& table, Pool& pool, Distributor& d);  // the fil
 // large or slow one holds no connection of anyone else's).
 using Offload = std::function<void(std::function<void()>)>;
 
-void add_project_routes(RouteTable& table, Distributor& d, Groups& groups,
-                        Offload offload);                        // projects
+void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offload offload,
+                        LiveUpdates& live);                      // projects
 void add_provider_routes(RouteTable& table, Distributor& d);     // the Identifier, work
 void add_blackboard_routes(RouteTable& table, Distributor& d);   // MAgArRO's auctions
 void add_unit_routes(RouteTable& table, Distributor& d);         // results and failures
 void add_account_routes(RouteTable& table, Accounts& accounts);  // sign-in, tokens, users
-void add_group_routes(RouteTable& table, Groups& groups);        // render groups
+// The web interface's pages (null: not installed) and the project list's live updates.
+void add_web_routes(RouteTable& table, const WebAssets* web, LiveUpdates& live);
+void add_group_routes(RouteTable& table, Groups& groups);  // render groups
 
+// What the routes work with.
+struct RouteContext {
+    Distributor& distributor;
+    Pool& pool;
+    Accounts& accounts;
+    Groups& groups;
+    Offload offload;
+    LiveUpdates& live;
+    const WebAssets* web = nullptr;  // the web interface's files, if installed
+};
 // Every route of the server, in one table.
-RouteTable server_routes(Distributor& d, Pool& pool, Accounts& accounts, Groups& groups,
-                         Offload offload);
+RouteTable server_routes(const RouteContext& c);
+// An event stream that `live` feeds for `who` (the project, or with an empty id the project
+// list), or 429 when the caller has too many open.
+void open_live_stream(Call& call, LiveUpdates& live, const std::string& project_id);
 
 // Helpers for handlers.
 HttpResponse ok_json(const json& j, int status = 200);

@@ -60,6 +60,20 @@ void add_account_routes(RouteTable& table, Accounts& accounts) {
         if (!st.ok()) return call.respond(HttpResponse::from_error(st.error()));
         reply(call, accounts.change(call.me().user_id, change));
     });
+    // A user's own new password: the current one, then the new. Other sessions and tokens end.
+    table.add("POST", "/api/v1/me/password", Access::kUser, [&accounts](Call& call) {
+        auto j = body_json(call.request);
+        if (!j.ok()) return call.respond(HttpResponse::from_error(j.error()));
+        FieldReader r(*j, "body");
+        std::string current, password;
+        Status st = r.object();
+        if (st.ok()) st = r.string("current_password", &current, 1024, true);
+        if (st.ok()) st = r.string("password", &password, 1024, true);
+        if (st.ok())
+            st = accounts.change_password(call.me(), current, password, call.request.address);
+        if (!st.ok()) return call.respond(HttpResponse::from_error(st.error()));
+        call.respond(ok_json({{"changed", true}}));
+    });
     table.add("GET", "/api/v1/tokens", Access::kUser, [&accounts](Call& call) {
         auto ts = accounts.tokens(call.me().user_id);
         if (!ts.ok()) return call.respond(HttpResponse::from_error(ts.error()));

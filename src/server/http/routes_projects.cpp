@@ -46,7 +46,8 @@ RouteHandler readable(Distributor& d, Groups& groups, RouteHandler handler) {
 
 }  // namespace
 
-void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offload offload) {
+void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offload offload,
+                        LiveUpdates& live) {
     const std::string projects = "/api/v1/projects";
     table.add("POST", projects, Access::kClient, [&d, &groups, offload](Call& call) {
         auto j = body_json(call.request);
@@ -96,6 +97,19 @@ void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offlo
                   json list = json::array();
                   for (const UnitRecord& u : p->units) list.push_back(to_json(u));
                   call.respond(ok_json({{"units", list}}));
+              }));
+    // A finished unit's pixels as PNG (the web interface draws the frame as it fills in).
+    table.add("GET", projects + "/{id}/units/{unit}/image", Access::kClient,
+              readable(d, groups, [&d](Call& call) {
+                  auto unit = parse_integer(call.request.params["unit"], "path parameter unit", 1,
+                                            int64_t(1) << 53);
+                  if (!unit.ok()) return call.respond(HttpResponse::from_error(unit.error()));
+                  reply_blob(call, d.unit_image(call.request.params["id"], *unit));
+              }));
+    // Server-sent events: the project's figures and its units as they change.
+    table.add("GET", projects + "/{id}/events", Access::kClient,
+              readable(d, groups, [&live](Call& call) {
+                  open_live_stream(call, live, call.request.params["id"]);
               }));
     // The paper's Figure 5: the importance map the analysis unit measured, with the Analyst's
     // partition (the render units' cores) drawn on it, at the frame's size.

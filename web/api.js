@@ -1,0 +1,90 @@
+// The JSON API as the pages call it: the session cookie goes with every request (the browser
+// sends it; scripts cannot read it), and every change carries the session's CSRF token.
+const CSRF_KEY = 'yafrid.csrf';
+
+export class ApiError extends Error {
+  constructor(status, code, message) {
+    super(message);
+    this.status = status;
+    this.code = code;
+    // "settings.width: at most 16384" names the field "width".
+    const m = /^([\w.\[\]']+): /.exec(message || '');
+    this.field = m ? m[1].split('.').pop().replace(/\[.*$/, '') : '';
+  }
+}
+
+export function csrf() { return localStorage.getItem(CSRF_KEY) || ''; }
+
+async function call(method, path, body, { raw = false, type = 'application/json' } = {}) {
+  const headers = {};
+  if (method !== 'GET' && method !== 'HEAD') headers['X-CSRF-Token'] = csrf();
+  let payload;
+  if (body !== undefined) {
+    headers['Content-Type'] = type;
+    payload = type === 'application/json' ? JSON.stringify(body) : body;
+  }
+  let r;
+  try {
+    r = await fetch(path, { method, headers, body: payload, credentials: 'same-origin' });
+  } catch (e) {
+    throw new ApiError(0, 'network', `the server cannot be reached (${e.message})`);
+  }
+  if (!r.ok) {
+    let code = 'http', message = `${method} ${path}: HTTP ${r.status}`;
+    try {
+      const j = await r.json();
+      if (j.error) ({ code, message } = j.error);
+    } catch { /* not JSON */ }
+    const err = new ApiError(r.status, code, message);
+    if (r.status === 401) window.dispatchEvent(new CustomEvent('yafrid:signed-out'));
+    throw err;
+  }
+  if (raw) return r;
+  if (r.status === 204) return {};
+  return r.json();
+}
+
+export const api = {
+  get: (path) => call('GET', path),
+  post: (path, body = {}) => call('POST', path, body),
+  patch: (path, body) => call('PATCH', path, body),
+  del: (path) => call('DELETE', path),
+  blob: (path) => call('GET', path, undefined, { raw: true }).then((r) => r.blob()),
+  putBytes: (path, bytes) => call('PUT', path, bytes, { type: 'application/octet-stream' }),
+
+  async login(name, password) {
+    const r = await call('POST', '/api/v1/login', { name, password, session: true, label: 'web' });
+    localStorage.setItem(CSRF_KEY, r.csrf_token);
+    return r.user;
+  },
+  async logout() {
+    try { await call('POST', '/api/v1/logout'); } finally { localStorage.removeItem(CSRF_KEY); }
+  },
+};
+
+// SHA-256 of a file's bytes, as hex (the pool's blob names).
+export async function sha256Hex(buffer) {
+  const digest = await crypto.subtle.digest('SHA-256', buffer);
+  return [...new Uint8Array(digest)].map((b) => b.toString(16).padStart(2, '0')).join('');
+}
+
+// Uploads the files the server does not have yet; returns {path: hash}. `progress(done, total)`.
+export async function uploadScene(files, progress = () => {}) {
+  const entries = [];
+  for (const f of files) {
+    const bytes = await f.file.arrayBuffer();
+    entries.push({ path: f.path, bytes, hash: await sha256Hex(bytes) });
+  }
+  const { missing } = await api.post('/api/v1/blobs/missing', { hashes: entries.map((e) => e.hash) });
+  const wanted = new Set(missing);
+  let done = 0;
+  const total = entries.filter((e) => wanted.has(e.hash)).length;
+  progress(done, total);
+  for (const e of entries) {
+    if (!wanted.has(e.hash)) continue;
+    wanted.delete(e.hash);
+    await api.putBytes(`/api/v1/blobs/${e.hash}`, e.bytes);
+    progress(++done, total);
+  }
+  return Object.fromEntries(entries.map((e) => [e.path, e.hash]));
+}

@@ -1,0 +1,98 @@
+// Yafrid-WEB: one page, routed by the URL's fragment (#/projects/ID), speaking the server's JSON
+// API with the session cookie. Each page is a module: render(main, params) returns an optional
+// cleanup (closing its live-update stream) that runs when the route changes.
+import { api } from './api.js';
+import { h, toast } from './ui.js';
+import * as login from './page-login.js';
+import * as projects from './page-projects.js';
+import * as create from './page-new.js';
+import * as project from './page-project.js';
+import * as account from './page-account.js';
+
+const routes = [
+  [/^#\/login$/, login, null],
+  [/^#\/projects$/, projects, 'any'],
+  [/^#\/new$/, create, 'client'],
+  [/^#\/projects\/([\w-]+)$/, project, 'client'],
+  [/^#\/account$/, account, 'any'],
+];
+
+export const session = { user: null };
+let cleanup = null;
+
+function nav() {
+  const n = document.getElementById('nav');
+  const who = document.getElementById('who');
+  n.replaceChildren();
+  who.replaceChildren();
+  const u = session.user;
+  if (!u) return;
+  const links = [['#/projects', 'Projects']];
+  if (u.role !== 'provider') links.push(['#/new', 'New project']);
+  links.push(['#/account', 'Account']);
+  for (const [href, text] of links) {
+    const current = location.hash === href || (href === '#/projects' && location.hash.startsWith('#/projects/'));
+    n.append(h('a', { href, 'aria-current': current ? 'page' : null }, text));
+  }
+  who.append(h('span', { class: 'user', 'data-testid': 'who' }, `${u.name} (${u.role})`),
+    h('button', { class: 'link', type: 'button', onclick: signOut }, 'Sign out'));
+}
+
+async function signOut() {
+  await api.logout().catch(() => {});
+  session.user = null;
+  location.hash = '#/login';
+}
+
+export function signedIn(user) {
+  session.user = user;
+  const back = sessionStorage.getItem('yafrid.after-login');
+  sessionStorage.removeItem('yafrid.after-login');
+  location.hash = back && back !== '#/login' ? back : '#/projects';
+}
+
+async function route() {
+  if (cleanup) cleanup();
+  cleanup = null;
+  const main = document.getElementById('main');
+  const hash = location.hash || '#/projects';
+  const match = routes.find(([re]) => re.test(hash));
+  if (!match) {
+    location.hash = '#/projects';
+    return;
+  }
+  const [re, page, need] = match;
+  if (need && !session.user) {
+    try {
+      session.user = await api.get('/api/v1/me');
+    } catch {
+      sessionStorage.setItem('yafrid.after-login', hash);
+      location.hash = '#/login';
+      return;
+    }
+  }
+  if (need === 'client' && session.user.role === 'provider') {
+    main.replaceChildren(h('p', { class: 'notice' }, 'This page is for clients and administrators.'));
+    nav();
+    return;
+  }
+  nav();
+  main.replaceChildren();
+  const params = hash.match(re).slice(1);
+  try {
+    cleanup = (await page.render(main, params, session)) || null;
+  } catch (e) {
+    main.replaceChildren(h('p', { class: 'notice error', role: 'alert' }, e.message));
+  }
+  main.focus({ preventScroll: true });
+}
+
+window.addEventListener('hashchange', route);
+window.addEventListener('yafrid:signed-out', () => {
+  if (location.hash === '#/login') return;
+  session.user = null;
+  toast('Your session ended: sign in again.');
+  sessionStorage.setItem('yafrid.after-login', location.hash);
+  location.hash = '#/login';
+});
+route();
