@@ -11,12 +11,19 @@ PACKAGES=(
     libfmt-dev libspdlog-dev libcli11-dev
     libgtest-dev libgmock-dev
     libboost-dev libssl-dev openssl libcurl4-openssl-dev libsqlite3-dev libsodium-dev libfuzzylite-dev
+    chromium
 )
 
 missing=()
 for p in "${PACKAGES[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
+
+# Node.js and npm run the browser tests (tests/web); a machine that has them from elsewhere (a
+# newer Node.js from its vendor) keeps its own.
+if ! command -v node > /dev/null || ! command -v npm > /dev/null; then
+    missing+=(nodejs npm)
+fi
 
 if [ ${#missing[@]} -eq 0 ]; then
     exit 0

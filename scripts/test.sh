@@ -7,6 +7,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/build.sh
+# The browser tests' driver, playwright-core, at the version package-lock.json pins.
+npm ci --prefix tests/web --no-audit --no-fund --loglevel=error
 ctest --test-dir build --output-on-failure --parallel "$(nproc)" --timeout 600
 ./scripts/check-format.sh
 ./scripts/check-shell.sh
@@ -28,9 +30,13 @@ no_reports() {
     echo "$1: no sanitizer reports"
 }
 BUILD_DIR=build-asan YAFRID_SANITIZE=address ./scripts/build.sh
+# The browser tests' driver, playwright-core, at the version package-lock.json pins.
+npm ci --prefix tests/web --no-audit --no-fund --loglevel=error
 ctest --test-dir build-asan --output-on-failure --parallel "$(nproc)" --timeout 900
 no_reports "AddressSanitizer + UndefinedBehaviorSanitizer"
 BUILD_DIR=build-tsan YAFRID_SANITIZE=thread ./scripts/build.sh
+# The browser tests' driver, playwright-core, at the version package-lock.json pins.
+npm ci --prefix tests/web --no-audit --no-fund --loglevel=error
 ctest --test-dir build-tsan --output-on-failure --parallel "$(nproc)" --timeout 900
 no_reports ThreadSanitizer
 # libFuzzer: the inputs that once crashed, then 10 s of fuzzing of each importer and decoder.

@@ -89,7 +89,8 @@ async function route() {
 
 window.addEventListener('hashchange', route);
 window.addEventListener('yafrid:signed-out', () => {
-  if (location.hash === '#/login') return;
+  // Only a session that was signed in can end (the first look at /api/v1/me is not one).
+  if (location.hash === '#/login' || !session.user) return;
   session.user = null;
   toast('Your session ended: sign in again.');
   sessionStorage.setItem('yafrid.after-login', location.hash);

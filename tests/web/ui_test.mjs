@@ -1,0 +1,299 @@
+// Yafrid-WEB in a real browser: Debian's chromium, headless, driven by Playwright (playwright-core)
+// against a real `yafrid server` with two real providers on loopback.
+//
+//   node tests/web/ui_test.mjs BUILD/yafrid BUILD/examples [ARTIFACTS]
+//
+// Checks: sign-in; a client uploads the Cornell box with the form and watches the live image reach
+// 100 % without reloading, then downloads the PNG, which equals the grid's result byte for byte;
+// another client can open neither the project's page nor its files; a validation error appears
+// next to its field; a cancelled project shows as cancelled; the live updates reconnect after
+// the server restarts and go on. Screenshots of every page at desktop and phone sizes go to
+// ARTIFACTS (default: BUILD/web-artifacts).
+import { spawn, execFileSync } from 'node:child_process';
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+
+let chromium;
+try {
+  ({ chromium } = await import('playwright-core'));
+} catch {
+  console.error('FAIL playwright-core is not installed: run `npm ci --prefix tests/web` (scripts/test.sh does)');
+  process.exit(1);
+}
+if (!fs.existsSync('/usr/bin/chromium')) {
+  console.error('FAIL /usr/bin/chromium is missing: install Debian\'s chromium (scripts/install-deps.sh does)');
+  process.exit(1);
+}
+const [yafrid, examples, artifactsArg] = process.argv.slice(2);
+if (!yafrid || !examples) {
+  console.error('usage: node ui_test.mjs BUILD/yafrid BUILD/examples [ARTIFACTS]');
+  process.exit(2);
+}
+const artifacts = artifactsArg || path.join(path.dirname(yafrid), 'web-artifacts');
+fs.mkdirSync(artifacts, { recursive: true });
+const work = fs.mkdtempSync(path.join(os.tmpdir(), 'yafrid-web-'));
+const data = path.join(work, 'data');
+const cornell = path.join(examples, 'cornell-box', 'cornell-box.gltf');
+const children = [];
+let failed = 0, passed = 0;
+
+function check(name, ok, detail = '') {
+  if (ok) {
+    passed++;
+    console.log(`PASS ${name}`);
+  } else {
+    failed++;
+    console.log(`FAIL ${name}${detail ? `: ${detail}` : ''}`);
+  }
+}
+
+async function step(name, fn) {
+  try {
+    await fn();
+  } catch (e) {
+    check(name, false, e.stack || e.message);
+  }
+}
+
+// Processes
+function start(args, log) {
+  const out = fs.openSync(path.join(work, log), 'a');
+  const child = spawn(yafrid, args, { stdio: ['ignore', out, out] });
+  children.push(child);
+  return child;
+}
+
+async function waitFor(what, fn, seconds = 30) {
+  const end = Date.now() + seconds * 1000;
+  for (;;) {
+    const v = await fn();
+    if (v) return v;
+    if (Date.now() > end) throw new Error(`timed out waiting for ${what}`);
+    await new Promise((r) => setTimeout(r, 100));
+  }
+}
+
+let server = null, url = '';
+async function startServer(port = 0) {
+  const log = path.join(work, 'server.log');
+  fs.writeFileSync(log, '');
+  server = start(['server', '--listen', `127.0.0.1:${port}`, '--data', data, '--lease-seconds', '2',
+    '--poll-seconds', '1'], 'server.log');
+  url = await waitFor('the server to listen', () => {
+    const m = /(http:\/\/127\.0\.0\.1:\d+)/.exec(fs.readFileSync(log, 'utf8'));
+    return m && m[1];
+  });
+}
+async function stopServer() {
+  const gone = new Promise((r) => server.once('exit', r));
+  server.kill('SIGTERM');
+  await gone;
+}
+
+// The API, as an administrator or a user with a bearer token.
+async function apiCall(token, method, p, body) {
+  const r = await fetch(url + p, {
+    method,
+    headers: { Authorization: `Bearer ${token}`, 'Content-Type': 'application/json' },
+    body: body === undefined ? undefined : JSON.stringify(body),
+  });
+  const text = await r.text();
+  if (!r.ok) throw new Error(`${method} ${p}: HTTP ${r.status} ${text}`);
+  return text ? JSON.parse(text) : {};
+}
+async function tokenOf(name, password) {
+  const r = await fetch(`${url}/api/v1/login`, { method: 'POST', body: JSON.stringify({ name, password }) });
+  return (await r.json()).token;
+}
+
+// The Browser
+async function signIn(page, name, password) {
+  await page.goto(`${url}/#/login`);
+  await page.fill('#f-name', name);
+  await page.fill('#f-password', password);
+  await page.click('form button[type="submit"]');
+  await page.waitForURL(/#\/projects$/);
+}
+
+async function shoot(page, name) {
+  for (const [size, viewport] of [['desktop', { width: 1280, height: 800 }], ['phone', { width: 390, height: 844 }]]) {
+    await page.setViewportSize(viewport);
+    await page.waitForTimeout(150);
+    await page.screenshot({ path: path.join(artifacts, `${name}-${size}.png`), fullPage: true });
+  }
+  await page.setViewportSize({ width: 1280, height: 800 });
+}
+
+async function main() {
+  fs.mkdirSync(data, { recursive: true });
+  execFileSync(yafrid, ['admin', 'create-user', 'admin', '--role', 'administrator', '--no-password', '--data', data]);
+  const adminTokenFile = path.join(work, 'admin.token');
+  execFileSync(yafrid, ['admin', 'create-token', 'admin', '--data', data, '-o', adminTokenFile]);
+  const admin = fs.readFileSync(adminTokenFile, 'utf8').trim();
+  await startServer();
+
+  // The administrator makes a client, a second client and a provider account; two machines of
+  // the provider account render.
+  await apiCall(admin, 'POST', '/api/v1/users', { name: 'cleo', role: 'client', password: 'cleo password' });
+  await apiCall(admin, 'POST', '/api/v1/users', { name: 'carl', role: 'client', password: 'carl password' });
+  await apiCall(admin, 'POST', '/api/v1/users', { name: 'pia', role: 'provider', password: 'pia password' });
+  const providerToken = path.join(work, 'pia.token');
+  fs.writeFileSync(providerToken, await tokenOf('pia', 'pia password'), { mode: 0o600 });
+  const providers = () => ['A', 'B'].map((name) => start(['provider', '--server', url, '--name', name, '--threads', '1',
+    '--token-file', providerToken, '--cache', path.join(work, `cache-${name}`)], `provider-${name}.log`));
+  providers();
+
+  const browser = await chromium.launch({ executablePath: '/usr/bin/chromium', headless: true, args: ['--no-sandbox'] });
+  const cleo = await browser.newContext({ viewport: { width: 1280, height: 800 }, acceptDownloads: true });
+  const page = await cleo.newPage();
+  const pageErrors = [];
+  page.on('pageerror', (e) => pageErrors.push(e.message));
+  // Errors the pages' own code logs or throws (the browser's notes on answers such as the 401 of
+  // a wrong password, which the pages show, are not).
+  page.on('console', (m) => {
+    if (m.type() === 'error' && !m.text().startsWith('Failed to load resource')) pageErrors.push(m.text());
+  });
+  let projectId = '';
+
+  await step('sign_in', async () => {
+    await page.goto(url);
+    await page.waitForURL(/#\/login$/);
+    await shoot(page, 'login');
+    await page.fill('#f-name', 'cleo');
+    await page.fill('#f-password', 'wrong password');
+    await page.click('form button[type="submit"]');
+    const shown = page.locator('.form-error');
+    await shown.waitFor({ state: 'visible' });
+    const err = await shown.textContent();
+    check('a_wrong_password_is_said', /wrong user name or password/.test(err), err);
+    await page.fill('#f-password', 'cleo password');
+    await page.click('form button[type="submit"]');
+    await page.waitForURL(/#\/projects$/);
+    check('signs_in_to_the_projects_page', (await page.textContent('[data-testid="who"]')).includes('cleo'));
+  });
+
+  await step('upload_and_watch', async () => {
+    await page.click('a[href="#/new"]');
+    await page.setInputFiles('#f-files', cornell);
+    await page.fill('#f-width', '96');
+    await page.fill('#f-height', '96');
+    await page.fill('#f-spp', '32');
+    await page.fill('#f-max_depth', '4');
+    await page.fill('#f-workunit', '24');
+    await shoot(page, 'new-project');
+    await page.click('form button[type="submit"]');
+    await page.waitForURL(/#\/projects\/p-[\w-]+$/, { timeout: 30000 });
+    projectId = page.url().split('/').pop();
+    const before = await page.evaluate(() => performance.getEntriesByType('navigation').length);
+    await page.waitForFunction(() => document.querySelector('[data-testid="live-progress"]')?.dataset.value === '100',
+      null, { timeout: 180000 });
+    const after = await page.evaluate(() => performance.getEntriesByType('navigation').length);
+    check('live_image_reaches_100_percent_without_reloading', before === after && before === 1);
+    await page.waitForSelector('.page-head [data-state="done"]');
+    check('project_shows_done', true);
+    await page.hover('[data-testid="frame"]', { position: { x: 20, y: 20 } });
+    const tip = await page.textContent('.tip');
+    check('hovering_a_tile_names_its_provider', /Provider prov-/.test(tip), tip);
+    await page.click('details.units summary');
+    await shoot(page, 'project');
+    const [download] = await Promise.all([page.waitForEvent('download'), page.click('[data-testid="download-png"]')]);
+    const saved = path.join(work, 'download.png');
+    await download.saveAs(saved);
+    const grid = Buffer.from(await (await fetch(`${url}/api/v1/projects/${projectId}/result?format=png`,
+      { headers: { Authorization: `Bearer ${admin}` } })).arrayBuffer());
+    const got = fs.readFileSync(saved);
+    check('downloaded_png_equals_the_grids_result', got.length > 0 && Buffer.compare(got, grid) === 0,
+      `${got.length} bytes vs ${grid.length}`);
+  });
+
+  await step('list_and_account', async () => {
+    await page.click('a[href="#/projects"]');
+    await page.waitForSelector(`tr[data-project="${projectId}"]`);
+    check('the_list_shows_the_project_done', (await page.textContent(`tr[data-project="${projectId}"]`)).includes('done'));
+    await shoot(page, 'projects');
+    await page.click('a[href="#/account"]');
+    await page.waitForSelector('tr[data-token]');
+    await shoot(page, 'account');
+  });
+
+  await step('another_client', async () => {
+    const carlContext = await browser.newContext();
+    const carl = await carlContext.newPage();
+    await signIn(carl, 'carl', 'carl password');
+    check('another_clients_list_is_empty', (await carl.locator(`tr[data-project="${projectId}"]`).count()) === 0);
+    await carl.goto(`${url}/#/projects/${projectId}`);
+    const text = await carl.waitForSelector('.notice.error').then((e) => e.textContent());
+    check('another_client_cannot_open_the_project_page', /no project/.test(text), text);
+    const status = await carl.evaluate(async (id) => (await fetch(`/api/v1/projects/${id}/result?format=png`)).status, projectId);
+    check('another_client_cannot_fetch_its_files', status === 404, `HTTP ${status}`);
+    const unit = await carl.evaluate(async (id) => (await fetch(`/api/v1/projects/${id}/units/1/image`)).status, projectId);
+    check('another_client_cannot_fetch_its_tiles', unit === 404, `HTTP ${unit}`);
+    await carlContext.close();
+  });
+
+  await step('validation_error', async () => {
+    await page.goto(`${url}/#/new`);
+    await page.setInputFiles('#f-files', cornell);
+    await page.fill('#f-width', '0');
+    await page.click('form button[type="submit"]');
+    const err = page.locator('#err-width');
+    await err.waitFor({ state: 'visible' });
+    const text = await err.textContent();
+    check('a_validation_error_appears_next_to_its_field', /width/.test(text), text);
+    check('the_field_is_marked_invalid', (await page.getAttribute('#f-width', 'aria-invalid')) === 'true');
+    await shoot(page, 'new-project-error');
+  });
+
+  await step('cancel', async () => {
+    await page.goto(`${url}/#/new`);
+    await page.setInputFiles('#f-files', cornell);
+    await page.fill('#f-width', '320');
+    await page.fill('#f-height', '320');
+    await page.fill('#f-spp', '512');
+    await page.click('form button[type="submit"]');
+    await page.waitForURL(/#\/projects\/p-[\w-]+$/, { timeout: 30000 });
+    await page.click('.actions button:text("Cancel")');
+    await page.waitForSelector('.page-head [data-state="cancelled"]', { timeout: 20000 });
+    check('a_cancelled_project_shows_as_cancelled', true);
+  });
+
+  await step('reconnect', async () => {
+    await page.goto(`${url}/#/projects`);
+    await page.waitForSelector('[data-testid="live-status"][data-state="live"]');
+    const port = new URL(url).port;
+    await stopServer();
+    await page.waitForSelector('[data-testid="live-status"][data-state="reconnecting"]', { timeout: 20000 });
+    check('the_page_sees_the_server_go', true);
+    await startServer(port);
+    await page.waitForSelector('[data-testid="live-status"][data-state="live"]', { timeout: 30000 });
+    check('live_updates_reconnect_after_a_server_restart', true);
+    // And they flow: a project submitted now (by the CLI) appears without a reload.
+    const cleoToken = path.join(work, 'cleo.token');
+    fs.writeFileSync(cleoToken, await tokenOf('cleo', 'cleo password'), { mode: 0o600 });
+    const id = execFileSync(yafrid, ['submit', cornell, '--server', url, '--token-file', cleoToken,
+      '--width', '32', '--height', '32', '--spp', '1'], { encoding: 'utf8' }).trim();
+    await page.waitForSelector(`tr[data-project="${id}"]`, { timeout: 20000 });
+    check('updates_flow_after_reconnecting', true);
+  });
+
+  check('no_errors_in_the_pages', pageErrors.length === 0, pageErrors.join(' | '));
+  await browser.close();
+}
+
+try {
+  await main();
+} catch (e) {
+  check('the_test_ran_to_its_end', false, e.stack || e.message);
+} finally {
+  for (const c of children) if (c.exitCode === null) c.kill('SIGKILL');
+  if (failed) {
+    for (const log of fs.readdirSync(work).filter((f) => f.endsWith('.log'))) {
+      console.log(`--- ${log} (last lines)`);
+      console.log(fs.readFileSync(path.join(work, log), 'utf8').split('\n').slice(-15).join('\n'));
+    }
+  }
+  fs.rmSync(work, { recursive: true, force: true });
+  console.log(`${passed} passed, ${failed} failed (screenshots in ${artifacts})`);
+  process.exit(failed ? 1 : 0);
+}

@@ -1,0 +1,119 @@
+// A new project: scene files by drag and drop or by the file pickers (a .gltf with its .bin and
+// textures, an OBJ with its MTL and textures), and the render settings. The browser checks
+// nothing itself (novalidate): the server's errors appear next to the field they name.
+import { api, uploadScene } from './api.js';
+import { h, field, showError, clearErrors } from './ui.js';
+
+const SCENE = /\.(gltf|glb|obj|ply)$/i;
+// Fields of the server's messages that the form shows under another input.
+const FIELD_OF = { frame_first: 'frames', frame_last: 'frames', partition: 'workunit', entry: 'files' };
+
+export async function render(main) {
+  let files = [];  // {path, file}
+  const { groups } = await api.get('/api/v1/groups').catch(() => ({ groups: [] }));
+  const list = h('ul', { class: 'files', 'data-testid': 'files' });
+  const entry = h('select', { id: 'f-entry', name: 'entry', 'aria-describedby': 'err-entry' });
+  const showFiles = () => {
+    list.replaceChildren(...files.map((f) => h('li', {}, `${f.path} (${(f.file.size / 1024).toFixed(1)} KiB)`)));
+    const scenes = files.filter((f) => SCENE.test(f.path));
+    entry.replaceChildren(...scenes.map((f) => h('option', { value: f.path }, f.path)));
+    const name = form.querySelector('[name="name"]');
+    if (scenes.length && !name.value) name.value = scenes[0].path.replace(/^.*\//, '').replace(SCENE, '');
+  };
+  const add = (picked, folder = false) => {
+    for (const file of picked) {
+      // A folder's files keep their paths below it (textures/wood.png), as the scene names them.
+      const path = folder && file.webkitRelativePath
+        ? file.webkitRelativePath.split('/').slice(1).join('/') : file.name;
+      files = files.filter((f) => f.path !== path).concat([{ path, file }]);
+    }
+    showFiles();
+  };
+  const picker = h('input', { type: 'file', id: 'f-files', name: 'files', multiple: true,
+    'aria-describedby': 'err-files', onchange: (e) => add(e.target.files) });
+  const folder = h('input', { type: 'file', id: 'f-folder', webkitdirectory: true, 'aria-label': 'Choose a folder',
+    onchange: (e) => add(e.target.files, true) });
+  const drop = h('div', { class: 'drop', tabindex: 0, role: 'group', 'aria-label': 'Scene files' },
+    h('p', {}, 'Drop the scene and its files here, or ',
+      h('label', { for: 'f-files', class: 'button-like' }, 'choose files'), ' / ',
+      h('label', { for: 'f-folder', class: 'button-like' }, 'a folder'), '.'),
+    picker, folder, list,
+    h('p', { class: 'field-error', id: 'err-files', role: 'alert', hidden: true }));
+  drop.addEventListener('dragover', (e) => { e.preventDefault(); drop.classList.add('over'); });
+  drop.addEventListener('dragleave', () => drop.classList.remove('over'));
+  drop.addEventListener('drop', (e) => {
+    e.preventDefault();
+    drop.classList.remove('over');
+    add(e.dataTransfer.files);
+  });
+
+  const number = (label, name, value, help) => field(label, name, { type: 'number', value, inputmode: 'numeric' }, help);
+  const status = h('p', { class: 'upload-status', role: 'status' });
+  const form = h('form', { class: 'card', novalidate: true, 'aria-labelledby': 'new-title' },
+    h('h1', { id: 'new-title' }, 'New project'),
+    h('p', { class: 'form-error', role: 'alert', hidden: true }),
+    drop,
+    h('div', { class: 'field' }, h('label', { for: 'f-entry' }, 'Scene file'), entry,
+      h('p', { class: 'field-error', id: 'err-entry', role: 'alert', hidden: true })),
+    field('Name', 'name', { maxlength: 256 }),
+    h('fieldset', {}, h('legend', {}, 'Image'),
+      number('Width', 'width', 640), number('Height', 'height', 480),
+      number('Samples per pixel', 'spp', 64), number('Light samples', 'light_samples', 1),
+      number('Maximum depth', 'max_depth', 8),
+      field('Frames', 'frames', { placeholder: 'e.g. 0-23 (empty: the first)' }, 'An animation: first-last.')),
+    h('fieldset', {}, h('legend', {}, 'Work units'),
+      field('Work unit', 'workunit', { value: '128' }, 'Tile size in pixels, "frame" (whole frames) or "auto" (MAgArRO).'),
+      number('Overlap (pixels)', 'overlap', 4),
+      field('Optimization', 'optimization', { tag: 'select', value: 'none', options:
+        [['none', 'none'], ['very-small', 'very small'], ['small', 'small'], ['normal', 'normal'],
+          ['big', 'big'], ['very-big', 'very big']] }, 'Above none, MAgArRO tunes each task (needs work unit auto).'),
+      field('Group', 'group', { tag: 'select', value: '', options:
+        [['', 'public (any provider)'], ...groups.map((g) => [g.id, g.name])] }),
+      number('Priority', 'priority', 0)),
+    status,
+    h('button', { type: 'submit' }, 'Submit'));
+
+  form.addEventListener('submit', async (e) => {
+    e.preventDefault();
+    clearErrors(form);
+    const d = new FormData(form);
+    const body = { name: d.get('name') || undefined, settings: {} };
+    try {
+      if (!files.length) throw Object.assign(new Error('Add the scene file (and the files it needs).'), { field: 'files' });
+      if (!entry.value) throw Object.assign(new Error('None of these is a scene (.gltf, .glb, .obj or .ply).'), { field: 'files' });
+      const s = body.settings;
+      for (const k of ['width', 'height', 'spp', 'light_samples', 'max_depth', 'overlap', 'priority']) {
+        const v = d.get(k);
+        if (v !== '') s[k] = Number(v);
+      }
+      const frames = String(d.get('frames') || '').trim();
+      if (frames) {
+        const m = /^(\d+)\s*-\s*(\d+)$/.exec(frames) || /^(\d+)$/.exec(frames);
+        if (!m) throw Object.assign(new Error('frames: expected A-B, such as 0-23'), { field: 'frames' });
+        s.frame_first = Number(m[1]);
+        s.frame_last = Number(m[2] ?? m[1]);
+      }
+      const wu = String(d.get('workunit')).trim();
+      if (wu === 'auto') s.partition = 'magarro';
+      else if (wu === 'frame') s.workunit = 0;
+      else if (wu !== '') s.workunit = /^\d+$/.test(wu) ? Number(wu) : wu;
+      s.optimization = d.get('optimization');
+      if (d.get('group')) body.group = d.get('group');
+      status.textContent = 'Checking which files the server has…';
+      const hashes = await uploadScene(files, (done, total) => {
+        status.textContent = total ? `Uploading ${done} of ${total} files…` : 'The server has every file already.';
+      });
+      body.scene = { entry: entry.value, files: hashes };
+      status.textContent = 'The server checks the scene…';
+      const p = await api.post('/api/v1/projects', body);
+      status.textContent = '';
+      location.hash = `#/projects/${p.id}`;
+    } catch (err) {
+      status.textContent = '';
+      if (FIELD_OF[err.field]) err.field = FIELD_OF[err.field];
+      showError(form, err);
+    }
+  });
+  main.append(form);
+  return null;
+}
