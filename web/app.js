@@ -8,6 +8,9 @@ import * as projects from './page-projects.js';
 import * as create from './page-new.js';
 import * as project from './page-project.js';
 import * as account from './page-account.js';
+import * as groups from './page-groups.js';
+import * as machines from './page-machines.js';
+import * as admin from './page-admin.js';
 
 const routes = [
   [/^#\/login$/, login, null],
@@ -15,6 +18,9 @@ const routes = [
   [/^#\/new$/, create, 'client'],
   [/^#\/projects\/([\w-]+)$/, project, 'client'],
   [/^#\/account$/, account, 'any'],
+  [/^#\/groups$/, groups, 'any'],
+  [/^#\/machines$/, machines, 'provider'],
+  [/^#\/admin$/, admin, 'administrator'],
 ];
 
 export const session = { user: null };
@@ -27,8 +33,11 @@ function nav() {
   who.replaceChildren();
   const u = session.user;
   if (!u) return;
-  const links = [['#/projects', 'Projects']];
-  if (u.role !== 'provider') links.push(['#/new', 'New project']);
+  const links = [];
+  if (u.role !== 'provider') links.push(['#/projects', 'Projects'], ['#/new', 'New project']);
+  if (u.role !== 'client') links.push(['#/machines', u.role === 'provider' ? 'My machines' : 'Machines']);
+  links.push(['#/groups', 'Groups']);
+  if (u.role === 'administrator') links.push(['#/admin', 'Administration']);
   links.push(['#/account', 'Account']);
   for (const [href, text] of links) {
     const current = location.hash === href || (href === '#/projects' && location.hash.startsWith('#/projects/'));
@@ -44,21 +53,26 @@ async function signOut() {
   location.hash = '#/login';
 }
 
+// Where a user starts: a provider account at its machines, others at their projects.
+function home() {
+  return session.user && session.user.role === 'provider' ? '#/machines' : '#/projects';
+}
+
 export function signedIn(user) {
   session.user = user;
   const back = sessionStorage.getItem('yafrid.after-login');
   sessionStorage.removeItem('yafrid.after-login');
-  location.hash = back && back !== '#/login' ? back : '#/projects';
+  location.hash = back && back !== '#/login' ? back : home();
 }
 
 async function route() {
   if (cleanup) cleanup();
   cleanup = null;
   const main = document.getElementById('main');
-  const hash = location.hash || '#/projects';
+  const hash = location.hash || home();
   const match = routes.find(([re]) => re.test(hash));
   if (!match) {
-    location.hash = '#/projects';
+    location.hash = home();
     return;
   }
   const [re, page, need] = match;
@@ -71,8 +85,11 @@ async function route() {
       return;
     }
   }
-  if (need === 'client' && session.user.role === 'provider') {
-    main.replaceChildren(h('p', { class: 'notice' }, 'This page is for clients and administrators.'));
+  const role = session.user ? session.user.role : '';
+  const refused = (need === 'client' && role === 'provider') || (need === 'provider' && role === 'client') ||
+    (need === 'administrator' && role !== 'administrator');
+  if (refused) {
+    main.replaceChildren(h('p', { class: 'notice' }, `This page is not for the role ${role}.`));
     nav();
     return;
   }

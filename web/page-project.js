@@ -43,11 +43,13 @@ export async function render(main, [id]) {
     h('img', { alt: 'The importance map measured by the analysis unit, with the partition into tasks drawn on it' }),
     h('figcaption', {}, 'MAgArRO: the importance map and its partition (the paper’s Figure 5).'));
   const strip = h('div', { class: 'strip', role: 'toolbar', 'aria-label': 'Frames' });
+  const auctions = h('section', { class: 'auctions', 'aria-labelledby': 'auction-title', hidden: true },
+    h('h2', { id: 'auction-title' }, 'Auctions'), h('div', { 'data-testid': 'auctions' }));
   const table = h('tbody');
   main.append(head, h('div', { class: 'project-grid' },
     h('section', { 'aria-label': 'Image' }, stage,
       h('p', { class: 'live-line' }, 'Live image: ', livePct, ' · updates ', liveLabel), strip),
-    h('section', { 'aria-label': 'Figures' }, figures, actions, analysis)),
+    h('section', { 'aria-label': 'Figures' }, figures, actions, analysis, auctions)),
   h('details', { class: 'units' }, h('summary', {}, 'Work units'),
     h('div', { class: 'scroll' }, h('table', {},
       h('thead', {}, h('tr', {}, ...['Unit', 'Frame', 'Kind', 'State', 'Provider', 'Render time', 'Light samples', 'Depth']
@@ -126,13 +128,16 @@ export async function render(main, [id]) {
     const final = FINAL.has(p.state);
     head.replaceChildren(h('h1', {}, p.name || p.id), stateBadge(p.state),
       progressBar(percent(p.units_done, p.units_total), 'Units done'));
-    const predicted = s.predicted_wall_seconds;
+    // The Analyst's predictions arrive in the settings once it has planned (MAgArRO).
+    const ps = p.settings || s;
     const rows = [
       ['Units', `${p.units_done} of ${p.units_total} done, ${p.units_leased} rendering`],
       ['Phase', p.phase],
       ['Elapsed', seconds(p.wall_seconds)],
-      ['Predicted', predicted ? seconds(predicted) : '—'],
+      ['Predicted', ps.predicted_wall_seconds
+        ? `${seconds(ps.predicted_wall_seconds)} on ${ps.predicted_providers} providers` : '—'],
       ['CPU time', seconds(p.cpu_seconds)],
+      ['Predicted CPU', ps.predicted_cpu_seconds ? seconds(ps.predicted_cpu_seconds) : '—'],
       ['Speed-up', p.speedup ? `${p.speedup.toFixed(2)}×` : '—'],
       ['Settings', `${s.width}×${s.height}, ${s.spp} spp, ${s.light_samples} light samples, depth ${s.max_depth}, ` +
         `${s.partition === 'magarro' ? `MAgArRO (${s.optimization})` : `tiles of ${s.workunit || 'a frame'}`}`],
@@ -209,6 +214,28 @@ export async function render(main, [id]) {
   stage.addEventListener('pointermove', showTip);
   stage.addEventListener('pointerleave', () => { tip.hidden = true; });
 
+  // MAgArRO's blackboard while the project renders: this project's tasks in the open round and
+  // waiting for one, and which agent won which.
+  async function pollAuctions() {
+    if (s.partition !== 'magarro') return;
+    if (FINAL.has(project.state)) {
+      auctions.hidden = true;
+      return;
+    }
+    let b;
+    try { b = await api.get('/api/v1/blackboard'); } catch { return; }
+    const mine = (ids) => ids.filter((u) => units.has(u));
+    const round = b.round ? mine(b.round.units) : [];
+    const waiting = mine(b.open);
+    const won = b.agents.map((a) => [a.id, mine(a.awards)]).filter(([, us]) => us.length);
+    auctions.hidden = !round.length && !waiting.length && !won.length;
+    auctions.lastChild.replaceChildren(...[
+      h('p', {}, round.length ? `Round ${b.round.id}: tasks ${round.join(', ')} are auctioned` : 'No round open for this project.'),
+      waiting.length ? h('p', {}, `Waiting for a round: ${waiting.join(', ')}`) : null,
+      ...won.map(([agent, us]) => h('p', {}, `${agent} won ${us.join(', ')}`))].filter(Boolean));
+  }
+  const auctionTimer = setInterval(pollAuctions, 1000);
+
   drawHead();
   drawTable();
   refreshImage();
@@ -236,6 +263,7 @@ export async function render(main, [id]) {
   }, (st) => { liveLabel.textContent = st; liveLabel.dataset.state = st; });
   return () => {
     live.close();
+    clearInterval(auctionTimer);
     if (player) clearInterval(player);
   };
 }

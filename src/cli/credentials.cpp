@@ -29,7 +29,8 @@ std::string trim(const std::string& s) {
 // Writes `text` to `path` with mode 0600 (through a temporary file, renamed over the old one).
 Status write_private(const fs::path& path, const std::string& text) {
     std::error_code ec;
-    fs::create_directories(path.parent_path(), ec);
+    // A bare file name ("token") is in the current folder: nothing to create.
+    if (!path.parent_path().empty()) fs::create_directories(path.parent_path(), ec);
     if (ec)
         return make_error(ErrorCode::kIo, "cannot create {}: {}", path.parent_path().string(),
                           ec.message());

@@ -138,5 +138,13 @@ else
     failed=$((failed + 1)); echo "FAIL cmake_install"; sed 's/^/    /' "$work/install.log"
 fi
 
+# A token file named without a folder lands in the current folder.
+mkdir -p "$work/admin-data" "$work/here"
+"$yafrid" admin create-user ann --role administrator --no-password --data "$work/admin-data" > /dev/null
+# shellcheck disable=SC2016 # the inner shell expands its own arguments
+expect token_file_in_the_current_folder 0 '' -- \
+    bash -c 'cd "$1" && "$2" admin create-token ann --data "$3" -o token && test -s token' _ \
+    "$work/here" "$yafrid" "$work/admin-data"
+
 echo "$passed passed, $failed failed"
 [ $failed -eq 0 ]

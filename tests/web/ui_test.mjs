@@ -217,6 +217,64 @@ async function main() {
     await shoot(page, 'account');
   });
 
+  await step('groups', async () => {
+    await page.click('a[href="#/groups"]');
+    await page.fill('#f-name', 'studio');
+    await page.click('form[aria-label="New group"] button');
+    const group = page.locator('section[data-group]');
+    await group.waitFor();
+    await page.fill('section[data-group] #f-user', 'carl');
+    await page.click('section[data-group] form button');
+    await page.waitForSelector('tr[data-member="carl"] [data-state="invited"]');
+    check('a_client_creates_a_group_and_invites', true);
+    await page.fill('section[data-group] #f-user', 'nobody-here');
+    await page.click('section[data-group] form button');
+    const err = page.locator('section[data-group] .form-error');
+    await err.waitFor({ state: 'visible' });
+    check('inviting_an_unknown_user_is_said', /nobody-here/.test(await err.textContent()), await err.textContent());
+    await shoot(page, 'groups');
+  });
+
+  await step('administrator_and_provider_pages', async () => {
+    const adminContext = await browser.newContext();
+    const ap = await adminContext.newPage();
+    // The administrator signs in with a password an administrator set for it.
+    await apiCall(admin, 'POST', '/api/v1/users', { name: 'ada', role: 'administrator', password: 'ada password' });
+    await signIn(ap, 'ada', 'ada password');
+    await ap.click('a[href="#/admin"]');
+    await ap.waitForSelector('tr[data-user="cleo"]');
+    await ap.fill('form[aria-label="New user"] #f-name', 'dora');
+    await ap.fill('form[aria-label="New user"] #f-password', 'dora password');
+    await ap.click('form[aria-label="New user"] button');
+    await ap.waitForSelector('tr[data-user="dora"]');
+    check('an_administrator_creates_a_user', true);
+    await ap.fill('form[aria-label="New user"] #f-name', 'bad name!');
+    await ap.click('form[aria-label="New user"] button');
+    const err = ap.locator('form[aria-label="New user"] .field-error:not([hidden]), form[aria-label="New user"] .form-error:not([hidden])');
+    await err.first().waitFor();
+    check('a_bad_user_name_is_said', (await err.first().textContent()).length > 0);
+    await ap.waitForSelector('[data-figure="Providers online"]:text("2")', { timeout: 15000 });
+    check('the_system_figures_show_two_providers_online', true);
+    await shoot(ap, 'admin');
+    await ap.click('a[href="#/machines"]');
+    await ap.waitForSelector('tr[data-machine]');
+    check('the_administrator_sees_both_machines', (await ap.locator('tr[data-machine]').count()) === 2);
+    await adminContext.close();
+    // The provider account sees its own machines and their figures.
+    const pc = await browser.newContext();
+    const pp = await pc.newPage();
+    await pp.goto(`${url}/#/login`);
+    await pp.fill('#f-name', 'pia');
+    await pp.fill('#f-password', 'pia password');
+    await pp.click('form button[type="submit"]');
+    await pp.waitForURL(/#\/machines$/);
+    await pp.waitForSelector('tr[data-machine]');
+    const totals = await pp.textContent('[data-testid="machine-totals"]');
+    check('a_provider_account_sees_its_machines_and_their_units', /2 machines, \d+ units done/.test(totals) && !/ 0 units done/.test(totals), totals);
+    await shoot(pp, 'machines');
+    await pc.close();
+  });
+
   await step('another_client', async () => {
     const carlContext = await browser.newContext();
     const carl = await carlContext.newPage();
@@ -243,6 +301,24 @@ async function main() {
     check('a_validation_error_appears_next_to_its_field', /width/.test(text), text);
     check('the_field_is_marked_invalid', (await page.getAttribute('#f-width', 'aria-invalid')) === 'true');
     await shoot(page, 'new-project-error');
+  });
+
+  await step('magarro', async () => {
+    await page.goto(`${url}/#/new`);
+    await page.setInputFiles('#f-files', cornell);
+    await page.fill('#f-width', '96');
+    await page.fill('#f-height', '96');
+    await page.fill('#f-spp', '16');
+    await page.fill('#f-workunit', 'auto');
+    await page.selectOption('#f-optimization', 'normal');
+    await page.click('form button[type="submit"]');
+    await page.waitForURL(/#\/projects\/p-[\w-]+$/, { timeout: 30000 });
+    await page.waitForFunction(() => document.querySelector('[data-testid="live-progress"]')?.dataset.value === '100',
+      null, { timeout: 180000 });
+    await page.waitForSelector('figure.analysis img', { state: 'visible' });
+    const loaded = await page.evaluate(() => document.querySelector('figure.analysis img').decode().then(() => true, () => false));
+    check('a_magarro_project_shows_its_importance_map', loaded);
+    await shoot(page, 'project-magarro');
   });
 
   await step('cancel', async () => {

@@ -1,0 +1,122 @@
+// The administrator's page: users (create, disable, change role, reset password) and the
+// system's figures, sampled every 5 s while the page is open and drawn as small charts.
+import { api } from './api.js';
+import { h, field, showError, clearErrors, when, toast } from './ui.js';
+
+const SERIES = [
+  ['Providers online', (s) => s.providers.online],
+  ['Providers busy', (s) => s.providers.busy],
+  ['Units queued', (s) => s.queue.units_queued],
+  ['Units rendering', (s) => s.queue.units_leased],
+  ['Projects rendering', (s) => s.projects.rendering],
+  ['Validation disagreements', (s) => s.validation.disagreements],
+];
+
+// A line of the last values on a canvas (sizes through the CSSOM: no inline styles).
+function sparkline(canvas, values) {
+  const dpr = window.devicePixelRatio || 1;
+  const w = canvas.clientWidth || 160, hgt = canvas.clientHeight || 40;
+  canvas.width = w * dpr;
+  canvas.height = hgt * dpr;
+  const c = canvas.getContext('2d');
+  c.scale(dpr, dpr);
+  c.clearRect(0, 0, w, hgt);
+  if (values.length < 2) return;
+  const max = Math.max(1, ...values);
+  c.strokeStyle = getComputedStyle(canvas).color;
+  c.lineWidth = 1.5;
+  c.beginPath();
+  values.forEach((v, i) => {
+    const x = (i / (values.length - 1)) * (w - 2) + 1, y = hgt - 2 - (v / max) * (hgt - 4);
+    if (i) c.lineTo(x, y); else c.moveTo(x, y);
+  });
+  c.stroke();
+}
+
+export async function render(main, _params, session) {
+  if (session.user.role !== 'administrator') {
+    main.append(h('p', { class: 'notice' }, 'This page is for administrators.'));
+    return null;
+  }
+  // System figures
+  const samples = [];
+  const cards = SERIES.map(([name]) => {
+    const value = h('strong', { 'data-figure': name });
+    const canvas = h('canvas', { class: 'spark', role: 'img', 'aria-label': `${name} over time` });
+    return { name, value, canvas, el: h('div', { class: 'stat' }, h('span', {}, name), value, canvas) };
+  });
+  const sample = async () => {
+    const s = await api.get('/api/v1/system');
+    samples.push(s);
+    if (samples.length > 120) samples.shift();
+    SERIES.forEach(([, get], i) => {
+      cards[i].value.textContent = String(get(s));
+      sparkline(cards[i].canvas, samples.map(get));
+    });
+  };
+
+  // Users
+  const body = h('tbody');
+  const drawUsers = async () => {
+    const { users } = await api.get('/api/v1/users');
+    body.replaceChildren(...users.map((u) => {
+      const role = h('select', { 'aria-label': `Role of ${u.name}` },
+        ...['client', 'provider', 'administrator'].map((r) => h('option', { value: r, selected: r === u.role }, r)));
+      role.addEventListener('change', () => change(u, { role: role.value }));
+      return h('tr', { 'data-user': u.name },
+        h('td', {}, u.name), h('td', {}, role),
+        h('td', {}, u.disabled ? 'disabled' : 'active'), h('td', {}, when(u.created_ms)),
+        h('td', {},
+          h('button', { type: 'button', class: 'small', onclick: () => change(u, { disabled: !u.disabled }) },
+            u.disabled ? 'Enable' : 'Disable'), ' ',
+          h('button', { type: 'button', class: 'small', onclick: () => reset(u) }, 'Reset password')));
+    }));
+  };
+  const change = async (u, what) => {
+    try {
+      await api.patch(`/api/v1/users/${u.id}`, what);
+      toast(`${u.name}: changed.`);
+    } catch (e) { toast(e.message); }
+    await drawUsers();
+  };
+  const reset = async (u) => {
+    const password = prompt(`New password for ${u.name} (at least 8 characters; their sessions and tokens end):`);
+    if (password) await change(u, { password });
+  };
+  const create = h('form', { class: 'inline', 'aria-label': 'New user', novalidate: true },
+    field('Name', 'name', { maxlength: 64 }),
+    field('Role', 'role', { tag: 'select', value: 'client', options: [['client', 'client'], ['provider', 'provider'], ['administrator', 'administrator']] }),
+    field('Password', 'password', { type: 'password', autocomplete: 'new-password' }),
+    h('p', { class: 'form-error', role: 'alert', hidden: true }),
+    h('button', { type: 'submit' }, 'Create user'));
+  create.addEventListener('submit', async (e) => {
+    e.preventDefault();
+    clearErrors(create);
+    const d = new FormData(create);
+    try {
+      const body = { name: d.get('name'), role: d.get('role') };
+      if (d.get('password')) body.password = d.get('password');
+      await api.post('/api/v1/users', body);
+      create.reset();
+      toast(`${body.name} created.`);
+      await drawUsers();
+    } catch (err) {
+      showError(create, err);
+    }
+  });
+
+  main.append(h('h1', {}, 'Administration'),
+    h('section', { class: 'card', 'aria-labelledby': 'sys-title' },
+      h('h2', { id: 'sys-title' }, 'System'),
+      h('p', { class: 'help' }, 'Sampled every 5 s since this page opened.'),
+      h('div', { class: 'stats' }, ...cards.map((c) => c.el))),
+    h('section', { class: 'card', 'aria-labelledby': 'users-title' },
+      h('h2', { id: 'users-title' }, 'Users'), create,
+      h('div', { class: 'scroll' }, h('table', {},
+        h('thead', {}, h('tr', {}, ...['Name', 'Role', 'State', 'Created', ''].map((t) => h('th', { scope: 'col' }, t)))),
+        body))),
+    h('p', {}, h('a', { href: '#/machines' }, 'Provider machines'), ' · ', h('a', { href: '#/projects' }, 'All projects')));
+  await Promise.all([sample(), drawUsers()]);
+  const timer = setInterval(() => sample().catch(() => {}), 5000);
+  return () => clearInterval(timer);
+}
