@@ -144,7 +144,7 @@ mkdir -p "$work/admin-data" "$work/here"
 # shellcheck disable=SC2016 # the inner shell expands its own arguments
 expect token_file_in_the_current_folder 0 '' -- \
     bash -c 'cd "$1" && "$2" admin create-token ann --data "$3" -o token && test -s token' _ \
-    "$work/here" "$yafrid" "$work/admin-data"
+    "$work/here" "$(realpath "$yafrid")" "$work/admin-data"
 
 echo "$passed passed, $failed failed"
 [ $failed -eq 0 ]
