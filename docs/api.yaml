@@ -340,6 +340,17 @@ paths:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
         "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "200": {description: "{\"units\": [Unit]}"}
+  /api/v1/projects/{id}/scene:
+    get:
+      summary: >
+        The project's scene: {"entry", "files": {"path": "sha256"}}, the manifest it was submitted
+        with (to submit it again with other settings; the files are in the pool already)
+      x-access: client
+      responses:
+        "200": {description: "{\"entry\", \"files\"}"}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
+        "404": {description: no such project}
   /api/v1/projects/{id}/units/{unit}/image:
     get:
       summary: A finished render unit's pixels (its region, overlap band included) as PNG

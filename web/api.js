@@ -68,15 +68,23 @@ export async function sha256Hex(buffer) {
   return [...new Uint8Array(digest)].map((b) => b.toString(16).padStart(2, '0')).join('');
 }
 
-// Uploads the files the server does not have yet; returns {path: hash}. `progress(done, total)`.
+// Uploads the files the server does not have yet; returns {path: hash}. Each file is {path, file}
+// (picked here) or {path, hash} (already on the server: a project submitted again).
+// `progress(done, total)`.
 export async function uploadScene(files, progress = () => {}) {
   const entries = [];
   for (const f of files) {
+    if (f.hash && !f.file) {
+      entries.push({ path: f.path, hash: f.hash, bytes: null });
+      continue;
+    }
     const bytes = await f.file.arrayBuffer();
     entries.push({ path: f.path, bytes, hash: await sha256Hex(bytes) });
   }
   const { missing } = await api.post('/api/v1/blobs/missing', { hashes: entries.map((e) => e.hash) });
   const wanted = new Set(missing);
+  const gone = entries.find((e) => !e.bytes && wanted.has(e.hash));
+  if (gone) throw new ApiError(409, 'gone', `files: ${gone.path} is no longer on the server; add it again`);
   let done = 0;
   const total = entries.filter((e) => wanted.has(e.hash)).length;
   progress(done, total);

@@ -16,6 +16,7 @@ const routes = [
   [/^#\/login$/, login, null],
   [/^#\/projects$/, projects, 'any'],
   [/^#\/new$/, create, 'client'],
+  [/^#\/new\/([\w-]+)$/, create, 'client'],
   [/^#\/projects\/([\w-]+)$/, project, 'client'],
   [/^#\/account$/, account, 'any'],
   [/^#\/groups$/, groups, 'any'],

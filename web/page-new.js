@@ -8,13 +8,18 @@ const SCENE = /\.(gltf|glb|obj|ply)$/i;
 // Fields of the server's messages that the form shows under another input.
 const FIELD_OF = { frame_first: 'frames', frame_last: 'frames', partition: 'workunit', entry: 'files' };
 
-export async function render(main) {
-  let files = [];  // {path, file}
+export async function render(main, [againId]) {
+  let files = [];  // {path, file} picked here, or {path, hash} already on the server
+  // Submitting a project again: its scene and settings, to change before submitting.
+  const again = againId
+    ? await Promise.all([api.get(`/api/v1/projects/${againId}`), api.get(`/api/v1/projects/${againId}/scene`)])
+    : null;
   const { groups } = await api.get('/api/v1/groups').catch(() => ({ groups: [] }));
   const list = h('ul', { class: 'files', 'data-testid': 'files' });
   const entry = h('select', { id: 'f-entry', name: 'entry', 'aria-describedby': 'err-entry' });
   const showFiles = () => {
-    list.replaceChildren(...files.map((f) => h('li', {}, `${f.path} (${(f.file.size / 1024).toFixed(1)} KiB)`)));
+    list.replaceChildren(...files.map((f) => h('li', {},
+      f.file ? `${f.path} (${(f.file.size / 1024).toFixed(1)} KiB)` : `${f.path} (on the server)`)));
     const scenes = files.filter((f) => SCENE.test(f.path));
     entry.replaceChildren(...scenes.map((f) => h('option', { value: f.path }, f.path)));
     const name = form.querySelector('[name="name"]');
@@ -114,6 +119,24 @@ export async function render(main) {
       showError(form, err);
     }
   });
+  if (again) {
+    const [p, scene] = again;
+    const st = p.settings;
+    files = Object.entries(scene.files).map(([path, hash]) => ({ path, hash }));
+    form.querySelector('h1').textContent = `New project from ${p.name || p.id}`;
+    const set = (name, v) => {
+      const el = form.querySelector(`[name="${name}"]`);
+      if (el && v !== undefined && v !== null) el.value = String(v);
+    };
+    set('name', p.name);
+    for (const k of ['width', 'height', 'spp', 'light_samples', 'max_depth', 'overlap', 'priority']) set(k, st[k]);
+    if (st.frame_last > st.frame_first) set('frames', `${st.frame_first}-${st.frame_last}`);
+    set('workunit', st.partition === 'magarro' ? 'auto' : st.workunit === 0 ? 'frame' : st.workunit);
+    set('optimization', st.optimization);
+    set('group', p.group);
+    showFiles();
+    entry.value = scene.entry;
+  }
   main.append(form);
   return null;
 }

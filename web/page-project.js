@@ -151,6 +151,7 @@ export async function render(main, [id]) {
       p.state === 'done' ? h('a', { class: 'button', href: `${q}&format=png`, download: `${p.name || id}.png`, 'data-testid': 'download-png' }, 'Download PNG') : null,
       p.state === 'done' ? h('a', { class: 'button', href: `${q}&format=exr`, download: `${p.name || id}.exr` }, 'Download EXR') : null,
       !final ? h('button', { type: 'button', onclick: cancel }, 'Cancel') : null,
+      h('a', { class: 'button', href: `#/new/${id}`, 'data-testid': 'rerun' }, 'Re-run with changes'),
       h('button', { type: 'button', class: 'danger', onclick: remove }, 'Delete')].filter(Boolean));
     const a = [...units.values()].find((u) => u.kind === 'analysis');
     if (a && a.state === 'done' && analysis.hidden) {

@@ -166,6 +166,8 @@ class Distributor {
     Result<Blob> result(const std::string& id, std::optional<int> frame, const std::string& format);
     // The paper's Figure 5: the measured importance map with the partition drawn on it.
     Result<Blob> analysis_picture(const std::string& id);
+    // The project's scene: its entry file and every file's pool hash (to submit it again).
+    Result<SceneManifest> scene(const std::string& id);
     // A finished render unit's pixels (its region, overlap included) as PNG.
     Result<Blob> unit_image(const std::string& id, int64_t unit_id);
 

@@ -322,6 +322,16 @@ Result<Blob> Distributor::result(const std::string& id, std::optional<int> frame
     return make_error(ErrorCode::kNotFound, "project {} has no frame {}", id, wanted);
 }
 
+Result<SceneManifest> Distributor::scene(const std::string& id) {
+    auto p = project_record(id);
+    if (!p.ok()) return p.error();
+    auto text = context_.pool.get(p->manifest_hash);
+    if (!text.ok()) return text.error();
+    auto j = parse_json(*text, "manifest");
+    if (!j.ok()) return j.error();
+    return scene_manifest_from_json(*j);
+}
+
 Result<Blob> Distributor::unit_image(const std::string& id, int64_t unit_id) {
     auto u = context_.store.get_unit(unit_id);
     if (!u.ok()) return u.error();

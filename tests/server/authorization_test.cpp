@@ -208,6 +208,7 @@ std::map<std::string, Sample> samples() {
     m["GET /api/v1/projects"] = sample(Access::kClient, fixed("/api/v1/projects"));
     m["GET /api/v1/projects/{id}"] = sample(Access::kClient, project(""), {}, true);
     m["DELETE /api/v1/projects/{id}"] = sample(Access::kClient, project(""), {}, true);
+    m["GET /api/v1/projects/{id}/scene"] = sample(Access::kClient, project("/scene"), {}, true);
     m["GET /api/v1/projects/{id}/units"] = sample(Access::kClient, project("/units"), {}, true);
     m["GET /api/v1/projects/{id}/analysis"] =
         sample(Access::kClient, project("/analysis"), {}, true);

@@ -217,6 +217,24 @@ async function main() {
     await shoot(page, 'account');
   });
 
+  await step('rerun', async () => {
+    await page.goto(`${url}/#/projects/${projectId}`);
+    await page.click('[data-testid="rerun"]');
+    await page.waitForURL(/#\/new\/p-[\w-]+$/);
+    check('re_run_keeps_the_scene_on_the_server', (await page.textContent('[data-testid="files"]')).includes('on the server'));
+    check('re_run_keeps_the_settings', (await page.inputValue('#f-width')) === '96');
+    await page.fill('#f-spp', '8');
+    await page.click('form button[type="submit"]');
+    await page.waitForURL((u) => /#\/projects\/p-[\w-]+$/.test(u.hash) && !u.hash.endsWith(projectId), { timeout: 30000 });
+    const again = page.url().split('/').pop();
+    await page.waitForFunction(() => document.querySelector('[data-testid="live-progress"]')?.dataset.value === '100',
+      null, { timeout: 180000 });
+    const [a, b] = await Promise.all([projectId, again].map((id) => apiCall(admin, 'GET', `/api/v1/projects/${id}/scene`)));
+    const p = await apiCall(admin, 'GET', `/api/v1/projects/${again}`);
+    check('the_re_run_renders_the_same_scene_with_the_changed_settings',
+      JSON.stringify(a) === JSON.stringify(b) && p.settings.spp === 8 && p.state === 'done', JSON.stringify([a, b, p.settings]));
+  });
+
   await step('groups', async () => {
     await page.click('a[href="#/groups"]');
     await page.fill('#f-name', 'studio');

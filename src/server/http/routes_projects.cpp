@@ -98,6 +98,11 @@ void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offlo
                   for (const UnitRecord& u : p->units) list.push_back(to_json(u));
                   call.respond(ok_json({{"units", list}}));
               }));
+    // The scene's files by hash: the web interface submits a project again with other settings
+    // (its files are in the pool already).
+    table.add(
+        "GET", projects + "/{id}/scene", Access::kClient,
+        readable(d, groups, [&d](Call& call) { reply(call, d.scene(call.request.params["id"])); }));
     // A finished unit's pixels as PNG (the web interface draws the frame as it fills in).
     table.add("GET", projects + "/{id}/units/{unit}/image", Access::kClient,
               readable(d, groups, [&d](Call& call) {
