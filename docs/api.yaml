@@ -560,6 +560,21 @@ paths:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
         "403": {description: "a session request without its X-CSRF-Token"}
         "200": {description: figures}
+  /api/v1/system/history:
+    get:
+      summary: >
+        The system's figures over time, one sample every --stats-seconds (60 by default, kept 7
+        days): levels at the sample's time (providers online and busy, projects queued and
+        rendering, units queued and leased) and counts over the interval it ends (units done,
+        lease expiries, validation failures)
+      parameters:
+        - {name: minutes, in: query, schema: {type: integer, minimum: 1, maximum: 10080, default: 60}}
+      x-access: user
+      responses:
+        "200": {description: "{\"interval_ms\", \"samples\": [{\"t_ms\", \"providers_online\", \"providers_busy\", \"projects_queued\", \"projects_rendering\", \"units_queued\", \"units_leased\", \"units_done\", \"lease_expiries\", \"validation_failures\"}]}"}
+        "400": {description: minutes out of range}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a session request without its X-CSRF-Token"}
   /api/v1/login:
     post:
       summary: >

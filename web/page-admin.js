@@ -1,15 +1,19 @@
 // The administrator's page: users (create, disable, change role, reset password) and the
-// system's figures, sampled every 5 s while the page is open and drawn as small charts.
+// system's figures now and over the last hour, as small charts.
 import { api } from './api.js';
 import { h, field, showError, clearErrors, when, toast } from './ui.js';
 
+// The system's figures now (GET /api/v1/system) and over the last hour (the server's samples,
+// GET /api/v1/system/history).
 const SERIES = [
-  ['Providers online', (s) => s.providers.online],
-  ['Providers busy', (s) => s.providers.busy],
-  ['Units queued', (s) => s.queue.units_queued],
-  ['Units rendering', (s) => s.queue.units_leased],
-  ['Projects rendering', (s) => s.projects.rendering],
-  ['Validation disagreements', (s) => s.validation.disagreements],
+  ['Providers online', (s) => s.providers.online, (x) => x.providers_online],
+  ['Providers busy', (s) => s.providers.busy, (x) => x.providers_busy],
+  ['Queue (units)', (s) => s.queue.units_queued, (x) => x.units_queued],
+  ['Units rendering', (s) => s.queue.units_leased, (x) => x.units_leased],
+  ['Projects rendering', (s) => s.projects.rendering, (x) => x.projects_rendering],
+  ['Units done per sample', null, (x) => x.units_done],
+  ['Lease expiries', null, (x) => x.lease_expiries],
+  ['Validation failures', (s) => s.validation.disagreements, (x) => x.validation_failures],
 ];
 
 // A line of the last values on a canvas (sizes through the CSSOM: no inline styles).
@@ -39,19 +43,22 @@ export async function render(main, _params, session) {
     return null;
   }
   // System figures
-  const samples = [];
   const cards = SERIES.map(([name]) => {
     const value = h('strong', { 'data-figure': name });
-    const canvas = h('canvas', { class: 'spark', role: 'img', 'aria-label': `${name} over time` });
+    const canvas = h('canvas', { class: 'spark', role: 'img', 'aria-label': `${name} over the last hour` });
     return { name, value, canvas, el: h('div', { class: 'stat' }, h('span', {}, name), value, canvas) };
   });
+  const note = h('p', { class: 'help' });
   const sample = async () => {
-    const s = await api.get('/api/v1/system');
-    samples.push(s);
-    if (samples.length > 120) samples.shift();
-    SERIES.forEach(([, get], i) => {
-      cards[i].value.textContent = String(get(s));
-      sparkline(cards[i].canvas, samples.map(get));
+    const [now, history] = await Promise.all([api.get('/api/v1/system'), api.get('/api/v1/system/history?minutes=60')]);
+    const xs = history.samples;
+    note.textContent = xs.length
+      ? `The last hour: ${xs.length} samples, one every ${Math.round(history.interval_ms / 1000)} s.`
+      : `No samples yet (the server keeps one every ${Math.round(history.interval_ms / 1000)} s).`;
+    SERIES.forEach(([, current, past], i) => {
+      const last = xs.length ? past(xs[xs.length - 1]) : 0;
+      cards[i].value.textContent = String(current ? current(now) : last);
+      sparkline(cards[i].canvas, xs.map(past));
     });
   };
 
@@ -108,7 +115,7 @@ export async function render(main, _params, session) {
   main.append(h('h1', {}, 'Administration'),
     h('section', { class: 'card', 'aria-labelledby': 'sys-title' },
       h('h2', { id: 'sys-title' }, 'System'),
-      h('p', { class: 'help' }, 'Sampled every 5 s since this page opened.'),
+      note,
       h('div', { class: 'stats' }, ...cards.map((c) => c.el))),
     h('section', { class: 'card', 'aria-labelledby': 'users-title' },
       h('h2', { id: 'users-title' }, 'Users'), create,
@@ -117,6 +124,6 @@ export async function render(main, _params, session) {
         body))),
     h('p', {}, h('a', { href: '#/machines' }, 'Provider machines'), ' · ', h('a', { href: '#/projects' }, 'All projects')));
   await Promise.all([sample(), drawUsers()]);
-  const timer = setInterval(() => sample().catch(() => {}), 5000);
+  const timer = setInterval(() => sample().catch(() => {}), 10000);
   return () => clearInterval(timer);
 }

@@ -111,6 +111,11 @@ void add_grid_commands(CLI::App& app) {
             ->check(CLI::Range(0, 1 << 30));
         cmd->add_option("--rules", o->rules,
                         "MAgArRO: the Analyst's fuzzy rule base (.fll; default: the shipped one)");
+        cmd->add_option_function<int>(
+               "--stats-seconds",
+               [o](int seconds) { o->distributor.stats_interval_ms = int64_t(seconds) * 1000; },
+               "Keep the system's figures this often, for charts over time (0: never; default 60)")
+            ->check(CLI::Range(0, 86400));
         cmd->add_option("--web", o->web,
                         "The web interface's folder (default: the shipped one, share/yafrid/web)");
         cmd->add_option("--tls-cert", o->tls.cert_chain,

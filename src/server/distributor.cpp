@@ -602,6 +602,7 @@ int64_t Distributor::tick() {
             spdlog::error("lease expiry: {}", n.error().message);
         } else if (*n > 0) {
             spdlog::info("{} expired lease(s) returned to the queue", *n);
+            expiries_since_sample_ += *n;
             notify_changed();
             wake_waiters();
         }
@@ -616,6 +617,16 @@ int64_t Distributor::tick() {
         }
     }
     on_awards(scheduler_.close_if_due(t));
+    if (settings_.stats_interval_ms > 0 && t >= next_stats_ms_) {
+        Status st = next_stats_ms_ > 0
+                        ? statistics_.sample(t, expiries_since_sample_, settings_.stats_keep_ms)
+                        : statistics_.begin_sampling(t);
+        if (!st.ok())
+            spdlog::error("statistics: could not keep a sample: {}", st.error().message);
+        else
+            expiries_since_sample_ = 0;
+        next_stats_ms_ = t + settings_.stats_interval_ms;
+    }
     if (settings_.gc_interval_ms > 0 && t >= next_gc_ms_) {
         if (next_gc_ms_ > 0) schedule_gc();
         next_gc_ms_ = t + settings_.gc_interval_ms;
@@ -627,6 +638,7 @@ int64_t Distributor::tick() {
     // Waits that ran out end empty.
     std::vector<std::shared_ptr<Waiter>> due;
     int64_t next = std::min(next_expiry_ms_, next_analysis_retry_ms_);
+    if (settings_.stats_interval_ms > 0) next = std::min(next, next_stats_ms_);
     {
         std::lock_guard<std::mutex> lock(waiters_mutex_);
         for (auto* list : {&work_waiters_, &call_waiters_})

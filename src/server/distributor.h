@@ -57,6 +57,9 @@ struct DistributorSettings {
     // Garbage collection of the pool (see Distributor::collect_garbage).
     int64_t blob_grace_ms = 3'600'000;
     int64_t gc_interval_ms = 3'600'000;
+    // The system's figures are kept this often (0: never) for this long (charts over time).
+    int64_t stats_interval_ms = 60'000;
+    int64_t stats_keep_ms = int64_t(7) * 24 * 3'600'000;
     // The files of one scene together (a blob listed under several names counts each time).
     uint64_t max_scene_bytes = uint64_t(4) << 30;
     // An account with this many machines caught lying registers no more (0: no limit).
@@ -288,6 +291,8 @@ class Distributor {
 
     std::mutex tick_mutex_;
     int64_t next_expiry_ms_ = 0, next_analysis_retry_ms_ = 0, next_gc_ms_ = 0;
+    int64_t next_stats_ms_ = 0;
+    int64_t expiries_since_sample_ = 0;  // leases lost since the last statistics sample
     // Held shared while a project takes its blobs (create_project), exclusively while the
     // garbage collector decides what to remove.
     std::shared_mutex blobs_mutex_;

@@ -1,6 +1,8 @@
 // Statistics (see statistics.h).
 #include "server/statistics.h"
 
+#include <algorithm>
+
 namespace yafrid {
 
 bool Statistics::online(const ProviderRecord& p) const {
@@ -30,6 +32,44 @@ Result<SystemStats> Statistics::system() {
     s->units_validated = v->first;
     s->validation_failures = v->second;
     return s;
+}
+
+Status Statistics::begin_sampling(int64_t now_ms) {
+    auto last = store_.stats_samples(0, 1);
+    if (!last.ok()) return last.error();
+    last_sample_ms_ = last->empty() ? now_ms : std::min(now_ms, last->back().t_ms);
+    auto v = store_.validation_counts();
+    if (!v.ok()) return v.error();
+    last_validation_failures_ = v->second;
+    return {};
+}
+
+Status Statistics::sample(int64_t now_ms, int64_t lease_expiries, int64_t keep_ms) {
+    if (last_sample_ms_ < 0) YAFRID_TRY(begin_sampling(now_ms));
+    auto s = system();
+    if (!s.ok()) return s.error();
+    auto done = store_.units_done_between(last_sample_ms_, now_ms);
+    if (!done.ok()) return done.error();
+    StatsSample x;
+    x.t_ms = now_ms;
+    x.providers_online = s->providers_online;
+    x.providers_busy = s->providers_busy;
+    x.projects_queued = s->projects_queued;
+    x.projects_rendering = s->projects_rendering;
+    x.units_queued = s->units_queued;
+    x.units_leased = s->units_leased;
+    x.units_done = *done;
+    x.lease_expiries = lease_expiries;
+    x.validation_failures =
+        std::max<int64_t>(0, s->validation_failures - last_validation_failures_);
+    YAFRID_TRY(store_.add_stats_sample(x, now_ms - keep_ms));
+    last_sample_ms_ = now_ms;
+    last_validation_failures_ = s->validation_failures;
+    return {};
+}
+
+Result<std::vector<StatsSample>> Statistics::history(int64_t since_ms, int limit) {
+    return store_.stats_samples(since_ms, limit);
 }
 
 }  // namespace yafrid

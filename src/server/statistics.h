@@ -24,11 +24,21 @@ class Statistics {
     bool online(const ProviderRecord& p) const;
     Result<std::vector<ProviderStatus>> providers();
     Result<SystemStats> system();
+    // Sampling starts: the first interval runs from the last sample kept (before a restart) or
+    // from now.
+    Status begin_sampling(int64_t now_ms);
+    // Keeps the figures of now, with what happened since the last sample (`lease_expiries` the
+    // caller counted), forgetting samples older than `keep_ms`.
+    Status sample(int64_t now_ms, int64_t lease_expiries, int64_t keep_ms);
+    Result<std::vector<StatsSample>> history(int64_t since_ms, int limit);
 
   private:
     Store& store_;
     std::function<int64_t()> clock_;
     int64_t online_ms_;
+    int64_t last_sample_ms_ = -1;  // -1: none yet (the first counts from start)
+    int64_t last_validation_failures_ = 0;
+    int64_t started_ms_ = -1;
 };
 
 }  // namespace yafrid

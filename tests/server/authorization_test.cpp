@@ -160,6 +160,7 @@ std::map<std::string, Sample> samples() {
         Access::kUser, fixed("/api/v1/me/password"),
         [](const World&) { return R"({"current_password": "x", "password": "long enough"})"; });
     m["GET /api/v1/system"] = sample(Access::kUser, fixed("/api/v1/system"));
+    m["GET /api/v1/system/history"] = sample(Access::kUser, fixed("/api/v1/system/history"));
     m["GET /api/v1/blackboard"] = sample(Access::kUser, fixed("/api/v1/blackboard"));
     m["POST /api/v1/login"] = sample(
         Access::kPublic, fixed("/api/v1/login"),

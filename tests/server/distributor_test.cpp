@@ -571,5 +571,56 @@ TEST_F(DistributorTest, AUnitNoSecondProviderComesForIsTakenAfterTwoLeases) {
     EXPECT_EQ(d().project(p)->project.state, ProjectState::kComposing);
 }
 
+// Statistics over time: every stats interval the figures of then, and what happened in the
+// interval (units done, leases lost), on the injected clock.
+TEST_F(DistributorTest, StatisticsKeepTheFiguresOverTimeWithWhatEachIntervalSaw) {
+    DistributorSettings s;
+    s.stats_interval_ms = 10'000;
+    s.stats_keep_ms = 25'000;
+    make(s);
+    int64_t start = now_;
+    d().tick();  // the first tick starts the clock of the samples
+    project(3);
+    std::string a = provider("a");
+    auto w = ask(a);
+    ASSERT_TRUE(w->work);
+    Image tile(8, 8);
+    std::string bytes = encode_tile(tile);
+    ASSERT_TRUE(d().submit_result({a, w->work->unit_id, bytes, sha256_hex(bytes), {}}).ok());
+    auto lost = ask(a);  // taken, then a is silent past its lease
+    ASSERT_TRUE(lost->work);
+    advance(10'000);
+    auto h = d().statistics().history(0, 100);
+    ASSERT_TRUE(h.ok()) << h.error().message;
+    ASSERT_EQ(h->size(), 1u);
+    EXPECT_EQ((*h)[0].t_ms, start + 10'000);
+    EXPECT_EQ((*h)[0].units_done, 1);
+    EXPECT_EQ((*h)[0].units_queued, 1);
+    EXPECT_EQ((*h)[0].units_leased, 1);
+    EXPECT_EQ((*h)[0].projects_rendering, 1);
+    EXPECT_EQ((*h)[0].lease_expiries, 0);
+    for (int i = 0; i < 60; ++i) advance(500);  // the lease (30 s) runs out meanwhile
+    h = d().statistics().history(0, 100);
+    ASSERT_TRUE(h.ok());
+    // Samples older than 25 s are forgotten; the expiry is counted in the interval it fell in,
+    // once; nothing was done after the first.
+    ASSERT_EQ(h->size(), 3u);
+    int64_t expiries = 0, done = 0;
+    for (const StatsSample& x : *h) {
+        expiries += x.lease_expiries;
+        done += x.units_done;
+        EXPECT_GT(x.t_ms, now_ - 25'000);
+    }
+    EXPECT_EQ(expiries, 1);
+    EXPECT_EQ(done, 0);
+    EXPECT_EQ(h->back().units_queued, 2);  // the lost unit is queued again
+    EXPECT_EQ(h->back().units_leased, 0);
+    // The newest `limit`, oldest first.
+    auto last = d().statistics().history(0, 1);
+    ASSERT_TRUE(last.ok());
+    ASSERT_EQ(last->size(), 1u);
+    EXPECT_EQ(last->front().t_ms, h->back().t_ms);
+}
+
 }  // namespace
 }  // namespace yafrid

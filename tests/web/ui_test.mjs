@@ -79,7 +79,7 @@ async function startServer(port = 0) {
   const log = path.join(work, 'server.log');
   fs.writeFileSync(log, '');
   server = start(['server', '--listen', `127.0.0.1:${port}`, '--data', data, '--lease-seconds', '2',
-    '--poll-seconds', '1'], 'server.log');
+    '--poll-seconds', '1', '--stats-seconds', '1'], 'server.log');
   url = await waitFor('the server to listen', () => {
     const m = /(http:\/\/127\.0\.0\.1:\d+)/.exec(fs.readFileSync(log, 'utf8'));
     return m && m[1];
@@ -273,6 +273,12 @@ async function main() {
     check('a_bad_user_name_is_said', (await err.first().textContent()).length > 0);
     await ap.waitForSelector('[data-figure="Providers online"]:text("2")', { timeout: 15000 });
     check('the_system_figures_show_two_providers_online', true);
+    // The charts draw the server's samples (one a second here), which saw the renders above.
+    await ap.waitForFunction(() => /The last hour: \d+ samples/.test(document.querySelector('#sys-title').nextElementSibling.textContent),
+      null, { timeout: 15000 });
+    const done = await ap.evaluate(async () => (await (await fetch('/api/v1/system/history?minutes=60')).json())
+      .samples.reduce((a, x) => a + x.units_done, 0));
+    check('the_system_history_counts_the_units_done', done >= 16, `${done} units`);
     await shoot(ap, 'admin');
     await ap.click('a[href="#/machines"]');
     await ap.waitForSelector('tr[data-machine]');

@@ -117,6 +117,19 @@ json to_json(const SystemStats& s) {
                  {{"units_checked", s.units_validated}, {"disagreements", s.validation_failures}}}};
 }
 
+json to_json(const StatsSample& s) {
+    return json{{"t_ms", s.t_ms},
+                {"providers_online", s.providers_online},
+                {"providers_busy", s.providers_busy},
+                {"projects_queued", s.projects_queued},
+                {"projects_rendering", s.projects_rendering},
+                {"units_queued", s.units_queued},
+                {"units_leased", s.units_leased},
+                {"units_done", s.units_done},
+                {"lease_expiries", s.lease_expiries},
+                {"validation_failures", s.validation_failures}};
+}
+
 json to_json(const Blackboard::Snapshot& b) {
     json agents = json::array();
     for (const auto& [agent, seen] : b.last_seen) {

@@ -15,6 +15,7 @@ json to_json(const ProjectStatus& p);
 json to_json(const UnitRecord& u);
 json to_json(const ProviderStatus& p);
 json to_json(const SystemStats& s);
+json to_json(const StatsSample& s);
 json to_json(const Blackboard::Snapshot& b);
 
 // {"name", "scene": {...}, "settings": {...}, "units": [{"core", "region", "light_samples",

@@ -1,6 +1,7 @@
 // Routes: health and the Statistics module's system figures.
 #include "server/http/codecs.h"
 #include "server/http/routes.h"
+#include "util/parse.h"
 
 namespace yafrid {
 
@@ -10,6 +11,22 @@ void add_system_routes(RouteTable& table, Distributor& d) {
     });
     table.add("GET", "/api/v1/system", Access::kUser,
               [&d](Call& call) { reply(call, d.statistics().system()); });
+    // The figures over time: a sample every stats interval, the last ?minutes= (default 60).
+    table.add("GET", "/api/v1/system/history", Access::kUser, [&d](Call& call) {
+        int64_t minutes = 60;
+        auto it = call.request.query.find("minutes");
+        if (it != call.request.query.end()) {
+            auto m = parse_integer(it->second, "query parameter minutes", 1, 7 * 24 * 60);
+            if (!m.ok()) return call.respond(HttpResponse::from_error(m.error()));
+            minutes = *m;
+        }
+        auto h = d.statistics().history(d.now() - minutes * 60000, 10000);
+        if (!h.ok()) return call.respond(HttpResponse::from_error(h.error()));
+        json samples = json::array();
+        for (const StatsSample& x : *h) samples.push_back(to_json(x));
+        call.respond(
+            ok_json({{"interval_ms", d.settings().stats_interval_ms}, {"samples", samples}}));
+    });
 }
 
 }  // namespace yafrid

@@ -216,6 +216,17 @@ ALTER TABLE users ADD COLUMN public_work INTEGER NOT NULL DEFAULT 1;
     R"sql(
 ALTER TABLE unit_results ADD COLUMN agreement TEXT NOT NULL DEFAULT '';
 )sql",
+    // 9: the system's figures over time (Statistics samples them; the web interface charts them).
+    R"sql(
+CREATE TABLE stats_samples (
+    t_ms INTEGER PRIMARY KEY,
+    providers_online INTEGER NOT NULL, providers_busy INTEGER NOT NULL,
+    projects_queued INTEGER NOT NULL, projects_rendering INTEGER NOT NULL,
+    units_queued INTEGER NOT NULL, units_leased INTEGER NOT NULL,
+    units_done INTEGER NOT NULL, lease_expiries INTEGER NOT NULL,
+    validation_failures INTEGER NOT NULL
+);
+)sql",
 };
 
 // Column Lists (in the order the read_* functions expect)
@@ -563,6 +574,9 @@ class SqliteStore final : public Store {
     Result<int> delete_expired_tokens(int64_t now_ms) override;
 
     Result<SystemStats> system_stats(int64_t now_ms, int64_t online_window_ms) override;
+    Result<int64_t> units_done_between(int64_t from_ms, int64_t to_ms) override;
+    Status add_stats_sample(const StatsSample& sample, int64_t keep_since_ms) override;
+    Result<std::vector<StatsSample>> stats_samples(int64_t since_ms, int limit) override;
 
   private:
     explicit SqliteStore(sqlite3* db) : db_(db) {}
@@ -2012,6 +2026,65 @@ SELECT
             },
             seen_since, seen_since));
         return stats;
+    });
+}
+
+Result<int64_t> SqliteStore::units_done_between(int64_t from_ms, int64_t to_ms) {
+    constexpr std::string_view op = "units_done_between";
+    return locked(op, [&]() -> Result<int64_t> {
+        int64_t n = 0;
+        YAFRID_TRY(query(
+            op,
+            "SELECT COUNT(*) FROM work_units WHERE state = 'done' AND finished_ms >= ? AND "
+            "finished_ms < ?",
+            [&](sqlite3_stmt* s) { n = column_int64(s, 0); }, from_ms, to_ms));
+        return n;
+    });
+}
+
+Status SqliteStore::add_stats_sample(const StatsSample& x, int64_t keep_since_ms) {
+    constexpr std::string_view op = "add_stats_sample";
+    return transaction(op, [&]() -> Status {
+        YAFRID_TRY(exec(op,
+                        "INSERT OR REPLACE INTO stats_samples (t_ms, providers_online, "
+                        "providers_busy, projects_queued, projects_rendering, units_queued, "
+                        "units_leased, units_done, lease_expiries, validation_failures) VALUES "
+                        "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                        x.t_ms, x.providers_online, x.providers_busy, x.projects_queued,
+                        x.projects_rendering, x.units_queued, x.units_leased, x.units_done,
+                        x.lease_expiries, x.validation_failures));
+        YAFRID_TRY(exec(op, "DELETE FROM stats_samples WHERE t_ms < ?", keep_since_ms));
+        return Status();
+    });
+}
+
+Result<std::vector<StatsSample>> SqliteStore::stats_samples(int64_t since_ms, int limit) {
+    constexpr std::string_view op = "stats_samples";
+    return locked(op, [&]() -> Result<std::vector<StatsSample>> {
+        std::vector<StatsSample> out;
+        // The newest `limit`, returned oldest first.
+        YAFRID_TRY(query(
+            op,
+            "SELECT * FROM (SELECT t_ms, providers_online, providers_busy, projects_queued, "
+            "projects_rendering, units_queued, units_leased, units_done, lease_expiries, "
+            "validation_failures FROM stats_samples WHERE t_ms > ? ORDER BY t_ms DESC LIMIT ?) "
+            "ORDER BY t_ms",
+            [&](sqlite3_stmt* s) {
+                StatsSample x;
+                x.t_ms = column_int64(s, 0);
+                x.providers_online = column_int(s, 1);
+                x.providers_busy = column_int(s, 2);
+                x.projects_queued = column_int(s, 3);
+                x.projects_rendering = column_int(s, 4);
+                x.units_queued = column_int(s, 5);
+                x.units_leased = column_int(s, 6);
+                x.units_done = column_int64(s, 7);
+                x.lease_expiries = column_int64(s, 8);
+                x.validation_failures = column_int64(s, 9);
+                out.push_back(x);
+            },
+            since_ms, limit));
+        return out;
     });
 }
 

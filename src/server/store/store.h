@@ -205,6 +205,18 @@ struct SystemStats {
     int64_t units_validated = 0, validation_failures = 0;  // exact validation so far
 };
 
+// The system's figures at one time, kept for charts over time: levels then, and what happened
+// in the interval that ended then.
+struct StatsSample {
+    int64_t t_ms = 0;
+    int providers_online = 0, providers_busy = 0;
+    int projects_queued = 0, projects_rendering = 0;
+    int units_queued = 0, units_leased = 0;
+    int64_t units_done = 0;           // results accepted in the interval
+    int64_t lease_expiries = 0;       // leases lost to silence in the interval
+    int64_t validation_failures = 0;  // disagreements found in the interval
+};
+
 class Store {
   public:
     virtual ~Store() = default;
@@ -291,6 +303,12 @@ class Store {
     virtual Result<std::vector<std::string>> settle_waiting_units(int64_t before_ms) = 0;
     // Validation figures: results compared, and disagreements found.
     virtual Result<std::pair<int64_t, int64_t>> validation_counts() = 0;
+    // Units whose result was accepted in [from_ms, to_ms).
+    virtual Result<int64_t> units_done_between(int64_t from_ms, int64_t to_ms) = 0;
+    // Keeps a sample and forgets those older than `keep_since_ms`.
+    virtual Status add_stats_sample(const StatsSample& sample, int64_t keep_since_ms) = 0;
+    // The samples taken after `since_ms`, oldest first, at most `limit`.
+    virtual Result<std::vector<StatsSample>> stats_samples(int64_t since_ms, int limit) = 0;
     // Units whose results were lost (a blob corrupt on disk) go back to the queue with their
     // results forgotten, and their project (composing or done) back to rendering. How many.
     virtual Result<int> requeue_units(const std::string& project_id,
