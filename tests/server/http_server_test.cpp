@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "grid/http_client.h"
+#include "raw_socket.h"
 
 namespace yafrid {
 namespace {
@@ -51,20 +52,7 @@ struct TestServer {
     std::string url() const { return "http://127.0.0.1:" + std::to_string(port); }
 };
 
-// Raw Socket Helpers
-// A connected socket whose reads give up after `timeout_ms` (so a test cannot hang).
-int connect_raw(int port, int timeout_ms = 5000) {
-    int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-    timeval tv{timeout_ms / 1000, (timeout_ms % 1000) * 1000};
-    ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
-    sockaddr_in addr{};
-    addr.sin_family = AF_INET;
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    addr.sin_port = htons(static_cast<uint16_t>(port));
-    EXPECT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
-    return fd;
-}
-
+// Raw Socket Helpers (connect_raw is in raw_socket.h)
 void send_all(int fd, const std::string& s) {
     size_t sent = 0;
     while (sent < s.size()) {
@@ -342,6 +330,12 @@ struct StreamRoute {
             respond(std::move(r));
         });
     }
+    // Connects and asks for the stream; returns the socket.
+    int open(int port) {
+        int fd = connect_raw(port);
+        send_all(fd, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n");
+        return fd;
+    }
     std::shared_ptr<EventStream> wait() {
         std::unique_lock<std::mutex> lock(mutex);
         cv.wait_for(lock, std::chrono::seconds(5), [&] { return stream != nullptr; });
@@ -352,8 +346,7 @@ struct StreamRoute {
 TEST(HttpServerTest, AnEventStreamSendsItsHeaderThenEachEventInOrder) {
     StreamRoute route;
     TestServer t([&](HttpServer& s) { route.add(s); });
-    int fd = connect_raw(t.port);
-    send_all(fd, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n");
+    int fd = route.open(t.port);
     auto stream = route.wait();
     ASSERT_TRUE(stream);
     std::string got = read_until(fd, "second line\n\n");
@@ -391,8 +384,7 @@ TEST(HttpServerTest, AnEventStreamSendsItsHeaderThenEachEventInOrder) {
 TEST(HttpServerTest, AnEventStreamClosesWhenItsClientLeaves) {
     StreamRoute route;
     TestServer t([&](HttpServer& s) { route.add(s); });
-    int fd = connect_raw(t.port);
-    send_all(fd, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n");
+    int fd = route.open(t.port);
     auto stream = route.wait();
     ASSERT_TRUE(stream);
     read_until(fd, "second line\n\n");
@@ -426,8 +418,7 @@ TEST(HttpServerTest, AnEventStreamWhoseClientDoesNotReadIsClosedAtTheBacklogLimi
 TEST(HttpServerTest, StopClosesOpenEventStreams) {
     StreamRoute route;
     auto t = std::make_unique<TestServer>([&](HttpServer& s) { route.add(s); });
-    int fd = connect_raw(t->port);
-    send_all(fd, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n");
+    int fd = route.open(t->port);
     auto stream = route.wait();
     ASSERT_TRUE(stream);
     auto t0 = Clock::now();

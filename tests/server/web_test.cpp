@@ -14,6 +14,7 @@
 
 #include "grid/http_client.h"
 #include "grid/wire.h"
+#include "raw_socket.h"
 #include "server/grid_server.h"
 #include "server/http/web_assets.h"
 #include "util/hash.h"
@@ -106,25 +107,12 @@ TEST(WebAssetsTest, AFolderWithoutAPageIsNamedInTheError) {
     EXPECT_NE(none.error().message.find("nowhere"), std::string::npos);
 }
 
-// Raw Socket Helpers (an event stream never ends, so it is read as it comes)
-int connect_raw(int port, int timeout_ms = 10000) {
-    int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-    timeval tv{timeout_ms / 1000, (timeout_ms % 1000) * 1000};
-    ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
-    sockaddr_in addr{};
-    addr.sin_family = AF_INET;
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    addr.sin_port = htons(static_cast<uint16_t>(port));
-    EXPECT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
-    return fd;
-}
-
 // One event stream, read event by event.
 struct EventReader {
     int fd = -1;
     std::string buffer;
     EventReader(int port, const std::string& path, const std::string& token) {
-        fd = connect_raw(port);
+        fd = connect_raw(port, 10000);
         std::string request = "GET " + path + " HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " +
                               token + "\r\nAccept: text/event-stream\r\n\r\n";
         EXPECT_EQ(::send(fd, request.data(), request.size(), MSG_NOSIGNAL),
