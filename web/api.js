@@ -75,15 +75,16 @@ export async function uploadScene(files, progress = () => {}) {
   const entries = [];
   for (const f of files) {
     if (f.hash && !f.file) {
-      entries.push({ path: f.path, hash: f.hash, bytes: null });
+      entries.push({ path: f.path, hash: f.hash, file: null });
       continue;
     }
-    const bytes = await f.file.arrayBuffer();
-    entries.push({ path: f.path, bytes, hash: await sha256Hex(bytes) });
+    // Hashed one at a time; the bytes are read again to upload, so that a large scene is not
+    // held in memory whole.
+    entries.push({ path: f.path, file: f.file, hash: await sha256Hex(await f.file.arrayBuffer()) });
   }
   const { missing } = await api.post('/api/v1/blobs/missing', { hashes: entries.map((e) => e.hash) });
   const wanted = new Set(missing);
-  const gone = entries.find((e) => !e.bytes && wanted.has(e.hash));
+  const gone = entries.find((e) => !e.file && wanted.has(e.hash));
   if (gone) throw new ApiError(409, 'gone', `files: ${gone.path} is no longer on the server; add it again`);
   let done = 0;
   const total = entries.filter((e) => wanted.has(e.hash)).length;
@@ -91,7 +92,7 @@ export async function uploadScene(files, progress = () => {}) {
   for (const e of entries) {
     if (!wanted.has(e.hash)) continue;
     wanted.delete(e.hash);
-    await api.putBytes(`/api/v1/blobs/${e.hash}`, e.bytes);
+    await api.putBytes(`/api/v1/blobs/${e.hash}`, await e.file.arrayBuffer());
     progress(++done, total);
   }
   return Object.fromEntries(entries.map((e) => [e.path, e.hash]));

@@ -26,6 +26,7 @@ const routes = [
 
 export const session = { user: null };
 let cleanup = null;
+let generation = 0;  // a page that finishes rendering after the route changed is dropped
 
 function nav() {
   const n = document.getElementById('nav');
@@ -67,6 +68,7 @@ export function signedIn(user) {
 }
 
 async function route() {
+  const mine = ++generation;
   if (cleanup) cleanup();
   cleanup = null;
   const main = document.getElementById('main');
@@ -94,18 +96,33 @@ async function route() {
     nav();
     return;
   }
+  if (mine !== generation) return;
   nav();
-  main.replaceChildren();
+  // Each page renders into a fresh container; it replaces the last only if no other route came
+  // meanwhile (else its streams and timers are closed at once).
+  const view = h('div');
   const params = hash.match(re).slice(1);
+  let done = null;
   try {
-    cleanup = (await page.render(main, params, session)) || null;
+    done = (await page.render(view, params, session)) || null;
   } catch (e) {
-    main.replaceChildren(h('p', { class: 'notice error', role: 'alert' }, e.message));
+    view.replaceChildren(h('p', { class: 'notice error', role: 'alert' }, e.message));
   }
+  if (mine !== generation) {
+    if (done) done();
+    return;
+  }
+  cleanup = done;
+  main.replaceChildren(view);
   main.focus({ preventScroll: true });
 }
 
 window.addEventListener('hashchange', route);
+// The skip link moves the focus; following it as a link would change the route.
+document.querySelector('.skip').addEventListener('click', (e) => {
+  e.preventDefault();
+  document.getElementById('main').focus();
+});
 window.addEventListener('yafrid:signed-out', () => {
   // Only a session that was signed in can end (the first look at /api/v1/me is not one).
   if (location.hash === '#/login' || !session.user) return;

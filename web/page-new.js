@@ -46,10 +46,29 @@ export async function render(main, [againId]) {
     h('p', { class: 'field-error', id: 'err-files', role: 'alert', hidden: true }));
   drop.addEventListener('dragover', (e) => { e.preventDefault(); drop.classList.add('over'); });
   drop.addEventListener('dragleave', () => drop.classList.remove('over'));
-  drop.addEventListener('drop', (e) => {
+  drop.addEventListener('drop', async (e) => {
     e.preventDefault();
     drop.classList.remove('over');
-    add(e.dataTransfer.files);
+    // A dropped folder is walked: its files keep their paths below it.
+    const entries = [...e.dataTransfer.items].map((i) => i.webkitGetAsEntry && i.webkitGetAsEntry()).filter(Boolean);
+    if (!entries.some((en) => en.isDirectory)) return add(e.dataTransfer.files);
+    const found = [];
+    // `below`: the entry's path under the dropped folder ('' for the folder itself).
+    const walk = async (en, below) => {
+      if (en.isFile) {
+        found.push({ path: below, file: await new Promise((ok, fail) => en.file(ok, fail)) });
+        return;
+      }
+      const reader = en.createReader();
+      for (;;) {
+        const batch = await new Promise((ok, fail) => reader.readEntries(ok, fail));
+        if (!batch.length) break;
+        for (const child of batch) await walk(child, below ? `${below}/${child.name}` : child.name);
+      }
+    };
+    for (const en of entries) await walk(en, en.isDirectory ? '' : en.name);
+    for (const f of found) files = files.filter((x) => x.path !== f.path).concat([f]);
+    showFiles();
   });
 
   const number = (label, name, value, help) => field(label, name, { type: 'number', value, inputmode: 'numeric' }, help);
@@ -130,7 +149,7 @@ export async function render(main, [againId]) {
     };
     set('name', p.name);
     for (const k of ['width', 'height', 'spp', 'light_samples', 'max_depth', 'overlap', 'priority']) set(k, st[k]);
-    if (st.frame_last > st.frame_first) set('frames', `${st.frame_first}-${st.frame_last}`);
+    if (st.frame_last > st.frame_first || st.frame_first) set('frames', `${st.frame_first}-${st.frame_last}`);
     set('workunit', st.partition === 'magarro' ? 'auto' : st.workunit === 0 ? 'frame' : st.workunit);
     set('optimization', st.optimization);
     set('group', p.group);

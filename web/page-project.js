@@ -97,11 +97,13 @@ export async function render(main, [id]) {
   }
 
   async function drawFinal() {
-    if (project.state !== 'done' || drawnFinal === frame) return;
+    const f = frame;
+    if (project.state !== 'done' || drawnFinal === f) return;
     try {
-      const bmp = await createImageBitmap(await api.blob(`/api/v1/projects/${id}/result?format=png&frame=${frame}`));
+      const bmp = await createImageBitmap(await api.blob(`/api/v1/projects/${id}/result?format=png&frame=${f}`));
+      if (f !== frame) return;  // another frame was chosen meanwhile
       ctx.drawImage(bmp, 0, 0);
-      drawnFinal = frame;
+      drawnFinal = f;
     } catch { /* the next event tries again */ }
     updateLivePct();
   }
@@ -113,6 +115,7 @@ export async function render(main, [id]) {
     ctx.fillStyle = '#202225';
     ctx.fillRect(0, 0, s.width, s.height);
     for (const b of strip.querySelectorAll('button[data-frame]')) b.setAttribute('aria-pressed', String(Number(b.dataset.frame) === f));
+    drawHead();  // the downloads are of the frame shown
     refreshImage();
   }
 

@@ -159,7 +159,8 @@ Result<Principal> Accounts::authenticate(const std::string& token) {
 Result<bool> Accounts::still_signed_in(const Principal& p) {
     auto u = store_.get_user(p.user_id);
     if (!u.ok()) return u.error();
-    if (!u->has_value() || (*u)->disabled) return false;
+    // A changed role ends what was granted for the old one.
+    if (!u->has_value() || (*u)->disabled || (*u)->role != p.role) return false;
     auto ts = store_.list_tokens(p.user_id);
     if (!ts.ok()) return ts.error();
     int64_t now = clock_();
@@ -187,16 +188,15 @@ Status Accounts::change_password(const Principal& p, const std::string& current,
     YAFRID_TRY(check_password(password));
     auto h = hash_password(password);
     if (!h.ok()) return h.error();
-    u->password_hash = *h;
-    auto updated = store_.update_user(*u);
-    if (!updated.ok()) return updated.error();
-    auto ts = store_.list_tokens(p.user_id);
-    if (!ts.ok()) return ts.error();
-    for (const TokenRecord& t : *ts) {
-        if (t.id == p.token_id) continue;
-        auto gone = store_.delete_token(p.user_id, t.id);
-        if (!gone.ok()) return gone.error();
-    }
+    // Only the hash changes, and only if nobody changed the account meanwhile (an administrator
+    // disabling it or resetting its password wins); the other sessions end in the same step.
+    auto changed = store_.change_password_hash(p.user_id, u->password_hash, *h, p.token_id);
+    if (!changed.ok()) return changed.error();
+    if (!*changed)
+        return make_error(ErrorCode::kConflict,
+                          "the account '{}' was changed meanwhile (disabled, or its password "
+                          "reset): sign in again",
+                          u->name);
     return {};
 }
 

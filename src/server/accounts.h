@@ -66,7 +66,7 @@ class Accounts {
     // Who holds this token (kUnauthenticated: unknown, expired or revoked; or a disabled user).
     Result<Principal> authenticate(const std::string& token);
     // Whether the token or session `p` came with is still valid (not revoked, not expired, its
-    // user not disabled): a long-lived stream asks now and then.
+    // user not disabled, its role unchanged): a long-lived stream asks now and then.
     Result<bool> still_signed_in(const Principal& p);
     // The user's own new password, given its current one (limited like sign-ins, per user name).
     // Every other token and session of the user is revoked; the one `p` came with is kept.

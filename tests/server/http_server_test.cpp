@@ -360,6 +360,14 @@ TEST(HttpServerTest, AnEventStreamSendsItsHeaderThenEachEventInOrder) {
     EXPECT_NE(got.find("\r\n\r\nevent: hello\ndata: first line\ndata: second line\n\n"),
               std::string::npos)
         << got;
+    // CR, LF and CRLF all end a data line, as browsers read them; a name with a line break would
+    // start a field of its own, and is not sent.
+    EXPECT_TRUE(stream->send("cr", "a\rb\r\nc"));
+    EXPECT_FALSE(stream->send("bad\nname", "x"));
+    EXPECT_FALSE(stream->comment("two\rlines"));
+    got = read_until(fd, "data: c\n\n", got);
+    EXPECT_NE(got.find("event: cr\ndata: a\ndata: b\ndata: c\n\n"), std::string::npos) << got;
+    EXPECT_EQ(got.find("bad"), std::string::npos) << got;
     // Events from another thread arrive in order.
     std::thread other([&] {
         for (int i = 0; i < 50; ++i) EXPECT_TRUE(stream->send("n", std::to_string(i)));

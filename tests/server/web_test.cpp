@@ -10,6 +10,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <set>
 #include <thread>
 
 #include "grid/http_client.h"
@@ -293,6 +294,32 @@ TEST_F(WebTest, AProjectStreamShowsItsUnitsAsTheyAreLeasedAndDone) {
     ASSERT_EQ(call(alice_, "DELETE", "/api/v1/projects/" + id).status, 200);
     ASSERT_TRUE(events.until("gone", [&](const json& g) { return g["id"] == id; }));
     EXPECT_EQ(events.next().first, "");  // closed
+}
+
+TEST_F(WebTest, ALargeProjectsFirstStateComesInEventsOfBoundedSize) {
+    std::string h = sha256_hex(kTriangleObj);
+    ASSERT_EQ(
+        call(alice_, "PUT", "/api/v1/blobs/" + h, kTriangleObj, "application/octet-stream").status,
+        201);
+    json body = {{"scene", {{"entry", "tri.obj"}, {"files", {{"tri.obj", h}}}}},
+                 {"settings", {{"width", 256}, {"height", 160}, {"workunit", 8}, {"overlap", 0}}}};
+    auto made = call(alice_, "POST", "/api/v1/projects", body.dump());
+    ASSERT_EQ(made.status, 201) << made.body;
+    std::string id = json::parse(made.body)["id"];
+    EventReader events(port_, "/api/v1/projects/" + id + "/events", alice_);
+    EXPECT_EQ(events.status_line(), "HTTP/1.1 200 OK");
+    std::set<int64_t> seen;
+    size_t largest = 0;
+    while (seen.size() < 640) {
+        auto [name, data] = events.next();
+        ASSERT_FALSE(name.empty()) << "the stream ended after " << seen.size() << " units";
+        if (name != "units") continue;
+        json u = json::parse(data)["units"];
+        largest = std::max(largest, u.size());
+        for (const json& x : u) seen.insert(x["id"].get<int64_t>());
+    }
+    EXPECT_EQ(seen.size(), 640u);  // 32 x 20 tiles
+    EXPECT_LE(largest, 256u);
 }
 
 TEST_F(WebTest, AnotherClientsProjectStreamIsNotFound) {

@@ -185,17 +185,22 @@ class StreamState : public EventStream {
     explicit StreamState(size_t limit) : limit_(limit) {}
 
     bool send(std::string_view event, std::string_view data) override {
+        // A line break in the name would start another field: such a name is a bug, not sent.
+        if (event.find_first_of("\r\n") != std::string_view::npos) return false;
         std::string out = "event: " + std::string(event) + "\n";
+        // Browsers end lines at CR, LF and CRLF alike: each line of the data is a data line.
         for (;;) {
-            size_t nl = data.find('\n');
+            size_t nl = data.find_first_of("\r\n");
             out += "data: " + std::string(data.substr(0, nl)) + "\n";
             if (nl == std::string_view::npos) break;
-            data.remove_prefix(nl + 1);
+            bool crlf = data[nl] == '\r' && nl + 1 < data.size() && data[nl + 1] == '\n';
+            data.remove_prefix(nl + (crlf ? 2 : 1));
         }
         out += "\n";
         return enqueue(std::move(out));
     }
     bool comment(std::string_view text) override {
+        if (text.find_first_of("\r\n") != std::string_view::npos) return false;
         return enqueue(": " + std::string(text) + "\n\n");
     }
     bool retry(int milliseconds) override {
@@ -706,6 +711,7 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
         state->shut = [post] { post(&Session::close); };
         stream_state_ = state;
         state->enqueue(std::move(header));
+        if (head_) return state->close();  // HEAD: the header alone, no stream behind it
         watch_stream();
         if (r.on_stream) r.on_stream(state);
     }
@@ -719,6 +725,9 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
             return;
         }
         stream_item_ = std::move(*item);
+        // A client that stops reading holds a write no longer than the idle timeout (the pending
+        // watch read keeps its own, unlimited, timer).
+        tcp_stream().expires_after(std::chrono::seconds(shared_->options.idle_timeout_seconds));
         asio::async_write(*stream_, asio::buffer(stream_item_),
                           [self = this->shared_from_this()](beast::error_code ec, size_t) {
                               if (ec) {

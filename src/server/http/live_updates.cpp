@@ -11,6 +11,9 @@ namespace yafrid {
 
 namespace {
 
+constexpr size_t kUnitsPerEvent = 256;  // ~120 KiB
+constexpr size_t kProjectsPerEvent = 64;
+
 std::string dump(const json& j) {
     // Names and errors may hold text that is not UTF-8: replace rather than throw.
     return j.dump(-1, ' ', false, json::error_handler_t::replace);
@@ -70,6 +73,14 @@ void LiveUpdates::add(const Principal& who, const std::string& project_id,
     s->stream = std::move(stream);
     std::lock_guard<std::mutex> lock(mutex_);
     if (stopping_) return s->stream->close();
+    // may_open() was asked before the answer went out; others may have come in between.
+    size_t mine = 0;
+    for (const auto& x : subscribers_)
+        if (x->who.user_id == who.user_id && x->stream->open()) ++mine;
+    if (mine >= settings_.max_streams_per_user || subscribers_.size() >= settings_.max_streams) {
+        s->stream->send("error", dump({{"error", "too many live-update streams are open"}}));
+        return s->stream->close();
+    }
     subscribers_.push_back(std::move(s));
     dirty_ = true;
     cv_.notify_all();
@@ -178,6 +189,8 @@ bool LiveUpdates::update_project(Subscriber& s) {
         if (!s.stream->send("project", dump(summary))) return false;
         s.summary = std::move(digest);
     }
+    // In events of at most kUnitsPerEvent units: a large project's first state stays within the
+    // stream's backlog however many units it has.
     json changed = json::array();
     for (const UnitRecord& u : p->units) {
         json j = to_json(u);
@@ -186,6 +199,10 @@ bool LiveUpdates::update_project(Subscriber& s) {
         if (text == last) continue;
         last = std::move(text);
         changed.push_back(std::move(j));
+        if (changed.size() == kUnitsPerEvent) {
+            if (!s.stream->send("units", dump({{"units", changed}}))) return false;
+            changed = json::array();
+        }
     }
     if (!changed.empty() && !s.stream->send("units", dump({{"units", changed}}))) return false;
     return true;
@@ -212,6 +229,13 @@ bool LiveUpdates::update_list(Subscriber& s) {
         if (digest == last) continue;
         last = std::move(digest);
         changed.push_back(std::move(summary));
+        if (changed.size() == kProjectsPerEvent) {
+            if (!s.stream->send("projects",
+                                dump({{"changed", changed}, {"removed", json::array()}})))
+                return false;
+            s.first = false;
+            changed = json::array();
+        }
     }
     for (auto it = s.shown.begin(); it != s.shown.end();) {
         if (seen.count(it->first)) {

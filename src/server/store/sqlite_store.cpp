@@ -566,6 +566,9 @@ class SqliteStore final : public Store {
     Result<std::optional<UserRecord>> find_user(const std::string& name) override;
     Result<std::vector<UserRecord>> list_users() override;
     Result<bool> update_user(const UserRecord& u) override;
+    Result<bool> change_password_hash(const std::string& user_id, const std::string& old_hash,
+                                      const std::string& new_hash,
+                                      const std::string& keep_token_id) override;
     Status create_token(const TokenRecord& t) override;
     Result<std::optional<TokenRecord>> find_token(const std::string& token_hash) override;
     Result<std::vector<TokenRecord>> list_tokens(const std::string& user_id) override;
@@ -1930,6 +1933,24 @@ Result<bool> SqliteStore::update_user(const UserRecord& u) {
                  role_name(u.role), u.password_hash, u.disabled, u.public_work, u.id);
         if (!changed.ok()) return changed.error();
         return *changed > 0;
+    });
+}
+
+Result<bool> SqliteStore::change_password_hash(const std::string& user_id,
+                                               const std::string& old_hash,
+                                               const std::string& new_hash,
+                                               const std::string& keep_token_id) {
+    constexpr std::string_view op = "change_password_hash";
+    return transaction(op, [&]() -> Result<bool> {
+        Result<int> changed = exec(op,
+                                   "UPDATE users SET password_hash = ? WHERE id = ? AND "
+                                   "password_hash = ? AND disabled = 0",
+                                   new_hash, user_id, old_hash);
+        if (!changed.ok()) return changed.error();
+        if (*changed == 0) return false;
+        YAFRID_TRY(exec(op, "DELETE FROM api_tokens WHERE user_id = ? AND id <> ?", user_id,
+                        keep_token_id));
+        return true;
     });
 }
 

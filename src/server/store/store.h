@@ -356,6 +356,13 @@ class Store {
     virtual Result<std::vector<UserRecord>> list_users() = 0;
     // Replaces role, password hash and disabled; false if the user is unknown.
     virtual Result<bool> update_user(const UserRecord& u) = 0;
+    // A user's own new password, in one transaction: only if its hash is still `old_hash` and the
+    // account is enabled (else false, and nothing changes), and every token of the user but
+    // `keep_token_id` is revoked.
+    virtual Result<bool> change_password_hash(const std::string& user_id,
+                                              const std::string& old_hash,
+                                              const std::string& new_hash,
+                                              const std::string& keep_token_id) = 0;
     virtual Status create_token(const TokenRecord& t) = 0;
     virtual Result<std::optional<TokenRecord>> find_token(const std::string& token_hash) = 0;
     virtual Result<std::vector<TokenRecord>> list_tokens(const std::string& user_id) = 0;
