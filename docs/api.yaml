@@ -509,6 +509,22 @@ paths:
         "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
         "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
         "200": {description: "{\"released\": N, \"orphaned_awards\": M}"}
+  /api/v1/providers/{id}/history:
+    get:
+      summary: >
+        A machine's work by hour over the last ?hours= (default 24, at most 744): units done and
+        CPU time per hour, from the units it rendered that are still on record (a deleted
+        project's go with it). Its owner's or an administrator's; another account's machine is
+        not found.
+      parameters:
+        - {name: hours, in: query, schema: {type: integer, minimum: 1, maximum: 744, default: 24}}
+      x-access: provider user
+      responses:
+        "200": {description: "{\"id\", \"bucket_ms\": 3600000, \"buckets\": [{\"t_ms\", \"units_done\", \"cpu_seconds\"}]}"}
+        "400": {description: hours out of range}
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than provider or administrator, or a session request without its X-CSRF-Token"}
+        "404": {description: no such machine of the caller's}
   /api/v1/providers/{id}/unblock:
     post:
       summary: Clear the block of a machine caught with a wrong result; it takes work again, checked on every unit until it has agreed again (its disagreements stay on record)

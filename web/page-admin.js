@@ -1,7 +1,7 @@
 // The administrator's page: users (create, disable, change role, reset password) and the
 // system's figures now and over the last hour, as small charts.
 import { api } from './api.js';
-import { h, field, showError, clearErrors, when, toast } from './ui.js';
+import { h, field, showError, clearErrors, when, toast, sparkline } from './ui.js';
 
 // The system's figures now (GET /api/v1/system) and over the last hour (the server's samples,
 // GET /api/v1/system/history).
@@ -15,27 +15,6 @@ const SERIES = [
   ['Lease expiries', null, (x) => x.lease_expiries],
   ['Validation failures', (s) => s.validation.disagreements, (x) => x.validation_failures],
 ];
-
-// A line of the last values on a canvas (sizes through the CSSOM: no inline styles).
-function sparkline(canvas, values) {
-  const dpr = window.devicePixelRatio || 1;
-  const w = canvas.clientWidth || 160, hgt = canvas.clientHeight || 40;
-  canvas.width = w * dpr;
-  canvas.height = hgt * dpr;
-  const c = canvas.getContext('2d');
-  c.scale(dpr, dpr);
-  c.clearRect(0, 0, w, hgt);
-  if (values.length < 2) return;
-  const max = Math.max(1, ...values);
-  c.strokeStyle = getComputedStyle(canvas).color;
-  c.lineWidth = 1.5;
-  c.beginPath();
-  values.forEach((v, i) => {
-    const x = (i / (values.length - 1)) * (w - 2) + 1, y = hgt - 2 - (v / max) * (hgt - 4);
-    if (i) c.lineTo(x, y); else c.moveTo(x, y);
-  });
-  c.stroke();
-}
 
 export async function render(main, _params, session) {
   if (session.user.role !== 'administrator') {

@@ -2,7 +2,7 @@
 // done, failed and validated, CPU time, speed, trust; whether the account takes public work. An
 // administrator unblocks a machine caught lying here.
 import { api } from './api.js';
-import { h, seconds, when, stateBadge, toast } from './ui.js';
+import { h, seconds, when, stateBadge, toast, sparkline } from './ui.js';
 
 export async function render(main, _params, session) {
   const me = await api.get('/api/v1/me');
@@ -17,6 +17,7 @@ export async function render(main, _params, session) {
       h('td', {}, p.units_done), h('td', {}, p.units_failed),
       h('td', {}, `${p.trust.agreed} agreed, ${p.trust.disagreed} disagreed`),
       h('td', {}, seconds(p.cpu_seconds)), h('td', {}, when(p.last_seen_ms)),
+      h('td', {}, history(p)),
       h('td', {}, p.blocked && session.user.role === 'administrator'
         ? h('button', { type: 'button', class: 'small', onclick: async () => {
           try {
@@ -44,9 +45,21 @@ export async function render(main, _params, session) {
     h('p', { class: 'help' }, 'A machine joins with `yafrid provider --server URL --token-file F` and a token of this account (Account page).'),
     totals,
     h('div', { class: 'scroll' }, h('table', {},
-      h('thead', {}, h('tr', {}, ...['Machine', 'State', 'Threads', 'Speed', 'Done', 'Failed', 'Validation', 'CPU time', 'Last seen', '']
+      h('thead', {}, h('tr', {}, ...['Machine', 'State', 'Threads', 'Speed', 'Done', 'Failed', 'Validation', 'CPU time', 'Last seen', 'Last 24 h', '']
         .map((t) => h('th', { scope: 'col' }, t)))), body)));
   await draw();
   const timer = setInterval(() => draw().catch(() => {}), 5000);
   return () => clearInterval(timer);
+}
+
+// Units done per hour over the last day (GET /api/v1/providers/{id}/history), drawn once fetched.
+function history(p) {
+  const canvas = h('canvas', { class: 'spark', role: 'img', 'aria-label': `${p.name}: units done per hour, last 24 hours` });
+  const total = h('small', { class: 'help', 'data-testid': 'units-24h' });
+  api.get(`/api/v1/providers/${p.id}/history?hours=24`).then((r) => {
+    const units = r.buckets.map((b) => b.units_done);
+    total.textContent = `${units.reduce((a, x) => a + x, 0)} units`;
+    requestAnimationFrame(() => sparkline(canvas, units));
+  }).catch(() => { total.textContent = '—'; });
+  return h('div', { class: 'history' }, canvas, total);
 }

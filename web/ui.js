@@ -89,3 +89,24 @@ export function toast(text) {
   clearTimeout(toastTimer);
   toastTimer = setTimeout(() => t.classList.remove('show'), 4000);
 }
+
+// A line of the last values on a canvas (sizes through the CSSOM: no inline styles).
+export function sparkline(canvas, values) {
+  const dpr = window.devicePixelRatio || 1;
+  const w = canvas.clientWidth || 160, hgt = canvas.clientHeight || 40;
+  canvas.width = w * dpr;
+  canvas.height = hgt * dpr;
+  const c = canvas.getContext('2d');
+  c.scale(dpr, dpr);
+  c.clearRect(0, 0, w, hgt);
+  if (values.length < 2) return;
+  const max = Math.max(1, ...values);
+  c.strokeStyle = getComputedStyle(canvas).color;
+  c.lineWidth = 1.5;
+  c.beginPath();
+  values.forEach((v, i) => {
+    const x = (i / (values.length - 1)) * (w - 2) + 1, y = hgt - 2 - (v / max) * (hgt - 4);
+    if (i) c.lineTo(x, y); else c.moveTo(x, y);
+  });
+  c.stroke();
+}

@@ -609,7 +609,7 @@ int64_t Distributor::tick() {
         // Units whose validation copy no second provider came for are taken as they are.
         int64_t wait = settings_.validation_wait_ms > 0 ? settings_.validation_wait_ms
                                                         : int64_t(settings_.lease_seconds) * 2000;
-        auto settled = context_.store.settle_waiting_units(t - wait);
+        auto settled = context_.store.settle_waiting_units(t - wait, t);
         if (!settled.ok()) {
             spdlog::error("validation: {}", settled.error().message);
         } else {

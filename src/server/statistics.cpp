@@ -68,6 +68,22 @@ Status Statistics::sample(int64_t now_ms, int64_t lease_expiries, int64_t keep_m
     return {};
 }
 
+Result<std::vector<MachineBucket>> Statistics::machine_history(const std::string& provider_id,
+                                                               int64_t since_ms,
+                                                               int64_t bucket_ms) {
+    auto got = store_.machine_history(provider_id, since_ms, bucket_ms);
+    if (!got.ok()) return got.error();
+    std::vector<MachineBucket> out;
+    size_t next = 0;
+    for (int64_t t = since_ms; t < clock_(); t += bucket_ms) {
+        if (next < got->size() && (*got)[next].t_ms == t)
+            out.push_back((*got)[next++]);
+        else
+            out.push_back(MachineBucket{t, 0, 0.0});
+    }
+    return out;
+}
+
 Result<std::vector<StatsSample>> Statistics::history(int64_t since_ms, int limit) {
     return store_.stats_samples(since_ms, limit);
 }

@@ -3,6 +3,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -23,6 +24,9 @@ class Statistics {
     // Seen within the online window and not gone.
     bool online(const ProviderRecord& p) const;
     Result<std::vector<ProviderStatus>> providers();
+    Result<std::optional<ProviderRecord>> provider(const std::string& id) {
+        return store_.get_provider(id);
+    }
     Result<SystemStats> system();
     // Sampling starts: the first interval runs from the last sample kept (before a restart) or
     // from now.
@@ -31,6 +35,10 @@ class Statistics {
     // caller counted), forgetting samples older than `keep_ms`.
     Status sample(int64_t now_ms, int64_t lease_expiries, int64_t keep_ms);
     Result<std::vector<StatsSample>> history(int64_t since_ms, int limit);
+    // A machine's units and CPU time by hour (or `bucket_ms`) since `since_ms`, every span
+    // listed (zero where it did nothing).
+    Result<std::vector<MachineBucket>> machine_history(const std::string& provider_id,
+                                                       int64_t since_ms, int64_t bucket_ms);
 
   private:
     Store& store_;

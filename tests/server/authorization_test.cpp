@@ -226,6 +226,7 @@ std::map<std::string, Sample> samples() {
                                                    [](const World&) { return R"({"round": 1})"; });
     m["POST /api/v1/providers/{id}/leave"] = sample(Access::kProviderInPath, machine("/leave"));
     m["POST /api/v1/providers/{id}/unblock"] = sample(Access::kAdministrator, machine("/unblock"));
+    m["GET /api/v1/providers/{id}/history"] = sample(Access::kProviderUser, machine("/history"));
     m["PUT /api/v1/units/{id}/result"] = sample(
         Access::kProviderInHeader,
         [](const World& w) { return fmt::format("/api/v1/units/{}/result", w.unit); },

@@ -622,5 +622,38 @@ TEST_F(DistributorTest, StatisticsKeepTheFiguresOverTimeWithWhatEachIntervalSaw)
     EXPECT_EQ(last->front().t_ms, h->back().t_ms);
 }
 
+// A machine's history: its units and CPU time by hour, every hour listed.
+TEST_F(DistributorTest, AMachinesHistoryCountsItsUnitsByHour) {
+    project(3);
+    std::string a = provider("a"), b = provider("b");
+    Image tile(8, 8);
+    std::string bytes = encode_tile(tile);
+    auto finish = [&](const std::string& who) {
+        auto w = ask(who);
+        ASSERT_TRUE(w->work);
+        RenderReport report;
+        report.cpu_seconds = 2.5;
+        ASSERT_TRUE(
+            d().submit_result({who, w->work->unit_id, bytes, sha256_hex(bytes), report}).ok());
+    };
+    int64_t since = now_;
+    finish(a);
+    finish(b);
+    now_ += 3'600'000 + 5;  // the next hour
+    finish(a);
+    now_ += 3'600'000;  // an hour without work
+    auto h = d().statistics().machine_history(a, since, 3'600'000);
+    ASSERT_TRUE(h.ok()) << h.error().message;
+    ASSERT_EQ(h->size(), 3u);
+    EXPECT_EQ((*h)[0].t_ms, since);
+    EXPECT_EQ((*h)[0].units_done, 1);
+    EXPECT_DOUBLE_EQ((*h)[0].cpu_seconds, 2.5);
+    EXPECT_EQ((*h)[1].units_done, 1);
+    EXPECT_EQ((*h)[2].units_done, 0);
+    auto other = d().statistics().machine_history(b, since, 3'600'000);
+    ASSERT_TRUE(other.ok());
+    EXPECT_EQ(other->front().units_done, 1);
+}
+
 }  // namespace
 }  // namespace yafrid

@@ -295,6 +295,9 @@ async function main() {
     await pp.waitForSelector('tr[data-machine]');
     const totals = await pp.textContent('[data-testid="machine-totals"]');
     check('a_provider_account_sees_its_machines_and_their_units', /2 machines, \d+ units done/.test(totals) && !/ 0 units done/.test(totals), totals);
+    await pp.waitForFunction(() => [...document.querySelectorAll('[data-testid="units-24h"]')].every((e) => /\d+ units/.test(e.textContent)));
+    const last24 = await pp.$$eval('[data-testid="units-24h"]', (es) => es.map((e) => parseInt(e.textContent, 10)));
+    check('each_machines_last_day_counts_its_units', last24.length === 2 && last24.reduce((a, x) => a + x, 0) >= 16, JSON.stringify(last24));
     await shoot(pp, 'machines');
     await pc.close();
   });

@@ -2,6 +2,7 @@
 // poll for work.
 #include "server/http/codecs.h"
 #include "server/http/routes.h"
+#include "util/parse.h"
 
 namespace yafrid {
 
@@ -29,6 +30,34 @@ void add_provider_routes(RouteTable& table, Distributor& d) {
             if (call.is_admin() || p.record.owner_id == call.me().user_id)
                 list.push_back(to_json(p));
         call.respond(ok_json({{"providers", list}}));
+    });
+    // A machine's work over the last ?hours= (default 24, by hour): its owner's or an
+    // administrator's; another account's machine is not found.
+    table.add("GET", providers + "/{id}/history", Access::kProviderUser, [&d](Call& call) {
+        const std::string& id = call.request.params["id"];
+        auto p = d.statistics().provider(id);
+        if (!p.ok()) return call.respond(HttpResponse::from_error(p.error()));
+        if (!p->has_value() || (!call.is_admin() && (*p)->owner_id != call.me().user_id))
+            return call.respond(
+                HttpResponse::from_error(make_error(ErrorCode::kNotFound, "no provider '{}'", id)));
+        int64_t hours = 24;
+        auto it = call.request.query.find("hours");
+        if (it != call.request.query.end()) {
+            auto h = parse_integer(it->second, "query parameter hours", 1, 24 * 31);
+            if (!h.ok()) return call.respond(HttpResponse::from_error(h.error()));
+            hours = *h;
+        }
+        constexpr int64_t kHourMs = 3'600'000;
+        int64_t now = d.now();
+        // Whole hours, so that buckets line up from one call to the next.
+        int64_t since = (now / kHourMs - hours + 1) * kHourMs;
+        auto h = d.statistics().machine_history(id, since, kHourMs);
+        if (!h.ok()) return call.respond(HttpResponse::from_error(h.error()));
+        json buckets = json::array();
+        for (const MachineBucket& b : *h)
+            buckets.push_back(
+                {{"t_ms", b.t_ms}, {"units_done", b.units_done}, {"cpu_seconds", b.cpu_seconds}});
+        call.respond(ok_json({{"id", id}, {"bucket_ms", kHourMs}, {"buckets", buckets}}));
     });
     // An administrator clears a machine's block (it was caught with a wrong result, and its
     // owner has fixed it): it works again, checked on every unit until it has agreed again.

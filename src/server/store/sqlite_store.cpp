@@ -227,6 +227,10 @@ CREATE TABLE stats_samples (
     validation_failures INTEGER NOT NULL
 );
 )sql",
+    // 10: units by their finish time (the statistics count each interval's; a machine's history).
+    R"sql(
+CREATE INDEX work_units_by_finish ON work_units (state, finished_ms);
+)sql",
 };
 
 // Column Lists (in the order the read_* functions expect)
@@ -530,7 +534,8 @@ class SqliteStore final : public Store {
                                          int64_t now_ms, int copies,
                                          const std::string& agreement) override;
     Result<std::vector<UnitResult>> unit_results(int64_t unit_id) override;
-    Result<std::vector<std::string>> settle_waiting_units(int64_t before_ms) override;
+    Result<std::vector<std::string>> settle_waiting_units(int64_t before_ms,
+                                                          int64_t now_ms) override;
     Result<std::pair<int64_t, int64_t>> validation_counts() override;
     Result<std::pair<int64_t, int64_t>> open_work_of(const std::string& owner_id) override;
     Result<int> requeue_units(const std::string& project_id, const std::vector<int64_t>& unit_ids,
@@ -579,6 +584,9 @@ class SqliteStore final : public Store {
     Result<SystemStats> system_stats(int64_t now_ms, int64_t online_window_ms) override;
     Result<int64_t> units_done_between(int64_t from_ms, int64_t to_ms) override;
     Status add_stats_sample(const StatsSample& sample, int64_t keep_since_ms) override;
+    Result<std::vector<MachineBucket>> machine_history(const std::string& provider_id,
+                                                       int64_t since_ms,
+                                                       int64_t bucket_ms) override;
     Result<std::vector<StatsSample>> stats_samples(int64_t since_ms, int limit) override;
 
   private:
@@ -1425,7 +1433,8 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
     });
 }
 
-Result<std::vector<std::string>> SqliteStore::settle_waiting_units(int64_t before_ms) {
+Result<std::vector<std::string>> SqliteStore::settle_waiting_units(int64_t before_ms,
+                                                                   int64_t now_ms) {
     constexpr std::string_view op = "settle_waiting_units";
     return transaction(op, [&]() -> Result<std::vector<std::string>> {
         // Queued units that have results, all equal, the last older than before_ms.
@@ -1447,7 +1456,7 @@ Result<std::vector<std::string>> SqliteStore::settle_waiting_units(int64_t befor
             before_ms));
         std::vector<std::string> ready;
         for (const auto& [unit, project, provider] : waiting) {
-            auto r = finish_unit_locked(op, unit, project, provider, before_ms);
+            auto r = finish_unit_locked(op, unit, project, provider, now_ms);
             if (!r.ok()) return r.error();
             if (*r) ready.push_back(project);
         }
@@ -2060,6 +2069,26 @@ Result<int64_t> SqliteStore::units_done_between(int64_t from_ms, int64_t to_ms) 
             "finished_ms < ?",
             [&](sqlite3_stmt* s) { n = column_int64(s, 0); }, from_ms, to_ms));
         return n;
+    });
+}
+
+Result<std::vector<MachineBucket>> SqliteStore::machine_history(const std::string& provider_id,
+                                                                int64_t since_ms,
+                                                                int64_t bucket_ms) {
+    constexpr std::string_view op = "machine_history";
+    if (bucket_ms <= 0) return make_error(ErrorCode::kInvalidArgument, "bucket_ms must be > 0");
+    return locked(op, [&]() -> Result<std::vector<MachineBucket>> {
+        std::vector<MachineBucket> out;
+        YAFRID_TRY(query(
+            op,
+            "SELECT (finished_ms - ?) / ?, COUNT(*), TOTAL(cpu_seconds) FROM work_units "
+            "WHERE state = 'done' AND provider_id = ? AND finished_ms >= ? GROUP BY 1 ORDER BY 1",
+            [&](sqlite3_stmt* s) {
+                out.push_back(MachineBucket{since_ms + column_int64(s, 0) * bucket_ms,
+                                            column_int64(s, 1), sqlite3_column_double(s, 2)});
+            },
+            since_ms, bucket_ms, provider_id, since_ms));
+        return out;
     });
 }
 

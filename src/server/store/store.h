@@ -217,6 +217,13 @@ struct StatsSample {
     int64_t validation_failures = 0;  // disagreements found in the interval
 };
 
+// A provider machine's work in one span of time (its history, from the units it rendered).
+struct MachineBucket {
+    int64_t t_ms = 0;  // the span's start
+    int64_t units_done = 0;
+    double cpu_seconds = 0;
+};
+
 class Store {
   public:
     virtual ~Store() = default;
@@ -300,11 +307,18 @@ class Store {
     virtual Result<std::vector<UnitResult>> unit_results(int64_t unit_id) = 0;
     // Units that wait for a validation copy since before `before_ms` (no other provider came) are
     // taken with the results they have, if those agree. Returns the projects made ready.
-    virtual Result<std::vector<std::string>> settle_waiting_units(int64_t before_ms) = 0;
+    // `now_ms` is their finish time (the statistics count them in the interval they settle in).
+    virtual Result<std::vector<std::string>> settle_waiting_units(int64_t before_ms,
+                                                                  int64_t now_ms) = 0;
     // Validation figures: results compared, and disagreements found.
     virtual Result<std::pair<int64_t, int64_t>> validation_counts() = 0;
     // Units whose result was accepted in [from_ms, to_ms).
     virtual Result<int64_t> units_done_between(int64_t from_ms, int64_t to_ms) = 0;
+    // The units the machine rendered (and that are still on record) finished since `since_ms`,
+    // by spans of `bucket_ms` from `since_ms`, oldest first; spans without any are left out.
+    virtual Result<std::vector<MachineBucket>> machine_history(const std::string& provider_id,
+                                                               int64_t since_ms,
+                                                               int64_t bucket_ms) = 0;
     // Keeps a sample and forgets those older than `keep_since_ms`.
     virtual Status add_stats_sample(const StatsSample& sample, int64_t keep_since_ms) = 0;
     // The samples taken after `since_ms`, oldest first, at most `limit`.
