@@ -374,6 +374,56 @@ TEST_F(WebTest, StreamsEndAfterTheirSecondsAndEachUserHasALimit) {
     EXPECT_EQ(EventReader(port_, "/api/v1/events", bob_).status_line(), "HTTP/1.1 200 OK");
 }
 
+TEST_F(WebTest, TheNewRoutesRefuseHostileInputNamingWhatIsWrong) {
+    std::string id = submit(alice_);
+    auto refused = [&](const std::string& token, const std::string& method, const std::string& path,
+                       const std::string& body, int status, const std::string& says) {
+        auto r = call(token, method, path, body);
+        EXPECT_EQ(r.status, status) << method << " " << path << ": " << r.body;
+        EXPECT_NE(r.body.find(says), std::string::npos) << method << " " << path << ": " << r.body;
+    };
+    std::string unit = "/api/v1/projects/" + id + "/units/";
+    refused(alice_, "GET", unit + "abc/image", "", 400, "path parameter unit");
+    refused(alice_, "GET", unit + "-1/image", "", 400, "path parameter unit");
+    refused(alice_, "GET", unit + "99999999999999999999/image", "", 400, "path parameter unit");
+    refused(alice_, "GET", unit + "424242/image", "", 404, "has no unit 424242");
+    refused(alice_, "GET", unit + "1/image", "", 409, "not done");  // queued
+    refused(bob_, "GET", unit + "1/image", "", 404, "no project");
+    refused(alice_, "GET", "/api/v1/projects/" + id + "/events?seconds=nan", "", 400,
+            "query parameter seconds");
+    refused(alice_, "GET", "/api/v1/projects/" + id + "/events?seconds=100000", "", 400,
+            "query parameter seconds");
+    refused(alice_, "GET", "/api/v1/system/history?minutes=0", "", 400, "query parameter minutes");
+    refused(alice_, "GET", "/api/v1/system/history?minutes=1e9", "", 400,
+            "query parameter minutes");
+    // A machine's history: only its account's (or an administrator's).
+    std::string pat = user("pat", Role::kProvider), quinn = user("quinn", Role::kProvider);
+    auto reg = call(pat, "POST", "/api/v1/providers", json{{"name", "m"}}.dump());
+    ASSERT_EQ(reg.status, 201) << reg.body;
+    std::string machine = json::parse(reg.body)["id"];
+    std::string history = "/api/v1/providers/" + machine + "/history";
+    EXPECT_EQ(call(pat, "GET", history).status, 200);
+    EXPECT_EQ(call(admin_, "GET", history + "?hours=744").status, 200);
+    refused(quinn, "GET", history, "", 404, "no provider");
+    refused(pat, "GET", "/api/v1/providers/prov-none/history", "", 404, "no provider");
+    refused(pat, "GET", history + "?hours=0", "", 400, "query parameter hours");
+    refused(pat, "GET", history + "?hours=745", "", 400, "query parameter hours");
+    // The password change: fields of the wrong type, missing, or huge.
+    refused(alice_, "POST", "/api/v1/me/password", "[1]", 400, "body: expected an object");
+    refused(alice_, "POST", "/api/v1/me/password", R"({"current_password": 5, "password": "x"})",
+            400, "body.current_password: expected a string");
+    refused(alice_, "POST", "/api/v1/me/password", R"({"current_password": "x"})", 400,
+            "body.password");
+    refused(alice_, "POST", "/api/v1/me/password",
+            json{{"current_password", "x"}, {"password", std::string(5000, 'p')}}.dump(), 400,
+            "at most 1024 characters");
+    refused(alice_, "POST", "/api/v1/me/password", "{not json", 400, "request body");
+    // A token-only account (alice here) has no password to change.
+    refused(alice_, "POST", "/api/v1/me/password",
+            R"({"current_password": "whatever", "password": "long enough"})", 409,
+            "signs in with tokens only");
+}
+
 TEST_F(WebTest, APasswordChangeNeedsTheCurrentOneAndEndsTheOtherSessions) {
     std::string carol = user("carol", Role::kClient, "first password");
     auto login = call("", "POST", "/api/v1/login",
