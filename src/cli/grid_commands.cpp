@@ -186,13 +186,25 @@ void add_grid_commands(CLI::App& app) {
             "--rules", o->rules,
             "MAgArRO: this agent's own rule base (FuzzyLite Language) for tuning tasks");
         cmd->add_flag("!--no-bid", o->bid, "Take no part in MAgArRO auctions (queue work only)");
+        auto hours = std::make_shared<std::string>();
+        cmd->add_option("--hours", *hours,
+                        "Take work only in these hours of local time, e.g. 22-7 (the night) or "
+                        "9:30-17:00 (default: all day)");
         // Hidden: the validation tests' liar (tests/e2e/grid_faults_test.sh).
         cmd->add_option("--lie", o->lie, "Deliver wrong results: black, ulp or swap")
             ->check(CLI::IsMember({"black", "ulp", "swap"}))
             ->group("");
         cmd->add_flag("--quiet", o->quiet, "Log only problems");
         add_tls_flags(cmd, &o->tls);
-        cmd->callback([o, token_file] {
+        cmd->callback([o, token_file, hours] {
+            if (!hours->empty()) {  // a bad argument: exit 2, as for --rules
+                auto h = WorkHours::parse(*hours);
+                if (!h.ok()) {
+                    fail("provider", h.error());
+                    return set_exit_code(2);
+                }
+                o->hours = *h;
+            }
             if (auto st = check_server_url(o->server, o->tls); !st.ok())
                 return set_exit_code(fail("provider", st.error()));
             auto token = find_token(o->server, *token_file);

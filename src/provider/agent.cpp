@@ -86,6 +86,17 @@ class Agent : public UnitRenderer {
         mo.poll_seconds = o_.poll_seconds;
         mo.max_units = o_.max_units;
         mo.speed = speed_;
+        // The working hours are of this machine's local time, read from the wall clock.
+        if (!o_.hours.all_day()) {
+            WorkHours hours = o_.hours;
+            mo.may_work = [hours] {
+                auto wall = std::chrono::duration_cast<std::chrono::milliseconds>(
+                                std::chrono::system_clock::now().time_since_epoch())
+                                .count();
+                return hours.allows(local_minute_of_day(wall));
+            };
+            spdlog::info("working hours: {} local time", hours.to_string());
+        }
         auto now_ms = [] {
             return std::chrono::duration_cast<std::chrono::milliseconds>(
                        std::chrono::steady_clock::now().time_since_epoch())
@@ -109,6 +120,7 @@ class Agent : public UnitRenderer {
         BidderOptions bo;
         bo.poll_seconds = o_.poll_seconds;
         bo.speed = speed_;
+        bo.may_work = mo.may_work;
         std::unique_ptr<Bidder> bidder;
         if (o_.bid) {
             bidder = std::make_unique<Bidder>(

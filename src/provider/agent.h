@@ -9,6 +9,7 @@
 #include <string>
 
 #include "grid/http_client.h"
+#include "provider/work_hours.h"
 
 namespace yafrid {
 
@@ -27,6 +28,7 @@ struct ProviderOptions {
     // the server's Analyst chose with the shipped rules.
     std::string rules;
     bool bid = true;  // take part in auctions (subscribe to the blackboard)
+    WorkHours hours;  // when to take work (local time); all day by default
     // For validation tests only: deliver wrong results on purpose ("black": black tiles, "ulp":
     // one channel of one pixel one ulp off, "swap": the tile of another unit of its size).
     std::string lie;

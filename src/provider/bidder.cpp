@@ -78,6 +78,10 @@ BidderState Bidder::back_off(BidderState retry) {
 }
 
 BidderState Bidder::listening() {
+    if (o_.may_work && !o_.may_work()) {
+        nap_(o_.gate_check_ms);  // no bids for tasks the machine would not take now
+        return BidderState::kListening;
+    }
     int64_t asked = clock_();
     auto r = port_.request_call(o_.poll_seconds, finished_);
     if (finishing()) return BidderState::kStopped;

@@ -35,6 +35,10 @@ struct BidderOptions {
     double speed = 0;  // benchmark Mpaths/s (<= 0: 1, so that bids still order the tasks)
     int first_backoff_ms = 250, max_backoff_ms = 5000;
     int registration_check_ms = 100;
+    // Whether the agent may bid now (its machine's working hours); empty: always. While not, it
+    // asks for no calls and checks again every gate_check_ms.
+    std::function<bool()> may_work;
+    int gate_check_ms = 1000;
 };
 
 class Bidder {

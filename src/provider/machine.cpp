@@ -121,6 +121,15 @@ ProviderState ProviderMachine::registering() {
 
 ProviderState ProviderMachine::idle() {
     if (stop_ || (o_.max_units > 0 && units_taken_ >= o_.max_units)) return ProviderState::kLeaving;
+    bool may = !o_.may_work || o_.may_work();
+    if (may != working_hours_) {
+        spdlog::info(may ? "working hours: taking work" : "outside the working hours: no work");
+        working_hours_ = may;
+    }
+    if (!may) {
+        nap_(o_.gate_check_ms, true);
+        return ProviderState::kIdle;
+    }
     int64_t asked = clock_();
     auto r = port_.request_work(o_.poll_seconds);
     if (!r.ok()) {

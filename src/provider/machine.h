@@ -89,6 +89,10 @@ struct MachineOptions {
     int first_backoff_ms = 250, max_backoff_ms = 5000;
     int upload_tries_after_stop = 24;  // a finished tile is kept for about two minutes after a stop
     int failure_report_tries = 20;
+    // Whether the machine may take work now (its working hours); empty: always. While not, it
+    // asks for nothing and checks again every gate_check_ms.
+    std::function<bool()> may_work;
+    int gate_check_ms = 1000;
 };
 
 class ProviderMachine {
@@ -138,7 +142,8 @@ class ProviderMachine {
     std::string id_;
     int lease_seconds_ = 30;
     int backoff_ms_ = 0;
-    int attempts_ = 0;  // of the step being retried
+    bool working_hours_ = true;  // as last seen (its changes are logged)
+    int attempts_ = 0;           // of the step being retried
     int units_done_ = 0, units_taken_ = 0;
     std::optional<WorkAssignment> work_;
     std::optional<UnitRenderer::Rendered> rendered_;

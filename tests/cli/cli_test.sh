@@ -138,6 +138,12 @@ else
     failed=$((failed + 1)); echo "FAIL cmake_install"; sed 's/^/    /' "$work/install.log"
 fi
 
+# Working hours that are not a window are refused before anything connects (exit 2).
+expect provider_refuses_bad_working_hours nonzero "--hours '25-7'.*22-7" -- \
+    "$yafrid" provider --server http://127.0.0.1:9 --hours 25-7
+expect provider_refuses_an_empty_window nonzero "--hours '7-7'.*empty" -- \
+    "$yafrid" provider --server http://127.0.0.1:9 --hours 7-7
+
 # A token file named without a folder lands in the current folder.
 mkdir -p "$work/admin-data" "$work/here"
 "$yafrid" admin create-user ann --role administrator --no-password --data "$work/admin-data" > /dev/null

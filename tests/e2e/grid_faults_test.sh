@@ -346,5 +346,20 @@ check an_outsider_downloads_none_of_the_groups_files test "$status" = 404
 kill -9 "$pin" "$pout" "$server_pid" 2>/dev/null
 wait "$pin" "$pout" "$server_pid" 2>/dev/null
 
+# 10. Working hours: a provider whose hours are not now (a one-hour window two hours ahead of
+# this machine's local time) takes no work; one without hours then renders the project.
+start_server "$work/data10" 0 || exit 1
+hour=$((10#$(date +%H)))
+start_provider NIGHT --hours "$(((hour + 2) % 24))-$(((hour + 3) % 24))"; pnight=$provider_pid
+id=$("$yafrid" submit "$cornell" --server "$url" --width 32 --height 32 --spp 2 --workunit 16)
+for _ in $(seq 1 50); do grep -q "outside the working hours" "$work/provider-NIGHT.log" && break; sleep 0.1; done
+sleep 2  # several of its gate checks (one a second): none may lease
+leased=$(api "/api/v1/projects/$id/units" | grep -c '"attempts":[1-9]')
+check outside_its_hours_a_provider_takes_no_work test "$leased" -eq 0
+start_provider DAY; pday=$provider_pid
+check the_project_completes_by_a_provider_in_its_hours wait_state "$id" "done" 60
+kill -9 "$pnight" "$pday" "$server_pid" 2>/dev/null
+wait "$pnight" "$pday" "$server_pid" 2>/dev/null
+
 echo "$passed passed, $failed failed"
 [ "$failed" -eq 0 ]

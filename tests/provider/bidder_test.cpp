@@ -29,9 +29,11 @@ CallForProposals call(int64_t round, std::vector<OfferedTask> tasks,
 
 class BidderTest : public ::testing::Test {
   protected:
-    std::unique_ptr<Bidder> bidder(double speed = 1.0, Bidder::WorkOf work_of = {}) {
+    std::unique_ptr<Bidder> bidder(double speed = 1.0, Bidder::WorkOf work_of = {},
+                                   std::function<bool()> may_work = {}) {
         BidderOptions o;
         o.speed = speed;
+        o.may_work = std::move(may_work);
         return std::make_unique<Bidder>(
             server_, o, stop_, [this](int ms) { naps_.push_back(ms); }, [this] { return now_; },
             std::move(work_of));
@@ -66,6 +68,21 @@ TEST_F(BidderTest, WaitsForTheRegistrationBeforeAskingForCalls) {
     b->registered();
     EXPECT_EQ(b->step(), BidderState::kListening);
     EXPECT_EQ(b->step(), BidderState::kListening);  // 204: no call yet
+    EXPECT_EQ(server_.call_requests, 1);
+}
+
+TEST_F(BidderTest, OutsideItsMachinesWorkingHoursItAsksForNoCalls) {
+    bool open = false;
+    auto b = bidder(1.0, {}, [&] { return open; });
+    b->registered();
+    EXPECT_EQ(b->step(), BidderState::kListening);
+    naps_.clear();
+    for (int i = 0; i < 3; ++i) EXPECT_EQ(b->step(), BidderState::kListening);
+    EXPECT_EQ(server_.call_requests, 0);
+    EXPECT_EQ(naps_, std::vector<int>(3, 1000));
+    open = true;
+    offer(call(3, {task(1, 1.0)}));
+    EXPECT_EQ(b->step(), BidderState::kBidding);
     EXPECT_EQ(server_.call_requests, 1);
 }
 

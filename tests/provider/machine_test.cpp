@@ -11,9 +11,11 @@ namespace {
 
 class MachineTest : public ::testing::Test {
   protected:
-    std::unique_ptr<ProviderMachine> machine(int max_units = 0) {
+    std::unique_ptr<ProviderMachine> machine(int max_units = 0,
+                                             std::function<bool()> may_work = {}) {
         MachineOptions o;
         o.max_units = max_units;
+        o.may_work = std::move(may_work);
         o.heartbeat_ms = 1;
         auto m = std::make_unique<ProviderMachine>(
             server_, renderer_, o, stop_,
@@ -169,6 +171,25 @@ TEST_F(MachineTest, EmptyAnswersThatComeAtOnceMakeItNap) {
     m->step();
     m->step();
     EXPECT_EQ(naps_, (std::vector<int>{500, 500}));  // no spinning against --poll-seconds 0
+}
+
+TEST_F(MachineTest, OutsideItsWorkingHoursItAsksForNoWorkUntilTheyBegin) {
+    server_.units = {unit(3)};
+    server_.work_answers = {PortReply{200, ""}};
+    bool open = false;
+    auto m = machine(1, [&] { return open; });
+    ASSERT_TRUE(run_until(*m, ProviderState::kIdle));  // registered, then waits
+    naps_.clear();
+    for (int i = 0; i < 5; ++i) EXPECT_EQ(m->step(), ProviderState::kIdle);
+    EXPECT_EQ(server_.work_answers.size(), 1u);  // never asked
+    EXPECT_EQ(naps_, std::vector<int>(5, 1000));
+    open = true;  // the window opens: it takes the unit
+    EXPECT_EQ(m->step(), ProviderState::kRendering);
+    EXPECT_TRUE(server_.work_answers.empty());
+    // A stop while it waits for its hours leaves at once.
+    open = false;
+    EXPECT_TRUE(run_until(*m, ProviderState::kStopped));
+    EXPECT_EQ(server_.uploads.size(), 1u);
 }
 
 TEST_F(MachineTest, AStopFinishesTheUnitInHandThenLeaves) {
