@@ -116,6 +116,18 @@ async function signIn(page, name, password) {
   await page.waitForURL(/#\/projects$/);
 }
 
+// Fills the new-project form with the Cornell box and `fields` ({id: value}; a select's value for
+// #f-optimization), then submits it.
+async function newProject(page, fields) {
+  await page.goto(`${url}/#/new`);
+  await page.setInputFiles('#f-files', cornell);
+  for (const [id, value] of Object.entries(fields)) {
+    if (id === 'f-optimization') await page.selectOption(`#${id}`, value);
+    else await page.fill(`#${id}`, value);
+  }
+  await page.click('form button[type="submit"]');
+}
+
 async function shoot(page, name) {
   for (const [size, viewport] of [['desktop', { width: 1280, height: 800 }], ['phone', { width: 390, height: 844 }]]) {
     await page.setViewportSize(viewport);
@@ -318,10 +330,7 @@ async function main() {
   });
 
   await step('validation_error', async () => {
-    await page.goto(`${url}/#/new`);
-    await page.setInputFiles('#f-files', cornell);
-    await page.fill('#f-width', '0');
-    await page.click('form button[type="submit"]');
+    await newProject(page, { 'f-width': '0' });
     const err = page.locator('#err-width');
     await err.waitFor({ state: 'visible' });
     const text = await err.textContent();
@@ -331,14 +340,8 @@ async function main() {
   });
 
   await step('magarro', async () => {
-    await page.goto(`${url}/#/new`);
-    await page.setInputFiles('#f-files', cornell);
-    await page.fill('#f-width', '96');
-    await page.fill('#f-height', '96');
-    await page.fill('#f-spp', '16');
-    await page.fill('#f-workunit', 'auto');
-    await page.selectOption('#f-optimization', 'normal');
-    await page.click('form button[type="submit"]');
+    await newProject(page, { 'f-width': '96', 'f-height': '96', 'f-spp': '16', 'f-workunit': 'auto',
+      'f-optimization': 'normal' });
     await page.waitForURL(/#\/projects\/p-[\w-]+$/, { timeout: 30000 });
     await page.waitForFunction(() => document.querySelector('[data-testid="live-progress"]')?.dataset.value === '100',
       null, { timeout: 180000 });
@@ -349,12 +352,7 @@ async function main() {
   });
 
   await step('cancel', async () => {
-    await page.goto(`${url}/#/new`);
-    await page.setInputFiles('#f-files', cornell);
-    await page.fill('#f-width', '320');
-    await page.fill('#f-height', '320');
-    await page.fill('#f-spp', '512');
-    await page.click('form button[type="submit"]');
+    await newProject(page, { 'f-width': '320', 'f-height': '320', 'f-spp': '512' });
     await page.waitForURL(/#\/projects\/p-[\w-]+$/, { timeout: 30000 });
     await page.click('.actions button:text("Cancel")');
     await page.waitForSelector('.page-head [data-state="cancelled"]', { timeout: 20000 });
