@@ -134,6 +134,10 @@ for _ in $(seq 1 300); do
     [ "${done_units:-0}" -ge 4 ] && break
     sleep 0.05
 done
+# The units done at this moment, with their attempts: none of them may be rendered again.
+done_before=$(api "/api/v1/projects/$id/units" | python3 -c '
+import json, sys
+print(json.dumps({str(u["id"]): u["attempts"] for u in json.load(sys.stdin)["units"] if u["state"] == "done"}))')
 kill -9 "$server_pid"
 wait "$server_pid" 2>/dev/null
 echo "killed the server with $done_units units done"
@@ -144,9 +148,15 @@ check finished_tiles_survive_the_server_kill test "${after:-0}" -ge "${done_unit
 check project_completes_after_server_restart wait_state "$id" "done" 180
 "$yafrid" fetch "$id" -o "$work/grid3.exr" --server "$url" > /dev/null
 check image_after_server_restart_equals_direct "$yafrid" compare "$work/grid3.exr" "$work/direct.exr"
-# No finished tile was rendered again: attempts beyond the first only for units leased at the kill.
-extra=$(api "/api/v1/projects/$id/units" | grep -o '"attempts":[0-9]*' | awk -F: '$2 > 1 {n += $2 - 1} END {print n + 0}')
-check no_finished_tile_rendered_again test "$extra" -le 2
+# No tile finished before the kill was rendered again (a slow machine may lose and re-lease
+# others: those are not what this checks).
+again=$(api "/api/v1/projects/$id/units" | python3 -c '
+import json, sys
+before = json.loads(sys.argv[1])
+now = {str(u["id"]): u["attempts"] for u in json.load(sys.stdin)["units"]}
+print(sum(1 for k, a in before.items() if now.get(k) != a), "of", len(before))' "$done_before")
+echo "finished before the kill and rendered again: $again"
+check no_finished_tile_rendered_again grep -Eq '^0 of [1-9]' <<<"$again"
 
 kill -9 "$pa" "$pb" "$server_pid" 2>/dev/null
 wait 2>/dev/null
