@@ -430,8 +430,9 @@ paths:
         "429": {description: "too many new machines this hour from this account or address (--registrations-per-hour)"}
     get:
       summary: >
-        Provider machines with state (idle, busy, offline, blocked), figures, build and trust
-        (agreed and disagreed validation copies): every machine for an administrator, a provider
+        Provider machines with state (idle, busy, offline, blocked), figures, build, trust
+        (agreed and disagreed validation copies) and what a busy one renders now ("rendering":
+        {"unit_id", "project_id"}, or null): every machine for an administrator, a provider
         account's own machines
       x-access: provider user
       responses:

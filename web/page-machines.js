@@ -12,7 +12,9 @@ export async function render(main, _params, session) {
     const { providers } = await api.get('/api/v1/providers');
     body.replaceChildren(...providers.map((p) => h('tr', { 'data-machine': p.id },
       h('td', {}, p.name, h('br'), h('small', { class: 'help' }, p.id)),
-      h('td', {}, stateBadge(p.state)),
+      h('td', {}, stateBadge(p.state), p.rendering
+        ? h('small', { class: 'help', 'data-testid': 'rendering' }, h('br'), `unit ${p.rendering.unit_id} of ${p.rendering.project_id}`)
+        : null),
       h('td', {}, p.threads), h('td', {}, p.speed ? `${p.speed.toFixed(2)} M paths/s` : '—'),
       h('td', {}, p.units_done), h('td', {}, p.units_failed),
       h('td', {}, `${p.trust.agreed} agreed, ${p.trust.disagreed} disagreed`),

@@ -19,7 +19,13 @@ Result<std::vector<ProviderStatus>> Statistics::providers() {
         std::string state = p.blocked    ? "blocked"
                             : !online(p) ? "offline"
                                          : (unit->has_value() ? "busy" : "idle");
-        out.push_back(ProviderStatus{std::move(p), std::move(state)});
+        std::string project;
+        if (unit->has_value()) {
+            auto u = store_.get_unit(**unit);
+            if (!u.ok()) return u.error();
+            if (u->has_value()) project = (*u)->project_id;
+        }
+        out.push_back(ProviderStatus{std::move(p), std::move(state), *unit, std::move(project)});
     }
     return out;
 }

@@ -14,6 +14,9 @@ namespace yafrid {
 struct ProviderStatus {
     ProviderRecord record;
     std::string state;  // "offline", "idle" or "busy"
+    // The unit it holds a lease on now, and that unit's project (busy machines).
+    std::optional<int64_t> unit_id;
+    std::string project_id;
 };
 
 class Statistics {

@@ -67,11 +67,12 @@ wait_state() {  # wait_state ID WORD SECONDS
     return 1
 }
 busy_provider_pid() {  # prints the pid of a provider that holds a lease, if any
-    local line
-    line=$(api /api/v1/providers 2>/dev/null | tr '{' '\n' | grep '"state":"busy"' | head -1)
-    [ -n "$line" ] || return 1
     local name
-    name=$(sed -n 's/.*"name":"\([^"]*\)".*/\1/p' <<<"$line")
+    name=$(api /api/v1/providers 2>/dev/null | python3 -c '
+import json, sys
+busy = [p["name"] for p in json.load(sys.stdin)["providers"] if p["state"] == "busy"]
+print(busy[0] if busy else "")' 2>/dev/null)
+    [ -n "$name" ] || return 1
     [ "$name" = A ] && echo "$pa" && return 0
     [ "$name" = B ] && echo "$pb" && return 0
     return 1
@@ -340,7 +341,9 @@ id=$(as ana "$yafrid" submit "$cornell" "${settings[@]}" --group "$group" --part
 check group_project_completes bash -c "for _ in \$(seq 1 1200); do '$yafrid' status '$id' --server '$url' | grep -q '^done ' && exit 0; sleep 0.1; done; exit 1"
 "$yafrid" fetch "$id" -o "$work/group.exr" --server "$url" > /dev/null
 check group_image_equals_direct "$yafrid" compare "$work/group.exr" "$work/direct.exr"
-in_id=$(api /api/v1/providers | tr '{' '\n' | grep '"name":"IN"' | sed -n 's/.*"id":"\(prov-[0-9a-f]*\)".*/\1/p')
+in_id=$(api /api/v1/providers | python3 -c '
+import json, sys
+print("".join(p["id"] for p in json.load(sys.stdin)["providers"] if p["name"] == "IN"))')
 units_json=$(api "/api/v1/projects/$id/units")
 check group_tasks_were_auctioned grep -q '"scheduling":"auction"' <<<"$units_json"
 units=$(grep -o '"provider_id":"[^"]*"' <<<"$units_json" | sort | uniq -c)

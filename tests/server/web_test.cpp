@@ -266,6 +266,16 @@ TEST_F(WebTest, AProjectStreamShowsItsUnitsAsTheyAreLeasedAndDone) {
     ASSERT_TRUE(events.until("units", [&](const json& u) {
         return u["units"][0]["state"] == "leased" && u["units"][0]["provider_id"] == machine_id;
     }));
+    // The machine's account sees what it renders now; then, once delivered, nothing.
+    auto rendering = [&] {
+        auto r = call(provider_token, "GET", "/api/v1/providers");
+        EXPECT_EQ(r.status, 200) << r.body;
+        return json::parse(r.body)["providers"][0]["rendering"];
+    };
+    json now = rendering();
+    ASSERT_TRUE(now.is_object()) << now.dump();
+    EXPECT_EQ(now["unit_id"], w["unit_id"]);
+    EXPECT_EQ(now["project_id"], id);
     // Its result: the unit is done, then the project (composed).
     Region r = *region_from_json(w["region"], "region");
     Image tile(r.width(), r.height());
@@ -285,6 +295,7 @@ TEST_F(WebTest, AProjectStreamShowsItsUnitsAsTheyAreLeasedAndDone) {
         if (name == "units") unit_done |= j["units"][0]["state"] == "done";
         if (name == "project") project_done |= j["state"] == "done";
     }
+    EXPECT_TRUE(rendering().is_null());
     // The unit's pixels, as the page draws them.
     auto png = call(alice_, "GET",
                     fmt::format("/api/v1/projects/{}/units/{}/image", id, int64_t(w["unit_id"])));

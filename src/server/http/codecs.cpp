@@ -98,7 +98,9 @@ json to_json(const ProviderStatus& s) {
                 {"last_seen_ms", p.last_seen_ms},
                 {"build", p.build},
                 {"trust", {{"agreed", p.agreed}, {"disagreed", p.disagreed}}},
-                {"blocked", p.blocked}};
+                {"blocked", p.blocked},
+                {"rendering",
+                 s.unit_id ? json{{"unit_id", *s.unit_id}, {"project_id", s.project_id}} : json()}};
 }
 
 json to_json(const SystemStats& s) {
