@@ -49,9 +49,7 @@ LiveUpdates::~LiveUpdates() { stop(); }
 
 Status LiveUpdates::may_open(const Principal& who) const {
     std::lock_guard<std::mutex> lock(mutex_);
-    size_t mine = 0;
-    for (const auto& s : subscribers_)
-        if (s->who.user_id == who.user_id && s->stream->open()) ++mine;
+    size_t mine = open_streams_of(who.user_id);
     if (mine >= settings_.max_streams_per_user)
         return make_error(ErrorCode::kExhausted,
                           "{} live-update streams are open for '{}' already (close a page)", mine,
@@ -74,16 +72,21 @@ void LiveUpdates::add(const Principal& who, const std::string& project_id,
     std::lock_guard<std::mutex> lock(mutex_);
     if (stopping_) return s->stream->close();
     // may_open() was asked before the answer went out; others may have come in between.
-    size_t mine = 0;
-    for (const auto& x : subscribers_)
-        if (x->who.user_id == who.user_id && x->stream->open()) ++mine;
-    if (mine >= settings_.max_streams_per_user || subscribers_.size() >= settings_.max_streams) {
+    if (open_streams_of(who.user_id) >= settings_.max_streams_per_user ||
+        subscribers_.size() >= settings_.max_streams) {
         s->stream->send("error", dump({{"error", "too many live-update streams are open"}}));
         return s->stream->close();
     }
     subscribers_.push_back(std::move(s));
     dirty_ = true;
     cv_.notify_all();
+}
+
+size_t LiveUpdates::open_streams_of(const std::string& user_id) const {
+    size_t n = 0;
+    for (const auto& s : subscribers_)
+        if (s->who.user_id == user_id && s->stream->open()) ++n;
+    return n;
 }
 
 void LiveUpdates::changed() {

@@ -56,6 +56,7 @@ class LiveUpdates {
   private:
     struct Subscriber;
     void run();
+    size_t open_streams_of(const std::string& user_id) const;  // mutex_ held
     // Sends what changed; false when the stream is done (closed, signed out, project gone).
     bool update(Subscriber& s, bool keepalive);
     bool update_project(Subscriber& s);

@@ -21,14 +21,11 @@ RouteTable server_routes(const RouteContext& c) {
 }
 
 void open_live_stream(Call& call, LiveUpdates& live, const std::string& project_id) {
-    int64_t lifetime_ms = 0;
-    auto it = call.request.query.find("seconds");
-    if (it != call.request.query.end()) {
-        auto s = parse_integer(it->second, "query parameter seconds", 1,
-                               std::max<int64_t>(1, live.settings().stream_lifetime_ms / 1000));
-        if (!s.ok()) return call.respond(HttpResponse::from_error(s.error()));
-        lifetime_ms = *s * 1000;
-    }
+    auto seconds =
+        query_integer(call.request, "seconds", 1,
+                      std::max<int64_t>(1, live.settings().stream_lifetime_ms / 1000), 0);
+    if (!seconds.ok()) return call.respond(HttpResponse::from_error(seconds.error()));
+    int64_t lifetime_ms = *seconds * 1000;  // 0: the settings' lifetime
     Status st = live.may_open(call.me());
     if (!st.ok()) return call.respond(HttpResponse::from_error(st.error()));
     call.respond(HttpResponse::event_stream(
@@ -52,10 +49,15 @@ Result<json> body_json(const HttpRequest& req, bool empty_is_object) {
     return parse_json(req.body, "request body");
 }
 
+Result<int64_t> query_integer(const HttpRequest& req, const std::string& name, int64_t lo,
+                              int64_t hi, int64_t absent) {
+    auto it = req.query.find(name);
+    if (it == req.query.end()) return absent;
+    return parse_integer(it->second, "query parameter " + name, lo, hi);
+}
+
 Result<int64_t> wait_ms_of(const HttpRequest& req, const Distributor& d) {
-    auto it = req.query.find("wait");
-    if (it == req.query.end()) return int64_t(d.settings().poll_seconds) * 1000;
-    auto s = parse_integer(it->second, "query parameter wait", 0, 3600);
+    auto s = query_integer(req, "wait", 0, 3600, d.settings().poll_seconds);
     if (!s.ok()) return s.error();
     return std::min<int64_t>(*s, d.settings().poll_seconds) * 1000;
 }

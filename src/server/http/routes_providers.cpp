@@ -2,7 +2,6 @@
 // poll for work.
 #include "server/http/codecs.h"
 #include "server/http/routes.h"
-#include "util/parse.h"
 
 namespace yafrid {
 
@@ -40,17 +39,12 @@ void add_provider_routes(RouteTable& table, Distributor& d) {
         if (!p->has_value() || (!call.is_admin() && (*p)->owner_id != call.me().user_id))
             return call.respond(
                 HttpResponse::from_error(make_error(ErrorCode::kNotFound, "no provider '{}'", id)));
-        int64_t hours = 24;
-        auto it = call.request.query.find("hours");
-        if (it != call.request.query.end()) {
-            auto h = parse_integer(it->second, "query parameter hours", 1, 24 * 31);
-            if (!h.ok()) return call.respond(HttpResponse::from_error(h.error()));
-            hours = *h;
-        }
+        auto hours = query_integer(call.request, "hours", 1, 24 * 31, 24);
+        if (!hours.ok()) return call.respond(HttpResponse::from_error(hours.error()));
         constexpr int64_t kHourMs = 3'600'000;
         int64_t now = d.now();
         // Whole hours, so that buckets line up from one call to the next.
-        int64_t since = (now / kHourMs - hours + 1) * kHourMs;
+        int64_t since = (now / kHourMs - *hours + 1) * kHourMs;
         auto h = d.statistics().machine_history(id, since, kHourMs);
         if (!h.ok()) return call.respond(HttpResponse::from_error(h.error()));
         json buckets = json::array();

@@ -1,7 +1,6 @@
 // Routes: health and the Statistics module's system figures.
 #include "server/http/codecs.h"
 #include "server/http/routes.h"
-#include "util/parse.h"
 
 namespace yafrid {
 
@@ -13,14 +12,9 @@ void add_system_routes(RouteTable& table, Distributor& d) {
               [&d](Call& call) { reply(call, d.statistics().system()); });
     // The figures over time: a sample every stats interval, the last ?minutes= (default 60).
     table.add("GET", "/api/v1/system/history", Access::kUser, [&d](Call& call) {
-        int64_t minutes = 60;
-        auto it = call.request.query.find("minutes");
-        if (it != call.request.query.end()) {
-            auto m = parse_integer(it->second, "query parameter minutes", 1, 7 * 24 * 60);
-            if (!m.ok()) return call.respond(HttpResponse::from_error(m.error()));
-            minutes = *m;
-        }
-        auto h = d.statistics().history(d.now() - minutes * 60000, 10000);
+        auto minutes = query_integer(call.request, "minutes", 1, 7 * 24 * 60, 60);
+        if (!minutes.ok()) return call.respond(HttpResponse::from_error(minutes.error()));
+        auto h = d.statistics().history(d.now() - *minutes * 60000, 10000);
         if (!h.ok()) return call.respond(HttpResponse::from_error(h.error()));
         json samples = json::array();
         for (const StatsSample& x : *h) samples.push_back(to_json(x));
