@@ -1,6 +1,6 @@
 // The caller's account: who it is, a new password, and its API tokens (create, list, revoke).
 import { api } from './api.js';
-import { h, field, showError, clearErrors, when, toast } from './ui.js';
+import { h, field, onSubmit, when, toast } from './ui.js';
 
 export async function render(main, _params, session) {
   const me = await api.get('/api/v1/me');
@@ -14,17 +14,10 @@ export async function render(main, _params, session) {
     field('New password', 'password', { type: 'password', autocomplete: 'new-password', required: true, minlength: 8 },
       'At least 8 characters. Your other sessions and tokens end; this one stays.'),
     h('button', { type: 'submit' }, 'Change password'));
-  pw.addEventListener('submit', async (e) => {
-    e.preventDefault();
-    clearErrors(pw);
-    const d = new FormData(pw);
-    try {
-      await api.post('/api/v1/me/password', { current_password: d.get('current_password'), password: d.get('password') });
-      pw.reset();
-      toast('Password changed.');
-    } catch (err) {
-      showError(pw, err);
-    }
+  onSubmit(pw, async (d) => {
+    await api.post('/api/v1/me/password', { current_password: d.get('current_password'), password: d.get('password') });
+    pw.reset();
+    toast('Password changed.');
   });
 
   const list = h('tbody');
@@ -46,18 +39,11 @@ export async function render(main, _params, session) {
     field('Days', 'days', { type: 'number', value: 90, min: 1, max: 3650 }),
     h('p', { class: 'form-error', role: 'alert', hidden: true }),
     h('button', { type: 'submit' }, 'Create token'));
-  make.addEventListener('submit', async (e) => {
-    e.preventDefault();
-    clearErrors(make);
-    const d = new FormData(make);
-    try {
-      const t = await api.post('/api/v1/tokens', { label: d.get('label'), days: Number(d.get('days')) });
-      shown.hidden = false;
-      shown.replaceChildren('New token (shown once; keep it in a file for --token-file): ', h('code', {}, t.token));
-      refresh();
-    } catch (err) {
-      showError(make, err);
-    }
+  onSubmit(make, async (d) => {
+    const t = await api.post('/api/v1/tokens', { label: d.get('label'), days: Number(d.get('days')) });
+    shown.hidden = false;
+    shown.replaceChildren('New token (shown once; keep it in a file for --token-file): ', h('code', {}, t.token));
+    refresh();
   });
   main.append(pw, h('section', { class: 'card', 'aria-labelledby': 'tok-title' },
     h('h2', { id: 'tok-title' }, 'Tokens and sessions'), make, shown,

@@ -1,7 +1,7 @@
 // The administrator's page: users (create, disable, change role, reset password) and the
 // system's figures now and over the last hour, as small charts.
 import { api } from './api.js';
-import { h, field, showError, clearErrors, when, toast, sparkline } from './ui.js';
+import { h, field, onSubmit, when, toast, sparkline } from './ui.js';
 
 // The system's figures now (GET /api/v1/system) and over the last hour (the server's samples,
 // GET /api/v1/system/history).
@@ -75,20 +75,13 @@ export async function render(main, _params, session) {
     field('Password', 'password', { type: 'password', autocomplete: 'new-password' }),
     h('p', { class: 'form-error', role: 'alert', hidden: true }),
     h('button', { type: 'submit' }, 'Create user'));
-  create.addEventListener('submit', async (e) => {
-    e.preventDefault();
-    clearErrors(create);
-    const d = new FormData(create);
-    try {
-      const body = { name: d.get('name'), role: d.get('role') };
-      if (d.get('password')) body.password = d.get('password');
-      await api.post('/api/v1/users', body);
-      create.reset();
-      toast(`${body.name} created.`);
-      await drawUsers();
-    } catch (err) {
-      showError(create, err);
-    }
+  onSubmit(create, async (d) => {
+    const body = { name: d.get('name'), role: d.get('role') };
+    if (d.get('password')) body.password = d.get('password');
+    await api.post('/api/v1/users', body);
+    create.reset();
+    toast(`${body.name} created.`);
+    await drawUsers();
   });
 
   main.append(h('h1', {}, 'Administration'),

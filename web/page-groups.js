@@ -2,7 +2,7 @@
 // leave, the owner removes them; anyone asks to join a group by its id. A group's projects are
 // rendered only by its provider members' machines.
 import { api } from './api.js';
-import { h, field, showError, clearErrors, toast, stateBadge } from './ui.js';
+import { h, field, onSubmit, toast, stateBadge } from './ui.js';
 
 export async function render(main, _params, session) {
   const me = session.user;
@@ -18,39 +18,26 @@ export async function render(main, _params, session) {
       field('New group', 'name', { maxlength: 64, placeholder: 'letters, digits, . - _' }),
       h('p', { class: 'form-error', role: 'alert', hidden: true }),
       h('button', { type: 'submit' }, 'Create'));
-    create.addEventListener('submit', act(create, async (d) => {
+    onSubmit(create, async (d) => {
       await api.post('/api/v1/groups', { name: d.get('name') });
       create.reset();
       await draw();
-    }));
+    });
     forms.push(create);
   }
   const join = h('form', { class: 'inline card', 'aria-label': 'Join a group' },
     field('Join the group with id', 'group', { placeholder: 'g-…' }),
     h('p', { class: 'form-error', role: 'alert', hidden: true }),
     h('button', { type: 'submit' }, 'Ask to join'));
-  join.addEventListener('submit', act(join, async (d) => {
+  onSubmit(join, async (d) => {
     const r = await api.post(`/api/v1/groups/${encodeURIComponent(d.get('group'))}/join`);
     toast(r.state === 'active' ? 'You joined the group.' : 'Asked: the owner approves.');
     join.reset();
     await draw();
-  }));
+  });
   main.append(h('h1', {}, 'Groups'), ...forms, join, box);
   await draw();
   return null;
-}
-
-// A form's submit handler that shows the server's error in the form.
-function act(form, fn) {
-  return async (e) => {
-    e.preventDefault();
-    clearErrors(form);
-    try {
-      await fn(new FormData(form));
-    } catch (err) {
-      showError(form, err);
-    }
-  };
 }
 
 function group(g, me, redraw) {
@@ -74,10 +61,10 @@ function group(g, me, redraw) {
     field('Invite user', 'user', { maxlength: 64 }),
     h('p', { class: 'form-error', role: 'alert', hidden: true }),
     h('button', { type: 'submit' }, 'Invite'));
-  invite.addEventListener('submit', act(invite, async (d) => {
+  onSubmit(invite, async (d) => {
     await api.post(`${base}/invite`, { user: d.get('user') });
     await redraw();
-  }));
+  });
   return h('section', { class: 'card', 'data-group': g.id, 'aria-label': g.name },
     h('h2', {}, g.name, ' ', h('small', { class: 'help' }, g.id)),
     owner ? invite : null,

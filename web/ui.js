@@ -60,6 +60,20 @@ export function showError(form, err) {
   }
 }
 
+// Submits `form` through `fn(formData)`: the browser's own submission is stopped, old errors go,
+// and an error `fn` throws is shown next to the field it names.
+export function onSubmit(form, fn) {
+  form.addEventListener('submit', async (e) => {
+    e.preventDefault();
+    clearErrors(form);
+    try {
+      await fn(new FormData(form));
+    } catch (err) {
+      showError(form, err);
+    }
+  });
+}
+
 export function clearErrors(form) {
   for (const e of form.querySelectorAll('.field-error, .form-error')) {
     e.textContent = '';
