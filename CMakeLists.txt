@@ -97,8 +97,11 @@ install(FILES ${_web_files} DESTINATION share/yafrid/web)
 # The grid: wire types and the HTTP client (providers and CLI), the server (never links render),
 # the provider agent (never links server).
 yafrid_library(grid PUBLIC yafrid_core nlohmann_json::nlohmann_json PRIVATE CURL::libcurl)
-yafrid_library(server PUBLIC yafrid_grid yafrid_scene yafrid_optimize PRIVATE SQLite::SQLite3 Boost::headers OpenSSL::SSL)
-yafrid_library(provider PUBLIC yafrid_grid yafrid_render yafrid_optimize)
+# The HTTP server (Boost.Beast) and the web folder's files: the server's API and the provider's
+# own page (`yafrid provider --ui`) both stand on it.
+yafrid_library(net PUBLIC yafrid_util PRIVATE Boost::headers OpenSSL::SSL)
+yafrid_library(server PUBLIC yafrid_grid yafrid_net yafrid_scene yafrid_optimize PRIVATE SQLite::SQLite3 Boost::headers OpenSSL::SSL)
+yafrid_library(provider PUBLIC yafrid_grid yafrid_net yafrid_render yafrid_optimize)
 target_compile_definitions(yafrid_provider PRIVATE YAFRID_VERSION_STRING="${PROJECT_VERSION}")
 # `yafrid simulate`: discrete events on the server's real scheduler (never links render).
 yafrid_library(sim PUBLIC yafrid_server)
@@ -149,7 +152,7 @@ if(YAFRID_BUILD_TESTS)
     include(GoogleTest)
     # The test folders to build (a ThreadSanitizer build leaves out the renderer's, whose threads
     # are oneTBB's and Embree's, libraries TSan cannot see into).
-    set(YAFRID_TEST_FOLDERS "util;core;scene;render;optimize;grid;server;provider;sim"
+    set(YAFRID_TEST_FOLDERS "util;core;scene;render;optimize;grid;net;server;provider;sim"
         CACHE STRING "Test folders to build")
     foreach(folder ${YAFRID_TEST_FOLDERS})
         file(GLOB _tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/${folder}/*_test.cpp)
@@ -178,6 +181,9 @@ if(YAFRID_BUILD_TESTS)
             gtest_discover_tests(${folder}_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${folder})
         endif()
     endforeach()
+    if(TARGET net_test)  # the HTTP server's tests call it with the grid's client
+        target_link_libraries(net_test PRIVATE yafrid_grid)
+    endif()
     if(TARGET core_test)  # exr_header_test writes tiled files with OpenEXR itself
         target_link_libraries(core_test PRIVATE OpenEXR::OpenEXR)
     endif()

@@ -12,9 +12,12 @@ if [ "${CI:-}" = true ]; then args+=(-DYAFRID_WERROR=ON); fi
 if [ -n "${YAFRID_SANITIZE:-}" ]; then
     args+=(-DYAFRID_BUILD_BENCH=OFF "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -DNDEBUG")
 fi
-# ThreadSanitizer cannot see into oneTBB and Embree, the renderer's threads: their tests stay out.
+# The test folders, always passed (the cache keeps an old list otherwise). ThreadSanitizer cannot
+# see into oneTBB and Embree, the renderer's threads: their tests stay out.
 if [ "${YAFRID_SANITIZE:-}" = thread ]; then
-    args+=("-DYAFRID_TEST_FOLDERS=util;core;optimize;grid;server;provider;sim")
+    args+=("-DYAFRID_TEST_FOLDERS=util;core;optimize;grid;net;server;provider;sim")
+else
+    args+=("-DYAFRID_TEST_FOLDERS=util;core;scene;render;optimize;grid;net;server;provider;sim")
 fi
 if [ ! -f "$BUILD_DIR/build.ninja" ]; then
     cmake -S . -B "$BUILD_DIR" -G Ninja "${args[@]}"

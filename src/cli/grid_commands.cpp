@@ -12,6 +12,7 @@
 #include "cli/grid_client.h"
 #include "optimize/fuzzy_tuner.h"
 #include "provider/agent.h"
+#include "provider/ui_server.h"
 #include "server/grid_server.h"
 #include "util/files.h"
 #include "util/parse.h"
@@ -190,13 +191,28 @@ void add_grid_commands(CLI::App& app) {
         cmd->add_option("--hours", *hours,
                         "Take work only in these hours of local time, e.g. 22-7 (the night) or "
                         "9:30-17:00 (default: all day)");
+        auto ui = std::make_shared<std::string>();
+        cmd->add_option("--ui", *ui,
+                        "Visual mode: a page on loopback showing the unit as it renders, with "
+                        "pause, threads and hours (default address 127.0.0.1:8090; :0 any port)")
+            ->expected(0, 1);
+        cmd->add_option("--web", o->web_dir,
+                        "The folder of the page's files (default: the shipped share/yafrid/web, "
+                        "or $YAFRID_WEB)");
         // Hidden: the validation tests' liar (tests/e2e/grid_faults_test.sh).
         cmd->add_option("--lie", o->lie, "Deliver wrong results: black, ulp or swap")
             ->check(CLI::IsMember({"black", "ulp", "swap"}))
             ->group("");
         cmd->add_flag("--quiet", o->quiet, "Log only problems");
         add_tls_flags(cmd, &o->tls);
-        cmd->callback([o, token_file, hours] {
+        cmd->callback([cmd, o, token_file, hours, ui] {
+            if (cmd->count("--ui") > 0) {  // a bad address is refused before anything starts
+                if (auto a = parse_ui_address(*ui); !a.ok()) {
+                    fail("provider", a.error());
+                    return set_exit_code(2);
+                }
+                o->ui = *ui;
+            }
             if (!hours->empty()) {  // a bad argument: exit 2, as for --rules
                 auto h = WorkHours::parse(*hours);
                 if (!h.ok()) {

@@ -148,7 +148,8 @@ Result<ClientResponse> perform(CURL* curl, const std::string& method, const std:
                                const std::string& body, const std::string& content_type,
                                const std::map<std::string, std::string>& headers,
                                const std::string& token, int timeout_seconds, std::FILE* file,
-                               const std::atomic<bool>* abort, const ClientTls& tls) {
+                               const std::atomic<bool>* abort, const std::atomic<bool>* also,
+                               const ClientTls& tls) {
     if (!curl) {
         return make_error(ErrorCode::kIo, "{} {}: libcurl could not create a handle", method, url);
     }
@@ -170,14 +171,16 @@ Result<ClientResponse> perform(CURL* curl, const std::string& method, const std:
     curl_easy_setopt(curl, CURLOPT_SSL_VERIFYPEER, 1L);
     curl_easy_setopt(curl, CURLOPT_SSL_VERIFYHOST, 2L);
     if (!tls.ca_file.empty()) curl_easy_setopt(curl, CURLOPT_CAINFO, tls.ca_file.c_str());
-    if (abort) {
+    const std::atomic<bool>* flags[2] = {abort, also};
+    if (abort || also) {
         // Checked about once a second by libcurl, also while a long poll waits.
         curl_easy_setopt(curl, CURLOPT_NOPROGRESS, 0L);
-        curl_easy_setopt(curl, CURLOPT_XFERINFODATA, abort);
+        curl_easy_setopt(curl, CURLOPT_XFERINFODATA, flags);
         curl_easy_setopt(
             curl, CURLOPT_XFERINFOFUNCTION,
-            +[](void* flag, curl_off_t, curl_off_t, curl_off_t, curl_off_t) -> int {
-                return static_cast<const std::atomic<bool>*>(flag)->load() ? 1 : 0;
+            +[](void* data, curl_off_t, curl_off_t, curl_off_t, curl_off_t) -> int {
+                auto* f = static_cast<const std::atomic<bool>* const*>(data);
+                return (f[0] && f[0]->load()) || (f[1] && f[1]->load()) ? 1 : 0;
             });
     }
 
@@ -238,7 +241,7 @@ Result<ClientResponse> HttpClient::request(const std::string& method, const std:
                                            const std::map<std::string, std::string>& headers) {
     if (!url_ok_.ok()) return url_ok_.error();
     return perform(static_cast<CURL*>(curl_), method, base_url_ + path, body, content_type, headers,
-                   token_, timeout_seconds_, nullptr, abort_, tls_);
+                   token_, timeout_seconds_, nullptr, abort_.flag, abort_.also, tls_);
 }
 
 Result<ClientResponse> HttpClient::download(const std::string& path, const std::string& file,
@@ -251,7 +254,7 @@ Result<ClientResponse> HttpClient::download(const std::string& path, const std::
                           std::strerror(errno));
     }
     auto r = perform(static_cast<CURL*>(curl_), "GET", url, "", "", headers, token_,
-                     timeout_seconds_, f, abort_, tls_);
+                     timeout_seconds_, f, abort_.flag, abort_.also, tls_);
     bool closed = std::fclose(f) == 0;
     int close_errno = errno;
     std::error_code ignored;

@@ -39,8 +39,11 @@ class HttpClient {
 
     void set_bearer_token(const std::string& token) { token_ = token; }
     void set_timeout(int seconds) { timeout_seconds_ = seconds; }
-    // A request in flight gives up (an Error of kind kIo) soon after *flag becomes true.
-    void set_abort_flag(const std::atomic<bool>* flag) { abort_ = flag; }
+    // A request in flight gives up (an Error of kind kIo) soon after *flag (or *also) becomes
+    // true.
+    void set_abort_flag(const std::atomic<bool>* flag, const std::atomic<bool>* also = nullptr) {
+        abort_ = AbortFlags{flag, also};
+    }
     const std::string& base_url() const { return base_url_; }
 
     // Any method; a transport failure (refused, timeout, DNS) is an Error of kind kIo that names
@@ -63,7 +66,11 @@ class HttpClient {
     Status url_ok_;  // check_server_url of base_url_, refused on every request
     std::string token_;
     int timeout_seconds_;
-    const std::atomic<bool>* abort_ = nullptr;
+    struct AbortFlags {
+        const std::atomic<bool>* flag = nullptr;
+        const std::atomic<bool>* also = nullptr;
+    };
+    AbortFlags abort_;
     void* curl_ = nullptr;  // CURL*, reused for keep-alive
 };
 

@@ -16,8 +16,10 @@
 #include "optimize/fuzzy_tuner.h"
 #include "optimize/task_plan.h"
 #include "provider/bidder.h"
+#include "provider/control.h"
 #include "provider/http_port.h"
 #include "provider/machine.h"
+#include "provider/ui_server.h"
 #include "render/render.h"
 #include "scene/scene.h"
 #include "util/files.h"
@@ -48,6 +50,8 @@ std::string build_id() {
 }
 
 // Sleeps up to `ms`, waking early if stop is set.
+int hardware_threads() { return int(std::max(1u, std::thread::hardware_concurrency())); }
+
 void nap(const std::atomic<bool>& stop, int ms) {
     for (int t = 0; t < ms && !stop; t += 50)
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -56,7 +60,10 @@ void nap(const std::atomic<bool>& stop, int ms) {
 class Agent : public UnitRenderer {
   public:
     Agent(const ProviderOptions& o, const std::atomic<bool>& stop)
-        : o_(o), stop_(stop), port_(o.server, o.poll_seconds, stop, o.token, o.tls) {
+        : o_(o),
+          stop_(stop),
+          control_(o.hours, o.threads > 0 ? o.threads : hardware_threads(), hardware_threads()),
+          port_(o.server, o.poll_seconds, stop, o.token, o.tls, &control_.pause_flag()) {
         if (o_.name.empty()) {
             char host[256] = {0};
             gethostname(host, sizeof host - 1);
@@ -77,6 +84,32 @@ class Agent : public UnitRenderer {
             if (!o_.quiet) spdlog::info("tuning tasks with the rules in {}", o_.rules);
         }
         if (o_.benchmark) speed_ = benchmark();
+        control_.set_identity(o_.name, o_.server);
+        control_.set_speed(speed_);
+        std::unique_ptr<ProviderUi> ui;
+        if (o_.ui) {
+            auto address = parse_ui_address(*o_.ui);
+            if (!address.ok()) {
+                spdlog::error("{}", address.error().message);
+                return 2;
+            }
+            fs::path web = o_.web_dir;
+            if (web.empty()) {
+                auto shipped = WebAssets::default_path();
+                if (!shipped.ok()) {
+                    spdlog::error("--ui: {}", shipped.error().message);
+                    return 2;
+                }
+                web = *shipped;
+            }
+            auto started = ProviderUi::start(control_, *address, web);
+            if (!started.ok()) {
+                spdlog::error("{}", started.error().message);
+                return 2;
+            }
+            ui = std::move(started.value());
+            spdlog::info("provider page at {}", ui->url());
+        }
         // The threads we really render with (0 means all), which the Analyst divides our speed
         // by to turn CPU time into work.
         int threads =
@@ -87,16 +120,14 @@ class Agent : public UnitRenderer {
         mo.max_units = o_.max_units;
         mo.speed = speed_;
         // The working hours are of this machine's local time, read from the wall clock.
-        if (!o_.hours.all_day()) {
-            WorkHours hours = o_.hours;
-            mo.may_work = [hours] {
-                auto wall = std::chrono::duration_cast<std::chrono::milliseconds>(
-                                std::chrono::system_clock::now().time_since_epoch())
-                                .count();
-                return hours.allows(local_minute_of_day(wall));
-            };
-            spdlog::info("working hours: {} local time", hours.to_string());
-        }
+        // The working hours and the page's pause (and the hours it sets) close one gate.
+        mo.may_work = [this] {
+            auto wall = std::chrono::duration_cast<std::chrono::milliseconds>(
+                            std::chrono::system_clock::now().time_since_epoch())
+                            .count();
+            return control_.may_work(local_minute_of_day(wall));
+        };
+        if (!o_.hours.all_day()) spdlog::info("working hours: {} local time", o_.hours.to_string());
         auto now_ms = [] {
             return std::chrono::duration_cast<std::chrono::milliseconds>(
                        std::chrono::steady_clock::now().time_since_epoch())
@@ -112,6 +143,9 @@ class Agent : public UnitRenderer {
                 }
             },
             now_ms);
+        machine.on_state = [this, &machine](ProviderState state) {
+            control_.state_changed(state, machine.id(), machine.units_done());
+        };
         machine.on_start = [this](const WorkAssignment& w) {
             if (!o_.quiet)
                 spdlog::info("{} unit {} of {}: frame {}, region {}", work_kind_name(w.kind),
@@ -133,6 +167,7 @@ class Agent : public UnitRenderer {
             machine.attach(bidder.get());
         }
         int status = machine.run();
+        if (ui) ui->stop();
         if (!o_.quiet && !machine.id().empty())
             spdlog::info("provider {} stopped after {} work unit(s)", machine.id(),
                          machine.units_done());
@@ -153,31 +188,47 @@ class Agent : public UnitRenderer {
         s.max_depth = w.settings.max_depth;
         s.seed = w.settings.seed;
         s.frame = w.frame;
-        s.threads = o_.threads;
+        s.threads = control_.threads();  // the page may change it; pixels do not depend on it
         if (auto ours = own_params(w.tuning)) {
             s.light_samples = ours->light_samples;
             s.max_depth = ours->max_depth;
         }
+        control_.unit_started(w, s.spp, s.light_samples, s.max_depth, s.threads);
+        double cpu0 = process_cpu_seconds();
+        auto rendered = render_unit(w, s, **renderer, cancel);
+        control_.unit_ended(rendered.ok() ? "" : rendered.error().message,
+                            process_cpu_seconds() - cpu0);
+        return rendered;
+    }
+
+  private:
+    Result<Rendered> render_unit(const WorkAssignment& w, const RenderSettings& s,
+                                 const Renderer& renderer, const std::atomic<bool>& cancel) {
         double cpu0 = process_cpu_seconds();
         RenderStats stats;
         Rendered out;
+        ProgressCallback progress = [this](int done, int total) {
+            control_.tiles_progress(done, total);
+        };
+        TileCallback preview = [this](const Region& tile, const Image& image) {
+            control_.tile_done(tile, image);
+        };
         if (w.kind == WorkKind::kAnalysis) {
             // The analysis unit's result is the cost image, not the colours.
-            auto img = (*renderer)->render(s, w.region, &stats, {}, &cancel, &out.tile);
+            auto img = renderer.render(s, w.region, &stats, progress, &cancel, &out.tile, preview);
             if (!img.ok()) return img.error();
         } else {
-            auto img = (*renderer)->render(s, w.region, &stats, {}, &cancel);
+            auto img = renderer.render(s, w.region, &stats, progress, &cancel, nullptr, preview);
             if (!img.ok()) return img.error();
             out.tile = std::move(img.value());
         }
         if (!o_.lie.empty() && w.kind == WorkKind::kRender) lie(w, &out.tile);
         out.report.render_seconds = stats.seconds;
         out.report.cpu_seconds = process_cpu_seconds() - cpu0;
-        out.report.used = UsedParams{s.spp, s.light_samples, s.max_depth, o_.threads};
+        out.report.used = UsedParams{s.spp, s.light_samples, s.max_depth, s.threads};
         return out;
     }
 
-  private:
     // A liar's result (validation tests): what a broken or malicious provider could send.
     void lie(const WorkAssignment& w, Image* tile) {
         if (o_.lie == "black") {
@@ -370,6 +421,7 @@ class Agent : public UnitRenderer {
 
     ProviderOptions o_;
     const std::atomic<bool>& stop_;
+    ProviderControl control_;  // before port_, which aborts its long poll on a pause
     HttpGridPort port_;
     double speed_ = 0;
     std::unique_ptr<Renderer> renderer_;

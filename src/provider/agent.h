@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 
 #include "grid/http_client.h"
@@ -33,6 +34,10 @@ struct ProviderOptions {
     // one channel of one pixel one ulp off, "swap": the tile of another unit of its size).
     std::string lie;
     ClientTls tls;  // how the server's certificate is checked
+    // The visual mode (provider/ui_server.h): the page's address ("" for 127.0.0.1:8090), unset
+    // for none, and the folder of its files (empty: the shipped web folder).
+    std::optional<std::string> ui;
+    std::filesystem::path web_dir;
 };
 
 // Runs until `stop` becomes true (finishing or handing back the current unit first) and

@@ -104,6 +104,10 @@ BidderState Bidder::listening() {
 }
 
 BidderState Bidder::bidding() {
+    if (o_.may_work && !o_.may_work()) {  // closed (paused) while the call was on its way
+        call_.reset();
+        return BidderState::kListening;
+    }
     BidSet bids = answer(*call_);
     call_.reset();
     auto r = port_.send_bids(bids);

@@ -7,7 +7,7 @@ namespace yafrid {
 
 HttpGridPort::HttpGridPort(const std::string& server, int poll_seconds,
                            const std::atomic<bool>& stop, std::string account_token,
-                           const ClientTls& tls)
+                           const ClientTls& tls, const std::atomic<bool>* pause)
     : server_(server),
       account_token_(std::move(account_token)),
       poll_client_(server, std::max(120, poll_seconds + 30), tls),
@@ -15,7 +15,7 @@ HttpGridPort::HttpGridPort(const std::string& server, int poll_seconds,
       hb_client_(server, 10, tls),
       blob_client_(server, 120, tls),
       bid_client_(server, std::max(120, poll_seconds + 30), tls) {
-    poll_client_.set_abort_flag(&stop);
+    poll_client_.set_abort_flag(&stop, pause);
 }
 
 std::pair<std::string, std::string> HttpGridPort::identity() const {

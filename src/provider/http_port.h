@@ -13,11 +13,12 @@ namespace yafrid {
 
 class HttpGridPort : public GridPort {
   public:
-    // `stop` aborts requests in flight (long polls) when it becomes true. `account_token` is the
-    // provider account's API token, which registers machines; the machine then calls with the
-    // id and token its registration gave it.
+    // `stop` aborts requests in flight (long polls) when it becomes true, and `pause` (if given)
+    // the long poll for work. `account_token` is the provider account's API token, which
+    // registers machines; the machine then calls with the id and token its registration gave it.
     HttpGridPort(const std::string& server, int poll_seconds, const std::atomic<bool>& stop,
-                 std::string account_token, const ClientTls& tls = {});
+                 std::string account_token, const ClientTls& tls = {},
+                 const std::atomic<bool>* pause = nullptr);
 
     Result<std::pair<PortReply, std::optional<Registered>>> register_provider(
         const ProviderRegistration& registration) override;
@@ -47,7 +48,7 @@ class HttpGridPort : public GridPort {
     std::string account_token_;
     mutable std::mutex identity_mutex_;
     std::string id_, token_;
-    HttpClient poll_client_;  // the long polls for work, which a stop aborts
+    HttpClient poll_client_;  // the long polls for work, which a stop or a pause aborts
     HttpClient client_;       // uploads, failure reports, leaving: they go on after a stop
     std::string last_body_;   // of the last call() on client_
     std::mutex hb_mutex_;     // guards hb_client_

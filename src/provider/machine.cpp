@@ -90,8 +90,10 @@ ProviderState ProviderMachine::step() {
     if (next != ProviderState::kBackingOff && next != state_ &&
         state_ != ProviderState::kBackingOff)
         attempts_ = 0;
+    bool changed = next != state_;
     state_ = next;
     history_.push_back(next);
+    if (changed && on_state) on_state(next);
     return next;
 }
 
@@ -123,7 +125,7 @@ ProviderState ProviderMachine::idle() {
     if (stop_ || (o_.max_units > 0 && units_taken_ >= o_.max_units)) return ProviderState::kLeaving;
     bool may = !o_.may_work || o_.may_work();
     if (may != working_hours_) {
-        spdlog::info(may ? "working hours: taking work" : "outside the working hours: no work");
+        spdlog::info(may ? "taking work" : "outside the working hours (or paused): no work");
         working_hours_ = may;
     }
     if (!may) {
@@ -134,6 +136,8 @@ ProviderState ProviderMachine::idle() {
     auto r = port_.request_work(o_.poll_seconds);
     if (!r.ok()) {
         if (stop_) return ProviderState::kLeaving;  // the server went away because all stops
+        // A pause (provider/control.h) gives up the long poll: the gate above waits.
+        if (o_.may_work && !o_.may_work()) return ProviderState::kIdle;
         spdlog::warn("server unreachable ({}); retrying in {} ms", r.error().message, backoff_ms_);
         return back_off(ProviderState::kIdle);
     }

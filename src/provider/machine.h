@@ -89,8 +89,9 @@ struct MachineOptions {
     int first_backoff_ms = 250, max_backoff_ms = 5000;
     int upload_tries_after_stop = 24;  // a finished tile is kept for about two minutes after a stop
     int failure_report_tries = 20;
-    // Whether the machine may take work now (its working hours); empty: always. While not, it
-    // asks for nothing and checks again every gate_check_ms.
+    // Whether the machine may take work now (its working hours, a pause); empty: always. While
+    // not, it asks for nothing and checks again every gate_check_ms; a long poll for work that
+    // fails while the gate is closed (a pause aborts it) is not the server's fault.
     std::function<bool()> may_work;
     int gate_check_ms = 1000;
 };
@@ -118,8 +119,10 @@ class ProviderMachine {
     int units_done() const { return units_done_; }
     const std::vector<ProviderState>& history() const { return history_; }
 
-    // Told when a unit starts (for the log).
+    // Told when a unit starts (for the log), and of every change of state (on the machine's
+    // thread, after the change: state(), id() and units_done() are current).
     std::function<void(const WorkAssignment&)> on_start;
+    std::function<void(ProviderState)> on_state;
 
   private:
     ProviderState back_off(ProviderState retry);

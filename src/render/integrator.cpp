@@ -183,7 +183,7 @@ size_t Renderer::light_count() const { return scene_->light_count(); }
 
 Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in, RenderStats* stats,
                                const ProgressCallback& progress, const std::atomic<bool>* cancel,
-                               Image* analysis) const {
+                               Image* analysis, const TileCallback& on_tile) const {
     if (s.width <= 0 || s.height <= 0) {
         return make_error(ErrorCode::kInvalidArgument, "image size {}x{} is not positive", s.width,
                           s.height);
@@ -265,9 +265,10 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
         camera_rays += counts.camera;
         bounce_rays += counts.bounce;
         shadow_rays += counts.shadow;
-        if (progress) {
+        if (progress || on_tile) {
             std::lock_guard<std::mutex> lock(progress_mutex);
-            progress(++done, total);  // under the lock, so reports arrive in order
+            if (on_tile) on_tile(Region{x0, y0, x1, y1}, image);
+            if (progress) progress(++done, total);  // under the lock, so reports arrive in order
         }
     };
 

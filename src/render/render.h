@@ -41,6 +41,11 @@ struct RenderStats {
 
 // Called as tiles finish (from worker threads, serialised): tiles done, tiles in all.
 using ProgressCallback = std::function<void(int done, int total)>;
+// Called as each of the renderer's own tiles finishes, with its rectangle (full-frame pixel
+// coordinates, inside the rendered region) and the region's image: the pixels inside that
+// rectangle are final and may be read; others may still be being written. Serialised with the
+// progress reports (a live preview copies the rectangle out).
+using TileCallback = std::function<void(const Region& tile, const Image& image)>;
 
 class RenderScene;
 
@@ -69,8 +74,8 @@ class Renderer {
     // is measured, so not deterministic), G = rays traced, B = variance of the samples' luminance.
     Result<Image> render(const RenderSettings& settings, const Region& region = {},
                          RenderStats* stats = nullptr, const ProgressCallback& progress = {},
-                         const std::atomic<bool>* cancel = nullptr,
-                         Image* analysis = nullptr) const;
+                         const std::atomic<bool>* cancel = nullptr, Image* analysis = nullptr,
+                         const TileCallback& on_tile = {}) const;
 
     const RenderScene& scene() const { return *scene_; }
     size_t triangle_count() const;

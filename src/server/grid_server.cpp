@@ -10,7 +10,7 @@
 #include <thread>
 
 #include "grid/http_client.h"
-#include "server/http/http_server.h"
+#include "net/http_server.h"
 #include "server/http/routes.h"
 #include "util/hash.h"
 

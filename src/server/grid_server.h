@@ -10,9 +10,9 @@
 #include <string>
 #include <vector>
 
+#include "net/http_server.h"
 #include "server/accounts.h"
 #include "server/distributor.h"
-#include "server/http/http_server.h"
 #include "server/http/live_updates.h"
 #include "server/http/route_table.h"
 #include "util/error.h"

@@ -143,6 +143,11 @@ expect provider_refuses_bad_working_hours nonzero "--hours '25-7'.*22-7" -- \
     "$yafrid" provider --server http://127.0.0.1:9 --hours 25-7
 expect provider_refuses_an_empty_window nonzero "--hours '7-7'.*empty" -- \
     "$yafrid" provider --server http://127.0.0.1:9 --hours 7-7
+# The provider's page (--ui) listens on loopback only.
+expect provider_page_is_loopback_only nonzero "--ui '0.0.0.0:8090'.*loopback only" -- \
+    "$yafrid" provider --server http://127.0.0.1:9 --ui 0.0.0.0:8090
+expect provider_page_needs_a_port nonzero "--ui '127.0.0.1:http'.*port" -- \
+    "$yafrid" provider --server http://127.0.0.1:9 --ui 127.0.0.1:http
 
 # A token file named without a folder lands in the current folder.
 mkdir -p "$work/admin-data" "$work/here"

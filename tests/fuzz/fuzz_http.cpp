@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "server/http/http_server.h"
+#include "net/http_server.h"
 
 namespace http = boost::beast::http;
 

@@ -86,6 +86,20 @@ TEST_F(BidderTest, OutsideItsMachinesWorkingHoursItAsksForNoCalls) {
     EXPECT_EQ(server_.call_requests, 1);
 }
 
+// A pause (or the end of the hours) while a call is on its way: the call is dropped unanswered,
+// so the agent wins nothing its machine would not take.
+TEST_F(BidderTest, ACallThatArrivesAfterThePauseIsNotAnswered) {
+    bool open = true;
+    auto b = bidder(1.0, {}, [&] { return open; });
+    b->registered();
+    EXPECT_EQ(b->step(), BidderState::kListening);
+    offer(call(4, {task(1, 1.0)}));
+    EXPECT_EQ(b->step(), BidderState::kBidding);  // the call came
+    open = false;                                 // paused before the bids went out
+    EXPECT_EQ(b->step(), BidderState::kListening);
+    EXPECT_TRUE(server_.bids.empty());
+}
+
 TEST_F(BidderTest, BidsEachTaskItsWorkOverItsSpeedInTheCallsRound) {
     auto b = bidder(2.0);
     offer(call(7, {task(1, 4.0), task(2, 10.0)}));

@@ -192,6 +192,45 @@ TEST_F(MachineTest, OutsideItsWorkingHoursItAsksForNoWorkUntilTheyBegin) {
     EXPECT_EQ(server_.uploads.size(), 1u);
 }
 
+// A pause aborts the long poll for work (HttpGridPort's pause flag): the failed request is the
+// pause's doing, not the server's, so the machine waits at its gate without a back-off.
+TEST_F(MachineTest, ALongPollAbortedByAPauseIsNoServerFailure) {
+    bool open = true;
+    auto m = machine(0, [&] { return open; });
+    ASSERT_TRUE(run_until(*m, ProviderState::kIdle));
+    server_.work_answers = {Error(ErrorCode::kIo, "aborted by a callback")};
+    server_.before_work = [&] { open = false; };  // paused while the poll waits
+    naps_.clear();
+    EXPECT_EQ(m->step(), ProviderState::kIdle);
+    EXPECT_TRUE(naps_.empty());  // no back-off
+    server_.before_work = {};
+    EXPECT_EQ(m->step(), ProviderState::kIdle);
+    EXPECT_EQ(naps_, std::vector<int>{1000});  // the gate's wait
+    // The same failure with the gate open is the server's: a back-off.
+    open = true;
+    server_.work_answers = {Error(ErrorCode::kIo, "refused")};
+    EXPECT_EQ(m->step(), ProviderState::kBackingOff);
+}
+
+// Every change of state is told (the provider's page shows it), after the change.
+TEST_F(MachineTest, TellsEveryChangeOfState) {
+    server_.units = {unit(5)};
+    server_.work_answers = {PortReply{200, ""}};
+    auto m = machine(1);
+    std::vector<ProviderState> told;
+    std::vector<int> done;
+    m->on_state = [&](ProviderState s) {
+        told.push_back(s);
+        done.push_back(m->units_done());
+        EXPECT_EQ(m->state(), s);
+    };
+    EXPECT_EQ(m->run(), 0);
+    EXPECT_EQ(told, m->history());
+    ASSERT_EQ(done.size(), 6u);
+    EXPECT_EQ(done[2], 0);  // uploading
+    EXPECT_EQ(done[3], 1);  // idle again, the unit accepted
+}
+
 TEST_F(MachineTest, AStopFinishesTheUnitInHandThenLeaves) {
     server_.units = {unit(1), unit(2)};
     server_.work_answers = {PortReply{200, ""}, PortReply{200, ""}};

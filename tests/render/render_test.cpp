@@ -381,6 +381,41 @@ TEST(RenderTest, TileRenderMatchesFullFrameBitwise) {
     }
 }
 
+// A live preview copies each finished tile out while the others render: every pixel of the
+// region comes in exactly one tile, and what the tile callback sees is already the final pixel.
+TEST(RenderTest, TileCallbackHandsOverEachFinishedTileOnceWithItsFinalPixels) {
+    SceneDesc scene = make_mixed_scene();
+    RenderSettings s;
+    s.width = 72;
+    s.height = 56;
+    s.spp = 4;
+    s.max_depth = 4;
+    s.threads = 2;
+    auto renderer = make_renderer(scene, 2);
+    Region region{5, 3, 61, 50};  // not aligned to the renderer's tiles
+    Image copied(region.width(), region.height());
+    std::vector<int> seen(size_t(region.area()), 0);
+    int calls = 0, reports = 0;
+    auto image = renderer->render(
+        s, region, nullptr, [&](int, int) { ++reports; }, nullptr, nullptr,
+        [&](const Region& tile, const Image& img) {
+            ++calls;
+            EXPECT_TRUE(tile.x0 >= region.x0 && tile.y0 >= region.y0 && tile.x1 <= region.x1 &&
+                        tile.y1 <= region.y1)
+                << tile.to_string();
+            for (int y = tile.y0; y < tile.y1; ++y)
+                for (int x = tile.x0; x < tile.x1; ++x) {
+                    int lx = x - region.x0, ly = y - region.y0;
+                    ++seen[size_t(ly) * size_t(region.width()) + size_t(lx)];
+                    copied.at(lx, ly) = img.at(lx, ly);
+                }
+        });
+    ASSERT_TRUE(image.ok());
+    EXPECT_EQ(calls, reports);
+    for (int n : seen) ASSERT_EQ(n, 1);
+    expect_bitwise_equal(copied, *image);
+}
+
 // Embree runs at most its SSE4.2 kernels, so that a machine's CPU does not change its pixels. A
 // machine without SSE4.2 gets the SSE2 kernels: the same pixels, bit for bit.
 TEST(RenderTest, EmbreesSse2KernelsGiveTheSamePixelsAsItsSse42Ones) {

@@ -13,11 +13,11 @@
 #include <set>
 #include <thread>
 
+#include "../net/raw_socket.h"
 #include "grid/http_client.h"
 #include "grid/wire.h"
-#include "raw_socket.h"
+#include "net/web_assets.h"
 #include "server/grid_server.h"
-#include "server/http/web_assets.h"
 #include "util/hash.h"
 
 namespace yafrid {

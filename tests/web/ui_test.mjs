@@ -154,7 +154,7 @@ async function main() {
   fs.writeFileSync(providerToken, await tokenOf('pia', 'pia password'), { mode: 0o600 });
   const providers = () => ['A', 'B'].map((name) => start(['provider', '--server', url, '--name', name, '--threads', '1',
     '--token-file', providerToken, '--cache', path.join(work, `cache-${name}`)], `provider-${name}.log`));
-  providers();
+  const machines = providers();
 
   const browser = await chromium.launch({ executablePath: '/usr/bin/chromium', headless: true, args: ['--no-sandbox'] });
   const cleo = await browser.newContext({ viewport: { width: 1280, height: 800 }, acceptDownloads: true });
@@ -376,6 +376,68 @@ async function main() {
       '--width', '32', '--height', '32', '--spp', '1'], { encoding: 'utf8' }).trim();
     await page.waitForSelector(`tr[data-project="${id}"]`, { timeout: 20000 });
     check('updates_flow_after_reconnecting', true);
+  });
+
+  await step('provider_page', async () => {
+    // The two machines leave; one in visual mode (yafrid provider --ui) takes over.
+    await Promise.all(machines.map((m) => { const gone = new Promise((r) => m.once('exit', r)); m.kill('SIGTERM'); return gone; }));
+    const log = path.join(work, 'provider-C.log');
+    start(['provider', '--server', url, '--name', 'C', '--threads', '1', '--token-file', providerToken,
+      '--cache', path.join(work, 'cache-C'), '--ui', '127.0.0.1:0'], 'provider-C.log');
+    const pageUrl = await waitFor('the provider page', () => {
+      const m = /provider page at (http:\/\/127\.0\.0\.1:\d+\/)/.exec(fs.readFileSync(log, 'utf8'));
+      return m && m[1];
+    });
+    const status = async () => (await fetch(`${pageUrl}api/status`)).json();
+    const cleoToken = path.join(work, 'cleo.token');
+    const id = execFileSync(yafrid, ['submit', cornell, '--server', url, '--token-file', cleoToken,
+      '--width', '192', '--height', '128', '--spp', '256', '--workunit', '64'], { encoding: 'utf8' }).trim();
+    const mine = await browser.newPage();
+    mine.on('pageerror', (e) => pageErrors.push(`provider page: ${e.message}`));
+    await mine.goto(pageUrl);
+    await mine.waitForSelector('#machine [data-state="rendering"]', { timeout: 30000 });
+    await mine.waitForFunction(() => {
+      const img = document.getElementById('preview');
+      return img && !img.hidden && img.complete && img.naturalWidth === 64;
+    }, null, { timeout: 20000 });
+    const unit = await mine.textContent('#unit');
+    check('the_provider_page_shows_the_unit_it_renders', unit.includes(id) && unit.includes('256 per pixel'), unit);
+    check('the_provider_page_shows_its_picture', true);
+    await shoot(mine, 'provider');
+    // Pause: the unit in hand finishes, then no more is taken while the project still waits.
+    await mine.click('#pause');
+    await mine.waitForSelector('#machine [data-state="paused"]');
+    await waitFor('the unit in hand to finish', async () => (await status()).unit === null, 30);
+    const before = (await status()).units_done;
+    await new Promise((r) => setTimeout(r, 3000));
+    const after = await status();
+    const project = await apiCall(await tokenOf('cleo', 'cleo password'), 'GET', `/api/v1/projects/${id}`);
+    check('a_paused_provider_takes_no_work', after.unit === null && after.units_done === before &&
+      project.state !== 'done', `${before} -> ${after.units_done}, project ${project.state}`);
+    check('the_page_says_it_is_paused', (await mine.textContent('#idle')).includes('Paused'));
+    // The settings form: a refused value is shown at its field; a good one applies.
+    await mine.fill('#f-threads', '4096');
+    await mine.click('#settings button[type="submit"]');
+    await mine.waitForSelector('#err-threads:not([hidden])');
+    check('a_refused_setting_is_shown_at_its_field', /between 1 and/.test(await mine.textContent('#err-threads')));
+    await mine.fill('#f-threads', '1');
+    await mine.fill('#f-hours', '8-20');
+    await mine.click('#settings button[type="submit"]');
+    await waitFor('the hours to apply', async () => (await status()).hours === '08:00-20:00', 10);
+    check('settings_apply_from_the_page', true);
+    await mine.fill('#f-hours', '');
+    await mine.click('#settings button[type="submit"]');
+    await waitFor('all day again', async () => (await status()).hours === '', 10);
+    // Resume: the project is finished.
+    await mine.click('#pause');
+    await mine.waitForSelector('#machine [data-state]:not([data-state="paused"])');
+    const cleo = await tokenOf('cleo', 'cleo password');
+    await waitFor('the project to finish', async () =>
+      (await apiCall(cleo, 'GET', `/api/v1/projects/${id}`)).state === 'done', 90);
+    check('a_resumed_provider_finishes_the_project', true);
+    await mine.waitForFunction(() => document.querySelectorAll('#recent tr').length >= 2);
+    check('the_provider_page_lists_its_recent_units', true);
+    await mine.close();
   });
 
   check('no_errors_in_the_pages', pageErrors.length === 0, pageErrors.join(' | '));

@@ -14,10 +14,10 @@
 #include <string>
 #include <thread>
 
+#include "net/http_server.h"
 #include "server/accounts.h"
 #include "server/distributor.h"
 #include "server/groups.h"
-#include "server/http/http_server.h"
 
 namespace yafrid {
 

@@ -9,8 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "net/http_server.h"
 #include "server/accounts.h"
-#include "server/http/http_server.h"
 #include "server/identifier.h"
 #include "server/store/store.h"
 

@@ -4,11 +4,11 @@
 
 #include <functional>
 
+#include "net/web_assets.h"
 #include "server/distributor.h"
 #include "server/groups.h"
 #include "server/http/live_updates.h"
 #include "server/http/route_table.h"
-#include "server/http/web_assets.h"
 
 namespace yafrid {
 

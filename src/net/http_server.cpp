@@ -1,6 +1,6 @@
 // The HTTP/1.1 server: the acceptor, one session per connection on its own strand, the router,
 // and the plumbing that lets a handler answer later from any thread (long polls).
-#include "server/http/http_server.h"
+#include "net/http_server.h"
 
 #include <spdlog/spdlog.h>
 

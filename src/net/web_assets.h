@@ -7,7 +7,7 @@
 #include <map>
 #include <string>
 
-#include "server/http/http_server.h"
+#include "net/http_server.h"
 #include "util/error.h"
 
 namespace yafrid {

@@ -1,5 +1,5 @@
 // Tests of HttpServer over real loopback sockets: routing, errors, limits, long polls.
-#include "server/http/http_server.h"
+#include "net/http_server.h"
 
 #include <arpa/inet.h>
 #include <gtest/gtest.h>

@@ -1,5 +1,5 @@
 // WebAssets (see web_assets.h).
-#include "server/http/web_assets.h"
+#include "net/web_assets.h"
 
 #include "util/files.h"
 #include "util/hash.h"

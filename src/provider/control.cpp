@@ -1,0 +1,202 @@
+// The provider's page model: settings as atomics, the rest under one mutex.
+#include "provider/control.h"
+
+#include <algorithm>
+#include <chrono>
+
+namespace yafrid {
+
+ProviderControl::ProviderControl(WorkHours hours, int threads, int max_threads, Clock clock)
+    : threads_(std::clamp(threads, 1, std::max(1, max_threads))),
+      max_threads_(std::max(1, max_threads)),
+      clock_(std::move(clock)),
+      hours_(hours) {
+    if (!clock_) {
+        clock_ = [] {
+            return std::chrono::duration_cast<std::chrono::milliseconds>(
+                       std::chrono::steady_clock::now().time_since_epoch())
+                .count();
+        };
+    }
+}
+
+WorkHours ProviderControl::hours() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return hours_;
+}
+
+void ProviderControl::set_hours(WorkHours hours) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    hours_ = hours;
+}
+
+Status ProviderControl::set_threads(int threads) {
+    if (threads < 1 || threads > max_threads_)
+        return make_error(ErrorCode::kInvalidArgument,
+                          "threads must be between 1 and {} (this machine's hardware threads)",
+                          max_threads_);
+    threads_ = threads;
+    return {};
+}
+
+bool ProviderControl::may_work(int minute_of_day) const {
+    if (paused_) return false;
+    std::lock_guard<std::mutex> lock(mutex_);
+    return hours_.allows(minute_of_day);
+}
+
+void ProviderControl::set_identity(std::string name, std::string server) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    name_ = std::move(name);
+    server_ = std::move(server);
+}
+
+void ProviderControl::set_speed(double mpaths_per_second) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    speed_ = mpaths_per_second;
+}
+
+void ProviderControl::state_changed(ProviderState state, const std::string& provider_id,
+                                    int units_done) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    state_ = state;
+    provider_id_ = provider_id;
+    units_done_ = units_done;
+}
+
+void ProviderControl::unit_started(const WorkAssignment& w, int spp, int light_samples,
+                                   int max_depth, int threads) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    UnitView u;
+    u.unit_id = w.unit_id;
+    u.project_id = w.project_id;
+    u.kind = work_kind_name(w.kind);
+    u.frame = w.frame;
+    u.width = w.settings.width;
+    u.height = w.settings.height;
+    u.region = w.region.empty() ? Region{0, 0, w.settings.width, w.settings.height} : w.region;
+    u.spp = spp;
+    u.light_samples = light_samples;
+    u.max_depth = max_depth;
+    u.threads = threads;
+    u.started_ms = clock_();
+    u.outcome = "rendering";
+    // The region is bounded by the frame, which the server bounded (max pixels per project).
+    preview_ = Image(std::max(0, u.region.width()), std::max(0, u.region.height()));
+    filled_.assign(size_t(preview_.width()) * size_t(preview_.height()), 0);
+    preview_unit_ = u.unit_id;
+    ++preview_version_;
+    unit_ = std::move(u);
+}
+
+void ProviderControl::tile_done(const Region& tile, const Image& image) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!unit_ || image.width() != preview_.width() || image.height() != preview_.height()) return;
+    const Region& r = unit_->region;
+    for (int y = std::max(tile.y0, r.y0); y < std::min(tile.y1, r.y1); ++y) {
+        for (int x = std::max(tile.x0, r.x0); x < std::min(tile.x1, r.x1); ++x) {
+            int lx = x - r.x0, ly = y - r.y0;
+            preview_.at(lx, ly) = image.at(lx, ly);
+            filled_[size_t(ly) * size_t(preview_.width()) + size_t(lx)] = 1;
+        }
+    }
+    ++preview_version_;
+}
+
+void ProviderControl::tiles_progress(int done, int total) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!unit_) return;
+    unit_->tiles_done = done;
+    unit_->tiles_total = total;
+}
+
+void ProviderControl::unit_ended(const std::string& error, double cpu_seconds) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!unit_) return;
+    cpu_seconds_ += std::max(0.0, cpu_seconds);
+    unit_->seconds = double(clock_() - unit_->started_ms) / 1000.0;
+    unit_->outcome = error.empty() ? "rendered" : "failed";
+    unit_->error = error;
+    if (!error.empty()) ++units_failed_;
+    recent_.push_front(*unit_);
+    if (recent_.size() > kRecent) recent_.pop_back();
+    unit_.reset();
+}
+
+nlohmann::json ProviderControl::unit_json(const UnitView& u, int64_t now_ms) {
+    nlohmann::json j = {
+        {"unit_id", u.unit_id},
+        {"project_id", u.project_id},
+        {"kind", u.kind},
+        {"frame", u.frame},
+        {"width", u.width},
+        {"height", u.height},
+        {"region", {u.region.x0, u.region.y0, u.region.x1, u.region.y1}},
+        {"spp", u.spp},
+        {"light_samples", u.light_samples},
+        {"max_depth", u.max_depth},
+        {"threads", u.threads},
+        {"tiles_done", u.tiles_done},
+        {"tiles_total", u.tiles_total},
+        {"seconds", u.outcome == "rendering" ? double(now_ms - u.started_ms) / 1000.0 : u.seconds},
+        {"outcome", u.outcome},
+    };
+    if (!u.error.empty()) j["error"] = u.error;
+    return j;
+}
+
+nlohmann::json ProviderControl::status(int minute_of_day) const {
+    int64_t now = clock_();
+    std::lock_guard<std::mutex> lock(mutex_);
+    nlohmann::json recent = nlohmann::json::array();
+    for (const UnitView& u : recent_) recent.push_back(unit_json(u, now));
+    nlohmann::json j = {
+        {"name", name_},
+        {"server", server_},
+        {"provider_id", provider_id_},
+        {"state", provider_state_name(state_)},
+        {"paused", paused_.load()},
+        {"hours", hours_.all_day() ? "" : hours_.to_string()},
+        {"in_hours", hours_.allows(minute_of_day)},
+        {"threads", threads_.load()},
+        {"max_threads", max_threads_},
+        {"speed", speed_},
+        {"units_done", units_done_},
+        {"units_failed", units_failed_},
+        {"cpu_seconds", cpu_seconds_},
+        {"unit", unit_ ? unit_json(*unit_, now) : nlohmann::json(nullptr)},
+        {"recent", recent},
+    };
+    if (preview_unit_ != 0) {
+        j["preview"] = {{"unit_id", preview_unit_},
+                        {"version", preview_version_},
+                        {"width", preview_.width()},
+                        {"height", preview_.height()}};
+    } else {
+        j["preview"] = nullptr;
+    }
+    return j;
+}
+
+Result<Image> ProviderControl::preview() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (preview_unit_ == 0 || preview_.width() == 0 || preview_.height() == 0)
+        return make_error(ErrorCode::kNotFound, "no unit has been rendered yet");
+    Image picture = preview_;
+    for (int y = 0; y < picture.height(); ++y) {
+        for (int x = 0; x < picture.width(); ++x) {
+            if (filled_[size_t(y) * size_t(picture.width()) + size_t(x)]) continue;
+            bool dark = ((x / 8) + (y / 8)) % 2 == 0;
+            picture.at(x, y) = Rgb(dark ? 0.01f : 0.025f);
+        }
+    }
+    return picture;
+}
+
+Result<std::string> ProviderControl::preview_png() const {
+    auto picture = preview();
+    if (!picture.ok()) return picture.error();
+    return encode_png(*picture);
+}
+
+}  // namespace yafrid
