@@ -200,7 +200,13 @@ if(YAFRID_BUILD_TESTS)
              COMMAND node ${CMAKE_CURRENT_SOURCE_DIR}/tests/web/ui_test.mjs $<TARGET_FILE:yafrid>
                      ${YAFRID_EXAMPLES_DIR} ${CMAKE_BINARY_DIR}/web-artifacts)
     set_tests_properties(web_ui_test PROPERTIES TIMEOUT 600)
-    set_tests_properties(cli_test grid_faults_test web_ui_test PROPERTIES LABELS e2e)
+    # The same pages in Debian's firefox-esr, over WebDriver BiDi.
+    add_test(NAME web_ui_firefox_test
+             COMMAND node ${CMAKE_CURRENT_SOURCE_DIR}/tests/web/ui_test.mjs $<TARGET_FILE:yafrid>
+                     ${YAFRID_EXAMPLES_DIR} ${CMAKE_BINARY_DIR}/web-artifacts-firefox firefox)
+    set_tests_properties(web_ui_firefox_test PROPERTIES TIMEOUT 600)
+    set_tests_properties(cli_test grid_faults_test web_ui_test web_ui_firefox_test
+                         PROPERTIES LABELS e2e)
     if(TARGET render_test)
         add_dependencies(render_test examples)
     endif()

@@ -1,7 +1,10 @@
 // Yafrid-WEB in a real browser: Debian's chromium, headless, driven by Playwright (playwright-core)
 // against a real `yafrid server` with two real providers on loopback.
 //
-//   node tests/web/ui_test.mjs BUILD/yafrid BUILD/examples [ARTIFACTS]
+//   node tests/web/ui_test.mjs BUILD/yafrid BUILD/examples [ARTIFACTS] [chromium|firefox]
+//
+// Chromium is Debian's (/usr/bin/chromium, over CDP); Firefox is Debian's firefox-esr, driven over
+// WebDriver BiDi (Playwright's moz-firefox channel), so no patched browser build is needed.
 //
 // Checks: sign-in; a client uploads the Cornell box with the form and watches the live image reach
 // 100 % without reloading, then downloads the PNG, which equals the grid's result byte for byte;
@@ -14,15 +17,27 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 
-let chromium;
+const browserName = process.argv[5] || 'chromium';
+const browsers = {
+  chromium: { executable: '/usr/bin/chromium', package: 'chromium',
+    launch: (pw) => pw.chromium.launch({ executablePath: '/usr/bin/chromium', headless: true, args: ['--no-sandbox'] }) },
+  firefox: { executable: '/usr/bin/firefox-esr', package: 'firefox-esr',
+    launch: (pw) => pw.firefox.launch({ channel: 'moz-firefox', executablePath: '/usr/bin/firefox-esr', headless: true }) },
+};
+const chosen = browsers[browserName];
+if (!chosen) {
+  console.error(`FAIL unknown browser '${browserName}': chromium or firefox`);
+  process.exit(1);
+}
+let playwright;
 try {
-  ({ chromium } = await import('playwright-core'));
+  playwright = await import('playwright-core');
 } catch {
   console.error('FAIL playwright-core is not installed: run `npm ci --prefix tests/web` (scripts/test.sh does)');
   process.exit(1);
 }
-if (!fs.existsSync('/usr/bin/chromium')) {
-  console.error('FAIL /usr/bin/chromium is missing: install Debian\'s chromium (scripts/install-deps.sh does)');
+if (!fs.existsSync(chosen.executable)) {
+  console.error(`FAIL ${chosen.executable} is missing: install Debian's ${chosen.package} (scripts/install-deps.sh does)`);
   process.exit(1);
 }
 const [yafrid, examples, artifactsArg] = process.argv.slice(2);
@@ -128,6 +143,13 @@ async function newProject(page, fields) {
   await page.click('form button[type="submit"]');
 }
 
+// Over WebDriver BiDi, Playwright's own script in the page adds <style> elements, which our CSP
+// refuses and Firefox reports as page errors. The pages never add one (Chromium, whose driver
+// bypasses the CSP, would report theirs), so in Firefox these reports are the driver's.
+function driversOwn(message) {
+  return browserName === 'firefox' && /blocked an inline style \(style-src-elem\)/.test(message);
+}
+
 async function shoot(page, name) {
   for (const [size, viewport] of [['desktop', { width: 1280, height: 800 }], ['phone', { width: 390, height: 844 }]]) {
     await page.setViewportSize(viewport);
@@ -156,11 +178,11 @@ async function main() {
     '--token-file', providerToken, '--cache', path.join(work, `cache-${name}`)], `provider-${name}.log`));
   const machines = providers();
 
-  const browser = await chromium.launch({ executablePath: '/usr/bin/chromium', headless: true, args: ['--no-sandbox'] });
+  const browser = await chosen.launch(playwright);
   const cleo = await browser.newContext({ viewport: { width: 1280, height: 800 }, acceptDownloads: true });
   const page = await cleo.newPage();
   const pageErrors = [];
-  page.on('pageerror', (e) => pageErrors.push(e.message));
+  page.on('pageerror', (e) => { if (!driversOwn(e.message)) pageErrors.push(e.message); });
   // Errors the pages' own code logs or throws (the browser's notes on answers such as the 401 of
   // a wrong password, which the pages show, are not).
   page.on('console', (m) => {
@@ -393,7 +415,7 @@ async function main() {
     const id = execFileSync(yafrid, ['submit', cornell, '--server', url, '--token-file', cleoToken,
       '--width', '192', '--height', '128', '--spp', '256', '--workunit', '64'], { encoding: 'utf8' }).trim();
     const mine = await browser.newPage();
-    mine.on('pageerror', (e) => pageErrors.push(`provider page: ${e.message}`));
+    mine.on('pageerror', (e) => { if (!driversOwn(e.message)) pageErrors.push(`provider page: ${e.message}`); });
     await mine.goto(pageUrl);
     await mine.waitForSelector('#machine [data-state="rendering"]', { timeout: 30000 });
     await mine.waitForFunction(() => {
