@@ -485,6 +485,13 @@ Result<SimTrace> trace_from_json(const json& project, const json& units, const j
             t.core = *core;
             t.region = *region;
             double render = u.at("render_seconds").get<double>();
+            // A provider descheduled while it rendered (its machine busy with other work, its
+            // process stopped) took longer than the unit's work: its CPU time over its threads
+            // is what rendering took when that is less.
+            const json& used = u.contains("used") ? u.at("used") : json();
+            double cpu = u.value("cpu_seconds", 0.0);
+            int threads = used.is_object() ? used.value("threads", 0) : 0;
+            if (threads > 0 && cpu > 0) render = std::min(render, cpu / threads);
             t.work = render * sp->second;
             t.estimated_work = u.value("work", 0.0);
             trace.tasks.push_back(t);

@@ -80,7 +80,9 @@ print(busy[0] if busy else "")' 2>/dev/null)
 
 # kill_busy_provider: freezes both providers (SIGSTOP) so that none can finish its unit while we
 # look, kills -9 one that holds a lease, lets the other go on, and prints the killed pid. Without
-# the freeze a fast machine finishes a small project between two looks.
+# the freeze a fast machine finishes a small project between two looks. (The freezes lengthen
+# the survivor's units in wall time, not in CPU time, which is what the simulator's replay in
+# section 4 learns their costs from.)
 kill_busy_provider() {
     local v
     kill -STOP "$pa" "$pb" 2>/dev/null

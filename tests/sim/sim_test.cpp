@@ -171,6 +171,38 @@ TEST(SimulateTest, TraceGivesWorkFromMeasuredSecondsAndTheOverhead) {
     EXPECT_NE(refused.error().message.find("'ghost'"), std::string::npos);
 }
 
+// A unit whose provider was descheduled while it rendered (stopped, or its machine busy): its
+// wall time says 3 s, its CPU time on 2 threads 1 s; the work is what the CPU time says. A unit
+// without the threads it used (older records) keeps its wall time.
+TEST(SimulateTest, TraceTakesTheCpuTimeOverThreadsWhenItIsLessThanTheWallTime) {
+    json project = {{"settings", {{"width", 32}, {"height", 16}, {"workunit", 16}}}};
+    auto unit = [](int id, int x0, double render, double cpu, json used) {
+        return json{{"id", id},
+                    {"kind", "render"},
+                    {"state", "done"},
+                    {"frame", 0},
+                    {"core", {x0, 0, x0 + 16, 16}},
+                    {"region", {x0, 0, x0 + 16, 16}},
+                    {"render_seconds", render},
+                    {"cpu_seconds", cpu},
+                    {"used", used},
+                    {"provider_id", "p"},
+                    {"leased_ms", 1000 + id * 5000},
+                    {"finished_ms", 4100 + id * 5000}};
+    };
+    json two_threads = {{"spp", 1}, {"light_samples", 1}, {"max_depth", 1}, {"threads", 2}};
+    json units = {{"units",
+                   {unit(1, 0, 3.0, 2.0, two_threads), unit(2, 16, 3.0, 7.0, two_threads),
+                    unit(3, 0, 3.0, 1.0, nullptr)}}};
+    json providers = {{"providers", {{{"id", "p"}, {"speed", 2.0}}}}};
+    auto t = trace_from_json(project, units, providers);
+    ASSERT_TRUE(t.ok()) << t.error().message;
+    ASSERT_EQ(t->tasks.size(), 3u);
+    EXPECT_DOUBLE_EQ(t->tasks[0].work, 2.0);  // 2 s of CPU on 2 threads: 1 s
+    EXPECT_DOUBLE_EQ(t->tasks[1].work, 6.0);  // CPU over threads is more: the wall time
+    EXPECT_DOUBLE_EQ(t->tasks[2].work, 6.0);  // no threads on record: the wall time
+}
+
 TEST(SimulateTest, ProviderThatRanTheAnalysisHasTheSceneAlready) {
     json project = {{"settings", {{"width", 16}, {"height", 16}, {"partition", "magarro"}}}};
     auto unit = [](int id, const char* kind, const char* prov, int64_t leased, int64_t finished,
