@@ -36,48 +36,13 @@ struct BenchOptions {
     std::string diff_dir;  // every level's render and difference image
 };
 
-struct Quality {
-    double psnr = 0, rel_mse = 0;
-};
-
-// Compared as displayed: clamped to [0, 1] and sRGB-encoded (as the PNG), so that the few
-// unbounded caustic fireflies of a 32-sample render do not decide the figure by themselves.
-Quality compare(const Image& a, const Image& ref) {
-    double se = 0, rel = 0;
-    size_t n = a.pixels().size() * 3;
-    for (size_t i = 0; i < a.pixels().size(); ++i) {
-        for (int c = 0; c < 3; ++c) {
-            double x = linear_to_srgb(a.pixels()[i][c]);
-            double r = linear_to_srgb(ref.pixels()[i][c]);
-            se += (x - r) * (x - r);
-            rel += (x - r) * (x - r) / (r * r + 1e-2);
-        }
-    }
-    Quality q;
-    double mse = se / double(n);
-    q.psnr = mse > 0 ? 10 * std::log10(1.0 / mse) : INFINITY;
-    q.rel_mse = rel / double(n);
-    return q;
-}
+using Quality = DisplayedDifference;  // core/image.h
 
 // Linear and unclamped: noise averages out over the frame, an energy loss (a depth cut) does not.
 double mean_luminance(const Image& image) {
     double sum = 0;
     for (const Rgb& p : image.pixels()) sum += luminance(p);
     return sum / double(image.pixels().size());
-}
-
-// |a - b| of the displayed values (clamped sRGB) times `scale`, stored so that the PNG shows it:
-// a PNG value of 255 is a displayed difference of 1 / scale or more.
-Image difference_image(const Image& a, const Image& b, float scale) {
-    Image diff(a.width(), a.height());
-    for (size_t i = 0; i < diff.pixels().size(); ++i) {
-        for (int c = 0; c < 3; ++c) {
-            float d = std::abs(linear_to_srgb(a.pixels()[i][c]) - linear_to_srgb(b.pixels()[i][c]));
-            diff.pixels()[i][c] = srgb_to_linear(std::min(d * scale, 1.0f));
-        }
-    }
-    return diff;
 }
 
 double median(std::vector<double> v) {
@@ -244,8 +209,8 @@ Status run_bench(const BenchOptions& o) {
         std::string runs;
         for (double t : r.seconds) runs += fmt::format("{}{:.2f}", runs.empty() ? "" : " ", t);
         double med = median(r.seconds);
-        Quality vs_none = compare(r.frame, none);
-        Quality vs_ref = compare(r.frame, *reference);
+        Quality vs_none = compare_displayed(r.frame, none);
+        Quality vs_ref = compare_displayed(r.frame, *reference);
         double mean_diff = 100 * (mean_luminance(r.frame) / ref_mean - 1);
         fmt::print(
             "| {} | {} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.5f} | {:.2f} | {:.5f} | "

@@ -413,6 +413,39 @@ paths:
         "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
         "200": {description: image bytes}
         "409": {description: not done yet}
+  /api/v1/projects/{id}/difference:
+    get:
+      summary: >
+        The paper's Figure 7 f: a finished optimized render's frame against the newest finished
+        project the caller may see with the same scene and settings at optimization level none.
+        JSON (default) gives the figures of the displayed (clamped sRGB) values; png the picture
+        of |a - b| times scale (a PNG value of 255 is a difference of 1 / scale or more). Computed
+        on the server's intake thread.
+      parameters:
+        - {name: format, in: query, schema: {type: string, enum: [json, png]}}
+        - {name: frame, in: query, schema: {type: integer}}
+      x-access: client
+      responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
+        "200":
+          description: PNG, or the figures
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  id: {type: string}
+                  reference: {type: string, description: the project rendered at level none}
+                  frame: {type: integer}
+                  psnr_db: {type: [number, "null"], description: null when the frames are equal}
+                  rel_mse: {type: number}
+                  max_abs: {type: number}
+                  scale: {type: number}
+        "400": {description: a bad format or frame}
+        "404": {description: "no such project, or no finished render of its scene and settings at level none"}
+        "409": {description: not done yet, or rendered at level none itself}
+        "422": {description: the frame is too large to compare on the server (over 2^24 pixels)}
   /api/v1/providers:
     post:
       summary: >

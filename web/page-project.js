@@ -42,6 +42,11 @@ export async function render(main, [id]) {
   const analysis = h('figure', { class: 'analysis', hidden: true },
     h('img', { alt: 'The importance map measured by the analysis unit, with the partition into tasks drawn on it' }),
     h('figcaption', {}, 'MAgArRO: the importance map and its partition (the paper’s Figure 5).'));
+  // The paper's Figure 7 f: an optimized render against the same render at level none.
+  const difference = h('figure', { class: 'analysis', 'data-testid': 'difference', hidden: true },
+    h('img', { alt: 'Where this render differs from the same render at optimization level none', hidden: true }),
+    h('figcaption', {}));
+  let differenceFrame = null;  // the frame the figure shows
   const strip = h('div', { class: 'strip', role: 'toolbar', 'aria-label': 'Frames' });
   const auctions = h('section', { class: 'auctions', 'aria-labelledby': 'auction-title', hidden: true },
     h('h2', { id: 'auction-title' }, 'Auctions'), h('div', { 'data-testid': 'auctions' }));
@@ -49,7 +54,7 @@ export async function render(main, [id]) {
   main.append(head, h('div', { class: 'project-grid' },
     h('section', { 'aria-label': 'Image' }, stage,
       h('p', { class: 'live-line' }, 'Live image: ', livePct, ' · updates ', liveLabel), strip),
-    h('section', { 'aria-label': 'Figures' }, figures, actions, analysis, auctions)),
+    h('section', { 'aria-label': 'Figures' }, figures, actions, analysis, difference, auctions)),
   h('details', { class: 'units' }, h('summary', {}, 'Work units'),
     h('div', { class: 'scroll' }, h('table', {},
       h('thead', {}, h('tr', {}, ...['Unit', 'Frame', 'Kind', 'State', 'Provider', 'Render time', 'Light samples', 'Depth']
@@ -161,11 +166,37 @@ export async function render(main, [id]) {
       analysis.hidden = false;
       analysis.querySelector('img').src = `/api/v1/projects/${id}/analysis`;
     }
+    if (p.state === 'done' && s.optimization && s.optimization !== 'none' && differenceFrame !== frame)
+      showDifference(frame);
     if (last > first && !strip.childElementCount) {
       for (let f = first; f <= last; ++f)
         strip.append(h('button', { type: 'button', class: 'small', 'data-frame': f, 'aria-pressed': String(f === frame),
           onclick: () => showFrame(f) }, String(f)));
       strip.append(h('button', { type: 'button', class: 'small', onclick: togglePlay }, 'Play'));
+    }
+  }
+
+  async function showDifference(f) {
+    differenceFrame = f;
+    const img = difference.querySelector('img');
+    const caption = difference.querySelector('figcaption');
+    difference.hidden = false;
+    try {
+      const d = await api.get(`/api/v1/projects/${id}/difference?frame=${f}`);
+      if (differenceFrame !== f) return;
+      img.src = `/api/v1/projects/${id}/difference?frame=${f}&format=png`;
+      img.hidden = false;
+      caption.replaceChildren(`Difference ×${d.scale} against `,
+        h('a', { href: `#/projects/${d.reference}` }, d.reference),
+        ` at level none (the paper’s Figure 7 f): PSNR ${d.psnr_db === null ? '∞' : d.psnr_db.toFixed(1)} dB, ` +
+        `relMSE ${d.rel_mse.toPrecision(3)}, largest difference ${(100 * d.max_abs).toFixed(1)} %.`);
+    } catch (err) {
+      if (differenceFrame !== f) return;
+      img.hidden = true;
+      caption.replaceChildren(err.status === 404
+        ? h('span', {}, 'No render of this scene with the same settings at level none to compare with: ',
+          h('a', { href: `#/new/${id}` }, 're-run it at level none'), '.')
+        : `The difference image is not available: ${err.message}`);
     }
   }
 

@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
@@ -20,6 +21,7 @@
 #include <sstream>
 
 #include "core/detmath.h"
+#include "util/check.h"
 #include "util/files.h"
 
 namespace yafrid {
@@ -231,6 +233,39 @@ Status write_png(const std::filesystem::path& path, const Image& image, float ex
     auto bytes = encode_png(image, exposure);
     if (!bytes.ok()) return bytes.error().with_context(path.string());
     return write_binary_file(path, bytes->data(), bytes->size());
+}
+
+DisplayedDifference compare_displayed(const Image& a, const Image& ref) {
+    YAFRID_CHECK(a.width() == ref.width() && a.height() == ref.height());
+    double se = 0, rel = 0, max_abs = 0;
+    size_t n = a.pixels().size() * 3;
+    for (size_t i = 0; i < a.pixels().size(); ++i) {
+        for (int c = 0; c < 3; ++c) {
+            double x = linear_to_srgb(a.pixels()[i][c]);
+            double r = linear_to_srgb(ref.pixels()[i][c]);
+            se += (x - r) * (x - r);
+            rel += (x - r) * (x - r) / (r * r + 1e-2);
+            max_abs = std::max(max_abs, std::abs(x - r));
+        }
+    }
+    DisplayedDifference d;
+    double mse = n ? se / double(n) : 0.0;
+    d.psnr = mse > 0 ? 10 * std::log10(1.0 / mse) : INFINITY;
+    d.rel_mse = n ? rel / double(n) : 0.0;
+    d.max_abs = max_abs;
+    return d;
+}
+
+Image difference_image(const Image& a, const Image& b, float scale) {
+    YAFRID_CHECK(a.width() == b.width() && a.height() == b.height());
+    Image diff(a.width(), a.height());
+    for (size_t i = 0; i < diff.pixels().size(); ++i) {
+        for (int c = 0; c < 3; ++c) {
+            float d = std::abs(linear_to_srgb(a.pixels()[i][c]) - linear_to_srgb(b.pixels()[i][c]));
+            diff.pixels()[i][c] = srgb_to_linear(std::min(d * scale, 1.0f));
+        }
+    }
+    return diff;
 }
 
 }  // namespace yafrid

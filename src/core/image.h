@@ -69,6 +69,18 @@ Result<ExrHeader> read_exr_header(const std::filesystem::path& path);
 Result<std::string> encode_png(const Image& image, float exposure = 0);
 Status write_png(const std::filesystem::path& path, const Image& image, float exposure = 0);
 
+// Two renders of one frame compared as displayed: clamped to [0, 1] and sRGB-encoded (as the PNG),
+// so that a few unbounded fireflies do not decide the figures by themselves. PSNR in dB (infinite
+// when equal), relMSE = mean of (a - ref)^2 / (ref^2 + 0.01), and the largest difference.
+struct DisplayedDifference {
+    double psnr = 0, rel_mse = 0, max_abs = 0;
+};
+// a and ref must have the same size.
+DisplayedDifference compare_displayed(const Image& a, const Image& ref);
+// |a - b| of the displayed values times `scale`, stored so that its PNG shows it: a PNG value of
+// 255 is a displayed difference of 1 / scale or more (the paper's Figure 7 f).
+Image difference_image(const Image& a, const Image& b, float scale);
+
 float linear_to_srgb(float v);
 float srgb_to_linear(float v);
 // lround(linear_to_srgb(v) * 255) by table: the 8-bit code of a PNG's channel.

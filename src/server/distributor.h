@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "core/image.h"
 #include "grid/wire.h"
 #include "optimize/analysis_check.h"
 #include "optimize/fuzzy_tuner.h"
@@ -117,6 +118,16 @@ struct Blob {
     std::string bytes;
 };
 
+// The paper's Figure 7 f: an optimized render's frame against the same scene rendered with the
+// same settings at optimization level none.
+struct Comparison {
+    std::string reference_id;  // the project rendered at level none
+    int frame = 0;
+    DisplayedDifference difference;
+    float scale = 8;  // the picture shows |a - b| (displayed values) times this
+    std::string png;  // the difference picture
+};
+
 struct DistributorContext {
     Store& store;
     Pool& pool;
@@ -169,6 +180,13 @@ class Distributor {
     Result<Blob> result(const std::string& id, std::optional<int> frame, const std::string& format);
     // The paper's Figure 5: the measured importance map with the partition drawn on it.
     Result<Blob> analysis_picture(const std::string& id);
+    // Project `id`'s frame (the first when not given) against the newest finished project among
+    // `candidates` (those the caller may see) with the same scene and settings at optimization
+    // level none. kConflict when `id` is not finished or not optimized, kNotFound when no such
+    // render exists.
+    Result<Comparison> compare_with_none(const std::string& id,
+                                         const std::vector<ProjectRecord>& candidates,
+                                         std::optional<int> frame);
     // The project's scene: its entry file and every file's pool hash (to submit it again).
     Result<SceneManifest> scene(const std::string& id);
     // A finished render unit's pixels (its region, overlap included) as PNG.

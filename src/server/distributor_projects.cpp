@@ -322,6 +322,83 @@ Result<Blob> Distributor::result(const std::string& id, std::optional<int> frame
     return make_error(ErrorCode::kNotFound, "project {} has no frame {}", id, wanted);
 }
 
+namespace {
+
+// Whether two projects' settings give the same picture but for MAgArRO's optimization (and how
+// the frame was cut, which does not change a plain render's pixels).
+bool same_picture(const ProjectSettings& a, const ProjectSettings& b) {
+    return a.width == b.width && a.height == b.height && a.spp == b.spp &&
+           a.light_samples == b.light_samples && a.max_depth == b.max_depth && a.seed == b.seed &&
+           a.frame_first == b.frame_first && a.frame_last == b.frame_last && a.fps == b.fps &&
+           a.camera == b.camera;
+}
+
+}  // namespace
+
+Result<Comparison> Distributor::compare_with_none(const std::string& id,
+                                                  const std::vector<ProjectRecord>& candidates,
+                                                  std::optional<int> frame) {
+    auto p = project_record(id);
+    if (!p.ok()) return p.error();
+    if (p->state != ProjectState::kDone)
+        return make_error(ErrorCode::kConflict, "project {} is {}, not done", id,
+                          project_state_name(p->state));
+    auto s = settings_of(*p);
+    if (!s.ok()) return s.error();
+    if (s->optimization == "none")
+        return make_error(ErrorCode::kConflict,
+                          "project {} was rendered at optimization level none: there is nothing "
+                          "to compare it with",
+                          id);
+    // The pictures are compared in memory: two float frames and their difference.
+    constexpr int64_t kMaxPixels = int64_t(1) << 24;
+    if (int64_t(s->width) * s->height > kMaxPixels)
+        return make_error(ErrorCode::kUnsupported,
+                          "project {}: {}x{} is too large to compare on the server (at most {} "
+                          "pixels); download both EXRs instead",
+                          id, s->width, s->height, kMaxPixels);
+    const ProjectRecord* reference = nullptr;
+    for (const ProjectRecord& c : candidates) {
+        if (c.id == id || c.state != ProjectState::kDone || c.manifest_hash != p->manifest_hash)
+            continue;
+        auto cs = settings_of(c);
+        if (!cs.ok() || cs->optimization != "none" || !same_picture(*cs, *s)) continue;
+        if (!reference || c.finished_ms > reference->finished_ms) reference = &c;
+    }
+    if (!reference)
+        return make_error(ErrorCode::kNotFound,
+                          "no finished render of project {}'s scene with the same settings at "
+                          "optimization level none (re-run it at level none to compare)",
+                          id);
+    Comparison out;
+    out.reference_id = reference->id;
+    out.frame = frame.value_or(s->frame_first);
+    auto read_frame = [&](const std::string& project_id) -> Result<Image> {
+        auto results = context_.store.frame_results(project_id);
+        if (!results.ok()) return results.error();
+        for (const FrameResult& r : *results) {
+            if (r.frame != out.frame) continue;
+            auto bytes = context_.pool.get(r.exr_hash);  // checks the blob's hash
+            if (!bytes.ok()) return bytes.error();
+            return read_exr(context_.pool.path_of(r.exr_hash));
+        }
+        return make_error(ErrorCode::kNotFound, "project {} has no frame {}", project_id,
+                          out.frame);
+    };
+    auto mine = read_frame(id);
+    if (!mine.ok()) return mine.error();
+    auto plain = read_frame(reference->id);
+    if (!plain.ok()) return plain.error();
+    if (mine->width() != plain->width() || mine->height() != plain->height())
+        return make_error(ErrorCode::kConflict, "projects {} and {} have frames of other sizes", id,
+                          reference->id);
+    out.difference = compare_displayed(*mine, *plain);
+    auto png = encode_png(difference_image(*mine, *plain, out.scale));
+    if (!png.ok()) return png.error();
+    out.png = std::move(png.value());
+    return out;
+}
+
 Result<SceneManifest> Distributor::scene(const std::string& id) {
     auto p = project_record(id);
     if (!p.ok()) return p.error();

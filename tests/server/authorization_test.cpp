@@ -215,6 +215,8 @@ std::map<std::string, Sample> samples() {
         sample(Access::kClient, project("/analysis"), {}, true);
     m["POST /api/v1/projects/{id}/cancel"] = sample(Access::kClient, project("/cancel"), {}, true);
     m["GET /api/v1/projects/{id}/result"] = sample(Access::kClient, project("/result"), {}, true);
+    m["GET /api/v1/projects/{id}/difference"] =
+        sample(Access::kClient, project("/difference"), {}, true);
     m["POST /api/v1/providers"] = sample(Access::kProviderUser, fixed("/api/v1/providers"));
     m["GET /api/v1/providers"] = sample(Access::kProviderUser, fixed("/api/v1/providers"));
     m["POST /api/v1/providers/{id}/heartbeat"] =

@@ -3,6 +3,7 @@
 #include "server/grid_server.h"
 
 #include <gtest/gtest.h>
+#include <png.h>
 
 #include <atomic>
 #include <chrono>
@@ -874,6 +875,94 @@ TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
     auto none = call("GET", "/api/v1/projects/" + uniform["id"].get<std::string>() + "/analysis");
     EXPECT_EQ(none.status, 404);
     EXPECT_NE(none.body.find("partition magarro"), std::string::npos) << none.body;
+}
+
+// Figure 7 f: an optimized render against the same scene and settings at level none. Every tile
+// is 0.25 but one of the optimized render's, which is 0.5: the picture is white at that tile's
+// core (the difference, times 8, is over 1) and black far from it; the figures say as much.
+TEST_F(GridServerTest, AnOptimizedRenderIsComparedWithTheSameRenderAtLevelNone) {
+    auto prov = register_provider("queue-only");
+    json base = {{"width", 64}, {"height", 48}, {"spp", 8}};
+    std::string changed_core;  // the optimized unit rendered brighter
+    auto render = [&](const json& settings, bool brighter_unit) {
+        json p = submit(settings);
+        std::string id = p["id"];
+        bool first = true;
+        for (int i = 0; i < 100 && project(id)["state"] != "done"; ++i) {
+            auto w = as_provider(prov, "POST",
+                                 fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
+            if (w.status != 200) {
+                distributor().wait_idle();  // the Analyst's plan, or the composition
+                continue;
+            }
+            json work = json::parse(w.body);
+            if (work["kind"] == "analysis") {
+                EXPECT_EQ(upload_result(prov, work, left_heavy_cost()).status, 200);
+                continue;
+            }
+            Region r = *region_from_json(work["region"], "region");
+            Image tile(r.width(), r.height());
+            float v = brighter_unit && first ? 0.5f : 0.25f;
+            if (brighter_unit && first) {
+                auto units = json::parse(call("GET", "/api/v1/projects/" + id + "/units").body);
+                for (const json& u : units["units"])
+                    if (u["id"] == work["unit_id"]) changed_core = u["core"].dump();
+            }
+            first = false;
+            for (Rgb& c : tile.pixels()) c = Rgb(v);
+            EXPECT_EQ(upload_result(prov, work, tile).status, 200);
+        }
+        distributor().wait_idle();
+        EXPECT_EQ(project(id)["state"], "done");
+        return id;
+    };
+    json optimized = base;
+    optimized["partition"] = "magarro";
+    optimized["optimization"] = "very-big";
+    std::string fast = render(optimized, true);
+    std::string path = "/api/v1/projects/" + fast + "/difference";
+    auto alone = call("GET", path);
+    EXPECT_EQ(alone.status, 404);  // nothing at level none yet
+    EXPECT_NE(alone.body.find("re-run it at level none"), std::string::npos) << alone.body;
+    json plain_settings = base;
+    plain_settings["workunit"] = 16;  // cut otherwise: the same picture
+    std::string plain = render(plain_settings, false);
+    json other = base;
+    other["spp"] = 9;  // another picture: never the reference
+    render(other, false);
+
+    auto figures = call("GET", path);
+    ASSERT_EQ(figures.status, 200) << figures.body;
+    json j = json::parse(figures.body);
+    EXPECT_EQ(j["reference"], plain);
+    EXPECT_EQ(j["frame"], 0);
+    EXPECT_EQ(j["scale"], 8);
+    float step = linear_to_srgb(0.5f) - linear_to_srgb(0.25f);
+    EXPECT_NEAR(j["max_abs"].get<double>(), step, 1e-3);
+    EXPECT_GT(j["rel_mse"].get<double>(), 0);
+    EXPECT_TRUE(j["psnr_db"].is_number());
+    auto png = call("GET", path + "?format=png");
+    ASSERT_EQ(png.status, 200);
+    EXPECT_EQ(png.headers["content-type"], "image/png");
+    png_image img{};
+    img.version = PNG_IMAGE_VERSION;
+    ASSERT_TRUE(png_image_begin_read_from_memory(&img, png.body.data(), png.body.size()));
+    img.format = PNG_FORMAT_RGB;
+    std::vector<uint8_t> rgb(PNG_IMAGE_SIZE(img));
+    ASSERT_TRUE(png_image_finish_read(&img, nullptr, rgb.data(), 0, nullptr));
+    ASSERT_EQ(img.width, 64u);
+    Region core = *region_from_json(json::parse(changed_core), "core");
+    auto at = [&](int x, int y) { return rgb[(size_t(y) * img.width + size_t(x)) * 3]; };
+    EXPECT_EQ(at((core.x0 + core.x1) / 2, (core.y0 + core.y1) / 2), 255) << changed_core;
+    int far_x = core.x0 >= 32 ? 0 : 63, far_y = core.y0 >= 24 ? 0 : 47;
+    EXPECT_EQ(at(far_x, far_y), 0) << changed_core;
+    // A render at level none has nothing to be compared with; bad parameters say what is wrong.
+    auto self = call("GET", "/api/v1/projects/" + plain + "/difference");
+    EXPECT_EQ(self.status, 409);
+    EXPECT_NE(self.body.find("level none"), std::string::npos);
+    EXPECT_EQ(call("GET", path + "?format=gif").status, 400);
+    EXPECT_EQ(call("GET", path + "?frame=-1").status, 400);
+    EXPECT_EQ(call("GET", path + "?frame=3").status, 404);
 }
 
 TEST_F(GridServerTest, AnalystPlansWithTheRuleBaseItIsGiven) {

@@ -370,6 +370,23 @@ async function main() {
     await page.waitForSelector('figure.analysis img', { state: 'visible' });
     const loaded = await page.evaluate(() => document.querySelector('figure.analysis img').decode().then(() => true, () => false));
     check('a_magarro_project_shows_its_importance_map', loaded);
+    // Figure 7 f: nothing to compare with until the same render exists at level none.
+    await page.waitForSelector('[data-testid="difference"] figcaption a[href^="#/new/"]');
+    check('an_optimized_render_offers_a_render_at_level_none', true);
+    const optimizedUrl = page.url();
+    await page.click('[data-testid="difference"] figcaption a[href^="#/new/"]');
+    await page.waitForSelector('#f-optimization');
+    await page.selectOption('#f-optimization', 'none');
+    await page.click('form button[type="submit"]');
+    await page.waitForURL((u) => /#\/projects\/p-[\w-]+$/.test(u.href) && u.href !== optimizedUrl, { timeout: 30000 });
+    await page.waitForFunction(() => document.querySelector('[data-testid="live-progress"]')?.dataset.value === '100',
+      null, { timeout: 180000 });
+    await page.goto(optimizedUrl);
+    await page.waitForSelector('[data-testid="difference"] img:not([hidden])', { timeout: 20000 });
+    const shown = await page.evaluate(() => document.querySelector('[data-testid="difference"] img').decode().then(() =>
+      document.querySelector('[data-testid="difference"] img').naturalWidth, () => 0));
+    const caption = await page.textContent('[data-testid="difference"] figcaption');
+    check('an_optimized_render_shows_its_difference_from_level_none', shown === 96 && /PSNR .* dB/.test(caption), caption);
     await shoot(page, 'project-magarro');
   });
 

@@ -44,6 +44,25 @@ RouteHandler readable(Distributor& d, Groups& groups, RouteHandler handler) {
     return owned(d, groups, std::move(handler), true);
 }
 
+// The projects the caller may see: all for an administrator; a client's own and its groups'.
+Result<std::vector<ProjectStatus>> visible_projects(Call& call, Distributor& d, Groups& groups) {
+    std::set<std::string> visible;
+    if (!call.is_admin()) {
+        auto v = groups.visible(call.me());
+        if (!v.ok()) return v.error();
+        visible = std::move(v.value());
+    }
+    return d.list_projects(call.is_admin() ? "" : call.me().user_id, visible);
+}
+
+Result<std::optional<int>> frame_parameter(Call& call) {
+    auto& query = call.request.query;
+    if (!query.count("frame")) return std::optional<int>();
+    auto f = parse_integer(query["frame"], "query parameter frame", 0, 1 << 24);
+    if (!f.ok()) return f.error();
+    return std::optional<int>(int(*f));
+}
+
 }  // namespace
 
 void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offload offload,
@@ -75,13 +94,7 @@ void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offlo
     });
     // Administrators list every project; a client its own.
     table.add("GET", projects, Access::kClient, [&d, &groups](Call& call) {
-        std::set<std::string> visible;
-        if (!call.is_admin()) {
-            auto v = groups.visible(call.me());
-            if (!v.ok()) return call.respond(HttpResponse::from_error(v.error()));
-            visible = std::move(v.value());
-        }
-        auto ps = d.list_projects(call.is_admin() ? "" : call.me().user_id, visible);
+        auto ps = visible_projects(call, d, groups);
         if (!ps.ok()) return call.respond(HttpResponse::from_error(ps.error()));
         json list = json::array();
         for (const ProjectStatus& p : *ps) list.push_back(to_json(p));
@@ -139,14 +152,47 @@ void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offlo
               readable(d, groups, [&d](Call& call) {
                   auto& query = call.request.query;
                   std::string format = query.count("format") ? query["format"] : "png";
-                  std::optional<int> frame;
-                  if (query.count("frame")) {
-                      auto f = parse_integer(query["frame"], "query parameter frame", 0, 1 << 24);
-                      if (!f.ok()) return call.respond(HttpResponse::from_error(f.error()));
-                      frame = int(*f);
-                  }
-                  reply_blob(call, d.result(call.request.params["id"], frame, format));
+                  auto frame = frame_parameter(call);
+                  if (!frame.ok()) return call.respond(HttpResponse::from_error(frame.error()));
+                  reply_blob(call, d.result(call.request.params["id"], *frame, format));
               }));
+    // The paper's Figure 7 f: an optimized render against the same scene and settings rendered
+    // at level none (the newest the caller may see): figures as JSON, or the picture as PNG.
+    table.add(
+        "GET", projects + "/{id}/difference", Access::kClient,
+        readable(d, groups, [&d, &groups, offload](Call& call) {
+            auto& query = call.request.query;
+            std::string format = query.count("format") ? query["format"] : "json";
+            if (format != "json" && format != "png")
+                return call.respond(HttpResponse::error(400, "invalid_argument",
+                                                        "query parameter format: json or png"));
+            auto frame = frame_parameter(call);
+            if (!frame.ok()) return call.respond(HttpResponse::from_error(frame.error()));
+            auto seen = visible_projects(call, d, groups);
+            if (!seen.ok()) return call.respond(HttpResponse::from_error(seen.error()));
+            std::vector<ProjectRecord> candidates;
+            for (const ProjectStatus& p : *seen) candidates.push_back(p.project);
+            // Two frames are read and compared: on the intake thread, not an io thread.
+            offload([&d, id = call.request.params["id"], candidates = std::move(candidates),
+                     frame = *frame, format, respond = call.respond] {
+                auto c = d.compare_with_none(id, candidates, frame);
+                if (!c.ok()) return respond(HttpResponse::from_error(c.error()));
+                if (format == "png") {
+                    HttpResponse out;
+                    out.content_type = "image/png";
+                    out.body = std::move(c->png);
+                    return respond(std::move(out));
+                }
+                const DisplayedDifference& diff = c->difference;
+                respond(ok_json({{"id", id},
+                                 {"reference", c->reference_id},
+                                 {"frame", c->frame},
+                                 {"psnr_db", std::isfinite(diff.psnr) ? json(diff.psnr) : json()},
+                                 {"rel_mse", diff.rel_mse},
+                                 {"max_abs", diff.max_abs},
+                                 {"scale", c->scale}}));
+            });
+        }));
 }
 
 }  // namespace yafrid
