@@ -1,6 +1,6 @@
 // The provider's own page (yafrid provider --ui): polls the provider's loopback API, shows the
 // unit being rendered as its tiles finish, and changes pause, threads and hours.
-import { h, seconds, stateBadge, progressBar, percent, onSubmit, toast } from '/app/ui.js';
+import { h, seconds, stateBadge, progressBar, percent, onSubmit, toast, sparkline } from '/app/ui.js';
 
 const POLL_MS = 500;
 const $ = (id) => document.getElementById(id);
@@ -51,6 +51,18 @@ function renderStatus(s) {
     ['Units failed', String(s.units_failed)],
     ['CPU time', seconds(s.cpu_seconds)],
   ]);
+  const o = s.on_server;
+  figures($('on-server'), o && o.units_by_hour?.length ? [
+    ['Units done', `${o.units_done} (today ${o.units_today})`],
+    ['Units failed', String(o.units_failed)],
+    ['Validation', `${o.agreed} agreed, ${o.disagreed} disagreed`],
+    ['Blocked', o.blocked ? 'yes: an administrator must unblock it' : 'no'],
+    ...(o.error ? [['Last fetch', `failed: ${o.error}`]] : []),
+  ] : [['Figures', o?.error ? `not available: ${o.error}` : 'once registered…']]);
+  $('hours-chart').hidden = !o?.units_by_hour?.length;
+  if (o?.units_by_hour?.length) sparkline($('hours-chart'), o.units_by_hour);
+  $('queue').replaceChildren(...(s.queue.length ? s.queue.map((q) =>
+    h('li', {}, `unit ${q.unit_id}: about ${seconds(q.seconds)}`)) : [h('li', {}, 'empty')]));
   const pause = $('pause');
   pause.textContent = s.paused ? 'Resume' : 'Pause';
   pause.setAttribute('aria-pressed', s.paused ? 'true' : 'false');

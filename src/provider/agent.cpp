@@ -166,7 +166,28 @@ class Agent : public UnitRenderer {
                 now_ms, [this](const OfferedTask& t) { return expected_work(t); });
             machine.attach(bidder.get());
         }
+        // The page's figures from the server and the agent's queue, while the page is served.
+        std::atomic<bool> done{false};
+        std::thread figures;
+        if (ui) {
+            figures = std::thread([this, &done, &bidder] {
+                bool fetched = false;  // every second until the first figures, then every 5
+                for (int tick = 0; !done && !stop_; ++tick) {
+                    if (bidder) {
+                        std::vector<ProviderControl::Queued> queue;
+                        for (const Bidder::Queued& q : bidder->queue())
+                            queue.push_back({q.unit_id, q.seconds});
+                        control_.set_queue(std::move(queue));
+                    }
+                    if (!fetched || tick % 5 == 0) fetched = refresh_server_figures();
+                    for (int t = 0; t < 10 && !done && !stop_; ++t)
+                        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+                }
+            });
+        }
         int status = machine.run();
+        done = true;
+        if (figures.joinable()) figures.join();
         if (ui) ui->stop();
         if (!o_.quiet && !machine.id().empty())
             spdlog::info("provider {} stopped after {} work unit(s)", machine.id(),
@@ -202,6 +223,41 @@ class Agent : public UnitRenderer {
     }
 
   private:
+    // The machine's record and last day on the server, for its page (every 5 s).
+    bool refresh_server_figures() {
+        std::string id = port_.identity().first;
+        if (id.empty()) return false;  // not registered yet
+        auto providers = port_.account_get("/api/v1/providers");
+        auto history = port_.account_get("/api/v1/providers/" + id + "/history?hours=24");
+        auto failed = [this](const std::string& why) {
+            ProviderControl::ServerFigures f;
+            f.error = why;
+            control_.set_server_figures(std::move(f));
+            return false;
+        };
+        if (!providers.ok()) return failed(providers.error().message);
+        if (!history.ok()) return failed(history.error().message);
+        if (providers->status != 200 || history->status != 200)
+            return failed(fmt::format(
+                "HTTP {}", providers->status != 200 ? providers->status : history->status));
+        auto p = parse_json(providers->body, "providers");
+        auto h = parse_json(history->body, "history");
+        if (!p.ok()) return failed(p.error().message);
+        if (!h.ok()) return failed(h.error().message);
+        int64_t now = std::chrono::duration_cast<std::chrono::milliseconds>(
+                          std::chrono::system_clock::now().time_since_epoch())
+                          .count();
+        std::time_t t = std::time_t(now / 1000);
+        std::tm local{};
+        localtime_r(&t, &local);
+        local.tm_hour = local.tm_min = local.tm_sec = 0;
+        int64_t midnight = int64_t(std::mktime(&local)) * 1000;
+        auto figures = server_figures_from_json(*p, *h, id, midnight, now);
+        if (!figures.ok()) return failed(figures.error().message);
+        control_.set_server_figures(std::move(figures.value()));
+        return true;
+    }
+
     Result<Rendered> render_unit(const WorkAssignment& w, const RenderSettings& s,
                                  const Renderer& renderer, const std::atomic<bool>& cancel) {
         double cpu0 = process_cpu_seconds();

@@ -132,6 +132,7 @@ BidSet Bidder::answer(const CallForProposals& call) {
     if (current_unit_ && estimates_.count(current_unit_))
         kept[current_unit_] = estimates_[current_unit_];
     estimates_ = std::move(kept);
+    awards_ = call.awards;
     for (const OfferedTask& t : call.tasks) {
         double work = work_of_ ? work_of_(t) : t.work;
         estimates_[t.unit_id] = work;
@@ -168,6 +169,18 @@ void Bidder::rendered(const WorkAssignment& w, bool ok, double seconds) {
     if (ok && w.kind == WorkKind::kRender) bid_model_.observe(current_work_, seconds);
     current_unit_ = 0;
     estimates_.erase(w.unit_id);
+    awards_.erase(std::remove(awards_.begin(), awards_.end(), w.unit_id), awards_.end());
+}
+
+std::vector<Bidder::Queued> Bidder::queue() const {
+    std::lock_guard<std::mutex> lock(plan_mutex_);
+    std::vector<Queued> out;
+    for (int64_t a : awards_) {
+        if (a == current_unit_) continue;
+        auto it = estimates_.find(a);
+        out.push_back(Queued{a, it == estimates_.end() ? 0.0 : bid_model_.seconds(it->second)});
+    }
+    return out;
 }
 
 double Bidder::calibration() const {

@@ -65,6 +65,13 @@ class Bidder {
     BidderState state() const { return state_; }
     const std::vector<BidderState>& history() const { return history_; }
     double calibration() const;
+    // The tasks this agent has won and not started (as the last call for proposals said), with
+    // the seconds it expects each to take. Any thread.
+    struct Queued {
+        int64_t unit_id = 0;
+        double seconds = 0;
+    };
+    std::vector<Queued> queue() const;
 
   private:
     BidderState back_off(BidderState retry);
@@ -88,6 +95,7 @@ class Bidder {
     // The plan, shared with the work cycle's thread.
     mutable std::mutex plan_mutex_;
     std::map<int64_t, double> estimates_;  // unit -> the work we bid for (benchmark Mpaths)
+    std::vector<int64_t> awards_;          // ours, as the last call said
     BidModel bid_model_;
     int64_t current_unit_ = 0;
     int64_t current_start_ms_ = 0;

@@ -64,6 +64,20 @@ void ProviderControl::state_changed(ProviderState state, const std::string& prov
     units_done_ = units_done;
 }
 
+void ProviderControl::set_server_figures(ServerFigures figures) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!figures.error.empty() && on_server_) {  // keep the last figures, say why they are old
+        on_server_->error = figures.error;
+        return;
+    }
+    on_server_ = std::move(figures);
+}
+
+void ProviderControl::set_queue(std::vector<Queued> queue) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    queue_ = std::move(queue);
+}
+
 void ProviderControl::unit_started(const WorkAssignment& w, int spp, int light_samples,
                                    int max_depth, int threads) {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -167,6 +181,23 @@ nlohmann::json ProviderControl::status(int minute_of_day) const {
         {"unit", unit_ ? unit_json(*unit_, now) : nlohmann::json(nullptr)},
         {"recent", recent},
     };
+    nlohmann::json queue = nlohmann::json::array();
+    for (const Queued& q : queue_)
+        queue.push_back({{"unit_id", q.unit_id}, {"seconds", q.seconds}});
+    j["queue"] = queue;
+    if (on_server_) {
+        const ServerFigures& f = *on_server_;
+        j["on_server"] = {{"units_done", f.units_done},
+                          {"units_failed", f.units_failed},
+                          {"agreed", f.agreed},
+                          {"disagreed", f.disagreed},
+                          {"blocked", f.blocked},
+                          {"units_today", f.units_today},
+                          {"units_by_hour", f.units_by_hour},
+                          {"error", f.error}};
+    } else {
+        j["on_server"] = nullptr;
+    }
     if (preview_unit_ != 0) {
         j["preview"] = {{"unit_id", preview_unit_},
                         {"version", preview_version_},
@@ -197,6 +228,41 @@ Result<std::string> ProviderControl::preview_png() const {
     auto picture = preview();
     if (!picture.ok()) return picture.error();
     return encode_png(*picture);
+}
+
+Result<ProviderControl::ServerFigures> server_figures_from_json(const nlohmann::json& providers,
+                                                                const nlohmann::json& history,
+                                                                const std::string& machine_id,
+                                                                int64_t midnight_ms,
+                                                                int64_t now_ms) {
+    ProviderControl::ServerFigures f;
+    try {
+        const nlohmann::json* me = nullptr;
+        for (const nlohmann::json& p : providers.at("providers"))
+            if (p.at("id").get<std::string>() == machine_id) me = &p;
+        if (!me)
+            return make_error(ErrorCode::kNotFound, "the server does not list machine {}",
+                              machine_id);
+        f.units_done = me->at("units_done").get<int>();
+        f.units_failed = me->at("units_failed").get<int>();
+        f.agreed = me->at("trust").at("agreed").get<int64_t>();
+        f.disagreed = me->at("trust").at("disagreed").get<int64_t>();
+        f.blocked = me->at("blocked").get<bool>();
+        constexpr int64_t kHour = 3'600'000;
+        f.units_by_hour.assign(24, 0);
+        int64_t this_hour = now_ms - now_ms % kHour;
+        for (const nlohmann::json& b : history.at("buckets")) {
+            int64_t t = b.at("t_ms").get<int64_t>();
+            int units = b.at("units_done").get<int>();
+            int64_t age = (this_hour - t) / kHour;  // 0: this hour
+            if (age >= 0 && age < 24) f.units_by_hour[size_t(23 - age)] += units;
+            if (t >= midnight_ms - midnight_ms % kHour && t <= now_ms) f.units_today += units;
+        }
+    } catch (const nlohmann::json::exception& e) {
+        return make_error(ErrorCode::kParse, "the server's figures of machine {}: {}", machine_id,
+                          e.what());
+    }
+    return f;
 }
 
 }  // namespace yafrid

@@ -46,6 +46,23 @@ class ProviderControl {
     void state_changed(ProviderState state, const std::string& provider_id, int units_done);
     void unit_started(const WorkAssignment& w, int spp, int light_samples, int max_depth,
                       int threads);
+    // The machine's figures on the server (its record and its last day by hour), fetched now and
+    // then with the provider account's token; `error` says why the last fetch failed.
+    struct ServerFigures {
+        int units_done = 0, units_failed = 0;
+        int64_t agreed = 0, disagreed = 0;  // validation: results that matched another's, not
+        bool blocked = false;
+        int units_today = 0;             // since local midnight
+        std::vector<int> units_by_hour;  // the last 24 hours, oldest first
+        std::string error;
+    };
+    void set_server_figures(ServerFigures figures);
+    // The tasks the agent has won and not started (Bidder::queue).
+    struct Queued {
+        int64_t unit_id = 0;
+        double seconds = 0;
+    };
+    void set_queue(std::vector<Queued> queue);
     // A tile of the unit in hand has finished (TileCallback: `image` is the unit's region), and
     // how many of its tiles have (ProgressCallback).
     void tile_done(const Region& tile, const Image& image);
@@ -55,7 +72,8 @@ class ProviderControl {
 
     // The page's view: {name, server, provider_id, state, paused, hours, in_hours, threads,
     // max_threads, speed, units_done, units_failed, cpu_seconds, unit (null when idle),
-    // preview (the last unit's picture: {unit_id, version, width, height} or null), recent}.
+    // preview (the last unit's picture: {unit_id, version, width, height} or null), recent,
+    // queue [{unit_id, seconds}], on_server (ServerFigures, or null before the first fetch)}.
     nlohmann::json status(int minute_of_day) const;
     // The unit's picture as it renders: finished pixels as rendered, the others a dark checker
     // pattern (linear; as an sRGB PNG). Not found before the first unit.
@@ -89,11 +107,22 @@ class ProviderControl {
     int units_done_ = 0, units_failed_ = 0;
     std::optional<UnitView> unit_;  // the unit in hand
     std::deque<UnitView> recent_;   // newest first, at most kRecent
+    std::optional<ServerFigures> on_server_;
+    std::vector<Queued> queue_;
     static constexpr size_t kRecent = 20;
     Image preview_;                // the last unit's region
     std::vector<uint8_t> filled_;  // per preview pixel: finished
     int64_t preview_unit_ = 0;
     uint64_t preview_version_ = 0;
 };
+
+// The machine `machine_id`'s figures from the server's answers to GET /api/v1/providers and
+// GET /api/v1/providers/{id}/history?hours=24 (units by hour), with `midnight_ms` the start of
+// the local day and `now_ms` the time now (both epoch milliseconds). Errors name the field.
+Result<ProviderControl::ServerFigures> server_figures_from_json(const nlohmann::json& providers,
+                                                                const nlohmann::json& history,
+                                                                const std::string& machine_id,
+                                                                int64_t midnight_ms,
+                                                                int64_t now_ms);
 
 }  // namespace yafrid

@@ -14,8 +14,16 @@ HttpGridPort::HttpGridPort(const std::string& server, int poll_seconds,
       client_(server, 120, tls),
       hb_client_(server, 10, tls),
       blob_client_(server, 120, tls),
-      bid_client_(server, std::max(120, poll_seconds + 30), tls) {
+      bid_client_(server, std::max(120, poll_seconds + 30), tls),
+      account_client_(server, 10, tls) {
     poll_client_.set_abort_flag(&stop, pause);
+    account_client_.set_bearer_token(account_token_);
+    account_client_.set_abort_flag(&stop);
+}
+
+Result<ClientResponse> HttpGridPort::account_get(const std::string& path) {
+    std::lock_guard<std::mutex> lock(account_mutex_);
+    return account_client_.get(path);
 }
 
 std::pair<std::string, std::string> HttpGridPort::identity() const {

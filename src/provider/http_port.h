@@ -35,6 +35,9 @@ class HttpGridPort : public GridPort {
     // Downloads a file of the scene of the unit this machine holds (GET /blobs/{hash}).
     Result<ClientResponse> download_blob(const std::string& hash, const std::string& file);
 
+    // A GET with the provider account's token (the machine's own figures, for its page).
+    Result<ClientResponse> account_get(const std::string& path);
+
     // The id and token, read together (the bidder runs while the machine may register again).
     std::pair<std::string, std::string> identity() const;
     const std::string& server() const { return server_; }
@@ -48,15 +51,17 @@ class HttpGridPort : public GridPort {
     std::string account_token_;
     mutable std::mutex identity_mutex_;
     std::string id_, token_;
-    HttpClient poll_client_;  // the long polls for work, which a stop or a pause aborts
-    HttpClient client_;       // uploads, failure reports, leaving: they go on after a stop
-    std::string last_body_;   // of the last call() on client_
-    std::mutex hb_mutex_;     // guards hb_client_
-    HttpClient hb_client_;    // heartbeats, while the machine's thread renders
-    std::mutex blob_mutex_;   // guards blob_client_
-    HttpClient blob_client_;  // scene downloads
-    std::mutex bid_mutex_;    // guards bid_client_
-    HttpClient bid_client_;   // calls for proposals and bids, from the bidder's thread
+    HttpClient poll_client_;     // the long polls for work, which a stop or a pause aborts
+    HttpClient client_;          // uploads, failure reports, leaving: they go on after a stop
+    std::string last_body_;      // of the last call() on client_
+    std::mutex hb_mutex_;        // guards hb_client_
+    HttpClient hb_client_;       // heartbeats, while the machine's thread renders
+    std::mutex blob_mutex_;      // guards blob_client_
+    HttpClient blob_client_;     // scene downloads
+    std::mutex bid_mutex_;       // guards bid_client_
+    HttpClient bid_client_;      // calls for proposals and bids, from the bidder's thread
+    std::mutex account_mutex_;   // guards account_client_
+    HttpClient account_client_;  // the page's figures, with the account's token
 };
 
 }  // namespace yafrid

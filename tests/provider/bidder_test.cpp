@@ -86,6 +86,30 @@ TEST_F(BidderTest, OutsideItsMachinesWorkingHoursItAsksForNoCalls) {
     EXPECT_EQ(server_.call_requests, 1);
 }
 
+// The queue is what the server says the agent has won, less the unit in hand, each with the
+// time the agent expects it to take.
+TEST_F(BidderTest, ItsQueueIsTheTasksItWonAndHasNotStarted) {
+    auto b = bidder(2.0);
+    offer(call(1, {task(1, 4.0), task(2, 10.0), task(3, 6.0)}));
+    answer_one(*b);
+    EXPECT_TRUE(b->queue().empty());  // bids, no awards yet
+    CallForProposals next = call(2, {});
+    next.awards = {1, 2};
+    offer(next);
+    answer_one(*b);
+    auto q = b->queue();
+    ASSERT_EQ(q.size(), 2u);
+    EXPECT_EQ(q[0].unit_id, 1);
+    EXPECT_DOUBLE_EQ(q[0].seconds, 2.0);
+    WorkAssignment w;
+    w.unit_id = 1;
+    b->started(w);
+    ASSERT_EQ(b->queue().size(), 1u);
+    EXPECT_EQ(b->queue()[0].unit_id, 2);
+    b->rendered(w, true, 2.0);
+    ASSERT_EQ(b->queue().size(), 1u);
+}
+
 // A pause (or the end of the hours) while a call is on its way: the call is dropped unanswered,
 // so the agent wins nothing its machine would not take.
 TEST_F(BidderTest, ACallThatArrivesAfterThePauseIsNotAnswered) {

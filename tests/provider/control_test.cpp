@@ -91,6 +91,52 @@ TEST(ProviderControlTest, PreviewShowsFinishedTilesAndStatusFollowsTheUnit) {
     EXPECT_EQ(s["recent"][1]["unit_id"], 9);
 }
 
+// The machine's figures on the server: its record among the account's machines, and its last
+// day by hour (the hour now is the last of 24; today counts from the hour of local midnight).
+TEST(ProviderControlTest, ServerFiguresComeFromTheMachinesRecordAndItsHistory) {
+    const int64_t hour = 3'600'000;
+    int64_t now = 100 * hour + 1234, midnight = 90 * hour;
+    json providers = {{"providers",
+                       {{{"id", "prov-other"}, {"units_done", 99}},
+                        {{"id", "prov-me"},
+                         {"units_done", 12},
+                         {"units_failed", 1},
+                         {"trust", {{"agreed", 5}, {"disagreed", 0}}},
+                         {"blocked", false}}}}};
+    json history = {{"buckets",
+                     {{{"t_ms", 100 * hour}, {"units_done", 3}},
+                      {{"t_ms", 95 * hour}, {"units_done", 4}},
+                      {{"t_ms", 85 * hour}, {"units_done", 5}},
+                      {{"t_ms", 70 * hour}, {"units_done", 6}}}}};  // over a day ago
+    auto f = server_figures_from_json(providers, history, "prov-me", midnight, now);
+    ASSERT_TRUE(f.ok()) << f.error().message;
+    EXPECT_EQ(f->units_done, 12);
+    EXPECT_EQ(f->agreed, 5);
+    EXPECT_EQ(f->units_today, 7);
+    ASSERT_EQ(f->units_by_hour.size(), 24u);
+    EXPECT_EQ(f->units_by_hour[23], 3);
+    EXPECT_EQ(f->units_by_hour[18], 4);
+    EXPECT_EQ(f->units_by_hour[8], 5);
+    auto missing = server_figures_from_json(providers, history, "prov-gone", midnight, now);
+    ASSERT_FALSE(missing.ok());
+    EXPECT_NE(missing.error().message.find("prov-gone"), std::string::npos);
+    json broken = providers;
+    broken["providers"][1]["trust"] = "high";
+    EXPECT_FALSE(server_figures_from_json(broken, history, "prov-me", midnight, now).ok());
+
+    ProviderControl c(WorkHours{}, 1, 1);
+    EXPECT_TRUE(c.status(0)["on_server"].is_null());
+    c.set_server_figures(*f);
+    c.set_queue({{41, 2.5}});
+    ProviderControl::ServerFigures failed;
+    failed.error = "HTTP 503";
+    c.set_server_figures(failed);  // the last good figures stay, with why they are old
+    json s = c.status(0);
+    EXPECT_EQ(s["on_server"]["units_done"], 12);
+    EXPECT_EQ(s["on_server"]["error"], "HTTP 503");
+    EXPECT_EQ(s["queue"], json::parse(R"([{"unit_id": 41, "seconds": 2.5}])"));
+}
+
 TEST(ProviderUiAddressTest, AcceptsLoopbackOnly) {
     auto d = parse_ui_address("");
     ASSERT_TRUE(d.ok());

@@ -476,6 +476,10 @@ async function main() {
     check('a_resumed_provider_finishes_the_project', true);
     await mine.waitForFunction(() => document.querySelectorAll('#recent tr').length >= 2);
     check('the_provider_page_lists_its_recent_units', true);
+    // Its figures on the server (units done today, validation) arrive within a few seconds.
+    await waitFor('the figures on the server', async () => (await status()).on_server?.units_today >= 4, 20);
+    const onServer = await mine.textContent('#on-server');
+    check('the_provider_page_shows_its_figures_on_the_server', /today [4-9]/.test(onServer) && /agreed/.test(onServer), onServer);
     await mine.close();
   });
 
