@@ -213,21 +213,54 @@ Result<Image> ProviderControl::preview() const {
     std::lock_guard<std::mutex> lock(mutex_);
     if (preview_unit_ == 0 || preview_.width() == 0 || preview_.height() == 0)
         return make_error(ErrorCode::kNotFound, "no unit has been rendered yet");
-    Image picture = preview_;
-    for (int y = 0; y < picture.height(); ++y) {
-        for (int x = 0; x < picture.width(); ++x) {
-            if (filled_[size_t(y) * size_t(picture.width()) + size_t(x)]) continue;
-            bool dark = ((x / 8) + (y / 8)) % 2 == 0;
-            picture.at(x, y) = Rgb(dark ? 0.01f : 0.025f);
+    // A whole frame is shown at most kPreviewSize across (the mean of each block of pixels), so
+    // that the page costs the machine little beside its render.
+    int w = preview_.width(), h = preview_.height();
+    int f = (std::max(w, h) + kPreviewSize - 1) / kPreviewSize;
+    Image picture((w + f - 1) / f, (h + f - 1) / f);
+    for (int py = 0; py < picture.height(); ++py) {
+        for (int px = 0; px < picture.width(); ++px) {
+            double sum[3] = {0, 0, 0};
+            int n = 0;
+            for (int y = py * f; y < std::min(h, (py + 1) * f); ++y) {
+                for (int x = px * f; x < std::min(w, (px + 1) * f); ++x) {
+                    Rgb c = preview_.at(x, y);
+                    if (!filled_[size_t(y) * size_t(w) + size_t(x)]) {
+                        bool dark = ((x / 8) + (y / 8)) % 2 == 0;
+                        c = Rgb(dark ? 0.01f : 0.025f);
+                    }
+                    sum[0] += c.x;
+                    sum[1] += c.y;
+                    sum[2] += c.z;
+                    ++n;
+                }
+            }
+            picture.at(px, py) = Rgb(float(sum[0] / n), float(sum[1] / n), float(sum[2] / n));
         }
     }
     return picture;
 }
 
 Result<std::string> ProviderControl::preview_png() const {
+    {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (png_version_ == preview_version_ && !png_.empty()) return png_;
+    }
+    uint64_t version = 0;
+    {
+        std::lock_guard<std::mutex> lock(mutex_);
+        version = preview_version_;
+    }
     auto picture = preview();
     if (!picture.ok()) return picture.error();
-    return encode_png(*picture);
+    auto png = encode_png(*picture);
+    if (!png.ok()) return png.error();
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (version >= png_version_) {  // encoded once per change, whoever asks
+        png_version_ = version;
+        png_ = *png;
+    }
+    return png;
 }
 
 Result<ProviderControl::ServerFigures> server_figures_from_json(const nlohmann::json& providers,

@@ -76,7 +76,9 @@ class ProviderControl {
     // queue [{unit_id, seconds}], on_server (ServerFigures, or null before the first fetch)}.
     nlohmann::json status(int minute_of_day) const;
     // The unit's picture as it renders: finished pixels as rendered, the others a dark checker
-    // pattern (linear; as an sRGB PNG). Not found before the first unit.
+    // pattern (linear; as an sRGB PNG, encoded once per change), at most kPreviewSize pixels
+    // across (larger regions are shown as block means). Not found before the first unit.
+    static constexpr int kPreviewSize = 512;
     Result<Image> preview() const;
     Result<std::string> preview_png() const;
 
@@ -114,6 +116,8 @@ class ProviderControl {
     std::vector<uint8_t> filled_;  // per preview pixel: finished
     int64_t preview_unit_ = 0;
     uint64_t preview_version_ = 0;
+    mutable uint64_t png_version_ = 0;  // of png_, the last preview encoded
+    mutable std::string png_;
 };
 
 // The machine `machine_id`'s figures from the server's answers to GET /api/v1/providers and

@@ -137,6 +137,32 @@ TEST(ProviderControlTest, ServerFiguresComeFromTheMachinesRecordAndItsHistory) {
     EXPECT_EQ(s["queue"], json::parse(R"([{"unit_id": 41, "seconds": 2.5}])"));
 }
 
+// A whole frame is shown smaller: block means, at most 512 pixels across; the PNG is encoded
+// once per change.
+TEST(ProviderControlTest, ALargeUnitsPreviewIsShownSmaller) {
+    ProviderControl c(WorkHours{}, 1, 1);
+    WorkAssignment w = frame_unit(4, Region{0, 0, 1500, 600});
+    w.settings.width = 1500;
+    w.settings.height = 600;
+    c.unit_started(w, 1, 1, 1, 1);
+    Image frame(1500, 600);
+    for (Rgb& p : frame.pixels()) p = Rgb(0.5f);
+    c.tile_done(Region{0, 0, 1500, 300}, frame);  // the top half
+    auto picture = c.preview();
+    ASSERT_TRUE(picture.ok());
+    EXPECT_EQ(picture->width(), 500);  // blocks of 3 x 3
+    EXPECT_EQ(picture->height(), 200);
+    EXPECT_FLOAT_EQ(picture->at(10, 10).x, 0.5f);
+    EXPECT_LT(picture->at(10, 150).x, 0.05f);
+    auto first = c.preview_png(), again = c.preview_png();
+    ASSERT_TRUE(first.ok() && again.ok());
+    EXPECT_EQ(*first, *again);
+    c.tile_done(Region{0, 300, 1500, 600}, frame);
+    auto changed = c.preview_png();
+    ASSERT_TRUE(changed.ok());
+    EXPECT_NE(*changed, *first);
+}
+
 TEST(ProviderUiAddressTest, AcceptsLoopbackOnly) {
     auto d = parse_ui_address("");
     ASSERT_TRUE(d.ok());
