@@ -1,5 +1,5 @@
-// Yafrid-WEB in a real browser: Debian's chromium, headless, driven by Playwright (playwright-core)
-// against a real `yafrid server` with two real providers on loopback.
+// Yafrid-WEB in a real browser, headless, driven by Playwright (playwright-core) against a real
+// `yafrid server` with two real providers on loopback, then a third in visual mode (--ui).
 //
 //   node tests/web/ui_test.mjs BUILD/yafrid BUILD/examples [ARTIFACTS] [chromium|firefox]
 //
@@ -10,8 +10,9 @@
 // 100 % without reloading, then downloads the PNG, which equals the grid's result byte for byte;
 // another client can open neither the project's page nor its files; a validation error appears
 // next to its field; a cancelled project shows as cancelled; the live updates reconnect after
-// the server restarts and go on. Screenshots of every page at desktop and phone sizes go to
-// ARTIFACTS (default: BUILD/web-artifacts).
+// the server restarts and go on; an optimized render shows its difference against level none; the
+// provider's own page shows the unit it renders, and a pause stops it taking work. Screenshots of
+// every page at desktop and phone sizes go to ARTIFACTS (default: BUILD/web-artifacts).
 import { spawn, execFileSync } from 'node:child_process';
 import fs from 'node:fs';
 import os from 'node:os';
