@@ -191,6 +191,12 @@ void add_grid_commands(CLI::App& app) {
         cmd->add_option("--hours", *hours,
                         "Take work only in these hours of local time, e.g. 22-7 (the night) or "
                         "9:30-17:00 (default: all day)");
+        cmd->add_flag("--benchmark", o->fresh_benchmark,
+                      "Measure this machine's speed now (by default one measured within the "
+                      "last day by this build with these threads is used again)");
+        cmd->add_option("--speed-file", o->speed_file,
+                        "Where measured speeds are kept (default: "
+                        "~/.cache/yafrid/provider-speed.json)");
         auto ui = std::make_shared<std::string>();
         cmd->add_option("--ui", *ui,
                         "Visual mode: a page on loopback showing the unit as it renders, with "

@@ -19,6 +19,7 @@
 #include "provider/control.h"
 #include "provider/http_port.h"
 #include "provider/machine.h"
+#include "provider/speed_cache.h"
 #include "provider/ui_server.h"
 #include "render/render.h"
 #include "scene/scene.h"
@@ -83,7 +84,7 @@ class Agent : public UnitRenderer {
             tuner_ = std::move(tuner.value());
             if (!o_.quiet) spdlog::info("tuning tasks with the rules in {}", o_.rules);
         }
-        if (o_.benchmark) speed_ = benchmark();
+        if (o_.benchmark) speed_ = known_speed();
         control_.set_identity(o_.name, o_.server);
         control_.set_speed(speed_);
         std::unique_ptr<ProviderUi> ui;
@@ -384,6 +385,36 @@ class Agent : public UnitRenderer {
                 break;
         }
         return best;
+    }
+
+    // The speed measured on this machine within the last day by this build with these threads,
+    // else a new measurement (kept for the next start).
+    double known_speed() {
+        constexpr int64_t kDay = 24 * 3'600'000;
+        char host[256] = {0};
+        gethostname(host, sizeof host - 1);
+        int threads = o_.threads > 0 ? o_.threads : hardware_threads();
+        std::string key = fmt::format("{} threads {} host {}", build_id(), threads, host);
+        SpeedCache cache(o_.speed_file.empty() ? SpeedCache::default_path() : o_.speed_file);
+        int64_t now = std::chrono::duration_cast<std::chrono::milliseconds>(
+                          std::chrono::system_clock::now().time_since_epoch())
+                          .count();
+        if (!o_.fresh_benchmark) {
+            if (auto kept = cache.get(key, now, kDay)) {
+                if (!o_.quiet)
+                    spdlog::info(
+                        "speed {:.2f} Mpaths/s, measured within the last day ({}; "
+                        "--benchmark measures it again)",
+                        *kept, cache.file().string());
+                return *kept;
+            }
+        }
+        double speed = benchmark();
+        if (speed > 0) {
+            Status kept = cache.put(key, speed, now);
+            if (!kept.ok()) spdlog::warn("the speed is not kept: {}", kept.error().message);
+        }
+        return speed;
     }
 
     // Downloads the scene's files into the cache (by manifest hash); returns the entry path.

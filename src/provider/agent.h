@@ -22,7 +22,11 @@ struct ProviderOptions {
     std::filesystem::path cache_dir;  // scenes by hash; default: a folder under /tmp
     uint64_t cache_bytes = uint64_t(4) << 30;  // oldest scenes are evicted above this
     int poll_seconds = 20;
-    bool benchmark = true;  // measure speed at start
+    bool benchmark = true;  // know the speed at start (tests turn it off)
+    // The speed measured within the last day is kept here (provider/speed_cache.h; empty: the
+    // user's cache folder) and used again; fresh_benchmark measures anew all the same.
+    std::filesystem::path speed_file;
+    bool fresh_benchmark = false;
     bool quiet = false;
     int max_units = 0;  // stop after this many units (0: no limit)
     // MAgArRO: the agent's own rule base (a FuzzyLite Language file); empty: use the parameters
