@@ -458,6 +458,25 @@ Result<SimTrace> trace_from_json(const json& project, const json& units, const j
         int64_t first = 0, last = 0;
         std::string analysis_provider;
         double analysis_extra = 0;
+        // A provider descheduled while it rendered a unit (its machine busy with other work,
+        // its process stopped) took longer than the unit's work: its CPU time over its threads,
+        // against the wall time, falls well below what it is on the provider's other units. Such
+        // a unit's render time is its CPU time over threads at the provider's usual ratio.
+        auto cpu_per_wall = [](const json& u) -> std::optional<double> {
+            const json& used = u.contains("used") ? u.at("used") : json();
+            int threads = used.is_object() ? used.value("threads", 0) : 0;
+            double cpu = u.value("cpu_seconds", 0.0), wall = u.value("render_seconds", 0.0);
+            if (threads <= 0 || !(cpu > 0) || !(wall > 0)) return std::nullopt;
+            return cpu / threads / wall;
+        };
+        std::map<std::string, std::vector<double>> ratios;
+        for (const json& u : units.at("units")) {
+            if (u.value("kind", "render") != "render" || u.at("state") != "done") continue;
+            if (auto r = cpu_per_wall(u))
+                ratios[u.at("provider_id").get<std::string>()].push_back(*r);
+        }
+        std::map<std::string, double> usual;
+        for (auto& [prov, rs] : ratios) usual[prov] = median(rs);
         for (const json& u : units.at("units")) {
             if (u.value("kind", "render") == "analysis" && u.at("state") == "done") {
                 // The analysis unit loaded the scene on its provider: it pays no setup later.
@@ -485,13 +504,8 @@ Result<SimTrace> trace_from_json(const json& project, const json& units, const j
             t.core = *core;
             t.region = *region;
             double render = u.at("render_seconds").get<double>();
-            // A provider descheduled while it rendered (its machine busy with other work, its
-            // process stopped) took longer than the unit's work: its CPU time over its threads
-            // is what rendering took when that is less.
-            const json& used = u.contains("used") ? u.at("used") : json();
-            double cpu = u.value("cpu_seconds", 0.0);
-            int threads = used.is_object() ? used.value("threads", 0) : 0;
-            if (threads > 0 && cpu > 0) render = std::min(render, cpu / threads);
+            if (auto r = cpu_per_wall(u); r && *r < 0.8 * usual[prov])
+                render *= *r / usual[prov];  // descheduled: its CPU time at the usual ratio
             t.work = render * sp->second;
             t.estimated_work = u.value("work", 0.0);
             trace.tasks.push_back(t);

@@ -172,11 +172,13 @@ TEST(SimulateTest, TraceGivesWorkFromMeasuredSecondsAndTheOverhead) {
 }
 
 // A unit whose provider was descheduled while it rendered (stopped, or its machine busy): its
-// wall time says 3 s, its CPU time on 2 threads 1 s; the work is what the CPU time says. A unit
-// without the threads it used (older records) keeps its wall time.
-TEST(SimulateTest, TraceTakesTheCpuTimeOverThreadsWhenItIsLessThanTheWallTime) {
-    json project = {{"settings", {{"width", 32}, {"height", 16}, {"workunit", 16}}}};
-    auto unit = [](int id, int x0, double render, double cpu, json used) {
+// CPU time over its 2 threads is 0.3 of its wall time where the provider's other units show 0.9
+// (its threads' usual idle tail). Its work is what its CPU time says at that usual ratio; the
+// others, and a unit without the threads it used (older records), keep their wall time.
+TEST(SimulateTest, TraceTakesADescheduledUnitsCostFromItsCpuTime) {
+    json project = {{"settings", {{"width", 64}, {"height", 16}, {"workunit", 16}}}};
+    auto unit = [](int id, double render, double cpu, json used) {
+        int x0 = 16 * (id - 1);
         return json{{"id", id},
                     {"kind", "render"},
                     {"state", "done"},
@@ -190,17 +192,18 @@ TEST(SimulateTest, TraceTakesTheCpuTimeOverThreadsWhenItIsLessThanTheWallTime) {
                     {"leased_ms", 1000 + id * 5000},
                     {"finished_ms", 4100 + id * 5000}};
     };
-    json two_threads = {{"spp", 1}, {"light_samples", 1}, {"max_depth", 1}, {"threads", 2}};
+    json two = {{"spp", 1}, {"light_samples", 1}, {"max_depth", 1}, {"threads", 2}};
     json units = {{"units",
-                   {unit(1, 0, 3.0, 2.0, two_threads), unit(2, 16, 3.0, 7.0, two_threads),
-                    unit(3, 0, 3.0, 1.0, nullptr)}}};
+                   {unit(1, 1.0, 1.8, two), unit(2, 2.0, 3.6, two), unit(3, 3.0, 1.8, two),
+                    unit(4, 1.5, 0.1, nullptr)}}};
     json providers = {{"providers", {{{"id", "p"}, {"speed", 2.0}}}}};
     auto t = trace_from_json(project, units, providers);
     ASSERT_TRUE(t.ok()) << t.error().message;
-    ASSERT_EQ(t->tasks.size(), 3u);
-    EXPECT_DOUBLE_EQ(t->tasks[0].work, 2.0);  // 2 s of CPU on 2 threads: 1 s
-    EXPECT_DOUBLE_EQ(t->tasks[1].work, 6.0);  // CPU over threads is more: the wall time
-    EXPECT_DOUBLE_EQ(t->tasks[2].work, 6.0);  // no threads on record: the wall time
+    ASSERT_EQ(t->tasks.size(), 4u);
+    EXPECT_DOUBLE_EQ(t->tasks[0].work, 2.0);  // as measured: its ratio is the usual one
+    EXPECT_DOUBLE_EQ(t->tasks[1].work, 4.0);
+    EXPECT_NEAR(t->tasks[2].work, 2.0, 1e-9);  // 0.9 s of threads at 0.9: 1 s, not 3 s
+    EXPECT_DOUBLE_EQ(t->tasks[3].work, 3.0);   // no threads on record: the wall time
 }
 
 TEST(SimulateTest, ProviderThatRanTheAnalysisHasTheSceneAlready) {
