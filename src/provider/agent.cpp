@@ -86,6 +86,7 @@ class Agent : public UnitRenderer {
         }
         if (o_.benchmark) speed_ = known_speed();
         control_.set_identity(o_.name, o_.server);
+        control_.set_previews(o_.ui.has_value());
         control_.set_speed(speed_);
         std::unique_ptr<ProviderUi> ui;
         if (o_.ui) {
@@ -180,7 +181,7 @@ class Agent : public UnitRenderer {
                             queue.push_back({q.unit_id, q.seconds});
                         control_.set_queue(std::move(queue));
                     }
-                    if (!fetched || tick % 5 == 0) fetched = refresh_server_figures();
+                    if (!fetched || tick % 5 == 0) fetched = refresh_server_figures(&done);
                     for (int t = 0; t < 10 && !done && !stop_; ++t)
                         std::this_thread::sleep_for(std::chrono::milliseconds(100));
                 }
@@ -225,11 +226,11 @@ class Agent : public UnitRenderer {
 
   private:
     // The machine's record and last day on the server, for its page (every 5 s).
-    bool refresh_server_figures() {
+    bool refresh_server_figures(const std::atomic<bool>* done) {
         std::string id = port_.identity().first;
         if (id.empty()) return false;  // not registered yet
-        auto providers = port_.account_get("/api/v1/providers");
-        auto history = port_.account_get("/api/v1/providers/" + id + "/history?hours=24");
+        auto providers = port_.account_get("/api/v1/providers", done);
+        auto history = port_.account_get("/api/v1/providers/" + id + "/history?hours=24", done);
         auto failed = [this](const std::string& why) {
             ProviderControl::ServerFigures f;
             f.error = why;
@@ -252,6 +253,7 @@ class Agent : public UnitRenderer {
         std::tm local{};
         localtime_r(&t, &local);
         local.tm_hour = local.tm_min = local.tm_sec = 0;
+        local.tm_isdst = -1;  // midnight may be on the other side of a change of the clocks
         int64_t midnight = int64_t(std::mktime(&local)) * 1000;
         auto figures = server_figures_from_json(*p, *h, id, midnight, now);
         if (!figures.ok()) return failed(figures.error().message);
@@ -264,12 +266,15 @@ class Agent : public UnitRenderer {
         double cpu0 = process_cpu_seconds();
         RenderStats stats;
         Rendered out;
-        ProgressCallback progress = [this](int done, int total) {
-            control_.tiles_progress(done, total);
-        };
-        TileCallback preview = [this](const Region& tile, const Image& image) {
-            control_.tile_done(tile, image);
-        };
+        // Only a provider whose page is shown follows its tiles.
+        ProgressCallback progress;
+        TileCallback preview;
+        if (o_.ui) {
+            progress = [this](int done, int total) { control_.tiles_progress(done, total); };
+            preview = [this](const Region& tile, const Image& image) {
+                control_.tile_done(tile, image);
+            };
+        }
         if (w.kind == WorkKind::kAnalysis) {
             // The analysis unit's result is the cost image, not the colours.
             auto img = renderer.render(s, w.region, &stats, progress, &cancel, &out.tile, preview);

@@ -95,23 +95,40 @@ void ProviderControl::unit_started(const WorkAssignment& w, int spp, int light_s
     u.threads = threads;
     u.started_ms = clock_();
     u.outcome = "rendering";
-    // The region is bounded by the frame, which the server bounded (max pixels per project).
-    preview_ = Image(std::max(0, u.region.width()), std::max(0, u.region.height()));
-    filled_.assign(size_t(preview_.width()) * size_t(preview_.height()), 0);
+    // The picture of the region's part inside the frame (a bad region is the renderer's to
+    // refuse), kept at most kPreviewSize across: each block's sum of finished pixels.
+    if (!previews_) {
+        unit_ = std::move(u);
+        return;
+    }
     preview_unit_ = u.unit_id;
     ++preview_version_;
+    Region in{std::max(0, u.region.x0), std::max(0, u.region.y0), std::min(u.width, u.region.x1),
+              std::min(u.height, u.region.y1)};
+    preview_region_ = in.empty() ? Region{} : in;
+    int pw = preview_region_.width(), ph = preview_region_.height();
+    block_ = std::max(1, (std::max(pw, ph) + kPreviewSize - 1) / kPreviewSize);
+    blocks_w_ = pw > 0 ? (pw + block_ - 1) / block_ : 0;
+    blocks_h_ = ph > 0 ? (ph + block_ - 1) / block_ : 0;
+    sums_.assign(size_t(blocks_w_) * size_t(blocks_h_), Block{});
     unit_ = std::move(u);
 }
 
 void ProviderControl::tile_done(const Region& tile, const Image& image) {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (!unit_ || image.width() != preview_.width() || image.height() != preview_.height()) return;
-    const Region& r = unit_->region;
-    for (int y = std::max(tile.y0, r.y0); y < std::min(tile.y1, r.y1); ++y) {
-        for (int x = std::max(tile.x0, r.x0); x < std::min(tile.x1, r.x1); ++x) {
-            int lx = x - r.x0, ly = y - r.y0;
-            preview_.at(lx, ly) = image.at(lx, ly);
-            filled_[size_t(ly) * size_t(preview_.width()) + size_t(lx)] = 1;
+    if (!unit_ || sums_.empty()) return;
+    const Region& r = unit_->region;  // the image's rectangle
+    if (image.width() != r.width() || image.height() != r.height()) return;
+    const Region& in = preview_region_;
+    for (int y = std::max(tile.y0, in.y0); y < std::min(tile.y1, in.y1); ++y) {
+        for (int x = std::max(tile.x0, in.x0); x < std::min(tile.x1, in.x1); ++x) {
+            const Rgb& c = image.at(x - r.x0, y - r.y0);
+            Block& b = sums_[size_t((y - in.y0) / block_) * size_t(blocks_w_) +
+                             size_t((x - in.x0) / block_)];
+            b.sum[0] += c.x;
+            b.sum[1] += c.y;
+            b.sum[2] += c.z;
+            ++b.filled;
         }
     }
     ++preview_version_;
@@ -201,8 +218,8 @@ nlohmann::json ProviderControl::status(int minute_of_day) const {
     if (preview_unit_ != 0) {
         j["preview"] = {{"unit_id", preview_unit_},
                         {"version", preview_version_},
-                        {"width", preview_.width()},
-                        {"height", preview_.height()}};
+                        {"width", blocks_w_},
+                        {"height", blocks_h_}};
     } else {
         j["preview"] = nullptr;
     }
@@ -211,31 +228,22 @@ nlohmann::json ProviderControl::status(int minute_of_day) const {
 
 Result<Image> ProviderControl::preview() const {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (preview_unit_ == 0 || preview_.width() == 0 || preview_.height() == 0)
+    if (preview_unit_ == 0 || sums_.empty())
         return make_error(ErrorCode::kNotFound, "no unit has been rendered yet");
-    // A whole frame is shown at most kPreviewSize across (the mean of each block of pixels), so
-    // that the page costs the machine little beside its render.
-    int w = preview_.width(), h = preview_.height();
-    int f = (std::max(w, h) + kPreviewSize - 1) / kPreviewSize;
-    Image picture((w + f - 1) / f, (h + f - 1) / f);
-    for (int py = 0; py < picture.height(); ++py) {
-        for (int px = 0; px < picture.width(); ++px) {
-            double sum[3] = {0, 0, 0};
-            int n = 0;
-            for (int y = py * f; y < std::min(h, (py + 1) * f); ++y) {
-                for (int x = px * f; x < std::min(w, (px + 1) * f); ++x) {
-                    Rgb c = preview_.at(x, y);
-                    if (!filled_[size_t(y) * size_t(w) + size_t(x)]) {
-                        bool dark = ((x / 8) + (y / 8)) % 2 == 0;
-                        c = Rgb(dark ? 0.01f : 0.025f);
-                    }
-                    sum[0] += c.x;
-                    sum[1] += c.y;
-                    sum[2] += c.z;
-                    ++n;
-                }
-            }
-            picture.at(px, py) = Rgb(float(sum[0] / n), float(sum[1] / n), float(sum[2] / n));
+    // Each block: the mean of its pixels, those not yet rendered a dark checker (by the block's
+    // first pixel, 8-px squares at full size).
+    const Region& in = preview_region_;
+    Image picture(blocks_w_, blocks_h_);
+    for (int by = 0; by < blocks_h_; ++by) {
+        for (int bx = 0; bx < blocks_w_; ++bx) {
+            int x0 = bx * block_, y0 = by * block_;
+            int n = (std::min(in.width(), x0 + block_) - x0) *
+                    (std::min(in.height(), y0 + block_) - y0);
+            const Block& b = sums_[size_t(by) * size_t(blocks_w_) + size_t(bx)];
+            float checker = ((x0 / 8) + (y0 / 8)) % 2 == 0 ? 0.01f : 0.025f;
+            double rest = double(n - b.filled) * checker;
+            picture.at(bx, by) = Rgb(float((b.sum[0] + rest) / n), float((b.sum[1] + rest) / n),
+                                     float((b.sum[2] + rest) / n));
         }
     }
     return picture;
@@ -256,6 +264,7 @@ Result<std::string> ProviderControl::preview_png() const {
     auto png = encode_png(*picture);
     if (!png.ok()) return png.error();
     std::lock_guard<std::mutex> lock(mutex_);
+    ++png_encodes_;
     if (version >= png_version_) {  // encoded once per change, whoever asks
         png_version_ = version;
         png_ = *png;

@@ -40,6 +40,11 @@ class ProviderControl {
     // Not paused, and inside the working hours at minute `minute_of_day` (local time).
     bool may_work(int minute_of_day) const;
 
+    // Whether units keep a picture (only a provider with its page shown needs one).
+    void set_previews(bool on) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        previews_ = on;
+    }
     // What the provider tells it.
     void set_identity(std::string name, std::string server);
     void set_speed(double mpaths_per_second);
@@ -81,6 +86,10 @@ class ProviderControl {
     static constexpr int kPreviewSize = 512;
     Result<Image> preview() const;
     Result<std::string> preview_png() const;
+    int png_encodes() const {  // how often preview_png encoded (tests)
+        std::lock_guard<std::mutex> lock(mutex_);
+        return png_encodes_;
+    }
 
   private:
     struct UnitView {
@@ -92,7 +101,7 @@ class ProviderControl {
         int tiles_done = 0, tiles_total = 0;
         int64_t started_ms = 0;
         double seconds = 0;   // wall time, once ended
-        std::string outcome;  // "rendering", "rendered", "uploaded", "failed", "lost"
+        std::string outcome;  // "rendering", "rendered", "failed"
         std::string error;
     };
     static nlohmann::json unit_json(const UnitView& u, int64_t now_ms);
@@ -112,12 +121,20 @@ class ProviderControl {
     std::optional<ServerFigures> on_server_;
     std::vector<Queued> queue_;
     static constexpr size_t kRecent = 20;
-    Image preview_;                // the last unit's region
-    std::vector<uint8_t> filled_;  // per preview pixel: finished
+    // The last unit's picture: its region inside the frame, in blocks of block_ x block_ pixels.
+    struct Block {
+        double sum[3] = {0, 0, 0};  // of the finished pixels
+        int filled = 0;
+    };
+    bool previews_ = true;
+    Region preview_region_;
+    int block_ = 1, blocks_w_ = 0, blocks_h_ = 0;
+    std::vector<Block> sums_;
     int64_t preview_unit_ = 0;
     uint64_t preview_version_ = 0;
     mutable uint64_t png_version_ = 0;  // of png_, the last preview encoded
     mutable std::string png_;
+    mutable int png_encodes_ = 0;
 };
 
 // The machine `machine_id`'s figures from the server's answers to GET /api/v1/providers and

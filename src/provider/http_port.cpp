@@ -10,6 +10,7 @@ HttpGridPort::HttpGridPort(const std::string& server, int poll_seconds,
                            const ClientTls& tls, const std::atomic<bool>* pause)
     : server_(server),
       account_token_(std::move(account_token)),
+      stop_(&stop),
       poll_client_(server, std::max(120, poll_seconds + 30), tls),
       client_(server, 120, tls),
       hb_client_(server, 10, tls),
@@ -18,11 +19,12 @@ HttpGridPort::HttpGridPort(const std::string& server, int poll_seconds,
       account_client_(server, 10, tls) {
     poll_client_.set_abort_flag(&stop, pause);
     account_client_.set_bearer_token(account_token_);
-    account_client_.set_abort_flag(&stop);
 }
 
-Result<ClientResponse> HttpGridPort::account_get(const std::string& path) {
+Result<ClientResponse> HttpGridPort::account_get(const std::string& path,
+                                                 const std::atomic<bool>* abort) {
     std::lock_guard<std::mutex> lock(account_mutex_);
+    account_client_.set_abort_flag(stop_, abort);
     return account_client_.get(path);
 }
 

@@ -35,8 +35,10 @@ class HttpGridPort : public GridPort {
     // Downloads a file of the scene of the unit this machine holds (GET /blobs/{hash}).
     Result<ClientResponse> download_blob(const std::string& hash, const std::string& file);
 
-    // A GET with the provider account's token (the machine's own figures, for its page).
-    Result<ClientResponse> account_get(const std::string& path);
+    // A GET with the provider account's token (the machine's own figures, for its page); it
+    // gives up once the stop or *abort is set.
+    Result<ClientResponse> account_get(const std::string& path,
+                                       const std::atomic<bool>* abort = nullptr);
 
     // The id and token, read together (the bidder runs while the machine may register again).
     std::pair<std::string, std::string> identity() const;
@@ -49,6 +51,7 @@ class HttpGridPort : public GridPort {
 
     std::string server_;
     std::string account_token_;
+    const std::atomic<bool>* stop_;
     mutable std::mutex identity_mutex_;
     std::string id_, token_;
     HttpClient poll_client_;     // the long polls for work, which a stop or a pause aborts

@@ -123,10 +123,13 @@ std::optional<HttpResponse> ProviderUi::refuse(const HttpRequest& request, bool 
 }
 
 void ProviderUi::add_routes() {
-    auto get = [this](const std::string& pattern, std::function<HttpResponse(HttpRequest&)> f) {
-        server_.route("GET", pattern, [this, f](HttpRequest& request, Respond respond) {
+    // The page's files come with their own headers (WebAssets: security headers, ETag,
+    // no-cache); the API's answers get the security headers and no-store.
+    auto get = [this](const std::string& pattern, std::function<HttpResponse(HttpRequest&)> f,
+                      bool file = false) {
+        server_.route("GET", pattern, [this, f, file](HttpRequest& request, Respond respond) {
             if (auto no = refuse(request, false)) return respond(secured(*no));
-            respond(secured(f(request)));
+            respond(file ? f(request) : secured(f(request)));
         });
     };
     auto change = [this](const std::string& pattern, std::function<HttpResponse(HttpRequest&)> f) {
@@ -138,13 +141,18 @@ void ProviderUi::add_routes() {
             },
             BodyLimit{4096, "the provider page's request limit (4 KiB)"});
     };
-    get("/", [this](HttpRequest& r) { return assets_.serve("provider.html", r); });
-    get("/app/{file}", [this](HttpRequest& r) {
-        const std::string& name = r.params["file"];
-        if (!page_files().count(name))
-            return HttpResponse::error(404, "not_found", "no such file of the provider's page");
-        return assets_.serve(name, r);
-    });
+    get(
+        "/", [this](HttpRequest& r) { return assets_.serve("provider.html", r); }, true);
+    get(
+        "/app/{file}",
+        [this](HttpRequest& r) {
+            const std::string& name = r.params["file"];
+            if (!page_files().count(name))
+                return secured(
+                    HttpResponse::error(404, "not_found", "no such file of the provider's page"));
+            return assets_.serve(name, r);
+        },
+        true);
     get("/api/status", [this](HttpRequest&) {
         return HttpResponse::json(200, control_.status(minute_now()).dump());
     });

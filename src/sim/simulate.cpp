@@ -462,12 +462,18 @@ Result<SimTrace> trace_from_json(const json& project, const json& units, const j
         // its process stopped) took longer than the unit's work: its CPU time over its threads,
         // against the wall time, falls well below what it is on the provider's other units. Such
         // a unit's render time is its CPU time over threads at the provider's usual ratio.
+        // (A unit of fewer of the renderer's 16-px tiles than threads keeps only that many busy.)
         auto cpu_per_wall = [](const json& u) -> std::optional<double> {
             const json& used = u.contains("used") ? u.at("used") : json();
             int threads = used.is_object() ? used.value("threads", 0) : 0;
             double cpu = u.value("cpu_seconds", 0.0), wall = u.value("render_seconds", 0.0);
             if (threads <= 0 || !(cpu > 0) || !(wall > 0)) return std::nullopt;
-            return cpu / threads / wall;
+            auto r = region_from_json(u.at("region"), "region");
+            if (!r.ok() || r->empty()) return std::nullopt;
+            int64_t tiles =
+                int64_t((r->x1 + 15) / 16 - r->x0 / 16) * ((r->y1 + 15) / 16 - r->y0 / 16);
+            double busy = double(std::min<int64_t>(threads, std::max<int64_t>(1, tiles)));
+            return cpu / busy / wall;
         };
         std::map<std::string, std::vector<double>> ratios;
         for (const json& u : units.at("units")) {

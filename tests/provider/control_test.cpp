@@ -157,10 +157,28 @@ TEST(ProviderControlTest, ALargeUnitsPreviewIsShownSmaller) {
     auto first = c.preview_png(), again = c.preview_png();
     ASSERT_TRUE(first.ok() && again.ok());
     EXPECT_EQ(*first, *again);
+    EXPECT_EQ(c.png_encodes(), 1);  // the second came from the cache
     c.tile_done(Region{0, 300, 1500, 600}, frame);
     auto changed = c.preview_png();
     ASSERT_TRUE(changed.ok());
     EXPECT_NE(*changed, *first);
+    EXPECT_EQ(c.png_encodes(), 2);
+    // A region beyond the frame (the renderer refuses it) gets a picture of its part inside.
+    WorkAssignment wide = frame_unit(5, Region{1400, 0, 1 << 24, 1 << 24});
+    wide.settings.width = 1500;
+    wide.settings.height = 600;
+    c.unit_started(wide, 1, 1, 1, 1);
+    auto part = c.preview();
+    ASSERT_TRUE(part.ok());
+    EXPECT_EQ(part->width(), 50);  // 100 x 600 inside, in blocks of 2
+    EXPECT_EQ(part->height(), 300);
+    // Without its page a provider keeps no picture.
+    ProviderControl headless(WorkHours{}, 1, 1);
+    headless.set_previews(false);
+    headless.unit_started(w, 1, 1, 1, 1);
+    headless.tile_done(Region{0, 0, 1500, 300}, frame);
+    EXPECT_FALSE(headless.preview().ok());
+    EXPECT_EQ(headless.status(0)["unit"]["unit_id"], 4);
 }
 
 TEST(ProviderUiAddressTest, AcceptsLoopbackOnly) {

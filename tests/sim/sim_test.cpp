@@ -174,17 +174,17 @@ TEST(SimulateTest, TraceGivesWorkFromMeasuredSecondsAndTheOverhead) {
 // A unit whose provider was descheduled while it rendered (stopped, or its machine busy): its
 // CPU time over its 2 threads is 0.3 of its wall time where the provider's other units show 0.9
 // (its threads' usual idle tail). Its work is what its CPU time says at that usual ratio; the
-// others, and a unit without the threads it used (older records), keep their wall time.
+// others keep their wall time: a unit of one 16-px tile keeps one thread busy, not two, and a
+// unit without the threads it used (older records) has nothing to compare.
 TEST(SimulateTest, TraceTakesADescheduledUnitsCostFromItsCpuTime) {
-    json project = {{"settings", {{"width", 64}, {"height", 16}, {"workunit", 16}}}};
-    auto unit = [](int id, double render, double cpu, json used) {
-        int x0 = 16 * (id - 1);
+    json project = {{"settings", {{"width", 160}, {"height", 16}, {"workunit", 32}}}};
+    auto unit = [](int id, int x0, int x1, double render, double cpu, json used) {
         return json{{"id", id},
                     {"kind", "render"},
                     {"state", "done"},
                     {"frame", 0},
-                    {"core", {x0, 0, x0 + 16, 16}},
-                    {"region", {x0, 0, x0 + 16, 16}},
+                    {"core", {x0, 0, x1, 16}},
+                    {"region", {x0, 0, x1, 16}},
                     {"render_seconds", render},
                     {"cpu_seconds", cpu},
                     {"used", used},
@@ -194,16 +194,18 @@ TEST(SimulateTest, TraceTakesADescheduledUnitsCostFromItsCpuTime) {
     };
     json two = {{"spp", 1}, {"light_samples", 1}, {"max_depth", 1}, {"threads", 2}};
     json units = {{"units",
-                   {unit(1, 1.0, 1.8, two), unit(2, 2.0, 3.6, two), unit(3, 3.0, 1.8, two),
-                    unit(4, 1.5, 0.1, nullptr)}}};
+                   {unit(1, 0, 32, 1.0, 1.8, two), unit(2, 32, 64, 2.0, 3.6, two),
+                    unit(3, 64, 96, 3.0, 1.8, two), unit(4, 96, 128, 1.5, 0.1, nullptr),
+                    unit(5, 128, 144, 1.0, 0.9, two)}}};
     json providers = {{"providers", {{{"id", "p"}, {"speed", 2.0}}}}};
     auto t = trace_from_json(project, units, providers);
     ASSERT_TRUE(t.ok()) << t.error().message;
-    ASSERT_EQ(t->tasks.size(), 4u);
+    ASSERT_EQ(t->tasks.size(), 5u);
     EXPECT_DOUBLE_EQ(t->tasks[0].work, 2.0);  // as measured: its ratio is the usual one
     EXPECT_DOUBLE_EQ(t->tasks[1].work, 4.0);
     EXPECT_NEAR(t->tasks[2].work, 2.0, 1e-9);  // 0.9 s of threads at 0.9: 1 s, not 3 s
     EXPECT_DOUBLE_EQ(t->tasks[3].work, 3.0);   // no threads on record: the wall time
+    EXPECT_DOUBLE_EQ(t->tasks[4].work, 2.0);   // one tile: one thread busy, as usual
 }
 
 TEST(SimulateTest, ProviderThatRanTheAnalysisHasTheSceneAlready) {

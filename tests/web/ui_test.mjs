@@ -478,7 +478,8 @@ async function main() {
     await mine.waitForFunction(() => document.querySelectorAll('#recent tr').length >= 2);
     check('the_provider_page_lists_its_recent_units', true);
     // Its figures on the server (units done today, validation) arrive within a few seconds.
-    await waitFor('the figures on the server', async () => (await status()).on_server?.units_today >= 4, 20);
+    await mine.waitForFunction(() => /today [4-9]/.test(document.getElementById('on-server').textContent),
+      null, { timeout: 20000 }).catch(() => {});
     const onServer = await mine.textContent('#on-server');
     check('the_provider_page_shows_its_figures_on_the_server', /today [4-9]/.test(onServer) && /agreed/.test(onServer), onServer);
     await mine.close();
