@@ -10,6 +10,7 @@
 #include "scene/scene.h"
 #include "util/files.h"
 #include "util/hash.h"
+#include "util/parse.h"
 #include "util/progress.h"
 
 namespace yafrid::cli {
@@ -176,8 +177,14 @@ Result<json> submit_project(HttpClient& client, const std::string& scene_path,
     if (!flags.group.empty()) body["group"] = flags.group;
     body["settings"]["partition"] = flags.partition;
     body["settings"]["optimization"] = flags.optimization;
-    return json_response(client.post_json("/api/v1/projects", body.dump()), 201,
-                         "submitting " + scene_path);
+    auto made = json_response(client.post_json("/api/v1/projects", body.dump()), 201,
+                              "submitting " + scene_path);
+    // What the server's importer skipped goes to stderr (the id alone to stdout).
+    if (made.ok() && made->contains("warnings") && (*made)["warnings"].is_array())
+        for (const json& w : (*made)["warnings"])
+            if (w.is_string())
+                fmt::print(stderr, "warning: {}\n", terminal_safe(w.get<std::string>()));
+    return made;
 }
 
 Result<json> get_project(HttpClient& client, const std::string& id) {

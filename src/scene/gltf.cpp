@@ -128,6 +128,24 @@ size_t component_size(int component_type) {
     return 0;
 }
 
+// The triangles of a strip or a fan as glTF orders them (its section 3.7.2.1: strip triangle i
+// is {v[i], v[i + 1 + i % 2], v[i + 2 - i % 2]}, fan triangle i is {v[i + 1], v[i + 2], v[0]}),
+// so that they face the way the file means.
+std::vector<uint32_t> strip_or_fan_to_triangles(const std::vector<uint32_t>& v, bool fan) {
+    std::vector<uint32_t> out;
+    if (v.size() < 3) return out;
+    out.reserve((v.size() - 2) * 3);
+    for (size_t i = 0; i + 2 < v.size(); ++i) {
+        if (fan) {
+            out.insert(out.end(), {v[i + 1], v[i + 2], v[0]});
+        } else {
+            size_t odd = i % 2;
+            out.insert(out.end(), {v[i], v[i + 1 + odd], v[i + 2 - odd]});
+        }
+    }
+    return out;
+}
+
 const char* mode_name(int mode) {
     switch (mode) {
         case TINYGLTF_MODE_POINTS:
@@ -504,6 +522,17 @@ class GltfImporter {
         };
         json doc = json::parse(text.begin(), text.end(), shorten_data_uris, false);
         if (doc.is_discarded() || !doc.is_object()) return {};
+        // glTF 1.0 is another format under the same name (ids instead of indices, techniques):
+        // tinygltf reads only 2.0, and would give an empty scene or a puzzling message.
+        if (auto asset = doc.find("asset"); asset != doc.end() && asset->is_object()) {
+            auto version = asset->find("version");
+            if (version != asset->end() && version->is_string() &&
+                version->get_ref<const std::string&>().rfind("2", 0) != 0)
+                return fail(ErrorCode::kUnsupported,
+                            "asset.version: glTF {} is not supported; Yafrid reads glTF 2.0 "
+                            "(convert the file, e.g. with Blender or the Khronos glTF tools)",
+                            version->get<std::string>());
+        }
         if (auto it = doc.find("extensionsRequired"); it != doc.end() && it->is_array()) {
             std::vector<std::string> required;
             for (const json& e : *it) {
@@ -1080,14 +1109,23 @@ class GltfImporter {
             for (size_t j = 0; j < mesh.primitives.size(); ++j) {
                 const tinygltf::Primitive& prim = mesh.primitives[j];
                 const std::string where = fmt::format("meshes[{}].primitives[{}]", i, j);
-                if (prim.mode != TINYGLTF_MODE_TRIANGLES) {
-                    return fail(ErrorCode::kUnsupported,
-                                "{}.mode: {} ({}) is not supported; only TRIANGLES (4) is", where,
-                                prim.mode, mode_name(prim.mode));
-                }
                 MeshDesc m;
                 m.name = mesh.name.empty() ? fmt::format("meshes[{}]", i) : mesh.name;
                 if (mesh.primitives.size() > 1) m.name += fmt::format(".primitives[{}]", j);
+                int mode = prim.mode;
+                if (mode == TINYGLTF_MODE_POINTS || mode == TINYGLTF_MODE_LINE ||
+                    mode == TINYGLTF_MODE_LINE_LOOP || mode == TINYGLTF_MODE_LINE_STRIP) {
+                    // Points and lines have no area to hit: the rest of the file still renders.
+                    scene_.warnings.push_back(
+                        fmt::format("{}: {} (mesh '{}'): {} skipped (only triangles are rendered)",
+                                    file_, where, m.name, mode_name(mode)));
+                    continue;
+                }
+                if (mode != TINYGLTF_MODE_TRIANGLES && mode != TINYGLTF_MODE_TRIANGLE_STRIP &&
+                    mode != TINYGLTF_MODE_TRIANGLE_FAN) {
+                    return fail(ErrorCode::kParse,
+                                "{}.mode: {} is not a glTF primitive mode (0 to 6)", where, mode);
+                }
 
                 auto attribute = [&](const char* name, int type,
                                      std::initializer_list<int> types) -> Result<Floats> {
@@ -1143,6 +1181,9 @@ class GltfImporter {
                     m.indices.resize(m.positions.size());
                     for (size_t k = 0; k < m.indices.size(); ++k) m.indices[k] = uint32_t(k);
                 }
+                if (mode != TINYGLTF_MODE_TRIANGLES)
+                    m.indices =
+                        strip_or_fan_to_triangles(m.indices, mode == TINYGLTF_MODE_TRIANGLE_FAN);
                 if (prim.material >= 0) {
                     if (size_t(prim.material) >= model_.materials.size()) {
                         return fail(ErrorCode::kParse,

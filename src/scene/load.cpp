@@ -25,7 +25,18 @@ Result<SceneDesc> load_scene(const std::filesystem::path& path) {
     if (ext == ".ply") scene = load_ply(path);
     if (!scene.ok()) return scene;
     // At the start of the animation; every frame is checked again when it is rendered.
-    YAFRID_TRY(check_world_bounds(*scene, flatten(*scene, 0.0f)));
+    FlatScene flat = flatten(*scene, 0.0f);
+    YAFRID_TRY(check_world_bounds(*scene, flat));
+    size_t triangles = 0;
+    for (const MeshInstance& inst : flat.meshes)
+        if (inst.mesh >= 0 && size_t(inst.mesh) < scene->meshes.size())
+            triangles += scene->meshes[size_t(inst.mesh)].indices.size() / 3;
+    if (triangles == 0)
+        return make_error(ErrorCode::kParse,
+                          "{}: the scene has no triangles to render (no mesh of its displayed "
+                          "scene has any){}{}",
+                          path.string(), scene->warnings.empty() ? "" : "; ",
+                          scene->warnings.empty() ? "" : scene->warnings.front());
     return scene;
 }
 

@@ -150,6 +150,9 @@ struct SceneDesc {
     std::vector<int> roots;  // the nodes of the displayed scene
     std::vector<AnimationDesc> animations;
     EnvironmentDesc environment;
+    // What the importer skipped or changed, each naming the file and where ("meshes[2]: LINES
+    // skipped"); the commands print them, the server returns them with the new project.
+    std::vector<std::string> warnings;
 };
 
 // Reads a scene, choosing the importer by extension (.gltf, .glb, .obj, .ply). Errors name the file

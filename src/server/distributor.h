@@ -96,6 +96,9 @@ struct ProjectStatus {
     std::vector<UnitRecord> units;
     std::vector<FrameResult> results;
     int64_t now_ms = 0;
+    // A new project's answer only: what the scene's importer skipped ("meshes[1]...: LINES
+    // skipped"), with the file named as the client knows it.
+    std::vector<std::string> warnings;
 };
 
 // A result as a provider uploads it: the float tile and what it measured.

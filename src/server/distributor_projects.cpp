@@ -195,6 +195,12 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
         for (size_t at; (at = msg.find(prefix)) != std::string::npos;) msg.erase(at, prefix.size());
         return Error(ErrorCode::kUnsupported, msg);
     }
+    std::vector<std::string> warnings;  // what the importer skipped, for the answer
+    for (std::string w : scene->warnings) {
+        std::string prefix = dir.string() + "/";
+        for (size_t at; (at = w.find(prefix)) != std::string::npos;) w.erase(at, prefix.size());
+        warnings.push_back(std::move(w));
+    }
     const ProjectSettings& settings = request.settings;
     if (!settings.camera.empty()) {
         bool found = false;
@@ -225,7 +231,9 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
     }
     YAFRID_TRY(add_project(p, units));
     spdlog::info("project {} '{}': {} work units", p.id, p.name, units.size());
-    return status_of(std::move(p));
+    auto made = status_of(std::move(p));
+    if (made.ok()) made->warnings = std::move(warnings);
+    return made;
 }
 
 Status Distributor::add_project(const ProjectRecord& project,

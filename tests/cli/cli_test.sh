@@ -55,6 +55,28 @@ printf 'v 0 0 0\nv 1 0 0\nf 1 2 3\n' > "$work/bad.obj"
 expect bad_obj_names_file_and_line nonzero 'bad.obj:3: ' -- \
     "$yafrid" render "$work/bad.obj" --direct -o "$work/x.png"
 
+# What a file holds that is not rendered is said (a warning naming it); the rest renders.
+python3 - "$work/lines.gltf" <<'PY'
+import base64, json, struct, sys
+pos = struct.pack("<9f", -1, -1, 0, 1, -1, 0, 0, 1, 0)
+doc = {"asset": {"version": "2.0"},
+       "buffers": [{"byteLength": len(pos),
+                    "uri": "data:application/octet-stream;base64," + base64.b64encode(pos).decode()}],
+       "bufferViews": [{"buffer": 0, "byteLength": len(pos)}],
+       "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                      "min": [-1, -1, 0], "max": [1, 1, 0]}],
+       "meshes": [{"name": "wire", "primitives": [{"attributes": {"POSITION": 0}},
+                                                  {"attributes": {"POSITION": 0}, "mode": 1}]}],
+       "nodes": [{"mesh": 0}], "scenes": [{"nodes": [0]}], "scene": 0}
+open(sys.argv[1], "w").write(json.dumps(doc))
+PY
+expect skipped_lines_are_a_warning 0 "warning: .*lines.gltf: meshes\[0\]\.primitives\[1\] \(mesh 'wire.primitives\[1\]'\): LINES skipped" -- \
+    "$yafrid" render "$work/lines.gltf" --direct -o "$work/lines.png" --width 8 --height 8 --spp 1
+# glTF 1.0 is refused saying so.
+printf '{"asset": {"version": "1.0"}, "meshes": {}}' > "$work/old.gltf"
+expect gltf_one_is_refused nonzero "old.gltf: asset.version: glTF 1.0 is not supported" -- \
+    "$yafrid" render "$work/old.gltf" --direct -o "$work/x.png"
+
 printf 'solid nothing\n' > "$work/scene.stl"
 expect unsupported_format_is_named nonzero "unsupported scene format '.stl'" -- \
     "$yafrid" render "$work/scene.stl" --direct -o "$work/x.png"

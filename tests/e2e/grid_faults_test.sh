@@ -274,6 +274,8 @@ check admin_lists_the_new_client bash -c "'$yafrid' admin users --data '$data' |
 as_ana() { env -u YAFRID_TOKEN_FILE XDG_CONFIG_HOME="$work/config" "$@"; }
 printf 'wrong horse\n' | as_ana "$yafrid" login --server "$url" --user ana > "$work/login.log" 2>&1
 check a_wrong_password_is_refused bash -c "test $? -ne 0 && grep -q 'wrong user name or password' '$work/login.log'"
+# (CI once saw this sign-in and all after it fail: what the command said instead.)
+grep -q 'wrong user name or password' "$work/login.log" || sed 's/^/    login: /' "$work/login.log"
 printf 'correct horse\n' | as_ana "$yafrid" login --server "$url" --user ana > "$work/login.log" 2>&1
 check login_keeps_the_token_for_its_owner_only bash -c "grep -q 'signed in to .* as ana (client)' '$work/login.log' && test \"\$(stat -c %a '$work/config/yafrid/credentials.json')\" = 600"
 n_before=$(as_ana "$yafrid" projects --server "$url" | wc -l)

@@ -825,13 +825,78 @@ TEST_F(GltfTest, RejectsAccessorOfTheWrongType) {
                             "VEC2, expected VEC3"}));
 }
 
-TEST_F(GltfTest, RejectsNonTriangleMode) {
+// glTF 3.7.2.1: strip triangle i is {v[i], v[i + 1 + i % 2], v[i + 2 - i % 2]}, fan triangle i
+// is {v[i + 1], v[i + 2], v[0]}: every one counter-clockwise here, as the file means. Points and
+// lines have no area: they are skipped with a warning naming them, and the rest renders.
+TEST_F(GltfTest, StripsAndFansBecomeTrianglesAndPointsAndLinesAreSkippedWithAWarning) {
+    GltfBuilder b;
+    // A unit quad in the XY plane: 0 (0,0), 1 (1,0), 2 (0,1), 3 (1,1); normals +Z.
+    int pos = b.add_floats({0, 0, 0, 1, 0, 0, 0, 1, 0, 1, 1, 0}, "VEC3");
+    int nrm = b.add_floats({0, 0, 1, 0, 0, 1, 0, 0, 1, 0, 0, 1}, "VEC3");
+    json attributes = {{"POSITION", pos}, {"NORMAL", nrm}};
+    json prims = json::array();
+    prims.push_back({{"attributes", attributes}, {"mode", 5}});  // strip 0 1 2 3
+    prims.push_back({{"attributes", attributes},
+                     {"indices", b.add_scalars<uint16_t>({0, 1, 3, 2}, kUnsignedShort)},
+                     {"mode", 6}});  // fan
+    prims.push_back({{"attributes", attributes}, {"mode", 0}});
+    prims.push_back({{"attributes", attributes}, {"mode", 1}});
+    b.push("meshes", {{"name", "quad"}, {"primitives", prims}});
+    b.add_node({{"mesh", 0}});
+    b.set_scene({0});
+    LOAD_OR_FAIL(scene, load_with_bin(b));
+    ASSERT_EQ(scene.meshes.size(), 2u);
+    EXPECT_EQ(scene.meshes[0].indices, (std::vector<uint32_t>{0, 1, 2, 1, 3, 2}));
+    EXPECT_EQ(scene.meshes[1].indices, (std::vector<uint32_t>{1, 3, 0, 3, 2, 0}));
+    for (const MeshDesc& m : scene.meshes) {
+        for (size_t t = 0; t < m.indices.size(); t += 3) {  // all face +Z
+            Vec3f a = m.positions[m.indices[t]], e1 = m.positions[m.indices[t + 1]] - a,
+                  e2 = m.positions[m.indices[t + 2]] - a;
+            EXPECT_GT(cross(e1, e2).z, 0.0f) << m.name << " triangle " << t / 3;
+        }
+    }
+    ASSERT_EQ(scene.warnings.size(), 2u);
+    EXPECT_NE(scene.warnings[0].find("meshes[0].primitives[2]"), std::string::npos);
+    EXPECT_NE(scene.warnings[0].find("POINTS skipped"), std::string::npos) << scene.warnings[0];
+    EXPECT_NE(scene.warnings[1].find("LINES skipped"), std::string::npos) << scene.warnings[1];
+    EXPECT_EQ(scene.nodes[0].meshes, (std::vector<int>{0, 1}));
+}
+
+TEST_F(GltfTest, RefusesAModeThatIsNone) {
     GltfBuilder b;
     b.add_mesh({{"POSITION", b.add_floats(kTriangle, "VEC3")}});
-    b.doc()["meshes"][0]["primitives"][0]["mode"] = 1;
+    b.doc()["meshes"][0]["primitives"][0]["mode"] = 9;
     auto r = load_with_bin(b);
-    EXPECT_TRUE(fails_with(r, ErrorCode::kUnsupported,
-                           {"scene.gltf: meshes[0].primitives[0].mode", "LINES", "TRIANGLES"}));
+    EXPECT_TRUE(fails_with(r, ErrorCode::kParse,
+                           {"meshes[0].primitives[0].mode: 9 is not a glTF primitive mode"}));
+}
+
+TEST_F(GltfTest, RefusesGltfOneSayingSo) {
+    json doc = {{"asset", {{"version", "1.0"}}}, {"meshes", json::object()}};
+    EXPECT_TRUE(fails_with(load_json(doc), ErrorCode::kUnsupported,
+                           {"scene.gltf", "asset.version: glTF 1.0 is not supported", "2.0"}));
+}
+
+// A scene whose displayed nodes have no triangle would render an empty picture: refused, with
+// what was skipped.
+TEST_F(GltfTest, ASceneWithoutTrianglesIsAnError) {
+    GltfBuilder b;
+    b.add_mesh({{"POSITION", b.add_floats(kTriangle, "VEC3")}});
+    b.doc()["meshes"][0]["primitives"][0]["mode"] = 3;  // a line strip
+    b.add_node({{"mesh", 0}});
+    b.set_scene({0});
+    write("scene.bin", b.bin());
+    auto r = load_scene(write("scene.gltf", b.gltf("scene.bin").dump()));
+    EXPECT_TRUE(
+        fails_with(r, ErrorCode::kParse,
+                   {"scene.gltf: the scene has no triangles to render", "LINE_STRIP skipped"}));
+    GltfBuilder unused;  // a mesh no node of the scene uses
+    unused.add_mesh({{"POSITION", unused.add_floats(kTriangle, "VEC3")}});
+    unused.add_node({{"name", "empty"}});
+    unused.set_scene({0});
+    write("scene.bin", unused.bin());
+    EXPECT_TRUE(fails_with(load_scene(write("scene.gltf", unused.gltf("scene.bin").dump())),
+                           ErrorCode::kParse, {"no triangles"}));
 }
 
 TEST_F(GltfTest, RejectsOrthographicCamera) {

@@ -62,7 +62,7 @@ json to_json(const ProjectStatus& status) {
         frames.push_back({{"frame", r.frame}, {"exr", r.exr_hash}, {"png", r.png_hash}});
     bool analyzing = status.units.size() == 1 && status.units[0].kind == UnitKind::kAnalysis &&
                      !is_final(p.state);
-    return json{
+    json out{
         {"id", p.id},
         {"name", p.name},
         {"state", project_state_name(p.state)},
@@ -83,6 +83,8 @@ json to_json(const ProjectStatus& status) {
         {"analysis_seconds", analysis_seconds},
         {"render_wall_seconds", render_first ? double(render_last - render_first) / 1000.0 : 0.0},
         {"results", frames}};
+    if (!status.warnings.empty()) out["warnings"] = status.warnings;
+    return out;
 }
 
 json to_json(const ProviderStatus& s) {
