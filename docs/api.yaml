@@ -95,6 +95,13 @@ components:
         analysis_seconds: {type: number}
         render_wall_seconds: {type: number, description: first render lease to last render result}
         results: {type: array, items: {type: object}}
+        warnings:
+          type: array
+          items: {type: string}
+          description: >
+            In the answer to POST /api/v1/projects only, when there are any: what the scene's
+            importer skipped (e.g. "scene.gltf: meshes[0].primitives[1] (mesh 'wire'): LINES
+            skipped (only triangles are rendered)")
     WorkAssignment:
       type: object
       properties:
