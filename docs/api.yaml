@@ -317,7 +317,7 @@ paths:
         "422": {description: "the scene does not load (the engine's message: malformed, nested too deep, coordinates beyond 1e15)"}
         "429": {description: "over a per-client limit: open projects (--max-open-projects-per-client) or work units not done (--max-queued-units-per-client)"}
     get:
-      summary: List projects (an administrator's: all; a client's: its own)
+      summary: "List projects (an administrator's: all; a client's: its own)"
       x-access: client
       responses:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
