@@ -68,7 +68,8 @@ int run_render(const RenderOptions& o) {
     }
     auto scene = load_scene(o.scene);
     if (!scene.ok()) return fail(scene.error());
-    for (const std::string& w : scene->warnings) fmt::print(stderr, "warning: {}\n", w);
+    for (const std::string& w : scene->warnings)  // a mesh name is the file's text
+        fmt::print(stderr, "warning: {}\n", terminal_safe(w));
     if (!o.env_color.empty()) {
         if (o.env_color.size() != 3) {
             return fail(Error(ErrorCode::kInvalidArgument, "--env-color takes R,G,B"));
