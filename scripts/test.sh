@@ -29,16 +29,21 @@ no_reports() {
     fi
     echo "$1: no sanitizer reports"
 }
+# A failed test under a sanitizer shows the reports too (a server the sanitizer stopped is a
+# failed test whose cause is only in them).
+sanitized_ctest() {
+    ctest "$@" || { no_reports "after the failed tests"; exit 1; }
+}
 BUILD_DIR=build-asan YAFRID_SANITIZE=address ./scripts/build.sh
 # The browser tests' driver, playwright-core, at the version package-lock.json pins.
 npm ci --prefix tests/web --no-audit --no-fund --loglevel=error
 # The pages in Firefox add nothing the sanitizers look at (Chromium's run drives the same C++).
-ctest --test-dir build-asan --output-on-failure --parallel "$(nproc)" --timeout 900 -E web_ui_firefox_test
+sanitized_ctest --test-dir build-asan --output-on-failure --parallel "$(nproc)" --timeout 900 -E web_ui_firefox_test
 no_reports "AddressSanitizer + UndefinedBehaviorSanitizer"
 BUILD_DIR=build-tsan YAFRID_SANITIZE=thread ./scripts/build.sh
 # The browser tests' driver, playwright-core, at the version package-lock.json pins.
 npm ci --prefix tests/web --no-audit --no-fund --loglevel=error
-ctest --test-dir build-tsan --output-on-failure --parallel "$(nproc)" --timeout 900 -E web_ui_firefox_test
+sanitized_ctest --test-dir build-tsan --output-on-failure --parallel "$(nproc)" --timeout 900 -E web_ui_firefox_test
 no_reports ThreadSanitizer
 # libFuzzer: the inputs that once crashed, then 10 s of fuzzing of each importer and decoder.
 unset ASAN_OPTIONS UBSAN_OPTIONS
