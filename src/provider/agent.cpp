@@ -121,14 +121,8 @@ class Agent : public UnitRenderer {
         mo.poll_seconds = o_.poll_seconds;
         mo.max_units = o_.max_units;
         mo.speed = speed_;
-        // The working hours are of this machine's local time, read from the wall clock.
-        // The working hours and the page's pause (and the hours it sets) close one gate.
-        mo.may_work = [this] {
-            auto wall = std::chrono::duration_cast<std::chrono::milliseconds>(
-                            std::chrono::system_clock::now().time_since_epoch())
-                            .count();
-            return control_.may_work(local_minute_of_day(wall));
-        };
+        // The working hours (of this machine's local time) and the page's pause close one gate.
+        mo.may_work = [this] { return control_.may_work(local_minute_of_day(wall_clock_ms())); };
         if (!o_.hours.all_day()) spdlog::info("working hours: {} local time", o_.hours.to_string());
         auto now_ms = [] {
             return std::chrono::duration_cast<std::chrono::milliseconds>(
@@ -246,9 +240,7 @@ class Agent : public UnitRenderer {
         auto h = parse_json(history->body, "history");
         if (!p.ok()) return failed(p.error().message);
         if (!h.ok()) return failed(h.error().message);
-        int64_t now = std::chrono::duration_cast<std::chrono::milliseconds>(
-                          std::chrono::system_clock::now().time_since_epoch())
-                          .count();
+        int64_t now = wall_clock_ms();
         std::time_t t = std::time_t(now / 1000);
         std::tm local{};
         localtime_r(&t, &local);
@@ -401,9 +393,7 @@ class Agent : public UnitRenderer {
         int threads = o_.threads > 0 ? o_.threads : hardware_threads();
         std::string key = fmt::format("{} threads {} host {}", build_id(), threads, host);
         SpeedCache cache(o_.speed_file.empty() ? SpeedCache::default_path() : o_.speed_file);
-        int64_t now = std::chrono::duration_cast<std::chrono::milliseconds>(
-                          std::chrono::system_clock::now().time_since_epoch())
-                          .count();
+        int64_t now = wall_clock_ms();
         if (!o_.fresh_benchmark) {
             if (auto kept = cache.get(key, now, kDay)) {
                 if (!o_.quiet)

@@ -23,12 +23,7 @@ bool loopback_host(const std::string& host) {
     return host == "127.0.0.1" || host == "::1" || host == "localhost";
 }
 
-int minute_now() {
-    auto wall = std::chrono::duration_cast<std::chrono::milliseconds>(
-                    std::chrono::system_clock::now().time_since_epoch())
-                    .count();
-    return local_minute_of_day(wall);
-}
+int minute_now() { return local_minute_of_day(wall_clock_ms()); }
 
 HttpResponse secured(HttpResponse r) {
     WebAssets::add_security_headers(r);

@@ -3,6 +3,7 @@
 
 #include <fmt/format.h>
 
+#include <chrono>
 #include <ctime>
 
 namespace yafrid {
@@ -64,6 +65,12 @@ std::string WorkHours::to_string() const {
     if (all_day()) return "all day";
     return fmt::format("{:02}:{:02}-{:02}:{:02}", start_minute / 60, start_minute % 60,
                        end_minute / 60, end_minute % 60);
+}
+
+int64_t wall_clock_ms() {
+    return std::chrono::duration_cast<std::chrono::milliseconds>(
+               std::chrono::system_clock::now().time_since_epoch())
+        .count();
 }
 
 int local_minute_of_day(int64_t epoch_ms) {

@@ -24,5 +24,7 @@ struct WorkHours {
 
 // The minute of the day, local time, of a wall-clock time in milliseconds since the epoch.
 int local_minute_of_day(int64_t epoch_ms);
+// The wall clock now, in milliseconds since the epoch.
+int64_t wall_clock_ms();
 
 }  // namespace yafrid
