@@ -89,27 +89,64 @@ bool refract(const Vec3f& wi, Vec3f n, float eta, Vec3f* wt) {
 
 // Bsdf Methods
 
+namespace {
+
+// Schlick's (1 - |cos|)^5.
+inline float schlick_weight(float cos_theta) {
+    float m = clamp(1 - std::abs(cos_theta), 0.0f, 1.0f);
+    return (m * m) * (m * m) * m;
+}
+
+// The clear coat's Fresnel term: a fixed ior of 1.5 (F0 = 0.04), at N.V as the extension says.
+inline float coat_fresnel(float cos_theta) { return 0.04f + 0.96f * schlick_weight(cos_theta); }
+
+// GGX with the separable Smith term, without the Fresnel factor: D G1(wo) G1(wi) / (4 cos cos).
+inline float microfacet(const GgxDistribution& dist, const Vec3f& wm, const Vec3f& wo,
+                        const Vec3f& wi) {
+    return dist.d(wm) * dist.g1(wo) * dist.g1(wi) / (4 * std::abs(wo.z) * std::abs(wi.z));
+}
+
+}  // namespace
+
 Bsdf::Bsdf(const BsdfParams& params)
-    : p_(params), dist_(sqr(clamp(params.roughness, 0.0f, 1.0f))), smooth_(false) {
+    : p_(params),
+      dist_(sqr(clamp(params.roughness, 0.0f, 1.0f))),
+      coat_dist_(sqr(clamp(params.clearcoat_roughness, 0.0f, 1.0f))),
+      smooth_(false),
+      coat_smooth_(false) {
     p_.metallic = clamp(p_.metallic, 0.0f, 1.0f);
     p_.specular = clamp(p_.specular, 0.0f, 1.0f);
     p_.transmission = clamp(p_.transmission, 0.0f, 1.0f);
+    p_.clearcoat = clamp(p_.clearcoat, 0.0f, 1.0f);
+    for (int c = 0; c < 3; ++c) {
+        if (!(p_.specular_color[c] >= 0)) p_.specular_color[c] = 0;  // also NaN
+    }
     if (!(p_.ior > 0)) p_.ior = 1.5f;
+    f0_ = sqr((p_.ior - 1) / (p_.ior + 1));
     smooth_ = dist_.effectively_smooth();
+    coat_smooth_ = coat_dist_.effectively_smooth();
+    Vec3f nc = p_.clearcoat_normal;
+    if (!is_finite(nc) || !(nc.z > 0)) nc = Vec3f(0, 0, 1);
+    p_.clearcoat_normal = normalize(nc);
+    coat_frame_ = Frame(p_.clearcoat_normal);
 }
 
-float Bsdf::diffuse_base_weight(float cos_o, float cos_i) const {
-    // The light the specular layer does not reflect, on the way in and on the way out, rescaled
-    // so a white base under the layer reflects what the layer lets through:
-    // (1 - F(cos_o)) (1 - F(cos_i)) / (1 - F_avg). glTF's fresnel_mix with F(VdotH) instead
-    // creates energy at grazing angles; this form is reciprocal and conserves energy.
-    if (p_.specular <= 0) return 1;
-    float fo = p_.specular * fresnel_dielectric(std::abs(cos_o), p_.ior);
-    float fi = p_.specular * fresnel_dielectric(std::abs(cos_i), p_.ior);
-    // Hemispherical average of Fresnel reflectance (d'Eon's fit, for eta >= 1).
-    float eta = std::max(p_.ior, 1.0f);
-    float f_avg = p_.specular * (eta - 1) / (4.08567f + 1.00071f * eta);
-    return (1 - fo) * (1 - fi) / (1 - f_avg);
+Rgb Bsdf::layer_fresnel(float cos_h) const {
+    Rgb f0 = min(p_.specular_color * f0_, Rgb(1.0f));
+    float shape;
+    if (p_.transmission > 0) {
+        // The exact equations' shape (with total internal reflection), scaled to F0.
+        float exact = fresnel_dielectric(p_.thin_walled ? std::abs(cos_h) : cos_h, p_.ior);
+        shape = f0_ < 1 ? clamp((exact - f0_) / (1 - f0_), 0.0f, 1.0f) : 1.0f;
+    } else {
+        shape = schlick_weight(cos_h);
+    }
+    return f0 + (Rgb(1.0f) - f0) * shape;
+}
+
+float Bsdf::coat_transmittance(const Vec3f& wo) const {
+    if (p_.clearcoat <= 0 || wo.z <= 0) return 1;
+    return 1 - p_.clearcoat * coat_fresnel(std::max(dot(wo, p_.clearcoat_normal), 0.0f));
 }
 
 float Bsdf::eta_seen_from(const Vec3f& wo) const {
@@ -118,44 +155,67 @@ float Bsdf::eta_seen_from(const Vec3f& wo) const {
 }
 
 Bsdf::LobeWeights Bsdf::lobe_weights(const Vec3f& wo) const {
-    // Lobe choice only needs a consistent function of wo: Schlick's approximation is enough.
-    float f_o = 0;
-    if (p_.specular > 0) {
-        float cos_o = std::abs(wo.z);
-        float eta = (p_.thin_walled || wo.z > 0) ? p_.ior : 1 / p_.ior;
-        float r0 = sqr((eta - 1) / (eta + 1));
-        if (eta < 1 && (1 - cos_o * cos_o) > eta * eta) {
-            f_o = 1;  // total internal reflection
-        } else {
-            if (eta < 1) cos_o = safe_sqrt(1 - (1 - cos_o * cos_o) / (eta * eta));
-            float m = 1 - cos_o;
-            f_o = r0 + (1 - r0) * (m * m) * (m * m) * m;
-        }
-        f_o *= p_.specular;
-    }
+    // Lobe choice only needs a consistent function of wo: the layer's reflectance at wm = n.
+    float f_o = p_.specular > 0 ? p_.specular * max_component(layer_fresnel(wo.z)) : 0.0f;
     LobeWeights w;
     w.metal = p_.metallic;
     w.dielectric = (1 - p_.metallic) * (f_o + p_.transmission * (1 - f_o));
     // Inside a volume (wo below the surface) there is no diffuse base to scatter from.
     w.diffuse = wo.z > 0 ? (1 - p_.metallic) * (1 - p_.transmission) * (1 - f_o) : 0;
-    float total = w.metal + w.dielectric + w.diffuse;
-    if (total <= 0) return LobeWeights{1, 0, 0};
+    if (p_.clearcoat > 0 && wo.z > 0) {
+        float through = coat_transmittance(wo);
+        w.metal *= through;
+        w.dielectric *= through;
+        w.diffuse *= through;
+        w.coat = dot(wo, p_.clearcoat_normal) > 0 ? 1 - through : 0;
+    }
+    float total = w.metal + w.dielectric + w.diffuse + w.coat;
+    if (total <= 0) return LobeWeights{1, 0, 0, 0};
     w.metal /= total;
     w.dielectric /= total;
     w.diffuse /= total;
+    w.coat /= total;
     return w;
 }
 
-float Bsdf::reflect_probability(float fresnel) const {
+float Bsdf::reflect_probability(float layer_reflectance) const {
     if (p_.transmission <= 0) return 1;
-    float r = p_.specular * fresnel;
+    float r = layer_reflectance;
     float t = (1 - r) * p_.transmission;
     return r + t > 0 ? r / (r + t) : 1;
 }
 
-bool Bsdf::has_non_delta() const { return !smooth_ || (p_.metallic < 1 && p_.transmission < 1); }
+bool Bsdf::has_non_delta() const {
+    return !smooth_ || (p_.metallic < 1 && p_.transmission < 1) ||
+           (p_.clearcoat > 0 && !coat_smooth_);
+}
+
+Rgb Bsdf::coat_eval(const Vec3f& wo, const Vec3f& wi) const {
+    if (coat_smooth_) return Rgb(0.0f);
+    Vec3f lo = coat_frame_.to_local(wo), li = coat_frame_.to_local(wi);
+    if (lo.z <= 0 || li.z <= 0) return Rgb(0.0f);
+    Vec3f wm = normalize(lo + li);
+    return Rgb(p_.clearcoat * coat_fresnel(lo.z) * microfacet(coat_dist_, wm, lo, li));
+}
+
+float Bsdf::coat_pdf(const Vec3f& wo, const Vec3f& wi) const {
+    if (coat_smooth_) return 0;
+    Vec3f lo = coat_frame_.to_local(wo), li = coat_frame_.to_local(wi);
+    if (lo.z <= 0 || li.z <= 0) return 0;
+    Vec3f wm = normalize(lo + li);
+    return coat_dist_.d_visible(lo, wm) / (4 * std::abs(dot(lo, wm)));
+}
 
 Rgb Bsdf::eval(const Vec3f& wo, const Vec3f& wi) const {
+    Rgb f = base_eval(wo, wi);
+    if (p_.clearcoat > 0 && wo.z > 0) {
+        f *= coat_transmittance(wo);
+        if (wi.z > 0) f += coat_eval(wo, wi);
+    }
+    return f;
+}
+
+Rgb Bsdf::base_eval(const Vec3f& wo, const Vec3f& wi) const {
     float cos_o = std::abs(wo.z), cos_i = std::abs(wi.z);
     if (cos_o == 0 || cos_i == 0) return Rgb(0.0f);
     Rgb f(0.0f);
@@ -163,36 +223,34 @@ Rgb Bsdf::eval(const Vec3f& wo, const Vec3f& wi) const {
         Vec3f sum = wo + wi;
         bool has_wm = dot(sum, sum) > 0;
         Vec3f wm = has_wm ? face_up(normalize(sum)) : Vec3f(0, 0, 1);
-        float f_d =
-            p_.specular > 0
-                ? fresnel_dielectric(p_.thin_walled ? std::abs(dot(wo, wm)) : dot(wo, wm), p_.ior)
-                : 0.0f;
+        Rgb fresnel = p_.specular > 0 ? layer_fresnel(dot(wo, wm)) : Rgb(0.0f);
         if (!smooth_ && has_wm && (p_.metallic > 0 || p_.specular > 0)) {
-            float dg = dist_.d(wm) * dist_.g(wo, wi) / (4 * cos_o * cos_i);
+            float dg = microfacet(dist_, wm, wo, wi);
             if (p_.metallic > 0) {
                 f += p_.metallic * fresnel_schlick(p_.base_color, std::abs(dot(wo, wm))) * dg;
             }
             if (p_.specular > 0 && p_.metallic < 1) {
-                f += Rgb((1 - p_.metallic) * p_.specular * f_d * dg);
+                f += fresnel * ((1 - p_.metallic) * p_.specular * dg);
             }
         }
         if (wo.z > 0 && p_.transmission < 1 && p_.metallic < 1) {
-            f += p_.base_color * ((1 - p_.metallic) * (1 - p_.transmission) *
-                                  diffuse_base_weight(wo.z, wi.z) * kInvPi);
+            // fresnel_mix: the base gets what the layer does not reflect at this half vector.
+            float layer = p_.specular * max_component(fresnel);
+            f += p_.base_color * ((1 - p_.metallic) * (1 - p_.transmission) * (1 - layer) * kInvPi);
         }
         return f;
     }
     // Transmission.
     if (smooth_ || p_.transmission <= 0 || p_.metallic >= 1) return f;
     if (p_.thin_walled) {
+        // The specification's thin-walled BTDF: the reflection lobe about the mirrored wi.
         Vec3f wi_r(wi.x, wi.y, -wi.z);
         Vec3f sum = wo + wi_r;
         if (dot(sum, sum) == 0) return f;
         Vec3f wm = face_up(normalize(sum));
-        float fr = fresnel_dielectric(std::abs(dot(wo, wm)), p_.ior);
-        float t = (1 - p_.specular * fr) * p_.transmission;
-        float dg = dist_.d(wm) * dist_.g(wo, wi) / (4 * cos_o * cos_i);
-        return p_.base_color * ((1 - p_.metallic) * t * dg);
+        float layer = p_.specular * max_component(layer_fresnel(dot(wo, wm)));
+        float t = (1 - layer) * p_.transmission;
+        return p_.base_color * ((1 - p_.metallic) * t * microfacet(dist_, wm, wo, wi));
     }
     float etap = eta_seen_from(wo);
     Vec3f wm = wi * etap + wo;
@@ -200,10 +258,10 @@ Rgb Bsdf::eval(const Vec3f& wo, const Vec3f& wi) const {
     wm = face_up(normalize(wm));
     // Microfacets that face away from either direction carry no light.
     if (dot(wm, wi) * wi.z < 0 || dot(wm, wo) * wo.z < 0) return f;
-    float fr = fresnel_dielectric(dot(wo, wm), p_.ior);
-    float t = (1 - p_.specular * fr) * p_.transmission;
+    float layer = p_.specular * max_component(layer_fresnel(dot(wo, wm)));
+    float t = (1 - layer) * p_.transmission;
     float denom = sqr(dot(wi, wm) + dot(wo, wm) / etap);
-    float ft = t * dist_.d(wm) * dist_.g(wo, wi) *
+    float ft = t * dist_.d(wm) * dist_.g1(wo) * dist_.g1(wi) *
                std::abs(dot(wi, wm) * dot(wo, wm) / (wi.z * wo.z * denom));
     ft /= etap * etap;  // radiance is compressed entering a denser medium
     return p_.base_color * ((1 - p_.metallic) * ft);
@@ -212,6 +270,12 @@ Rgb Bsdf::eval(const Vec3f& wo, const Vec3f& wi) const {
 float Bsdf::pdf(const Vec3f& wo, const Vec3f& wi) const {
     if (wo.z == 0 || wi.z == 0) return 0;
     LobeWeights lw = lobe_weights(wo);
+    float pdf = base_pdf(wo, wi, lw);
+    if (lw.coat > 0 && wi.z > 0) pdf += lw.coat * coat_pdf(wo, wi);
+    return pdf;
+}
+
+float Bsdf::base_pdf(const Vec3f& wo, const Vec3f& wi, const LobeWeights& lw) const {
     float pdf = 0;
     if (same_hemisphere(wo, wi)) {
         Vec3f sum = wo + wi;
@@ -220,9 +284,8 @@ float Bsdf::pdf(const Vec3f& wo, const Vec3f& wi) const {
             float reflect_pdf = dist_.d_visible(wo, wm) / (4 * std::abs(dot(wo, wm)));
             pdf += lw.metal * reflect_pdf;
             if (lw.dielectric > 0) {
-                float f_d = fresnel_dielectric(p_.thin_walled ? std::abs(dot(wo, wm)) : dot(wo, wm),
-                                               p_.ior);
-                pdf += lw.dielectric * reflect_probability(f_d) * reflect_pdf;
+                float layer = p_.specular * max_component(layer_fresnel(dot(wo, wm)));
+                pdf += lw.dielectric * reflect_probability(layer) * reflect_pdf;
             }
         }
         if (wo.z > 0) pdf += lw.diffuse * (std::max(wi.z, 0.0f) * kInvPi);
@@ -234,19 +297,19 @@ float Bsdf::pdf(const Vec3f& wo, const Vec3f& wi) const {
         Vec3f sum = wo + wi_r;
         if (dot(sum, sum) == 0) return 0;
         Vec3f wm = face_up(normalize(sum));
-        float fr = fresnel_dielectric(std::abs(dot(wo, wm)), p_.ior);
+        float layer = p_.specular * max_component(layer_fresnel(dot(wo, wm)));
         float reflect_pdf = dist_.d_visible(wo, wm) / (4 * std::abs(dot(wo, wm)));
-        return lw.dielectric * (1 - reflect_probability(fr)) * reflect_pdf;
+        return lw.dielectric * (1 - reflect_probability(layer)) * reflect_pdf;
     }
     float etap = eta_seen_from(wo);
     Vec3f wm = wi * etap + wo;
     if (dot(wm, wm) == 0) return 0;
     wm = face_up(normalize(wm));
     if (dot(wm, wi) * wi.z < 0 || dot(wm, wo) * wo.z < 0) return 0;
-    float fr = fresnel_dielectric(dot(wo, wm), p_.ior);
+    float layer = p_.specular * max_component(layer_fresnel(dot(wo, wm)));
     float denom = sqr(dot(wi, wm) + dot(wo, wm) / etap);
     float dwm_dwi = std::abs(dot(wi, wm)) / denom;
-    return lw.dielectric * (1 - reflect_probability(fr)) * dist_.d_visible(wo, wm) * dwm_dwi;
+    return lw.dielectric * (1 - reflect_probability(layer)) * dist_.d_visible(wo, wm) * dwm_dwi;
 }
 
 std::optional<BsdfSample> Bsdf::sample(const Vec3f& wo, float u_lobe, Vec2f u) const {
@@ -263,6 +326,30 @@ std::optional<BsdfSample> Bsdf::sample(const Vec3f& wo, float u_lobe, Vec2f u) c
         return s;
     };
 
+    if (u_lobe < lw.coat) {
+        const Vec3f& nc = p_.clearcoat_normal;
+        if (coat_smooth_) {
+            float cos_c = dot(wo, nc);
+            Vec3f wi = nc * (2 * cos_c) - wo;
+            if (cos_c <= 0 || wi.z <= 0) return std::nullopt;
+            BsdfSample s;
+            s.wi = wi;
+            s.f = Rgb(p_.clearcoat * coat_fresnel(cos_c) / wi.z);
+            s.pdf = lw.coat;
+            s.delta = true;
+            return s;
+        }
+        Vec3f lo = coat_frame_.to_local(wo);
+        Vec3f li = reflect(lo, coat_dist_.sample_wm(lo, u));
+        if (li.z <= 0) return std::nullopt;
+        Vec3f wi = coat_frame_.to_world(li);
+        if (wi.z <= 0) return std::nullopt;
+        return non_delta(wi, false);
+    }
+    u_lobe -= lw.coat;
+    // Delta lobes of the base lose what the coat reflects (non-delta ones have it in eval()).
+    const float through = coat_transmittance(wo);
+
     if (u_lobe < lw.diffuse) {
         if (wo.z <= 0) return std::nullopt;
         return non_delta(sample_cosine_hemisphere(u), false);
@@ -271,7 +358,8 @@ std::optional<BsdfSample> Bsdf::sample(const Vec3f& wo, float u_lobe, Vec2f u) c
         if (smooth_) {
             BsdfSample s;
             s.wi = Vec3f(-wo.x, -wo.y, wo.z);
-            s.f = p_.metallic * fresnel_schlick(p_.base_color, std::abs(wo.z)) / std::abs(wo.z);
+            s.f = p_.metallic * fresnel_schlick(p_.base_color, std::abs(wo.z)) *
+                  (through / std::abs(wo.z));
             s.pdf = lw.metal;
             s.delta = true;
             return s;
@@ -286,18 +374,18 @@ std::optional<BsdfSample> Bsdf::sample(const Vec3f& wo, float u_lobe, Vec2f u) c
     float u_rt = clamp((u_lobe - lw.diffuse - lw.metal) / lw.dielectric, 0.0f, 0x1.fffffep-1f);
 
     if (smooth_) {
-        float fr = fresnel_dielectric(p_.thin_walled ? std::abs(wo.z) : wo.z, p_.ior);
-        float pr = reflect_probability(fr);
-        float r = p_.specular * fr;
+        Rgb fresnel = layer_fresnel(wo.z);
+        float r = p_.specular * max_component(fresnel);
+        float pr = reflect_probability(r);
         BsdfSample s;
         s.delta = true;
         if (u_rt < pr) {
             s.wi = Vec3f(-wo.x, -wo.y, wo.z);
-            s.f = Rgb((1 - p_.metallic) * r / std::abs(wo.z));
+            s.f = fresnel * ((1 - p_.metallic) * p_.specular * through / std::abs(wo.z));
             s.pdf = lw.dielectric * pr;
             return s;
         }
-        float t = (1 - r) * p_.transmission;
+        float t = (1 - r) * p_.transmission * through;
         if (p_.thin_walled) {
             s.wi = -wo;
             s.f = p_.base_color * ((1 - p_.metallic) * t / std::abs(wo.z));
@@ -316,8 +404,7 @@ std::optional<BsdfSample> Bsdf::sample(const Vec3f& wo, float u_lobe, Vec2f u) c
     }
 
     Vec3f wm = dist_.sample_wm(wo, u);
-    float fr = fresnel_dielectric(p_.thin_walled ? std::abs(dot(wo, wm)) : dot(wo, wm), p_.ior);
-    float pr = reflect_probability(fr);
+    float pr = reflect_probability(p_.specular * max_component(layer_fresnel(dot(wo, wm))));
     if (u_rt < pr) {
         Vec3f wi = reflect(wo, wm);
         if (!same_hemisphere(wo, wi)) return std::nullopt;

@@ -1,8 +1,23 @@
-// The surface scattering model: glTF 2.0's metallic-roughness material as a sum of lobes —
-// a Lambertian base, a dielectric specular layer (GGX, Fresnel), a dielectric transmission lobe
-// (rough or smooth refraction, or thin-walled), and a metal (GGX with Schlick's tinted Fresnel).
-// Pure configurations of it are the classic BSDFs: Lambertian (specular 0), rough conductor
-// (metallic 1), smooth and rough glass (transmission 1).
+// The surface scattering model: glTF 2.0's metallic-roughness material as its specification's
+// Appendix B defines it, with the ratified extensions that change the BSDF:
+//
+//   material   = mix(dielectric, metal, metallic)
+//   metal      = specular_brdf * (baseColor + (1 - baseColor) (1 - |V.H|)^5)
+//   dielectric = (1 - w max(F)) base + w F specular_brdf           (KHR_materials_specular: w, F0)
+//   base       = mix(diffuse_brdf(baseColor), specular_btdf * baseColor, transmission)
+//   F          = F0 + (1 - F0) (1 - |V.H|)^5,  F0 = min(((ior - 1) / (ior + 1))^2 specularColor, 1)
+//   coated     = mix(material, clearcoat specular_brdf, clearcoat Fc(Nc.V))
+//
+// specular_brdf is GGX with the separable Smith masking-shadowing G1(L) G1(V), as the spec says.
+// The one departure: a transmissive surface takes the shape of the exact dielectric Fresnel
+// equations instead of Schlick's (1 - |V.H|)^5, scaled to the same F0, because Schlick's form has
+// no total internal reflection inside a volume; for a white specular colour it is the exact
+// Fresnel reflectance. Pure configurations are the classic BSDFs: Lambertian (specular 0), rough
+// conductor (metallic 1), smooth and rough glass (transmission 1).
+//
+// The specification's dielectric is not energy conserving: at grazing views a white base under
+// its layer reflects more than it receives (1.17 at roughness 0.25 and 75 degrees; docs/gltf.md
+// has the table). We keep the specification's values, so images match other glTF renderers.
 //
 // Everything is in the local shading frame: the normal is +z. Directions point away from the
 // surface. eval() returns f(wo, wi) without the cosine.
@@ -48,11 +63,15 @@ bool refract(const Vec3f& wi, Vec3f n, float eta, Vec3f* wt);
 struct BsdfParams {
     Rgb base_color{0.8f};
     float metallic = 0;
-    float roughness = 0.5f;  // perceptual; alpha = roughness^2
-    float specular = 1;      // weight of the dielectric specular layer
+    float roughness = 0.5f;    // perceptual; alpha = roughness^2
+    float specular = 1;        // weight of the dielectric specular layer
+    Rgb specular_color{1.0f};  // tint of the layer's F0 (KHR_materials_specular)
     float transmission = 0;
     float ior = 1.5f;
     bool thin_walled = true;
+    float clearcoat = 0;              // KHR_materials_clearcoat: weight of the coat
+    float clearcoat_roughness = 0;    // perceptual
+    Vec3f clearcoat_normal{0, 0, 1};  // in the local shading frame (unit, z > 0)
 };
 
 struct BsdfSample {
@@ -77,19 +96,36 @@ class Bsdf {
     // Relative index of refraction across the surface seen from wo (1 for thin or opaque).
     const BsdfParams& params() const { return p_; }
 
+    // The dielectric layer's Fresnel reflectance at cos_h = wo . wm (negative inside a volume),
+    // before the specular weight.
+    Rgb layer_fresnel(float cos_h) const;
+    // The share of light that passes the clear coat on its way out towards wo, 1 without a coat.
+    float coat_transmittance(const Vec3f& wo) const;
+
   private:
     struct LobeWeights {
-        float diffuse = 0, metal = 0, dielectric = 0;  // selection probabilities, sum 1
+        // Selection probabilities, sum 1.
+        float diffuse = 0, metal = 0, dielectric = 0, coat = 0;
     };
     LobeWeights lobe_weights(const Vec3f& wo) const;
-    // Probability of choosing reflection (vs transmission) in the dielectric lobe, given wm.
-    float reflect_probability(float fresnel) const;
+    // Probability of choosing reflection (vs transmission) in the dielectric lobe, given the
+    // layer's reflectance.
+    float reflect_probability(float layer_reflectance) const;
     float eta_seen_from(const Vec3f& wo) const;
-    float diffuse_base_weight(float cos_o, float cos_i) const;
+    // The coat's own lobe, f and pdf (without the lobe choice), for wo and wi both above it.
+    Rgb coat_eval(const Vec3f& wo, const Vec3f& wi) const;
+    float coat_pdf(const Vec3f& wo, const Vec3f& wi) const;
+    // The material under the coat.
+    Rgb base_eval(const Vec3f& wo, const Vec3f& wi) const;
+    float base_pdf(const Vec3f& wo, const Vec3f& wi, const LobeWeights& lw) const;
 
     BsdfParams p_;
     GgxDistribution dist_;
+    GgxDistribution coat_dist_;
+    Frame coat_frame_;
+    float f0_ = 0.04f;  // ((ior - 1) / (ior + 1))^2
     bool smooth_;
+    bool coat_smooth_;
 };
 
 }  // namespace yafrid

@@ -1,9 +1,11 @@
 // Building the renderer's scene (Embree BVH, lights, camera) and its queries.
 #include "render/render_scene.h"
 
+#include <bit>
 #include <cstring>
 
 #include "core/detmath.h"
+#include "render/sampler.h"
 #include "render/texture.h"
 
 namespace yafrid {
@@ -113,6 +115,14 @@ Status RenderScene::add_mesh(const SceneDesc& desc, const MeshInstance& inst) {
     }
     m.uv = src.uvs;
     m.uv1 = src.uvs1;
+    if (src.colors.size() == src.positions.size()) {
+        m.color.resize(src.colors.size());
+        for (size_t i = 0; i < src.colors.size(); ++i) {
+            const Vec4f& c = src.colors[i];
+            m.color[i] = Vec4f(clamp(c.x, 0.0f, 1.0f), clamp(c.y, 0.0f, 1.0f),
+                               clamp(c.z, 0.0f, 1.0f), clamp(c.w, 0.0f, 1.0f));
+        }
+    }
     if (!src.tangents.empty()) {
         m.tangent.resize(src.tangents.size());
         for (size_t i = 0; i < src.tangents.size(); ++i) {
@@ -142,6 +152,14 @@ Status RenderScene::add_mesh(const SceneDesc& desc, const MeshInstance& inst) {
         vb[3 * i + 2] = m.p[i].z;
     }
     std::memcpy(ib, m.idx.data(), m.idx.size() * sizeof(uint32_t));
+    const MaterialDesc& mat = materials_[m.material];
+    if (mat.alpha_mode != AlphaMode::kOpaque || (!mat.double_sided && !is_volume(mat))) {
+        // Hits that may not count (culled back faces, cut-out or blended texels) are judged
+        // during traversal, so a shadow ray stays an any-hit query.
+        rtcSetGeometryUserData(geom, this);
+        rtcSetGeometryIntersectFilterFunction(geom, &RenderScene::embree_filter);
+        rtcSetGeometryOccludedFilterFunction(geom, &RenderScene::embree_filter);
+    }
     rtcCommitGeometry(geom);
     rtcAttachGeometryByID(rtc_scene_, geom, unsigned(meshes_.size()));
     rtcReleaseGeometry(geom);
@@ -155,7 +173,8 @@ void RenderScene::build_lights(const SceneDesc& desc, const FlatScene& flat) {
         RenderMesh& m = meshes_[mi];
         const MaterialDesc& mat = materials_[m.material];
         Rgb e = mat.emissive * mat.emissive_strength;
-        if (is_black(e) || !(luminance(e) > 0)) continue;
+        // An unlit surface shows its base colour; it is found by rays, not sampled as a light.
+        if (mat.unlit || is_black(e) || !(luminance(e) > 0)) continue;
         m.light_offset = int(lights_.size());
         for (size_t t = 0; t < m.idx.size() / 3; ++t) {
             Light l;
@@ -259,9 +278,6 @@ Result<std::unique_ptr<RenderScene>> RenderScene::build(const SceneDesc& desc,
     fallback.double_sided = true;
     s->materials_.push_back(fallback);
     s->textures_ = desc.textures;
-    for (const MaterialDesc& m : s->materials_) {
-        if (m.alpha_mode != AlphaMode::kOpaque) s->any_alpha_ = true;
-    }
 
     // Pin Embree's kernels: which triangle wins a tie or a grazing edge depends on the ISA (AVX2
     // builds differ from SSE/AVX ones), and pixels must not depend on the machine.
@@ -342,7 +358,7 @@ Vec2f RenderScene::mesh_uv(const std::vector<Vec2f>& uv, const RenderMesh& m, in
 }
 
 float RenderScene::material_alpha(const MaterialDesc& mat, const SurfaceHit& hit) const {
-    float a = mat.base_alpha;
+    float a = mat.base_alpha * hit.color.w;
     if (mat.base_color_texture.valid() && mat.base_color_texture.texture < int(textures_.size()))
         a *= texture_lookup(textures_[mat.base_color_texture.texture],
                             hit.uv_for(mat.base_color_texture), true)
@@ -350,10 +366,75 @@ float RenderScene::material_alpha(const MaterialDesc& mat, const SurfaceHit& hit
     return a;
 }
 
-bool RenderScene::passes_alpha(const SurfaceHit& hit) const {
+bool RenderScene::passes_alpha(const Ray& ray, const SurfaceHit& hit) const {
     const MaterialDesc& mat = materials_[meshes_[hit.mesh].material];
-    if (mat.alpha_mode != AlphaMode::kMask) return true;
-    return material_alpha(mat, hit) >= mat.alpha_cutoff;
+    if (hit.back_face && !mat.double_sided && !is_volume(mat)) return false;
+    switch (mat.alpha_mode) {
+        case AlphaMode::kOpaque:
+            return true;
+        case AlphaMode::kMask:
+            return material_alpha(mat, hit) >= mat.alpha_cutoff;
+        case AlphaMode::kBlend:
+            // Stochastic transparency: the surface is there with probability alpha. The choice is
+            // a hash of the ray and the triangle, so it depends on nothing but the ray (the same
+            // pixels for any tiling or thread count) and is independent between rays.
+            return blend_uniform(ray, hit) < material_alpha(mat, hit);
+    }
+    return true;
+}
+
+void RenderScene::embree_filter(const RTCFilterFunctionNArguments* args) {
+    const auto* scene = static_cast<const RenderScene*>(args->geometryUserPtr);
+    const unsigned n = args->N;
+    for (unsigned i = 0; i < n; ++i) {
+        if (args->valid[i] != -1) continue;
+        Ray ray;
+        ray.o = Vec3f(RTCRayN_org_x(args->ray, n, i), RTCRayN_org_y(args->ray, n, i),
+                      RTCRayN_org_z(args->ray, n, i));
+        ray.d = Vec3f(RTCRayN_dir_x(args->ray, n, i), RTCRayN_dir_y(args->ray, n, i),
+                      RTCRayN_dir_z(args->ray, n, i));
+        SurfaceHit hit;
+        hit.mesh = int(RTCHitN_geomID(args->hit, n, i));
+        hit.prim = int(RTCHitN_primID(args->hit, n, i));
+        hit.b1 = RTCHitN_u(args->hit, n, i);
+        hit.b2 = RTCHitN_v(args->hit, n, i);
+        if (!scene->accepts(ray, &hit)) args->valid[i] = 0;
+    }
+}
+
+bool RenderScene::accepts(const Ray& ray, SurfaceHit* hit) const {
+    const RenderMesh& m = meshes_[hit->mesh];
+    const uint32_t* t = &m.idx[3 * size_t(hit->prim)];
+    const Vec3f &p0 = m.p[t[0]], &p1 = m.p[t[1]], &p2 = m.p[t[2]];
+    Vec3f ng = cross(p1 - p0, p2 - p0);
+    if (m.flip_winding) ng = -ng;
+    hit->back_face = dot(ray.d, ng) > 0;
+    hit->uv = mesh_uv(m.uv, m, hit->prim, hit->b1, hit->b2);
+    hit->uv1 = mesh_uv(m.uv1, m, hit->prim, hit->b1, hit->b2);
+    if (!m.color.empty()) hit->color = mesh_color(m, hit->prim, hit->b1, hit->b2);
+    return passes_alpha(ray, *hit);
+}
+
+Vec4f RenderScene::mesh_color(const RenderMesh& m, int prim, float b1, float b2) {
+    const uint32_t* t = &m.idx[3 * size_t(prim)];
+    const Vec4f &c0 = m.color[t[0]], &c1 = m.color[t[1]], &c2 = m.color[t[2]];
+    float b0 = 1 - b1 - b2;
+    return Vec4f(c0.x * b0 + c1.x * b1 + c2.x * b2, c0.y * b0 + c1.y * b1 + c2.y * b2,
+                 c0.z * b0 + c1.z * b1 + c2.z * b2, c0.w * b0 + c1.w * b1 + c2.w * b2);
+}
+
+bool RenderScene::is_volume(const MaterialDesc& mat) {
+    // Refracting volumes are entered and left through both sides of their boundary, whatever
+    // doubleSided says (KHR_materials_volume).
+    return mat.thickness > 0 && (mat.transmission > 0 || mat.transmission_texture.valid());
+}
+
+float RenderScene::blend_uniform(const Ray& ray, const SurfaceHit& hit) {
+    uint32_t h = hash_u32(uint32_t(hit.mesh));
+    for (float v : {ray.o.x, ray.o.y, ray.o.z, ray.d.x, ray.d.y, ray.d.z})
+        h = hash_combine(h, std::bit_cast<uint32_t>(v));
+    h = hash_combine(h, uint32_t(hit.prim));
+    return float(h >> 8) * 0x1p-24f;
 }
 
 void RenderScene::fill_hit(const Ray& ray, int mesh, int prim, SurfaceHit* hit) const {
@@ -371,6 +452,8 @@ void RenderScene::fill_hit(const Ray& ray, int mesh, int prim, SurfaceHit* hit) 
     hit->p = p0 * b0 + p1 * b1 + p2 * b2;
     Vec3f ng = normalize(cross(p1 - p0, p2 - p0));
     if (m.flip_winding) ng = -ng;
+    // glTF's front face winds counter-clockwise, whatever the normals say.
+    hit->back_face = dot(ray.d, ng) > 0;
     Vec3f ns = m.n.empty() ? ng : normalize(m.n[t[0]] * b0 + m.n[t[1]] * b1 + m.n[t[2]] * b2);
     if (!is_finite(ns) || dot(ns, ns) == 0) ns = ng;
     // Vertex normals say which side is the front; keep the geometric normal on their side.
@@ -379,6 +462,7 @@ void RenderScene::fill_hit(const Ray& ray, int mesh, int prim, SurfaceHit* hit) 
     hit->ns = ns;
     hit->uv = mesh_uv(m.uv, m, prim, b1, b2);
     hit->uv1 = mesh_uv(m.uv1, m, prim, b1, b2);
+    if (!m.color.empty()) hit->color = mesh_color(m, prim, b1, b2);
 }
 
 Vec3f RenderScene::triangle_dpdu(const RenderMesh& m, int prim) const {
@@ -406,27 +490,15 @@ bool RenderScene::intersect(const Ray& ray, SurfaceHit* hit) const {
     rh.ray.mask = 0xffffffffu;
     rh.ray.flags = 0;
     rh.ray.time = 0;
-    for (int attempt = 0; attempt < 64; ++attempt) {
-        rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-        rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-        rtcIntersect1(rtc_scene_, &ctx, &rh);
-        if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return false;
-        fill_hit(ray, int(rh.hit.geomID), int(rh.hit.primID), hit);
-        if (!any_alpha_ || passes_alpha(*hit)) return true;
-        // A cut-out texel: continue the same ray past it.
-        rh.ray.tnear = std::nextafter(rh.ray.tfar, kInfinity);
-        rh.ray.tfar = ray.tmax;
-    }
-    // Past 64 cut-outs, call the last one opaque: reporting a miss would let shadow rays through
-    // dense foliage (a light leak).
+    rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+    rtcIntersect1(rtc_scene_, &ctx, &rh);
+    if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return false;
+    fill_hit(ray, int(rh.hit.geomID), int(rh.hit.primID), hit);
     return true;
 }
 
 bool RenderScene::occluded(const Ray& ray) const {
-    if (any_alpha_) {
-        SurfaceHit hit;
-        return intersect(ray, &hit);
-    }
     RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);
     RTCRay r;
@@ -454,11 +526,12 @@ ShadingPoint RenderScene::shade(const SurfaceHit& hit, const Vec3f& wo) const {
     };
     BsdfParams p;
     Vec4f base = tex(mat.base_color_texture, true);
-    p.base_color = mat.base_color * base.xyz();
+    p.base_color = mat.base_color * base.xyz() * hit.color.xyz();
     Vec4f mr = tex(mat.metallic_roughness_texture, false);
     p.metallic = mat.metallic * (mat.metallic_roughness_texture.valid() ? mr.z : 1.0f);
     p.roughness = mat.roughness * (mat.metallic_roughness_texture.valid() ? mr.y : 1.0f);
-    p.specular = mat.specular;
+    p.specular = mat.specular * tex(mat.specular_texture, false).w;
+    p.specular_color = mat.specular_color * tex(mat.specular_color_texture, true).xyz();
     p.transmission = mat.transmission * tex(mat.transmission_texture, false).x;
     p.ior = mat.ior;
     p.thin_walled = !(mat.thickness > 0);
@@ -467,33 +540,45 @@ ShadingPoint RenderScene::shade(const SurfaceHit& hit, const Vec3f& wo) const {
     Vec3f ng = hit.ng, ns = hit.ns;
     bool normal_mapped =
         mat.normal_texture.valid() && mat.normal_texture.texture < int(textures_.size());
+    bool coat_mapped = mat.clearcoat > 0 && mat.clearcoat_normal_texture.valid();
     Vec3f tangent(0.0f);
-    if (normal_mapped && m.tangent.empty()) tangent = triangle_dpdu(m, hit.prim);
-    if (normal_mapped && !m.tangent.empty()) {
+    if ((normal_mapped || coat_mapped) && m.tangent.empty()) tangent = triangle_dpdu(m, hit.prim);
+    if ((normal_mapped || coat_mapped) && !m.tangent.empty()) {
         const uint32_t* t = &m.idx[3 * size_t(hit.prim)];
         float b0 = 1 - hit.b1 - hit.b2;
         tangent = m.tangent[t[0]].xyz() * b0 + m.tangent[t[1]].xyz() * hit.b1 +
                   m.tangent[t[2]].xyz() * hit.b2;
     }
-    if (normal_mapped && dot(tangent, tangent) > 0) {
-        Vec3f tn = tex(mat.normal_texture, false).xyz() * 2.0f - Vec3f(1.0f);
-        tn.x *= mat.normal_scale;
-        tn.y *= mat.normal_scale;
-        float sign = 1;
-        if (!m.tangent.empty()) sign = m.tangent[m.idx[3 * size_t(hit.prim)]].w < 0 ? -1 : 1;
-        Frame f(normalize(tangent), ns);
-        Vec3f mapped = normalize(f.s * tn.x + f.t * (tn.y * sign) + f.n * tn.z);
-        if (is_finite(mapped) && dot(mapped, mapped) > 0) ns = mapped;
+    if (normal_mapped && dot(tangent, tangent) > 0)
+        ns = perturbed_normal(mat.normal_texture, mat.normal_scale, m, hit, tangent, ns);
+    // The clear coat has its own normal map; without one it follows the interpolated normal.
+    Vec3f coat_normal = hit.ns;
+    p.clearcoat = mat.clearcoat * tex(mat.clearcoat_texture, false).x;
+    if (p.clearcoat > 0) {
+        p.clearcoat_roughness =
+            mat.clearcoat_roughness * tex(mat.clearcoat_roughness_texture, false).y;
+        if (coat_mapped && dot(tangent, tangent) > 0) {
+            coat_normal = perturbed_normal(mat.clearcoat_normal_texture, mat.clearcoat_normal_scale,
+                                           m, hit, tangent, hit.ns);
+        }
     }
     bool volume = !p.thin_walled && p.transmission > 0;
     if (!volume && dot(wo, ng) < 0) {
         // Opaque and thin surfaces shade the same from both sides.
         ng = -ng;
         ns = -ns;
+        coat_normal = -coat_normal;
     }
     // A shading normal that puts wo on the other side than the geometry would leak light.
     if (dot(wo, ns) * dot(wo, ng) <= 0) ns = ng;
     sp.frame = Frame(tangent, ns);
+    if (p.clearcoat > 0) p.clearcoat_normal = sp.frame.to_local(coat_normal);  // Bsdf checks it
+    if (mat.unlit) {
+        // Nothing is reflected: the surface's colour is its emission (emitted()).
+        p = BsdfParams{};
+        p.base_color = Rgb(0.0f);
+        p.specular = 0;
+    }
     sp.bsdf = Bsdf(p);
     if (volume && std::isfinite(mat.attenuation_distance) && mat.attenuation_distance > 0) {
         sp.has_volume = true;
@@ -506,8 +591,45 @@ ShadingPoint RenderScene::shade(const SurfaceHit& hit, const Vec3f& wo) const {
     return sp;
 }
 
+Vec3f RenderScene::perturbed_normal(const TextureRef& map, float scale, const RenderMesh& m,
+                                    const SurfaceHit& hit, const Vec3f& tangent,
+                                    const Vec3f& ns) const {
+    if (!map.valid() || map.texture >= int(textures_.size())) return ns;
+    Vec3f tn =
+        texture_lookup(textures_[map.texture], hit.uv_for(map), false).xyz() * 2.0f - Vec3f(1.0f);
+    tn.x *= scale;
+    tn.y *= scale;
+    float sign = 1;
+    if (!m.tangent.empty()) sign = m.tangent[m.idx[3 * size_t(hit.prim)]].w < 0 ? -1 : 1;
+    Frame f(normalize(tangent), ns);
+    Vec3f mapped = normalize(f.s * tn.x + f.t * (tn.y * sign) + f.n * tn.z);
+    return is_finite(mapped) && dot(mapped, mapped) > 0 ? mapped : ns;
+}
+
+float RenderScene::coat_on_emission(const MaterialDesc& mat, const SurfaceHit& hit,
+                                    float cos_theta) const {
+    if (!(mat.clearcoat > 0)) return 1;
+    float coat = mat.clearcoat;
+    if (mat.clearcoat_texture.valid() && mat.clearcoat_texture.texture < int(textures_.size()))
+        coat *= texture_lookup(textures_[mat.clearcoat_texture.texture],
+                               hit.uv_for(mat.clearcoat_texture), false)
+                    .x;
+    float m = clamp(1 - std::abs(cos_theta), 0.0f, 1.0f);
+    return 1 - coat * (0.04f + 0.96f * (m * m) * (m * m) * m);
+}
+
 Rgb RenderScene::emitted(const SurfaceHit& hit, const Vec3f& wo) const {
     const MaterialDesc& mat = materials_[meshes_[hit.mesh].material];
+    if (mat.unlit) {
+        // KHR_materials_unlit: the base colour (and vertex colour) is what the surface shows.
+        Rgb c = mat.base_color * hit.color.xyz();
+        if (mat.base_color_texture.valid() &&
+            mat.base_color_texture.texture < int(textures_.size()))
+            c *= texture_lookup(textures_[mat.base_color_texture.texture],
+                                hit.uv_for(mat.base_color_texture), true)
+                     .xyz();
+        return c;
+    }
     Rgb e = mat.emissive * mat.emissive_strength;
     if (is_black(e)) return e;
     if (!mat.double_sided && dot(wo, hit.ng) <= 0) return Rgb(0.0f);
@@ -515,7 +637,8 @@ Rgb RenderScene::emitted(const SurfaceHit& hit, const Vec3f& wo) const {
         e *= texture_lookup(textures_[mat.emissive_texture.texture],
                             hit.uv_for(mat.emissive_texture), true)
                  .xyz();
-    return e;
+    // Light emitted under a clear coat loses what the coat reflects (the extension's rule).
+    return e * coat_on_emission(mat, hit, dot(wo, hit.ng));
 }
 
 Rgb RenderScene::environment(const Vec3f& dir) const {
@@ -548,9 +671,13 @@ bool RenderScene::sample_light(const Vec3f& p, float u_select, Vec2f u, LightSam
             SurfaceHit at;  // the sampled point, for its texture coordinates
             at.uv = mesh_uv(m.uv, m, l.prim, b.x, b.y);
             at.uv1 = mesh_uv(m.uv1, m, l.prim, b.x, b.y);
+            if (!m.color.empty()) at.color = mesh_color(m, l.prim, b.x, b.y);
             // A cut-out texel emits nothing: intersect() never returns it to BSDF rays either.
             if (mat.alpha_mode == AlphaMode::kMask && material_alpha(mat, at) < mat.alpha_cutoff)
                 return false;
+            // A blended emitter is there with probability alpha: its expected emission.
+            if (mat.alpha_mode == AlphaMode::kBlend) e *= material_alpha(mat, at);
+            e *= coat_on_emission(mat, at, cos_l);
             if (l.textured)
                 e *= texture_lookup(textures_[mat.emissive_texture.texture],
                                     at.uv_for(mat.emissive_texture), true)

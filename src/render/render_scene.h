@@ -29,6 +29,7 @@ struct RenderMesh {
     std::vector<Vec3f> p, n;
     std::vector<Vec2f> uv, uv1;  // TEXCOORD_0 and TEXCOORD_1 (each may be empty)
     std::vector<Vec4f> tangent;  // empty if the mesh has none
+    std::vector<Vec4f> color;    // COLOR_0, empty if the mesh has none
     std::vector<uint32_t> idx;
     int material = -1;          // index into RenderScene::materials (always valid)
     int light_offset = -1;      // first emissive-triangle light, or -1
@@ -40,10 +41,12 @@ struct SurfaceHit {
     int mesh = -1, prim = -1;
     float b1 = 0, b2 = 0;  // barycentrics of vertices 1 and 2
     Vec3f p;
-    Vec3f ng;       // geometric normal (unit), on the side of the winding
-    Vec3f ns;       // interpolated shading normal (unit), same side as ng
-    Vec2f uv, uv1;  // TEXCOORD_0, TEXCOORD_1
-    Vec2f uv_for(const TextureRef& ref) const { return ref.texcoord == 1 ? uv1 : uv; }
+    bool back_face = false;   // the ray arrived at the side the winding calls the back
+    Vec3f ng;                 // geometric normal (unit), on the side of the vertex normals
+    Vec3f ns;                 // interpolated shading normal (unit), same side as ng
+    Vec2f uv, uv1;            // TEXCOORD_0, TEXCOORD_1
+    Vec4f color{1, 1, 1, 1};  // COLOR_0, white without one
+    Vec2f uv_for(const TextureRef& ref) const { return ref.apply(ref.texcoord == 1 ? uv1 : uv); }
 };
 
 enum class LightKind { kTriangle, kPoint, kSpot, kDirectional, kEnvironment };
@@ -90,9 +93,10 @@ class RenderScene {
                                                       const SceneOptions& options);
     ~RenderScene();
 
-    // Closest hit along the ray, skipping alpha-masked texels. False if it escapes.
+    // Closest hit along the ray, skipping culled back faces and alpha-masked or blended-through
+    // texels. False if it escapes.
     bool intersect(const Ray& ray, SurfaceHit* hit) const;
-    // True if anything opaque lies on the ray before tmax.
+    // True if anything that intersect() would stop at lies on the ray before tmax.
     bool occluded(const Ray& ray) const;
 
     // Material at a hit, seen from direction wo (world, away from the surface).
@@ -118,19 +122,32 @@ class RenderScene {
     RenderScene() = default;
     Status add_mesh(const SceneDesc& desc, const MeshInstance& inst);
     void build_lights(const SceneDesc& desc, const FlatScene& flat);
-    bool passes_alpha(const SurfaceHit& hit) const;
+    // Whether a ray stops at this hit: not at a culled back face, a cut-out texel, or a blended
+    // surface that the ray's hash lets through.
+    bool passes_alpha(const Ray& ray, const SurfaceHit& hit) const;
+    static bool is_volume(const MaterialDesc& mat);
+    // Embree's filter for meshes whose hits may not count; accepts() judges one candidate hit
+    // (mesh, prim and barycentrics set) and fills what it needed of it.
+    static void embree_filter(const RTCFilterFunctionNArguments* args);
+    bool accepts(const Ray& ray, SurfaceHit* hit) const;
+    static Vec4f mesh_color(const RenderMesh& m, int prim, float b1, float b2);
+    static float blend_uniform(const Ray& ray, const SurfaceHit& hit);
     void fill_hit(const Ray& ray, int mesh, int prim, SurfaceHit* hit) const;
     float material_alpha(const MaterialDesc& m, const SurfaceHit& hit) const;
     Vec2f mesh_uv(const std::vector<Vec2f>& uv, const RenderMesh& m, int prim, float b1,
                   float b2) const;
     Vec3f triangle_dpdu(const RenderMesh& m, int prim) const;
+    // ns bent by a tangent-space normal map.
+    Vec3f perturbed_normal(const TextureRef& map, float scale, const RenderMesh& m,
+                           const SurfaceHit& hit, const Vec3f& tangent, const Vec3f& ns) const;
+    // The share of emission that passes the material's clear coat at this angle (1 without one).
+    float coat_on_emission(const MaterialDesc& mat, const SurfaceHit& hit, float cos_theta) const;
 
     RTCDevice device_ = nullptr;
     RTCScene rtc_scene_ = nullptr;
     std::vector<RenderMesh> meshes_;
     std::vector<MaterialDesc> materials_;
     std::vector<TextureDesc> textures_;
-    bool any_alpha_ = false;
 
     std::vector<Light> lights_;
     Distribution1D light_distribution_;

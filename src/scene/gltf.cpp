@@ -20,6 +20,7 @@
 #include <string_view>
 #include <type_traits>
 
+#include "core/detmath.h"
 #include "scene/importers.h"
 #include "util/files.h"
 #include "util/parse.h"
@@ -34,11 +35,14 @@ using nlohmann::json;
 static_assert(std::endian::native == std::endian::little,
               "accessor decoding assumes little endian");
 
-// Extensions we read, so a file may require them.
-constexpr std::array<std::string_view, 6> kSupportedExtensions = {
+// Extensions we read, so a file may require them. Any other one in extensionsUsed is named in a
+// warning: its effect is missing from the image.
+constexpr std::array<std::string_view, 10> kSupportedExtensions = {
     "KHR_lights_punctual",        "KHR_materials_emissive_strength",
     "KHR_materials_transmission", "KHR_materials_ior",
     "KHR_materials_volume",       "KHR_materials_specular",
+    "KHR_materials_clearcoat",    "KHR_materials_unlit",
+    "KHR_texture_transform",      "KHR_materials_pbrSpecularGlossiness",
 };
 
 // An accessor without a buffer view (all zeros, maybe sparse) is allocated whole from a count a
@@ -433,6 +437,14 @@ class GltfImporter {
     Result<SceneDesc> run() {
         YAFRID_TRY(parse());
         YAFRID_TRY(with_file(check_required_extensions(model_.extensionsRequired)));
+        for (const std::string& name : model_.extensionsUsed) {
+            if (std::find(kSupportedExtensions.begin(), kSupportedExtensions.end(), name) ==
+                kSupportedExtensions.end()) {
+                scene_.warnings.push_back(fmt::format(
+                    "{}: extensionsUsed: '{}' is not supported; what it adds is not rendered",
+                    file_, name));
+            }
+        }
         YAFRID_TRY(read_materials());
         YAFRID_TRY(read_meshes());
         YAFRID_TRY(read_cameras());
@@ -949,7 +961,60 @@ class GltfImporter {
             }
             texcoord = info.Get("texCoord").GetNumberAsInt();
         }
-        return texture_ref(info.Get("index").GetNumberAsInt(), texcoord, w);
+        const tinygltf::Value* transform = nullptr;
+        if (info.Has("extensions") && info.Get("extensions").IsObject()) {
+            const tinygltf::Value& e = info.Get("extensions").Get("KHR_texture_transform");
+            if (e.IsObject()) transform = &e;
+        }
+        return transformed_ref(info.Get("index").GetNumberAsInt(), texcoord, transform, w);
+    }
+
+    // A texture slot from tinygltf's TextureInfo, NormalTextureInfo or OcclusionTextureInfo.
+    template <typename Info>
+    Result<TextureRef> slot(const Info& info, const std::string& where) {
+        return transformed_ref(info.index, info.texCoord,
+                               find_extension(info.extensions, "KHR_texture_transform"), where);
+    }
+
+    // texture_ref() with a KHR_texture_transform object (or none), whose texCoord overrides.
+    Result<TextureRef> transformed_ref(int index, int texcoord, const tinygltf::Value* ext,
+                                       const std::string& where) {
+        if (index < 0 || !ext) return texture_ref(index, texcoord, where);
+        const std::string w = where + ".extensions.KHR_texture_transform";
+        auto pair = [&](const char* key, Vec2f fallback) -> Result<Vec2f> {
+            if (!ext->Has(key)) return fallback;
+            const tinygltf::Value& v = ext->Get(key);
+            if (!v.IsArray() || v.ArrayLen() != 2 || !v.Get(0).IsNumber() || !v.Get(1).IsNumber())
+                return fail(ErrorCode::kParse, "{}.{}: expected 2 numbers", w, key);
+            Vec2f out(float(v.Get(0).GetNumberAsDouble()), float(v.Get(1).GetNumberAsDouble()));
+            if (!std::isfinite(out.x) || !std::isfinite(out.y))
+                return fail(ErrorCode::kParse, "{}.{}: must be finite", w, key);
+            return out;
+        };
+        auto offset = pair("offset", Vec2f(0, 0));
+        if (!offset) return offset.error();
+        auto scale = pair("scale", Vec2f(1, 1));
+        if (!scale) return scale.error();
+        auto rotation = value_number(*ext, "rotation", 0.0f, w);
+        if (!rotation) return rotation.error().with_context(file_);
+        if (!std::isfinite(*rotation))
+            return fail(ErrorCode::kParse, "{}.rotation: must be finite", w);
+        if (ext->Has("texCoord")) {
+            if (!ext->Get("texCoord").IsInt())
+                return fail(ErrorCode::kParse, "{}.texCoord: expected an integer", w);
+            texcoord = ext->Get("texCoord").GetNumberAsInt();
+        }
+        auto ref = texture_ref(index, texcoord, where);
+        if (!ref) return ref;
+        float sin_r, cos_r;
+        det::sincos(*rotation, &sin_r, &cos_r);
+        ref->transformed = true;
+        ref->m00 = cos_r * scale->x;
+        ref->m01 = sin_r * scale->y;
+        ref->m10 = -sin_r * scale->x;
+        ref->m11 = cos_r * scale->y;
+        ref->offset = *offset;
+        return ref;
     }
 
     // Materials
@@ -990,15 +1055,11 @@ class GltfImporter {
                 return {};
             };
             YAFRID_TRY(set(d.base_color_texture,
-                           texture_ref(pbr.baseColorTexture.index, pbr.baseColorTexture.texCoord,
-                                       pbr_where + ".baseColorTexture")));
-            YAFRID_TRY(set(d.metallic_roughness_texture,
-                           texture_ref(pbr.metallicRoughnessTexture.index,
-                                       pbr.metallicRoughnessTexture.texCoord,
-                                       pbr_where + ".metallicRoughnessTexture")));
+                           slot(pbr.baseColorTexture, pbr_where + ".baseColorTexture")));
             YAFRID_TRY(
-                set(d.normal_texture, texture_ref(m.normalTexture.index, m.normalTexture.texCoord,
-                                                  where + ".normalTexture")));
+                set(d.metallic_roughness_texture,
+                    slot(pbr.metallicRoughnessTexture, pbr_where + ".metallicRoughnessTexture")));
+            YAFRID_TRY(set(d.normal_texture, slot(m.normalTexture, where + ".normalTexture")));
             d.normal_scale = float(m.normalTexture.scale);
             if (m.emissiveFactor.size() != 3) {
                 return fail(ErrorCode::kParse, "{}.emissiveFactor: expected 3 numbers", where);
@@ -1009,9 +1070,8 @@ class GltfImporter {
                 d.emissive.z < 0) {
                 return fail(ErrorCode::kParse, "{}.emissiveFactor: must be non-negative", where);
             }
-            YAFRID_TRY(set(d.emissive_texture,
-                           texture_ref(m.emissiveTexture.index, m.emissiveTexture.texCoord,
-                                       where + ".emissiveTexture")));
+            YAFRID_TRY(
+                set(d.emissive_texture, slot(m.emissiveTexture, where + ".emissiveTexture")));
             if (m.alphaMode == "OPAQUE") {
                 d.alpha_mode = AlphaMode::kOpaque;
             } else if (m.alphaMode == "MASK") {
@@ -1091,10 +1151,128 @@ class GltfImporter {
                 d.attenuation_distance = *dist;
             }
         }
+        auto texture = [&](const tinygltf::Value& ext, const char* key, const std::string& w,
+                           TextureRef& out) -> Status {
+            auto tex = value_texture(ext, key, w);
+            if (!tex) return tex.error();
+            out = *tex;
+            return {};
+        };
         if (const auto* ext = find_extension(m.extensions, "KHR_materials_specular")) {
-            YAFRID_TRY(number(*ext, "specularFactor", 1.0f, where + ".KHR_materials_specular", 0.0f,
-                              1.0f, d.specular));
+            const std::string w = where + ".KHR_materials_specular";
+            YAFRID_TRY(number(*ext, "specularFactor", 1.0f, w, 0.0f, 1.0f, d.specular));
+            YAFRID_TRY(texture(*ext, "specularTexture", w, d.specular_texture));
+            auto color = value_rgb(*ext, "specularColorFactor", Rgb(1.0f), w);
+            if (!color) return color.error().with_context(file_);
+            // Above 1 is allowed (F0 = min(0.04 colour, 1) may reach 1), below 0 is not.
+            if (!is_finite(*color) || color->x < 0 || color->y < 0 || color->z < 0) {
+                return fail(ErrorCode::kParse, "{}.specularColorFactor: must be non-negative", w);
+            }
+            d.specular_color = *color;
+            YAFRID_TRY(texture(*ext, "specularColorTexture", w, d.specular_color_texture));
         }
+        if (const auto* ext = find_extension(m.extensions, "KHR_materials_clearcoat")) {
+            const std::string w = where + ".KHR_materials_clearcoat";
+            YAFRID_TRY(number(*ext, "clearcoatFactor", 0.0f, w, 0.0f, 1.0f, d.clearcoat));
+            YAFRID_TRY(texture(*ext, "clearcoatTexture", w, d.clearcoat_texture));
+            YAFRID_TRY(number(*ext, "clearcoatRoughnessFactor", 0.0f, w, 0.0f, 1.0f,
+                              d.clearcoat_roughness));
+            YAFRID_TRY(
+                texture(*ext, "clearcoatRoughnessTexture", w, d.clearcoat_roughness_texture));
+            YAFRID_TRY(texture(*ext, "clearcoatNormalTexture", w, d.clearcoat_normal_texture));
+            if (ext->Has("clearcoatNormalTexture")) {
+                auto scale = value_number(ext->Get("clearcoatNormalTexture"), "scale", 1.0f,
+                                          w + ".clearcoatNormalTexture");
+                if (!scale) return scale.error().with_context(file_);
+                d.clearcoat_normal_scale = *scale;
+            }
+        }
+        if (find_extension(m.extensions, "KHR_materials_unlit")) d.unlit = true;
+        if (const auto* ext = find_extension(m.extensions, "KHR_materials_pbrSpecularGlossiness")) {
+            YAFRID_TRY(convert_specular_glossiness(*ext, where, d));
+        }
+        return {};
+    }
+
+    // KHR_materials_pbrSpecularGlossiness (archived) converted to metallic-roughness with
+    // KHR_materials_specular: metallic 0, base colour = diffuse, F0 = specular (specularColor =
+    // specular / 0.04), roughness = 1 - glossiness. The conversion keeps the diffuse colour and the
+    // reflectance at normal incidence; the diffuse base then loses 1 - F instead of 1 - max(F0), so
+    // a warning says it is approximate.
+    Status convert_specular_glossiness(const tinygltf::Value& ext, const std::string& where,
+                                       MaterialDesc& d) {
+        const std::string w = where + ".KHR_materials_pbrSpecularGlossiness";
+        Rgb diffuse(1.0f);
+        float alpha = 1;
+        if (ext.Has("diffuseFactor")) {
+            const tinygltf::Value& v = ext.Get("diffuseFactor");
+            bool ok = v.IsArray() && v.ArrayLen() == 4;
+            for (int i = 0; ok && i < 4; ++i) ok = v.Get(i).IsNumber();
+            if (!ok) return fail(ErrorCode::kParse, "{}.diffuseFactor: expected 4 numbers", w);
+            for (int i = 0; i < 4; ++i) {
+                double c = v.Get(i).GetNumberAsDouble();
+                if (!in_unit_interval(c))
+                    return fail(ErrorCode::kParse, "{}.diffuseFactor: {} is outside [0, 1]", w, c);
+                if (i < 3) diffuse[i] = float(c);
+            }
+            alpha = float(v.Get(3).GetNumberAsDouble());
+        }
+        auto specular = value_rgb(ext, "specularFactor", Rgb(1.0f), w);
+        if (!specular) return specular.error().with_context(file_);
+        for (int i = 0; i < 3; ++i) {
+            if (!in_unit_interval((*specular)[i]))
+                return fail(ErrorCode::kParse, "{}.specularFactor: {} is outside [0, 1]", w,
+                            (*specular)[i]);
+        }
+        auto gloss = value_number(ext, "glossinessFactor", 1.0f, w);
+        if (!gloss) return gloss.error().with_context(file_);
+        if (!in_unit_interval(*gloss))
+            return fail(ErrorCode::kParse, "{}.glossinessFactor: {} is outside [0, 1]", w, *gloss);
+        auto diffuse_tex = value_texture(ext, "diffuseTexture", w);
+        if (!diffuse_tex) return diffuse_tex.error();
+        auto sg_tex = value_texture(ext, "specularGlossinessTexture", w);
+        if (!sg_tex) return sg_tex.error();
+        d.base_color = diffuse;
+        d.base_alpha = alpha;
+        d.base_color_texture = *diffuse_tex;
+        d.metallic = 0;
+        d.metallic_roughness_texture = {};
+        d.roughness = 1 - *gloss;
+        d.specular = 1;
+        d.specular_color = *specular / 0.04f;
+        if (sg_tex->valid()) {
+            // RGB is the specular colour (sRGB), A the glossiness: roughness goes into a new
+            // texture's G channel (metallic B = 0) with the factor baked in.
+            const TextureDesc& src = scene_.textures[sg_tex->texture];
+            TextureDesc mr;
+            mr.name = src.name + " (roughness from glossiness)";
+            mr.width = src.width;
+            mr.height = src.height;
+            mr.channels = 3;
+            mr.wrap_s = src.wrap_s;
+            mr.wrap_t = src.wrap_t;
+            mr.nearest = src.nearest;
+            const size_t n = size_t(src.width) * size_t(src.height);
+            mr.texels.assign(n * 3, 0);
+            const bool has_alpha = src.channels == 4;
+            for (size_t i = 0; i < n; ++i) {
+                float a = 1;
+                if (has_alpha && src.texels.size() == n * 4) a = src.texels[i * 4 + 3] / 255.0f;
+                if (has_alpha && src.texels_f.size() == n * 4) a = src.texels_f[i * 4 + 3];
+                float rough = 1 - *gloss * a;
+                mr.texels[i * 3 + 1] = uint8_t(std::lround(clamp(rough, 0.0f, 1.0f) * 255));
+            }
+            TextureRef ref = *sg_tex;
+            ref.texture = int(scene_.textures.size());
+            scene_.textures.push_back(std::move(mr));
+            d.metallic_roughness_texture = ref;
+            d.roughness = 1;
+            d.specular_color_texture = *sg_tex;
+        }
+        scene_.warnings.push_back(fmt::format(
+            "{}: {}: KHR_materials_pbrSpecularGlossiness converted to metallic-roughness "
+            "(approximate)",
+            file_, w));
         return {};
     }
 
@@ -1112,6 +1290,12 @@ class GltfImporter {
                 MeshDesc m;
                 m.name = mesh.name.empty() ? fmt::format("meshes[{}]", i) : mesh.name;
                 if (mesh.primitives.size() > 1) m.name += fmt::format(".primitives[{}]", j);
+                if (!prim.targets.empty()) {
+                    scene_.warnings.push_back(fmt::format(
+                        "{}: {} (mesh '{}'): {} morph targets are not supported; the base shape "
+                        "is rendered",
+                        file_, where, m.name, prim.targets.size()));
+                }
                 int mode = prim.mode;
                 if (mode == TINYGLTF_MODE_POINTS || mode == TINYGLTF_MODE_LINE ||
                     mode == TINYGLTF_MODE_LINE_LOOP || mode == TINYGLTF_MODE_LINE_STRIP) {
@@ -1143,6 +1327,21 @@ class GltfImporter {
                 if (!normals) return normals.error();
                 auto tangents = attribute("TANGENT", TINYGLTF_TYPE_VEC4, {kFloat});
                 if (!tangents) return tangents.error();
+                // COLOR_0: RGB or RGBA, float or normalized unsigned byte or short.
+                Floats colors;
+                int color_channels = 0;
+                if (auto it = prim.attributes.find("COLOR_0"); it != prim.attributes.end()) {
+                    int type = it->second >= 0 && size_t(it->second) < model_.accessors.size()
+                                   ? model_.accessors[it->second].type
+                                   : TINYGLTF_TYPE_VEC4;
+                    color_channels = type == TINYGLTF_TYPE_VEC3 ? 3 : 4;
+                    auto c = attribute(
+                        "COLOR_0", color_channels == 3 ? TINYGLTF_TYPE_VEC3 : TINYGLTF_TYPE_VEC4,
+                        {kFloat, TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE,
+                         TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT});
+                    if (!c) return c.error();
+                    colors = std::move(*c);
+                }
                 std::array<Floats, 2> uvs;
                 for (int set = 0; set < 2; ++set) {
                     auto uv = attribute(set == 0 ? "TEXCOORD_0" : "TEXCOORD_1", TINYGLTF_TYPE_VEC2,
@@ -1162,6 +1361,11 @@ class GltfImporter {
                 for (size_t k = 0; k + 3 < tangents->size(); k += 4) {
                     const Floats& t = *tangents;
                     m.tangents.emplace_back(t[k], t[k + 1], t[k + 2], t[k + 3]);
+                }
+                for (size_t k = 0; color_channels > 0 && k + color_channels <= colors.size();
+                     k += color_channels) {
+                    float a = color_channels == 4 ? colors[k + 3] : 1.0f;
+                    m.colors.emplace_back(colors[k], colors[k + 1], colors[k + 2], a);
                 }
                 for (int set = 0; set < 2; ++set) {
                     auto& dst = set == 0 ? m.uvs : m.uvs1;
@@ -1303,6 +1507,12 @@ class GltfImporter {
             const std::string where = fmt::format("nodes[{}]", i);
             NodeDesc d;
             d.name = node.name;
+            if (node.skin >= 0 && node.mesh >= 0) {
+                scene_.warnings.push_back(fmt::format(
+                    "{}: {} (mesh {}): skinning is not supported; the mesh is rendered in its "
+                    "bind pose",
+                    file_, where, node.mesh));
+            }
             if (!node.matrix.empty()) {
                 if (node.matrix.size() != 16) {
                     return fail(ErrorCode::kParse, "{}.matrix: expected 16 numbers", where);
@@ -1447,7 +1657,8 @@ class GltfImporter {
                 } else if (ch.target_path == "scale") {
                     out.path = AnimationPath::kScale;
                 } else if (ch.target_path == "weights") {
-                    continue;  // morph targets are not read, so neither are their weights
+                    // Morph targets are not read (read_meshes() warns), so neither are weights.
+                    continue;
                 } else {
                     return fail(ErrorCode::kParse,
                                 "{}.target.path: '{}' is not translation, rotation, scale or "

@@ -20,17 +20,10 @@ Status validate_indices(const MeshDesc& mesh, const std::string& where) {
     }
     return {};
 }
-}  // namespace
 
-Status finish_mesh(MeshDesc& mesh, const std::string& where) {
+// Every per-vertex attribute is absent or one per position.
+Status check_attribute_sizes(const MeshDesc& mesh, const std::string& where) {
     const size_t n = mesh.positions.size();
-    YAFRID_TRY(validate_indices(mesh, where));
-    for (size_t i = 0; i < n; ++i) {
-        if (!is_finite(mesh.positions[i])) {
-            return make_error(ErrorCode::kParse, "{}: vertex {} has a non-finite position", where,
-                              i);
-        }
-    }
     auto check_size = [&](size_t size, const char* what) -> Status {
         if (size != 0 && size != n) {
             return make_error(ErrorCode::kParse, "{}: {} has {} entries but there are {} vertices",
@@ -42,6 +35,21 @@ Status finish_mesh(MeshDesc& mesh, const std::string& where) {
     YAFRID_TRY(check_size(mesh.uvs.size(), "TEXCOORD_0"));
     YAFRID_TRY(check_size(mesh.uvs1.size(), "TEXCOORD_1"));
     YAFRID_TRY(check_size(mesh.tangents.size(), "TANGENT"));
+    YAFRID_TRY(check_size(mesh.colors.size(), "COLOR_0"));
+    return {};
+}
+}  // namespace
+
+Status finish_mesh(MeshDesc& mesh, const std::string& where) {
+    const size_t n = mesh.positions.size();
+    YAFRID_TRY(validate_indices(mesh, where));
+    for (size_t i = 0; i < n; ++i) {
+        if (!is_finite(mesh.positions[i])) {
+            return make_error(ErrorCode::kParse, "{}: vertex {} has a non-finite position", where,
+                              i);
+        }
+    }
+    YAFRID_TRY(check_attribute_sizes(mesh, where));
 
     bool need_normals = mesh.normals.empty();
     if (!need_normals) {
@@ -76,6 +84,7 @@ Status finish_mesh(MeshDesc& mesh, const std::string& where) {
 
 Status make_flat_shaded(MeshDesc& mesh, const std::string& where) {
     YAFRID_TRY(validate_indices(mesh, where));
+    YAFRID_TRY(check_attribute_sizes(mesh, where));
     MeshDesc flat;
     flat.name = mesh.name;
     flat.material = mesh.material;
@@ -98,6 +107,7 @@ Status make_flat_shaded(MeshDesc& mesh, const std::string& where) {
             copy(mesh.uvs, flat.uvs, tri[k]);
             copy(mesh.uvs1, flat.uvs1, tri[k]);
             copy(mesh.tangents, flat.tangents, tri[k]);
+            copy(mesh.colors, flat.colors, tri[k]);
             flat.indices.push_back(uint32_t(flat.positions.size() - 1));
         }
     }

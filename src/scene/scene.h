@@ -29,11 +29,20 @@ struct TextureDesc {
     bool nearest = false;  // nearest-neighbour filtering instead of bilinear
 };
 
-// A material slot's texture: an index into SceneDesc::textures (-1: none) and its UV set.
+// A material slot's texture: an index into SceneDesc::textures (-1: none), its UV set and its
+// KHR_texture_transform, uv' = offset + R(rotation) (scale * uv), kept as the 2x2 matrix m and
+// the offset (computed once at import, with the deterministic sine and cosine).
 struct TextureRef {
     int texture = -1;
     int texcoord = 0;
+    bool transformed = false;
+    float m00 = 1, m01 = 0, m10 = 0, m11 = 1;
+    Vec2f offset{0, 0};
     bool valid() const { return texture >= 0; }
+    Vec2f apply(Vec2f uv) const {
+        if (!transformed) return uv;
+        return {m00 * uv.x + m01 * uv.y + offset.x, m10 * uv.x + m11 * uv.y + offset.y};
+    }
 };
 
 enum class AlphaMode { kOpaque, kMask, kBlend };
@@ -54,7 +63,9 @@ struct MaterialDesc {
     TextureRef emissive_texture;     // sRGB
     AlphaMode alpha_mode = AlphaMode::kOpaque;
     float alpha_cutoff = 0.5f;
-    bool double_sided = false;
+    // false: back faces (clockwise as seen) are culled, as glTF says. glTF's default is false and
+    // its importer sets it; scenes made in code and OBJ/PLY files have no winding convention.
+    bool double_sided = true;
     // Weight of the dielectric specular layer over the diffuse base (KHR_materials_specular's
     // specularFactor). 1 for glTF; 0 gives a pure Lambertian surface (OBJ illum 0/1).
     float specular = 1.0f;
@@ -65,6 +76,19 @@ struct MaterialDesc {
     float thickness = 0.0f;
     Rgb attenuation_color{1.0f};
     float attenuation_distance = kInfinity;
+    // KHR_materials_specular: the layer's F0 tint (sRGB texture) and the weight's texture (A).
+    Rgb specular_color{1.0f};
+    TextureRef specular_color_texture;
+    TextureRef specular_texture;
+    // KHR_materials_clearcoat.
+    float clearcoat = 0.0f;
+    TextureRef clearcoat_texture;  // R
+    float clearcoat_roughness = 0.0f;
+    TextureRef clearcoat_roughness_texture;  // G
+    TextureRef clearcoat_normal_texture;     // without it the coat follows the geometry's normal
+    float clearcoat_normal_scale = 1.0f;
+    // KHR_materials_unlit: the base colour is the surface's emitted radiance; it scatters nothing.
+    bool unlit = false;
 };
 
 // An indexed triangle mesh with one material. Normals, UVs and tangents are per vertex and either
@@ -73,9 +97,10 @@ struct MeshDesc {
     std::string name;
     std::vector<Vec3f> positions;
     std::vector<Vec3f> normals;
-    std::vector<Vec2f> uvs;         // TEXCOORD_0
-    std::vector<Vec2f> uvs1;        // TEXCOORD_1 (may be empty)
-    std::vector<Vec4f> tangents;    // xyz tangent, w handedness (may be empty)
+    std::vector<Vec2f> uvs;       // TEXCOORD_0
+    std::vector<Vec2f> uvs1;      // TEXCOORD_1 (may be empty)
+    std::vector<Vec4f> tangents;  // xyz tangent, w handedness (may be empty)
+    std::vector<Vec4f> colors;    // COLOR_0 as linear RGBA, multiplying base colour (may be empty)
     std::vector<uint32_t> indices;  // 3 per triangle
     int material = -1;              // -1: the default material (white diffuse)
 };

@@ -181,6 +181,28 @@ BsdfParams glass(float roughness, bool thin_walled) {
     return p;
 }
 
+// KHR_materials_clearcoat over a rough red plastic; the coat's normal may differ from the base's.
+BsdfParams coated(float coat_roughness, const Vec3f& coat_normal) {
+    BsdfParams p = plastic(0.5f);
+    p.base_color = Rgb(0.8f, 0.2f, 0.1f);
+    p.clearcoat = 0.8f;
+    p.clearcoat_roughness = coat_roughness;
+    p.clearcoat_normal = coat_normal;
+    return p;
+}
+// KHR_materials_specular with a coloured F0 and a weight below one.
+BsdfParams specular_colour() {
+    BsdfParams p = plastic(0.3f);
+    p.specular = 0.7f;
+    p.specular_color = Rgb(1.0f, 0.5f, 4.0f);  // F0 = min(0.04 c, 1): the blue is 0.16
+    return p;
+}
+// Whether the specification's BRDF conserves energy for these parameters: its dielectric layer
+// over a diffuse base does not (see the furnace tests below).
+bool spec_conserves_energy(const BsdfParams& p) {
+    return p.metallic >= 1 || p.transmission >= 1 || p.specular <= 0;
+}
+
 std::vector<BsdfCase> all_cases() {
     std::vector<BsdfCase> cases;
     auto add = [&](const std::string& name, const BsdfParams& p, std::vector<float> thetas,
@@ -200,6 +222,10 @@ std::vector<BsdfCase> all_cases() {
     add("RoughThinGlass", glass(0.3f, true), {45}, true);
     add("SmoothGlass", glass(0.0f, false), {10, 45, 75});
     add("SmoothGlass", glass(0.0f, false), {20, 60}, true);
+    add("RoughCoat", coated(0.3f, Vec3f(0, 0, 1)), {10, 45, 75});
+    add("TiltedRoughCoat", coated(0.3f, normalize(Vec3f(0.3f, -0.2f, 1))), {10, 45, 75});
+    add("SmoothCoat", coated(0.0f, Vec3f(0, 0, 1)), {10, 75});
+    add("SpecularColour", specular_colour(), {10, 45, 75});
     return cases;
 }
 
@@ -426,23 +452,31 @@ TEST_P(BsdfStatisticsTest, SampledDirectionsFollowPdf) {
         << "pdf() does not integrate to the probability that sample() gives a non-delta sample";
 }
 
-TEST_P(BsdfStatisticsTest, AlbedoDoesNotExceedOne) {
-    const BsdfCase& c = GetParam();
-    Bsdf bsdf(c.params);
-    SampledAlbedo a = sampled_albedo(bsdf, c.wo(), case_seed(c, 2));
-    std::printf(
-        "[albedo] %-16s %s %4.0f deg: radiance (%.4f %.4f %.4f)  power (%.4f %.4f %.4f)"
-        " +- %.4f\n",
-        c.name.c_str(), c.inside ? "inside " : "outside", c.theta_deg, a.radiance.mean.x,
-        a.radiance.mean.y, a.radiance.mean.z, a.power.mean.x, a.power.mean.y, a.power.mean.z,
-        max_component(a.power.std_error));
-    // Power, not radiance, is conserved: refraction into a denser medium compresses radiance by
-    // etap^2, so the radiance albedo seen from inside glass may reach ior^2.
-    for (int ch = 0; ch < 3; ++ch) {
-        EXPECT_LE(a.power.mean[ch], 1 + 3 * a.power.std_error[ch] + 1e-5f) << "channel " << ch;
-        EXPECT_LE(a.power.mean[ch], 1.01f) << "channel " << ch;
-        EXPECT_GE(a.power.mean[ch], 0.0f) << "channel " << ch;
+// Power, not radiance, is conserved: refraction into a denser medium compresses radiance by
+// etap^2, so the radiance albedo seen from inside glass may reach ior^2. The specification's
+// dielectric layer over a diffuse base gains energy at grazing views (the furnace tests below hold
+// it to the specification's own values), so only the other configurations are bounded by one.
+TEST(BsdfEnergyTest, AlbedoOfEnergyConservingConfigurationsDoesNotExceedOne) {
+    int checked = 0;
+    for (const BsdfCase& c : all_cases()) {
+        if (!spec_conserves_energy(c.params)) continue;
+        ++checked;
+        Bsdf bsdf(c.params);
+        SampledAlbedo a = sampled_albedo(bsdf, c.wo(), case_seed(c, 2));
+        std::printf(
+            "[albedo] %-16s %s %4.0f deg: radiance (%.4f %.4f %.4f)  power (%.4f %.4f %.4f)"
+            " +- %.4f\n",
+            c.name.c_str(), c.inside ? "inside " : "outside", c.theta_deg, a.radiance.mean.x,
+            a.radiance.mean.y, a.radiance.mean.z, a.power.mean.x, a.power.mean.y, a.power.mean.z,
+            max_component(a.power.std_error));
+        for (int ch = 0; ch < 3; ++ch) {
+            EXPECT_LE(a.power.mean[ch], 1 + 3 * a.power.std_error[ch] + 1e-5f)
+                << case_name(c) << " channel " << ch;
+            EXPECT_LE(a.power.mean[ch], 1.01f) << case_name(c) << " channel " << ch;
+            EXPECT_GE(a.power.mean[ch], 0.0f) << case_name(c) << " channel " << ch;
+        }
     }
+    EXPECT_GE(checked, 20);
 }
 
 TEST_P(BsdfStatisticsTest, SampleWeightsMatchUniformEstimateOfEval) {
@@ -488,24 +522,144 @@ TEST_P(BsdfStatisticsTest, SampleReturnsTotalEvalAndPdfOfItsDirection) {
 INSTANTIATE_TEST_SUITE_P(AllConfigurations, BsdfStatisticsTest, testing::ValuesIn(all_cases()),
                          case_label);
 
-// Energy
+// Furnace Tests against the Specification
 
-// The dielectric layer over the diffuse base, with base_color white: whatever the specular layer
-// reflects must be missing from the base. Grazing views are where a layer weighed by
-// 1 - F(wo . wm) lets the base keep almost all of its light while the layer reflects F(wo . n).
-TEST(BsdfEnergyTest, WhitePlasticReflectsNoMoreThanItReceives) {
-    for (float roughness : {0.2f, 0.5f}) {
+// glTF 2.0's Appendix B integrated numerically, in double precision and independently of the code
+// under test: the directional albedo of a white dielectric (baseColor 1, metallic 0, ior 1.5),
+//   (1 - F(V.H)) / pi + F(V.H) D V_GGX,   F = 0.04 + 0.96 (1 - |V.H|)^5,
+// with the specification's separable visibility V_GGX = 1 / ((|N.L| + sqrt(a2 + (1 - a2) N.L^2))
+// (|N.V| + sqrt(a2 + (1 - a2) N.V^2))). The diffuse part is smooth and integrated on a midpoint
+// grid over the hemisphere; the specular part is integrated over microfacet normals drawn by the
+// inverse of D cos (a midpoint grid in that CDF), where its peak is resolved at any roughness.
+struct SpecAlbedo {
+    double diffuse = 0;                // the (1 - F) / pi term
+    double specular = 0;               // the F D V term
+    double fresnel_free_specular = 0;  // the D V term alone (a coat's lobe before its Fresnel)
+    double total() const { return diffuse + specular; }
+};
+
+SpecAlbedo spec_white_dielectric_albedo(double roughness, double theta_deg) {
+    const double a = roughness * roughness, a2 = a * a;
+    const double th = theta_deg * kPiD / 180;
+    const double vx = std::sin(th), vz = std::cos(th);  // V in the xz plane
+    auto schlick = [](double c) { return 0.04 + 0.96 * std::pow(1 - std::abs(c), 5); };
+    auto vis_half = [&](double c) { return 1 / (std::abs(c) + std::sqrt(a2 + (1 - a2) * c * c)); };
+    SpecAlbedo out;
+    constexpr int kMu = 600;
+    for (int i = 0; i < kMu; ++i) {
+        double mu = (i + 0.5) / kMu, s = std::sqrt(1 - mu * mu);
+        for (int j = 0; j < 2 * kMu; ++j) {
+            double phi = (j + 0.5) / (2 * kMu) * 2 * kPiD;
+            double lx = s * std::cos(phi), ly = s * std::sin(phi), lz = mu;
+            double hx = vx + lx, hy = ly, hz = vz + lz;
+            double hl = std::sqrt(hx * hx + hy * hy + hz * hz);
+            double vh = (vx * hx + vz * hz) / hl;
+            out.diffuse += (1 - schlick(vh)) / kPiD * mu;
+        }
+    }
+    out.diffuse *= (1.0 / kMu) * (2 * kPiD / (2 * kMu));
+    constexpr int kXi = 1500;
+    for (int i = 0; i < kXi; ++i) {
+        double xi = (i + 0.5) / kXi;
+        double tm = std::atan(a * std::sqrt(xi / (1 - xi)));  // D(m) cos(m) dm is uniform in xi
+        double st = std::sin(tm), ct = std::cos(tm);
+        for (int j = 0; j < kXi; ++j) {
+            double phi = (j + 0.5) / kXi * 2 * kPiD;
+            double mx = st * std::cos(phi), my = st * std::sin(phi), mz = ct;
+            double vm = vx * mx + vz * mz;
+            if (vm <= 0) continue;
+            double lz = 2 * vm * mz - vz;  // L = reflect(V, m)
+            if (lz <= 0) continue;
+            (void)my;
+            // f cos dL = (F D V_GGX) lz 4 (V.m) dm, and dm = d(xi phi) / (D cos m).
+            double w = vis_half(lz) * vis_half(vz) * lz * 4 * vm / ct;
+            out.specular += schlick(vm) * w;
+            out.fresnel_free_specular += w;
+        }
+    }
+    out.specular /= double(kXi) * kXi;
+    out.fresnel_free_specular /= double(kXi) * kXi;
+    return out;
+}
+
+// The reference integrator itself: a Lambertian-only albedo is 1 minus the mean layer Fresnel, and
+// the Fresnel-free GGX lobe of the separable Smith term at normal view is known to lose energy to
+// masking at high roughness (below 1) and to keep nearly all of it when smooth.
+TEST(SpecFurnaceTest, ReferenceIntegratorBehaves) {
+    SpecAlbedo smooth = spec_white_dielectric_albedo(0.05, 0);
+    EXPECT_NEAR(smooth.fresnel_free_specular, 1.0, 2e-3);
+    EXPECT_NEAR(smooth.specular, 0.04, 1e-3);  // a mirror at normal incidence reflects F0
+    SpecAlbedo rough = spec_white_dielectric_albedo(1.0, 0);
+    EXPECT_LT(rough.fresnel_free_specular, 0.9);
+    EXPECT_GT(rough.diffuse, 0.85);
+    EXPECT_LT(rough.diffuse, 1.0);
+}
+
+// The furnace: a white rough dielectric under a uniform white environment returns the
+// specification's albedo within 1 %, at normal and grazing views; also for the lobes sampled
+// (sample()) and evaluated (eval() under uniform directions), so neither hides the other.
+TEST(SpecFurnaceTest, WhiteDielectricMatchesTheSpecificationsAlbedo) {
+    for (float roughness : {0.25f, 0.5f, 1.0f}) {
         BsdfParams params = plastic(roughness);
         params.base_color = Rgb(1.0f);
         Bsdf bsdf(params);
-        for (float theta : {10.0f, 45.0f, 60.0f, 75.0f, 85.0f}) {
-            BsdfCase c{"WhitePlastic", params, theta, false};
-            SampledAlbedo a = sampled_albedo(bsdf, c.wo(), case_seed(c, 6));
-            std::printf("[albedo] WhitePlastic r %.1f %4.0f deg: %.4f +- %.4f\n", roughness, theta,
-                        a.power.mean.y, a.power.std_error.y);
-            EXPECT_LE(a.power.mean.y, 1 + 3 * a.power.std_error.y + 1e-5f)
+        for (float theta : {0.0f, 45.0f, 75.0f, 85.0f}) {
+            double reference = spec_white_dielectric_albedo(roughness, theta).total();
+            BsdfCase c{"WhiteDielectric", params, theta, false};
+            Vec3f wo = direction_from_degrees(theta, 0.7f, false);
+            SampledAlbedo a = sampled_albedo(bsdf, wo, case_seed(c, 6));
+            Estimate u = uniform_albedo(bsdf, wo, case_seed(c, 7));
+            std::printf(
+                "[furnace] roughness %.2f %4.0f deg: spec %.4f  sample() %.4f +- %.4f  eval() "
+                "%.4f +- %.4f\n",
+                roughness, theta, reference, a.radiance.mean.y, a.radiance.std_error.y, u.mean.y,
+                u.std_error.y);
+            EXPECT_NEAR(a.radiance.mean.y, reference, 0.01 * reference)
                 << "roughness " << roughness << " theta " << theta;
-            EXPECT_LE(a.power.mean.y, 1.01f) << "roughness " << roughness << " theta " << theta;
+            EXPECT_LT(a.radiance.std_error.y, 0.003 * reference);
+            if (u.std_error.y < 0.003 * reference) {
+                EXPECT_NEAR(u.mean.y, reference, 0.01 * reference)
+                    << "roughness " << roughness << " theta " << theta;
+            }
+        }
+    }
+}
+
+// KHR_materials_clearcoat over the same white dielectric: (1 - c Fc(N.V)) base + c Fc(N.V) times
+// the coat's Fresnel-free GGX lobe, Fc at ior 1.5.
+TEST(SpecFurnaceTest, ClearcoatMixesByItsFresnelAtTheView) {
+    const float coat = 0.7f, coat_roughness = 0.5f, base_roughness = 1.0f;
+    BsdfParams params = plastic(base_roughness);
+    params.base_color = Rgb(1.0f);
+    params.clearcoat = coat;
+    params.clearcoat_roughness = coat_roughness;
+    Bsdf bsdf(params);
+    for (float theta : {0.0f, 60.0f, 80.0f}) {
+        double fc = 0.04 + 0.96 * std::pow(1 - std::cos(theta * kPiD / 180), 5);
+        double base = spec_white_dielectric_albedo(base_roughness, theta).total();
+        double lobe = spec_white_dielectric_albedo(coat_roughness, theta).fresnel_free_specular;
+        double reference = (1 - coat * fc) * base + coat * fc * lobe;
+        BsdfCase c{"Clearcoat", params, theta, false};
+        SampledAlbedo a = sampled_albedo(bsdf, c.wo(), case_seed(c, 8));
+        std::printf("[furnace] clearcoat %4.0f deg: spec %.4f  sample() %.4f +- %.4f\n", theta,
+                    reference, a.radiance.mean.y, a.radiance.std_error.y);
+        EXPECT_NEAR(a.radiance.mean.y, reference, 0.01 * reference) << "theta " << theta;
+    }
+}
+
+// A conductor of white base colour is the Fresnel-free lobe: it conserves energy, losing only
+// what the separable masking term drops.
+TEST(SpecFurnaceTest, WhiteConductorIsTheMaskedGgxLobe) {
+    for (float roughness : {0.25f, 0.5f, 1.0f}) {
+        BsdfParams params = conductor(roughness);
+        params.base_color = Rgb(1.0f);
+        Bsdf bsdf(params);
+        for (float theta : {0.0f, 75.0f}) {
+            double reference = spec_white_dielectric_albedo(roughness, theta).fresnel_free_specular;
+            BsdfCase c{"WhiteConductor", params, theta, false};
+            SampledAlbedo a = sampled_albedo(bsdf, c.wo(), case_seed(c, 9));
+            EXPECT_NEAR(a.radiance.mean.y, reference, 0.01 * reference)
+                << "roughness " << roughness << " theta " << theta;
         }
     }
 }

@@ -16,12 +16,14 @@
 #include "scene/flatten.h"
 #include "scene/importers.h"
 #include "scene/scene.h"
+#include "test_util.h"
 
 namespace yafrid {
 namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using testing::contains;
 
 constexpr int kFloat = 5126;
 constexpr int kUnsignedByte = 5121;
@@ -672,6 +674,175 @@ TEST_F(GltfTest, ReadsKhrMaterialExtensions) {
     expect_vec(plain.base_color, 1, 1, 1);
     EXPECT_FLOAT_EQ(plain.metallic, 1.0f);
     EXPECT_FLOAT_EQ(plain.roughness, 1.0f);
+}
+
+TEST_F(GltfTest, ReadsClearcoatSpecularColourUnlitAndTextureTransforms) {
+    GltfBuilder b;
+    b.add_mesh({{"POSITION", b.add_floats(kTriangle, "VEC3")}}, -1, 0);
+    b.set_scene({b.add_node({{"mesh", 0}})});
+    json& d = b.doc();
+    d["extensionsUsed"] = {"KHR_materials_clearcoat", "KHR_materials_specular",
+                           "KHR_materials_unlit", "KHR_texture_transform"};
+    d["images"] = {{{"uri", "data:image/png;base64," + base64(encode_png(1, 1, 3, 8, {1, 2, 3}))}}};
+    d["textures"] = {{{"source", 0}}};
+    json transform = {{"offset", {0.25, -0.5}},
+                      {"rotation", 1.5707963267948966},
+                      {"scale", {2.0, 3.0}},
+                      {"texCoord", 1}};
+    d["materials"] = {
+        {{"pbrMetallicRoughness",
+          {{"baseColorTexture",
+            {{"index", 0}, {"extensions", {{"KHR_texture_transform", transform}}}}}}},
+         {"extensions",
+          {{"KHR_materials_clearcoat",
+            {{"clearcoatFactor", 0.6},
+             {"clearcoatRoughnessFactor", 0.2},
+             {"clearcoatTexture", {{"index", 0}}},
+             {"clearcoatNormalTexture",
+              {{"index", 0},
+               {"scale", 0.5},
+               {"extensions", {{"KHR_texture_transform", {{"offset", {0.5, 0.5}}}}}}}}}},
+           {"KHR_materials_specular",
+            {{"specularFactor", 0.7},
+             {"specularColorFactor", {2.0, 1.0, 0.5}},
+             {"specularColorTexture", {{"index", 0}}}}}}}},
+        {{"extensions", {{"KHR_materials_unlit", json::object()}}}}};
+    LOAD_OR_FAIL(scene, load_with_bin(b));
+    EXPECT_TRUE(scene.warnings.empty()) << scene.warnings.front();
+    const MaterialDesc& m = scene.materials.at(0);
+    EXPECT_FLOAT_EQ(m.clearcoat, 0.6f);
+    EXPECT_FLOAT_EQ(m.clearcoat_roughness, 0.2f);
+    EXPECT_TRUE(m.clearcoat_texture.valid());
+    EXPECT_FLOAT_EQ(m.clearcoat_normal_scale, 0.5f);
+    ASSERT_TRUE(m.clearcoat_normal_texture.transformed);
+    Vec2f moved = m.clearcoat_normal_texture.apply(Vec2f(0.1f, 0.2f));
+    EXPECT_FLOAT_EQ(moved.x, 0.6f);
+    EXPECT_FLOAT_EQ(moved.y, 0.7f);
+    EXPECT_FLOAT_EQ(m.specular, 0.7f);
+    expect_vec(m.specular_color, 2.0f, 1.0f, 0.5f);
+    EXPECT_TRUE(m.specular_color_texture.valid());
+    EXPECT_FALSE(m.unlit);
+    // offset + R(90 degrees) (scale * uv): (1, 0) -> (0.25, -0.5) + (0, -2); (0, 1) -> + (3, 0).
+    const TextureRef& base = m.base_color_texture;
+    EXPECT_EQ(base.texcoord, 1);  // the transform's texCoord overrides
+    Vec2f a = base.apply(Vec2f(1, 0)), c = base.apply(Vec2f(0, 1));
+    EXPECT_NEAR(a.x, 0.25f, 1e-6f);
+    EXPECT_NEAR(a.y, -2.5f, 1e-6f);
+    EXPECT_NEAR(c.x, 3.25f, 1e-6f);
+    EXPECT_NEAR(c.y, -0.5f, 1e-6f);
+    EXPECT_TRUE(scene.materials.at(1).unlit);
+    // Without a transform the coordinates pass unchanged.
+    EXPECT_FALSE(m.clearcoat_texture.transformed);
+    EXPECT_FLOAT_EQ(m.clearcoat_texture.apply(Vec2f(0.3f, 0.4f)).y, 0.4f);
+
+    // A malformed transform names its field.
+    d["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["extensions"]
+     ["KHR_texture_transform"]["scale"] = {1.0};
+    auto bad = load_with_bin(b);
+    EXPECT_TRUE(fails_with(
+        bad, ErrorCode::kParse,
+        {"baseColorTexture.extensions.KHR_texture_transform.scale", "expected 2 numbers"}));
+}
+
+TEST_F(GltfTest, ConvertsSpecularGlossinessToMetallicRoughnessWithAWarning) {
+    GltfBuilder b;
+    b.add_mesh({{"POSITION", b.add_floats(kTriangle, "VEC3")}}, -1, 0);
+    b.set_scene({b.add_node({{"mesh", 0}})});
+    json& d = b.doc();
+    d["extensionsUsed"] = {"KHR_materials_pbrSpecularGlossiness"};
+    // Specular-glossiness texture: RGB specular, A glossiness (2 texels: gloss 1 and 0.2).
+    d["images"] = {
+        {{"uri", "data:image/png;base64," +
+                     base64(encode_png(2, 1, 4, 8, {10, 20, 30, 255, 40, 50, 60, 51}))}}};
+    d["textures"] = {{{"source", 0}}};
+    d["materials"] = {
+        {{"name", "gold"},
+         {"extensions",
+          {{"KHR_materials_pbrSpecularGlossiness",
+            {{"diffuseFactor", {0.5, 0.4, 0.3, 0.9}},
+             {"specularFactor", {1.0, 0.766, 0.336}},
+             {"glossinessFactor", 0.5},
+             {"specularGlossinessTexture", {{"index", 0}}}}}}}},
+        {{"extensions", {{"KHR_materials_pbrSpecularGlossiness", {{"glossinessFactor", 0.75}}}}}}};
+    LOAD_OR_FAIL(scene, load_with_bin(b));
+    ASSERT_EQ(scene.warnings.size(), 2u);
+    EXPECT_TRUE(contains(scene.warnings[0], "materials[0]"));
+    EXPECT_TRUE(contains(scene.warnings[0], "converted to metallic-roughness"));
+    const MaterialDesc& m = scene.materials.at(0);
+    expect_vec(m.base_color, 0.5f, 0.4f, 0.3f);
+    EXPECT_FLOAT_EQ(m.base_alpha, 0.9f);
+    EXPECT_FLOAT_EQ(m.metallic, 0.0f);
+    // F0 = min(0.04 specularColor, 1) = the specular factor.
+    expect_vec(m.specular_color * 0.04f, 1.0f, 0.766f, 0.336f, 1e-6f);
+    EXPECT_TRUE(m.specular_color_texture.valid());
+    // Roughness 1 - glossinessFactor * A in a new texture's G channel.
+    ASSERT_TRUE(m.metallic_roughness_texture.valid());
+    EXPECT_FLOAT_EQ(m.roughness, 1.0f);
+    const TextureDesc& mr = scene.textures.at(m.metallic_roughness_texture.texture);
+    ASSERT_EQ(mr.texels.size(), 6u);
+    EXPECT_EQ(mr.texels[1], 128);  // 1 - 0.5 * 1
+    EXPECT_EQ(mr.texels[4], 230);  // 1 - 0.5 * 0.2 = 0.9
+    EXPECT_EQ(mr.texels[2], 0);    // metallic 0
+    EXPECT_FLOAT_EQ(scene.materials.at(1).roughness, 0.25f);
+}
+
+TEST_F(GltfTest, WarnsAboutEveryUsedExtensionItDoesNotRender) {
+    GltfBuilder b;
+    b.add_mesh({{"POSITION", b.add_floats(kTriangle, "VEC3")}});
+    b.set_scene({b.add_node({{"mesh", 0}})});
+    b.doc()["extensionsUsed"] = {"KHR_materials_iridescence", "KHR_materials_ior",
+                                 "KHR_materials_variants"};
+    LOAD_OR_FAIL(scene, load_with_bin(b));
+    ASSERT_EQ(scene.warnings.size(), 2u);
+    EXPECT_TRUE(contains(scene.warnings[0], "'KHR_materials_iridescence' is not supported"));
+    EXPECT_TRUE(contains(scene.warnings[1], "'KHR_materials_variants'"));
+}
+
+TEST_F(GltfTest, WarnsThatSkinsAndMorphTargetsAreNotApplied) {
+    GltfBuilder b;
+    int pos = b.add_floats(kTriangle, "VEC3");
+    int delta = b.add_floats({0, 0, 1, 0, 0, 1, 0, 0, 1}, "VEC3");
+    b.add_mesh({{"POSITION", pos}});
+    b.doc()["meshes"][0]["primitives"][0]["targets"] = {{{"POSITION", delta}}};
+    b.doc()["skins"] = {{{"joints", {1}}}};
+    int root = b.add_node({{"mesh", 0}, {"skin", 0}});
+    b.add_node({{"name", "joint"}});
+    b.set_scene({root, 1});
+    LOAD_OR_FAIL(scene, load_with_bin(b));
+    ASSERT_EQ(scene.warnings.size(), 2u);
+    EXPECT_TRUE(contains(scene.warnings[0], "1 morph targets are not supported"));
+    EXPECT_TRUE(contains(scene.warnings[1], "nodes[0] (mesh 0): skinning is not supported"));
+    expect_vec(scene.meshes.at(0).positions[1], 1, 0, 0);  // the base shape
+}
+
+TEST_F(GltfTest, ReadsVertexColoursAsFloatsAndNormalizedIntegers) {
+    GltfBuilder b;
+    int pos = b.add_floats(kTriangle, "VEC3");
+    int rgb_float = b.add_floats({1, 0.5f, 0.25f, 0, 0, 0, 1, 1, 1}, "VEC3");
+    int rgba_u8 = b.add_accessor(b.add_view({255, 0, 51, 102, 0, 0, 0, 255, 255, 255, 255, 0}),
+                                 kUnsignedByte, 3, "VEC4", 0, true);
+    std::vector<uint16_t> u16 = {65535, 0, 32768, 0, 0, 0, 0, 0, 65535};
+    int rgb_u16 = b.add_accessor(b.add_view(bytes_of(u16)), kUnsignedShort, 3, "VEC3", 0, true);
+    for (int c : {rgb_float, rgba_u8, rgb_u16}) b.add_mesh({{"POSITION", pos}, {"COLOR_0", c}});
+    b.set_scene({b.add_node({{"mesh", 0}}), b.add_node({{"mesh", 1}}), b.add_node({{"mesh", 2}})});
+    LOAD_OR_FAIL(scene, load_with_bin(b));
+    ASSERT_EQ(scene.meshes.size(), 3u);
+    for (const MeshDesc& m : scene.meshes) ASSERT_EQ(m.colors.size(), 3u) << m.name;
+    const Vec4f& f = scene.meshes[0].colors[0];
+    EXPECT_FLOAT_EQ(f.y, 0.5f);
+    EXPECT_FLOAT_EQ(f.w, 1.0f);  // RGB: opaque
+    const Vec4f& u8 = scene.meshes[1].colors[0];
+    EXPECT_FLOAT_EQ(u8.x, 1.0f);
+    EXPECT_NEAR(u8.z, 0.2f, 1e-6f);
+    EXPECT_NEAR(u8.w, 0.4f, 1e-6f);
+    EXPECT_FLOAT_EQ(scene.meshes[1].colors[2].w, 0.0f);
+    EXPECT_NEAR(scene.meshes[2].colors[0].z, 32768.0 / 65535.0, 1e-6);
+    EXPECT_FLOAT_EQ(scene.meshes[2].colors[2].z, 1.0f);
+    // A colour accessor of the wrong length is refused with the attribute's name (also when the
+    // mesh has no normals and is flat-shaded first).
+    b.doc()["accessors"][rgb_float]["count"] = 2;
+    EXPECT_TRUE(fails_with(load_with_bin(b), ErrorCode::kParse,
+                           {"meshes[0].primitives[0]", "COLOR_0 has 2 entries but there are 3"}));
 }
 
 TEST_F(GltfTest, ConvertsSixteenBitImagesToEightBit) {
