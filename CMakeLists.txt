@@ -199,7 +199,7 @@ if(YAFRID_BUILD_TESTS)
     add_test(NAME web_ui_test
              COMMAND node ${CMAKE_CURRENT_SOURCE_DIR}/tests/web/ui_test.mjs $<TARGET_FILE:yafrid>
                      ${YAFRID_EXAMPLES_DIR} ${CMAKE_BINARY_DIR}/web-artifacts)
-    set_tests_properties(web_ui_test PROPERTIES TIMEOUT 600)
+    set_tests_properties(web_ui_test PROPERTIES TIMEOUT 900)
     # The same pages in Debian's firefox-esr, over WebDriver BiDi.
     add_test(NAME web_ui_firefox_test
              COMMAND node ${CMAKE_CURRENT_SOURCE_DIR}/tests/web/ui_test.mjs $<TARGET_FILE:yafrid>

@@ -46,7 +46,18 @@ components:
         workunit: {type: integer, description: "tile size in pixels; 0 = whole frames", default: 128}
         overlap: {type: integer, minimum: 0, default: 0}
         priority: {type: integer, default: 0}
-        camera: {type: string}
+        camera:
+          type: string
+          description: a camera's name, or "#N" for the scene's Nth camera (unnamed ones too); empty = the first
+        view:
+          type: object
+          description: an explicit pinhole view instead of a camera (not with camera)
+          required: [from, at]
+          properties:
+            from: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
+            at: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
+            up: {type: array, items: {type: number}, minItems: 3, maxItems: 3, default: [0, 1, 0]}
+            fov: {type: number, description: "vertical field of view, degrees, in (0, 180)", default: 40}
         predicted_cpu_seconds:
           type: number
           description: MAgArRO's cost prediction made before the first pixel (0 = none)

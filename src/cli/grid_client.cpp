@@ -64,12 +64,68 @@ void add_settings_flags(CLI::App* cmd, SettingsFlags* f) {
     cmd->add_option("--overlap", s.overlap, "Overlap band between tiles, in pixels")
         ->check(CLI::Range(0, 1024));
     cmd->add_option("--priority", s.priority, "Priority (higher first)");
-    cmd->add_option("--camera", s.camera, "Camera name (default: the first)");
+    cmd->add_option("--camera", s.camera,
+                    "Camera name, or #N for the scene's Nth camera (default: the first)");
+    cmd->add_option("--look-from", f->look_from,
+                    "View from this point X,Y,Z (with --look-at) instead of the scene's camera");
+    cmd->add_option("--look-at", f->look_at, "Point X,Y,Z the view looks at");
+    cmd->add_option("--up", f->up, "Up direction X,Y,Z of the view (default 0,1,0)");
+    cmd->add_option("--fov", f->fov, "Vertical field of view of the view, degrees (default 40)");
     cmd->add_option("--partition", f->partition,
                     "uniform (tiles of --workunit) or magarro (importance map, 3-level partition)");
     cmd->add_option("--optimization", f->optimization,
                     "MAgArRO level: none, very-small, small, normal, big, very-big");
 }
+
+namespace {
+// "X,Y,Z" as three finite numbers; errors name the flag.
+Result<Vec3f> parse_point(const std::string& text, const char* flag) {
+    Vec3f out;
+    size_t start = 0;
+    for (int i = 0; i < 3; ++i) {
+        size_t comma = text.find(',', start);
+        if ((i < 2) != (comma != std::string::npos)) {
+            return make_error(ErrorCode::kInvalidArgument, "{} '{}': expected X,Y,Z", flag, text);
+        }
+        std::string part = text.substr(start, i < 2 ? comma - start : std::string::npos);
+        auto v = parse_number(part, flag, -1e30, 1e30);
+        if (!v)
+            return make_error(ErrorCode::kInvalidArgument, "{} '{}': expected X,Y,Z", flag, text);
+        out[i] = float(*v);
+        start = comma + 1;
+    }
+    return out;
+}
+
+Status finish_view(SettingsFlags* f) {
+    const bool any = !f->look_from.empty() || !f->look_at.empty() || !f->up.empty() || f->fov != 0;
+    if (!any) return {};
+    if (f->look_from.empty() || f->look_at.empty()) {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "--look-from and --look-at go together (--up and --fov need them)");
+    }
+    if (!f->settings.camera.empty()) {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "--camera and --look-from/--look-at: give one or the other");
+    }
+    CameraView view;
+    auto from = parse_point(f->look_from, "--look-from");
+    if (!from) return from.error();
+    auto at = parse_point(f->look_at, "--look-at");
+    if (!at) return at.error();
+    view.from = *from;
+    view.at = *at;
+    if (!f->up.empty()) {
+        auto up = parse_point(f->up, "--up");
+        if (!up) return up.error();
+        view.up = *up;
+    }
+    if (f->fov != 0) view.fov_degrees = f->fov;
+    if (auto st = validate_view(view); !st.ok()) return st.error();
+    f->settings.view = view;
+    return {};
+}
+}  // namespace
 
 Status finish_settings(SettingsFlags* f) {
     ProjectSettings& s = f->settings;
@@ -90,6 +146,7 @@ Status finish_settings(SettingsFlags* f) {
         s.frame_first = a;
         s.frame_last = b;
     }
+    YAFRID_TRY(finish_view(f));
     if (f->workunit == "auto") f->partition = "magarro";
     if (f->partition != "uniform" && f->partition != "magarro") {
         return make_error(ErrorCode::kInvalidArgument, "--partition '{}': uniform or magarro",

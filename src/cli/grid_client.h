@@ -31,6 +31,9 @@ struct SettingsFlags {
     std::string partition = "uniform";  // uniform | magarro
     std::string optimization = "none";  // none | very-small | small | normal | big | very-big
     std::string group;                  // a render group's id (submit only)
+    // An explicit view: "X,Y,Z" each; fov in degrees (0: the default, 40).
+    std::string look_from, look_at, up;
+    float fov = 0;
 };
 void add_settings_flags(CLI::App* cmd, SettingsFlags* flags);
 // Applies frames/workunit text to settings; errors name the flag.

@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -108,6 +109,7 @@ int run_render(const RenderOptions& o) {
     SceneOptions scene_options;
     scene_options.time = float(o.settings.frame) / o.flags.settings.fps;
     scene_options.camera = o.flags.settings.camera;
+    scene_options.view = o.flags.settings.view;
     scene_options.threads = o.settings.threads;
     auto renderer = Renderer::create(*scene, scene_options);
     if (!renderer.ok()) return fail(renderer.error());
@@ -325,7 +327,7 @@ void add_render_command(CLI::App& app) {
     CLI::App* cmd = app.add_subcommand(
         "render", "Render a scene (glTF 2.0, OBJ, PLY) on a local grid, or directly with --direct");
     cmd->add_option("scene", o->scene, "Scene file (.gltf, .glb, .obj, .ply)")->required();
-    cmd->add_option("-o,--output", o->png, "Output PNG (8-bit sRGB)");
+    cmd->add_option("-o,--output", o->png, "Output PNG (8-bit sRGB), or EXR if it ends in .exr");
     cmd->add_option("--exr", o->exr, "Output OpenEXR (linear float)");
     add_settings_flags(cmd, &o->flags);
     cmd->add_flag("--direct", o->direct, "Render in this process with the engine, no grid");
@@ -346,6 +348,13 @@ void add_render_command(CLI::App& app) {
                     "MAgArRO: the local agents' own rule base (FuzzyLite Language)");
     cmd->add_flag("-q,--quiet", o->quiet, "No summary line");
     cmd->callback([o] {
+        // -o NAME.exr means an EXR: writing PNG bytes under that name would only confuse.
+        auto ends_with_exr = [](std::string name) {
+            std::transform(name.begin(), name.end(), name.begin(),
+                           [](unsigned char c) { return char(std::tolower(c)); });
+            return name.size() > 4 && name.compare(name.size() - 4, 4, ".exr") == 0;
+        };
+        if (o->exr.empty() && ends_with_exr(o->png)) std::swap(o->exr, o->png);
         if (o->frame >= 0) o->flags.frames = std::to_string(o->frame);
         Status st = finish_settings(&o->flags);
         if (!st.ok()) return set_exit_code(fail(st.error()));

@@ -36,24 +36,32 @@ bool is_hex64(const std::string& s) {
 }  // namespace
 
 json to_json(const ProjectSettings& s) {
-    return json{{"width", s.width},
-                {"height", s.height},
-                {"spp", s.spp},
-                {"light_samples", s.light_samples},
-                {"max_depth", s.max_depth},
-                {"seed", s.seed},
-                {"frame_first", s.frame_first},
-                {"frame_last", s.frame_last},
-                {"fps", s.fps},
-                {"workunit", s.workunit},
-                {"overlap", s.overlap},
-                {"priority", s.priority},
-                {"camera", s.camera},
-                {"predicted_cpu_seconds", s.predicted_cpu_seconds},
-                {"partition", s.partition},
-                {"optimization", s.optimization},
-                {"predicted_wall_seconds", s.predicted_wall_seconds},
-                {"predicted_providers", s.predicted_providers}};
+    json j{{"width", s.width},
+           {"height", s.height},
+           {"spp", s.spp},
+           {"light_samples", s.light_samples},
+           {"max_depth", s.max_depth},
+           {"seed", s.seed},
+           {"frame_first", s.frame_first},
+           {"frame_last", s.frame_last},
+           {"fps", s.fps},
+           {"workunit", s.workunit},
+           {"overlap", s.overlap},
+           {"priority", s.priority},
+           {"camera", s.camera},
+           {"predicted_cpu_seconds", s.predicted_cpu_seconds},
+           {"partition", s.partition},
+           {"optimization", s.optimization},
+           {"predicted_wall_seconds", s.predicted_wall_seconds},
+           {"predicted_providers", s.predicted_providers}};
+    if (s.view) {
+        auto v3 = [](const Vec3f& v) { return json::array({v.x, v.y, v.z}); };
+        j["view"] = {{"from", v3(s.view->from)},
+                     {"at", v3(s.view->at)},
+                     {"up", v3(s.view->up)},
+                     {"fov", s.view->fov_degrees}};
+    }
+    return j;
 }
 
 namespace {
@@ -129,6 +137,47 @@ Result<ProjectSettings> project_settings_from_json(const json& j) {
             return make_error(ErrorCode::kInvalidArgument, "settings.camera: expected a string");
         }
         s.camera = j["camera"].get<std::string>();
+    }
+    if (j.contains("view")) {
+        const json& v = j["view"];
+        if (!v.is_object())
+            return make_error(ErrorCode::kInvalidArgument, "settings.view: expected an object");
+        CameraView view;
+        auto point = [&](const char* key, Vec3f* out, bool required) -> Status {
+            if (!v.contains(key)) {
+                if (!required) return {};
+                return make_error(ErrorCode::kInvalidArgument, "settings.view.{}: missing", key);
+            }
+            const json& a = v[key];
+            bool ok = a.is_array() && a.size() == 3;
+            for (size_t i = 0; ok && i < 3; ++i) ok = a[i].is_number();
+            if (!ok)
+                return make_error(ErrorCode::kInvalidArgument,
+                                  "settings.view.{}: expected 3 numbers", key);
+            for (int i = 0; i < 3; ++i) {
+                double d = a[size_t(i)].get<double>();
+                if (!(std::abs(d) <= 1e30))
+                    return make_error(ErrorCode::kInvalidArgument,
+                                      "settings.view.{}: coordinates must be finite", key);
+                (*out)[i] = float(d);
+            }
+            return {};
+        };
+        YAFRID_TRY(point("from", &view.from, true));
+        YAFRID_TRY(point("at", &view.at, true));
+        YAFRID_TRY(point("up", &view.up, false));
+        if (v.contains("fov")) {
+            if (!v["fov"].is_number() || !(std::abs(v["fov"].get<double>()) < 1e30))
+                return make_error(ErrorCode::kInvalidArgument,
+                                  "settings.view.fov: expected a number of degrees");
+            view.fov_degrees = float(v["fov"].get<double>());
+        }
+        if (auto st = validate_view(view); !st.ok())
+            return make_error(ErrorCode::kInvalidArgument, "settings.{}", st.error().message);
+        if (!s.camera.empty())
+            return make_error(ErrorCode::kInvalidArgument,
+                              "settings: give either a camera or a view, not both");
+        s.view = view;
     }
     if (s.frame_last < s.frame_first) {
         return make_error(ErrorCode::kInvalidArgument,

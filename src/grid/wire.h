@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "core/image.h"
+#include "core/view.h"
 #include "util/error.h"
 
 namespace yafrid {
@@ -27,10 +28,11 @@ struct ProjectSettings {
     int frame_first = 0;  // inclusive range of frames (animations)
     int frame_last = 0;
     float fps = 24;
-    int workunit = 128;  // tile size in pixels; 0 (or >= the frame) = whole frames
-    int overlap = 0;     // pixels each tile grows into its neighbours, for the blend
-    int priority = 0;    // higher first
-    std::string camera;  // empty: the scene's first camera
+    int workunit = 128;              // tile size in pixels; 0 (or >= the frame) = whole frames
+    int overlap = 0;                 // pixels each tile grows into its neighbours, for the blend
+    int priority = 0;                // higher first
+    std::string camera;              // empty: the scene's first camera; "#N": its Nth camera
+    std::optional<CameraView> view;  // instead of a camera (--look-from, --look-at)
     // MAgArRO's cost prediction made before the first pixel (CPU seconds; 0: none), kept with the
     // project so its error can be shown afterwards.
     double predicted_cpu_seconds = 0;

@@ -484,8 +484,9 @@ class Agent : public UnitRenderer {
     }
 
     Result<Renderer*> renderer_for(const WorkAssignment& w, const fs::path& entry) {
-        std::string key =
-            fmt::format("{}/{}/{}/{}", w.manifest_hash, w.frame, w.settings.fps, w.settings.camera);
+        std::string key = fmt::format("{}/{}/{}/{}/{}", w.manifest_hash, w.frame, w.settings.fps,
+                                      w.settings.camera,
+                                      w.settings.view ? to_json(w.settings)["view"].dump() : "");
         if (renderer_ && renderer_key_ == key) return renderer_.get();
         renderer_.reset();
         auto scene = load_scene(entry);
@@ -493,6 +494,7 @@ class Agent : public UnitRenderer {
         SceneOptions so;
         so.time = float(w.frame) / w.settings.fps;
         so.camera = w.settings.camera;
+        so.view = w.settings.view;
         so.threads = o_.threads;
         auto r = Renderer::create(*scene, so);
         if (!r.ok()) return r.error();

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "core/image.h"
+#include "core/view.h"
 #include "scene/scene.h"
 #include "util/error.h"
 
@@ -50,9 +51,12 @@ using TileCallback = std::function<void(const Region& tile, const Image& image)>
 class RenderScene;
 
 struct SceneOptions {
-    float time = 0;      // seconds: animations are evaluated here
-    std::string camera;  // a camera's name; empty: the first camera, or a default view
-    int threads = 0;     // for the BVH build
+    float time = 0;  // seconds: animations are evaluated here
+    // A camera's name, or "#N" for the scene's Nth camera (unnamed ones too); empty: the first
+    // camera, or the default view (docs/gltf.md).
+    std::string camera;
+    std::optional<CameraView> view;  // instead of the scene's cameras
+    int threads = 0;                 // for the BVH build
     // Embree's highest instruction set. Pixels are the same on every machine only with one
     // choice (docs/validation.md): tests alone change it, to show which others agree.
     std::string embree_max_isa = "sse4.2";

@@ -153,7 +153,9 @@ Status RenderScene::add_mesh(const SceneDesc& desc, const MeshInstance& inst) {
     }
     std::memcpy(ib, m.idx.data(), m.idx.size() * sizeof(uint32_t));
     const MaterialDesc& mat = materials_[m.material];
-    if (mat.alpha_mode != AlphaMode::kOpaque || (!mat.double_sided && !is_volume(mat))) {
+    m.cull_back_faces = !mat.double_sided && !is_volume(mat);
+    m.alpha_tested = mat.alpha_mode != AlphaMode::kOpaque;
+    if (m.cull_back_faces || m.alpha_tested) {
         // Hits that may not count (culled back faces, cut-out or blended texels) are judged
         // during traversal, so a shadow ray stays an any-hit query.
         rtcSetGeometryUserData(geom, this);
@@ -306,32 +308,52 @@ Result<std::unique_ptr<RenderScene>> RenderScene::build(const SceneDesc& desc,
     s->scene_radius_ = std::max(0.5f * length(s->bounds_.diagonal()), 1e-3f);
     s->build_lights(desc, flat);
 
-    // Camera: by name, else the first, else a view of the whole scene from +Z.
+    // Camera: an explicit view, else by name or "#index", else the first, else the default view.
+    YAFRID_TRY(s->choose_camera(desc, flat, options));
+    return s;
+}
+
+Status RenderScene::choose_camera(const SceneDesc& desc, const FlatScene& flat,
+                                  const SceneOptions& options) {
+    if (options.view) {
+        if (!options.camera.empty()) {
+            return make_error(
+                ErrorCode::kInvalidArgument,
+                "give either a camera ('{}') or a view (look-from, look-at), not both",
+                options.camera);
+        }
+        YAFRID_TRY(validate_view(*options.view));
+        camera_.to_world = Mat4::look_at(options.view->from, options.view->at, options.view->up);
+        camera_.tan_half_fov = det::tan(options.view->fov_degrees * kPi / 360.0f);
+        return {};
+    }
     const CameraInstance* cam = nullptr;
+    const int wanted = options.camera.empty() ? -1 : find_camera(desc, options.camera);
     for (const CameraInstance& c : flat.cameras) {
-        if (options.camera.empty() || c.camera.name == options.camera) {
+        if (options.camera.empty() || (wanted >= 0 && c.index == wanted)) {
             cam = &c;
             break;
         }
     }
     if (!options.camera.empty() && !cam) {
-        std::string names;
-        for (const CameraInstance& c : flat.cameras)
-            names += (names.empty() ? "" : ", ") + c.camera.name;
-        return make_error(ErrorCode::kNotFound, "{}: no camera named '{}' (cameras: {})",
-                          desc.source.string(), options.camera, names.empty() ? "none" : names);
+        return make_error(ErrorCode::kNotFound, "{}: no camera '{}' (cameras: {})",
+                          desc.source.string(), options.camera, camera_list(desc));
     }
     if (cam) {
-        s->camera_.to_world = cam->to_world;
-        s->camera_.tan_half_fov = det::tan(cam->camera.yfov / 2);
-    } else {
-        float fov = 40.0f * kPi / 180.0f;
-        float dist = s->scene_radius_ / det::sin(fov / 2) * 1.05f;
-        Vec3f eye = s->scene_center_ + Vec3f(0, 0, dist);
-        s->camera_.to_world = Mat4::look_at(eye, s->scene_center_, Vec3f(0, 1, 0));
-        s->camera_.tan_half_fov = det::tan(fov / 2);
+        camera_.to_world = cam->to_world;
+        camera_.tan_half_fov = det::tan(cam->camera.yfov / 2);
+        camera_.orthographic = cam->camera.orthographic;
+        camera_.ymag = cam->camera.ymag;
+        return {};
     }
-    return s;
+    // The default view: from +Z (glTF's front), at the centre of the bounding box, far enough that
+    // the bounding sphere fills a 40-degree vertical field of view.
+    float fov = 40.0f * kPi / 180.0f;
+    float dist = scene_radius_ / det::sin(fov / 2) * 1.05f;
+    Vec3f eye = scene_center_ + Vec3f(0, 0, dist);
+    camera_.to_world = Mat4::look_at(eye, scene_center_, Vec3f(0, 1, 0));
+    camera_.tan_half_fov = det::tan(fov / 2);
+    return {};
 }
 
 size_t RenderScene::triangle_count() const {
@@ -342,9 +364,16 @@ size_t RenderScene::triangle_count() const {
 
 Ray RenderScene::camera_ray(float px, float py, int width, int height) const {
     float aspect = float(width) / float(height);
+    Ray r;
+    if (camera_.orthographic) {
+        float x = (2 * px / width - 1) * camera_.ymag * aspect;
+        float y = (1 - 2 * py / height) * camera_.ymag;
+        r.o = camera_.to_world.transform_point(Vec3f(x, y, 0));
+        r.d = normalize(camera_.to_world.transform_vector(Vec3f(0, 0, -1)));
+        return r;
+    }
     float x = (2 * px / width - 1) * camera_.tan_half_fov * aspect;
     float y = (1 - 2 * py / height) * camera_.tan_half_fov;
-    Ray r;
     r.o = camera_.to_world.transform_point(Vec3f(0.0f));
     r.d = normalize(camera_.to_world.transform_vector(Vec3f(x, y, -1)));
     return r;
@@ -366,53 +395,53 @@ float RenderScene::material_alpha(const MaterialDesc& mat, const SurfaceHit& hit
     return a;
 }
 
-bool RenderScene::passes_alpha(const Ray& ray, const SurfaceHit& hit) const {
-    const MaterialDesc& mat = materials_[meshes_[hit.mesh].material];
-    if (hit.back_face && !mat.double_sided && !is_volume(mat)) return false;
-    switch (mat.alpha_mode) {
-        case AlphaMode::kOpaque:
-            return true;
-        case AlphaMode::kMask:
-            return material_alpha(mat, hit) >= mat.alpha_cutoff;
-        case AlphaMode::kBlend:
-            // Stochastic transparency: the surface is there with probability alpha. The choice is
-            // a hash of the ray and the triangle, so it depends on nothing but the ray (the same
-            // pixels for any tiling or thread count) and is independent between rays.
-            return blend_uniform(ray, hit) < material_alpha(mat, hit);
-    }
-    return true;
-}
-
 void RenderScene::embree_filter(const RTCFilterFunctionNArguments* args) {
     const auto* scene = static_cast<const RenderScene*>(args->geometryUserPtr);
     const unsigned n = args->N;
     for (unsigned i = 0; i < n; ++i) {
         if (args->valid[i] != -1) continue;
+        const RenderMesh& m = scene->meshes_[RTCHitN_geomID(args->hit, n, i)];
+        Vec3f d(RTCRayN_dir_x(args->ray, n, i), RTCRayN_dir_y(args->ray, n, i),
+                RTCRayN_dir_z(args->ray, n, i));
+        // Embree's Ng is (v1 - v0) x (v2 - v0) in world space: the winding's front.
+        Vec3f ng(RTCHitN_Ng_x(args->hit, n, i), RTCHitN_Ng_y(args->hit, n, i),
+                 RTCHitN_Ng_z(args->hit, n, i));
+        bool back_face = (dot(d, ng) > 0) != m.flip_winding;
+        if (back_face && m.cull_back_faces) {
+            args->valid[i] = 0;
+            continue;
+        }
+        if (!m.alpha_tested) continue;
         Ray ray;
         ray.o = Vec3f(RTCRayN_org_x(args->ray, n, i), RTCRayN_org_y(args->ray, n, i),
                       RTCRayN_org_z(args->ray, n, i));
-        ray.d = Vec3f(RTCRayN_dir_x(args->ray, n, i), RTCRayN_dir_y(args->ray, n, i),
-                      RTCRayN_dir_z(args->ray, n, i));
+        ray.d = d;
         SurfaceHit hit;
         hit.mesh = int(RTCHitN_geomID(args->hit, n, i));
         hit.prim = int(RTCHitN_primID(args->hit, n, i));
         hit.b1 = RTCHitN_u(args->hit, n, i);
         hit.b2 = RTCHitN_v(args->hit, n, i);
-        if (!scene->accepts(ray, &hit)) args->valid[i] = 0;
+        if (!scene->passes_alpha(ray, m, &hit)) args->valid[i] = 0;
     }
 }
 
-bool RenderScene::accepts(const Ray& ray, SurfaceHit* hit) const {
-    const RenderMesh& m = meshes_[hit->mesh];
-    const uint32_t* t = &m.idx[3 * size_t(hit->prim)];
-    const Vec3f &p0 = m.p[t[0]], &p1 = m.p[t[1]], &p2 = m.p[t[2]];
-    Vec3f ng = cross(p1 - p0, p2 - p0);
-    if (m.flip_winding) ng = -ng;
-    hit->back_face = dot(ray.d, ng) > 0;
+bool RenderScene::passes_alpha(const Ray& ray, const RenderMesh& m, SurfaceHit* hit) const {
     hit->uv = mesh_uv(m.uv, m, hit->prim, hit->b1, hit->b2);
     hit->uv1 = mesh_uv(m.uv1, m, hit->prim, hit->b1, hit->b2);
     if (!m.color.empty()) hit->color = mesh_color(m, hit->prim, hit->b1, hit->b2);
-    return passes_alpha(ray, *hit);
+    const MaterialDesc& mat = materials_[m.material];
+    switch (mat.alpha_mode) {
+        case AlphaMode::kOpaque:
+            return true;
+        case AlphaMode::kMask:
+            return material_alpha(mat, *hit) >= mat.alpha_cutoff;
+        case AlphaMode::kBlend:
+            // Stochastic transparency: the surface is there with probability alpha. The choice is
+            // a hash of the ray and the triangle, so it depends on nothing but the ray (the same
+            // pixels for any tiling or thread count) and is independent between rays.
+            return blend_uniform(ray, *hit) < material_alpha(mat, *hit);
+    }
+    return true;
 }
 
 Vec4f RenderScene::mesh_color(const RenderMesh& m, int prim, float b1, float b2) {
@@ -452,8 +481,6 @@ void RenderScene::fill_hit(const Ray& ray, int mesh, int prim, SurfaceHit* hit) 
     hit->p = p0 * b0 + p1 * b1 + p2 * b2;
     Vec3f ng = normalize(cross(p1 - p0, p2 - p0));
     if (m.flip_winding) ng = -ng;
-    // glTF's front face winds counter-clockwise, whatever the normals say.
-    hit->back_face = dot(ray.d, ng) > 0;
     Vec3f ns = m.n.empty() ? ng : normalize(m.n[t[0]] * b0 + m.n[t[1]] * b1 + m.n[t[2]] * b2);
     if (!is_finite(ns) || dot(ns, ns) == 0) ns = ng;
     // Vertex normals say which side is the front; keep the geometric normal on their side.

@@ -31,9 +31,11 @@ struct RenderMesh {
     std::vector<Vec4f> tangent;  // empty if the mesh has none
     std::vector<Vec4f> color;    // COLOR_0, empty if the mesh has none
     std::vector<uint32_t> idx;
-    int material = -1;          // index into RenderScene::materials (always valid)
-    int light_offset = -1;      // first emissive-triangle light, or -1
-    bool flip_winding = false;  // negative-determinant transform
+    int material = -1;             // index into RenderScene::materials (always valid)
+    int light_offset = -1;         // first emissive-triangle light, or -1
+    bool flip_winding = false;     // negative-determinant transform
+    bool cull_back_faces = false;  // single-sided (glTF doubleSided false) and not a volume
+    bool alpha_tested = false;     // MASK or BLEND
 };
 
 struct SurfaceHit {
@@ -41,7 +43,6 @@ struct SurfaceHit {
     int mesh = -1, prim = -1;
     float b1 = 0, b2 = 0;  // barycentrics of vertices 1 and 2
     Vec3f p;
-    bool back_face = false;   // the ray arrived at the side the winding calls the back
     Vec3f ng;                 // geometric normal (unit), on the side of the vertex normals
     Vec3f ns;                 // interpolated shading normal (unit), same side as ng
     Vec2f uv, uv1;            // TEXCOORD_0, TEXCOORD_1
@@ -77,6 +78,8 @@ struct Camera {
     Mat4 to_world;
     float tan_half_fov = 0.35f;
     float aspect = 1;
+    bool orthographic = false;
+    float ymag = 1;  // orthographic: half the view's height
 };
 
 struct ShadingPoint {
@@ -121,15 +124,15 @@ class RenderScene {
   private:
     RenderScene() = default;
     Status add_mesh(const SceneDesc& desc, const MeshInstance& inst);
+    Status choose_camera(const SceneDesc& desc, const FlatScene& flat, const SceneOptions& options);
     void build_lights(const SceneDesc& desc, const FlatScene& flat);
-    // Whether a ray stops at this hit: not at a culled back face, a cut-out texel, or a blended
-    // surface that the ray's hash lets through.
-    bool passes_alpha(const Ray& ray, const SurfaceHit& hit) const;
+    // Whether a ray stops at a hit on an alpha-tested mesh (mesh, prim and barycentrics set; fills
+    // the hit's texture coordinates and colour): not at a cut-out texel or at a blended surface
+    // that the ray's hash lets through.
+    bool passes_alpha(const Ray& ray, const RenderMesh& m, SurfaceHit* hit) const;
     static bool is_volume(const MaterialDesc& mat);
-    // Embree's filter for meshes whose hits may not count; accepts() judges one candidate hit
-    // (mesh, prim and barycentrics set) and fills what it needed of it.
+    // Embree's filter for meshes whose hits may not count: culled back faces, alpha tests.
     static void embree_filter(const RTCFilterFunctionNArguments* args);
-    bool accepts(const Ray& ray, SurfaceHit* hit) const;
     static Vec4f mesh_color(const RenderMesh& m, int prim, float b1, float b2);
     static float blend_uniform(const Ray& ray, const SurfaceHit& hit);
     void fill_hit(const Ray& ray, int mesh, int prim, SurfaceHit* hit) const;

@@ -145,7 +145,8 @@ FlatScene flatten(const SceneDesc& scene, float time) {
             }
         }
         if (node.camera >= 0 && size_t(node.camera) < scene.cameras.size()) {
-            cameras.emplace_back(p.node, CameraInstance{scene.cameras[node.camera], to_world});
+            cameras.emplace_back(p.node,
+                                 CameraInstance{scene.cameras[node.camera], node.camera, to_world});
         }
         if (node.light >= 0 && size_t(node.light) < scene.lights.size()) {
             LightInstance light;

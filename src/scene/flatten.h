@@ -21,7 +21,8 @@ struct LightInstance {
 
 struct CameraInstance {
     CameraDesc camera;
-    Mat4 to_world;  // camera looks down local -Z, +Y up
+    int index = -1;  // in SceneDesc::cameras
+    Mat4 to_world;   // camera looks down local -Z, +Y up
 };
 
 struct FlatScene {

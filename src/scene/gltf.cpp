@@ -347,11 +347,9 @@ Status check_raw_json(const json& doc) {
     }));
     YAFRID_TRY(for_each_object(doc, "cameras", [&](size_t i, const json& c) -> Status {
         std::string where = fmt::format("cameras[{}]", i);
-        if (auto it = c.find("type"); it != c.end() && *it == "orthographic") {
-            return make_error(ErrorCode::kUnsupported,
-                              "{}: orthographic cameras are not supported; use a perspective "
-                              "camera",
-                              where);
+        if (const json* o = member_object(c, "orthographic")) {
+            for (const char* key : {"xmag", "ymag", "znear", "zfar"})
+                YAFRID_TRY(check_numbers(*o, key, 1, where + ".orthographic"));
         }
         if (const json* p = member_object(c, "perspective")) {
             YAFRID_TRY(check_numbers(*p, "aspectRatio", 1, where + ".perspective"));
@@ -1414,10 +1412,25 @@ class GltfImporter {
         for (size_t i = 0; i < model_.cameras.size(); ++i) {
             const tinygltf::Camera& c = model_.cameras[i];
             const std::string where = fmt::format("cameras[{}]", i);
+            if (c.type == "orthographic") {
+                const tinygltf::OrthographicCamera& o = c.orthographic;
+                if (!(o.ymag != 0) || !std::isfinite(o.ymag) || !(o.xmag != 0) ||
+                    !std::isfinite(o.xmag)) {
+                    return fail(ErrorCode::kParse,
+                                "{}.orthographic: xmag and ymag must be finite and not zero",
+                                where);
+                }
+                CameraDesc d;
+                d.name = c.name;
+                d.orthographic = true;
+                d.ymag = float(std::abs(o.ymag));
+                d.aspect = float(std::abs(o.xmag / o.ymag));
+                scene_.cameras.push_back(d);
+                continue;
+            }
             if (c.type != "perspective") {
-                return fail(ErrorCode::kUnsupported,
-                            "{}: {} cameras are not supported; use a perspective camera", where,
-                            c.type);
+                return fail(ErrorCode::kParse, "{}.type: '{}' is not perspective or orthographic",
+                            where, c.type);
             }
             const tinygltf::PerspectiveCamera& p = c.perspective;
             if (!(p.yfov > 0 && p.yfov < kPi)) {

@@ -5,8 +5,31 @@
 #include "scene/flatten.h"
 #include "scene/importers.h"
 #include "scene/scene.h"
+#include "util/parse.h"
 
 namespace yafrid {
+
+int find_camera(const SceneDesc& scene, const std::string& spec) {
+    if (spec.size() > 1 && spec[0] == '#') {
+        auto n = parse_integer(std::string_view(spec).substr(1), "camera", 0, 1 << 30);
+        if (n && size_t(*n) < scene.cameras.size()) return int(*n);
+    }
+    for (size_t i = 0; i < scene.cameras.size(); ++i) {
+        if (!spec.empty() && scene.cameras[i].name == spec) return int(i);
+    }
+    return -1;
+}
+
+std::string camera_list(const SceneDesc& scene) {
+    if (scene.cameras.empty()) return "none";
+    std::string names;
+    for (size_t i = 0; i < scene.cameras.size(); ++i) {
+        const std::string& name = scene.cameras[i].name;
+        names += fmt::format("{}#{}{}", i ? ", " : "", i,
+                             name.empty() ? " (unnamed)" : " '" + terminal_safe(name) + "'");
+    }
+    return names;
+}
 
 Result<SceneDesc> load_scene(const std::filesystem::path& path) {
     std::error_code ec;

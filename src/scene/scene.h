@@ -110,6 +110,10 @@ struct CameraDesc {
     float yfov = 0.6911f;  // vertical field of view, radians
     float aspect = 0.0f;   // 0: take it from the image size
     float znear = 0.001f;
+    // An orthographic camera: rays run parallel to local -Z from the plane z = 0, over
+    // [-xmag, xmag] x [-ymag, ymag] (xmag follows the image's aspect from ymag, as yfov does).
+    bool orthographic = false;
+    float ymag = 1.0f;
 };
 
 enum class LightType { kPoint, kSpot, kDirectional };
@@ -179,6 +183,12 @@ struct SceneDesc {
     // skipped"); the commands print them, the server returns them with the new project.
     std::vector<std::string> warnings;
 };
+
+// The camera that `--camera SPEC` names: a name, or "#N" for SceneDesc::cameras[N] (unnamed ones
+// too). -1 if none. A name shared by several cameras is the first of them.
+int find_camera(const SceneDesc& scene, const std::string& spec);
+// "#0 'Main', #1 (unnamed)", or "none": the cameras as --camera takes them, terminal-safe.
+std::string camera_list(const SceneDesc& scene);
 
 // Reads a scene, choosing the importer by extension (.gltf, .glb, .obj, .ply). Errors name the file
 // and the field, line or byte offset that is wrong.

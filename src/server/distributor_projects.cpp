@@ -202,13 +202,10 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
         warnings.push_back(std::move(w));
     }
     const ProjectSettings& settings = request.settings;
-    if (!settings.camera.empty()) {
-        bool found = false;
-        for (const CameraDesc& c : scene->cameras) found |= c.name == settings.camera;
-        if (!found)
-            return make_error(ErrorCode::kUnsupported,
-                              "settings.camera: the scene has no camera named '{}'",
-                              settings.camera);
+    if (!settings.camera.empty() && find_camera(*scene, settings.camera) < 0) {
+        return make_error(ErrorCode::kUnsupported,
+                          "settings.camera: the scene has no camera '{}' (cameras: {})",
+                          settings.camera, camera_list(*scene));
     }
     ProjectRecord p;
     p.id = "p-" + context_.token(6);
@@ -338,7 +335,7 @@ bool same_picture(const ProjectSettings& a, const ProjectSettings& b) {
     return a.width == b.width && a.height == b.height && a.spp == b.spp &&
            a.light_samples == b.light_samples && a.max_depth == b.max_depth && a.seed == b.seed &&
            a.frame_first == b.frame_first && a.frame_last == b.frame_last && a.fps == b.fps &&
-           a.camera == b.camera;
+           a.camera == b.camera && a.view == b.view;
 }
 
 }  // namespace

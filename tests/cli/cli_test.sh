@@ -87,8 +87,17 @@ expect region_outside_the_frame_is_refused nonzero 'region 0,0,40,8 lies outside
 expect malformed_region_is_refused nonzero 'region .*four integers' -- \
     "$yafrid" render "$cornell" --direct -o "$work/x.png" --region 1,2,3
 
-expect unknown_camera_is_refused nonzero "no camera named 'side'" -- \
+expect unknown_camera_is_refused_listing_the_cameras nonzero "no camera 'side' \\(cameras: #0 " -- \
     "$yafrid" render "$cornell" --direct -o "$work/x.png" --camera side
+expect camera_by_index_renders 0 'rendered 8x8 ' -- \
+    "$yafrid" render "$cornell" --direct -o "$work/cam0.exr" --camera '#0' --width 8 --height 8 --spp 1
+expect a_view_renders_a_scene_from_anywhere 0 'rendered 8x8 ' -- \
+    "$yafrid" render "$cornell" --direct -o "$work/view.exr" --width 8 --height 8 --spp 1 \
+    --look-from 0.278,0.5,-1.2 --look-at 0.278,0.273,0.28 --fov 50
+expect a_view_needs_both_points nonzero '\-\-look-from and \-\-look-at go together' -- \
+    "$yafrid" render "$cornell" --direct -o "$work/x.png" --look-from 0,0,1
+expect a_malformed_point_is_named nonzero "\-\-look-at '1,2': expected X,Y,Z" -- \
+    "$yafrid" render "$cornell" --direct -o "$work/x.png" --look-from 0,0,1 --look-at 1,2
 
 expect no_output_is_refused nonzero 'give an output' -- "$yafrid" render "$cornell" --direct
 
@@ -99,6 +108,11 @@ expect local_grid_renders_with_providers 0 'rendered 32x24 at 2 spp on 2 provide
     "$yafrid" render "$cornell" -o "$work/grid.png" --exr "$work/grid.exr" --width 32 --height 24 --spp 2 \
     --providers 2 --workunit 16 --overlap 2
 expect local_grid_equals_direct_render 0 'identical' -- "$yafrid" compare "$work/grid.exr" "$work/out.exr"
+expect a_view_renders_on_the_grid 0 'rendered 8x8 at 1 spp on 1 provider' -- \
+    "$yafrid" render "$cornell" -o "$work/view-grid.exr" --width 8 --height 8 --spp 1 --providers 1 \
+    --workunit 8 --look-from 0.278,0.5,-1.2 --look-at 0.278,0.273,0.28 --fov 50
+expect a_view_on_the_grid_equals_the_direct_render 0 'identical' -- \
+    "$yafrid" compare "$work/view-grid.exr" "$work/view.exr"
 
 # Outputs are checked before anything is rendered: missing folders are made, an unwritable place
 # is refused at once (no provider is started: the error comes before the progress bar).

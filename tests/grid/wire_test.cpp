@@ -32,6 +32,30 @@ TEST(WireTest, WorkAssignmentRoundTripsWithItsKindAndTuning) {
     EXPECT_EQ(*back->tuning, t);
 }
 
+TEST(WireTest, AViewRoundTripsAndABadOneNamesItsField) {
+    ProjectSettings s;
+    s.view = CameraView{Vec3f(1, 2, 3), Vec3f(0, 0.5f, 0), Vec3f(0, 0, 1), 55};
+    auto back = project_settings_from_json(to_json(s));
+    ASSERT_TRUE(back.ok()) << back.error().message;
+    ASSERT_TRUE(back->view.has_value());
+    EXPECT_TRUE(*back->view == *s.view);
+    EXPECT_FALSE(project_settings_from_json(to_json(ProjectSettings{}))->view.has_value());
+
+    auto message = [](const json& j) {
+        auto r = project_settings_from_json(j);
+        return r.ok() ? std::string("<ok>") : r.error().message;
+    };
+    EXPECT_EQ(message({{"view", {{"from", {0, 0, 1}}}}}), "settings.view.at: missing");
+    EXPECT_EQ(message({{"view", {{"from", {0, 0}}, {"at", {0, 0, 0}}}}}),
+              "settings.view.from: expected 3 numbers");
+    EXPECT_EQ(message({{"view", {{"from", {0, 0, 1}}, {"at", {0, 0, 1}}}}}),
+              "settings.view: look-from and look-at are the same point");
+    EXPECT_EQ(message({{"view", {{"from", {0, 0, 1}}, {"at", {0, 0, 0}}, {"fov", 180}}}}),
+              "settings.view: fov 180 must be between 0 and 180 degrees");
+    EXPECT_EQ(message({{"camera", "main"}, {"view", {{"from", {0, 0, 1}}, {"at", {0, 0, 0}}}}}),
+              "settings: give either a camera or a view, not both");
+}
+
 TEST(WireTest, AnUnknownUnitKindIsRefused) {
     json j = to_json(assignment());
     j["kind"] = "photon-map";

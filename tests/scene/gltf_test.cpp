@@ -1070,13 +1070,31 @@ TEST_F(GltfTest, ASceneWithoutTrianglesIsAnError) {
                            ErrorCode::kParse, {"no triangles"}));
 }
 
-TEST_F(GltfTest, RejectsOrthographicCamera) {
-    json doc = {{"asset", {{"version", "2.0"}}},
-                {"cameras",
-                 {{{"type", "orthographic"},
-                   {"orthographic", {{"xmag", 1}, {"ymag", 1}, {"zfar", 10}, {"znear", 0.1}}}}}}};
-    auto r = load_json(doc);
-    EXPECT_TRUE(fails_with(r, ErrorCode::kUnsupported, {"scene.gltf: cameras[0]", "orthographic"}));
+TEST_F(GltfTest, ReadsOrthographicCameraAndRefusesAZeroMagnification) {
+    GltfBuilder b;
+    b.add_mesh({{"POSITION", b.add_floats(kTriangle, "VEC3")}});
+    b.doc()["cameras"] = {
+        {{"type", "orthographic"},
+         {"name", "top"},
+         {"orthographic", {{"xmag", 3.0}, {"ymag", 1.5}, {"zfar", 10}, {"znear", 0.1}}}},
+        {{"type", "perspective"}, {"perspective", {{"yfov", 0.5}, {"znear", 0.1}}}}};
+    b.set_scene(
+        {b.add_node({{"mesh", 0}}), b.add_node({{"camera", 0}}), b.add_node({{"camera", 1}})});
+    LOAD_OR_FAIL(scene, load_with_bin(b));
+    ASSERT_EQ(scene.cameras.size(), 2u);
+    EXPECT_TRUE(scene.cameras[0].orthographic);
+    EXPECT_FLOAT_EQ(scene.cameras[0].ymag, 1.5f);
+    EXPECT_FLOAT_EQ(scene.cameras[0].aspect, 2.0f);
+    EXPECT_FALSE(scene.cameras[1].orthographic);
+    // --camera takes a name or "#index"; the list names unnamed cameras by index.
+    EXPECT_EQ(find_camera(scene, "top"), 0);
+    EXPECT_EQ(find_camera(scene, "#1"), 1);
+    EXPECT_EQ(find_camera(scene, "#2"), -1);
+    EXPECT_EQ(find_camera(scene, "side"), -1);
+    EXPECT_EQ(camera_list(scene), "#0 'top', #1 (unnamed)");
+    b.doc()["cameras"][0]["orthographic"]["ymag"] = 0;
+    EXPECT_TRUE(fails_with(load_with_bin(b), ErrorCode::kParse,
+                           {"scene.gltf: cameras[0].orthographic", "xmag and ymag"}));
 }
 
 TEST_F(GltfTest, RejectsUnsupportedRequiredExtension) {

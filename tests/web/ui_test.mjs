@@ -472,8 +472,10 @@ async function main() {
     await mine.click('#pause');
     await mine.waitForSelector('#machine [data-state]:not([data-state="paused"])');
     const cleo = await tokenOf('cleo', 'cleo password');
+    // One thread from here on: under ThreadSanitizer, beside the grid's fault test, a unit takes
+    // a minute (a second without it).
     await waitFor('the project to finish', async () =>
-      (await apiCall(cleo, 'GET', `/api/v1/projects/${id}`)).state === 'done', 90);
+      (await apiCall(cleo, 'GET', `/api/v1/projects/${id}`)).state === 'done', 400);
     check('a_resumed_provider_finishes_the_project', true);
     await mine.waitForFunction(() => document.querySelectorAll('#recent tr').length >= 2);
     check('the_provider_page_lists_its_recent_units', true);
