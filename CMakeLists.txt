@@ -51,6 +51,7 @@ find_package(fmt REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(TinyGLTF REQUIRED)
+find_package(draco REQUIRED)  # KHR_draco_mesh_compression (Debian's libdraco-dev)
 find_package(embree 3 REQUIRED)
 find_package(TBB REQUIRED)
 find_package(OpenEXR REQUIRED)
@@ -75,7 +76,16 @@ endfunction()
 
 yafrid_library(util PUBLIC fmt::fmt spdlog::spdlog Threads::Threads PRIVATE PkgConfig::SODIUM)
 yafrid_library(core PUBLIC yafrid_util PRIVATE OpenEXR::OpenEXR PNG::PNG)
-yafrid_library(scene PUBLIC yafrid_core PRIVATE TinyGLTF::TinyGLTF PkgConfig::STB nlohmann_json::nlohmann_json)
+# Draco's codec in a shared library of its own, its dependencies' symbols kept local: libdraco
+# carries a private copy of tinygltf whose symbols would replace those of Debian's tinygltf (the
+# importer's) in one link, and the importer would crash on its first file.
+add_library(yafrid_draco SHARED src/draco_codec/codec.cpp)
+target_include_directories(yafrid_draco PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(yafrid_draco PRIVATE draco::draco_static)
+target_link_options(yafrid_draco PRIVATE -Wl,--exclude-libs,ALL)
+set_target_properties(yafrid_draco PROPERTIES CXX_VISIBILITY_PRESET hidden
+                                              VISIBILITY_INLINES_HIDDEN ON)
+yafrid_library(scene PUBLIC yafrid_core PRIVATE TinyGLTF::TinyGLTF PkgConfig::STB nlohmann_json::nlohmann_json yafrid_draco)
 yafrid_library(render PUBLIC yafrid_scene PRIVATE embree TBB::tbb)
 # MAgArRO's Analyst and expert knowledge: importance maps, partitioning, fuzzy rules.
 yafrid_library(optimize PUBLIC yafrid_core PRIVATE ${FUZZYLITE_LIBRARY})
@@ -183,6 +193,9 @@ if(YAFRID_BUILD_TESTS)
     endforeach()
     if(TARGET net_test)  # the HTTP server's tests call it with the grid's client
         target_link_libraries(net_test PRIVATE yafrid_grid)
+    endif()
+    if(TARGET scene_test)  # the Draco tests compress their meshes with Draco's own encoder
+        target_link_libraries(scene_test PRIVATE yafrid_draco)
     endif()
     if(TARGET core_test)  # exr_header_test writes tiled files with OpenEXR itself
         target_link_libraries(core_test PRIVATE OpenEXR::OpenEXR)

@@ -6,7 +6,7 @@ PACKAGES=(
     build-essential cmake ninja-build pkg-config git clang-format curl python3 shellcheck
     clang libclang-rt-14-dev
     libembree-dev libtbb-dev
-    libtinygltf-dev nlohmann-json3-dev libstb-dev
+    libtinygltf-dev nlohmann-json3-dev libstb-dev libdraco-dev libmeshoptimizer-dev
     libopenexr-dev libpng-dev
     libfmt-dev libspdlog-dev libcli11-dev
     libgtest-dev libgmock-dev

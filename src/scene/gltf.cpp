@@ -21,6 +21,7 @@
 #include <type_traits>
 
 #include "core/detmath.h"
+#include "draco_codec/codec.h"
 #include "scene/importers.h"
 #include "util/files.h"
 #include "util/parse.h"
@@ -37,12 +38,13 @@ static_assert(std::endian::native == std::endian::little,
 
 // Extensions we read, so a file may require them. Any other one in extensionsUsed is named in a
 // warning: its effect is missing from the image.
-constexpr std::array<std::string_view, 10> kSupportedExtensions = {
+constexpr std::array<std::string_view, 12> kSupportedExtensions = {
     "KHR_lights_punctual",        "KHR_materials_emissive_strength",
     "KHR_materials_transmission", "KHR_materials_ior",
     "KHR_materials_volume",       "KHR_materials_specular",
     "KHR_materials_clearcoat",    "KHR_materials_unlit",
     "KHR_texture_transform",      "KHR_materials_pbrSpecularGlossiness",
+    "KHR_mesh_quantization",      "KHR_draco_mesh_compression",
 };
 
 // An accessor without a buffer view (all zeros, maybe sparse) is allocated whole from a count a
@@ -435,6 +437,8 @@ class GltfImporter {
     Result<SceneDesc> run() {
         YAFRID_TRY(parse());
         YAFRID_TRY(with_file(check_required_extensions(model_.extensionsRequired)));
+        quantized_ = std::find(model_.extensionsUsed.begin(), model_.extensionsUsed.end(),
+                               "KHR_mesh_quantization") != model_.extensionsUsed.end();
         for (const std::string& name : model_.extensionsUsed) {
             if (std::find(kSupportedExtensions.begin(), kSupportedExtensions.end(), name) ==
                 kSupportedExtensions.end()) {
@@ -485,6 +489,31 @@ class GltfImporter {
             }
         }
         YAFRID_TRY(with_file(prescan(json_text, binary)));
+        // tinygltf wants a buffer view behind every index accessor, which Draco primitives do
+        // not have: theirs point at the compressed view (and are never read; the indices come
+        // from the decoded mesh).
+        std::vector<uint8_t> patched;
+        if (json_text.find("KHR_draco_mesh_compression") != std::string_view::npos) {
+            if (auto text = draco_index_patch(json_text)) {
+                if (!binary) {
+                    patched.assign(text->begin(), text->end());
+                } else {
+                    while (text->size() % 4) *text += ' ';
+                    const size_t rest = 20 + json_text.size();
+                    patched.assign(data.begin(), data.begin() + 12);
+                    auto le32 = [&](uint32_t v) {
+                        for (int b = 0; b < 32; b += 8) patched.push_back(uint8_t(v >> b));
+                    };
+                    le32(uint32_t(text->size()));
+                    le32(0x4E4F534A);  // "JSON"
+                    patched.insert(patched.end(), text->begin(), text->end());
+                    patched.insert(patched.end(), data.begin() + rest, data.end());
+                    const uint32_t total = uint32_t(patched.size());
+                    std::memcpy(patched.data() + 8, &total, 4);
+                }
+            }
+        }
+        const std::vector<uint8_t>& input = patched.empty() ? data : patched;
 
         tinygltf::TinyGLTF loader;
         loader.SetFsCallbacks(tinygltf::FsCallbacks{&file_exists, &expand_file_path,
@@ -493,10 +522,10 @@ class GltfImporter {
         std::string err, warn;
         bool ok = false;
         try {
-            const auto size = static_cast<unsigned int>(data.size());
-            ok = binary ? loader.LoadBinaryFromMemory(&model_, &err, &warn, data.data(), size, "")
+            const auto size = static_cast<unsigned int>(input.size());
+            ok = binary ? loader.LoadBinaryFromMemory(&model_, &err, &warn, input.data(), size, "")
                         : loader.LoadASCIIFromString(&model_, &err, &warn,
-                                                     reinterpret_cast<const char*>(data.data()),
+                                                     reinterpret_cast<const char*>(input.data()),
                                                      size, "");
         } catch (const std::exception& e) {
             ok = false;
@@ -697,7 +726,8 @@ class GltfImporter {
     template <typename Out>
     Result<std::vector<Out>> read_accessor(int index, int type,
                                            std::initializer_list<int> component_types,
-                                           const std::string& where) const {
+                                           const std::string& where,
+                                           bool integers_as_floats = false) const {
         if (index < 0 || size_t(index) >= model_.accessors.size()) {
             return fail(ErrorCode::kParse, "{}: accessor {} does not exist (the file has {})",
                         where, index, model_.accessors.size());
@@ -715,7 +745,7 @@ class GltfImporter {
         }
         const bool integer = acc.componentType != TINYGLTF_COMPONENT_TYPE_FLOAT;
         if constexpr (std::is_floating_point_v<Out>) {
-            if (integer && !acc.normalized) {
+            if (integer && !acc.normalized && !integers_as_floats) {
                 return fail(ErrorCode::kParse,
                             "{}: accessors[{}] holds {} values that are not normalized", where,
                             index, component_type_name(acc.componentType));
@@ -1274,6 +1304,133 @@ class GltfImporter {
         return {};
     }
 
+    // KHR_draco_mesh_compression
+
+    // The document with each Draco primitive's index accessor given the compressed view as its
+    // buffer view (see parse()), or nothing if none needs it. The text was prescanned.
+    static std::optional<std::string> draco_index_patch(std::string_view text) {
+        json doc = json::parse(text, nullptr, false);
+        if (doc.is_discarded() || !doc.contains("meshes") || !doc["meshes"].is_array() ||
+            !doc.contains("accessors") || !doc["accessors"].is_array())
+            return std::nullopt;
+        json& accessors = doc["accessors"];
+        bool changed = false;
+        for (json& mesh : doc["meshes"]) {
+            if (!mesh.is_object() || !mesh.contains("primitives") || !mesh["primitives"].is_array())
+                continue;
+            for (json& prim : mesh["primitives"]) {
+                if (!prim.is_object() || !prim.contains("indices") ||
+                    !prim["indices"].is_number_unsigned())
+                    continue;
+                const json* ext = nullptr;
+                if (prim.contains("extensions") && prim["extensions"].is_object() &&
+                    prim["extensions"].contains("KHR_draco_mesh_compression"))
+                    ext = &prim["extensions"]["KHR_draco_mesh_compression"];
+                if (!ext || !ext->is_object() || !ext->contains("bufferView") ||
+                    !(*ext)["bufferView"].is_number_unsigned())
+                    continue;
+                const size_t index = prim["indices"].get<size_t>();
+                if (index >= accessors.size() || !accessors[index].is_object() ||
+                    accessors[index].contains("bufferView"))
+                    continue;
+                accessors[index]["bufferView"] = (*ext)["bufferView"];
+                changed = true;
+            }
+        }
+        if (!changed) return std::nullopt;
+        return doc.dump();
+    }
+
+    // A decoded Draco primitive: each named attribute as floats, and the triangle indices.
+    struct DracoPrimitive {
+        std::map<std::string, int> attributes;  // glTF attribute name -> Draco unique id
+        std::map<std::string, std::vector<float>> values;
+        std::vector<uint32_t> indices;
+        size_t points = 0;
+    };
+
+    Result<DracoPrimitive> decode_draco(const tinygltf::Value& ext, const tinygltf::Primitive& prim,
+                                        const std::string& where) const {
+        const std::string w = where + ".extensions.KHR_draco_mesh_compression";
+        if (!ext.Get("bufferView").IsInt() || !ext.Get("attributes").IsObject()) {
+            return fail(ErrorCode::kParse,
+                        "{}: expected an integer 'bufferView' and an 'attributes' object", w);
+        }
+        if (prim.mode != TINYGLTF_MODE_TRIANGLES) {
+            return fail(ErrorCode::kParse, "{}: Draco primitives must be TRIANGLES", w);
+        }
+        const int view_index = ext.Get("bufferView").GetNumberAsInt();
+        if (view_index < 0 || size_t(view_index) >= model_.bufferViews.size()) {
+            return fail(ErrorCode::kParse, "{}.bufferView: {} does not exist (the file has {})", w,
+                        view_index, model_.bufferViews.size());
+        }
+        auto data = view_data(view_index, fmt::format("bufferViews[{}]", view_index));
+        if (!data) return data.error();
+        const size_t length = model_.bufferViews[view_index].byteLength;
+        DracoPrimitive out;
+        const tinygltf::Value& attrs = ext.Get("attributes");
+        for (const std::string& key : attrs.Keys()) {
+            if (!attrs.Get(key).IsInt()) {
+                return fail(ErrorCode::kParse, "{}.attributes.{}: expected an integer", w, key);
+            }
+            out.attributes[key] = attrs.Get(key).GetNumberAsInt();
+        }
+        draco_codec::Mesh mesh;
+        std::string message;
+        if (!draco_codec::decode(*data, length, &mesh, &message)) {
+            return fail(ErrorCode::kParse, "{}: the Draco data does not decode ({})", w, message);
+        }
+        out.points = mesh.points;
+        out.indices = std::move(mesh.indices);
+        for (const auto& [name, id] : out.attributes) {
+            auto it =
+                std::find_if(mesh.attributes.begin(), mesh.attributes.end(),
+                             [&](const draco_codec::Attribute& a) { return a.unique_id == id; });
+            if (it == mesh.attributes.end()) {
+                return fail(ErrorCode::kParse,
+                            "{}.attributes.{}: the Draco data has no attribute {}", w, name, id);
+            }
+            out.values[name] = std::move(it->values);
+        }
+        for (uint32_t index : out.indices) {
+            if (index >= out.points) {
+                return fail(ErrorCode::kParse, "{}: a Draco face uses point {} of {}", w, index,
+                            out.points);
+            }
+        }
+        // The accessors keep the counts and types: they must agree with what was decoded.
+        if (prim.indices >= 0 && size_t(prim.indices) < model_.accessors.size() &&
+            model_.accessors[prim.indices].count != out.indices.size()) {
+            return fail(ErrorCode::kParse,
+                        "{}: the Draco data has {} indices but accessors[{}] says {}", w,
+                        out.indices.size(), prim.indices, model_.accessors[prim.indices].count);
+        }
+        return out;
+    }
+
+    Result<std::vector<float>> draco_attribute(DracoPrimitive& d, const std::string& name,
+                                               int accessor, int type,
+                                               const std::string& where) const {
+        if (accessor < 0 || size_t(accessor) >= model_.accessors.size()) {
+            return fail(ErrorCode::kParse, "{}: accessor {} does not exist (the file has {})",
+                        where, accessor, model_.accessors.size());
+        }
+        const tinygltf::Accessor& acc = model_.accessors[accessor];
+        if (acc.type != type) {
+            return fail(ErrorCode::kParse, "{}: accessors[{}] has type {}, expected {}", where,
+                        accessor, type_name(acc.type), type_name(type));
+        }
+        std::vector<float>& values = d.values[name];
+        const size_t n = component_count(type);
+        if (values.size() != d.points * n || acc.count != d.points) {
+            return fail(ErrorCode::kParse,
+                        "{}: the Draco data has {} values of {} for {} points; accessors[{}] says "
+                        "{} {}",
+                        where, values.size(), n, d.points, accessor, acc.count, type_name(type));
+        }
+        return std::move(values);
+    }
+
     // Meshes
 
     Status read_meshes() {
@@ -1309,12 +1466,37 @@ class GltfImporter {
                                 "{}.mode: {} is not a glTF primitive mode (0 to 6)", where, mode);
                 }
 
+                // KHR_draco_mesh_compression: the attributes it names (and the indices) come from
+                // the decoded Draco mesh; the rest from their accessors.
+                std::optional<DracoPrimitive> draco;
+                if (const auto* ext =
+                        find_extension(prim.extensions, "KHR_draco_mesh_compression")) {
+                    auto decoded = decode_draco(*ext, prim, where);
+                    if (!decoded) return decoded.error();
+                    draco = std::move(*decoded);
+                }
                 auto attribute = [&](const char* name, int type,
                                      std::initializer_list<int> types) -> Result<Floats> {
                     auto it = prim.attributes.find(name);
                     if (it == prim.attributes.end()) return Floats{};
-                    return read_accessor<float>(it->second, type, types,
-                                                where + ".attributes." + name);
+                    const std::string w = where + ".attributes." + name;
+                    if (draco && draco->attributes.count(name)) {
+                        return draco_attribute(*draco, name, it->second, type, w);
+                    }
+                    // KHR_mesh_quantization: integer positions, normals, tangents and texture
+                    // coordinates, normalized or not (the node transform scales them back).
+                    if (quantized_ && (std::string_view(name) == "POSITION" ||
+                                       std::string_view(name) == "NORMAL" ||
+                                       std::string_view(name) == "TANGENT" ||
+                                       std::string_view(name).starts_with("TEXCOORD_"))) {
+                        return read_accessor<float>(
+                            it->second, type,
+                            {kFloat, TINYGLTF_COMPONENT_TYPE_BYTE,
+                             TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE, TINYGLTF_COMPONENT_TYPE_SHORT,
+                             TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT},
+                            w, true);
+                    }
+                    return read_accessor<float>(it->second, type, types, w);
                 };
                 if (!prim.attributes.count("POSITION")) {
                     return fail(ErrorCode::kParse, "{}.attributes: POSITION is missing", where);
@@ -1371,7 +1553,15 @@ class GltfImporter {
                         dst.emplace_back(uvs[set][k], uvs[set][k + 1]);
                     }
                 }
-                if (prim.indices >= 0) {
+                if (draco) {
+                    if (prim.indices < 0) {
+                        return fail(ErrorCode::kParse,
+                                    "{}.indices: a Draco-compressed primitive needs an indices "
+                                    "accessor",
+                                    where);
+                    }
+                    m.indices = std::move(draco->indices);
+                } else if (prim.indices >= 0) {
                     auto indices = read_accessor<uint32_t>(prim.indices, TINYGLTF_TYPE_SCALAR,
                                                            {TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE,
                                                             TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT,
@@ -1795,6 +1985,7 @@ class GltfImporter {
     std::map<int, int> texture_map_;                 // glTF texture -> SceneDesc::textures
     std::vector<std::vector<int>> mesh_primitives_;  // glTF mesh -> SceneDesc::meshes
     std::vector<int> parent_;
+    bool quantized_ = false;  // KHR_mesh_quantization is used
 };
 
 }  // namespace

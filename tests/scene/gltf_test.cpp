@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "draco_codec/codec.h"
 #include "scene/flatten.h"
 #include "scene/importers.h"
 #include "scene/scene.h"
@@ -798,6 +799,153 @@ TEST_F(GltfTest, WarnsAboutEveryUsedExtensionItDoesNotRender) {
     EXPECT_TRUE(contains(scene.warnings[1], "'KHR_materials_variants'"));
 }
 
+// A small grid mesh (positions, normals, uvs) to compress: (k + 1)^2 vertices, 2 k^2 triangles.
+struct PlainMesh {
+    std::vector<float> positions, normals, uvs;
+    std::vector<uint32_t> indices;
+};
+PlainMesh grid_mesh(int k) {
+    PlainMesh m;
+    for (int y = 0; y <= k; ++y) {
+        for (int x = 0; x <= k; ++x) {
+            float fx = float(x) / k, fy = float(y) / k;
+            m.positions.insert(m.positions.end(), {fx, fy, 0.1f * std::sin(7 * fx + 3 * fy)});
+            m.normals.insert(m.normals.end(), {0, 0, 1});
+            m.uvs.insert(m.uvs.end(), {fx, 1 - fy});
+        }
+    }
+    for (int y = 0; y < k; ++y) {
+        for (int x = 0; x < k; ++x) {
+            uint32_t a = y * (k + 1) + x, b = a + 1, c = a + k + 1, d = c + 1;
+            m.indices.insert(m.indices.end(), {a, b, d, a, d, c});
+        }
+    }
+    return m;
+}
+
+// The mesh as Draco bytes: sequential (keeps the order of points and faces), optionally quantized.
+std::vector<uint8_t> draco_encode(const PlainMesh& plain, int position_bits, int* pos_id,
+                                  int* normal_id, int* uv_id) {
+    draco_codec::Mesh mesh;
+    mesh.points = plain.positions.size() / 3;
+    mesh.indices = plain.indices;
+    mesh.attributes = {{"POSITION", -1, 3, plain.positions},
+                       {"NORMAL", -1, 3, plain.normals},
+                       {"TEXCOORD_0", -1, 2, plain.uvs}};
+    std::vector<uint8_t> bytes;
+    std::string error;
+    EXPECT_TRUE(draco_codec::encode(&mesh, position_bits, &bytes, &error)) << error;
+    *pos_id = mesh.attributes[0].unique_id;
+    *normal_id = mesh.attributes[1].unique_id;
+    *uv_id = mesh.attributes[2].unique_id;
+    return bytes;
+}
+
+// A glTF of the mesh, plain or with its primitive in KHR_draco_mesh_compression.
+GltfBuilder draco_gltf(const PlainMesh& plain, int position_bits) {
+    GltfBuilder b;
+    const size_t n = plain.positions.size() / 3;
+    int pos_id = 0, normal_id = 0, uv_id = 0;
+    std::vector<uint8_t> bytes = draco_encode(plain, position_bits, &pos_id, &normal_id, &uv_id);
+    int view = b.add_view(bytes);
+    int pos = b.add_accessor(-1, kFloat, n, "VEC3");
+    b.doc()["accessors"][pos]["min"] = {0, 0, -0.1};
+    b.doc()["accessors"][pos]["max"] = {1, 1, 0.1};
+    int nrm = b.add_accessor(-1, kFloat, n, "VEC3");
+    int uv = b.add_accessor(-1, kFloat, n, "VEC2");
+    int idx = b.add_accessor(-1, kUnsignedInt, plain.indices.size(), "SCALAR");
+    b.add_mesh({{"POSITION", pos}, {"NORMAL", nrm}, {"TEXCOORD_0", uv}}, idx);
+    b.doc()["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"] = {
+        {"bufferView", view},
+        {"attributes", {{"POSITION", pos_id}, {"NORMAL", normal_id}, {"TEXCOORD_0", uv_id}}}};
+    b.doc()["extensionsUsed"] = {"KHR_draco_mesh_compression"};
+    b.doc()["extensionsRequired"] = {"KHR_draco_mesh_compression"};
+    b.set_scene({b.add_node({{"mesh", 0}})});
+    return b;
+}
+
+TEST_F(GltfTest, DracoCompressedMeshEqualsTheSameMeshUncompressed) {
+    PlainMesh plain = grid_mesh(12);
+    GltfBuilder ref;
+    ref.add_mesh({{"POSITION", ref.add_floats(plain.positions, "VEC3")},
+                  {"NORMAL", ref.add_floats(plain.normals, "VEC3")},
+                  {"TEXCOORD_0", ref.add_floats(plain.uvs, "VEC2")}},
+                 ref.add_scalars<uint32_t>(plain.indices, kUnsignedInt));
+    ref.set_scene({ref.add_node({{"mesh", 0}})});
+    LOAD_OR_FAIL(expected, load_with_bin(ref));
+    write("draco.bin", draco_gltf(plain, 0).bin());
+    auto draco_result =
+        load_gltf(write("draco.gltf", draco_gltf(plain, 0).gltf("draco.bin").dump()));
+    ASSERT_LOADED(draco_result);
+    const MeshDesc &a = expected.meshes.at(0), &b = draco_result->meshes.at(0);
+    // Bit for bit: the same floats in the same order, so the same pixels.
+    ASSERT_EQ(a.positions.size(), b.positions.size());
+    for (size_t i = 0; i < a.positions.size(); ++i) {
+        EXPECT_EQ(a.positions[i].x, b.positions[i].x) << i;
+        EXPECT_EQ(a.positions[i].y, b.positions[i].y) << i;
+        EXPECT_EQ(a.positions[i].z, b.positions[i].z) << i;
+        EXPECT_EQ(a.uvs[i].x, b.uvs[i].x) << i;
+        EXPECT_EQ(a.uvs[i].y, b.uvs[i].y) << i;
+        EXPECT_EQ(a.normals[i].z, b.normals[i].z) << i;
+    }
+    EXPECT_EQ(a.indices, b.indices);
+    // The same in a .glb (whose JSON chunk the importer rewrites for tinygltf).
+    auto glb = load_gltf(write("draco.glb", draco_gltf(plain, 0).glb()));
+    ASSERT_LOADED(glb);
+    EXPECT_EQ(glb->meshes.at(0).indices, a.indices);
+    EXPECT_EQ(glb->meshes.at(0).positions.back().z, a.positions.back().z);
+}
+
+TEST_F(GltfTest, QuantizedDracoMeshIsWithinItsQuantizationAndBadDataIsNamed) {
+    PlainMesh plain = grid_mesh(8);
+    GltfBuilder b = draco_gltf(plain, 11);
+    LOAD_OR_FAIL(scene, load_with_bin(b));
+    const MeshDesc& m = scene.meshes.at(0);
+    ASSERT_EQ(m.indices.size(), plain.indices.size());
+    // Edgebreaker reorders: every decoded vertex is within 2^-11 of the range of some original.
+    for (const Vec3f& p : m.positions) {
+        float best = 1e9f;
+        for (size_t i = 0; i < plain.positions.size(); i += 3) {
+            Vec3f q(plain.positions[i], plain.positions[i + 1], plain.positions[i + 2]);
+            best = std::min(best, length(p - q));
+        }
+        EXPECT_LT(best, 2.0f / 2048);
+    }
+    // Corrupt bytes are a clear error naming the primitive, never a crash.
+    std::vector<uint8_t> bin = b.bin();
+    for (size_t i = 0; i < 32 && i < bin.size(); ++i) bin[i] ^= 0x5a;
+    write("broken.bin", bin);
+    auto broken = load_gltf(write("broken.gltf", b.gltf("broken.bin").dump()));
+    EXPECT_TRUE(fails_with(broken, ErrorCode::kParse,
+                           {"meshes[0].primitives[0].extensions.KHR_draco_mesh_compression"}));
+    // An accessor count that disagrees with the decoded points is refused.
+    b.doc()["accessors"][0]["count"] = 3;
+    EXPECT_TRUE(fails_with(load_with_bin(b), ErrorCode::kParse, {"POSITION", "Draco data has"}));
+}
+
+// KHR_mesh_quantization: integer positions (here unnormalized shorts, scaled back by the node) and
+// normalized byte normals; without the extension the same file is refused.
+TEST_F(GltfTest, QuantizedAttributesAreReadWithTheExtensionAndRefusedWithout) {
+    GltfBuilder b;
+    std::vector<int16_t> pos = {0, 0, 0, 1000, 0, 0, 0, 1000, 0};
+    int p = b.add_accessor(b.add_view(bytes_of(pos)), 5122, 3, "VEC3");
+    // Normals as normalized bytes, each padded to 4 bytes as the specification requires.
+    std::vector<int8_t> nrm = {0, 0, 127, 0, 0, 0, 127, 0, 0, 0, 127, 0};
+    int n = b.add_accessor(b.add_view(bytes_of(nrm), 4), 5120, 3, "VEC3", 0, true);
+    b.add_mesh({{"POSITION", p}, {"NORMAL", n}});
+    b.set_scene({b.add_node({{"mesh", 0}, {"scale", {0.001, 0.001, 0.001}}})});
+    b.doc()["extensionsUsed"] = {"KHR_mesh_quantization"};
+    b.doc()["extensionsRequired"] = {"KHR_mesh_quantization"};
+    LOAD_OR_FAIL(scene, load_with_bin(b));
+    const MeshDesc& m = scene.meshes.at(0);
+    expect_vec(m.positions[1], 1000, 0, 0);
+    expect_vec(m.normals[2], 0, 0, 1);
+    b.doc().erase("extensionsUsed");
+    b.doc().erase("extensionsRequired");
+    EXPECT_TRUE(
+        fails_with(load_with_bin(b), ErrorCode::kParse, {"POSITION", "component type SHORT"}));
+}
+
 TEST_F(GltfTest, WarnsThatSkinsAndMorphTargetsAreNotApplied) {
     GltfBuilder b;
     int pos = b.add_floats(kTriangle, "VEC3");
@@ -1099,11 +1247,11 @@ TEST_F(GltfTest, ReadsOrthographicCameraAndRefusesAZeroMagnification) {
 
 TEST_F(GltfTest, RejectsUnsupportedRequiredExtension) {
     json doc = {{"asset", {{"version", "2.0"}}},
-                {"extensionsUsed", {"KHR_lights_punctual", "KHR_draco_mesh_compression"}},
-                {"extensionsRequired", {"KHR_lights_punctual", "KHR_draco_mesh_compression"}}};
+                {"extensionsUsed", {"KHR_lights_punctual", "EXT_meshopt_compression"}},
+                {"extensionsRequired", {"KHR_lights_punctual", "EXT_meshopt_compression"}}};
     auto r = load_json(doc);
     EXPECT_TRUE(fails_with(r, ErrorCode::kUnsupported,
-                           {"scene.gltf: extensionsRequired", "'KHR_draco_mesh_compression'"}));
+                           {"scene.gltf: extensionsRequired", "'EXT_meshopt_compression'"}));
     // Extensions we read may be required.
     doc["extensionsRequired"] = {"KHR_lights_punctual", "KHR_materials_ior"};
     EXPECT_TRUE(load_json(doc).ok());
