@@ -71,6 +71,9 @@ void add_settings_flags(CLI::App* cmd, SettingsFlags* f) {
     cmd->add_option("--look-at", f->look_at, "Point X,Y,Z the view looks at");
     cmd->add_option("--up", f->up, "Up direction X,Y,Z of the view (default 0,1,0)");
     cmd->add_option("--fov", f->fov, "Vertical field of view of the view, degrees (default 40)");
+    cmd->add_flag("--strict", f->strict,
+                  "Refuse a scene with a missing OBJ material library, texture or material "
+                  "(else a warning)");
     cmd->add_option("--partition", f->partition,
                     "uniform (tiles of --workunit) or magarro (importance map, 3-level partition)");
     cmd->add_option("--optimization", f->optimization,
@@ -197,6 +200,11 @@ Result<json> submit_project(HttpClient& client, const std::string& scene_path,
     std::error_code ec;
     if (!fs::is_regular_file(scene, ec)) {
         return make_error(ErrorCode::kNotFound, "{}: no such scene file", scene_path);
+    }
+    if (flags.strict) {
+        // The server reads the scene leniently; --strict refuses it here, before any upload.
+        auto loaded = load_scene(scene, LoadOptions{true});
+        if (!loaded.ok()) return loaded.error();
     }
     auto deps = scene_dependencies(scene);
     if (!deps.ok()) return deps.error();

@@ -34,6 +34,9 @@ struct SettingsFlags {
     // An explicit view: "X,Y,Z" each; fov in degrees (0: the default, 40).
     std::string look_from, look_at, up;
     float fov = 0;
+    // Refuse the scene (here, before uploading) where importers would warn: an OBJ's missing
+    // mtllib, texture or material.
+    bool strict = false;
 };
 void add_settings_flags(CLI::App* cmd, SettingsFlags* flags);
 // Applies frames/workunit text to settings; errors name the flag.

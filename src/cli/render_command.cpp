@@ -67,7 +67,7 @@ int run_render(const RenderOptions& o) {
         Status st = prepare_output(out);  // before the render, not after
         if (!st.ok()) return fail(st.error());
     }
-    auto scene = load_scene(o.scene);
+    auto scene = load_scene(o.scene, LoadOptions{o.flags.strict});
     if (!scene.ok()) return fail(scene.error());
     for (const std::string& w : scene->warnings)  // a mesh name is the file's text
         fmt::print(stderr, "warning: {}\n", terminal_safe(w));
@@ -95,6 +95,7 @@ int run_render(const RenderOptions& o) {
                                           ".exr)",
                                           o.env_map)));
         }
+        if (!tex->warning.empty()) fmt::print(stderr, "warning: {}\n", terminal_safe(tex->warning));
         scene->textures.push_back(std::move(tex.value()));
         scene->environment.texture = int(scene->textures.size()) - 1;
     }

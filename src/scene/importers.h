@@ -10,7 +10,9 @@ namespace yafrid {
 // glTF 2.0: .gltf (JSON, external or base64 buffers and images) and .glb (binary).
 Result<SceneDesc> load_gltf(const std::filesystem::path& path);
 // Wavefront OBJ with its MTL libraries.
-Result<SceneDesc> load_obj(const std::filesystem::path& path);
+// strict: a missing mtllib, texture or material is an error (by default a warning, and the default
+// material or no texture).
+Result<SceneDesc> load_obj(const std::filesystem::path& path, bool strict = false);
 // Stanford PLY, ASCII and binary (little and big endian).
 Result<SceneDesc> load_ply(const std::filesystem::path& path);
 

@@ -31,7 +31,7 @@ std::string camera_list(const SceneDesc& scene) {
     return names;
 }
 
-Result<SceneDesc> load_scene(const std::filesystem::path& path) {
+Result<SceneDesc> load_scene(const std::filesystem::path& path, const LoadOptions& options) {
     std::error_code ec;
     if (!std::filesystem::is_regular_file(path, ec)) {
         return make_error(ErrorCode::kNotFound, "{}: no such scene file", path.string());
@@ -44,7 +44,7 @@ Result<SceneDesc> load_scene(const std::filesystem::path& path) {
                    "{}: unsupported scene format '{}' (supported: .gltf, .glb, .obj, .ply)",
                    path.string(), ext);
     if (ext == ".gltf" || ext == ".glb") scene = load_gltf(path);
-    if (ext == ".obj") scene = load_obj(path);
+    if (ext == ".obj") scene = load_obj(path, options.strict);
     if (ext == ".ply") scene = load_ply(path);
     if (!scene.ok()) return scene;
     // At the start of the animation; every frame is checked again when it is rendered.

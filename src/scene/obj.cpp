@@ -264,8 +264,9 @@ class MtlReader {
   public:
     // `file` is the canonical path, `name` the one shown in messages.
     MtlReader(const fs::path& file, const std::string& name, const fs::path& root,
-              std::map<std::string, MtlMaterial>& out)
-        : file_(file), name_(name), root_(root), out_(out) {}
+              std::map<std::string, MtlMaterial>& out, std::vector<std::string>* warnings,
+              bool strict)
+        : file_(file), name_(name), root_(root), out_(out), warnings_(warnings), strict_(strict) {}
 
     Status read() {
         YAFRID_TRY(check_regular_file(file_));
@@ -397,6 +398,13 @@ class MtlReader {
         written = to_slashes(std::move(written));
         Result<fs::path> resolved = resolve(written);
         Status regular = resolved.ok() ? check_regular_file(*resolved) : Status(resolved.error());
+        if (!regular.ok() && regular.error().code == ErrorCode::kNotFound && !strict_) {
+            // A texture that did not travel with the file: the material keeps its colour.
+            warnings_->push_back(
+                fmt::format("{}:{}: {} '{}' not found; the material has no texture", name_, line_,
+                            tokens[0], written));
+            return {};
+        }
         if (!regular.ok()) {
             return regular.error().with_context(
                 fmt::format("{}:{}: {} '{}'", name_, line_, tokens[0], written));
@@ -425,6 +433,8 @@ class MtlReader {
     fs::path root_;
     fs::path folder_;  // the MTL's folder relative to root_ ("" when the same)
     std::map<std::string, MtlMaterial>& out_;
+    std::vector<std::string>* warnings_;
+    bool strict_;
     std::optional<MtlMaterial> current_;
     int line_ = 0;
 };
@@ -474,8 +484,10 @@ void complete_normals(MeshDesc& mesh, const std::vector<uint8_t>& has_normal) {
 
 class ObjReader {
   public:
-    explicit ObjReader(const fs::path& path)
-        : path_(path), root_(path.parent_path().empty() ? fs::path(".") : path.parent_path()) {}
+    ObjReader(const fs::path& path, bool strict)
+        : path_(path),
+          root_(path.parent_path().empty() ? fs::path(".") : path.parent_path()),
+          strict_(strict) {}
 
     Result<SceneDesc> read() {
         YAFRID_TRY(check_regular_file(path_));
@@ -551,12 +563,20 @@ class ObjReader {
         const std::string written = to_slashes(std::string(name));
         Result<fs::path> file = resolve_asset_path(root_, written);
         Status regular = file.ok() ? check_regular_file(*file) : Status(file.error());
+        if (!regular.ok() && regular.error().code == ErrorCode::kNotFound && !strict_) {
+            // The library did not travel with the file: its materials become the default one
+            // (finish() names each).
+            scene_.warnings.push_back(
+                fmt::format("{}:{}: mtllib '{}' not found", path_.string(), line_, written));
+            return {};
+        }
         if (!regular.ok()) {
             return regular.error().with_context(
                 fmt::format("{}:{}: mtllib '{}'", path_.string(), line_, written));
         }
         if (!mtl_files_.insert(file->string()).second) return {};
-        MtlReader reader(*file, (path_.parent_path() / written).string(), root_, mtl_);
+        MtlReader reader(*file, (path_.parent_path() / written).string(), root_, mtl_,
+                         &scene_.warnings, strict_);
         return reader.read();
     }
 
@@ -686,6 +706,7 @@ class ObjReader {
         if (auto it = texture_of_.find(key); it != texture_of_.end()) return it->second;
         Result<TextureDesc> desc = load_texture_file(tex.resolved);
         if (!desc.ok()) return desc.error();
+        if (!desc->warning.empty()) scene_.warnings.push_back(desc->warning);
         desc->name = tex.written;
         desc->wrap_s = desc->wrap_t = tex.wrap;
         int index = static_cast<int>(scene_.textures.size());
@@ -701,6 +722,17 @@ class ObjReader {
             if (!mtl_.count(use.first) && (!undefined || use.second < undefined->second)) {
                 undefined = &use;
             }
+        }
+        if (undefined && !strict_) {
+            // Meshes of undefined materials render with the default (grey, diffuse) material.
+            for (const auto& use : first_use_) {
+                if (mtl_.count(use.first)) continue;
+                scene_.warnings.push_back(fmt::format(
+                    "{}:{}: material '{}' is not defined by any mtllib; the default material is "
+                    "used",
+                    path_.string(), use.second, use.first));
+            }
+            undefined = nullptr;
         }
         if (undefined) {
             const std::string defined = mtl_files_.empty()
@@ -723,7 +755,7 @@ class ObjReader {
             } else if (b.with_normal < mesh.positions.size()) {
                 complete_normals(mesh, b.has_normal);
             }
-            if (!b.material.empty()) {
+            if (!b.material.empty() && mtl_.count(b.material)) {
                 Result<int> material = material_index(b.material);
                 if (!material.ok()) return material.error();
                 mesh.material = *material;
@@ -743,6 +775,7 @@ class ObjReader {
 
     fs::path path_;
     fs::path root_;  // the sandbox for mtllib and textures
+    bool strict_;    // a missing mtllib, texture or material is an error, not a warning
     int line_ = 0;
 
     std::vector<Vec3f> positions_;
@@ -765,8 +798,8 @@ class ObjReader {
 
 }  // namespace
 
-Result<SceneDesc> load_obj(const std::filesystem::path& path) {
-    ObjReader reader(path);
+Result<SceneDesc> load_obj(const std::filesystem::path& path, bool strict) {
+    ObjReader reader(path, strict);
     return reader.read();
 }
 

@@ -27,6 +27,7 @@ struct TextureDesc {
     std::vector<float> texels_f;  // the same layout as floats for HDR images (one is non-empty)
     WrapMode wrap_s = WrapMode::kRepeat, wrap_t = WrapMode::kRepeat;
     bool nearest = false;  // nearest-neighbour filtering instead of bilinear
+    std::string warning;   // what decoding changed (negative HDR texels clamped), or empty
 };
 
 // A material slot's texture: an index into SceneDesc::textures (-1: none), its UV set and its
@@ -192,6 +193,10 @@ std::string camera_list(const SceneDesc& scene);
 
 // Reads a scene, choosing the importer by extension (.gltf, .glb, .obj, .ply). Errors name the file
 // and the field, line or byte offset that is wrong.
-Result<SceneDesc> load_scene(const std::filesystem::path& path);
+struct LoadOptions {
+    // Refuse what is otherwise a warning: an OBJ's missing mtllib, texture or material.
+    bool strict = false;
+};
+Result<SceneDesc> load_scene(const std::filesystem::path& path, const LoadOptions& options = {});
 
 }  // namespace yafrid

@@ -42,18 +42,29 @@ struct StbFree {
 };
 
 // HDR texels feed light-sampling distributions: one NaN or inf poisons them (the environment
-// would vanish), and negative radiance is meaningless.
-Status check_float_texels(const std::filesystem::path& path, const TextureDesc& tex) {
+// would vanish), so those are refused. Negative radiance is meaningless, but lossy EXR
+// compression leaves small negative values beside dark texels: those become 0, with a warning.
+Status check_float_texels(const std::filesystem::path& path, TextureDesc& tex) {
+    size_t negative = 0;
+    float lowest = 0;
     for (size_t i = 0; i < tex.texels_f.size(); ++i) {
-        float v = tex.texels_f[i];
-        if (!(v >= 0) || !std::isfinite(v)) {
+        float& v = tex.texels_f[i];
+        if (!std::isfinite(v)) {
             size_t pixel = i / size_t(tex.channels);
             return make_error(ErrorCode::kParse,
-                              "{}: pixel ({}, {}) channel {} is {}; HDR texels must be finite "
-                              "and non-negative",
+                              "{}: pixel ({}, {}) channel {} is {}; HDR texels must be finite",
                               path.string(), pixel % size_t(tex.width), pixel / size_t(tex.width),
                               i % size_t(tex.channels), v);
         }
+        if (v < 0) {
+            ++negative;
+            lowest = std::min(lowest, v);
+            v = 0;
+        }
+    }
+    if (negative > 0) {
+        tex.warning = fmt::format("{}: {} negative texel values (down to {:g}) clamped to 0",
+                                  path.string(), negative, lowest);
     }
     return {};
 }

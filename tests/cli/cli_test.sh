@@ -55,6 +55,16 @@ printf 'v 0 0 0\nv 1 0 0\nf 1 2 3\n' > "$work/bad.obj"
 expect bad_obj_names_file_and_line nonzero 'bad.obj:3: ' -- \
     "$yafrid" render "$work/bad.obj" --direct -o "$work/x.png"
 
+# An OBJ whose material library did not come with it renders with the default material and says
+# so; --strict refuses it, on the grid before anything is uploaded.
+printf 'mtllib gone.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl red\nf 1 2 3\n' > "$work/nomtl.obj"
+expect missing_mtllib_is_a_warning 0 "warning: .*nomtl.obj:1: mtllib 'gone.mtl' not found" -- \
+    "$yafrid" render "$work/nomtl.obj" --direct -o "$work/nomtl.png" --width 8 --height 8 --spp 1
+expect missing_mtllib_under_strict_is_an_error nonzero "nomtl.obj:1: mtllib 'gone.mtl'.*not found" -- \
+    "$yafrid" render "$work/nomtl.obj" --direct -o "$work/nomtl.png" --strict
+expect strict_refuses_before_the_grid_starts nonzero "nomtl.obj:1: mtllib 'gone.mtl'.*not found" -- \
+    "$yafrid" render "$work/nomtl.obj" -o "$work/nomtl.png" --strict --providers 1
+
 # What a file holds that is not rendered is said (a warning naming it); the rest renders.
 python3 - "$work/lines.gltf" <<'PY'
 import base64, json, struct, sys

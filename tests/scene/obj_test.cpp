@@ -7,6 +7,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <string>
 
@@ -46,17 +47,18 @@ const char* kSquare =
 class ObjTest : public ::testing::Test {
   protected:
     // Writes scene.obj (and optionally m.mtl) into the temporary folder and loads it.
-    Result<SceneDesc> load(const std::string& obj, const std::string& mtl = "") {
+    Result<SceneDesc> load(const std::string& obj, const std::string& mtl = "",
+                           bool strict = false) {
         if (!mtl.empty()) dir_.write("m.mtl", mtl);
-        return load_obj(dir_.write("scene.obj", obj));
+        return load_obj(dir_.write("scene.obj", obj), strict);
     }
 
     // The one material of a one-triangle scene using material "m" from `mtl`.
-    Result<MaterialDesc> material(const std::string& mtl) {
+    Result<MaterialDesc> material(const std::string& mtl, bool strict = false) {
         Result<SceneDesc> scene = load(std::string("mtllib m.mtl\n") + kSquare +
                                            "usemtl m\n"
                                            "f 1 2 3\n",
-                                       mtl);
+                                       mtl, strict);
         if (!scene.ok()) return scene.error();
         if (scene->materials.size() != 1 || scene->meshes[0].material != 0) {
             return Error(ErrorCode::kInternal, "expected one material");
@@ -259,19 +261,32 @@ TEST_F(ObjTest, FileWithoutFacesIsRejected) {
     EXPECT_TRUE(contains(message_of(scene), "has no faces"));
 }
 
-TEST_F(ObjTest, UndefinedMaterialIsAnError) {
-    Result<SceneDesc> scene = load(std::string("mtllib m.mtl\n") + kSquare +
-                                       "usemtl nothing\n"
-                                       "f 1 2 3\n",
-                                   "newmtl something\nKd 1 1 1\n");
+TEST_F(ObjTest, UndefinedMaterialIsAWarningOrUnderStrictAnError) {
+    const std::string obj = std::string("mtllib m.mtl\n") + kSquare +
+                            "usemtl nothing\n"
+                            "f 1 2 3\n";
+    Result<SceneDesc> lenient = load(obj, "newmtl something\nKd 1 1 1\n");
+    ASSERT_TRUE(lenient.ok()) << message_of(lenient);
+    ASSERT_EQ(lenient->warnings.size(), 1u);
+    EXPECT_TRUE(contains(lenient->warnings[0],
+                         "scene.obj:6: material 'nothing' is not defined by "
+                         "any mtllib; the default material is used"));
+    EXPECT_EQ(lenient->meshes.at(0).material, -1);  // the renderer's grey diffuse default
+    Result<SceneDesc> scene = load(obj, "newmtl something\nKd 1 1 1\n", true);
     EXPECT_TRUE(contains(message_of(scene),
                          "scene.obj:6: material 'nothing' is not defined by any mtllib"));
-    Result<SceneDesc> no_lib = load(std::string(kSquare) + "usemtl red\nf 1 2 3\n");
+    Result<SceneDesc> no_lib = load(std::string(kSquare) + "usemtl red\nf 1 2 3\n", "", true);
     EXPECT_TRUE(contains(message_of(no_lib), "no mtllib was given"));
 }
 
-TEST_F(ObjTest, MissingMtllibIsAnError) {
-    Result<SceneDesc> scene = load(std::string("mtllib gone.mtl\n") + kSquare + "f 1 2 3\n");
+TEST_F(ObjTest, MissingMtllibIsAWarningOrUnderStrictAnError) {
+    const std::string obj = std::string("mtllib gone.mtl\n") + kSquare + "usemtl m\nf 1 2 3\n";
+    Result<SceneDesc> lenient = load(obj);
+    ASSERT_TRUE(lenient.ok()) << message_of(lenient);
+    ASSERT_EQ(lenient->warnings.size(), 2u);
+    EXPECT_TRUE(contains(lenient->warnings[0], "scene.obj:1: mtllib 'gone.mtl' not found"));
+    EXPECT_TRUE(contains(lenient->warnings[1], "material 'm' is not defined"));
+    Result<SceneDesc> scene = load(obj, "", true);
     EXPECT_TRUE(contains(message_of(scene),
                          "scene.obj:1: mtllib 'gone.mtl': asset 'gone.mtl' "
                          "not found"));
@@ -432,8 +447,17 @@ TEST_F(ObjTest, MapKdBesideAnMtlInASubfolderIsFound) {
     EXPECT_EQ(scene->textures[1].channels, 1);
 }
 
-TEST_F(ObjTest, MissingMapKdIsAnError) {
-    Result<MaterialDesc> m = material("newmtl m\nKd 1 1 1\nmap_Kd nothere.png\n");
+TEST_F(ObjTest, MissingMapKdIsAWarningOrUnderStrictAnError) {
+    const std::string mtl = "newmtl m\nKd 1 0.5 1\nmap_Kd nothere.png\n";
+    Result<SceneDesc> lenient =
+        load(std::string("mtllib m.mtl\n") + kSquare + "usemtl m\nf 1 2 3\n", mtl);
+    ASSERT_TRUE(lenient.ok()) << message_of(lenient);
+    ASSERT_EQ(lenient->warnings.size(), 1u);
+    EXPECT_TRUE(contains(lenient->warnings[0],
+                         "m.mtl:3: map_Kd 'nothere.png' not found; the material has no texture"));
+    EXPECT_FALSE(lenient->materials.at(0).base_color_texture.valid());
+    EXPECT_FLOAT_EQ(lenient->materials.at(0).base_color.y, 0.5f);
+    Result<MaterialDesc> m = material(mtl, true);
     EXPECT_TRUE(contains(message_of(m), "m.mtl:3: map_Kd 'nothere.png'"));
     EXPECT_TRUE(contains(message_of(m), "not found"));
 }
@@ -555,6 +579,26 @@ TEST_F(ObjTextureFileTest, ExrLoadsThreeChannelFloats) {
     ASSERT_EQ(tex->texels_f.size(), 18u);
     EXPECT_EQ(tex->texels_f[0], 10.0f);
     EXPECT_EQ(tex->texels_f[15 + 1], 3.0f);
+}
+
+// Lossy EXR compression leaves small negative values: clamped to 0 with a warning that says how
+// many and how low. A NaN or an infinity is still refused.
+TEST_F(ObjTextureFileTest, NegativeHdrTexelsAreClampedWithAWarningAndNanIsRefused) {
+    Image image(2, 1);
+    image.at(0, 0) = Rgb(-0.002f, 0.5f, 1.0f);
+    image.at(1, 0) = Rgb(2.0f, -0.0005f, 0.0f);
+    fs::path exr = dir_.path() / "lossy.exr";
+    ASSERT_TRUE(write_exr(exr, image).ok());
+    Result<TextureDesc> tex = load_texture_file(exr);
+    ASSERT_TRUE(tex.ok()) << message_of(tex);
+    EXPECT_EQ(tex->texels_f[0], 0.0f);
+    EXPECT_EQ(tex->texels_f[4], 0.0f);
+    EXPECT_EQ(tex->texels_f[1], 0.5f);
+    EXPECT_TRUE(contains(tex->warning, "lossy.exr: 2 negative texel values (down to -0.002"));
+    EXPECT_TRUE(contains(tex->warning, "clamped to 0"));
+    image.at(1, 0).y = std::numeric_limits<float>::quiet_NaN();
+    ASSERT_TRUE(write_exr(exr, image).ok());
+    EXPECT_TRUE(contains(message_of(load_texture_file(exr)), "pixel (1, 0) channel 1 is nan"));
 }
 
 TEST_F(ObjTextureFileTest, UndecodableFileNamesTheFileAndTheReason) {
