@@ -4,6 +4,7 @@
 // through the callbacks below, which confine it to the scene's folder. tinygltf is lenient (it
 // skips malformed optional fields and does not bound-check buffer views), so the raw JSON is
 // checked first and every accessor is validated here before a byte of it is read.
+#include <meshoptimizer.h>
 #include <stb_image.h>
 #include <tiny_gltf.h>
 
@@ -38,13 +39,14 @@ static_assert(std::endian::native == std::endian::little,
 
 // Extensions we read, so a file may require them. Any other one in extensionsUsed is named in a
 // warning: its effect is missing from the image.
-constexpr std::array<std::string_view, 12> kSupportedExtensions = {
+constexpr std::array<std::string_view, 13> kSupportedExtensions = {
     "KHR_lights_punctual",        "KHR_materials_emissive_strength",
     "KHR_materials_transmission", "KHR_materials_ior",
     "KHR_materials_volume",       "KHR_materials_specular",
     "KHR_materials_clearcoat",    "KHR_materials_unlit",
     "KHR_texture_transform",      "KHR_materials_pbrSpecularGlossiness",
     "KHR_mesh_quantization",      "KHR_draco_mesh_compression",
+    "EXT_meshopt_compression",
 };
 
 // An accessor without a buffer view (all zeros, maybe sparse) is allocated whole from a count a
@@ -439,6 +441,7 @@ class GltfImporter {
         YAFRID_TRY(with_file(check_required_extensions(model_.extensionsRequired)));
         quantized_ = std::find(model_.extensionsUsed.begin(), model_.extensionsUsed.end(),
                                "KHR_mesh_quantization") != model_.extensionsUsed.end();
+        YAFRID_TRY(decode_meshopt());
         for (const std::string& name : model_.extensionsUsed) {
             if (std::find(kSupportedExtensions.begin(), kSupportedExtensions.end(), name) ==
                 kSupportedExtensions.end()) {
@@ -493,8 +496,9 @@ class GltfImporter {
         // not have: theirs point at the compressed view (and are never read; the indices come
         // from the decoded mesh).
         std::vector<uint8_t> patched;
-        if (json_text.find("KHR_draco_mesh_compression") != std::string_view::npos) {
-            if (auto text = draco_index_patch(json_text)) {
+        if (json_text.find("KHR_draco_mesh_compression") != std::string_view::npos ||
+            json_text.find("EXT_meshopt_compression") != std::string_view::npos) {
+            if (auto text = compression_patch(json_text, binary)) {
                 if (!binary) {
                     patched.assign(text->begin(), text->end());
                 } else {
@@ -584,8 +588,11 @@ class GltfImporter {
             YAFRID_TRY(for_each_object(doc, array, [&](size_t i, const json& o) -> Status {
                 auto uri = o.find("uri");
                 if (uri == o.end() || !uri->is_string()) {
-                    // Only a .glb's first buffer (its BIN chunk) may do without a URI.
-                    if (std::string_view(array) == "buffers" && (!binary || i > 0)) {
+                    // Only a .glb's first buffer (its BIN chunk) may do without a URI, and an
+                    // EXT_meshopt_compression fallback, whose views are decoded from another.
+                    const json* ext = member_object(o, "extensions");
+                    const bool fallback = ext && member_object(*ext, "EXT_meshopt_compression");
+                    if (std::string_view(array) == "buffers" && (!binary || i > 0) && !fallback) {
                         return make_error(ErrorCode::kParse,
                                           "buffers[{}]: has no uri (only the first buffer of a "
                                           ".glb may omit it)",
@@ -710,6 +717,9 @@ class GltfImporter {
             return fail(ErrorCode::kParse,
                         "bufferViews[{}]: buffer {} does not exist (the file has {})", index,
                         view.buffer, model_.buffers.size());
+        }
+        if (auto it = decoded_views_.find(index); it != decoded_views_.end()) {
+            return it->second.data();  // EXT_meshopt_compression, decoded (its byteLength long)
         }
         const std::vector<unsigned char>& data = model_.buffers[view.buffer].data;
         if (view.byteOffset > data.size() || view.byteLength > data.size() - view.byteOffset) {
@@ -1308,13 +1318,30 @@ class GltfImporter {
 
     // The document with each Draco primitive's index accessor given the compressed view as its
     // buffer view (see parse()), or nothing if none needs it. The text was prescanned.
-    static std::optional<std::string> draco_index_patch(std::string_view text) {
+    // Also gives EXT_meshopt_compression's fallback buffers (which have no data, only a length)
+    // a one-byte data URI, since tinygltf wants data behind every buffer; the views in them are
+    // decoded from the compressed buffer instead (decode_meshopt()).
+    static std::optional<std::string> compression_patch(std::string_view text, bool binary) {
         json doc = json::parse(text, nullptr, false);
-        if (doc.is_discarded() || !doc.contains("meshes") || !doc["meshes"].is_array() ||
-            !doc.contains("accessors") || !doc["accessors"].is_array())
-            return std::nullopt;
-        json& accessors = doc["accessors"];
+        if (doc.is_discarded() || !doc.is_object()) return std::nullopt;
         bool changed = false;
+        if (doc.contains("buffers") && doc["buffers"].is_array()) {
+            json& buffers = doc["buffers"];
+            for (size_t i = 0; i < buffers.size(); ++i) {
+                json& b = buffers[i];
+                if (!b.is_object() || b.contains("uri") || (binary && i == 0)) continue;
+                if (!b.contains("extensions") || !b["extensions"].is_object() ||
+                    !b["extensions"].contains("EXT_meshopt_compression"))
+                    continue;
+                b["uri"] = "data:application/octet-stream;base64,AA==";  // one zero byte
+                b["byteLength"] = 1;
+                changed = true;
+            }
+        }
+        if (!doc.contains("meshes") || !doc["meshes"].is_array() || !doc.contains("accessors") ||
+            !doc["accessors"].is_array())
+            return changed ? std::optional<std::string>(doc.dump()) : std::nullopt;
+        json& accessors = doc["accessors"];
         for (json& mesh : doc["meshes"]) {
             if (!mesh.is_object() || !mesh.contains("primitives") || !mesh["primitives"].is_array())
                 continue;
@@ -1429,6 +1456,106 @@ class GltfImporter {
                         where, values.size(), n, d.points, accessor, acc.count, type_name(type));
         }
         return std::move(values);
+    }
+
+    // EXT_meshopt_compression
+
+    // Decodes every compressed buffer view into decoded_views_ (view_data() then serves them).
+    Status decode_meshopt() {
+        for (size_t i = 0; i < model_.bufferViews.size(); ++i) {
+            const tinygltf::BufferView& view = model_.bufferViews[i];
+            const auto* ext = find_extension(view.extensions, "EXT_meshopt_compression");
+            if (!ext) continue;
+            const std::string w =
+                fmt::format("bufferViews[{}].extensions.EXT_meshopt_compression", i);
+            auto integer = [&](const char* key, int64_t lo, int64_t hi, bool required,
+                               int64_t fallback) -> Result<int64_t> {
+                if (!ext->Has(key)) {
+                    if (required) return fail(ErrorCode::kParse, "{}.{}: missing", w, key);
+                    return fallback;
+                }
+                const tinygltf::Value& v = ext->Get(key);
+                if (!v.IsNumber() || v.GetNumberAsDouble() != std::floor(v.GetNumberAsDouble()) ||
+                    v.GetNumberAsDouble() < double(lo) || v.GetNumberAsDouble() > double(hi))
+                    return fail(ErrorCode::kParse, "{}.{}: expected an integer in [{}, {}]", w, key,
+                                lo, hi);
+                return int64_t(v.GetNumberAsDouble());
+            };
+            auto buffer = integer("buffer", 0, int64_t(model_.buffers.size()) - 1, true, 0);
+            if (!buffer) return buffer.error();
+            auto offset = integer("byteOffset", 0, int64_t(1) << 40, false, 0);
+            if (!offset) return offset.error();
+            auto length = integer("byteLength", 1, int64_t(1) << 40, true, 0);
+            if (!length) return length.error();
+            auto stride = integer("byteStride", 1, 256, true, 0);
+            if (!stride) return stride.error();
+            auto count = integer("count", 1, int64_t(1) << 32, true, 0);
+            if (!count) return count.error();
+            std::string mode =
+                ext->Get("mode").IsString() ? ext->Get("mode").Get<std::string>() : "";
+            std::string filter =
+                ext->Get("filter").IsString() ? ext->Get("filter").Get<std::string>() : "NONE";
+            const std::vector<unsigned char>& src = model_.buffers[size_t(*buffer)].data;
+            if (uint64_t(*offset) + uint64_t(*length) > src.size()) {
+                return fail(ErrorCode::kParse,
+                            "{}: bytes {}..{} lie outside buffers[{}], which has {} bytes", w,
+                            *offset, *offset + *length, *buffer, src.size());
+            }
+            const uint64_t size = uint64_t(*count) * uint64_t(*stride);
+            if (size != view.byteLength) {
+                return fail(ErrorCode::kParse,
+                            "{}: count {} times byteStride {} is not the view's byteLength {}", w,
+                            *count, *stride, view.byteLength);
+            }
+            // The codecs expand by a bounded factor: a view that claims more from so few bytes
+            // is refused before anything is allocated.
+            if (size > uint64_t(*length) * 256 + (uint64_t(1) << 20)) {
+                return fail(ErrorCode::kParse, "{}: {} bytes cannot decode into {} bytes", w,
+                            *length, size);
+            }
+            std::vector<uint8_t> out(size);
+            const unsigned char* data = src.data() + *offset;
+            int rc = -1;
+            if (mode == "ATTRIBUTES") {
+                if (*stride % 4 != 0)
+                    return fail(ErrorCode::kParse, "{}.byteStride: {} is not a multiple of 4", w,
+                                *stride);
+                rc = meshopt_decodeVertexBuffer(out.data(), size_t(*count), size_t(*stride), data,
+                                                size_t(*length));
+            } else if (mode == "TRIANGLES" || mode == "INDICES") {
+                if (*stride != 2 && *stride != 4)
+                    return fail(ErrorCode::kParse, "{}.byteStride: {} must be 2 or 4 for {}", w,
+                                *stride, mode);
+                if (mode == "TRIANGLES" && *count % 3 != 0)
+                    return fail(ErrorCode::kParse, "{}.count: {} is not a multiple of 3", w,
+                                *count);
+                rc = mode == "TRIANGLES"
+                         ? meshopt_decodeIndexBuffer(out.data(), size_t(*count), size_t(*stride),
+                                                     data, size_t(*length))
+                         : meshopt_decodeIndexSequence(out.data(), size_t(*count), size_t(*stride),
+                                                       data, size_t(*length));
+            } else {
+                return fail(ErrorCode::kParse,
+                            "{}.mode: '{}' is not ATTRIBUTES, TRIANGLES or INDICES", w, mode);
+            }
+            if (rc != 0) {
+                return fail(ErrorCode::kParse, "{}: the compressed data does not decode (error {})",
+                            w, rc);
+            }
+            if (filter == "OCTAHEDRAL" && mode == "ATTRIBUTES" && (*stride == 4 || *stride == 8)) {
+                meshopt_decodeFilterOct(out.data(), size_t(*count), size_t(*stride));
+            } else if (filter == "QUATERNION" && mode == "ATTRIBUTES" && *stride == 8) {
+                meshopt_decodeFilterQuat(out.data(), size_t(*count), size_t(*stride));
+            } else if (filter == "EXPONENTIAL" && mode == "ATTRIBUTES") {
+                meshopt_decodeFilterExp(out.data(), size_t(*count), size_t(*stride));
+            } else if (filter != "NONE") {
+                return fail(ErrorCode::kParse,
+                            "{}.filter: '{}' does not apply to mode {} with byteStride {}", w,
+                            filter, mode, *stride);
+            }
+            decoded_views_[int(i)] = std::move(out);
+        }
+        return {};
     }
 
     // Meshes
@@ -1985,7 +2112,8 @@ class GltfImporter {
     std::map<int, int> texture_map_;                 // glTF texture -> SceneDesc::textures
     std::vector<std::vector<int>> mesh_primitives_;  // glTF mesh -> SceneDesc::meshes
     std::vector<int> parent_;
-    bool quantized_ = false;  // KHR_mesh_quantization is used
+    bool quantized_ = false;                             // KHR_mesh_quantization is used
+    std::map<int, std::vector<uint8_t>> decoded_views_;  // EXT_meshopt_compression views
 };
 
 }  // namespace

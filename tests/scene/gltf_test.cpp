@@ -1,8 +1,10 @@
 // Tests of the glTF importer, the node-hierarchy flattening and animation sampling. Every test
 // writes its own glTF (JSON, .bin, base64, .glb and PNGs assembled here) into a fresh folder.
 #include <gtest/gtest.h>
+#include <meshoptimizer.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -946,6 +948,105 @@ TEST_F(GltfTest, QuantizedAttributesAreReadWithTheExtensionAndRefusedWithout) {
         fails_with(load_with_bin(b), ErrorCode::kParse, {"POSITION", "component type SHORT"}));
 }
 
+// EXT_meshopt_compression as gltfpack writes it: the compressed streams in buffer 0, the views in
+// a fallback buffer that has only a length (no data).
+json meshopt_gltf(GltfBuilder& b, const PlainMesh& plain, bool corrupt) {
+    struct Stream {
+        std::vector<uint8_t> raw;
+        size_t count, stride;
+        std::string mode;
+    };
+    const size_t n = plain.positions.size() / 3;
+    std::vector<Stream> streams = {{bytes_of(plain.positions), n, 12, "ATTRIBUTES"},
+                                   {bytes_of(plain.normals), n, 12, "ATTRIBUTES"},
+                                   {bytes_of(plain.uvs), n, 8, "ATTRIBUTES"},
+                                   {bytes_of(plain.indices), plain.indices.size(), 4, "TRIANGLES"}};
+    json views = json::array();
+    size_t fallback_offset = 0;
+    for (const Stream& st : streams) {
+        std::vector<uint8_t> enc;
+        if (st.mode == "ATTRIBUTES") {
+            enc.resize(meshopt_encodeVertexBufferBound(st.count, st.stride));
+            enc.resize(meshopt_encodeVertexBuffer(enc.data(), enc.size(), st.raw.data(), st.count,
+                                                  st.stride));
+        } else {
+            enc.resize(meshopt_encodeIndexBufferBound(st.count, n));
+            enc.resize(
+                meshopt_encodeIndexBuffer(enc.data(), enc.size(), plain.indices.data(), st.count));
+        }
+        if (corrupt && st.mode == "TRIANGLES") enc.resize(enc.size() / 2);
+        int compressed = b.add_view(enc);
+        const json& cv = b.doc()["bufferViews"][compressed];
+        views.push_back({{"buffer", 1},
+                         {"byteOffset", fallback_offset},
+                         {"byteLength", st.raw.size()},
+                         {"extensions",
+                          {{"EXT_meshopt_compression",
+                            {{"buffer", 0},
+                             {"byteOffset", cv["byteOffset"]},
+                             {"byteLength", cv["byteLength"]},
+                             {"byteStride", st.stride},
+                             {"count", st.count},
+                             {"mode", st.mode}}}}}});
+        fallback_offset += (st.raw.size() + 3) / 4 * 4;
+    }
+    json d = b.gltf("meshopt.bin");
+    const int first = int(d["bufferViews"].size());
+    for (json& v : views) d["bufferViews"].push_back(v);
+    d["buffers"].push_back({{"byteLength", fallback_offset},
+                            {"extensions", {{"EXT_meshopt_compression", {{"fallback", true}}}}}});
+    d["accessors"] = {
+        {{"bufferView", first}, {"componentType", kFloat}, {"count", n}, {"type", "VEC3"}},
+        {{"bufferView", first + 1}, {"componentType", kFloat}, {"count", n}, {"type", "VEC3"}},
+        {{"bufferView", first + 2}, {"componentType", kFloat}, {"count", n}, {"type", "VEC2"}},
+        {{"bufferView", first + 3},
+         {"componentType", kUnsignedInt},
+         {"count", plain.indices.size()},
+         {"type", "SCALAR"}}};
+    d["meshes"] = {{{"primitives",
+                     {{{"attributes", {{"POSITION", 0}, {"NORMAL", 1}, {"TEXCOORD_0", 2}}},
+                       {"indices", 3}}}}}};
+    d["nodes"] = {{{"mesh", 0}}};
+    d["scenes"] = {{{"nodes", {0}}}};
+    d["scene"] = 0;
+    d["extensionsUsed"] = {"EXT_meshopt_compression"};
+    d["extensionsRequired"] = {"EXT_meshopt_compression"};
+    return d;
+}
+
+TEST_F(GltfTest, MeshoptCompressedMeshEqualsTheSameMeshUncompressed) {
+    PlainMesh plain = grid_mesh(10);
+    GltfBuilder b;
+    json d = meshopt_gltf(b, plain, false);
+    write("meshopt.bin", b.bin());
+    auto r = load_gltf(write("meshopt.gltf", d.dump()));
+    ASSERT_LOADED(r);
+    const MeshDesc& m = r->meshes.at(0);
+    ASSERT_EQ(m.positions.size(), plain.positions.size() / 3);
+    for (size_t i = 0; i < m.positions.size(); ++i) {
+        EXPECT_EQ(m.positions[i].x, plain.positions[3 * i]) << i;
+        EXPECT_EQ(m.positions[i].z, plain.positions[3 * i + 2]) << i;
+        EXPECT_EQ(m.uvs[i].y, plain.uvs[2 * i + 1]) << i;
+    }
+    // The same triangles in the same order and winding; the index codec may rotate each one's
+    // corners (its choice, for compression).
+    auto rotated = [](std::vector<uint32_t> idx) {
+        for (size_t t = 0; t + 2 < idx.size(); t += 3) {
+            while (idx[t] > idx[t + 1] || idx[t] > idx[t + 2])
+                std::rotate(idx.begin() + t, idx.begin() + t + 1, idx.begin() + t + 3);
+        }
+        return idx;
+    };
+    EXPECT_EQ(rotated(m.indices), rotated(plain.indices));
+
+    GltfBuilder bad;
+    json broken = meshopt_gltf(bad, plain, true);
+    write("meshopt.bin", bad.bin());
+    EXPECT_TRUE(fails_with(load_gltf(write("broken.gltf", broken.dump())), ErrorCode::kParse,
+                           {"extensions.EXT_meshopt_compression: the compressed data does not "
+                            "decode"}));
+}
+
 TEST_F(GltfTest, WarnsThatSkinsAndMorphTargetsAreNotApplied) {
     GltfBuilder b;
     int pos = b.add_floats(kTriangle, "VEC3");
@@ -1247,11 +1348,11 @@ TEST_F(GltfTest, ReadsOrthographicCameraAndRefusesAZeroMagnification) {
 
 TEST_F(GltfTest, RejectsUnsupportedRequiredExtension) {
     json doc = {{"asset", {{"version", "2.0"}}},
-                {"extensionsUsed", {"KHR_lights_punctual", "EXT_meshopt_compression"}},
-                {"extensionsRequired", {"KHR_lights_punctual", "EXT_meshopt_compression"}}};
+                {"extensionsUsed", {"KHR_lights_punctual", "KHR_texture_basisu"}},
+                {"extensionsRequired", {"KHR_lights_punctual", "KHR_texture_basisu"}}};
     auto r = load_json(doc);
     EXPECT_TRUE(fails_with(r, ErrorCode::kUnsupported,
-                           {"scene.gltf: extensionsRequired", "'EXT_meshopt_compression'"}));
+                           {"scene.gltf: extensionsRequired", "'KHR_texture_basisu'"}));
     // Extensions we read may be required.
     doc["extensionsRequired"] = {"KHR_lights_punctual", "KHR_materials_ior"};
     EXPECT_TRUE(load_json(doc).ok());
