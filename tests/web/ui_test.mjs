@@ -447,7 +447,12 @@ async function main() {
     // Pause: the unit in hand finishes, then no more is taken while the project still waits.
     await mine.click('#pause');
     await mine.waitForSelector('#machine [data-state="paused"]');
-    await waitFor('the unit in hand to finish', async () => (await status()).unit === null, 30);
+    // Finished means uploaded: the unit leaves the page when its render ends, and the count of
+    // units done moves when the server has taken the upload.
+    await waitFor('the unit in hand to finish', async () => {
+      const s = await status();
+      return s.unit === null && !['rendering', 'uploading', 'reporting failure'].includes(s.state);
+    }, 30);
     const before = (await status()).units_done;
     await new Promise((r) => setTimeout(r, 3000));
     const after = await status();
