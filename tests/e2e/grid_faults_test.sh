@@ -41,6 +41,9 @@ start_server() {  # start_server DATA PORT [SERVER FLAGS...] -> sets server_pid,
         "$yafrid" admin create-user admin --role administrator --no-password --data "$data" > /dev/null || return 1
     fi
     "$yafrid" admin create-token admin --data "$data" -o "$YAFRID_TOKEN_FILE" > /dev/null || return 1
+    # Emptied here, not only by the background job's redirection: that happens when the job's
+    # shell gets to it, and under load the loop below could read the last server's address.
+    : > "$work/server.log"
     "$yafrid" server --listen "127.0.0.1:$port" --data "$data" --lease-seconds 2 --poll-seconds 1 "$@" > "$work/server.log" 2>&1 &
     server_pid=$!
     pids+=("$server_pid")
@@ -54,6 +57,7 @@ start_server() {  # start_server DATA PORT [SERVER FLAGS...] -> sets server_pid,
 start_provider() {  # start_provider NAME [PROVIDER FLAGS...] -> sets provider_pid
     local name=$1
     shift
+    : > "$work/provider-$name.log"  # (see start_server)
     "$yafrid" provider --server "$url" --name "$name" --threads 1 --cache "$work/cache-$name" "$@" > "$work/provider-$name.log" 2>&1 &
     provider_pid=$!
     pids+=("$provider_pid")
