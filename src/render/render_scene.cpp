@@ -102,16 +102,20 @@ Status RenderScene::add_mesh(const SceneDesc& desc, const MeshInstance& inst) {
                           src.name);
     }
     Mat4 normal_xf = xf.inverse().transpose();
-    m.p.resize(src.positions.size());
-    for (size_t i = 0; i < src.positions.size(); ++i) {
-        m.p[i] = xf.transform_point(src.positions[i]);
+    // A morphed or skinned instance brings its own vertices (flatten()).
+    const std::vector<Vec3f>& positions = inst.positions_of(src);
+    const std::vector<Vec3f>& normals = inst.normals_of(src);
+    const std::vector<Vec4f>& tangents = inst.tangents_of(src);
+    m.p.resize(positions.size());
+    for (size_t i = 0; i < positions.size(); ++i) {
+        m.p[i] = xf.transform_point(positions[i]);
         bounds_.extend(m.p[i]);
     }
     // Without normals (scene.h allows it) the face normal is the shading normal: see fill_hit().
-    if (src.normals.size() == src.positions.size()) {
-        m.n.resize(src.normals.size());
-        for (size_t i = 0; i < src.normals.size(); ++i)
-            m.n[i] = normalize(normal_xf.transform_vector(src.normals[i]));
+    if (normals.size() == positions.size()) {
+        m.n.resize(normals.size());
+        for (size_t i = 0; i < normals.size(); ++i)
+            m.n[i] = normalize(normal_xf.transform_vector(normals[i]));
     }
     m.uv = src.uvs;
     m.uv1 = src.uvs1;
@@ -123,11 +127,11 @@ Status RenderScene::add_mesh(const SceneDesc& desc, const MeshInstance& inst) {
                                clamp(c.z, 0.0f, 1.0f), clamp(c.w, 0.0f, 1.0f));
         }
     }
-    if (!src.tangents.empty()) {
-        m.tangent.resize(src.tangents.size());
-        for (size_t i = 0; i < src.tangents.size(); ++i) {
-            Vec3f t = normalize(xf.transform_vector(src.tangents[i].xyz()));
-            m.tangent[i] = Vec4f(t.x, t.y, t.z, src.tangents[i].w * (det < 0 ? -1.0f : 1.0f));
+    if (!tangents.empty()) {
+        m.tangent.resize(tangents.size());
+        for (size_t i = 0; i < tangents.size(); ++i) {
+            Vec3f t = normalize(xf.transform_vector(tangents[i].xyz()));
+            m.tangent[i] = Vec4f(t.x, t.y, t.z, tangents[i].w * (det < 0 ? -1.0f : 1.0f));
         }
     }
     m.idx = src.indices;

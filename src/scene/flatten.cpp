@@ -92,6 +92,7 @@ std::vector<Mat4> evaluate_local_transforms(const SceneDesc& scene, float time) 
         for (const AnimationChannel& channel : animation.channels) {
             if (channel.node < 0 || size_t(channel.node) >= n) continue;
             const size_t node = size_t(channel.node);
+            if (channel.path == AnimationPath::kWeights) continue;  // evaluate_node_weights()
             std::array<float, 4> v{};
             const int width = channel.path == AnimationPath::kRotation ? 4 : 3;
             if (!sample_channel(channel, time, width, v.data())) continue;
@@ -105,6 +106,8 @@ std::vector<Mat4> evaluate_local_transforms(const SceneDesc& scene, float time) 
                 case AnimationPath::kScale:
                     scale[node] = {v[0], v[1], v[2]};
                     break;
+                case AnimationPath::kWeights:
+                    break;
             }
         }
     }
@@ -116,8 +119,131 @@ std::vector<Mat4> evaluate_local_transforms(const SceneDesc& scene, float time) 
     return local;
 }
 
+std::vector<std::vector<float>> evaluate_node_weights(const SceneDesc& scene, float time) {
+    std::vector<std::vector<float>> weights(scene.nodes.size());
+    for (size_t i = 0; i < scene.nodes.size(); ++i) weights[i] = scene.nodes[i].weights;
+    for (const AnimationDesc& animation : scene.animations) {
+        for (const AnimationChannel& channel : animation.channels) {
+            if (channel.path != AnimationPath::kWeights || channel.width <= 0) continue;
+            if (channel.node < 0 || size_t(channel.node) >= scene.nodes.size()) continue;
+            std::vector<float> v(size_t(channel.width));
+            if (sample_channel(channel, time, channel.width, v.data()))
+                weights[size_t(channel.node)] = std::move(v);
+        }
+    }
+    return weights;
+}
+
+namespace {
+
+// The mesh of `inst` with its morph targets applied (weights: the node's, else the mesh's) and
+// its skin (joint matrices: each joint's world transform times its inverse bind matrix); the
+// instance is left as it is when neither applies.
+void deform(const SceneDesc& scene, const MeshDesc& m, const std::vector<float>& node_weights,
+            const SkinDesc* skin, const std::vector<Mat4>& world, MeshInstance* inst) {
+    const std::vector<float>& weights = node_weights.empty() ? m.weights : node_weights;
+    bool morphed = false;
+    for (size_t t = 0; t < m.targets.size() && t < weights.size(); ++t) morphed |= weights[t] != 0;
+    const bool skinned = skin && !m.joints.empty() && m.joint_weights.size() == m.joints.size();
+    if (!morphed && !skinned) return;
+    (void)scene;
+    std::vector<Vec3f> p = m.positions, n = m.normals;
+    std::vector<Vec4f> tan = m.tangents;
+    if (morphed) {
+        for (size_t t = 0; t < m.targets.size() && t < weights.size(); ++t) {
+            const float w = weights[t];
+            if (w == 0) continue;
+            const MorphTargetDesc& target = m.targets[t];
+            for (size_t i = 0; i < target.positions.size() && i < p.size(); ++i)
+                p[i] += target.positions[i] * w;
+            for (size_t i = 0; i < target.normals.size() && i < n.size(); ++i)
+                n[i] += target.normals[i] * w;
+            for (size_t i = 0; i < target.tangents.size() && i < tan.size(); ++i) {
+                Vec3f d = target.tangents[i] * w;
+                tan[i] = Vec4f(tan[i].x + d.x, tan[i].y + d.y, tan[i].z + d.z, tan[i].w);
+            }
+        }
+    }
+    if (skinned) {
+        std::vector<Mat4> joint(skin->joints.size());
+        for (size_t j = 0; j < joint.size(); ++j) {
+            const int node = skin->joints[j];
+            const Mat4& w =
+                node >= 0 && size_t(node) < world.size() ? world[size_t(node)] : Mat4::identity();
+            joint[j] = w * skin->inverse_bind[j];
+        }
+        for (size_t i = 0; i < p.size(); ++i) {
+            const auto& js = m.joints[i];
+            const Vec4f& ws = m.joint_weights[i];
+            const float wk[4] = {ws.x, ws.y, ws.z, ws.w};
+            Mat4 blend;  // zero
+            float total = 0;
+            for (int k = 0; k < 4; ++k) {
+                if (wk[k] == 0 || js[k] >= joint.size()) continue;
+                for (int c = 0; c < 4; ++c)
+                    for (int r = 0; r < 4; ++r) blend.m[c][r] += joint[js[k]].m[c][r] * wk[k];
+                total += wk[k];
+            }
+            if (!(total > 0)) blend = Mat4::identity();
+            p[i] = blend.transform_point(p[i]);
+            if (i < n.size() || i < tan.size()) {
+                if (i < n.size()) n[i] = blend.transform_normal(n[i]);
+                if (i < tan.size()) {
+                    Vec3f t = blend.transform_vector(tan[i].xyz());
+                    tan[i] = Vec4f(t.x, t.y, t.z, tan[i].w);
+                }
+            }
+        }
+        inst->to_world = Mat4::identity();  // glTF: the skinned mesh's node transform is ignored
+    }
+    for (Vec3f& v : n) {
+        float l = length(v);
+        v = l > 0 && std::isfinite(l) ? v / l : Vec3f(0, 0, 1);
+    }
+    inst->positions = std::move(p);
+    inst->normals = std::move(n);
+    inst->tangents = std::move(tan);
+}
+
+// Every node's world transform, reachable from the displayed roots or not (a skin's joints may
+// hang anywhere in the file's hierarchy).
+std::vector<Mat4> world_transforms(const SceneDesc& scene, const std::vector<Mat4>& local) {
+    const size_t n = scene.nodes.size();
+    std::vector<int> parent(n, -1);
+    for (size_t i = 0; i < n; ++i) {
+        for (int c : scene.nodes[i].children) {
+            if (c >= 0 && size_t(c) < n && parent[size_t(c)] < 0 && size_t(c) != i)
+                parent[size_t(c)] = int(i);
+        }
+    }
+    std::vector<Mat4> world(n);
+    std::vector<char> done(n, 0);
+    for (size_t i = 0; i < n; ++i) {
+        // The chain up to a done node or a root (at most n long: a cycle stops there).
+        std::vector<size_t> chain;
+        size_t k = i;
+        while (!done[k] && chain.size() <= n) {
+            chain.push_back(k);
+            if (parent[k] < 0) break;
+            k = size_t(parent[k]);
+        }
+        for (auto it = chain.rbegin(); it != chain.rend(); ++it) {
+            const int p = parent[*it];
+            world[*it] = p >= 0 && done[size_t(p)] ? world[size_t(p)] * local[*it] : local[*it];
+            done[*it] = 1;
+        }
+    }
+    return world;
+}
+
+}  // namespace
+
 FlatScene flatten(const SceneDesc& scene, float time) {
     const std::vector<Mat4> local = evaluate_local_transforms(scene, time);
+    const std::vector<std::vector<float>> node_weights = evaluate_node_weights(scene, time);
+    bool any_skin = false;
+    for (const NodeDesc& node : scene.nodes) any_skin |= node.skin >= 0;
+    const std::vector<Mat4> world = any_skin ? world_transforms(scene, local) : std::vector<Mat4>{};
     const size_t n = scene.nodes.size();
     FlatScene flat;
     std::vector<std::pair<int, CameraInstance>> cameras;
@@ -141,7 +267,13 @@ FlatScene flatten(const SceneDesc& scene, float time) {
         const Mat4 to_world = p.parent * local[p.node];
         for (int mesh : node.meshes) {
             if (mesh >= 0 && size_t(mesh) < scene.meshes.size()) {
-                flat.meshes.push_back(MeshInstance{mesh, to_world});
+                MeshInstance inst{mesh, to_world, {}, {}, {}};
+                const SkinDesc* skin = node.skin >= 0 && size_t(node.skin) < scene.skins.size()
+                                           ? &scene.skins[size_t(node.skin)]
+                                           : nullptr;
+                deform(scene, scene.meshes[size_t(mesh)], node_weights[size_t(p.node)], skin, world,
+                       &inst);
+                flat.meshes.push_back(std::move(inst));
             }
         }
         if (node.camera >= 0 && size_t(node.camera) < scene.cameras.size()) {
@@ -179,8 +311,9 @@ Status check_world_bounds(const SceneDesc& scene, const FlatScene& flat) {
     for (const MeshInstance& inst : flat.meshes) {
         if (inst.mesh < 0 || inst.mesh >= int(scene.meshes.size())) continue;
         const MeshDesc& m = scene.meshes[size_t(inst.mesh)];
-        for (size_t i = 0; i < m.positions.size(); ++i) {
-            Vec3f p = inst.to_world.transform_point(m.positions[i]);
+        const std::vector<Vec3f>& positions = inst.positions_of(m);
+        for (size_t i = 0; i < positions.size(); ++i) {
+            Vec3f p = inst.to_world.transform_point(positions[i]);
             if (!inside(p))
                 return make_error(
                     ErrorCode::kUnsupported,

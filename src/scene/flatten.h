@@ -11,6 +11,20 @@ namespace yafrid {
 struct MeshInstance {
     int mesh = -1;
     Mat4 to_world;
+    // A morphed or skinned mesh's vertices at this time (empty: the mesh's own). A skinned mesh's
+    // are in world space already, and to_world is then the identity.
+    std::vector<Vec3f> positions, normals;
+    std::vector<Vec4f> tangents;
+    bool deformed() const { return !positions.empty(); }
+    const std::vector<Vec3f>& positions_of(const MeshDesc& m) const {
+        return deformed() ? positions : m.positions;
+    }
+    const std::vector<Vec3f>& normals_of(const MeshDesc& m) const {
+        return deformed() ? normals : m.normals;
+    }
+    const std::vector<Vec4f>& tangents_of(const MeshDesc& m) const {
+        return deformed() ? tangents : m.tangents;
+    }
 };
 
 struct LightInstance {
@@ -34,6 +48,8 @@ struct FlatScene {
 // Node-local transforms at `time` seconds: every animation channel applies (all animations
 // play together, each clamped to its own time range).
 std::vector<Mat4> evaluate_local_transforms(const SceneDesc& scene, float time);
+// Each node's morph weights at `time` (its own, animated; empty where it has none).
+std::vector<std::vector<float>> evaluate_node_weights(const SceneDesc& scene, float time);
 
 FlatScene flatten(const SceneDesc& scene, float time);
 

@@ -454,6 +454,7 @@ class GltfImporter {
         YAFRID_TRY(read_meshes());
         YAFRID_TRY(read_cameras());
         YAFRID_TRY(read_lights());
+        YAFRID_TRY(read_skins());
         YAFRID_TRY(read_nodes());
         YAFRID_TRY(read_scene());
         YAFRID_TRY(read_animations());
@@ -1410,9 +1411,10 @@ class GltfImporter {
         out.points = mesh.points;
         out.indices = std::move(mesh.indices);
         for (const auto& [name, id] : out.attributes) {
-            auto it =
-                std::find_if(mesh.attributes.begin(), mesh.attributes.end(),
-                             [&](const draco_codec::Attribute& a) { return a.unique_id == id; });
+            const int wanted = id;  // (clang 14 cannot capture a structured binding)
+            auto it = std::find_if(
+                mesh.attributes.begin(), mesh.attributes.end(),
+                [wanted](const draco_codec::Attribute& a) { return a.unique_id == wanted; });
             if (it == mesh.attributes.end()) {
                 return fail(ErrorCode::kParse,
                             "{}.attributes.{}: the Draco data has no attribute {}", w, name, id);
@@ -1558,6 +1560,150 @@ class GltfImporter {
         return {};
     }
 
+    // Skins and Morph Targets
+
+    // JOINTS_0 and WEIGHTS_0, the primitive's morph targets and the mesh's default weights.
+    template <typename Attribute>
+    Status read_skinning_and_targets(const tinygltf::Mesh& mesh, const tinygltf::Primitive& prim,
+                                     const std::string& where, Attribute& attribute, MeshDesc& m) {
+        constexpr int kFloat = TINYGLTF_COMPONENT_TYPE_FLOAT;
+        if (prim.attributes.count("JOINTS_0")) {
+            std::vector<uint32_t> joints;
+            if (auto it = prim.attributes.find("JOINTS_0"); it != prim.attributes.end()) {
+                auto floats = attribute("JOINTS_0", TINYGLTF_TYPE_VEC4, {kFloat});
+                // Draco hands joints over as floats; an accessor holds unsigned integers.
+                if (floats.ok() && !floats->empty()) {
+                    for (float f : *floats) joints.push_back(uint32_t(std::max(0.0f, f)));
+                } else {
+                    auto ints = read_accessor<uint32_t>(it->second, TINYGLTF_TYPE_VEC4,
+                                                        {TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE,
+                                                         TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT},
+                                                        where + ".attributes.JOINTS_0");
+                    if (!ints) return ints.error();
+                    joints = std::move(*ints);
+                }
+            }
+            auto weights = attribute("WEIGHTS_0", TINYGLTF_TYPE_VEC4,
+                                     {kFloat, TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE,
+                                      TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT});
+            if (!weights) return weights.error();
+            if (weights->size() != joints.size()) {
+                return fail(ErrorCode::kParse,
+                            "{}.attributes: JOINTS_0 has {} entries but WEIGHTS_0 {}", where,
+                            joints.size() / 4, weights->size() / 4);
+            }
+            for (size_t k = 0; k + 3 < joints.size(); k += 4) {
+                std::array<uint16_t, 4> j{};
+                for (int c = 0; c < 4; ++c) {
+                    if (joints[k + c] > 65535)
+                        return fail(ErrorCode::kParse,
+                                    "{}.attributes.JOINTS_0: joint {} is too "
+                                    "large",
+                                    where, joints[k + c]);
+                    j[c] = uint16_t(joints[k + c]);
+                }
+                m.joints.push_back(j);
+                const std::vector<float>& w = *weights;
+                m.joint_weights.emplace_back(w[k], w[k + 1], w[k + 2], w[k + 3]);
+            }
+        }
+        for (size_t t = 0; t < prim.targets.size(); ++t) {
+            const std::string tw = fmt::format("{}.targets[{}]", where, t);
+            MorphTargetDesc target;
+            for (const auto& [name, accessor] : prim.targets[t]) {
+                std::vector<Vec3f>* out = name == "POSITION"  ? &target.positions
+                                          : name == "NORMAL"  ? &target.normals
+                                          : name == "TANGENT" ? &target.tangents
+                                                              : nullptr;
+                if (!out) continue;  // TEXCOORD_n and COLOR_n targets are allowed; not applied
+                auto v = read_accessor<float>(
+                    accessor, TINYGLTF_TYPE_VEC3,
+                    {kFloat, TINYGLTF_COMPONENT_TYPE_BYTE, TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE,
+                     TINYGLTF_COMPONENT_TYPE_SHORT, TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT},
+                    tw + "." + name, quantized_);
+                if (!v) return v.error();
+                for (size_t k = 0; k + 2 < v->size(); k += 3)
+                    out->emplace_back((*v)[k], (*v)[k + 1], (*v)[k + 2]);
+            }
+            m.targets.push_back(std::move(target));
+        }
+        for (double w : mesh.weights) {
+            if (!std::isfinite(w))
+                return fail(ErrorCode::kParse, "{}: the mesh's weights must be finite", where);
+            m.weights.push_back(float(w));
+        }
+        if (!m.weights.empty() && m.weights.size() != m.targets.size()) {
+            return fail(ErrorCode::kParse, "{}: the mesh has {} weights for {} morph targets",
+                        where, m.weights.size(), m.targets.size());
+        }
+        return {};
+    }
+
+    Status read_skins() {
+        for (size_t i = 0; i < model_.skins.size(); ++i) {
+            const tinygltf::Skin& skin = model_.skins[i];
+            const std::string where = fmt::format("skins[{}]", i);
+            SkinDesc d;
+            d.name = skin.name;
+            for (int j : skin.joints) {
+                if (j < 0 || size_t(j) >= model_.nodes.size()) {
+                    return fail(ErrorCode::kParse,
+                                "{}.joints: node {} does not exist (the file has {})", where, j,
+                                model_.nodes.size());
+                }
+                d.joints.push_back(j);
+            }
+            d.inverse_bind.assign(d.joints.size(), Mat4::identity());
+            if (skin.inverseBindMatrices >= 0) {
+                auto m = read_accessor<float>(skin.inverseBindMatrices, TINYGLTF_TYPE_MAT4,
+                                              {TINYGLTF_COMPONENT_TYPE_FLOAT},
+                                              where + ".inverseBindMatrices");
+                if (!m) return m.error();
+                if (m->size() != 16 * d.joints.size()) {
+                    return fail(ErrorCode::kParse,
+                                "{}.inverseBindMatrices: {} matrices for {} joints", where,
+                                m->size() / 16, d.joints.size());
+                }
+                for (size_t j = 0; j < d.joints.size(); ++j) {
+                    std::array<float, 16> v;
+                    std::copy_n(m->begin() + 16 * j, 16, v.begin());
+                    for (float f : v) {
+                        if (!std::isfinite(f))
+                            return fail(ErrorCode::kParse,
+                                        "{}.inverseBindMatrices: matrix {} is not finite", where,
+                                        j);
+                    }
+                    d.inverse_bind[j] = Mat4::from_column_major(v.data());
+                }
+            }
+            scene_.skins.push_back(std::move(d));
+        }
+        return {};
+    }
+
+    // A skinned node's mesh: its primitives have joints and weights, each joint within the skin.
+    Status check_skin_of(const tinygltf::Node& node, const std::string& where) const {
+        if (size_t(node.skin) >= scene_.skins.size()) {
+            return fail(ErrorCode::kParse, "{}.skin: skin {} does not exist (the file has {})",
+                        where, node.skin, scene_.skins.size());
+        }
+        const size_t joints = scene_.skins[size_t(node.skin)].joints.size();
+        if (size_t(node.mesh) >= mesh_primitives_.size()) return {};
+        for (int id : mesh_primitives_[size_t(node.mesh)]) {
+            const MeshDesc& m = scene_.meshes[size_t(id)];
+            for (const auto& j : m.joints) {
+                for (uint16_t k : j) {
+                    if (k >= joints) {
+                        return fail(ErrorCode::kParse,
+                                    "{}: mesh '{}' uses joint {} but skins[{}] has {} joints",
+                                    where, m.name, k, node.skin, joints);
+                    }
+                }
+            }
+        }
+        return {};
+    }
+
     // Meshes
 
     Status read_meshes() {
@@ -1572,12 +1718,7 @@ class GltfImporter {
                 MeshDesc m;
                 m.name = mesh.name.empty() ? fmt::format("meshes[{}]", i) : mesh.name;
                 if (mesh.primitives.size() > 1) m.name += fmt::format(".primitives[{}]", j);
-                if (!prim.targets.empty()) {
-                    scene_.warnings.push_back(fmt::format(
-                        "{}: {} (mesh '{}'): {} morph targets are not supported; the base shape "
-                        "is rendered",
-                        file_, where, m.name, prim.targets.size()));
-                }
+
                 int mode = prim.mode;
                 if (mode == TINYGLTF_MODE_POINTS || mode == TINYGLTF_MODE_LINE ||
                     mode == TINYGLTF_MODE_LINE_LOOP || mode == TINYGLTF_MODE_LINE_STRIP) {
@@ -1680,6 +1821,7 @@ class GltfImporter {
                         dst.emplace_back(uvs[set][k], uvs[set][k + 1]);
                     }
                 }
+                YAFRID_TRY(read_skinning_and_targets(mesh, prim, where, attribute, m));
                 if (draco) {
                     if (prim.indices < 0) {
                         return fail(ErrorCode::kParse,
@@ -1837,11 +1979,12 @@ class GltfImporter {
             const std::string where = fmt::format("nodes[{}]", i);
             NodeDesc d;
             d.name = node.name;
-            if (node.skin >= 0 && node.mesh >= 0) {
-                scene_.warnings.push_back(fmt::format(
-                    "{}: {} (mesh {}): skinning is not supported; the mesh is rendered in its "
-                    "bind pose",
-                    file_, where, node.mesh));
+            if (node.skin >= 0 && node.mesh >= 0) YAFRID_TRY(check_skin_of(node, where));
+            if (node.skin >= 0) d.skin = node.skin;
+            for (double w : node.weights) {
+                if (!std::isfinite(w))
+                    return fail(ErrorCode::kParse, "{}.weights: must be finite", where);
+                d.weights.push_back(float(w));
             }
             if (!node.matrix.empty()) {
                 if (node.matrix.size() != 16) {
@@ -1987,8 +2130,7 @@ class GltfImporter {
                 } else if (ch.target_path == "scale") {
                     out.path = AnimationPath::kScale;
                 } else if (ch.target_path == "weights") {
-                    // Morph targets are not read (read_meshes() warns), so neither are weights.
-                    continue;
+                    out.path = AnimationPath::kWeights;
                 } else {
                     return fail(ErrorCode::kParse,
                                 "{}.target.path: '{}' is not translation, rotation, scale or "
@@ -2001,7 +2143,7 @@ class GltfImporter {
                                 "{}.target.node: node {} does not exist (the file has {})", where,
                                 ch.target_node, scene_.nodes.size());
                 }
-                if (scene_.nodes[ch.target_node].matrix) {
+                if (scene_.nodes[ch.target_node].matrix && out.path != AnimationPath::kWeights) {
                     return fail(
                         ErrorCode::kParse,
                         "{}: targets nodes[{}], which has a matrix; animated nodes must use "
@@ -2040,8 +2182,27 @@ class GltfImporter {
                     }
                 }
                 const bool rotation = out.path == AnimationPath::kRotation;
+                const bool weights = out.path == AnimationPath::kWeights;
+                // A weights channel has one value per morph target of the node's mesh.
+                size_t targets = 0;
+                for (int m : scene_.nodes[ch.target_node].meshes)
+                    targets = std::max(targets, scene_.meshes[size_t(m)].targets.size());
+                if (weights && targets == 0) {
+                    scene_.warnings.push_back(fmt::format(
+                        "{}: {}: animates the weights of nodes[{}], whose mesh has no morph "
+                        "targets; skipped",
+                        file_, where, ch.target_node));
+                    continue;
+                }
                 auto values =
-                    rotation
+                    weights
+                        ? read_accessor<float>(
+                              s.output, TINYGLTF_TYPE_SCALAR,
+                              {TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_COMPONENT_TYPE_BYTE,
+                               TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE, TINYGLTF_COMPONENT_TYPE_SHORT,
+                               TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT},
+                              sw + ".output")
+                    : rotation
                         ? read_accessor<float>(
                               s.output, TINYGLTF_TYPE_VEC4,
                               {TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_COMPONENT_TYPE_BYTE,
@@ -2052,7 +2213,8 @@ class GltfImporter {
                                                {TINYGLTF_COMPONENT_TYPE_FLOAT}, sw + ".output");
                 if (!values) return values.error();
                 const size_t per_key = out.interpolation == Interpolation::kCubicSpline ? 3 : 1;
-                const size_t width = rotation ? 4 : 3;
+                const size_t width = weights ? targets : rotation ? 4 : 3;
+                out.width = int(width);
                 if (values->size() != times->size() * per_key * width) {
                     return fail(ErrorCode::kParse,
                                 "{}.output: has {} elements but {} keys{} need {}", sw,

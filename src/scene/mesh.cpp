@@ -36,6 +36,13 @@ Status check_attribute_sizes(const MeshDesc& mesh, const std::string& where) {
     YAFRID_TRY(check_size(mesh.uvs1.size(), "TEXCOORD_1"));
     YAFRID_TRY(check_size(mesh.tangents.size(), "TANGENT"));
     YAFRID_TRY(check_size(mesh.colors.size(), "COLOR_0"));
+    YAFRID_TRY(check_size(mesh.joints.size(), "JOINTS_0"));
+    YAFRID_TRY(check_size(mesh.joint_weights.size(), "WEIGHTS_0"));
+    for (const MorphTargetDesc& t : mesh.targets) {
+        YAFRID_TRY(check_size(t.positions.size(), "a morph target's POSITION"));
+        YAFRID_TRY(check_size(t.normals.size(), "a morph target's NORMAL"));
+        YAFRID_TRY(check_size(t.tangents.size(), "a morph target's TANGENT"));
+    }
     return {};
 }
 }  // namespace
@@ -88,6 +95,8 @@ Status make_flat_shaded(MeshDesc& mesh, const std::string& where) {
     MeshDesc flat;
     flat.name = mesh.name;
     flat.material = mesh.material;
+    flat.weights = mesh.weights;
+    flat.targets.resize(mesh.targets.size());
     const size_t count = mesh.indices.size();
     flat.positions.reserve(count);
     flat.normals.reserve(count);
@@ -108,6 +117,13 @@ Status make_flat_shaded(MeshDesc& mesh, const std::string& where) {
             copy(mesh.uvs1, flat.uvs1, tri[k]);
             copy(mesh.tangents, flat.tangents, tri[k]);
             copy(mesh.colors, flat.colors, tri[k]);
+            copy(mesh.joints, flat.joints, tri[k]);
+            copy(mesh.joint_weights, flat.joint_weights, tri[k]);
+            for (size_t t = 0; t < mesh.targets.size(); ++t) {
+                copy(mesh.targets[t].positions, flat.targets[t].positions, tri[k]);
+                copy(mesh.targets[t].normals, flat.targets[t].normals, tri[k]);
+                copy(mesh.targets[t].tangents, flat.targets[t].tangents, tri[k]);
+            }
             flat.indices.push_back(uint32_t(flat.positions.size() - 1));
         }
     }

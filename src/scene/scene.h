@@ -4,6 +4,7 @@
 // -Z; punctual lights point down their local -Z. Colours are linear RGB.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <optional>
@@ -92,6 +93,18 @@ struct MaterialDesc {
     bool unlit = false;
 };
 
+// A morph target: per-vertex displacements (each empty or as long as the mesh's positions).
+struct MorphTargetDesc {
+    std::vector<Vec3f> positions, normals, tangents;
+};
+
+// A skin: the joints (node indices) and their inverse bind matrices.
+struct SkinDesc {
+    std::string name;
+    std::vector<int> joints;
+    std::vector<Mat4> inverse_bind;  // one per joint (identity where the file gives none)
+};
+
 // An indexed triangle mesh with one material. Normals, UVs and tangents are per vertex and either
 // empty or as long as positions.
 struct MeshDesc {
@@ -102,8 +115,13 @@ struct MeshDesc {
     std::vector<Vec2f> uvs1;      // TEXCOORD_1 (may be empty)
     std::vector<Vec4f> tangents;  // xyz tangent, w handedness (may be empty)
     std::vector<Vec4f> colors;    // COLOR_0 as linear RGBA, multiplying base colour (may be empty)
-    std::vector<uint32_t> indices;  // 3 per triangle
-    int material = -1;              // -1: the default material (white diffuse)
+    // Skinning: four joints (indices into the skin's joints) and their weights per vertex.
+    std::vector<std::array<uint16_t, 4>> joints;  // JOINTS_0 (may be empty)
+    std::vector<Vec4f> joint_weights;             // WEIGHTS_0
+    std::vector<MorphTargetDesc> targets;         // morph targets
+    std::vector<float> weights;                   // their default weights (the glTF mesh's)
+    std::vector<uint32_t> indices;                // 3 per triangle
+    int material = -1;                            // -1: the default material (white diffuse)
 };
 
 struct CameraDesc {
@@ -140,9 +158,11 @@ struct NodeDesc {
     std::vector<int> meshes;  // indices into SceneDesc::meshes (one glTF mesh -> its primitives)
     int camera = -1;
     int light = -1;
+    int skin = -1;               // SceneDesc::skins; the node's own transform is then ignored
+    std::vector<float> weights;  // morph weights replacing the meshes' defaults (may be empty)
 };
 
-enum class AnimationPath { kTranslation, kRotation, kScale };
+enum class AnimationPath { kTranslation, kRotation, kScale, kWeights };
 enum class Interpolation { kLinear, kStep, kCubicSpline };
 
 struct AnimationChannel {
@@ -150,9 +170,11 @@ struct AnimationChannel {
     AnimationPath path = AnimationPath::kTranslation;
     Interpolation interpolation = Interpolation::kLinear;
     std::vector<float> times;  // seconds, increasing
-    // Per key: 3 floats (translation, scale) or 4 (rotation quaternion x,y,z,w); for cubic spline
-    // each key holds in-tangent, value, out-tangent (3 times as many floats).
+    // Per key: 3 floats (translation, scale), 4 (rotation quaternion x,y,z,w) or one per morph
+    // target (weights); for cubic spline each key holds in-tangent, value, out-tangent (3 times as
+    // many floats).
     std::vector<float> values;
+    int width = 0;  // floats per value (0: 3 or 4 by the path)
 };
 
 struct AnimationDesc {
@@ -179,6 +201,7 @@ struct SceneDesc {
     std::vector<NodeDesc> nodes;
     std::vector<int> roots;  // the nodes of the displayed scene
     std::vector<AnimationDesc> animations;
+    std::vector<SkinDesc> skins;
     EnvironmentDesc environment;
     // What the importer skipped or changed, each naming the file and where ("meshes[2]: LINES
     // skipped"); the commands print them, the server returns them with the new project.

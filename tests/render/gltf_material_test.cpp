@@ -222,5 +222,19 @@ TEST(GltfMaterialRenderTest, VertexColoursMultiplyTheBaseColour) {
     EXPECT_NEAR(mean.z, 0.2f, 0.003f);
 }
 
+// Morph targets reach the renderer: a target that moves the quad out of view, at weight 1, shows
+// the background; at weight 0 the quad.
+TEST(GltfMaterialRenderTest, MorphTargetsMoveWhatIsRendered) {
+    SceneDesc scene = facing_quad(unlit(Rgb(0.5f)));
+    scene.environment.color = Rgb(1.0f);
+    MorphTargetDesc away;
+    away.positions.assign(4, Vec3f(10, 0, 0));
+    scene.meshes[0].targets = {away};
+    scene.meshes[0].weights = {0};
+    EXPECT_NEAR(render(scene, 8, 1).mean().x, 0.5f, 1e-6f);
+    scene.meshes[0].weights = {1};
+    EXPECT_NEAR(render(scene, 8, 1).mean().x, 1.0f, 1e-6f);
+}
+
 }  // namespace
 }  // namespace yafrid

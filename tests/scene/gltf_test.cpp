@@ -1047,21 +1047,81 @@ TEST_F(GltfTest, MeshoptCompressedMeshEqualsTheSameMeshUncompressed) {
                             "decode"}));
 }
 
-TEST_F(GltfTest, WarnsThatSkinsAndMorphTargetsAreNotApplied) {
+// Morph targets: the mesh's default weights, a node's own, and an animated weights channel.
+TEST_F(GltfTest, MorphTargetsFollowTheirWeightsAndTheirAnimation) {
     GltfBuilder b;
     int pos = b.add_floats(kTriangle, "VEC3");
-    int delta = b.add_floats({0, 0, 1, 0, 0, 1, 0, 0, 1}, "VEC3");
+    int up = b.add_floats({0, 0, 0, 0, 1, 0, 0, 0, 0}, "VEC3");   // vertex 1 up by 1
+    int out = b.add_floats({0, 0, 0, 0, 0, 0, 0, 0, 2}, "VEC3");  // vertex 2 out by 2
     b.add_mesh({{"POSITION", pos}});
-    b.doc()["meshes"][0]["primitives"][0]["targets"] = {{{"POSITION", delta}}};
-    b.doc()["skins"] = {{{"joints", {1}}}};
-    int root = b.add_node({{"mesh", 0}, {"skin", 0}});
-    b.add_node({{"name", "joint"}});
-    b.set_scene({root, 1});
+    b.doc()["meshes"][0]["primitives"][0]["targets"] = {{{"POSITION", up}}, {{"POSITION", out}}};
+    b.doc()["meshes"][0]["weights"] = {0.5, 0.0};
+    int still = b.add_node({{"mesh", 0}});
+    int own = b.add_node({{"mesh", 0}, {"weights", {0.0, 0.25}}});
+    int animated = b.add_node({{"mesh", 0}});
+    b.set_scene({still, own, animated});
+    int times = b.add_floats({0, 1}, "SCALAR");
+    int values = b.add_floats({0, 0, 1, 1}, "SCALAR");  // two keys of two weights
+    b.doc()["animations"] = {
+        {{"samplers", {{{"input", times}, {"output", values}}}},
+         {"channels", {{{"sampler", 0}, {"target", {{"node", animated}, {"path", "weights"}}}}}}}};
     LOAD_OR_FAIL(scene, load_with_bin(b));
-    ASSERT_EQ(scene.warnings.size(), 2u);
-    EXPECT_TRUE(contains(scene.warnings[0], "1 morph targets are not supported"));
-    EXPECT_TRUE(contains(scene.warnings[1], "nodes[0] (mesh 0): skinning is not supported"));
-    expect_vec(scene.meshes.at(0).positions[1], 1, 0, 0);  // the base shape
+    ASSERT_TRUE(scene.warnings.empty()) << scene.warnings.front();
+    ASSERT_EQ(scene.meshes.at(0).targets.size(), 2u);
+    FlatScene flat = flatten(scene, 0.25f);
+    ASSERT_EQ(flat.meshes.size(), 3u);
+    // The mesh's weights: vertex 1 half way up.
+    expect_vec(flat.meshes[0].positions_of(scene.meshes[0])[1], 1, 0.5f, 0);
+    // The node's weights replace them: vertex 2 a quarter of 2 out, vertex 1 down again.
+    expect_vec(flat.meshes[1].positions_of(scene.meshes[0])[1], 1, 0, 0);
+    expect_vec(flat.meshes[1].positions_of(scene.meshes[0])[2], 0, 1, 0.5f);
+    // Animated: at 0.25 s both weights are 0.25.
+    expect_vec(flat.meshes[2].positions_of(scene.meshes[0])[1], 1, 0.25f, 0);
+    expect_vec(flat.meshes[2].positions_of(scene.meshes[0])[2], 0, 1, 0.5f);
+    // A weights count that is not the targets' is refused.
+    b.doc()["meshes"][0]["weights"] = {0.5};
+    EXPECT_TRUE(fails_with(load_with_bin(b), ErrorCode::kParse, {"1 weights for 2 morph targets"}));
+}
+
+// Skins: a bar along x from 0 to 2, its far half bound to a joint at x = 1 that turns 90 degrees
+// about z. The bar bends by the joint's angle: (2, 0, 0) goes to (1, 1, 0); the near half stays.
+TEST_F(GltfTest, ASkinnedBarBendsByItsJointsAngle) {
+    GltfBuilder b;
+    int pos = b.add_floats({0, 0, 0, 1, 0, 0, 2, 0, 0, 2, 0.1f, 0}, "VEC3");
+    std::vector<uint8_t> joints = {0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0};
+    int j = b.add_accessor(b.add_view(joints), kUnsignedByte, 4, "VEC4");
+    int w = b.add_floats({1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0}, "VEC4");
+    int idx = b.add_scalars<uint16_t>({0, 1, 3, 1, 2, 3}, kUnsignedShort);
+    int nrm = b.add_floats({0, 0, 1, 0, 0, 1, 0, 0, 1, 0, 0, 1}, "VEC3");
+    b.add_mesh({{"POSITION", pos}, {"NORMAL", nrm}, {"JOINTS_0", j}, {"WEIGHTS_0", w}}, idx);
+    // Inverse bind matrices: joint 0 at the origin, joint 1 at x = 1.
+    std::vector<float> matrices = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0,  0, 0, 1,
+                                   1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, -1, 0, 0, 1};
+    int ibm = b.add_accessor(b.add_view(bytes_of(matrices)), kFloat, 2, "MAT4");
+    const float h = std::sqrt(0.5f);
+    int root = b.add_node({{"name", "root"}, {"children", {1}}});
+    b.add_node({{"name", "elbow"}, {"translation", {1, 0, 0}}, {"rotation", {0, 0, h, h}}});
+    // The skinned node's own transform is ignored, as glTF says.
+    int bar = b.add_node({{"mesh", 0}, {"skin", 0}, {"translation", {100, 0, 0}}});
+    b.doc()["skins"] = {{{"joints", {root, 1}}, {"inverseBindMatrices", ibm}}};
+    b.set_scene({root, bar});
+    LOAD_OR_FAIL(scene, load_with_bin(b));
+    ASSERT_EQ(scene.skins.size(), 1u);
+    FlatScene flat = flatten(scene, 0);
+    ASSERT_EQ(flat.meshes.size(), 1u);
+    const std::vector<Vec3f>& p = flat.meshes[0].positions_of(scene.meshes[0]);
+    expect_vec(p[0], 0, 0, 0);
+    expect_vec(p[1], 1, 0, 0);
+    expect_vec(p[2], 1, 1, 0, 1e-5f);
+    expect_vec(p[3], 0.9f, 1, 0, 1e-5f);
+    EXPECT_FLOAT_EQ(flat.meshes[0].to_world.m[3][0], 0.0f);
+    // Normals turn with their joint (the plane's normal +z stays +z under a turn about z).
+    expect_vec(flat.meshes[0].normals_of(scene.meshes[0])[2], 0, 0, 1, 1e-5f);
+    // A joint index past the skin's joints is refused, naming the mesh.
+    b.doc()["skins"][0]["joints"] = {root};
+    b.doc()["skins"][0].erase("inverseBindMatrices");
+    EXPECT_TRUE(fails_with(load_with_bin(b), ErrorCode::kParse,
+                           {"nodes[2]", "uses joint 1 but skins[0] has 1 joints"}));
 }
 
 TEST_F(GltfTest, ReadsVertexColoursAsFloatsAndNormalizedIntegers) {
@@ -1646,7 +1706,9 @@ TEST_F(AnimationGltfTest, LoadsChannelsAndEvaluatesThemThroughFlatten) {
     ASSERT_EQ(scene.animations.size(), 1u);
     const AnimationDesc& anim = scene.animations[0];
     EXPECT_EQ(anim.name, "go");
-    ASSERT_EQ(anim.channels.size(), 3u);  // the weights channel is skipped
+    ASSERT_EQ(anim.channels.size(), 3u);  // the weights channel is skipped, with a warning
+    ASSERT_EQ(scene.warnings.size(), 1u);
+    EXPECT_TRUE(contains(scene.warnings[0], "whose mesh has no morph targets; skipped"));
     EXPECT_EQ(anim.channels[0].interpolation, Interpolation::kLinear);
     EXPECT_EQ(anim.channels[1].path, AnimationPath::kRotation);
     EXPECT_EQ(anim.channels[1].interpolation, Interpolation::kStep);
