@@ -1,6 +1,8 @@
 // The metallic-roughness BSDF: lobes, evaluation, densities and sampling.
 #include "render/bsdf.h"
 
+#include <array>
+
 #include "core/detmath.h"
 #include "render/sampling.h"
 
@@ -106,7 +108,79 @@ inline float microfacet(const GgxDistribution& dist, const Vec3f& wm, const Vec3
     return dist.d(wm) * dist.g1(wo) * dist.g1(wi) / (4 * std::abs(wo.z) * std::abs(wi.z));
 }
 
+// Estevez and Kulla's fit of the Charlie distribution's Lambda, as KHR_materials_sheen gives it.
+float charlie_l(float x, float alpha) {
+    const float t = (1 - alpha) * (1 - alpha);
+    const float a = 21.5473f + (25.3245f - 21.5473f) * t;
+    const float b = 3.82987f + (3.32435f - 3.82987f) * t;
+    const float c = 0.19823f + (0.16801f - 0.19823f) * t;
+    const float d = -1.97760f + (-1.27393f + 1.97760f) * t;
+    const float e = -4.32054f + (-4.85967f + 4.32054f) * t;
+    return a / (1 + b * det::pow(std::max(x, 1e-6f), c)) + d * x + e;
+}
+float charlie_lambda(float cos_theta, float alpha) {
+    const float x = std::abs(cos_theta);
+    if (x < 0.5f) return det::exp(charlie_l(x, alpha));
+    return det::exp(2 * charlie_l(0.5f, alpha) - charlie_l(1 - x, alpha));
+}
+float sheen_alpha(float roughness) { return std::max(sqr(clamp(roughness, 0.0f, 1.0f)), 1e-3f); }
+
+// E(cos, roughness) on a grid: kSheenMu cosines (cell centres of [0, 1]) by kSheenRough
+// roughnesses (0 to 1), each integrated over the hemisphere by the midpoint rule.
+constexpr int kSheenMu = 48, kSheenRough = 24;
+const std::array<float, kSheenMu * kSheenRough>& sheen_table() {
+    static const std::array<float, kSheenMu* kSheenRough> table = [] {
+        std::array<float, kSheenMu * kSheenRough> t{};
+        constexpr int kTheta = 48, kPhi = 24;  // phi over [0, pi]: the lobe is symmetric
+        for (int r = 0; r < kSheenRough; ++r) {
+            const float roughness = float(r) / (kSheenRough - 1);
+            for (int i = 0; i < kSheenMu; ++i) {
+                const float mu = (i + 0.5f) / kSheenMu;
+                const Vec3f wo(safe_sqrt(1 - mu * mu), 0, mu);
+                double sum = 0;
+                for (int a = 0; a < kTheta; ++a) {
+                    const float ci = (a + 0.5f) / kTheta, si = safe_sqrt(1 - ci * ci);
+                    for (int b = 0; b < kPhi; ++b) {
+                        float sp, cp;
+                        det::sincos(kPi * (b + 0.5f) / kPhi, &sp, &cp);
+                        sum += sheen_lobe(roughness, wo, Vec3f(si * cp, si * sp, ci)) * ci;
+                    }
+                }
+                t[size_t(r * kSheenMu + i)] =
+                    float(sum * (1.0 / kTheta) * (2 * kPi / (2 * kPhi)) * 2);
+            }
+        }
+        return t;
+    }();
+    return table;
+}
+
 }  // namespace
+
+float sheen_lobe(float roughness, const Vec3f& wo, const Vec3f& wi) {
+    if (wo.z <= 0 || wi.z <= 0) return 0;
+    const float alpha = sheen_alpha(roughness);
+    Vec3f sum = wo + wi;
+    if (!(dot(sum, sum) > 0)) return 0;
+    const Vec3f wm = normalize(sum);
+    const float sin2 = std::max(0.0f, 1 - wm.z * wm.z);
+    if (sin2 <= 0) return 0;
+    const float d = (2 + 1 / alpha) * det::pow(sin2, 0.5f / alpha) / (2 * kPi);
+    const float v =
+        1 / ((1 + charlie_lambda(wo.z, alpha) + charlie_lambda(wi.z, alpha)) * 4 * wo.z * wi.z);
+    return d * v;
+}
+
+float sheen_albedo(float roughness, float cos_theta) {
+    const auto& table = sheen_table();
+    const float x = clamp(std::abs(cos_theta) * kSheenMu - 0.5f, 0.0f, float(kSheenMu - 1));
+    const float y = clamp(roughness, 0.0f, 1.0f) * (kSheenRough - 1);
+    const int x0 = std::min(int(x), kSheenMu - 2), y0 = std::min(int(y), kSheenRough - 2);
+    const float fx = x - x0, fy = y - y0;
+    auto at = [&](int i, int r) { return table[size_t(r * kSheenMu + i)]; };
+    return (at(x0, y0) * (1 - fx) + at(x0 + 1, y0) * fx) * (1 - fy) +
+           (at(x0, y0 + 1) * (1 - fx) + at(x0 + 1, y0 + 1) * fx) * fy;
+}
 
 Bsdf::Bsdf(const BsdfParams& params)
     : p_(params),
@@ -129,6 +203,18 @@ Bsdf::Bsdf(const BsdfParams& params)
     if (!is_finite(nc) || !(nc.z > 0)) nc = Vec3f(0, 0, 1);
     p_.clearcoat_normal = normalize(nc);
     coat_frame_ = Frame(p_.clearcoat_normal);
+    for (int c = 0; c < 3; ++c) {
+        if (!(p_.sheen_color[c] >= 0)) p_.sheen_color[c] = 0;
+        p_.sheen_color[c] = std::min(p_.sheen_color[c], 1.0f);
+    }
+    sheen_max_ = max_component(p_.sheen_color);
+}
+
+float Bsdf::sheen_scaling(const Vec3f& wo, const Vec3f& wi) const {
+    if (sheen_max_ <= 0 || wo.z <= 0) return 1;
+    float scale = 1 - sheen_max_ * sheen_albedo(p_.sheen_roughness, wo.z);
+    if (wi.z > 0) scale = std::min(scale, 1 - sheen_max_ * sheen_albedo(p_.sheen_roughness, wi.z));
+    return scale;
 }
 
 Rgb Bsdf::layer_fresnel(float cos_h) const {
@@ -162,19 +248,28 @@ Bsdf::LobeWeights Bsdf::lobe_weights(const Vec3f& wo) const {
     w.dielectric = (1 - p_.metallic) * (f_o + p_.transmission * (1 - f_o));
     // Inside a volume (wo below the surface) there is no diffuse base to scatter from.
     w.diffuse = wo.z > 0 ? (1 - p_.metallic) * (1 - p_.transmission) * (1 - f_o) : 0;
+    if (sheen_max_ > 0 && wo.z > 0) {
+        float e = sheen_max_ * sheen_albedo(p_.sheen_roughness, wo.z);
+        w.metal *= 1 - e;
+        w.dielectric *= 1 - e;
+        w.diffuse *= 1 - e;
+        w.sheen = e;
+    }
     if (p_.clearcoat > 0 && wo.z > 0) {
         float through = coat_transmittance(wo);
         w.metal *= through;
         w.dielectric *= through;
         w.diffuse *= through;
+        w.sheen *= through;
         w.coat = dot(wo, p_.clearcoat_normal) > 0 ? 1 - through : 0;
     }
-    float total = w.metal + w.dielectric + w.diffuse + w.coat;
-    if (total <= 0) return LobeWeights{1, 0, 0, 0};
+    float total = w.metal + w.dielectric + w.diffuse + w.coat + w.sheen;
+    if (total <= 0) return LobeWeights{1, 0, 0, 0, 0};
     w.metal /= total;
     w.dielectric /= total;
     w.diffuse /= total;
     w.coat /= total;
+    w.sheen /= total;
     return w;
 }
 
@@ -187,7 +282,7 @@ float Bsdf::reflect_probability(float layer_reflectance) const {
 
 bool Bsdf::has_non_delta() const {
     return !smooth_ || (p_.metallic < 1 && p_.transmission < 1) ||
-           (p_.clearcoat > 0 && !coat_smooth_);
+           (p_.clearcoat > 0 && !coat_smooth_) || sheen_max_ > 0;
 }
 
 Rgb Bsdf::coat_eval(const Vec3f& wo, const Vec3f& wi) const {
@@ -208,6 +303,10 @@ float Bsdf::coat_pdf(const Vec3f& wo, const Vec3f& wi) const {
 
 Rgb Bsdf::eval(const Vec3f& wo, const Vec3f& wi) const {
     Rgb f = base_eval(wo, wi);
+    if (sheen_max_ > 0 && wo.z > 0) {
+        f *= sheen_scaling(wo, wi);
+        if (wi.z > 0) f += p_.sheen_color * sheen_lobe(p_.sheen_roughness, wo, wi);
+    }
     if (p_.clearcoat > 0 && wo.z > 0) {
         f *= coat_transmittance(wo);
         if (wi.z > 0) f += coat_eval(wo, wi);
@@ -272,6 +371,7 @@ float Bsdf::pdf(const Vec3f& wo, const Vec3f& wi) const {
     LobeWeights lw = lobe_weights(wo);
     float pdf = base_pdf(wo, wi, lw);
     if (lw.coat > 0 && wi.z > 0) pdf += lw.coat * coat_pdf(wo, wi);
+    if (lw.sheen > 0 && wi.z > 0) pdf += lw.sheen * wi.z * kInvPi;
     return pdf;
 }
 
@@ -347,8 +447,15 @@ std::optional<BsdfSample> Bsdf::sample(const Vec3f& wo, float u_lobe, Vec2f u) c
         return non_delta(wi, false);
     }
     u_lobe -= lw.coat;
-    // Delta lobes of the base lose what the coat reflects (non-delta ones have it in eval()).
-    const float through = coat_transmittance(wo);
+    if (u_lobe < lw.sheen) {
+        if (wo.z <= 0) return std::nullopt;
+        return non_delta(sample_cosine_hemisphere(u), false);
+    }
+    u_lobe -= lw.sheen;
+    // Delta lobes of the base lose what the coat reflects and what the sheen takes (non-delta
+    // ones have both in eval()); a mirror direction has the same cosine, so the sheen's factor
+    // is that of wo alone.
+    const float through = coat_transmittance(wo) * sheen_scaling(wo, Vec3f(0, 0, -1));
 
     if (u_lobe < lw.diffuse) {
         if (wo.z <= 0) return std::nullopt;

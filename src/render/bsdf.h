@@ -6,7 +6,9 @@
 //   dielectric = (1 - w max(F)) base + w F specular_brdf           (KHR_materials_specular: w, F0)
 //   base       = mix(diffuse_brdf(baseColor), specular_btdf * baseColor, transmission)
 //   F          = F0 + (1 - F0) (1 - |V.H|)^5,  F0 = min(((ior - 1) / (ior + 1))^2 specularColor, 1)
-//   coated     = mix(material, clearcoat specular_brdf, clearcoat Fc(Nc.V))
+//   sheened    = sheenColor D_charlie V_sheen + material (1 - max(sheenColor) E)   (E: min of
+//                the sheen's directional albedo at V and at L; KHR_materials_sheen)
+//   coated     = mix(sheened, clearcoat specular_brdf, clearcoat Fc(Nc.V))
 //
 // specular_brdf is GGX with the separable Smith masking-shadowing G1(L) G1(V), as the spec says.
 // The one departure: a transmissive surface takes the shape of the exact dielectric Fresnel
@@ -72,7 +74,16 @@ struct BsdfParams {
     float clearcoat = 0;              // KHR_materials_clearcoat: weight of the coat
     float clearcoat_roughness = 0;    // perceptual
     Vec3f clearcoat_normal{0, 0, 1};  // in the local shading frame (unit, z > 0)
+    Rgb sheen_color{0.0f};            // KHR_materials_sheen (black: no sheen)
+    float sheen_roughness = 0;        // perceptual; the Charlie distribution's alpha is its square
 };
+
+// The Charlie sheen lobe of the extension (Estevez and Kulla 2017) for a white sheen colour:
+// D(wm) V(wo, wi) without the cosine, and its directional albedo E(cos), which the extension uses
+// to scale the material under the sheen. E comes from a table integrated once (deterministically)
+// over cos and roughness, read bilinearly.
+float sheen_lobe(float roughness, const Vec3f& wo, const Vec3f& wi);
+float sheen_albedo(float roughness, float cos_theta);
 
 struct BsdfSample {
     Vec3f wi;
@@ -101,11 +112,13 @@ class Bsdf {
     Rgb layer_fresnel(float cos_h) const;
     // The share of light that passes the clear coat on its way out towards wo, 1 without a coat.
     float coat_transmittance(const Vec3f& wo) const;
+    // The factor on the material under the sheen for these directions, 1 without sheen.
+    float sheen_scaling(const Vec3f& wo, const Vec3f& wi) const;
 
   private:
     struct LobeWeights {
         // Selection probabilities, sum 1.
-        float diffuse = 0, metal = 0, dielectric = 0, coat = 0;
+        float diffuse = 0, metal = 0, dielectric = 0, coat = 0, sheen = 0;
     };
     LobeWeights lobe_weights(const Vec3f& wo) const;
     // Probability of choosing reflection (vs transmission) in the dielectric lobe, given the
@@ -126,6 +139,7 @@ class Bsdf {
     float f0_ = 0.04f;  // ((ior - 1) / (ior + 1))^2
     bool smooth_;
     bool coat_smooth_;
+    float sheen_max_ = 0;  // max component of the sheen colour
 };
 
 }  // namespace yafrid

@@ -564,6 +564,10 @@ ShadingPoint RenderScene::shade(const SurfaceHit& hit, const Vec3f& wo) const {
     p.specular = mat.specular * tex(mat.specular_texture, false).w;
     p.specular_color = mat.specular_color * tex(mat.specular_color_texture, true).xyz();
     p.transmission = mat.transmission * tex(mat.transmission_texture, false).x;
+    if (!is_black(mat.sheen_color)) {
+        p.sheen_color = mat.sheen_color * tex(mat.sheen_color_texture, true).xyz();
+        p.sheen_roughness = mat.sheen_roughness * tex(mat.sheen_roughness_texture, false).w;
+    }
     p.ior = mat.ior;
     p.thin_walled = !(mat.thickness > 0);
 

@@ -39,14 +39,14 @@ static_assert(std::endian::native == std::endian::little,
 
 // Extensions we read, so a file may require them. Any other one in extensionsUsed is named in a
 // warning: its effect is missing from the image.
-constexpr std::array<std::string_view, 13> kSupportedExtensions = {
+constexpr std::array<std::string_view, 14> kSupportedExtensions = {
     "KHR_lights_punctual",        "KHR_materials_emissive_strength",
     "KHR_materials_transmission", "KHR_materials_ior",
     "KHR_materials_volume",       "KHR_materials_specular",
     "KHR_materials_clearcoat",    "KHR_materials_unlit",
     "KHR_texture_transform",      "KHR_materials_pbrSpecularGlossiness",
     "KHR_mesh_quantization",      "KHR_draco_mesh_compression",
-    "EXT_meshopt_compression",
+    "EXT_meshopt_compression",    "KHR_materials_sheen",
 };
 
 // An accessor without a buffer view (all zeros, maybe sparse) is allocated whole from a count a
@@ -1225,6 +1225,21 @@ class GltfImporter {
                 if (!scale) return scale.error().with_context(file_);
                 d.clearcoat_normal_scale = *scale;
             }
+        }
+        if (const auto* ext = find_extension(m.extensions, "KHR_materials_sheen")) {
+            const std::string w = where + ".KHR_materials_sheen";
+            auto color = value_rgb(*ext, "sheenColorFactor", Rgb(0.0f), w);
+            if (!color) return color.error().with_context(file_);
+            for (int c = 0; c < 3; ++c) {
+                if (!in_unit_interval((*color)[c]))
+                    return fail(ErrorCode::kParse, "{}.sheenColorFactor: {} is outside [0, 1]", w,
+                                (*color)[c]);
+            }
+            d.sheen_color = *color;
+            YAFRID_TRY(texture(*ext, "sheenColorTexture", w, d.sheen_color_texture));
+            YAFRID_TRY(
+                number(*ext, "sheenRoughnessFactor", 0.0f, w, 0.0f, 1.0f, d.sheen_roughness));
+            YAFRID_TRY(texture(*ext, "sheenRoughnessTexture", w, d.sheen_roughness_texture));
         }
         if (find_extension(m.extensions, "KHR_materials_unlit")) d.unlit = true;
         if (const auto* ext = find_extension(m.extensions, "KHR_materials_pbrSpecularGlossiness")) {

@@ -89,6 +89,11 @@ struct MaterialDesc {
     TextureRef clearcoat_roughness_texture;  // G
     TextureRef clearcoat_normal_texture;     // without it the coat follows the geometry's normal
     float clearcoat_normal_scale = 1.0f;
+    // KHR_materials_sheen.
+    Rgb sheen_color{0.0f};
+    TextureRef sheen_color_texture;  // sRGB
+    float sheen_roughness = 0.0f;
+    TextureRef sheen_roughness_texture;  // A
     // KHR_materials_unlit: the base colour is the surface's emitted radiance; it scatters nothing.
     bool unlit = false;
 };

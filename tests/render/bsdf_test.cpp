@@ -197,6 +197,14 @@ BsdfParams specular_colour() {
     p.specular_color = Rgb(1.0f, 0.5f, 4.0f);  // F0 = min(0.04 c, 1): the blue is 0.16
     return p;
 }
+// KHR_materials_sheen over a rough red plastic.
+BsdfParams sheened(float sheen_roughness) {
+    BsdfParams p = plastic(0.5f);
+    p.base_color = Rgb(0.8f, 0.2f, 0.1f);
+    p.sheen_color = Rgb(0.9f, 0.7f, 0.5f);
+    p.sheen_roughness = sheen_roughness;
+    return p;
+}
 // Whether the specification's BRDF conserves energy for these parameters: its dielectric layer
 // over a diffuse base does not (see the furnace tests below).
 bool spec_conserves_energy(const BsdfParams& p) {
@@ -226,6 +234,14 @@ std::vector<BsdfCase> all_cases() {
     add("TiltedRoughCoat", coated(0.3f, normalize(Vec3f(0.3f, -0.2f, 1))), {10, 45, 75});
     add("SmoothCoat", coated(0.0f, Vec3f(0, 0, 1)), {10, 75});
     add("SpecularColour", specular_colour(), {10, 45, 75});
+    add("Sheen", sheened(0.5f), {10, 45, 75});
+    add("SheenSmoothCoat",
+        [] {
+            BsdfParams p = sheened(0.3f);
+            p.clearcoat = 0.5f;
+            return p;
+        }(),
+        {10, 75});
     return cases;
 }
 
@@ -644,6 +660,77 @@ TEST(SpecFurnaceTest, ClearcoatMixesByItsFresnelAtTheView) {
         std::printf("[furnace] clearcoat %4.0f deg: spec %.4f  sample() %.4f +- %.4f\n", theta,
                     reference, a.radiance.mean.y, a.radiance.std_error.y);
         EXPECT_NEAR(a.radiance.mean.y, reference, 0.01 * reference) << "theta " << theta;
+    }
+}
+
+// KHR_materials_sheen, integrated here from the extension's formulas in double precision: the
+// Charlie distribution D = (2 + 1/a) sin(h)^(1/a) / (2 pi), a = roughness^2, and the visibility
+// 1 / ((1 + Lambda(N.V) + Lambda(N.L)) 4 N.V N.L) with Estevez and Kulla's fit of Lambda.
+double charlie_lambda_ref(double x, double a) {
+    auto l = [a](double y) {
+        double t = (1 - a) * (1 - a);
+        double A = 21.5473 + (25.3245 - 21.5473) * t, B = 3.82987 + (3.32435 - 3.82987) * t;
+        double C = 0.19823 + (0.16801 - 0.19823) * t, D = -1.97760 + (-1.27393 + 1.97760) * t;
+        double E = -4.32054 + (-4.85967 + 4.32054) * t;
+        return A / (1 + B * std::pow(std::max(y, 1e-6), C)) + D * y + E;
+    };
+    return x < 0.5 ? std::exp(l(x)) : std::exp(2 * l(0.5) - l(1 - x));
+}
+double sheen_ref(double roughness, double vz, double lx, double ly, double lz) {
+    const double a = std::max(roughness * roughness, 1e-3), vx = std::sqrt(1 - vz * vz);
+    double hx = vx + lx, hy = ly, hz = vz + lz, hl = std::sqrt(hx * hx + hy * hy + hz * hz);
+    double sin2 = std::max(0.0, 1 - (hz / hl) * (hz / hl));
+    double d = (2 + 1 / a) * std::pow(sin2, 0.5 / a) / (2 * kPiD);
+    return d / ((1 + charlie_lambda_ref(vz, a) + charlie_lambda_ref(lz, a)) * 4 * vz * lz);
+}
+// The sheen's directional albedo E(mu) and, with `base`, the albedo of a white sheen over a white
+// Lambertian base scaled by min(1 - E(mu), 1 - E(mu_l)).
+double sheen_albedo_ref(double roughness, double mu, bool base) {
+    constexpr int kN = 120;
+    auto e_of = [&](double m) {
+        double sum = 0;
+        for (int i = 0; i < kN; ++i) {
+            double lz = (i + 0.5) / kN, ls = std::sqrt(1 - lz * lz);
+            for (int j = 0; j < kN; ++j) {
+                double phi = (j + 0.5) / kN * kPiD;
+                sum += sheen_ref(roughness, m, ls * std::cos(phi), ls * std::sin(phi), lz) * lz;
+            }
+        }
+        return sum * (1.0 / kN) * (kPiD / kN) * 2;
+    };
+    const double e_v = e_of(mu);
+    if (!base) return e_v;
+    double diffuse = 0;
+    constexpr int kM = 64;
+    for (int i = 0; i < kM; ++i) {
+        double lz = (i + 0.5) / kM;
+        diffuse += std::min(1 - e_v, 1 - e_of(lz)) / kPiD * lz * (2 * kPiD) * (1.0 / kM);
+    }
+    return e_v + diffuse;
+}
+
+TEST(SpecFurnaceTest, SheenMatchesItsIntegratedAlbedoAloneAndOverAWhiteBase) {
+    for (float roughness : {0.3f, 0.7f, 1.0f}) {
+        for (float theta : {0.0f, 45.0f, 75.0f}) {
+            const double mu = std::cos(theta * kPiD / 180);
+            for (bool base : {false, true}) {
+                BsdfParams params = lambertian();
+                params.base_color = Rgb(base ? 1.0f : 0.0f);
+                params.sheen_color = Rgb(1.0f);
+                params.sheen_roughness = roughness;
+                Bsdf bsdf(params);
+                double reference = sheen_albedo_ref(roughness, mu, base);
+                BsdfCase c{"Sheen", params, theta, false};
+                SampledAlbedo a = sampled_albedo(bsdf, c.wo(), case_seed(c, base ? 11 : 10));
+                std::printf(
+                    "[furnace] sheen roughness %.1f %4.0f deg%s: spec %.4f  sample() "
+                    "%.4f +- %.4f\n",
+                    roughness, theta, base ? " over white" : "", reference, a.radiance.mean.y,
+                    a.radiance.std_error.y);
+                EXPECT_NEAR(a.radiance.mean.y, reference, 0.01 * reference + 1e-3)
+                    << "roughness " << roughness << " theta " << theta << " base " << base;
+            }
+        }
     }
 }
 

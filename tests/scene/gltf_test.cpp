@@ -685,7 +685,7 @@ TEST_F(GltfTest, ReadsClearcoatSpecularColourUnlitAndTextureTransforms) {
     b.set_scene({b.add_node({{"mesh", 0}})});
     json& d = b.doc();
     d["extensionsUsed"] = {"KHR_materials_clearcoat", "KHR_materials_specular",
-                           "KHR_materials_unlit", "KHR_texture_transform"};
+                           "KHR_materials_unlit", "KHR_texture_transform", "KHR_materials_sheen"};
     d["images"] = {{{"uri", "data:image/png;base64," + base64(encode_png(1, 1, 3, 8, {1, 2, 3}))}}};
     d["textures"] = {{{"source", 0}}};
     json transform = {{"offset", {0.25, -0.5}},
@@ -705,6 +705,10 @@ TEST_F(GltfTest, ReadsClearcoatSpecularColourUnlitAndTextureTransforms) {
               {{"index", 0},
                {"scale", 0.5},
                {"extensions", {{"KHR_texture_transform", {{"offset", {0.5, 0.5}}}}}}}}}},
+           {"KHR_materials_sheen",
+            {{"sheenColorFactor", {0.9, 0.5, 0.1}},
+             {"sheenRoughnessFactor", 0.4},
+             {"sheenRoughnessTexture", {{"index", 0}}}}},
            {"KHR_materials_specular",
             {{"specularFactor", 0.7},
              {"specularColorFactor", {2.0, 1.0, 0.5}},
@@ -725,6 +729,10 @@ TEST_F(GltfTest, ReadsClearcoatSpecularColourUnlitAndTextureTransforms) {
     expect_vec(m.specular_color, 2.0f, 1.0f, 0.5f);
     EXPECT_TRUE(m.specular_color_texture.valid());
     EXPECT_FALSE(m.unlit);
+    expect_vec(m.sheen_color, 0.9f, 0.5f, 0.1f);
+    EXPECT_FLOAT_EQ(m.sheen_roughness, 0.4f);
+    EXPECT_TRUE(m.sheen_roughness_texture.valid());
+    EXPECT_FALSE(m.sheen_color_texture.valid());
     // offset + R(90 degrees) (scale * uv): (1, 0) -> (0.25, -0.5) + (0, -2); (0, 1) -> + (3, 0).
     const TextureRef& base = m.base_color_texture;
     EXPECT_EQ(base.texcoord, 1);  // the transform's texCoord overrides
