@@ -13,6 +13,7 @@ namespace yafrid {
 namespace {
 
 using testing::add_camera;
+using testing::add_point_light;
 using testing::add_root;
 using testing::lambert;
 using testing::make_quad;
@@ -72,14 +73,7 @@ TextureDesc checker() {
 TEST(GltfMaterialRenderTest, UnlitShowsItsBaseColourAndReflectsNothing) {
     SceneDesc scene = facing_quad(unlit(Rgb(0.2f, 0.4f, 0.6f)));
     scene.environment.color = Rgb(3.0f);
-    LightDesc light;
-    light.intensity = 50;
-    scene.lights.push_back(light);
-    NodeDesc node;
-    node.translation = Vec3f(0, 0, 0.5f);
-    node.light = 0;
-    scene.nodes.push_back(node);
-    scene.roots.push_back(int(scene.nodes.size()) - 1);
+    add_point_light(scene, Vec3f(0, 0, 0.5f), 50);
     Image image = render(scene, 8, 4);
     for (int y = 0; y < 8; ++y) {
         for (int x = 0; x < 8; ++x) {
@@ -180,14 +174,7 @@ TEST(GltfMaterialRenderTest, BlendedPlaneCastsAPartialShadow) {
         // Camera under the veil looking down: it sees the floor directly.
         scene.nodes.back().matrix =
             Mat4::look_at(Vec3f(0, 0.25f, 0), Vec3f(0, 0, 0), Vec3f(0, 0, -1));
-        LightDesc light;
-        light.intensity = 10;
-        scene.lights.push_back(light);
-        NodeDesc node;
-        node.translation = Vec3f(0, 2, 0);
-        node.light = 0;
-        scene.nodes.push_back(node);
-        scene.roots.push_back(int(scene.nodes.size()) - 1);
+        add_point_light(scene, Vec3f(0, 2, 0), 10);
         return render(scene, 8, 1024, 1).mean().x;
     };
     float open = floor_radiance(false), veiled = floor_radiance(true);

@@ -64,6 +64,19 @@ inline void add_root(SceneDesc& scene) {
     scene.roots = {int(scene.nodes.size()) - 1};
 }
 
+// A point light of `candela` (colour white) on a root node at `position`.
+inline void add_point_light(SceneDesc& scene, Vec3f position, float candela) {
+    LightDesc light;
+    light.type = LightType::kPoint;
+    light.intensity = candela;
+    scene.lights.push_back(light);
+    NodeDesc node;
+    node.translation = position;
+    node.light = int(scene.lights.size()) - 1;
+    scene.nodes.push_back(node);
+    scene.roots.push_back(int(scene.nodes.size()) - 1);
+}
+
 // A camera node at `eye` looking at `target`.
 inline void add_camera(SceneDesc& scene, Vec3f eye, Vec3f target, float yfov) {
     CameraDesc cam;
