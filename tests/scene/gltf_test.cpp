@@ -1047,6 +1047,32 @@ TEST_F(GltfTest, MeshoptCompressedMeshEqualsTheSameMeshUncompressed) {
     };
     EXPECT_EQ(rotated(m.indices), rotated(plain.indices));
 
+    // Hostile fields are named: a stride the codec cannot take, a size that is not the view's,
+    // and a view that claims far more than its compressed bytes can hold.
+    auto ext_of = [](json& doc) -> json& {
+        return doc["bufferViews"][doc["bufferViews"].size() - 4]["extensions"]
+                  ["EXT_meshopt_compression"];
+    };
+    json stride = d;
+    ext_of(stride)["byteStride"] = 6;
+    stride["bufferViews"][stride["bufferViews"].size() - 4]["byteLength"] =
+        6 * ext_of(stride)["count"].get<int>();
+    EXPECT_TRUE(fails_with(load_gltf(write("stride.gltf", stride.dump())), ErrorCode::kParse,
+                           {"EXT_meshopt_compression.byteStride: 6 is not a multiple of 4"}));
+    json size = d;
+    ext_of(size)["count"] = 3;
+    EXPECT_TRUE(fails_with(load_gltf(write("size.gltf", size.dump())), ErrorCode::kParse,
+                           {"count 3 times byteStride 12 is not the view's byteLength"}));
+    json huge = d;
+    ext_of(huge)["count"] = 100000000;
+    huge["bufferViews"][huge["bufferViews"].size() - 4]["byteLength"] = 1200000000;
+    EXPECT_TRUE(fails_with(load_gltf(write("huge.gltf", huge.dump())), ErrorCode::kParse,
+                           {"cannot decode into 1200000000 bytes"}));
+    json mode = d;
+    ext_of(mode)["mode"] = "POINTS";
+    EXPECT_TRUE(fails_with(load_gltf(write("mode.gltf", mode.dump())), ErrorCode::kParse,
+                           {"mode: 'POINTS' is not ATTRIBUTES, TRIANGLES or INDICES"}));
+
     GltfBuilder bad;
     json broken = meshopt_gltf(bad, plain, true);
     write("meshopt.bin", bad.bin());
@@ -1511,6 +1537,19 @@ TEST_F(GltfTest, RejectsMalformedMaterialFactors) {
     doc["materials"][2]["extensions"]["KHR_materials_ior"]["ior"] = 0;
     EXPECT_TRUE(fails_with(load_json(doc), ErrorCode::kUnsupported,
                            {"KHR_materials_ior.ior: 0 (the specular-glossiness"}));
+    // The newer material extensions check their ranges too.
+    doc["materials"][2] = {
+        {"extensions", {{"KHR_materials_sheen", {{"sheenColorFactor", {0.5, -1, 0.5}}}}}}};
+    EXPECT_TRUE(fails_with(load_json(doc), ErrorCode::kParse,
+                           {"KHR_materials_sheen.sheenColorFactor: -1 is outside [0, 1]"}));
+    doc["materials"][2] = {
+        {"extensions", {{"KHR_materials_clearcoat", {{"clearcoatFactor", 1.5}}}}}};
+    EXPECT_TRUE(fails_with(load_json(doc), ErrorCode::kParse,
+                           {"KHR_materials_clearcoat.clearcoatFactor: 1.5 is outside [0, 1]"}));
+    doc["materials"][2] = {
+        {"extensions", {{"KHR_materials_specular", {{"specularColorFactor", {1, 1, -0.5}}}}}}};
+    EXPECT_TRUE(fails_with(load_json(doc), ErrorCode::kParse,
+                           {"specularColorFactor: must be non-negative"}));
 }
 
 TEST_F(GltfTest, RejectsTruncatedGlbWithTheFileName) {
