@@ -6,6 +6,10 @@
 #include "cli/commands.h"
 
 int main(int argc, char** argv) {
+    // spdlog's registry is created on first use. Created here, before any thread starts: made
+    // lazily inside libspdlog by two server threads at once, ThreadSanitizer cannot see the guard
+    // and reports a race (it killed grid_faults_test's server twice).
+    spdlog::default_logger_raw();
     CLI::App app{"Yafrid: a distributed render grid with its own path tracer"};
     app.require_subcommand(1);
     app.set_version_flag("--version", "yafrid 0.1.0");
