@@ -36,8 +36,12 @@ namespace {
 constexpr uint32_t kHeaderLimit = 64 * 1024;  // request line and header fields
 // After an error answer (400, 413, 431) the connection is closed gracefully: we stop sending and
 // read what the client still sends, so that closing does not reset the connection before the
-// client has read the answer. These bound that drain.
-constexpr size_t kDrainLimit = size_t(1) << 20;
+// client has read the answer. These bound that drain: the time first (a slow client cannot hold
+// the connection), the bytes second, high enough that a client still sending a large upload
+// (8 MiB in the tests, under ThreadSanitizer) reads its answer before the reset.
+constexpr size_t kDrainLimit = size_t(32) << 20;
+// What a client may send on an event stream (it should send nothing) before it is cut off.
+constexpr size_t kWatchLimit = size_t(1) << 20;
 constexpr auto kDrainTime = std::chrono::seconds(2);
 constexpr std::string_view kContinue = "HTTP/1.1 100 Continue\r\n\r\n";
 
@@ -744,7 +748,7 @@ class Session : public SessionBase, public std::enable_shared_from_this<Session<
         stream_->async_read_some(asio::buffer(drain_buffer_),
                                  [self = this->shared_from_this()](beast::error_code ec, size_t n) {
                                      self->drained_ += n;
-                                     if (ec || self->drained_ > kDrainLimit) {
+                                     if (ec || self->drained_ > kWatchLimit) {
                                          self->stream_state_->mark_closed();
                                          return self->close();
                                      }
