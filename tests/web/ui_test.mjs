@@ -265,7 +265,12 @@ async function main() {
     await page.waitForFunction(() => document.querySelector('[data-testid="live-progress"]')?.dataset.value === '100',
       null, { timeout: 180000 });
     const [a, b] = await Promise.all([projectId, again].map((id) => apiCall(admin, 'GET', `/api/v1/projects/${id}/scene`)));
-    const p = await apiCall(admin, 'GET', `/api/v1/projects/${again}`);
+    // Every tile in is not yet done: the server still composes the image (slow under
+    // ThreadSanitizer).
+    const p = await waitFor('the re-run to be done', async () => {
+      const q = await apiCall(admin, 'GET', `/api/v1/projects/${again}`);
+      return q.state === 'done' && q;
+    }, 60);
     check('the_re_run_renders_the_same_scene_with_the_changed_settings',
       JSON.stringify(a) === JSON.stringify(b) && p.settings.spp === 8 && p.state === 'done', JSON.stringify([a, b, p.settings]));
   });
