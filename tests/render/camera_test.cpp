@@ -11,6 +11,7 @@
 namespace yafrid {
 namespace {
 
+using testing::add_camera_node;
 using testing::add_root;
 using testing::lambert;
 using testing::make_quad;
@@ -24,15 +25,6 @@ SceneDesc square_scene() {
     scene.meshes.push_back(make_quad(Vec3f(-0.5f, -0.5f, 0), Vec3f(1, 0, 0), Vec3f(0, 1, 0), 0));
     add_root(scene);
     return scene;
-}
-
-void add_camera_node(SceneDesc& scene, const CameraDesc& cam, const Mat4& to_world) {
-    scene.cameras.push_back(cam);
-    NodeDesc node;
-    node.matrix = to_world;
-    node.camera = int(scene.cameras.size()) - 1;
-    scene.nodes.push_back(node);
-    scene.roots.push_back(int(scene.nodes.size()) - 1);
 }
 
 Result<Image> render(const SceneDesc& scene, const SceneOptions& options, int size = 32) {

@@ -77,17 +77,22 @@ inline void add_point_light(SceneDesc& scene, Vec3f position, float candela) {
     scene.roots.push_back(int(scene.nodes.size()) - 1);
 }
 
+// A root node holding `cam` with its world transform.
+inline void add_camera_node(SceneDesc& scene, const CameraDesc& cam, const Mat4& to_world) {
+    scene.cameras.push_back(cam);
+    NodeDesc node;
+    node.matrix = to_world;
+    node.camera = int(scene.cameras.size()) - 1;
+    scene.nodes.push_back(node);
+    scene.roots.push_back(int(scene.nodes.size()) - 1);
+}
+
 // A camera node at `eye` looking at `target`.
 inline void add_camera(SceneDesc& scene, Vec3f eye, Vec3f target, float yfov) {
     CameraDesc cam;
     cam.name = "camera";
     cam.yfov = yfov;
-    scene.cameras.push_back(cam);
-    NodeDesc node;
-    node.matrix = Mat4::look_at(eye, target, Vec3f(0, 1, 0));
-    node.camera = int(scene.cameras.size()) - 1;
-    scene.nodes.push_back(node);
-    scene.roots.push_back(int(scene.nodes.size()) - 1);
+    add_camera_node(scene, cam, Mat4::look_at(eye, target, Vec3f(0, 1, 0)));
 }
 
 }  // namespace yafrid::testing
