@@ -139,14 +139,13 @@ namespace {
 // The mesh of `inst` with its morph targets applied (weights: the node's, else the mesh's) and
 // its skin (joint matrices: each joint's world transform times its inverse bind matrix); the
 // instance is left as it is when neither applies.
-void deform(const SceneDesc& scene, const MeshDesc& m, const std::vector<float>& node_weights,
-            const SkinDesc* skin, const std::vector<Mat4>& world, MeshInstance* inst) {
+void deform(const MeshDesc& m, const std::vector<float>& node_weights, const SkinDesc* skin,
+            const std::vector<Mat4>& world, MeshInstance* inst) {
     const std::vector<float>& weights = node_weights.empty() ? m.weights : node_weights;
     bool morphed = false;
     for (size_t t = 0; t < m.targets.size() && t < weights.size(); ++t) morphed |= weights[t] != 0;
     const bool skinned = skin && !m.joints.empty() && m.joint_weights.size() == m.joints.size();
     if (!morphed && !skinned) return;
-    (void)scene;
     std::vector<Vec3f> p = m.positions, n = m.normals;
     std::vector<Vec4f> tan = m.tangents;
     if (morphed) {
@@ -271,7 +270,7 @@ FlatScene flatten(const SceneDesc& scene, float time) {
                 const SkinDesc* skin = node.skin >= 0 && size_t(node.skin) < scene.skins.size()
                                            ? &scene.skins[size_t(node.skin)]
                                            : nullptr;
-                deform(scene, scene.meshes[size_t(mesh)], node_weights[size_t(p.node)], skin, world,
+                deform(scene.meshes[size_t(mesh)], node_weights[size_t(p.node)], skin, world,
                        &inst);
                 flat.meshes.push_back(std::move(inst));
             }
