@@ -236,6 +236,9 @@ if(YAFRID_BUILD_BENCH)
     add_executable(bench_render bench/render_bench.cpp)
     target_link_libraries(bench_render PRIVATE yafrid_render CLI11::CLI11)
     target_compile_definitions(bench_render PRIVATE YAFRID_EXAMPLES_DIR="${YAFRID_EXAMPLES_DIR}")
+    add_executable(bench_instancing bench/instancing_bench.cpp)
+    target_link_libraries(bench_instancing PRIVATE yafrid_render CLI11::CLI11
+                                                   nlohmann_json::nlohmann_json)
     add_executable(bench_optimization bench/optimization_bench.cpp)
     target_link_libraries(bench_optimization PRIVATE yafrid_render yafrid_optimize yafrid_server
                                                      CLI11::CLI11)

@@ -141,12 +141,17 @@ int run_render(const RenderOptions& o) {
     if (!o.quiet) {
         std::string outputs = o.png;
         if (!o.exr.empty()) outputs += (outputs.empty() ? "" : ", ") + o.exr;
+        const Renderer& r = **renderer;
+        const std::string instanced =
+            r.instance_count() == 0 ? std::string()
+                                    : fmt::format(" ({} stored, placed by {} instances)",
+                                                  r.stored_triangle_count(), r.instance_count());
         fmt::print(
-            "rendered {}x{} ({} triangles, {} lights) at {} spp in {}: {:.1f} Mrays/s, "
+            "rendered {}x{} ({} triangles{}, {} lights) at {} spp in {}: {:.1f} Mrays/s, "
             "{:.2f} Mpaths/s, {} rays -> {}\n",
-            image->width(), image->height(), (*renderer)->triangle_count(),
-            (*renderer)->light_count(), o.settings.spp, format_duration(stats.seconds),
-            stats.mrays_per_second(), stats.mpaths_per_second(), stats.rays(), outputs);
+            image->width(), image->height(), r.triangle_count(), instanced, r.light_count(),
+            o.settings.spp, format_duration(stats.seconds), stats.mrays_per_second(),
+            stats.mpaths_per_second(), stats.rays(), outputs);
     }
     return 0;
 }

@@ -179,6 +179,8 @@ Result<std::unique_ptr<Renderer>> Renderer::create(const SceneDesc& scene,
 }
 
 size_t Renderer::triangle_count() const { return scene_->triangle_count(); }
+size_t Renderer::stored_triangle_count() const { return scene_->stored_triangle_count(); }
+size_t Renderer::instance_count() const { return scene_->instance_count(); }
 size_t Renderer::light_count() const { return scene_->light_count(); }
 
 Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in, RenderStats* stats,

@@ -57,6 +57,9 @@ struct SceneOptions {
     std::string camera;
     std::optional<CameraView> view;  // instead of the scene's cameras
     int threads = 0;                 // for the BVH build
+    // A mesh drawn more than once (not deformed differently, not an emitter) is stored once and
+    // placed by Embree instances; false flattens every copy into world space (tests compare).
+    bool instancing = true;
     // Embree's highest instruction set. Pixels are the same on every machine only with one
     // choice (docs/validation.md): tests alone change it, to show which others agree.
     std::string embree_max_isa = "sse4.2";
@@ -82,7 +85,10 @@ class Renderer {
                          const TileCallback& on_tile = {}) const;
 
     const RenderScene& scene() const { return *scene_; }
-    size_t triangle_count() const;
+    size_t triangle_count() const;  // in the world: each instance's counted
+    // Each mesh once (instanced meshes are stored once), and the Embree instances placing them.
+    size_t stored_triangle_count() const;
+    size_t instance_count() const;
     size_t light_count() const;
 
   private:

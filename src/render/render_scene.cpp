@@ -3,6 +3,7 @@
 
 #include <bit>
 #include <cstring>
+#include <map>
 
 #include "core/detmath.h"
 #include "render/sampler.h"
@@ -86,30 +87,45 @@ Vec3f equirect_to_direction(Vec2f uv) {
 
 RenderScene::~RenderScene() {
     if (rtc_scene_) rtcReleaseScene(rtc_scene_);
+    for (RTCScene own : prototype_scenes_) rtcReleaseScene(own);
     if (device_) rtcReleaseDevice(device_);
 }
 
-Status RenderScene::add_mesh(const SceneDesc& desc, const MeshInstance& inst) {
+int RenderScene::material_of(const MeshDesc& mesh) const {
+    return mesh.material >= 0 && mesh.material < int(materials_.size()) - 1
+               ? mesh.material
+               : int(materials_.size()) - 1;
+}
+
+bool RenderScene::emits_light(const MaterialDesc& mat) const {
+    Rgb e = mat.emissive * mat.emissive_strength;
+    return !mat.unlit && !is_black(e) && luminance(e) > 0;
+}
+
+Result<int> RenderScene::add_mesh(const SceneDesc& desc, const MeshInstance& inst, RTCScene target,
+                                  unsigned id, bool object_space) {
     const MeshDesc& src = desc.meshes[inst.mesh];
-    if (src.indices.empty()) return {};
+    if (src.indices.empty()) return -1;
     RenderMesh m;
-    const Mat4& xf = inst.to_world;
-    float det = xf.determinant3();
-    if (det == 0) return {};  // scaled to nothing (e.g. an animation hiding it): invisible
+    const Mat4 xf = object_space ? Mat4::identity() : inst.to_world;
+    float det = inst.to_world.determinant3();
+    if (det == 0) return -1;  // scaled to nothing (e.g. an animation hiding it): invisible
     if (!std::isfinite(det)) {
         return make_error(ErrorCode::kInvalidArgument,
                           "{}: mesh '{}' has a singular world transform", desc.source.string(),
                           src.name);
     }
+    if (object_space) det = 1;
     Mat4 normal_xf = xf.inverse().transpose();
     // A morphed or skinned instance brings its own vertices (flatten()).
     const std::vector<Vec3f>& positions = inst.positions_of(src);
     const std::vector<Vec3f>& normals = inst.normals_of(src);
     const std::vector<Vec4f>& tangents = inst.tangents_of(src);
+    Bounds3f box;
     m.p.resize(positions.size());
     for (size_t i = 0; i < positions.size(); ++i) {
         m.p[i] = xf.transform_point(positions[i]);
-        bounds_.extend(m.p[i]);
+        box.extend(m.p[i]);
     }
     // Without normals (scene.h allows it) the face normal is the shading normal: see fill_hit().
     if (normals.size() == positions.size()) {
@@ -136,9 +152,8 @@ Status RenderScene::add_mesh(const SceneDesc& desc, const MeshInstance& inst) {
     }
     m.idx = src.indices;
     m.flip_winding = det < 0;
-    m.material = src.material >= 0 && src.material < int(materials_.size()) - 1
-                     ? src.material
-                     : int(materials_.size()) - 1;
+    m.object_space = object_space;
+    m.material = material_of(src);
 
     RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
     auto* vb = static_cast<float*>(rtcSetNewGeometryBuffer(
@@ -167,9 +182,49 @@ Status RenderScene::add_mesh(const SceneDesc& desc, const MeshInstance& inst) {
         rtcSetGeometryOccludedFilterFunction(geom, &RenderScene::embree_filter);
     }
     rtcCommitGeometry(geom);
-    rtcAttachGeometryByID(rtc_scene_, geom, unsigned(meshes_.size()));
+    rtcAttachGeometryByID(target, geom, id);
     rtcReleaseGeometry(geom);
+    const int index = int(meshes_.size());
     meshes_.push_back(std::move(m));
+    object_bounds_.resize(meshes_.size());
+    if (object_space) {
+        object_bounds_[size_t(index)] = box;
+    } else {
+        bounds_.extend(box.lo);
+        bounds_.extend(box.hi);
+    }
+    return index;
+}
+
+Status RenderScene::add_instance(int mesh, RTCScene own, const Mat4& to_world) {
+    RenderInstance in;
+    in.mesh = mesh;
+    in.to_world = to_world;
+    in.to_object = to_world.inverse();
+    in.normal_to_world = in.to_object.transpose();
+    in.flip_winding = to_world.determinant3() < 0;
+    // The world box of the instance: its object box's corners, placed.
+    const Bounds3f& box = object_bounds_[size_t(mesh)];
+    for (int c = 0; c < 8 && !box.empty(); ++c) {
+        bounds_.extend(to_world.transform_point(Vec3f((c & 1) ? box.hi.x : box.lo.x,
+                                                      (c & 2) ? box.hi.y : box.lo.y,
+                                                      (c & 4) ? box.hi.z : box.lo.z)));
+    }
+    RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_INSTANCE);
+    rtcSetGeometryInstancedScene(geom, own);
+    rtcSetGeometryTimeStepCount(geom, 1);
+    float xfm[12];  // 3x4, column-major: Mat4 stores m[column][row]
+    for (int c = 0; c < 4; ++c)
+        for (int r = 0; r < 3; ++r) xfm[3 * c + r] = to_world.m[c][r];
+    rtcSetGeometryTransform(geom, 0, RTC_FORMAT_FLOAT3X4_COLUMN_MAJOR, xfm);
+    rtcCommitGeometry(geom);
+    rtcAttachGeometryByID(rtc_scene_, geom, instance_base_ + unsigned(instances_.size()));
+    rtcReleaseGeometry(geom);
+    RTCError err = rtcGetDeviceError(device_);
+    if (err != RTC_ERROR_NONE)
+        return make_error(ErrorCode::kInternal, "Embree could not place instance {} (error {})",
+                          instances_.size(), int(err));
+    instances_.push_back(in);
     return {};
 }
 
@@ -180,7 +235,7 @@ void RenderScene::build_lights(const SceneDesc& desc, const FlatScene& flat) {
         const MaterialDesc& mat = materials_[m.material];
         Rgb e = mat.emissive * mat.emissive_strength;
         // An unlit surface shows its base colour; it is found by rays, not sampled as a light.
-        if (mat.unlit || is_black(e) || !(luminance(e) > 0)) continue;
+        if (!emits_light(mat)) continue;
         m.light_offset = int(lights_.size());
         for (size_t t = 0; t < m.idx.size() / 3; ++t) {
             Light l;
@@ -297,10 +352,50 @@ Result<std::unique_ptr<RenderScene>> RenderScene::build(const SceneDesc& desc,
     s->rtc_scene_ = rtcNewScene(s->device_);
     rtcSetSceneFlags(s->rtc_scene_, RTC_SCENE_FLAG_ROBUST);
     rtcSetSceneBuildQuality(s->rtc_scene_, RTC_BUILD_QUALITY_HIGH);
+    // A mesh drawn more than once with the same vertices is stored once, in its own space, and
+    // placed by Embree instances (so 10,000 copies cost 10,000 transforms, not 10,000 meshes).
+    // Emitters stay in world space: each of their triangles is a light.
+    std::map<std::pair<int, const DeformedVertices*>, int> uses;
+    for (const MeshInstance& inst : flat.meshes)
+        if (inst.mesh >= 0 && inst.mesh < int(desc.meshes.size()))
+            ++uses[{inst.mesh, inst.deformation.get()}];
+    std::map<std::pair<int, const DeformedVertices*>, int> prototype;  // -> object-space mesh
+    std::vector<std::pair<int, Mat4>> placements;
+    std::map<int, RTCScene> own_scene;  // object-space mesh -> its Embree scene
     for (const MeshInstance& inst : flat.meshes) {
         if (inst.mesh < 0 || inst.mesh >= int(desc.meshes.size())) continue;
-        YAFRID_TRY(s->add_mesh(desc, inst));
+        const MeshDesc& mesh = desc.meshes[size_t(inst.mesh)];
+        const std::pair<int, const DeformedVertices*> key{inst.mesh, inst.deformation.get()};
+        const bool instanced = options.instancing && uses[key] > 1 &&
+                               !s->emits_light(s->materials_[size_t(s->material_of(mesh))]);
+        if (!instanced) {
+            YAFRID_TRY(s->add_mesh(desc, inst, s->rtc_scene_, unsigned(s->meshes_.size()), false));
+            continue;
+        }
+        const float det = inst.to_world.determinant3();
+        if (det == 0) continue;  // invisible
+        if (!std::isfinite(det))
+            return make_error(ErrorCode::kInvalidArgument,
+                              "{}: mesh '{}' has a singular world transform", desc.source.string(),
+                              mesh.name);
+        auto found = prototype.find(key);
+        if (found == prototype.end()) {
+            RTCScene own = rtcNewScene(s->device_);
+            s->prototype_scenes_.push_back(own);
+            rtcSetSceneFlags(own, RTC_SCENE_FLAG_ROBUST);
+            rtcSetSceneBuildQuality(own, RTC_BUILD_QUALITY_HIGH);
+            auto index = s->add_mesh(desc, inst, own, 0, true);
+            if (!index) return index.error();
+            rtcCommitScene(own);
+            if (*index >= 0) own_scene[*index] = own;
+            found = prototype.emplace(key, *index).first;
+        }
+        if (found->second >= 0) placements.emplace_back(found->second, inst.to_world);
     }
+    // Instances take the geometry IDs after every mesh's (flattened meshes keep their index).
+    s->instance_base_ = unsigned(s->meshes_.size());
+    for (const auto& [mesh, to_world] : placements)
+        YAFRID_TRY(s->add_instance(mesh, own_scene.at(mesh), to_world));
     rtcCommitScene(s->rtc_scene_);
     RTCError err = rtcGetDeviceError(s->device_);
     if (err != RTC_ERROR_NONE) {
@@ -362,6 +457,14 @@ Status RenderScene::choose_camera(const SceneDesc& desc, const FlatScene& flat,
 
 size_t RenderScene::triangle_count() const {
     size_t n = 0;
+    for (size_t i = 0; i < meshes_.size(); ++i)
+        if (!meshes_[i].object_space) n += meshes_[i].idx.size() / 3;
+    for (const RenderInstance& in : instances_) n += meshes_[size_t(in.mesh)].idx.size() / 3;
+    return n;
+}
+
+size_t RenderScene::stored_triangle_count() const {
+    size_t n = 0;
     for (const RenderMesh& m : meshes_) n += m.idx.size() / 3;
     return n;
 }
@@ -404,10 +507,16 @@ void RenderScene::embree_filter(const RTCFilterFunctionNArguments* args) {
     const unsigned n = args->N;
     for (unsigned i = 0; i < n; ++i) {
         if (args->valid[i] != -1) continue;
-        const RenderMesh& m = scene->meshes_[RTCHitN_geomID(args->hit, n, i)];
+        int mesh = -1, instance = -1;
+        scene->resolve_geometry(RTCHitN_geomID(args->hit, n, i), RTCHitN_instID(args->hit, n, i, 0),
+                                &mesh, &instance);
+        const RenderMesh& m = scene->meshes_[size_t(mesh)];
         Vec3f d(RTCRayN_dir_x(args->ray, n, i), RTCRayN_dir_y(args->ray, n, i),
                 RTCRayN_dir_z(args->ray, n, i));
-        // Embree's Ng is (v1 - v0) x (v2 - v0) in world space: the winding's front.
+        // Embree's Ng is (v1 - v0) x (v2 - v0) in the mesh's space, as is the ray here (an
+        // instance's ray is in object space): the winding's front. A world-space mesh mirrored
+        // by its transform has its winding flipped; an instance's mirror does not change the
+        // sign of this object-space product.
         Vec3f ng(RTCHitN_Ng_x(args->hit, n, i), RTCHitN_Ng_y(args->hit, n, i),
                  RTCHitN_Ng_z(args->hit, n, i));
         bool back_face = (dot(d, ng) > 0) != m.flip_winding;
@@ -421,7 +530,8 @@ void RenderScene::embree_filter(const RTCFilterFunctionNArguments* args) {
                       RTCRayN_org_z(args->ray, n, i));
         ray.d = d;
         SurfaceHit hit;
-        hit.mesh = int(RTCHitN_geomID(args->hit, n, i));
+        hit.mesh = mesh;
+        hit.instance = instance;
         hit.prim = int(RTCHitN_primID(args->hit, n, i));
         hit.b1 = RTCHitN_u(args->hit, n, i);
         hit.b2 = RTCHitN_v(args->hit, n, i);
@@ -462,30 +572,63 @@ bool RenderScene::is_volume(const MaterialDesc& mat) {
     return mat.thickness > 0 && (mat.transmission > 0 || mat.transmission_texture.valid());
 }
 
+void RenderScene::resolve_geometry(unsigned geom_id, unsigned inst_id, int* mesh,
+                                   int* instance) const {
+    if (inst_id != RTC_INVALID_GEOMETRY_ID) {
+        *instance = int(inst_id - instance_base_);
+        *mesh = instances_[size_t(*instance)].mesh;
+    } else {
+        *instance = -1;
+        *mesh = int(geom_id);
+    }
+}
+
 float RenderScene::blend_uniform(const Ray& ray, const SurfaceHit& hit) {
     uint32_t h = hash_u32(uint32_t(hit.mesh));
+    // Each placement of an instanced mesh decides for itself (its ray here is in object space).
+    if (hit.instance >= 0) h = hash_combine(h, uint32_t(hit.instance));
     for (float v : {ray.o.x, ray.o.y, ray.o.z, ray.d.x, ray.d.y, ray.d.z})
         h = hash_combine(h, std::bit_cast<uint32_t>(v));
     h = hash_combine(h, uint32_t(hit.prim));
     return float(h >> 8) * 0x1p-24f;
 }
 
-void RenderScene::fill_hit(const Ray& ray, int mesh, int prim, SurfaceHit* hit) const {
+void RenderScene::fill_hit(const Ray& ray, int mesh, int prim, int instance,
+                           SurfaceHit* hit) const {
     const RenderMesh& m = meshes_[mesh];
+    const RenderInstance* in = instance >= 0 ? &instances_[size_t(instance)] : nullptr;
     const uint32_t* t = &m.idx[3 * size_t(prim)];
     const Vec3f &p0 = m.p[t[0]], &p1 = m.p[t[1]], &p2 = m.p[t[2]];
+    // An instance is intersected in its own space: the ray's parameter t is the same there.
+    Ray local = ray;
+    if (in) {
+        local.o = in->to_object.transform_point(ray.o);
+        local.d = in->to_object.transform_vector(ray.d);
+    }
     float tt = 0, b1 = 0, b2 = 0;
-    intersect_triangle(ray, p0, p1, p2, &tt, &b1, &b2);
+    intersect_triangle(local, p0, p1, p2, &tt, &b1, &b2);
     float b0 = 1 - b1 - b2;
     hit->t = tt;
     hit->mesh = mesh;
     hit->prim = prim;
+    hit->instance = instance;
     hit->b1 = b1;
     hit->b2 = b2;
     hit->p = p0 * b0 + p1 * b1 + p2 * b2;
-    Vec3f ng = normalize(cross(p1 - p0, p2 - p0));
-    if (m.flip_winding) ng = -ng;
-    Vec3f ns = m.n.empty() ? ng : normalize(m.n[t[0]] * b0 + m.n[t[1]] * b1 + m.n[t[2]] * b2);
+    Vec3f ng = cross(p1 - p0, p2 - p0);
+    Vec3f ns = m.n.empty() ? ng : m.n[t[0]] * b0 + m.n[t[1]] * b1 + m.n[t[2]] * b2;
+    if (in) {
+        // Normals go by the inverse transpose. The placed cross product of the edges is
+        // det * M^-T * (object cross): a mirror flips the winding and this sign together, so
+        // the geometric normal needs no flip.
+        hit->p = in->to_world.transform_point(hit->p);
+        ng = in->normal_to_world.transform_vector(ng);
+        if (!m.n.empty()) ns = in->normal_to_world.transform_vector(ns);
+    } else if (m.flip_winding) {
+        ng = -ng;
+    }
+    ng = normalize(ng);
+    ns = m.n.empty() ? ng : normalize(ns);
     if (!is_finite(ns) || dot(ns, ns) == 0) ns = ng;
     // Vertex normals say which side is the front; keep the geometric normal on their side.
     if (dot(ng, ns) < 0) ng = -ng;
@@ -494,6 +637,18 @@ void RenderScene::fill_hit(const Ray& ray, int mesh, int prim, SurfaceHit* hit) 
     hit->uv = mesh_uv(m.uv, m, prim, b1, b2);
     hit->uv1 = mesh_uv(m.uv1, m, prim, b1, b2);
     if (!m.color.empty()) hit->color = mesh_color(m, prim, b1, b2);
+}
+
+Vec3f RenderScene::vector_to_world(const SurfaceHit& hit, const Vec3f& v) const {
+    return hit.instance >= 0 ? instances_[size_t(hit.instance)].to_world.transform_vector(v) : v;
+}
+
+float RenderScene::tangent_sign(const RenderMesh& m, const SurfaceHit& hit) const {
+    if (m.tangent.empty()) return 1;
+    float sign = m.tangent[m.idx[3 * size_t(hit.prim)]].w < 0 ? -1.0f : 1.0f;
+    // A mirroring placement flips the bitangent, as add_mesh() does for world-space meshes.
+    if (hit.instance >= 0 && instances_[size_t(hit.instance)].flip_winding) sign = -sign;
+    return sign;
 }
 
 Vec3f RenderScene::triangle_dpdu(const RenderMesh& m, int prim) const {
@@ -525,7 +680,9 @@ bool RenderScene::intersect(const Ray& ray, SurfaceHit* hit) const {
     rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
     rtcIntersect1(rtc_scene_, &ctx, &rh);
     if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return false;
-    fill_hit(ray, int(rh.hit.geomID), int(rh.hit.primID), hit);
+    int mesh = -1, instance = -1;
+    resolve_geometry(rh.hit.geomID, rh.hit.instID[0], &mesh, &instance);
+    fill_hit(ray, mesh, int(rh.hit.primID), instance, hit);
     return true;
 }
 
@@ -577,12 +734,13 @@ ShadingPoint RenderScene::shade(const SurfaceHit& hit, const Vec3f& wo) const {
         mat.normal_texture.valid() && mat.normal_texture.texture < int(textures_.size());
     bool coat_mapped = mat.clearcoat > 0 && mat.clearcoat_normal_texture.valid();
     Vec3f tangent(0.0f);
-    if ((normal_mapped || coat_mapped) && m.tangent.empty()) tangent = triangle_dpdu(m, hit.prim);
+    if ((normal_mapped || coat_mapped) && m.tangent.empty())
+        tangent = vector_to_world(hit, triangle_dpdu(m, hit.prim));
     if ((normal_mapped || coat_mapped) && !m.tangent.empty()) {
         const uint32_t* t = &m.idx[3 * size_t(hit.prim)];
         float b0 = 1 - hit.b1 - hit.b2;
-        tangent = m.tangent[t[0]].xyz() * b0 + m.tangent[t[1]].xyz() * hit.b1 +
-                  m.tangent[t[2]].xyz() * hit.b2;
+        tangent = vector_to_world(hit, m.tangent[t[0]].xyz() * b0 + m.tangent[t[1]].xyz() * hit.b1 +
+                                           m.tangent[t[2]].xyz() * hit.b2);
     }
     if (normal_mapped && dot(tangent, tangent) > 0)
         ns = perturbed_normal(mat.normal_texture, mat.normal_scale, m, hit, tangent, ns);
@@ -634,8 +792,7 @@ Vec3f RenderScene::perturbed_normal(const TextureRef& map, float scale, const Re
         texture_lookup(textures_[map.texture], hit.uv_for(map), false).xyz() * 2.0f - Vec3f(1.0f);
     tn.x *= scale;
     tn.y *= scale;
-    float sign = 1;
-    if (!m.tangent.empty()) sign = m.tangent[m.idx[3 * size_t(hit.prim)]].w < 0 ? -1 : 1;
+    const float sign = tangent_sign(m, hit);
     Frame f(normalize(tangent), ns);
     Vec3f mapped = normalize(f.s * tn.x + f.t * (tn.y * sign) + f.n * tn.z);
     return is_finite(mapped) && dot(mapped, mapped) > 0 ? mapped : ns;

@@ -24,7 +24,8 @@ struct Ray {
 // Gems ch. 6), so the new ray does not hit the surface it leaves, at any scene scale.
 Vec3f offset_ray_origin(const Vec3f& p, const Vec3f& n);
 
-// One mesh instance flattened to world space.
+// One mesh instance flattened to world space, or a mesh in its own space that RenderInstances
+// place in the world.
 struct RenderMesh {
     std::vector<Vec3f> p, n;
     std::vector<Vec2f> uv, uv1;  // TEXCOORD_0 and TEXCOORD_1 (each may be empty)
@@ -36,11 +37,22 @@ struct RenderMesh {
     bool flip_winding = false;     // negative-determinant transform
     bool cull_back_faces = false;  // single-sided (glTF doubleSided false) and not a volume
     bool alpha_tested = false;     // MASK or BLEND
+    bool object_space = false;     // placed by RenderInstances, not in the world itself
+};
+
+// A placement of an object-space mesh (an Embree instance of the mesh's own BVH): how meshes
+// drawn many times (EXT_mesh_gpu_instancing, or one mesh under many nodes) stay one copy.
+struct RenderInstance {
+    int mesh = -1;  // the object-space mesh, in RenderScene's meshes
+    Mat4 to_world, to_object;
+    Mat4 normal_to_world;       // inverse transpose of to_world
+    bool flip_winding = false;  // negative determinant
 };
 
 struct SurfaceHit {
     float t = kInfinity;
     int mesh = -1, prim = -1;
+    int instance = -1;     // the RenderInstance hit, or -1 for a world-space mesh
     float b1 = 0, b2 = 0;  // barycentrics of vertices 1 and 2
     Vec3f p;
     Vec3f ng;                 // geometric normal (unit), on the side of the vertex normals
@@ -116,6 +128,9 @@ class RenderScene {
     float light_pdf_environment(const Vec3f& dir) const;
 
     const Camera& camera() const { return camera_; }
+    // Triangles in the world (each instance counted) and triangles stored (each mesh once).
+    size_t instance_count() const { return instances_.size(); }
+    size_t stored_triangle_count() const;
     Ray camera_ray(float px, float py, int width, int height) const;
     size_t triangle_count() const;
     size_t light_count() const { return lights_.size(); }
@@ -123,7 +138,17 @@ class RenderScene {
 
   private:
     RenderScene() = default;
-    Status add_mesh(const SceneDesc& desc, const MeshInstance& inst);
+    // Adds the mesh of `inst` to meshes_ and to Embree's `target` scene as geometry `id`: in world
+    // space, or in its own space (object_space) for instances to place. Returns the mesh's index,
+    // or -1 if it has nothing to show.
+    Result<int> add_mesh(const SceneDesc& desc, const MeshInstance& inst, RTCScene target,
+                         unsigned id, bool object_space);
+    // Places object-space mesh `mesh` (Embree scene `own`) in the world by the transform.
+    Status add_instance(int mesh, RTCScene own, const Mat4& to_world);
+    // Whether meshes drawn several times become Embree instances (SceneOptions::instancing): not
+    // emitters, whose triangles are lights in world space.
+    bool emits_light(const MaterialDesc& mat) const;
+    int material_of(const MeshDesc& mesh) const;
     Status choose_camera(const SceneDesc& desc, const FlatScene& flat, const SceneOptions& options);
     void build_lights(const SceneDesc& desc, const FlatScene& flat);
     // Whether a ray stops at a hit on an alpha-tested mesh (mesh, prim and barycentrics set; fills
@@ -135,7 +160,13 @@ class RenderScene {
     static void embree_filter(const RTCFilterFunctionNArguments* args);
     static Vec4f mesh_color(const RenderMesh& m, int prim, float b1, float b2);
     static float blend_uniform(const Ray& ray, const SurfaceHit& hit);
-    void fill_hit(const Ray& ray, int mesh, int prim, SurfaceHit* hit) const;
+    void fill_hit(const Ray& ray, int mesh, int prim, int instance, SurfaceHit* hit) const;
+    // The mesh and instance an Embree hit names (geomID, instID[0]).
+    void resolve_geometry(unsigned geom_id, unsigned inst_id, int* mesh, int* instance) const;
+    // A direction of the hit mesh's space (object space for an instance) in world space.
+    Vec3f vector_to_world(const SurfaceHit& hit, const Vec3f& v) const;
+    // The bitangent sign of the hit triangle's first vertex tangent, in world space.
+    float tangent_sign(const RenderMesh& m, const SurfaceHit& hit) const;
     float material_alpha(const MaterialDesc& m, const SurfaceHit& hit) const;
     Vec2f mesh_uv(const std::vector<Vec2f>& uv, const RenderMesh& m, int prim, float b1,
                   float b2) const;
@@ -148,7 +179,11 @@ class RenderScene {
 
     RTCDevice device_ = nullptr;
     RTCScene rtc_scene_ = nullptr;
+    std::vector<RTCScene> prototype_scenes_;  // one per object-space mesh
     std::vector<RenderMesh> meshes_;
+    std::vector<RenderInstance> instances_;  // Embree geometry IDs instance_base_ + index
+    std::vector<Bounds3f> object_bounds_;    // per mesh (object-space ones only)
+    unsigned instance_base_ = 0;
     std::vector<MaterialDesc> materials_;
     std::vector<TextureDesc> textures_;
 

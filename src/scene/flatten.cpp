@@ -136,16 +136,19 @@ std::vector<std::vector<float>> evaluate_node_weights(const SceneDesc& scene, fl
 
 namespace {
 
-// The mesh of `inst` with its morph targets applied (weights: the node's, else the mesh's) and
-// its skin (joint matrices: each joint's world transform times its inverse bind matrix); the
-// instance is left as it is when neither applies.
-void deform(const MeshDesc& m, const std::vector<float>& node_weights, const SkinDesc* skin,
-            const std::vector<Mat4>& world, MeshInstance* inst) {
+// The vertices of mesh `m` with its morph targets applied (weights: the node's, else the mesh's)
+// and its skin (joint matrices: each joint's world transform times its inverse bind matrix), in
+// world space when skinned (*skinned set); null when neither applies.
+std::shared_ptr<const DeformedVertices> deform(const MeshDesc& m,
+                                               const std::vector<float>& node_weights,
+                                               const SkinDesc* skin, const std::vector<Mat4>& world,
+                                               bool* skinned_out) {
     const std::vector<float>& weights = node_weights.empty() ? m.weights : node_weights;
     bool morphed = false;
     for (size_t t = 0; t < m.targets.size() && t < weights.size(); ++t) morphed |= weights[t] != 0;
     const bool skinned = skin && !m.joints.empty() && m.joint_weights.size() == m.joints.size();
-    if (!morphed && !skinned) return;
+    *skinned_out = false;
+    if (!morphed && !skinned) return nullptr;
     std::vector<Vec3f> p = m.positions, n = m.normals;
     std::vector<Vec4f> tan = m.tangents;
     if (morphed) {
@@ -193,15 +196,17 @@ void deform(const MeshDesc& m, const std::vector<float>& node_weights, const Ski
                 }
             }
         }
-        inst->to_world = Mat4::identity();  // glTF: the skinned mesh's node transform is ignored
+        *skinned_out = true;  // glTF: the skinned mesh's node transform is ignored
     }
     for (Vec3f& v : n) {
         float l = length(v);
         v = l > 0 && std::isfinite(l) ? v / l : Vec3f(0, 0, 1);
     }
-    inst->positions = std::move(p);
-    inst->normals = std::move(n);
-    inst->tangents = std::move(tan);
+    auto out = std::make_shared<DeformedVertices>();
+    out->positions = std::move(p);
+    out->normals = std::move(n);
+    out->tangents = std::move(tan);
+    return out;
 }
 
 // Every node's world transform, reachable from the displayed roots or not (a skin's joints may
@@ -265,15 +270,21 @@ FlatScene flatten(const SceneDesc& scene, float time) {
         const NodeDesc& node = scene.nodes[p.node];
         const Mat4 to_world = p.parent * local[p.node];
         for (int mesh : node.meshes) {
-            if (mesh >= 0 && size_t(mesh) < scene.meshes.size()) {
-                MeshInstance inst{mesh, to_world, {}, {}, {}};
-                const SkinDesc* skin = node.skin >= 0 && size_t(node.skin) < scene.skins.size()
-                                           ? &scene.skins[size_t(node.skin)]
-                                           : nullptr;
-                deform(scene.meshes[size_t(mesh)], node_weights[size_t(p.node)], skin, world,
-                       &inst);
-                flat.meshes.push_back(std::move(inst));
+            if (mesh < 0 || size_t(mesh) >= scene.meshes.size()) continue;
+            const SkinDesc* skin = node.skin >= 0 && size_t(node.skin) < scene.skins.size()
+                                       ? &scene.skins[size_t(node.skin)]
+                                       : nullptr;
+            bool skinned = false;
+            std::shared_ptr<const DeformedVertices> deformation = deform(
+                scene.meshes[size_t(mesh)], node_weights[size_t(p.node)], skin, world, &skinned);
+            const Mat4 mesh_to_world = skinned ? Mat4::identity() : to_world;
+            if (node.instances.empty()) {
+                flat.meshes.push_back({mesh, mesh_to_world, deformation});
+                continue;
             }
+            // EXT_mesh_gpu_instancing: the mesh once per instance transform, after the node's.
+            for (const Mat4& instance : node.instances)
+                flat.meshes.push_back({mesh, mesh_to_world * instance, deformation});
         }
         if (node.camera >= 0 && size_t(node.camera) < scene.cameras.size()) {
             cameras.emplace_back(p.node,
@@ -307,10 +318,37 @@ bool inside(const Vec3f& p) {
 }  // namespace
 
 Status check_world_bounds(const SceneDesc& scene, const FlatScene& flat) {
+    // Each mesh's own bounding box (empty if a vertex is not finite: then every vertex is looked
+    // at, and the bad one named).
+    std::vector<Bounds3f> boxes(scene.meshes.size());
+    std::vector<char> boxed(scene.meshes.size(), 0);
     for (const MeshInstance& inst : flat.meshes) {
         if (inst.mesh < 0 || inst.mesh >= int(scene.meshes.size())) continue;
         const MeshDesc& m = scene.meshes[size_t(inst.mesh)];
         const std::vector<Vec3f>& positions = inst.positions_of(m);
+        if (!inst.deformed()) {
+            const size_t k = size_t(inst.mesh);
+            if (!boxed[k]) {
+                boxed[k] = 1;
+                for (const Vec3f& p : positions) {
+                    if (!inside(p)) {
+                        boxes[k] = Bounds3f{};
+                        break;
+                    }
+                    boxes[k].extend(p);
+                }
+            }
+            // An affine map takes the box to a parallelepiped spanned by its corners: if they
+            // all lie inside, so does every vertex.
+            bool corners_inside = !boxes[k].empty();
+            for (int c = 0; c < 8 && corners_inside; ++c) {
+                Vec3f corner((c & 1) ? boxes[k].hi.x : boxes[k].lo.x,
+                             (c & 2) ? boxes[k].hi.y : boxes[k].lo.y,
+                             (c & 4) ? boxes[k].hi.z : boxes[k].lo.z);
+                corners_inside = inside(inst.to_world.transform_point(corner));
+            }
+            if (corners_inside) continue;
+        }
         for (size_t i = 0; i < positions.size(); ++i) {
             Vec3f p = inst.to_world.transform_point(positions[i]);
             if (!inside(p))

@@ -1,6 +1,7 @@
 // Evaluates a SceneDesc's node hierarchy (and animations, at a time) into world-space instances.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -8,22 +9,27 @@
 
 namespace yafrid {
 
+// A morphed or skinned mesh's vertices at one time (a skinned mesh's in world space).
+struct DeformedVertices {
+    std::vector<Vec3f> positions, normals;
+    std::vector<Vec4f> tangents;
+};
+
 struct MeshInstance {
     int mesh = -1;
     Mat4 to_world;
-    // A morphed or skinned mesh's vertices at this time (empty: the mesh's own). A skinned mesh's
-    // are in world space already, and to_world is then the identity.
-    std::vector<Vec3f> positions, normals;
-    std::vector<Vec4f> tangents;
-    bool deformed() const { return !positions.empty(); }
+    // A morphed or skinned mesh's own vertices (null: the mesh's). A skinned mesh's are in world
+    // space already, and to_world is then the identity. The GPU instances of one node share them.
+    std::shared_ptr<const DeformedVertices> deformation;
+    bool deformed() const { return deformation != nullptr; }
     const std::vector<Vec3f>& positions_of(const MeshDesc& m) const {
-        return deformed() ? positions : m.positions;
+        return deformed() ? deformation->positions : m.positions;
     }
     const std::vector<Vec3f>& normals_of(const MeshDesc& m) const {
-        return deformed() ? normals : m.normals;
+        return deformed() ? deformation->normals : m.normals;
     }
     const std::vector<Vec4f>& tangents_of(const MeshDesc& m) const {
-        return deformed() ? tangents : m.tangents;
+        return deformed() ? deformation->tangents : m.tangents;
     }
 };
 
@@ -57,7 +63,9 @@ FlatScene flatten(const SceneDesc& scene, float time);
 // range (Embree rejects rays past ~1.8e18), and no real scene spans 1e15 units.
 inline constexpr float kMaxWorldCoordinate = 1e15f;
 // Every used vertex and every camera of the scene at `time` inside +-kMaxWorldCoordinate and
-// finite; the error names the mesh (or camera), the vertex and where it lies.
+// finite; the error names the mesh (or camera), the vertex and where it lies. An instance whose
+// mesh's bounding box lies inside is not checked vertex by vertex (so 10,000 instances of a large
+// mesh cost 10,000 box tests).
 Status check_world_bounds(const SceneDesc& scene, const FlatScene& flat);
 
 }  // namespace yafrid

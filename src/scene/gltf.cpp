@@ -39,7 +39,7 @@ static_assert(std::endian::native == std::endian::little,
 
 // Extensions we read, so a file may require them. Any other one in extensionsUsed is named in a
 // warning: its effect is missing from the image.
-constexpr std::array<std::string_view, 14> kSupportedExtensions = {
+constexpr std::array<std::string_view, 15> kSupportedExtensions = {
     "KHR_lights_punctual",        "KHR_materials_emissive_strength",
     "KHR_materials_transmission", "KHR_materials_ior",
     "KHR_materials_volume",       "KHR_materials_specular",
@@ -47,6 +47,7 @@ constexpr std::array<std::string_view, 14> kSupportedExtensions = {
     "KHR_texture_transform",      "KHR_materials_pbrSpecularGlossiness",
     "KHR_mesh_quantization",      "KHR_draco_mesh_compression",
     "EXT_meshopt_compression",    "KHR_materials_sheen",
+    "EXT_mesh_gpu_instancing",
 };
 
 // An accessor without a buffer view (all zeros, maybe sparse) is allocated whole from a count a
@@ -1986,6 +1987,82 @@ class GltfImporter {
 
     // Nodes and Scene
 
+    // EXT_mesh_gpu_instancing: TRANSLATION, ROTATION and SCALE accessors of one count, each
+    // optional; instance k is T(k) * R(k) * S(k).
+    Status read_gpu_instances(const tinygltf::Value& ext, const std::string& where, NodeDesc* d) {
+        const tinygltf::Value& attributes = ext.Get("attributes");
+        // (tinygltf keeps an empty object as a null value: "names none" below says it.)
+        if (!attributes.IsObject() && attributes.Type() != tinygltf::NULL_TYPE)
+            return fail(ErrorCode::kParse, "{}.attributes: expected an object", where);
+        if (d->meshes.empty()) {
+            scene_.warnings.push_back(
+                fmt::format("{}: {}: the node has no mesh to instance; skipped", file_, where));
+            return {};
+        }
+        const std::initializer_list<int> kRotationTypes = {TINYGLTF_COMPONENT_TYPE_FLOAT,
+                                                           TINYGLTF_COMPONENT_TYPE_BYTE,
+                                                           TINYGLTF_COMPONENT_TYPE_SHORT};
+        std::vector<float> columns[3];  // translation, rotation, scale
+        const char* names[3] = {"TRANSLATION", "ROTATION", "SCALE"};
+        size_t count = 0;
+        bool any = false;
+        for (int k = 0; k < 3; ++k) {
+            const tinygltf::Value& index = attributes.Get(names[k]);
+            if (!index.IsNumber() && !index.IsInt()) {
+                if (index.Type() != tinygltf::NULL_TYPE)
+                    return fail(ErrorCode::kParse, "{}.attributes.{}: expected an accessor index",
+                                where, names[k]);
+                continue;
+            }
+            const std::string w = fmt::format("{}.attributes.{}", where, names[k]);
+            const int type = k == 1 ? TINYGLTF_TYPE_VEC4 : TINYGLTF_TYPE_VEC3;
+            auto v = k == 1 ? read_accessor<float>(index.GetNumberAsInt(), type, kRotationTypes, w)
+                            : read_accessor<float>(index.GetNumberAsInt(), type,
+                                                   {TINYGLTF_COMPONENT_TYPE_FLOAT}, w);
+            if (!v) return v.error();
+            const size_t n = v->size() / (k == 1 ? 4 : 3);
+            if (any && n != count)
+                return fail(ErrorCode::kParse,
+                            "{}: has {} instances but the other attributes have {}; all must "
+                            "have the same count",
+                            w, n, count);
+            for (float x : *v) {
+                if (!std::isfinite(x))
+                    return fail(ErrorCode::kParse, "{}: values must be finite", w);
+            }
+            count = n;
+            any = true;
+            columns[k] = std::move(*v);
+        }
+        if (!any)
+            return fail(ErrorCode::kParse,
+                        "{}.attributes: names none of TRANSLATION, ROTATION and SCALE", where);
+        d->instances.reserve(count);
+        for (size_t i = 0; i < count; ++i) {
+            Vec3f t(0.0f), s(1.0f);
+            Quat r{};
+            if (!columns[0].empty())
+                t = {columns[0][3 * i], columns[0][3 * i + 1], columns[0][3 * i + 2]};
+            if (!columns[1].empty()) {
+                const float* q = &columns[1][4 * i];
+                if (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] < 1e-12f)
+                    return fail(ErrorCode::kParse,
+                                "{}.attributes.ROTATION: instance {} has a zero quaternion", where,
+                                i);
+                r = normalize(Quat{q[0], q[1], q[2], q[3]});
+            }
+            if (!columns[2].empty())
+                s = {columns[2][3 * i], columns[2][3 * i + 1], columns[2][3 * i + 2]};
+            d->instances.push_back(Mat4::trs(t, r, s));
+        }
+        if (count == 0) {
+            scene_.warnings.push_back(fmt::format(
+                "{}: {}: has no instances, so the node's mesh is not drawn", file_, where));
+            d->meshes.clear();
+        }
+        return {};
+    }
+
     Status read_nodes() {
         const size_t n = model_.nodes.size();
         parent_.assign(n, -1);
@@ -2069,6 +2146,9 @@ class GltfImporter {
                 }
                 d.light = light.GetNumberAsInt();
             }
+            if (const auto* ext = find_extension(node.extensions, "EXT_mesh_gpu_instancing"))
+                YAFRID_TRY(
+                    read_gpu_instances(*ext, where + ".extensions.EXT_mesh_gpu_instancing", &d));
             scene_.nodes.push_back(std::move(d));
         }
         // Each node has at most one parent now, so a node is on or under a cycle exactly when its

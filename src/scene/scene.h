@@ -165,6 +165,9 @@ struct NodeDesc {
     int light = -1;
     int skin = -1;               // SceneDesc::skins; the node's own transform is then ignored
     std::vector<float> weights;  // morph weights replacing the meshes' defaults (may be empty)
+    // EXT_mesh_gpu_instancing: the node's meshes are drawn once per transform here (each applied
+    // before the node's own); empty: once. Children, cameras and lights are not instanced.
+    std::vector<Mat4> instances;
 };
 
 enum class AnimationPath { kTranslation, kRotation, kScale, kWeights };

@@ -1619,6 +1619,66 @@ TEST_F(FlattenTest, InstancesOnlyTheDisplayedScene) {
     expect_vec(flat.meshes[0].to_world.transform_point(Vec3f(0.0f)), 0, 0, 9);
 }
 
+// EXT_mesh_gpu_instancing: each instance is T * R * S, placed after the node's own transform.
+TEST_F(FlattenTest, GpuInstancesPlaceTheMeshAfterTheNodeTransform) {
+    const float h = std::sqrt(0.5f);
+    GltfBuilder b;
+    b.add_mesh({{"POSITION", b.add_floats(kTriangle, "VEC3")}});
+    json& d = b.doc();
+    d["extensionsUsed"] = {"EXT_mesh_gpu_instancing"};
+    d["extensionsRequired"] = {"EXT_mesh_gpu_instancing"};
+    const int t = b.add_floats({1, 0, 0, 0, 2, 0, 0, 0, 3}, "VEC3");
+    const int r = b.add_floats({0, 0, 0, 1, 0, 0, h, h, 0, 0, 0, 1}, "VEC4");
+    const int s = b.add_floats({1, 1, 1, 1, 1, 1, 2, 2, 2}, "VEC3");
+    b.add_node({{"translation", {0, 0, 10}},
+                {"mesh", 0},
+                {"extensions",
+                 {{"EXT_mesh_gpu_instancing",
+                   {{"attributes", {{"TRANSLATION", t}, {"ROTATION", r}, {"SCALE", s}}}}}}}});
+    b.set_scene({0});
+    LOAD_OR_FAIL(scene, load_with_bin(b));
+    EXPECT_TRUE(scene.warnings.empty()) << scene.warnings.front();
+    ASSERT_EQ(scene.nodes[0].instances.size(), 3u);
+    FlatScene flat = flatten(scene, 0);
+    ASSERT_EQ(flat.meshes.size(), 3u);
+    const Vec3f corner(1, 0, 0);  // the triangle's vertex 1
+    // Instance 0: T(1,0,0), then the node's T(0,0,10).
+    expect_vec(flat.meshes[0].to_world.transform_point(corner), 2, 0, 10);
+    // Instance 1: +90 degrees about Z takes (1,0,0) to (0,1,0); then T(0,2,0) and the node's.
+    expect_vec(flat.meshes[1].to_world.transform_point(corner), 0, 3, 10);
+    // Instance 2: scale 2, T(0,0,3), the node's.
+    expect_vec(flat.meshes[2].to_world.transform_point(corner), 2, 0, 13);
+    for (const MeshInstance& inst : flat.meshes) EXPECT_EQ(inst.mesh, 0);
+}
+
+TEST_F(FlattenTest, GpuInstancingNeedsOneCountAndTellsWhatIsWrong) {
+    auto load = [&](json attributes) {
+        GltfBuilder b;
+        b.add_mesh({{"POSITION", b.add_floats(kTriangle, "VEC3")}});
+        b.doc()["extensionsUsed"] = {"EXT_mesh_gpu_instancing"};
+        json resolved = json::object();
+        for (auto& [name, values] : attributes.items()) {
+            const std::vector<float> v = values.get<std::vector<float>>();
+            resolved[name] = b.add_floats(v, name == "ROTATION" ? "VEC4" : "VEC3");
+        }
+        if (attributes.empty()) resolved = json::object();
+        b.add_node({{"mesh", 0},
+                    {"extensions", {{"EXT_mesh_gpu_instancing", {{"attributes", resolved}}}}}});
+        b.set_scene({0});
+        return load_with_bin(b);
+    };
+    EXPECT_TRUE(fails_with(load({{"TRANSLATION", {0, 0, 0, 1, 1, 1}}, {"SCALE", {1, 1, 1}}}),
+                           ErrorCode::kParse,
+                           {"nodes[0].extensions.EXT_mesh_gpu_instancing.attributes.SCALE",
+                            "has 1 instances but the other attributes have 2"}));
+    EXPECT_TRUE(fails_with(load({{"ROTATION", {0, 0, 0, 0}}}), ErrorCode::kParse,
+                           {"ROTATION", "instance 0 has a zero quaternion"}));
+    EXPECT_TRUE(fails_with(load(json::object()), ErrorCode::kParse,
+                           {"names none of TRANSLATION, ROTATION and SCALE"}));
+    EXPECT_TRUE(fails_with(load({{"TRANSLATION", {0, 0, std::nanf("")}}}), ErrorCode::kParse,
+                           {"TRANSLATION", "must be finite"}));
+}
+
 TEST(FlattenHandMadeTest, StopsAtACycleInAHandMadeScene) {
     SceneDesc scene;
     scene.nodes.resize(2);
