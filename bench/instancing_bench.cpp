@@ -74,7 +74,8 @@ fs::path write_scene(const fs::path& dir, int n, int count) {
     json views = json::array(), accessors = json::array();
     auto add = [&](const auto& data, int component, size_t elements, const char* type) {
         while (bin.size() % 4) bin.push_back(0);
-        views.push_back({{"buffer", 0}, {"byteOffset", bin.size()},
+        views.push_back({{"buffer", 0},
+                         {"byteOffset", bin.size()},
                          {"byteLength", data.size() * sizeof(data[0])}});
         append(&bin, data);
         accessors.push_back({{"bufferView", views.size() - 1},
@@ -99,14 +100,15 @@ fs::path write_scene(const fs::path& dir, int n, int count) {
         {"buffers", {{{"byteLength", bin.size()}, {"uri", "scene.bin"}}}},
         {"bufferViews", views},
         {"accessors", accessors},
-        {"materials", {{{"pbrMetallicRoughness", {{"baseColorFactor", {0.6, 0.6, 0.6, 1}},
-                                                  {"metallicFactor", 0}}}}}},
+        {"materials",
+         {{{"pbrMetallicRoughness",
+            {{"baseColorFactor", {0.6, 0.6, 0.6, 1}}, {"metallicFactor", 0}}}}}},
         {"meshes",
          {{{"primitives",
-            {{{"attributes", {{"POSITION", p}, {"NORMAL", nm}}}, {"indices", ix},
+            {{{"attributes", {{"POSITION", p}, {"NORMAL", nm}}},
+              {"indices", ix},
               {"material", 0}}}}}}},
-        {"cameras", {{{"type", "perspective"},
-                      {"perspective", {{"yfov", 0.9}, {"znear", 0.01}}}}}},
+        {"cameras", {{{"type", "perspective"}, {"perspective", {{"yfov", 0.9}, {"znear", 0.01}}}}}},
         {"nodes",
          {{{"mesh", 0},
            {"extensions",
@@ -200,8 +202,7 @@ int main(int argc, char** argv) {
     }
     const fs::path dir = keep.empty() ? fs::path(pattern) : fs::path(keep);
     fmt::print("mesh: {} triangles; image {}x{}, {} spp, max depth {}, {} threads, {} runs\n\n",
-               2 * (grid - 1) * (grid - 1), s.width, s.height, s.spp, s.max_depth, s.threads,
-               runs);
+               2 * (grid - 1) * (grid - 1), s.width, s.height, s.spp, s.max_depth, s.threads, runs);
     fmt::print("| instances | mode | world triangles | load + build s | peak MB | render s |\n");
     fmt::print("|---:|---|---:|---:|---:|---:|\n");
     for (int count : counts) {

@@ -150,7 +150,7 @@ Result<int> RenderScene::add_mesh(const SceneDesc& desc, const MeshInstance& ins
             m.tangent[i] = Vec4f(t.x, t.y, t.z, tangents[i].w * (det < 0 ? -1.0f : 1.0f));
         }
     }
-    m.idx = src.indices;
+    m.idx = inst.indices_of(src);
     m.flip_winding = det < 0;
     m.object_space = object_space;
     m.material = material_of(src);
@@ -339,6 +339,13 @@ Result<std::unique_ptr<RenderScene>> RenderScene::build(const SceneDesc& desc,
     fallback.double_sided = true;
     s->materials_.push_back(fallback);
     s->textures_ = desc.textures;
+    // The sheen albedo table is integrated once per process: here, not inside the first pixel
+    // that needs it (that pixel's measured cost would be the Analyst's hot spot).
+    for (const MaterialDesc& m : s->materials_)
+        if (!is_black(m.sheen_color)) {
+            (void)sheen_albedo(0.5f, 0.5f);
+            break;
+        }
 
     // Pin Embree's kernels: which triangle wins a tie or a grazing edge depends on the ISA (AVX2
     // builds differ from SSE/AVX ones), and pixels must not depend on the machine.

@@ -151,6 +151,7 @@ std::shared_ptr<const DeformedVertices> deform(const MeshDesc& m,
     if (!morphed && !skinned) return nullptr;
     std::vector<Vec3f> p = m.positions, n = m.normals;
     std::vector<Vec4f> tan = m.tangents;
+    std::vector<uint32_t> indices;
     if (morphed) {
         for (size_t t = 0; t < m.targets.size() && t < weights.size(); ++t) {
             const float w = weights[t];
@@ -174,6 +175,8 @@ std::shared_ptr<const DeformedVertices> deform(const MeshDesc& m,
                 node >= 0 && size_t(node) < world.size() ? world[size_t(node)] : Mat4::identity();
             joint[j] = w * skin->inverse_bind[j];
         }
+        std::vector<char> mirrored(p.size(), 0);
+        bool any_mirrored = false;
         for (size_t i = 0; i < p.size(); ++i) {
             const auto& js = m.joints[i];
             const Vec4f& ws = m.joint_weights[i];
@@ -188,12 +191,26 @@ std::shared_ptr<const DeformedVertices> deform(const MeshDesc& m,
             }
             if (!(total > 0)) blend = Mat4::identity();
             p[i] = blend.transform_point(p[i]);
+            const bool mirror = blend.determinant3() < 0;
+            mirrored[i] = mirror;
+            any_mirrored |= mirror;
             if (i < n.size() || i < tan.size()) {
                 if (i < n.size()) n[i] = blend.transform_normal(n[i]);
                 if (i < tan.size()) {
+                    // A mirror flips the bitangent too (as add_mesh does for a node's).
                     Vec3f t = blend.transform_vector(tan[i].xyz());
-                    tan[i] = Vec4f(t.x, t.y, t.z, tan[i].w);
+                    tan[i] = Vec4f(t.x, t.y, t.z, mirror ? -tan[i].w : tan[i].w);
                 }
+            }
+        }
+        if (any_mirrored) {
+            // A triangle whose corners the joints mirror (most of them) turns its front face.
+            indices = m.indices;
+            for (size_t t = 0; t + 2 < indices.size(); t += 3) {
+                int votes = 0;
+                for (int k = 0; k < 3; ++k)
+                    votes += indices[t + k] < mirrored.size() && mirrored[indices[t + k]];
+                if (votes >= 2) std::swap(indices[t + 1], indices[t + 2]);
             }
         }
         *skinned_out = true;  // glTF: the skinned mesh's node transform is ignored
@@ -206,6 +223,7 @@ std::shared_ptr<const DeformedVertices> deform(const MeshDesc& m,
     out->positions = std::move(p);
     out->normals = std::move(n);
     out->tangents = std::move(tan);
+    out->indices = std::move(indices);
     return out;
 }
 

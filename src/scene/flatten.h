@@ -13,6 +13,9 @@ namespace yafrid {
 struct DeformedVertices {
     std::vector<Vec3f> positions, normals;
     std::vector<Vec4f> tangents;
+    // The mesh's triangles with the winding of those that joints mirror reversed (a negative
+    // determinant flips the front face, as a node's does); empty when none is mirrored.
+    std::vector<uint32_t> indices;
 };
 
 struct MeshInstance {
@@ -30,6 +33,9 @@ struct MeshInstance {
     }
     const std::vector<Vec4f>& tangents_of(const MeshDesc& m) const {
         return deformed() ? deformation->tangents : m.tangents;
+    }
+    const std::vector<uint32_t>& indices_of(const MeshDesc& m) const {
+        return deformed() && !deformation->indices.empty() ? deformation->indices : m.indices;
     }
 };
 

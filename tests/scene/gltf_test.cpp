@@ -1158,6 +1158,44 @@ TEST_F(GltfTest, ASkinnedBarBendsByItsJointsAngle) {
                            {"nodes[2]", "uses joint 1 but skins[0] has 1 joints"}));
 }
 
+// A joint that mirrors (scale -1 in x) reverses the winding of what it moves, as a mirroring node
+// transform does: the front face stays the side the normals point to, so a single-sided surface
+// is not culled from the front. The unmirrored triangle keeps its corners.
+TEST_F(GltfTest, AMirroringJointKeepsTheFrontFaceWithTheNormals) {
+    GltfBuilder b;
+    // Two triangles in the XY plane facing +Z: the first bound to joint 1 (mirrored), the
+    // second to joint 0 (the identity).
+    int pos = b.add_floats({0, 0, 0, 1, 0, 0, 0, 1, 0, 3, 0, 0, 4, 0, 0, 3, 1, 0}, "VEC3");
+    int nrm = b.add_floats({0, 0, 1, 0, 0, 1, 0, 0, 1, 0, 0, 1, 0, 0, 1, 0, 0, 1}, "VEC3");
+    std::vector<uint8_t> joints = {1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0,
+                                   0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0};
+    int j = b.add_accessor(b.add_view(joints), kUnsignedByte, 6, "VEC4");
+    std::vector<float> weights(24, 0);
+    for (int v = 0; v < 6; ++v) weights[size_t(4 * v)] = 1;
+    int w = b.add_floats(weights, "VEC4");
+    b.add_mesh({{"POSITION", pos}, {"NORMAL", nrm}, {"JOINTS_0", j}, {"WEIGHTS_0", w}});
+    int root = b.add_node({{"name", "root"}, {"children", {1}}});
+    b.add_node({{"name", "mirror"}, {"scale", {-1, 1, 1}}});
+    int skinned = b.add_node({{"mesh", 0}, {"skin", 0}});
+    b.doc()["skins"] = {{{"joints", {root, 1}}}};
+    b.set_scene({root, skinned});
+    LOAD_OR_FAIL(scene, load_with_bin(b));
+    FlatScene flat = flatten(scene, 0);
+    ASSERT_EQ(flat.meshes.size(), 1u);
+    const MeshInstance& inst = flat.meshes[0];
+    const std::vector<Vec3f>& p = inst.positions_of(scene.meshes[0]);
+    const std::vector<Vec3f>& n = inst.normals_of(scene.meshes[0]);
+    const std::vector<uint32_t>& idx = inst.indices_of(scene.meshes[0]);
+    expect_vec(p[1], -1, 0, 0);  // mirrored
+    expect_vec(n[1], 0, 0, 1);   // a mirror in x keeps the normal +z
+    ASSERT_EQ(idx.size(), 6u);
+    for (size_t t = 0; t < 2; ++t) {
+        Vec3f face = cross(p[idx[3 * t + 1]] - p[idx[3 * t]], p[idx[3 * t + 2]] - p[idx[3 * t]]);
+        EXPECT_GT(dot(face, n[idx[3 * t]]), 0) << "triangle " << t;
+    }
+    EXPECT_EQ(std::vector<uint32_t>(idx.begin() + 3, idx.end()), (std::vector<uint32_t>{3, 4, 5}));
+}
+
 TEST_F(GltfTest, ReadsVertexColoursAsFloatsAndNormalizedIntegers) {
     GltfBuilder b;
     int pos = b.add_floats(kTriangle, "VEC3");
