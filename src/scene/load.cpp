@@ -60,6 +60,26 @@ Result<SceneDesc> load_scene(const std::filesystem::path& path, const LoadOption
                           "scene has any){}{}",
                           path.string(), scene->warnings.empty() ? "" : "; ",
                           scene->warnings.empty() ? "" : scene->warnings.front());
+    // Many files (most of the glTF sample models) bring no light: viewers light them with an
+    // environment. Rendered as they are they would be black, so they get a white sky instead,
+    // and a warning says so.
+    bool lit = !flat.lights.empty() || !is_black(scene->environment.color) ||
+               scene->environment.texture >= 0;
+    for (const MeshInstance& inst : flat.meshes) {
+        if (lit) break;
+        if (inst.mesh < 0 || size_t(inst.mesh) >= scene->meshes.size()) continue;
+        const int k = scene->meshes[size_t(inst.mesh)].material;
+        if (k < 0 || size_t(k) >= scene->materials.size()) continue;
+        const MaterialDesc& m = scene->materials[size_t(k)];
+        lit = m.unlit || (m.emissive_strength > 0 && !is_black(m.emissive));
+    }
+    if (!lit) {
+        scene->environment.color = Rgb(1.0f);
+        scene->warnings.push_back(fmt::format(
+            "{}: the scene has no light (no punctual light, no emissive or unlit material): it "
+            "is lit by a uniform white sky of radiance 1, as viewers light such files",
+            path.string()));
+    }
     return scene;
 }
 

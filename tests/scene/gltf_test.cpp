@@ -10,6 +10,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <initializer_list>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -1449,6 +1450,45 @@ TEST_F(GltfTest, ASceneWithoutTrianglesIsAnError) {
     write("scene.bin", unused.bin());
     EXPECT_TRUE(fails_with(load_scene(write("scene.gltf", unused.gltf("scene.bin").dump())),
                            ErrorCode::kParse, {"no triangles"}));
+}
+
+// A scene with no light of any kind would render black with exit code 0: it gets a white sky,
+// and a warning says so. A punctual light, an emissive or an unlit material is light enough.
+TEST_F(GltfTest, ASceneWithoutLightIsLitByAWhiteSkyWithAWarning) {
+    auto load = [&](const std::function<void(GltfBuilder&)>& edit) {
+        GltfBuilder b;
+        b.add_mesh({{"POSITION", b.add_floats(kTriangle, "VEC3")}}, -1, 0);
+        b.doc()["materials"] = {json::object()};
+        b.add_node({{"mesh", 0}});
+        edit(b);
+        b.set_scene({0});
+        write("scene.bin", b.bin());
+        return load_scene(write("scene.gltf", b.gltf("scene.bin").dump()));
+    };
+    LOAD_OR_FAIL(dark, load([](GltfBuilder&) {}));
+    EXPECT_EQ(dark.environment.color, Rgb(1.0f));
+    ASSERT_EQ(dark.warnings.size(), 1u);
+    EXPECT_TRUE(contains(dark.warnings[0], "scene.gltf: the scene has no light"));
+    EXPECT_TRUE(contains(dark.warnings[0], "uniform white sky"));
+
+    LOAD_OR_FAIL(emissive, load([](GltfBuilder& b) {
+                     b.doc()["materials"][0]["emissiveFactor"] = {1, 1, 1};
+                 }));
+    LOAD_OR_FAIL(
+        unlit, load([](GltfBuilder& b) {
+            b.doc()["materials"][0]["extensions"] = {{"KHR_materials_unlit", json::object()}};
+            b.doc()["extensionsUsed"] = {"KHR_materials_unlit"};
+        }));
+    LOAD_OR_FAIL(
+        punctual, load([](GltfBuilder& b) {
+            b.doc()["extensionsUsed"] = {"KHR_lights_punctual"};
+            b.doc()["extensions"] = {{"KHR_lights_punctual", {{"lights", {{{"type", "point"}}}}}}};
+            b.doc()["nodes"][0]["extensions"] = {{"KHR_lights_punctual", {{"light", 0}}}};
+        }));
+    for (const SceneDesc* lit : {&emissive, &unlit, &punctual}) {
+        EXPECT_TRUE(is_black(lit->environment.color));
+        EXPECT_TRUE(lit->warnings.empty()) << lit->warnings.front();
+    }
 }
 
 TEST_F(GltfTest, ReadsOrthographicCameraAndRefusesAZeroMagnification) {
