@@ -196,6 +196,52 @@ Result<int> RenderScene::add_mesh(const SceneDesc& desc, const MeshInstance& ins
     return index;
 }
 
+std::vector<char> RenderScene::instanced_of(const SceneDesc& desc, const FlatScene& flat,
+                                            const SceneOptions& options) const {
+    std::map<std::pair<int, const DeformedVertices*>, int> uses;
+    for (const MeshInstance& inst : flat.meshes)
+        if (inst.mesh >= 0 && inst.mesh < int(desc.meshes.size()))
+            ++uses[{inst.mesh, inst.deformation.get()}];
+    std::vector<char> out(flat.meshes.size(), 0);
+    for (size_t i = 0; i < flat.meshes.size() && options.instancing; ++i) {
+        const MeshInstance& inst = flat.meshes[i];
+        if (inst.mesh < 0 || inst.mesh >= int(desc.meshes.size())) continue;
+        const MeshDesc& mesh = desc.meshes[size_t(inst.mesh)];
+        out[i] = uses[{inst.mesh, inst.deformation.get()}] > 1 &&
+                 !emits_light(materials_[size_t(material_of(mesh))]);
+    }
+    return out;
+}
+
+Bounds3f RenderScene::world_box(const SceneDesc& desc, const FlatScene& flat,
+                                const std::vector<char>& instanced) {
+    // The arithmetic of add_mesh() and add_instance(): the same box for the same instances.
+    Bounds3f world;
+    std::map<std::pair<int, const DeformedVertices*>, Bounds3f> object;
+    for (size_t i = 0; i < flat.meshes.size(); ++i) {
+        const MeshInstance& inst = flat.meshes[i];
+        if (inst.mesh < 0 || inst.mesh >= int(desc.meshes.size())) continue;
+        const MeshDesc& src = desc.meshes[size_t(inst.mesh)];
+        const float det = inst.to_world.determinant3();
+        if (src.indices.empty() || det == 0 || !std::isfinite(det)) continue;
+        const std::vector<Vec3f>& positions = inst.positions_of(src);
+        if (!instanced[i]) {
+            for (const Vec3f& p : positions) world.extend(inst.to_world.transform_point(p));
+            continue;
+        }
+        auto [it, fresh] = object.try_emplace({inst.mesh, inst.deformation.get()});
+        if (fresh)
+            for (const Vec3f& p : positions) it->second.extend(p);
+        const Bounds3f& box = it->second;
+        for (int c = 0; c < 8 && !box.empty(); ++c) {
+            world.extend(inst.to_world.transform_point(Vec3f((c & 1) ? box.hi.x : box.lo.x,
+                                                             (c & 2) ? box.hi.y : box.lo.y,
+                                                             (c & 4) ? box.hi.z : box.lo.z)));
+        }
+    }
+    return world;
+}
+
 Status RenderScene::add_instance(int mesh, RTCScene own, const Mat4& to_world) {
     RenderInstance in;
     in.mesh = mesh;
@@ -362,20 +408,16 @@ Result<std::unique_ptr<RenderScene>> RenderScene::build(const SceneDesc& desc,
     // A mesh drawn more than once with the same vertices is stored once, in its own space, and
     // placed by Embree instances (so 10,000 copies cost 10,000 transforms, not 10,000 meshes).
     // Emitters stay in world space: each of their triangles is a light.
-    std::map<std::pair<int, const DeformedVertices*>, int> uses;
-    for (const MeshInstance& inst : flat.meshes)
-        if (inst.mesh >= 0 && inst.mesh < int(desc.meshes.size()))
-            ++uses[{inst.mesh, inst.deformation.get()}];
+    const std::vector<char> instanced = s->instanced_of(desc, flat, options);
     std::map<std::pair<int, const DeformedVertices*>, int> prototype;  // -> object-space mesh
     std::vector<std::pair<int, Mat4>> placements;
     std::map<int, RTCScene> own_scene;  // object-space mesh -> its Embree scene
-    for (const MeshInstance& inst : flat.meshes) {
+    for (size_t i = 0; i < flat.meshes.size(); ++i) {
+        const MeshInstance& inst = flat.meshes[i];
         if (inst.mesh < 0 || inst.mesh >= int(desc.meshes.size())) continue;
         const MeshDesc& mesh = desc.meshes[size_t(inst.mesh)];
         const std::pair<int, const DeformedVertices*> key{inst.mesh, inst.deformation.get()};
-        const bool instanced = options.instancing && uses[key] > 1 &&
-                               !s->emits_light(s->materials_[size_t(s->material_of(mesh))]);
-        if (!instanced) {
+        if (!instanced[i]) {
             YAFRID_TRY(s->add_mesh(desc, inst, s->rtc_scene_, unsigned(s->meshes_.size()), false));
             continue;
         }
@@ -453,11 +495,23 @@ Status RenderScene::choose_camera(const SceneDesc& desc, const FlatScene& flat,
         return {};
     }
     // The default view: from +Z (glTF's front), at the centre of the bounding box, far enough that
-    // the bounding sphere fills a 40-degree vertical field of view.
+    // the bounding sphere fills a 40-degree vertical field of view. The box is the scene's at time
+    // 0, so that every frame of an animation is seen from the same place.
+    Vec3f center = scene_center_;
+    float radius = scene_radius_;
+    if (options.time != 0) {
+        const FlatScene first = flatten(desc, 0.0f);
+        SceneOptions at_start = options;
+        at_start.time = 0;
+        Bounds3f box = world_box(desc, first, instanced_of(desc, first, at_start));
+        if (box.empty()) box.extend(Vec3f(0.0f));
+        center = box.center();
+        radius = std::max(0.5f * length(box.diagonal()), 1e-3f);
+    }
     float fov = 40.0f * kPi / 180.0f;
-    float dist = scene_radius_ / det::sin(fov / 2) * 1.05f;
-    Vec3f eye = scene_center_ + Vec3f(0, 0, dist);
-    camera_.to_world = Mat4::look_at(eye, scene_center_, Vec3f(0, 1, 0));
+    float dist = radius / det::sin(fov / 2) * 1.05f;
+    Vec3f eye = center + Vec3f(0, 0, dist);
+    camera_.to_world = Mat4::look_at(eye, center, Vec3f(0, 1, 0));
     camera_.tan_half_fov = det::tan(fov / 2);
     return {};
 }

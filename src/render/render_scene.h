@@ -148,6 +148,12 @@ class RenderScene {
     // Whether meshes drawn several times become Embree instances (SceneOptions::instancing): not
     // emitters, whose triangles are lights in world space.
     bool emits_light(const MaterialDesc& mat) const;
+    // Per instance of `flat`: whether it becomes an Embree instance.
+    std::vector<char> instanced_of(const SceneDesc& desc, const FlatScene& flat,
+                                   const SceneOptions& options) const;
+    // The world bounding box that building `flat` gives (bounds_ at that time).
+    static Bounds3f world_box(const SceneDesc& desc, const FlatScene& flat,
+                              const std::vector<char>& instanced);
     int material_of(const MeshDesc& mesh) const;
     Status choose_camera(const SceneDesc& desc, const FlatScene& flat, const SceneOptions& options);
     void build_lights(const SceneDesc& desc, const FlatScene& flat);

@@ -79,6 +79,36 @@ TEST(CameraTest, ExplicitViewEqualsTheSameCameraInTheScene) {
     EXPECT_LT(farther->mean().x, 0.5f * expected->mean().x);
 }
 
+// Without a camera, every frame of an animation is seen from the default view of time 0: the
+// square moving right by half its size moves right in the picture (were each frame framed anew,
+// it would stay in the middle).
+TEST(CameraTest, DefaultViewOfAnAnimationIsTheViewOfTimeZero) {
+    SceneDesc scene = square_scene();
+    AnimationChannel move;
+    move.node = 0;
+    move.path = AnimationPath::kTranslation;
+    move.times = {0, 1};
+    move.values = {0, 0, 0, 0.2f, 0, 0};
+    scene.animations.push_back(AnimationDesc{"move", {move}});
+    auto halves = [&](float time) {
+        SceneOptions options;
+        options.time = time;
+        auto image = render(scene, options);
+        EXPECT_TRUE(image.ok());
+        double left = 0, right = 0;
+        for (int y = 0; y < image->height(); ++y)
+            for (int x = 0; x < image->width(); ++x)
+                (x < image->width() / 2 ? left : right) += image->at(x, y).x;
+        return std::pair{left, right};
+    };
+    auto [left0, right0] = halves(0);
+    EXPECT_GT(left0, 0);
+    EXPECT_NEAR(left0, right0, 0.02 * left0);  // centred
+    auto [left1, right1] = halves(1);
+    EXPECT_GT(right1, 1.5 * left1);  // moved right, the camera stayed
+    EXPECT_NEAR(left1 + right1, left0 + right0, 0.02 * (left0 + right0));  // same distance
+}
+
 TEST(CameraTest, ChoosesByNameOrIndexAndListsTheCamerasWhenWrong) {
     SceneDesc scene = square_scene();
     scene.source = "scene.gltf";
