@@ -1,6 +1,7 @@
 // Building the renderer's scene (Embree BVH, lights, camera) and its queries.
 #include "render/render_scene.h"
 
+#include <algorithm>
 #include <bit>
 #include <cstring>
 #include <map>
@@ -495,15 +496,37 @@ Status RenderScene::choose_camera(const SceneDesc& desc, const FlatScene& flat,
         return {};
     }
     // The default view: from +Z (glTF's front), at the centre of the bounding box, far enough that
-    // the bounding sphere fills a 40-degree vertical field of view. The box is the scene's at time
-    // 0, so that every frame of an animation is seen from the same place.
+    // the bounding sphere fills a 40-degree vertical field of view. For an animation the box holds
+    // the scene at time 0 and at its key times (at most kFramingTimes of them, evenly chosen), so
+    // that every frame is seen from the same place and what moves stays in the picture.
     Vec3f center = scene_center_;
     float radius = scene_radius_;
-    if (options.time != 0) {
-        const FlatScene first = flatten(desc, 0.0f);
-        SceneOptions at_start = options;
-        at_start.time = 0;
-        Bounds3f box = world_box(desc, first, instanced_of(desc, first, at_start));
+    if (!desc.animations.empty()) {
+        constexpr size_t kFramingTimes = 32;
+        std::vector<float> times = {0.0f};
+        for (const AnimationDesc& a : desc.animations)
+            for (const AnimationChannel& c : a.channels)
+                for (float t : c.times)
+                    if (std::isfinite(t)) times.push_back(t);
+        std::sort(times.begin(), times.end());
+        times.erase(std::unique(times.begin(), times.end()), times.end());
+        std::vector<float> chosen = times;
+        if (times.size() > kFramingTimes) {
+            chosen.clear();
+            for (size_t k = 0; k < kFramingTimes; ++k)
+                chosen.push_back(times[k * (times.size() - 1) / (kFramingTimes - 1)]);
+        }
+        Bounds3f box;
+        for (float t : chosen) {
+            const FlatScene at = flatten(desc, t);
+            SceneOptions at_options = options;
+            at_options.time = t;
+            const Bounds3f b = world_box(desc, at, instanced_of(desc, at, at_options));
+            if (!b.empty()) {
+                box.extend(b.lo);
+                box.extend(b.hi);
+            }
+        }
         if (box.empty()) box.extend(Vec3f(0.0f));
         center = box.center();
         radius = std::max(0.5f * length(box.diagonal()), 1e-3f);

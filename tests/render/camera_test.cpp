@@ -79,10 +79,11 @@ TEST(CameraTest, ExplicitViewEqualsTheSameCameraInTheScene) {
     EXPECT_LT(farther->mean().x, 0.5f * expected->mean().x);
 }
 
-// Without a camera, every frame of an animation is seen from the default view of time 0: the
-// square moving right by half its size moves right in the picture (were each frame framed anew,
-// it would stay in the middle).
-TEST(CameraTest, DefaultViewOfAnAnimationIsTheViewOfTimeZero) {
+// Without a camera, every frame of an animation is seen from one default view, which frames the
+// scene over the whole animation: the square moving right by a fifth of its size is left of the
+// middle at the start and as far right of it at the end (framed anew, each frame would have it in
+// the middle).
+TEST(CameraTest, DefaultViewOfAnAnimationFramesItWholeFromOnePlace) {
     SceneDesc scene = square_scene();
     AnimationChannel move;
     move.node = 0;
@@ -102,11 +103,11 @@ TEST(CameraTest, DefaultViewOfAnAnimationIsTheViewOfTimeZero) {
         return std::pair{left, right};
     };
     auto [left0, right0] = halves(0);
-    EXPECT_GT(left0, 0);
-    EXPECT_NEAR(left0, right0, 0.02 * left0);  // centred
     auto [left1, right1] = halves(1);
-    EXPECT_GT(right1, 1.5 * left1);  // moved right, the camera stayed
-    EXPECT_NEAR(left1 + right1, left0 + right0, 0.02 * (left0 + right0));  // same distance
+    EXPECT_GT(left0, 1.2 * right0);            // left of the middle at the start
+    EXPECT_GT(right1, 1.2 * left1);            // right of it at the end
+    EXPECT_NEAR(left0, right1, 0.03 * left0);  // by as much: the same camera
+    EXPECT_NEAR(right0, left1, 0.03 * left0);
 }
 
 TEST(CameraTest, ChoosesByNameOrIndexAndListsTheCamerasWhenWrong) {
