@@ -39,6 +39,19 @@ components:
         spp: {type: integer, minimum: 1, default: 16}
         light_samples: {type: integer, minimum: 0, default: 1}
         max_depth: {type: integer, minimum: 0, default: 8}
+        photons:
+          type: integer
+          minimum: 0
+          maximum: 100000000
+          default: 0
+          description: >
+            caustic photons shot from the lights per frame (0 = none: caustics are path traced);
+            every provider builds the same map from them, so tiles stay bit-identical
+        photon_radius:
+          type: number
+          minimum: 0
+          default: 0
+          description: radius of the photon density estimate, scene units (0 = automatic)
         seed: {type: integer, minimum: 0}
         frame_first: {type: integer, minimum: 0, default: 0}
         frame_last: {type: integer, minimum: 0, default: 0}

@@ -56,6 +56,11 @@ void add_settings_flags(CLI::App* cmd, SettingsFlags* f) {
     cmd->add_option("--light-samples", s.light_samples, "Light samples per shading point")
         ->check(CLI::Range(0, 1024));
     cmd->add_option("--max-depth", s.max_depth, "Maximum bounces")->check(CLI::Range(0, 1024));
+    cmd->add_option("--photons", s.photons, "Caustic photons shot per frame (0: none; e.g. 200000)")
+        ->check(CLI::Range(0, 100'000'000));
+    cmd->add_option("--photon-radius", s.photon_radius,
+                    "Radius of the photon density estimate, scene units (0: automatic)")
+        ->check(CLI::Range(0.0, 1e30));
     cmd->add_option("--seed", s.seed, "Sampling seed");
     cmd->add_option("--frames", f->frames, "Frame or range of frames: N or A-B");
     cmd->add_option("--fps", s.fps, "Frames per second, for animation time");

@@ -146,11 +146,16 @@ int run_render(const RenderOptions& o) {
             r.instance_count() == 0 ? std::string()
                                     : fmt::format(" ({} stored, placed by {} instances)",
                                                   r.stored_triangle_count(), r.instance_count());
+        const std::string photons =
+            o.settings.photons == 0
+                ? std::string()
+                : fmt::format(", {} caustic photons kept of {} shot in {}", stats.photons_stored,
+                              o.settings.photons, format_duration(stats.photon_seconds));
         fmt::print(
-            "rendered {}x{} ({} triangles{}, {} lights) at {} spp in {}: {:.1f} Mrays/s, "
+            "rendered {}x{} ({} triangles{}, {} lights{}) at {} spp in {}: {:.1f} Mrays/s, "
             "{:.2f} Mpaths/s, {} rays -> {}\n",
             image->width(), image->height(), r.triangle_count(), instanced, r.light_count(),
-            o.settings.spp, format_duration(stats.seconds), stats.mrays_per_second(),
+            photons, o.settings.spp, format_duration(stats.seconds), stats.mrays_per_second(),
             stats.mpaths_per_second(), stats.rays(), outputs);
     }
     return 0;
@@ -380,6 +385,8 @@ void add_render_command(CLI::App& app) {
         o->settings.spp = s.spp;
         o->settings.light_samples = s.light_samples;
         o->settings.max_depth = s.max_depth;
+        o->settings.photons = s.photons;
+        o->settings.photon_radius = float(s.photon_radius);
         o->settings.seed = s.seed;
         o->settings.frame = s.frame_first;
         o->settings.threads = o->threads;

@@ -53,7 +53,9 @@ json to_json(const ProjectSettings& s) {
            {"partition", s.partition},
            {"optimization", s.optimization},
            {"predicted_wall_seconds", s.predicted_wall_seconds},
-           {"predicted_providers", s.predicted_providers}};
+           {"predicted_providers", s.predicted_providers},
+           {"photons", s.photons},
+           {"photon_radius", s.photon_radius}};
     if (s.view) {
         auto v3 = [](const Vec3f& v) { return json::array({v.x, v.y, v.z}); };
         j["view"] = {{"from", v3(s.view->from)},
@@ -107,6 +109,8 @@ Result<ProjectSettings> project_settings_from_json(const json& j) {
     YAFRID_TRY(read_seconds(j, "predicted_cpu_seconds", &s.predicted_cpu_seconds));
     YAFRID_TRY(read_seconds(j, "predicted_wall_seconds", &s.predicted_wall_seconds));
     YAFRID_TRY(r.integer("predicted_providers", &s.predicted_providers, 0, 1 << 24, false));
+    YAFRID_TRY(r.integer("photons", &s.photons, 0, 100'000'000, false));
+    YAFRID_TRY(read_seconds(j, "photon_radius", &s.photon_radius));  // finite, non-negative
     if (j.contains("partition")) {
         if (!j["partition"].is_string() ||
             (j["partition"] != "uniform" && j["partition"] != "magarro")) {

@@ -44,6 +44,10 @@ struct ProjectSettings {
     // from the plan to the last task; 0: none) and how many there were.
     double predicted_wall_seconds = 0;
     int predicted_providers = 0;
+    // Caustics from a photon map (render/photon_map.h): photons per frame (0: none) and the
+    // density estimate's radius in scene units (0: automatic).
+    int photons = 0;
+    double photon_radius = 0;
 };
 
 json to_json(const ProjectSettings& s);

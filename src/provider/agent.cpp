@@ -203,6 +203,10 @@ class Agent : public UnitRenderer {
         s.spp = w.settings.spp;
         s.light_samples = w.settings.light_samples;
         s.max_depth = w.settings.max_depth;
+        s.photons = w.settings.photons;
+        s.photon_radius = float(w.settings.photon_radius);
+        // One photon map per frame, whatever depth MAgArRO gives this task.
+        s.photon_depth = w.settings.max_depth;
         s.seed = w.settings.seed;
         s.frame = w.frame;
         s.threads = control_.threads();  // the page may change it; pixels do not depend on it

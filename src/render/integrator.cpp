@@ -6,11 +6,13 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <chrono>
 #include <ctime>
 #include <mutex>
 
 #include "core/detmath.h"
+#include "render/photon_map.h"
 #include "render/render.h"
 #include "render/render_scene.h"
 #include "render/sampler.h"
@@ -54,11 +56,14 @@ double thread_clock_overhead_micros() {
 
 Rgb exp_rgb(const Rgb& v) { return {det::exp(v.x), det::exp(v.y), det::exp(v.z)}; }
 
-// One path's radiance estimate.
+// One path's radiance estimate. With a caustic photon map, light that reaches a non-delta
+// surface through one or more delta bounces (L S+ D) comes from the map wherever the camera sees
+// that surface through delta bounces only (E S* D), and those paths are not counted again here.
 Rgb trace_path(const RenderScene& scene, const RenderSettings& s, Ray ray, PixelSampler& sampler,
-               RayCounts& counts) {
+               RayCounts& counts, const PhotonMap* caustics) {
     Rgb L(0.0f), beta(1.0f);
     bool specular = true;
+    int non_delta_bounces = 0;  // non-delta lobes sampled so far
     float prev_pdf = 0;
     Vec3f prev_p;
     Rgb sigma_inside(0.0f);  // absorption of the volume the ray travels in
@@ -88,6 +93,10 @@ Rgb trace_path(const RenderScene& scene, const RenderSettings& s, Ray ray, Pixel
         if (!is_black(sigma_inside)) beta *= exp_rgb(sigma_inside * -hit.t);
         Vec3f wo = -ray.d;
         Rgb le = scene.emitted(hit, wo);
+        // The map holds this light: one non-delta bounce, seen through deltas, then deltas to a
+        // light that shoots photons.
+        if (caustics && specular && non_delta_bounces == 1 && scene.emits_photons(hit))
+            le = Rgb(0.0f);
         if (!is_black(le)) {
             if (specular || !nee) {
                 L += beta * le;
@@ -100,6 +109,10 @@ Rgb trace_path(const RenderScene& scene, const RenderSettings& s, Ray ray, Pixel
         ShadingPoint sp = scene.shade(hit, wo);
         Vec3f wo_local = sp.frame.to_local(wo);
         float wo_side = dot(wo, hit.ng);
+        if (caustics && non_delta_bounces == 0 && sp.bsdf.has_non_delta()) {
+            const Vec3f n = wo_side >= 0 ? hit.ng : -hit.ng;
+            L += beta * caustics->estimate(hit.p, n, sp.bsdf, sp.frame, wo_local);
+        }
 
         // Next-event estimation.
         if (nee && sp.bsdf.has_non_delta()) {
@@ -142,6 +155,7 @@ Rgb trace_path(const RenderScene& scene, const RenderSettings& s, Ray ray, Pixel
         beta *= bs->f * (std::abs(bs->wi.z) / bs->pdf);
         if (!is_finite(beta)) break;
         specular = bs->delta;
+        if (!bs->delta) ++non_delta_bounces;
         prev_pdf = bs->pdf;
         prev_p = hit.p;
         if (bs->transmission && sp.has_volume) {
@@ -183,6 +197,31 @@ size_t Renderer::stored_triangle_count() const { return scene_->stored_triangle_
 size_t Renderer::instance_count() const { return scene_->instance_count(); }
 size_t Renderer::light_count() const { return scene_->light_count(); }
 
+Result<std::shared_ptr<const PhotonMap>> Renderer::photon_map(const RenderSettings& s,
+                                                              double* seconds) const {
+    if (seconds) *seconds = 0;
+    std::lock_guard<std::mutex> lock(photon_mutex_);
+    const int depth = s.photon_depth >= 0 ? s.photon_depth : s.max_depth;
+    const std::array<int64_t, 5> key = {s.photons,
+                                        int64_t(std::bit_cast<uint32_t>(s.photon_radius)),
+                                        int64_t(s.seed), s.frame, depth};
+    if (photon_map_ && key == photon_key_) return photon_map_;
+    PhotonMapSettings ps;
+    ps.photons = s.photons;
+    ps.radius = s.photon_radius;
+    ps.seed = s.seed;
+    ps.frame = s.frame;
+    ps.max_depth = depth;
+    auto start = std::chrono::steady_clock::now();
+    auto built = PhotonMap::build(*scene_, ps, s.threads);
+    if (!built.ok()) return built.error();
+    photon_map_ = std::make_shared<const PhotonMap>(std::move(built.value()));
+    photon_key_ = key;
+    if (seconds)
+        *seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return photon_map_;
+}
+
 Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in, RenderStats* stats,
                                const ProgressCallback& progress, const std::atomic<bool>* cancel,
                                Image* analysis, const TileCallback& on_tile) const {
@@ -198,6 +237,17 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
     if (region.x0 < 0 || region.y0 < 0 || region.x1 > s.width || region.y1 > s.height) {
         return make_error(ErrorCode::kInvalidArgument, "region {} lies outside the {}x{} frame",
                           region.to_string(), s.width, s.height);
+    }
+    std::shared_ptr<const PhotonMap> caustics;
+    double photon_seconds = 0;
+    if (s.photons > 0) {
+        auto map = photon_map(s, &photon_seconds);
+        if (!map.ok()) return map.error();
+        caustics = std::move(map.value());
+    } else if (s.photons < 0 || !std::isfinite(s.photon_radius) || s.photon_radius < 0) {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "photons and photon radius must not be "
+                          "negative");
     }
     Image image(region.width(), region.height());
     if (analysis) *analysis = Image(region.width(), region.height());
@@ -238,7 +288,7 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
                     Vec2f filter = sample_tent_filter(sampler.get_2d());
                     Ray ray = scene.camera_ray(x + 0.5f + filter.x, y + 0.5f + filter.y, s.width,
                                                s.height);
-                    Rgb l = trace_path(scene, s, ray, sampler, counts);
+                    Rgb l = trace_path(scene, s, ray, sampler, counts, caustics.get());
                     // A non-finite sample would poison the pixel: drop it (it is a bug or an
                     // overflow, never light).
                     if (!is_finite(l)) continue;
@@ -284,6 +334,8 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
     });
     if (cancelled) return make_error(ErrorCode::kInvalidArgument, "render cancelled");
     if (stats) {
+        stats->photons_stored = caustics ? caustics->size() : 0;
+        stats->photon_seconds = photon_seconds;
         stats->camera_rays = camera_rays;
         stats->bounce_rays = bounce_rays;
         stats->shadow_rays = shadow_rays;

@@ -2,10 +2,12 @@
 // frame with given parameters into a float tile.
 #pragma once
 
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 
@@ -27,9 +29,16 @@ struct RenderSettings {
     uint32_t seed = 0;
     int frame = 0;    // keys the samples, with the seed
     int threads = 0;  // 0: all hardware threads
+    // Caustics from a photon map (render/photon_map.h): photons shot from the lights for this
+    // frame (0: none, caustics are path traced), and the estimate's radius (0: automatic).
+    int photons = 0;
+    float photon_radius = 0;
+    int photon_depth = -1;  // delta bounces a photon may take (-1: max_depth)
 };
 
 struct RenderStats {
+    uint64_t photons_stored = 0;  // caustic photons in the map (0 without one)
+    double photon_seconds = 0;    // building it, when this render did
     uint64_t camera_rays = 0;
     uint64_t bounce_rays = 0;
     uint64_t shadow_rays = 0;
@@ -49,6 +58,7 @@ using ProgressCallback = std::function<void(int done, int total)>;
 using TileCallback = std::function<void(const Region& tile, const Image& image)>;
 
 class RenderScene;
+class PhotonMap;
 
 struct SceneOptions {
     float time = 0;  // seconds: animations are evaluated here
@@ -91,9 +101,17 @@ class Renderer {
     size_t instance_count() const;
     size_t light_count() const;
 
+    // The caustic photon map of these settings (photons, radius, seed, frame, max depth): built
+    // on first use and kept for the renders that follow with the same ones.
+    Result<std::shared_ptr<const PhotonMap>> photon_map(const RenderSettings& settings,
+                                                        double* seconds = nullptr) const;
+
   private:
     explicit Renderer(std::unique_ptr<RenderScene> scene);
     std::unique_ptr<RenderScene> scene_;
+    mutable std::mutex photon_mutex_;
+    mutable std::shared_ptr<const PhotonMap> photon_map_;
+    mutable std::array<int64_t, 5> photon_key_{};  // photons, radius bits, seed, frame, depth
 };
 
 }  // namespace yafrid

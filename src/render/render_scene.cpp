@@ -62,13 +62,6 @@ float spot_attenuation(const Light& l, const Vec3f& to_point) {
     return a * a;
 }
 
-float range_attenuation(float range, float dist2) {
-    if (range <= 0) return 1;
-    float r = dist2 / (range * range);
-    float w = clamp(1 - r * r, 0.0f, 1.0f);
-    return w * w;
-}
-
 Vec2f direction_to_equirect(const Vec3f& d) {
     float u = 0.5f + det::atan2(d.x, -d.z) / (2 * kPi);
     float v = det::acos(clamp(d.y, -1.0f, 1.0f)) / kPi;
@@ -368,6 +361,10 @@ void RenderScene::build_lights(const SceneDesc& desc, const FlatScene& flat) {
         lights_.push_back(l);
         power.push_back(kPi * kPi * scene_radius_ * scene_radius_ * env_lum);
     }
+    // Photons leave every light but the environment (its caustics stay path traced).
+    std::vector<float> photon_power = power;
+    if (env_index_ >= 0) photon_power[size_t(env_index_)] = 0;
+    photon_distribution_ = Distribution1D(std::move(photon_power));
     light_distribution_ = Distribution1D(std::move(power));
 }
 
@@ -941,23 +938,8 @@ bool RenderScene::sample_light(const Vec3f& p, float u_select, Vec2f u, LightSam
             Vec3f wi = d / dist;
             float cos_l = -dot(wi, l.normal);
             if (cos_l == 0 || (!l.double_sided && cos_l < 0)) return false;
-            Rgb e = l.emission;
-            const RenderMesh& m = meshes_[l.mesh];
-            const MaterialDesc& mat = materials_[m.material];
-            SurfaceHit at;  // the sampled point, for its texture coordinates
-            at.uv = mesh_uv(m.uv, m, l.prim, b.x, b.y);
-            at.uv1 = mesh_uv(m.uv1, m, l.prim, b.x, b.y);
-            if (!m.color.empty()) at.color = mesh_color(m, l.prim, b.x, b.y);
-            // A cut-out texel emits nothing: intersect() never returns it to BSDF rays either.
-            if (mat.alpha_mode == AlphaMode::kMask && material_alpha(mat, at) < mat.alpha_cutoff)
-                return false;
-            // A blended emitter is there with probability alpha: its expected emission.
-            if (mat.alpha_mode == AlphaMode::kBlend) e *= material_alpha(mat, at);
-            e *= coat_on_emission(mat, at, cos_l);
-            if (l.textured)
-                e *= texture_lookup(textures_[mat.emissive_texture.texture],
-                                    at.uv_for(mat.emissive_texture), true)
-                         .xyz();
+            Rgb e;
+            if (!triangle_emission(l, b, cos_l, &e)) return false;
             out->li = e;
             out->wi = wi;
             out->dist = dist;
@@ -1005,6 +987,100 @@ bool RenderScene::sample_light(const Vec3f& p, float u_select, Vec2f u, LightSam
             out->delta = false;
             return out->pdf > 0;
         }
+    }
+    return false;
+}
+
+bool RenderScene::triangle_emission(const Light& l, Vec2f b, float cos_l, Rgb* out) const {
+    Rgb e = l.emission;
+    const RenderMesh& m = meshes_[l.mesh];
+    const MaterialDesc& mat = materials_[m.material];
+    SurfaceHit at;  // the sampled point, for its texture coordinates
+    at.uv = mesh_uv(m.uv, m, l.prim, b.x, b.y);
+    at.uv1 = mesh_uv(m.uv1, m, l.prim, b.x, b.y);
+    if (!m.color.empty()) at.color = mesh_color(m, l.prim, b.x, b.y);
+    // A cut-out texel emits nothing: intersect() never returns it to BSDF rays either.
+    if (mat.alpha_mode == AlphaMode::kMask && material_alpha(mat, at) < mat.alpha_cutoff)
+        return false;
+    // A blended emitter is there with probability alpha: its expected emission.
+    if (mat.alpha_mode == AlphaMode::kBlend) e *= material_alpha(mat, at);
+    e *= coat_on_emission(mat, at, cos_l);
+    if (l.textured)
+        e *= texture_lookup(textures_[mat.emissive_texture.texture],
+                            at.uv_for(mat.emissive_texture), true)
+                 .xyz();
+    *out = e;
+    return true;
+}
+
+bool RenderScene::sample_photon(float u_select, Vec2f u_pos, Vec2f u_dir, PhotonStart* out) const {
+    if (photon_distribution_.size() == 0 || !(photon_distribution_.total() > 0)) return false;
+    float pmf;
+    float u_side = 0;
+    const size_t index = photon_distribution_.sample_discrete(u_select, &pmf, &u_side);
+    if (!(pmf > 0)) return false;
+    const Light& l = lights_[index];
+    out->range = 0;
+    switch (l.kind) {
+        case LightKind::kTriangle: {
+            // A uniform point, a cosine-weighted direction on the front (or on either side of a
+            // double-sided emitter, chosen by what is left of u_select).
+            Vec2f b = sample_uniform_triangle(u_pos);
+            Vec3f q = l.p0 + l.e1 * b.x + l.e2 * b.y;
+            Vec3f local = sample_cosine_hemisphere(u_dir);
+            Vec3f n = l.normal;
+            float sides = 1;
+            if (l.double_sided) {
+                sides = 2;
+                if (u_side >= 0.5f) n = -n;
+            }
+            Vec3f d = normalize(Frame(n).to_world(local));
+            Rgb e;
+            if (local.z <= 0 || !triangle_emission(l, b, local.z, &e)) return false;
+            out->ray.o = offset_ray_origin(q, n);
+            out->ray.d = d;
+            out->ray.tmax = kInfinity;
+            out->flux = e * (kPi * l.area * sides / pmf);
+            return !is_black(out->flux);
+        }
+        case LightKind::kPoint:
+        case LightKind::kSpot: {
+            Vec3f d;
+            float solid_angle;
+            if (l.kind == LightKind::kPoint) {
+                d = sample_uniform_sphere(u_dir);
+                solid_angle = 4 * kPi;
+            } else {
+                // Uniform in the outer cone.
+                float cos_t = 1 - u_dir.x * (1 - l.cos_outer);
+                float sin_t = std::sqrt(std::max(0.0f, 1 - cos_t * cos_t));
+                float sp, cp;
+                det::sincos(2 * kPi * u_dir.y, &sp, &cp);
+                d = normalize(Frame(l.direction).to_world(Vec3f(sin_t * cp, sin_t * sp, cos_t)));
+                solid_angle = 2 * kPi * (1 - l.cos_outer);
+            }
+            Rgb flux = l.intensity * (solid_angle / pmf);
+            if (l.kind == LightKind::kSpot) flux *= spot_attenuation(l, d);
+            out->ray.o = l.position;
+            out->ray.d = d;
+            out->ray.tmax = kInfinity;
+            out->flux = flux;
+            out->range = l.range;
+            return !is_black(flux);
+        }
+        case LightKind::kDirectional: {
+            // From a disk as wide as the scene's bounding sphere, before it.
+            Vec2f disk = sample_uniform_disk_concentric(u_pos) * scene_radius_;
+            Frame f(l.direction);
+            out->ray.o =
+                scene_center_ - l.direction * (2 * scene_radius_) + f.s * disk.x + f.t * disk.y;
+            out->ray.d = l.direction;
+            out->ray.tmax = kInfinity;
+            out->flux = l.intensity * (kPi * scene_radius_ * scene_radius_ / pmf);
+            return !is_black(out->flux);
+        }
+        case LightKind::kEnvironment:
+            return false;
     }
     return false;
 }

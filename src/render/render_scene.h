@@ -86,6 +86,22 @@ struct LightSample {
     bool delta = false;
 };
 
+// KHR_lights_punctual's smooth cut-off at `range` (0: none), at squared distance dist2.
+inline float range_attenuation(float range, float dist2) {
+    if (range <= 0) return 1;
+    float r = dist2 / (range * range);
+    float w = clamp(1 - r * r, 0.0f, 1.0f);
+    return w * w;
+}
+
+// Where a photon leaves a light: its first ray and the flux it carries (for one photon of one:
+// the photon pass divides by how many it shoots). `range` is a punctual light's (0: none).
+struct PhotonStart {
+    Ray ray;
+    Rgb flux{0.0f};
+    float range = 0;
+};
+
 struct Camera {
     Mat4 to_world;
     float tan_half_fov = 0.35f;
@@ -126,6 +142,14 @@ class RenderScene {
     // emissive triangle of `hit`, or escapes to the environment in `dir`.
     float light_pdf_hit(const Vec3f& p, const SurfaceHit& hit) const;
     float light_pdf_environment(const Vec3f& dir) const;
+    // A photon from a light chosen by power (every light but the environment), with its first
+    // ray. False if the chosen sample carries nothing.
+    bool sample_photon(float u_select, Vec2f u_pos, Vec2f u_dir, PhotonStart* out) const;
+    // Whether the light a BSDF ray found at `hit` is one that photons leave (a triangle light).
+    bool emits_photons(const SurfaceHit& hit) const {
+        return meshes_[size_t(hit.mesh)].light_offset >= 0;
+    }
+    float scene_radius() const { return scene_radius_; }
 
     const Camera& camera() const { return camera_; }
     // Triangles in the world (each instance counted) and triangles stored (each mesh once).
@@ -180,6 +204,9 @@ class RenderScene {
     // ns bent by a tangent-space normal map.
     Vec3f perturbed_normal(const TextureRef& map, float scale, const RenderMesh& m,
                            const SurfaceHit& hit, const Vec3f& tangent, const Vec3f& ns) const;
+    // The emission of triangle light `l` at barycentrics b, leaving at cos_l to its normal (false
+    // where a cut-out texel emits nothing).
+    bool triangle_emission(const Light& l, Vec2f b, float cos_l, Rgb* out) const;
     // The share of emission that passes the material's clear coat at this angle (1 without one).
     float coat_on_emission(const MaterialDesc& mat, const SurfaceHit& hit, float cos_theta) const;
 
@@ -195,6 +222,7 @@ class RenderScene {
 
     std::vector<Light> lights_;
     Distribution1D light_distribution_;
+    Distribution1D photon_distribution_;  // the same powers, the environment's 0
     int env_index_ = -1;
     Rgb env_color_{0.0f};
     int env_texture_ = -1;

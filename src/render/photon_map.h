@@ -1,0 +1,70 @@
+// The caustic photon map (Jensen; Yafray's "photon map" of the paper's test scene): photons shot
+// from the lights, kept where they reach a surface with a non-delta BSDF after one or more delta
+// (smooth mirror or glass) bounces, and a density estimate of the light they bring there.
+//
+// The map is a function of (scene, photon count, radius, seed, frame, max depth) alone: photon i
+// draws its numbers from the Sobol sampler keyed by i, and the photons are kept in index order,
+// so the map and every estimate from it are the same for any thread count and any tile.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "render/bsdf.h"
+#include "util/error.h"
+
+namespace yafrid {
+
+class RenderScene;
+
+struct Photon {
+    Vec3f p;   // where it arrived
+    Vec3f wi;  // unit, back towards where it came from
+    Vec3f n;   // the surface's geometric normal, on the side it arrived at
+    Rgb flux;  // watts it carries (of the whole light's power over the photon count)
+};
+
+struct PhotonMapSettings {
+    int photons = 0;    // shot from the lights; 0: no map
+    float radius = 0;   // of the density estimate, world units; 0: automatic (see automatic_radius)
+    uint32_t seed = 0;  // the render's
+    int frame = 0;      // the render's
+    int max_depth = 8;  // delta bounces a photon may take before it is stored
+};
+
+class PhotonMap {
+  public:
+    // The most photons one map may shoot.
+    static constexpr int kMaxPhotons = 100'000'000;
+    // What `radius = 0` gives: 0.5 % of the scene's bounding-sphere diameter at 200,000 photons,
+    // falling as 1/sqrt(photons) (the density of photons grows with their number).
+    static float automatic_radius(float scene_radius, int photons);
+
+    // Shoots the photons (on `threads` threads, 0: all) and builds the map.
+    static Result<PhotonMap> build(const RenderScene& scene, const PhotonMapSettings& settings,
+                                   int threads = 0);
+
+    // Radiance towards wo (local to `frame`) from the caustic photons within the radius of x on
+    // this side of the surface (geometric normal n, facing wo): sum f(wo, wi) flux / (pi r^2).
+    Rgb estimate(const Vec3f& x, const Vec3f& n, const Bsdf& bsdf, const Frame& frame,
+                 const Vec3f& wo_local) const;
+
+    size_t size() const { return photons_.size(); }
+    int shot() const { return shot_; }
+    float radius() const { return radius_; }
+    const std::vector<Photon>& photons() const { return photons_; }
+
+  private:
+    void build_grid();
+    uint32_t bucket_of(int cx, int cy, int cz) const;
+
+    std::vector<Photon> photons_;         // grouped by grid bucket, index order within one
+    std::vector<uint32_t> bucket_start_;  // buckets + 1 offsets into photons_
+    float radius_ = 0;
+    float cell_ = 1;  // the grid's cell size: twice the radius
+    Vec3f origin_;    // the grid's corner
+    Bounds3f reach_;  // the photons' box grown by the radius: no estimate outside it
+    int shot_ = 0;
+};
+
+}  // namespace yafrid

@@ -1,0 +1,183 @@
+// The caustic photon map: its estimate against an analytic caustic, agreement with path tracing
+// (no path counted twice), and the same map and pixels for any thread count and tile.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+
+#include "render/photon_map.h"
+#include "render/render.h"
+#include "render/render_scene.h"
+#include "test_scenes.h"
+
+namespace yafrid {
+namespace {
+
+using testing::add_camera_node;
+using testing::lambert;
+using testing::make_quad;
+
+constexpr float kAlbedo = 0.5f;
+const Vec3f kPoint(0.7f, 0, 0);  // the floor point the camera looks at
+
+// A diffuse floor (y = 0, x < 1) and a perfect mirror standing on it (the plane x = 1, facing
+// -x); an orthographic camera looks straight down at kPoint through a 0.04-unit window.
+SceneDesc mirror_scene() {
+    SceneDesc scene;
+    scene.materials.push_back(lambert(Rgb(kAlbedo)));
+    MaterialDesc mirror;
+    mirror.base_color = Rgb(1.0f);
+    mirror.metallic = 1;
+    mirror.roughness = 0;
+    scene.materials.push_back(mirror);
+    scene.meshes.push_back(make_quad(Vec3f(-2, 0, 2), Vec3f(3, 0, 0), Vec3f(0, 0, -4), 0));
+    scene.meshes.push_back(make_quad(Vec3f(1, 0, -2), Vec3f(0, 0, 4), Vec3f(0, 2, 0), 1));
+    NodeDesc root;
+    root.meshes = {0, 1};
+    scene.nodes.push_back(root);
+    scene.roots = {0};
+    CameraDesc top;
+    top.orthographic = true;
+    top.ymag = 0.02f;
+    add_camera_node(scene, top, Mat4::look_at(kPoint + Vec3f(0, 3, 0), kPoint, Vec3f(0, 0, -1)));
+    return scene;
+}
+
+RenderSettings small(int spp) {
+    RenderSettings s;
+    s.width = s.height = 4;
+    s.spp = spp;
+    s.max_depth = 1;  // direct light only from path tracing: the caustic is the map's
+    s.threads = 2;
+    return s;
+}
+
+// A point light of intensity I at (0, 1, 0): the floor at kPoint receives I cos / d^2 directly
+// and, through the mirror, I cos' / d'^2 from the light's image at (2, 1, 0). Path tracing
+// cannot find the second at all (a point light is never hit); the photon map must give it.
+TEST(PhotonMapTest, CausticOfAPointLightInAMirrorMatchesItsMirrorImage) {
+    SceneDesc scene = mirror_scene();
+    testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
+    auto renderer = Renderer::create(scene, SceneOptions{});
+    ASSERT_TRUE(renderer.ok()) << renderer.error().message;
+    auto radiance = [](Vec3f light) {
+        Vec3f d = light - kPoint;
+        float dist = length(d);
+        return kAlbedo / kPi * 10 * (d.y / dist) / (dist * dist);
+    };
+    const float direct = radiance(Vec3f(0, 1, 0));
+    const float caustic = radiance(Vec3f(2, 1, 0));
+
+    auto plain = (*renderer)->render(small(4));
+    ASSERT_TRUE(plain.ok());
+    EXPECT_NEAR(plain->mean().x, direct, 1e-3f * direct);  // no caustic without the map
+
+    RenderSettings s = small(4);
+    s.photons = 400000;
+    s.photon_radius = 0.1f;
+    RenderStats stats;
+    auto with_map = (*renderer)->render(s, {}, &stats);
+    ASSERT_TRUE(with_map.ok()) << with_map.error().message;
+    EXPECT_GT(stats.photons_stored, 10000u);
+    const float found = with_map->mean().x - direct;
+    std::printf("caustic: %.5f found, %.5f expected (%.2f %%), %llu photons kept\n", found, caustic,
+                100 * (found / caustic - 1), static_cast<unsigned long long>(stats.photons_stored));
+    EXPECT_NEAR(found, caustic, 0.03f * caustic);
+}
+
+// With an area light the path tracer finds the same caustic (floor, mirror, light), noisily; with
+// the map those paths come from the map instead. Both agree: counted twice, the caustic (40 % of
+// the direct light here) would show.
+TEST(PhotonMapTest, MapAndPathTracingAgreeOnAnAreaLightsCaustic) {
+    SceneDesc scene = mirror_scene();
+    MaterialDesc light = lambert(Rgb(0.0f));
+    light.emissive = Rgb(1.0f);
+    light.emissive_strength = 40;
+    scene.materials.push_back(light);
+    scene.meshes.push_back(
+        make_quad(Vec3f(-0.25f, 1, -0.25f), Vec3f(0.5f, 0, 0), Vec3f(0, 0, 0.5f), 2));
+    scene.nodes[0].meshes.push_back(2);
+    auto renderer = Renderer::create(scene, SceneOptions{});
+    ASSERT_TRUE(renderer.ok()) << renderer.error().message;
+    RenderSettings direct = small(16);
+    RenderSettings traced = small(16384);
+    traced.max_depth = 2;  // floor, mirror, light
+    RenderSettings mapped = small(16);
+    mapped.max_depth = 2;
+    mapped.photons = 400000;
+    mapped.photon_radius = 0.1f;
+    auto d = (*renderer)->render(direct);
+    auto t = (*renderer)->render(traced);
+    auto m = (*renderer)->render(mapped);
+    ASSERT_TRUE(d.ok() && t.ok() && m.ok());
+    const float caustic_traced = t->mean().x - d->mean().x;
+    const float caustic_mapped = m->mean().x - d->mean().x;
+    std::printf("caustic: traced %.5f, mapped %.5f, direct %.5f\n", caustic_traced, caustic_mapped,
+                d->mean().x);
+    EXPECT_GT(caustic_traced, 0.3f * d->mean().x);
+    EXPECT_NEAR(caustic_mapped, caustic_traced, 0.08f * caustic_traced);
+}
+
+// The map is a function of its settings alone: built on one thread or two, the same photons in
+// the same order; and a tile of a render with photons equals the same pixels of the whole frame.
+TEST(PhotonMapTest, MapAndTilesAreTheSameForAnyThreadCount) {
+    SceneDesc scene = mirror_scene();
+    testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
+    scene.cameras[0].ymag = 1.5f;
+    auto renderer = Renderer::create(scene, SceneOptions{});
+    ASSERT_TRUE(renderer.ok());
+    PhotonMapSettings ps;
+    ps.photons = 30000;
+    ps.seed = 7;
+    auto one = PhotonMap::build((*renderer)->scene(), ps, 1);
+    auto two = PhotonMap::build((*renderer)->scene(), ps, 2);
+    ASSERT_TRUE(one.ok() && two.ok());
+    ASSERT_GT(one->size(), 1000u);
+    ASSERT_EQ(one->size(), two->size());
+    EXPECT_EQ(
+        std::memcmp(one->photons().data(), two->photons().data(), one->size() * sizeof(Photon)), 0);
+
+    RenderSettings s;
+    s.width = 48;
+    s.height = 40;
+    s.spp = 2;
+    s.max_depth = 3;
+    s.photons = 30000;
+    auto full = (*renderer)->render(s);
+    ASSERT_TRUE(full.ok());
+    const Region region{9, 5, 37, 31};
+    for (int threads : {1, 2}) {
+        auto fresh = Renderer::create(scene, SceneOptions{});  // its own map, built anew
+        ASSERT_TRUE(fresh.ok());
+        RenderSettings st = s;
+        st.threads = threads;
+        auto tile = (*fresh)->render(st, region);
+        ASSERT_TRUE(tile.ok());
+        Image expected = full->crop(region);
+        EXPECT_EQ(std::memcmp(tile->pixels().data(), expected.pixels().data(),
+                              expected.pixels().size() * sizeof(Rgb)),
+                  0)
+            << threads << " threads";
+    }
+}
+
+TEST(PhotonMapTest, BadSettingsAreRefusedSayingWhich) {
+    SceneDesc scene = mirror_scene();
+    testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
+    auto renderer = Renderer::create(scene, SceneOptions{});
+    ASSERT_TRUE(renderer.ok());
+    RenderSettings s = small(1);
+    s.photons = 1000;
+    s.photon_radius = -1;
+    auto bad = (*renderer)->render(s);
+    ASSERT_FALSE(bad.ok());
+    EXPECT_NE(bad.error().message.find("photon radius"), std::string::npos) << bad.error().message;
+    s.photon_radius = 0;
+    s.photons = PhotonMap::kMaxPhotons + 1;
+    bad = (*renderer)->render(s);
+    ASSERT_FALSE(bad.ok());
+    EXPECT_NE(bad.error().message.find("photons"), std::string::npos) << bad.error().message;
+}
+
+}  // namespace
+}  // namespace yafrid
