@@ -1,4 +1,5 @@
-// `yafrid compare A.exr B.exr`: are two renders the same? Prints the largest difference and PSNR.
+// `yafrid compare A.exr B.exr`: are two renders the same? Prints the largest difference, PSNR and
+// the relMSE of A with B as the reference (the benchmarks' error measure).
 #include <fmt/format.h>
 
 #include <cmath>
@@ -28,7 +29,7 @@ void add_compare_command(CLI::App& app) {
                        ib->height());
             return set_exit_code(1);
         }
-        double max_diff = 0, se = 0;
+        double max_diff = 0, se = 0, rel_se = 0;
         long long differing = 0;
         for (size_t i = 0; i < ia->pixels().size(); ++i) {
             const Rgb &p = ia->pixels()[i], &q = ib->pixels()[i];
@@ -38,6 +39,7 @@ void add_compare_command(CLI::App& app) {
                 if (p[c] != q[c]) same = false;
                 max_diff = std::max(max_diff, d);
                 se += d * d;
+                rel_se += d * d / (double(q[c]) * double(q[c]) + 0.01);
             }
             if (!same) ++differing;
         }
@@ -47,8 +49,11 @@ void add_compare_command(CLI::App& app) {
             return set_exit_code(0);
         }
         double psnr = mse > 0 ? 10 * std::log10(1.0 / mse) : INFINITY;
-        fmt::print("{} of {} pixels differ; max abs difference {:.6g}; PSNR {:.2f} dB\n", differing,
-                   ia->pixels().size(), max_diff, psnr);
+        // relMSE: squared error over (reference^2 + 0.01), per channel, averaged.
+        double rel_mse = rel_se / (3.0 * double(ia->pixels().size()));
+        fmt::print(
+            "{} of {} pixels differ; max abs difference {:.6g}; PSNR {:.2f} dB; relMSE {:.6g}\n",
+            differing, ia->pixels().size(), max_diff, psnr, rel_mse);
         set_exit_code(max_diff <= *tolerance ? 0 : 1);
     });
 }

@@ -155,6 +155,18 @@ expect magarro_level_none_equals_direct_render 0 'identical' -- \
     "$yafrid" compare "$work/mg-none.exr" "$work/mg-direct.exr"
 expect magarro_very_big_renders 0 'rendered 64x48' -- \
     "$yafrid" render "$mg" --exr "$work/mg-vb.exr" --workunit auto --optimization very-big "${small[@]}"
+expect compare_prints_the_relative_error nonzero 'PSNR [0-9.]+ dB; relMSE [0-9.e+-]+' -- \
+    "$yafrid" compare "$work/mg-vb.exr" "$work/mg-direct.exr"
+# Caustics from a photon map: every provider builds the same map, so the grid's tiles are the
+# direct render's pixels.
+expect photons_render_directly 0 'caustic photons kept of 20000 shot' -- \
+    "$yafrid" render "$mg" --direct --exr "$work/mg-photons-direct.exr" --photons 20000 "${small[@]}"
+expect photons_on_the_grid 0 'rendered 64x48' -- \
+    "$yafrid" render "$mg" --exr "$work/mg-photons.exr" --photons 20000 --workunit 16 "${small[@]}"
+expect photons_on_the_grid_equal_the_direct_render 0 'identical' -- \
+    "$yafrid" compare "$work/mg-photons.exr" "$work/mg-photons-direct.exr"
+expect photons_out_of_range_are_refused nonzero 'photons' -- \
+    "$yafrid" render "$mg" -o "$work/x.png" --photons -5
 expect optimization_needs_magarro nonzero 'needs --partition magarro' -- \
     "$yafrid" render "$mg" -o "$work/x.png" --optimization big
 expect unknown_partition_is_refused nonzero "partition 'quad': uniform or magarro" -- \

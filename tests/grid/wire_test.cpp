@@ -56,6 +56,25 @@ TEST(WireTest, AViewRoundTripsAndABadOneNamesItsField) {
               "settings: give either a camera or a view, not both");
 }
 
+TEST(WireTest, PhotonSettingsRoundTripAndBadOnesNameTheirField) {
+    ProjectSettings s;
+    s.photons = 200000;
+    s.photon_radius = 0.025;
+    auto back = project_settings_from_json(to_json(s));
+    ASSERT_TRUE(back.ok()) << back.error().message;
+    EXPECT_EQ(back->photons, 200000);
+    EXPECT_EQ(back->photon_radius, 0.025);
+    auto message = [](const json& j) {
+        auto r = project_settings_from_json(j);
+        return r.ok() ? std::string("<ok>") : r.error().message;
+    };
+    EXPECT_NE(message({{"photons", -1}}).find("settings.photons"), std::string::npos);
+    EXPECT_NE(message({{"photons", 200000000}}).find("settings.photons"), std::string::npos);
+    EXPECT_NE(message({{"photon_radius", -0.5}}).find("settings.photon_radius"), std::string::npos);
+    EXPECT_NE(message({{"photon_radius", "big"}}).find("settings.photon_radius"),
+              std::string::npos);
+}
+
 TEST(WireTest, AnUnknownUnitKindIsRefused) {
     json j = to_json(assignment());
     j["kind"] = "photon-map";
