@@ -29,7 +29,7 @@ void add_compare_command(CLI::App& app) {
                        ib->height());
             return set_exit_code(1);
         }
-        double max_diff = 0, se = 0, rel_se = 0;
+        double max_diff = 0, se = 0, rel_se = 0, sum_a = 0, sum_b = 0;
         long long differing = 0;
         for (size_t i = 0; i < ia->pixels().size(); ++i) {
             const Rgb &p = ia->pixels()[i], &q = ib->pixels()[i];
@@ -40,6 +40,8 @@ void add_compare_command(CLI::App& app) {
                 max_diff = std::max(max_diff, d);
                 se += d * d;
                 rel_se += d * d / (double(q[c]) * double(q[c]) + 0.01);
+                sum_a += p[c];
+                sum_b += q[c];
             }
             if (!same) ++differing;
         }
@@ -52,8 +54,10 @@ void add_compare_command(CLI::App& app) {
         // relMSE: squared error over (reference^2 + 0.01), per channel, averaged.
         double rel_mse = rel_se / (3.0 * double(ia->pixels().size()));
         fmt::print(
-            "{} of {} pixels differ; max abs difference {:.6g}; PSNR {:.2f} dB; relMSE {:.6g}\n",
-            differing, ia->pixels().size(), max_diff, psnr, rel_mse);
+            "{} of {} pixels differ; max abs difference {:.6g}; PSNR {:.2f} dB; relMSE {:.6g}; "
+            "mean A/B {:.5f}\n",
+            differing, ia->pixels().size(), max_diff, psnr, rel_mse,
+            sum_b > 0 ? sum_a / sum_b : 0.0);
         set_exit_code(max_diff <= *tolerance ? 0 : 1);
     });
 }

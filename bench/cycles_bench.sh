@@ -1,0 +1,87 @@
+#!/usr/bin/env bash
+# Time to the same error, yafrid against Blender Cycles (Debian's `blender`, through Blender's own
+# glTF importer; bench/cycles_render.py gives both the same BRDF and settings). Per example scene:
+# each engine renders a converged reference (REF_FACTOR times the largest sample count, another
+# seed), then each sample count RUNS times; the relMSE of a render against its own engine's
+# reference (yafrid compare) times its median seconds is the engine's cost to that error (for an
+# unbiased render, relMSE x time stays constant). Cycles' ratio to yafrid's is how many times
+# faster yafrid reaches the same error. yafrid's seconds are the whole process (load, BVH,
+# render); Cycles' only its render call. The mirror-glass scene is also rendered by yafrid with a
+# photon map (--photons), against the same path-traced reference.
+# Usage: bench/cycles_bench.sh [RUNS] [REF_FACTOR]   (needs build/yafrid; installs blender)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+# shellcheck source=bench/lib.sh
+source bench/lib.sh
+runs=${1:-3}
+factor=${2:-16}
+if ! command -v blender > /dev/null; then
+    apt-get install -y --no-install-recommends blender python3-numpy > /dev/null
+fi
+yafrid=build/yafrid
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+size=128
+depth=8
+
+# relmse A.exr REF.exr
+relmse() { "$yafrid" compare "$1" "$2" | sed -n 's/.*relMSE \([0-9.e+-]*\);.*/\1/p'; }
+mean_ratio() { "$yafrid" compare "$1" "$2" | sed -n 's/.*mean A\/B \([0-9.]*\).*/\1/p'; }
+now() { date +%s.%N; }
+
+yafrid_render() {  # OUT SPP SEED [EXTRA...]: prints the process's seconds
+    local out=$1 spp=$2 seed=$3
+    shift 3
+    local t0 t1
+    t0=$(now)
+    "$yafrid" render "$scene" --direct --exr "$out" --width $size --height $size --spp "$spp" \
+        --max-depth $depth --seed "$seed" --threads 2 -q "$@"
+    t1=$(now)
+    awk -v a="$t0" -v b="$t1" 'BEGIN {printf "%.3f\n", b - a}'
+}
+cycles_render() {  # OUT SPP SEED: prints the render call's seconds
+    blender -b --factory-startup --python bench/cycles_render.py -- "$scene" "$1" $size $size "$2" \
+        "$3" 2 $depth 2> /dev/null | sed -n 's/^CYCLES_SECONDS //p'
+}
+
+echo "machine: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc) cores; $(blender --version | head -n 1)"
+echo "size ${size}x${size}, max depth $depth, 2 threads, $runs runs (median seconds), references at $factor x the largest spp"
+for entry in "cornell-box/cornell-box.gltf:32 64 128 256" "mirror-glass/mirror-glass.glb:64 128 256 512"; do
+    scene=build/examples/${entry%%:*}
+    read -r -a spps <<< "${entry#*:}"
+    largest=${spps[${#spps[@]} - 1]}
+    ref_spp=$((largest * factor))
+    yafrid_render "$work/y-ref.exr" "$ref_spp" 1000 > /dev/null
+    cycles_render "$work/c-ref.exr" "$ref_spp" 1000 > /dev/null
+    echo
+    echo "### ${entry%%/*} (references: $ref_spp spp; Cycles' mean over yafrid's: $(mean_ratio "$work/c-ref.exr" "$work/y-ref.exr"))"
+    echo
+    echo "| spp | yafrid s | yafrid relMSE | Cycles s | Cycles relMSE | time to the same error, Cycles / yafrid |"
+    echo "|---:|---:|---:|---:|---:|---:|"
+    ratios=()
+    for spp in "${spps[@]}"; do
+        ys=$(for _ in $(seq "$runs"); do yafrid_render "$work/y.exr" "$spp" 0; done | median)
+        cs=$(for _ in $(seq "$runs"); do cycles_render "$work/c.exr" "$spp" 0; done | median)
+        ye=$(relmse "$work/y.exr" "$work/y-ref.exr")
+        ce=$(relmse "$work/c.exr" "$work/c-ref.exr")
+        r=$(awk -v ys="$ys" -v cs="$cs" -v ye="$ye" -v ce="$ce" 'BEGIN {printf "%.2f", (ce * cs) / (ye * ys)}')
+        ratios+=("$r")
+        echo "| $spp | $ys | $ye | $cs | $ce | $r |"
+    done
+    echo
+    echo "median ratio: $(printf '%s\n' "${ratios[@]}" | median)"
+    if [[ $scene == *mirror-glass* ]]; then
+        echo
+        echo "yafrid with a photon map (200,000 photons), against the same path-traced reference:"
+        echo
+        echo "| spp | seconds | relMSE | relMSE x s, path tracing alone / with photons |"
+        echo "|---:|---:|---:|---:|"
+        for spp in "${spps[@]}"; do
+            ps=$(for _ in $(seq "$runs"); do yafrid_render "$work/p.exr" "$spp" 0 --photons 200000; done | median)
+            pe=$(relmse "$work/p.exr" "$work/y-ref.exr")
+            ys=$(for _ in $(seq "$runs"); do yafrid_render "$work/y.exr" "$spp" 0; done | median)
+            ye=$(relmse "$work/y.exr" "$work/y-ref.exr")
+            echo "| $spp | $ps | $pe | $(awk -v a="$ye" -v b="$ys" -v c="$pe" -v d="$ps" 'BEGIN {printf "%.2f", (a * b) / (c * d)}') |"
+        done
+    fi
+done
