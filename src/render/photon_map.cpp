@@ -187,9 +187,19 @@ Rgb PhotonMap::estimate(const Vec3f& x, const Vec3f& n, const Bsdf& bsdf, const 
         for (int cy = y0; cy <= y1 && cy <= y0 + 1; ++cy)
             for (int cx = x0; cx <= x1 && cx <= x0 + 1; ++cx)
                 buckets[size_t(count++)] = bucket_of(cx, cy, cz);
-    // Two cells may share a bucket: visit each bucket once, in a fixed order.
-    std::sort(buckets.begin(), buckets.begin() + count);
-    count = int(std::unique(buckets.begin(), buckets.begin() + count) - buckets.begin());
+    // Two cells may share a bucket: visit each bucket once, in a fixed order (an insertion sort
+    // of at most 8, dropping repeats).
+    int unique = 0;
+    for (int k = 0; k < count; ++k) {
+        const uint32_t b = buckets[size_t(k)];
+        int at = 0;
+        while (at < unique && buckets[size_t(at)] < b) ++at;
+        if (at < unique && buckets[size_t(at)] == b) continue;
+        for (int m = unique; m > at; --m) buckets[size_t(m)] = buckets[size_t(m - 1)];
+        buckets[size_t(at)] = b;
+        ++unique;
+    }
+    count = unique;
     Rgb sum(0.0f);
     for (int k = 0; k < count; ++k) {
         const uint32_t b = buckets[size_t(k)];
