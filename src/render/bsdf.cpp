@@ -199,10 +199,18 @@ Bsdf::Bsdf(const BsdfParams& params)
     f0_ = sqr((p_.ior - 1) / (p_.ior + 1));
     smooth_ = dist_.effectively_smooth();
     coat_smooth_ = coat_dist_.effectively_smooth();
-    Vec3f nc = p_.clearcoat_normal;
-    if (!is_finite(nc) || !(nc.z > 0)) nc = Vec3f(0, 0, 1);
-    p_.clearcoat_normal = normalize(nc);
-    coat_frame_ = Frame(p_.clearcoat_normal);
+    if (p_.clearcoat > 0) {
+        Vec3f nc = p_.clearcoat_normal;
+        if (!is_finite(nc) || !(nc.z > 0)) nc = Vec3f(0, 0, 1);
+        p_.clearcoat_normal = normalize(nc);
+        coat_frame_ = Frame(p_.clearcoat_normal);
+    } else {
+        // No coat: its normal and frame are never used (every use is behind clearcoat > 0).
+        p_.clearcoat_normal = Vec3f(0, 0, 1);
+        coat_frame_.s = Vec3f(1, 0, 0);
+        coat_frame_.t = Vec3f(0, 1, 0);
+        coat_frame_.n = Vec3f(0, 0, 1);
+    }
     for (int c = 0; c < 3; ++c) {
         if (!(p_.sheen_color[c] >= 0)) p_.sheen_color[c] = 0;
         p_.sheen_color[c] = std::min(p_.sheen_color[c], 1.0f);

@@ -809,7 +809,6 @@ ShadingPoint RenderScene::shade(const SurfaceHit& hit, const Vec3f& wo) const {
     p.ior = mat.ior;
     p.thin_walled = !(mat.thickness > 0);
 
-    ShadingPoint sp;
     Vec3f ng = hit.ng, ns = hit.ns;
     bool normal_mapped =
         mat.normal_texture.valid() && mat.normal_texture.texture < int(textures_.size());
@@ -845,15 +844,16 @@ ShadingPoint RenderScene::shade(const SurfaceHit& hit, const Vec3f& wo) const {
     }
     // A shading normal that puts wo on the other side than the geometry would leak light.
     if (dot(wo, ns) * dot(wo, ng) <= 0) ns = ng;
-    sp.frame = Frame(tangent, ns);
-    if (p.clearcoat > 0) p.clearcoat_normal = sp.frame.to_local(coat_normal);  // Bsdf checks it
+    const Frame frame(tangent, ns);
+    if (p.clearcoat > 0) p.clearcoat_normal = frame.to_local(coat_normal);  // Bsdf checks it
     if (mat.unlit) {
         // Nothing is reflected: the surface's colour is its emission (emitted()).
         p = BsdfParams{};
         p.base_color = Rgb(0.0f);
         p.specular = 0;
     }
-    sp.bsdf = Bsdf(p);
+    // Built once, here (a default ShadingPoint would build a Bsdf of its own first).
+    ShadingPoint sp{Bsdf(p), frame};
     if (volume && std::isfinite(mat.attenuation_distance) && mat.attenuation_distance > 0) {
         sp.has_volume = true;
         for (int c = 0; c < 3; ++c) {
