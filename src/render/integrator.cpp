@@ -165,11 +165,13 @@ Rgb trace_path(const RenderScene& scene, const RenderSettings& s, Ray ray, Pixel
             sigma_inside = Rgb(0.0f);
         }
         if (bs->transmission) eta_scale *= bs->eta * bs->eta;
-        // Russian roulette (as pbrt-v4): paths that carry little light survive with probability
-        // equal to their throughput; lossless paths are never cut (max_depth bounds them).
+        // Russian roulette: a path survives with probability sqrt(throughput) (as Cycles does),
+        // not the throughput itself (pbrt-v4): in the Cornell box that cuts the relMSE at 64 spp
+        // by 25 % for 8 % more rays (bench/RESULTS.md). Lossless paths are never cut (max_depth
+        // bounds them).
         float rr_throughput = max_component(beta) * eta_scale;
         if (depth + 1 >= kRouletteDepth && rr_throughput < 1) {
-            float q = std::max(0.0f, 1 - rr_throughput);
+            float q = std::max(0.0f, 1 - std::sqrt(rr_throughput));
             if (sampler.get_1d() < q) break;
             beta *= 1 / (1 - q);
         }
