@@ -287,7 +287,7 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
                 double lum_sum = 0, lum_sq = 0;
                 for (int i = 0; i < s.spp; ++i) {
                     sampler.start_sample(uint32_t(i));
-                    Vec2f filter = sample_tent_filter(sampler.get_2d());
+                    Vec2f filter = sample_blackman_harris_filter(sampler.get_2d());
                     Ray ray = scene.camera_ray(x + 0.5f + filter.x, y + 0.5f + filter.y, s.width,
                                                s.height);
                     Rgb l = trace_path(scene, s, ray, sampler, counts, caustics.get());

@@ -2,6 +2,7 @@
 #include "render/sampling.h"
 
 #include <algorithm>
+#include <array>
 
 #include "core/detmath.h"
 #include "render/sampler.h"
@@ -61,6 +62,64 @@ float sample_tent(float u) {
 }  // namespace
 
 Vec2f sample_tent_filter(Vec2f u) { return {sample_tent(u.x), sample_tent(u.y)}; }
+
+namespace {
+
+constexpr int kBlackmanHarrisTable = 1024;
+
+// The Blackman-Harris window's integral from the left end to t (in [0, 1] across the window),
+// over its whole integral (0.35875): its CDF.
+float blackman_harris_cdf(float t) {
+    constexpr float k2Pi = 2 * kPi;
+    const float a = 0.35875f * t - 0.48829f * det::sin(k2Pi * t) / k2Pi +
+                    0.14128f * det::sin(2 * k2Pi * t) / (2 * k2Pi) -
+                    0.01168f * det::sin(3 * k2Pi * t) / (3 * k2Pi);
+    return a / 0.35875f;
+}
+
+// The inverse CDF at u = i / kBlackmanHarrisTable, by bisection in the deterministic sine (the
+// same table on every machine).
+const std::array<float, kBlackmanHarrisTable + 1>& blackman_harris_inverse() {
+    static const std::array<float, kBlackmanHarrisTable + 1> table = [] {
+        std::array<float, kBlackmanHarrisTable + 1> t{};
+        for (int i = 0; i <= kBlackmanHarrisTable; ++i) {
+            const float u = float(i) / kBlackmanHarrisTable;
+            float lo = 0, hi = 1;
+            for (int k = 0; k < 40; ++k) {
+                const float mid = 0.5f * (lo + hi);
+                (blackman_harris_cdf(mid) < u ? lo : hi) = mid;
+            }
+            t[size_t(i)] = 0.5f * (lo + hi);
+        }
+        t[0] = 0;
+        t[kBlackmanHarrisTable] = 1;
+        return t;
+    }();
+    return table;
+}
+
+float sample_blackman_harris(float u) {
+    const auto& table = blackman_harris_inverse();
+    const float pos = clamp(u, 0.0f, 1.0f) * kBlackmanHarrisTable;
+    const int i = std::min(int(pos), kBlackmanHarrisTable - 1);
+    const float f = pos - float(i);
+    const float t = table[size_t(i)] * (1 - f) + table[size_t(i) + 1] * f;
+    return (t - 0.5f) * kBlackmanHarrisWidth;
+}
+
+}  // namespace
+
+float blackman_harris_filter(float x) {
+    if (!(std::abs(x) <= 0.5f * kBlackmanHarrisWidth)) return 0;
+    constexpr float k2Pi = 2 * kPi;
+    const float t = x / kBlackmanHarrisWidth + 0.5f;
+    return 0.35875f - 0.48829f * det::cos(k2Pi * t) + 0.14128f * det::cos(2 * k2Pi * t) -
+           0.01168f * det::cos(3 * k2Pi * t);
+}
+
+Vec2f sample_blackman_harris_filter(Vec2f u) {
+    return {sample_blackman_harris(u.x), sample_blackman_harris(u.y)};
+}
 
 Distribution1D::Distribution1D(std::vector<float> weights) : weights_(std::move(weights)) {
     cdf_.resize(weights_.size() + 1);

@@ -17,6 +17,12 @@ Vec2f sample_uniform_triangle(Vec2f u);
 // Offset of a sample from the pixel centre for a tent filter of radius 1 (filter importance
 // sampling: every sample weighs 1, so each pixel is computed on its own).
 Vec2f sample_tent_filter(Vec2f u);
+// The pixel filter: Blackman-Harris, 1.5 pixels wide (Cycles' default), separable in x and y,
+// importance sampled through a tabulated inverse CDF. Narrower than the tent (radius 1), so
+// edges are sharper and their pixels vary less.
+inline constexpr float kBlackmanHarrisWidth = 1.5f;
+float blackman_harris_filter(float x);  // the window at x pixels from the centre (unnormalized)
+Vec2f sample_blackman_harris_filter(Vec2f u);
 
 inline float power_heuristic(float pdf_a, float pdf_b) {
     float a = pdf_a * pdf_a, b = pdf_b * pdf_b;

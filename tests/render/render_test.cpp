@@ -76,7 +76,11 @@ TEST(RenderTest, WhiteFurnaceMirrorAndGlassSpheresAreInvisible) {
         scene.environment.color = Rgb(1.0f);
         RenderSettings s;
         s.width = s.height = 16;
-        s.spp = 64;
+        // A few paths per thousand near the silhouette are caught inside the tessellated glass by
+        // total internal reflection (its facets and interpolated normals are not a sphere's) and
+        // end at the depth limit, however deep: one such sample among 64 costs a pixel 1.6 %,
+        // among 256 only 0.4 %.
+        s.spp = 256;
         s.max_depth = 64;
         auto image = make_renderer(scene)->render(s);
         ASSERT_TRUE(image.ok());
