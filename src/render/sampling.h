@@ -17,10 +17,13 @@ Vec2f sample_uniform_triangle(Vec2f u);
 // Offset of a sample from the pixel centre for a tent filter of radius 1 (filter importance
 // sampling: every sample weighs 1, so each pixel is computed on its own).
 Vec2f sample_tent_filter(Vec2f u);
-// The pixel filter: Blackman-Harris, 1.5 pixels wide (Cycles' default), separable in x and y,
-// importance sampled through a tabulated inverse CDF. Narrower than the tent (radius 1), so
-// edges are sharper and their pixels vary less.
-inline constexpr float kBlackmanHarrisWidth = 1.5f;
+// The pixel filter: Blackman-Harris as Cycles' default "1.5 px" one, which spans 3 pixels (Cycles
+// doubles the width it is given), separable in x and y, importance sampled through a tabulated
+// inverse CDF. Its standard deviation (0.43 px) is close to the old radius-1 tent's (0.41 px), and
+// its shifted copies sum to within 7 % of a constant, so a sharp bright edge keeps nearly its total
+// whatever its sub-pixel position (with a 1.5-pixel span they vary ninefold, and 2.3 % of the
+// Cornell box's light, its lamp's edges, went missing).
+inline constexpr float kBlackmanHarrisWidth = 3.0f;
 float blackman_harris_filter(float x);  // the window at x pixels from the centre (unnormalized)
 Vec2f sample_blackman_harris_filter(Vec2f u);
 

@@ -32,7 +32,7 @@ Result<Image> render(const SceneDesc& scene, const SceneOptions& options, int si
     if (!r.ok()) return r.error();
     RenderSettings s;
     s.width = s.height = size;
-    s.spp = 4;
+    s.spp = 32;  // edge pixels are estimates: 32 samples keep a coverage within 1e-3
     s.max_depth = 1;
     return (*r)->render(s);
 }

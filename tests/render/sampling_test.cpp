@@ -1,10 +1,10 @@
 // The pixel filter's importance sampling: samples fall as the Blackman-Harris window says.
+#include "render/sampling.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <vector>
-
-#include "render/sampling.h"
 
 namespace yafrid {
 namespace {
@@ -38,14 +38,32 @@ TEST(PixelFilterTest, BlackmanHarrisSamplesFollowTheWindow) {
     EXPECT_NEAR(sum / kSamples, 0.0, 1e-4);
     for (int b = 0; b < kBins; ++b)
         EXPECT_NEAR(found[size_t(b)], expected[size_t(b)], 0.005 * largest) << "bin " << b;
-    // Narrower than the old tent of radius 1: its standard deviation is 1/sqrt(6) = 0.408 px.
-    double var = 0;
+    // The samples' spread is the window's own (integrated), about the old tent's 0.408 px.
+    double var = 0, window_var = 0, window = 0;
     for (int i = 0; i < kSamples; ++i) {
         const float s = sample_blackman_harris_filter(Vec2f((i + 0.5f) / kSamples, 0.5f)).x;
         var += double(s) * s / kSamples;
+        const double x = -half + kBlackmanHarrisWidth * (i + 0.5) / kSamples;
+        window += blackman_harris_filter(float(x));
+        window_var += x * x * blackman_harris_filter(float(x));
     }
-    EXPECT_LT(std::sqrt(var), 0.3);
-    EXPECT_GT(std::sqrt(var), 0.15);
+    EXPECT_NEAR(std::sqrt(var), std::sqrt(window_var / window), 0.002);
+    EXPECT_NEAR(std::sqrt(var), 0.43, 0.02);
+}
+
+// Copies of the window one pixel apart sum to nearly the same everywhere (within 7 % peak to
+// peak; spanning 1.5 pixels they would vary ninefold), so the pixels share a sharp feature's light
+// nearly alike whatever its sub-pixel position.
+TEST(PixelFilterTest, ShiftedWindowsSumToNearlyOne) {
+    double lo = 1e9, hi = 0;
+    for (int k = 0; k < 100; ++k) {
+        const double p = k / 100.0;
+        double sum = 0;
+        for (int c = -3; c <= 3; ++c) sum += blackman_harris_filter(float(p - c));
+        lo = std::min(lo, sum);
+        hi = std::max(hi, sum);
+    }
+    EXPECT_LT((hi - lo) / (0.5 * (hi + lo)), 0.07) << lo << " .. " << hi;
 }
 
 }  // namespace
