@@ -24,9 +24,9 @@ trap 'rm -rf "$work"' EXIT
 size=128
 depth=8
 
-# relmse A.exr REF.exr
-relmse() { "$yafrid" compare "$1" "$2" | sed -n 's/.*relMSE \([0-9.e+-]*\);.*/\1/p'; }
-mean_ratio() { "$yafrid" compare "$1" "$2" | sed -n 's/.*mean A\/B \([0-9.]*\).*/\1/p'; }
+# relmse A.exr REF.exr (compare exits 1 when the images differ, as they do)
+relmse() { { "$yafrid" compare "$1" "$2" || true; } | sed -n 's/.*relMSE \([0-9.e+-]*\);.*/\1/p'; }
+mean_ratio() { { "$yafrid" compare "$1" "$2" || true; } | sed -n 's/.*mean A\/B \([0-9.]*\).*/\1/p'; }
 now() { date +%s.%N; }
 
 yafrid_render() {  # OUT SPP SEED [EXTRA...]: prints the process's seconds
