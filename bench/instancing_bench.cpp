@@ -19,6 +19,7 @@
 
 #include "render/render.h"
 #include "scene/scene.h"
+#include "util/files.h"
 
 namespace {
 
@@ -29,14 +30,6 @@ double median(std::vector<double> v) {
     std::sort(v.begin(), v.end());
     size_t n = v.size();
     return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-long status_kb(const std::string& field) {
-    std::ifstream in("/proc/self/status");
-    std::string line;
-    while (std::getline(in, line))
-        if (line.rfind(field + ":", 0) == 0) return std::stol(line.substr(field.size() + 1));
-    return -1;
 }
 
 template <typename T>
@@ -140,8 +133,8 @@ struct Measurement {
 Measurement measure(const fs::path& file, const yafrid::RenderSettings& s, bool instancing) {
     using namespace yafrid;
     Measurement m;
-    std::ofstream("/proc/self/clear_refs") << "5";  // reset the peak to what is resident now
-    const long before = status_kb("VmRSS");
+    reset_peak_memory();  // to what is resident now
+    const long before = process_memory_kb("VmRSS");
     auto t0 = Clock::now();
     auto scene = load_scene(file);
     if (!scene.ok()) {
@@ -167,7 +160,7 @@ Measurement measure(const fs::path& file, const yafrid::RenderSettings& s, bool 
     m.triangles = (*renderer)->triangle_count();
     m.build_s = std::chrono::duration<double>(t1 - t0).count();
     m.render_s = std::chrono::duration<double>(t2 - t1).count();
-    m.peak_mb = double(status_kb("VmHWM") - before) / 1024;
+    m.peak_mb = double(process_memory_kb("VmHWM") - before) / 1024;
     return m;
 }
 

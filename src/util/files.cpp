@@ -162,4 +162,14 @@ Result<std::filesystem::path> shipped_path(const std::string& relative, const ch
                       tried[0].string(), tried[1].string(), env);
 }
 
+long process_memory_kb(const std::string& field) {
+    std::ifstream in("/proc/self/status");
+    std::string line;
+    while (std::getline(in, line))
+        if (line.rfind(field + ":", 0) == 0) return std::stol(line.substr(field.size() + 1));
+    return -1;
+}
+
+void reset_peak_memory() { std::ofstream("/proc/self/clear_refs") << "5"; }
+
 }  // namespace yafrid

@@ -17,6 +17,12 @@ Status write_binary_file(const std::filesystem::path& path, const void* data, si
 // folders, and writes and removes a probe file beside it. The error says why not.
 Status prepare_output(const std::filesystem::path& path);
 
+// This process's memory from /proc/self/status, in kilobytes: `field` is "VmRSS" (resident now) or
+// "VmHWM" (its peak); -1 where there is no such line. reset_peak_memory() makes the peak the
+// resident size of now (Linux: 5 into /proc/self/clear_refs), so a peak measures what follows.
+long process_memory_kb(const std::string& field);
+void reset_peak_memory();
+
 // Resolves `relative` (as written in a scene file) against `root`, the scene's folder. Refuses
 // absolute paths, paths that climb out of `root` with "..", and symbolic links whose target lies
 // outside `root`. The result is the canonical path of an existing file.

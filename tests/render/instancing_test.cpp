@@ -9,6 +9,7 @@
 
 #include "render/render.h"
 #include "test_scenes.h"
+#include "util/files.h"
 
 namespace yafrid {
 namespace {
@@ -240,15 +241,6 @@ MeshDesc make_grid(int n) {
     return m;
 }
 
-// Kilobytes of /proc/self/status's `field` (VmRSS, VmHWM), or -1.
-long status_kb(const std::string& field) {
-    std::ifstream in("/proc/self/status");
-    std::string line;
-    while (std::getline(in, line))
-        if (line.rfind(field + ":", 0) == 0) return std::stol(line.substr(field.size() + 1));
-    return -1;
-}
-
 // The figure: 10,000 instances of a 100k-triangle mesh (a billion triangles in the
 // world; flattened, some 100 GB) load and render in bounded memory.
 TEST(InstancingTest, TenThousandInstancesOfAHundredThousandTrianglesFitInBoundedMemory) {
@@ -269,9 +261,8 @@ TEST(InstancingTest, TenThousandInstancesOfAHundredThousandTrianglesFitInBounded
     scene.environment.color = Rgb(1.0f);
     add_camera(scene, Vec3f(-10, 30, -10), Vec3f(55, 0, 55), 0.9f);
 
-    // Reset the peak (Linux: 5 -> clear_refs), so it measures this scene alone.
-    std::ofstream("/proc/self/clear_refs") << "5";
-    const long before = status_kb("VmRSS");
+    reset_peak_memory();  // so the peak measures this scene alone
+    const long before = process_memory_kb("VmRSS");
     auto renderer = make(scene, true, 2);
     ASSERT_TRUE(renderer);
     RenderSettings s;
@@ -282,7 +273,7 @@ TEST(InstancingTest, TenThousandInstancesOfAHundredThousandTrianglesFitInBounded
     s.threads = 2;
     auto image = renderer->render(s);
     ASSERT_TRUE(image.ok()) << image.error().message;
-    const long peak = status_kb("VmHWM");
+    const long peak = process_memory_kb("VmHWM");
     ASSERT_GT(before, 0);
     ASSERT_GT(peak, 0);
     EXPECT_EQ(renderer->triangle_count(), size_t(10000) * 100352);
