@@ -55,6 +55,11 @@ constexpr std::array<std::string_view, 15> kSupportedExtensions = {
 // behind it, or this many, whichever is more (so a 2-KB file cannot ask for gigabytes).
 constexpr size_t kMaxZeroAccessorElements = size_t(1) << 20;
 
+// EXT_mesh_gpu_instancing: the most placements a file's nodes may ask for together. Each costs a
+// few hundred bytes in the renderer, so 4 Mi of them stay near a gigabyte; a few megabytes of
+// instance data must not ask for more.
+constexpr size_t kMaxGpuInstances = size_t(1) << 22;
+
 // glTF Enumerations
 
 const char* type_name(int type) {
@@ -2037,6 +2042,12 @@ class GltfImporter {
         if (!any)
             return fail(ErrorCode::kParse,
                         "{}.attributes: names none of TRANSLATION, ROTATION and SCALE", where);
+        gpu_instances_ += count * d->meshes.size();
+        if (gpu_instances_ > kMaxGpuInstances)
+            return fail(ErrorCode::kUnsupported,
+                        "{}: the file's nodes place meshes {} times by EXT_mesh_gpu_instancing, "
+                        "more than the {} supported",
+                        where, gpu_instances_, kMaxGpuInstances);
         d->instances.reserve(count);
         for (size_t i = 0; i < count; ++i) {
             Vec3f t(0.0f), s(1.0f);
@@ -2369,7 +2380,8 @@ class GltfImporter {
     std::map<int, int> texture_map_;                 // glTF texture -> SceneDesc::textures
     std::vector<std::vector<int>> mesh_primitives_;  // glTF mesh -> SceneDesc::meshes
     std::vector<int> parent_;
-    bool quantized_ = false;                             // KHR_mesh_quantization is used
+    size_t gpu_instances_ = 0;  // placements asked for by EXT_mesh_gpu_instancing so far
+    bool quantized_ = false;    // KHR_mesh_quantization is used
     std::map<int, std::vector<uint8_t>> decoded_views_;  // EXT_meshopt_compression views
 };
 

@@ -1755,6 +1755,22 @@ TEST_F(FlattenTest, GpuInstancingNeedsOneCountAndTellsWhatIsWrong) {
                            {"names none of TRANSLATION, ROTATION and SCALE"}));
     EXPECT_TRUE(fails_with(load({{"TRANSLATION", {0, 0, std::nanf("")}}}), ErrorCode::kParse,
                            {"TRANSLATION", "must be finite"}));
+
+    // A few kilobytes may not ask for millions of placements: 1,000 instances of a mesh of
+    // 5,000 primitives is 5 million.
+    GltfBuilder many;
+    json prims = json::array();
+    const int pos = many.add_floats(kTriangle, "VEC3");
+    for (int i = 0; i < 5000; ++i) prims.push_back({{"attributes", {{"POSITION", pos}}}});
+    many.push("meshes", {{"primitives", prims}});
+    many.doc()["extensionsUsed"] = {"EXT_mesh_gpu_instancing"};
+    const int t = many.add_floats(std::vector<float>(3000, 0.0f), "VEC3");
+    many.add_node(
+        {{"mesh", 0},
+         {"extensions", {{"EXT_mesh_gpu_instancing", {{"attributes", {{"TRANSLATION", t}}}}}}}});
+    many.set_scene({0});
+    EXPECT_TRUE(fails_with(load_with_bin(many), ErrorCode::kUnsupported,
+                           {"nodes[0]", "5000000 times", "more than the 4194304 supported"}));
 }
 
 TEST(FlattenHandMadeTest, StopsAtACycleInAHandMadeScene) {
