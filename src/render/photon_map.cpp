@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cmath>
 
 #include "core/detmath.h"
@@ -111,11 +112,16 @@ Result<PhotonMap> PhotonMap::build(const RenderScene& scene, const PhotonMapSett
     const int chunks = (settings.photons + kChunk - 1) / kChunk;
     std::vector<std::vector<Photon>> found(static_cast<size_t>(chunks));
     const float inv_count = 1.0f / float(settings.photons);
+    // Each chunk's count is added here after its photons are written, and read after the loop:
+    // the atomic orders the workers' writes before the reads below (TBB's own synchronisation is
+    // in a library ThreadSanitizer does not see).
+    std::atomic<size_t> stored{0};
     auto shoot = [&](int chunk) {
         const int begin = chunk * kChunk;
         const int end = std::min(settings.photons, begin + kChunk);
         for (int i = begin; i < end; ++i)
             trace_photon(scene, settings, uint32_t(i), inv_count, &found[size_t(chunk)]);
+        stored.fetch_add(found[size_t(chunk)].size(), std::memory_order_acq_rel);
     };
     tbb::task_arena arena(threads > 0 ? threads : tbb::info::default_concurrency());
     arena.execute([&] {
@@ -124,8 +130,7 @@ Result<PhotonMap> PhotonMap::build(const RenderScene& scene, const PhotonMapSett
                               for (int c = r.begin(); c < r.end(); ++c) shoot(c);
                           });
     });
-    size_t total = 0;
-    for (const auto& f : found) total += f.size();
+    const size_t total = stored.load(std::memory_order_acquire);
     map.photons_.reserve(total);
     for (const auto& f : found) map.photons_.insert(map.photons_.end(), f.begin(), f.end());
     map.build_grid();
