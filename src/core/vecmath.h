@@ -148,6 +148,10 @@ struct Bounds3f {
     bool empty() const { return lo.x > hi.x; }
     Vec3f center() const { return (lo + hi) * 0.5f; }
     Vec3f diagonal() const { return hi - lo; }
+    // Corner c of 8: bit 0 picks hi.x over lo.x, bit 1 hi.y, bit 2 hi.z.
+    Vec3f corner(int c) const {
+        return {(c & 1) ? hi.x : lo.x, (c & 2) ? hi.y : lo.y, (c & 4) ? hi.z : lo.z};
+    }
 };
 
 inline float clamp(float v, float lo, float hi) { return std::min(std::max(v, lo), hi); }

@@ -227,11 +227,8 @@ Bounds3f RenderScene::world_box(const SceneDesc& desc, const FlatScene& flat,
         if (fresh)
             for (const Vec3f& p : positions) it->second.extend(p);
         const Bounds3f& box = it->second;
-        for (int c = 0; c < 8 && !box.empty(); ++c) {
-            world.extend(inst.to_world.transform_point(Vec3f((c & 1) ? box.hi.x : box.lo.x,
-                                                             (c & 2) ? box.hi.y : box.lo.y,
-                                                             (c & 4) ? box.hi.z : box.lo.z)));
-        }
+        for (int c = 0; c < 8 && !box.empty(); ++c)
+            world.extend(inst.to_world.transform_point(box.corner(c)));
     }
     return world;
 }
@@ -245,11 +242,8 @@ Status RenderScene::add_instance(int mesh, RTCScene own, const Mat4& to_world) {
     in.flip_winding = to_world.determinant3() < 0;
     // The world box of the instance: its object box's corners, placed.
     const Bounds3f& box = object_bounds_[size_t(mesh)];
-    for (int c = 0; c < 8 && !box.empty(); ++c) {
-        bounds_.extend(to_world.transform_point(Vec3f((c & 1) ? box.hi.x : box.lo.x,
-                                                      (c & 2) ? box.hi.y : box.lo.y,
-                                                      (c & 4) ? box.hi.z : box.lo.z)));
-    }
+    for (int c = 0; c < 8 && !box.empty(); ++c)
+        bounds_.extend(to_world.transform_point(box.corner(c)));
     RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_INSTANCE);
     rtcSetGeometryInstancedScene(geom, own);
     rtcSetGeometryTimeStepCount(geom, 1);

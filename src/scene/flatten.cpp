@@ -359,12 +359,8 @@ Status check_world_bounds(const SceneDesc& scene, const FlatScene& flat) {
             // An affine map takes the box to a parallelepiped spanned by its corners: if they
             // all lie inside, so does every vertex.
             bool corners_inside = !boxes[k].empty();
-            for (int c = 0; c < 8 && corners_inside; ++c) {
-                Vec3f corner((c & 1) ? boxes[k].hi.x : boxes[k].lo.x,
-                             (c & 2) ? boxes[k].hi.y : boxes[k].lo.y,
-                             (c & 4) ? boxes[k].hi.z : boxes[k].lo.z);
-                corners_inside = inside(inst.to_world.transform_point(corner));
-            }
+            for (int c = 0; c < 8 && corners_inside; ++c)
+                corners_inside = inside(inst.to_world.transform_point(boxes[k].corner(c)));
             if (corners_inside) continue;
         }
         for (size_t i = 0; i < positions.size(); ++i) {
