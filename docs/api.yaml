@@ -117,6 +117,7 @@ components:
         speedup: {type: number}
         phase: {type: string, description: "analysis while MAgArRO's analysis unit runs, else the state"}
         analysis_seconds: {type: number}
+        photon_seconds: {type: number, description: "the photon units' render time, all frames (their CPU is in cpu_seconds)"}
         render_wall_seconds: {type: number, description: first render lease to last render result}
         results: {type: array, items: {type: object}}
         warnings:
@@ -141,13 +142,21 @@ components:
         region: {type: array, items: {type: integer}, minItems: 4, maxItems: 4}
         kind:
           type: string
-          enum: [render, analysis]
+          enum: [render, analysis, photons]
           description: >
             analysis: render region of the reduced frame in settings and upload the cost image
-            (R = microseconds of thread CPU per pixel, G = rays, B = sample variance)
+            (R = microseconds of thread CPU per pixel, G = rays, B = sample variance).
+            photons: build the frame's caustic photon map with settings (photons, photon_radius,
+            seed, max_depth) and upload its bytes (docs/photons.md); the frame's render units
+            are handed out once it is done.
         tuning:
           allOf: [{$ref: "#/components/schemas/TaskTuning"}]
           nullable: true
+        photon_map:
+          type: string
+          description: >
+            A render unit of a frame with photons: the SHA-256 of the frame's photon map (GET
+            /api/v1/blobs/{hash}), to render with instead of building one; empty otherwise
           description: MAgArRO's tasks; null otherwise
     TaskTuning:
       type: object
@@ -209,7 +218,7 @@ components:
           allOf: [{$ref: "#/components/schemas/UsedParams"}]
           nullable: true
         error: {type: string}
-        kind: {type: string, enum: [render, analysis]}
+        kind: {type: string, enum: [render, analysis, photons]}
         scheduling: {type: string, enum: [queue, auction]}
         work: {type: number}
         leased_ms: {type: integer}
@@ -602,19 +611,20 @@ paths:
         "409": {description: the machine is not blocked}
   /api/v1/units/{id}/result:
     put:
-      summary: Upload a rendered tile (float32 RGB); idempotent
+      summary: Upload a rendered tile (float32 RGB), an analysis cost image or a photon map; idempotent
       parameters:
         - {name: X-Checksum, in: header, required: true, schema: {type: string}}
         - {name: X-Render-Seconds, in: header, schema: {type: number}}
         - {name: X-Cpu-Seconds, in: header, schema: {type: number}}
         - {name: X-Render-Params, in: header, schema: {type: string}}
+        - {name: X-Photon-Map, in: header, schema: {type: string}, description: "a tile of a frame with photons: the SHA-256 of the photon map it was rendered with"}
       x-access: provider machine
       responses:
         "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
         "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
         "200": {description: "{\"status\": \"accepted\" | \"duplicate\"}"}
-        "400": {description: "checksum or size mismatch, or a pixel that is NaN or infinite (named)"}
-        "409": {description: the unit was never leased to this provider}
+        "400": {description: "checksum or size mismatch, a pixel that is NaN or infinite (named), or a photon map that is malformed or made with other settings (what is wrong)"}
+        "409": {description: "the unit was never leased to this provider, or its tile was rendered with a photon map that is not the frame's (one found wrong and made again)"}
   /api/v1/units/{id}/fail:
     post:
       summary: Report that a unit failed on this provider

@@ -206,8 +206,8 @@ void add_grid_commands(CLI::App& app) {
                         "The folder of the page's files (default: the shipped share/yafrid/web, "
                         "or $YAFRID_WEB)");
         // Hidden: the validation tests' liar (tests/e2e/grid_faults_test.sh).
-        cmd->add_option("--lie", o->lie, "Deliver wrong results: black, ulp or swap")
-            ->check(CLI::IsMember({"black", "ulp", "swap"}))
+        cmd->add_option("--lie", o->lie, "Deliver wrong results: black, ulp, swap or photons")
+            ->check(CLI::IsMember({"black", "ulp", "swap", "photons"}))
             ->group("");
         cmd->add_flag("--quiet", o->quiet, "Log only problems");
         add_tls_flags(cmd, &o->tls);

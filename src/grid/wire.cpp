@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "grid/field_reader.h"
+#include "util/hash.h"
 #include "util/parse.h"
 
 namespace yafrid {
@@ -291,11 +292,22 @@ Result<TaskTuning> tuning_from_json(const json& j, const std::string& where) {
 
 }  // namespace
 
-const char* work_kind_name(WorkKind k) { return k == WorkKind::kAnalysis ? "analysis" : "render"; }
+const char* work_kind_name(WorkKind k) {
+    switch (k) {
+        case WorkKind::kAnalysis:
+            return "analysis";
+        case WorkKind::kPhotons:
+            return "photons";
+        case WorkKind::kRender:
+            break;
+    }
+    return "render";
+}
 
 std::optional<WorkKind> parse_work_kind(const std::string& s) {
     if (s == "render") return WorkKind::kRender;
     if (s == "analysis") return WorkKind::kAnalysis;
+    if (s == "photons") return WorkKind::kPhotons;
     return std::nullopt;
 }
 
@@ -485,7 +497,8 @@ json to_json(const WorkAssignment& w) {
                 {"frame", w.frame},
                 {"region", to_json(w.region)},
                 {"kind", work_kind_name(w.kind)},
-                {"tuning", w.tuning ? tuning_json(*w.tuning) : json()}};
+                {"tuning", w.tuning ? tuning_json(*w.tuning) : json()},
+                {"photon_map", w.photon_map}};
 }
 
 Result<WorkAssignment> work_assignment_from_json(const json& j) {
@@ -521,6 +534,11 @@ Result<WorkAssignment> work_assignment_from_json(const json& j) {
             if (!t.ok()) return t.error();
             w.tuning = *t;
         }
+        YAFRID_TRY(r.string("photon_map", &w.photon_map, 64, false));
+        if (!w.photon_map.empty() && !is_sha256_hex(w.photon_map))
+            return make_error(ErrorCode::kParse,
+                              "work assignment.photon_map: expected a SHA-256 (64 lower-case hex "
+                              "digits)");
         return w;
     } catch (const json::exception& e) {
         return make_error(ErrorCode::kParse, "work assignment: {}", e.what());

@@ -65,11 +65,12 @@ json to_json(const SceneManifest& m);
 // Validates paths (relative, no "..", no absolute, no backslashes) and hashes.
 Result<SceneManifest> scene_manifest_from_json(const json& j);
 
-// What a work unit computes: pixels of the frame, or MAgArRO's analysis (render `region` of the
+// What a work unit computes: pixels of the frame, MAgArRO's analysis (render `region` of the
 // reduced frame and upload the per-pixel cost image: R = microseconds of CPU, G = rays,
-// B = variance). An unknown kind on the wire is refused.
-enum class WorkKind { kRender, kAnalysis };
-const char* work_kind_name(WorkKind k);  // "render", "analysis"
+// B = variance), or a frame's caustic photon map (render/photon_map.h: upload its bytes, which
+// every render unit of the frame then downloads). An unknown kind on the wire is refused.
+enum class WorkKind { kRender, kAnalysis, kPhotons };
+const char* work_kind_name(WorkKind k);  // "render", "analysis", "photons"
 std::optional<WorkKind> parse_work_kind(const std::string& s);
 
 // MAgArRO: the fuzzy rules' inputs for a task and what the plan made of them, so that an agent
@@ -113,6 +114,9 @@ struct RenderReport {
     double render_seconds = 0;  // wall time of the render
     double cpu_seconds = 0;     // process CPU time of the render
     std::optional<UsedParams> used;
+    // A render unit of a frame with photons: the SHA-256 of the photon map it used (the server
+    // takes the tile only if that is the frame's map now).
+    std::string photon_map;
 };
 
 // A provider's sign of life; with a unit and its lease it renews the lease.
@@ -191,6 +195,9 @@ struct WorkAssignment {
     Region region;  // pixels to render
     WorkKind kind = WorkKind::kRender;
     std::optional<TaskTuning> tuning;  // MAgArRO's tasks: the rules' inputs
+    // A render unit of a frame with photons: the SHA-256 of the frame's photon map, made by its
+    // photon unit (GET /api/v1/blobs/{hash}); empty otherwise.
+    std::string photon_map;
 };
 
 json to_json(const WorkAssignment& w);

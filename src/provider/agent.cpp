@@ -11,6 +11,7 @@
 #include <set>
 #include <thread>
 
+#include "core/photon_data.h"
 #include "grid/http_client.h"
 #include "grid/wire.h"
 #include "optimize/fuzzy_tuner.h"
@@ -21,6 +22,7 @@
 #include "provider/machine.h"
 #include "provider/speed_cache.h"
 #include "provider/ui_server.h"
+#include "render/photon_map.h"
 #include "render/render.h"
 #include "scene/scene.h"
 #include "util/files.h"
@@ -205,11 +207,19 @@ class Agent : public UnitRenderer {
         s.max_depth = w.settings.max_depth;
         s.photons = w.settings.photons;
         s.photon_radius = float(w.settings.photon_radius);
-        // One photon map per frame, whatever depth MAgArRO gives this task.
+        // A photon unit's settings are the project's; a render unit takes the frame's map.
         s.photon_depth = w.settings.max_depth;
         s.seed = w.settings.seed;
         s.frame = w.frame;
         s.threads = control_.threads();  // the page may change it; pixels do not depend on it
+        if (w.kind == WorkKind::kPhotons) return make_photon_map(w, s, **renderer);
+        if (!w.photon_map.empty()) {
+            // The frame's map, made once by its photon unit, whatever depth MAgArRO gives
+            // this task.
+            auto depth = adopt_photon_map(w, **renderer);
+            if (!depth.ok()) return depth.error();
+            s.photon_depth = *depth;
+        }
         if (auto ours = own_params(w.tuning)) {
             s.light_samples = ours->light_samples;
             s.max_depth = ours->max_depth;
@@ -219,10 +229,82 @@ class Agent : public UnitRenderer {
         auto rendered = render_unit(w, s, **renderer, cancel);
         control_.unit_ended(rendered.ok() ? "" : rendered.error().message,
                             process_cpu_seconds() - cpu0);
+        if (rendered.ok()) rendered->report.photon_map = w.photon_map;
         return rendered;
     }
 
   private:
+    // A photon unit: the frame's caustic photon map, as bytes to upload. The renderer keeps it,
+    // so this machine's tiles of the frame do not download it again.
+    Result<Rendered> make_photon_map(const WorkAssignment& w, const RenderSettings& s,
+                                     const Renderer& renderer) {
+        control_.unit_started(w, 0, 0, s.photon_depth, s.threads);
+        double cpu0 = process_cpu_seconds();
+        auto start = std::chrono::steady_clock::now();
+        auto map = renderer.photon_map(s);
+        Rendered out;
+        if (map.ok()) {
+            out.bytes = (*map)->serialize();
+            if (o_.lie == "photons") lie_photons(&out.bytes);
+            out.report.render_seconds =
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+            out.report.cpu_seconds = process_cpu_seconds() - cpu0;
+            out.report.used = UsedParams{s.spp, s.light_samples, s.photon_depth, s.threads};
+            if (!o_.quiet)
+                spdlog::info("photon map of frame {}: {} photons shot, {} kept, radius {:.4g}",
+                             w.frame, (*map)->shot(), (*map)->size(), (*map)->radius());
+            adopted_photon_map_ = sha256_hex(out.bytes);
+        }
+        control_.unit_ended(map.ok() ? "" : map.error().message, process_cpu_seconds() - cpu0);
+        if (!map.ok()) return map.error();
+        return out;
+    }
+
+    // A render unit of a frame with photons: its map in the renderer (downloaded, checked and
+    // adopted unless the renderer has it already). Returns the map's depth.
+    Result<int> adopt_photon_map(const WorkAssignment& w, const Renderer& renderer) {
+        if (adopted_photon_map_ != w.photon_map) {
+            fs::path dir = o_.cache_dir / "photons";
+            std::error_code ec;
+            fs::create_directories(dir, ec);
+            fs::path file = dir / w.photon_map;
+            for (int attempt = 0;; ++attempt) {
+                auto r = port_.download_blob(w.photon_map, file.string());
+                if (r.ok() && r->status == 200 && sha256_file_hex(file.string()) == w.photon_map)
+                    break;
+                fs::remove(file, ec);
+                if (stop_ || attempt >= 5) {
+                    std::string why =
+                        r.ok() ? fmt::format("HTTP {}", r->status) : r.error().message;
+                    return make_error(ErrorCode::kIo,
+                                      "cannot download the photon map of frame {} ({}): {}",
+                                      w.frame, w.photon_map, why);
+                }
+                nap(stop_, 500 << attempt);
+            }
+            auto bytes = read_text_file(file);
+            fs::remove(file, ec);  // kept in memory, by the renderer
+            if (!bytes.ok()) return bytes.error();
+            auto map = PhotonMap::deserialize(*bytes);
+            if (!map.ok())
+                return map.error().with_context(fmt::format("photon map {}", w.photon_map));
+            YAFRID_TRY(
+                renderer.use_photon_map(std::make_shared<const PhotonMap>(std::move(map.value()))));
+            adopted_photon_map_ = w.photon_map;
+        }
+        auto map = renderer.photon_map_in_use();
+        if (!map) return make_error(ErrorCode::kInternal, "the adopted photon map is gone");
+        return map->settings().max_depth;
+    }
+
+    // --lie photons: a well-formed map of the same photons with twice their flux.
+    static void lie_photons(std::string* bytes) {
+        auto data = decode_photon_map(*bytes);
+        if (!data.ok()) return;
+        for (Photon& p : data->photons) p.flux *= 2.0f;
+        *bytes = encode_photon_map(data->settings, data->radius, data->photons);
+    }
+
     // The machine's record and last day on the server, for its page (every 5 s).
     bool refresh_server_figures(const std::atomic<bool>* done) {
         std::string id = port_.identity().first;
@@ -493,6 +575,7 @@ class Agent : public UnitRenderer {
                                       w.settings.view ? to_json(w.settings)["view"].dump() : "");
         if (renderer_ && renderer_key_ == key) return renderer_.get();
         renderer_.reset();
+        adopted_photon_map_.clear();  // it was the old renderer's
         auto scene = load_scene(entry);
         if (!scene.ok()) return scene.error();
         SceneOptions so;
@@ -514,6 +597,7 @@ class Agent : public UnitRenderer {
     double speed_ = 0;
     std::unique_ptr<Renderer> renderer_;
     std::string renderer_key_;
+    std::string adopted_photon_map_;     // the SHA-256 of the photon map renderer_ holds
     std::set<std::string> verified_;     // manifests whose files were checked against their hashes
     std::unique_ptr<FuzzyTuner> tuner_;  // our own rules (--rules), or null
     std::map<std::string, std::pair<int64_t, Image>> swap_tiles_;  // --lie swap

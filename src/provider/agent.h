@@ -35,7 +35,8 @@ struct ProviderOptions {
     bool bid = true;  // take part in auctions (subscribe to the blackboard)
     WorkHours hours;  // when to take work (local time); all day by default
     // For validation tests only: deliver wrong results on purpose ("black": black tiles, "ulp":
-    // one channel of one pixel one ulp off, "swap": the tile of another unit of its size).
+    // one channel of one pixel one ulp off, "swap": the tile of another unit of its size,
+    // "photons": photon maps with twice the flux, well formed).
     std::string lie;
     ClientTls tls;  // how the server's certificate is checked
     // The visual mode (provider/ui_server.h): the page's address ("" for 127.0.0.1:8090), unset

@@ -97,6 +97,7 @@ Result<PortReply> HttpGridPort::upload(const WorkAssignment& w, const std::strin
         {"X-Render-Seconds", fmt::format("{:.6f}", report.render_seconds)},
         {"X-Cpu-Seconds", fmt::format("{:.6f}", report.cpu_seconds)}};
     if (report.used) headers["X-Render-Params"] = to_json(*report.used).dump();
+    if (!report.photon_map.empty()) headers["X-Photon-Map"] = report.photon_map;
     return call(client_, "PUT", fmt::format("/api/v1/units/{}/result", w.unit_id), tile,
                 "application/octet-stream", headers);
 }

@@ -214,7 +214,7 @@ ProviderState ProviderMachine::rendering() {
 // server is briefly away, not even when asked to stop (for a while).
 ProviderState ProviderMachine::uploading() {
     const WorkAssignment& w = *work_;
-    std::string bytes = encode_tile(rendered_->tile);
+    std::string bytes = rendered_->bytes.empty() ? encode_tile(rendered_->tile) : rendered_->bytes;
     auto r = port_.upload(w, bytes, rendered_->report);
     auto done = [&] {
         work_.reset();

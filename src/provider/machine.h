@@ -63,6 +63,7 @@ class UnitRenderer {
     struct Rendered {
         Image tile;
         RenderReport report;
+        std::string bytes;  // uploaded instead of the tile when set (a photon map)
     };
     // Stops early with an error when `cancel` becomes true.
     virtual Result<Rendered> render(const WorkAssignment& w, const std::atomic<bool>& cancel) = 0;

@@ -224,6 +224,26 @@ Result<std::shared_ptr<const PhotonMap>> Renderer::photon_map(const RenderSettin
     return photon_map_;
 }
 
+std::shared_ptr<const PhotonMap> Renderer::photon_map_in_use() const {
+    std::lock_guard<std::mutex> lock(photon_mutex_);
+    return photon_map_;
+}
+
+Status Renderer::use_photon_map(std::shared_ptr<const PhotonMap> map) const {
+    const PhotonMapSettings& ps = map->settings();
+    const float radius =
+        ps.radius > 0 ? ps.radius : PhotonMap::automatic_radius(scene_->scene_radius(), ps.photons);
+    if (map->radius() != radius)
+        return make_error(ErrorCode::kInvalidArgument,
+                          "photon map: radius {} is not this scene's ({} for {} photons)",
+                          map->radius(), radius, ps.photons);
+    std::lock_guard<std::mutex> lock(photon_mutex_);
+    photon_key_ = {ps.photons, int64_t(std::bit_cast<uint32_t>(ps.radius)), int64_t(ps.seed),
+                   ps.frame, ps.max_depth};
+    photon_map_ = std::move(map);
+    return {};
+}
+
 Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in, RenderStats* stats,
                                const ProgressCallback& progress, const std::atomic<bool>* cancel,
                                Image* analysis, const TileCallback& on_tile) const {

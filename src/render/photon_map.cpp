@@ -79,8 +79,11 @@ void trace_photon(const RenderScene& scene, const PhotonMapSettings& settings, u
     }
 }
 
+// Saturates far outside any real scene (a downloaded map may place photons anywhere finite): the
+// integer conversion stays defined, and the grid's hash only spreads such photons less well.
 int cell_coordinate(float v, float origin, float cell) {
-    return int(std::floor((v - origin) / cell));
+    const float c = std::floor((v - origin) / cell);
+    return int(std::clamp(c, -1073741824.0f, 1073741824.0f));
 }
 
 }  // namespace
@@ -103,6 +106,7 @@ Result<PhotonMap> PhotonMap::build(const RenderScene& scene, const PhotonMapSett
         return make_error(ErrorCode::kInvalidArgument, "max depth is negative");
     PhotonMap map;
     map.shot_ = settings.photons;
+    map.settings_ = settings;
     map.radius_ = settings.radius > 0 ? settings.radius
                                       : automatic_radius(scene.scene_radius(), settings.photons);
     if (settings.photons == 0) {
@@ -133,6 +137,20 @@ Result<PhotonMap> PhotonMap::build(const RenderScene& scene, const PhotonMapSett
     const size_t total = stored.load(std::memory_order_acquire);
     map.photons_.reserve(total);
     for (const auto& f : found) map.photons_.insert(map.photons_.end(), f.begin(), f.end());
+    map.build_grid();
+    return map;
+}
+
+std::string PhotonMap::serialize() const { return encode_photon_map(settings_, radius_, photons_); }
+
+Result<PhotonMap> PhotonMap::deserialize(std::string_view bytes) {
+    auto data = decode_photon_map(bytes);
+    if (!data.ok()) return data.error();
+    PhotonMap map;
+    map.settings_ = data->settings;
+    map.shot_ = data->settings.photons;
+    map.radius_ = data->radius;
+    map.photons_ = std::move(data->photons);
     map.build_grid();
     return map;
 }

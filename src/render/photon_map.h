@@ -8,8 +8,11 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
+#include <string_view>
 #include <vector>
 
+#include "core/photon_data.h"
 #include "render/bsdf.h"
 #include "util/error.h"
 
@@ -17,25 +20,10 @@ namespace yafrid {
 
 class RenderScene;
 
-struct Photon {
-    Vec3f p;   // where it arrived
-    Vec3f wi;  // unit, back towards where it came from
-    Vec3f n;   // the surface's geometric normal, on the side it arrived at
-    Rgb flux;  // watts it carries (of the whole light's power over the photon count)
-};
-
-struct PhotonMapSettings {
-    int photons = 0;    // shot from the lights; 0: no map
-    float radius = 0;   // of the density estimate, world units; 0: automatic (see automatic_radius)
-    uint32_t seed = 0;  // the render's
-    int frame = 0;      // the render's
-    int max_depth = 8;  // delta bounces a photon may take before it is stored
-};
-
 class PhotonMap {
   public:
     // The most photons one map may shoot.
-    static constexpr int kMaxPhotons = 100'000'000;
+    static constexpr int kMaxPhotons = kMaxMapPhotons;
     // What `radius = 0` gives: 0.5 % of the scene's bounding-sphere diameter at 200,000 photons,
     // falling as 1/sqrt(photons) (the density of photons grows with their number).
     static float automatic_radius(float scene_radius, int photons);
@@ -49,6 +37,12 @@ class PhotonMap {
     Rgb estimate(const Vec3f& x, const Vec3f& n, const Bsdf& bsdf, const Frame& frame,
                  const Vec3f& wo_local) const;
 
+    // The map as bytes and back (core/photon_data.h): a provider's upload or a download is
+    // checked there, so it cannot feed the estimate garbage.
+    std::string serialize() const;
+    static Result<PhotonMap> deserialize(std::string_view bytes);
+
+    const PhotonMapSettings& settings() const { return settings_; }
     size_t size() const { return photons_.size(); }
     int shot() const { return shot_; }
     float radius() const { return radius_; }
@@ -65,6 +59,7 @@ class PhotonMap {
     Vec3f origin_;    // the grid's corner
     Bounds3f reach_;  // the photons' box grown by the radius: no estimate outside it
     int shot_ = 0;
+    PhotonMapSettings settings_;  // what it was built with (radius: as asked, 0 automatic)
 };
 
 }  // namespace yafrid

@@ -105,6 +105,12 @@ class Renderer {
     // on first use and kept for the renders that follow with the same ones.
     Result<std::shared_ptr<const PhotonMap>> photon_map(const RenderSettings& settings,
                                                         double* seconds = nullptr) const;
+    // A map made elsewhere (the grid's photon unit, downloaded): the renders whose settings it
+    // was built with use it instead of building their own. Refused if it cannot be this scene's
+    // (an automatic radius that is not this scene's): the pixels would not be a direct render's.
+    Status use_photon_map(std::shared_ptr<const PhotonMap> map) const;
+    // The map renders with photons use now (built or adopted; null: none yet).
+    std::shared_ptr<const PhotonMap> photon_map_in_use() const;
 
   private:
     explicit Renderer(std::unique_ptr<RenderScene> scene);

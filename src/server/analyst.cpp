@@ -15,7 +15,12 @@ ProjectSettings analysis_settings(const ProjectSettings& project) {
     a.height = std::max(1, project.height / kAnalysisScale);
     a.spp = kAnalysisSpp;
     a.frame_last = a.frame_first;
+    a.photons = 0;
     return a;
+}
+
+double photon_pass_work(const ProjectSettings& s) {
+    return s.photons > 0 ? double(s.photons) * kPhotonWork * 1e-6 : 0;
 }
 
 UnitRecord analysis_unit(const std::string& project_id, const ProjectSettings& project) {

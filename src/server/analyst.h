@@ -15,8 +15,9 @@
 namespace yafrid {
 
 // The pre-render's size: a quarter of the frame each way, 4 samples, the user's light samples
-// and depth, at the first frame. Its cost per pixel is thread CPU time, so it does not depend on
-// how many threads the provider has.
+// and depth, at the first frame, without photons (the photon units' cost is predicted apart,
+// photon_pass_work). Its cost per pixel is thread CPU time, so it does not depend on how many
+// threads the provider has.
 constexpr int kAnalysisScale = 4;
 constexpr int kAnalysisSpp = 4;
 // The partition makes at least this many tasks per provider online (within its minimum size).
@@ -24,6 +25,12 @@ constexpr int kTasksPerProvider = 2;
 ProjectSettings analysis_settings(const ProjectSettings& project);
 // The analysis unit of a project (queued, first come first served).
 UnitRecord analysis_unit(const std::string& project_id, const ProjectSettings& project);
+
+// A frame's photon pass in benchmark Mpaths (its CPU seconds on a provider are this over the
+// provider's speed per thread): kPhotonWork per photon shot, as measured on the example scenes
+// (bench/RESULTS.md, "Photon pass cost"). 0 without photons.
+constexpr double kPhotonWork = 0.25;
+double photon_pass_work(const ProjectSettings& s);
 
 struct AnalystPlan {
     std::vector<UnitRecord> units;  // every frame's tasks, scheduled by auction

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/photon_data.h"
 #include "server/analyst.h"
 #include "util/files.h"
 #include "util/hash.h"
@@ -77,6 +78,21 @@ Result<WorkAssignment> Distributor::assignment_for(const UnitRecord& u) {
         w.kind = WorkKind::kAnalysis;
         w.settings = analysis_settings(*settings);
         return w;
+    }
+    if (u.kind == UnitKind::kPhotons) {
+        w.kind = WorkKind::kPhotons;  // the project's own settings: every tile's map
+        return w;
+    }
+    if (settings->photons > 0) {
+        // The frame's map, made by its photon unit (leased only once that is done).
+        auto photons = context_.store.photon_unit(u.project_id, u.frame);
+        if (!photons.ok()) return photons.error();
+        if (!photons->has_value() || (*photons)->state != UnitState::kDone ||
+            (*photons)->result_hash.empty())
+            return make_error(ErrorCode::kInternal,
+                              "unit {}: frame {} has photons but no photon map is made", u.id,
+                              u.frame);
+        w.photon_map = (*photons)->result_hash;
     }
     // A planned task's own parameters (set at creation; the provider reports what it used).
     if (u.params.light_samples) w.settings.light_samples = *u.params.light_samples;
@@ -308,8 +324,23 @@ Result<std::string> Distributor::scene_blob(const std::string& provider_id,
     std::vector<std::string> paths;
     for (const auto& [path, h] : w->manifest.files)
         if (h == hash) paths.push_back(path);
-    if (paths.empty() && w->manifest_hash != hash) return refused;
+    if (paths.empty() && w->manifest_hash != hash && w->photon_map != hash) return refused;
     auto data = context_.pool.get(hash);
+    if (!data.ok() && paths.empty() && hash == w->photon_map) {
+        // The frame's photon map is lost or corrupt: its unit makes it again (the same bytes),
+        // and the frame's tiles wait for it.
+        spdlog::error("project {}: the photon map of frame {} is lost ({}); it is made again",
+                      w->project_id, w->frame, data.error().message);
+        auto photons = context_.store.photon_unit(w->project_id, w->frame);
+        if (photons.ok() && photons->has_value()) {
+            auto n = context_.store.requeue_units(w->project_id, {(*photons)->id}, now());
+            if (!n.ok()) return n.error();
+            on_units_changed();
+        }
+        return make_error(ErrorCode::kNotFound,
+                          "blob {}: the photon map of frame {} is lost and being made again", hash,
+                          w->frame);
+    }
     if (data.ok() || data.error().code != ErrorCode::kInternal) return data;
     // Corrupt on disk (and moved aside): the unpacked scene holds a copy of every file.
     spdlog::error("{}", data.error().message);
@@ -427,6 +458,15 @@ Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
             return make_error(ErrorCode::kConflict, "work unit {} is not leased to provider {}",
                               upload.unit_id, upload.provider_id);
     }
+    if ((*u)->kind == UnitKind::kPhotons || (*u)->kind == UnitKind::kRender) {
+        Status fits = check_photons(**u, upload);
+        if (!fits.ok()) return fits.error();
+    }
+    if ((*u)->kind == UnitKind::kPhotons) {
+        auto h = context_.pool.put(upload.bytes, upload.checksum);
+        if (!h.ok()) return h.error();
+        return complete(upload.provider_id, upload.unit_id, *h, upload.report, "");
+    }
     auto tile = decode_tile(upload.bytes, (*u)->region.width(), (*u)->region.height());
     if (!tile.ok()) return tile.error();
     if ((*u)->kind == UnitKind::kRender) {
@@ -463,6 +503,51 @@ Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
         agreement = *key;
     }
     return complete(upload.provider_id, upload.unit_id, *h, upload.report, agreement);
+}
+
+// A photon unit's upload must be a photon map of its frame, made with the project's settings; a
+// render unit of a frame with photons must have used the frame's map as it is now (not one found
+// wrong and replaced while the tile was rendered).
+Status Distributor::check_photons(const UnitRecord& unit, const UnitUpload& upload) {
+    auto p = context_.store.get_project(unit.project_id);
+    if (!p.ok()) return p.error();
+    if (!p->has_value())
+        return make_error(ErrorCode::kNotFound, "project {} is gone", unit.project_id);
+    auto sj = parse_json((*p)->settings_json, "settings");
+    if (!sj.ok()) return sj.error();
+    auto s = project_settings_from_json(*sj);
+    if (!s.ok()) return s.error();
+    if (unit.kind == UnitKind::kRender) {
+        if (s->photons <= 0) return {};
+        auto photons = context_.store.photon_unit(unit.project_id, unit.frame);
+        if (!photons.ok()) return photons.error();
+        const std::string now_map = photons->has_value() ? (*photons)->result_hash : "";
+        if (upload.report.photon_map == now_map && !now_map.empty()) return {};
+        return make_error(ErrorCode::kConflict,
+                          "result of unit {}: rendered with photon map '{}', but frame {}'s map "
+                          "is '{}' (header X-Photon-Map; a map found wrong is made again, and its "
+                          "tiles with it)",
+                          unit.id, upload.report.photon_map, unit.frame,
+                          now_map.empty() ? "not made yet" : now_map);
+    }
+    auto map = decode_photon_map(upload.bytes);
+    if (!map.ok())
+        return map.error().with_context(fmt::format("result of photon unit {}", unit.id));
+    PhotonMapSettings expected;
+    expected.photons = s->photons;
+    expected.radius = float(s->photon_radius);
+    expected.seed = s->seed;
+    expected.frame = unit.frame;
+    expected.max_depth = s->max_depth;
+    const PhotonMapSettings& got = map->settings;
+    if (!(got == expected))
+        return make_error(ErrorCode::kInvalidArgument,
+                          "result of photon unit {}: a map of {} photons, radius {}, seed {}, "
+                          "frame {}, depth {}; the project asks for {}, {}, {}, {}, {}",
+                          unit.id, got.photons, got.radius, got.seed, got.frame, got.max_depth,
+                          expected.photons, expected.radius, expected.seed, expected.frame,
+                          expected.max_depth);
+    return {};
 }
 
 // An analysis result's agreement key: "EXACT|SOFT", EXACT the SHA-256 of its computed channels
@@ -506,14 +591,18 @@ Result<std::string> Distributor::analysis_agreement(const UnitRecord& unit,
 // Whether this result should be checked against another provider's copy: always until the
 // provider has validate_first agreeing results, then for validate_fraction of its units (chosen
 // by the unit's lease token, which the provider cannot choose), and only when another provider
-// of the same build is online to make the copy.
+// of the same build is online to make the copy. A photon map is always checked: every tile of its
+// frame is made with it.
 Result<int> Distributor::copies_for(const std::string& provider_id, int64_t unit_id,
                                     const std::string& lease) {
     if (settings_.validate_first <= 0 && settings_.validate_fraction <= 0) return 1;
     auto me = context_.store.get_provider(provider_id);
     if (!me.ok()) return me.error();
     if (!me->has_value()) return 1;
-    bool check = (*me)->agreed < settings_.validate_first;
+    auto u = context_.store.get_unit(unit_id);
+    if (!u.ok()) return u.error();
+    bool check = (*me)->agreed < settings_.validate_first ||
+                 (u->has_value() && (*u)->kind == UnitKind::kPhotons);
     if (!check && settings_.validate_fraction > 0) {
         std::string h = sha256_hex(fmt::format("{}/{}", unit_id, lease));
         double u = double(std::stoull(h.substr(0, 8), nullptr, 16)) / 4294967296.0;
@@ -522,8 +611,6 @@ Result<int> Distributor::copies_for(const std::string& provider_id, int64_t unit
     if (!check) return 1;
     // The copy must come from a machine that may render the project (its group's, if any).
     std::string group;
-    auto u = context_.store.get_unit(unit_id);
-    if (!u.ok()) return u.error();
     if (u->has_value()) {
         auto p = context_.store.get_project((*u)->project_id);
         if (!p.ok()) return p.error();
@@ -550,10 +637,14 @@ Result<CompleteOutcome> Distributor::complete(const std::string& provider_id, in
                                               const RenderReport& report,
                                               const std::string& agreement) {
     int copies = 1;
-    if (auto u = context_.store.get_unit(unit_id); u.ok() && u->has_value() && (*u)->attempts > 0) {
-        auto c = copies_for(provider_id, unit_id, (*u)->lease);
-        if (!c.ok()) return c.error();
-        copies = *c;
+    bool photons = false;  // a frame's map: its tiles may be leased once it is done
+    if (auto u = context_.store.get_unit(unit_id); u.ok() && u->has_value()) {
+        photons = (*u)->kind == UnitKind::kPhotons;
+        if ((*u)->attempts > 0) {
+            auto c = copies_for(provider_id, unit_id, (*u)->lease);
+            if (!c.ok()) return c.error();
+            copies = *c;
+        }
     }
     auto c = context_.store.complete_unit(unit_id, provider_id, result_hash, report, now(), copies,
                                           agreement);
@@ -563,14 +654,16 @@ Result<CompleteOutcome> Distributor::complete(const std::string& provider_id, in
     for (const std::string& liar : c->liars)
         spdlog::error(
             "provider {} delivered a result that other providers' copies contradict: it is "
-            "blocklisted, and {} unit(s) it rendered alone go back to the queue",
+            "blocklisted, and {} unit(s) go back to the queue (those it rendered alone, and "
+            "the tiles made with a photon map of its)",
             liar, c->units_reset);
     for (const std::string& p : c->outvoted)
         spdlog::warn(
             "provider {}: its analysis of unit {} was outvoted on its measured times (not "
             "blamed: times are not reproducible)",
             p, unit_id);
-    if (c->outcome == CompleteOutcome::kAwaitingCopy || !c->liars.empty())
+    if (c->outcome == CompleteOutcome::kAwaitingCopy || !c->liars.empty() ||
+        (photons && c->outcome == CompleteOutcome::kAccepted))
         on_units_changed();
     else
         notify_changed();

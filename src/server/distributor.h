@@ -260,6 +260,8 @@ class Distributor {
   private:
     struct Waiter;
     // The key an analysis result is compared by (Store::complete_unit's `agreement`).
+    // Whether a photon unit's map, or the map a render unit's tile used, is the right one.
+    Status check_photons(const UnitRecord& unit, const UnitUpload& upload);
     Result<std::string> analysis_agreement(const UnitRecord& unit, const std::string& provider_id,
                                            const Image& result, const std::string& result_hash);
     Result<int> copies_for(const std::string& provider_id, int64_t unit_id,

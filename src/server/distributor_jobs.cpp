@@ -3,6 +3,7 @@
 // request threads.
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <future>
@@ -193,7 +194,8 @@ Status Distributor::plan_project(const UnitRecord& unit) {
     if (!p->has_value() || is_final((*p)->state)) return {};
     auto units = context_.store.list_units(unit.project_id);
     if (!units.ok()) return units.error();
-    if (units->size() > 1) return {};  // planned already (a restart replayed the result)
+    for (const UnitRecord& u : *units)
+        if (u.kind == UnitKind::kRender) return {};  // planned already (a restart replayed it)
     auto sj = parse_json((*p)->settings_json, "settings");
     if (!sj.ok()) return sj.error();
     auto s = project_settings_from_json(*sj);
@@ -215,6 +217,20 @@ Status Distributor::plan_project(const UnitRecord& unit) {
     auto plan =
         plan_from_analysis(unit.project_id, *s, *analysis, context_.tuner, per_thread, speeds);
     if (!plan.ok()) return plan.error();
+    // The photon units: what they took where done, else their predicted work; the first
+    // frame's tiles wait for its map, made on one machine (the fastest, at best).
+    double fastest = speeds.empty() ? 0 : *std::max_element(speeds.begin(), speeds.end());
+    for (const UnitRecord& u : *units) {
+        if (u.kind != UnitKind::kPhotons) continue;
+        if (u.state == UnitState::kDone) {
+            plan->predicted_cpu_seconds += u.cpu_seconds;
+            continue;
+        }
+        const double work = photon_pass_work(*s);
+        plan->predicted_cpu_seconds += work / per_thread;
+        if (u.frame == s->frame_first && fastest > 0 && plan->predicted_wall_seconds > 0)
+            plan->predicted_wall_seconds += work / fastest;
+    }
     s->predicted_cpu_seconds = plan->predicted_cpu_seconds;
     s->predicted_wall_seconds = plan->predicted_wall_seconds;
     s->predicted_providers = int(speeds.size());
@@ -247,7 +263,7 @@ Status Distributor::compose_project(const std::string& id) {
         std::vector<ComposeTile> tiles;
         images.reserve(units->size());  // no reallocation: tiles point into it
         for (const UnitRecord& u : *units) {
-            if (u.frame != frame || u.kind == UnitKind::kAnalysis) continue;
+            if (u.frame != frame || u.kind != UnitKind::kRender) continue;
             auto bytes = context_.pool.get(u.result_hash);
             if (!bytes.ok()) {
                 ErrorCode code = bytes.error().code;

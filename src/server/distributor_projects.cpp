@@ -46,6 +46,22 @@ std::vector<UnitRecord> make_units(const std::string& project_id, const ProjectS
     return units;
 }
 
+// The photon units of a project with photons: one per frame, the whole frame its region.
+std::vector<UnitRecord> photon_units(const std::string& project_id, const ProjectSettings& s) {
+    std::vector<UnitRecord> units;
+    if (s.photons <= 0) return units;
+    for (int frame = s.frame_first; frame <= s.frame_last; ++frame) {
+        UnitRecord u;
+        u.project_id = project_id;
+        u.frame = frame;
+        u.region = u.core = Region{0, 0, s.width, s.height};
+        u.kind = UnitKind::kPhotons;
+        u.scheduling = Scheduling::kQueue;
+        units.push_back(u);
+    }
+    return units;
+}
+
 // A client's own task plan: the cores must tile the frame exactly, each region hold its core;
 // the plan applies to every frame of the project.
 Result<std::vector<UnitRecord>> units_from_plan(const std::string& project_id,
@@ -140,6 +156,7 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
                               projects);
         // A MAgArRO project's units are planned later; its analysis unit counts now.
         int64_t adding = s.partition == "magarro" ? 1 : per_frame * frames;
+        if (s.photons > 0) adding += frames;  // a photon unit per frame
         if (units + adding > settings_.max_queued_units_per_client)
             return make_error(ErrorCode::kExhausted,
                               "{} work units of yours are not done yet and this project adds {}, "
@@ -216,16 +233,20 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
     p.settings_json = to_json(settings).dump();
     p.priority = settings.priority;
     p.created_ms = p.updated_ms = now();
-    std::vector<UnitRecord> units;
+    // A frame with photons has a photon unit, first: its map is every tile's.
+    std::vector<UnitRecord> units = photon_units(p.id, settings);
+    std::vector<UnitRecord> rest;
     if (!request.plan.empty()) {
         auto planned = units_from_plan(p.id, settings, request.plan);
         if (!planned.ok()) return planned.error();
-        units = std::move(planned.value());
+        rest = std::move(planned.value());
     } else if (settings.partition == "magarro") {
-        units = {analysis_unit(p.id, settings)};
+        rest = {analysis_unit(p.id, settings)};
     } else {
-        units = make_units(p.id, settings);
+        rest = make_units(p.id, settings);
     }
+    units.insert(units.end(), std::make_move_iterator(rest.begin()),
+                 std::make_move_iterator(rest.end()));
     YAFRID_TRY(add_project(p, units));
     spdlog::info("project {} '{}': {} work units", p.id, p.name, units.size());
     auto made = status_of(std::move(p));
@@ -421,11 +442,14 @@ Result<Blob> Distributor::unit_image(const std::string& id, int64_t unit_id) {
     if (!u->has_value() || (*u)->project_id != id)
         return make_error(ErrorCode::kNotFound, "project {} has no unit {}", id, unit_id);
     const UnitRecord& unit = **u;
-    if (unit.kind != UnitKind::kRender)
+    if (unit.kind == UnitKind::kAnalysis)
         return make_error(
             ErrorCode::kNotFound,
             "unit {} is the analysis (its picture is GET /api/v1/projects/{}/analysis)", unit_id,
             id);
+    if (unit.kind != UnitKind::kRender)
+        return make_error(ErrorCode::kNotFound, "unit {} is frame {}'s photon map, not an image",
+                          unit_id, unit.frame);
     if (unit.state != UnitState::kDone || unit.result_hash.empty())
         return make_error(ErrorCode::kConflict, "unit {} is {}, not done", unit_id,
                           unit_state_name(unit.state));

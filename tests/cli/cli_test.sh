@@ -165,6 +165,10 @@ expect photons_on_the_grid 0 'rendered 64x48' -- \
     "$yafrid" render "$mg" --exr "$work/mg-photons.exr" --photons 20000 --workunit 16 "${small[@]}"
 expect photons_on_the_grid_equal_the_direct_render 0 'identical' -- \
     "$yafrid" compare "$work/mg-photons.exr" "$work/mg-photons-direct.exr"
+expect photons_with_magarro_level_none 0 'rendered 64x48' -- \
+    "$yafrid" render "$mg" --exr "$work/mg-photons-magarro.exr" --photons 20000 --partition magarro --optimization none "${small[@]}"
+expect photons_with_magarro_level_none_equal_the_direct_render 0 'identical' -- \
+    "$yafrid" compare "$work/mg-photons-magarro.exr" "$work/mg-photons-direct.exr"
 expect photons_out_of_range_are_refused nonzero 'photons' -- \
     "$yafrid" render "$mg" -o "$work/x.png" --photons -5
 expect optimization_needs_magarro nonzero 'needs --partition magarro' -- \

@@ -268,6 +268,41 @@ for mode in black ulp swap; do
     wait "$la" "$lb" "$ll" "$server_pid" 2>/dev/null
 done
 
+# 6b. A liar on photon maps (well formed, twice the flux). A frame's map is always checked
+# against another provider's copy, since every tile of the frame is made with it. The three
+# providers wait for work before the project of three frames comes, so each takes one of its
+# three photon units (the tiles wait for their maps): the liar makes one map, is caught on it,
+# and every frame is the direct render, bit for bit.
+mg=$examples/mirror-glass/mirror-glass.glb
+mg_settings=(--width 64 --height 48 --spp 4 --max-depth 4 --workunit 16 --photons 20000)
+for f in 0 2; do
+    "$yafrid" render "$mg" --direct --exr "$work/mg-direct-$f.exr" -q "${mg_settings[@]}" --frame "$f" --threads 1 || exit 1
+done
+start_server "$work/data-lie-photons" 0 --validate-first 8 || exit 1
+start_provider A; la=$provider_pid
+start_provider B; lb=$provider_pid
+start_provider Lphotons --lie photons; ll=$provider_pid
+for _ in $(seq 1 100); do
+    [ "$("$yafrid" providers --server "$url" 2>/dev/null | grep -c idle)" -eq 3 ] && break
+    sleep 0.1
+done
+sleep 0.5  # their long polls are parked
+id=$("$yafrid" submit "$mg" --server "$url" "${mg_settings[@]}" --frames 0-2)
+check validation_photon_liar_project_completes wait_state "$id" "done" 120
+for f in 0 2; do
+    "$yafrid" fetch "$id" -o "$work/lie-photons-$f.exr" --frame "$f" --server "$url" > /dev/null
+    check "validation_photon_liar_frame_${f}_equals_direct" "$yafrid" compare "$work/lie-photons-$f.exr" "$work/mg-direct-$f.exr"
+done
+check validation_photon_liar_is_blocklisted bash -c "'$yafrid' providers --server '$url' | grep -Eq '^prov-[0-9a-f]+ +blocked .* Lphotons\$'"
+units_json=$(api "/api/v1/projects/$id/units")
+photon_units=$(python3 -c '
+import json, sys
+print(sum(1 for u in json.load(sys.stdin)["units"] if u["kind"] == "photons" and u["state"] == "done"))
+' <<<"$units_json")
+check one_photon_unit_per_frame test "$photon_units" -eq 3
+kill -9 "$la" "$lb" "$ll" "$server_pid" 2>/dev/null
+wait "$la" "$lb" "$ll" "$server_pid" 2>/dev/null
+
 # 7. Accounts through the CLI: an administrator makes a client on the data folder; the client signs
 # in (its token kept 0600), sees only its own projects, may not list provider machines, and
 # signs out; nobody without a token gets in.

@@ -1,5 +1,6 @@
 // Fuzzes load_texture_file() (stb for PNG/JPEG/HDR, OpenEXR with our own header check) and the
-// result tiles providers upload (decode_tile).
+// results providers upload: tiles (decode_tile) and photon maps (decode_photon_map, whose
+// accepted maps are encoded again and must give the same bytes).
 //
 // Inputs whose header declares more than kFuzzTexels texels are not decoded: a 400-byte file may
 // legally declare 2^27 texels (the limit check_texture_size() enforces, tested in scene_test), and
@@ -11,6 +12,7 @@
 #include <string>
 
 #include "core/image.h"
+#include "core/photon_data.h"
 #include "fuzz_util.h"
 #include "grid/wire.h"
 #include "scene/importers.h"
@@ -39,5 +41,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     // The same bytes as an uploaded tile of a few sizes.
     std::string bytes(reinterpret_cast<const char*>(data), size);
     for (int side : {1, 4, 16}) (void)yafrid::decode_tile(bytes, side, side);
+    if (auto map = yafrid::decode_photon_map(bytes); map.ok()) {
+        if (yafrid::encode_photon_map(map->settings, map->radius, map->photons) != bytes)
+            __builtin_trap();
+    }
     return 0;
 }

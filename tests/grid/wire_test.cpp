@@ -75,6 +75,30 @@ TEST(WireTest, PhotonSettingsRoundTripAndBadOnesNameTheirField) {
               std::string::npos);
 }
 
+// A photon unit, and a render unit naming its frame's photon map by hash (anything else there is
+// refused, naming the field: the provider downloads what it names).
+TEST(WireTest, PhotonUnitsAndTheMapATileUsesRoundTrip) {
+    WorkAssignment w = assignment();
+    w.kind = WorkKind::kPhotons;
+    auto back = work_assignment_from_json(to_json(w));
+    ASSERT_TRUE(back.ok()) << back.error().message;
+    EXPECT_EQ(back->kind, WorkKind::kPhotons);
+    EXPECT_EQ(to_json(w)["kind"], "photons");
+    EXPECT_TRUE(back->photon_map.empty());
+    w.kind = WorkKind::kRender;
+    w.photon_map = std::string(64, 'c');
+    back = work_assignment_from_json(to_json(w));
+    ASSERT_TRUE(back.ok()) << back.error().message;
+    EXPECT_EQ(back->photon_map, w.photon_map);
+    for (const json& bad : {json("../../etc/passwd"), json(std::string(64, 'C')), json(7)}) {
+        json j = to_json(w);
+        j["photon_map"] = bad;
+        auto r = work_assignment_from_json(j);
+        ASSERT_FALSE(r.ok()) << bad.dump();
+        EXPECT_NE(r.error().message.find("photon_map"), std::string::npos) << r.error().message;
+    }
+}
+
 TEST(WireTest, AnUnknownUnitKindIsRefused) {
     json j = to_json(assignment());
     j["kind"] = "photon-map";

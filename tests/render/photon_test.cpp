@@ -179,5 +179,108 @@ TEST(PhotonMapTest, BadSettingsAreRefusedSayingWhich) {
     EXPECT_NE(bad.error().message.find("photons"), std::string::npos) << bad.error().message;
 }
 
+// The grid's photon unit ships a map as bytes: read back, it gives the same bytes, and a renderer
+// that adopts it renders the same pixels, bit for bit, as one that built its own.
+TEST(PhotonMapTest, ASerializedMapRendersTheSamePixelsAsTheBuiltOne) {
+    SceneDesc scene = mirror_scene();
+    testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
+    scene.cameras[0].ymag = 1.5f;
+    auto builder = Renderer::create(scene, SceneOptions{});
+    ASSERT_TRUE(builder.ok());
+    RenderSettings s;
+    s.width = 40;
+    s.height = 32;
+    s.spp = 2;
+    s.max_depth = 3;
+    s.photons = 20000;
+    s.seed = 3;
+    auto built = (*builder)->photon_map(s);
+    ASSERT_TRUE(built.ok());
+    const std::string bytes = (*built)->serialize();
+    auto read = PhotonMap::deserialize(bytes);
+    ASSERT_TRUE(read.ok()) << read.error().message;
+    EXPECT_EQ(read->serialize(), bytes);
+    EXPECT_EQ(read->settings(), (*built)->settings());
+    EXPECT_EQ(read->size(), (*built)->size());
+    auto direct = (*builder)->render(s);
+    ASSERT_TRUE(direct.ok());
+
+    auto adopter = Renderer::create(scene, SceneOptions{});
+    ASSERT_TRUE(adopter.ok());
+    auto shared = std::make_shared<const PhotonMap>(std::move(read.value()));
+    ASSERT_TRUE((*adopter)->use_photon_map(shared).ok());
+    RenderStats stats;
+    auto adopted = (*adopter)->render(s, {}, &stats);
+    ASSERT_TRUE(adopted.ok());
+    EXPECT_EQ(stats.photon_seconds, 0.0) << "the adopted map was built again";
+    EXPECT_EQ(std::memcmp(adopted->pixels().data(), direct->pixels().data(),
+                          direct->pixels().size() * sizeof(Rgb)),
+              0);
+
+    // A map with an automatic radius from another scene (here, a larger one) is refused.
+    SceneDesc larger = scene;
+    larger.meshes.push_back(make_quad(Vec3f(-20, 0, 20), Vec3f(40, 0, 0), Vec3f(0, 0, -40), 0));
+    larger.nodes[0].meshes.push_back(int(larger.meshes.size()) - 1);
+    auto other = Renderer::create(larger, SceneOptions{});
+    ASSERT_TRUE(other.ok());
+    Status refused = (*other)->use_photon_map(shared);
+    ASSERT_FALSE(refused.ok());
+    EXPECT_NE(refused.error().message.find("not this scene's"), std::string::npos)
+        << refused.error().message;
+}
+
+// Bytes from a provider may be anything: each kind of damage is refused, saying what is wrong.
+TEST(PhotonMapTest, DamagedMapBytesAreRefusedSayingWhatIsWrong) {
+    SceneDesc scene = mirror_scene();
+    testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
+    auto renderer = Renderer::create(scene, SceneOptions{});
+    ASSERT_TRUE(renderer.ok());
+    PhotonMapSettings ps;
+    ps.photons = 5000;
+    ps.max_depth = 2;
+    auto map = PhotonMap::build((*renderer)->scene(), ps, 2);
+    ASSERT_TRUE(map.ok());
+    ASSERT_GT(map->size(), 100u);
+    const std::string good = map->serialize();
+    ASSERT_TRUE(PhotonMap::deserialize(good).ok());
+    constexpr size_t kHeader = 40, kPhoton = 48;
+    ASSERT_EQ(good.size(), kHeader + map->size() * kPhoton);
+    auto refused = [](const std::string& bytes, const std::string& says) {
+        auto r = PhotonMap::deserialize(bytes);
+        if (r.ok()) return ::testing::AssertionFailure() << "accepted";
+        if (r.error().message.find(says) == std::string::npos)
+            return ::testing::AssertionFailure() << r.error().message;
+        return ::testing::AssertionSuccess();
+    };
+    auto with_float = [&](size_t at, float v) {
+        std::string b = good;
+        std::memcpy(b.data() + at, &v, 4);
+        return b;
+    };
+    EXPECT_TRUE(refused("", "header"));
+    EXPECT_TRUE(refused("P3\n1 1\n", "header"));
+    EXPECT_TRUE(refused(good.substr(0, good.size() - 1), "bytes, expected"));
+    EXPECT_TRUE(refused(good + "x", "bytes, expected"));
+    std::string huge = good;
+    const uint64_t count = uint64_t(1) << 40;
+    std::memcpy(huge.data() + 32, &count, 8);
+    EXPECT_TRUE(refused(huge, "more than 5000 shot"));
+    std::string none = good;
+    const int32_t zero = 0;
+    std::memcpy(none.data() + 8, &zero, 4);
+    EXPECT_TRUE(refused(none, "photons shot is 0"));
+    EXPECT_TRUE(refused(with_float(16, -1.0f), "radius used"));
+    EXPECT_TRUE(refused(with_float(16, std::nanf("")), "radius used"));
+    const size_t photon = kHeader + 7 * kPhoton;
+    EXPECT_TRUE(refused(with_float(photon, INFINITY), "photon 7: a value is not finite"));
+    EXPECT_TRUE(refused(with_float(photon + 12, 2.0f), "photon 7: a direction"));
+    EXPECT_TRUE(refused(with_float(photon + 24, 5.0f), "photon 7: a direction"));
+    EXPECT_TRUE(refused(with_float(photon + 36, -1.0f), "photon 7: its flux is negative"));
+    // Finite but absurd positions are kept (they only miss every estimate), without overflow.
+    auto far = PhotonMap::deserialize(with_float(photon, 3e38f));
+    ASSERT_TRUE(far.ok()) << far.error().message;
+    EXPECT_EQ(far->size(), map->size());
+}
+
 }  // namespace
 }  // namespace yafrid

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/photon_data.h"
 #include "util/hash.h"
 
 namespace yafrid {
@@ -87,6 +88,36 @@ class DistributorTest : public ::testing::Test {
         }
         EXPECT_TRUE(d().add_project(p, units).ok());
         return p.id;
+    }
+    // A project with photons (1000 per frame): a photon unit for frame 0, then `n` 8x8 tiles.
+    std::string photon_project(int n) {
+        ProjectRecord p = project_record();
+        p.settings_json = to_json(photon_settings()).dump();
+        std::vector<UnitRecord> units(1);
+        units[0].region = units[0].core = Region{0, 0, 8 * n, 8};
+        units[0].kind = UnitKind::kPhotons;
+        for (int i = 0; i < n; ++i) {
+            UnitRecord u;
+            u.region = u.core = Region{8 * i, 0, 8 * i + 8, 8};
+            units.push_back(u);
+        }
+        EXPECT_TRUE(d().add_project(p, units).ok());
+        return p.id;
+    }
+    static ProjectSettings photon_settings() {
+        ProjectSettings s;
+        s.photons = 1000;
+        s.seed = 5;
+        return s;
+    }
+    // Well-formed map bytes for frame 0 of photon_settings() (`flux` tells maps apart).
+    static std::string photon_map_bytes(float flux, int photons = 1000) {
+        PhotonMapSettings ps;
+        ps.photons = photons;
+        ps.seed = 5;
+        ps.max_depth = ProjectSettings{}.max_depth;
+        Photon ph{Vec3f(0.0f), Vec3f(0, 1, 0), Vec3f(0, 1, 0), Rgb(flux)};
+        return encode_photon_map(ps, 0.05f, {ph, ph});
     }
     std::string provider(const std::string& name, bool bids = false,
                          const std::string& owner = "") {
@@ -547,6 +578,156 @@ TEST_F(DistributorTest, ALiarOutvotedByTwoIsBlocklistedAndItsUncheckedResultsRen
     EXPECT_EQ(ask(a)->work->unit_id, again->units[0].id);
     auto stats = d().statistics().system();
     EXPECT_EQ(stats->validation_failures, 1);
+}
+
+// A frame's photon unit is handed out first, and its tiles only once its map is in: a provider
+// that asks meanwhile waits, and gets a tile naming the map as soon as it comes. Uploads are
+// checked: a map must be well formed and made with the project's settings, a tile must name the
+// frame's map as it is now.
+TEST_F(DistributorTest, AFramesTilesWaitForItsPhotonMapAndNameIt) {
+    std::string p = photon_project(2);
+    std::string a = provider("a"), b = provider("b");
+    auto wa = ask(a);
+    ASSERT_TRUE(wa->work);
+    EXPECT_EQ(wa->work->kind, WorkKind::kPhotons);
+    EXPECT_EQ(wa->work->settings.photons, 1000);
+    EXPECT_TRUE(wa->work->photon_map.empty());
+    auto wb = ask(b, 30000);
+    EXPECT_FALSE(wb->answered) << "a tile was handed out before its frame's photon map";
+
+    const int64_t unit = wa->work->unit_id;
+    auto refused = [&](const std::string& bytes, const std::string& says) {
+        auto r = d().submit_result(UnitUpload{a, unit, bytes, sha256_hex(bytes), {}});
+        if (r.ok()) return ::testing::AssertionFailure() << "accepted";
+        if (r.error().message.find(says) == std::string::npos)
+            return ::testing::AssertionFailure() << r.error().message;
+        return ::testing::AssertionSuccess();
+    };
+    EXPECT_TRUE(refused(encode_tile(Image(16, 8)), "photon unit"));
+    EXPECT_TRUE(refused(photon_map_bytes(1, 999), "a map of 999 photons"));
+    EXPECT_FALSE(wb->answered);
+    const std::string map = photon_map_bytes(1);
+    auto in = d().submit_result(UnitUpload{a, unit, map, sha256_hex(map), {}});
+    ASSERT_TRUE(in.ok()) << in.error().message;
+    EXPECT_EQ(*in, CompleteOutcome::kAccepted);
+    ASSERT_TRUE(wb->answered);
+    ASSERT_TRUE(wb->work);
+    EXPECT_EQ(wb->work->kind, WorkKind::kRender);
+    EXPECT_EQ(wb->work->photon_map, sha256_hex(map));
+    // The map is a blob the tile's provider may download; no one else may.
+    EXPECT_TRUE(d().scene_blob(b, sha256_hex(map)).ok());
+    std::string c = provider("c");
+    EXPECT_FALSE(d().scene_blob(c, sha256_hex(map)).ok());
+
+    const std::string tile = encode_tile(Image(8, 8));
+    RenderReport other;
+    other.photon_map = std::string(64, 'e');
+    auto wrong = d().submit_result(UnitUpload{b, wb->work->unit_id, tile, sha256_hex(tile), other});
+    ASSERT_FALSE(wrong.ok());
+    EXPECT_EQ(wrong.error().code, ErrorCode::kConflict);
+    EXPECT_NE(wrong.error().message.find("photon map"), std::string::npos);
+    RenderReport used;
+    used.photon_map = sha256_hex(map);
+    auto good = d().submit_result(UnitUpload{b, wb->work->unit_id, tile, sha256_hex(tile), used});
+    ASSERT_TRUE(good.ok()) << good.error().message;
+    EXPECT_EQ(*good, CompleteOutcome::kAccepted);
+    auto last = ask(a);
+    ASSERT_TRUE(last->work);
+    EXPECT_EQ(last->work->photon_map, sha256_hex(map));
+    auto done = d().submit_result(UnitUpload{a, last->work->unit_id, tile, sha256_hex(tile), used});
+    ASSERT_TRUE(done.ok()) << done.error().message;
+    EXPECT_EQ(d().project(p)->project.state, ProjectState::kComposing);
+    d().run_pending();
+    EXPECT_EQ(d().project(p)->project.state, ProjectState::kDone);
+}
+
+// A MAgArRO project with photons: its photon unit may finish before the Analyst has planned the
+// tiles; that finishes nothing (the project waits for its plan, it is not composed empty).
+TEST_F(DistributorTest, APhotonMapDoneBeforeThePlanFinishesNothing) {
+    ProjectRecord p = project_record();
+    ProjectSettings s = photon_settings();
+    s.partition = "magarro";
+    p.settings_json = to_json(s).dump();
+    std::vector<UnitRecord> units(2);
+    units[0].kind = UnitKind::kPhotons;
+    units[0].region = units[0].core = Region{0, 0, 8, 8};
+    units[1].kind = UnitKind::kAnalysis;
+    units[1].region = units[1].core = Region{0, 0, 2, 2};
+    ASSERT_TRUE(d().add_project(p, units).ok());
+    std::string a = provider("a"), b = provider("b");
+    auto wa = ask(a), wb = ask(b);
+    ASSERT_TRUE(wa->work && wb->work);
+    EXPECT_EQ(wa->work->kind, WorkKind::kPhotons);
+    EXPECT_EQ(wb->work->kind, WorkKind::kAnalysis);
+    EXPECT_EQ(wb->work->settings.photons, 0) << "the analysis builds no map of its own";
+    const std::string map = photon_map_bytes(1);
+    ASSERT_EQ(*d().submit_result(UnitUpload{a, wa->work->unit_id, map, sha256_hex(map), {}}),
+              CompleteOutcome::kAccepted);
+    EXPECT_EQ(d().project(p.id)->project.state, ProjectState::kRendering);
+}
+
+// A photon map is checked by a second provider's copy whenever one can make it (every tile of the
+// frame depends on it). A map a liar got accepted while it was alone is found out later: the map
+// and every tile of its frame, whoever rendered them, are made again.
+TEST_F(DistributorTest, ALiarsPhotonMapIsMadeAgainWithEveryTileOfItsFrame) {
+    make_validating(1);
+    auto credentials = d().register_provider(ProviderRegistration{"liar", 1, 1.0, false, ""});
+    ASSERT_TRUE(credentials.ok());
+    const std::string liar = credentials->id;
+    const std::string bad = photon_map_bytes(9), good = photon_map_bytes(1);
+    std::string early = photon_project(1);
+    auto w0 = ask(liar);
+    ASSERT_TRUE(w0->work);
+    ASSERT_EQ(w0->work->kind, WorkKind::kPhotons);
+    // Alone, it is not checked.
+    ASSERT_EQ(*d().submit_result(UnitUpload{liar, w0->work->unit_id, bad, sha256_hex(bad), {}}),
+              CompleteOutcome::kAccepted);
+    std::string a = provider("a"), b = provider("b");
+    auto tile_of_early = ask(a);
+    ASSERT_TRUE(tile_of_early->work);
+    ASSERT_EQ(tile_of_early->work->photon_map, sha256_hex(bad));
+    const std::string tile = encode_tile(Image(8, 8));
+    RenderReport with_bad;
+    with_bad.photon_map = sha256_hex(bad);
+    ASSERT_EQ(*d().submit_result(
+                  UnitUpload{a, tile_of_early->work->unit_id, tile, sha256_hex(tile), with_bad}),
+              CompleteOutcome::kAwaitingCopy);  // a's first result
+    auto copy_of_early = ask(b);
+    ASSERT_TRUE(copy_of_early->work);
+    ASSERT_EQ(*d().submit_result(
+                  UnitUpload{b, copy_of_early->work->unit_id, tile, sha256_hex(tile), with_bad}),
+              CompleteOutcome::kAccepted);
+    EXPECT_EQ(d().project(early)->project.state, ProjectState::kComposing);
+
+    // Now others are online: the liar's next map waits for copies, which outvote it.
+    std::string later = photon_project(1);
+    auto w1 = ask(liar);
+    ASSERT_TRUE(w1->work);
+    ASSERT_EQ(w1->work->kind, WorkKind::kPhotons);
+    const int64_t unit = w1->work->unit_id;
+    EXPECT_EQ(*d().submit_result(UnitUpload{liar, unit, bad, sha256_hex(bad), {}}),
+              CompleteOutcome::kAwaitingCopy);
+    EXPECT_FALSE(ask(liar)->work);  // not its own copy, and the tile waits for the map
+    ASSERT_EQ(ask(a)->work->unit_id, unit);
+    EXPECT_EQ(*d().submit_result(UnitUpload{a, unit, good, sha256_hex(good), {}}),
+              CompleteOutcome::kAwaitingCopy);
+    ASSERT_EQ(ask(b)->work->unit_id, unit);
+    EXPECT_EQ(*d().submit_result(UnitUpload{b, unit, good, sha256_hex(good), {}}),
+              CompleteOutcome::kAccepted);
+    EXPECT_TRUE((*store_->get_provider(liar))->blocked);
+    EXPECT_EQ(d().project(later)->units[0].result_hash, sha256_hex(good));
+
+    // The early frame's map and its tile, rendered by honest providers with the liar's map, are
+    // made again: the map first.
+    auto again = d().project(early);
+    EXPECT_EQ(again->project.state, ProjectState::kRendering);
+    ASSERT_EQ(again->units.size(), 2u);
+    EXPECT_EQ(again->units[0].state, UnitState::kQueued);
+    EXPECT_EQ(again->units[1].state, UnitState::kQueued);
+    auto redo = ask(a);
+    ASSERT_TRUE(redo->work);
+    EXPECT_EQ(redo->work->unit_id, again->units[0].id);
+    EXPECT_EQ(redo->work->kind, WorkKind::kPhotons);
 }
 
 // When no second provider comes for a copy (the other one went away), the unit is taken with

@@ -41,9 +41,11 @@ json to_json(const ProjectStatus& status) {
     // The render units' span, from the first lease to the last result (after any analysis).
     int64_t render_first = 0, render_last = 0;
     double analysis_seconds = 0;
+    double photon_seconds = 0;  // the photon units' renders (their CPU is in cpu_seconds)
     for (const UnitRecord& u : status.units) {
         if (u.state == UnitState::kDone) {
             ++done;
+            if (u.kind == UnitKind::kPhotons) photon_seconds += u.render_seconds;
             if (u.kind == UnitKind::kAnalysis) {
                 analysis_seconds = double(u.finished_ms - u.leased_ms) / 1000.0;
                 continue;
@@ -60,8 +62,13 @@ json to_json(const ProjectStatus& status) {
     json frames = json::array();
     for (const FrameResult& r : status.results)
         frames.push_back({{"frame", r.frame}, {"exr", r.exr_hash}, {"png", r.png_hash}});
-    bool analyzing = status.units.size() == 1 && status.units[0].kind == UnitKind::kAnalysis &&
-                     !is_final(p.state);
+    // MAgArRO's analysis, until the Analyst has planned the render units.
+    bool analysis = false, render = false;
+    for (const UnitRecord& u : status.units) {
+        analysis = analysis || u.kind == UnitKind::kAnalysis;
+        render = render || u.kind == UnitKind::kRender;
+    }
+    bool analyzing = analysis && !render && !is_final(p.state);
     json out{
         {"id", p.id},
         {"name", p.name},
@@ -81,6 +88,7 @@ json to_json(const ProjectStatus& status) {
         {"wall_seconds", wall},
         {"speedup", wall > 0 ? cpu / wall : 0.0},
         {"analysis_seconds", analysis_seconds},
+        {"photon_seconds", photon_seconds},
         {"render_wall_seconds", render_first ? double(render_last - render_first) / 1000.0 : 0.0},
         {"results", frames}};
     if (!status.warnings.empty()) out["warnings"] = status.warnings;

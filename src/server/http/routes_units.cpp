@@ -25,6 +25,11 @@ Result<RenderReport> report_of(const HttpRequest& req) {
         if (!x.ok()) return x.error();
         *out = *x;
     }
+    r.photon_map = req.header("x-photon-map");
+    if (!r.photon_map.empty() && !is_sha256_hex(r.photon_map))
+        return make_error(ErrorCode::kInvalidArgument,
+                          "header X-Photon-Map: expected the SHA-256 of a photon map (64 "
+                          "lower-case hex digits)");
     std::string used = req.header("x-render-params");
     if (!used.empty()) {
         auto j = parse_json(used, "header X-Render-Params");

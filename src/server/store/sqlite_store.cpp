@@ -231,7 +231,19 @@ CREATE TABLE stats_samples (
     R"sql(
 CREATE INDEX work_units_by_finish ON work_units (state, finished_ms);
 )sql",
+    // 11: photon units: a render unit waits for its frame's (found by project, kind and frame).
+    R"sql(
+CREATE INDEX work_units_by_kind ON work_units (project_id, kind, frame, state);
+)sql",
 };
+
+// A render unit `u` of a frame with a photon unit is taken only once that unit is done.
+#define YAFRID_PHOTONS_READY_SQL(u)                               \
+    " (" u                                                        \
+    ".kind <> 'render' OR NOT EXISTS (SELECT 1 FROM work_units g" \
+    "   WHERE g.project_id = " u                                  \
+    ".project_id AND g.kind = 'photons'"                          \
+    "     AND g.frame = " u ".frame AND g.state <> 'done'))"
 
 // Column Lists (in the order the read_* functions expect)
 #define YAFRID_PROJECT_COLUMNS                                                          \
@@ -280,6 +292,7 @@ SELECT c.project_id, c.unit_id FROM (
            (SELECT MIN(u.id) FROM work_units u
              WHERE u.state = 'queued' AND u.project_id = p.id
                AND u.scheduling = 'queue'
+               AND )sql" YAFRID_PHOTONS_READY_SQL("u") R"sql(
                -- a validation copy goes to a provider that has not rendered the unit, of the
                -- same engine build as those that have
                AND NOT EXISTS (SELECT 1 FROM unit_results r
@@ -520,6 +533,8 @@ class SqliteStore final : public Store {
                                                  int64_t lease_ms) override;
     Result<std::vector<UnitRecord>> queued_auction_units() override;
     Result<std::vector<int64_t>> unplanned_analyses() override;
+    Result<std::optional<UnitRecord>> photon_unit(const std::string& project_id,
+                                                  int frame) override;
     Result<bool> is_blocklisted(const std::string& project_id,
                                 const std::string& provider_id) override;
     Status add_units(const std::string& project_id, const std::vector<UnitRecord>& units,
@@ -1096,7 +1111,7 @@ Result<std::optional<UnitRecord>> SqliteStore::lease_unit(int64_t unit_id,
             op,
             "SELECT u.project_id FROM work_units u JOIN projects p ON p.id = u.project_id "
             "WHERE u.id = ?1 AND u.state = 'queued' AND p.state IN ('queued', 'rendering') "
-            "AND " YAFRID_MAY_TAKE_SQL("?2"),
+            "AND " YAFRID_PHOTONS_READY_SQL("u") " AND " YAFRID_MAY_TAKE_SQL("?2"),
             [&](sqlite3_stmt* s) { project_id = column_text(s, 0); }, unit_id, provider_id));
         if (!project_id) return std::optional<UnitRecord>();
         return lease_locked(op, unit_id, *project_id, provider_id, lease, now_ms, lease_ms);
@@ -1118,6 +1133,21 @@ Result<std::vector<int64_t>> SqliteStore::unplanned_analyses() {
     });
 }
 
+Result<std::optional<UnitRecord>> SqliteStore::photon_unit(const std::string& project_id,
+                                                           int frame) {
+    constexpr std::string_view op = "photon_unit";
+    return locked(op, [&]() -> Result<std::optional<UnitRecord>> {
+        std::optional<int64_t> id;
+        YAFRID_TRY(query(
+            op,
+            "SELECT id FROM work_units WHERE project_id = ? AND kind = 'photons' AND frame = ? "
+            "ORDER BY id LIMIT 1",
+            [&](sqlite3_stmt* s) { id = column_int64(s, 0); }, project_id, frame));
+        if (!id) return std::optional<UnitRecord>();
+        return read_unit_by_id(op, *id);
+    });
+}
+
 Result<std::vector<UnitRecord>> SqliteStore::queued_auction_units() {
     constexpr std::string_view op = "queued_auction_units";
     return locked(op, [&]() -> Result<std::vector<UnitRecord>> {
@@ -1130,8 +1160,9 @@ Result<std::vector<UnitRecord>> SqliteStore::queued_auction_units() {
                   "SELECT u.*, p.priority AS project_priority, p.created_ms AS project_created_ms "
                   "FROM work_units u JOIN projects p ON p.id = u.project_id "
                   "WHERE u.state = 'queued' AND u.scheduling = 'auction' "
-                  "AND p.state IN ('queued', 'rendering')) "
-                  "ORDER BY project_priority DESC, project_created_ms ASC, id ASC",
+                  "AND p.state IN ('queued', 'rendering') AND " YAFRID_PHOTONS_READY_SQL(
+                      "u") ") "
+                           "ORDER BY project_priority DESC, project_created_ms ASC, id ASC",
                   [&](sqlite3_stmt* s) -> Status {
                       Result<UnitRecord> u = read_unit(s);
                       if (!u.ok()) return u.error();
@@ -1219,13 +1250,18 @@ Result<bool> SqliteStore::finish_unit_locked(std::string_view op, int64_t unit_i
         op, "SELECT kind FROM work_units WHERE id = ?",
         [&](sqlite3_stmt* s) { kind = column_text(s, 0); }, unit_id));
     if (kind == unit_kind_name(UnitKind::kAnalysis)) return false;  // the Analyst is told
-    bool any_left = false;
+    bool any_left = false, any_tile = false;
     YAFRID_TRY(query(
         op,
         "SELECT 1 FROM work_units WHERE state IN ('queued', 'leased', 'failed') "
         "AND project_id = ? LIMIT 1",
         [&](sqlite3_stmt*) { any_left = true; }, project_id));
     if (any_left) return false;
+    // A photon map done before the Analyst has planned the tiles finishes nothing.
+    YAFRID_TRY(query(
+        op, "SELECT 1 FROM work_units WHERE project_id = ? AND kind = 'render' LIMIT 1",
+        [&](sqlite3_stmt*) { any_tile = true; }, project_id));
+    if (!any_tile) return false;
     // Only the completion that moves the project from rendering to composing reports it ready,
     // so two completions racing for the last units trigger one composition.
     Result<int> changed = exec(op,
@@ -1247,24 +1283,48 @@ Status SqliteStore::convict_locked(std::string_view op, const std::string& provi
                     "(SELECT id FROM work_units WHERE state IN ('queued', 'leased'))",
                     provider_id));
     // Its done units that no other provider's result confirms go back to the queue.
-    std::vector<std::pair<int64_t, std::string>> units;
+    struct Reset {
+        int64_t id;
+        std::string project;
+        int frame;
+        bool photons;
+    };
+    std::vector<Reset> units;
     YAFRID_TRY(query(
         op,
-        "SELECT u.id, u.project_id FROM work_units u "
-        "WHERE u.state = 'done' AND u.provider_id = ? AND u.kind = 'render' "
+        "SELECT u.id, u.project_id, u.frame, u.kind FROM work_units u "
+        "WHERE u.state = 'done' AND u.provider_id = ? AND u.kind IN ('render', 'photons') "
         "AND NOT EXISTS (SELECT 1 FROM unit_results r WHERE r.unit_id = u.id "
         "AND r.provider_id <> u.provider_id AND r.result_hash = u.result_hash)",
-        [&](sqlite3_stmt* s) { units.emplace_back(column_int64(s, 0), column_text(s, 1)); },
+        [&](sqlite3_stmt* s) {
+            units.push_back(Reset{column_int64(s, 0), column_text(s, 1), int(column_int64(s, 2)),
+                                  column_text(s, 3) == "photons"});
+        },
         provider_id));
     std::set<std::string> projects;
-    for (const auto& [id, project] : units) {
-        YAFRID_TRY(exec(op, "DELETE FROM unit_results WHERE unit_id = ? AND provider_id = ?", id,
+    for (const Reset& r : units) {
+        YAFRID_TRY(exec(op, "DELETE FROM unit_results WHERE unit_id = ? AND provider_id = ?", r.id,
                         provider_id));
         YAFRID_TRY(exec(op,
                         "UPDATE work_units SET state = 'queued', lease = '', deadline_ms = 0, "
                         "result_hash = '', finished_ms = 0, scheduling = 'queue' WHERE id = ?",
-                        id));
-        projects.insert(project);
+                        r.id));
+        projects.insert(r.project);
+        if (!r.photons) continue;
+        // Its photon map is a lie: every tile of the frame made with it, by whomever, is too.
+        // They wait for the new map (a tile still being rendered with the old one is refused).
+        YAFRID_TRY(exec(op,
+                        "DELETE FROM unit_results WHERE unit_id IN (SELECT id FROM work_units "
+                        "WHERE project_id = ? AND frame = ? AND kind = 'render')",
+                        r.project, r.frame));
+        Result<int> tiles = exec(op,
+                                 "UPDATE work_units SET state = 'queued', lease = '', "
+                                 "deadline_ms = 0, result_hash = '', finished_ms = 0, "
+                                 "scheduling = 'queue' WHERE project_id = ? AND frame = ? "
+                                 "AND kind = 'render' AND state IN ('done', 'leased')",
+                                 r.project, r.frame);
+        if (!tiles.ok()) return tiles.error();
+        out->units_reset += *tiles;
     }
     out->units_reset += int(units.size());
     for (const std::string& project : projects) {

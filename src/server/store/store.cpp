@@ -52,11 +52,22 @@ std::optional<UnitState> parse_unit_state(const std::string& s) {
     return std::nullopt;
 }
 
-const char* unit_kind_name(UnitKind k) { return k == UnitKind::kAnalysis ? "analysis" : "render"; }
+const char* unit_kind_name(UnitKind k) {
+    switch (k) {
+        case UnitKind::kAnalysis:
+            return "analysis";
+        case UnitKind::kPhotons:
+            return "photons";
+        case UnitKind::kRender:
+            break;
+    }
+    return "render";
+}
 
 std::optional<UnitKind> parse_unit_kind(const std::string& s) {
     if (s == "render") return UnitKind::kRender;
     if (s == "analysis") return UnitKind::kAnalysis;
+    if (s == "photons") return UnitKind::kPhotons;
     return std::nullopt;
 }
 

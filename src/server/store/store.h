@@ -20,9 +20,11 @@ namespace yafrid {
 
 enum class ProjectState { kQueued, kRendering, kComposing, kDone, kFailed, kCancelled };
 enum class UnitState { kQueued, kLeased, kDone, kFailed };
-// What a unit computes: pixels of the frame, or MAgArRO's analysis (a fast pre-render of the whole
-// frame whose result is the cost of every pixel, from which the Analyst plans the render units).
-enum class UnitKind { kRender, kAnalysis };
+// What a unit computes: pixels of the frame, MAgArRO's analysis (a fast pre-render of the whole
+// frame whose result is the cost of every pixel, from which the Analyst plans the render units),
+// or a frame's caustic photon map (render/photon_map.h), which every render unit of the frame
+// uses: those are not leased until it is done.
+enum class UnitKind { kRender, kAnalysis, kPhotons };
 // How a queued unit finds its provider: the queue (first come, first served, by priority and age)
 // or an auction among subscribed agents (MAgArRO's contract net, server/sched/blackboard.h).
 enum class Scheduling { kQueue, kAuction };
@@ -31,7 +33,7 @@ const char* project_state_name(ProjectState s);  // "queued", "rendering", ...
 std::optional<ProjectState> parse_project_state(const std::string& s);
 const char* unit_state_name(UnitState s);
 std::optional<UnitState> parse_unit_state(const std::string& s);
-const char* unit_kind_name(UnitKind k);  // "render", "analysis"
+const char* unit_kind_name(UnitKind k);  // "render", "analysis", "photons"
 std::optional<UnitKind> parse_unit_kind(const std::string& s);
 const char* scheduling_name(Scheduling s);  // "queue", "auction"
 std::optional<Scheduling> parse_scheduling(const std::string& s);
@@ -250,23 +252,28 @@ class Store {
     virtual Result<std::optional<UnitRecord>> get_unit(int64_t id) = 0;
     // In one transaction: the queued unit of highest project priority, then oldest project, then
     // lowest id, among projects that are queued or rendering and have not blocklisted the
-    // provider; marks it leased to the provider with `lease` until now + lease_ms (attempts + 1)
-    // and its project rendering. nullopt when there is nothing to do.
+    // provider (a render unit only once its frame's photon unit, if any, is done); marks it leased
+    // to the provider with `lease` until now + lease_ms (attempts + 1) and its project rendering.
+    // nullopt when there is nothing to do.
     virtual Result<std::optional<UnitRecord>> lease_next_unit(const std::string& provider_id,
                                                               const std::string& lease,
                                                               int64_t now_ms, int64_t lease_ms) = 0;
     // Leases one given unit (an auction's award) like lease_next_unit: only if it is queued, its
-    // project is queued or rendering and has not blocklisted the provider. nullopt otherwise.
+    // project is queued or rendering and has not blocklisted the provider, and its frame's
+    // photon unit (if any) is done. nullopt otherwise.
     virtual Result<std::optional<UnitRecord>> lease_unit(int64_t unit_id,
                                                          const std::string& provider_id,
                                                          const std::string& lease, int64_t now_ms,
                                                          int64_t lease_ms) = 0;
-    // Queued units scheduled by auction, of projects that are queued or rendering, by project
-    // priority, age and unit id.
+    // Queued units scheduled by auction, of projects that are queued or rendering, whose frame's
+    // photon unit (if any) is done, by project priority, age and unit id.
     virtual Result<std::vector<UnitRecord>> queued_auction_units() = 0;
     // Finished analysis units of projects that are not final and have no render unit yet: their
     // results await the Analyst (after a restart, or a failed attempt).
     virtual Result<std::vector<int64_t>> unplanned_analyses() = 0;
+    // The photon unit of a project's frame (nullopt: the project has none).
+    virtual Result<std::optional<UnitRecord>> photon_unit(const std::string& project_id,
+                                                          int frame) = 0;
     virtual Result<bool> is_blocklisted(const std::string& project_id,
                                         const std::string& provider_id) = 0;
     // The Analyst's plan: adds units to a project that is not final and replaces its settings
