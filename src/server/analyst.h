@@ -27,9 +27,10 @@ ProjectSettings analysis_settings(const ProjectSettings& project);
 UnitRecord analysis_unit(const std::string& project_id, const ProjectSettings& project);
 
 // A frame's photon pass in benchmark Mpaths (its CPU seconds on a provider are this over the
-// provider's speed per thread): kPhotonWork per photon shot, as measured on the example scenes
-// (bench/RESULTS.md, "Photon pass cost"). 0 without photons.
-constexpr double kPhotonWork = 0.25;
+// provider's speed per thread): kPhotonWork benchmark paths per photon shot, measured on the
+// example scenes (1.3 for mirror-glass, 1.6 for the Cornell box; bench/RESULTS.md, "Photon pass
+// cost"). 0 without photons.
+constexpr double kPhotonWork = 1.5;
 double photon_pass_work(const ProjectSettings& s);
 
 struct AnalystPlan {

@@ -18,6 +18,7 @@
 
 #include "grid/http_client.h"
 #include "grid/wire.h"
+#include "server/analyst.h"
 #include "util/hash.h"
 
 namespace yafrid {
@@ -880,6 +881,50 @@ TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
 // Figure 7 f: an optimized render against the same scene and settings at level none. Every tile
 // is 0.25 but one of the optimized render's, which is 0.5: the picture is white at that tile's
 // core (the difference, times 8, is over 1) and black far from it; the figures say as much.
+// A MAgArRO project with photons: its photon unit comes first, beside the analysis, and the
+// Analyst's prediction counts the photon pass (kPhotonWork per photon at the analysing machine's
+// speed per thread, and on the fastest machine before the first frame's tiles): the same
+// project without photons is predicted exactly that much less.
+TEST_F(GridServerTest, TheAnalystPredictsThePhotonPassToo) {
+    auto fast = register_provider("fast"), slow = register_provider("slow");
+    for (auto* prov : {&fast, &slow})
+        as_provider(*prov, "POST", fmt::format("/api/v1/providers/{}/heartbeat", prov->first),
+                    json{{"speed", prov == &fast ? 4.0 : 1.0}}.dump());
+    json settings = {{"width", 64},
+                     {"height", 48},
+                     {"spp", 8},
+                     {"partition", "magarro"},
+                     {"optimization", "normal"}};
+    auto predicted = [&](int photons) {
+        json s = settings;
+        s["photons"] = photons;
+        json p = submit(s);
+        EXPECT_EQ(p["units_total"], photons > 0 ? 2 : 1);
+        EXPECT_EQ(p["phase"], "analysis");
+        if (photons > 0) {  // the photon unit, first; it stays leased while the Analyst plans
+            auto w = as_provider(slow, "POST",
+                                 fmt::format("/api/v1/providers/{}/work?wait=0", slow.first));
+            EXPECT_EQ(json::parse(w.body)["kind"], "photons") << w.body;
+        }
+        auto w =
+            as_provider(fast, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", fast.first));
+        json analysis = json::parse(w.body);
+        EXPECT_EQ(analysis["kind"], "analysis");
+        EXPECT_EQ(analysis["settings"]["photons"], 0);
+        EXPECT_EQ(upload_result(fast, analysis, left_heavy_cost()).status, 200);
+        distributor().wait_idle();
+        json planned = project(p["id"]);
+        EXPECT_EQ(planned["phase"], "rendering") << planned.dump();
+        return std::pair{planned["settings"]["predicted_cpu_seconds"].get<double>(),
+                         planned["settings"]["predicted_wall_seconds"].get<double>()};
+    };
+    auto with = predicted(2'000'000);
+    auto without = predicted(0);
+    const double pass = 2e6 * kPhotonWork * 1e-6 / 4.0;  // the fast machine, 1 thread
+    EXPECT_NEAR(with.first - without.first, pass, 1e-9);
+    EXPECT_NEAR(with.second - without.second, pass, 1e-9);
+}
+
 TEST_F(GridServerTest, AnOptimizedRenderIsComparedWithTheSameRenderAtLevelNone) {
     auto prov = register_provider("queue-only");
     json base = {{"width", 64}, {"height", 48}, {"spp", 8}};
