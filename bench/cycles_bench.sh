@@ -2,19 +2,23 @@
 # Time to the same error, yafrid against Blender Cycles (Debian's `blender`, through Blender's own
 # glTF importer; bench/cycles_render.py gives both the same BRDF and settings). Per example scene:
 # each engine renders a converged reference (REF_FACTOR times the largest sample count, another
-# seed), then each sample count RUNS times; the relMSE of a render against its own engine's
-# reference (yafrid compare) times its median seconds is the engine's cost to that error (for an
-# unbiased render, relMSE x time stays constant). Cycles' ratio to yafrid's is how many times
+# seed), then each sample count RUNS times, each run with its own seed; the mean relMSE of the runs
+# against the engine's own reference (yafrid compare) times their median seconds is the engine's
+# cost to that error (for an unbiased render, relMSE x time stays constant). The mean over seeds
+# is what makes a scene of rare caustic fireflies comparable: one run's relMSE says whether it met
+# one. Cycles' ratio to yafrid's is how many times
 # faster yafrid reaches the same error. yafrid's seconds are the whole process (load, BVH,
 # render); Cycles' only its render call. The mirror-glass scene is also rendered by yafrid with a
 # photon map (--photons), against the same path-traced reference.
-# Usage: bench/cycles_bench.sh [RUNS] [REF_FACTOR]   (needs build/yafrid; installs blender)
+# Usage: bench/cycles_bench.sh [RUNS] [REF_FACTOR] [SCENES]   (needs build/yafrid; installs
+# blender; SCENES: cornell, mirror-glass or both, the default)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # shellcheck source=bench/lib.sh
 source bench/lib.sh
 runs=${1:-3}
 factor=${2:-16}
+only=${3:-both}
 if ! command -v blender > /dev/null; then
     apt-get install -y --no-install-recommends blender python3-numpy > /dev/null
 fi
@@ -45,8 +49,27 @@ cycles_render() {  # OUT SPP SEED: prints the render call's seconds
 }
 
 echo "machine: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc) cores; $(blender --version | head -n 1)"
-echo "size ${size}x${size}, max depth $depth, 2 threads, $runs runs (median seconds), references at $factor x the largest spp"
-for entry in "cornell-box/cornell-box.gltf:32 64 128 256" "mirror-glass/mirror-glass.glb:64 128 256 512"; do
+echo "size ${size}x${size}, max depth $depth, 2 threads, $runs runs of seeds 1..$runs (median seconds, mean relMSE), references at $factor x the largest spp"
+# measure ENGINE SPP [EXTRA...]: "median-seconds mean-relMSE" over the runs, each with its seed
+measure() {
+    local engine=$1 spp=$2 seed t e
+    shift 2
+    for seed in $(seq "$runs"); do
+        if [ "$engine" = cycles ]; then
+            t=$(cycles_render "$work/c.exr" "$spp" "$seed")
+            e=$(relmse "$work/c.exr" "$work/c-ref.exr")
+        else
+            t=$(yafrid_render "$work/y.exr" "$spp" "$seed" "$@")
+            e=$(relmse "$work/y.exr" "$work/y-ref.exr")
+        fi
+        echo "$t $e"
+    done > "$work/runs"
+    echo "$(cut -d' ' -f1 "$work/runs" | median) $(awk '{s += $2} END {printf "%.6g", s / NR}' "$work/runs")"
+}
+entries=()
+[ "$only" != mirror-glass ] && entries+=("cornell-box/cornell-box.gltf:32 64 128 256")
+[ "$only" != cornell ] && entries+=("mirror-glass/mirror-glass.glb:64 128 256 512")
+for entry in "${entries[@]}"; do
     scene=build/examples/${entry%%:*}
     read -r -a spps <<< "${entry#*:}"
     largest=${spps[${#spps[@]} - 1]}
@@ -60,10 +83,8 @@ for entry in "cornell-box/cornell-box.gltf:32 64 128 256" "mirror-glass/mirror-g
     echo "|---:|---:|---:|---:|---:|---:|"
     ratios=()
     for spp in "${spps[@]}"; do
-        ys=$(for _ in $(seq "$runs"); do yafrid_render "$work/y.exr" "$spp" 0; done | median)
-        cs=$(for _ in $(seq "$runs"); do cycles_render "$work/c.exr" "$spp" 0; done | median)
-        ye=$(relmse "$work/y.exr" "$work/y-ref.exr")
-        ce=$(relmse "$work/c.exr" "$work/c-ref.exr")
+        read -r ys ye < <(measure yafrid "$spp")
+        read -r cs ce < <(measure cycles "$spp")
         r=$(awk -v ys="$ys" -v cs="$cs" -v ye="$ye" -v ce="$ce" 'BEGIN {printf "%.2f", (ce * cs) / (ye * ys)}')
         ratios+=("$r")
         echo "| $spp | $ys | $ye | $cs | $ce | $r |"
@@ -77,10 +98,8 @@ for entry in "cornell-box/cornell-box.gltf:32 64 128 256" "mirror-glass/mirror-g
         echo "| spp | seconds | relMSE | relMSE x s, path tracing alone / with photons |"
         echo "|---:|---:|---:|---:|"
         for spp in "${spps[@]}"; do
-            ps=$(for _ in $(seq "$runs"); do yafrid_render "$work/p.exr" "$spp" 0 --photons 200000; done | median)
-            pe=$(relmse "$work/p.exr" "$work/y-ref.exr")
-            ys=$(for _ in $(seq "$runs"); do yafrid_render "$work/y.exr" "$spp" 0; done | median)
-            ye=$(relmse "$work/y.exr" "$work/y-ref.exr")
+            read -r ps pe < <(measure yafrid "$spp" --photons 200000)
+            read -r ys ye < <(measure yafrid "$spp")
             echo "| $spp | $ps | $pe | $(awk -v a="$ye" -v b="$ys" -v c="$pe" -v d="$ps" 'BEGIN {printf "%.2f", (a * b) / (c * d)}') |"
         done
     fi

@@ -7,6 +7,8 @@ import { h, field, showError, clearErrors } from './ui.js';
 const SCENE = /\.(gltf|glb|obj|ply)$/i;
 // Fields of the server's messages that the form shows under another input.
 const FIELD_OF = { frame_first: 'frames', frame_last: 'frames', partition: 'workunit', entry: 'files' };
+// The numeric settings the form sends as they are (and fills in again for a re-run).
+const SETTINGS = ['width', 'height', 'spp', 'light_samples', 'max_depth', 'photons', 'photon_radius', 'overlap', 'priority'];
 
 export async function render(main, [againId]) {
   let files = [];  // {path, file} picked here, or {path, hash} already on the server
@@ -85,6 +87,10 @@ export async function render(main, [againId]) {
       number('Samples per pixel', 'spp', 64), number('Light samples', 'light_samples', 1),
       number('Maximum depth', 'max_depth', 8),
       field('Frames', 'frames', { placeholder: 'e.g. 0-23 (empty: the first)' }, 'An animation: first-last.')),
+    h('fieldset', {}, h('legend', {}, 'Caustics'),
+      number('Photons per frame', 'photons', 0, 'Light through mirrors and glass from a photon map (0: none; e.g. 200000).'),
+      field('Photon radius', 'photon_radius', { type: 'number', value: 0, step: 'any', min: 0, inputmode: 'decimal' },
+        'Of the estimate, in scene units (0: automatic).')),
     h('fieldset', {}, h('legend', {}, 'Work units'),
       field('Work unit', 'workunit', { value: '128' }, 'Tile size in pixels, "frame" (whole frames) or "auto" (MAgArRO).'),
       number('Overlap (pixels)', 'overlap', 4),
@@ -106,7 +112,7 @@ export async function render(main, [againId]) {
       if (!files.length) throw Object.assign(new Error('Add the scene file (and the files it needs).'), { field: 'files' });
       if (!entry.value) throw Object.assign(new Error('None of these is a scene (.gltf, .glb, .obj or .ply).'), { field: 'files' });
       const s = body.settings;
-      for (const k of ['width', 'height', 'spp', 'light_samples', 'max_depth', 'overlap', 'priority']) {
+      for (const k of SETTINGS) {
         const v = d.get(k);
         if (v !== '') s[k] = Number(v);
       }
@@ -131,6 +137,8 @@ export async function render(main, [againId]) {
       status.textContent = 'The server checks the scene…';
       const p = await api.post('/api/v1/projects', body);
       status.textContent = '';
+      // What the importer skipped or assumed: the project's page says it once.
+      if (p.warnings?.length) sessionStorage.setItem(`yafrid-warnings:${p.id}`, JSON.stringify(p.warnings));
       location.hash = `#/projects/${p.id}`;
     } catch (err) {
       status.textContent = '';
@@ -148,7 +156,7 @@ export async function render(main, [againId]) {
       if (el && v !== undefined && v !== null) el.value = String(v);
     };
     set('name', p.name);
-    for (const k of ['width', 'height', 'spp', 'light_samples', 'max_depth', 'overlap', 'priority']) set(k, st[k]);
+    for (const k of SETTINGS) set(k, st[k]);
     if (st.frame_last > st.frame_first || st.frame_first) set('frames', `${st.frame_first}-${st.frame_last}`);
     set('workunit', st.partition === 'magarro' ? 'auto' : st.workunit === 0 ? 'frame' : st.workunit);
     set('optimization', st.optimization);

@@ -51,7 +51,15 @@ export async function render(main, [id]) {
   const auctions = h('section', { class: 'auctions', 'aria-labelledby': 'auction-title', hidden: true },
     h('h2', { id: 'auction-title' }, 'Auctions'), h('div', { 'data-testid': 'auctions' }));
   const table = h('tbody');
-  main.append(head, h('div', { class: 'project-grid' },
+  // What the importer skipped or assumed, said once after the project was submitted here.
+  const warnings = JSON.parse(sessionStorage.getItem(`yafrid-warnings:${id}`) || '[]');
+  sessionStorage.removeItem(`yafrid-warnings:${id}`);
+  const notice = warnings.length
+    ? h('section', { class: 'warnings', role: 'status', 'data-testid': 'warnings' },
+      h('p', {}, 'The server took the scene with these warnings:'),
+      h('ul', {}, ...warnings.map((w) => h('li', {}, w))))
+    : null;
+  main.append(head, ...(notice ? [notice] : []), h('div', { class: 'project-grid' },
     h('section', { 'aria-label': 'Image' }, stage,
       h('p', { class: 'live-line' }, 'Live image: ', livePct, ' · updates ', liveLabel), strip),
     h('section', { 'aria-label': 'Figures' }, figures, actions, analysis, difference, auctions)),
@@ -148,10 +156,12 @@ export async function render(main, [id]) {
       ['Predicted CPU', ps.predicted_cpu_seconds ? seconds(ps.predicted_cpu_seconds) : '—'],
       ['Speed-up', p.speedup ? `${p.speedup.toFixed(2)}×` : '—'],
       ['Settings', `${s.width}×${s.height}, ${s.spp} spp, ${s.light_samples} light samples, depth ${s.max_depth}, ` +
-        `${s.partition === 'magarro' ? `MAgArRO (${s.optimization})` : `tiles of ${s.workunit || 'a frame'}`}`],
+        `${s.partition === 'magarro' ? `MAgArRO (${s.optimization})` : `tiles of ${s.workunit || 'a frame'}`}` +
+        (s.photons ? `, ${s.photons} photons per frame` : '')],
       ['Created', when(p.created_ms)],
     ];
     if (p.analysis_seconds) rows.push(['Analysis', seconds(p.analysis_seconds)]);
+    if (p.photon_seconds) rows.push(['Photon maps', seconds(p.photon_seconds)]);
     if (p.error) rows.push(['Error', p.error]);
     figures.replaceChildren(...rows.flatMap(([k, v]) => [h('dt', {}, k), h('dd', { 'data-figure': k }, v)]));
     const q = `/api/v1/projects/${id}/result?frame=${frame}`;

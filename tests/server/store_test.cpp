@@ -102,7 +102,7 @@ class StoreTest : public ::testing::Test {
     }
 
     CompleteResult complete(int64_t unit_id, const std::string& provider, int64_t now_ms = 2000) {
-        RenderReport report{1.25, 9.5, UsedParams{16, 2, 5, 4}};
+        RenderReport report{1.25, 9.5, UsedParams{16, 2, 5, 4}, ""};
         auto r = store_->complete_unit(unit_id, provider, std::string(64, 'c'), report, now_ms);
         EXPECT_TRUE(r.ok()) << r.error().message;
         return r.ok() ? *r : CompleteResult{};
@@ -492,7 +492,8 @@ TEST_F(StoreTest, ConcurrentCompletionsTriggerOneComposition) {
         threads.emplace_back([&, t] {
             for (int i = 0; i < kUnits; ++i) {
                 int64_t id = (t % 2 == 0) ? ids[i] : ids[kUnits - 1 - i];
-                auto r = store_->complete_unit(id, "prov", "hash", RenderReport{1, 1, {}}, 5000);
+                auto r =
+                    store_->complete_unit(id, "prov", "hash", RenderReport{1, 1, {}, ""}, 5000);
                 if (!r.ok()) {
                     ++errors;
                     continue;

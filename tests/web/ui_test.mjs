@@ -275,6 +275,35 @@ async function main() {
       JSON.stringify(a) === JSON.stringify(b) && p.settings.spp === 8 && p.state === 'done', JSON.stringify([a, b, p.settings]));
   });
 
+  await step('photons_and_import_warnings', async () => {
+    // A scene without light: the server takes it with a warning, which the project's page shows
+    // once; photons asked for in the form make a photon unit, shown with the settings.
+    const tri = path.join(work, 'tri.obj');
+    fs.writeFileSync(tri, 'v -1 -1 0\nv 1 -1 0\nv 0 1 0\nf 1 2 3\n');
+    await page.goto(`${url}/#/new`);
+    await page.setInputFiles('#f-files', tri);
+    for (const [id, value] of [['f-width', '16'], ['f-height', '16'], ['f-spp', '2'], ['f-photons', '5000'], ['f-photon_radius', '0.05']])
+      await page.fill(`#${id}`, value);
+    await page.click('form button[type="submit"]');
+    await page.waitForURL(/#\/projects\/p-[\w-]+$/, { timeout: 30000 });
+    const id = page.url().split('/').pop();
+    const notice = page.locator('[data-testid="warnings"]');
+    await notice.waitFor();
+    check('import_warnings_are_shown_after_submitting', /no light/.test(await notice.textContent()), await notice.textContent());
+    await page.waitForSelector('.page-head [data-state="done"]', { timeout: 120000 });
+    const settings = await page.textContent('[data-figure="Settings"]');
+    check('the_photon_count_is_in_the_settings', settings.includes('5000 photons per frame'), settings);
+    const p = await apiCall(admin, 'GET', `/api/v1/projects/${id}/units`);
+    const kinds = p.units.map((u) => u.kind);
+    check('the_form_makes_a_photon_unit', kinds.filter((k) => k === 'photons').length === 1, JSON.stringify(kinds));
+    const q = await apiCall(admin, 'GET', `/api/v1/projects/${id}`);
+    check('the_form_sends_the_photon_settings', q.settings.photons === 5000 && q.settings.photon_radius === 0.05,
+      JSON.stringify(q.settings));
+    await page.reload();
+    await page.waitForSelector('.page-head [data-state="done"]');
+    check('import_warnings_are_shown_once', await page.locator('[data-testid="warnings"]').count() === 0);
+  });
+
   await step('groups', async () => {
     await page.click('a[href="#/groups"]');
     await page.fill('#f-name', 'studio');
