@@ -40,8 +40,15 @@ for t in "${targets[@]}"; do
     else
         run=(-max_total_time="$seconds")
     fi
+    status=0
     "$dir/$t" "${limits[@]}" "${run[@]}" -artifact_prefix="$dir/crashes/$t-" \
-        "$corpus" "tests/fuzz/seeds/$t" 2>&1 | tail -n 12
-    [ "${PIPESTATUS[0]}" -eq 0 ] || { echo "fuzz: $t failed (input in $dir/crashes/)"; exit 1; }
+        "$corpus" "tests/fuzz/seeds/$t" > "$dir/$t.log" 2>&1 || status=$?
+    tail -n 12 "$dir/$t.log"
+    if [ "$status" -ne 0 ]; then
+        # The sanitizer's report (the tail above is only its end).
+        grep -E -A 24 '^==[0-9]+==ERROR|runtime error|^==[0-9]+== ERROR' "$dir/$t.log" | head -n 60 || true
+        echo "fuzz: $t failed (input in $dir/crashes/)"
+        exit 1
+    fi
 done
 echo "fuzz: ${targets[*]}: no crashes"

@@ -487,6 +487,7 @@ class GltfImporter {
             return fail(ErrorCode::kUnsupported, "files of 4 GiB or more are not supported");
         }
         const bool binary = data.size() >= 4 && std::memcmp(data.data(), "glTF", 4) == 0;
+        if (binary) YAFRID_TRY(check_container(data));
         std::string_view json_text;
         if (!binary) {
             json_text = std::string_view(reinterpret_cast<const char*>(data.data()), data.size());
@@ -547,6 +548,41 @@ class GltfImporter {
         if (!ok) {
             std::string message = one_line(err);
             return fail(ErrorCode::kParse, "{}", message.empty() ? "cannot be parsed" : message);
+        }
+        return {};
+    }
+
+    // A .glb's container, before tinygltf reads it: the length its header gives is the file's,
+    // and each chunk lies inside the file. (Found by fuzz_gltf: a truncated BIN chunk went through
+    // the Draco/meshopt patch, which writes the real length into the header, and tinygltf read
+    // past the end of the buffer.)
+    Status check_container(const std::vector<uint8_t>& data) const {
+        auto le32 = [&](size_t at) {
+            uint32_t v;
+            std::memcpy(&v, data.data() + at, 4);
+            return v;
+        };
+        if (data.size() < 20)
+            return fail(ErrorCode::kParse, "a .glb of {} bytes, shorter than its headers (20)",
+                        data.size());
+        if (le32(8) != data.size())
+            return fail(ErrorCode::kParse,
+                        "the .glb header gives a length of {} bytes, the file has {} (truncated?)",
+                        le32(8), data.size());
+        size_t at = 12;
+        for (int chunk = 0; at < data.size(); ++chunk) {
+            if (data.size() - at < 8)
+                return fail(ErrorCode::kParse,
+                            "chunk {} of the .glb at byte {}: {} bytes left for its 8-byte header",
+                            chunk, at, data.size() - at);
+            const uint64_t length = le32(at);
+            if (length > data.size() - at - 8)
+                return fail(ErrorCode::kParse,
+                            "chunk {} of the .glb at byte {}: {} bytes, {} left in the file", chunk,
+                            at, length, data.size() - at - 8);
+            if (chunk == 0 && le32(at + 4) != 0x4E4F534A)  // "JSON"
+                return fail(ErrorCode::kParse, "the first chunk of the .glb is not its JSON");
+            at += 8 + size_t(length);
         }
         return {};
     }

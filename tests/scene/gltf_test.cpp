@@ -1639,6 +1639,26 @@ TEST_F(GltfTest, RejectsTruncatedGlbWithTheFileName) {
     EXPECT_TRUE(fails_with(r, ErrorCode::kParse, {"scene.glb: "}));
 }
 
+// A .glb whose header or chunk lengths do not fit the file is refused before tinygltf reads it
+// (found by fuzz_gltf: a Draco .glb cut short, whose JSON the importer rewrites, had tinygltf
+// read past the end of its BIN chunk; tests/fuzz/regressions/fuzz_gltf).
+TEST_F(GltfTest, AGlbWhoseChunksDoNotFitTheFileIsRefusedSayingWhich) {
+    std::vector<uint8_t> glb = draco_gltf(grid_mesh(4), 0).glb();
+    ASSERT_LOADED(load_gltf(write("whole.glb", glb)));
+    std::vector<uint8_t> cut(glb.begin(), glb.end() - 3);
+    EXPECT_TRUE(fails_with(load_gltf(write("cut.glb", cut)), ErrorCode::kParse,
+                           {"cut.glb: ", "header gives a length of", "(truncated?)"}));
+    // The header made to agree: the BIN chunk still says more than the file holds.
+    const uint32_t size = uint32_t(cut.size());
+    std::memcpy(cut.data() + 8, &size, 4);
+    EXPECT_TRUE(fails_with(load_gltf(write("cut.glb", cut)), ErrorCode::kParse,
+                           {"cut.glb: ", "chunk 1 of the .glb", "left in the file"}));
+    std::vector<uint8_t> no_json = glb;
+    no_json[16] = 'X';
+    EXPECT_TRUE(fails_with(load_gltf(write("odd.glb", no_json)), ErrorCode::kParse,
+                           {"the first chunk of the .glb is not its JSON"}));
+}
+
 // Flattening the Node Hierarchy
 
 class FlattenTest : public GltfTest {};
