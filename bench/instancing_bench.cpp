@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_util.h"
 #include "render/render.h"
 #include "scene/scene.h"
 #include "util/files.h"
@@ -26,11 +27,7 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-double median(std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    size_t n = v.size();
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+using yafrid_bench::median;
 
 template <typename T>
 void append(std::vector<uint8_t>* bin, const std::vector<T>& v) {

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_util.h"
 #include "optimize/fuzzy_tuner.h"
 #include "optimize/importance_map.h"
 #include "optimize/partition.h"
@@ -45,11 +46,7 @@ double mean_luminance(const Image& image) {
     return sum / double(image.pixels().size());
 }
 
-double median(std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    size_t n = v.size();
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+using yafrid_bench::median;
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <vector>
 
+#include "bench_util.h"
 #include "core/image.h"
 #include "render/photon_map.h"
 #include "render/render.h"
@@ -23,11 +24,7 @@ namespace {
 
 using namespace yafrid;
 
-double median(std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    size_t n = v.size();
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+using yafrid_bench::median;
 
 // Mean over the chosen pixels of the squared error over (reference^2 + 0.01), per channel.
 double rel_mse(const Image& img, const Image& ref, const std::vector<char>& mask) {

@@ -10,6 +10,7 @@
 #include <chrono>
 #include <vector>
 
+#include "bench_util.h"
 #include "provider/benchmark.h"
 #include "render/photon_map.h"
 #include "render/render.h"
@@ -20,11 +21,7 @@ namespace {
 
 using namespace yafrid;
 
-double median(std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    size_t n = v.size();
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+using yafrid_bench::median;
 
 }  // namespace
 

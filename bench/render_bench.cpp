@@ -8,16 +8,13 @@
 #include <thread>
 #include <vector>
 
+#include "bench_util.h"
 #include "render/render.h"
 #include "scene/scene.h"
 
 namespace {
 
-double median(std::vector<double> v) {
-    std::sort(v.begin(), v.end());
-    size_t n = v.size();
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+using yafrid_bench::median;
 
 }  // namespace
 

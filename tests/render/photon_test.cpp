@@ -43,6 +43,14 @@ SceneDesc mirror_scene() {
     return scene;
 }
 
+// The mirror scene lit by a point light at (0, 1, 0), its camera widened to see the whole caustic.
+SceneDesc wide_lit_mirror_scene() {
+    SceneDesc scene = mirror_scene();
+    testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
+    scene.cameras[0].ymag = 1.5f;
+    return scene;
+}
+
 RenderSettings small(int spp) {
     RenderSettings s;
     s.width = s.height = 4;
@@ -121,9 +129,7 @@ TEST(PhotonMapTest, MapAndPathTracingAgreeOnAnAreaLightsCaustic) {
 // The map is a function of its settings alone: built on one thread or two, the same photons in
 // the same order; and a tile of a render with photons equals the same pixels of the whole frame.
 TEST(PhotonMapTest, MapAndTilesAreTheSameForAnyThreadCount) {
-    SceneDesc scene = mirror_scene();
-    testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
-    scene.cameras[0].ymag = 1.5f;
+    SceneDesc scene = wide_lit_mirror_scene();
     auto renderer = Renderer::create(scene, SceneOptions{});
     ASSERT_TRUE(renderer.ok());
     PhotonMapSettings ps;
@@ -182,9 +188,7 @@ TEST(PhotonMapTest, BadSettingsAreRefusedSayingWhich) {
 // The grid's photon unit ships a map as bytes: read back, it gives the same bytes, and a renderer
 // that adopts it renders the same pixels, bit for bit, as one that built its own.
 TEST(PhotonMapTest, ASerializedMapRendersTheSamePixelsAsTheBuiltOne) {
-    SceneDesc scene = mirror_scene();
-    testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
-    scene.cameras[0].ymag = 1.5f;
+    SceneDesc scene = wide_lit_mirror_scene();
     auto builder = Renderer::create(scene, SceneOptions{});
     ASSERT_TRUE(builder.ok());
     RenderSettings s;
