@@ -697,6 +697,9 @@ TEST_F(GridServerTest, HostileNumbersAndHeadersAreRefusedNamingTheField) {
         expect_400(put(unit, {{"X-Render-Seconds", seconds}}), "x-render-seconds");
     expect_400(put(unit, {{"X-Cpu-Seconds", "NaN"}}), "x-cpu-seconds");
     expect_400(put(unit, {{"X-Render-Params", "{not json"}}), "X-Render-Params");
+    for (const std::string& map :
+         {std::string("../../etc/passwd"), std::string(64, 'A'), std::string(65, 'a')})
+        expect_400(put(unit, {{"X-Photon-Map", map}}), "X-Photon-Map");
     expect_400(
         put(unit, {{"X-Render-Params", R"({"spp": -1, "light_samples": 1, "max_depth": 1})"}}),
         "spp");
