@@ -269,20 +269,8 @@ class Agent : public UnitRenderer {
             std::error_code ec;
             fs::create_directories(dir, ec);
             fs::path file = dir / w.photon_map;
-            for (int attempt = 0;; ++attempt) {
-                auto r = port_.download_blob(w.photon_map, file.string());
-                if (r.ok() && r->status == 200 && sha256_file_hex(file.string()) == w.photon_map)
-                    break;
-                fs::remove(file, ec);
-                if (stop_ || attempt >= 5) {
-                    std::string why =
-                        r.ok() ? fmt::format("HTTP {}", r->status) : r.error().message;
-                    return make_error(ErrorCode::kIo,
-                                      "cannot download the photon map of frame {} ({}): {}",
-                                      w.frame, w.photon_map, why);
-                }
-                nap(stop_, 500 << attempt);
-            }
+            YAFRID_TRY(
+                download(w.photon_map, file, fmt::format("the photon map of frame {}", w.frame)));
             auto bytes = read_text_file(file);
             fs::remove(file, ec);  // kept in memory, by the renderer
             if (!bytes.ok()) return bytes.error();
@@ -470,23 +458,28 @@ class Agent : public UnitRenderer {
                 if (!ec) continue;
             }
             have.emplace(hash, target);
-            for (int attempt = 0;; ++attempt) {
-                auto r = port_.download_blob(hash, target.string());
-                if (r.ok() && r->status == 200 && sha256_file_hex(target.string()) == hash) break;
-                fs::remove(target, ec);
-                if (stop_ || attempt >= 5) {
-                    std::string why =
-                        r.ok() ? fmt::format("HTTP {}", r->status) : r.error().message;
-                    return make_error(ErrorCode::kIo, "cannot download scene file '{}' ({}): {}",
-                                      path, hash, why);
-                }
-                nap(stop_, 500 << attempt);
-            }
+            YAFRID_TRY(download(hash, target, fmt::format("scene file '{}'", path)));
         }
         fs::last_write_time(dir, fs::file_time_type::clock::now(), ec);  // for LRU eviction
         evict_cache(w.manifest_hash);
         verified_.insert(w.manifest_hash);
         return dir / w.manifest.entry;
+    }
+
+    // Downloads blob `hash` into `file` and checks its hash, trying again with back-off (six tries
+    // in all, fewer when asked to stop); `what` names it in the error.
+    Status download(const std::string& hash, const fs::path& file, const std::string& what) {
+        std::error_code ec;
+        for (int attempt = 0;; ++attempt) {
+            auto r = port_.download_blob(hash, file.string());
+            if (r.ok() && r->status == 200 && sha256_file_hex(file.string()) == hash) return {};
+            fs::remove(file, ec);
+            if (stop_ || attempt >= 5) {
+                std::string why = r.ok() ? fmt::format("HTTP {}", r->status) : r.error().message;
+                return make_error(ErrorCode::kIo, "cannot download {} ({}): {}", what, hash, why);
+            }
+            nap(stop_, 500 << attempt);
+        }
     }
 
     // Keeps the cache under its size bound by removing the least recently used scenes.
