@@ -509,19 +509,13 @@ Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
 // render unit of a frame with photons must have used the frame's map as it is now (not one found
 // wrong and replaced while the tile was rendered).
 Status Distributor::check_photons(const UnitRecord& unit, const UnitUpload& upload) {
-    auto p = context_.store.get_project(unit.project_id);
-    if (!p.ok()) return p.error();
-    if (!p->has_value())
-        return make_error(ErrorCode::kNotFound, "project {} is gone", unit.project_id);
-    auto sj = parse_json((*p)->settings_json, "settings");
-    if (!sj.ok()) return sj.error();
-    auto s = project_settings_from_json(*sj);
-    if (!s.ok()) return s.error();
     if (unit.kind == UnitKind::kRender) {
-        if (s->photons <= 0) return {};
+        // A frame has photons exactly when it has a photon unit (made with the project): one
+        // indexed lookup, no settings to read for every tile.
         auto photons = context_.store.photon_unit(unit.project_id, unit.frame);
         if (!photons.ok()) return photons.error();
-        const std::string now_map = photons->has_value() ? (*photons)->result_hash : "";
+        if (!photons->has_value()) return {};
+        const std::string& now_map = (*photons)->result_hash;
         if (upload.report.photon_map == now_map && !now_map.empty()) return {};
         return make_error(ErrorCode::kConflict,
                           "result of unit {}: rendered with photon map '{}', but frame {}'s map "
@@ -530,6 +524,14 @@ Status Distributor::check_photons(const UnitRecord& unit, const UnitUpload& uplo
                           unit.id, upload.report.photon_map, unit.frame,
                           now_map.empty() ? "not made yet" : now_map);
     }
+    auto p = context_.store.get_project(unit.project_id);
+    if (!p.ok()) return p.error();
+    if (!p->has_value())
+        return make_error(ErrorCode::kNotFound, "project {} is gone", unit.project_id);
+    auto sj = parse_json((*p)->settings_json, "settings");
+    if (!sj.ok()) return sj.error();
+    auto s = project_settings_from_json(*sj);
+    if (!s.ok()) return s.error();
     auto map = decode_photon_map(upload.bytes);
     if (!map.ok())
         return map.error().with_context(fmt::format("result of photon unit {}", unit.id));
