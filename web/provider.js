@@ -7,6 +7,8 @@ const $ = (id) => document.getElementById(id);
 let last = null;        // the last status
 let shownVersion = -1;  // of the preview on screen
 let editing = false;    // the settings form is being edited: do not overwrite it
+let edits = 0;          // changes typed into the settings form…
+let applied = 0;        // …and how many of them the provider has taken
 
 class FieldError extends Error {
   constructor(message, field) {
@@ -133,12 +135,21 @@ $('pause').addEventListener('click', async () => {
 
 const form = $('settings');
 form.addEventListener('focusin', () => { editing = true; });
-form.addEventListener('focusout', (e) => { if (!form.contains(e.relatedTarget)) editing = false; });
+form.addEventListener('input', () => { editing = true; edits++; });
+// Leaving the form gives it back to the polls, unless it holds changes not applied yet.
+form.addEventListener('focusout', (e) => {
+  if (!form.contains(e.relatedTarget) && edits === applied) editing = false;
+});
 onSubmit(form, async (data) => {
   const threads = Number(data.get('threads'));
   if (!Number.isInteger(threads)) throw new FieldError('Threads must be a whole number.', 'threads');
-  renderStatus(await call('POST', '/api/settings', { threads, hours: String(data.get('hours')).trim() }));
-  editing = false;
+  const typed = edits;
+  const status = await call('POST', '/api/settings', { threads, hours: String(data.get('hours')).trim() });
+  // Show what was applied, unless the user typed more while it was sent: that is kept, and is
+  // what the next submit sends (a poll must not put the old values back under the cursor).
+  applied = typed;
+  if (edits === typed) editing = false;
+  renderStatus(status);
   toast('Settings applied.');
 });
 
