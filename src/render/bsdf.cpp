@@ -216,6 +216,8 @@ Bsdf::Bsdf(const BsdfParams& params)
         p_.sheen_color[c] = std::min(p_.sheen_color[c], 1.0f);
     }
     sheen_max_ = max_component(p_.sheen_color);
+    sharp_ = dist_.alpha() < kSharpAlpha && (p_.metallic >= 1 || p_.transmission >= 1) &&
+             (p_.clearcoat <= 0 || coat_dist_.alpha() < kSharpAlpha) && sheen_max_ <= 0;
 }
 
 float Bsdf::sheen_scaling(const Vec3f& wo, const Vec3f& wi) const {

@@ -31,6 +31,12 @@
 
 namespace yafrid {
 
+// Below this alpha (roughness 0.1) a microfacet lobe is sharp: what it reflects of a small light
+// onto other surfaces is a caustic, which the photon map carries when there is one. Path tracing
+// finds those paths only by hitting the light's small mirror image from a diffuse surface, and
+// they are the fireflies of near-mirror metal (bench/RESULTS.md, issue 12).
+constexpr float kSharpAlpha = 0.01f;
+
 // GGX / Trowbridge-Reitz microfacet distribution (isotropic), with visible-normal sampling.
 class GgxDistribution {
   public:
@@ -104,6 +110,11 @@ class Bsdf {
     std::optional<BsdfSample> sample(const Vec3f& wo, float u_lobe, Vec2f u) const;
     // True if the BSDF has a non-delta part that light sampling can reach.
     bool has_non_delta() const;
+    // True if all the BSDF's light goes into delta or sharp lobes (roughness below 0.1): mirrors,
+    // glass, near-mirror metal and glass, with no diffuse base, sheen or rough coat. Photons pass
+    // through such a surface instead of being kept on it, and a path through it stays a caustic
+    // path.
+    bool is_sharp() const { return sharp_; }
     // Relative index of refraction across the surface seen from wo (1 for thin or opaque).
     const BsdfParams& params() const { return p_; }
 
@@ -139,6 +150,7 @@ class Bsdf {
     float f0_ = 0.04f;  // ((ior - 1) / (ior + 1))^2
     bool smooth_;
     bool coat_smooth_;
+    bool sharp_ = false;
     float sheen_max_ = 0;  // max component of the sheen colour
 };
 

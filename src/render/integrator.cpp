@@ -56,14 +56,20 @@ double thread_clock_overhead_micros() {
 
 Rgb exp_rgb(const Rgb& v) { return {det::exp(v.x), det::exp(v.y), det::exp(v.z)}; }
 
-// One path's radiance estimate. With a caustic photon map, light that reaches a non-delta
-// surface through one or more delta bounces (L S+ D) comes from the map wherever the camera sees
-// that surface through delta bounces only (E S* D), and those paths are not counted again here.
+// One path's radiance estimate. With a caustic photon map, light that reaches a rough surface
+// (one with a diffuse or glossy part that is not sharp) through one or more caustic bounces
+// (L S+ D, S a delta lobe or a sharp BSDF) comes from the map at every rough surface of the path,
+// and those paths are not counted again here: not when the path hits such a light through
+// caustic bounces after a rough one, nor by light sampling at a sharp surface after a rough
+// bounce. The map at the later surfaces matters as much as at the first: the sharp reflections
+// of a point light in near-mirror metal, seen on a wall lit through the floor, were this
+// scene's worst fireflies (bench/RESULTS.md).
 Rgb trace_path(const RenderScene& scene, const RenderSettings& s, Ray ray, PixelSampler& sampler,
                RayCounts& counts, const PhotonMap* caustics) {
     Rgb L(0.0f), beta(1.0f);
-    bool specular = true;
-    int non_delta_bounces = 0;  // non-delta lobes sampled so far
+    bool specular = true;        // the last bounce sampled a delta lobe (or there was none)
+    bool caustic_bounce = true;  // the last bounce was a caustic one (delta lobe or sharp BSDF)
+    int rough_bounces = 0;       // other bounces so far (every one after the last is caustic)
     float prev_pdf = 0;
     Vec3f prev_p;
     Rgb sigma_inside(0.0f);  // absorption of the volume the ray travels in
@@ -93,9 +99,9 @@ Rgb trace_path(const RenderScene& scene, const RenderSettings& s, Ray ray, Pixel
         if (!is_black(sigma_inside)) beta *= exp_rgb(sigma_inside * -hit.t);
         Vec3f wo = -ray.d;
         Rgb le = scene.emitted(hit, wo);
-        // The map holds this light: one non-delta bounce, seen through deltas, then deltas to a
-        // light that shoots photons.
-        if (caustics && specular && non_delta_bounces == 1 && scene.emits_photons(hit))
+        // The map holds this light: a rough bounce, then caustic ones to a light that shoots
+        // photons.
+        if (caustics && caustic_bounce && rough_bounces > 0 && scene.emits_photons(hit))
             le = Rgb(0.0f);
         if (!is_black(le)) {
             if (specular || !nee) {
@@ -109,18 +115,22 @@ Rgb trace_path(const RenderScene& scene, const RenderSettings& s, Ray ray, Pixel
         ShadingPoint sp = scene.shade(hit, wo);
         Vec3f wo_local = sp.frame.to_local(wo);
         float wo_side = dot(wo, hit.ng);
-        if (caustics && non_delta_bounces == 0 && sp.bsdf.has_non_delta()) {
+        const bool sharp = sp.bsdf.is_sharp();
+        if (caustics && sp.bsdf.has_non_delta() && !sharp) {
             const Vec3f n = wo_side >= 0 ? hit.ng : -hit.ng;
             L += beta * caustics->estimate(hit.p, n, sp.bsdf, sp.frame, wo_local);
         }
 
-        // Next-event estimation.
+        // Next-event estimation. At a sharp surface after a rough bounce, the lights that shoot
+        // photons are the map's.
+        const bool map_lights = caustics && sharp && rough_bounces > 0;
         if (nee && sp.bsdf.has_non_delta()) {
             for (int i = 0; i < s.light_samples; ++i) {
                 float u_select = sampler.get_1d();
                 Vec2f u_light = sampler.get_2d();
                 LightSample ls;
                 if (!scene.sample_light(hit.p, u_select, u_light, &ls)) continue;
+                if (map_lights && ls.photons) continue;
                 Vec3f wi_local = sp.frame.to_local(ls.wi);
                 // The shading and geometric normals must agree on the side of wi.
                 bool geo_reflect = (dot(ls.wi, hit.ng) > 0) == (wo_side > 0);
@@ -155,7 +165,8 @@ Rgb trace_path(const RenderScene& scene, const RenderSettings& s, Ray ray, Pixel
         beta *= bs->f * (std::abs(bs->wi.z) / bs->pdf);
         if (!is_finite(beta)) break;
         specular = bs->delta;
-        if (!bs->delta) ++non_delta_bounces;
+        caustic_bounce = bs->delta || sharp;
+        if (!caustic_bounce) ++rough_bounces;
         prev_pdf = bs->pdf;
         prev_p = hit.p;
         if (bs->transmission && sp.has_volume) {

@@ -29,8 +29,9 @@ Vec3f offset_along(const SurfaceHit& hit, const Vec3f& dir) {
     return offset_ray_origin(hit.p, dot(dir, hit.ng) > 0 ? hit.ng : -hit.ng);
 }
 
-// Photon `index`: from a light, through delta bounces, kept at every surface with a non-delta
-// BSDF that it reaches after at least one of them; it ends at the first non-delta bounce.
+// Photon `index`: from a light, through caustic bounces (a delta lobe, or any lobe of a sharp
+// BSDF: Bsdf::is_sharp), kept at every surface with a rough part that it reaches after at least
+// one of them; it ends at the first other bounce.
 void trace_photon(const RenderScene& scene, const PhotonMapSettings& settings, uint32_t index,
                   float inv_count, std::vector<Photon>* out) {
     PixelSampler sampler(kPhotonPixel, kPhotonPixel, uint32_t(settings.frame), settings.seed);
@@ -43,25 +44,25 @@ void trace_photon(const RenderScene& scene, const PhotonMapSettings& settings, u
     Rgb flux = start.flux * inv_count;
     Ray ray = start.ray;
     Rgb sigma_inside(0.0f);
-    for (int delta_bounces = 0; delta_bounces <= settings.max_depth; ++delta_bounces) {
+    for (int bounces = 0; bounces <= settings.max_depth; ++bounces) {
         SurfaceHit hit;
         if (!scene.intersect(ray, &hit)) return;
-        if (delta_bounces == 0 && start.range > 0)
-            flux *= range_attenuation(start.range, hit.t * hit.t);
+        if (bounces == 0 && start.range > 0) flux *= range_attenuation(start.range, hit.t * hit.t);
         if (!is_black(sigma_inside)) flux *= exp_rgb(sigma_inside * -hit.t);
         const Vec3f wo = -ray.d;
         ShadingPoint sp = scene.shade(hit, wo);
-        if (delta_bounces >= 1 && sp.bsdf.has_non_delta()) {
+        const bool sharp = sp.bsdf.is_sharp();
+        if (bounces >= 1 && sp.bsdf.has_non_delta() && !sharp) {
             const Vec3f n = dot(wo, hit.ng) >= 0 ? hit.ng : -hit.ng;
             out->push_back(Photon{hit.p, wo, n, flux});
         }
-        if (delta_bounces == settings.max_depth) return;
+        if (bounces == settings.max_depth) return;
         const Vec3f wo_local = sp.frame.to_local(wo);
         const float u_lobe = sampler.get_1d();
         const Vec2f u = sampler.get_2d();
         std::optional<BsdfSample> bs = sp.bsdf.sample(wo_local, u_lobe, u);
-        // A diffuse or glossy bounce ends a caustic path (the path tracer follows those).
-        if (!bs || !bs->delta || bs->pdf <= 0 || is_black(bs->f)) return;
+        // A rough bounce ends a caustic path (the path tracer follows those).
+        if (!bs || !(bs->delta || sharp) || bs->pdf <= 0 || is_black(bs->f)) return;
         const Vec3f wi = sp.frame.to_world(bs->wi);
         // Flux, not radiance: refraction does not scale it by 1/eta^2 (the BSDF's radiance form
         // does; undone here).

@@ -1,6 +1,7 @@
 // The caustic photon map (Jensen; Yafray's "photon map" of the paper's test scene): photons shot
-// from the lights, kept where they reach a surface with a non-delta BSDF after one or more delta
-// (smooth mirror or glass) bounces, and a density estimate of the light they bring there.
+// from the lights, kept where they reach a surface with a rough part (diffuse, glossy) after one or
+// more caustic bounces (smooth mirror or glass, or any surface of a sharp BSDF: near-mirror metal
+// and glass, Bsdf::is_sharp), and a density estimate of the light they bring there.
 //
 // The map is a function of (scene, photon count, radius, seed, frame, max depth) alone: photon i
 // draws its numbers from the Sobol sampler keyed by i, and the photons are kept in index order,

@@ -939,6 +939,7 @@ bool RenderScene::sample_light(const Vec3f& p, float u_select, Vec2f u, LightSam
             out->dist = dist;
             out->pdf = pmf * dist2 / (std::abs(cos_l) * l.area);
             out->delta = false;
+            out->photons = true;
             return out->pdf > 0 && std::isfinite(out->pdf);
         }
         case LightKind::kPoint:
@@ -955,6 +956,7 @@ bool RenderScene::sample_light(const Vec3f& p, float u_select, Vec2f u, LightSam
             out->dist = dist;
             out->pdf = pmf;
             out->delta = true;
+            out->photons = true;
             return !is_black(li);
         }
         case LightKind::kDirectional:
@@ -963,6 +965,7 @@ bool RenderScene::sample_light(const Vec3f& p, float u_select, Vec2f u, LightSam
             out->dist = kInfinity;
             out->pdf = pmf;
             out->delta = true;
+            out->photons = true;
             return true;
         case LightKind::kEnvironment: {
             if (env_texture_ >= 0) {
@@ -979,6 +982,7 @@ bool RenderScene::sample_light(const Vec3f& p, float u_select, Vec2f u, LightSam
             out->li = environment(out->wi);
             out->dist = kInfinity;
             out->delta = false;
+            out->photons = false;
             return out->pdf > 0;
         }
     }

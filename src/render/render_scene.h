@@ -84,6 +84,7 @@ struct LightSample {
     float dist = 0;  // to the light point (infinite lights: kInfinity)
     float pdf = 0;   // solid angle, including the light selection; delta: pmf only
     bool delta = false;
+    bool photons = false;  // the light shoots photons (every light but the environment)
 };
 
 // KHR_lights_punctual's smooth cut-off at `range` (0: none), at squared distance dist2.

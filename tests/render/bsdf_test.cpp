@@ -934,6 +934,31 @@ TEST(SmoothGlassTest, ThinWalledTransmitsStraightThroughWithWeightOne) {
     }
 }
 
+// Sharp BSDFs: photons pass through them and the path tracer leaves their caustics to the map.
+
+TEST(SharpBsdfTest, MirrorsGlassAndNearMirrorMetalAreSharpAndNothingWithARoughPartIs) {
+    EXPECT_TRUE(Bsdf(conductor(0)).is_sharp());
+    EXPECT_TRUE(Bsdf(conductor(0.05f)).is_sharp());  // the mirror-glass example's knot
+    EXPECT_TRUE(Bsdf(glass(0, false)).is_sharp());
+    EXPECT_TRUE(Bsdf(glass(0.08f, false)).is_sharp());
+    EXPECT_TRUE(Bsdf(glass(0, true)).is_sharp());
+    EXPECT_FALSE(Bsdf(conductor(0.1f)).is_sharp());  // roughness 0.1 is alpha 0.01: rough
+    EXPECT_FALSE(Bsdf(conductor(0.3f)).is_sharp());
+    EXPECT_FALSE(Bsdf(glass(0.3f, false)).is_sharp());
+    EXPECT_FALSE(Bsdf(lambertian()).is_sharp());
+    EXPECT_FALSE(Bsdf(plastic(0)).is_sharp());  // a smooth coat of a diffuse base
+    EXPECT_FALSE(Bsdf(gltf_mix()).is_sharp());
+    BsdfParams coated_mirror = conductor(0);
+    coated_mirror.clearcoat = 1;
+    coated_mirror.clearcoat_roughness = 0.5f;
+    EXPECT_FALSE(Bsdf(coated_mirror).is_sharp());
+    coated_mirror.clearcoat_roughness = 0;
+    EXPECT_TRUE(Bsdf(coated_mirror).is_sharp());
+    BsdfParams velvet_mirror = conductor(0);
+    velvet_mirror.sheen_color = Rgb(0.2f);
+    EXPECT_FALSE(Bsdf(velvet_mirror).is_sharp());
+}
+
 // Fresnel
 
 TEST(FresnelTest, NormalIncidenceOnGlassReflectsFourPercent) {

@@ -1,5 +1,6 @@
-// The caustic photon map: its estimate against an analytic caustic, agreement with path tracing
-// (no path counted twice), and the same map and pixels for any thread count and tile.
+// The caustic photon map: its estimate against an analytic caustic, through perfect and near
+// mirrors, agreement with path tracing (no path counted twice), and the same map and pixels for
+// any thread count and tile.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -122,6 +123,76 @@ TEST(PhotonMapTest, MapAndPathTracingAgreeOnAnAreaLightsCaustic) {
     const float caustic_mapped = m->mean().x - d->mean().x;
     std::printf("caustic: traced %.5f, mapped %.5f, direct %.5f\n", caustic_traced, caustic_mapped,
                 d->mean().x);
+    EXPECT_GT(caustic_traced, 0.3f * d->mean().x);
+    EXPECT_NEAR(caustic_mapped, caustic_traced, 0.08f * caustic_traced);
+}
+
+// The mirror scene with near-mirror metal instead: roughness 0.05 (alpha 0.0025), a sharp BSDF.
+SceneDesc near_mirror_scene() {
+    SceneDesc scene = mirror_scene();
+    scene.materials[1].roughness = 0.05f;
+    return scene;
+}
+
+// The point light's caustic in a near-mirror: path tracing finds it only by light sampling at
+// the metal after a floor bounce, where the metal's narrow lobe rarely points at the light (the
+// fireflies of the mirror-glass example). Photons pass through the metal, so the map holds it, and
+// path tracing leaves those paths out: the floor gets the mirror image's light (GGX this sharp
+// reflects within 1 % of a mirror) once, from the map.
+TEST(PhotonMapTest, NearMirrorMetalsCausticOfAPointLightComesFromTheMapOnce) {
+    SceneDesc scene = near_mirror_scene();
+    testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
+    auto renderer = Renderer::create(scene, SceneOptions{});
+    ASSERT_TRUE(renderer.ok()) << renderer.error().message;
+    auto radiance = [](Vec3f light) {
+        Vec3f d = light - kPoint;
+        float dist = length(d);
+        return kAlbedo / kPi * 10 * (d.y / dist) / (dist * dist);
+    };
+    const float direct = radiance(Vec3f(0, 1, 0));
+    const float caustic = radiance(Vec3f(2, 1, 0));
+    RenderSettings s = small(4);
+    s.max_depth = 2;  // path tracing could reach the light through the metal
+    s.photons = 400000;
+    s.photon_radius = 0.1f;
+    RenderStats stats;
+    auto with_map = (*renderer)->render(s, {}, &stats);
+    ASSERT_TRUE(with_map.ok()) << with_map.error().message;
+    EXPECT_GT(stats.photons_stored, 10000u);
+    const float found = with_map->mean().x - direct;
+    std::printf("near-mirror caustic: %.5f found, %.5f expected (%.2f %%)\n", found, caustic,
+                100 * (found / caustic - 1));
+    EXPECT_NEAR(found, caustic, 0.03f * caustic);
+}
+
+// The same with an area light, which path tracing also finds by sampling the metal's lobe: map and
+// path tracing agree, so no path is counted twice or lost.
+TEST(PhotonMapTest, MapAndPathTracingAgreeOnANearMirrorsCaustic) {
+    SceneDesc scene = near_mirror_scene();
+    MaterialDesc light = lambert(Rgb(0.0f));
+    light.emissive = Rgb(1.0f);
+    light.emissive_strength = 40;
+    scene.materials.push_back(light);
+    scene.meshes.push_back(
+        make_quad(Vec3f(-0.25f, 1, -0.25f), Vec3f(0.5f, 0, 0), Vec3f(0, 0, 0.5f), 2));
+    scene.nodes[0].meshes.push_back(2);
+    auto renderer = Renderer::create(scene, SceneOptions{});
+    ASSERT_TRUE(renderer.ok()) << renderer.error().message;
+    RenderSettings direct = small(16);
+    RenderSettings traced = small(16384);
+    traced.max_depth = 2;
+    RenderSettings mapped = small(16);
+    mapped.max_depth = 2;
+    mapped.photons = 400000;
+    mapped.photon_radius = 0.1f;
+    auto d = (*renderer)->render(direct);
+    auto t = (*renderer)->render(traced);
+    auto m = (*renderer)->render(mapped);
+    ASSERT_TRUE(d.ok() && t.ok() && m.ok());
+    const float caustic_traced = t->mean().x - d->mean().x;
+    const float caustic_mapped = m->mean().x - d->mean().x;
+    std::printf("near-mirror caustic: traced %.5f, mapped %.5f, direct %.5f\n", caustic_traced,
+                caustic_mapped, d->mean().x);
     EXPECT_GT(caustic_traced, 0.3f * d->mean().x);
     EXPECT_NEAR(caustic_mapped, caustic_traced, 0.08f * caustic_traced);
 }
