@@ -6,7 +6,8 @@
 # against the engine's own reference (yafrid compare) times their median seconds is the engine's
 # cost to that error (for an unbiased render, relMSE x time stays constant). The mean over seeds
 # is what makes a scene of rare caustic fireflies comparable: one run's relMSE says whether it met
-# one. Cycles' ratio to yafrid's is how many times
+# one. The median relMSE of the runs is printed too: the error of a typical image, which a single
+# very bright sample in one run does not move. Cycles' ratio to yafrid's is how many times
 # faster yafrid reaches the same error. yafrid's seconds are the whole process (load, BVH,
 # render); Cycles' only its render call. The mirror-glass scene is also rendered by yafrid with a
 # photon map (--photons), against the same path-traced reference.
@@ -50,7 +51,8 @@ cycles_render() {  # OUT SPP SEED: prints the render call's seconds
 
 echo "machine: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc) cores; $(blender --version | head -n 1)"
 echo "size ${size}x${size}, max depth $depth, 2 threads, $runs runs of seeds 1..$runs (median seconds, mean relMSE), references at $factor x the largest spp"
-# measure ENGINE SPP [EXTRA...]: "median-seconds mean-relMSE" over the runs, each with its seed
+# measure ENGINE SPP [EXTRA...]: "median-seconds mean-relMSE median-relMSE" over the runs, each
+# with its seed
 measure() {
     local engine=$1 spp=$2 seed t e
     shift 2
@@ -64,8 +66,10 @@ measure() {
         fi
         echo "$t $e"
     done > "$work/runs"
-    echo "$(cut -d' ' -f1 "$work/runs" | median) $(awk '{s += $2} END {printf "%.6g", s / NR}' "$work/runs")"
+    echo "$(cut -d' ' -f1 "$work/runs" | median) $(awk '{s += $2} END {printf "%.6g", s / NR}' "$work/runs") $(cut -d' ' -f2 "$work/runs" | median)"
 }
+# ratio E1 S1 E2 S2: (E1 x S1) / (E2 x S2), how many times less time the second takes to the error
+ratio() { awk -v a="$1" -v b="$2" -v c="$3" -v d="$4" 'BEGIN {printf "%.2f", (a * b) / (c * d)}'; }
 entries=()
 [ "$only" != mirror-glass ] && entries+=("cornell-box/cornell-box.gltf:32 64 128 256")
 [ "$only" != cornell ] && entries+=("mirror-glass/mirror-glass.glb:64 128 256 512")
@@ -79,28 +83,34 @@ for entry in "${entries[@]}"; do
     echo
     echo "### ${entry%%/*} (references: $ref_spp spp; Cycles' mean over yafrid's: $(mean_ratio "$work/c-ref.exr" "$work/y-ref.exr"))"
     echo
-    echo "| spp | yafrid s | yafrid relMSE | Cycles s | Cycles relMSE | time to the same error, Cycles / yafrid |"
+    echo "| spp | yafrid s | yafrid relMSE: mean, median | Cycles s | Cycles relMSE: mean, median | time to the same error, Cycles / yafrid: mean, median |"
     echo "|---:|---:|---:|---:|---:|---:|"
-    ratios=()
+    ratios=() medians=()
+    declare -A y_s y_e y_m c_s c_e c_m
     for spp in "${spps[@]}"; do
-        read -r ys ye < <(measure yafrid "$spp")
-        read -r cs ce < <(measure cycles "$spp")
-        r=$(awk -v ys="$ys" -v cs="$cs" -v ye="$ye" -v ce="$ce" 'BEGIN {printf "%.2f", (ce * cs) / (ye * ys)}')
-        ratios+=("$r")
-        echo "| $spp | $ys | $ye | $cs | $ce | $r |"
+        read -r ys ye ym < <(measure yafrid "$spp")
+        read -r cs ce cm < <(measure cycles "$spp")
+        y_s[$spp]=$ys y_e[$spp]=$ye y_m[$spp]=$ym c_s[$spp]=$cs c_e[$spp]=$ce c_m[$spp]=$cm
+        ratios+=("$(ratio "$ce" "$cs" "$ye" "$ys")")
+        medians+=("$(ratio "$cm" "$cs" "$ym" "$ys")")
+        echo "| $spp | $ys | $ye, $ym | $cs | $ce, $cm | ${ratios[-1]}, ${medians[-1]} |"
     done
     echo
-    echo "median ratio: $(printf '%s\n' "${ratios[@]}" | median)"
+    echo "median ratio: $(printf '%s\n' "${ratios[@]}" | median) (mean relMSE), $(printf '%s\n' "${medians[@]}" | median) (median relMSE)"
     if [[ $scene == *mirror-glass* ]]; then
         echo
         echo "yafrid with a photon map (200,000 photons), against the same path-traced reference:"
         echo
-        echo "| spp | seconds | relMSE | relMSE x s, path tracing alone / with photons |"
-        echo "|---:|---:|---:|---:|"
+        echo "| spp | seconds | relMSE: mean, median | relMSE x s, path tracing alone / with photons: mean, median | Cycles / yafrid with photons: mean, median |"
+        echo "|---:|---:|---:|---:|---:|"
+        ratios=() medians=()
         for spp in "${spps[@]}"; do
-            read -r ps pe < <(measure yafrid "$spp" --photons 200000)
-            read -r ys ye < <(measure yafrid "$spp")
-            echo "| $spp | $ps | $pe | $(awk -v a="$ye" -v b="$ys" -v c="$pe" -v d="$ps" 'BEGIN {printf "%.2f", (a * b) / (c * d)}') |"
+            read -r ps pe pm < <(measure yafrid "$spp" --photons 200000)
+            ratios+=("$(ratio "${c_e[$spp]}" "${c_s[$spp]}" "$pe" "$ps")")
+            medians+=("$(ratio "${c_m[$spp]}" "${c_s[$spp]}" "$pm" "$ps")")
+            echo "| $spp | $ps | $pe, $pm | $(ratio "${y_e[$spp]}" "${y_s[$spp]}" "$pe" "$ps"), $(ratio "${y_m[$spp]}" "${y_s[$spp]}" "$pm" "$ps") | ${ratios[-1]}, ${medians[-1]} |"
         done
+        echo
+        echo "median ratio with photons: $(printf '%s\n' "${ratios[@]}" | median) (mean relMSE), $(printf '%s\n' "${medians[@]}" | median) (median relMSE)"
     fi
 done
