@@ -3,3 +3,43 @@
 
 # The median of the numbers on standard input, one per line.
 median() { sort -g | awk '{a[NR] = $1} END {if (NR % 2) print a[(NR + 1) / 2]; else print (a[NR / 2] + a[NR / 2 + 1]) / 2}'; }
+
+# grid_trace N SUBMIT-FLAGS...: runs a project of $scene with ${settings[@]} on a fresh local
+# grid (server, embedded SQLite, N one-thread providers, no validation copies) and prints the path
+# of its trace (yafrid simulate --save-trace). Uses the caller's $yafrid, $scene, $settings (an
+# array), $work (a scratch folder) and $pids (an array its processes are added to, for cleanup).
+# shellcheck disable=SC2154  # the caller's globals, named above
+grid_trace() {
+    local n=$1
+    shift
+    local data=$work/data-$RANDOM
+    mkdir -p "$data"
+    "$yafrid" admin create-user admin --role administrator --no-password --data "$data" > /dev/null
+    "$yafrid" admin create-token admin --data "$data" -o "$work/token" > /dev/null
+    export YAFRID_TOKEN_FILE=$work/token
+    # No validation copies: the simulator models each unit rendered once.
+    "$yafrid" server --listen 127.0.0.1:0 --data "$data" --validate-first 0 --validate-fraction 0 > "$work/server.log" 2>&1 &
+    local server=$!
+    pids+=("$server")
+    local url=""
+    for _ in $(seq 1 100); do
+        url=$(grep -o 'http://127.0.0.1:[0-9]*' "$work/server.log" | head -1 || true)
+        [ -n "$url" ] && break
+        sleep 0.05
+    done
+    local provs=()
+    for i in $(seq 1 "$n"); do
+        "$yafrid" provider --server "$url" --threads 1 --quiet --cache "$work/cache-$i" > /dev/null 2>&1 &
+        provs+=($!)
+        pids+=($!)
+    done
+    until [ "$(curl -s -H "Authorization: Bearer $(cat "$work/token")" "$url/api/v1/system" | sed -n 's/.*"online":\([0-9]*\).*/\1/p')" = "$n" ]; do sleep 0.1; done
+    local id
+    id=$("$yafrid" submit "$scene" --server "$url" "${settings[@]}" "$@")
+    "$yafrid" status "$id" --server "$url" --watch > /dev/null
+    local trace=$work/trace-$RANDOM.json
+    "$yafrid" simulate --server "$url" --project "$id" --save-trace "$trace" --json > /dev/null
+    kill "${provs[@]}" "$server" 2>/dev/null || true
+    wait "${provs[@]}" "$server" 2>/dev/null || true
+    echo "$trace"
+}

@@ -27,42 +27,6 @@ trap cleanup EXIT
 command -v gnuplot > /dev/null || apt-get install -y -qq gnuplot-nox > /dev/null
 field() { sed -n "s/.*\"$1\":\([0-9.e+-]*\).*/\1/p"; }
 
-# run_project N PARTITION-FLAGS... -> prints the trace file of a finished project
-run_project() {
-    local n=$1
-    shift
-    local data=$work/data-$RANDOM
-    mkdir -p "$data"
-    "$yafrid" admin create-user admin --role administrator --no-password --data "$data" > /dev/null
-    "$yafrid" admin create-token admin --data "$data" -o "$work/token" > /dev/null
-    export YAFRID_TOKEN_FILE=$work/token
-    # No validation copies: the simulator models each unit rendered once.
-    "$yafrid" server --listen 127.0.0.1:0 --data "$data" --validate-first 0 --validate-fraction 0 > "$work/server.log" 2>&1 &
-    local server=$!
-    pids+=("$server")
-    local url=""
-    for _ in $(seq 1 100); do
-        url=$(grep -o 'http://127.0.0.1:[0-9]*' "$work/server.log" | head -1 || true)
-        [ -n "$url" ] && break
-        sleep 0.05
-    done
-    local provs=()
-    for i in $(seq 1 "$n"); do
-        "$yafrid" provider --server "$url" --threads 1 --quiet --cache "$work/cache-$i" > /dev/null 2>&1 &
-        provs+=($!)
-        pids+=($!)
-    done
-    until [ "$(curl -s -H "Authorization: Bearer $(cat "$work/token")" "$url/api/v1/system" | sed -n 's/.*"online":\([0-9]*\).*/\1/p')" = "$n" ]; do sleep 0.1; done
-    local id
-    id=$("$yafrid" submit "$scene" --server "$url" "${settings[@]}" "$@")
-    "$yafrid" status "$id" --server "$url" --watch > /dev/null
-    local trace=$work/trace-$RANDOM.json
-    "$yafrid" simulate --server "$url" --project "$id" --save-trace "$trace" --json > /dev/null
-    kill "${provs[@]}" "$server" 2>/dev/null || true
-    wait "${provs[@]}" "$server" 2>/dev/null || true
-    echo "$trace"
-}
-
 echo "## Validation: simulated against measured render span (seconds)"
 echo
 echo "| partition | providers | run | measured | simulated (own trace) | error | predicted from 1-provider trace | error |"
@@ -71,8 +35,8 @@ declare -A errs
 for mode in uniform magarro; do
     if [ "$mode" = uniform ]; then flags=(--workunit 64); else flags=(--partition magarro); fi
     for r in $(seq 1 "$runs"); do
-        one=$(run_project 1 "${flags[@]}")
-        two=$(run_project 2 "${flags[@]}")
+        one=$(grid_trace 1 "${flags[@]}")
+        two=$(grid_trace 2 "${flags[@]}")
         [ "$mode" = uniform ] && [ "$r" = 1 ] && cp "$one" "$work/density-trace.json"
         for n in 1 2; do
             t=$one

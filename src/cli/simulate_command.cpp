@@ -9,7 +9,7 @@
 #include "cli/grid_client.h"
 #include "grid/http_client.h"
 #include "grid/wire.h"
-#include "server/analyst.h"
+#include "optimize/partition.h"
 #include "sim/simulate.h"
 #include "util/files.h"
 
@@ -126,7 +126,8 @@ int run_simulate(const SimulateFlags& f) {
         tasks = partition_tasks(cost_density(*trace), f.levels, frames);
         cut = fmt::format("MAgArRO partition, level {}", f.levels);
         if (f.levels == 3)
-            cut += fmt::format(", at least {} tasks per provider", kTasksPerProvider);
+            cut += fmt::format(", at least {} zones per provider", kTasksPerProvider);
+        cut += fmt::format(", cut into at least {} pieces per provider", kPiecesPerProvider);
     }
 
     SimOptions o;
@@ -190,6 +191,7 @@ int run_simulate(const SimulateFlags& f) {
                                        providers.size()));
             providers[size_t(ev->second - 1)].fail_s = ev->first;
         }
+        const size_t online = providers.size();
         for (const std::string& e : f.joins) {
             auto ev = parse_event(e, "--join");
             if (!ev.ok()) return fail(ev.error());
@@ -199,10 +201,10 @@ int run_simulate(const SimulateFlags& f) {
                 providers.push_back(p);
             }
         }
-        // Level 3 is cut for the providers online, as the Analyst does.
-        if (f.levels == 3)
-            tasks = partition_tasks(cost_density(*trace), 3, frames,
-                                    kTasksPerProvider * int(providers.size()));
+        // The partition is cut for the providers online, as the Analyst does (those who join
+        // later are not known when it plans).
+        if (f.levels >= 1)
+            tasks = partition_tasks(cost_density(*trace), f.levels, frames, int(online));
         auto r = simulate(tasks, providers, o);
         if (!r.ok()) return fail(r.error());
         double measured = as_measured && cut == "as measured" ? trace->measured_makespan_s : 0;

@@ -297,6 +297,40 @@ std::vector<Zone> partition(const ImportanceMap& map, const PartitionOptions& op
     return zones;
 }
 
+std::vector<Piece> split_for_agents(const ImportanceMap& map, const std::vector<Region>& zones,
+                                    size_t target, int min_side) {
+    CostTable t(map, false);
+    std::vector<Piece> pieces;
+    pieces.reserve(std::max(target, zones.size()));
+    for (size_t i = 0; i < zones.size(); ++i) pieces.push_back(Piece{zones[i], t.sum(zones[i]), i});
+    if (target <= pieces.size()) return pieces;
+    const MinSize half{std::max(1, min_side), std::max(1, min_side)};
+    auto cheaper = [&](size_t a, size_t b) {
+        if (pieces[a].cost != pieces[b].cost) return pieces[a].cost < pieces[b].cost;
+        return a > b;  // among equals the first made comes out first
+    };
+    std::priority_queue<size_t, std::vector<size_t>, decltype(cheaper)> heap(cheaper);
+    for (size_t i = 0; i < pieces.size(); ++i) heap.push(i);
+    size_t count = pieces.size();
+    while (!heap.empty() && count < target) {
+        const size_t top = heap.top();
+        heap.pop();
+        auto halves = split_at_median(t, pieces[top].region, half);
+        if (!halves) continue;  // as small as a piece may be: it stays whole
+        const size_t zone = pieces[top].zone;
+        pieces[top] = Piece{halves->first, t.sum(halves->first), zone};
+        pieces.push_back(Piece{halves->second, t.sum(halves->second), zone});
+        heap.push(top);
+        heap.push(pieces.size() - 1);
+        ++count;
+    }
+    std::sort(pieces.begin(), pieces.end(), [](const Piece& a, const Piece& b) {
+        if (a.zone != b.zone) return a.zone < b.zone;
+        return before(a.region, b.region);
+    });
+    return pieces;
+}
+
 Image draw_partition(const ImportanceMap& map, const std::vector<Zone>& zones) {
     Image image(map.width(), map.height());
     float peak = 0;

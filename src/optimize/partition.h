@@ -55,6 +55,31 @@ std::vector<Zone> partition_level3(const ImportanceMap& map, std::vector<Zone> z
 std::vector<Zone> partition(const ImportanceMap& map, const PartitionOptions& options,
                             int levels = 3);
 
+// Tasks for many agents. The zones are where MAgArRO's parameters change, and they stop at half
+// the partition's minimum size (at most 96 of them with the paper's minimum). A farm of many
+// agents needs more tasks than that, so each zone is cut into pieces that keep its parameters.
+
+// The partition makes at least this many zones per provider online (within its minimum size)...
+inline constexpr int kTasksPerProvider = 2;
+// ...and its zones are cut into at least this many pieces per provider online...
+inline constexpr int kPiecesPerProvider = 4;
+// ...none narrower or lower than this many pixels (the uniform queue's smallest useful tile).
+inline constexpr int kMinPieceSide = 8;
+
+// A piece of zones[zone] (a task of that zone's parameters) with its cost.
+struct Piece {
+    Region region;
+    double cost = 0;
+    size_t zone = 0;
+};
+
+// Cuts the zones (rectangles of `map`, which tile it) into pieces, the costliest piece first, at
+// its cost median along its longer side, until there are at least `target` pieces or none can be
+// cut without a side below min_side. With target <= zones.size() every zone is one piece.
+// Pieces are sorted by zone, then by y0 and x0.
+std::vector<Piece> split_for_agents(const ImportanceMap& map, const std::vector<Region>& zones,
+                                    size_t target, int min_side = kMinPieceSide);
+
 // The paper's Figure 5: the map in grey (normalised to its maximum, square-root tone) with the
 // zones' border pixels in orange. Same size as the map.
 Image draw_partition(const ImportanceMap& map, const std::vector<Zone>& zones);

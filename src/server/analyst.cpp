@@ -61,20 +61,32 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
     double sample_ratio = double(s.spp) / a.spp;
     double pixel_ratio = double(s.width) * s.height / (double(a.width) * a.height);
 
+    // Each zone is cut into pieces of its parameters when the providers online need more tasks
+    // than there are zones (the partition's zones stop at half its minimum size).
+    std::vector<Region> cores;
+    for (const PlannedTask& t : tasks) cores.push_back(t.core);
+    const std::vector<Piece> pieces =
+        split_for_agents(micros, cores, size_t(kPiecesPerProvider) * speeds.size());
+    std::vector<int> bands;
+    for (size_t i = 0; i < tasks.size(); ++i) bands.push_back(blend_band(tasks, i, s.overlap));
+
     AnalystPlan plan;
     std::vector<UnitRecord> frame_units;
     std::vector<double> works;
-    for (size_t i = 0; i < tasks.size(); ++i) {
-        const PlannedTask& t = tasks[i];
+    for (const Piece& piece : pieces) {
+        const PlannedTask& t = tasks[piece.zone];
         // Tasks whose parameters differ from a neighbour's get the rules' blend band; with
-        // equal parameters the pixels agree and none is needed.
-        int band = blend_band(tasks, i, s.overlap);
+        // equal parameters the pixels agree and none is needed. A piece has it only on the sides
+        // it shares with its zone's edge: inside the zone its neighbours are of its parameters.
+        const int band = bands[piece.zone];
         UnitRecord u;
         u.project_id = project_id;
-        u.core = t.core;
-        u.region =
-            Region{std::max(t.core.x0 - band, 0), std::max(t.core.y0 - band, 0),
-                   std::min(t.core.x1 + band, s.width), std::min(t.core.y1 + band, s.height)};
+        u.core = piece.region;
+        u.region = u.core;
+        if (u.core.x0 == t.core.x0) u.region.x0 = std::max(u.core.x0 - band, 0);
+        if (u.core.y0 == t.core.y0) u.region.y0 = std::max(u.core.y0 - band, 0);
+        if (u.core.x1 == t.core.x1) u.region.x1 = std::min(u.core.x1 + band, s.width);
+        if (u.core.y1 == t.core.y1) u.region.y1 = std::min(u.core.y1 + band, s.height);
         u.kind = UnitKind::kRender;
         u.scheduling = Scheduling::kAuction;
         // The map's pixels stand for pixel_ratio frame pixels each; resized() spread them.
@@ -92,7 +104,10 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
         tuning.neighbours = t.neighbours01;
         tuning.user_light_samples = s.light_samples;
         tuning.user_max_depth = s.max_depth;
-        tuning.band = band;
+        // An agent's own rules may retune a task only where a blend band hides the seam: a
+        // piece with a side inside its zone has none there, so it keeps the zone's parameters.
+        const bool whole_zone = u.core == t.core;
+        tuning.band = whole_zone ? band : 0;
         tuning.rays_per_path = rays_per_path;
         tuning.predicted_cpu_seconds = cpu;
         u.params.tuning = tuning;

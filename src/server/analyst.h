@@ -10,6 +10,7 @@
 #include "core/image.h"
 #include "grid/wire.h"
 #include "optimize/fuzzy_tuner.h"
+#include "optimize/partition.h"
 #include "server/store/store.h"
 
 namespace yafrid {
@@ -20,8 +21,6 @@ namespace yafrid {
 // threads the provider has.
 constexpr int kAnalysisScale = 4;
 constexpr int kAnalysisSpp = 4;
-// The partition makes at least this many tasks per provider online (within its minimum size).
-constexpr int kTasksPerProvider = 2;
 ProjectSettings analysis_settings(const ProjectSettings& project);
 // The analysis unit of a project (queued, first come first served).
 UnitRecord analysis_unit(const std::string& project_id, const ProjectSettings& project);

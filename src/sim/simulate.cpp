@@ -591,17 +591,20 @@ std::vector<SimTask> uniform_tasks(const ImportanceMap& density, int size, int o
 }
 
 std::vector<SimTask> partition_tasks(const ImportanceMap& density, int levels, int frames,
-                                     int min_tasks) {
+                                     int providers) {
     PartitionOptions o;
-    o.min_tasks = min_tasks;
-    std::vector<Zone> zones = partition(density, o, levels);
+    o.min_tasks = kTasksPerProvider * std::max(providers, 0);
+    std::vector<Region> zones;
+    for (const Zone& z : partition(density, o, levels)) zones.push_back(z.region);
+    const std::vector<Piece> pieces = split_for_agents(
+        density, zones, size_t(kPiecesPerProvider) * size_t(std::max(providers, 0)));
     std::vector<SimTask> tasks;
     for (int f = 0; f < frames; ++f)
-        for (const Zone& z : zones) {
+        for (const Piece& p : pieces) {
             SimTask t;
             t.frame = f;
-            t.core = t.region = z.region;
-            t.work = t.estimated_work = density.sum(z.region);
+            t.core = t.region = p.region;
+            t.work = t.estimated_work = density.sum(p.region);
             tasks.push_back(t);
         }
     return tasks;

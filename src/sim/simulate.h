@@ -120,9 +120,10 @@ ImportanceMap cost_density(const SimTrace& trace);
 // Uniform tiles of `size` pixels grown by `overlap` (0 or >= the frame: whole frames).
 std::vector<SimTask> uniform_tasks(const ImportanceMap& density, int size, int overlap, int frames);
 // MAgArRO's partition of the density at `levels` (1: split, 2: + join, 3: + balance, with at
-// least `min_tasks` zones as the Analyst asks for the providers online); each task's estimate is
-// its cost on the density (a perfect Analyst).
+// least kTasksPerProvider zones per provider), its zones cut into pieces for `providers` online
+// as the Analyst cuts them (split_for_agents: kPiecesPerProvider each; 0 providers: the zones
+// alone); each task's estimate is its cost on the density (a perfect Analyst).
 std::vector<SimTask> partition_tasks(const ImportanceMap& density, int levels, int frames,
-                                     int min_tasks = 0);
+                                     int providers = 0);
 
 }  // namespace yafrid

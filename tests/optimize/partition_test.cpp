@@ -276,6 +276,80 @@ TEST(PartitionTest, CostImbalanceIsMaxOverMean) {
     EXPECT_DOUBLE_EQ(cost_imbalance({}), 1.0);
 }
 
+// Pieces for many agents: each zone is tiled by its own pieces, none below the minimum side, as
+// many as asked for where the zones allow it, and of about equal cost.
+TEST(SplitForAgentsTest, PiecesTileTheirZonesAndReachTheTarget) {
+    ImportanceMap map = random_map(512, 384, 5);
+    PartitionOptions options;
+    options.min_tasks = 16;
+    std::vector<Region> zones;
+    for (const Zone& z : partition(map, options, 3)) zones.push_back(z.region);
+    ASSERT_LT(zones.size(), 200u);
+    for (size_t target : {size_t(0), zones.size(), size_t(256), size_t(1024), size_t(4096)}) {
+        SCOPED_TRACE(testing::Message() << "target " << target);
+        std::vector<Piece> pieces = split_for_agents(map, zones, target, 8);
+        // Short of the target only when no piece can be cut: both sides below 2 x 8 px.
+        bool cuttable = false;
+        for (const Piece& p : pieces) cuttable |= p.region.width() >= 16 || p.region.height() >= 16;
+        if (cuttable) {
+            EXPECT_GE(pieces.size(), std::max(target, zones.size()));
+        }
+        if (target <= zones.size()) {
+            ASSERT_EQ(pieces.size(), zones.size());
+            for (size_t i = 0; i < zones.size(); ++i) {
+                EXPECT_EQ(pieces[i].region, zones[i]);
+                EXPECT_EQ(pieces[i].zone, i);
+            }
+        }
+        std::vector<int> owner(size_t(map.width()) * map.height(), -1);
+        double total = 0;
+        for (const Piece& p : pieces) {
+            ASSERT_LT(p.zone, zones.size());
+            const Region& z = zones[p.zone];
+            EXPECT_TRUE(p.region.x0 >= z.x0 && p.region.y0 >= z.y0 && p.region.x1 <= z.x1 &&
+                        p.region.y1 <= z.y1)
+                << p.region.to_string() << " outside its zone " << z.to_string();
+            // A piece below the minimum side is only a zone that was already that small.
+            if (!(p.region == z)) {
+                EXPECT_GE(p.region.width(), 8) << p.region.to_string();
+                EXPECT_GE(p.region.height(), 8) << p.region.to_string();
+            }
+            double cost = 0;
+            for (int y = p.region.y0; y < p.region.y1; ++y)
+                for (int x = p.region.x0; x < p.region.x1; ++x) {
+                    int& o = owner[size_t(y) * map.width() + x];
+                    ASSERT_EQ(o, -1) << "pixel " << x << "," << y << " is in two pieces";
+                    o = int(p.zone);
+                    cost += map.at(x, y);
+                }
+            EXPECT_NEAR(p.cost, cost, 1e-6 * cost);
+            total += cost;
+        }
+        for (size_t i = 0; i < owner.size(); ++i) ASSERT_GE(owner[i], 0) << "pixel " << i;
+        // The costliest piece is cut first: one far above the mean is one that cannot be cut.
+        if (target >= 256) {
+            const double mean = total / double(pieces.size());
+            for (const Piece& p : pieces)
+                if (p.cost > 2.5 * mean) {
+                    EXPECT_TRUE(p.region.width() < 16 && p.region.height() < 16)
+                        << p.region.to_string() << " costs " << p.cost / mean << " x the mean";
+                }
+        }
+    }
+}
+
+TEST(SplitForAgentsTest, NoPieceIsCutBelowTheMinimumSide) {
+    ImportanceMap map = uniform_map(20, 16, 1);
+    std::vector<Piece> pieces = split_for_agents(map, {Region{0, 0, 20, 16}}, 100, 8);
+    // 20 x 16 holds two 8-px pieces each way at most (10 x 8 each).
+    EXPECT_EQ(pieces.size(), 4u);
+    for (const Piece& p : pieces) {
+        EXPECT_GE(p.region.width(), 8);
+        EXPECT_GE(p.region.height(), 8);
+        EXPECT_DOUBLE_EQ(p.cost, double(p.region.area()));
+    }
+}
+
 TEST(PartitionTest, FullHdRandomMapPartitionsQuickly) {
     ImportanceMap map = random_map(1920, 1080, 42);
     auto start = std::chrono::steady_clock::now();

@@ -91,6 +91,88 @@ TEST(AnalystTest, BandsGrowTheCoreWhereParametersDiffer) {
     EXPECT_LE(widest, 4);  // at most max(overlap, 4)
 }
 
+// A 256x192 frame (analysis 64x48): cheap on the left, `ratio` times dearer on the right, with a
+// dear spot at the top left.
+Image big_cost_image(float ratio) {
+    Image a(64, 48);
+    for (int y = 0; y < 48; ++y)
+        for (int x = 0; x < 64; ++x)
+            a.at(x, y) = Rgb(x < 32 ? 100.0f : 100.0f * ratio, 16.0f, 0.0f) *
+                         (x < 10 && y < 10 ? 8.0f : 1.0f);
+    return a;
+}
+
+// Many providers online: more tasks than the partition has zones. Each zone is cut into pieces
+// of its parameters, at least kPiecesPerProvider per provider; pieces tile the frame; a seam
+// between pieces of different parameters is blended from both sides, and none is needed inside
+// a zone.
+TEST(AnalystTest, ManyProvidersGetPiecesOfTheZonesWithTheirParameters) {
+    auto t = tuner();
+    const std::vector<double> forty(40, 1.0);
+    for (const char* level : {"none", "very-big"}) {
+        SCOPED_TRACE(level);
+        ProjectSettings s = settings(level);
+        s.width = 256;
+        s.height = 192;
+        auto many = plan_from_analysis("p", s, big_cost_image(20), *t, 1.0, forty);
+        auto one = plan_from_analysis("p", s, big_cost_image(20), *t, 1.0, {1.0});
+        ASSERT_TRUE(many.ok() && one.ok());
+        EXPECT_GE(many->units.size(), size_t(kPiecesPerProvider) * forty.size());
+        EXPECT_LT(one->units.size(), many->units.size());
+        std::vector<const UnitRecord*> at(size_t(s.width) * s.height, nullptr);
+        for (const UnitRecord& u : many->units) {
+            for (int y = u.core.y0; y < u.core.y1; ++y)
+                for (int x = u.core.x0; x < u.core.x1; ++x) {
+                    ASSERT_EQ(at[size_t(y) * s.width + x], nullptr)
+                        << "two cores hold " << x << "," << y;
+                    at[size_t(y) * s.width + x] = &u;
+                }
+            if (std::string(level) == "none") {
+                EXPECT_EQ(u.region, u.core);
+                EXPECT_EQ(u.params.light_samples, 4);
+                EXPECT_EQ(u.params.max_depth, 8);
+            }
+        }
+        for (const UnitRecord* u : at) ASSERT_NE(u, nullptr) << "a pixel no core holds";
+        // Across every edge between cores of different parameters both sides have a band.
+        auto differ = [](const UnitRecord* a, const UnitRecord* b) {
+            return a->params.light_samples != b->params.light_samples ||
+                   a->params.max_depth != b->params.max_depth;
+        };
+        int seams = 0;
+        for (int y = 0; y < s.height; ++y)
+            for (int x = 0; x + 1 < s.width; ++x) {
+                const UnitRecord *l = at[size_t(y) * s.width + x],
+                                 *r = at[size_t(y) * s.width + x + 1];
+                if (l == r || !differ(l, r)) continue;
+                ++seams;
+                ASSERT_GT(l->region.x1, l->core.x1)
+                    << l->core.to_string() << " | " << r->core.to_string();
+                ASSERT_LT(r->region.x0, r->core.x0)
+                    << l->core.to_string() << " | " << r->core.to_string();
+            }
+        for (int y = 0; y + 1 < s.height; ++y)
+            for (int x = 0; x < s.width; ++x) {
+                const UnitRecord *a = at[size_t(y) * s.width + x],
+                                 *b = at[size_t(y + 1) * s.width + x];
+                if (a == b || !differ(a, b)) continue;
+                ++seams;
+                ASSERT_GT(a->region.y1, a->core.y1);
+                ASSERT_LT(b->region.y0, b->core.y0);
+            }
+        if (std::string(level) == "none") {
+            EXPECT_EQ(seams, 0);
+            // The same frame, cut finer: the same predicted CPU time.
+            EXPECT_NEAR(many->predicted_cpu_seconds, one->predicted_cpu_seconds,
+                        1e-6 * one->predicted_cpu_seconds);
+        } else {
+            EXPECT_GT(seams, 0);
+        }
+        // And the finish time falls with the providers.
+        EXPECT_LT(many->predicted_wall_seconds, one->predicted_wall_seconds / 8);
+    }
+}
+
 TEST(AnalystTest, AWrongSizedAnalysisIsRefused) {
     auto t = tuner();
     auto plan = plan_from_analysis("p", settings("none"), Image(5, 5), *t, 1.0, {});
