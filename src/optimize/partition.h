@@ -61,10 +61,13 @@ std::vector<Zone> partition(const ImportanceMap& map, const PartitionOptions& op
 
 // The partition makes at least this many zones per provider online (within its minimum size)...
 inline constexpr int kTasksPerProvider = 2;
-// ...and its zones are cut into at least this many pieces per provider online...
-inline constexpr int kPiecesPerProvider = 4;
-// ...none narrower or lower than this many pixels (the uniform queue's smallest useful tile).
-inline constexpr int kMinPieceSide = 8;
+// ...and its zones are cut into at least this many pieces per provider online (4 per provider
+// left the auctions 6 % short of the uniform queue at 8 providers; 8 are within 1 %, and 16 gain
+// nothing more: bench/RESULTS.md, "MAgArRO scaling")...
+inline constexpr int kPiecesPerProvider = 8;
+// ...none narrower or lower than this many pixels (8 px capped a 512x384 frame at 1,605 pieces,
+// too few for 1,024 providers).
+inline constexpr int kMinPieceSide = 4;
 
 // A piece of zones[zone] (a task of that zone's parameters) with its cost.
 struct Piece {

@@ -70,20 +70,33 @@ TEST(AnalystTest, BandsGrowTheCoreWhereParametersDiffer) {
             plan_from_analysis("p", settings("very-big"), cost_image(ratio), *t, 1.0, {1.0});
         EXPECT_TRUE(plan.ok());
         int widest = 0;
-        bool some_without = false;
         for (const UnitRecord& u : plan->units) {
             if (!u.params.tuning) {
                 ADD_FAILURE() << "a planned task without tuning";
                 continue;
             }
-            int band = u.params.tuning->band;
+            // The region is the core grown by one band on the sides where it has one (a whole
+            // zone: all of them; a piece of a zone: those on its zone's edge), clipped to the
+            // frame.
+            int band = 0;
+            const bool at_edge[4] = {u.region.x0 == 0, u.region.x1 == 64, u.region.y0 == 0,
+                                     u.region.y1 == 48};
+            const int grown[4] = {u.core.x0 - u.region.x0, u.region.x1 - u.core.x1,
+                                  u.core.y0 - u.region.y0, u.region.y1 - u.core.y1};
+            for (int side = 0; side < 4; ++side) {
+                EXPECT_GE(grown[side], 0);
+                if (grown[side] > 0 && band > 0 && !at_edge[side]) {
+                    EXPECT_EQ(grown[side], band) << u.core.to_string();
+                }
+                if (!at_edge[side]) band = std::max(band, grown[side]);
+            }
+            const int told = u.params.tuning->band;
+            if (told > 0) {  // a whole zone says its band, and has it on every side
+                EXPECT_EQ(u.region.x0, std::max(0, u.core.x0 - told));
+                EXPECT_EQ(u.region.x1, std::min(64, u.core.x1 + told));
+            }
             widest = std::max(widest, band);
-            // The region is the core grown by the band, clipped to the frame.
-            EXPECT_EQ(u.region.x0, std::max(0, u.core.x0 - band));
-            EXPECT_EQ(u.region.x1, std::min(64, u.core.x1 + band));
-            some_without |= band == 0;
         }
-        (void)some_without;
         return widest;
     };
     int widest = band_of(20.0f);
