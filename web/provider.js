@@ -144,7 +144,15 @@ onSubmit(form, async (data) => {
   const threads = Number(data.get('threads'));
   if (!Number.isInteger(threads)) throw new FieldError('Threads must be a whole number.', 'threads');
   const typed = edits;
-  const status = await call('POST', '/api/settings', { threads, hours: String(data.get('hours')).trim() });
+  // One change at a time, applied in the order made: a second submit waits for the first.
+  const button = form.querySelector('button[type="submit"]');
+  button.disabled = true;
+  let status;
+  try {
+    status = await call('POST', '/api/settings', { threads, hours: String(data.get('hours')).trim() });
+  } finally {
+    button.disabled = false;
+  }
   // Show what was applied, unless the user typed more while it was sent: that is kept, and is
   // what the next submit sends (a poll must not put the old values back under the cursor).
   applied = typed;

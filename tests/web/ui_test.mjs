@@ -506,7 +506,13 @@ async function main() {
     check('settings_apply_from_the_page', true);
     await mine.fill('#f-hours', '');
     await mine.click('#settings button[type="submit"]');
-    await waitFor('all day again', async () => (await status()).hours === '', 10);
+    await waitFor('all day again', async () => (await status()).hours === '', 10).catch(async (e) => {
+      const form = await mine.evaluate(() => JSON.stringify({
+        threads: document.getElementById('f-threads').value, hours: document.getElementById('f-hours').value,
+        errors: [...document.querySelectorAll('#settings .field-error, #settings .form-error')].map((x) => x.textContent),
+      }));
+      throw new Error(`${e.message}; the form: ${form}; the provider: ${JSON.stringify(await status())}`);
+    });
     // Resume: the project is finished.
     await mine.click('#pause');
     await mine.waitForSelector('#machine [data-state]:not([data-state="paused"])');
