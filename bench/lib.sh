@@ -4,6 +4,19 @@
 # The median of the numbers on standard input, one per line.
 median() { sort -g | awk '{a[NR] = $1} END {if (NR % 2) print a[(NR + 1) / 2]; else print (a[NR / 2] + a[NR / 2 + 1]) / 2}'; }
 
+# grid_scratch: sets $work to a new scratch folder and $pids to an empty list of processes; when
+# the script exits, those processes are killed and the folder removed.
+grid_scratch() {
+    work=$(mktemp -d)
+    pids=()
+    trap grid_cleanup EXIT
+}
+grid_cleanup() {
+    for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
+    wait 2>/dev/null || true
+    rm -rf "$work"
+}
+
 # grid_trace N SUBMIT-FLAGS...: runs a project of $scene with ${settings[@]} on a fresh local
 # grid (server, embedded SQLite, N one-thread providers, no validation copies) and prints the path
 # of its trace (yafrid simulate --save-trace). Uses the caller's $yafrid, $scene, $settings (an

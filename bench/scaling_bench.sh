@@ -19,14 +19,7 @@ counts=${3:-1,2,4,8,16,32,64,128,256,512,1024}
 yafrid=$PWD/build/yafrid
 scene=$PWD/build/examples/mirror-glass/mirror-glass.glb
 settings=(--width 512 --height 384 --spp 16 --light-samples 4 --max-depth 8)
-work=$(mktemp -d)
-pids=()
-cleanup() {
-    for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
-    wait 2>/dev/null || true
-    rm -rf "$work"
-}
-trap cleanup EXIT
+grid_scratch
 if [ -z "$trace" ]; then
     trace=${TMPDIR:-/tmp}/yafrid-scaling-trace.json
     cp "$(grid_trace 1 --workunit 16)" "$trace"

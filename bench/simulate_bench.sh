@@ -16,14 +16,7 @@ figures=${2:-bench/figures}
 yafrid=$PWD/build/yafrid
 scene=$PWD/build/examples/mirror-glass/mirror-glass.glb
 settings=(--width 512 --height 384 --spp 16 --max-depth 8)
-work=$(mktemp -d)
-pids=()
-cleanup() {
-    for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
-    wait 2>/dev/null || true
-    rm -rf "$work"
-}
-trap cleanup EXIT
+grid_scratch
 command -v gnuplot > /dev/null || apt-get install -y -qq gnuplot-nox > /dev/null
 field() { sed -n "s/.*\"$1\":\([0-9.e+-]*\).*/\1/p"; }
 

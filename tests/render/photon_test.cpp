@@ -61,11 +61,18 @@ RenderSettings small(int spp) {
     return s;
 }
 
-// A point light of intensity I at (0, 1, 0): the floor at kPoint receives I cos / d^2 directly
-// and, through the mirror, I cos' / d'^2 from the light's image at (2, 1, 0). Path tracing
-// cannot find the second at all (a point light is never hit); the photon map must give it.
-TEST(PhotonMapTest, CausticOfAPointLightInAMirrorMatchesItsMirrorImage) {
+// The mirror scene with near-mirror metal instead: roughness 0.05 (alpha 0.0025), a sharp BSDF.
+SceneDesc near_mirror_scene() {
     SceneDesc scene = mirror_scene();
+    scene.materials[1].roughness = 0.05f;
+    return scene;
+}
+
+// A point light of intensity I at (0, 1, 0): the floor at kPoint receives I cos / d^2 directly
+// and, through the mirror, I cos' / d'^2 from the light's image at (2, 1, 0). Checks that the
+// map adds that caustic, once, to path tracing of `max_depth` (1: direct light only; 2: path
+// tracing could also reach the light through the mirror, and must leave it to the map).
+void expect_point_light_caustic(SceneDesc scene, int max_depth) {
     testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
     auto renderer = Renderer::create(scene, SceneOptions{});
     ASSERT_TRUE(renderer.ok()) << renderer.error().message;
@@ -82,6 +89,7 @@ TEST(PhotonMapTest, CausticOfAPointLightInAMirrorMatchesItsMirrorImage) {
     EXPECT_NEAR(plain->mean().x, direct, 1e-3f * direct);  // no caustic without the map
 
     RenderSettings s = small(4);
+    s.max_depth = max_depth;
     s.photons = 400000;
     s.photon_radius = 0.1f;
     RenderStats stats;
@@ -95,10 +103,9 @@ TEST(PhotonMapTest, CausticOfAPointLightInAMirrorMatchesItsMirrorImage) {
 }
 
 // With an area light the path tracer finds the same caustic (floor, mirror, light), noisily; with
-// the map those paths come from the map instead. Both agree: counted twice, the caustic (40 % of
-// the direct light here) would show.
-TEST(PhotonMapTest, MapAndPathTracingAgreeOnAnAreaLightsCaustic) {
-    SceneDesc scene = mirror_scene();
+// the map those paths come from the map instead. Checks that both agree: counted twice, the
+// caustic (30-40 % of the direct light here) would show.
+void expect_map_and_path_tracing_to_agree(SceneDesc scene) {
     MaterialDesc light = lambert(Rgb(0.0f));
     light.emissive = Rgb(1.0f);
     light.emissive_strength = 40;
@@ -127,11 +134,14 @@ TEST(PhotonMapTest, MapAndPathTracingAgreeOnAnAreaLightsCaustic) {
     EXPECT_NEAR(caustic_mapped, caustic_traced, 0.08f * caustic_traced);
 }
 
-// The mirror scene with near-mirror metal instead: roughness 0.05 (alpha 0.0025), a sharp BSDF.
-SceneDesc near_mirror_scene() {
-    SceneDesc scene = mirror_scene();
-    scene.materials[1].roughness = 0.05f;
-    return scene;
+// Path tracing cannot find a point light's caustic at all (a point light is never hit): the map
+// must give it.
+TEST(PhotonMapTest, CausticOfAPointLightInAMirrorMatchesItsMirrorImage) {
+    expect_point_light_caustic(mirror_scene(), 1);
+}
+
+TEST(PhotonMapTest, MapAndPathTracingAgreeOnAnAreaLightsCaustic) {
+    expect_map_and_path_tracing_to_agree(mirror_scene());
 }
 
 // The point light's caustic in a near-mirror: path tracing finds it only by light sampling at
@@ -140,61 +150,13 @@ SceneDesc near_mirror_scene() {
 // path tracing leaves those paths out: the floor gets the mirror image's light (GGX this sharp
 // reflects within 1 % of a mirror) once, from the map.
 TEST(PhotonMapTest, NearMirrorMetalsCausticOfAPointLightComesFromTheMapOnce) {
-    SceneDesc scene = near_mirror_scene();
-    testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
-    auto renderer = Renderer::create(scene, SceneOptions{});
-    ASSERT_TRUE(renderer.ok()) << renderer.error().message;
-    auto radiance = [](Vec3f light) {
-        Vec3f d = light - kPoint;
-        float dist = length(d);
-        return kAlbedo / kPi * 10 * (d.y / dist) / (dist * dist);
-    };
-    const float direct = radiance(Vec3f(0, 1, 0));
-    const float caustic = radiance(Vec3f(2, 1, 0));
-    RenderSettings s = small(4);
-    s.max_depth = 2;  // path tracing could reach the light through the metal
-    s.photons = 400000;
-    s.photon_radius = 0.1f;
-    RenderStats stats;
-    auto with_map = (*renderer)->render(s, {}, &stats);
-    ASSERT_TRUE(with_map.ok()) << with_map.error().message;
-    EXPECT_GT(stats.photons_stored, 10000u);
-    const float found = with_map->mean().x - direct;
-    std::printf("near-mirror caustic: %.5f found, %.5f expected (%.2f %%)\n", found, caustic,
-                100 * (found / caustic - 1));
-    EXPECT_NEAR(found, caustic, 0.03f * caustic);
+    expect_point_light_caustic(near_mirror_scene(), 2);
 }
 
 // The same with an area light, which path tracing also finds by sampling the metal's lobe: map and
 // path tracing agree, so no path is counted twice or lost.
 TEST(PhotonMapTest, MapAndPathTracingAgreeOnANearMirrorsCaustic) {
-    SceneDesc scene = near_mirror_scene();
-    MaterialDesc light = lambert(Rgb(0.0f));
-    light.emissive = Rgb(1.0f);
-    light.emissive_strength = 40;
-    scene.materials.push_back(light);
-    scene.meshes.push_back(
-        make_quad(Vec3f(-0.25f, 1, -0.25f), Vec3f(0.5f, 0, 0), Vec3f(0, 0, 0.5f), 2));
-    scene.nodes[0].meshes.push_back(2);
-    auto renderer = Renderer::create(scene, SceneOptions{});
-    ASSERT_TRUE(renderer.ok()) << renderer.error().message;
-    RenderSettings direct = small(16);
-    RenderSettings traced = small(16384);
-    traced.max_depth = 2;
-    RenderSettings mapped = small(16);
-    mapped.max_depth = 2;
-    mapped.photons = 400000;
-    mapped.photon_radius = 0.1f;
-    auto d = (*renderer)->render(direct);
-    auto t = (*renderer)->render(traced);
-    auto m = (*renderer)->render(mapped);
-    ASSERT_TRUE(d.ok() && t.ok() && m.ok());
-    const float caustic_traced = t->mean().x - d->mean().x;
-    const float caustic_mapped = m->mean().x - d->mean().x;
-    std::printf("near-mirror caustic: traced %.5f, mapped %.5f, direct %.5f\n", caustic_traced,
-                caustic_mapped, d->mean().x);
-    EXPECT_GT(caustic_traced, 0.3f * d->mean().x);
-    EXPECT_NEAR(caustic_mapped, caustic_traced, 0.08f * caustic_traced);
+    expect_map_and_path_tracing_to_agree(near_mirror_scene());
 }
 
 // The map is a function of its settings alone: built on one thread or two, the same photons in
