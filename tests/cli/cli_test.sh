@@ -157,6 +157,15 @@ expect magarro_very_big_renders 0 'rendered 64x48' -- \
     "$yafrid" render "$mg" --exr "$work/mg-vb.exr" --workunit auto --optimization very-big "${small[@]}"
 expect compare_prints_the_relative_error nonzero 'PSNR [0-9.]+ dB; relMSE [0-9.e+-]+' -- \
     "$yafrid" compare "$work/mg-vb.exr" "$work/mg-direct.exr"
+# The pixels that make most of the error, largest first (they add up to at most 100 %).
+worst=$("$yafrid" compare "$work/mg-vb.exr" "$work/mg-direct.exr" --worst 3 2>&1 || true)
+if [ "$(grep -cE '^  pixel [0-9]+,[0-9]+: [0-9.]+ % of the relMSE; A \(' <<<"$worst")" = 3 ] &&
+    grep -E '^  pixel' <<<"$worst" | sed 's/.*: \([0-9.]*\) %.*/\1/' |
+    awk 'NR > 1 && $1 > last {bad = 1} {last = $1; sum += $1} END {exit bad || sum > 100.05}'; then
+    passed=$((passed + 1)); echo "PASS compare_lists_the_worst_pixels"
+else
+    failed=$((failed + 1)); echo "FAIL compare_lists_the_worst_pixels, output:"; echo "$worst"
+fi
 # Caustics from a photon map: every provider builds the same map, so the grid's tiles are the
 # direct render's pixels.
 expect photons_render_directly 0 'caustic photons kept of 20000 shot' -- \
