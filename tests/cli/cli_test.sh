@@ -157,6 +157,8 @@ expect magarro_very_big_renders 0 'rendered 64x48' -- \
     "$yafrid" render "$mg" --exr "$work/mg-vb.exr" --workunit auto --optimization very-big "${small[@]}"
 expect compare_prints_the_relative_error nonzero 'PSNR [0-9.]+ dB; relMSE [0-9.e+-]+' -- \
     "$yafrid" compare "$work/mg-vb.exr" "$work/mg-direct.exr"
+expect compare_refuses_a_negative_worst_count nonzero '\-\-worst: Value -1 not in range 0 to 1000' -- \
+    "$yafrid" compare "$work/mg-vb.exr" "$work/mg-direct.exr" --worst -1
 # The pixels that make most of the error, largest first (they add up to at most 100 %).
 worst=$("$yafrid" compare "$work/mg-vb.exr" "$work/mg-direct.exr" --worst 3 2>&1 || true)
 if [ "$(grep -cE '^  pixel [0-9]+,[0-9]+: [0-9.]+ % of the relMSE; A \(' <<<"$worst")" = 3 ] &&
