@@ -311,8 +311,7 @@ std::vector<Piece> split_for_agents(const ImportanceMap& map, const std::vector<
     };
     std::priority_queue<size_t, std::vector<size_t>, decltype(cheaper)> heap(cheaper);
     for (size_t i = 0; i < pieces.size(); ++i) heap.push(i);
-    size_t count = pieces.size();
-    while (!heap.empty() && count < target) {
+    while (!heap.empty() && pieces.size() < target) {
         const size_t top = heap.top();
         heap.pop();
         auto halves = split_at_median(t, pieces[top].region, half);
@@ -322,7 +321,6 @@ std::vector<Piece> split_for_agents(const ImportanceMap& map, const std::vector<
         pieces.push_back(Piece{halves->second, t.sum(halves->second), zone});
         heap.push(top);
         heap.push(pieces.size() - 1);
-        ++count;
     }
     std::sort(pieces.begin(), pieces.end(), [](const Piece& a, const Piece& b) {
         if (a.zone != b.zone) return a.zone < b.zone;
