@@ -33,8 +33,11 @@ struct BenchOptions {
     int runs = 3;
     int reference_spp = 0;  // 0: 8 x settings.spp
     float diff_scale = 8;
-    std::string diff_png;  // |very-big - none| only (the first version's option)
-    std::string diff_dir;  // every level's render and difference image
+    std::string diff_png;    // |very-big - none| only (the first version's option)
+    std::string diff_dir;    // every level's render and difference image
+    bool allocate = true;    // samples where they are needed (allocate_samples)
+    bool equal_time = true;  // a uniform render given each level's time
+    int seeds = 1;           // relMSE: the mean over this many seeds (the first one timed)
 };
 
 using Quality = DisplayedDifference;  // core/image.h
@@ -56,9 +59,10 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 struct LevelResult {
     OptimizationLevel level = OptimizationLevel::kNone;
     std::vector<PlannedTask> tasks;
-    double light_samples = 0, depth = 0;  // means over the frame's pixels
-    std::vector<double> seconds;          // one per run
-    Image frame;                          // of the first run (every run renders the same pixels)
+    double light_samples = 0, depth = 0, spp = 0;  // means over the frame's pixels
+    std::vector<double> seconds;                   // one per run
+    Image frame;  // of the first run (every run renders the same pixels)
+    double rel_mse = 0, displayed_rel_mse = 0;  // against the reference, means over the seeds
 };
 
 // Renders the tasks one after the other, each grown by its blend band as the Analyst gives it on
@@ -77,6 +81,7 @@ Result<Image> render_plan(const Renderer& renderer, const RenderSettings& s,
         RenderSettings ts = s;
         ts.light_samples = task.params.light_samples;
         ts.max_depth = task.params.max_depth;
+        if (task.spp > 0) ts.spp = task.spp;
         Region region{std::max(core.x0 - band, 0), std::max(core.y0 - band, 0),
                       std::min(core.x1 + band, s.width), std::min(core.y1 + band, s.height)};
         auto tile = renderer.render(ts, region);
@@ -112,17 +117,20 @@ Status run_bench(const BenchOptions& o) {
     if (!pre_frame.ok()) return pre_frame.error().with_context("analysis pre-render");
     ImportanceMap map = importance_map_from_analysis(analysis);
     std::vector<Zone> zones = partition(map, PartitionOptions{}, 3);
+    const TaskParams user{s.light_samples, s.max_depth};
+    FrameCosts costs(analysis, pre.spp, s.width, s.height, s.spp, user);
 
     std::vector<LevelResult> levels;
     for (int li = 0; li <= 5; ++li) {
         LevelResult r;
         r.level = OptimizationLevel(li);
-        r.tasks = plan_tasks(map, s.width, s.height, **tuner, r.level,
-                             TaskParams{s.light_samples, s.max_depth});
+        r.tasks = plan_tasks(map, s.width, s.height, **tuner, r.level, user);
+        if (o.allocate) allocate_samples(r.tasks, costs, r.level, s.spp);
         for (const PlannedTask& task : r.tasks) {
             double share = double(task.core.area()) / (double(s.width) * s.height);
             r.light_samples += share * task.params.light_samples;
             r.depth += share * task.params.max_depth;
+            r.spp += share * (task.spp > 0 ? task.spp : s.spp);
         }
         levels.push_back(std::move(r));
     }
@@ -156,12 +164,58 @@ Status run_bench(const BenchOptions& o) {
     // samples do not include those of the renders it judges (that would favour level none).
     RenderSettings ref_settings = s;
     ref_settings.spp = o.reference_spp > 0 ? o.reference_spp : 8 * s.spp;
-    ref_settings.seed = s.seed + 1;
+    ref_settings.seed = s.seed + 1000;
     fmt::print(stderr, "reference: {} spp\n", ref_settings.spp);
     RenderStats ref_stats;
     auto reference = (*renderer)->render(ref_settings, {}, &ref_stats);
     if (!reference.ok()) return reference.error().with_context("reference render");
     double ref_mean = mean_luminance(*reference);
+
+    // The error of each level, averaged over the seeds (rare bright paths make one seed's
+    // relMSE jump): the timed runs were the first seed.
+    for (LevelResult& r : levels) {
+        for (int k = 0; k < o.seeds; ++k) {
+            Image other;
+            if (k > 0) {
+                RenderSettings ks = s;
+                ks.seed = s.seed + uint32_t(k);
+                double ignored = 0;
+                auto frame = render_plan(**renderer, ks, r.tasks, o.overlap, &ignored);
+                if (!frame.ok()) return frame.error();
+                other = std::move(frame.value());
+            }
+            const Image& f = k == 0 ? r.frame : other;
+            r.rel_mse += yafrid_bench::rel_mse(f, *reference) / o.seeds;
+            r.displayed_rel_mse += compare_displayed(f, *reference).rel_mse / o.seeds;
+        }
+        fmt::print(stderr, "{}: relMSE {:.5f} over {} seed(s)\n", optimization_level_name(r.level),
+                   r.rel_mse, o.seeds);
+    }
+
+    // Each level against a uniform render (level none's parameters everywhere) given the same
+    // time: the samples per pixel scaled by the level's median time over none's.
+    const double none_median = median(levels[0].seconds);
+    std::vector<int> uniform_spp(levels.size(), s.spp);
+    std::vector<double> uniform_rel(levels.size(), levels[0].rel_mse);
+    std::vector<double> uniform_displayed(levels.size(), levels[0].displayed_rel_mse);
+    if (o.equal_time) {
+        for (size_t li = 1; li < levels.size(); ++li) {
+            int spp =
+                std::max(1, int(std::lround(s.spp * median(levels[li].seconds) / none_median)));
+            uniform_spp[li] = spp;
+            if (spp == s.spp) continue;
+            uniform_rel[li] = uniform_displayed[li] = 0;
+            for (int k = 0; k < o.seeds; ++k) {
+                RenderSettings us = s;
+                us.spp = spp;
+                us.seed = s.seed + uint32_t(k);
+                auto uniform = (*renderer)->render(us);
+                if (!uniform.ok()) return uniform.error();
+                uniform_rel[li] += yafrid_bench::rel_mse(*uniform, *reference) / o.seeds;
+                uniform_displayed[li] += compare_displayed(*uniform, *reference).rel_mse / o.seeds;
+            }
+        }
+    }
 
     if (!o.diff_dir.empty()) {
         std::error_code ec;
@@ -198,22 +252,33 @@ Status run_bench(const BenchOptions& o) {
         o.diff_scale);
 
     fmt::print(
-        "| level | runs (s) | median (s) | speed-up | light samples | depth | PSNR vs none (dB) | "
-        "rel. MSE vs none | PSNR vs ref. (dB) | rel. MSE vs ref. | mean vs ref. |\n");
-    fmt::print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
-    double none_median = median(levels[0].seconds);
-    for (const LevelResult& r : levels) {
+        "samples where they are needed: {}; relMSE vs ref.: linear, as `yafrid compare`, and "
+        "displayed (clamped sRGB), means over {} seed(s); uniform at equal time: a plain render "
+        "at spp x (the level's median / none's), its relMSE, and that over the level's\n\n",
+        o.allocate ? "yes" : "no (--uniform-samples)", o.seeds);
+    fmt::print(
+        "| level | runs (s) | median (s) | speed-up | spp | light samples | depth | PSNR vs none "
+        "(dB) | displayed rel. MSE vs none | PSNR vs ref. (dB) | displayed rel. MSE vs ref. | "
+        "relMSE vs ref. | mean vs ref. | uniform at equal time: spp | relMSE | displayed rel. MSE "
+        "| displayed, uniform / level |\n");
+    fmt::print(
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    for (size_t li = 0; li < levels.size(); ++li) {
+        const LevelResult& r = levels[li];
         std::string runs;
         for (double t : r.seconds) runs += fmt::format("{}{:.2f}", runs.empty() ? "" : " ", t);
         double med = median(r.seconds);
         Quality vs_none = compare_displayed(r.frame, none);
         Quality vs_ref = compare_displayed(r.frame, *reference);
         double mean_diff = 100 * (mean_luminance(r.frame) / ref_mean - 1);
+        double rel = r.rel_mse;
         fmt::print(
-            "| {} | {} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.5f} | {:.2f} | {:.5f} | "
-            "{:+.2f} % |\n",
-            optimization_level_name(r.level), runs, med, none_median / med, r.light_samples,
-            r.depth, vs_none.psnr, vs_none.rel_mse, vs_ref.psnr, vs_ref.rel_mse, mean_diff);
+            "| {} | {} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.5f} | {:.2f} | "
+            "{:.5f} | {:.5f} | {:+.2f} % | {} | {:.5f} | {:.5f} | {:.2f} |\n",
+            optimization_level_name(r.level), runs, med, none_median / med, r.spp, r.light_samples,
+            r.depth, vs_none.psnr, vs_none.rel_mse, vs_ref.psnr, r.displayed_rel_mse, rel,
+            mean_diff, uniform_spp[li], uniform_rel[li], uniform_displayed[li],
+            r.displayed_rel_mse > 0 ? uniform_displayed[li] / r.displayed_rel_mse : 0);
     }
     return {};
 }
@@ -250,6 +315,14 @@ int main(int argc, char** argv) {
     app.add_option("--diff-scale", o.diff_scale, "Amplification of the difference images")
         ->check(CLI::PositiveNumber);
     app.add_option("--diff", o.diff_png, "Write |very-big - none| x --diff-scale as PNG");
+    app.add_flag("!--uniform-samples", o.allocate,
+                 "Keep the user's samples in every task (no samples where they are needed)");
+    app.add_option("--seeds", o.seeds,
+                   "relMSE against the reference: the mean over this many seeds (the first is "
+                   "the timed one)")
+        ->check(CLI::Range(1, 100));
+    app.add_flag("!--no-equal-time", o.equal_time,
+                 "Skip the uniform renders given each level's time");
     CLI11_PARSE(app, argc, argv);
 
     Status status = run_bench(o);

@@ -91,6 +91,33 @@ components:
           type: number
           description: the Analyst's finish-time prediction, seconds from the plan to the last task
         predicted_providers: {type: integer, description: providers online when it was made}
+        quote:
+          type: boolean
+          default: false
+          description: >
+            MAgArRO only (partition magarro): run the analysis unit, predict every optimization
+            level into quotes, render nothing (no tiles, no photon pass); the project ends quoted.
+        quotes:
+          type: array
+          description: set by the server for a quote, one entry per level, none first
+          items:
+            type: object
+            properties:
+              level: {type: string, enum: [none, very-small, small, normal, big, very-big]}
+              predicted_cpu_seconds: {type: number}
+              predicted_wall_seconds: {type: number, description: "on the providers online; 0 = none online"}
+              tasks: {type: integer, description: tasks per frame}
+        deadline_seconds:
+          type: number
+          minimum: 0
+          default: 0
+          description: >
+            MAgArRO only: the best image that finishes this many seconds after submission. The
+            Analyst chooses the level and samples per pixel from its prediction on the providers
+            online and writes them into optimization and spp; 0 = no deadline.
+        requested_spp: {type: integer, description: "set by the server for a deadline: the spp asked for"}
+        requested_optimization: {type: string, description: "set by the server for a deadline: the level asked for"}
+        plan_seconds: {type: number, description: "set by the server for a deadline: when it planned, seconds after submission"}
     SceneManifest:
       type: object
       required: [entry, files]
@@ -105,7 +132,7 @@ components:
       properties:
         id: {type: string}
         name: {type: string}
-        state: {type: string, enum: [queued, rendering, composing, done, failed, cancelled]}
+        state: {type: string, enum: [queued, rendering, composing, done, failed, cancelled, quoted]}
         priority: {type: integer}
         error: {type: string}
         settings: {$ref: "#/components/schemas/Settings"}
@@ -145,7 +172,7 @@ components:
           enum: [render, analysis, photons]
           description: >
             analysis: render region of the reduced frame in settings and upload the cost image
-            (R = microseconds of thread CPU per pixel, G = rays, B = sample variance).
+            (R = microseconds of thread CPU per pixel, G = rays, B = relative sample variance).
             photons: build the frame's caustic photon map with settings (photons, photon_radius,
             seed, max_depth) and upload its bytes (docs/photons.md); the frame's render units
             are handed out once it is done.

@@ -99,7 +99,9 @@ export async function render(main, [againId]) {
           ['big', 'big'], ['very-big', 'very big']] }, 'Above none, MAgArRO tunes each task (needs work unit auto).'),
       field('Group', 'group', { tag: 'select', value: '', options:
         [['', 'public (any provider)'], ...groups.map((g) => [g.id, g.name])] }),
-      number('Priority', 'priority', 0)),
+      number('Priority', 'priority', 0),
+      field('Quote only', 'quote', { type: 'checkbox', value: 'yes', 'data-testid': 'quote' },
+        'MAgArRO analyses the scene and predicts every optimization level’s time; nothing is rendered.')),
     status,
     h('button', { type: 'submit' }, 'Submit'));
 
@@ -128,6 +130,10 @@ export async function render(main, [againId]) {
       else if (wu === 'frame') s.workunit = 0;
       else if (wu !== '') s.workunit = /^\d+$/.test(wu) ? Number(wu) : wu;
       s.optimization = d.get('optimization');
+      if (d.get('quote')) {
+        s.quote = true;
+        s.partition = 'magarro';
+      }
       if (d.get('group')) body.group = d.get('group');
       status.textContent = 'Checking which files the server has…';
       const hashes = await uploadScene(files, (done, total) => {

@@ -6,7 +6,7 @@ import { api } from './api.js';
 import { liveStream } from './live.js';
 import { h, seconds, when, stateBadge, percent, progressBar, toast } from './ui.js';
 
-const FINAL = new Set(['done', 'failed', 'cancelled']);
+const FINAL = new Set(['done', 'failed', 'cancelled', 'quoted']);
 
 function hue(text) {
   let x = 0;
@@ -160,6 +160,13 @@ export async function render(main, [id]) {
         (s.photons ? `, ${s.photons} photons per frame` : '')],
       ['Created', when(p.created_ms)],
     ];
+    // A quote (MAgArRO, nothing rendered): every level's prediction; "Re-run with changes"
+    // renders at the level chosen there.
+    for (const q of ps.quotes || []) {
+      rows.push([`Quote: ${q.level}`, `${seconds(q.predicted_cpu_seconds)} CPU` +
+        (q.predicted_wall_seconds ? `, finish in ${seconds(q.predicted_wall_seconds)}` : '') +
+        `, ${q.tasks} tasks per frame`]);
+    }
     if (p.analysis_seconds) rows.push(['Analysis', seconds(p.analysis_seconds)]);
     if (p.photon_seconds) rows.push(['Photon maps', seconds(p.photon_seconds)]);
     if (p.error) rows.push(['Error', p.error]);

@@ -1,6 +1,7 @@
 // `yafrid analyze`: the Analyst's fast pre-render. Renders the frame at a fraction of its
 // resolution with few samples and records the cost of every pixel (microseconds of render time)
-// — the importance map — as EXR (R microseconds, G rays, B luminance variance) and as a picture.
+// — the importance map — as EXR (R microseconds, G rays, B relative luminance variance) and as a
+// picture.
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -29,7 +30,7 @@ void add_analyze_command(CLI::App& app) {
     cmd->add_option("scene", o->scene, "Scene file")->required();
     cmd->add_option("-o,--output", o->png, "Picture of the map (PNG)");
     cmd->add_option("--exr", o->exr,
-                    "The map as EXR: R microseconds, G rays, B luminance variance");
+                    "The map as EXR: R microseconds, G rays, B relative luminance variance");
     cmd->add_option("--width", o->width, "Frame width (the map is scaled from it)")
         ->check(CLI::Range(1, 16384));
     cmd->add_option("--height", o->height, "Frame height")->check(CLI::Range(1, 16384));

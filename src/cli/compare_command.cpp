@@ -49,7 +49,7 @@ void add_compare_command(CLI::App& app) {
                 if (p[c] != q[c]) same = false;
                 max_diff = std::max(max_diff, d);
                 se += d * d;
-                pixel_rel_se += d * d / (double(q[c]) * double(q[c]) + 0.01);
+                pixel_rel_se += d * d / (double(q[c]) * double(q[c]) + kRelMseFloor);
                 sum_a += p[c];
                 sum_b += q[c];
             }
@@ -63,7 +63,7 @@ void add_compare_command(CLI::App& app) {
             return set_exit_code(0);
         }
         double psnr = mse > 0 ? 10 * std::log10(1.0 / mse) : INFINITY;
-        // relMSE: squared error over (reference^2 + 0.01), per channel, averaged.
+        // relMSE: squared error over (reference^2 + kRelMseFloor), per channel, averaged.
         double rel_mse = rel_se / (3.0 * double(ia->pixels().size()));
         fmt::print(
             "{} of {} pixels differ; max abs difference {:.6g}; PSNR {:.2f} dB; relMSE {:.6g}; "

@@ -1,7 +1,9 @@
 // Client side of the grid for the CLI.
 #include "cli/grid_client.h"
 
+#include <chrono>
 #include <filesystem>
+#include <thread>
 
 #include "cli/credentials.h"
 #include "optimize/task_plan.h"
@@ -83,6 +85,9 @@ void add_settings_flags(CLI::App* cmd, SettingsFlags* f) {
                     "uniform (tiles of --workunit) or magarro (importance map, 3-level partition)");
     cmd->add_option("--optimization", f->optimization,
                     "MAgArRO level: none, very-small, small, normal, big, very-big");
+    cmd->add_option("--deadline", f->deadline,
+                    "MAgArRO: the best image that finishes this long after submission (90, 90s, "
+                    "5m, 1h30m): the Analyst chooses the level and samples per pixel");
 }
 
 namespace {
@@ -155,6 +160,14 @@ Status finish_settings(SettingsFlags* f) {
         s.frame_last = b;
     }
     YAFRID_TRY(finish_view(f));
+    if (!f->deadline.empty()) {
+        auto d = parse_duration(f->deadline, "--deadline");
+        if (!d.ok()) return d.error();
+        if (!(*d > 0))
+            return make_error(ErrorCode::kInvalidArgument, "--deadline: must be positive");
+        s.deadline_seconds = *d;
+        f->partition = "magarro";
+    }
     if (f->workunit == "auto") f->partition = "magarro";
     if (f->partition != "uniform" && f->partition != "magarro") {
         return make_error(ErrorCode::kInvalidArgument, "--partition '{}': uniform or magarro",
@@ -182,6 +195,8 @@ Status finish_settings(SettingsFlags* f) {
             s.workunit = px;
         }
     }
+    s.partition = f->partition;
+    s.optimization = f->optimization;
     auto checked = project_settings_from_json(to_json(s));
     if (!checked.ok()) return checked.error();
     return {};
@@ -333,7 +348,69 @@ std::string prediction_line(const json& p) {
             line += fmt::format(", measured {:.1f} s (error {:+.1f} %)", measured_wall,
                                 (wall / measured_wall - 1) * 100);
     }
+    // The deadline mode: what the Analyst chose, and whether it is (or was) on time.
+    const double deadline = settings.value("deadline_seconds", 0.0);
+    if (deadline > 0 && settings.value("requested_spp", 0) > 0) {
+        const double finish = settings.value("plan_seconds", 0.0) + wall;
+        line += fmt::format(
+            "\ndeadline {:.1f} s after submission: level {} at {} spp (asked: {}, {} spp); "
+            "predicted finish {:.1f} s, {}",
+            deadline, terminal_safe(settings.value("optimization", std::string("?"))),
+            settings.value("spp", 0),
+            terminal_safe(settings.value("requested_optimization", std::string("?"))),
+            settings.value("requested_spp", 0), finish,
+            finish <= deadline ? "on time" : fmt::format("{:.1f} s late", finish - deadline));
+        const int64_t created = p.value("created_ms", int64_t(0)),
+                      finished = p.value("finished_ms", int64_t(0));
+        if (done && finished > created) {
+            const double took = double(finished - created) / 1000.0;
+            line += fmt::format(
+                "; finished {:.1f} s after submission, {}", took,
+                took <= deadline ? "on time" : fmt::format("{:.2f} s late", took - deadline));
+        }
+    }
     return line;
+}
+
+Result<json> wait_for_quote(HttpClient& client, const std::string& id,
+                            const std::atomic<bool>& stop) {
+    bool said_waiting = false;
+    for (;;) {
+        auto p = get_project(client, id);
+        if (!p.ok()) return p.error();
+        const std::string state = p->value("state", "");
+        if (state == "quoted") return p;
+        if (state == "failed" || state == "cancelled" || state == "done")
+            return make_error(ErrorCode::kInvalidArgument, "project {} {} before its quote: {}", id,
+                              state, terminal_safe(p->value("error", std::string())));
+        if (!said_waiting) {
+            fmt::print(stderr, "waiting for a provider to run the analysis unit of {}\n", id);
+            said_waiting = true;
+        }
+        if (stop) return make_error(ErrorCode::kInvalidArgument, "stopped before the quote");
+        std::this_thread::sleep_for(std::chrono::milliseconds(250));
+    }
+}
+
+std::string quote_table(const json& p) {
+    json settings = p.value("settings", json::object());
+    json quotes = settings.is_object() ? settings.value("quotes", json::array()) : json::array();
+    int providers = settings.is_object() ? settings.value("predicted_providers", 0) : 0;
+    std::string out =
+        fmt::format("{:<11} {:>12} {:>12} {:>7}\n", "LEVEL", "CPU s", "FINISH s", "TASKS");
+    for (const json& q : quotes) {
+        if (!q.is_object()) continue;
+        double wall = q.value("predicted_wall_seconds", 0.0);
+        out += fmt::format(
+            "{:<11} {:>12.1f} {:>12} {:>7}\n", terminal_safe(q.value("level", std::string("?"))),
+            q.value("predicted_cpu_seconds", 0.0),
+            wall > 0 ? fmt::format("{:.1f}", wall) : std::string("-"), q.value("tasks", 0));
+    }
+    out += fmt::format(
+        "finish: seconds from the plan to the last task on the {} provider(s) online; tasks: per "
+        "frame\n",
+        providers);
+    return out;
 }
 
 }  // namespace yafrid::cli

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <atomic>
 #include <memory>
 #include <string>
 
@@ -37,6 +38,7 @@ struct SettingsFlags {
     // Refuse the scene (here, before uploading) where importers would warn: an OBJ's missing
     // mtllib, texture or material.
     bool strict = false;
+    std::string deadline;  // MAgArRO's deadline mode: a duration (parse_duration)
 };
 void add_settings_flags(CLI::App* cmd, SettingsFlags* flags);
 // Applies frames/workunit text to settings; errors name the flag.
@@ -57,5 +59,11 @@ std::string progress_line(const json& project);
 // "predicted 12.3 CPU s, measured 11.8 CPU s (error +4.2 %); finish 6.1 s after the plan on 2
 // provider(s), measured ...", or "" without a prediction.
 std::string prediction_line(const json& project);
+// A quote-only project (submit --quote): waits until its Analyst has quoted it (or it failed, or
+// `stop` is set) and returns the project.
+Result<json> wait_for_quote(HttpClient& client, const std::string& id,
+                            const std::atomic<bool>& stop);
+// The quote as a table: each level's predicted CPU seconds, finish time and tasks per frame.
+std::string quote_table(const json& project);
 
 }  // namespace yafrid::cli

@@ -258,7 +258,11 @@ void add_grid_commands(CLI::App& app) {
         cmd->add_option("--group", flags->group,
                         "A render group's id: only its provider members render the project");
         add_settings_flags(cmd, flags.get());
+        cmd->add_flag("--quote", flags->settings.quote,
+                      "Render nothing: wait for MAgArRO's analysis unit and print the predicted "
+                      "CPU time and finish time of every optimization level (MAgArRO partition)");
         cmd->callback([server, scene, name, flags] {
+            if (flags->settings.quote) flags->partition = "magarro";
             Status st = finish_settings(flags.get());
             if (!st.ok()) return set_exit_code(fail("submit", st.error()));
             auto connected = connect(*server);
@@ -266,7 +270,14 @@ void add_grid_commands(CLI::App& app) {
             HttpClient& client = **connected;
             auto p = submit_project(client, *scene, *flags, *name);
             if (!p.ok()) return set_exit_code(fail("submit", p.error()));
-            fmt::print("{}\n", (*p)["id"].get<std::string>());
+            const std::string id = (*p)["id"].get<std::string>();
+            fmt::print("{}\n", id);
+            if (!flags->settings.quote) return set_exit_code(0);
+            std::fflush(stdout);
+            install_stop_signals();
+            auto quote = wait_for_quote(client, id, g_stop);
+            if (!quote.ok()) return set_exit_code(fail("submit", quote.error()));
+            fmt::print("{}", quote_table(*quote));
             set_exit_code(0);
         });
     }
@@ -316,7 +327,8 @@ void add_grid_commands(CLI::App& app) {
                 auto p = get_project(client, *id);
                 if (!p.ok()) return set_exit_code(fail("status", p.error()));
                 std::string state = (*p)["state"];
-                bool final = state == "done" || state == "failed" || state == "cancelled";
+                bool final = state == "done" || state == "failed" || state == "cancelled" ||
+                             state == "quoted";
                 if (*watch && !final && isatty(STDOUT_FILENO)) {
                     fmt::print("\r{}   ", progress_line(*p));
                     std::fflush(stdout);
@@ -324,6 +336,11 @@ void add_grid_commands(CLI::App& app) {
                     fmt::print("{}\n", progress_line(*p));
                 }
                 bool tty_line = *watch && isatty(STDOUT_FILENO);
+                if (state == "quoted") {
+                    if (tty_line) fmt::print("\n");
+                    fmt::print("{}", quote_table(*p));
+                    return set_exit_code(0);
+                }
                 if (state == "failed") {
                     if (tty_line) fmt::print("\n");
                     fmt::print("error: {}\n", terminal_safe((*p)["error"].get<std::string>()));

@@ -321,9 +321,9 @@ int run_local_grid(const RenderOptions& o) {
         fmt::print(
             "rendered {}x{} at {} spp on {} provider(s) x {} thread(s) in {}: {} work units, "
             "{:.1f} CPU s, speed-up {:.2f} -> {}\n",
-            s.width, s.height, s.spp, o.providers, threads, format_duration(seconds),
-            p["units_total"].get<int>(), p["cpu_seconds"].get<double>(), p["speedup"].get<double>(),
-            outputs);
+            s.width, s.height, p["settings"].value("spp", s.spp), o.providers, threads,
+            format_duration(seconds), p["units_total"].get<int>(), p["cpu_seconds"].get<double>(),
+            p["speedup"].get<double>(), outputs);
     }
     return 0;
 }

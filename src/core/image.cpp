@@ -244,7 +244,7 @@ DisplayedDifference compare_displayed(const Image& a, const Image& ref) {
             double x = linear_to_srgb(a.pixels()[i][c]);
             double r = linear_to_srgb(ref.pixels()[i][c]);
             se += (x - r) * (x - r);
-            rel += (x - r) * (x - r) / (r * r + 1e-2);
+            rel += (x - r) * (x - r) / (r * r + kRelMseFloor);
             max_abs = std::max(max_abs, std::abs(x - r));
         }
     }

@@ -69,9 +69,13 @@ Result<ExrHeader> read_exr_header(const std::filesystem::path& path);
 Result<std::string> encode_png(const Image& image, float exposure = 0);
 Status write_png(const std::filesystem::path& path, const Image& image, float exposure = 0);
 
+// The floor under a reference value's square in relative errors: relMSE weighs each squared
+// error by 1 / (reference² + kRelMseFloor), so black pixels do not divide by zero.
+inline constexpr double kRelMseFloor = 0.01;
+
 // Two renders of one frame compared as displayed: clamped to [0, 1] and sRGB-encoded (as the PNG),
 // so that a few unbounded fireflies do not decide the figures by themselves. PSNR in dB (infinite
-// when equal), relMSE = mean of (a - ref)^2 / (ref^2 + 0.01), and the largest difference.
+// when equal), relMSE = mean of (a - ref)^2 / (ref^2 + kRelMseFloor), and the largest difference.
 struct DisplayedDifference {
     double psnr = 0, rel_mse = 0, max_abs = 0;
 };

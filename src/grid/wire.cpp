@@ -27,6 +27,14 @@ bool safe_relative_path(const std::string& p) {
     return true;
 }
 
+// MAgArRO's optimization levels as the wire names them.
+bool is_level(const std::string& s) {
+    static const char* kLevels[] = {"none", "very-small", "small", "normal", "big", "very-big"};
+    for (const char* l : kLevels)
+        if (s == l) return true;
+    return false;
+}
+
 bool is_hex64(const std::string& s) {
     if (s.size() != 64) return false;
     for (char c : s)
@@ -56,7 +64,23 @@ json to_json(const ProjectSettings& s) {
            {"predicted_wall_seconds", s.predicted_wall_seconds},
            {"predicted_providers", s.predicted_providers},
            {"photons", s.photons},
-           {"photon_radius", s.photon_radius}};
+           {"photon_radius", s.photon_radius},
+           {"quote", s.quote},
+           {"deadline_seconds", s.deadline_seconds}};
+    if (s.requested_spp > 0) {
+        j["requested_spp"] = s.requested_spp;
+        j["requested_optimization"] = s.requested_optimization;
+        j["plan_seconds"] = s.plan_seconds;
+    }
+    if (!s.quotes.empty()) {
+        json quotes = json::array();
+        for (const LevelQuote& q : s.quotes)
+            quotes.push_back({{"level", q.level},
+                              {"predicted_cpu_seconds", q.predicted_cpu_seconds},
+                              {"predicted_wall_seconds", q.predicted_wall_seconds},
+                              {"tasks", q.tasks}});
+        j["quotes"] = std::move(quotes);
+    }
     if (s.view) {
         auto v3 = [](const Vec3f& v) { return json::array({v.x, v.y, v.z}); };
         j["view"] = {{"from", v3(s.view->from)},
@@ -121,11 +145,8 @@ Result<ProjectSettings> project_settings_from_json(const json& j) {
         s.partition = j["partition"].get<std::string>();
     }
     if (j.contains("optimization")) {
-        static const char* kLevels[] = {"none", "very-small", "small", "normal", "big", "very-big"};
         const json& v = j["optimization"];
-        bool known = false;
-        for (const char* l : kLevels) known = known || (v.is_string() && v == l);
-        if (!known) {
+        if (!v.is_string() || !is_level(v.get<std::string>())) {
             return make_error(ErrorCode::kInvalidArgument,
                               "settings.optimization: expected none, very-small, small, normal, "
                               "big or very-big");
@@ -135,6 +156,48 @@ Result<ProjectSettings> project_settings_from_json(const json& j) {
             return make_error(ErrorCode::kInvalidArgument,
                               "settings.optimization {} needs settings.partition \"magarro\"",
                               s.optimization);
+        }
+    }
+    YAFRID_TRY(r.number("deadline_seconds", &s.deadline_seconds, 0, 1e9, false));
+    if (s.deadline_seconds > 0 && s.partition != "magarro")
+        return make_error(ErrorCode::kInvalidArgument,
+                          "settings.deadline_seconds needs settings.partition \"magarro\" (MAgArRO "
+                          "plans the render to the deadline)");
+    YAFRID_TRY(r.integer("requested_spp", &s.requested_spp, 0, 1 << 20, false));
+    if (r.has("requested_optimization")) {
+        const json& v = j["requested_optimization"];
+        if (!v.is_string() || !is_level(v.get<std::string>()))
+            return make_error(ErrorCode::kInvalidArgument,
+                              "settings.requested_optimization: expected an optimization level");
+        s.requested_optimization = v.get<std::string>();
+    }
+    YAFRID_TRY(read_seconds(j, "plan_seconds", &s.plan_seconds));
+    std::optional<bool> quote;
+    YAFRID_TRY(r.boolean("quote", &quote, false));
+    s.quote = quote.value_or(false);
+    if (s.quote && s.partition != "magarro")
+        return make_error(ErrorCode::kInvalidArgument,
+                          "settings.quote needs settings.partition \"magarro\" (the quote is "
+                          "MAgArRO's prediction from its analysis unit)");
+    if (j.contains("quotes")) {
+        const json& qs = j["quotes"];
+        if (!qs.is_array() || qs.size() > 6)
+            return make_error(ErrorCode::kInvalidArgument,
+                              "settings.quotes: expected an array of at most 6 levels");
+        for (size_t i = 0; i < qs.size(); ++i) {
+            FieldReader qr(qs[i], fmt::format("settings.quotes[{}]", i));
+            YAFRID_TRY(qr.object());
+            LevelQuote q;
+            YAFRID_TRY(qr.string("level", &q.level, 32, true));
+            if (!is_level(q.level))
+                return make_error(ErrorCode::kInvalidArgument,
+                                  "settings.quotes[{}].level: '{}' is not an optimization level", i,
+                                  q.level);
+            YAFRID_TRY(qr.number("predicted_cpu_seconds", &q.predicted_cpu_seconds, 0, 1e15, true));
+            YAFRID_TRY(
+                qr.number("predicted_wall_seconds", &q.predicted_wall_seconds, 0, 1e15, true));
+            YAFRID_TRY(qr.integer("tasks", &q.tasks, 0, 1 << 24, true));
+            s.quotes.push_back(std::move(q));
         }
     }
     if (j.contains("camera")) {
@@ -253,7 +316,8 @@ Result<Region> region_from_json(const json& j, const std::string& where) {
 
 namespace {
 
-constexpr int kMaxParam = 1024;  // light samples, depth
+constexpr int kMaxParam = 1024;   // light samples, depth
+constexpr int kMaxSpp = 1 << 20;  // as a project's
 constexpr int64_t kMaxId = int64_t(1) << 53;
 
 json tuning_json(const TaskTuning& t) {
@@ -273,10 +337,7 @@ Result<TaskTuning> tuning_from_json(const json& j, const std::string& where) {
     YAFRID_TRY(r.object());
     TaskTuning t;
     YAFRID_TRY(r.string("level", &t.level, 32, true));
-    static const char* kLevels[] = {"none", "very-small", "small", "normal", "big", "very-big"};
-    bool known = false;
-    for (const char* l : kLevels) known = known || t.level == l;
-    if (!known)
+    if (!is_level(t.level))
         return make_error(ErrorCode::kInvalidArgument,
                           "{}.level: '{}' is not an optimization level", where, t.level);
     YAFRID_TRY(r.number("complexity", &t.complexity, 0, 1, true));
@@ -319,6 +380,7 @@ json to_json(const UnitParams& p) {
     json j = json::object();
     if (p.light_samples) j["light_samples"] = *p.light_samples;
     if (p.max_depth) j["max_depth"] = *p.max_depth;
+    if (p.spp) j["spp"] = *p.spp;
     if (p.tuning) j["tuning"] = tuning_json(*p.tuning);
     return j;
 }
@@ -329,6 +391,7 @@ Result<UnitParams> unit_params_from_json(const json& j, const std::string& where
     UnitParams p;
     YAFRID_TRY(r.integer("light_samples", &p.light_samples, 0, kMaxParam));
     YAFRID_TRY(r.integer("max_depth", &p.max_depth, 0, kMaxParam));
+    YAFRID_TRY(r.integer("spp", &p.spp, 1, kMaxSpp));
     if (r.has("tuning") && !r.at("tuning").is_null()) {
         auto t = tuning_from_json(r.at("tuning"), r.where("tuning"));
         if (!t.ok()) return t.error();

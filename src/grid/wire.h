@@ -18,6 +18,15 @@ namespace yafrid {
 using json = nlohmann::json;
 
 // What a client asks for when it submits a project.
+// MAgArRO's quote for one optimization level: what the Analyst predicts its render would take, on
+// the providers online when it planned, from the analysis unit alone.
+struct LevelQuote {
+    std::string level;                  // none, very-small, ... very-big
+    double predicted_cpu_seconds = 0;   // every frame's tasks and photon passes
+    double predicted_wall_seconds = 0;  // 0: no provider was online to predict it for
+    int tasks = 0;                      // per frame
+};
+
 struct ProjectSettings {
     int width = 512;
     int height = 512;
@@ -48,6 +57,18 @@ struct ProjectSettings {
     // density estimate's radius in scene units (0: automatic).
     int photons = 0;
     double photon_radius = 0;
+    // Quote only (MAgArRO): the analysis unit runs, the Analyst predicts every optimization
+    // level into `quotes`, nothing is rendered and the project ends in state "quoted".
+    bool quote = false;
+    std::vector<LevelQuote> quotes;  // set by the server
+    // MAgArRO's deadline mode: seconds from submission (0: none). The Analyst chooses the level
+    // and samples per pixel of the best image it predicts to finish by then on the providers
+    // online, and writes them into optimization and spp; what the user asked for is kept in
+    // requested_*, and plan_seconds is when it planned (seconds after submission).
+    double deadline_seconds = 0;
+    int requested_spp = 0;
+    std::string requested_optimization;
+    double plan_seconds = 0;
 };
 
 json to_json(const ProjectSettings& s);
@@ -67,8 +88,8 @@ Result<SceneManifest> scene_manifest_from_json(const json& j);
 
 // What a work unit computes: pixels of the frame, MAgArRO's analysis (render `region` of the
 // reduced frame and upload the per-pixel cost image: R = microseconds of CPU, G = rays,
-// B = variance), or a frame's caustic photon map (render/photon_map.h: upload its bytes, which
-// every render unit of the frame then downloads). An unknown kind on the wire is refused.
+// B = relative variance), or a frame's caustic photon map (render/photon_map.h: upload its bytes,
+// which every render unit of the frame then downloads). An unknown kind on the wire is refused.
 enum class WorkKind { kRender, kAnalysis, kPhotons };
 const char* work_kind_name(WorkKind k);  // "render", "analysis", "photons"
 std::optional<WorkKind> parse_work_kind(const std::string& s);
@@ -93,6 +114,7 @@ bool operator==(const TaskTuning& a, const TaskTuning& b);
 // A unit's planned render parameters: where set, they replace the project's.
 struct UnitParams {
     std::optional<int> light_samples, max_depth;
+    std::optional<int> spp;            // MAgArRO's samples where they are needed
     std::optional<TaskTuning> tuning;  // MAgArRO's tasks
     bool operator==(const UnitParams&) const = default;
 };

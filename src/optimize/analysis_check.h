@@ -1,13 +1,13 @@
 // Validation of MAgArRO's analysis results, which are not all bit-reproducible. An analysis unit's
 // result is a cost image: R = microseconds of CPU per pixel (measured: it differs with the
-// machine's speed and with noise), G = rays traced and B = the radiance variance (computed: the
-// same bits on every machine, like a tile's pixels). Two results agree when G and B are equal bit
-// for bit and their times are distributed alike over the frame: each map's times are summed over
-// a grid of blocks and divided by their total, and the two distributions may differ by at most
-// `tolerance` in total-variation distance (half the sum of the absolute differences, 0 to 1). A
-// faster or slower machine scales every time alike and passes; a result whose times were made up,
-// flattened or moved to another part of the frame does not. docs/validation.md gives the measured
-// figures behind the default tolerance.
+// machine's speed and with noise), G = rays traced and B = the relative luminance variance
+// (computed: the same bits on every machine, like a tile's pixels). Two results agree when G and B
+// are equal bit for bit and their times are distributed alike over the frame: each map's times are
+// summed over a grid of blocks and divided by their total, and the two distributions may differ by
+// at most `tolerance` in total-variation distance (half the sum of the absolute differences, 0 to
+// 1). A faster or slower machine scales every time alike and passes; a result whose times were made
+// up, flattened or moved to another part of the frame does not. docs/validation.md gives the
+// measured figures behind the default tolerance.
 #pragma once
 
 #include <string>

@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "util/check.h"
+
 namespace yafrid {
 
 ImportanceMap importance_map_from_analysis(const Image& analysis) {
@@ -35,6 +37,82 @@ int blend_band(const std::vector<PlannedTask>& tasks, size_t i, int overlap) {
         if (j != i && !(tasks[j].params == t.params) && share_an_edge(tasks[j].core, t.core))
             return std::max(1, int(std::lround(t.band01 * std::max(overlap, 4))));
     return 0;
+}
+
+void allocate_samples(std::vector<PlannedTask>& tasks, const std::vector<double>& noise,
+                      const std::vector<double>& cost, int user_spp) {
+    YAFRID_CHECK(noise.size() == tasks.size() && cost.size() == tasks.size());
+    const double lo = std::max(1.0, user_spp / kSampleRatio), hi = user_spp * kSampleRatio;
+    // The unclamped share of each task, √(σ² / c) per pixel (the sums' pixel counts cancel).
+    std::vector<double> share(tasks.size(), 0.0);
+    double budget = 0;
+    bool any_noise = false;
+    for (size_t i = 0; i < tasks.size(); ++i) {
+        tasks[i].spp = user_spp;
+        if (!(cost[i] > 0)) continue;
+        budget += user_spp * cost[i];
+        share[i] = std::sqrt(std::max(0.0, noise[i]) / cost[i]);
+        any_noise = any_noise || share[i] > 0;
+    }
+    if (!any_noise || !(budget > 0)) return;
+    auto spent = [&](double lambda) {
+        double total = 0;
+        for (size_t i = 0; i < tasks.size(); ++i)
+            if (cost[i] > 0) total += std::clamp(lambda * share[i], lo, hi) * cost[i];
+        return total;
+    };
+    // spent() grows with lambda from lo's cost to hi's, and the budget lies between: bisection.
+    double a = 0, b = 1;
+    while (spent(b) < budget && b < 1e300) b *= 2;
+    for (int k = 0; k < 200 && b - a > 1e-12 * b; ++k) {
+        double m = 0.5 * (a + b);
+        (spent(m) < budget ? a : b) = m;
+    }
+    for (size_t i = 0; i < tasks.size(); ++i)
+        if (cost[i] > 0) tasks[i].spp = int(std::lround(std::clamp(b * share[i], lo, hi)));
+}
+
+FrameCosts::FrameCosts(const Image& analysis, int analysis_spp, int width, int height, int spp,
+                       const TaskParams& user)
+    : spp_(spp), analysis_spp_(analysis_spp), user_(user) {
+    ImportanceMap micros(analysis.width(), analysis.height()), rays(micros), noise(micros);
+    for (int y = 0; y < micros.height(); ++y) {
+        for (int x = 0; x < micros.width(); ++x) {
+            micros.at(x, y) = analysis.at(x, y).x;
+            rays.at(x, y) = analysis.at(x, y).y;
+            noise.at(x, y) = analysis.at(x, y).z;
+        }
+    }
+    // resized() keeps the totals: each analysis pixel's figures are spread over its frame pixels.
+    micros_ = micros.resized(width, height);
+    rays_ = rays.resized(width, height);
+    noise_ = noise.resized(width, height);
+    micros_.build_summed_table();
+    rays_.build_summed_table();
+    noise_.build_summed_table();
+    pixel_ratio_ = double(width) * height / (double(analysis.width()) * analysis.height());
+}
+
+double FrameCosts::rays_per_path(const Region& r) const {
+    double paths = double(r.area()) / pixel_ratio_ * analysis_spp_;
+    return paths > 0 ? rays_.sum(r) / paths : 0.0;
+}
+
+double FrameCosts::cpu_seconds(const Region& r, const TaskParams& params, int spp) const {
+    double sample_ratio = double(spp > 0 ? spp : spp_) / analysis_spp_;
+    return micros_.sum(r) * 1e-6 * sample_ratio * pixel_ratio_ *
+           cost_factor(rays_per_path(r), user_, params);
+}
+
+void allocate_samples(std::vector<PlannedTask>& tasks, const FrameCosts& costs,
+                      OptimizationLevel level, int user_spp) {
+    if (level == OptimizationLevel::kNone) return;
+    std::vector<double> noise, cost;
+    for (const PlannedTask& t : tasks) {
+        noise.push_back(costs.noise(t.core));
+        cost.push_back(costs.cpu_seconds(t.core, t.params, 1));
+    }
+    allocate_samples(tasks, noise, cost, user_spp);
 }
 
 std::vector<PlannedTask> plan_tasks(const ImportanceMap& map, int width, int height,

@@ -328,7 +328,9 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
                     acc[0] += l.x;
                     acc[1] += l.y;
                     acc[2] += l.z;
-                    double lum = luminance(l);
+                    // The noise as displayed: a sample brighter than white shows as white, and
+                    // the pre-render's few samples must not let one firefly decide a zone.
+                    double lum = std::clamp(double(luminance(l)), 0.0, 1.0);
                     lum_sum += lum;
                     lum_sq += lum * lum;
                 }
@@ -338,6 +340,8 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
                     double mean = lum_sum / s.spp;
                     double var =
                         s.spp > 1 ? std::max(0.0, (lum_sq - lum_sum * mean) / (s.spp - 1)) : 0.0;
+                    // Relative, as the benchmarks' relMSE weighs errors.
+                    var /= mean * mean + kRelMseFloor;
                     double micros =
                         std::max(0.0, thread_cpu_micros() - pixel_start - clock_overhead);
                     analysis->at(x - region.x0, y - region.y0) =

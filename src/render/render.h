@@ -88,7 +88,9 @@ class Renderer {
     // the region's size. `cancel`, if non-null and set, stops early with an error.
     // `analysis`, if non-null, receives per pixel (region-sized): R = microseconds of thread CPU
     // time spent on the pixel (all samples; the cost the Analyst's importance map is made of — it
-    // is measured, so not deterministic), G = rays traced, B = variance of the samples' luminance.
+    // is measured, so not deterministic), G = rays traced, B = relative variance of the samples'
+    // luminance clamped to [0, 1] as displayed (their variance over mean² + kRelMseFloor: the
+    // noise MAgArRO spends samples on).
     Result<Image> render(const RenderSettings& settings, const Region& region = {},
                          RenderStats* stats = nullptr, const ProgressCallback& progress = {},
                          const std::atomic<bool>* cancel = nullptr, Image* analysis = nullptr,

@@ -50,21 +50,23 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
     po.min_tasks = kTasksPerProvider * int(speeds.size());
     std::vector<PlannedTask> tasks = plan_tasks(map, s.width, s.height, tuner, *level, user, po);
 
-    // Costs at frame resolution: microseconds (R) and rays (G), totals kept by the resampling.
-    ImportanceMap rays(analysis.width(), analysis.height());
-    for (int y = 0; y < rays.height(); ++y)
-        for (int x = 0; x < rays.width(); ++x) rays.at(x, y) = analysis.at(x, y).y;
-    ImportanceMap micros = map.resized(s.width, s.height);
-    ImportanceMap frame_rays = rays.resized(s.width, s.height);
-    micros.build_summed_table();
-    frame_rays.build_summed_table();
-    double sample_ratio = double(s.spp) / a.spp;
-    double pixel_ratio = double(s.width) * s.height / (double(a.width) * a.height);
+    // Costs at frame resolution, and samples where they are needed (every level but none).
+    FrameCosts costs(analysis, a.spp, s.width, s.height, s.spp, user);
+    allocate_samples(tasks, costs, *level, s.spp);
 
     // Each zone is cut into pieces of its parameters when the providers online need more tasks
-    // than there are zones (the partition's zones stop at half its minimum size).
+    // than there are zones (the partition's zones stop at half its minimum size), by the cost at
+    // the zone's own parameters and samples.
+    ImportanceMap micros = map.resized(s.width, s.height);
     std::vector<Region> cores;
-    for (const PlannedTask& t : tasks) cores.push_back(t.core);
+    for (const PlannedTask& t : tasks) {
+        cores.push_back(t.core);
+        double whole = costs.cpu_seconds(t.core, user);
+        double factor = whole > 0 ? costs.cpu_seconds(t.core, t.params, t.spp) / whole : 1.0;
+        for (int y = t.core.y0; y < t.core.y1; ++y)
+            for (int x = t.core.x0; x < t.core.x1; ++x) micros.at(x, y) *= float(factor);
+    }
+    micros.build_summed_table();
     const std::vector<Piece> pieces =
         split_for_agents(micros, cores, size_t(kPiecesPerProvider) * speeds.size());
     std::vector<int> bands;
@@ -90,13 +92,12 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
         u.kind = UnitKind::kRender;
         u.scheduling = Scheduling::kAuction;
         // The map's pixels stand for pixel_ratio frame pixels each; resized() spread them.
-        double cpu = micros.sum(u.region) * 1e-6 * sample_ratio * pixel_ratio;
-        double paths = double(u.region.area()) / pixel_ratio * a.spp;
-        double rays_per_path = paths > 0 ? frame_rays.sum(u.region) / paths : 0;
-        cpu *= cost_factor(rays_per_path, user, t.params);
+        const int spp = t.spp > 0 ? t.spp : s.spp;
+        double cpu = costs.cpu_seconds(u.region, t.params, spp);
         u.work = cpu * per_thread_speed;
         u.params.light_samples = t.params.light_samples;
         u.params.max_depth = t.params.max_depth;
+        if (spp != s.spp) u.params.spp = spp;
         TaskTuning tuning;
         tuning.level = s.optimization;
         tuning.complexity = t.complexity01;
@@ -108,7 +109,7 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
         // piece with a side inside its zone has none there, so it keeps the zone's parameters.
         const bool whole_zone = u.core == t.core;
         tuning.band = whole_zone ? band : 0;
-        tuning.rays_per_path = rays_per_path;
+        tuning.rays_per_path = costs.rays_per_path(u.region);
         tuning.predicted_cpu_seconds = cpu;
         u.params.tuning = tuning;
         plan.predicted_cpu_seconds += cpu;
@@ -127,6 +128,55 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
     }
     if (!speeds.empty()) plan.predicted_wall_seconds = predict_makespan(all_works, speeds);
     return plan;
+}
+
+Result<DeadlinePlan> plan_for_deadline(const std::string& project_id, const ProjectSettings& s,
+                                       const Image& analysis, const FuzzyTuner& tuner,
+                                       double per_thread_speed, const std::vector<double>& speeds,
+                                       double seconds, double fixed_seconds, int max_spp) {
+    const double budget = seconds - fixed_seconds;
+    max_spp = std::max(1, max_spp);
+    auto plan_at = [&](int level, int spp) {
+        ProjectSettings q = s;
+        q.optimization = optimization_level_name(OptimizationLevel(level));
+        q.spp = spp;
+        return plan_from_analysis(project_id, q, analysis, tuner, per_thread_speed, speeds);
+    };
+    DeadlinePlan best;
+    double best_error = 0;
+    for (int level = 0; level <= 5; ++level) {
+        auto at_user = plan_at(level, s.spp);
+        if (!at_user.ok()) return at_user.error();
+        const double wall = at_user->predicted_wall_seconds;
+        int spp = 1;
+        if (wall > 0 && budget > 0)
+            spp = int(std::clamp(std::floor(s.spp * budget / wall), 1.0, double(max_spp)));
+        // The schedule is not exactly proportional to the samples (tasks, rounding): fewer
+        // samples until the prediction fits.
+        auto plan = plan_at(level, spp);
+        if (!plan.ok()) return plan.error();
+        for (int k = 0; k < 8 && spp > 1 && plan->predicted_wall_seconds > budget; ++k) {
+            spp = std::max(1, std::min(spp - 1, int(spp * budget / plan->predicted_wall_seconds)));
+            plan = plan_at(level, spp);
+            if (!plan.ok()) return plan.error();
+        }
+        const double error = kLevelErrorPerSample[level] / spp;
+        const bool fits =
+            plan->predicted_wall_seconds > 0 && plan->predicted_wall_seconds <= budget;
+        // The lowest error among the plans that fit; while none fits, the fastest.
+        bool better = best.level.empty() || (fits && !best.on_time) ||
+                      (fits == best.on_time &&
+                       (fits ? error < best_error * (1 - 1e-9)
+                             : plan->predicted_wall_seconds < best.plan.predicted_wall_seconds));
+        if (better) {
+            best.level = optimization_level_name(OptimizationLevel(level));
+            best.spp = spp;
+            best.plan = std::move(plan.value());
+            best.on_time = fits;
+            best_error = error;
+        }
+    }
+    return best;
 }
 
 }  // namespace yafrid

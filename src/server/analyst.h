@@ -50,4 +50,28 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
                                        const Image& analysis, const FuzzyTuner& tuner,
                                        double per_thread_speed, const std::vector<double>& speeds);
 
+// MAgArRO's deadline mode. Each level's error per sample against level none's, as the displayed
+// relMSE at equal samples measured it (bench/RESULTS.md, "samples where they are needed": the
+// mean of the Cornell box and mirror-glass at 256x192, 16 spp, 4 light samples, depth 8).
+inline constexpr double kLevelErrorPerSample[6] = {1.0, 0.941, 0.944, 0.947, 0.937, 0.942};
+
+struct DeadlinePlan {
+    std::string level;     // the chosen optimization level
+    int spp = 1;           // and samples per pixel
+    AnalystPlan plan;      // its units and predictions
+    bool on_time = false;  // its predicted finish is within the time given
+};
+
+// The best image whose predicted finish on `speeds` is within `seconds` of the plan: for every
+// level, the samples per pixel that fill the time (the finish time grows with them), then the
+// level whose expected error (kLevelErrorPerSample over the samples) is lowest; ties go to the
+// lower level. `fixed_seconds` of the time are taken by what samples do not change (the first
+// frame's photon pass). Samples stay within 1 and max_spp; with no time left the plan is the
+// fastest level at 1 sample, and not on time. With no provider online there is no finish time to
+// plan for: use plan_from_analysis.
+Result<DeadlinePlan> plan_for_deadline(const std::string& project_id, const ProjectSettings& s,
+                                       const Image& analysis, const FuzzyTuner& tuner,
+                                       double per_thread_speed, const std::vector<double>& speeds,
+                                       double seconds, double fixed_seconds, int max_spp);
+
 }  // namespace yafrid

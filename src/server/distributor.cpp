@@ -97,6 +97,7 @@ Result<WorkAssignment> Distributor::assignment_for(const UnitRecord& u) {
     // A planned task's own parameters (set at creation; the provider reports what it used).
     if (u.params.light_samples) w.settings.light_samples = *u.params.light_samples;
     if (u.params.max_depth) w.settings.max_depth = *u.params.max_depth;
+    if (u.params.spp) w.settings.spp = *u.params.spp;
     w.tuning = u.params.tuning;
     return w;
 }

@@ -214,23 +214,85 @@ Status Distributor::plan_project(const UnitRecord& unit) {
             per_thread = pr.speed / std::max(1, pr.threads);
         if (statistics_.online(pr) && pr.speed > 0) speeds.push_back(pr.speed);
     }
-    auto plan =
-        plan_from_analysis(unit.project_id, *s, *analysis, context_.tuner, per_thread, speeds);
-    if (!plan.ok()) return plan.error();
-    // The photon units: what they took where done, else their predicted work; the first
+    // The photon passes: what they took where done, else their predicted work; the first
     // frame's tiles wait for its map, made on one machine (the fastest, at best).
     double fastest = speeds.empty() ? 0 : *std::max_element(speeds.begin(), speeds.end());
-    for (const UnitRecord& u : *units) {
-        if (u.kind != UnitKind::kPhotons) continue;
-        if (u.state == UnitState::kDone) {
-            plan->predicted_cpu_seconds += u.cpu_seconds;
-            continue;
+    auto with_photons = [&](AnalystPlan& plan, const ProjectSettings& ps) {
+        if (ps.photons <= 0) return;
+        const double work = photon_pass_work(ps);
+        for (int frame = ps.frame_first; frame <= ps.frame_last; ++frame) {
+            auto done = std::find_if(units->begin(), units->end(), [&](const UnitRecord& u) {
+                return u.kind == UnitKind::kPhotons && u.frame == frame &&
+                       u.state == UnitState::kDone;
+            });
+            if (done != units->end()) {
+                plan.predicted_cpu_seconds += done->cpu_seconds;
+                continue;
+            }
+            plan.predicted_cpu_seconds += work / per_thread;
+            if (frame == ps.frame_first && fastest > 0 && plan.predicted_wall_seconds > 0)
+                plan.predicted_wall_seconds += work / fastest;
         }
-        const double work = photon_pass_work(*s);
-        plan->predicted_cpu_seconds += work / per_thread;
-        if (u.frame == s->frame_first && fastest > 0 && plan->predicted_wall_seconds > 0)
-            plan->predicted_wall_seconds += work / fastest;
+    };
+    if (s->quote) {
+        // A quote: every level's plan is predicted, none is stored, nothing is rendered.
+        const int frames = s->frame_last - s->frame_first + 1;
+        s->quotes.clear();
+        for (int level = 0; level <= 5; ++level) {
+            ProjectSettings q = *s;
+            q.optimization = optimization_level_name(OptimizationLevel(level));
+            auto plan = plan_from_analysis(unit.project_id, q, *analysis, context_.tuner,
+                                           per_thread, speeds);
+            if (!plan.ok()) return plan.error();
+            with_photons(*plan, q);
+            s->quotes.push_back(LevelQuote{q.optimization, plan->predicted_cpu_seconds,
+                                           plan->predicted_wall_seconds,
+                                           int(plan->units.size() / size_t(frames))});
+        }
+        s->predicted_providers = int(speeds.size());
+        YAFRID_TRY(context_.store.add_units(unit.project_id, {}, to_json(*s).dump(), now()));
+        auto set =
+            context_.store.set_project_state(unit.project_id, ProjectState::kQuoted, "", now());
+        if (!set.ok()) return set.error();
+        spdlog::info("project {}: quoted {} levels for {} provider(s)", unit.project_id,
+                     s->quotes.size(), speeds.size());
+        notify_changed();
+        return {};
     }
+    Result<AnalystPlan> plan = AnalystPlan{};
+    if (s->deadline_seconds > 0 && !speeds.empty()) {
+        // The deadline mode: the level and samples that fill the time left on the providers
+        // online, the first frame's photon pass (not changed by the samples) taken out first.
+        const double elapsed = double(now() - (*p)->created_ms) / 1000.0;
+        double fixed = 0;
+        if (s->photons > 0 && fastest > 0) {
+            const bool made = std::any_of(units->begin(), units->end(), [&](const UnitRecord& u) {
+                return u.kind == UnitKind::kPhotons && u.frame == s->frame_first &&
+                       u.state == UnitState::kDone;
+            });
+            if (!made) fixed = photon_pass_work(*s) / fastest;
+        }
+        const double pixels = double(s->width) * s->height * (s->frame_last - s->frame_first + 1);
+        const int max_spp =
+            int(std::clamp(settings_.max_paths_per_project / pixels, 1.0, double(1 << 20)));
+        auto chosen = plan_for_deadline(unit.project_id, *s, *analysis, context_.tuner, per_thread,
+                                        speeds, s->deadline_seconds - elapsed, fixed, max_spp);
+        if (!chosen.ok()) return chosen.error();
+        s->requested_spp = s->spp;
+        s->requested_optimization = s->optimization;
+        s->spp = chosen->spp;
+        s->optimization = chosen->level;
+        s->plan_seconds = elapsed;
+        plan = std::move(chosen->plan);
+        spdlog::info("project {}: deadline {:.1f} s ({:.1f} s left): level {} at {} spp, {}",
+                     unit.project_id, s->deadline_seconds, s->deadline_seconds - elapsed,
+                     chosen->level, chosen->spp, chosen->on_time ? "on time" : "late even so");
+    } else {
+        plan =
+            plan_from_analysis(unit.project_id, *s, *analysis, context_.tuner, per_thread, speeds);
+    }
+    if (!plan.ok()) return plan.error();
+    with_photons(*plan, *s);
     s->predicted_cpu_seconds = plan->predicted_cpu_seconds;
     s->predicted_wall_seconds = plan->predicted_wall_seconds;
     s->predicted_providers = int(speeds.size());

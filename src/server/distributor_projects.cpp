@@ -156,7 +156,7 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
                               projects);
         // A MAgArRO project's units are planned later; its analysis unit counts now.
         int64_t adding = s.partition == "magarro" ? 1 : per_frame * frames;
-        if (s.photons > 0) adding += frames;  // a photon unit per frame
+        if (s.photons > 0 && !s.quote) adding += frames;  // a photon unit per frame
         if (units + adding > settings_.max_queued_units_per_client)
             return make_error(ErrorCode::kExhausted,
                               "{} work units of yours are not done yet and this project adds {}, "
@@ -233,8 +233,10 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
     p.settings_json = to_json(settings).dump();
     p.priority = settings.priority;
     p.created_ms = p.updated_ms = now();
-    // A frame with photons has a photon unit, first: its map is every tile's.
-    std::vector<UnitRecord> units = photon_units(p.id, settings);
+    // A frame with photons has a photon unit, first: its map is every tile's. A quote renders
+    // nothing: it predicts the photon passes too.
+    std::vector<UnitRecord> units;
+    if (!settings.quote) units = photon_units(p.id, settings);
     std::vector<UnitRecord> rest;
     if (!request.plan.empty()) {
         auto planned = units_from_plan(p.id, settings, request.plan);

@@ -45,6 +45,37 @@ Result<double> parse_number(std::string_view text, const std::string& field, dou
     return v;
 }
 
+Result<double> parse_duration(std::string_view text, const std::string& field) {
+    constexpr double kYear = 365.0 * 24 * 3600;
+    auto bad = [&] {
+        return make_error(ErrorCode::kInvalidArgument,
+                          "{}: expected seconds or a duration such as 90s, 5m or 1h30m, got '{}'",
+                          field, shown(text));
+    };
+    if (text.empty()) return bad();
+    // A bare number is seconds.
+    if (text.find_first_of("hms") == std::string_view::npos)
+        return parse_number(text, field, 0, kYear);
+    double total = 0;
+    size_t at = 0;
+    int last_unit = -1;  // h, m, s in that order, each at most once
+    while (at < text.size()) {
+        size_t unit = text.find_first_of("hms", at);
+        if (unit == std::string_view::npos || unit == at) return bad();
+        auto v = parse_number(text.substr(at, unit - at), field, 0, kYear);
+        if (!v.ok()) return bad();
+        int order = text[unit] == 'h' ? 0 : text[unit] == 'm' ? 1 : 2;
+        if (order <= last_unit) return bad();
+        last_unit = order;
+        total += *v * (order == 0 ? 3600.0 : order == 1 ? 60.0 : 1.0);
+        at = unit + 1;
+    }
+    if (total > kYear)
+        return make_error(ErrorCode::kInvalidArgument, "{}: at most a year (got '{}')", field,
+                          shown(text));
+    return total;
+}
+
 int json_nesting_depth(std::string_view text) {
     int depth = 0, deepest = 0;
     bool in_string = false, escaped = false;

@@ -16,6 +16,10 @@ Result<int64_t> parse_integer(std::string_view text, const std::string& field, i
 // A finite decimal number in [lo, hi] (no NaN, no infinity, no hex).
 Result<double> parse_number(std::string_view text, const std::string& field, double lo, double hi);
 
+// A duration in seconds: a number of seconds ("90", "2.5"), or numbers each followed by h, m or
+// s ("90s", "5m", "1h30m"); finite, non-negative, at most a year.
+Result<double> parse_duration(std::string_view text, const std::string& field);
+
 // How deeply JSON text nests arrays and objects (brackets inside strings do not count), found
 // without parsing: parsers and the code that walks their trees recurse, so untrusted JSON is
 // measured before it is parsed. Malformed text gives a number too; the parser then refuses it.

@@ -155,6 +155,12 @@ expect magarro_level_none_equals_direct_render 0 'identical' -- \
     "$yafrid" compare "$work/mg-none.exr" "$work/mg-direct.exr"
 expect magarro_very_big_renders 0 'rendered 64x48' -- \
     "$yafrid" render "$mg" --exr "$work/mg-vb.exr" --workunit auto --optimization very-big "${small[@]}"
+# The deadline mode: the Analyst chooses a level and the samples for the time given (whether the
+# run meets it depends on the machine's load: bench/deadline_bench.sh measures that).
+expect magarro_deadline_plans_a_level_and_samples 0 'deadline 4\.0 s after submission: level [a-z-]+ at [0-9]+ spp \(asked: none, 4 spp\); predicted finish [0-9.]+ s' -- \
+    "$yafrid" render "$mg" -o "$work/mg-deadline.png" --deadline 4s "${small[@]}"
+expect deadline_is_a_duration nonzero "\-\-deadline: expected seconds or a duration such as 90s, 5m or 1h30m, got '5 minutes'" -- \
+    "$yafrid" render "$mg" -o "$work/x.png" --deadline '5 minutes'
 expect compare_prints_the_relative_error nonzero 'PSNR [0-9.]+ dB; relMSE [0-9.e+-]+' -- \
     "$yafrid" compare "$work/mg-vb.exr" "$work/mg-direct.exr"
 expect compare_refuses_a_negative_worst_count nonzero '\-\-worst: Value -1 not in range 0 to 1000' -- \

@@ -203,6 +203,12 @@ echo "simulated: 1 provider ${sim1:-?} s, 2 providers ${sim2:-?} s (measured: $(
 check simulate_replays_the_project_faster_on_two_providers awk -v a="${sim1:-0}" -v b="${sim2:-0}" 'BEGIN {exit !(b > 0 && a > 1.5 * b)}'
 "$yafrid" fetch "$id" --analysis -o "$work/analysis.png" --server "$url" > /dev/null
 check magarro_analysis_picture_is_a_png bash -c "head -c 4 '$work/analysis.png' | grep -q PNG"
+# A quote: the surviving agent runs the analysis unit, every level is predicted, nothing rendered.
+quote=$(timeout 120 "$yafrid" submit "$cornell" --server "$url" "${settings[@]}" --light-samples 4 --quote 2>/dev/null)
+echo "$quote"
+check submit_quote_predicts_every_level bash -c "grep -Eq '^none +[0-9.]+ +[0-9.]+ +[0-9]+$' <<<'$quote' && grep -Eq '^very-big +[0-9.]+ +[0-9.]+ +[0-9]+$' <<<'$quote'"
+qid=$(sed -n 1p <<<"$quote")
+check quoted_project_renders_nothing bash -c "'$yafrid' status '$qid' --server '$url' | grep -q '^quoted .* 1/1 work units'"
 
 kill -9 "$pa" "$pb" "$server_pid" 2>/dev/null
 wait 2>/dev/null

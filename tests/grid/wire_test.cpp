@@ -142,6 +142,14 @@ TEST(WireTest, UnitParamsKeepOnlyWhatIsSetAndCheckTheTuning) {
     auto bad = unit_params_from_json(json{{"max_depth", 5000}}, "units[3]");
     ASSERT_FALSE(bad.ok());
     EXPECT_NE(bad.error().message.find("units[3].max_depth"), std::string::npos);
+    // MAgArRO's samples per pixel for a task: kept, and at least 1.
+    p.spp = 48;
+    back = unit_params_from_json(to_json(p), "params");
+    ASSERT_TRUE(back.ok());
+    EXPECT_EQ(back->spp, std::optional<int>(48));
+    bad = unit_params_from_json(json{{"spp", 0}}, "units[1]");
+    ASSERT_FALSE(bad.ok());
+    EXPECT_NE(bad.error().message.find("units[1].spp"), std::string::npos);
     json tuning = {{"tuning",
                     {{"level", "huge"},
                      {"complexity", 0.5},

@@ -4,6 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <numeric>
+#include <random>
+
 namespace yafrid {
 namespace {
 
@@ -60,6 +63,76 @@ TEST(TaskPlanTest, LevelNoneKeepsTheUsersParametersEverywhere) {
     for (const PlannedTask& t :
          plan_tasks(map, 128, 64, **tuner, OptimizationLevel::kNone, TaskParams{3, 7}))
         EXPECT_EQ(t.params, (TaskParams{3, 7}));
+}
+
+// Two zones of equal cost, the second four times as noisy: n ∝ σ / √c gives it twice the samples,
+// and the frame costs what the user's samples everywhere cost.
+TEST(AllocateSamplesTest, TheNoisierZoneGetsSamplesInProportionToItsNoise) {
+    std::vector<PlannedTask> tasks(2);
+    allocate_samples(tasks, {1.0, 4.0}, {1.0, 1.0}, 16);
+    // 16 + 16 = n + 2n: n = 10.67.
+    EXPECT_EQ(tasks[0].spp, 11);
+    EXPECT_EQ(tasks[1].spp, 21);
+    // A zone four times dearer per sample at equal noise gets half the samples.
+    allocate_samples(tasks, {1.0, 1.0}, {1.0, 4.0}, 30);
+    EXPECT_NEAR(double(tasks[0].spp) / tasks[1].spp, 2.0, 0.1);
+    EXPECT_NEAR(tasks[0].spp * 1.0 + tasks[1].spp * 4.0, 30 * 5.0, 5.0);
+}
+
+TEST(AllocateSamplesTest, EqualZonesAndANoiselessFrameKeepTheUsersSamples) {
+    std::vector<PlannedTask> tasks(3);
+    allocate_samples(tasks, {2.0, 2.0, 2.0}, {5.0, 5.0, 5.0}, 24);
+    for (const PlannedTask& t : tasks) EXPECT_EQ(t.spp, 24);
+    allocate_samples(tasks, {0.0, 0.0, 0.0}, {1.0, 2.0, 3.0}, 24);
+    for (const PlannedTask& t : tasks) EXPECT_EQ(t.spp, 24);
+    // A zone of no cost (nothing measured) keeps the user's samples and does not enter the sums.
+    allocate_samples(tasks, {1.0, 9.0, 5.0}, {1.0, 1.0, 0.0}, 24);
+    EXPECT_EQ(tasks[2].spp, 24);
+    EXPECT_LT(tasks[0].spp, tasks[1].spp);
+}
+
+TEST(AllocateSamplesTest, NoZoneLeavesTheClampAndTheBudgetHolds) {
+    std::vector<PlannedTask> tasks(4);
+    // One zone a million times noisier: the others keep a quarter of the samples (4) and it gets
+    // what is left of the budget, 64 - 3 x 4.
+    allocate_samples(tasks, {1.0, 1.0, 1.0, 1e6}, {1.0, 1.0, 1.0, 1.0}, 16);
+    for (int i = 0; i < 3; ++i) EXPECT_EQ(tasks[i].spp, 4);
+    EXPECT_EQ(tasks[3].spp, 52);
+    // Of eight zones, one a million times noisier gets at most 4x the user's samples.
+    tasks.assign(8, PlannedTask{});
+    allocate_samples(tasks, {1, 1, 1, 1, 1, 1, 1, 1e6}, {1, 1, 1, 1, 1, 1, 1, 1}, 16);
+    EXPECT_EQ(tasks[7].spp, 64);
+    // The rest share 8 x 16 - 64 = 64 samples.
+    for (int i = 0; i < 7; ++i) EXPECT_NEAR(tasks[i].spp, 64.0 / 7, 0.5);
+}
+
+// The allocation is the optimum it claims: over random frames it never gives a higher expected
+// relMSE (Σ noise / n) than the user's samples everywhere, at the same cost to rounding.
+TEST(AllocateSamplesTest, ItLowersTheExpectedErrorAtTheSameCost) {
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    for (int frame = 0; frame < 200; ++frame) {
+        size_t n = 2 + rng() % 30;
+        std::vector<PlannedTask> tasks(n);
+        std::vector<double> noise(n), cost(n);
+        for (size_t i = 0; i < n; ++i) {
+            noise[i] = std::pow(10.0, 3 * u(rng));
+            cost[i] = std::pow(10.0, u(rng));
+        }
+        const int spp = 64;
+        allocate_samples(tasks, noise, cost, spp);
+        double uniform_error = 0, error = 0, spent = 0, budget = 0;
+        for (size_t i = 0; i < n; ++i) {
+            uniform_error += noise[i] / spp;
+            error += noise[i] / tasks[i].spp;
+            spent += tasks[i].spp * cost[i];
+            budget += spp * cost[i];
+            EXPECT_GE(tasks[i].spp, 16);
+            EXPECT_LE(tasks[i].spp, 256);
+        }
+        EXPECT_LE(error, uniform_error * 1.0001) << "frame " << frame;
+        EXPECT_NEAR(spent, budget, budget * 0.02) << "frame " << frame;
+    }
 }
 
 }  // namespace

@@ -104,6 +104,35 @@ TEST(AnalystTest, BandsGrowTheCoreWhereParametersDiffer) {
     EXPECT_LE(widest, 4);  // at most max(overlap, 4)
 }
 
+// Samples where they are needed: a frame of equal cost everywhere whose right half is 16 times
+// as noisy (relative variance, B) as its left gets about 4 times the samples there (n ∝ σ), for
+// the CPU time of the user's samples everywhere; level none keeps a plain render.
+TEST(AnalystTest, NoisyZonesGetMoreSamplesForTheSameTime) {
+    auto t = tuner();
+    Image noisy = cost_image(1);
+    for (int y = 0; y < noisy.height(); ++y)
+        for (int x = 0; x < noisy.width(); ++x) noisy.at(x, y).z = x < 8 ? 0.1f : 1.6f;
+    auto none = plan_from_analysis("p", settings("none"), noisy, *t, 1.0, {1.0});
+    ASSERT_TRUE(none.ok()) << none.error().message;
+    for (const UnitRecord& u : none->units) EXPECT_FALSE(u.params.spp) << u.core.to_string();
+    auto plan = plan_from_analysis("p", settings("very-small"), noisy, *t, 1.0, {1.0});
+    ASSERT_TRUE(plan.ok()) << plan.error().message;
+    int left = 0, right = 0;
+    for (const UnitRecord& u : plan->units) {
+        ASSERT_TRUE(u.params.spp) << u.core.to_string();
+        ASSERT_TRUE(u.core.x1 <= 32 || u.core.x0 >= 32) << u.core.to_string();
+        (u.core.x1 <= 32 ? left : right) = *u.params.spp;
+        // Samples change the noise, not the expected value: no band is needed at the seam.
+        EXPECT_EQ(u.region, u.core);
+    }
+    // 16 + 16 = n + 4n: n = 6.4 and 25.6.
+    EXPECT_EQ(left, 6);
+    EXPECT_EQ(right, 26);
+    // The same CPU time (very-small changes no light samples or depth here).
+    EXPECT_NEAR(plan->predicted_cpu_seconds, none->predicted_cpu_seconds,
+                0.05 * none->predicted_cpu_seconds);
+}
+
 // A 256x192 frame (analysis 64x48): cheap on the left, `ratio` times dearer on the right, with a
 // dear spot at the top left.
 Image big_cost_image(float ratio) {
@@ -184,6 +213,47 @@ TEST(AnalystTest, ManyProvidersGetPiecesOfTheZonesWithTheirParameters) {
         // And the finish time falls with the providers.
         EXPECT_LT(many->predicted_wall_seconds, one->predicted_wall_seconds / 8);
     }
+}
+
+// The deadline mode fills the time given with samples: twice the time, about twice the samples;
+// a time too short for one sample gives one sample, and the plan says it is late.
+TEST(AnalystTest, ADeadlineChoosesTheSamplesThatFillTheTime) {
+    auto t = tuner();
+    const ProjectSettings s = settings("none");
+    auto none = plan_from_analysis("p", s, cost_image(3), *t, 1.0, {1.0, 1.0});
+    ASSERT_TRUE(none.ok());
+    const double t16 = none->predicted_wall_seconds;  // level none at the user's 16 spp
+    ASSERT_GT(t16, 0);
+    auto at = [&](double seconds, double fixed = 0) {
+        auto d =
+            plan_for_deadline("p", s, cost_image(3), *t, 1.0, {1.0, 1.0}, seconds, fixed, 1 << 20);
+        EXPECT_TRUE(d.ok());
+        return d.ok() ? *d : DeadlinePlan{};
+    };
+    DeadlinePlan same = at(t16), twice = at(2 * t16), half = at(t16 / 2);
+    for (const DeadlinePlan* d : {&same, &twice, &half}) {
+        EXPECT_TRUE(d->on_time) << d->level << " " << d->spp;
+        EXPECT_LE(d->plan.predicted_wall_seconds, d == &same    ? t16
+                                                  : d == &twice ? 2 * t16
+                                                                : t16 / 2);
+        for (const UnitRecord& u : d->plan.units) EXPECT_EQ(u.params.tuning->level, d->level);
+    }
+    // Levels above none run faster per sample, so they may afford a few more.
+    EXPECT_GE(same.spp, 14);
+    EXPECT_LE(same.spp, 24);
+    EXPECT_NEAR(twice.spp, 2.0 * same.spp, 0.25 * same.spp);
+    EXPECT_NEAR(half.spp, 0.5 * same.spp, 0.25 * same.spp);
+    // What the samples do not change (a photon pass) comes off the time first.
+    DeadlinePlan photons = at(2 * t16, t16);
+    EXPECT_NEAR(photons.spp, same.spp, 0.25 * same.spp);
+    // Too little time: one sample, at the fastest level, late.
+    DeadlinePlan late = at(t16 / 1000);
+    EXPECT_EQ(late.spp, 1);
+    EXPECT_FALSE(late.on_time);
+    // The samples stay within the server's limit.
+    auto capped = plan_for_deadline("p", s, cost_image(3), *t, 1.0, {1.0, 1.0}, 100 * t16, 0, 40);
+    ASSERT_TRUE(capped.ok());
+    EXPECT_EQ(capped->spp, 40);
 }
 
 TEST(AnalystTest, AWrongSizedAnalysisIsRefused) {

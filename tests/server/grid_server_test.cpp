@@ -773,6 +773,93 @@ TEST_F(GridServerTest, TaskPlanGivesEachUnitItsOwnParameters) {
     EXPECT_EQ(seen["[8,0,20,10]"], std::make_pair(4, 8));  // the project's own settings
 }
 
+// A quote: the analysis unit runs, the Analyst predicts every optimization level from it (CPU
+// time, finish time on the providers online, tasks), and nothing is rendered: not the tiles, not
+// the photon pass.
+TEST_F(GridServerTest, AQuoteRunsTheAnalysisAndPredictsEveryLevelWithoutRendering) {
+    json refused = submit({{"width", 64}, {"height", 48}, {"quote", true}}, 400);
+    EXPECT_NE(refused.dump().find("settings.quote"), std::string::npos) << refused.dump();
+    json p = submit({{"width", 64},
+                     {"height", 48},
+                     {"spp", 8},
+                     {"light_samples", 4},
+                     {"photons", 1000},
+                     {"partition", "magarro"},
+                     {"quote", true}});
+    EXPECT_EQ(p["units_total"], 1) << "only the analysis unit: no photon pass";
+    auto prov = register_provider("agent");
+    as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/heartbeat", prov.first),
+                json{{"speed", 2.0}}.dump());
+    auto w = as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
+    ASSERT_EQ(w.status, 200) << w.body;
+    json analysis = json::parse(w.body);
+    ASSERT_EQ(analysis["kind"], "analysis");
+    ASSERT_EQ(upload_result(prov, analysis, left_heavy_cost()).status, 200);
+    distributor().wait_idle();  // the Analyst's quote
+    json quoted = project(p["id"]);
+    EXPECT_EQ(quoted["state"], "quoted") << quoted.dump();
+    EXPECT_EQ(quoted["units_total"], 1);
+    const json& quotes = quoted["settings"]["quotes"];
+    ASSERT_EQ(quotes.size(), 6u) << quoted.dump();
+    const char* levels[] = {"none", "very-small", "small", "normal", "big", "very-big"};
+    for (size_t i = 0; i < 6; ++i) {
+        EXPECT_EQ(quotes[i]["level"], levels[i]);
+        EXPECT_GT(quotes[i]["predicted_cpu_seconds"].get<double>(), 0) << quotes[i].dump();
+        EXPECT_GT(quotes[i]["predicted_wall_seconds"].get<double>(), 0) << quotes[i].dump();
+        EXPECT_GT(quotes[i]["tasks"].get<int>(), 0);
+    }
+    // The levels are different plans (on this 64x48 frame very-big's blend bands cost more than
+    // its cuts save: the quote says so before anything is rendered).
+    EXPECT_NE(quotes[5]["predicted_cpu_seconds"], quotes[0]["predicted_cpu_seconds"]);
+    // The photon pass is in the quote (1000 photons x kPhotonWork benchmark paths, at the
+    // analysis provider's speed per thread).
+    EXPECT_GT(quotes[0]["predicted_cpu_seconds"].get<double>(), 1000 * kPhotonWork * 1e-6 / 2.0);
+    // Nothing is left to render.
+    auto none =
+        as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
+    EXPECT_EQ(none.status, 204) << none.body;
+}
+
+// The deadline mode: the Analyst chooses the level and samples whose predicted finish on the
+// providers online fills the time left, writes them into the settings (keeping what was asked),
+// and the units are rendered with them.
+TEST_F(GridServerTest, ADeadlineProjectIsPlannedToFinishInTime) {
+    json refused = submit({{"width", 64}, {"height", 48}, {"deadline_seconds", 60}}, 400);
+    EXPECT_NE(refused.dump().find("settings.deadline_seconds"), std::string::npos)
+        << refused.dump();
+    json p = submit({{"width", 64},
+                     {"height", 48},
+                     {"spp", 8},
+                     {"light_samples", 4},
+                     {"partition", "magarro"},
+                     {"deadline_seconds", 50}});
+    auto prov = register_provider("agent");
+    as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/heartbeat", prov.first),
+                json{{"speed", 2.0}}.dump());
+    auto w = as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
+    ASSERT_EQ(w.status, 200) << w.body;
+    ASSERT_EQ(upload_result(prov, json::parse(w.body), left_heavy_cost()).status, 200);
+    distributor().wait_idle();  // the Analyst's plan
+    json planned = project(p["id"]);
+    const json& s = planned["settings"];
+    EXPECT_EQ(s["requested_spp"], 8) << s.dump();
+    EXPECT_EQ(s["requested_optimization"], "none");
+    const double finish =
+        s["plan_seconds"].get<double>() + s["predicted_wall_seconds"].get<double>();
+    EXPECT_LE(finish, 50.0) << s.dump();
+    // At the 8 spp asked the prediction is far under the 50 s: the samples grow to fill them.
+    EXPECT_GT(s["spp"].get<int>(), 8 * 5) << s.dump();
+    EXPECT_GT(finish, 0.8 * 50.0) << s.dump();
+    // The units are leased with the chosen samples (each task's own, or the project's).
+    auto unit =
+        as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
+    ASSERT_EQ(unit.status, 200) << unit.body;
+    json u = json::parse(unit.body);
+    EXPECT_EQ(u["kind"], "render");
+    EXPECT_EQ(u["tuning"]["level"], s["optimization"]);
+    EXPECT_GT(u["settings"]["spp"].get<int>(), 8 * 5) << u.dump();
+}
+
 // MAgArRO on the grid: a provider runs the analysis unit, the Analyst plans the tasks from its
 // cost image, the tasks are auctioned, each agent leases what it won, and the frame is composed.
 TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {

@@ -41,6 +41,21 @@ TEST(ParseTest, NumbersMustBeFiniteAndInBounds) {
 }
 
 }  // namespace
+TEST(ParseTest, DurationsAreSecondsOrHoursMinutesSeconds) {
+    EXPECT_DOUBLE_EQ(*parse_duration("90", "--deadline"), 90.0);
+    EXPECT_DOUBLE_EQ(*parse_duration("2.5", "--deadline"), 2.5);
+    EXPECT_DOUBLE_EQ(*parse_duration("90s", "--deadline"), 90.0);
+    EXPECT_DOUBLE_EQ(*parse_duration("5m", "--deadline"), 300.0);
+    EXPECT_DOUBLE_EQ(*parse_duration("1h30m", "--deadline"), 5400.0);
+    EXPECT_DOUBLE_EQ(*parse_duration("1h0m10s", "--deadline"), 3610.0);
+    for (const char* bad :
+         {"", "m", "5x", "1m1h", "5m5m", "-5s", "1e400s", "nan", "2y", "10000h"}) {
+        auto r = parse_duration(bad, "--deadline");
+        ASSERT_FALSE(r.ok()) << bad;
+        EXPECT_NE(r.error().message.find("--deadline"), std::string::npos) << r.error().message;
+    }
+}
+
 TEST(ParseTest, JsonNestingDepthCountsBracketsOutsideStrings) {
     EXPECT_EQ(json_nesting_depth(""), 0);
     EXPECT_EQ(json_nesting_depth("42"), 0);

@@ -139,6 +139,7 @@ async function newProject(page, fields) {
   await page.setInputFiles('#f-files', cornell);
   for (const [id, value] of Object.entries(fields)) {
     if (id === 'f-optimization') await page.selectOption(`#${id}`, value);
+    else if (id === 'f-quote') await page.check(`#${id}`);
     else await page.fill(`#${id}`, value);
   }
   await page.click('form button[type="submit"]');
@@ -423,6 +424,17 @@ async function main() {
     const caption = await page.textContent('[data-testid="difference"] figcaption');
     check('an_optimized_render_shows_its_difference_from_level_none', shown === 96 && /PSNR .* dB/.test(caption), caption);
     await shoot(page, 'project-magarro');
+  });
+
+  await step('quote', async () => {
+    await newProject(page, { 'f-width': '96', 'f-height': '96', 'f-spp': '16', 'f-quote': 'yes' });
+    await page.waitForURL(/#\/projects\/p-[\w-]+$/, { timeout: 30000 });
+    await page.waitForSelector('.page-head [data-state="quoted"]', { timeout: 120000 });
+    const quote = await page.textContent('dd[data-figure="Quote: very-big"]');
+    check('a_quote_shows_every_levels_predicted_time', /CPU/.test(quote) &&
+      (await page.locator('dd[data-figure^="Quote: "]').count()) === 6, quote);
+    const units = await page.textContent('dd[data-figure="Units"]');
+    check('a_quote_renders_nothing', /^1 of 1 done/.test(units), units);
   });
 
   await step('cancel', async () => {

@@ -17,14 +17,16 @@ const char* project_state_name(ProjectState s) {
             return "failed";
         case ProjectState::kCancelled:
             return "cancelled";
+        case ProjectState::kQuoted:
+            return "quoted";
     }
     return "unknown";
 }
 
 std::optional<ProjectState> parse_project_state(const std::string& s) {
-    for (ProjectState state :
-         {ProjectState::kQueued, ProjectState::kRendering, ProjectState::kComposing,
-          ProjectState::kDone, ProjectState::kFailed, ProjectState::kCancelled}) {
+    for (ProjectState state : {ProjectState::kQueued, ProjectState::kRendering,
+                               ProjectState::kComposing, ProjectState::kDone, ProjectState::kFailed,
+                               ProjectState::kCancelled, ProjectState::kQuoted}) {
         if (s == project_state_name(state)) return state;
     }
     return std::nullopt;

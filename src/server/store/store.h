@@ -18,7 +18,8 @@
 
 namespace yafrid {
 
-enum class ProjectState { kQueued, kRendering, kComposing, kDone, kFailed, kCancelled };
+// kQuoted: a quote-only project (settings.quote) whose Analyst has predicted every level.
+enum class ProjectState { kQueued, kRendering, kComposing, kDone, kFailed, kCancelled, kQuoted };
 enum class UnitState { kQueued, kLeased, kDone, kFailed };
 // What a unit computes: pixels of the frame, MAgArRO's analysis (a fast pre-render of the whole
 // frame whose result is the cost of every pixel, from which the Analyst plans the render units),
@@ -38,7 +39,8 @@ std::optional<UnitKind> parse_unit_kind(const std::string& s);
 const char* scheduling_name(Scheduling s);  // "queue", "auction"
 std::optional<Scheduling> parse_scheduling(const std::string& s);
 inline bool is_final(ProjectState s) {
-    return s == ProjectState::kDone || s == ProjectState::kFailed || s == ProjectState::kCancelled;
+    return s == ProjectState::kDone || s == ProjectState::kFailed ||
+           s == ProjectState::kCancelled || s == ProjectState::kQuoted;
 }
 
 struct ProjectRecord {
