@@ -14,7 +14,7 @@ counts=("$@")
 [ ${#counts[@]} -gt 0 ] || counts=(1 2 4)
 yafrid=build/yafrid
 scene=build/examples/cornell-box/cornell-box.gltf
-settings=(--width 256 --height 192 --spp 64 --light-samples 4 --max-depth 8 --threads 1)
+settings=(--width 256 --height 192 --spp 192 --light-samples 4 --max-depth 8 --threads 1)
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 echo "scene: $scene (${settings[*]}); $(nproc) CPUs"

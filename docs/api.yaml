@@ -118,6 +118,8 @@ components:
         requested_spp: {type: integer, description: "set by the server for a deadline: the spp asked for"}
         requested_optimization: {type: string, description: "set by the server for a deadline: the level asked for"}
         plan_seconds: {type: number, description: "set by the server for a deadline: when it planned, seconds after submission"}
+        replans: {type: integer, description: "set by the server: how often a deadline's queued tasks were re-planned as providers came and went"}
+        replan_finish_seconds: {type: number, description: "set by the server: the predicted finish after the last re-plan, seconds after submission"}
     SceneManifest:
       type: object
       required: [entry, files]

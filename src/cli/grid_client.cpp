@@ -360,6 +360,14 @@ std::string prediction_line(const json& p) {
             terminal_safe(settings.value("requested_optimization", std::string("?"))),
             settings.value("requested_spp", 0), finish,
             finish <= deadline ? "on time" : fmt::format("{:.1f} s late", finish - deadline));
+        if (const int replans = settings.value("replans", 0); replans > 0) {
+            const double again = settings.value("replan_finish_seconds", 0.0);
+            line += fmt::format(
+                "; re-planned {} time(s) as providers came and went: predicted "
+                "finish {:.1f} s, {}",
+                replans, again,
+                again <= deadline ? "on time" : fmt::format("{:.1f} s late", again - deadline));
+        }
         const int64_t created = p.value("created_ms", int64_t(0)),
                       finished = p.value("finished_ms", int64_t(0));
         if (done && finished > created) {

@@ -71,6 +71,8 @@ json to_json(const ProjectSettings& s) {
         j["requested_spp"] = s.requested_spp;
         j["requested_optimization"] = s.requested_optimization;
         j["plan_seconds"] = s.plan_seconds;
+        j["replans"] = s.replans;
+        j["replan_finish_seconds"] = s.replan_finish_seconds;
     }
     if (!s.quotes.empty()) {
         json quotes = json::array();
@@ -172,6 +174,8 @@ Result<ProjectSettings> project_settings_from_json(const json& j) {
         s.requested_optimization = v.get<std::string>();
     }
     YAFRID_TRY(read_seconds(j, "plan_seconds", &s.plan_seconds));
+    YAFRID_TRY(r.integer("replans", &s.replans, 0, 1 << 30, false));
+    YAFRID_TRY(read_seconds(j, "replan_finish_seconds", &s.replan_finish_seconds));
     std::optional<bool> quote;
     YAFRID_TRY(r.boolean("quote", &quote, false));
     s.quote = quote.value_or(false);

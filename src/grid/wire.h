@@ -69,6 +69,11 @@ struct ProjectSettings {
     int requested_spp = 0;
     std::string requested_optimization;
     double plan_seconds = 0;
+    // Re-plans of a deadline as providers came and went (the queued tasks' samples scaled to the
+    // time left on the providers online), and the predicted finish after the last one (seconds
+    // after submission).
+    int replans = 0;
+    double replan_finish_seconds = 0;
 };
 
 json to_json(const ProjectSettings& s);

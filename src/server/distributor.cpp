@@ -713,6 +713,10 @@ int64_t Distributor::tick() {
         }
     }
     on_awards(scheduler_.close_if_due(t));
+    if (t >= next_replan_ms_) {
+        next_replan_ms_ = t + kReplanMs;
+        replan_deadlines(t);
+    }
     if (settings_.stats_interval_ms > 0 && t >= next_stats_ms_) {
         Status st = next_stats_ms_ > 0
                         ? statistics_.sample(t, expiries_since_sample_, settings_.stats_keep_ms)

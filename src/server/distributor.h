@@ -289,6 +289,11 @@ class Distributor {
     void resume_analyses();
     bool run_one(std::unique_lock<std::mutex>& lock);
     Status plan_project(const UnitRecord& analysis);
+    // MAgArRO's deadline mode, every kReplanMs: a project whose predicted finish on the providers
+    // online has moved away from its deadline (providers came or went, estimates erred) gets the
+    // samples of its queued tasks scaled to the time left.
+    void replan_deadlines(int64_t now_ms);
+    static constexpr int64_t kReplanMs = 2000;
     Status compose_project(const std::string& id);
 
     // Distributor Private Members
@@ -315,6 +320,7 @@ class Distributor {
     std::mutex tick_mutex_;
     int64_t next_expiry_ms_ = 0, next_analysis_retry_ms_ = 0, next_gc_ms_ = 0;
     int64_t next_stats_ms_ = 0;
+    int64_t next_replan_ms_ = 0;
     int64_t expiries_since_sample_ = 0;  // leases lost since the last statistics sample
     // Held shared while a project takes its blobs (create_project), exclusively while the
     // garbage collector decides what to remove.

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <future>
 #include <set>
@@ -12,6 +13,7 @@
 #include "server/analyst.h"
 #include "server/compose.h"
 #include "server/distributor.h"
+#include "server/sched/blackboard.h"
 #include "util/hash.h"
 #include "util/parse.h"
 
@@ -303,6 +305,112 @@ Status Distributor::plan_project(const UnitRecord& unit) {
         unit.project_id, plan->units.size(), plan->predicted_cpu_seconds,
         plan->predicted_wall_seconds, speeds.size());
     return {};
+}
+
+void Distributor::replan_deadlines(int64_t t) {
+    auto projects = context_.store.list_projects();
+    if (!projects.ok()) {
+        spdlog::error("deadline re-plan: {}", projects.error().message);
+        return;
+    }
+    std::vector<ProjectRecord> due;
+    for (ProjectRecord& p : *projects) {
+        if (p.state != ProjectState::kQueued && p.state != ProjectState::kRendering) continue;
+        // Cheap test first: only deadline projects the Analyst has planned.
+        if (p.settings_json.find("\"requested_spp\"") == std::string::npos) continue;
+        due.push_back(std::move(p));
+    }
+    if (due.empty()) return;
+    auto providers = context_.store.list_providers();
+    if (!providers.ok()) return;
+    std::vector<std::string> ids;
+    std::vector<double> speeds;
+    for (const ProviderRecord& pr : *providers) {
+        if (!statistics_.online(pr) || !(pr.speed > 0)) continue;
+        ids.push_back(pr.id);
+        speeds.push_back(pr.speed);
+    }
+    if (speeds.empty()) return;  // nothing to predict on: the plan stays as it is
+    for (const ProjectRecord& p : due) {
+        auto sj = parse_json(p.settings_json, "settings");
+        if (!sj.ok()) continue;
+        auto s = project_settings_from_json(*sj);
+        if (!s.ok() || !(s->deadline_seconds > 0) || s->requested_spp <= 0) continue;
+        auto units = context_.store.list_units(p.id);
+        if (!units.ok()) continue;
+        // The units being rendered keep their providers busy for what is left of them; the queued
+        // ones are what a re-plan may change.
+        std::vector<double> busy(speeds.size(), 0.0), works;
+        std::vector<UnitRecord> queued;
+        for (const UnitRecord& u : *units) {
+            if (u.kind != UnitKind::kRender) continue;
+            if (u.state == UnitState::kQueued) {
+                works.push_back(u.work);
+                queued.push_back(u);
+            } else if (u.state == UnitState::kLeased) {
+                auto at = std::find(ids.begin(), ids.end(), u.provider_id);
+                if (at == ids.end()) continue;
+                size_t i = size_t(at - ids.begin());
+                busy[i] += std::max(0.0, u.work / speeds[i] - double(t - u.leased_ms) / 1000.0);
+            }
+        }
+        if (queued.empty()) continue;
+        const double elapsed = double(t - p.created_ms) / 1000.0;
+        const double left = s->deadline_seconds - elapsed;
+        auto finish = [&](double k) {
+            std::vector<double> scaled = works;
+            for (double& w : scaled) w *= k;
+            return predict_makespan(std::move(scaled), speeds, 0, busy);
+        };
+        const double predicted = finish(1.0);
+        // Within a band around the deadline the plan stands: estimates err by some 10 %, and a
+        // re-plan for every small drift would only churn.
+        if (left > 0 && predicted >= 0.85 * left && predicted <= 1.05 * left) continue;
+        // The factor on the queued tasks' samples that fills the time left (bisection: the finish
+        // grows with it).
+        double lo = 1.0 / 64, hi = 64;
+        if (finish(lo) > left) {
+            hi = lo;
+        } else if (finish(hi) <= left) {
+            lo = hi;
+        } else {
+            for (int i = 0; i < 40; ++i) {
+                double mid = std::sqrt(lo * hi);
+                (finish(mid) <= left ? lo : hi) = mid;
+            }
+        }
+        const double k = lo;
+        const double pixels = double(s->width) * s->height * (s->frame_last - s->frame_first + 1);
+        const int max_spp =
+            int(std::clamp(settings_.max_paths_per_project / pixels, 1.0, double(1 << 20)));
+        std::vector<UnitRecord> changed;
+        std::vector<double> new_works;
+        for (UnitRecord u : queued) {
+            const int spp = u.params.spp.value_or(s->spp);
+            const int to = int(std::clamp(std::lround(spp * k), 1L, long(max_spp)));
+            const double ratio = double(to) / spp;
+            if (to != spp) {
+                u.params.spp = to;
+                u.work *= ratio;
+                if (u.params.tuning) u.params.tuning->predicted_cpu_seconds *= ratio;
+                changed.push_back(u);
+            }
+            new_works.push_back(u.work);
+        }
+        if (changed.empty()) continue;
+        s->replans += 1;
+        s->replan_finish_seconds = elapsed + predict_makespan(new_works, speeds, 0, busy);
+        auto n = context_.store.replan_units(p.id, changed, to_json(*s).dump(), t);
+        if (!n.ok()) {
+            spdlog::warn("project {}: deadline re-plan: {}", p.id, n.error().message);
+            continue;
+        }
+        spdlog::info(
+            "project {}: deadline re-plan on {} provider(s): {:.1f} s left, predicted {:.1f} s; "
+            "{} queued task(s) at x{:.2f} the samples, predicted finish {:.1f} s after submission",
+            p.id, speeds.size(), left, predicted, *n, k, s->replan_finish_seconds);
+        notify_changed();
+    }
 }
 
 // Distributor::compose: blends each frame's tiles and stores EXR and PNG in the pool.

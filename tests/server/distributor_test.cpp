@@ -643,6 +643,79 @@ TEST_F(DistributorTest, AFramesTilesWaitForItsPhotonMapAndNameIt) {
 
 // A MAgArRO project with photons: its photon unit may finish before the Analyst has planned the
 // tiles; that finishes nothing (the project waits for its plan, it is not composed empty).
+// The deadline mode re-plans as providers come and go: the queued tasks' samples are scaled so
+// that the predicted finish on the providers online fills the time left; a unit already rendered
+// or being rendered keeps its samples.
+TEST_F(DistributorTest, ADeadlineIsReplannedAsProvidersComeAndGo) {
+    ProjectRecord p = project_record();
+    ProjectSettings s;
+    s.partition = "magarro";
+    s.spp = 16;
+    s.deadline_seconds = 100;
+    s.requested_spp = 16;  // the Analyst's plan (at 16 spp)
+    s.requested_optimization = "none";
+    p.settings_json = to_json(s).dump();
+    p.created_ms = now_;
+    std::vector<UnitRecord> units;
+    for (int i = 0; i < 8; ++i) {
+        UnitRecord u;
+        u.region = u.core = Region{8 * i, 0, 8 * i + 8, 8};
+        u.work = 10;  // 10 s each on a provider of speed 1
+        units.push_back(u);
+    }
+    ASSERT_TRUE(d().add_project(p, units).ok());
+    auto spp_of = [&](size_t i) {
+        auto u = d().project(p.id)->units[i];
+        return u.params.spp.value_or(s.spp);
+    };
+    // No provider: nothing to predict on, the plan stays.
+    advance(3000);
+    EXPECT_EQ(spp_of(0), 16);
+    // One provider of speed 1: 80 s of work in the 97 s left is within the plan's band (85 %).
+    std::string a = provider("a");
+    advance(3000);
+    EXPECT_EQ(spp_of(0), 16);
+    // It takes a unit; a second provider comes: 7 queued units on two providers plus the one
+    // being rendered leave time for about twice the samples.
+    auto wa = ask(a);
+    ASSERT_TRUE(wa->work);
+    std::string b = provider("b");
+    advance(3000);
+    const auto planned = d().project(p.id);
+    int doubled = 0;
+    for (const UnitRecord& u : planned->units) {
+        if (u.id == wa->work->unit_id) {
+            EXPECT_FALSE(u.params.spp) << "the unit being rendered keeps its samples";
+            continue;
+        }
+        EXPECT_GE(u.params.spp.value_or(16), 24) << u.core.to_string();
+        EXPECT_LE(u.params.spp.value_or(16), 40) << u.core.to_string();
+        EXPECT_NEAR(u.work, 10.0 * u.params.spp.value_or(16) / 16, 1e-9);
+        doubled += u.params.spp.value_or(16) > 16;
+    }
+    EXPECT_EQ(doubled, 7);
+    auto settings = project_settings_from_json(json::parse(planned->project.settings_json));
+    ASSERT_TRUE(settings.ok());
+    EXPECT_EQ(settings->replans, 1);
+    EXPECT_LE(settings->replan_finish_seconds, 100.0);
+    EXPECT_GT(settings->replan_finish_seconds, 80.0);
+    // Both go silent (offline after 60 s): nothing is re-planned for no one. Then one comes back
+    // with 30 s left: the queued tasks get fewer samples than they had.
+    auto replans = [&] {
+        auto now =
+            project_settings_from_json(json::parse(d().project(p.id)->project.settings_json));
+        return now.ok() ? now->replans : -1;
+    };
+    advance(61000);
+    advance(3000);
+    EXPECT_EQ(replans(), 1);
+    const int before = spp_of(1);
+    ASSERT_TRUE(d().heartbeat(Heartbeat{a, 0, std::nullopt, ""}).ok());
+    advance(3000);
+    EXPECT_LT(spp_of(1), before);
+    EXPECT_EQ(replans(), 2);
+}
+
 TEST_F(DistributorTest, APhotonMapDoneBeforeThePlanFinishesNothing) {
     ProjectRecord p = project_record();
     ProjectSettings s = photon_settings();

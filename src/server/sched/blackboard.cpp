@@ -317,10 +317,12 @@ std::vector<int64_t> Blackboard::awards_of(const std::string& agent) const {
 }
 
 double predict_makespan(std::vector<double> works, const std::vector<double>& speeds,
-                        double overhead_s) {
+                        double overhead_s, const std::vector<double>& busy_s) {
     if (speeds.empty()) return 0;
     std::sort(works.begin(), works.end(), std::greater<double>());
     std::vector<double> ready(speeds.size(), 0.0);
+    for (size_t i = 0; i < ready.size() && i < busy_s.size(); ++i)
+        ready[i] = std::max(0.0, busy_s[i]);
     for (double w : works) {
         size_t best = 0;
         double best_finish = 0;

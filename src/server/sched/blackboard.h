@@ -155,7 +155,9 @@ class Blackboard {
 // The makespan of list-scheduling tasks in longest-processing-time order on providers of the
 // given speeds, each task to the provider that would finish it first (what the auctions do when
 // every estimate is right). For the finish-time prediction. works and speeds in the same units.
+// `busy_s`, if given (one per provider), is how long each provider is still busy before it can
+// start (the unit it renders now).
 double predict_makespan(std::vector<double> works, const std::vector<double>& speeds,
-                        double overhead_s = 0);
+                        double overhead_s = 0, const std::vector<double>& busy_s = {});
 
 }  // namespace yafrid

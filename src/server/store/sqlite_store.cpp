@@ -539,6 +539,8 @@ class SqliteStore final : public Store {
                                 const std::string& provider_id) override;
     Status add_units(const std::string& project_id, const std::vector<UnitRecord>& units,
                      const std::string& settings_json, int64_t now_ms) override;
+    Result<int> replan_units(const std::string& project_id, const std::vector<UnitRecord>& units,
+                             const std::string& settings_json, int64_t now_ms) override;
     Result<bool> renew_lease(int64_t unit_id, const std::string& lease,
                              int64_t deadline_ms) override;
     Result<bool> release_lease(int64_t unit_id, const std::string& lease) override;
@@ -900,6 +902,39 @@ Status SqliteStore::add_units(const std::string& project_id, const std::vector<U
         }
         return insert_units(op, project_id, units);
     });
+}
+
+Result<int> SqliteStore::replan_units(const std::string& project_id,
+                                      const std::vector<UnitRecord>& units,
+                                      const std::string& settings_json, int64_t now_ms) {
+    constexpr std::string_view op = "replan_units";
+    int changed_units = 0;
+    Status st = transaction(op, [&]() -> Status {
+        changed_units = 0;
+        Result<int> changed = exec(op,
+                                   "UPDATE projects SET settings_json = ?, updated_ms = ? "
+                                   "WHERE id = ? AND state IN ('queued', 'rendering')",
+                                   settings_json, now_ms, project_id);
+        if (!changed.ok()) return changed.error();
+        if (*changed == 0) {
+            return store_error(
+                ErrorCode::kNotFound, op,
+                fmt::format("project {} is gone or no longer rendering", project_id));
+        }
+        for (const UnitRecord& u : units) {
+            Result<int> n = exec(op,
+                                 "UPDATE work_units SET params_json = ?, work = ? "
+                                 "WHERE id = ? AND project_id = ? AND state = 'queued' "
+                                 "AND NOT EXISTS (SELECT 1 FROM unit_results r "
+                                 "WHERE r.unit_id = work_units.id)",
+                                 to_json(u.params).dump(), u.work, u.id, project_id);
+            if (!n.ok()) return n.error();
+            changed_units += *n;
+        }
+        return Status();
+    });
+    if (!st.ok()) return st.error();
+    return changed_units;
 }
 
 Result<std::optional<ProjectRecord>> SqliteStore::get_project(const std::string& id) {

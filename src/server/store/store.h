@@ -282,6 +282,13 @@ class Store {
     // (with the prediction), in one transaction.
     virtual Status add_units(const std::string& project_id, const std::vector<UnitRecord>& units,
                              const std::string& settings_json, int64_t now_ms) = 0;
+    // MAgArRO's re-plan of a deadline: replaces the settings of a project that is not final and
+    // the params and work of those of `units` (by id) that are still queued and have no result
+    // yet (a unit awaiting a validation copy keeps the parameters its first result was rendered
+    // with), in one transaction. Returns how many units changed.
+    virtual Result<int> replan_units(const std::string& project_id,
+                                     const std::vector<UnitRecord>& units,
+                                     const std::string& settings_json, int64_t now_ms) = 0;
     // Pushes the deadline of a unit still leased with `lease`; false if the lease moved on.
     virtual Result<bool> renew_lease(int64_t unit_id, const std::string& lease,
                                      int64_t deadline_ms) = 0;
