@@ -100,6 +100,8 @@ export async function render(main, [againId]) {
       field('Group', 'group', { tag: 'select', value: '', options:
         [['', 'public (any provider)'], ...groups.map((g) => [g.id, g.name])] }),
       number('Priority', 'priority', 0),
+      field('Deadline (seconds)', 'deadline_seconds', { type: 'number', min: 0, step: 'any', inputmode: 'decimal' },
+        'MAgArRO chooses the level and samples of the best image that finishes this long after submission (empty: none).'),
       field('Quote only', 'quote', { type: 'checkbox', value: 'yes', 'data-testid': 'quote' },
         'MAgArRO analyses the scene and predicts every optimization level’s time; nothing is rendered.')),
     status,
@@ -130,6 +132,11 @@ export async function render(main, [againId]) {
       else if (wu === 'frame') s.workunit = 0;
       else if (wu !== '') s.workunit = /^\d+$/.test(wu) ? Number(wu) : wu;
       s.optimization = d.get('optimization');
+      const deadline = String(d.get('deadline_seconds') || '').trim();
+      if (deadline) {
+        s.deadline_seconds = Number(deadline);
+        s.partition = 'magarro';
+      }
       if (d.get('quote')) {
         s.quote = true;
         s.partition = 'magarro';

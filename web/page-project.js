@@ -160,6 +160,14 @@ export async function render(main, [id]) {
         (s.photons ? `, ${s.photons} photons per frame` : '')],
       ['Created', when(p.created_ms)],
     ];
+    // The deadline mode: what the Analyst chose for the time given, and its re-plans.
+    if (ps.deadline_seconds) {
+      rows.push(['Deadline', ps.requested_spp
+        ? `${seconds(ps.deadline_seconds)}: ${ps.optimization} at ${ps.spp} spp (asked: ${ps.requested_optimization}, ` +
+          `${ps.requested_spp} spp); predicted finish ${seconds((ps.replans ? ps.replan_finish_seconds : ps.plan_seconds + ps.predicted_wall_seconds))}` +
+          (ps.replans ? `, re-planned ${ps.replans}×` : '')
+        : `${seconds(ps.deadline_seconds)}, not planned yet`]);
+    }
     // A quote (MAgArRO, nothing rendered): every level's prediction; "Re-run with changes"
     // renders at the level chosen there.
     for (const q of ps.quotes || []) {

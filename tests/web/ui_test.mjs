@@ -435,6 +435,14 @@ async function main() {
       (await page.locator('dd[data-figure^="Quote: "]').count()) === 6, quote);
     const units = await page.textContent('dd[data-figure="Units"]');
     check('a_quote_renders_nothing', /^1 of 1 done/.test(units), units);
+    // A deadline: the page says what the Analyst chose for it.
+    await newProject(page, { 'f-width': '64', 'f-height': '64', 'f-spp': '4', 'f-deadline_seconds': '6' });
+    await page.waitForURL(/#\/projects\/p-[\w-]+$/, { timeout: 30000 });
+    await page.waitForFunction(() => /at \d+ spp \(asked: none, 4 spp\)/.test(
+      document.querySelector('dd[data-figure="Deadline"]')?.textContent || ''), null, { timeout: 60000 });
+    check('a_deadline_project_shows_the_level_and_samples_chosen', true);
+    await page.waitForFunction(() => document.querySelector('[data-testid="live-progress"]')?.dataset.value === '100',
+      null, { timeout: 120000 });
   });
 
   await step('cancel', async () => {
