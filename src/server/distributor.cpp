@@ -118,6 +118,9 @@ Result<std::optional<WorkAssignment>> Distributor::try_lease(const std::string& 
         auto w = assignment_for(**u);
         if (w.ok()) {
             notify_changed();  // a unit is leased: the web interface shows who renders it
+            // An agent that leased an award has room for another: an open round counts on its
+            // bid, so its parked call must hear of the round now, not at the next one.
+            if ((*u)->scheduling == Scheduling::kAuction) notify_agent(provider_id);
             return std::optional<WorkAssignment>(std::move(w.value()));
         }
         // The project's data is unusable: fail it rather than hand out broken work.
@@ -255,6 +258,18 @@ void Distributor::notify_agents() {
     // The round closes when its window ends, if not all agents bid before.
     auto deadline = scheduler_.round_deadline();
     if (deadline && context_.wake_at) context_.wake_at(*deadline + 1);
+}
+
+void Distributor::notify_agent(const std::string& agent) {
+    std::shared_ptr<Waiter> w;
+    {
+        std::lock_guard<std::mutex> lock(waiters_mutex_);
+        for (const auto& c : call_waiters_)
+            if (c->provider_id == agent) w = c;
+    }
+    if (!w) return;
+    if (auto r = scheduler_.call_for(agent, now()))
+        finish(w, std::optional<WorkAssignment>(), call_for_proposals(*r, agent));
 }
 
 void Distributor::on_awards(const std::vector<Award>& awards) {

@@ -279,6 +279,9 @@ class Distributor {
     CallForProposals call_for_proposals(const Blackboard::Round& r, const std::string& agent);
     void wake_waiters();
     void notify_agents();
+    // One agent's parked call gets the open round if it may bid now (it has just leased an
+    // award, so it has room again).
+    void notify_agent(const std::string& agent);
     void on_awards(const std::vector<Award>& awards);
     void on_units_changed();
     void notify_changed();  // context_.changed, if set

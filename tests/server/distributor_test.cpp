@@ -310,6 +310,33 @@ TEST_F(DistributorTest, AuctionRoundClosesWhenItsWindowEndsOnTheClock) {
     EXPECT_EQ(late.error().code, ErrorCode::kConflict);
 }
 
+// An agent that leases its award has room for another: a round open at that moment counts on
+// its bid, so its parked call hears of the round at once. (Before, it heard only at the next
+// round, and the open one waited out its bid window for it: with tasks of milliseconds the
+// rounds, not the work, set the pace.)
+TEST_F(DistributorTest, AnAgentThatLeasesItsAwardIsCalledToTheOpenRoundAtOnce) {
+    std::string a = provider("a", true);
+    project(6, Scheduling::kAuction);
+    std::optional<CallForProposals> first;
+    d().request_call(a, 0, [&](std::optional<CallForProposals> c) { first = c; });
+    ASSERT_TRUE(first);
+    BidSet b{a, first->round, 0, {}};
+    for (const OfferedTask& t : first->tasks) b.bids.push_back(Bid{t.unit_id, t.work});
+    ASSERT_TRUE(d().bid(b).ok());  // alone: the round closes, one award ahead
+    ASSERT_EQ(d().scheduler().awards_of(a).size(), 1u);
+    // A second agent's call opens the next round; a's call waits, parked: it has no room.
+    std::string c = provider("c", true);
+    std::optional<CallForProposals> second, parked;
+    d().request_call(c, 0, [&](std::optional<CallForProposals> x) { second = x; });
+    ASSERT_TRUE(second);
+    d().request_call(a, 10000, [&](std::optional<CallForProposals> x) { parked = x; });
+    EXPECT_FALSE(parked);
+    // a leases its award: its call gets the open round now, long before the window ends.
+    ASSERT_TRUE(ask(a)->work);
+    ASSERT_TRUE(parked) << "the round would wait its whole window for a's bid";
+    EXPECT_EQ(parked->round, second->round);
+}
+
 TEST_F(DistributorTest, AnAgentRegisteredToBidNeverTakesAnUnwonTask) {
     std::string agent = provider("agent", true), plain = provider("plain");
     project(1, Scheduling::kAuction);
