@@ -633,6 +633,9 @@ class SqliteStore final : public Store {
     // reset (the units queued again, their projects back to rendering).
     Status convict_locked(std::string_view op, const std::string& provider_id, int64_t now_ms,
                           CompleteResult* out);
+    // Replaces the settings of a project that is queued or rendering (kNotFound otherwise).
+    Status set_open_settings(std::string_view op, const std::string& project_id,
+                             const std::string& settings_json, int64_t now_ms);
     Status insert_units(std::string_view op, const std::string& project_id,
                         const std::vector<UnitRecord>& units);
     // Marks a queued unit leased and its project rendering (inside a transaction).
@@ -886,20 +889,25 @@ Status SqliteStore::insert_units(std::string_view op, const std::string& project
     return Status();
 }
 
+Status SqliteStore::set_open_settings(std::string_view op, const std::string& project_id,
+                                      const std::string& settings_json, int64_t now_ms) {
+    Result<int> changed = exec(op,
+                               "UPDATE projects SET settings_json = ?, updated_ms = ? "
+                               "WHERE id = ? AND state IN ('queued', 'rendering')",
+                               settings_json, now_ms, project_id);
+    if (!changed.ok()) return changed.error();
+    if (*changed == 0) {
+        return store_error(ErrorCode::kNotFound, op,
+                           fmt::format("project {} is gone or no longer rendering", project_id));
+    }
+    return Status();
+}
+
 Status SqliteStore::add_units(const std::string& project_id, const std::vector<UnitRecord>& units,
                               const std::string& settings_json, int64_t now_ms) {
     constexpr std::string_view op = "add_units";
     return transaction(op, [&]() -> Status {
-        Result<int> changed = exec(op,
-                                   "UPDATE projects SET settings_json = ?, updated_ms = ? "
-                                   "WHERE id = ? AND state IN ('queued', 'rendering')",
-                                   settings_json, now_ms, project_id);
-        if (!changed.ok()) return changed.error();
-        if (*changed == 0) {
-            return store_error(
-                ErrorCode::kNotFound, op,
-                fmt::format("project {} is gone or no longer rendering", project_id));
-        }
+        YAFRID_TRY(set_open_settings(op, project_id, settings_json, now_ms));
         return insert_units(op, project_id, units);
     });
 }
@@ -911,16 +919,7 @@ Result<int> SqliteStore::replan_units(const std::string& project_id,
     int changed_units = 0;
     Status st = transaction(op, [&]() -> Status {
         changed_units = 0;
-        Result<int> changed = exec(op,
-                                   "UPDATE projects SET settings_json = ?, updated_ms = ? "
-                                   "WHERE id = ? AND state IN ('queued', 'rendering')",
-                                   settings_json, now_ms, project_id);
-        if (!changed.ok()) return changed.error();
-        if (*changed == 0) {
-            return store_error(
-                ErrorCode::kNotFound, op,
-                fmt::format("project {} is gone or no longer rendering", project_id));
-        }
+        YAFRID_TRY(set_open_settings(op, project_id, settings_json, now_ms));
         for (const UnitRecord& u : units) {
             Result<int> n = exec(op,
                                  "UPDATE work_units SET params_json = ?, work = ? "
