@@ -75,6 +75,60 @@ TEST(WireTest, PhotonSettingsRoundTripAndBadOnesNameTheirField) {
               std::string::npos);
 }
 
+// MAgArRO's quote and deadline settings round-trip; what a client may send wrong there is refused
+// naming the field.
+TEST(WireTest, QuoteAndDeadlineSettingsRoundTripAndBadOnesNameTheirField) {
+    ProjectSettings s;
+    s.partition = "magarro";
+    s.quote = true;
+    s.quotes = {LevelQuote{"none", 12.5, 6.25, 16}, LevelQuote{"very-big", 10, 5, 16}};
+    s.deadline_seconds = 90;
+    s.requested_spp = 64;
+    s.requested_optimization = "normal";
+    s.plan_seconds = 1.5;
+    s.replans = 2;
+    s.replan_finish_seconds = 88;
+    auto back = project_settings_from_json(to_json(s));
+    ASSERT_TRUE(back.ok()) << back.error().message;
+    EXPECT_TRUE(back->quote);
+    ASSERT_EQ(back->quotes.size(), 2u);
+    EXPECT_EQ(back->quotes[1].level, "very-big");
+    EXPECT_EQ(back->quotes[0].predicted_wall_seconds, 6.25);
+    EXPECT_EQ(back->deadline_seconds, 90);
+    EXPECT_EQ(back->requested_optimization, "normal");
+    EXPECT_EQ(back->replans, 2);
+    auto message = [](json j) {
+        j["partition"] = "magarro";
+        auto r = project_settings_from_json(j);
+        return r.ok() ? std::string("<ok>") : r.error().message;
+    };
+    for (const json& bad : {json{{"quote", "yes"}}, json{{"quote", 1}}})
+        EXPECT_NE(message(bad).find("settings.quote"), std::string::npos) << bad.dump();
+    for (const json& bad : {json{{"deadline_seconds", -5}}, json{{"deadline_seconds", "10m"}},
+                            json{{"deadline_seconds", 1e300}}, json{{"deadline_seconds", nullptr}}})
+        EXPECT_NE(message(bad).find("settings.deadline_seconds"), std::string::npos) << bad.dump();
+    EXPECT_NE(message({{"quotes", {{{"level", "huge"}}}}}).find("settings.quotes[0].level"),
+              std::string::npos);
+    EXPECT_NE(message({{"quotes", json::array({1, 2})}}).find("settings.quotes[0]"),
+              std::string::npos);
+    EXPECT_NE(message({{"quotes",
+                        json::array({json::object(), json::object(), json::object(), json::object(),
+                                     json::object(), json::object(), json::object()})}})
+                  .find("at most 6"),
+              std::string::npos);
+    EXPECT_NE(message({{"quotes",
+                        {{{"level", "none"},
+                          {"predicted_cpu_seconds", -1},
+                          {"predicted_wall_seconds", 0},
+                          {"tasks", 1}}}}})
+                  .find("settings.quotes[0].predicted_cpu_seconds"),
+              std::string::npos);
+    EXPECT_NE(message({{"requested_optimization", "max"}}).find("settings.requested_optimization"),
+              std::string::npos);
+    EXPECT_NE(message({{"replans", -1}}).find("settings.replans"), std::string::npos);
+    EXPECT_NE(message({{"plan_seconds", "soon"}}).find("settings.plan_seconds"), std::string::npos);
+}
+
 // A photon unit, and a render unit naming its frame's photon map by hash (anything else there is
 // refused, naming the field: the provider downloads what it names).
 TEST(WireTest, PhotonUnitsAndTheMapATileUsesRoundTrip) {
