@@ -77,6 +77,8 @@ class FrameCosts {
     double rays_per_path(const Region& r) const;
     // The region's summed relative variance per sample (at the frame's resolution).
     double noise(const Region& r) const { return noise_.sum(r); }
+    // The pre-render's microseconds per pixel, resampled to the frame (totals kept).
+    const ImportanceMap& micros() const { return micros_; }
 
   private:
     ImportanceMap micros_, rays_, noise_;

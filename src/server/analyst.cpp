@@ -57,7 +57,7 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
     // Each zone is cut into pieces of its parameters when the providers online need more tasks
     // than there are zones (the partition's zones stop at half its minimum size), by the cost at
     // the zone's own parameters and samples.
-    ImportanceMap micros = map.resized(s.width, s.height);
+    ImportanceMap micros = costs.micros();
     std::vector<Region> cores;
     for (const PlannedTask& t : tasks) {
         cores.push_back(t.core);

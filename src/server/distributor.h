@@ -297,6 +297,9 @@ class Distributor {
     // samples of its queued tasks scaled to the time left.
     void replan_deadlines(int64_t now_ms);
     static constexpr int64_t kReplanMs = 2000;
+    // The most samples per pixel a project may be given within this server's path limit
+    // (max_paths_per_project), at least 1.
+    int max_spp_of(const ProjectSettings& s) const;
     Status compose_project(const std::string& id);
 
     // Distributor Private Members

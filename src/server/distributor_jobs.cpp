@@ -219,14 +219,16 @@ Status Distributor::plan_project(const UnitRecord& unit) {
     // The photon passes: what they took where done, else their predicted work; the first
     // frame's tiles wait for its map, made on one machine (the fastest, at best).
     double fastest = speeds.empty() ? 0 : *std::max_element(speeds.begin(), speeds.end());
+    auto photon_pass_done = [&](int frame) {
+        return std::find_if(units->begin(), units->end(), [&](const UnitRecord& u) {
+            return u.kind == UnitKind::kPhotons && u.frame == frame && u.state == UnitState::kDone;
+        });
+    };
     auto with_photons = [&](AnalystPlan& plan, const ProjectSettings& ps) {
         if (ps.photons <= 0) return;
         const double work = photon_pass_work(ps);
         for (int frame = ps.frame_first; frame <= ps.frame_last; ++frame) {
-            auto done = std::find_if(units->begin(), units->end(), [&](const UnitRecord& u) {
-                return u.kind == UnitKind::kPhotons && u.frame == frame &&
-                       u.state == UnitState::kDone;
-            });
+            auto done = photon_pass_done(frame);
             if (done != units->end()) {
                 plan.predicted_cpu_seconds += done->cpu_seconds;
                 continue;
@@ -267,18 +269,11 @@ Status Distributor::plan_project(const UnitRecord& unit) {
         // online, the first frame's photon pass (not changed by the samples) taken out first.
         const double elapsed = double(now() - (*p)->created_ms) / 1000.0;
         double fixed = 0;
-        if (s->photons > 0 && fastest > 0) {
-            const bool made = std::any_of(units->begin(), units->end(), [&](const UnitRecord& u) {
-                return u.kind == UnitKind::kPhotons && u.frame == s->frame_first &&
-                       u.state == UnitState::kDone;
-            });
-            if (!made) fixed = photon_pass_work(*s) / fastest;
-        }
-        const double pixels = double(s->width) * s->height * (s->frame_last - s->frame_first + 1);
-        const int max_spp =
-            int(std::clamp(settings_.max_paths_per_project / pixels, 1.0, double(1 << 20)));
-        auto chosen = plan_for_deadline(unit.project_id, *s, *analysis, context_.tuner, per_thread,
-                                        speeds, s->deadline_seconds - elapsed, fixed, max_spp);
+        if (s->photons > 0 && fastest > 0 && photon_pass_done(s->frame_first) == units->end())
+            fixed = photon_pass_work(*s) / fastest;
+        auto chosen =
+            plan_for_deadline(unit.project_id, *s, *analysis, context_.tuner, per_thread, speeds,
+                              s->deadline_seconds - elapsed, fixed, max_spp_of(*s));
         if (!chosen.ok()) return chosen.error();
         s->requested_spp = s->spp;
         s->requested_optimization = s->optimization;
@@ -305,6 +300,11 @@ Status Distributor::plan_project(const UnitRecord& unit) {
         unit.project_id, plan->units.size(), plan->predicted_cpu_seconds,
         plan->predicted_wall_seconds, speeds.size());
     return {};
+}
+
+int Distributor::max_spp_of(const ProjectSettings& s) const {
+    const double pixels = double(s.width) * s.height * (s.frame_last - s.frame_first + 1);
+    return int(std::clamp(settings_.max_paths_per_project / pixels, 1.0, double(1 << 20)));
 }
 
 void Distributor::replan_deadlines(int64_t t) {
@@ -380,9 +380,7 @@ void Distributor::replan_deadlines(int64_t t) {
             }
         }
         const double k = lo;
-        const double pixels = double(s->width) * s->height * (s->frame_last - s->frame_first + 1);
-        const int max_spp =
-            int(std::clamp(settings_.max_paths_per_project / pixels, 1.0, double(1 << 20)));
+        const int max_spp = max_spp_of(*s);
         std::vector<UnitRecord> changed;
         std::vector<double> new_works;
         for (UnitRecord u : queued) {
