@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <functional>
 #include <list>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -300,6 +301,12 @@ class Distributor {
     // The most samples per pixel a project may be given within this server's path limit
     // (max_paths_per_project), at least 1.
     int max_spp_of(const ProjectSettings& s) const;
+    // The providers online that may render a project of this render group (empty: public), and
+    // their benchmark speeds: what the Analyst and the deadline re-plan predict on. `scopes`
+    // keeps the machines' work scopes between calls of one pass.
+    Status online_for_group(const std::vector<ProviderRecord>& providers, const std::string& group,
+                            std::map<std::string, WorkScope>* scopes, std::vector<std::string>* ids,
+                            std::vector<double>* speeds);
     Status compose_project(const std::string& id);
 
     // Distributor Private Members

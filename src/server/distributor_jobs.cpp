@@ -211,10 +211,13 @@ Status Distributor::plan_project(const UnitRecord& unit) {
     std::vector<double> speeds;
     auto providers = context_.store.list_providers();
     if (!providers.ok()) return providers.error();
-    for (const ProviderRecord& pr : *providers) {
+    for (const ProviderRecord& pr : *providers)
         if (pr.id == unit.provider_id && pr.speed > 0)
             per_thread = pr.speed / std::max(1, pr.threads);
-        if (statistics_.online(pr) && pr.speed > 0) speeds.push_back(pr.speed);
+    {
+        std::map<std::string, WorkScope> scopes;
+        std::vector<std::string> ids;
+        YAFRID_TRY(online_for_group(*providers, (*p)->group_id, &scopes, &ids, &speeds));
     }
     // The photon passes: what they took where done, else their predicted work; the first
     // frame's tiles wait for its map, made on one machine (the fastest, at best).
@@ -302,6 +305,25 @@ Status Distributor::plan_project(const UnitRecord& unit) {
     return {};
 }
 
+Status Distributor::online_for_group(const std::vector<ProviderRecord>& providers,
+                                     const std::string& group,
+                                     std::map<std::string, WorkScope>* scopes,
+                                     std::vector<std::string>* ids, std::vector<double>* speeds) {
+    for (const ProviderRecord& pr : providers) {
+        if (!statistics_.online(pr) || !(pr.speed > 0) || pr.blocked) continue;
+        auto at = scopes->find(pr.id);
+        if (at == scopes->end()) {
+            auto scope = context_.store.work_scope_of(pr.id);
+            if (!scope.ok()) return scope.error();
+            at = scopes->emplace(pr.id, std::move(*scope)).first;
+        }
+        if (!at->second.allows(group)) continue;
+        ids->push_back(pr.id);
+        speeds->push_back(pr.speed);
+    }
+    return {};
+}
+
 int Distributor::max_spp_of(const ProjectSettings& s) const {
     const double pixels = double(s.width) * s.height * (s.frame_last - s.frame_first + 1);
     return int(std::clamp(settings_.max_paths_per_project / pixels, 1.0, double(1 << 20)));
@@ -323,15 +345,17 @@ void Distributor::replan_deadlines(int64_t t) {
     if (due.empty()) return;
     auto providers = context_.store.list_providers();
     if (!providers.ok()) return;
-    std::vector<std::string> ids;
-    std::vector<double> speeds;
-    for (const ProviderRecord& pr : *providers) {
-        if (!statistics_.online(pr) || !(pr.speed > 0)) continue;
-        ids.push_back(pr.id);
-        speeds.push_back(pr.speed);
-    }
-    if (speeds.empty()) return;  // nothing to predict on: the plan stays as it is
+    std::map<std::string, WorkScope> scopes;
     for (const ProjectRecord& p : due) {
+        // Only the machines that may render this project (its render group's) count.
+        std::vector<std::string> ids;
+        std::vector<double> speeds;
+        if (Status st = online_for_group(*providers, p.group_id, &scopes, &ids, &speeds);
+            !st.ok()) {
+            spdlog::warn("project {}: deadline re-plan: {}", p.id, st.error().message);
+            continue;
+        }
+        if (speeds.empty()) continue;  // nothing to predict on: the plan stays as it is
         auto sj = parse_json(p.settings_json, "settings");
         if (!sj.ok()) continue;
         auto s = project_settings_from_json(*sj);

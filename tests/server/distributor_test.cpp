@@ -743,6 +743,55 @@ TEST_F(DistributorTest, ADeadlineIsReplannedAsProvidersComeAndGo) {
     EXPECT_EQ(replans(), 2);
 }
 
+// A render group's deadline project is re-planned on its members' machines only: the
+// machines outside the group never render it, so they must not make its plan look faster.
+TEST_F(DistributorTest, AGroupsDeadlineIsReplannedOnItsMembersMachinesOnly) {
+    auto user = [&](const std::string& name) {
+        UserRecord u;
+        u.id = "u-" + name;
+        u.name = name;
+        u.role = Role::kProvider;
+        EXPECT_TRUE(store_->create_user(u).ok());
+        return u.id;
+    };
+    std::string member_user = user("member"), outsider_user = user("outsider");
+    ASSERT_TRUE(store_->create_group(GroupRecord{"g1", "studio", user("owner"), now_}).ok());
+    ASSERT_TRUE(store_->set_member("g1", member_user, MemberState::kActive).ok());
+    ProjectRecord p = project_record();
+    p.group_id = "g1";
+    ProjectSettings s;
+    s.partition = "magarro";
+    s.spp = 16;
+    s.deadline_seconds = 100;
+    s.requested_spp = 16;
+    s.requested_optimization = "none";
+    p.settings_json = to_json(s).dump();
+    p.created_ms = now_;
+    std::vector<UnitRecord> units;
+    for (int i = 0; i < 8; ++i) {
+        UnitRecord u;
+        u.region = u.core = Region{8 * i, 0, 8 * i + 8, 8};
+        u.work = 10;  // 80 s of work in all on one provider of speed 1
+        units.push_back(u);
+    }
+    ASSERT_TRUE(d().add_project(p, units).ok());
+    auto spp_of = [&](size_t i) { return d().project(p.id)->units[i].params.spp.value_or(16); };
+    // Three machines outside the group come: the plan still fits the one member's time (none
+    // is online yet, so nothing is predicted), not four machines' worth.
+    for (const char* name : {"o1", "o2", "o3"}) provider(name, false, outsider_user);
+    advance(3000);
+    EXPECT_EQ(spp_of(0), 16) << "re-planned on machines that may not render the project";
+    // The member comes: 80 s of work in the 97 s left on one machine is within the band.
+    provider("member", false, member_user);
+    advance(3000);
+    EXPECT_EQ(spp_of(0), 16);
+    // A second member machine: now there is time for about twice the samples.
+    provider("member2", false, member_user);
+    advance(3000);
+    EXPECT_GE(spp_of(0), 24);
+    EXPECT_LE(spp_of(0), 40);
+}
+
 TEST_F(DistributorTest, APhotonMapDoneBeforeThePlanFinishesNothing) {
     ProjectRecord p = project_record();
     ProjectSettings s = photon_settings();
