@@ -145,7 +145,8 @@ components:
         wall_seconds: {type: number}
         speedup: {type: number}
         phase: {type: string, description: "analysis while MAgArRO's analysis unit runs, else the state"}
-        analysis_seconds: {type: number}
+        analysis_seconds: {type: number, description: "MAgArRO's analysis unit, lease to result"}
+        analysis_cpu_seconds: {type: number, description: "the analysis unit's CPU time (not in cpu_seconds)"}
         photon_seconds: {type: number, description: "the photon units' render time, all frames (their CPU is in cpu_seconds)"}
         render_wall_seconds: {type: number, description: first render lease to last render result}
         results: {type: array, items: {type: object}}

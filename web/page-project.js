@@ -175,7 +175,12 @@ export async function render(main, [id]) {
         (q.predicted_wall_seconds ? `, finish in ${seconds(q.predicted_wall_seconds)}` : '') +
         `, ${q.tasks} tasks per frame`]);
     }
-    if (p.analysis_seconds) rows.push(['Analysis', seconds(p.analysis_seconds)]);
+    if (p.analysis_seconds) {
+      // The analysis unit's CPU beside the render's (MAgArRO aims at 3 % at most).
+      const share = p.analysis_cpu_seconds && p.cpu_seconds && p.state === 'done'
+        ? `, ${seconds(p.analysis_cpu_seconds)} CPU (${(100 * p.analysis_cpu_seconds / p.cpu_seconds).toFixed(1)} % of the render)` : '';
+      rows.push(['Analysis', seconds(p.analysis_seconds) + share]);
+    }
     if (p.photon_seconds) rows.push(['Photon maps', seconds(p.photon_seconds)]);
     if (p.error) rows.push(['Error', p.error]);
     figures.replaceChildren(...rows.flatMap(([k, v]) => [h('dt', {}, k), h('dd', { 'data-figure': k }, v)]));

@@ -19,7 +19,8 @@ namespace yafrid::cli {
 void add_analyze_command(CLI::App& app) {
     struct Options {
         std::string scene, png, exr, camera;
-        int width = 512, height = 512, spp = 4, max_depth = 8, frame = 0, threads = 0;
+        int width = 512, height = 512, spp = 4, max_depth = 8, light_samples = 1, frame = 0,
+            threads = 0;
         float scale = 0.25f, fps = 24;
         int levels = 0;  // 0: no partition drawn
         int tasks = 0;
@@ -39,6 +40,8 @@ void add_analyze_command(CLI::App& app) {
     cmd->add_option("--spp", o->spp, "Samples per pixel of the pre-render")
         ->check(CLI::Range(1, 4096));
     cmd->add_option("--max-depth", o->max_depth, "Maximum bounces")->check(CLI::Range(0, 1024));
+    cmd->add_option("--light-samples", o->light_samples, "Light samples per shading point")
+        ->check(CLI::Range(0, 1024));
     cmd->add_option("--frame", o->frame, "Animation frame")->check(CLI::Range(0, 1 << 24));
     cmd->add_option("--fps", o->fps, "Frames per second");
     cmd->add_option("--camera", o->camera, "Camera name");
@@ -69,6 +72,7 @@ void add_analyze_command(CLI::App& app) {
         s.height = std::max(1, int(std::lround(o->height * o->scale)));
         s.spp = o->spp;
         s.max_depth = o->max_depth;
+        s.light_samples = o->light_samples;
         s.frame = o->frame;
         s.threads = o->threads;
         Image analysis;

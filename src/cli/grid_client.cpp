@@ -348,6 +348,11 @@ std::string prediction_line(const json& p) {
             line += fmt::format(", measured {:.1f} s (error {:+.1f} %)", measured_wall,
                                 (wall / measured_wall - 1) * 100);
     }
+    // What the analysis unit cost beside the render it planned (MAgArRO's goal: 3 % at most).
+    const double analysis_cpu = p.value("analysis_cpu_seconds", 0.0);
+    if (done && analysis_cpu > 0 && measured_cpu > 0)
+        line += fmt::format("; analysis {:.2f} CPU s ({:.1f} % of the render)", analysis_cpu,
+                            100 * analysis_cpu / measured_cpu);
     // The deadline mode: what the Analyst chose, and whether it is (or was) on time.
     const double deadline = settings.value("deadline_seconds", 0.0);
     if (deadline > 0 && settings.value("requested_spp", 0) > 0) {

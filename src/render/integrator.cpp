@@ -41,17 +41,16 @@ double thread_cpu_micros() {
     return double(ts.tv_sec) * 1e6 + double(ts.tv_nsec) * 1e-3;
 }
 
-// What two back-to-back reads of that clock differ by (the median of a few pairs): each pixel's
-// measured time includes it once, which is about 0.35 us on our development machine, 4-5 % of a
-// 4-sample pixel, and it is no part of the render's cost.
-double thread_clock_overhead_micros() {
-    std::array<double, 15> d;
-    for (double& v : d) {
-        double a = thread_cpu_micros();
-        v = thread_cpu_micros() - a;
-    }
-    std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
-    return d[d.size() / 2];
+// A cheap clock for the analysis' per-pixel times. The thread CPU clock is a system call (about
+// 0.35 us here): read around every pixel, it and what it does to the caches made a 4-sample
+// pixel's time some 15-20 % longer than the same samples cost in a render. The monotonic clock is
+// read in user space; a tile's pixel times are then scaled to the tile's thread CPU time, so time
+// the thread spent preempted counts for none of them.
+double monotonic_micros() {
+    return double(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                      std::chrono::steady_clock::now().time_since_epoch())
+                      .count()) *
+           1e-3;
 }
 
 Rgb exp_rgb(const Rgb& v) { return {det::exp(v.x), det::exp(v.y), det::exp(v.z)}; }
@@ -308,13 +307,14 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
         int y0 = std::max(region.y0, ty * kTileSize),
             y1 = std::min(region.y1, (ty + 1) * kTileSize);
         RayCounts counts;
-        double clock_overhead = analysis ? thread_clock_overhead_micros() : 0.0;
+        const double tile_cpu_start = analysis ? thread_cpu_micros() : 0.0;
+        double tile_pixel_micros = 0;
         for (int y = y0; y < y1; ++y) {
             for (int x = x0; x < x1; ++x) {
                 PixelSampler sampler(x, y, uint32_t(s.frame), s.seed);
                 double acc[3] = {0, 0, 0};
                 uint64_t rays_before = counts.camera + counts.bounce + counts.shadow;
-                double pixel_start = analysis ? thread_cpu_micros() : 0.0;
+                double pixel_start = analysis ? monotonic_micros() : 0.0;
                 double lum_sum = 0, lum_sq = 0;
                 for (int i = 0; i < s.spp; ++i) {
                     sampler.start_sample(uint32_t(i));
@@ -342,14 +342,23 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
                         s.spp > 1 ? std::max(0.0, (lum_sq - lum_sum * mean) / (s.spp - 1)) : 0.0;
                     // Relative, as the benchmarks' relMSE weighs errors.
                     var /= mean * mean + kRelMseFloor;
-                    double micros =
-                        std::max(0.0, thread_cpu_micros() - pixel_start - clock_overhead);
+                    double micros = std::max(0.0, monotonic_micros() - pixel_start);
+                    tile_pixel_micros += micros;
                     analysis->at(x - region.x0, y - region.y0) =
                         Rgb(float(micros), float(rays), float(var));
                 }
                 image.at(x - region.x0, y - region.y0) =
                     Rgb(float(acc[0] / s.spp), float(acc[1] / s.spp), float(acc[2] / s.spp));
             }
+        }
+        if (analysis && tile_pixel_micros > 0) {
+            // The wall time of a pixel holds whatever preempted the thread during it: the tile's
+            // CPU time, shared out in proportion, does not (it is the lesser of the two).
+            const double scale =
+                std::min(1.0, (thread_cpu_micros() - tile_cpu_start) / tile_pixel_micros);
+            for (int y = y0; y < y1; ++y)
+                for (int x = x0; x < x1; ++x)
+                    analysis->at(x - region.x0, y - region.y0).x *= float(scale);
         }
         camera_rays += counts.camera;
         bounce_rays += counts.bounce;

@@ -147,7 +147,7 @@ expect bad_frames_flag_is_named nonzero "\-\-frames 'x-y'" -- \
 mg=$examples/mirror-glass/mirror-glass.glb
 small=(--width 64 --height 48 --spp 4 --max-depth 4 --light-samples 2)
 "$yafrid" render "$mg" --direct --exr "$work/mg-direct.exr" -q "${small[@]}"
-expect magarro_predicts_cost_and_reports_its_error 0 'predicted [0-9.]+ CPU s, measured [0-9.]+ CPU s \(error [-+][0-9.]+ %\)' -- \
+expect magarro_predicts_cost_and_reports_its_error 0 'predicted [0-9.]+ CPU s, measured [0-9.]+ CPU s \(error [-+][0-9.]+ %\).*; analysis [0-9.]+ CPU s \([0-9.]+ % of the render\)' -- \
     "$yafrid" render "$mg" -o "$work/mg-p.png" --partition magarro "${small[@]}"
 expect magarro_renders_on_the_grid 0 'rendered 64x48 .* work units' -- \
     "$yafrid" render "$mg" --exr "$work/mg-none.exr" --partition magarro --optimization none "${small[@]}"

@@ -40,7 +40,7 @@ json to_json(const ProjectStatus& status) {
     double cpu = 0;
     // The render units' span, from the first lease to the last result (after any analysis).
     int64_t render_first = 0, render_last = 0;
-    double analysis_seconds = 0;
+    double analysis_seconds = 0, analysis_cpu = 0;
     double photon_seconds = 0;  // the photon units' renders (their CPU is in cpu_seconds)
     for (const UnitRecord& u : status.units) {
         if (u.state == UnitState::kDone) {
@@ -48,6 +48,7 @@ json to_json(const ProjectStatus& status) {
             if (u.kind == UnitKind::kPhotons) photon_seconds += u.render_seconds;
             if (u.kind == UnitKind::kAnalysis) {
                 analysis_seconds = double(u.finished_ms - u.leased_ms) / 1000.0;
+                analysis_cpu = u.cpu_seconds;
                 continue;
             }
             cpu += u.cpu_seconds;
@@ -88,6 +89,7 @@ json to_json(const ProjectStatus& status) {
         {"wall_seconds", wall},
         {"speedup", wall > 0 ? cpu / wall : 0.0},
         {"analysis_seconds", analysis_seconds},
+        {"analysis_cpu_seconds", analysis_cpu},
         {"photon_seconds", photon_seconds},
         {"render_wall_seconds", render_first ? double(render_last - render_first) / 1000.0 : 0.0},
         {"results", frames}};
