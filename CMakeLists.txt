@@ -63,6 +63,7 @@ pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
 find_library(FUZZYLITE_LIBRARY NAMES fuzzylite REQUIRED)
 find_package(SQLite3 REQUIRED)
+pkg_check_modules(PQ REQUIRED IMPORTED_TARGET libpq)  # PostgreSQL's client (libpq-dev)
 find_package(CURL REQUIRED)
 find_package(Boost 1.74 REQUIRED)
 find_package(OpenSSL REQUIRED)
@@ -111,7 +112,7 @@ yafrid_library(grid PUBLIC yafrid_core nlohmann_json::nlohmann_json PRIVATE CURL
 # The HTTP server (Boost.Beast) and the web folder's files: the server's API and the provider's
 # own page (`yafrid provider --ui`) both stand on it.
 yafrid_library(net PUBLIC yafrid_util PRIVATE Boost::headers OpenSSL::SSL)
-yafrid_library(server PUBLIC yafrid_grid yafrid_net yafrid_scene yafrid_optimize PRIVATE SQLite::SQLite3 Boost::headers OpenSSL::SSL)
+yafrid_library(server PUBLIC yafrid_grid yafrid_net yafrid_scene yafrid_optimize PRIVATE SQLite::SQLite3 PkgConfig::PQ Boost::headers OpenSSL::SSL)
 yafrid_library(provider PUBLIC yafrid_grid yafrid_net yafrid_render yafrid_optimize)
 target_compile_definitions(yafrid_provider PRIVATE YAFRID_VERSION_STRING="${PROJECT_VERSION}")
 # `yafrid simulate`: discrete events on the server's real scheduler (never links render).
@@ -194,7 +195,15 @@ if(YAFRID_BUILD_TESTS)
                 YAFRID_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/tests/data"
                 YAFRID_EXAMPLES_DIR="${YAFRID_EXAMPLES_DIR}"
                 YAFRID_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
-            gtest_discover_tests(${folder}_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${folder})
+            # The PostgreSQL instances of a suite run in one process, on one server of its own
+            # (tests/server/test_postgres.h): a server per test would cost seconds each.
+            gtest_discover_tests(${folder}_test DISCOVERY_TIMEOUT 60 TEST_FILTER "-Postgres/*"
+                                 PROPERTIES LABELS ${folder})
+            if(folder STREQUAL "server")
+                add_test(NAME server_postgres_test
+                         COMMAND server_test --gtest_filter=Postgres/* --gtest_brief=1)
+                set_tests_properties(server_postgres_test PROPERTIES LABELS server TIMEOUT 600)
+            endif()
         endif()
     endforeach()
     if(TARGET net_test)  # the HTTP server's tests call it with the grid's client

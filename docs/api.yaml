@@ -309,10 +309,11 @@ paths:
         "429": {description: too many streams open for this user (16) or on the server}
   /api/v1/health:
     get:
-      summary: Liveness
+      summary: Liveness, and whether the database answers
       x-access: public
       responses:
-        "200": {description: "{\"status\": \"ok\"}"}
+        "200": {description: "{\"status\": \"ok\", \"database\": {\"engine\": \"sqlite\" or \"postgresql\", \"ok\": true, \"reconnects\": N}} (reconnects: lost PostgreSQL connections opened again since the start)"}
+        "503": {description: "{\"status\": \"degraded\", \"database\": {..., \"ok\": false, \"error\": \"the database does not answer\"}}: the server keeps trying (the details are in its log)"}
   /api/v1/blobs/{hash}:
     put:
       summary: Upload a blob to the pool; the path's hash must be the body's SHA-256

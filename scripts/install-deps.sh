@@ -11,6 +11,7 @@ PACKAGES=(
     libfmt-dev libspdlog-dev libcli11-dev
     libgtest-dev libgmock-dev
     libboost-dev libssl-dev openssl libcurl4-openssl-dev libsqlite3-dev libsodium-dev libfuzzylite-dev
+    libpq-dev postgresql
     chromium firefox-esr
 )
 

@@ -28,8 +28,12 @@ int64_t now_ms() {
         .count();
 }
 
-// The server's store, opened directly (the server may be running: SQLite's WAL lets both write).
-Result<std::unique_ptr<Store>> open_data(const std::string& data) {
+// The server's store, opened directly (the server may be running: SQLite's WAL lets both write;
+// PostgreSQL serves both): its --db, else DATA/store.db.
+Result<std::unique_ptr<Store>> open_data(const std::string& data, const std::string& db) {
+    if (!db.empty()) return open_store(db);
+    if (data.empty())
+        return make_error(ErrorCode::kInvalidArgument, "give the server's --data folder or --db");
     std::error_code ec;
     if (!std::filesystem::is_directory(data, ec))
         return make_error(ErrorCode::kNotFound, "--data {}: no such folder", data);
@@ -109,6 +113,7 @@ void add_account_commands(CLI::App& app) {
     admin->require_subcommand(1);
     {
         auto data = std::make_shared<std::string>();
+        auto db = std::make_shared<std::string>();
         auto name = std::make_shared<std::string>();
         auto role = std::make_shared<std::string>("client");
         auto no_password = std::make_shared<bool>(false);
@@ -116,10 +121,12 @@ void add_account_commands(CLI::App& app) {
             "create-user", "Create a user (the password is read from the terminal or stdin)");
         cmd->add_option("name", *name, "User name")->required();
         cmd->add_option("--role", *role, "client, provider or administrator");
-        cmd->add_option("--data", *data, "The server's data folder")->required();
+        cmd->add_option("--data", *data, "The server's data folder");
+        cmd->add_option("--db", *db,
+                        "The server's database, if not DATA/store.db (postgresql://...)");
         cmd->add_flag("--no-password", *no_password,
                       "An account that signs in only with tokens (e.g. for provider machines)");
-        cmd->callback([data, name, role, no_password] {
+        cmd->callback([data, db, name, role, no_password] {
             auto r = parse_role(*role);
             if (!r)
                 return set_exit_code(fail(
@@ -133,7 +140,7 @@ void add_account_commands(CLI::App& app) {
                 if (!p.ok()) return set_exit_code(fail("admin create-user", p.error()));
                 password = *p;
             }
-            auto store = open_data(*data);
+            auto store = open_data(*data, *db);
             if (!store.ok()) return set_exit_code(fail("admin create-user", store.error()));
             Accounts accounts(**store, now_ms);
             auto u = accounts.create_user(*name, *r, password);
@@ -144,6 +151,7 @@ void add_account_commands(CLI::App& app) {
     }
     {
         auto data = std::make_shared<std::string>();
+        auto db = std::make_shared<std::string>();
         auto name = std::make_shared<std::string>();
         auto out = std::make_shared<std::string>();
         auto label = std::make_shared<std::string>("admin create-token");
@@ -151,12 +159,14 @@ void add_account_commands(CLI::App& app) {
         CLI::App* cmd = admin->add_subcommand(
             "create-token", "Make an API token for a user (for scripts and provider machines)");
         cmd->add_option("name", *name, "User name")->required();
-        cmd->add_option("--data", *data, "The server's data folder")->required();
+        cmd->add_option("--data", *data, "The server's data folder");
+        cmd->add_option("--db", *db,
+                        "The server's database, if not DATA/store.db (postgresql://...)");
         cmd->add_option("-o,--output", *out, "Write it to this file (0600) instead of stdout");
         cmd->add_option("--label", *label, "What the token is for");
         cmd->add_option("--days", *days, "Days until it expires")->check(CLI::Range(1, 3650));
-        cmd->callback([data, name, out, label, days] {
-            auto store = open_data(*data);
+        cmd->callback([data, db, name, out, label, days] {
+            auto store = open_data(*data, *db);
             if (!store.ok()) return set_exit_code(fail("admin create-token", store.error()));
             Accounts accounts(**store, now_ms);
             auto u = accounts.user_by_name(*name);
@@ -175,15 +185,18 @@ void add_account_commands(CLI::App& app) {
     }
     {
         auto data = std::make_shared<std::string>();
+        auto db = std::make_shared<std::string>();
         auto id = std::make_shared<std::string>();
         CLI::App* cmd = admin->add_subcommand(
             "unblock-provider",
             "Clear the block of a provider machine caught with a wrong result (it is checked on "
             "every unit again)");
         cmd->add_option("id", *id, "The machine's id (as `yafrid providers` lists it)")->required();
-        cmd->add_option("--data", *data, "The server's data folder")->required();
-        cmd->callback([data, id] {
-            auto store = open_data(*data);
+        cmd->add_option("--data", *data, "The server's data folder");
+        cmd->add_option("--db", *db,
+                        "The server's database, if not DATA/store.db (postgresql://...)");
+        cmd->callback([data, db, id] {
+            auto store = open_data(*data, *db);
             if (!store.ok()) return set_exit_code(fail("admin unblock-provider", store.error()));
             auto p = (*store)->get_provider(*id);
             if (!p.ok()) return set_exit_code(fail("admin unblock-provider", p.error()));
@@ -205,10 +218,13 @@ void add_account_commands(CLI::App& app) {
     }
     {
         auto data = std::make_shared<std::string>();
+        auto db = std::make_shared<std::string>();
         CLI::App* cmd = admin->add_subcommand("users", "List the users");
-        cmd->add_option("--data", *data, "The server's data folder")->required();
-        cmd->callback([data] {
-            auto store = open_data(*data);
+        cmd->add_option("--data", *data, "The server's data folder");
+        cmd->add_option("--db", *db,
+                        "The server's database, if not DATA/store.db (postgresql://...)");
+        cmd->callback([data, db] {
+            auto store = open_data(*data, *db);
             if (!store.ok()) return set_exit_code(fail("admin users", store.error()));
             auto users = (*store)->list_users();
             if (!users.ok()) return set_exit_code(fail("admin users", users.error()));
@@ -221,6 +237,7 @@ void add_account_commands(CLI::App& app) {
     }
     {
         auto data = std::make_shared<std::string>();
+        auto db = std::make_shared<std::string>();
         auto name = std::make_shared<std::string>();
         auto role = std::make_shared<std::string>();
         auto disable = std::make_shared<bool>(false), enable = std::make_shared<bool>(false);
@@ -228,13 +245,15 @@ void add_account_commands(CLI::App& app) {
         CLI::App* cmd = admin->add_subcommand(
             "set-user", "Change a user's role, disable or enable it, or reset its password");
         cmd->add_option("name", *name, "User name")->required();
-        cmd->add_option("--data", *data, "The server's data folder")->required();
+        cmd->add_option("--data", *data, "The server's data folder");
+        cmd->add_option("--db", *db,
+                        "The server's database, if not DATA/store.db (postgresql://...)");
         cmd->add_option("--role", *role, "client, provider or administrator");
         cmd->add_flag("--disable", *disable, "Disable it (its tokens are revoked)");
         cmd->add_flag("--enable", *enable, "Enable it again");
         cmd->add_flag("--password", *password,
                       "Set a new password (read from the terminal or stdin; tokens are revoked)");
-        cmd->callback([data, name, role, disable, enable, password] {
+        cmd->callback([data, db, name, role, disable, enable, password] {
             Accounts::Change change;
             if (!role->empty()) {
                 auto r = parse_role(*role);
@@ -257,7 +276,7 @@ void add_account_commands(CLI::App& app) {
                 if (!p.ok()) return set_exit_code(fail("admin set-user", p.error()));
                 change.password = *p;
             }
-            auto store = open_data(*data);
+            auto store = open_data(*data, *db);
             if (!store.ok()) return set_exit_code(fail("admin set-user", store.error()));
             Accounts accounts(**store, now_ms);
             auto u = accounts.user_by_name(*name);

@@ -56,6 +56,10 @@ void add_grid_commands(CLI::App& app) {
         CLI::App* cmd = app.add_subcommand("server", "Run a Yafrid server");
         cmd->add_option("--listen", *listen, "HOST:PORT to listen on (port 0: any free port)");
         cmd->add_option("--data", o->data_dir, "Data folder (store.db, pool/)")->required();
+        cmd->add_option("--db", o->database,
+                        "Database: postgresql://USER[:PASSWORD]@HOST[:PORT]/NAME (servers "
+                        "sharing one also share the --data folder), or a SQLite file (default: "
+                        "DATA/store.db)");
         cmd->add_option("--threads", o->threads, "IO threads")->check(CLI::Range(1, 256));
         DistributorSettings& d = o->distributor;
         cmd->add_option("--lease-seconds", d.lease_seconds, "Work-unit lease without heartbeat")
@@ -159,9 +163,11 @@ void add_grid_commands(CLI::App& app) {
             if (!port.ok()) return set_exit_code(fail("server", port.error()));
             install_stop_signals();
             fmt::print(
-                "yafrid server listening on {}://{}:{} (data in {}); web interface at "
+                "yafrid server listening on {}://{}:{} (data in {}{}); web interface at "
                 "{}://{}:{}/\n",
                 (*server)->tls() ? "https" : "http", o->host, *port, o->data_dir.string(),
+                o->database.empty() ? std::string()
+                                    : ", database " + redacted_database(o->database),
                 (*server)->tls() ? "https" : "http", o->host, *port);
             std::fflush(stdout);
             while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));

@@ -164,6 +164,7 @@ class Distributor {
     int64_t now() const { return context_.clock(); }
     Identifier& identifier() { return identifier_; }
     Statistics& statistics() { return statistics_; }
+    StoreHealth store_health() { return context_.store.health(); }
     Scheduler& scheduler() { return scheduler_; }
 
     // Projects

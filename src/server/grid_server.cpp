@@ -111,7 +111,8 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
     std::unique_ptr<GridServer> s(new GridServer());
     s->impl_ = std::make_unique<Impl>(options);
     Impl& m = *s->impl_;
-    auto store = open_sqlite_store(options.data_dir / "store.db");
+    auto store = options.database.empty() ? open_sqlite_store(options.data_dir / "store.db")
+                                          : open_store(options.database);
     if (!store.ok()) return store.error();
     m.store = std::move(store.value());
     m.pool = std::make_unique<Pool>(options.data_dir / "pool");

@@ -24,6 +24,9 @@ HttpServerOptions default_http_options();
 
 struct ServerOptions {
     std::filesystem::path data_dir;  // store.db, pool/, scenes/ live here
+    // The database: a postgresql:// URI (several servers may share it, with one pool folder), or
+    // a SQLite file; empty: SQLite at data_dir/store.db.
+    std::string database;
     std::string host = "127.0.0.1";
     int port = 8080;  // 0: any free port
     int threads = 2;  // io threads

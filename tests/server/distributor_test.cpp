@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "core/photon_data.h"
+#include "test_postgres.h"
 #include "util/hash.h"
 
 namespace yafrid {
@@ -12,12 +13,16 @@ namespace {
 
 namespace fs = std::filesystem;
 
-class DistributorTest : public ::testing::Test {
+// Each test runs on SQLite and on PostgreSQL (tests/server/test_postgres.h).
+class DistributorTest : public ::testing::TestWithParam<test::StoreBackend> {
   protected:
     void SetUp() override {
         dir_ = fs::temp_directory_path() / ("yafrid-distributor-test-" + random_token(6));
         fs::create_directories(dir_);
-        auto store = open_sqlite_store(dir_ / "store.db");
+        test::TestPostgres* pg = nullptr;
+        if (GetParam() == test::StoreBackend::kPostgres) YAFRID_REQUIRE_POSTGRES(pg);
+        auto store =
+            pg ? open_postgres_store(pg->fresh_database()) : open_sqlite_store(dir_ / "store.db");
         ASSERT_TRUE(store.ok()) << store.error().message;
         store_ = std::move(store.value());
         pool_ = std::make_unique<Pool>(dir_ / "pool");
@@ -155,7 +160,7 @@ class DistributorTest : public ::testing::Test {
     std::vector<int64_t> wakes_;
 };
 
-TEST_F(DistributorTest, SchedulerOptionsComeFromTheSettingsInOnePlace) {
+TEST_P(DistributorTest, SchedulerOptionsComeFromTheSettingsInOnePlace) {
     DistributorSettings s;
     s.lease_seconds = 7;
     s.poll_seconds = 3;
@@ -167,7 +172,7 @@ TEST_F(DistributorTest, SchedulerOptionsComeFromTheSettingsInOnePlace) {
     EXPECT_EQ(o.board.bid_window_ms, 90);
 }
 
-TEST_F(DistributorTest, ExpiredLeaseIsReassignedWhenTheTimerRuns) {
+TEST_P(DistributorTest, ExpiredLeaseIsReassignedWhenTheTimerRuns) {
     project(1);
     std::string a = provider("a"), b = provider("b");
     auto first = ask(a);
@@ -183,7 +188,7 @@ TEST_F(DistributorTest, ExpiredLeaseIsReassignedWhenTheTimerRuns) {
     EXPECT_NE(second->work->lease, first->work->lease);
 }
 
-TEST_F(DistributorTest, HeartbeatsKeepTheLeaseAcrossTimers) {
+TEST_P(DistributorTest, HeartbeatsKeepTheLeaseAcrossTimers) {
     project(1);
     std::string a = provider("a"), b = provider("b");
     auto held = ask(a);
@@ -202,7 +207,7 @@ TEST_F(DistributorTest, HeartbeatsKeepTheLeaseAcrossTimers) {
     EXPECT_EQ(*d().heartbeat(late), std::optional<bool>(false));  // told to stop
 }
 
-TEST_F(DistributorTest, AWaitEndsEmptyAtItsDeadlineAndNotBefore) {
+TEST_P(DistributorTest, AWaitEndsEmptyAtItsDeadlineAndNotBefore) {
     std::string a = provider("a");
     auto waiting = ask(a, 2000);
     EXPECT_FALSE(waiting->answered);
@@ -217,7 +222,7 @@ TEST_F(DistributorTest, AWaitEndsEmptyAtItsDeadlineAndNotBefore) {
     EXPECT_EQ(d().waiting(), 0u);
 }
 
-TEST_F(DistributorTest, AWaitIsNeverLongerThanThePoll) {
+TEST_P(DistributorTest, AWaitIsNeverLongerThanThePoll) {
     DistributorSettings s;
     s.poll_seconds = 3;
     make(s);
@@ -226,7 +231,7 @@ TEST_F(DistributorTest, AWaitIsNeverLongerThanThePoll) {
     EXPECT_TRUE(waiting->answered);
 }
 
-TEST_F(DistributorTest, AWaitingProviderGetsNewWorkAtOnce) {
+TEST_P(DistributorTest, AWaitingProviderGetsNewWorkAtOnce) {
     std::string a = provider("a");
     auto waiting = ask(a, 20'000);
     EXPECT_FALSE(waiting->answered);
@@ -236,7 +241,7 @@ TEST_F(DistributorTest, AWaitingProviderGetsNewWorkAtOnce) {
     EXPECT_EQ(waiting->work->kind, WorkKind::kRender);
 }
 
-TEST_F(DistributorTest, LeavingEndsTheProvidersWaitsAndHandsBackItsLease) {
+TEST_P(DistributorTest, LeavingEndsTheProvidersWaitsAndHandsBackItsLease) {
     project(2);
     std::string a = provider("a"), b = provider("b");
     auto held = ask(a);
@@ -254,7 +259,7 @@ TEST_F(DistributorTest, LeavingEndsTheProvidersWaitsAndHandsBackItsLease) {
     EXPECT_TRUE(ask(b)->work);
 }
 
-TEST_F(DistributorTest, FailureThresholdsAreTheDistributorsPolicy) {
+TEST_P(DistributorTest, FailureThresholdsAreTheDistributorsPolicy) {
     DistributorSettings s;
     s.failures.failures_before_blocklist = 1;
     s.failures.providers_before_project_fails = 2;
@@ -277,7 +282,7 @@ TEST_F(DistributorTest, FailureThresholdsAreTheDistributorsPolicy) {
     EXPECT_NE(p->project.error.find("disk full"), std::string::npos);
 }
 
-TEST_F(DistributorTest, AuctionRoundClosesWhenItsWindowEndsOnTheClock) {
+TEST_P(DistributorTest, AuctionRoundClosesWhenItsWindowEndsOnTheClock) {
     std::string fast = provider("fast", true), slow = provider("slow", true);
     project(2, Scheduling::kAuction);
     std::optional<CallForProposals> call;
@@ -314,7 +319,7 @@ TEST_F(DistributorTest, AuctionRoundClosesWhenItsWindowEndsOnTheClock) {
 // its bid, so its parked call hears of the round at once. (Before, it heard only at the next
 // round, and the open one waited out its bid window for it: with tasks of milliseconds the
 // rounds, not the work, set the pace.)
-TEST_F(DistributorTest, AnAgentThatLeasesItsAwardIsCalledToTheOpenRoundAtOnce) {
+TEST_P(DistributorTest, AnAgentThatLeasesItsAwardIsCalledToTheOpenRoundAtOnce) {
     std::string a = provider("a", true);
     project(6, Scheduling::kAuction);
     std::optional<CallForProposals> first;
@@ -337,7 +342,7 @@ TEST_F(DistributorTest, AnAgentThatLeasesItsAwardIsCalledToTheOpenRoundAtOnce) {
     EXPECT_EQ(parked->round, second->round);
 }
 
-TEST_F(DistributorTest, AnAgentRegisteredToBidNeverTakesAnUnwonTask) {
+TEST_P(DistributorTest, AnAgentRegisteredToBidNeverTakesAnUnwonTask) {
     std::string agent = provider("agent", true), plain = provider("plain");
     project(1, Scheduling::kAuction);
     EXPECT_FALSE(ask(agent)->work);  // it must win the task first
@@ -353,7 +358,7 @@ TEST_F(DistributorTest, AnAgentRegisteredToBidNeverTakesAnUnwonTask) {
 // A group's project is auctioned among its members' agents only: no other agent is called for
 // its tasks or wins them, no machine outside takes them unwon, and a member that leaves the group
 // hands back what it had won.
-TEST_F(DistributorTest, AGroupsAuctionedTasksGoOnlyToItsMembersMachines) {
+TEST_P(DistributorTest, AGroupsAuctionedTasksGoOnlyToItsMembersMachines) {
     auto user = [&](const std::string& name) {
         UserRecord u;
         u.id = "u-" + name;
@@ -414,7 +419,7 @@ TEST_F(DistributorTest, AGroupsAuctionedTasksGoOnlyToItsMembersMachines) {
     EXPECT_FALSE(outsider_call);
 }
 
-TEST_F(DistributorTest, ResultsAreCheckedBeforeAnythingIsStored) {
+TEST_P(DistributorTest, ResultsAreCheckedBeforeAnythingIsStored) {
     project(1);
     std::string a = provider("a");
     auto w = ask(a);
@@ -445,7 +450,7 @@ TEST_F(DistributorTest, ResultsAreCheckedBeforeAnythingIsStored) {
 
 // A unit's result from a provider not yet trusted waits for another provider's copy (never its
 // own); equal hashes finish the unit and count for both.
-TEST_F(DistributorTest, AValidationCopyGoesToAnotherProviderAndAgreementFinishesTheUnit) {
+TEST_P(DistributorTest, AValidationCopyGoesToAnotherProviderAndAgreementFinishesTheUnit) {
     make_validating(1);
     std::string p = project(1);
     std::string a = provider("a"), b = provider("b");
@@ -472,7 +477,7 @@ TEST_F(DistributorTest, AValidationCopyGoesToAnotherProviderAndAgreementFinishes
 // bit, their measured times by tolerance. A slower machine's honest copy agrees; a copy with other
 // rays is proven wrong (a third provider decides) and blocklists its provider; a copy whose times
 // were made up is outvoted, but its provider, not proven wrong, is not blocklisted.
-TEST_F(DistributorTest, AnalysisUnitsAreValidatedTheirTimesByTolerance) {
+TEST_P(DistributorTest, AnalysisUnitsAreValidatedTheirTimesByTolerance) {
     make_validating(5);
     auto analysis_project = [&] {
         ProjectRecord p = project_record();
@@ -565,7 +570,7 @@ TEST_F(DistributorTest, AnalysisUnitsAreValidatedTheirTimesByTolerance) {
 
 // Two providers outvote a liar: it is blocklisted everywhere, and a result it delivered
 // unchecked earlier (no one else was online then) is reset, its project back to rendering.
-TEST_F(DistributorTest, ALiarOutvotedByTwoIsBlocklistedAndItsUncheckedResultsRenderedAgain) {
+TEST_P(DistributorTest, ALiarOutvotedByTwoIsBlocklistedAndItsUncheckedResultsRenderedAgain) {
     make_validating(1);
     const std::string good(64, 'a'), bad(64, 'b');
     std::string early = project(1);
@@ -611,7 +616,7 @@ TEST_F(DistributorTest, ALiarOutvotedByTwoIsBlocklistedAndItsUncheckedResultsRen
 // that asks meanwhile waits, and gets a tile naming the map as soon as it comes. Uploads are
 // checked: a map must be well formed and made with the project's settings, a tile must name the
 // frame's map as it is now.
-TEST_F(DistributorTest, AFramesTilesWaitForItsPhotonMapAndNameIt) {
+TEST_P(DistributorTest, AFramesTilesWaitForItsPhotonMapAndNameIt) {
     std::string p = photon_project(2);
     std::string a = provider("a"), b = provider("b");
     auto wa = ask(a);
@@ -673,7 +678,7 @@ TEST_F(DistributorTest, AFramesTilesWaitForItsPhotonMapAndNameIt) {
 // The deadline mode re-plans as providers come and go: the queued tasks' samples are scaled so
 // that the predicted finish on the providers online fills the time left; a unit already rendered
 // or being rendered keeps its samples.
-TEST_F(DistributorTest, ADeadlineIsReplannedAsProvidersComeAndGo) {
+TEST_P(DistributorTest, ADeadlineIsReplannedAsProvidersComeAndGo) {
     ProjectRecord p = project_record();
     ProjectSettings s;
     s.partition = "magarro";
@@ -745,7 +750,7 @@ TEST_F(DistributorTest, ADeadlineIsReplannedAsProvidersComeAndGo) {
 
 // A render group's deadline project is re-planned on its members' machines only: the
 // machines outside the group never render it, so they must not make its plan look faster.
-TEST_F(DistributorTest, AGroupsDeadlineIsReplannedOnItsMembersMachinesOnly) {
+TEST_P(DistributorTest, AGroupsDeadlineIsReplannedOnItsMembersMachinesOnly) {
     auto user = [&](const std::string& name) {
         UserRecord u;
         u.id = "u-" + name;
@@ -792,7 +797,7 @@ TEST_F(DistributorTest, AGroupsDeadlineIsReplannedOnItsMembersMachinesOnly) {
     EXPECT_LE(spp_of(0), 40);
 }
 
-TEST_F(DistributorTest, APhotonMapDoneBeforeThePlanFinishesNothing) {
+TEST_P(DistributorTest, APhotonMapDoneBeforeThePlanFinishesNothing) {
     ProjectRecord p = project_record();
     ProjectSettings s = photon_settings();
     s.partition = "magarro";
@@ -818,7 +823,7 @@ TEST_F(DistributorTest, APhotonMapDoneBeforeThePlanFinishesNothing) {
 // A photon map is checked by a second provider's copy whenever one can make it (every tile of the
 // frame depends on it). A map a liar got accepted while it was alone is found out later: the map
 // and every tile of its frame, whoever rendered them, are made again.
-TEST_F(DistributorTest, ALiarsPhotonMapIsMadeAgainWithEveryTileOfItsFrame) {
+TEST_P(DistributorTest, ALiarsPhotonMapIsMadeAgainWithEveryTileOfItsFrame) {
     make_validating(1);
     auto credentials = d().register_provider(ProviderRegistration{"liar", 1, 1.0, false, ""});
     ASSERT_TRUE(credentials.ok());
@@ -881,7 +886,7 @@ TEST_F(DistributorTest, ALiarsPhotonMapIsMadeAgainWithEveryTileOfItsFrame) {
 
 // When no second provider comes for a copy (the other one went away), the unit is taken with
 // the result it has after two leases, instead of holding the project up.
-TEST_F(DistributorTest, AUnitNoSecondProviderComesForIsTakenAfterTwoLeases) {
+TEST_P(DistributorTest, AUnitNoSecondProviderComesForIsTakenAfterTwoLeases) {
     validating_ = true;
     DistributorSettings s;
     s.validate_first = 1;
@@ -903,7 +908,7 @@ TEST_F(DistributorTest, AUnitNoSecondProviderComesForIsTakenAfterTwoLeases) {
 
 // Statistics over time: every stats interval the figures of then, and what happened in the
 // interval (units done, leases lost), on the injected clock.
-TEST_F(DistributorTest, StatisticsKeepTheFiguresOverTimeWithWhatEachIntervalSaw) {
+TEST_P(DistributorTest, StatisticsKeepTheFiguresOverTimeWithWhatEachIntervalSaw) {
     DistributorSettings s;
     s.stats_interval_ms = 10'000;
     s.stats_keep_ms = 25'000;
@@ -953,7 +958,7 @@ TEST_F(DistributorTest, StatisticsKeepTheFiguresOverTimeWithWhatEachIntervalSaw)
 }
 
 // A machine's history: its units and CPU time by hour, every hour listed.
-TEST_F(DistributorTest, AMachinesHistoryCountsItsUnitsByHour) {
+TEST_P(DistributorTest, AMachinesHistoryCountsItsUnitsByHour) {
     project(3);
     std::string a = provider("a"), b = provider("b");
     Image tile(8, 8);
@@ -984,6 +989,10 @@ TEST_F(DistributorTest, AMachinesHistoryCountsItsUnitsByHour) {
     ASSERT_TRUE(other.ok());
     EXPECT_EQ(other->front().units_done, 1);
 }
+
+INSTANTIATE_TEST_SUITE_P(Sqlite, DistributorTest, ::testing::Values(test::StoreBackend::kSqlite));
+INSTANTIATE_TEST_SUITE_P(Postgres, DistributorTest,
+                         ::testing::Values(test::StoreBackend::kPostgres));
 
 }  // namespace
 }  // namespace yafrid

@@ -19,6 +19,7 @@
 #include "grid/http_client.h"
 #include "grid/wire.h"
 #include "server/analyst.h"
+#include "test_postgres.h"
 #include "util/hash.h"
 
 namespace yafrid {
@@ -40,9 +41,17 @@ struct TempDir {
 
 const char* kTriangleObj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
 
-class GridServerTest : public ::testing::Test {
+// Each test runs on SQLite and on PostgreSQL (tests/server/test_postgres.h).
+class GridServerTest : public ::testing::TestWithParam<test::StoreBackend> {
   protected:
-    void SetUp() override { start(); }
+    void SetUp() override {
+        if (GetParam() == test::StoreBackend::kPostgres) {
+            test::TestPostgres* pg = nullptr;
+            YAFRID_REQUIRE_POSTGRES(pg);
+            database_ = pg->fresh_database();
+        }
+        start();
+    }
     void TearDown() override {
         if (server_) server_->stop();
     }
@@ -53,6 +62,7 @@ class GridServerTest : public ::testing::Test {
         ServerOptions o;
         o.rules = rules;
         o.data_dir = dir_.path / "data";
+        o.database = database_;
         o.port = 0;
         o.distributor.poll_seconds = poll_seconds;
         o.distributor.lease_seconds = lease_seconds;
@@ -165,13 +175,14 @@ class GridServerTest : public ::testing::Test {
     TempDir dir_;
     std::atomic<int64_t> now_ms_{1'000'000};
     std::unique_ptr<GridServer> server_;
+    std::string database_;  // PostgreSQL's, for that instance
     std::unique_ptr<HttpClient> client_;
     std::string admin_token_;
     int validate_first_ = 0;
     std::function<void(ServerOptions&)> configure_;  // a test's own settings, before start()
 };
 
-TEST_F(GridServerTest, ProjectIsCutIntoTilesRenderedAndComposed) {
+TEST_P(GridServerTest, ProjectIsCutIntoTilesRenderedAndComposed) {
     json p = submit({{"width", 40}, {"height", 24}, {"spp", 1}, {"workunit", 16}, {"overlap", 2}});
     EXPECT_EQ(p["state"], "queued");
     EXPECT_EQ(p["units_total"], 6);  // 3 x 2 tiles
@@ -203,7 +214,7 @@ TEST_F(GridServerTest, ProjectIsCutIntoTilesRenderedAndComposed) {
     EXPECT_EQ(exr.body.substr(0, 4), std::string("\x76\x2f\x31\x01", 4));
 }
 
-TEST_F(GridServerTest, SilentProviderLosesItsLeaseAndTheUnitIsReassigned) {
+TEST_P(GridServerTest, SilentProviderLosesItsLeaseAndTheUnitIsReassigned) {
     json p = submit({{"width", 16}, {"height", 16}, {"workunit", 0}});
     auto a = register_provider("a"), b = register_provider("b");
     auto w1 = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", a.first));
@@ -226,7 +237,7 @@ TEST_F(GridServerTest, SilentProviderLosesItsLeaseAndTheUnitIsReassigned) {
     EXPECT_EQ(json::parse(upload_tile(b, work2).body)["status"], "duplicate");
 }
 
-TEST_F(GridServerTest, BlocklistedProviderFirstInLineDoesNotHoldBackTheOthers) {
+TEST_P(GridServerTest, BlocklistedProviderFirstInLineDoesNotHoldBackTheOthers) {
     start(30, {}, 2);
     json p = submit({{"width", 16}, {"height", 8}, {"workunit", 8}});
     ASSERT_EQ(p["units_total"], 2);
@@ -266,7 +277,7 @@ TEST_F(GridServerTest, BlocklistedProviderFirstInLineDoesNotHoldBackTheOthers) {
     EXPECT_EQ(a_status, 204);
 }
 
-TEST_F(GridServerTest, AgentFirstInLineDoesNotHoldBackAProviderThatDoesNotBid) {
+TEST_P(GridServerTest, AgentFirstInLineDoesNotHoldBackAProviderThatDoesNotBid) {
     start(30, {}, 2);
     json p = submit({{"width", 64},
                      {"height", 48},
@@ -301,7 +312,7 @@ TEST_F(GridServerTest, AgentFirstInLineDoesNotHoldBackAProviderThatDoesNotBid) {
     EXPECT_EQ(agent_status, 204);
 }
 
-TEST_F(GridServerTest, HeartbeatsKeepTheLease) {
+TEST_P(GridServerTest, HeartbeatsKeepTheLease) {
     submit({{"width", 16}, {"height", 16}, {"workunit", 0}});
     auto a = register_provider("a"), b = register_provider("b");
     json work = json::parse(
@@ -328,7 +339,7 @@ TEST_F(GridServerTest, HeartbeatsKeepTheLease) {
 // A submission's scene is unpacked and parsed off the io threads: with one io thread and the
 // submission held before it is parsed, the server still answers everyone else; released, the
 // submission gets its answer.
-TEST_F(GridServerTest, ASubmissionBeingParsedHoldsNoOtherRequest) {
+TEST_P(GridServerTest, ASubmissionBeingParsedHoldsNoOtherRequest) {
     std::mutex mu;
     std::condition_variable cv;
     std::vector<std::function<void()>> held;
@@ -365,7 +376,7 @@ TEST_F(GridServerTest, ASubmissionBeingParsedHoldsNoOtherRequest) {
     EXPECT_EQ(json::parse(call("GET", "/api/v1/projects").body)["projects"].size(), 1u);
 }
 
-TEST_F(GridServerTest, BadRequestsGetJsonErrorsAndChangeNothing) {
+TEST_P(GridServerTest, BadRequestsGetJsonErrorsAndChangeNothing) {
     auto count = [&] {
         return json::parse(call("GET", "/api/v1/projects").body)["projects"].size();
     };
@@ -438,7 +449,7 @@ TEST_F(GridServerTest, BadRequestsGetJsonErrorsAndChangeNothing) {
 // A provider may lie: a result for a unit it was never leased, or a tile with NaN or infinite
 // light, is refused and changes nothing; a request nested deeper than any of ours, or a project
 // past the server's limits, is refused before it costs anything.
-TEST_F(GridServerTest, ForeignOrNonFiniteResultsAndOversizedRequestsAreRefused) {
+TEST_P(GridServerTest, ForeignOrNonFiniteResultsAndOversizedRequestsAreRefused) {
     auto a = register_provider("a");
     auto b = register_provider("b");
     json p = submit({{"width", 16}, {"height", 16}, {"workunit", 0}});
@@ -474,7 +485,7 @@ TEST_F(GridServerTest, ForeignOrNonFiniteResultsAndOversizedRequestsAreRefused) 
     EXPECT_EQ(json::parse(call("GET", "/api/v1/projects").body)["projects"].size(), 1u);
 }
 
-TEST_F(GridServerTest, PerClientLimitsAndTheRegistrationRateAreEnforcedNamingTheLimit) {
+TEST_P(GridServerTest, PerClientLimitsAndTheRegistrationRateAreEnforcedNamingTheLimit) {
     configure_ = [](ServerOptions& o) {
         o.distributor.max_open_projects_per_client = 2;
         o.distributor.max_queued_units_per_client = 20;
@@ -506,7 +517,7 @@ TEST_F(GridServerTest, PerClientLimitsAndTheRegistrationRateAreEnforcedNamingThe
     register_provider("m4");
 }
 
-TEST_F(GridServerTest, OneBlobUnderManyNamesCountsOncePerNameAndIsCopiedOnce) {
+TEST_P(GridServerTest, OneBlobUnderManyNamesCountsOncePerNameAndIsCopiedOnce) {
     configure_ = [](ServerOptions& o) { o.distributor.max_scene_bytes = 64 * 1024; };
     start();
     std::string obj = kTriangleObj;
@@ -545,7 +556,7 @@ void overwrite(const fs::path& file, const std::string& bytes) {
     std::ofstream(file, std::ios::binary | std::ios::trunc) << bytes;
 }
 
-TEST_F(GridServerTest, ACorruptSceneBlobIsRestoredFromTheUnpackedSceneOrFailsItsProject) {
+TEST_P(GridServerTest, ACorruptSceneBlobIsRestoredFromTheUnpackedSceneOrFailsItsProject) {
     json p = submit({{"width", 8}, {"height", 8}, {"workunit", 0}});
     std::string h = sha256_hex(std::string(kTriangleObj));
     auto prov = register_provider("a");
@@ -574,7 +585,7 @@ TEST_F(GridServerTest, ACorruptSceneBlobIsRestoredFromTheUnpackedSceneOrFailsIts
     EXPECT_EQ(providers[0]["blocked"], false) << providers;
 }
 
-TEST_F(GridServerTest, ATileCorruptOnDiskBeforeCompositionIsRenderedAgain) {
+TEST_P(GridServerTest, ATileCorruptOnDiskBeforeCompositionIsRenderedAgain) {
     json p = submit({{"width", 16}, {"height", 8}, {"workunit", 8}});
     auto prov = register_provider("a");
     auto next = [&] {
@@ -604,7 +615,7 @@ TEST_F(GridServerTest, ATileCorruptOnDiskBeforeCompositionIsRenderedAgain) {
     EXPECT_EQ(project(p["id"])["state"], "done");
 }
 
-TEST_F(GridServerTest, ADeletedProjectsBlobsAndSceneGoUnlessAnotherProjectUsesThem) {
+TEST_P(GridServerTest, ADeletedProjectsBlobsAndSceneGoUnlessAnotherProjectUsesThem) {
     configure_ = [](ServerOptions& o) { o.distributor.blob_grace_ms = 0; };
     start();
     fs::path data = dir_.path / "data";
@@ -638,7 +649,7 @@ TEST_F(GridServerTest, ADeletedProjectsBlobsAndSceneGoUnlessAnotherProjectUsesTh
     EXPECT_EQ(json::parse(w.body)["project_id"], b["id"]);
 }
 
-TEST_F(GridServerTest, BlobsYoungerThanTheGraceAreKept) {
+TEST_P(GridServerTest, BlobsYoungerThanTheGraceAreKept) {
     std::string orphan = upload("# uploaded a moment ago\n");
     auto c = distributor().collect_garbage();
     ASSERT_TRUE(c.ok()) << c.error().message;
@@ -646,7 +657,7 @@ TEST_F(GridServerTest, BlobsYoungerThanTheGraceAreKept) {
     EXPECT_TRUE(fs::exists(pool_file(dir_.path / "data", orphan)));
 }
 
-TEST_F(GridServerTest, SignInsAreCountedPerAddressAcrossConnections) {
+TEST_P(GridServerTest, SignInsAreCountedPerAddressAcrossConnections) {
     // Each attempt on a connection of its own (another port): the address is what counts.
     int status = 0;
     for (int i = 0; i < 11 && status != 429; ++i) {
@@ -662,7 +673,7 @@ TEST_F(GridServerTest, SignInsAreCountedPerAddressAcrossConnections) {
     EXPECT_EQ(status, 429);
 }
 
-TEST_F(GridServerTest, HostileNumbersAndHeadersAreRefusedNamingTheField) {
+TEST_P(GridServerTest, HostileNumbersAndHeadersAreRefusedNamingTheField) {
     auto prov = register_provider("p");
     submit({{"width", 16}, {"height", 16}, {"workunit", 0}});
     auto expect_400 = [&](const ClientResponse& r, const std::string& field) {
@@ -733,7 +744,7 @@ TEST_F(GridServerTest, HostileNumbersAndHeadersAreRefusedNamingTheField) {
 }
 
 // MAgArRO's task plan: the client's partition with per-task parameters, checked to tile the frame.
-TEST_F(GridServerTest, TaskPlanGivesEachUnitItsOwnParameters) {
+TEST_P(GridServerTest, TaskPlanGivesEachUnitItsOwnParameters) {
     std::string h = upload(kTriangleObj);
     json scene = {{"entry", "tri.obj"}, {"files", {{"tri.obj", h}}}};
     json settings = {{"width", 20}, {"height", 10}, {"light_samples", 4}, {"max_depth", 8}};
@@ -776,7 +787,7 @@ TEST_F(GridServerTest, TaskPlanGivesEachUnitItsOwnParameters) {
 // A quote: the analysis unit runs, the Analyst predicts every optimization level from it (CPU
 // time, finish time on the providers online, tasks), and nothing is rendered: not the tiles, not
 // the photon pass.
-TEST_F(GridServerTest, AQuoteRunsTheAnalysisAndPredictsEveryLevelWithoutRendering) {
+TEST_P(GridServerTest, AQuoteRunsTheAnalysisAndPredictsEveryLevelWithoutRendering) {
     json refused = submit({{"width", 64}, {"height", 48}, {"quote", true}}, 400);
     EXPECT_NE(refused.dump().find("settings.quote"), std::string::npos) << refused.dump();
     json p = submit({{"width", 64},
@@ -823,7 +834,7 @@ TEST_F(GridServerTest, AQuoteRunsTheAnalysisAndPredictsEveryLevelWithoutRenderin
 // The deadline mode: the Analyst chooses the level and samples whose predicted finish on the
 // providers online fills the time left, writes them into the settings (keeping what was asked),
 // and the units are rendered with them.
-TEST_F(GridServerTest, ADeadlineProjectIsPlannedToFinishInTime) {
+TEST_P(GridServerTest, ADeadlineProjectIsPlannedToFinishInTime) {
     json refused = submit({{"width", 64}, {"height", 48}, {"deadline_seconds", 60}}, 400);
     EXPECT_NE(refused.dump().find("settings.deadline_seconds"), std::string::npos)
         << refused.dump();
@@ -862,7 +873,7 @@ TEST_F(GridServerTest, ADeadlineProjectIsPlannedToFinishInTime) {
 
 // MAgArRO on the grid: a provider runs the analysis unit, the Analyst plans the tasks from its
 // cost image, the tasks are auctioned, each agent leases what it won, and the frame is composed.
-TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
+TEST_P(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
     json p = submit({{"width", 64},
                      {"height", 48},
                      {"spp", 8},
@@ -975,7 +986,7 @@ TEST_F(GridServerTest, MagarroProjectIsAnalysedPlannedAuctionedAndComposed) {
 // Analyst's prediction counts the photon pass (kPhotonWork per photon at the analysing machine's
 // speed per thread, and on the fastest machine before the first frame's tiles): the same
 // project without photons is predicted exactly that much less.
-TEST_F(GridServerTest, TheAnalystPredictsThePhotonPassToo) {
+TEST_P(GridServerTest, TheAnalystPredictsThePhotonPassToo) {
     auto fast = register_provider("fast"), slow = register_provider("slow");
     for (auto* prov : {&fast, &slow})
         as_provider(*prov, "POST", fmt::format("/api/v1/providers/{}/heartbeat", prov->first),
@@ -1015,7 +1026,7 @@ TEST_F(GridServerTest, TheAnalystPredictsThePhotonPassToo) {
     EXPECT_NEAR(with.second - without.second, pass, 1e-9);
 }
 
-TEST_F(GridServerTest, AnOptimizedRenderIsComparedWithTheSameRenderAtLevelNone) {
+TEST_P(GridServerTest, AnOptimizedRenderIsComparedWithTheSameRenderAtLevelNone) {
     auto prov = register_provider("queue-only");
     json base = {{"width", 64}, {"height", 48}, {"spp", 8}};
     std::string changed_core;  // the optimized unit rendered brighter
@@ -1100,7 +1111,7 @@ TEST_F(GridServerTest, AnOptimizedRenderIsComparedWithTheSameRenderAtLevelNone) 
     EXPECT_EQ(call("GET", path + "?frame=3").status, 404);
 }
 
-TEST_F(GridServerTest, AnalystPlansWithTheRuleBaseItIsGiven) {
+TEST_P(GridServerTest, AnalystPlansWithTheRuleBaseItIsGiven) {
     std::ifstream in(std::string(YAFRID_SOURCE_DIR) + "/rules/pathtracing.fll");
     std::stringstream shipped;
     shipped << in.rdbuf();
@@ -1148,7 +1159,7 @@ TEST_F(GridServerTest, AnalystPlansWithTheRuleBaseItIsGiven) {
         << refused.error().message;
 }
 
-TEST_F(GridServerTest, LeavingAgentsAwardsAreAuctionedAgain) {
+TEST_P(GridServerTest, LeavingAgentsAwardsAreAuctionedAgain) {
     json p = submit({{"width", 32}, {"height", 32}, {"spp", 1}, {"partition", "magarro"}});
     auto a = register_provider("a"), b = register_provider("b");
     auto w = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", a.first));
@@ -1208,7 +1219,7 @@ TEST_F(GridServerTest, LeavingAgentsAwardsAreAuctionedAgain) {
     EXPECT_TRUE(b_won);
 }
 
-TEST_F(GridServerTest, BadBidsAreRefusedWithTheReason) {
+TEST_P(GridServerTest, BadBidsAreRefusedWithTheReason) {
     auto a = register_provider("a");
     auto r = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/bids", a.first),
                          R"({"round": 5, "bids": [{"unit_id": 1, "duration_s": 1}]})");
@@ -1226,7 +1237,7 @@ TEST_F(GridServerTest, BadBidsAreRefusedWithTheReason) {
 
 // The route table drives the check: every route is documented and nothing else is, and every
 // route a provider must authenticate for documents its 403.
-TEST_F(GridServerTest, RoutesMatchTheOpenApiDocument) {
+TEST_P(GridServerTest, RoutesMatchTheOpenApiDocument) {
     std::ifstream in(YAFRID_SOURCE_DIR "/docs/api.yaml");
     ASSERT_TRUE(in) << "docs/api.yaml missing";
     std::set<std::string> documented, with_401, with_403;
@@ -1267,7 +1278,7 @@ TEST_F(GridServerTest, RoutesMatchTheOpenApiDocument) {
     EXPECT_EQ(documented, served);
 }
 
-TEST_F(GridServerTest, ProjectsSurviveARestartOfTheServer) {
+TEST_P(GridServerTest, ProjectsSurviveARestartOfTheServer) {
     json p = submit({{"width", 32}, {"height", 16}, {"workunit", 16}});
     auto prov = register_provider("a");
     json work = json::parse(
@@ -1285,6 +1296,22 @@ TEST_F(GridServerTest, ProjectsSurviveARestartOfTheServer) {
     ASSERT_EQ(w.status, 200) << w.body;
     EXPECT_NE(json::parse(w.body)["unit_id"], work["unit_id"]);
 }
+
+// /health says which database the server runs on and that it answers.
+TEST_P(GridServerTest, HealthNamesTheDatabaseAndWhetherItAnswers) {
+    auto r = call("GET", "/api/v1/health");
+    ASSERT_EQ(r.status, 200) << r.body;
+    json h = json::parse(r.body);
+    EXPECT_EQ(h["status"], "ok");
+    EXPECT_EQ(h["database"]["engine"],
+              GetParam() == test::StoreBackend::kPostgres ? "postgresql" : "sqlite");
+    EXPECT_EQ(h["database"]["ok"], true);
+    EXPECT_EQ(h["database"]["reconnects"], 0);
+}
+
+INSTANTIATE_TEST_SUITE_P(Sqlite, GridServerTest, ::testing::Values(test::StoreBackend::kSqlite));
+INSTANTIATE_TEST_SUITE_P(Postgres, GridServerTest,
+                         ::testing::Values(test::StoreBackend::kPostgres));
 
 }  // namespace
 }  // namespace yafrid

@@ -1,5 +1,6 @@
-// Tests of the SQLite Store: scheduling order, leases, failures and blocklists, restarts,
-// migrations and statistics. Each test uses a fresh database in its own temporary folder.
+// Tests of the Store on SQLite and on PostgreSQL: scheduling order, leases, failures and
+// blocklists, restarts, migrations and statistics. Each test uses a fresh database: a SQLite file
+// in its own temporary folder, or a new database on the process's own PostgreSQL server.
 #include "server/store/store.h"
 
 #include <fmt/format.h>
@@ -14,6 +15,8 @@
 #include <thread>
 #include <vector>
 
+#include "server/store/sql_db.h"
+#include "test_postgres.h"
 #include "util/hash.h"
 
 namespace yafrid {
@@ -60,11 +63,17 @@ ProviderRecord make_provider(const std::string& id, int64_t now_ms) {
     return p;
 }
 
-class StoreTest : public ::testing::Test {
+using Backend = test::StoreBackend;
+
+class StoreTest : public ::testing::TestWithParam<Backend> {
   protected:
     void SetUp() override {
         dir_ = fs::temp_directory_path() / ("yafrid-store-test-" + random_token(8));
         fs::create_directories(dir_);
+        if (GetParam() == Backend::kPostgres) {
+            YAFRID_REQUIRE_POSTGRES(pg_);
+            uri_ = pg_->fresh_database();
+        }
         store_ = open();
         ASSERT_NE(store_, nullptr);
     }
@@ -78,7 +87,8 @@ class StoreTest : public ::testing::Test {
     fs::path db_path() const { return dir_ / "yafrid.db"; }
 
     std::unique_ptr<Store> open() {
-        auto store = open_sqlite_store(db_path());
+        auto store = GetParam() == Backend::kPostgres ? open_postgres_store(uri_)
+                                                      : open_sqlite_store(db_path());
         EXPECT_TRUE(store.ok()) << store.error().message;
         return store.ok() ? std::move(*store) : nullptr;
     }
@@ -139,10 +149,15 @@ class StoreTest : public ::testing::Test {
     }
 
     fs::path dir_;
+    test::TestPostgres* pg_ = nullptr;
+    std::string uri_;  // the PostgreSQL database's
     std::unique_ptr<Store> store_;
 };
 
-TEST_F(StoreTest, CreatingAProjectAssignsUnitIds) {
+// What only the SQLite file format has (a file that is not a database, a folder to make).
+class SqliteStoreTest : public StoreTest {};
+
+TEST_P(StoreTest, CreatingAProjectAssignsUnitIds) {
     create(make_project("p1", 3, 100), make_units(3, 7));
 
     ProjectRecord p = project("p1");
@@ -178,7 +193,7 @@ TEST_F(StoreTest, CreatingAProjectAssignsUnitIds) {
     EXPECT_FALSE(no_project->has_value());
 }
 
-TEST_F(StoreTest, DuplicateProjectIsRefusedAndNothingIsWritten) {
+TEST_P(StoreTest, DuplicateProjectIsRefusedAndNothingIsWritten) {
     create(make_project("p1", 0, 100), make_units(2));
     Status again = store_->create_project(make_project("p1", 0, 200), make_units(5));
     ASSERT_FALSE(again.ok());
@@ -188,7 +203,7 @@ TEST_F(StoreTest, DuplicateProjectIsRefusedAndNothingIsWritten) {
     EXPECT_EQ(units("p1").size(), 2u);
 }
 
-TEST_F(StoreTest, LeaseOrderIsPriorityThenAgeThenId) {
+TEST_P(StoreTest, LeaseOrderIsPriorityThenAgeThenId) {
     create(make_project("old-low", 0, 100), make_units(2));
     create(make_project("new-high", 5, 300), make_units(2));
     create(make_project("old-high", 5, 200), make_units(2));
@@ -220,14 +235,14 @@ TEST_F(StoreTest, LeaseOrderIsPriorityThenAgeThenId) {
     EXPECT_EQ(project("old-low").started_ms, 1004);
 }
 
-TEST_F(StoreTest, EqualPriorityAndAgeFallBackToUnitId) {
+TEST_P(StoreTest, EqualPriorityAndAgeFallBackToUnitId) {
     create(make_project("b", 0, 100), make_units(1));
     create(make_project("a", 0, 100), make_units(1));
     EXPECT_EQ(lease("prov", "l1")->project_id, "b");
     EXPECT_EQ(lease("prov", "l2")->project_id, "a");
 }
 
-TEST_F(StoreTest, OnlyQueuedAndRenderingProjectsAreLeased) {
+TEST_P(StoreTest, OnlyQueuedAndRenderingProjectsAreLeased) {
     create(make_project("composing", 9, 100), make_units(1));
     ASSERT_TRUE(*store_->set_project_state("composing", ProjectState::kComposing, "", 150));
     create(make_project("failed", 8, 100), make_units(1));
@@ -239,7 +254,7 @@ TEST_F(StoreTest, OnlyQueuedAndRenderingProjectsAreLeased) {
     EXPECT_EQ(project("failed").error, "broken");
 }
 
-TEST_F(StoreTest, FailingTwiceOnOneProviderBlocklistsIt) {
+TEST_P(StoreTest, FailingTwiceOnOneProviderBlocklistsIt) {
     add_provider("bad");
     create(make_project("p", 0, 100), make_units(3));
 
@@ -260,7 +275,7 @@ TEST_F(StoreTest, FailingTwiceOnOneProviderBlocklistsIt) {
     EXPECT_FALSE(lease("bad", "l3").has_value());
 }
 
-TEST_F(StoreTest, BlocklistedProviderIsSkipped) {
+TEST_P(StoreTest, BlocklistedProviderIsSkipped) {
     create(make_project("urgent", 9, 100), make_units(2));
     create(make_project("other", 0, 200), make_units(1));
     for (const char* token : {"l1", "l2"}) {
@@ -279,7 +294,7 @@ TEST_F(StoreTest, BlocklistedProviderIsSkipped) {
 
 // A machine caught with a wrong result leases nothing, whatever the project; an administrator's
 // unblock lets it work again, untrusted (no agreeing results), its disagreement kept on record.
-TEST_F(StoreTest, ABlockedMachineLeasesNothingUntilUnblocked) {
+TEST_P(StoreTest, ABlockedMachineLeasesNothingUntilUnblocked) {
     create(make_project("p", 0, 100), make_units(2));
     ProviderRecord m;
     m.id = m.name = "m1";
@@ -305,7 +320,7 @@ TEST_F(StoreTest, ABlockedMachineLeasesNothingUntilUnblocked) {
     EXPECT_TRUE(lease("m1", "l2").has_value());
 }
 
-TEST_F(StoreTest, StaleFailureChangesNothing) {
+TEST_P(StoreTest, StaleFailureChangesNothing) {
     add_provider("p1");
     create(make_project("p", 0, 100), make_units(1));
     auto u = lease("p1", "right");
@@ -326,7 +341,7 @@ TEST_F(StoreTest, StaleFailureChangesNothing) {
     EXPECT_EQ(provider("p1").units_failed, 0);
 }
 
-TEST_F(StoreTest, FailingOnThreeProvidersFailsTheProject) {
+TEST_P(StoreTest, FailingOnThreeProvidersFailsTheProject) {
     create(make_project("p", 0, 100), make_units(3));
     auto other = lease("bystander", "lb");  // holds the first unit throughout
     ASSERT_TRUE(other.has_value());
@@ -359,7 +374,7 @@ TEST_F(StoreTest, FailingOnThreeProvidersFailsTheProject) {
     EXPECT_FALSE(*renewed);
 }
 
-TEST_F(StoreTest, ExpiredLeaseIsRequeuedAndLeasedAgain) {
+TEST_P(StoreTest, ExpiredLeaseIsRequeuedAndLeasedAgain) {
     create(make_project("p", 0, 100), make_units(1));
     auto first = lease("slow", "l1", 1000, 500);
     ASSERT_TRUE(first.has_value());
@@ -383,7 +398,7 @@ TEST_F(StoreTest, ExpiredLeaseIsRequeuedAndLeasedAgain) {
     EXPECT_EQ(second->provider_id, "fast");
 }
 
-TEST_F(StoreTest, LateResultFromExpiredLeaseIsAcceptedAndSecondIsDuplicate) {
+TEST_P(StoreTest, LateResultFromExpiredLeaseIsAcceptedAndSecondIsDuplicate) {
     add_provider("slow");
     add_provider("fast");
     create(make_project("p", 0, 100), make_units(1));
@@ -427,7 +442,7 @@ TEST_F(StoreTest, LateResultFromExpiredLeaseIsAcceptedAndSecondIsDuplicate) {
     EXPECT_EQ(unknown.outcome, CompleteOutcome::kUnknownUnit);
 }
 
-TEST_F(StoreTest, ConcurrentLeasesNeverShareAUnit) {
+TEST_P(StoreTest, ConcurrentLeasesNeverShareAUnit) {
     constexpr int kThreads = 4, kLeasesEach = 50;
     create(make_project("big", 0, 100), make_units(kThreads * kLeasesEach));
 
@@ -458,7 +473,7 @@ TEST_F(StoreTest, ConcurrentLeasesNeverShareAUnit) {
     for (const UnitRecord& u : units("big")) EXPECT_EQ(u.attempts, 1);
 }
 
-TEST_F(StoreTest, ProjectReadyIsTrueExactlyOnce) {
+TEST_P(StoreTest, ProjectReadyIsTrueExactlyOnce) {
     add_provider("prov");
     create(make_project("p", 0, 100), make_units(3));
     std::vector<UnitRecord> leased;
@@ -479,7 +494,7 @@ TEST_F(StoreTest, ProjectReadyIsTrueExactlyOnce) {
     EXPECT_EQ(provider("prov").units_done, 3);
 }
 
-TEST_F(StoreTest, ConcurrentCompletionsTriggerOneComposition) {
+TEST_P(StoreTest, ConcurrentCompletionsTriggerOneComposition) {
     constexpr int kUnits = 120, kThreads = 4;
     create(make_project("p", 0, 100), make_units(kUnits));
     std::vector<int64_t> ids;
@@ -511,7 +526,7 @@ TEST_F(StoreTest, ConcurrentCompletionsTriggerOneComposition) {
     EXPECT_EQ(duplicates.load(), kUnits * (kThreads - 1));
 }
 
-TEST_F(StoreTest, ResultsAfterCancelDoNotReviveTheProject) {
+TEST_P(StoreTest, ResultsAfterCancelDoNotReviveTheProject) {
     create(make_project("p", 0, 100), make_units(2));
     auto a = lease("prov", "l1");
     auto b = lease("prov", "l2");
@@ -525,7 +540,7 @@ TEST_F(StoreTest, ResultsAfterCancelDoNotReviveTheProject) {
     EXPECT_TRUE(store_->projects_to_compose()->empty());
 }
 
-TEST_F(StoreTest, CancelMarksUnitsFailedAndNothingIsLeased) {
+TEST_P(StoreTest, CancelMarksUnitsFailedAndNothingIsLeased) {
     create(make_project("p", 0, 100), make_units(3));
     auto held = lease("prov", "l1");
     ASSERT_TRUE(held.has_value());
@@ -546,7 +561,7 @@ TEST_F(StoreTest, CancelMarksUnitsFailedAndNothingIsLeased) {
     EXPECT_FALSE(*store_->cancel_project("unknown", 5000));
 }
 
-TEST_F(StoreTest, ReleasedUnitsGoBackToTheQueue) {
+TEST_P(StoreTest, ReleasedUnitsGoBackToTheQueue) {
     create(make_project("p", 0, 100), make_units(3));
     auto a = lease("leaving", "l1");
     auto b = lease("leaving", "l2");
@@ -560,7 +575,7 @@ TEST_F(StoreTest, ReleasedUnitsGoBackToTheQueue) {
     EXPECT_EQ(lease("other", "l4")->id, a->id);
 }
 
-TEST_F(StoreTest, DeleteProjectRemovesEverythingAndIdsAreNotReused) {
+TEST_P(StoreTest, DeleteProjectRemovesEverythingAndIdsAreNotReused) {
     create(make_project("p", 0, 100), make_units(2));
     std::vector<UnitRecord> before = units("p");
     auto u = lease("prov", "l1");
@@ -580,7 +595,7 @@ TEST_F(StoreTest, DeleteProjectRemovesEverythingAndIdsAreNotReused) {
     EXPECT_EQ(complete(before[1].id, "prov").outcome, CompleteOutcome::kUnknownUnit);
 }
 
-TEST_F(StoreTest, FrameResultsAreUpserted) {
+TEST_P(StoreTest, FrameResultsAreUpserted) {
     create(make_project("p", 0, 100), make_units(1));
     ASSERT_TRUE(store_->set_frame_result("p", FrameResult{2, "exr2", "png2"}).ok());
     ASSERT_TRUE(store_->set_frame_result("p", FrameResult{1, "exr1", "png1"}).ok());
@@ -598,7 +613,7 @@ TEST_F(StoreTest, FrameResultsAreUpserted) {
     EXPECT_NE(orphan.error().message.find("store: set_frame_result: "), std::string::npos);
 }
 
-TEST_F(StoreTest, ProvidersAreKeptAndTouched) {
+TEST_P(StoreTest, ProvidersAreKeptAndTouched) {
     add_provider("a", 100);
     add_provider("b", 200);
     EXPECT_FALSE(store_->create_provider(make_provider("a", 300)).ok());
@@ -624,7 +639,7 @@ TEST_F(StoreTest, ProvidersAreKeptAndTouched) {
     EXPECT_EQ((*all)[1].token_hash, std::string(64, 'b'));
 }
 
-TEST_F(StoreTest, StoreReopensWithEverythingKept) {
+TEST_P(StoreTest, StoreReopensWithEverythingKept) {
     add_provider("prov", 50);
     add_provider("bad", 50);
     create(make_project("p", 2, 100), make_units(4));
@@ -664,7 +679,7 @@ TEST_F(StoreTest, StoreReopensWithEverythingKept) {
     EXPECT_EQ(complete(held->id, "prov").outcome, CompleteOutcome::kAccepted);
 }
 
-TEST_F(StoreTest, NewerSchemaIsRefused) {
+TEST_P(SqliteStoreTest, NewerSchemaIsRefused) {
     store_.reset();
     sqlite3* db = nullptr;
     ASSERT_EQ(sqlite3_open(db_path().c_str(), &db), SQLITE_OK);
@@ -682,7 +697,7 @@ TEST_F(StoreTest, NewerSchemaIsRefused) {
     EXPECT_NE(message.find(db_path().string()), std::string::npos) << message;
 }
 
-TEST_F(StoreTest, NotADatabaseIsAClearError) {
+TEST_P(SqliteStoreTest, NotADatabaseIsAClearError) {
     fs::path junk = dir_ / "junk.db";
     {
         std::FILE* f = std::fopen(junk.c_str(), "wb");
@@ -698,13 +713,13 @@ TEST_F(StoreTest, NotADatabaseIsAClearError) {
         << refused.error().message;
 }
 
-TEST_F(StoreTest, OpenCreatesTheFolder) {
+TEST_P(SqliteStoreTest, OpenCreatesTheFolder) {
     auto store = open_sqlite_store(dir_ / "nested" / "deeper" / "y.db");
     ASSERT_TRUE(store.ok()) << store.error().message;
     EXPECT_TRUE(fs::exists(dir_ / "nested" / "deeper" / "y.db"));
 }
 
-TEST_F(StoreTest, SystemStatsCounts) {
+TEST_P(StoreTest, SystemStatsCounts) {
     const int64_t now = 100'000, window = 30'000;
     add_provider("busy", 0);
     add_provider("idle", 0);
@@ -739,7 +754,7 @@ TEST_F(StoreTest, SystemStatsCounts) {
     EXPECT_EQ(stats->units_leased, 2);
 }
 
-TEST_F(StoreTest, LeaseNeedsProviderAndToken) {
+TEST_P(StoreTest, LeaseNeedsProviderAndToken) {
     create(make_project("p", 0, 100), make_units(1));
     auto no_token = store_->lease_next_unit("prov", "", 1000, kLeaseMs);
     ASSERT_FALSE(no_token.ok());
@@ -774,12 +789,14 @@ class AuctionStoreTest : public StoreTest {
     }
 };
 
-TEST_F(AuctionStoreTest, AuctionUnitsAreNotInTheQueueButCanBeLeasedOneByOne) {
+class SqliteAuctionStoreTest : public AuctionStoreTest {};
+
+TEST_P(AuctionStoreTest, AuctionUnitsAreNotInTheQueueButCanBeLeasedOneByOne) {
     create(make_project("p", 0, 10), auction_units(3));
     add_provider("a");
     EXPECT_FALSE(lease("a", "t1").has_value());  // only an award leases them
     auto queued = store_->queued_auction_units();
-    ASSERT_TRUE(queued.ok());
+    ASSERT_TRUE(queued.ok()) << queued.error().message;
     ASSERT_EQ(queued->size(), 3u);
     EXPECT_EQ((*queued)[2].work, 3.0);
     EXPECT_EQ((*queued)[0].scheduling, Scheduling::kAuction);
@@ -795,7 +812,7 @@ TEST_F(AuctionStoreTest, AuctionUnitsAreNotInTheQueueButCanBeLeasedOneByOne) {
     EXPECT_EQ(store_->queued_auction_units()->size(), 2u);
 }
 
-TEST_F(AuctionStoreTest, BlocklistedProviderCannotLeaseAnAward) {
+TEST_P(AuctionStoreTest, BlocklistedProviderCannotLeaseAnAward) {
     create(make_project("p", 0, 10), auction_units(2));
     add_provider("a");
     int64_t first = (*store_->queued_auction_units())[0].id;
@@ -811,7 +828,7 @@ TEST_F(AuctionStoreTest, BlocklistedProviderCannotLeaseAnAward) {
     EXPECT_FALSE(refused->has_value());
 }
 
-TEST_F(AuctionStoreTest, AnalysisResultAsksForAPlanNotAComposition) {
+TEST_P(AuctionStoreTest, AnalysisResultAsksForAPlanNotAComposition) {
     UnitRecord analysis;
     analysis.core = analysis.region = Region{0, 0, 16, 16};
     analysis.kind = UnitKind::kAnalysis;
@@ -839,7 +856,7 @@ TEST_F(AuctionStoreTest, AnalysisResultAsksForAPlanNotAComposition) {
     EXPECT_TRUE(complete(all[2].id, "a").project_ready);
 }
 
-TEST_F(AuctionStoreTest, UnitsAreNotAddedToAFinishedProject) {
+TEST_P(AuctionStoreTest, UnitsAreNotAddedToAFinishedProject) {
     create(make_project("p", 0, 10), make_units(1));
     ASSERT_TRUE(*store_->cancel_project("p", 2000));
     Status st = store_->add_units("p", auction_units(1), "{}", 3000);
@@ -849,7 +866,7 @@ TEST_F(AuctionStoreTest, UnitsAreNotAddedToAFinishedProject) {
     EXPECT_EQ(units("p").size(), 1u);
 }
 
-TEST_F(AuctionStoreTest, VersionOneDatabaseIsMigratedWithDefaults) {
+TEST_P(SqliteAuctionStoreTest, VersionOneDatabaseIsMigratedWithDefaults) {
     store_.reset();
     fs::remove(db_path());
     // A database as version 1 wrote it: no kind, scheduling or work columns.
@@ -903,6 +920,93 @@ INSERT INTO work_units (project_id, frame, region_x0, region_y0, region_x1, regi
     add_provider("a");
     EXPECT_TRUE(lease("a", "t").has_value());  // still in the queue
 }
+
+// A newer yafrid's PostgreSQL schema is refused as a newer SQLite file is.
+TEST_P(StoreTest, ANewerSchemaIsRefusedOnEitherEngine) {
+    store_.reset();
+    const std::string insert = "INSERT INTO schema_migrations (version) VALUES (999)";
+    if (GetParam() == Backend::kPostgres) {
+        auto db = open_postgres_db(uri_);
+        ASSERT_TRUE(db.ok()) << db.error().message;
+        ASSERT_TRUE((*db)->exec_script("test", insert.c_str()).ok());
+    } else {
+        auto db = open_sqlite_db(db_path());
+        ASSERT_TRUE(db.ok()) << db.error().message;
+        ASSERT_TRUE((*db)->exec_script("test", insert.c_str()).ok());
+    }
+    auto refused =
+        GetParam() == Backend::kPostgres ? open_postgres_store(uri_) : open_sqlite_store(db_path());
+    ASSERT_FALSE(refused.ok());
+    EXPECT_EQ(refused.error().code, ErrorCode::kUnsupported);
+    EXPECT_NE(refused.error().message.find("schema version 999"), std::string::npos)
+        << refused.error().message;
+}
+
+// A server that is not there is a clear error naming the connection, not a crash.
+TEST(PostgresStoreOpenTest, NoServerIsAClearError) {
+    auto refused = open_store("postgresql:///nothing?host=/nonexistent-folder&port=1&user=x");
+    ASSERT_FALSE(refused.ok());
+    EXPECT_EQ(refused.error().code, ErrorCode::kIo);
+    EXPECT_NE(refused.error().message.find("store: open PostgreSQL"), std::string::npos)
+        << refused.error().message;
+    EXPECT_NE(refused.error().message.find("/nonexistent-folder"), std::string::npos)
+        << refused.error().message;
+}
+
+// A lost PostgreSQL connection is opened again with back-off: a call made while the server
+// restarts waits for it and succeeds; with the server gone for good it fails, naming the cause,
+// and the store works again once the server is back. /health's figures follow.
+TEST(PostgresStoreReconnectTest, ALostConnectionIsOpenedAgainWithBackOff) {
+    std::string why;
+    auto pg = test::TestPostgres::start_own(&why);
+    if (!pg) {
+        const char* ci = std::getenv("CI");
+        if (ci && std::string(ci) == "true") FAIL() << "PostgreSQL is needed under CI: " << why;
+        GTEST_SKIP() << "no PostgreSQL: " << why;
+    }
+    const std::string uri = pg->fresh_database();
+    auto opened = open_postgres_store(uri);
+    ASSERT_TRUE(opened.ok()) << opened.error().message;
+    std::unique_ptr<Store> store = std::move(*opened);
+    ASSERT_TRUE(store->create_project(make_project("p", 0, 10), make_units(2)).ok());
+    EXPECT_EQ(store->health().engine, "postgresql");
+    EXPECT_TRUE(store->health().ok);
+
+    // The server restarts while a call is made: the call waits and succeeds.
+    ASSERT_TRUE(pg->stop());
+    std::thread restart([&] {
+        std::this_thread::sleep_for(std::chrono::milliseconds(300));
+        EXPECT_TRUE(pg->start_again());
+    });
+    auto units = store->list_units("p");
+    restart.join();
+    ASSERT_TRUE(units.ok()) << units.error().message;
+    EXPECT_EQ(units->size(), 2u);
+    EXPECT_GE(store->health().reconnects, 1);
+
+    // Gone for good: the call fails after its retries, saying why; nothing was lost.
+    ASSERT_TRUE(pg->stop());
+    auto gone = store->list_projects();
+    ASSERT_FALSE(gone.ok());
+    EXPECT_EQ(gone.error().code, ErrorCode::kIo);
+    EXPECT_NE(gone.error().message.find("store: list_projects"), std::string::npos)
+        << gone.error().message;
+    StoreHealth down = store->health();
+    EXPECT_FALSE(down.ok);
+    EXPECT_FALSE(down.error.empty());
+    ASSERT_TRUE(pg->start_again());
+    auto back = store->list_units("p");
+    ASSERT_TRUE(back.ok()) << back.error().message;
+    EXPECT_EQ(back->size(), 2u);
+    EXPECT_TRUE(store->health().ok);
+}
+
+INSTANTIATE_TEST_SUITE_P(Sqlite, StoreTest, ::testing::Values(Backend::kSqlite));
+INSTANTIATE_TEST_SUITE_P(Postgres, StoreTest, ::testing::Values(Backend::kPostgres));
+INSTANTIATE_TEST_SUITE_P(Sqlite, AuctionStoreTest, ::testing::Values(Backend::kSqlite));
+INSTANTIATE_TEST_SUITE_P(Postgres, AuctionStoreTest, ::testing::Values(Backend::kPostgres));
+INSTANTIATE_TEST_SUITE_P(Sqlite, SqliteStoreTest, ::testing::Values(Backend::kSqlite));
+INSTANTIATE_TEST_SUITE_P(Sqlite, SqliteAuctionStoreTest, ::testing::Values(Backend::kSqlite));
 
 }  // namespace
 }  // namespace yafrid

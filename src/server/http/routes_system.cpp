@@ -1,12 +1,25 @@
 // Routes: health and the Statistics module's system figures.
+#include <spdlog/spdlog.h>
+
 #include "server/http/codecs.h"
 #include "server/http/routes.h"
 
 namespace yafrid {
 
 void add_system_routes(RouteTable& table, Distributor& d) {
-    table.add("GET", "/api/v1/health", Access::kPublic, [](Call& call) {
-        call.respond(ok_json({{"status", "ok"}}));
+    // Up, and whether its database answers: 503 while it does not (a lost PostgreSQL connection
+    // is being opened again), so that a load balancer sends the providers to another server.
+    table.add("GET", "/api/v1/health", Access::kPublic, [&d](Call& call) {
+        const StoreHealth h = d.store_health();
+        json database{{"engine", h.engine}, {"ok", h.ok}, {"reconnects", h.reconnects}};
+        if (!h.ok) {
+            // The details (hosts, paths) are for the log, not for anyone who asks.
+            spdlog::warn("health: the database does not answer: {}", h.error);
+            database["error"] = "the database does not answer";
+        }
+        HttpResponse r = ok_json({{"status", h.ok ? "ok" : "degraded"}, {"database", database}});
+        if (!h.ok) r.status = 503;
+        call.respond(std::move(r));
     });
     table.add("GET", "/api/v1/system", Access::kUser,
               [&d](Call& call) { reply(call, d.statistics().system()); });

@@ -113,4 +113,33 @@ const char* member_state_name(MemberState s) {
     return "unknown";
 }
 
+bool is_postgres_uri(const std::string& where) {
+    return where.rfind("postgresql://", 0) == 0 || where.rfind("postgres://", 0) == 0;
+}
+
+std::string redacted_database(const std::string& where) {
+    if (!is_postgres_uri(where)) return where;
+    // postgresql://user:password@host/...: the password ends at the last '@' of the authority.
+    const size_t start = where.find("://") + 3;
+    const size_t end = std::min(where.find('/', start), where.find('?', start));
+    const size_t at = where.rfind('@', end == std::string::npos ? where.size() : end);
+    std::string out = where;
+    if (at != std::string::npos && at > start) {
+        const size_t colon = where.find(':', start);
+        if (colon != std::string::npos && colon < at) out.replace(colon + 1, at - colon - 1, "***");
+    }
+    // ...?password=secret as a parameter.
+    const size_t p = out.find("password=");
+    if (p != std::string::npos && (out[p - 1] == '?' || out[p - 1] == '&')) {
+        const size_t e = out.find('&', p);
+        out.replace(p + 9, (e == std::string::npos ? out.size() : e) - p - 9, "***");
+    }
+    return out;
+}
+
+Result<std::unique_ptr<Store>> open_store(const std::string& where) {
+    if (is_postgres_uri(where)) return open_postgres_store(where);
+    return open_sqlite_store(where);
+}
+
 }  // namespace yafrid

@@ -228,9 +228,19 @@ struct MachineBucket {
     double cpu_seconds = 0;
 };
 
+// Whether the database answers (GET /api/v1/health).
+struct StoreHealth {
+    std::string engine;      // "sqlite" or "postgresql"
+    bool ok = true;          // a trivial query ran
+    int64_t reconnects = 0;  // connections lost and opened again since the start
+    std::string error;       // why not, when not ok
+};
+
 class Store {
   public:
     virtual ~Store() = default;
+
+    virtual StoreHealth health() = 0;
 
     // Projects
     // Inserts the project and its work units (their ids are assigned) in one transaction.
@@ -422,5 +432,13 @@ class Store {
 
 // SQLite in WAL mode at `path` (created with the schema if new; migrated if old).
 Result<std::unique_ptr<Store>> open_sqlite_store(const std::filesystem::path& path);
+// A PostgreSQL database, by a libpq connection string or URI (postgresql://user@host:port/db):
+// the same tables, migrated at open; several servers may share it.
+Result<std::unique_ptr<Store>> open_postgres_store(const std::string& conninfo);
+// A postgresql:// or postgres:// URI opens PostgreSQL, anything else is a SQLite file's path.
+Result<std::unique_ptr<Store>> open_store(const std::string& where);
+bool is_postgres_uri(const std::string& where);
+// The URI with its password (if any) replaced by ***, for logs and messages.
+std::string redacted_database(const std::string& where);
 
 }  // namespace yafrid

@@ -1,7 +1,7 @@
-// The SQLite Store: one connection in WAL mode behind a mutex, schema migrations at open, and the
-// scheduling primitives (lease, complete, fail) as one transaction each.
-#include <sqlite3.h>
-
+// The SQL Store, on SQLite or PostgreSQL (sql_db.h): one connection behind a mutex, schema
+// migrations at open, and the scheduling primitives (lease, complete, fail) as one transaction
+// each.
+#include <array>
 #include <cstdint>
 #include <exception>
 #include <iterator>
@@ -15,6 +15,7 @@
 #include <unordered_map>
 #include <utility>
 
+#include "server/store/sql_db.h"
 #include "server/store/store.h"
 
 namespace yafrid {
@@ -22,8 +23,6 @@ namespace yafrid {
 namespace {
 
 namespace fs = std::filesystem;
-
-constexpr int kBusyTimeoutMs = 5000;  // wait this long for another process's write lock
 
 // Schema Migrations
 // Applied in order at open, each in its own transaction; schema_migrations holds the versions
@@ -308,64 +307,12 @@ ORDER BY c.priority DESC, c.created_ms ASC, c.unit_id ASC
 LIMIT 1
 )sql";
 
-ErrorCode error_code_of(int sqlite_code) {
-    switch (sqlite_code & 0xff) {
-        case SQLITE_CONSTRAINT:
-        case SQLITE_MISMATCH:
-        case SQLITE_TOOBIG:
-            return ErrorCode::kInvalidArgument;
-        case SQLITE_BUSY:
-        case SQLITE_LOCKED:
-        case SQLITE_IOERR:
-        case SQLITE_FULL:
-        case SQLITE_CANTOPEN:
-        case SQLITE_CORRUPT:
-        case SQLITE_NOTADB:
-        case SQLITE_READONLY:
-        case SQLITE_PERM:
-        case SQLITE_PROTOCOL:
-        case SQLITE_NOLFS:
-            return ErrorCode::kIo;
-        case SQLITE_AUTH:
-            return ErrorCode::kPermission;
-        default:
-            return ErrorCode::kInternal;
-    }
-}
-
 Error store_error(ErrorCode code, std::string_view op, std::string_view message) {
     return make_error(code, "store: {}: {}", op, message);
 }
 
-template <typename T>
-int bind_value(sqlite3_stmt* s, int index, const T& value) {
-    if constexpr (std::is_same_v<T, bool>) {
-        return sqlite3_bind_int(s, index, value ? 1 : 0);
-    } else if constexpr (std::is_integral_v<T>) {
-        return sqlite3_bind_int64(s, index, static_cast<sqlite3_int64>(value));
-    } else if constexpr (std::is_floating_point_v<T>) {
-        return sqlite3_bind_double(s, index, static_cast<double>(value));
-    } else {
-        // SQLITE_STATIC: the caller's arguments outlive the statement's use (it is reset and its
-        // bindings cleared before the helper returns).
-        std::string_view text(value);
-        return sqlite3_bind_text64(s, index, text.data(), text.size(), SQLITE_STATIC, SQLITE_UTF8);
-    }
-}
-
-std::string column_text(sqlite3_stmt* s, int i) {
-    const unsigned char* text = sqlite3_column_text(s, i);
-    if (text == nullptr) return {};
-    return std::string(reinterpret_cast<const char*>(text),
-                       static_cast<size_t>(sqlite3_column_bytes(s, i)));
-}
-
-int64_t column_int64(sqlite3_stmt* s, int i) { return sqlite3_column_int64(s, i); }
-int column_int(sqlite3_stmt* s, int i) { return sqlite3_column_int(s, i); }
-double column_double(sqlite3_stmt* s, int i) { return sqlite3_column_double(s, i); }
-
 // Row Readers
-Result<ProjectRecord> read_project(sqlite3_stmt* s) {
+Result<ProjectRecord> read_project(const SqlRow& s) {
     ProjectRecord p;
     p.id = column_text(s, 0);
     p.name = column_text(s, 1);
@@ -389,7 +336,7 @@ Result<ProjectRecord> read_project(sqlite3_stmt* s) {
     return p;
 }
 
-Result<UnitRecord> read_unit(sqlite3_stmt* s) {
+Result<UnitRecord> read_unit(const SqlRow& s) {
     UnitRecord u;
     u.id = column_int64(s, 0);
     u.project_id = column_text(s, 1);
@@ -441,7 +388,7 @@ Result<UnitRecord> read_unit(sqlite3_stmt* s) {
     return u;
 }
 
-ProviderRecord read_provider(sqlite3_stmt* s) {
+ProviderRecord read_provider(const SqlRow& s) {
     ProviderRecord p;
     p.id = column_text(s, 0);
     p.name = column_text(s, 1);
@@ -462,7 +409,7 @@ ProviderRecord read_provider(sqlite3_stmt* s) {
     return p;
 }
 
-Result<UserRecord> read_user(sqlite3_stmt* s) {
+Result<UserRecord> read_user(const SqlRow& s) {
     UserRecord u;
     u.id = column_text(s, 0);
     u.name = column_text(s, 1);
@@ -478,7 +425,7 @@ Result<UserRecord> read_user(sqlite3_stmt* s) {
     return u;
 }
 
-TokenRecord read_token(sqlite3_stmt* s) {
+TokenRecord read_token(const SqlRow& s) {
     TokenRecord t;
     t.id = column_text(s, 0);
     t.user_id = column_text(s, 1);
@@ -491,25 +438,20 @@ TokenRecord read_token(sqlite3_stmt* s) {
     return t;
 }
 
-// Resets a borrowed statement (and clears its bindings) when it goes out of scope.
-class StatementReset {
+class SqlStore final : public Store {
   public:
-    explicit StatementReset(sqlite3_stmt* s) : s_(s) {}
-    ~StatementReset() {
-        sqlite3_reset(s_);
-        sqlite3_clear_bindings(s_);
+    static Result<std::unique_ptr<Store>> open(std::unique_ptr<SqlDb> db, const std::string& what);
+
+    StoreHealth health() override {
+        std::lock_guard lock(mu_);
+        StoreHealth h;
+        h.engine = db_->engine();
+        Status answered = db_->ping("health");
+        h.ok = answered.ok();
+        if (!answered.ok()) h.error = answered.error().message;
+        h.reconnects = db_->reconnects();
+        return h;
     }
-    StatementReset(const StatementReset&) = delete;
-    StatementReset& operator=(const StatementReset&) = delete;
-
-  private:
-    sqlite3_stmt* s_;
-};
-
-class SqliteStore final : public Store {
-  public:
-    static Result<std::unique_ptr<Store>> open(const fs::path& path);
-    ~SqliteStore() override;
 
     Status create_project(const ProjectRecord& project,
                           const std::vector<UnitRecord>& units) override;
@@ -607,21 +549,18 @@ class SqliteStore final : public Store {
     Result<std::vector<StatsSample>> stats_samples(int64_t since_ms, int limit) override;
 
   private:
-    explicit SqliteStore(sqlite3* db) : db_(db) {}
+    explicit SqlStore(std::unique_ptr<SqlDb> db) : db_(std::move(db)) {}
 
     // Database Helpers (all called with mu_ held)
-    Error db_error(std::string_view op) const;
-    Result<sqlite3_stmt*> prepare(std::string_view op, const char* sql);
     // Runs a statement; returns the number of rows it changed.
     template <typename... Args>
     Result<int> exec(std::string_view op, const char* sql, const Args&... args);
-    // Runs a query and calls on_row(statement) for each row (on_row returns void or Status).
+    // Runs a query and calls on_row(row) for each row (on_row returns void or Status).
     template <typename F, typename... Args>
     Status query(std::string_view op, const char* sql, F&& on_row, const Args&... args);
-    // Constant SQL without parameters (pragmas, transaction control, migrations).
-    Status exec_script(std::string_view op, const char* sql);
-    void rollback_if_open();
-    Status configure(std::string_view op);
+    // Constant SQL without parameters (transaction control, migrations).
+    Status exec_script(std::string_view op, const char* sql) { return db_->exec_script(op, sql); }
+    void rollback_if_open() { db_->rollback_if_open(); }
     Status migrate(std::string_view op);
     Result<std::optional<UnitRecord>> read_unit_by_id(std::string_view op, int64_t id);
     // Marks the unit done with the result of `provider_id` (from unit_results) and, if that was
@@ -656,69 +595,52 @@ class SqliteStore final : public Store {
     template <typename F>
     auto in_transaction(std::string_view op, F&& body) -> decltype(body());
 
-    sqlite3* db_;
+    std::unique_ptr<SqlDb> db_;
     std::mutex mu_;
-    std::unordered_map<std::string, sqlite3_stmt*> statements_;  // prepared once, by SQL text
 };
 
-// SqliteStore Database Helpers
-Error SqliteStore::db_error(std::string_view op) const {
-    return store_error(error_code_of(sqlite3_extended_errcode(db_)), op, sqlite3_errmsg(db_));
-}
-
-Result<sqlite3_stmt*> SqliteStore::prepare(std::string_view op, const char* sql) {
-    auto it = statements_.find(sql);
-    if (it != statements_.end()) return it->second;
-    sqlite3_stmt* s = nullptr;
-    if (sqlite3_prepare_v3(db_, sql, -1, SQLITE_PREPARE_PERSISTENT, &s, nullptr) != SQLITE_OK) {
-        return db_error(op);
+// SqlStore Database Helpers
+namespace detail {
+template <typename T>
+SqlValue sql_value(const T& value) {
+    if constexpr (std::is_same_v<T, bool>) {
+        return int64_t(value ? 1 : 0);
+    } else if constexpr (std::is_integral_v<T>) {
+        return static_cast<int64_t>(value);
+    } else if constexpr (std::is_floating_point_v<T>) {
+        return static_cast<double>(value);
+    } else {
+        return std::string_view(value);
     }
-    statements_.emplace(sql, s);
-    return s;
 }
+}  // namespace detail
 
 template <typename... Args>
-Result<int> SqliteStore::exec(std::string_view op, const char* sql, const Args&... args) {
-    Status none = query(
-        op, sql, [](sqlite3_stmt*) {}, args...);
-    if (!none.ok()) return none.error();
-    return sqlite3_changes(db_);
+Result<int> SqlStore::exec(std::string_view op, const char* sql, const Args&... args) {
+    const std::array<SqlValue, sizeof...(Args)> values{detail::sql_value(args)...};
+    Result<int64_t> changed = db_->run(op, sql, values, {});
+    if (!changed.ok()) return changed.error();
+    return int(*changed);
 }
 
 template <typename F, typename... Args>
-Status SqliteStore::query(std::string_view op, const char* sql, F&& on_row, const Args&... args) {
-    Result<sqlite3_stmt*> prepared = prepare(op, sql);
-    if (!prepared.ok()) return prepared.error();
-    sqlite3_stmt* s = *prepared;
-    StatementReset reset(s);
-    [[maybe_unused]] int index = 0;
-    int rc = SQLITE_OK;
-    ((rc = rc == SQLITE_OK ? bind_value(s, ++index, args) : rc), ...);
-    if (rc != SQLITE_OK) return db_error(op);
-    for (;;) {
-        rc = sqlite3_step(s);
-        if (rc == SQLITE_DONE) return Status();
-        if (rc != SQLITE_ROW) return db_error(op);
-        if constexpr (std::is_void_v<decltype(on_row(s))>) {
-            on_row(s);
+Status SqlStore::query(std::string_view op, const char* sql, F&& on_row, const Args&... args) {
+    const std::array<SqlValue, sizeof...(Args)> values{detail::sql_value(args)...};
+    SqlRowFn each = [&](const SqlRow& row) -> Status {
+        if constexpr (std::is_void_v<decltype(on_row(row))>) {
+            on_row(row);
+            return Status();
         } else {
-            Status row = on_row(s);
-            if (!row.ok()) return store_error(row.error().code, op, row.error().message);
+            return on_row(row);
         }
-    }
-}
-
-Status SqliteStore::exec_script(std::string_view op, const char* sql) {
-    if (sqlite3_exec(db_, sql, nullptr, nullptr, nullptr) != SQLITE_OK) return db_error(op);
+    };
+    Result<int64_t> done = db_->run(op, sql, values, each);
+    if (!done.ok()) return done.error();
     return Status();
 }
 
-void SqliteStore::rollback_if_open() {
-    if (sqlite3_get_autocommit(db_) == 0) sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
-}
-
 template <typename F>
-auto SqliteStore::locked(std::string_view op, F&& body) -> decltype(body()) {
+auto SqlStore::locked(std::string_view op, F&& body) -> decltype(body()) {
     std::unique_lock lock(mu_, std::defer_lock);
     try {
         lock.lock();
@@ -730,14 +652,14 @@ auto SqliteStore::locked(std::string_view op, F&& body) -> decltype(body()) {
 }
 
 template <typename F>
-auto SqliteStore::in_transaction(std::string_view op, F&& body) -> decltype(body()) {
-    YAFRID_TRY(exec_script(op, "BEGIN IMMEDIATE"));
+auto SqlStore::in_transaction(std::string_view op, F&& body) -> decltype(body()) {
+    YAFRID_TRY(db_->begin(op));
     auto result = body();
     if (!result.ok()) {
         rollback_if_open();
         return result;
     }
-    Status committed = exec_script(op, "COMMIT");
+    Status committed = db_->commit(op);
     if (!committed.ok()) {
         rollback_if_open();
         return committed.error();
@@ -746,15 +668,15 @@ auto SqliteStore::in_transaction(std::string_view op, F&& body) -> decltype(body
 }
 
 template <typename F>
-auto SqliteStore::transaction(std::string_view op, F&& body) -> decltype(body()) {
+auto SqlStore::transaction(std::string_view op, F&& body) -> decltype(body()) {
     return locked(op, [&] { return in_transaction(op, body); });
 }
 
-Result<std::optional<UnitRecord>> SqliteStore::read_unit_by_id(std::string_view op, int64_t id) {
+Result<std::optional<UnitRecord>> SqlStore::read_unit_by_id(std::string_view op, int64_t id) {
     std::optional<UnitRecord> unit;
     YAFRID_TRY(query(
         op, "SELECT " YAFRID_UNIT_COLUMNS " FROM work_units WHERE id = ?",
-        [&](sqlite3_stmt* s) -> Status {
+        [&](const SqlRow& s) -> Status {
             Result<UnitRecord> u = read_unit(s);
             if (!u.ok()) return u.error();
             unit = std::move(*u);
@@ -764,67 +686,23 @@ Result<std::optional<UnitRecord>> SqliteStore::read_unit_by_id(std::string_view 
     return unit;
 }
 
-// SqliteStore Opening and Migrations
-Result<std::unique_ptr<Store>> SqliteStore::open(const fs::path& path) {
-    const std::string op = "open " + path.string();
-    std::error_code ec;
-    if (path.has_parent_path() && !fs::exists(path.parent_path(), ec)) {
-        fs::create_directories(path.parent_path(), ec);
-        if (ec) {
-            return store_error(
-                ErrorCode::kIo, op,
-                "cannot create the folder " + path.parent_path().string() + ": " + ec.message());
-        }
-    }
-    sqlite3* db = nullptr;
-    int rc =
-        sqlite3_open_v2(path.c_str(), &db,
-                        SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, nullptr);
-    if (rc != SQLITE_OK) {
-        std::string message = db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
-        sqlite3_close(db);
-        return store_error(error_code_of(rc), op, message);
-    }
-    std::unique_ptr<SqliteStore> store(new SqliteStore(db));
-    Status ready = store->locked(op, [&]() -> Status {
-        YAFRID_TRY(store->configure(op));
-        return store->migrate(op);
-    });
+// SqlStore Opening and Migrations
+Result<std::unique_ptr<Store>> SqlStore::open(std::unique_ptr<SqlDb> db, const std::string& what) {
+    const std::string op = "open " + what;
+    std::unique_ptr<SqlStore> store(new SqlStore(std::move(db)));
+    Status ready = store->locked(op, [&]() -> Status { return store->migrate(op); });
     if (!ready.ok()) return ready.error();
     return std::unique_ptr<Store>(std::move(store));
 }
 
-SqliteStore::~SqliteStore() {
-    for (auto& [sql, s] : statements_) sqlite3_finalize(s);
-    sqlite3_close_v2(db_);
-}
-
-Status SqliteStore::configure(std::string_view op) {
-    sqlite3_busy_timeout(db_, kBusyTimeoutMs);
-    // journal_mode answers with the mode in effect: a file system without shared memory (some
-    // network mounts) stays in another mode, and several threads would then block each other.
-    std::string mode;
-    YAFRID_TRY(
-        query(op, "PRAGMA journal_mode = WAL", [&](sqlite3_stmt* s) { mode = column_text(s, 0); }));
-    if (mode != "wal") {
-        return store_error(ErrorCode::kUnsupported, op,
-                           "cannot switch the database to write-ahead logging (journal mode is '" +
-                               mode + "'); put it on a local file system");
-    }
-    YAFRID_TRY(exec_script(op, "PRAGMA foreign_keys = ON"));
-    int64_t foreign_keys = 0;
-    YAFRID_TRY(query(op, "PRAGMA foreign_keys",
-                     [&](sqlite3_stmt* s) { foreign_keys = column_int64(s, 0); }));
-    if (foreign_keys != 1) {
-        return store_error(ErrorCode::kUnsupported, op,
-                           "this SQLite library does not enforce foreign keys");
-    }
-    return exec_script(op, "PRAGMA synchronous = NORMAL");
-}
-
-Status SqliteStore::migrate(std::string_view op) {
-    YAFRID_TRY(exec_script(
-        op, "CREATE TABLE IF NOT EXISTS schema_migrations (version INTEGER PRIMARY KEY)"));
+Status SqlStore::migrate(std::string_view op) {
+    // In a write transaction: servers starting at once on one database make the table once.
+    YAFRID_TRY(in_transaction(op, [&]() -> Status {
+        return exec_script(
+            op, db_->migration_sql("CREATE TABLE IF NOT EXISTS schema_migrations (version INTEGER "
+                                   "PRIMARY KEY)")
+                    .c_str());
+    }));
     const int64_t latest = static_cast<int64_t>(std::size(kMigrations));
     for (;;) {
         // The version is read inside the transaction, so two processes opening one database at
@@ -832,7 +710,7 @@ Status SqliteStore::migrate(std::string_view op) {
         Result<bool> applied = in_transaction(op, [&]() -> Result<bool> {
             int64_t version = 0;
             YAFRID_TRY(query(op, "SELECT COALESCE(MAX(version), 0) FROM schema_migrations",
-                             [&](sqlite3_stmt* s) { version = column_int64(s, 0); }));
+                             [&](const SqlRow& s) { version = column_int64(s, 0); }));
             if (version > latest) {
                 return store_error(
                     ErrorCode::kUnsupported, op,
@@ -842,10 +720,10 @@ Status SqliteStore::migrate(std::string_view op) {
                                 version, latest));
             }
             if (version == latest) return false;
-            if (sqlite3_exec(db_, kMigrations[version], nullptr, nullptr, nullptr) != SQLITE_OK) {
-                return store_error(error_code_of(sqlite3_extended_errcode(db_)), op,
-                                   fmt::format("migration to schema version {} failed: {}",
-                                               version + 1, sqlite3_errmsg(db_)));
+            Status migrated = exec_script(op, db_->migration_sql(kMigrations[version]).c_str());
+            if (!migrated.ok()) {
+                return make_error(migrated.error().code, "{} (migration to schema version {})",
+                                  migrated.error().message, version + 1);
             }
             YAFRID_TRY(exec(op, "INSERT INTO schema_migrations (version) VALUES (?)", version + 1));
             return true;
@@ -855,8 +733,8 @@ Status SqliteStore::migrate(std::string_view op) {
     }
 }
 
-// SqliteStore Projects
-Status SqliteStore::create_project(const ProjectRecord& p, const std::vector<UnitRecord>& units) {
+// SqlStore Projects
+Status SqlStore::create_project(const ProjectRecord& p, const std::vector<UnitRecord>& units) {
     constexpr std::string_view op = "create_project";
     if (p.id.empty()) return store_error(ErrorCode::kInvalidArgument, op, "the project has no id");
     return transaction(op, [&]() -> Status {
@@ -870,8 +748,8 @@ Status SqliteStore::create_project(const ProjectRecord& p, const std::vector<Uni
     });
 }
 
-Status SqliteStore::insert_units(std::string_view op, const std::string& project_id,
-                                 const std::vector<UnitRecord>& units) {
+Status SqlStore::insert_units(std::string_view op, const std::string& project_id,
+                              const std::vector<UnitRecord>& units) {
     for (const UnitRecord& u : units) {
         // The unit belongs to this project whatever its project_id says; the id is assigned.
         YAFRID_TRY(exec(op,
@@ -889,8 +767,8 @@ Status SqliteStore::insert_units(std::string_view op, const std::string& project
     return Status();
 }
 
-Status SqliteStore::set_open_settings(std::string_view op, const std::string& project_id,
-                                      const std::string& settings_json, int64_t now_ms) {
+Status SqlStore::set_open_settings(std::string_view op, const std::string& project_id,
+                                   const std::string& settings_json, int64_t now_ms) {
     Result<int> changed = exec(op,
                                "UPDATE projects SET settings_json = ?, updated_ms = ? "
                                "WHERE id = ? AND state IN ('queued', 'rendering')",
@@ -903,8 +781,8 @@ Status SqliteStore::set_open_settings(std::string_view op, const std::string& pr
     return Status();
 }
 
-Status SqliteStore::add_units(const std::string& project_id, const std::vector<UnitRecord>& units,
-                              const std::string& settings_json, int64_t now_ms) {
+Status SqlStore::add_units(const std::string& project_id, const std::vector<UnitRecord>& units,
+                           const std::string& settings_json, int64_t now_ms) {
     constexpr std::string_view op = "add_units";
     return transaction(op, [&]() -> Status {
         YAFRID_TRY(set_open_settings(op, project_id, settings_json, now_ms));
@@ -912,9 +790,9 @@ Status SqliteStore::add_units(const std::string& project_id, const std::vector<U
     });
 }
 
-Result<int> SqliteStore::replan_units(const std::string& project_id,
-                                      const std::vector<UnitRecord>& units,
-                                      const std::string& settings_json, int64_t now_ms) {
+Result<int> SqlStore::replan_units(const std::string& project_id,
+                                   const std::vector<UnitRecord>& units,
+                                   const std::string& settings_json, int64_t now_ms) {
     constexpr std::string_view op = "replan_units";
     int changed_units = 0;
     Status st = transaction(op, [&]() -> Status {
@@ -936,13 +814,13 @@ Result<int> SqliteStore::replan_units(const std::string& project_id,
     return changed_units;
 }
 
-Result<std::optional<ProjectRecord>> SqliteStore::get_project(const std::string& id) {
+Result<std::optional<ProjectRecord>> SqlStore::get_project(const std::string& id) {
     constexpr std::string_view op = "get_project";
     return locked(op, [&]() -> Result<std::optional<ProjectRecord>> {
         std::optional<ProjectRecord> project;
         YAFRID_TRY(query(
             op, "SELECT " YAFRID_PROJECT_COLUMNS " FROM projects WHERE id = ?",
-            [&](sqlite3_stmt* s) -> Status {
+            [&](const SqlRow& s) -> Status {
                 Result<ProjectRecord> p = read_project(s);
                 if (!p.ok()) return p.error();
                 project = std::move(*p);
@@ -953,13 +831,13 @@ Result<std::optional<ProjectRecord>> SqliteStore::get_project(const std::string&
     });
 }
 
-Result<std::vector<ProjectRecord>> SqliteStore::list_projects() {
+Result<std::vector<ProjectRecord>> SqlStore::list_projects() {
     constexpr std::string_view op = "list_projects";
     return locked(op, [&]() -> Result<std::vector<ProjectRecord>> {
         std::vector<ProjectRecord> projects;
         YAFRID_TRY(query(
             op, "SELECT " YAFRID_PROJECT_COLUMNS " FROM projects ORDER BY created_ms ASC, id ASC",
-            [&](sqlite3_stmt* s) -> Status {
+            [&](const SqlRow& s) -> Status {
                 Result<ProjectRecord> p = read_project(s);
                 if (!p.ok()) return p.error();
                 projects.push_back(std::move(*p));
@@ -969,8 +847,8 @@ Result<std::vector<ProjectRecord>> SqliteStore::list_projects() {
     });
 }
 
-Result<bool> SqliteStore::set_project_state(const std::string& id, ProjectState state,
-                                            const std::string& error, int64_t now_ms) {
+Result<bool> SqlStore::set_project_state(const std::string& id, ProjectState state,
+                                         const std::string& error, int64_t now_ms) {
     constexpr std::string_view op = "set_project_state";
     return locked(op, [&]() -> Result<bool> {
         Result<int> changed =
@@ -983,7 +861,7 @@ Result<bool> SqliteStore::set_project_state(const std::string& id, ProjectState 
     });
 }
 
-Result<bool> SqliteStore::cancel_project(const std::string& id, int64_t now_ms) {
+Result<bool> SqlStore::cancel_project(const std::string& id, int64_t now_ms) {
     constexpr std::string_view op = "cancel_project";
     return transaction(op, [&]() -> Result<bool> {
         Result<int> changed = exec(op,
@@ -1001,7 +879,7 @@ Result<bool> SqliteStore::cancel_project(const std::string& id, int64_t now_ms) 
     });
 }
 
-Result<bool> SqliteStore::delete_project(const std::string& id) {
+Result<bool> SqlStore::delete_project(const std::string& id) {
     constexpr std::string_view op = "delete_project";
     return locked(op, [&]() -> Result<bool> {
         // Units, their failures, the blocklist and frame results go with it (ON DELETE CASCADE).
@@ -1011,7 +889,7 @@ Result<bool> SqliteStore::delete_project(const std::string& id) {
     });
 }
 
-Status SqliteStore::set_frame_result(const std::string& project_id, const FrameResult& r) {
+Status SqlStore::set_frame_result(const std::string& project_id, const FrameResult& r) {
     constexpr std::string_view op = "set_frame_result";
     return locked(op, [&]() -> Status {
         YAFRID_TRY(exec(op,
@@ -1023,7 +901,7 @@ Status SqliteStore::set_frame_result(const std::string& project_id, const FrameR
     });
 }
 
-Result<std::vector<FrameResult>> SqliteStore::frame_results(const std::string& project_id) {
+Result<std::vector<FrameResult>> SqlStore::frame_results(const std::string& project_id) {
     constexpr std::string_view op = "frame_results";
     return locked(op, [&]() -> Result<std::vector<FrameResult>> {
         std::vector<FrameResult> results;
@@ -1031,7 +909,7 @@ Result<std::vector<FrameResult>> SqliteStore::frame_results(const std::string& p
             op,
             "SELECT frame, exr_hash, png_hash FROM frame_results WHERE project_id = ? "
             "ORDER BY frame",
-            [&](sqlite3_stmt* s) {
+            [&](const SqlRow& s) {
                 results.push_back(
                     FrameResult{column_int(s, 0), column_text(s, 1), column_text(s, 2)});
             },
@@ -1040,25 +918,25 @@ Result<std::vector<FrameResult>> SqliteStore::frame_results(const std::string& p
     });
 }
 
-Result<std::vector<std::string>> SqliteStore::projects_to_compose() {
+Result<std::vector<std::string>> SqlStore::projects_to_compose() {
     constexpr std::string_view op = "projects_to_compose";
     return locked(op, [&]() -> Result<std::vector<std::string>> {
         std::vector<std::string> ids;
         YAFRID_TRY(
             query(op, "SELECT id FROM projects WHERE state = 'composing' ORDER BY created_ms, id",
-                  [&](sqlite3_stmt* s) { ids.push_back(column_text(s, 0)); }));
+                  [&](const SqlRow& s) { ids.push_back(column_text(s, 0)); }));
         return ids;
     });
 }
 
-// SqliteStore Work Units
-Result<std::vector<UnitRecord>> SqliteStore::list_units(const std::string& project_id) {
+// SqlStore Work Units
+Result<std::vector<UnitRecord>> SqlStore::list_units(const std::string& project_id) {
     constexpr std::string_view op = "list_units";
     return locked(op, [&]() -> Result<std::vector<UnitRecord>> {
         std::vector<UnitRecord> units;
         YAFRID_TRY(query(
             op, "SELECT " YAFRID_UNIT_COLUMNS " FROM work_units WHERE project_id = ? ORDER BY id",
-            [&](sqlite3_stmt* s) -> Status {
+            [&](const SqlRow& s) -> Status {
                 Result<UnitRecord> u = read_unit(s);
                 if (!u.ok()) return u.error();
                 units.push_back(std::move(*u));
@@ -1069,14 +947,14 @@ Result<std::vector<UnitRecord>> SqliteStore::list_units(const std::string& proje
     });
 }
 
-Result<std::optional<UnitRecord>> SqliteStore::get_unit(int64_t id) {
+Result<std::optional<UnitRecord>> SqlStore::get_unit(int64_t id) {
     constexpr std::string_view op = "get_unit";
     return locked(op, [&] { return read_unit_by_id(op, id); });
 }
 
-Result<std::optional<UnitRecord>> SqliteStore::lease_next_unit(const std::string& provider_id,
-                                                               const std::string& lease,
-                                                               int64_t now_ms, int64_t lease_ms) {
+Result<std::optional<UnitRecord>> SqlStore::lease_next_unit(const std::string& provider_id,
+                                                            const std::string& lease,
+                                                            int64_t now_ms, int64_t lease_ms) {
     constexpr std::string_view op = "lease_next_unit";
     if (provider_id.empty() || lease.empty()) {
         return store_error(ErrorCode::kInvalidArgument, op,
@@ -1088,10 +966,10 @@ Result<std::optional<UnitRecord>> SqliteStore::lease_next_unit(const std::string
         std::string build;
         YAFRID_TRY(query(
             op, "SELECT build FROM providers WHERE id = ?",
-            [&](sqlite3_stmt* s) { build = column_text(s, 0); }, provider_id));
+            [&](const SqlRow& s) { build = column_text(s, 0); }, provider_id));
         YAFRID_TRY(query(
             op, kNextUnitSql,
-            [&](sqlite3_stmt* s) {
+            [&](const SqlRow& s) {
                 project_id = column_text(s, 0);
                 unit_id = column_int64(s, 1);
             },
@@ -1101,11 +979,11 @@ Result<std::optional<UnitRecord>> SqliteStore::lease_next_unit(const std::string
     });
 }
 
-Result<std::optional<UnitRecord>> SqliteStore::lease_locked(std::string_view op, int64_t unit_id,
-                                                            const std::string& project_id,
-                                                            const std::string& provider_id,
-                                                            const std::string& lease,
-                                                            int64_t now_ms, int64_t lease_ms) {
+Result<std::optional<UnitRecord>> SqlStore::lease_locked(std::string_view op, int64_t unit_id,
+                                                         const std::string& project_id,
+                                                         const std::string& provider_id,
+                                                         const std::string& lease, int64_t now_ms,
+                                                         int64_t lease_ms) {
     // BEGIN IMMEDIATE already excludes other writers; the state check keeps the update
     // correct under weaker isolation too, as a PostgreSQL store will need.
     Result<int> leased = exec(op,
@@ -1130,10 +1008,10 @@ Result<std::optional<UnitRecord>> SqliteStore::lease_locked(std::string_view op,
     return read_unit_by_id(op, unit_id);
 }
 
-Result<std::optional<UnitRecord>> SqliteStore::lease_unit(int64_t unit_id,
-                                                          const std::string& provider_id,
-                                                          const std::string& lease, int64_t now_ms,
-                                                          int64_t lease_ms) {
+Result<std::optional<UnitRecord>> SqlStore::lease_unit(int64_t unit_id,
+                                                       const std::string& provider_id,
+                                                       const std::string& lease, int64_t now_ms,
+                                                       int64_t lease_ms) {
     constexpr std::string_view op = "lease_unit";
     if (provider_id.empty() || lease.empty()) {
         return store_error(ErrorCode::kInvalidArgument, op,
@@ -1146,13 +1024,13 @@ Result<std::optional<UnitRecord>> SqliteStore::lease_unit(int64_t unit_id,
             "SELECT u.project_id FROM work_units u JOIN projects p ON p.id = u.project_id "
             "WHERE u.id = ?1 AND u.state = 'queued' AND p.state IN ('queued', 'rendering') "
             "AND " YAFRID_PHOTONS_READY_SQL("u") " AND " YAFRID_MAY_TAKE_SQL("?2"),
-            [&](sqlite3_stmt* s) { project_id = column_text(s, 0); }, unit_id, provider_id));
+            [&](const SqlRow& s) { project_id = column_text(s, 0); }, unit_id, provider_id));
         if (!project_id) return std::optional<UnitRecord>();
         return lease_locked(op, unit_id, *project_id, provider_id, lease, now_ms, lease_ms);
     });
 }
 
-Result<std::vector<int64_t>> SqliteStore::unplanned_analyses() {
+Result<std::vector<int64_t>> SqlStore::unplanned_analyses() {
     constexpr std::string_view op = "unplanned_analyses";
     return locked(op, [&]() -> Result<std::vector<int64_t>> {
         std::vector<int64_t> ids;
@@ -1162,13 +1040,12 @@ Result<std::vector<int64_t>> SqliteStore::unplanned_analyses() {
                          "AND p.state IN ('queued', 'rendering') "
                          "AND NOT EXISTS (SELECT 1 FROM work_units r "
                          "WHERE r.project_id = u.project_id AND r.kind = 'render') ORDER BY u.id",
-                         [&](sqlite3_stmt* s) { ids.push_back(column_int64(s, 0)); }));
+                         [&](const SqlRow& s) { ids.push_back(column_int64(s, 0)); }));
         return ids;
     });
 }
 
-Result<std::optional<UnitRecord>> SqliteStore::photon_unit(const std::string& project_id,
-                                                           int frame) {
+Result<std::optional<UnitRecord>> SqlStore::photon_unit(const std::string& project_id, int frame) {
     constexpr std::string_view op = "photon_unit";
     return locked(op, [&]() -> Result<std::optional<UnitRecord>> {
         std::optional<int64_t> id;
@@ -1176,13 +1053,13 @@ Result<std::optional<UnitRecord>> SqliteStore::photon_unit(const std::string& pr
             op,
             "SELECT id FROM work_units WHERE project_id = ? AND kind = 'photons' AND frame = ? "
             "ORDER BY id LIMIT 1",
-            [&](sqlite3_stmt* s) { id = column_int64(s, 0); }, project_id, frame));
+            [&](const SqlRow& s) { id = column_int64(s, 0); }, project_id, frame));
         if (!id) return std::optional<UnitRecord>();
         return read_unit_by_id(op, *id);
     });
 }
 
-Result<std::vector<UnitRecord>> SqliteStore::queued_auction_units() {
+Result<std::vector<UnitRecord>> SqlStore::queued_auction_units() {
     constexpr std::string_view op = "queued_auction_units";
     return locked(op, [&]() -> Result<std::vector<UnitRecord>> {
         std::vector<UnitRecord> units;
@@ -1195,9 +1072,9 @@ Result<std::vector<UnitRecord>> SqliteStore::queued_auction_units() {
                   "FROM work_units u JOIN projects p ON p.id = u.project_id "
                   "WHERE u.state = 'queued' AND u.scheduling = 'auction' "
                   "AND p.state IN ('queued', 'rendering') AND " YAFRID_PHOTONS_READY_SQL(
-                      "u") ") "
+                      "u") ") AS queued "
                            "ORDER BY project_priority DESC, project_created_ms ASC, id ASC",
-                  [&](sqlite3_stmt* s) -> Status {
+                  [&](const SqlRow& s) -> Status {
                       Result<UnitRecord> u = read_unit(s);
                       if (!u.ok()) return u.error();
                       units.push_back(std::move(*u));
@@ -1207,20 +1084,19 @@ Result<std::vector<UnitRecord>> SqliteStore::queued_auction_units() {
     });
 }
 
-Result<bool> SqliteStore::is_blocklisted(const std::string& project_id,
-                                         const std::string& provider_id) {
+Result<bool> SqlStore::is_blocklisted(const std::string& project_id,
+                                      const std::string& provider_id) {
     constexpr std::string_view op = "is_blocklisted";
     return locked(op, [&]() -> Result<bool> {
         bool listed = false;
         YAFRID_TRY(query(
             op, "SELECT 1 FROM blocklist WHERE project_id = ? AND provider_id = ?",
-            [&](sqlite3_stmt*) { listed = true; }, project_id, provider_id));
+            [&](const SqlRow&) { listed = true; }, project_id, provider_id));
         return listed;
     });
 }
 
-Result<bool> SqliteStore::renew_lease(int64_t unit_id, const std::string& lease,
-                                      int64_t deadline_ms) {
+Result<bool> SqlStore::renew_lease(int64_t unit_id, const std::string& lease, int64_t deadline_ms) {
     constexpr std::string_view op = "renew_lease";
     return locked(op, [&]() -> Result<bool> {
         Result<int> changed = exec(op,
@@ -1232,7 +1108,7 @@ Result<bool> SqliteStore::renew_lease(int64_t unit_id, const std::string& lease,
     });
 }
 
-Result<bool> SqliteStore::release_lease(int64_t unit_id, const std::string& lease) {
+Result<bool> SqlStore::release_lease(int64_t unit_id, const std::string& lease) {
     constexpr std::string_view op = "release_lease";
     return locked(op, [&]() -> Result<bool> {
         Result<int> changed =
@@ -1245,18 +1121,18 @@ Result<bool> SqliteStore::release_lease(int64_t unit_id, const std::string& leas
     });
 }
 
-Result<std::vector<std::pair<std::string, std::string>>> SqliteStore::blocklist() {
+Result<std::vector<std::pair<std::string, std::string>>> SqlStore::blocklist() {
     constexpr std::string_view op = "blocklist";
     return locked(op, [&]() -> Result<std::vector<std::pair<std::string, std::string>>> {
         std::vector<std::pair<std::string, std::string>> pairs;
         YAFRID_TRY(query(
             op, "SELECT project_id, provider_id FROM blocklist ORDER BY 1, 2",
-            [&](sqlite3_stmt* s) { pairs.emplace_back(column_text(s, 0), column_text(s, 1)); }));
+            [&](const SqlRow& s) { pairs.emplace_back(column_text(s, 0), column_text(s, 1)); }));
         return pairs;
     });
 }
 
-Result<int> SqliteStore::expire_leases(int64_t now_ms) {
+Result<int> SqlStore::expire_leases(int64_t now_ms) {
     constexpr std::string_view op = "expire_leases";
     // attempts stays: it counts leases handed out, and the next lease adds one.
     return locked(op, [&] {
@@ -1267,9 +1143,9 @@ Result<int> SqliteStore::expire_leases(int64_t now_ms) {
     });
 }
 
-Result<bool> SqliteStore::finish_unit_locked(std::string_view op, int64_t unit_id,
-                                             const std::string& project_id,
-                                             const std::string& provider_id, int64_t now_ms) {
+Result<bool> SqlStore::finish_unit_locked(std::string_view op, int64_t unit_id,
+                                          const std::string& project_id,
+                                          const std::string& provider_id, int64_t now_ms) {
     YAFRID_TRY(
         exec(op,
              "UPDATE work_units SET state = 'done', provider_id = r.provider_id, lease = '', "
@@ -1282,19 +1158,19 @@ Result<bool> SqliteStore::finish_unit_locked(std::string_view op, int64_t unit_i
     std::string kind;
     YAFRID_TRY(query(
         op, "SELECT kind FROM work_units WHERE id = ?",
-        [&](sqlite3_stmt* s) { kind = column_text(s, 0); }, unit_id));
+        [&](const SqlRow& s) { kind = column_text(s, 0); }, unit_id));
     if (kind == unit_kind_name(UnitKind::kAnalysis)) return false;  // the Analyst is told
     bool any_left = false, any_tile = false;
     YAFRID_TRY(query(
         op,
         "SELECT 1 FROM work_units WHERE state IN ('queued', 'leased', 'failed') "
         "AND project_id = ? LIMIT 1",
-        [&](sqlite3_stmt*) { any_left = true; }, project_id));
+        [&](const SqlRow&) { any_left = true; }, project_id));
     if (any_left) return false;
     // A photon map done before the Analyst has planned the tiles finishes nothing.
     YAFRID_TRY(query(
         op, "SELECT 1 FROM work_units WHERE project_id = ? AND kind = 'render' LIMIT 1",
-        [&](sqlite3_stmt*) { any_tile = true; }, project_id));
+        [&](const SqlRow&) { any_tile = true; }, project_id));
     if (!any_tile) return false;
     // Only the completion that moves the project from rendering to composing reports it ready,
     // so two completions racing for the last units trigger one composition.
@@ -1306,8 +1182,8 @@ Result<bool> SqliteStore::finish_unit_locked(std::string_view op, int64_t unit_i
     return *changed > 0;
 }
 
-Status SqliteStore::convict_locked(std::string_view op, const std::string& provider_id,
-                                   int64_t now_ms, CompleteResult* out) {
+Status SqlStore::convict_locked(std::string_view op, const std::string& provider_id, int64_t now_ms,
+                                CompleteResult* out) {
     YAFRID_TRY(exec(op, "UPDATE providers SET blocked = 1, disagreed = disagreed + 1 WHERE id = ?",
                     provider_id));
     out->liars.push_back(provider_id);
@@ -1330,7 +1206,7 @@ Status SqliteStore::convict_locked(std::string_view op, const std::string& provi
         "WHERE u.state = 'done' AND u.provider_id = ? AND u.kind IN ('render', 'photons') "
         "AND NOT EXISTS (SELECT 1 FROM unit_results r WHERE r.unit_id = u.id "
         "AND r.provider_id <> u.provider_id AND r.result_hash = u.result_hash)",
-        [&](sqlite3_stmt* s) {
+        [&](const SqlRow& s) {
             units.push_back(Reset{column_int64(s, 0), column_text(s, 1), int(column_int64(s, 2)),
                                   column_text(s, 3) == "photons"});
         },
@@ -1372,7 +1248,7 @@ Status SqliteStore::convict_locked(std::string_view op, const std::string& provi
     return {};
 }
 
-Result<std::vector<UnitResult>> SqliteStore::unit_results(int64_t unit_id) {
+Result<std::vector<UnitResult>> SqlStore::unit_results(int64_t unit_id) {
     constexpr std::string_view op = "unit_results";
     return locked(op, [&]() -> Result<std::vector<UnitResult>> {
         std::vector<UnitResult> out;
@@ -1380,7 +1256,7 @@ Result<std::vector<UnitResult>> SqliteStore::unit_results(int64_t unit_id) {
             op,
             "SELECT provider_id, result_hash, agreement FROM unit_results WHERE unit_id = ? "
             "ORDER BY at_ms, provider_id",
-            [&](sqlite3_stmt* s) {
+            [&](const SqlRow& s) {
                 out.push_back(UnitResult{column_text(s, 0), column_text(s, 1), column_text(s, 2)});
             },
             unit_id));
@@ -1388,10 +1264,10 @@ Result<std::vector<UnitResult>> SqliteStore::unit_results(int64_t unit_id) {
     });
 }
 
-Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::string& provider_id,
-                                                  const std::string& result_hash,
-                                                  const RenderReport& report, int64_t now_ms,
-                                                  int copies, const std::string& agreement) {
+Result<CompleteResult> SqlStore::complete_unit(int64_t unit_id, const std::string& provider_id,
+                                               const std::string& result_hash,
+                                               const RenderReport& report, int64_t now_ms,
+                                               int copies, const std::string& agreement) {
     constexpr std::string_view op = "complete_unit";
     return transaction(op, [&]() -> Result<CompleteResult> {
         CompleteResult result;
@@ -1400,7 +1276,7 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
         int wanted = 1;
         YAFRID_TRY(query(
             op, "SELECT state, project_id, kind, copies FROM work_units WHERE id = ?",
-            [&](sqlite3_stmt* s) {
+            [&](const SqlRow& s) {
                 state = column_text(s, 0);
                 project_id = column_text(s, 1);
                 kind = column_text(s, 2);
@@ -1415,7 +1291,7 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
         bool already = false;
         YAFRID_TRY(query(
             op, "SELECT 1 FROM unit_results WHERE unit_id = ? AND provider_id = ?",
-            [&](sqlite3_stmt*) { already = true; }, unit_id, provider_id));
+            [&](const SqlRow&) { already = true; }, unit_id, provider_id));
         if (*state == unit_state_name(UnitState::kDone) || already) {
             result.outcome = CompleteOutcome::kDuplicate;
             return result;
@@ -1437,7 +1313,7 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
             op,
             "SELECT provider_id, CASE WHEN agreement = '' THEN result_hash ELSE agreement END "
             "FROM unit_results WHERE unit_id = ? ORDER BY at_ms, provider_id",
-            [&](sqlite3_stmt* s) { results.emplace_back(column_text(s, 0), column_text(s, 1)); },
+            [&](const SqlRow& s) { results.emplace_back(column_text(s, 0), column_text(s, 1)); },
             unit_id));
         // A key "EXACT|SOFT" has a bit-reproducible part and a part compared by tolerance (a
         // plain hash is all exact). The exact parts are voted on first: a strict majority
@@ -1527,8 +1403,7 @@ Result<CompleteResult> SqliteStore::complete_unit(int64_t unit_id, const std::st
     });
 }
 
-Result<std::vector<std::string>> SqliteStore::settle_waiting_units(int64_t before_ms,
-                                                                   int64_t now_ms) {
+Result<std::vector<std::string>> SqlStore::settle_waiting_units(int64_t before_ms, int64_t now_ms) {
     constexpr std::string_view op = "settle_waiting_units";
     return transaction(op, [&]() -> Result<std::vector<std::string>> {
         // Queued units that have results, all equal, the last older than before_ms.
@@ -1544,7 +1419,7 @@ Result<std::vector<std::string>> SqliteStore::settle_waiting_units(int64_t befor
             "WHEN instr(r.agreement, '|') > 0 "
             "THEN substr(r.agreement, 1, instr(r.agreement, '|') - 1) "
             "ELSE r.agreement END) = 1 AND MAX(r.at_ms) < ?",
-            [&](sqlite3_stmt* s) {
+            [&](const SqlRow& s) {
                 waiting.emplace_back(column_int64(s, 0), column_text(s, 1), column_text(s, 2));
             },
             before_ms));
@@ -1558,7 +1433,7 @@ Result<std::vector<std::string>> SqliteStore::settle_waiting_units(int64_t befor
     });
 }
 
-Result<std::pair<int64_t, int64_t>> SqliteStore::validation_counts() {
+Result<std::pair<int64_t, int64_t>> SqlStore::validation_counts() {
     constexpr std::string_view op = "validation_counts";
     return locked(op, [&]() -> Result<std::pair<int64_t, int64_t>> {
         std::pair<int64_t, int64_t> out{0, 0};
@@ -1566,7 +1441,7 @@ Result<std::pair<int64_t, int64_t>> SqliteStore::validation_counts() {
                          "SELECT COUNT(DISTINCT unit_id), "
                          "COALESCE(SUM(CASE WHEN outcome = 'disagreed' THEN 1 ELSE 0 END), 0) "
                          "FROM validation_events",
-                         [&](sqlite3_stmt* s) {
+                         [&](const SqlRow& s) {
                              out.first = column_int64(s, 0);
                              out.second = column_int64(s, 1);
                          }));
@@ -1574,8 +1449,8 @@ Result<std::pair<int64_t, int64_t>> SqliteStore::validation_counts() {
     });
 }
 
-Result<int> SqliteStore::requeue_units(const std::string& project_id,
-                                       const std::vector<int64_t>& unit_ids, int64_t now_ms) {
+Result<int> SqlStore::requeue_units(const std::string& project_id,
+                                    const std::vector<int64_t>& unit_ids, int64_t now_ms) {
     constexpr std::string_view op = "requeue_units";
     return transaction(op, [&]() -> Result<int> {
         int n = 0;
@@ -1600,23 +1475,23 @@ Result<int> SqliteStore::requeue_units(const std::string& project_id,
     });
 }
 
-Result<BlobReferences> SqliteStore::blob_references() {
+Result<BlobReferences> SqlStore::blob_references() {
     constexpr std::string_view op = "blob_references";
     return locked(op, [&]() -> Result<BlobReferences> {
         BlobReferences out;
         YAFRID_TRY(query(op, "SELECT DISTINCT manifest_hash FROM projects",
-                         [&](sqlite3_stmt* s) { out.manifests.push_back(column_text(s, 0)); }));
+                         [&](const SqlRow& s) { out.manifests.push_back(column_text(s, 0)); }));
         YAFRID_TRY(query(op,
                          "SELECT result_hash FROM work_units WHERE result_hash <> '' "
                          "UNION SELECT result_hash FROM unit_results "
                          "UNION SELECT exr_hash FROM frame_results "
                          "UNION SELECT png_hash FROM frame_results",
-                         [&](sqlite3_stmt* s) { out.results.push_back(column_text(s, 0)); }));
+                         [&](const SqlRow& s) { out.results.push_back(column_text(s, 0)); }));
         return out;
     });
 }
 
-Result<std::pair<int64_t, int64_t>> SqliteStore::open_work_of(const std::string& owner_id) {
+Result<std::pair<int64_t, int64_t>> SqlStore::open_work_of(const std::string& owner_id) {
     constexpr std::string_view op = "open_work_of";
     return locked(op, [&]() -> Result<std::pair<int64_t, int64_t>> {
         std::pair<int64_t, int64_t> out{0, 0};
@@ -1626,7 +1501,7 @@ Result<std::pair<int64_t, int64_t>> SqliteStore::open_work_of(const std::string&
             "WHERE u.project_id = p.id AND u.state IN ('queued', 'leased'))), 0) "
             "FROM projects p WHERE p.owner_id = ? AND p.state IN ('queued', 'rendering', "
             "'composing')",
-            [&](sqlite3_stmt* s) {
+            [&](const SqlRow& s) {
                 out.first = column_int64(s, 0);
                 out.second = column_int64(s, 1);
             },
@@ -1635,9 +1510,9 @@ Result<std::pair<int64_t, int64_t>> SqliteStore::open_work_of(const std::string&
     });
 }
 
-Result<FailOutcome> SqliteStore::fail_unit(int64_t unit_id, const std::string& provider_id,
-                                           const std::string& lease, const std::string& error,
-                                           const FailurePolicy& policy, int64_t now_ms) {
+Result<FailOutcome> SqlStore::fail_unit(int64_t unit_id, const std::string& provider_id,
+                                        const std::string& lease, const std::string& error,
+                                        const FailurePolicy& policy, int64_t now_ms) {
     constexpr std::string_view op = "fail_unit";
     return transaction(op, [&]() -> Result<FailOutcome> {
         bool holds_lease = false;
@@ -1646,7 +1521,7 @@ Result<FailOutcome> SqliteStore::fail_unit(int64_t unit_id, const std::string& p
             op,
             "SELECT project_id FROM work_units "
             "WHERE id = ? AND state = 'leased' AND provider_id = ? AND lease = ?",
-            [&](sqlite3_stmt* s) {
+            [&](const SqlRow& s) {
                 holds_lease = true;
                 project_id = column_text(s, 0);
             },
@@ -1667,7 +1542,7 @@ Result<FailOutcome> SqliteStore::fail_unit(int64_t unit_id, const std::string& p
         int64_t providers_failed = 0;
         YAFRID_TRY(query(
             op, "SELECT COUNT(DISTINCT provider_id) FROM unit_failures WHERE unit_id = ?",
-            [&](sqlite3_stmt* s) { providers_failed = column_int64(s, 0); }, unit_id));
+            [&](const SqlRow& s) { providers_failed = column_int64(s, 0); }, unit_id));
         if (providers_failed >= policy.providers_before_project_fails) {
             std::string message =
                 fmt::format("work unit {} failed on {} providers; last error from {}: {}", unit_id,
@@ -1689,7 +1564,7 @@ Result<FailOutcome> SqliteStore::fail_unit(int64_t unit_id, const std::string& p
             op,
             "SELECT COUNT(*) FROM unit_failures f JOIN work_units u ON u.id = f.unit_id "
             "WHERE f.provider_id = ? AND u.project_id = ?",
-            [&](sqlite3_stmt* s) { provider_failures = column_int64(s, 0); }, provider_id,
+            [&](const SqlRow& s) { provider_failures = column_int64(s, 0); }, provider_id,
             project_id));
         if (provider_failures >= policy.failures_before_blocklist) {
             YAFRID_TRY(exec(op,
@@ -1702,7 +1577,7 @@ Result<FailOutcome> SqliteStore::fail_unit(int64_t unit_id, const std::string& p
     });
 }
 
-Result<int> SqliteStore::release_provider_units(const std::string& provider_id) {
+Result<int> SqlStore::release_provider_units(const std::string& provider_id) {
     constexpr std::string_view op = "release_provider_units";
     return locked(op, [&] {
         return exec(op,
@@ -1712,30 +1587,30 @@ Result<int> SqliteStore::release_provider_units(const std::string& provider_id) 
     });
 }
 
-// SqliteStore Providers
-Result<bool> SqliteStore::was_leased_to(int64_t unit_id, const std::string& provider_id) {
+// SqlStore Providers
+Result<bool> SqlStore::was_leased_to(int64_t unit_id, const std::string& provider_id) {
     constexpr std::string_view op = "was_leased_to";
     return locked(op, [&]() -> Result<bool> {
         bool found = false;
         YAFRID_TRY(query(
             op, "SELECT 1 FROM unit_leases WHERE unit_id = ? AND provider_id = ?",
-            [&](sqlite3_stmt*) { found = true; }, unit_id, provider_id));
+            [&](const SqlRow&) { found = true; }, unit_id, provider_id));
         return found;
     });
 }
 
-Result<int> SqliteStore::blocked_machines_of(const std::string& owner_id) {
+Result<int> SqlStore::blocked_machines_of(const std::string& owner_id) {
     constexpr std::string_view op = "blocked_machines_of";
     return locked(op, [&]() -> Result<int> {
         int n = 0;
         YAFRID_TRY(query(
             op, "SELECT COUNT(*) FROM providers WHERE owner_id = ? AND blocked = 1",
-            [&](sqlite3_stmt* s) { n = column_int(s, 0); }, owner_id));
+            [&](const SqlRow& s) { n = column_int(s, 0); }, owner_id));
         return n;
     });
 }
 
-Result<bool> SqliteStore::unblock_provider(const std::string& id) {
+Result<bool> SqlStore::unblock_provider(const std::string& id) {
     constexpr std::string_view op = "unblock_provider";
     return locked(op, [&]() -> Result<bool> {
         auto n = exec(
@@ -1745,7 +1620,7 @@ Result<bool> SqliteStore::unblock_provider(const std::string& id) {
     });
 }
 
-Result<WorkScope> SqliteStore::work_scope_of(const std::string& provider_id) {
+Result<WorkScope> SqlStore::work_scope_of(const std::string& provider_id) {
     constexpr std::string_view op = "work_scope_of";
     return locked(op, [&]() -> Result<WorkScope> {
         WorkScope scope;
@@ -1754,7 +1629,7 @@ Result<WorkScope> SqliteStore::work_scope_of(const std::string& provider_id) {
             op,
             "SELECT q.blocked, COALESCE(o.public_work, 1) FROM providers q "
             "LEFT JOIN users o ON o.id = q.owner_id WHERE q.id = ?",
-            [&](sqlite3_stmt* s) {
+            [&](const SqlRow& s) {
                 known = true;
                 blocked = column_int(s, 0) != 0;
                 scope.public_work = column_int(s, 1) != 0;
@@ -1765,12 +1640,12 @@ Result<WorkScope> SqliteStore::work_scope_of(const std::string& provider_id) {
             op,
             "SELECT m.group_id FROM providers q JOIN group_members m ON m.user_id = q.owner_id "
             "WHERE q.id = ? AND m.state = 'active'",
-            [&](sqlite3_stmt* s) { scope.groups.insert(column_text(s, 0)); }, provider_id));
+            [&](const SqlRow& s) { scope.groups.insert(column_text(s, 0)); }, provider_id));
         return scope;
     });
 }
 
-Status SqliteStore::create_provider(const ProviderRecord& p) {
+Status SqlStore::create_provider(const ProviderRecord& p) {
     constexpr std::string_view op = "create_provider";
     if (p.id.empty()) return store_error(ErrorCode::kInvalidArgument, op, "the provider has no id");
     return locked(op, [&]() -> Status {
@@ -1784,29 +1659,29 @@ Status SqliteStore::create_provider(const ProviderRecord& p) {
     });
 }
 
-Result<std::optional<ProviderRecord>> SqliteStore::get_provider(const std::string& id) {
+Result<std::optional<ProviderRecord>> SqlStore::get_provider(const std::string& id) {
     constexpr std::string_view op = "get_provider";
     return locked(op, [&]() -> Result<std::optional<ProviderRecord>> {
         std::optional<ProviderRecord> provider;
         YAFRID_TRY(query(
             op, "SELECT " YAFRID_PROVIDER_COLUMNS " FROM providers WHERE id = ?",
-            [&](sqlite3_stmt* s) { provider = read_provider(s); }, id));
+            [&](const SqlRow& s) { provider = read_provider(s); }, id));
         return provider;
     });
 }
 
-Result<std::vector<ProviderRecord>> SqliteStore::list_providers() {
+Result<std::vector<ProviderRecord>> SqlStore::list_providers() {
     constexpr std::string_view op = "list_providers";
     return locked(op, [&]() -> Result<std::vector<ProviderRecord>> {
         std::vector<ProviderRecord> providers;
         YAFRID_TRY(
             query(op, "SELECT " YAFRID_PROVIDER_COLUMNS " FROM providers ORDER BY created_ms, id",
-                  [&](sqlite3_stmt* s) { providers.push_back(read_provider(s)); }));
+                  [&](const SqlRow& s) { providers.push_back(read_provider(s)); }));
         return providers;
     });
 }
 
-Result<bool> SqliteStore::touch_provider(const std::string& id, int64_t now_ms, double speed) {
+Result<bool> SqlStore::touch_provider(const std::string& id, int64_t now_ms, double speed) {
     constexpr std::string_view op = "touch_provider";
     return locked(op, [&]() -> Result<bool> {
         Result<int> changed = exec(op,
@@ -1818,7 +1693,7 @@ Result<bool> SqliteStore::touch_provider(const std::string& id, int64_t now_ms, 
     });
 }
 
-Result<bool> SqliteStore::set_provider_left(const std::string& id, bool left) {
+Result<bool> SqlStore::set_provider_left(const std::string& id, bool left) {
     constexpr std::string_view op = "set_provider_left";
     return locked(op, [&]() -> Result<bool> {
         Result<int> changed = exec(op, "UPDATE providers SET has_left = ? WHERE id = ?", left, id);
@@ -1827,7 +1702,7 @@ Result<bool> SqliteStore::set_provider_left(const std::string& id, bool left) {
     });
 }
 
-Result<std::optional<int64_t>> SqliteStore::leased_unit_of(const std::string& provider_id) {
+Result<std::optional<int64_t>> SqlStore::leased_unit_of(const std::string& provider_id) {
     constexpr std::string_view op = "leased_unit_of";
     return locked(op, [&]() -> Result<std::optional<int64_t>> {
         std::optional<int64_t> unit;
@@ -1835,12 +1710,12 @@ Result<std::optional<int64_t>> SqliteStore::leased_unit_of(const std::string& pr
             op,
             "SELECT id FROM work_units WHERE provider_id = ? AND state = 'leased' "
             "ORDER BY id LIMIT 1",
-            [&](sqlite3_stmt* s) { unit = column_int64(s, 0); }, provider_id));
+            [&](const SqlRow& s) { unit = column_int64(s, 0); }, provider_id));
         return unit;
     });
 }
 
-// SqliteStore Statistics
+// SqlStore Statistics
 // Render Groups
 
 namespace {
@@ -1849,17 +1724,17 @@ std::optional<MemberState> parse_member_state(const std::string& s) {
         if (s == member_state_name(m)) return m;
     return std::nullopt;
 }
-GroupRecord read_group(sqlite3_stmt* s) {
+GroupRecord read_group(const SqlRow& s) {
     return GroupRecord{column_text(s, 0), column_text(s, 1), column_text(s, 2), column_int64(s, 3)};
 }
 }  // namespace
 
-Status SqliteStore::create_group(const GroupRecord& g) {
+Status SqlStore::create_group(const GroupRecord& g) {
     constexpr std::string_view op = "create_group";
     return locked(op, [&]() -> Status {
         bool taken = false;
         YAFRID_TRY(query(
-            op, "SELECT 1 FROM render_groups WHERE name = ?", [&](sqlite3_stmt*) { taken = true; },
+            op, "SELECT 1 FROM render_groups WHERE name = ?", [&](const SqlRow&) { taken = true; },
             g.name));
         if (taken) return make_error(ErrorCode::kConflict, "the group name '{}' is taken", g.name);
         YAFRID_TRY(exec(op,
@@ -1870,18 +1745,18 @@ Status SqliteStore::create_group(const GroupRecord& g) {
     });
 }
 
-Result<std::optional<GroupRecord>> SqliteStore::get_group(const std::string& id) {
+Result<std::optional<GroupRecord>> SqlStore::get_group(const std::string& id) {
     constexpr std::string_view op = "get_group";
     return locked(op, [&]() -> Result<std::optional<GroupRecord>> {
         std::optional<GroupRecord> g;
         YAFRID_TRY(query(
             op, "SELECT id, name, owner_id, created_ms FROM render_groups WHERE id = ?",
-            [&](sqlite3_stmt* s) { g = read_group(s); }, id));
+            [&](const SqlRow& s) { g = read_group(s); }, id));
         return g;
     });
 }
 
-Result<std::vector<GroupRecord>> SqliteStore::groups_of(const std::string& user_id) {
+Result<std::vector<GroupRecord>> SqlStore::groups_of(const std::string& user_id) {
     constexpr std::string_view op = "groups_of";
     return locked(op, [&]() -> Result<std::vector<GroupRecord>> {
         std::vector<GroupRecord> out;
@@ -1890,12 +1765,12 @@ Result<std::vector<GroupRecord>> SqliteStore::groups_of(const std::string& user_
             "SELECT id, name, owner_id, created_ms FROM render_groups g WHERE owner_id = ? "
             "OR EXISTS (SELECT 1 FROM group_members m WHERE m.group_id = g.id AND m.user_id = ?) "
             "ORDER BY created_ms, id",
-            [&](sqlite3_stmt* s) { out.push_back(read_group(s)); }, user_id, user_id));
+            [&](const SqlRow& s) { out.push_back(read_group(s)); }, user_id, user_id));
         return out;
     });
 }
 
-Result<std::vector<GroupMember>> SqliteStore::members(const std::string& group_id) {
+Result<std::vector<GroupMember>> SqlStore::members(const std::string& group_id) {
     constexpr std::string_view op = "members";
     return locked(op, [&]() -> Result<std::vector<GroupMember>> {
         std::vector<GroupMember> out;
@@ -1903,7 +1778,7 @@ Result<std::vector<GroupMember>> SqliteStore::members(const std::string& group_i
             op,
             "SELECT m.group_id, m.user_id, u.name, u.role, m.state FROM group_members m "
             "JOIN users u ON u.id = m.user_id WHERE m.group_id = ? ORDER BY u.name",
-            [&](sqlite3_stmt* s) -> Status {
+            [&](const SqlRow& s) -> Status {
                 GroupMember m;
                 m.group_id = column_text(s, 0);
                 m.user_id = column_text(s, 1);
@@ -1923,8 +1798,8 @@ Result<std::vector<GroupMember>> SqliteStore::members(const std::string& group_i
     });
 }
 
-Status SqliteStore::set_member(const std::string& group_id, const std::string& user_id,
-                               MemberState state) {
+Status SqlStore::set_member(const std::string& group_id, const std::string& user_id,
+                            MemberState state) {
     constexpr std::string_view op = "set_member";
     return locked(op, [&]() -> Status {
         YAFRID_TRY(exec(op,
@@ -1935,7 +1810,7 @@ Status SqliteStore::set_member(const std::string& group_id, const std::string& u
     });
 }
 
-Result<bool> SqliteStore::remove_member(const std::string& group_id, const std::string& user_id) {
+Result<bool> SqlStore::remove_member(const std::string& group_id, const std::string& user_id) {
     constexpr std::string_view op = "remove_member";
     return locked(op, [&]() -> Result<bool> {
         Result<int> n = exec(op, "DELETE FROM group_members WHERE group_id = ? AND user_id = ?",
@@ -1945,14 +1820,14 @@ Result<bool> SqliteStore::remove_member(const std::string& group_id, const std::
     });
 }
 
-Result<std::optional<MemberState>> SqliteStore::membership(const std::string& group_id,
-                                                           const std::string& user_id) {
+Result<std::optional<MemberState>> SqlStore::membership(const std::string& group_id,
+                                                        const std::string& user_id) {
     constexpr std::string_view op = "membership";
     return locked(op, [&]() -> Result<std::optional<MemberState>> {
         std::optional<MemberState> out;
         YAFRID_TRY(query(
             op, "SELECT state FROM group_members WHERE group_id = ? AND user_id = ?",
-            [&](sqlite3_stmt* s) { out = parse_member_state(column_text(s, 0)); }, group_id,
+            [&](const SqlRow& s) { out = parse_member_state(column_text(s, 0)); }, group_id,
             user_id));
         return out;
     });
@@ -1960,14 +1835,14 @@ Result<std::optional<MemberState>> SqliteStore::membership(const std::string& gr
 
 // Accounts
 
-Status SqliteStore::create_user(const UserRecord& u) {
+Status SqlStore::create_user(const UserRecord& u) {
     constexpr std::string_view op = "create_user";
     if (u.id.empty() || u.name.empty())
         return store_error(ErrorCode::kInvalidArgument, op, "a user needs an id and a name");
     return locked(op, [&]() -> Status {
         bool taken = false;
         YAFRID_TRY(query(
-            op, "SELECT 1 FROM users WHERE name = ?", [&](sqlite3_stmt*) { taken = true; },
+            op, "SELECT 1 FROM users WHERE name = ?", [&](const SqlRow&) { taken = true; },
             u.name));
         if (taken) return make_error(ErrorCode::kConflict, "the user name '{}' is taken", u.name);
         YAFRID_TRY(exec(
@@ -1977,13 +1852,13 @@ Status SqliteStore::create_user(const UserRecord& u) {
     });
 }
 
-Result<std::optional<UserRecord>> SqliteStore::get_user(const std::string& id) {
+Result<std::optional<UserRecord>> SqlStore::get_user(const std::string& id) {
     constexpr std::string_view op = "get_user";
     return locked(op, [&]() -> Result<std::optional<UserRecord>> {
         std::optional<UserRecord> user;
         YAFRID_TRY(query(
             op, "SELECT " YAFRID_USER_COLUMNS " FROM users WHERE id = ?",
-            [&](sqlite3_stmt* s) -> Status {
+            [&](const SqlRow& s) -> Status {
                 auto u = read_user(s);
                 if (!u.ok()) return u.error();
                 user = std::move(u.value());
@@ -1994,13 +1869,13 @@ Result<std::optional<UserRecord>> SqliteStore::get_user(const std::string& id) {
     });
 }
 
-Result<std::optional<UserRecord>> SqliteStore::find_user(const std::string& name) {
+Result<std::optional<UserRecord>> SqlStore::find_user(const std::string& name) {
     constexpr std::string_view op = "find_user";
     return locked(op, [&]() -> Result<std::optional<UserRecord>> {
         std::optional<UserRecord> user;
         YAFRID_TRY(query(
             op, "SELECT " YAFRID_USER_COLUMNS " FROM users WHERE name = ?",
-            [&](sqlite3_stmt* s) -> Status {
+            [&](const SqlRow& s) -> Status {
                 auto u = read_user(s);
                 if (!u.ok()) return u.error();
                 user = std::move(u.value());
@@ -2011,12 +1886,12 @@ Result<std::optional<UserRecord>> SqliteStore::find_user(const std::string& name
     });
 }
 
-Result<std::vector<UserRecord>> SqliteStore::list_users() {
+Result<std::vector<UserRecord>> SqlStore::list_users() {
     constexpr std::string_view op = "list_users";
     return locked(op, [&]() -> Result<std::vector<UserRecord>> {
         std::vector<UserRecord> users;
         YAFRID_TRY(query(op, "SELECT " YAFRID_USER_COLUMNS " FROM users ORDER BY created_ms, name",
-                         [&](sqlite3_stmt* s) -> Status {
+                         [&](const SqlRow& s) -> Status {
                              auto u = read_user(s);
                              if (!u.ok()) return u.error();
                              users.push_back(std::move(u.value()));
@@ -2026,7 +1901,7 @@ Result<std::vector<UserRecord>> SqliteStore::list_users() {
     });
 }
 
-Result<bool> SqliteStore::update_user(const UserRecord& u) {
+Result<bool> SqlStore::update_user(const UserRecord& u) {
     constexpr std::string_view op = "update_user";
     return locked(op, [&]() -> Result<bool> {
         Result<int> changed =
@@ -2039,10 +1914,9 @@ Result<bool> SqliteStore::update_user(const UserRecord& u) {
     });
 }
 
-Result<bool> SqliteStore::change_password_hash(const std::string& user_id,
-                                               const std::string& old_hash,
-                                               const std::string& new_hash,
-                                               const std::string& keep_token_id) {
+Result<bool> SqlStore::change_password_hash(const std::string& user_id, const std::string& old_hash,
+                                            const std::string& new_hash,
+                                            const std::string& keep_token_id) {
     constexpr std::string_view op = "change_password_hash";
     return transaction(op, [&]() -> Result<bool> {
         Result<int> changed = exec(op,
@@ -2057,7 +1931,7 @@ Result<bool> SqliteStore::change_password_hash(const std::string& user_id,
     });
 }
 
-Status SqliteStore::create_token(const TokenRecord& t) {
+Status SqlStore::create_token(const TokenRecord& t) {
     constexpr std::string_view op = "create_token";
     return locked(op, [&]() -> Status {
         YAFRID_TRY(exec(
@@ -2068,18 +1942,18 @@ Status SqliteStore::create_token(const TokenRecord& t) {
     });
 }
 
-Result<std::optional<TokenRecord>> SqliteStore::find_token(const std::string& token_hash) {
+Result<std::optional<TokenRecord>> SqlStore::find_token(const std::string& token_hash) {
     constexpr std::string_view op = "find_token";
     return locked(op, [&]() -> Result<std::optional<TokenRecord>> {
         std::optional<TokenRecord> token;
         YAFRID_TRY(query(
             op, "SELECT " YAFRID_TOKEN_COLUMNS " FROM api_tokens WHERE token_hash = ?",
-            [&](sqlite3_stmt* s) { token = read_token(s); }, token_hash));
+            [&](const SqlRow& s) { token = read_token(s); }, token_hash));
         return token;
     });
 }
 
-Result<std::vector<TokenRecord>> SqliteStore::list_tokens(const std::string& user_id) {
+Result<std::vector<TokenRecord>> SqlStore::list_tokens(const std::string& user_id) {
     constexpr std::string_view op = "list_tokens";
     return locked(op, [&]() -> Result<std::vector<TokenRecord>> {
         std::vector<TokenRecord> tokens;
@@ -2087,12 +1961,12 @@ Result<std::vector<TokenRecord>> SqliteStore::list_tokens(const std::string& use
             op,
             "SELECT " YAFRID_TOKEN_COLUMNS
             " FROM api_tokens WHERE user_id = ? ORDER BY created_ms, id",
-            [&](sqlite3_stmt* s) { tokens.push_back(read_token(s)); }, user_id));
+            [&](const SqlRow& s) { tokens.push_back(read_token(s)); }, user_id));
         return tokens;
     });
 }
 
-Result<bool> SqliteStore::delete_token(const std::string& user_id, const std::string& token_id) {
+Result<bool> SqlStore::delete_token(const std::string& user_id, const std::string& token_id) {
     constexpr std::string_view op = "delete_token";
     return locked(op, [&]() -> Result<bool> {
         Result<int> changed =
@@ -2102,21 +1976,21 @@ Result<bool> SqliteStore::delete_token(const std::string& user_id, const std::st
     });
 }
 
-Result<int> SqliteStore::delete_user_tokens(const std::string& user_id) {
+Result<int> SqlStore::delete_user_tokens(const std::string& user_id) {
     constexpr std::string_view op = "delete_user_tokens";
     return locked(op, [&]() -> Result<int> {
         return exec(op, "DELETE FROM api_tokens WHERE user_id = ?", user_id);
     });
 }
 
-Result<int> SqliteStore::delete_expired_tokens(int64_t now_ms) {
+Result<int> SqlStore::delete_expired_tokens(int64_t now_ms) {
     constexpr std::string_view op = "delete_expired_tokens";
     return locked(op, [&]() -> Result<int> {
         return exec(op, "DELETE FROM api_tokens WHERE expires_ms <= ?", now_ms);
     });
 }
 
-Result<SystemStats> SqliteStore::system_stats(int64_t now_ms, int64_t online_window_ms) {
+Result<SystemStats> SqlStore::system_stats(int64_t now_ms, int64_t online_window_ms) {
     constexpr std::string_view op = "system_stats";
     const int64_t seen_since = now_ms - online_window_ms;
     // One statement, so the figures come from one snapshot.
@@ -2137,7 +2011,7 @@ SELECT
     (SELECT COUNT(*) FROM work_units WHERE state = 'queued'),
     (SELECT COUNT(*) FROM work_units WHERE state = 'leased')
 )sql",
-            [&](sqlite3_stmt* s) {
+            [&](const SqlRow& s) {
                 stats.providers_total = column_int(s, 0);
                 stats.providers_online = column_int(s, 1);
                 stats.providers_busy = column_int(s, 2);
@@ -2153,7 +2027,7 @@ SELECT
     });
 }
 
-Result<int64_t> SqliteStore::units_done_between(int64_t from_ms, int64_t to_ms) {
+Result<int64_t> SqlStore::units_done_between(int64_t from_ms, int64_t to_ms) {
     constexpr std::string_view op = "units_done_between";
     return locked(op, [&]() -> Result<int64_t> {
         int64_t n = 0;
@@ -2161,39 +2035,46 @@ Result<int64_t> SqliteStore::units_done_between(int64_t from_ms, int64_t to_ms) 
             op,
             "SELECT COUNT(*) FROM work_units WHERE state = 'done' AND finished_ms >= ? AND "
             "finished_ms < ?",
-            [&](sqlite3_stmt* s) { n = column_int64(s, 0); }, from_ms, to_ms));
+            [&](const SqlRow& s) { n = column_int64(s, 0); }, from_ms, to_ms));
         return n;
     });
 }
 
-Result<std::vector<MachineBucket>> SqliteStore::machine_history(const std::string& provider_id,
-                                                                int64_t since_ms,
-                                                                int64_t bucket_ms) {
+Result<std::vector<MachineBucket>> SqlStore::machine_history(const std::string& provider_id,
+                                                             int64_t since_ms, int64_t bucket_ms) {
     constexpr std::string_view op = "machine_history";
     if (bucket_ms <= 0) return make_error(ErrorCode::kInvalidArgument, "bucket_ms must be > 0");
     return locked(op, [&]() -> Result<std::vector<MachineBucket>> {
         std::vector<MachineBucket> out;
         YAFRID_TRY(query(
             op,
-            "SELECT (finished_ms - ?) / ?, COUNT(*), TOTAL(cpu_seconds) FROM work_units "
+            "SELECT (finished_ms - ?) / ?, COUNT(*), COALESCE(SUM(cpu_seconds), 0) FROM work_units "
             "WHERE state = 'done' AND provider_id = ? AND finished_ms >= ? GROUP BY 1 ORDER BY 1",
-            [&](sqlite3_stmt* s) {
+            [&](const SqlRow& s) {
                 out.push_back(MachineBucket{since_ms + column_int64(s, 0) * bucket_ms,
-                                            column_int64(s, 1), sqlite3_column_double(s, 2)});
+                                            column_int64(s, 1), column_double(s, 2)});
             },
             since_ms, bucket_ms, provider_id, since_ms));
         return out;
     });
 }
 
-Status SqliteStore::add_stats_sample(const StatsSample& x, int64_t keep_since_ms) {
+Status SqlStore::add_stats_sample(const StatsSample& x, int64_t keep_since_ms) {
     constexpr std::string_view op = "add_stats_sample";
     return transaction(op, [&]() -> Status {
         YAFRID_TRY(exec(op,
-                        "INSERT OR REPLACE INTO stats_samples (t_ms, providers_online, "
+                        "INSERT INTO stats_samples (t_ms, providers_online, "
                         "providers_busy, projects_queued, projects_rendering, units_queued, "
                         "units_leased, units_done, lease_expiries, validation_failures) VALUES "
-                        "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                        "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT (t_ms) DO UPDATE SET "
+                        "providers_online = excluded.providers_online, "
+                        "providers_busy = excluded.providers_busy, "
+                        "projects_queued = excluded.projects_queued, "
+                        "projects_rendering = excluded.projects_rendering, "
+                        "units_queued = excluded.units_queued, "
+                        "units_leased = excluded.units_leased, units_done = excluded.units_done, "
+                        "lease_expiries = excluded.lease_expiries, "
+                        "validation_failures = excluded.validation_failures",
                         x.t_ms, x.providers_online, x.providers_busy, x.projects_queued,
                         x.projects_rendering, x.units_queued, x.units_leased, x.units_done,
                         x.lease_expiries, x.validation_failures));
@@ -2202,7 +2083,7 @@ Status SqliteStore::add_stats_sample(const StatsSample& x, int64_t keep_since_ms
     });
 }
 
-Result<std::vector<StatsSample>> SqliteStore::stats_samples(int64_t since_ms, int limit) {
+Result<std::vector<StatsSample>> SqlStore::stats_samples(int64_t since_ms, int limit) {
     constexpr std::string_view op = "stats_samples";
     return locked(op, [&]() -> Result<std::vector<StatsSample>> {
         std::vector<StatsSample> out;
@@ -2211,9 +2092,9 @@ Result<std::vector<StatsSample>> SqliteStore::stats_samples(int64_t since_ms, in
             op,
             "SELECT * FROM (SELECT t_ms, providers_online, providers_busy, projects_queued, "
             "projects_rendering, units_queued, units_leased, units_done, lease_expiries, "
-            "validation_failures FROM stats_samples WHERE t_ms > ? ORDER BY t_ms DESC LIMIT ?) "
-            "ORDER BY t_ms",
-            [&](sqlite3_stmt* s) {
+            "validation_failures FROM stats_samples WHERE t_ms > ? ORDER BY t_ms DESC LIMIT ?) AS "
+            "newest ORDER BY t_ms",
+            [&](const SqlRow& s) {
                 StatsSample x;
                 x.t_ms = column_int64(s, 0);
                 x.providers_online = column_int(s, 1);
@@ -2243,9 +2124,21 @@ Result<std::vector<StatsSample>> SqliteStore::stats_samples(int64_t since_ms, in
 
 Result<std::unique_ptr<Store>> open_sqlite_store(const std::filesystem::path& path) {
     try {
-        return SqliteStore::open(path);
+        auto db = open_sqlite_db(path);
+        if (!db.ok()) return db.error();
+        return SqlStore::open(std::move(*db), path.string());
     } catch (const std::exception& e) {
         return make_error(ErrorCode::kInternal, "store: open {}: {}", path.string(), e.what());
+    }
+}
+
+Result<std::unique_ptr<Store>> open_postgres_store(const std::string& conninfo) {
+    try {
+        auto db = open_postgres_db(conninfo);
+        if (!db.ok()) return db.error();
+        return SqlStore::open(std::move(*db), "PostgreSQL");
+    } catch (const std::exception& e) {
+        return make_error(ErrorCode::kInternal, "store: open PostgreSQL: {}", e.what());
     }
 }
 
