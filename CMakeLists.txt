@@ -222,6 +222,11 @@ if(YAFRID_BUILD_TESTS)
              COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/e2e/grid_faults_test.sh
                      $<TARGET_FILE:yafrid> ${YAFRID_EXAMPLES_DIR})
     set_tests_properties(grid_faults_test PROPERTIES TIMEOUT 900)
+    # Two servers on one PostgreSQL (a server of the test's own) and one data folder.
+    add_test(NAME multi_server_test
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/e2e/multi_server_test.sh
+                     $<TARGET_FILE:yafrid> ${YAFRID_EXAMPLES_DIR})
+    set_tests_properties(multi_server_test PROPERTIES TIMEOUT 300)
     # Yafrid-WEB in Debian's chromium, driven by playwright-core (scripts/test.sh installs both:
     # scripts/install-deps.sh and `npm ci` in tests/web). Screenshots land in BUILD/web-artifacts.
     add_test(NAME web_ui_test
@@ -233,8 +238,8 @@ if(YAFRID_BUILD_TESTS)
              COMMAND node ${CMAKE_CURRENT_SOURCE_DIR}/tests/web/ui_test.mjs $<TARGET_FILE:yafrid>
                      ${YAFRID_EXAMPLES_DIR} ${CMAKE_BINARY_DIR}/web-artifacts-firefox firefox)
     set_tests_properties(web_ui_firefox_test PROPERTIES TIMEOUT 600)
-    set_tests_properties(cli_test grid_faults_test web_ui_test web_ui_firefox_test
-                         PROPERTIES LABELS e2e)
+    set_tests_properties(cli_test grid_faults_test multi_server_test web_ui_test
+                         web_ui_firefox_test PROPERTIES LABELS e2e)
     if(TARGET render_test)
         add_dependencies(render_test examples)
     endif()

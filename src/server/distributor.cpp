@@ -43,9 +43,16 @@ Distributor::Distributor(DistributorContext context, DistributorSettings setting
       identifier_(context_.store, context_.clock, context_.token, settings.registrations_per_hour,
                   settings.min_provider_version, settings.max_convicted_machines),
       statistics_(context_.store, context_.clock, int64_t(settings.online_seconds) * 1000),
-      scheduler_(context_.store, scheduler_options(settings)) {}
+      scheduler_(context_.store, scheduler_options(settings)) {
+    // Another server on the same database (PostgreSQL) handed out work, took results or made
+    // projects: the waiting providers, the auctions and the live pages here see it at once.
+    context_.store.on_external_change([this] { on_units_changed(); });
+}
 
-Distributor::~Distributor() { stop(); }
+Distributor::~Distributor() {
+    context_.store.on_external_change(nullptr);
+    stop();
+}
 
 // Distributor Leases
 

@@ -291,6 +291,8 @@ class Distributor {
     void schedule_compose(const std::string& project_id);
     void schedule_gc();
     void schedule_analyst(int64_t unit_id);
+    // Analyses not planned yet (after a restart, a failed attempt), and compositions that another
+    // server on the database left unfinished.
     void resume_analyses();
     bool run_one(std::unique_lock<std::mutex>& lock);
     Status plan_project(const UnitRecord& analysis);
@@ -299,6 +301,8 @@ class Distributor {
     // samples of its queued tasks scaled to the time left.
     void replan_deadlines(int64_t now_ms);
     static constexpr int64_t kReplanMs = 2000;
+    // A project composing for longer than this is composed again (its server may be gone).
+    static constexpr int64_t kStaleComposeMs = 120'000;
     // The most samples per pixel a project may be given within this server's path limit
     // (max_paths_per_project), at least 1.
     int max_spp_of(const ProjectSettings& s) const;

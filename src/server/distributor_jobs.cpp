@@ -72,6 +72,14 @@ Result<Distributor::Collected> Distributor::collect_garbage() {
          it.increment(ec)) {
         std::string name = it->path().filename().string();
         if (manifests.count(name) || !is_sha256_hex(name)) continue;
+        // One being unpacked for a project not made yet (here, or by another server sharing
+        // the data folder) is young: it stays as young blobs do.
+        std::error_code t;
+        const auto written = fs::last_write_time(it->path(), t);
+        if (!t && std::chrono::duration_cast<std::chrono::milliseconds>(
+                      fs::file_time_type::clock::now() - written)
+                          .count() < settings_.blob_grace_ms)
+            continue;
         std::error_code rm;
         fs::remove_all(it->path(), rm);
         if (!rm) ++c.scenes;
@@ -97,6 +105,15 @@ void Distributor::resume_analyses() {
         return;
     }
     for (int64_t id : *ids) schedule_analyst(id);
+    // A composition that another server on the database began and did not finish (it was
+    // killed): composing again gives the same frames.
+    auto composing = context_.store.projects_to_compose();
+    if (!composing.ok()) return;
+    for (const std::string& id : *composing) {
+        auto p = context_.store.get_project(id);
+        if (p.ok() && p->has_value() && (*p)->updated_ms < now() - kStaleComposeMs)
+            schedule_compose(id);
+    }
 }
 
 void Distributor::recover() {
@@ -296,7 +313,13 @@ Status Distributor::plan_project(const UnitRecord& unit) {
     s->predicted_cpu_seconds = plan->predicted_cpu_seconds;
     s->predicted_wall_seconds = plan->predicted_wall_seconds;
     s->predicted_providers = int(speeds.size());
-    YAFRID_TRY(context_.store.add_units(unit.project_id, plan->units, to_json(*s).dump(), now()));
+    Status added =
+        context_.store.add_units(unit.project_id, plan->units, to_json(*s).dump(), now());
+    if (!added.ok() && added.error().code == ErrorCode::kConflict) {
+        spdlog::info("project {}: planned already, by another server", unit.project_id);
+        return {};
+    }
+    YAFRID_TRY(added);
     spdlog::info(
         "project {}: the Analyst planned {} task(s); predicted {:.1f} CPU s, {:.1f} s on {} "
         "provider(s)",

@@ -18,6 +18,7 @@
 #include <filesystem>
 #include <memory>
 #include <mutex>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -27,6 +28,9 @@ namespace yafrid::test {
 
 // Which engine a store test suite runs on (its instances are named Sqlite/... and Postgres/...).
 enum class StoreBackend { kSqlite, kPostgres };
+inline void PrintTo(StoreBackend b, std::ostream* os) {
+    *os << (b == StoreBackend::kPostgres ? "postgresql" : "sqlite");
+}
 
 class TestPostgres {
   public:

@@ -406,8 +406,12 @@ async function main() {
     await page.waitForSelector('figure.analysis img', { state: 'visible' });
     const loaded = await page.evaluate(() => document.querySelector('figure.analysis img').decode().then(() => true, () => false));
     check('a_magarro_project_shows_its_importance_map', loaded);
-    const analysis = await page.textContent('dd[data-figure="Analysis"]');
-    check('a_magarro_project_shows_what_its_analysis_cost', /CPU \([0-9.]+ % of the render\)/.test(analysis), analysis);
+    // The share is shown once the project is done (its render's CPU time is known).
+    const shared = await page.waitForFunction(() => /CPU \([0-9.]+ % of the render\)/.test(
+      document.querySelector('dd[data-figure="Analysis"]')?.textContent || ''), null, { timeout: 20000 })
+      .then(() => true, () => false);
+    check('a_magarro_project_shows_what_its_analysis_cost', shared,
+      await page.textContent('dd[data-figure="Analysis"]'));
     // Figure 7 f: nothing to compare with until the same render exists at level none.
     await page.waitForSelector('[data-testid="difference"] figcaption a[href^="#/new/"]');
     check('an_optimized_render_offers_a_render_at_level_none', true);

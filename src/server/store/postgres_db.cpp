@@ -2,8 +2,11 @@
 // serialized across every server on the database by a transaction-scoped advisory lock, and a
 // lost connection re-opened with back-off.
 #include <libpq-fe.h>
+#include <poll.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -14,6 +17,7 @@
 #include <vector>
 
 #include "server/store/sql_db.h"
+#include "util/hash.h"
 
 namespace yafrid {
 
@@ -25,6 +29,14 @@ constexpr int64_t kWriteLockKey = 0x59414652;
 // wait (0.1 s: about 6 s in all), before the call fails.
 constexpr int kReconnectTries = 6;
 constexpr int kFirstReconnectWaitMs = 100;
+// Commits that change what servers hand out are announced on this channel; the payload is the
+// announcing process's own token, so that it can ignore its own.
+constexpr const char* kChannel = "yafrid_changes";
+// The listener wakes this often to see whether it should stop.
+constexpr int kListenPollMs = 250;
+// At most one call of the listener's callback in this time (a busy farm commits thousands of
+// results a second).
+constexpr int kListenCoalesceMs = 50;
 
 Error store_error(ErrorCode code, std::string_view op, std::string_view message) {
     return make_error(code, "store: {}: {}", op, message);
@@ -113,11 +125,18 @@ using PgResult = std::unique_ptr<PGresult, ResultFree>;
 
 class PostgresDb final : public SqlDb {
   public:
-    PostgresDb(PGconn* c, std::string conninfo) : conn_(c), conninfo_(std::move(conninfo)) {
+    PostgresDb(PGconn* c, std::string conninfo, std::string token)
+        : conn_(c), conninfo_(std::move(conninfo)), token_(std::move(token)) {
         PQsetNoticeProcessor(
             conn_, [](void*, const char*) {}, nullptr);
+        notify_sql_ = fmt::format("SELECT pg_notify('{}', '{}')", kChannel, token_);
+        commit_sql_ = notify_sql_ + "; COMMIT";
     }
-    ~PostgresDb() override { PQfinish(conn_); }
+    ~PostgresDb() override {
+        stop_listening_ = true;
+        if (listener_.joinable()) listener_.join();
+        PQfinish(conn_);
+    }
     const char* engine() const override { return "postgresql"; }
 
     Result<int64_t> run(std::string_view op, const char* sql, std::span<const SqlValue> args,
@@ -206,10 +225,30 @@ class PostgresDb final : public SqlDb {
         if (!locked.ok()) rollback_if_open();
         return locked;
     }
+    // The other servers hear of it once it is committed (NOTIFY is sent at COMMIT).
     Status commit(std::string_view op) override {
-        Status st = exec_script(op, "COMMIT");
+        Status st = exec_script(op, commit_sql_.c_str());
         in_transaction_ = false;
         return st;
+    }
+    void notify(std::string_view op) override {
+        Status st = exec_script(op, notify_sql_.c_str());
+        if (!st.ok()) spdlog::warn("{} (the other servers will see it later)", st.error().message);
+    }
+
+    // A connection of its own LISTENs; a thread waits on its socket and calls on_change for each
+    // batch of other processes' notifications.
+    Status listen(std::function<void()> on_change) override {
+        if (listener_.joinable()) return Status();
+        PGconn* c = PQconnectdb(conninfo_.c_str());
+        if (!c || PQstatus(c) != CONNECTION_OK) {
+            std::string why = trimmed(c ? PQerrorMessage(c) : "out of memory");
+            PQfinish(c);
+            return store_error(ErrorCode::kIo, "listen", why);
+        }
+        listener_ = std::thread(
+            [this, c, on_change = std::move(on_change)] { run_listener(c, on_change); });
+        return Status();
     }
     void rollback_if_open() override {
         in_transaction_ = false;
@@ -272,8 +311,58 @@ class PostgresDb final : public SqlDb {
         }
     }
 
+    void run_listener(PGconn* c, const std::function<void()>& on_change) {
+        PQsetNoticeProcessor(
+            c, [](void*, const char*) {}, nullptr);
+        const std::string listen_sql = fmt::format("LISTEN {}", kChannel);
+        bool listening = false;
+        int attempt = 0;
+        while (!stop_listening_) {
+            if (PQstatus(c) != CONNECTION_OK || !listening) {
+                if (PQstatus(c) != CONNECTION_OK || attempt > 0) {
+                    std::this_thread::sleep_for(std::chrono::milliseconds(
+                        kFirstReconnectWaitMs << std::min(attempt, kReconnectTries - 1)));
+                    ++attempt;
+                    PQreset(c);
+                    if (PQstatus(c) != CONNECTION_OK) continue;
+                }
+                PgResult r(PQexec(c, listen_sql.c_str()));
+                listening = r && PQresultStatus(r.get()) == PGRES_COMMAND_OK;
+                if (!listening) {
+                    ++attempt;
+                    continue;
+                }
+                // Whatever happened while it was not listening is news too.
+                if (attempt > 0) on_change();
+                attempt = 0;
+            }
+            pollfd p{PQsocket(c), POLLIN, 0};
+            if (poll(&p, 1, kListenPollMs) <= 0) continue;
+            if (!PQconsumeInput(c)) {
+                listening = false;  // the connection is lost: open it again
+                ++attempt;
+                continue;
+            }
+            bool news = false;
+            while (PGnotify* n = PQnotifies(c)) {
+                news = news || token_ != n->extra;
+                PQfreemem(n);
+            }
+            if (news) {
+                on_change();
+                // What comes meanwhile waits in the socket and makes one call, not one each.
+                std::this_thread::sleep_for(std::chrono::milliseconds(kListenCoalesceMs));
+            }
+        }
+        PQfinish(c);
+    }
+
     PGconn* conn_;
     std::string conninfo_;
+    std::string token_;  // this process's, in its notifications
+    std::string notify_sql_, commit_sql_;
+    std::thread listener_;
+    std::atomic<bool> stop_listening_{false};
     bool in_transaction_ = false;
     int64_t reconnects_ = 0;
     std::unordered_map<std::string, std::string> statements_;  // SQL text -> prepared name
@@ -290,7 +379,7 @@ Result<std::unique_ptr<SqlDb>> open_postgres_db(const std::string& conninfo) {
         PQfinish(c);
         return store_error(ErrorCode::kIo, op, message);
     }
-    auto db = std::make_unique<PostgresDb>(c, conninfo);
+    auto db = std::make_unique<PostgresDb>(c, conninfo, random_token(8));
     YAFRID_TRY(db->configure(op));
     return std::unique_ptr<SqlDb>(std::move(db));
 }

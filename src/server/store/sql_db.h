@@ -59,6 +59,15 @@ class SqlDb {
         if (!ran.ok()) return ran.error();
         return Status();
     }
+    // Another server's commits: `on_change` is called (from a thread of the SqlDb's) after
+    // another process on the database committed a write transaction or called notify().
+    virtual Status listen(std::function<void()> on_change) {
+        (void)on_change;
+        return Status();
+    }
+    // Tells the listening processes that a write outside a transaction changed something (write
+    // transactions tell by themselves, at their commit).
+    virtual void notify(std::string_view op) { (void)op; }
     // Connections lost and opened again since the start.
     virtual int64_t reconnects() const { return 0; }
 };

@@ -1,6 +1,8 @@
 // The SQL Store, on SQLite or PostgreSQL (sql_db.h): one connection behind a mutex, schema
 // migrations at open, and the scheduling primitives (lease, complete, fail) as one transaction
 // each.
+#include <spdlog/spdlog.h>
+
 #include <array>
 #include <cstdint>
 #include <exception>
@@ -442,6 +444,23 @@ class SqlStore final : public Store {
   public:
     static Result<std::unique_ptr<Store>> open(std::unique_ptr<SqlDb> db, const std::string& what);
 
+    void on_external_change(std::function<void()> f) override {
+        {
+            std::lock_guard lock(callback_mu_);
+            callback_ = std::move(f);
+            if (!callback_ || listening_) return;
+            listening_ = true;
+        }
+        std::lock_guard lock(mu_);
+        Status st = db_->listen([this] {
+            std::lock_guard lock(callback_mu_);  // so that clearing it waits for a call under way
+            if (callback_) callback_();
+        });
+        if (!st.ok())
+            spdlog::warn("{}: this server will not hear of the other servers' changes at once",
+                         st.error().message);
+    }
+
     StoreHealth health() override {
         std::lock_guard lock(mu_);
         StoreHealth h;
@@ -584,6 +603,18 @@ class SqlStore final : public Store {
                                                    const std::string& lease, int64_t now_ms,
                                                    int64_t lease_ms);
 
+    // Tells the other servers on the database (SqlDb::notify) that a write outside a
+    // transaction changed what they show or hand out: when `r` says something changed.
+    template <typename R>
+    R announce(std::string_view op, R r) {
+        bool changed = r.ok();
+        if constexpr (!std::is_same_v<R, Status>) changed = changed && *r;
+        if (changed) {
+            std::lock_guard lock(mu_);
+            db_->notify(op);
+        }
+        return r;
+    }
     // Serializes callers and turns any exception into an Error.
     template <typename F>
     auto locked(std::string_view op, F&& body) -> decltype(body());
@@ -597,6 +628,9 @@ class SqlStore final : public Store {
 
     std::unique_ptr<SqlDb> db_;
     std::mutex mu_;
+    std::mutex callback_mu_;  // guards callback_ and listening_
+    std::function<void()> callback_;
+    bool listening_ = false;
 };
 
 // SqlStore Database Helpers
@@ -786,6 +820,16 @@ Status SqlStore::add_units(const std::string& project_id, const std::vector<Unit
     constexpr std::string_view op = "add_units";
     return transaction(op, [&]() -> Status {
         YAFRID_TRY(set_open_settings(op, project_id, settings_json, now_ms));
+        if (!units.empty()) {
+            // One plan per project: two servers on one database may both have run the Analyst.
+            bool planned = false;
+            YAFRID_TRY(query(
+                op, "SELECT 1 FROM work_units WHERE project_id = ? AND kind = 'render' LIMIT 1",
+                [&](const SqlRow&) { planned = true; }, project_id));
+            if (planned)
+                return store_error(ErrorCode::kConflict, op,
+                                   fmt::format("project {} is planned already", project_id));
+        }
         return insert_units(op, project_id, units);
     });
 }
@@ -850,15 +894,16 @@ Result<std::vector<ProjectRecord>> SqlStore::list_projects() {
 Result<bool> SqlStore::set_project_state(const std::string& id, ProjectState state,
                                          const std::string& error, int64_t now_ms) {
     constexpr std::string_view op = "set_project_state";
-    return locked(op, [&]() -> Result<bool> {
-        Result<int> changed =
-            exec(op,
-                 "UPDATE projects SET state = ?, error = ?, updated_ms = ?, "
-                 "finished_ms = CASE WHEN ? = 1 THEN ? ELSE finished_ms END WHERE id = ?",
-                 project_state_name(state), error, now_ms, is_final(state) ? 1 : 0, now_ms, id);
-        if (!changed.ok()) return changed.error();
-        return *changed > 0;
-    });
+    return announce(
+        op, locked(op, [&]() -> Result<bool> {
+            Result<int> changed =
+                exec(op,
+                     "UPDATE projects SET state = ?, error = ?, updated_ms = ?, "
+                     "finished_ms = CASE WHEN ? = 1 THEN ? ELSE finished_ms END WHERE id = ?",
+                     project_state_name(state), error, now_ms, is_final(state) ? 1 : 0, now_ms, id);
+            if (!changed.ok()) return changed.error();
+            return *changed > 0;
+        }));
 }
 
 Result<bool> SqlStore::cancel_project(const std::string& id, int64_t now_ms) {
@@ -881,24 +926,26 @@ Result<bool> SqlStore::cancel_project(const std::string& id, int64_t now_ms) {
 
 Result<bool> SqlStore::delete_project(const std::string& id) {
     constexpr std::string_view op = "delete_project";
-    return locked(op, [&]() -> Result<bool> {
-        // Units, their failures, the blocklist and frame results go with it (ON DELETE CASCADE).
-        Result<int> changed = exec(op, "DELETE FROM projects WHERE id = ?", id);
-        if (!changed.ok()) return changed.error();
-        return *changed > 0;
-    });
+    return announce(op, locked(op, [&]() -> Result<bool> {
+                        // Units, their failures, the blocklist and frame results go with it (ON
+                        // DELETE CASCADE).
+                        Result<int> changed = exec(op, "DELETE FROM projects WHERE id = ?", id);
+                        if (!changed.ok()) return changed.error();
+                        return *changed > 0;
+                    }));
 }
 
 Status SqlStore::set_frame_result(const std::string& project_id, const FrameResult& r) {
     constexpr std::string_view op = "set_frame_result";
-    return locked(op, [&]() -> Status {
-        YAFRID_TRY(exec(op,
-                        "INSERT INTO frame_results (project_id, frame, exr_hash, png_hash) "
-                        "VALUES (?, ?, ?, ?) ON CONFLICT (project_id, frame) DO UPDATE SET "
-                        "exr_hash = excluded.exr_hash, png_hash = excluded.png_hash",
-                        project_id, r.frame, r.exr_hash, r.png_hash));
-        return Status();
-    });
+    return announce(
+        op, locked(op, [&]() -> Status {
+            YAFRID_TRY(exec(op,
+                            "INSERT INTO frame_results (project_id, frame, exr_hash, png_hash) "
+                            "VALUES (?, ?, ?, ?) ON CONFLICT (project_id, frame) DO UPDATE SET "
+                            "exr_hash = excluded.exr_hash, png_hash = excluded.png_hash",
+                            project_id, r.frame, r.exr_hash, r.png_hash));
+            return Status();
+        }));
 }
 
 Result<std::vector<FrameResult>> SqlStore::frame_results(const std::string& project_id) {
@@ -1110,15 +1157,15 @@ Result<bool> SqlStore::renew_lease(int64_t unit_id, const std::string& lease, in
 
 Result<bool> SqlStore::release_lease(int64_t unit_id, const std::string& lease) {
     constexpr std::string_view op = "release_lease";
-    return locked(op, [&]() -> Result<bool> {
-        Result<int> changed =
-            exec(op,
-                 "UPDATE work_units SET state = 'queued', lease = '', "
-                 "deadline_ms = 0 WHERE id = ? AND state = 'leased' AND lease = ?",
-                 unit_id, lease);
-        if (!changed.ok()) return changed.error();
-        return *changed > 0;
-    });
+    return announce(op, locked(op, [&]() -> Result<bool> {
+                        Result<int> changed =
+                            exec(op,
+                                 "UPDATE work_units SET state = 'queued', lease = '', "
+                                 "deadline_ms = 0 WHERE id = ? AND state = 'leased' AND lease = ?",
+                                 unit_id, lease);
+                        if (!changed.ok()) return changed.error();
+                        return *changed > 0;
+                    }));
 }
 
 Result<std::vector<std::pair<std::string, std::string>>> SqlStore::blocklist() {
@@ -1135,12 +1182,13 @@ Result<std::vector<std::pair<std::string, std::string>>> SqlStore::blocklist() {
 Result<int> SqlStore::expire_leases(int64_t now_ms) {
     constexpr std::string_view op = "expire_leases";
     // attempts stays: it counts leases handed out, and the next lease adds one.
-    return locked(op, [&] {
-        return exec(op,
-                    "UPDATE work_units SET state = 'queued', lease = '', deadline_ms = 0 "
-                    "WHERE state = 'leased' AND deadline_ms < ?",
-                    now_ms);
-    });
+    return announce(op, locked(op, [&] {
+                        return exec(
+                            op,
+                            "UPDATE work_units SET state = 'queued', lease = '', deadline_ms = 0 "
+                            "WHERE state = 'leased' AND deadline_ms < ?",
+                            now_ms);
+                    }));
 }
 
 Result<bool> SqlStore::finish_unit_locked(std::string_view op, int64_t unit_id,
@@ -1579,12 +1627,13 @@ Result<FailOutcome> SqlStore::fail_unit(int64_t unit_id, const std::string& prov
 
 Result<int> SqlStore::release_provider_units(const std::string& provider_id) {
     constexpr std::string_view op = "release_provider_units";
-    return locked(op, [&] {
-        return exec(op,
-                    "UPDATE work_units SET state = 'queued', lease = '', deadline_ms = 0 "
-                    "WHERE state = 'leased' AND provider_id = ?",
-                    provider_id);
-    });
+    return announce(op, locked(op, [&] {
+                        return exec(
+                            op,
+                            "UPDATE work_units SET state = 'queued', lease = '', deadline_ms = 0 "
+                            "WHERE state = 'leased' AND provider_id = ?",
+                            provider_id);
+                    }));
 }
 
 // SqlStore Providers
@@ -1612,12 +1661,14 @@ Result<int> SqlStore::blocked_machines_of(const std::string& owner_id) {
 
 Result<bool> SqlStore::unblock_provider(const std::string& id) {
     constexpr std::string_view op = "unblock_provider";
-    return locked(op, [&]() -> Result<bool> {
-        auto n = exec(
-            op, "UPDATE providers SET blocked = 0, agreed = 0 WHERE id = ? AND blocked = 1", id);
-        if (!n.ok()) return n.error();
-        return *n == 1;
-    });
+    return announce(
+        op, locked(op, [&]() -> Result<bool> {
+            auto n = exec(
+                op, "UPDATE providers SET blocked = 0, agreed = 0 WHERE id = ? AND blocked = 1",
+                id);
+            if (!n.ok()) return n.error();
+            return *n == 1;
+        }));
 }
 
 Result<WorkScope> SqlStore::work_scope_of(const std::string& provider_id) {
@@ -1801,23 +1852,25 @@ Result<std::vector<GroupMember>> SqlStore::members(const std::string& group_id) 
 Status SqlStore::set_member(const std::string& group_id, const std::string& user_id,
                             MemberState state) {
     constexpr std::string_view op = "set_member";
-    return locked(op, [&]() -> Status {
-        YAFRID_TRY(exec(op,
-                        "INSERT INTO group_members (group_id, user_id, state) VALUES (?, ?, ?) "
-                        "ON CONFLICT (group_id, user_id) DO UPDATE SET state = excluded.state",
-                        group_id, user_id, member_state_name(state)));
-        return Status();
-    });
+    return announce(
+        op, locked(op, [&]() -> Status {
+            YAFRID_TRY(exec(op,
+                            "INSERT INTO group_members (group_id, user_id, state) VALUES (?, ?, ?) "
+                            "ON CONFLICT (group_id, user_id) DO UPDATE SET state = excluded.state",
+                            group_id, user_id, member_state_name(state)));
+            return Status();
+        }));
 }
 
 Result<bool> SqlStore::remove_member(const std::string& group_id, const std::string& user_id) {
     constexpr std::string_view op = "remove_member";
-    return locked(op, [&]() -> Result<bool> {
-        Result<int> n = exec(op, "DELETE FROM group_members WHERE group_id = ? AND user_id = ?",
-                             group_id, user_id);
-        if (!n.ok()) return n.error();
-        return *n > 0;
-    });
+    return announce(op, locked(op, [&]() -> Result<bool> {
+                        Result<int> n =
+                            exec(op, "DELETE FROM group_members WHERE group_id = ? AND user_id = ?",
+                                 group_id, user_id);
+                        if (!n.ok()) return n.error();
+                        return *n > 0;
+                    }));
 }
 
 Result<std::optional<MemberState>> SqlStore::membership(const std::string& group_id,

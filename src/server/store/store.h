@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <set>
@@ -241,6 +242,9 @@ class Store {
     virtual ~Store() = default;
 
     virtual StoreHealth health() = 0;
+    // Calls `f` (from a thread of the store's) when another server on the same database has
+    // changed something: new work, results, states. Only PostgreSQL tells; elsewhere never.
+    virtual void on_external_change(std::function<void()> f) = 0;
 
     // Projects
     // Inserts the project and its work units (their ids are assigned) in one transaction.
@@ -289,7 +293,8 @@ class Store {
     virtual Result<bool> is_blocklisted(const std::string& project_id,
                                         const std::string& provider_id) = 0;
     // The Analyst's plan: adds units to a project that is not final and replaces its settings
-    // (with the prediction), in one transaction.
+    // (with the prediction), in one transaction. kConflict when it has render units already
+    // (another server sharing the database planned it first).
     virtual Status add_units(const std::string& project_id, const std::vector<UnitRecord>& units,
                              const std::string& settings_json, int64_t now_ms) = 0;
     // MAgArRO's re-plan of a deadline: replaces the settings of a project that is not final and
