@@ -67,6 +67,7 @@ pkg_check_modules(PQ REQUIRED IMPORTED_TARGET libpq)  # PostgreSQL's client (lib
 find_package(CURL REQUIRED)
 find_package(Boost 1.74 REQUIRED)
 find_package(OpenSSL REQUIRED)
+find_package(prometheus-cpp REQUIRED)  # GET /metrics (prometheus-cpp-dev: its core library)
 
 # One library per folder; arrows only point down the list in shared/ARCHITECTURE.md.
 function(yafrid_library name)
@@ -112,7 +113,7 @@ yafrid_library(grid PUBLIC yafrid_core nlohmann_json::nlohmann_json PRIVATE CURL
 # The HTTP server (Boost.Beast) and the web folder's files: the server's API and the provider's
 # own page (`yafrid provider --ui`) both stand on it.
 yafrid_library(net PUBLIC yafrid_util PRIVATE Boost::headers OpenSSL::SSL)
-yafrid_library(server PUBLIC yafrid_grid yafrid_net yafrid_scene yafrid_optimize PRIVATE SQLite::SQLite3 PkgConfig::PQ Boost::headers OpenSSL::SSL)
+yafrid_library(server PUBLIC yafrid_grid yafrid_net yafrid_scene yafrid_optimize prometheus-cpp::core PRIVATE SQLite::SQLite3 PkgConfig::PQ Boost::headers OpenSSL::SSL)
 yafrid_library(provider PUBLIC yafrid_grid yafrid_net yafrid_render yafrid_optimize)
 target_compile_definitions(yafrid_provider PRIVATE YAFRID_VERSION_STRING="${PROJECT_VERSION}")
 # `yafrid simulate`: discrete events on the server's real scheduler (never links render).

@@ -674,6 +674,19 @@ paths:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
         "403": {description: "a session request without its X-CSRF-Token"}
         "200": {description: "{\"agents\": [...], \"round\": {...} | null, \"open\": [unit ids]}"}
+  /metrics:
+    get:
+      summary: >
+        The server's figures in the Prometheus text format (0.0.4), for an administrator's token
+        (docs/metrics.md): units, projects and providers by state, the queue, long polls waiting,
+        leases granted and expired, results by outcome, failures, validation comparisons and
+        disagreements, the pool's blobs and bytes, whether the database answers and its
+        reconnections, and latency histograms per route and per store operation
+      x-access: administrator
+      responses:
+        "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
+        "403": {description: "a role other than administrator, or a session request without its X-CSRF-Token"}
+        "200": {description: "text/plain; version=0.0.4"}
   /api/v1/system:
     get:
       summary: System statistics (providers by state, queue length, validation checks and disagreements)

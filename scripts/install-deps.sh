@@ -11,7 +11,7 @@ PACKAGES=(
     libfmt-dev libspdlog-dev libcli11-dev
     libgtest-dev libgmock-dev
     libboost-dev libssl-dev openssl libcurl4-openssl-dev libsqlite3-dev libsodium-dev libfuzzylite-dev
-    libpq-dev postgresql
+    libpq-dev postgresql prometheus-cpp-dev
     chromium firefox-esr
 )
 

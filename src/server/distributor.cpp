@@ -124,6 +124,7 @@ Result<std::optional<WorkAssignment>> Distributor::try_lease(const std::string& 
         if (!u->has_value()) return std::optional<WorkAssignment>();
         auto w = assignment_for(**u);
         if (w.ok()) {
+            ++leases_;
             notify_changed();  // a unit is leased: the web interface shows who renders it
             // An agent that leased an award has room for another: an open round counts on its
             // bid, so its parked call must hear of the round now, not at the next one.
@@ -676,6 +677,9 @@ Result<CompleteOutcome> Distributor::complete(const std::string& provider_id, in
     if (!c.ok()) return c.error();
     if (c->outcome == CompleteOutcome::kUnknownUnit)
         return make_error(ErrorCode::kNotFound, "no work unit {}", unit_id);
+    ++(c->outcome == CompleteOutcome::kAccepted    ? accepted_
+       : c->outcome == CompleteOutcome::kDuplicate ? duplicates_
+                                                   : awaiting_copy_);
     for (const std::string& liar : c->liars)
         spdlog::error(
             "provider {} delivered a result that other providers' copies contradict: it is "
@@ -702,6 +706,7 @@ Result<FailOutcome> Distributor::fail(const std::string& provider_id, int64_t un
     auto f =
         context_.store.fail_unit(unit_id, provider_id, lease, error, settings_.failures, now());
     if (!f.ok()) return f.error();
+    if (*f != FailOutcome::kStale) ++failures_;
     const char* names[] = {"requeued", "provider blocklisted", "project failed", "stale"};
     spdlog::warn("unit {} failed on {}: {} ({})", unit_id, provider_id, error, names[int(*f)]);
     on_units_changed();
@@ -721,6 +726,7 @@ int64_t Distributor::tick() {
         } else if (*n > 0) {
             spdlog::info("{} expired lease(s) returned to the queue", *n);
             expiries_since_sample_ += *n;
+            expiries_ += *n;
             notify_changed();
             wake_waiters();
         }

@@ -4,6 +4,7 @@
 // timer runs from tick(now), so tests and the simulator drive it on virtual time.
 #pragma once
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -164,6 +165,17 @@ class Distributor {
     int64_t now() const { return context_.clock(); }
     Identifier& identifier() { return identifier_; }
     Statistics& statistics() { return statistics_; }
+    // What this server's Distributor did since it started (GET /metrics).
+    struct Counters {
+        int64_t leases = 0;                                       // units leased to providers
+        int64_t expiries = 0;                                     // leases lost to silence
+        int64_t accepted = 0, duplicates = 0, awaiting_copy = 0;  // results, by outcome
+        int64_t failures = 0;                                     // units reported failed
+    };
+    Counters counters() const {
+        return Counters{leases_.load(),     expiries_.load(),      accepted_.load(),
+                        duplicates_.load(), awaiting_copy_.load(), failures_.load()};
+    }
     StoreHealth store_health() { return context_.store.health(); }
     Scheduler& scheduler() { return scheduler_; }
 
@@ -315,6 +327,8 @@ class Distributor {
     Status compose_project(const std::string& id);
 
     // Distributor Private Members
+    std::atomic<int64_t> leases_{0}, expiries_{0}, accepted_{0}, duplicates_{0}, awaiting_copy_{0},
+        failures_{0};
     DistributorContext context_;
     DistributorSettings settings_;
     Identifier identifier_;

@@ -28,6 +28,7 @@ int64_t system_now_ms() {
 
 struct GridServer::Impl {
     ServerOptions options;
+    Metrics metrics;  // first: the store reports its latencies to it
     std::unique_ptr<Store> store;
     std::unique_ptr<Pool> pool;
     std::unique_ptr<FuzzyTuner> tuner;  // the Analyst's rule base
@@ -115,6 +116,8 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
                                           : open_store(options.database);
     if (!store.ok()) return store.error();
     m.store = std::move(store.value());
+    m.store->observe_latency(
+        [&m](std::string_view op, double seconds) { m.metrics.observe_db(op, seconds); });
     m.pool = std::make_unique<Pool>(options.data_dir / "pool");
     auto tuner = options.rules.empty() ? FuzzyTuner::load_default()
                                        : FuzzyTuner::load(options.rules.string());
@@ -152,10 +155,11 @@ Result<std::unique_ptr<GridServer>> GridServer::create(const ServerOptions& opti
                             boost::asio::post(m.intake, std::move(job));
                         },
                         *m.live,
-                        m.web ? &*m.web : nullptr};
+                        m.web ? &*m.web : nullptr,
+                        &m.metrics};
     m.routes = server_routes(routes);
     m.routes.install(m.http, m.distributor->identifier(), *m.accounts,
-                     BodyLimit{options.max_upload_bytes, "max-upload-bytes"});
+                     BodyLimit{options.max_upload_bytes, "max-upload-bytes"}, &m.metrics);
     if (tls) {
         if (auto st = m.http.use_tls(options.tls); !st.ok()) return st.error();
     }

@@ -98,15 +98,15 @@ for _ in $(seq 1 100); do
 done
 check the_second_servers_providers_render_a_project_made_on_the_first [ "$(b_units)" -ge 3 ]
 kill -9 "$b_pid"
-check the_project_was_not_done_when_the_server_died [ "$(sql "SELECT state FROM projects WHERE id = '$id'")" != done ]
+check the_project_was_not_done_when_the_server_died [ "$(sql "SELECT state FROM projects WHERE id = '$id'")" != "done" ]
 
 done_state=""
 for _ in $(seq 1 600); do
     done_state=$(sql "SELECT state FROM projects WHERE id = '$id'")
-    [ "$done_state" = done ] && break
+    [ "$done_state" = "done" ] && break
     sleep 0.1
 done
-check the_other_server_finishes_the_project [ "$done_state" = done ]
+check the_other_server_finishes_the_project [ "$done_state" = "done" ]
 check no_unit_is_lost [ "$(sql "SELECT count(*) FROM work_units WHERE project_id = '$id' AND state <> 'done'")" = 0 ]
 # Each unit has as many results as it asked for: one, or the validation copies of a new
 # machine's first units (rendered by another provider, to compare). One more would be a unit

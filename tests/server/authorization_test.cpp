@@ -144,6 +144,7 @@ std::map<std::string, Sample> samples() {
     };
     std::map<std::string, Sample> m;
     m["GET /api/v1/health"] = sample(Access::kPublic, fixed("/api/v1/health"));
+    m["GET /metrics"] = sample(Access::kAdministrator, fixed("/metrics"));
     m["GET /"] = sample(Access::kPublic, fixed("/"));
     m["GET /app/{file}"] = sample(Access::kPublic, fixed("/app/app.js"));
     // Event streams end after ?seconds=1 so that the matrix gets whole answers.

@@ -1297,6 +1297,74 @@ TEST_P(GridServerTest, ProjectsSurviveARestartOfTheServer) {
     EXPECT_NE(json::parse(w.body)["unit_id"], work["unit_id"]);
 }
 
+// GET /metrics: Prometheus' text format, for an administrator; its figures move as units are
+// leased and done, leases expire and requests are answered.
+TEST_P(GridServerTest, MetricsAreScrapedAndTheirFiguresMove) {
+    // A sample's value: "NAME{LABELS} VALUE" (labels as written, "" for none); -1 if absent.
+    auto value = [&](const std::string& text, const std::string& name,
+                     const std::string& labels = "") {
+        const std::string key = labels.empty() ? name + " " : name + "{" + labels + "} ";
+        for (size_t at = text.find(key); at != std::string::npos; at = text.find(key, at + 1))
+            if (at == 0 || text[at - 1] == '\n') return std::stod(text.substr(at + key.size()));
+        return -1.0;
+    };
+    auto scrape = [&] {
+        auto r = call("GET", "/metrics");
+        EXPECT_EQ(r.status, 200) << r.body;
+        return r.body;
+    };
+    const std::string before = scrape();
+    EXPECT_NE(before.find("# TYPE yafrid_units gauge"), std::string::npos) << before;
+    EXPECT_EQ(value(before, "yafrid_leases_granted_total"), 0);
+    EXPECT_EQ(value(before, "yafrid_database_up",
+                    GetParam() == test::StoreBackend::kPostgres ? "engine=\"postgresql\""
+                                                                : "engine=\"sqlite\""),
+              1);
+    json p = submit({{"width", 32}, {"height", 16}, {"spp", 1}, {"workunit", 16}});
+    auto prov = register_provider("a");
+    auto w = as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
+    ASSERT_EQ(w.status, 200) << w.body;
+    const std::string leased = scrape();
+    EXPECT_EQ(value(leased, "yafrid_units", "state=\"queued\""), 1);
+    EXPECT_EQ(value(leased, "yafrid_units", "state=\"leased\""), 1);
+    EXPECT_EQ(value(leased, "yafrid_queue_length"), 1);
+    EXPECT_EQ(value(leased, "yafrid_leases_granted_total"), 1);
+    EXPECT_EQ(value(leased, "yafrid_providers", "state=\"busy\""), 1);
+    EXPECT_EQ(value(leased, "yafrid_projects", "state=\"rendering\""), 1);
+    ASSERT_EQ(upload_tile(prov, json::parse(w.body)).status, 200);
+    // The second unit's lease runs out (30 s without a heartbeat).
+    ASSERT_EQ(as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first))
+                  .status,
+              200);
+    advance(31'000);
+    const std::string after = scrape();
+    EXPECT_EQ(value(after, "yafrid_units", "state=\"done\""), 1);
+    EXPECT_EQ(value(after, "yafrid_results_total", "outcome=\"accepted\""), 1);
+    EXPECT_EQ(value(after, "yafrid_leases_granted_total"), 2);
+    EXPECT_EQ(value(after, "yafrid_leases_expired_total"), 1);
+    EXPECT_NE(after.find("# TYPE yafrid_http_request_duration_seconds histogram"),
+              std::string::npos);
+    EXPECT_GE(value(after, "yafrid_pool_blobs"), 2);  // the scene and the tile
+    // Every answer so far is in its route's histogram, and the store's operations in theirs.
+    EXPECT_GE(value(after, "yafrid_http_request_duration_seconds_count",
+                    "route=\"POST /api/v1/providers/{id}/work\""),
+              2);
+    EXPECT_GE(value(after, "yafrid_http_request_duration_seconds_count", "route=\"GET /metrics\""),
+              2);
+    EXPECT_GE(value(after, "yafrid_db_operation_duration_seconds_count", "op=\"lease_next_unit\""),
+              2);
+    // Not for anyone else.
+    auto client = server_->accounts().create_user("cleo", Role::kClient, "");
+    ASSERT_TRUE(client.ok());
+    auto token = server_->accounts().issue_token(client->id, "t");
+    ASSERT_TRUE(token.ok());
+    client_->set_bearer_token(token->token);
+    EXPECT_EQ(call("GET", "/metrics").status, 403);
+    client_->set_bearer_token("");
+    EXPECT_EQ(call("GET", "/metrics").status, 401);
+    client_->set_bearer_token(admin_token_);
+}
+
 // /health says which database the server runs on and that it answers.
 TEST_P(GridServerTest, HealthNamesTheDatabaseAndWhetherItAnswers) {
     auto r = call("GET", "/api/v1/health");

@@ -1,6 +1,8 @@
 // The route table (see route_table.h).
 #include "server/http/route_table.h"
 
+#include <chrono>
+
 namespace yafrid {
 
 const char* access_name(Access a) {
@@ -109,13 +111,25 @@ std::vector<std::string> RouteTable::names() const {
 }
 
 void RouteTable::install(HttpServer& http, Identifier& identifier, Accounts& accounts,
-                         const BodyLimit& upload_limit) const {
+                         const BodyLimit& upload_limit, Metrics* metrics) const {
     for (const Route& route : routes_) {
         Access access = route.access;
         RouteHandler handler = route.handler;
+        std::string name = route.method + " " + route.path;
         http.route(
             route.method, route.path,
-            [access, handler, &identifier, &accounts](HttpRequest& req, Respond respond) {
+            [access, handler, &identifier, &accounts, metrics, name](HttpRequest& req,
+                                                                     Respond respond) {
+                if (metrics) {
+                    // The answer may come later (a long poll): time it when it does.
+                    respond = [respond = std::move(respond), metrics, &name,
+                               start = std::chrono::steady_clock::now()](HttpResponse r) {
+                        metrics->observe_request(name, std::chrono::duration<double>(
+                                                           std::chrono::steady_clock::now() - start)
+                                                           .count());
+                        respond(std::move(r));
+                    };
+                }
                 Call call{req, std::move(respond), {}, std::nullopt};
                 bool machine =
                     access == Access::kProviderInPath || access == Access::kProviderInHeader;

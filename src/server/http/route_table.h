@@ -12,6 +12,7 @@
 #include "net/http_server.h"
 #include "server/accounts.h"
 #include "server/identifier.h"
+#include "server/metrics.h"
 #include "server/store/store.h"
 
 namespace yafrid {
@@ -72,8 +73,9 @@ class RouteTable {
     // role before their handler runs (401 without valid credentials, 403 for a role the route
     // does not allow or a session request without its CSRF token, 404 for an unknown provider).
     // Upload routes take bodies up to `upload_limit`, the others the server's default limit.
+    // With `metrics`, each answer's time is observed under the route's "METHOD PATTERN".
     void install(HttpServer& http, Identifier& identifier, Accounts& accounts,
-                 const BodyLimit& upload_limit) const;
+                 const BodyLimit& upload_limit, Metrics* metrics = nullptr) const;
 
   private:
     std::vector<Route> routes_;

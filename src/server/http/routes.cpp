@@ -9,7 +9,7 @@ RouteTable server_routes(const RouteContext& c) {
     RouteTable table;
     Distributor& d = c.distributor;
     add_web_routes(table, c.web, c.live);
-    add_system_routes(table, d);
+    add_system_routes(table, d, c.pool, c.metrics);
     add_account_routes(table, c.accounts);
     add_blob_routes(table, c.pool, d);
     add_project_routes(table, d, c.groups, c.offload, c.live);

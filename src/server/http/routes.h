@@ -9,10 +9,12 @@
 #include "server/groups.h"
 #include "server/http/live_updates.h"
 #include "server/http/route_table.h"
+#include "server/metrics.h"
 
 namespace yafrid {
 
-void add_system_routes(RouteTable& table, Distributor& d);            // health, system figures
+// Health, the system figures, and (with `metrics`) the Prometheus figures at GET /metrics.
+void add_system_routes(RouteTable& table, Distributor& d, Pool& pool, Metrics* metrics);
 void add_blob_routes(RouteTable& table, Pool& pool, Distributor& d);  // the file pool
 // Runs a job off the io threads (the server's intake thread: scenes are parsed there, so that a
 // large or slow one holds no connection of anyone else's).
@@ -37,6 +39,7 @@ struct RouteContext {
     Offload offload;
     LiveUpdates& live;
     const WebAssets* web = nullptr;  // the web interface's files, if installed
+    Metrics* metrics = nullptr;      // GET /metrics, if kept
 };
 // Every route of the server, in one table.
 RouteTable server_routes(const RouteContext& c);

@@ -4,6 +4,7 @@
 #include <spdlog/spdlog.h>
 
 #include <array>
+#include <chrono>
 #include <cstdint>
 #include <exception>
 #include <iterator>
@@ -444,6 +445,11 @@ class SqlStore final : public Store {
   public:
     static Result<std::unique_ptr<Store>> open(std::unique_ptr<SqlDb> db, const std::string& what);
 
+    // Set once, before the store is shared between threads (the server's composition root).
+    void observe_latency(std::function<void(std::string_view, double)> f) override {
+        observer_ = std::move(f);
+    }
+
     void on_external_change(std::function<void()> f) override {
         {
             std::lock_guard lock(callback_mu_);
@@ -631,6 +637,7 @@ class SqlStore final : public Store {
     std::mutex callback_mu_;  // guards callback_ and listening_
     std::function<void()> callback_;
     bool listening_ = false;
+    std::function<void(std::string_view, double)> observer_;
 };
 
 // SqlStore Database Helpers
@@ -675,14 +682,21 @@ Status SqlStore::query(std::string_view op, const char* sql, F&& on_row, const A
 
 template <typename F>
 auto SqlStore::locked(std::string_view op, F&& body) -> decltype(body()) {
-    std::unique_lock lock(mu_, std::defer_lock);
-    try {
-        lock.lock();
-        return body();
-    } catch (const std::exception& e) {
-        if (lock.owns_lock()) rollback_if_open();
-        return store_error(ErrorCode::kInternal, op, e.what());
-    }
+    const auto start = std::chrono::steady_clock::now();
+    auto result = [&]() -> decltype(body()) {
+        std::unique_lock lock(mu_, std::defer_lock);
+        try {
+            lock.lock();
+            return body();
+        } catch (const std::exception& e) {
+            if (lock.owns_lock()) rollback_if_open();
+            return store_error(ErrorCode::kInternal, op, e.what());
+        }
+    }();
+    if (observer_)
+        observer_(op,
+                  std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    return result;
 }
 
 template <typename F>
@@ -2062,7 +2076,9 @@ SELECT
     (SELECT COUNT(*) FROM projects WHERE state = 'done'),
     (SELECT COUNT(*) FROM projects WHERE state = 'failed'),
     (SELECT COUNT(*) FROM work_units WHERE state = 'queued'),
-    (SELECT COUNT(*) FROM work_units WHERE state = 'leased')
+    (SELECT COUNT(*) FROM work_units WHERE state = 'leased'),
+    (SELECT COUNT(*) FROM work_units WHERE state = 'done'),
+    (SELECT COUNT(*) FROM work_units WHERE state = 'failed')
 )sql",
             [&](const SqlRow& s) {
                 stats.providers_total = column_int(s, 0);
@@ -2074,6 +2090,8 @@ SELECT
                 stats.projects_failed = column_int(s, 6);
                 stats.units_queued = column_int(s, 7);
                 stats.units_leased = column_int(s, 8);
+                stats.units_done = column_int64(s, 9);
+                stats.units_failed = column_int64(s, 10);
             },
             seen_since, seen_since));
         return stats;

@@ -11,6 +11,7 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/image.h"
@@ -207,6 +208,7 @@ struct SystemStats {
     int providers_total = 0, providers_online = 0, providers_busy = 0;
     int projects_queued = 0, projects_rendering = 0, projects_done = 0, projects_failed = 0;
     int units_queued = 0, units_leased = 0;
+    int64_t units_done = 0, units_failed = 0;
     int64_t units_validated = 0, validation_failures = 0;  // exact validation so far
 };
 
@@ -245,6 +247,8 @@ class Store {
     // Calls `f` (from a thread of the store's) when another server on the same database has
     // changed something: new work, results, states. Only PostgreSQL tells; elsewhere never.
     virtual void on_external_change(std::function<void()> f) = 0;
+    // Calls `f` with each operation's name and seconds (waiting for the connection included).
+    virtual void observe_latency(std::function<void(std::string_view op, double seconds)> f) = 0;
 
     // Projects
     // Inserts the project and its work units (their ids are assigned) in one transaction.
