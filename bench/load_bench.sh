@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# One server under many provider machines (build/bench_load over loopback): a fresh `yafrid
+# server` (SQLite, or PostgreSQL with --postgres: a server of the bench's own), a project of
+# tiny 8-px units to work on, then PROVIDERS machines heartbeating every HEARTBEAT s of which
+# WORKERS take work, for SECONDS. Prints bench_load's table.
+# Usage: bench/load_bench.sh [--postgres] [PROVIDERS] [WORKERS] [SECONDS] [HEARTBEAT]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+postgres=0
+if [ "${1:-}" = --postgres ]; then
+    postgres=1
+    shift
+fi
+providers=${1:-1000}
+workers=${2:-64}
+seconds=${3:-30}
+heartbeat=${4:-10}
+yafrid=build/yafrid
+work=$(mktemp -d)
+chmod 755 "$work"
+pg_bin=$(find /usr/lib/postgresql -maxdepth 2 -name bin -type d 2> /dev/null | sort | tail -1)
+as_pg=()
+[ "$(id -u)" -eq 0 ] && as_pg=(runuser -u postgres --)
+server_pid=""
+cleanup() {
+    [ -n "$server_pid" ] && kill "$server_pid" 2> /dev/null && wait "$server_pid" 2> /dev/null
+    [ "$postgres" = 1 ] && "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$work/pg" -m immediate stop > /dev/null 2>&1
+    rm -rf "$work"
+}
+trap cleanup EXIT
+
+db=()
+if [ "$postgres" = 1 ]; then
+    mkdir -p "$work/sock" "$work/pg"
+    chmod 700 "$work/pg"
+    [ "$(id -u)" -eq 0 ] && chown postgres "$work/sock" "$work/pg"
+    "${as_pg[@]}" "$pg_bin/initdb" -D "$work/pg" -U yafrid -A trust -E UTF8 --no-locale --no-sync > /dev/null
+    # A durable server, as a real one: fsync on, synchronous commits.
+    "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$work/pg" -l "$work/sock/pg.log" -w \
+        -o "-c listen_addresses='' -k $work/sock -c max_connections=50" start > /dev/null
+    psql -q -h "$work/sock" -U yafrid -d postgres -c "CREATE DATABASE grid"
+    db=(--db "postgresql:///grid?host=$work/sock&user=yafrid")
+fi
+mkdir -p "$work/data"
+"$yafrid" admin create-user admin --role administrator --no-password --data "$work/data" "${db[@]}" > /dev/null
+"$yafrid" admin create-token admin --data "$work/data" "${db[@]}" -o "$work/token" > /dev/null
+"$yafrid" server --listen 127.0.0.1:0 --data "$work/data" "${db[@]}" --threads 1 \
+    --registrations-per-hour 1000000 --max-connections $((providers + 256)) \
+    --max-connections-per-address $((providers + 256)) --poll-seconds 5 --lease-seconds 60 \
+    --online-seconds $((heartbeat * 3)) > "$work/server.log" 2>&1 &
+server_pid=$!
+url=""
+for _ in $(seq 1 100); do
+    url=$(grep -o 'http://127.0.0.1:[0-9]*' "$work/server.log" | head -1 || true)
+    [ -n "$url" ] && break
+    sleep 0.05
+done
+[ -n "$url" ] || { cat "$work/server.log"; exit 1; }
+# Work for the workers: 512x512 in 8-px tiles, 4096 units per project, as many as they need.
+for _ in 1 2 3 4; do
+    YAFRID_TOKEN_FILE=$work/token "$yafrid" submit build/examples/cornell-box/cornell-box.gltf \
+        --server "$url" --width 512 --height 512 --spp 1 --workunit 8 --overlap 0 > /dev/null
+done
+echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); store: $([ "$postgres" = 1 ] && echo PostgreSQL || echo SQLite)"
+build/bench_load --server "$url" --token-file "$work/token" --providers "$providers" \
+    --workers "$workers" --seconds "$seconds" --heartbeat-seconds "$heartbeat" --poll-seconds 5
