@@ -75,8 +75,8 @@ awaitable<Answer> request(Load& load, beast::tcp_stream& stream, const std::stri
         try {
             if (!stream.socket().is_open()) {
                 tcp::resolver resolver(co_await asio::this_coro::executor);
-                auto endpoints = co_await resolver.async_resolve(load.host, load.port,
-                                                                 use_awaitable);
+                auto endpoints =
+                    co_await resolver.async_resolve(load.host, load.port, use_awaitable);
                 co_await stream.async_connect(endpoints, use_awaitable);
             }
             http::request<http::string_body> req{verb, target, 11};
@@ -233,9 +233,10 @@ int main(int argc, char** argv) {
     io.run();
     const double took = std::chrono::duration<double>(Clock::now() - load.start).count();
 
-    std::printf("machines %d (registered %lld, refused %lld), workers %d, %.0f s, heartbeat %.1f s\n",
-                o.providers, (long long)load.registered, (long long)load.register_failures,
-                o.workers, o.seconds, o.heartbeat_seconds);
+    std::printf(
+        "machines %d (registered %lld, refused %lld), workers %d, %.0f s, heartbeat %.1f s\n",
+        o.providers, (long long)load.registered, (long long)load.register_failures, o.workers,
+        o.seconds, o.heartbeat_seconds);
     std::printf("| route | answers | errors | p50 ms | p99 ms | p999 ms | max ms |\n");
     std::printf("|---|---:|---:|---:|---:|---:|---:|\n");
     for (auto& [name, r] : load.routes) {

@@ -405,12 +405,16 @@ paths:
         "200": {description: deleted}
   /api/v1/projects/{id}/units:
     get:
-      summary: Per-work-unit statistics (time, provider, parameters)
+      summary: Per-work-unit statistics (time, provider, parameters), a page at a time, by unit id
       x-access: client
+      parameters:
+        - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 10000, default: 10000}}
+        - {name: after, in: query, description: "the units after this unit id (the previous page's next_after)", schema: {type: integer, minimum: 0, default: 0}}
       responses:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
         "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
-        "200": {description: "{\"units\": [Unit]}"}
+        "200": {description: "{\"units\": [Unit], \"next_after\": ID}: next_after is absent on the last page"}
+        "400": {description: limit or after out of range}
   /api/v1/projects/{id}/scene:
     get:
       summary: >

@@ -276,6 +276,21 @@ Result<json> get_project(HttpClient& client, const std::string& id) {
     return json_response(client.get("/api/v1/projects/" + id), 200, "project " + id);
 }
 
+Result<json> get_units(HttpClient& client, const std::string& id) {
+    json all = json::array();
+    int64_t after = 0;
+    for (;;) {
+        auto page =
+            json_response(client.get(fmt::format("/api/v1/projects/{}/units?after={}", id, after)),
+                          200, "units of project " + id);
+        if (!page.ok()) return page.error();
+        for (json& u : (*page)["units"]) all.push_back(std::move(u));
+        if (!page->contains("next_after")) break;
+        after = (*page)["next_after"].get<int64_t>();
+    }
+    return json{{"units", std::move(all)}};
+}
+
 Status fetch_result(HttpClient& client, const std::string& id, const std::string& out, int frame) {
     std::string ext = fs::path(out).extension().string();
     std::string format = ext == ".exr" ? "exr" : (ext == ".png" ? "png" : "");

@@ -50,6 +50,8 @@ Status finish_settings(SettingsFlags* flags);
 Result<json> submit_project(HttpClient& client, const std::string& scene_path,
                             const SettingsFlags& flags, const std::string& name);
 Result<json> get_project(HttpClient& client, const std::string& id);
+// Every unit of a project, page after page: {"units": [...]}.
+Result<json> get_units(HttpClient& client, const std::string& id);
 // Downloads a frame's result to `out` (.png or .exr by extension).
 Status fetch_result(HttpClient& client, const std::string& id, const std::string& out, int frame);
 // Downloads the project's importance map with its partition (GET /projects/{id}/analysis).

@@ -309,9 +309,7 @@ void add_grid_commands(CLI::App& app) {
                 fmt::print("cpu {:.2f} s, wall {:.2f} s, speed-up {:.2f}\n",
                            (*p)["cpu_seconds"].get<double>(), (*p)["wall_seconds"].get<double>(),
                            (*p)["speedup"].get<double>());
-                auto r = client.get("/api/v1/projects/" + *id + "/units");
-                if (!r.ok()) return set_exit_code(fail("status", r.error()));
-                auto j = parse_json(r->body, "units");
+                auto j = get_units(client, *id);
                 if (!j.ok()) return set_exit_code(fail("status", j.error()));
                 fmt::print("{:>6} {:>5} {:<20} {:<9} {:>8} {:>9} {:>8}  {}\n", "UNIT", "FRAME",
                            "REGION", "STATE", "ATTEMPTS", "RENDER s", "CPU s", "PROVIDER");

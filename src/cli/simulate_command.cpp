@@ -90,7 +90,7 @@ int run_simulate(const SimulateFlags& f) {
         if (!connected.ok()) return fail(connected.error());
         HttpClient& client = **connected;
         auto p = fetch_json(client, "/api/v1/projects/" + f.project);
-        auto u = fetch_json(client, "/api/v1/projects/" + f.project + "/units");
+        auto u = get_units(client, f.project);
         auto pr = fetch_json(client, "/api/v1/providers");
         for (auto* r : {&p, &u, &pr})
             if (!r->ok()) return fail(r->error());

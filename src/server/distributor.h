@@ -189,6 +189,8 @@ class Distributor {
     Result<std::vector<ProjectStatus>> list_projects(const std::string& owner_id = "",
                                                      const std::set<std::string>& groups = {});
     Result<ProjectStatus> project(const std::string& id);
+    // A page of a project's units (ids above `after`, at most `limit`); kNotFound for no project.
+    Result<std::vector<UnitRecord>> units_page(const std::string& id, int64_t after, int limit);
     // The project's record alone (kNotFound when there is none).
     Result<ProjectRecord> project_record(const std::string& id);
     Status cancel(const std::string& id);

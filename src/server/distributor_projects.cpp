@@ -283,6 +283,13 @@ Result<ProjectStatus> Distributor::status_of(ProjectRecord project) {
     return status;
 }
 
+Result<std::vector<UnitRecord>> Distributor::units_page(const std::string& id, int64_t after,
+                                                        int limit) {
+    auto p = project_record(id);
+    if (!p.ok()) return p.error();
+    return context_.store.list_units_page(id, after, limit);
+}
+
 Result<ProjectStatus> Distributor::project(const std::string& id) {
     auto p = project_record(id);
     if (!p.ok()) return p.error();

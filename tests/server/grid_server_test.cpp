@@ -1365,6 +1365,35 @@ TEST_P(GridServerTest, MetricsAreScrapedAndTheirFiguresMove) {
     client_->set_bearer_token(admin_token_);
 }
 
+// A project's units are listed a page at a time; the pages together are every unit once.
+TEST_P(GridServerTest, UnitsAreListedInPages) {
+    json p = submit({{"width", 40}, {"height", 24}, {"spp", 1}, {"workunit", 8}});  // 15 units
+    const std::string path = "/api/v1/projects/" + p["id"].get<std::string>() + "/units";
+    std::vector<int64_t> ids;
+    int64_t after = 0;
+    int pages = 0;
+    for (;;) {
+        auto r = call("GET", fmt::format("{}?limit=4&after={}", path, after));
+        ASSERT_EQ(r.status, 200) << r.body;
+        json page = json::parse(r.body);
+        ++pages;
+        for (const json& u : page["units"]) ids.push_back(u["id"].get<int64_t>());
+        if (!page.contains("next_after")) break;
+        EXPECT_EQ(page["units"].size(), 4u);
+        after = page["next_after"].get<int64_t>();
+        ASSERT_LT(pages, 10);
+    }
+    EXPECT_EQ(pages, 4);  // 4 + 4 + 4 + 3
+    EXPECT_EQ(ids.size(), 15u);
+    EXPECT_TRUE(std::is_sorted(ids.begin(), ids.end()));
+    EXPECT_EQ(std::set<int64_t>(ids.begin(), ids.end()).size(), 15u);
+    EXPECT_EQ(json::parse(call("GET", path).body)["units"].size(), 15u);  // one default page
+    auto bad = call("GET", path + "?limit=0");
+    EXPECT_EQ(bad.status, 400);
+    EXPECT_NE(bad.body.find("limit"), std::string::npos) << bad.body;
+    EXPECT_EQ(call("GET", "/api/v1/projects/p-nothing/units?limit=3").status, 404);
+}
+
 // /health says which database the server runs on and that it answers.
 TEST_P(GridServerTest, HealthNamesTheDatabaseAndWhetherItAnswers) {
     auto r = call("GET", "/api/v1/health");

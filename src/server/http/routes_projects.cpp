@@ -65,6 +65,8 @@ Result<std::optional<int>> frame_parameter(Call& call) {
 
 }  // namespace
 
+constexpr int64_t kMaxUnitsPage = 10000;
+
 void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offload offload,
                         LiveUpdates& live) {
     const std::string projects = "/api/v1/projects";
@@ -103,14 +105,22 @@ void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offlo
     table.add("GET", projects + "/{id}", Access::kClient, readable(d, groups, [&d](Call& call) {
                   reply(call, d.project(call.request.params["id"]));
               }));
-    table.add("GET", projects + "/{id}/units", Access::kClient,
-              readable(d, groups, [&d](Call& call) {
-                  auto p = d.project(call.request.params["id"]);
-                  if (!p.ok()) return call.respond(HttpResponse::from_error(p.error()));
-                  json list = json::array();
-                  for (const UnitRecord& u : p->units) list.push_back(to_json(u));
-                  call.respond(ok_json({{"units", list}}));
-              }));
+    table.add(
+        "GET", projects + "/{id}/units", Access::kClient, readable(d, groups, [&d](Call& call) {
+            // Pages of at most ?limit= units (10,000 by default) after the unit ?after=;
+            // "next_after" is the next page's ?after=, absent on the last page.
+            auto limit = query_integer(call.request, "limit", 1, kMaxUnitsPage, kMaxUnitsPage);
+            if (!limit.ok()) return call.respond(HttpResponse::from_error(limit.error()));
+            auto after = query_integer(call.request, "after", 0, int64_t(1) << 53, 0);
+            if (!after.ok()) return call.respond(HttpResponse::from_error(after.error()));
+            auto units = d.units_page(call.request.params["id"], *after, int(*limit));
+            if (!units.ok()) return call.respond(HttpResponse::from_error(units.error()));
+            json list = json::array();
+            for (const UnitRecord& u : *units) list.push_back(to_json(u));
+            json out{{"units", list}};
+            if (int64_t(units->size()) == *limit) out["next_after"] = units->back().id;
+            call.respond(ok_json(out));
+        }));
     // The scene's files by hash: the web interface submits a project again with other settings
     // (its files are in the pool already).
     table.add(

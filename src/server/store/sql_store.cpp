@@ -491,6 +491,8 @@ class SqlStore final : public Store {
     Result<std::vector<std::string>> projects_to_compose() override;
 
     Result<std::vector<UnitRecord>> list_units(const std::string& project_id) override;
+    Result<std::vector<UnitRecord>> list_units_page(const std::string& project_id, int64_t after_id,
+                                                    int limit) override;
     Result<std::optional<UnitRecord>> get_unit(int64_t id) override;
     Result<std::optional<UnitRecord>> lease_next_unit(const std::string& provider_id,
                                                       const std::string& lease, int64_t now_ms,
@@ -991,6 +993,26 @@ Result<std::vector<std::string>> SqlStore::projects_to_compose() {
 }
 
 // SqlStore Work Units
+Result<std::vector<UnitRecord>> SqlStore::list_units_page(const std::string& project_id,
+                                                          int64_t after_id, int limit) {
+    constexpr std::string_view op = "list_units_page";
+    return locked(op, [&]() -> Result<std::vector<UnitRecord>> {
+        std::vector<UnitRecord> units;
+        YAFRID_TRY(query(
+            op,
+            "SELECT " YAFRID_UNIT_COLUMNS
+            " FROM work_units WHERE project_id = ? AND id > ? ORDER BY id LIMIT ?",
+            [&](const SqlRow& s) -> Status {
+                Result<UnitRecord> u = read_unit(s);
+                if (!u.ok()) return u.error();
+                units.push_back(std::move(*u));
+                return Status();
+            },
+            project_id, after_id, limit));
+        return units;
+    });
+}
+
 Result<std::vector<UnitRecord>> SqlStore::list_units(const std::string& project_id) {
     constexpr std::string_view op = "list_units";
     return locked(op, [&]() -> Result<std::vector<UnitRecord>> {

@@ -269,6 +269,9 @@ class Store {
 
     // Work units
     virtual Result<std::vector<UnitRecord>> list_units(const std::string& project_id) = 0;
+    // At most `limit` of a project's units with ids above `after_id`, by id (a page of a listing).
+    virtual Result<std::vector<UnitRecord>> list_units_page(const std::string& project_id,
+                                                            int64_t after_id, int limit) = 0;
     virtual Result<std::optional<UnitRecord>> get_unit(int64_t id) = 0;
     // In one transaction: the queued unit of highest project priority, then oldest project, then
     // lowest id, among projects that are queued or rendering and have not blocklisted the
