@@ -56,6 +56,7 @@ struct Load {
     Clock::time_point start, stop;
     std::map<std::string, Route> routes;
     int64_t leased = 0, completed = 0, registered = 0, register_failures = 0;
+    bool running = false;  // all registered: the measured run began
     std::mt19937 rng{12345};
 };
 
@@ -124,6 +125,18 @@ awaitable<void> machine(Load& load, int index) {
         co_return;
     }
     ++load.registered;
+    // Every machine registers first; the measured run starts when the last one has (a farm
+    // coming up at once is another load: the registrations' row of the table).
+    while (load.registered + load.register_failures < load.o.providers) {
+        timer.expires_after(std::chrono::milliseconds(20));
+        co_await timer.async_wait(use_awaitable);
+    }
+    if (!load.running) {
+        load.running = true;
+        load.start = Clock::now();
+        load.stop = load.start + std::chrono::duration_cast<Clock::duration>(
+                                     std::chrono::duration<double>(load.o.seconds));
+    }
     json j = json::parse(reg.body, nullptr, false);
     const std::string id = j.value("id", ""), token = j.value("token", "");
     const std::string base = "/api/v1/providers/" + id;
@@ -226,12 +239,12 @@ int main(int argc, char** argv) {
     }
 
     asio::io_context io(1);
-    load.start = Clock::now();
-    load.stop = load.start + std::chrono::duration_cast<Clock::duration>(
-                                 std::chrono::duration<double>(o.seconds));
+    const auto began = Clock::now();
     for (int i = 0; i < o.providers; ++i) asio::co_spawn(io, machine(load, i), asio::detached);
     io.run();
-    const double took = std::chrono::duration<double>(Clock::now() - load.start).count();
+    const double took = std::chrono::duration<double>(load.stop - load.start).count();
+    std::printf("registering took %.1f s; then the run\n",
+                std::chrono::duration<double>(load.start - began).count());
 
     std::printf(
         "machines %d (registered %lld, refused %lld), workers %d, %.0f s, heartbeat %.1f s\n",
@@ -252,8 +265,8 @@ int main(int argc, char** argv) {
                     errors.c_str(), percentile(r.ms, 0.5), percentile(r.ms, 0.99),
                     percentile(r.ms, 0.999), mx);
     }
-    std::printf("units leased %lld, completed %lld: %.0f completed per second over %.1f s\n",
-                (long long)load.leased, (long long)load.completed, double(load.completed) / took,
-                took);
+    std::printf(
+        "units leased %lld, completed %lld: %.0f completed per second over the %.1f s run\n",
+        (long long)load.leased, (long long)load.completed, double(load.completed) / took, took);
     return 0;
 }

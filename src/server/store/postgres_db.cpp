@@ -69,6 +69,11 @@ std::string to_postgres(const char* sql) {
     std::string out;
     int next = 0;
     for (const char* p = sql; *p; ++p) {
+        if (p[0] == '-' && p[1] == '-') {  // a comment, to the end of its line, as it is
+            while (p[1] && p[1] != '\n') out += *p++;
+            out += *p;
+            continue;
+        }
         if (*p == '\'') {  // a literal is copied as it is
             out += *p;
             while (p[1] && p[1] != '\'') out += *++p;

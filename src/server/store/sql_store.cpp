@@ -291,7 +291,10 @@ CREATE INDEX work_units_by_kind ON work_units (project_id, kind, frame, state);
 constexpr const char* kNextUnitSql = R"sql(
 SELECT c.project_id, c.unit_id FROM (
     SELECT p.id AS project_id, p.priority AS priority, p.created_ms AS created_ms,
-           (SELECT MIN(u.id) FROM work_units u
+           -- ORDER BY ... LIMIT 1, not MIN(): PostgreSQL then walks the index in id order and
+           -- stops at the first unit that passes (MIN evaluated the filters of every queued
+           -- unit: 68 ms a lease with 4,096 queued)
+           (SELECT u.id FROM work_units u
              WHERE u.state = 'queued' AND u.project_id = p.id
                AND u.scheduling = 'queue'
                AND )sql" YAFRID_PHOTONS_READY_SQL("u") R"sql(
@@ -301,7 +304,8 @@ SELECT c.project_id, c.unit_id FROM (
                                 WHERE r.unit_id = u.id AND r.provider_id = ?1)
                AND NOT EXISTS (SELECT 1 FROM unit_results r JOIN providers q
                                    ON q.id = r.provider_id
-                                WHERE r.unit_id = u.id AND q.build <> ?2)) AS unit_id
+                                WHERE r.unit_id = u.id AND q.build <> ?2)
+             ORDER BY u.id LIMIT 1) AS unit_id
       FROM projects p
      WHERE p.state IN ('queued', 'rendering') AND )sql" YAFRID_MAY_TAKE_SQL("?1") R"sql(
 ) c
