@@ -124,6 +124,15 @@ class DistributorTest : public ::testing::TestWithParam<test::StoreBackend> {
         Photon ph{Vec3f(0.0f), Vec3f(0, 1, 0), Vec3f(0, 1, 0), Rgb(flux)};
         return encode_photon_map(ps, 0.05f, {ph, ph});
     }
+    // A provider account named `name` (its id: "u-NAME").
+    std::string provider_account(const std::string& name) {
+        UserRecord u;
+        u.id = "u-" + name;
+        u.name = name;
+        u.role = Role::kProvider;
+        EXPECT_TRUE(store_->create_user(u).ok());
+        return u.id;
+    }
     std::string provider(const std::string& name, bool bids = false,
                          const std::string& owner = "") {
         auto c = d().register_provider(ProviderRegistration{name, 1, 1.0, bids, ""}, owner);
@@ -359,14 +368,7 @@ TEST_P(DistributorTest, AnAgentRegisteredToBidNeverTakesAnUnwonTask) {
 // its tasks or wins them, no machine outside takes them unwon, and a member that leaves the group
 // hands back what it had won.
 TEST_P(DistributorTest, AGroupsAuctionedTasksGoOnlyToItsMembersMachines) {
-    auto user = [&](const std::string& name) {
-        UserRecord u;
-        u.id = "u-" + name;
-        u.name = name;
-        u.role = Role::kProvider;
-        EXPECT_TRUE(store_->create_user(u).ok());
-        return u.id;
-    };
+    auto user = [&](const std::string& name) { return provider_account(name); };
     std::string member_user = user("member"), outsider_user = user("outsider");
     std::string owner = user("owner");
     Status made = store_->create_group(GroupRecord{"g1", "studio", owner, now_});
@@ -751,14 +753,7 @@ TEST_P(DistributorTest, ADeadlineIsReplannedAsProvidersComeAndGo) {
 // A render group's deadline project is re-planned on its members' machines only: the
 // machines outside the group never render it, so they must not make its plan look faster.
 TEST_P(DistributorTest, AGroupsDeadlineIsReplannedOnItsMembersMachinesOnly) {
-    auto user = [&](const std::string& name) {
-        UserRecord u;
-        u.id = "u-" + name;
-        u.name = name;
-        u.role = Role::kProvider;
-        EXPECT_TRUE(store_->create_user(u).ok());
-        return u.id;
-    };
+    auto user = [&](const std::string& name) { return provider_account(name); };
     std::string member_user = user("member"), outsider_user = user("outsider");
     ASSERT_TRUE(store_->create_group(GroupRecord{"g1", "studio", user("owner"), now_}).ok());
     ASSERT_TRUE(store_->set_member("g1", member_user, MemberState::kActive).ok());
