@@ -264,14 +264,8 @@ class PostgresDb final : public SqlDb {
     int64_t reconnects() const override { return reconnects_; }
 
     Status ping(std::string_view op) override {
-        if (PQstatus(conn_) == CONNECTION_BAD) {
-            PQreset(conn_);
-            statements_.clear();
-            if (PQstatus(conn_) != CONNECTION_OK)
-                return store_error(ErrorCode::kIo, op, trimmed(PQerrorMessage(conn_)));
-            ++reconnects_;
-            (void)configure(op);
-        }
+        if (PQstatus(conn_) == CONNECTION_BAD && !reopen())
+            return store_error(ErrorCode::kIo, op, trimmed(PQerrorMessage(conn_)));
         return exec_script(op, "SELECT 1");
     }
 
@@ -305,15 +299,19 @@ class PostgresDb final : public SqlDb {
         spdlog::warn("store: the PostgreSQL connection is lost ({}); opening it again in {} ms",
                      trimmed(PQerrorMessage(conn_)), wait_ms);
         std::this_thread::sleep_for(std::chrono::milliseconds(wait_ms));
+        if (reopen()) spdlog::info("store: the PostgreSQL connection is open again");
+    }
+
+    // One try to open the lost connection again; counted only when it opens.
+    bool reopen() {
         PQreset(conn_);
         statements_.clear();  // a new session has none of them
+        if (PQstatus(conn_) != CONNECTION_OK) return false;
         ++reconnects_;
-        if (PQstatus(conn_) == CONNECTION_OK) {
-            PQsetNoticeProcessor(
-                conn_, [](void*, const char*) {}, nullptr);
-            (void)configure("reconnect");
-            spdlog::info("store: the PostgreSQL connection is open again");
-        }
+        PQsetNoticeProcessor(
+            conn_, [](void*, const char*) {}, nullptr);
+        (void)configure("reconnect");
+        return true;
     }
 
     void run_listener(PGconn* c, const std::function<void()>& on_change) {
