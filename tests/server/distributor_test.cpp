@@ -124,6 +124,29 @@ class DistributorTest : public ::testing::TestWithParam<test::StoreBackend> {
         Photon ph{Vec3f(0.0f), Vec3f(0, 1, 0), Vec3f(0, 1, 0), Rgb(flux)};
         return encode_photon_map(ps, 0.05f, {ph, ph});
     }
+    // A deadline project the Analyst has planned at 16 spp for 100 s from now: 8 units of 10 s
+    // each on a provider of speed 1 (80 s of work in all). Returns its id.
+    std::string planned_deadline_project(const std::string& group = "") {
+        ProjectRecord p = project_record();
+        p.group_id = group;
+        ProjectSettings s;
+        s.partition = "magarro";
+        s.spp = 16;
+        s.deadline_seconds = 100;
+        s.requested_spp = 16;  // the Analyst's plan (at 16 spp)
+        s.requested_optimization = "none";
+        p.settings_json = to_json(s).dump();
+        p.created_ms = now_;
+        std::vector<UnitRecord> units;
+        for (int i = 0; i < 8; ++i) {
+            UnitRecord u;
+            u.region = u.core = Region{8 * i, 0, 8 * i + 8, 8};
+            u.work = 10;
+            units.push_back(u);
+        }
+        EXPECT_TRUE(d().add_project(p, units).ok());
+        return p.id;
+    }
     // A provider account named `name` (its id: "u-NAME").
     std::string provider_account(const std::string& name) {
         UserRecord u;
@@ -681,26 +704,11 @@ TEST_P(DistributorTest, AFramesTilesWaitForItsPhotonMapAndNameIt) {
 // that the predicted finish on the providers online fills the time left; a unit already rendered
 // or being rendered keeps its samples.
 TEST_P(DistributorTest, ADeadlineIsReplannedAsProvidersComeAndGo) {
-    ProjectRecord p = project_record();
-    ProjectSettings s;
-    s.partition = "magarro";
-    s.spp = 16;
-    s.deadline_seconds = 100;
-    s.requested_spp = 16;  // the Analyst's plan (at 16 spp)
-    s.requested_optimization = "none";
-    p.settings_json = to_json(s).dump();
-    p.created_ms = now_;
-    std::vector<UnitRecord> units;
-    for (int i = 0; i < 8; ++i) {
-        UnitRecord u;
-        u.region = u.core = Region{8 * i, 0, 8 * i + 8, 8};
-        u.work = 10;  // 10 s each on a provider of speed 1
-        units.push_back(u);
-    }
-    ASSERT_TRUE(d().add_project(p, units).ok());
+    const std::string id = planned_deadline_project();
+    ASSERT_FALSE(HasFailure());
     auto spp_of = [&](size_t i) {
-        auto u = d().project(p.id)->units[i];
-        return u.params.spp.value_or(s.spp);
+        auto u = d().project(id)->units[i];
+        return u.params.spp.value_or(16);
     };
     // No provider: nothing to predict on, the plan stays.
     advance(3000);
@@ -715,7 +723,7 @@ TEST_P(DistributorTest, ADeadlineIsReplannedAsProvidersComeAndGo) {
     ASSERT_TRUE(wa->work);
     std::string b = provider("b");
     advance(3000);
-    const auto planned = d().project(p.id);
+    const auto planned = d().project(id);
     int doubled = 0;
     for (const UnitRecord& u : planned->units) {
         if (u.id == wa->work->unit_id) {
@@ -736,8 +744,7 @@ TEST_P(DistributorTest, ADeadlineIsReplannedAsProvidersComeAndGo) {
     // Both go silent (offline after 60 s): nothing is re-planned for no one. Then one comes back
     // with 30 s left: the queued tasks get fewer samples than they had.
     auto replans = [&] {
-        auto now =
-            project_settings_from_json(json::parse(d().project(p.id)->project.settings_json));
+        auto now = project_settings_from_json(json::parse(d().project(id)->project.settings_json));
         return now.ok() ? now->replans : -1;
     };
     advance(61000);
@@ -757,25 +764,9 @@ TEST_P(DistributorTest, AGroupsDeadlineIsReplannedOnItsMembersMachinesOnly) {
     std::string member_user = user("member"), outsider_user = user("outsider");
     ASSERT_TRUE(store_->create_group(GroupRecord{"g1", "studio", user("owner"), now_}).ok());
     ASSERT_TRUE(store_->set_member("g1", member_user, MemberState::kActive).ok());
-    ProjectRecord p = project_record();
-    p.group_id = "g1";
-    ProjectSettings s;
-    s.partition = "magarro";
-    s.spp = 16;
-    s.deadline_seconds = 100;
-    s.requested_spp = 16;
-    s.requested_optimization = "none";
-    p.settings_json = to_json(s).dump();
-    p.created_ms = now_;
-    std::vector<UnitRecord> units;
-    for (int i = 0; i < 8; ++i) {
-        UnitRecord u;
-        u.region = u.core = Region{8 * i, 0, 8 * i + 8, 8};
-        u.work = 10;  // 80 s of work in all on one provider of speed 1
-        units.push_back(u);
-    }
-    ASSERT_TRUE(d().add_project(p, units).ok());
-    auto spp_of = [&](size_t i) { return d().project(p.id)->units[i].params.spp.value_or(16); };
+    const std::string id = planned_deadline_project("g1");
+    ASSERT_FALSE(HasFailure());
+    auto spp_of = [&](size_t i) { return d().project(id)->units[i].params.spp.value_or(16); };
     // Three machines outside the group come: the plan still fits the one member's time (none
     // is online yet, so nothing is predicted), not four machines' worth.
     for (const char* name : {"o1", "o2", "o3"}) provider(name, false, outsider_user);

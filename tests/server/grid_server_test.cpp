@@ -1388,9 +1388,21 @@ TEST_P(GridServerTest, UnitsAreListedInPages) {
     EXPECT_TRUE(std::is_sorted(ids.begin(), ids.end()));
     EXPECT_EQ(std::set<int64_t>(ids.begin(), ids.end()).size(), 15u);
     EXPECT_EQ(json::parse(call("GET", path).body)["units"].size(), 15u);  // one default page
-    auto bad = call("GET", path + "?limit=0");
-    EXPECT_EQ(bad.status, 400);
-    EXPECT_NE(bad.body.find("limit"), std::string::npos) << bad.body;
+    for (const char* q : {"?limit=0", "?limit=-3", "?limit=10001", "?limit=NaN", "?limit=1e3",
+                          "?limit=99999999999999999999999"}) {
+        auto bad = call("GET", path + q);
+        EXPECT_EQ(bad.status, 400) << q;
+        EXPECT_NE(bad.body.find("limit"), std::string::npos) << q << ": " << bad.body;
+    }
+    for (const char* q : {"?after=-1", "?after=x", "?after=9007199254740993"}) {
+        auto bad = call("GET", path + q);
+        EXPECT_EQ(bad.status, 400) << q;
+        EXPECT_NE(bad.body.find("after"), std::string::npos) << q << ": " << bad.body;
+    }
+    // Past the last unit: an empty last page.
+    json past = json::parse(call("GET", path + "?after=9007199254740992").body);
+    EXPECT_TRUE(past["units"].empty());
+    EXPECT_FALSE(past.contains("next_after"));
     EXPECT_EQ(call("GET", "/api/v1/projects/p-nothing/units?limit=3").status, 404);
 }
 
