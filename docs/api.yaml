@@ -557,7 +557,7 @@ paths:
         "200": {description: "{\"ok\": true, \"lease_valid\": bool}"}
   /api/v1/providers/{id}/work:
     post:
-      summary: Ask for a work unit (long poll up to ?wait= seconds)
+      summary: Ask for a work unit (long poll up to ?wait= seconds, capped by --poll-seconds; each poll ends at a random moment in the last quarter of its wait)
       parameters:
         - {name: wait, in: query, schema: {type: integer}}
       x-access: provider machine

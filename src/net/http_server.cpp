@@ -3,6 +3,7 @@
 #include "net/http_server.h"
 
 #include <spdlog/spdlog.h>
+#include <sys/resource.h>
 
 #include <algorithm>
 #include <atomic>
@@ -1018,6 +1019,42 @@ Status HttpServer::use_tls(const TlsFiles& files) {
 
 bool HttpServer::tls() const { return impl_->shared->tls.has_value(); }
 
+namespace {
+
+// Raises the soft descriptor limit towards the hard one so that `wanted` fit; returns how many
+// connections fit in what the limit allows.
+int fit_descriptor_limit(int wanted_connections) {
+    rlimit limit{};
+    if (getrlimit(RLIMIT_NOFILE, &limit) != 0) return wanted_connections;
+    const rlim_t wanted = rlim_t(wanted_connections) + HttpServer::kReservedDescriptors;
+    if (limit.rlim_cur != RLIM_INFINITY && limit.rlim_cur < wanted) {
+        rlimit raised = limit;
+        raised.rlim_cur =
+            limit.rlim_max == RLIM_INFINITY ? wanted : std::min(limit.rlim_max, wanted);
+        if (raised.rlim_cur > limit.rlim_cur && setrlimit(RLIMIT_NOFILE, &raised) == 0) {
+            spdlog::info("http: raised the limit on open descriptors from {} to {}", limit.rlim_cur,
+                         raised.rlim_cur);
+            limit = raised;
+        }
+    }
+    if (limit.rlim_cur == RLIM_INFINITY || limit.rlim_cur >= wanted) return wanted_connections;
+    const int fits = std::max<int>(1, int(limit.rlim_cur) - HttpServer::kReservedDescriptors);
+    spdlog::warn(
+        "http: the process may open {} descriptors (hard limit {}); at most {} connections are "
+        "taken instead of {}, more are answered 503 (raise it with `ulimit -n` or LimitNOFILE=)",
+        limit.rlim_cur,
+        limit.rlim_max == RLIM_INFINITY ? std::string("none") : std::to_string(limit.rlim_max),
+        fits, wanted_connections);
+    return fits;
+}
+
+}  // namespace
+
+int HttpServer::max_connections() const {
+    std::lock_guard<std::mutex> lock(impl_->shared->mutex);
+    return impl_->shared->options.max_connections;
+}
+
 Result<int> HttpServer::listen(const std::string& host, int port) {
     Impl& m = *impl_;
     std::lock_guard<std::mutex> lock(m.lifecycle_mutex);
@@ -1060,6 +1097,12 @@ Result<int> HttpServer::listen(const std::string& host, int port) {
     }
     int bound = acceptor.local_endpoint(ec).port();
     if (ec) return make_error(ErrorCode::kIo, "listen on {}:{}: {}", host, port, ec.message());
+    {
+        std::lock_guard<std::mutex> shared_lock(m.shared->mutex);
+        HttpServerOptions& o = m.shared->options;
+        o.max_connections = fit_descriptor_limit(o.max_connections);
+        o.max_connections_per_address = std::min(o.max_connections_per_address, o.max_connections);
+    }
     m.acceptor.emplace(std::move(acceptor));
     m.accept_retry.emplace(m.io);
     if (m.started) asio::post(m.io, [&m] { m.accept(); });

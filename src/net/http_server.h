@@ -131,8 +131,15 @@ class HttpServer {
     Status use_tls(const TlsFiles& files);
     bool tls() const;
 
-    // Binds and listens; port 0 picks a free port. Returns the bound port.
+    // Binds and listens; port 0 picks a free port. Returns the bound port. The first listen
+    // raises the process's soft limit on open descriptors towards the hard one, so that
+    // max_connections connections and kReservedDescriptors of the process's own fit; where the
+    // hard limit is lower, max_connections is lowered to what fits, with a warning.
     Result<int> listen(const std::string& host, int port);
+    // Connections the server takes in all (max_connections, or less after listen lowered it).
+    int max_connections() const;
+    // Descriptors kept for the database, the file pool, logs and the process's own clients.
+    static constexpr int kReservedDescriptors = 256;
     // Starts the io threads (returns at once).
     void start();
     // Stops accepting, closes connections, joins the threads. Idempotent.

@@ -427,5 +427,47 @@ check the_project_completes_by_a_provider_in_its_hours wait_state "$id" "done" 6
 kill -9 "$pnight" "$pday" "$server_pid" 2>/dev/null
 wait "$pnight" "$pday" "$server_pid" 2>/dev/null
 
+# 11. Open descriptors: under a hard limit of 300 the server takes 300 - 256 (its reserve for the
+# database, the pool and logs) = 44 connections, says so at start, serves 44 connections held open
+# at once and answers each one more with 503 instead of running out of descriptors.
+: > "$work/server.log"
+(ulimit -n 300 && exec "$yafrid" server --listen 127.0.0.1:0 --data "$work/data11" --max-connections 1000) > "$work/server.log" 2>&1 &
+server_pid=$!
+pids+=("$server_pid")
+port=
+for _ in $(seq 1 100); do
+    port=$(grep -o 'http://127.0.0.1:[0-9]*' "$work/server.log" | head -1 | sed 's/.*://')
+    [ -n "$port" ] && break
+    sleep 0.05
+done
+check a_low_descriptor_limit_lowers_the_connection_cap grep -q 'at most 44 connections are taken instead of 1000' "$work/server.log"
+served=0
+fds=()
+for _ in $(seq 1 44); do
+    exec {fd}<>"/dev/tcp/127.0.0.1/$port" || break
+    fds+=("$fd")
+    printf 'GET /api/v1/health HTTP/1.1\r\nHost: x\r\n\r\n' >&"$fd"
+    line=
+    read -r -t 10 line <&"$fd"
+    [[ $line == "HTTP/1.1 200"* ]] && served=$((served + 1))
+done
+check the_capped_server_serves_44_connections_at_once test "$served" -eq 44
+# 256 more, past the process's own limit: every one is told 503 (none waits on a failed accept).
+refused=0
+for _ in $(seq 1 256); do
+    exec {fd}<>"/dev/tcp/127.0.0.1/$port" || break
+    fds+=("$fd")
+    printf 'GET /api/v1/health HTTP/1.1\r\nHost: x\r\n\r\n' >&"$fd"
+    line=
+    read -r -t 10 line <&"$fd"
+    [[ $line == "HTTP/1.1 503"* ]] && refused=$((refused + 1))
+done
+check connections_over_the_cap_are_answered_503 test "$refused" -eq 256
+for fd in "${fds[@]}"; do exec {fd}>&-; done
+# The closed connections free their places (the server sees them close a moment later).
+check the_capped_server_serves_again bash -c "for _ in \$(seq 1 50); do curl -sf 'http://127.0.0.1:$port/api/v1/health' -o /dev/null && exit 0; sleep 0.1; done; exit 1"
+kill -9 "$server_pid" 2>/dev/null
+wait "$server_pid" 2>/dev/null
+
 echo "$passed passed, $failed failed"
 [ "$failed" -eq 0 ]

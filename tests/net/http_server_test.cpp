@@ -4,6 +4,7 @@
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
+#include <sys/resource.h>
 #include <sys/socket.h>
 #include <sys/time.h>
 #include <unistd.h>
@@ -747,6 +748,32 @@ TEST(HttpServerTest, ConnectionsOverThePerAddressLimitAre503) {
     }
     EXPECT_EQ(served.rfind("HTTP/1.1 200", 0), 0u) << served;
     ::close(b);
+}
+
+// A soft descriptor limit under what max_connections needs is raised at listen (up to the hard
+// limit), and the server keeps the connections it was asked for. (The hard limit lowering the
+// cap is tested with a real process in tests/e2e/grid_faults_test.sh: lowering it here could not
+// be undone.)
+TEST(HttpServerTest, ListenRaisesTheSoftDescriptorLimitForItsConnections) {
+    rlimit before{};
+    ASSERT_EQ(getrlimit(RLIMIT_NOFILE, &before), 0);
+    const rlim_t wanted = 1000 + HttpServer::kReservedDescriptors;
+    if (before.rlim_max != RLIM_INFINITY && before.rlim_max < wanted) {
+        GTEST_SKIP() << "the hard descriptor limit (" << before.rlim_max << ") is under " << wanted;
+    }
+    rlimit low = before;
+    low.rlim_cur = 300;
+    ASSERT_EQ(setrlimit(RLIMIT_NOFILE, &low), 0);
+    HttpServerOptions options;
+    options.max_connections = 1000;
+    {
+        TestServer t(echo_routes, options);
+        rlimit now{};
+        ASSERT_EQ(getrlimit(RLIMIT_NOFILE, &now), 0);
+        EXPECT_GE(now.rlim_cur, wanted);
+        EXPECT_EQ(t.server->max_connections(), 1000);
+    }
+    EXPECT_EQ(setrlimit(RLIMIT_NOFILE, &before), 0);
 }
 
 // HttpServer TLS Tests

@@ -4,7 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <set>
+
 #include "core/photon_data.h"
+#include "server/http/routes.h"
 #include "test_postgres.h"
 #include "util/hash.h"
 
@@ -202,6 +205,34 @@ TEST_P(DistributorTest, SchedulerOptionsComeFromTheSettingsInOnePlace) {
     EXPECT_EQ(o.board.award_timeout_ms, 14000);  // two leases
     EXPECT_EQ(o.agent_window_ms, 8000);          // a poll and 5 s
     EXPECT_EQ(o.board.bid_window_ms, 90);
+}
+
+// Long polls end at random moments in the last quarter of their wait (machines that began
+// waiting together do not all come back at once); a poll is never longer than --poll-seconds.
+TEST_P(DistributorTest, LongPollWaitsAreSpreadOverTheLastQuarter) {
+    DistributorSettings s;
+    s.poll_seconds = 8;
+    make(s);
+    HttpRequest req;
+    for (const char* asked : {"8", "3600"}) {  // more than --poll-seconds is cut to it
+        req.query["wait"] = asked;
+        std::set<int64_t> waits;
+        for (int i = 0; i < 400; ++i) {
+            auto ms = wait_ms_of(req, d());
+            ASSERT_TRUE(ms.ok());
+            waits.insert(*ms);
+        }
+        EXPECT_GE(*waits.begin(), 6000) << asked;
+        EXPECT_LE(*waits.rbegin(), 8000) << asked;
+        // Spread over the quarter, not a few values: 400 draws of 2,001 give ~360 distinct ones.
+        EXPECT_GT(waits.size(), 200u) << asked;
+        EXPECT_LT(*waits.begin(), 6200) << asked;
+        EXPECT_GT(*waits.rbegin(), 7800) << asked;
+    }
+    req.query["wait"] = "0";
+    EXPECT_EQ(*wait_ms_of(req, d()), 0);
+    req.query["wait"] = "-1";
+    EXPECT_FALSE(wait_ms_of(req, d()).ok());
 }
 
 TEST_P(DistributorTest, ExpiredLeaseIsReassignedWhenTheTimerRuns) {

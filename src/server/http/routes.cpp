@@ -1,6 +1,8 @@
 // The whole route table and the handlers' helpers (see routes.h).
 #include "server/http/routes.h"
 
+#include <random>
+
 #include "util/parse.h"
 
 namespace yafrid {
@@ -59,7 +61,16 @@ Result<int64_t> query_integer(const HttpRequest& req, const std::string& name, i
 Result<int64_t> wait_ms_of(const HttpRequest& req, const Distributor& d) {
     auto s = query_integer(req, "wait", 0, 3600, d.settings().poll_seconds);
     if (!s.ok()) return s.error();
-    return std::min<int64_t>(*s, d.settings().poll_seconds) * 1000;
+    int64_t ms = std::min<int64_t>(*s, d.settings().poll_seconds) * 1000;
+    // A long poll ends at a random moment in the last quarter of its wait, so that machines
+    // that began waiting together (a server start, the end of a project) do not all come back
+    // at once, time after time: 10,000 polls ending in one instant were the heartbeats' slowest
+    // moments.
+    if (ms >= 4) {
+        thread_local std::minstd_rand jitter(std::random_device{}());
+        ms -= std::uniform_int_distribution<int64_t>(0, ms / 4)(jitter);
+    }
+    return ms;
 }
 
 }  // namespace yafrid

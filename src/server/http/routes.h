@@ -55,7 +55,8 @@ Result<json> body_json(const HttpRequest& req, bool empty_is_object = false);
 // The integer query parameter `name` in [lo, hi] (strict), or `absent` when it is not given.
 Result<int64_t> query_integer(const HttpRequest& req, const std::string& name, int64_t lo,
                               int64_t hi, int64_t absent);
-// ?wait= seconds (strict: an integer 0..3600; absent: the longest poll), in milliseconds.
+// ?wait= seconds (strict: an integer 0..3600; absent: the longest poll), in milliseconds, less
+// a random part of up to a quarter (the jitter that spreads the polls' ends).
 Result<int64_t> wait_ms_of(const HttpRequest& req, const Distributor& d);
 // Answers with the value's JSON, or the error's.
 template <typename T>
