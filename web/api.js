@@ -51,6 +51,17 @@ export const api = {
   del: (path) => call('DELETE', path),
   blob: (path) => call('GET', path, undefined, { raw: true }).then((r) => r.blob()),
   putBytes: (path, bytes) => call('PUT', path, bytes, { type: 'application/octet-stream' }),
+  // Every page of a listing (?after= the last page's next_after): the items under `key`.
+  async all(path, key) {
+    const items = [];
+    for (let after; ;) {
+      const sep = path.includes('?') ? '&' : '?';
+      const page = await call('GET', after === undefined ? path : `${path}${sep}after=${encodeURIComponent(after)}`);
+      items.push(...page[key]);
+      if (page.next_after === undefined) return items;
+      after = page.next_after;
+    }
+  },
 
   async login(name, password) {
     const r = await call('POST', '/api/v1/login', { name, password, session: true, label: 'web' });

@@ -9,7 +9,7 @@ export async function render(main, _params, session) {
   const body = h('tbody');
   const totals = h('p', { class: 'notice', 'data-testid': 'machine-totals' });
   const draw = async () => {
-    const { providers } = await api.get('/api/v1/providers');
+    const providers = await api.all('/api/v1/providers', 'providers');
     body.replaceChildren(...providers.map((p) => h('tr', { 'data-machine': p.id },
       h('td', {}, p.name, h('br'), h('small', { class: 'help' }, p.id)),
       h('td', {}, stateBadge(p.state), p.rendering

@@ -18,11 +18,7 @@ export async function render(main, [id]) {
   let project = await api.get(`/api/v1/projects/${id}`);
   const units = new Map();
   // The units come in pages (10,000 at most each).
-  for (let after = 0; after !== undefined;) {
-    const page = await api.get(`/api/v1/projects/${id}/units?after=${after}`);
-    for (const u of page.units) units.set(u.id, u);
-    after = page.next_after;
-  }
+  for (const u of await api.all(`/api/v1/projects/${id}/units`, 'units')) units.set(u.id, u);
   const s = project.settings;
   const first = s.frame_first ?? 0, last = s.frame_last ?? first;
   let frame = first, drawnFinal = null, player = null;

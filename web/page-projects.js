@@ -13,7 +13,7 @@ const SORTS = {
 
 export async function render(main, _params, session) {
   const all = new Map();
-  const { projects } = session.user.role === 'provider' ? { projects: [] } : await api.get('/api/v1/projects');
+  const projects = session.user.role === 'provider' ? [] : await api.all('/api/v1/projects', 'projects');
   for (const p of projects) all.set(p.id, p);
 
   const filter = h('input', { type: 'search', id: 'filter', placeholder: 'Filter by name or state',

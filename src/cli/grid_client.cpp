@@ -1,6 +1,7 @@
 // Client side of the grid for the CLI.
 #include "cli/grid_client.h"
 
+#include <cctype>
 #include <chrono>
 #include <filesystem>
 #include <thread>
@@ -203,6 +204,18 @@ Status finish_settings(SettingsFlags* f) {
 }
 
 namespace {
+// A query parameter's value: unreserved characters as they are, every other byte %XX.
+std::string percent_encode(const std::string& s) {
+    std::string out;
+    for (unsigned char c : s) {
+        if (std::isalnum(c) || c == '-' || c == '_' || c == '.' || c == '~')
+            out += char(c);
+        else
+            out += fmt::format("%{:02X}", c);
+    }
+    return out;
+}
+
 Result<json> json_response(const Result<ClientResponse>& r, int expected, const std::string& what) {
     if (!r.ok()) return r.error();
     if (r->status != expected) {
@@ -276,19 +289,28 @@ Result<json> get_project(HttpClient& client, const std::string& id) {
     return json_response(client.get("/api/v1/projects/" + id), 200, "project " + id);
 }
 
-Result<json> get_units(HttpClient& client, const std::string& id) {
+Result<json> get_all_pages(HttpClient& client, const std::string& path, const std::string& key,
+                           const std::string& what) {
     json all = json::array();
-    int64_t after = 0;
+    std::string after;
+    const char sep = path.find('?') == std::string::npos ? '?' : '&';
     for (;;) {
-        auto page =
-            json_response(client.get(fmt::format("/api/v1/projects/{}/units?after={}", id, after)),
-                          200, "units of project " + id);
+        std::string at = after.empty() ? path : fmt::format("{}{}after={}", path, sep, after);
+        auto page = json_response(client.get(at), 200, what);
         if (!page.ok()) return page.error();
-        for (json& u : (*page)["units"]) all.push_back(std::move(u));
+        if (!page->contains(key) || !(*page)[key].is_array())
+            return make_error(ErrorCode::kIo, "{}: the answer has no '{}' list", what, key);
+        for (json& u : (*page)[key]) all.push_back(std::move(u));
         if (!page->contains("next_after")) break;
-        after = (*page)["next_after"].get<int64_t>();
+        const json& next = (*page)["next_after"];
+        after = next.is_string() ? percent_encode(next.get<std::string>()) : next.dump();
     }
-    return json{{"units", std::move(all)}};
+    return json{{key, std::move(all)}};
+}
+
+Result<json> get_units(HttpClient& client, const std::string& id) {
+    return get_all_pages(client, fmt::format("/api/v1/projects/{}/units", id), "units",
+                         "units of project " + id);
 }
 
 Status fetch_result(HttpClient& client, const std::string& id, const std::string& out, int frame) {

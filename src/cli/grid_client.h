@@ -52,6 +52,9 @@ Result<json> submit_project(HttpClient& client, const std::string& scene_path,
 Result<json> get_project(HttpClient& client, const std::string& id);
 // Every unit of a project, page after page: {"units": [...]}.
 Result<json> get_units(HttpClient& client, const std::string& id);
+// Every page of a listing at `path` (following next_after): {key: [the items]}.
+Result<json> get_all_pages(HttpClient& client, const std::string& path, const std::string& key,
+                           const std::string& what);
 // Downloads a frame's result to `out` (.png or .exr by extension).
 Status fetch_result(HttpClient& client, const std::string& id, const std::string& out, int frame);
 // Downloads the project's importance map with its partition (GET /projects/{id}/analysis).

@@ -403,17 +403,14 @@ void add_grid_commands(CLI::App& app) {
             auto connected = connect(*server);
             if (!connected.ok()) return set_exit_code(fail("projects", connected.error()));
             HttpClient& client = **connected;
-            auto r = client.get("/api/v1/projects");
-            if (!r.ok()) return set_exit_code(fail("projects", r.error()));
-            auto j = parse_json(r->body, "projects");
-            if (!j.ok() || r->status != 200)
-                return set_exit_code(fail("projects", Error(ErrorCode::kIo, error_message_of(*r))));
+            auto j = get_all_pages(client, "/api/v1/projects", "projects", "projects");
+            if (!j.ok()) return set_exit_code(fail("projects", j.error()));
             fmt::print("{:<16} {:<10} {:>11} {:>9} {:>9}  {}\n", "ID", "STATE", "UNITS", "CPU s",
                        "WALL s", "NAME");
             for (const json& p : (*j)["projects"]) {
                 fmt::print("{:<16} {:<10} {:>5}/{:<5} {:>9.1f} {:>9.1f}  {}\n",
                            p["id"].get<std::string>(), p["state"].get<std::string>(),
-                           p["units_done"].get<int>(), p["units_total"].get<int>(),
+                           p["units_done"].get<int64_t>(), p["units_total"].get<int64_t>(),
                            p["cpu_seconds"].get<double>(), p["wall_seconds"].get<double>(),
                            terminal_safe(p["name"].get<std::string>()));
             }
@@ -428,12 +425,8 @@ void add_grid_commands(CLI::App& app) {
             auto connected = connect(*server);
             if (!connected.ok()) return set_exit_code(fail("providers", connected.error()));
             HttpClient& client = **connected;
-            auto r = client.get("/api/v1/providers");
-            if (!r.ok()) return set_exit_code(fail("providers", r.error()));
-            auto j = parse_json(r->body, "providers");
-            if (!j.ok() || r->status != 200)
-                return set_exit_code(
-                    fail("providers", Error(ErrorCode::kIo, error_message_of(*r))));
+            auto j = get_all_pages(client, "/api/v1/providers", "providers", "providers");
+            if (!j.ok()) return set_exit_code(fail("providers", j.error()));
             fmt::print("{:<16} {:<8} {:>7} {:>9} {:>6} {:>7} {:>9} {:>9}  {}\n", "ID", "STATE",
                        "THREADS", "MPATHS/S", "DONE", "FAILED", "CPU s", "AGREED", "NAME");
             for (const json& p : (*j)["providers"]) {

@@ -91,7 +91,7 @@ int run_simulate(const SimulateFlags& f) {
         HttpClient& client = **connected;
         auto p = fetch_json(client, "/api/v1/projects/" + f.project);
         auto u = get_units(client, f.project);
-        auto pr = fetch_json(client, "/api/v1/providers");
+        auto pr = get_all_pages(client, "/api/v1/providers", "providers", "providers");
         for (auto* r : {&p, &u, &pr})
             if (!r->ok()) return fail(r->error());
         trace_json = {{"project", *p}, {"units", *u}, {"providers", *pr}};

@@ -95,7 +95,8 @@ struct ProjectRequest {
 // A project with its units and results, as the clients see it.
 struct ProjectStatus {
     ProjectRecord project;
-    std::vector<UnitRecord> units;
+    UnitSummary summary;            // the units in figures (always)
+    std::vector<UnitRecord> units;  // every unit: Distributor::project(id) only
     std::vector<FrameResult> results;
     int64_t now_ms = 0;
     // A new project's answer only: what the scene's importer skipped ("meshes[1]...: LINES
@@ -185,10 +186,13 @@ class Distributor {
     Result<ProjectStatus> create_project(const ProjectRequest& request);
     // A project whose units are made already (the simulator's): stored and offered.
     Status add_project(const ProjectRecord& project, const std::vector<UnitRecord>& units);
-    // Every project, or those of one owner and of the given groups.
+    // Every project, or those of one owner and of the given groups (their units in figures).
     Result<std::vector<ProjectStatus>> list_projects(const std::string& owner_id = "",
                                                      const std::set<std::string>& groups = {});
-    Result<ProjectStatus> project(const std::string& id);
+    // A page of them (ProjectQuery).
+    Result<std::vector<ProjectStatus>> list_projects(const ProjectQuery& query);
+    // One project in figures, and with every unit when `with_units`.
+    Result<ProjectStatus> project(const std::string& id, bool with_units = true);
     // A page of a project's units (ids above `after`, at most `limit`); kNotFound for no project.
     Result<std::vector<UnitRecord>> units_page(const std::string& id, int64_t after, int limit);
     // The project's record alone (kNotFound when there is none).
@@ -282,7 +286,8 @@ class Distributor {
                                            const Image& result, const std::string& result_hash);
     Result<int> copies_for(const std::string& provider_id, int64_t unit_id,
                            const std::string& lease);
-    Result<ProjectStatus> status_of(ProjectRecord project);  // with its units and results
+    // Its units in figures (and every unit when `with_units`) and its results.
+    Result<ProjectStatus> status_of(ProjectRecord project, bool with_units);
     Result<WorkAssignment> assignment_for(const UnitRecord& unit);
     Result<std::optional<WorkAssignment>> try_lease(const std::string& provider_id);
     bool offer_work(const std::shared_ptr<Waiter>& w);

@@ -251,7 +251,7 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
                  std::make_move_iterator(rest.end()));
     YAFRID_TRY(add_project(p, units));
     spdlog::info("project {} '{}': {} work units", p.id, p.name, units.size());
-    auto made = status_of(std::move(p));
+    auto made = status_of(std::move(p), false);
     if (made.ok()) made->warnings = std::move(warnings);
     return made;
 }
@@ -270,14 +270,19 @@ Result<ProjectRecord> Distributor::project_record(const std::string& id) {
     return std::move(**p);
 }
 
-Result<ProjectStatus> Distributor::status_of(ProjectRecord project) {
+Result<ProjectStatus> Distributor::status_of(ProjectRecord project, bool with_units) {
     ProjectStatus status;
-    auto units = context_.store.list_units(project.id);
-    if (!units.ok()) return units.error();
+    auto summary = context_.store.unit_summary(project.id);
+    if (!summary.ok()) return summary.error();
+    status.summary = *summary;
+    if (with_units) {
+        auto units = context_.store.list_units(project.id);
+        if (!units.ok()) return units.error();
+        status.units = std::move(units.value());
+    }
     auto results = context_.store.frame_results(project.id);
     if (!results.ok()) return results.error();
     status.project = std::move(project);
-    status.units = std::move(units.value());
     status.results = std::move(results.value());
     status.now_ms = now();
     return status;
@@ -290,20 +295,28 @@ Result<std::vector<UnitRecord>> Distributor::units_page(const std::string& id, i
     return context_.store.list_units_page(id, after, limit);
 }
 
-Result<ProjectStatus> Distributor::project(const std::string& id) {
+Result<ProjectStatus> Distributor::project(const std::string& id, bool with_units) {
     auto p = project_record(id);
     if (!p.ok()) return p.error();
-    return status_of(std::move(p.value()));
+    return status_of(std::move(p.value()), with_units);
 }
 
 Result<std::vector<ProjectStatus>> Distributor::list_projects(const std::string& owner_id,
                                                               const std::set<std::string>& groups) {
-    auto ps = context_.store.list_projects();
+    ProjectQuery q;
+    q.all = owner_id.empty();
+    q.owner_id = owner_id;
+    q.groups = groups;
+    return list_projects(q);
+}
+
+Result<std::vector<ProjectStatus>> Distributor::list_projects(const ProjectQuery& query) {
+    auto ps = context_.store.list_projects_page(query);
     if (!ps.ok()) return ps.error();
     std::vector<ProjectStatus> out;
+    out.reserve(ps->size());
     for (ProjectRecord& p : *ps) {
-        if (!owner_id.empty() && p.owner_id != owner_id && !groups.count(p.group_id)) continue;
-        auto s = status_of(std::move(p));
+        auto s = status_of(std::move(p), false);
         if (!s.ok()) return s.error();
         out.push_back(std::move(s.value()));
     }

@@ -9,23 +9,19 @@ bool Statistics::online(const ProviderRecord& p) const {
     return !p.left && clock_() - p.last_seen_ms <= online_ms_;
 }
 
-Result<std::vector<ProviderStatus>> Statistics::providers() {
-    auto ps = store_.list_providers();
+Result<std::vector<ProviderStatus>> Statistics::providers(const std::string& owner_id,
+                                                          const std::string& after, int limit) {
+    auto ps = store_.list_providers_page(owner_id, after, limit);
     if (!ps.ok()) return ps.error();
     std::vector<ProviderStatus> out;
-    for (ProviderRecord& p : *ps) {
-        auto unit = store_.leased_unit_of(p.id);
-        if (!unit.ok()) return unit.error();
+    out.reserve(ps->size());
+    for (ProviderListing& l : *ps) {
+        const ProviderRecord& p = l.record;
         std::string state = p.blocked    ? "blocked"
                             : !online(p) ? "offline"
-                                         : (unit->has_value() ? "busy" : "idle");
-        std::string project;
-        if (unit->has_value()) {
-            auto u = store_.get_unit(**unit);
-            if (!u.ok()) return u.error();
-            if (u->has_value()) project = (*u)->project_id;
-        }
-        out.push_back(ProviderStatus{std::move(p), std::move(state), *unit, std::move(project)});
+                                         : (l.unit_id ? "busy" : "idle");
+        out.push_back(ProviderStatus{std::move(l.record), std::move(state), l.unit_id,
+                                     std::move(l.project_id)});
     }
     return out;
 }

@@ -26,7 +26,10 @@ class Statistics {
 
     // Seen within the online window and not gone.
     bool online(const ProviderRecord& p) const;
-    Result<std::vector<ProviderStatus>> providers();
+    // A page of machines by registration: all (owner_id empty) or one account's, after the
+    // machine `after`, at most `limit` (0: all). One query for the page.
+    Result<std::vector<ProviderStatus>> providers(const std::string& owner_id = "",
+                                                  const std::string& after = "", int limit = 0);
     Result<std::optional<ProviderRecord>> provider(const std::string& id) {
         return store_.get_provider(id);
     }

@@ -1406,6 +1406,62 @@ TEST_P(GridServerTest, UnitsAreListedInPages) {
     EXPECT_EQ(call("GET", "/api/v1/projects/p-nothing/units?limit=3").status, 404);
 }
 
+// Projects and machines are listed in pages too, each page one query (the projects' figures are
+// aggregates, so a listing reads no unit): every item once, in the order of the whole listing.
+TEST_P(GridServerTest, ProjectsAndProvidersAreListedInPages) {
+    for (int i = 0; i < 5; ++i)
+        submit({{"width", 40}, {"height", 24}, {"spp", 1}, {"workunit", 8}});
+    for (int i = 0; i < 3; ++i) register_provider(fmt::format("m{}", i));
+    auto pages = [&](const std::string& path, const std::string& key, int limit, int* count) {
+        std::vector<std::string> ids;
+        std::string after;
+        *count = 0;
+        for (;;) {
+            std::string at = fmt::format("{}?limit={}", path, limit);
+            if (!after.empty()) at += "&after=" + after;
+            auto r = call("GET", at);
+            EXPECT_EQ(r.status, 200) << r.body;
+            if (r.status != 200) break;
+            json page = json::parse(r.body);
+            ++*count;
+            for (const json& x : page[key]) ids.push_back(x["id"].get<std::string>());
+            if (!page.contains("next_after")) break;
+            EXPECT_EQ(page[key].size(), size_t(limit));
+            after = page["next_after"].get<std::string>();
+            if (*count > 10) break;
+        }
+        return ids;
+    };
+    int count = 0;
+    json whole = json::parse(call("GET", "/api/v1/projects").body)["projects"];
+    ASSERT_EQ(whole.size(), 5u);
+    std::vector<std::string> all;
+    for (const json& p : whole) {
+        all.push_back(p["id"].get<std::string>());
+        EXPECT_EQ(p["units_total"].get<int64_t>(), 15) << p.dump();
+        EXPECT_EQ(p["units_done"].get<int64_t>(), 0);
+        EXPECT_EQ(p["units_pending"].get<int64_t>(), 0);
+    }
+    EXPECT_EQ(pages("/api/v1/projects", "projects", 2, &count), all);
+    EXPECT_EQ(count, 3);  // 2 + 2 + 1
+    std::vector<std::string> machines;
+    const json listed = json::parse(call("GET", "/api/v1/providers").body);
+    for (const json& m : listed["providers"]) machines.push_back(m["id"].get<std::string>());
+    ASSERT_EQ(machines.size(), 3u);
+    EXPECT_EQ(pages("/api/v1/providers", "providers", 1, &count), machines);
+    EXPECT_EQ(count, 4);  // 1 + 1 + 1 and an empty last page
+    for (const char* path : {"/api/v1/projects", "/api/v1/providers"}) {
+        for (const char* q : {"?limit=0", "?limit=10001", "?limit=x"}) {
+            auto bad = call("GET", std::string(path) + q);
+            EXPECT_EQ(bad.status, 400) << path << q;
+            EXPECT_NE(bad.body.find("limit"), std::string::npos) << bad.body;
+        }
+        auto gone = call("GET", std::string(path) + "?after=p-nothing");
+        EXPECT_EQ(gone.status, 404) << path;
+        EXPECT_NE(gone.body.find("after"), std::string::npos) << gone.body;
+    }
+}
+
 // /health says which database the server runs on and that it answers.
 TEST_P(GridServerTest, HealthNamesTheDatabaseAndWhetherItAnswers) {
     auto r = call("GET", "/api/v1/health");

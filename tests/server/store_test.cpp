@@ -494,6 +494,75 @@ TEST_P(StoreTest, ProjectReadyIsTrueExactlyOnce) {
     EXPECT_EQ(provider("prov").units_done, 3);
 }
 
+// A project's figures are one aggregate: counts by state, the done units' CPU and span.
+TEST_P(StoreTest, TheUnitSummaryCountsWhatTheUnitsSay) {
+    add_provider("prov");
+    create(make_project("p", 0, 100), make_units(4));
+    auto a = *lease("prov", "l0", 1000);
+    auto b = *lease("prov", "l1", 1500);
+    lease("prov", "l2", 1700);
+    complete(a.id, "prov", 2000);
+    complete(b.id, "prov", 2600);
+    auto s = store_->unit_summary("p");
+    ASSERT_TRUE(s.ok()) << s.error().message;
+    EXPECT_EQ(s->total, 4);
+    EXPECT_EQ(s->done, 2);
+    EXPECT_EQ(s->leased, 1);
+    EXPECT_EQ(s->queued, 1);
+    EXPECT_EQ(s->failed, 0);
+    EXPECT_EQ(s->pending, 0);
+    double cpu = 0;
+    for (const UnitRecord& u : units("p"))
+        if (u.state == UnitState::kDone) cpu += u.cpu_seconds;
+    EXPECT_DOUBLE_EQ(s->cpu_seconds, cpu);
+    EXPECT_GT(s->cpu_seconds, 0);
+    EXPECT_EQ(s->render_first_ms, 1000);
+    EXPECT_EQ(s->render_last_ms, 2600);
+    EXPECT_TRUE(s->has_render);
+    EXPECT_FALSE(s->has_analysis);
+    auto none = store_->unit_summary("p-nothing");
+    ASSERT_TRUE(none.ok());
+    EXPECT_EQ(none->total, 0);
+}
+
+// A huge project's units come in batches: while some are pending the project is not finished
+// however many stored units are done, each batch is added once (a second server's try with the
+// same count is refused), and none is added to a cancelled project.
+TEST_P(StoreTest, PendingUnitsAreAddedInBatchesOnceAndHoldTheProjectOpen) {
+    add_provider("prov");
+    ProjectRecord p = make_project("p", 0, 100);
+    p.units_pending = 4;
+    create(p, make_units(2));
+    EXPECT_EQ(*store_->projects_with_pending_units(), std::vector<std::string>{"p"});
+    EXPECT_EQ(store_->unit_summary("p")->total, 6);
+    for (int i = 0; i < 2; ++i) complete(lease("prov", fmt::format("l{}", i))->id, "prov");
+    EXPECT_EQ(project("p").state, ProjectState::kRendering);  // 4 to come
+    auto added = store_->add_pending_units("p", 4, make_units(3), 3000);
+    ASSERT_TRUE(added.ok()) << added.error().message;
+    EXPECT_EQ(*added, 1);
+    auto again = store_->add_pending_units("p", 4, make_units(3), 3000);
+    ASSERT_FALSE(again.ok());
+    EXPECT_EQ(again.error().code, ErrorCode::kConflict) << again.error().message;
+    EXPECT_EQ(units("p").size(), 5u);
+    EXPECT_FALSE(store_->add_pending_units("p", 1, make_units(2), 3000).ok());  // more than pending
+    for (int i = 0; i < 3; ++i) complete(lease("prov", fmt::format("m{}", i))->id, "prov");
+    EXPECT_EQ(project("p").state, ProjectState::kRendering);  // 1 to come
+    ASSERT_EQ(*store_->add_pending_units("p", 1, make_units(1), 3000), 0);
+    EXPECT_TRUE(store_->projects_with_pending_units()->empty());
+    EXPECT_TRUE(complete(lease("prov", "last")->id, "prov").project_ready);
+    EXPECT_EQ(project("p").state, ProjectState::kComposing);
+
+    ProjectRecord q = make_project("q", 0, 200);
+    q.units_pending = 10;
+    create(q, make_units(1));
+    ASSERT_TRUE(*store_->cancel_project("q", 4000));
+    auto late = store_->add_pending_units("q", 10, make_units(5), 4000);
+    ASSERT_FALSE(late.ok());
+    EXPECT_EQ(late.error().code, ErrorCode::kNotFound) << late.error().message;
+    EXPECT_EQ(units("q").size(), 1u);
+    EXPECT_EQ(project("q").units_pending, 0);
+}
+
 TEST_P(StoreTest, ConcurrentCompletionsTriggerOneComposition) {
     constexpr int kUnits = 120, kThreads = 4;
     create(make_project("p", 0, 100), make_units(kUnits));

@@ -36,27 +36,7 @@ json to_json(const UnitRecord& u) {
 
 json to_json(const ProjectStatus& status) {
     const ProjectRecord& p = status.project;
-    int done = 0, leased = 0;
-    double cpu = 0;
-    // The render units' span, from the first lease to the last result (after any analysis).
-    int64_t render_first = 0, render_last = 0;
-    double analysis_seconds = 0, analysis_cpu = 0;
-    double photon_seconds = 0;  // the photon units' renders (their CPU is in cpu_seconds)
-    for (const UnitRecord& u : status.units) {
-        if (u.state == UnitState::kDone) {
-            ++done;
-            if (u.kind == UnitKind::kPhotons) photon_seconds += u.render_seconds;
-            if (u.kind == UnitKind::kAnalysis) {
-                analysis_seconds = double(u.finished_ms - u.leased_ms) / 1000.0;
-                analysis_cpu = u.cpu_seconds;
-                continue;
-            }
-            cpu += u.cpu_seconds;
-            if (!render_first || u.leased_ms < render_first) render_first = u.leased_ms;
-            render_last = std::max(render_last, u.finished_ms);
-        }
-        if (u.state == UnitState::kLeased) ++leased;
-    }
+    const UnitSummary& u = status.summary;
     json settings = json::parse(p.settings_json, nullptr, false);
     int64_t end = p.finished_ms ? p.finished_ms : status.now_ms;
     double wall = p.started_ms ? double(end - p.started_ms) / 1000.0 : 0.0;
@@ -64,35 +44,31 @@ json to_json(const ProjectStatus& status) {
     for (const FrameResult& r : status.results)
         frames.push_back({{"frame", r.frame}, {"exr", r.exr_hash}, {"png", r.png_hash}});
     // MAgArRO's analysis, until the Analyst has planned the render units.
-    bool analysis = false, render = false;
-    for (const UnitRecord& u : status.units) {
-        analysis = analysis || u.kind == UnitKind::kAnalysis;
-        render = render || u.kind == UnitKind::kRender;
-    }
-    bool analyzing = analysis && !render && !is_final(p.state);
-    json out{
-        {"id", p.id},
-        {"name", p.name},
-        {"state", project_state_name(p.state)},
-        {"phase", analyzing ? "analysis" : project_state_name(p.state)},
-        {"priority", p.priority},
-        {"group", p.group_id},
-        {"error", p.error},
-        {"settings", settings},
-        {"created_ms", p.created_ms},
-        {"started_ms", p.started_ms},
-        {"finished_ms", p.finished_ms},
-        {"units_total", int(status.units.size())},
-        {"units_done", done},
-        {"units_leased", leased},
-        {"cpu_seconds", cpu},
-        {"wall_seconds", wall},
-        {"speedup", wall > 0 ? cpu / wall : 0.0},
-        {"analysis_seconds", analysis_seconds},
-        {"analysis_cpu_seconds", analysis_cpu},
-        {"photon_seconds", photon_seconds},
-        {"render_wall_seconds", render_first ? double(render_last - render_first) / 1000.0 : 0.0},
-        {"results", frames}};
+    bool analyzing = u.has_analysis && !u.has_render && !is_final(p.state);
+    json out{{"id", p.id},
+             {"name", p.name},
+             {"state", project_state_name(p.state)},
+             {"phase", analyzing ? "analysis" : project_state_name(p.state)},
+             {"priority", p.priority},
+             {"group", p.group_id},
+             {"error", p.error},
+             {"settings", settings},
+             {"created_ms", p.created_ms},
+             {"started_ms", p.started_ms},
+             {"finished_ms", p.finished_ms},
+             {"units_total", u.total},
+             {"units_done", u.done},
+             {"units_leased", u.leased},
+             {"units_pending", u.pending},
+             {"cpu_seconds", u.cpu_seconds},
+             {"wall_seconds", wall},
+             {"speedup", wall > 0 ? u.cpu_seconds / wall : 0.0},
+             {"analysis_seconds", u.analysis_seconds},
+             {"analysis_cpu_seconds", u.analysis_cpu_seconds},
+             {"photon_seconds", u.photon_seconds},
+             {"render_wall_seconds",
+              u.render_first_ms ? double(u.render_last_ms - u.render_first_ms) / 1000.0 : 0.0},
+             {"results", frames}};
     if (!status.warnings.empty()) out["warnings"] = status.warnings;
     return out;
 }

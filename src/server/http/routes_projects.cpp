@@ -44,15 +44,25 @@ RouteHandler readable(Distributor& d, Groups& groups, RouteHandler handler) {
     return owned(d, groups, std::move(handler), true);
 }
 
-// The projects the caller may see: all for an administrator; a client's own and its groups'.
-Result<std::vector<ProjectStatus>> visible_projects(Call& call, Distributor& d, Groups& groups) {
-    std::set<std::string> visible;
-    if (!call.is_admin()) {
+constexpr int64_t kMaxUnitsPage = 10000;
+constexpr int64_t kMaxListPage = 10000;
+
+// A page of the projects the caller may see: all for an administrator; a client's own and its
+// groups'. At most ?limit= (kMaxListPage by default) after the project ?after=.
+Result<std::vector<ProjectStatus>> visible_projects(Call& call, Distributor& d, Groups& groups,
+                                                    int limit) {
+    ProjectQuery q;
+    q.all = call.is_admin();
+    if (!q.all) {
         auto v = groups.visible(call.me());
         if (!v.ok()) return v.error();
-        visible = std::move(v.value());
+        q.groups = std::move(v.value());
+        q.owner_id = call.me().user_id;
     }
-    return d.list_projects(call.is_admin() ? "" : call.me().user_id, visible);
+    if (auto it = call.request.query.find("after"); it != call.request.query.end())
+        q.after = it->second;
+    q.limit = limit;
+    return d.list_projects(q);
 }
 
 Result<std::optional<int>> frame_parameter(Call& call) {
@@ -64,8 +74,6 @@ Result<std::optional<int>> frame_parameter(Call& call) {
 }
 
 }  // namespace
-
-constexpr int64_t kMaxUnitsPage = 10000;
 
 void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offload offload,
                         LiveUpdates& live) {
@@ -95,15 +103,22 @@ void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offlo
         });
     });
     // Administrators list every project; a client its own.
+    // Pages of at most ?limit= projects (10,000 by default) by creation, after the project
+    // ?after=; "next_after" is the next page's ?after=, absent on the last page. Each project's
+    // figures are one aggregate query, not a reading of its units.
     table.add("GET", projects, Access::kClient, [&d, &groups](Call& call) {
-        auto ps = visible_projects(call, d, groups);
+        auto limit = query_integer(call.request, "limit", 1, kMaxListPage, kMaxListPage);
+        if (!limit.ok()) return call.respond(HttpResponse::from_error(limit.error()));
+        auto ps = visible_projects(call, d, groups, int(*limit));
         if (!ps.ok()) return call.respond(HttpResponse::from_error(ps.error()));
         json list = json::array();
         for (const ProjectStatus& p : *ps) list.push_back(to_json(p));
-        call.respond(ok_json({{"projects", list}}));
+        json out{{"projects", list}};
+        if (int64_t(ps->size()) == *limit) out["next_after"] = ps->back().project.id;
+        call.respond(ok_json(out));
     });
     table.add("GET", projects + "/{id}", Access::kClient, readable(d, groups, [&d](Call& call) {
-                  reply(call, d.project(call.request.params["id"]));
+                  reply(call, d.project(call.request.params["id"], false));
               }));
     table.add(
         "GET", projects + "/{id}/units", Access::kClient, readable(d, groups, [&d](Call& call) {
@@ -178,7 +193,7 @@ void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offlo
                                                         "query parameter format: json or png"));
             auto frame = frame_parameter(call);
             if (!frame.ok()) return call.respond(HttpResponse::from_error(frame.error()));
-            auto seen = visible_projects(call, d, groups);
+            auto seen = visible_projects(call, d, groups, 0);
             if (!seen.ok()) return call.respond(HttpResponse::from_error(seen.error()));
             std::vector<ProjectRecord> candidates;
             for (const ProjectStatus& p : *seen) candidates.push_back(p.project);

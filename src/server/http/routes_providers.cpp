@@ -20,15 +20,23 @@ void add_provider_routes(RouteTable& table, Distributor& d) {
             {{"id", c->id}, {"token", c->token}, {"lease_seconds", d.settings().lease_seconds}},
             201));
     });
-    // Administrators see every machine; a provider account its own.
+    // Administrators see every machine; a provider account its own. Pages of at most ?limit=
+    // (10,000 by default) by registration after the machine ?after=; "next_after" is the next
+    // page's ?after=, absent on the last page.
     table.add("GET", providers, Access::kProviderUser, [&d](Call& call) {
-        auto ps = d.statistics().providers();
+        constexpr int64_t kMaxPage = 10000;
+        auto limit = query_integer(call.request, "limit", 1, kMaxPage, kMaxPage);
+        if (!limit.ok()) return call.respond(HttpResponse::from_error(limit.error()));
+        auto at = call.request.query.find("after");
+        auto ps =
+            d.statistics().providers(call.is_admin() ? "" : call.me().user_id,
+                                     at == call.request.query.end() ? "" : at->second, int(*limit));
         if (!ps.ok()) return call.respond(HttpResponse::from_error(ps.error()));
         json list = json::array();
-        for (const ProviderStatus& p : *ps)
-            if (call.is_admin() || p.record.owner_id == call.me().user_id)
-                list.push_back(to_json(p));
-        call.respond(ok_json({{"providers", list}}));
+        for (const ProviderStatus& p : *ps) list.push_back(to_json(p));
+        json out{{"providers", list}};
+        if (int64_t(ps->size()) == *limit) out["next_after"] = ps->back().record.id;
+        call.respond(ok_json(out));
     });
     // A machine's work over the last ?hours= (default 24, by hour): its owner's or an
     // administrator's; another account's machine is not found.

@@ -237,6 +237,11 @@ CREATE INDEX work_units_by_finish ON work_units (state, finished_ms);
     R"sql(
 CREATE INDEX work_units_by_kind ON work_units (project_id, kind, frame, state);
 )sql",
+    // 12: a huge project's tile units are added in batches after it is made; these are the ones
+    // not added yet.
+    R"sql(
+ALTER TABLE projects ADD COLUMN units_pending BIGINT NOT NULL DEFAULT 0;
+)sql",
 };
 
 // A render unit `u` of a frame with a photon unit is taken only once that unit is done.
@@ -250,7 +255,7 @@ CREATE INDEX work_units_by_kind ON work_units (project_id, kind, frame, state);
 // Column Lists (in the order the read_* functions expect)
 #define YAFRID_PROJECT_COLUMNS                                                          \
     "id, name, manifest_hash, settings_json, state, priority, created_ms, updated_ms, " \
-    "started_ms, finished_ms, error, owner_id, group_id"
+    "started_ms, finished_ms, error, owner_id, group_id, units_pending"
 #define YAFRID_UNIT_DATA_COLUMNS                                                                  \
     "project_id, frame, region_x0, region_y0, region_x1, region_y1, core_x0, core_y0, "           \
     "core_x1, core_y1, state, attempts, provider_id, lease, deadline_ms, result_hash, "           \
@@ -340,6 +345,7 @@ Result<ProjectRecord> read_project(const SqlRow& s) {
     p.error = column_text(s, 10);
     p.owner_id = column_text(s, 11);
     p.group_id = column_text(s, 12);
+    p.units_pending = column_int64(s, 13);
     return p;
 }
 
@@ -486,6 +492,12 @@ class SqlStore final : public Store {
                           const std::vector<UnitRecord>& units) override;
     Result<std::optional<ProjectRecord>> get_project(const std::string& id) override;
     Result<std::vector<ProjectRecord>> list_projects() override;
+    Result<std::vector<ProjectRecord>> list_projects_page(const ProjectQuery& q) override;
+    Result<UnitSummary> unit_summary(const std::string& project_id) override;
+    Result<int64_t> add_pending_units(const std::string& project_id, int64_t pending,
+                                      const std::vector<UnitRecord>& units,
+                                      int64_t now_ms) override;
+    Result<std::vector<std::string>> projects_with_pending_units() override;
     Result<bool> set_project_state(const std::string& id, ProjectState state,
                                    const std::string& error, int64_t now_ms) override;
     Result<bool> cancel_project(const std::string& id, int64_t now_ms) override;
@@ -540,6 +552,9 @@ class SqlStore final : public Store {
     Status create_provider(const ProviderRecord& p) override;
     Result<std::optional<ProviderRecord>> get_provider(const std::string& id) override;
     Result<std::vector<ProviderRecord>> list_providers() override;
+    Result<std::vector<ProviderListing>> list_providers_page(const std::string& owner_id,
+                                                             const std::string& after,
+                                                             int limit) override;
     Result<bool> touch_provider(const std::string& id, int64_t now_ms, double speed) override;
     Result<bool> set_provider_left(const std::string& id, bool left) override;
     Result<std::optional<int64_t>> leased_unit_of(const std::string& provider_id) override;
@@ -794,10 +809,10 @@ Status SqlStore::create_project(const ProjectRecord& p, const std::vector<UnitRe
     return transaction(op, [&]() -> Status {
         YAFRID_TRY(exec(op,
                         "INSERT INTO projects (" YAFRID_PROJECT_COLUMNS
-                        ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                        ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                         p.id, p.name, p.manifest_hash, p.settings_json, project_state_name(p.state),
                         p.priority, p.created_ms, p.updated_ms, p.started_ms, p.finished_ms,
-                        p.error, p.owner_id, p.group_id));
+                        p.error, p.owner_id, p.group_id, p.units_pending));
         return insert_units(op, p.id, units);
     });
 }
@@ -926,13 +941,151 @@ Result<bool> SqlStore::set_project_state(const std::string& id, ProjectState sta
         }));
 }
 
+Result<std::vector<ProjectRecord>> SqlStore::list_projects_page(const ProjectQuery& q) {
+    constexpr std::string_view op = "list_projects_page";
+    // The groups as ",g1,g2,": one statement whatever their number.
+    std::string groups = ",";
+    for (const std::string& g : q.groups) groups += g + ",";
+    const int64_t limit = q.limit > 0 ? int64_t(q.limit) : int64_t(1) << 62;
+    return locked(op, [&]() -> Result<std::vector<ProjectRecord>> {
+        int64_t after_ms = -1;
+        if (!q.after.empty()) {
+            bool found = false;
+            YAFRID_TRY(query(
+                op, "SELECT created_ms FROM projects WHERE id = ?",
+                [&](const SqlRow& s) {
+                    after_ms = column_int64(s, 0);
+                    found = true;
+                },
+                q.after));
+            if (!found) {
+                return store_error(ErrorCode::kNotFound, op,
+                                   fmt::format("after: no project '{}' (it may have been deleted: "
+                                               "list from the first page again)",
+                                               q.after));
+            }
+        }
+        std::vector<ProjectRecord> projects;
+        YAFRID_TRY(query(
+            op,
+            "SELECT " YAFRID_PROJECT_COLUMNS
+            " FROM projects WHERE (? = 1 OR owner_id = ? OR (group_id <> '' AND "
+            "instr(?, ',' || group_id || ',') > 0)) AND (created_ms > ? OR (created_ms = ? AND "
+            "id > ?)) ORDER BY created_ms ASC, id ASC LIMIT ?",
+            [&](const SqlRow& s) -> Status {
+                Result<ProjectRecord> p = read_project(s);
+                if (!p.ok()) return p.error();
+                projects.push_back(std::move(*p));
+                return Status();
+            },
+            q.all, q.owner_id, groups, after_ms, after_ms, q.after, limit));
+        return projects;
+    });
+}
+
+Result<UnitSummary> SqlStore::unit_summary(const std::string& project_id) {
+    constexpr std::string_view op = "unit_summary";
+    return locked(op, [&]() -> Result<UnitSummary> {
+        UnitSummary u;
+        YAFRID_TRY(query(
+            op,
+            "SELECT COUNT(*), "
+            "COALESCE(SUM(CASE WHEN state = 'queued' THEN 1 ELSE 0 END), 0), "
+            "COALESCE(SUM(CASE WHEN state = 'leased' THEN 1 ELSE 0 END), 0), "
+            "COALESCE(SUM(CASE WHEN state = 'done' THEN 1 ELSE 0 END), 0), "
+            "COALESCE(SUM(CASE WHEN state = 'failed' THEN 1 ELSE 0 END), 0), "
+            "COALESCE(SUM(CASE WHEN state = 'done' AND kind <> 'analysis' THEN cpu_seconds "
+            "ELSE 0 END), 0), "
+            "COALESCE(MIN(CASE WHEN state = 'done' AND kind <> 'analysis' AND leased_ms > 0 THEN "
+            "leased_ms END), 0), "
+            "COALESCE(MAX(CASE WHEN state = 'done' AND kind <> 'analysis' THEN finished_ms END), "
+            "0), "
+            "COALESCE(MAX(CASE WHEN state = 'done' AND kind = 'analysis' THEN finished_ms - "
+            "leased_ms END), 0), "
+            "COALESCE(MAX(CASE WHEN state = 'done' AND kind = 'analysis' THEN cpu_seconds END), "
+            "0), "
+            "COALESCE(SUM(CASE WHEN state = 'done' AND kind = 'photons' THEN render_seconds "
+            "ELSE 0 END), 0), "
+            "COALESCE(MAX(CASE WHEN kind = 'analysis' THEN 1 ELSE 0 END), 0), "
+            "COALESCE(MAX(CASE WHEN kind = 'render' THEN 1 ELSE 0 END), 0), "
+            "(SELECT units_pending FROM projects WHERE id = ?) "
+            "FROM work_units WHERE project_id = ?",
+            [&](const SqlRow& s) {
+                u.total = column_int64(s, 0);
+                u.queued = column_int64(s, 1);
+                u.leased = column_int64(s, 2);
+                u.done = column_int64(s, 3);
+                u.failed = column_int64(s, 4);
+                u.cpu_seconds = column_double(s, 5);
+                u.render_first_ms = column_int64(s, 6);
+                u.render_last_ms = column_int64(s, 7);
+                u.analysis_seconds = double(column_int64(s, 8)) / 1000.0;
+                u.analysis_cpu_seconds = column_double(s, 9);
+                u.photon_seconds = column_double(s, 10);
+                u.has_analysis = column_int64(s, 11) != 0;
+                u.has_render = column_int64(s, 12) != 0;
+                u.pending = column_int64(s, 13);
+            },
+            project_id, project_id));
+        u.total += u.pending;
+        return u;
+    });
+}
+
+Result<int64_t> SqlStore::add_pending_units(const std::string& project_id, int64_t pending,
+                                            const std::vector<UnitRecord>& units, int64_t now_ms) {
+    constexpr std::string_view op = "add_pending_units";
+    const int64_t n = int64_t(units.size());
+    if (n == 0 || n > pending)
+        return store_error(ErrorCode::kInvalidArgument, op,
+                           fmt::format("{} units for a project with {} pending", n, pending));
+    return transaction(op, [&]() -> Result<int64_t> {
+        Result<int> changed = exec(op,
+                                   "UPDATE projects SET units_pending = units_pending - ?, "
+                                   "updated_ms = ? WHERE id = ? AND units_pending = ? AND state IN "
+                                   "('queued', 'rendering')",
+                                   n, now_ms, project_id, pending);
+        if (!changed.ok()) return changed.error();
+        if (*changed == 0) {
+            bool open = false;
+            YAFRID_TRY(query(
+                op,
+                "SELECT 1 FROM projects WHERE id = ? AND state IN ('queued', 'rendering') AND "
+                "units_pending > 0",
+                [&](const SqlRow&) { open = true; }, project_id));
+            if (!open)
+                return store_error(ErrorCode::kNotFound, op,
+                                   fmt::format("project {} is gone, final or has no units "
+                                               "pending",
+                                               project_id));
+            return store_error(
+                ErrorCode::kConflict, op,
+                fmt::format("project {}: its pending units were added already", project_id));
+        }
+        YAFRID_TRY(insert_units(op, project_id, units));
+        return pending - n;
+    });
+}
+
+Result<std::vector<std::string>> SqlStore::projects_with_pending_units() {
+    constexpr std::string_view op = "projects_with_pending_units";
+    return locked(op, [&]() -> Result<std::vector<std::string>> {
+        std::vector<std::string> ids;
+        YAFRID_TRY(query(op,
+                         "SELECT id FROM projects WHERE units_pending > 0 AND state IN "
+                         "('queued', 'rendering') ORDER BY created_ms, id",
+                         [&](const SqlRow& s) { ids.push_back(column_text(s, 0)); }));
+        return ids;
+    });
+}
+
 Result<bool> SqlStore::cancel_project(const std::string& id, int64_t now_ms) {
     constexpr std::string_view op = "cancel_project";
     return transaction(op, [&]() -> Result<bool> {
         Result<int> changed = exec(op,
                                    "UPDATE projects SET state = 'cancelled', updated_ms = ?, "
-                                   "finished_ms = ? WHERE id = ? AND state IN ('queued', "
-                                   "'rendering', 'composing')",
+                                   "finished_ms = ?, units_pending = 0 WHERE id = ? AND state IN "
+                                   "('queued', 'rendering', 'composing')",
                                    now_ms, now_ms, id);
         if (!changed.ok()) return changed.error();
         if (*changed == 0) return false;
@@ -1253,6 +1406,11 @@ Result<bool> SqlStore::finish_unit_locked(std::string_view op, int64_t unit_id,
         op,
         "SELECT 1 FROM work_units WHERE state IN ('queued', 'leased', 'failed') "
         "AND project_id = ? LIMIT 1",
+        [&](const SqlRow&) { any_left = true; }, project_id));
+    if (any_left) return false;
+    // Units of a huge project not added yet are work left too.
+    YAFRID_TRY(query(
+        op, "SELECT 1 FROM projects WHERE id = ? AND units_pending > 0",
         [&](const SqlRow&) { any_left = true; }, project_id));
     if (any_left) return false;
     // A photon map done before the Analyst has planned the tiles finishes nothing.
@@ -1586,7 +1744,7 @@ Result<std::pair<int64_t, int64_t>> SqlStore::open_work_of(const std::string& ow
         YAFRID_TRY(query(
             op,
             "SELECT COUNT(*), COALESCE(SUM((SELECT COUNT(*) FROM work_units u "
-            "WHERE u.project_id = p.id AND u.state IN ('queued', 'leased'))), 0) "
+            "WHERE u.project_id = p.id AND u.state IN ('queued', 'leased')) + p.units_pending), 0) "
             "FROM projects p WHERE p.owner_id = ? AND p.state IN ('queued', 'rendering', "
             "'composing')",
             [&](const SqlRow& s) {
@@ -1769,6 +1927,51 @@ Result<std::vector<ProviderRecord>> SqlStore::list_providers() {
             query(op, "SELECT " YAFRID_PROVIDER_COLUMNS " FROM providers ORDER BY created_ms, id",
                   [&](const SqlRow& s) { providers.push_back(read_provider(s)); }));
         return providers;
+    });
+}
+
+Result<std::vector<ProviderListing>> SqlStore::list_providers_page(const std::string& owner_id,
+                                                                   const std::string& after,
+                                                                   int limit) {
+    constexpr std::string_view op = "list_providers_page";
+    const int64_t cap = limit > 0 ? int64_t(limit) : int64_t(1) << 62;
+    return locked(op, [&]() -> Result<std::vector<ProviderListing>> {
+        int64_t after_ms = -1;
+        if (!after.empty()) {
+            bool found = false;
+            YAFRID_TRY(query(
+                op, "SELECT created_ms FROM providers WHERE id = ?",
+                [&](const SqlRow& s) {
+                    after_ms = column_int64(s, 0);
+                    found = true;
+                },
+                after));
+            if (!found)
+                return store_error(ErrorCode::kNotFound, op,
+                                   fmt::format("after: no provider '{}'", after));
+        }
+        std::vector<ProviderListing> out;
+        // The unit each holds, by the same index as leased_unit_of (provider, state): one
+        // statement for the page, not two per machine.
+        YAFRID_TRY(query(
+            op,
+            "SELECT " YAFRID_PROVIDER_COLUMNS
+            ", COALESCE((SELECT u.id FROM work_units u WHERE u.provider_id = p.id AND u.state = "
+            "'leased' ORDER BY u.id LIMIT 1), 0), COALESCE((SELECT u.project_id FROM work_units u "
+            "WHERE u.provider_id = p.id AND u.state = 'leased' ORDER BY u.id LIMIT 1), '') "
+            "FROM providers p WHERE (? = '' OR owner_id = ?) AND (created_ms > ? OR (created_ms "
+            "= ? AND id > ?)) ORDER BY created_ms, id LIMIT ?",
+            [&](const SqlRow& s) {
+                ProviderListing l;
+                l.record = read_provider(s);
+                if (int64_t unit = column_int64(s, 16); unit > 0) {
+                    l.unit_id = unit;
+                    l.project_id = column_text(s, 17);
+                }
+                out.push_back(std::move(l));
+            },
+            owner_id, owner_id, after_ms, after_ms, after, cap));
+        return out;
     });
 }
 

@@ -57,6 +57,30 @@ struct ProjectRecord {
     int64_t created_ms = 0, updated_ms = 0;
     int64_t started_ms = 0, finished_ms = 0;  // first lease, final state (0: not yet)
     std::string error;                        // why it failed
+    // Tile units not stored yet: a huge project's units are added in batches off the request
+    // path (Store::add_pending_units). The project is not finished while any are pending.
+    int64_t units_pending = 0;
+};
+
+// A project's units in figures, as one SQL aggregate (listings do not read every unit).
+struct UnitSummary {
+    int64_t total = 0;  // stored units and pending ones
+    int64_t queued = 0, leased = 0, done = 0, failed = 0;
+    int64_t pending = 0;     // not stored yet (ProjectRecord::units_pending)
+    double cpu_seconds = 0;  // the done units', the analysis unit's left out
+    int64_t render_first_ms = 0, render_last_ms = 0;        // first lease and last result of those
+    double analysis_seconds = 0, analysis_cpu_seconds = 0;  // the done analysis unit's
+    double photon_seconds = 0;                              // the done photon units' renders
+    bool has_analysis = false, has_render = false;          // units of those kinds exist
+};
+
+// Which projects a listing shows, and where its page starts.
+struct ProjectQuery {
+    bool all = true;               // every project (an administrator), or only:
+    std::string owner_id;          //   the owner's,
+    std::set<std::string> groups;  //   and those of these groups
+    std::string after;             // the last project of the previous page (empty: from the first)
+    int limit = 0;                 // at most this many (0: all)
 };
 
 struct UnitRecord {
@@ -97,6 +121,13 @@ struct ProviderRecord {
     std::string build;  // the engine build it reported: results are compared within one build
     int64_t agreed = 0, disagreed = 0;  // exact validation: results checked against others'
     bool blocked = false;               // a wrong result: blocklisted on every project
+};
+
+// A provider machine in a listing, with the unit it holds (if any).
+struct ProviderListing {
+    ProviderRecord record;
+    std::optional<int64_t> unit_id;
+    std::string project_id;  // the unit's project
 };
 
 // Accounts: the paper's three roles.
@@ -256,6 +287,20 @@ class Store {
                                   const std::vector<UnitRecord>& units) = 0;
     virtual Result<std::optional<ProjectRecord>> get_project(const std::string& id) = 0;
     virtual Result<std::vector<ProjectRecord>> list_projects() = 0;
+    // A page of projects by creation (created_ms, then id), as the query says. kNotFound when
+    // q.after names no project.
+    virtual Result<std::vector<ProjectRecord>> list_projects_page(const ProjectQuery& q) = 0;
+    // The project's units in figures (one aggregate query).
+    virtual Result<UnitSummary> unit_summary(const std::string& project_id) = 0;
+    // Adds the next batch of a project's pending units in one transaction, if the project is
+    // open and still has exactly `pending` units pending (so that two servers cannot both add
+    // one batch). Returns the units still pending after it; kConflict when the count moved
+    // (another server added them), kNotFound when the project is gone or final.
+    virtual Result<int64_t> add_pending_units(const std::string& project_id, int64_t pending,
+                                              const std::vector<UnitRecord>& units,
+                                              int64_t now_ms) = 0;
+    // Open projects with units pending (to go on adding them after a restart).
+    virtual Result<std::vector<std::string>> projects_with_pending_units() = 0;
     // Sets state (and error; finished_ms when final). Returns false if the project is unknown.
     virtual Result<bool> set_project_state(const std::string& id, ProjectState state,
                                            const std::string& error, int64_t now_ms) = 0;
@@ -385,6 +430,11 @@ class Store {
     virtual Status create_provider(const ProviderRecord& p) = 0;
     virtual Result<std::optional<ProviderRecord>> get_provider(const std::string& id) = 0;
     virtual Result<std::vector<ProviderRecord>> list_providers() = 0;
+    // A page of machines by registration (created_ms, then id) with the unit each holds: all
+    // (owner_id empty) or one account's; after the machine `after`; at most `limit` (0: all).
+    virtual Result<std::vector<ProviderListing>> list_providers_page(const std::string& owner_id,
+                                                                     const std::string& after,
+                                                                     int limit) = 0;
     // Heartbeat: last_seen = now (and speed if > 0); clears `left`.
     virtual Result<bool> touch_provider(const std::string& id, int64_t now_ms, double speed) = 0;
     virtual Result<bool> set_provider_left(const std::string& id, bool left) = 0;
