@@ -184,6 +184,9 @@ class Distributor {
     // Checks the scene (parsed once, so a bad one is refused with the engine's message), cuts the
     // project into units (tiles or frames, the client's plan, or MAgArRO's analysis unit).
     Result<ProjectStatus> create_project(const ProjectRequest& request);
+    // Tile units stored when a project is made; the rest are added in batches after it.
+    static constexpr int64_t kUnitsInline = 4096;
+    static constexpr int64_t kUnitsPerBatch = 4096;
     // A project whose units are made already (the simulator's): stored and offered.
     Status add_project(const ProjectRecord& project, const std::vector<UnitRecord>& units);
     // Every project, or those of one owner and of the given groups (their units in figures).
@@ -310,6 +313,11 @@ class Distributor {
     void schedule_compose(const std::string& project_id);
     void schedule_gc();
     void schedule_analyst(int64_t unit_id);
+    // A huge project's pending units are added kUnitsPerBatch at a time, each batch a job of its
+    // own (one transaction), so that other requests and jobs go on between them.
+    void schedule_fill(const std::string& project_id);
+    // Adds the project's next batch; true when more remain.
+    bool fill_project(const std::string& id);
     // Analyses not planned yet (after a restart, a failed attempt), and compositions that another
     // server on the database left unfinished.
     void resume_analyses();
@@ -352,6 +360,8 @@ class Distributor {
     std::set<std::string> compose_pending_;
     std::deque<int64_t> analysis_queue_;
     std::set<int64_t> analysis_pending_;
+    std::deque<std::string> fill_queue_;
+    std::set<std::string> fill_pending_;
     int running_jobs_ = 0;
     bool stopping_ = false;
     bool gc_pending_ = false;

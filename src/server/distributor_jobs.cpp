@@ -29,6 +29,14 @@ void Distributor::schedule_compose(const std::string& project_id) {
     }
 }
 
+void Distributor::schedule_fill(const std::string& project_id) {
+    std::lock_guard<std::mutex> lock(jobs_mutex_);
+    if (fill_pending_.insert(project_id).second) {
+        fill_queue_.push_back(project_id);
+        jobs_cv_.notify_all();
+    }
+}
+
 void Distributor::schedule_gc() {
     std::lock_guard<std::mutex> lock(jobs_mutex_);
     gc_pending_ = true;
@@ -105,6 +113,13 @@ void Distributor::resume_analyses() {
         return;
     }
     for (int64_t id : *ids) schedule_analyst(id);
+    // Huge projects whose units were being added when a server stopped (this one or another).
+    auto filling = context_.store.projects_with_pending_units();
+    if (filling.ok()) {
+        for (const std::string& id : *filling) schedule_fill(id);
+    } else {
+        spdlog::error("looking for projects with units to add: {}", filling.error().message);
+    }
     // A composition that another server on the database began and did not finish (it was
     // killed): composing again gives the same frames.
     auto composing = context_.store.projects_to_compose();
@@ -126,7 +141,8 @@ void Distributor::recover() {
     resume_analyses();
 }
 
-// Runs the next job (Analyst plans first: they let providers start); false if there is none.
+// Runs the next job (Analyst plans first: they let providers start; a huge project's batches
+// last, one at a time, so that they hold back no composition); false if there is none.
 // Called with jobs_mutex_ held; releases it while the job runs.
 bool Distributor::run_one(std::unique_lock<std::mutex>& lock) {
     if (!analysis_queue_.empty()) {
@@ -167,6 +183,19 @@ bool Distributor::run_one(std::unique_lock<std::mutex>& lock) {
         }
         lock.lock();
         compose_pending_.erase(id);
+    } else if (!fill_queue_.empty()) {
+        // One batch, then the project goes to the back: jobs of other projects run between.
+        std::string id = fill_queue_.front();
+        fill_queue_.pop_front();
+        ++running_jobs_;
+        lock.unlock();
+        bool more = fill_project(id);
+        lock.lock();
+        if (more && !stopping_) {
+            fill_queue_.push_back(id);
+        } else {
+            fill_pending_.erase(id);
+        }
     } else {
         return false;
     }
@@ -185,7 +214,8 @@ void Distributor::run_background() {
     std::unique_lock<std::mutex> lock(jobs_mutex_);
     for (;;) {
         jobs_cv_.wait(lock, [&] {
-            return stopping_ || !compose_queue_.empty() || !analysis_queue_.empty() || gc_pending_;
+            return stopping_ || !compose_queue_.empty() || !analysis_queue_.empty() ||
+                   !fill_queue_.empty() || gc_pending_;
         });
         if (stopping_) return;
         run_one(lock);
@@ -201,8 +231,8 @@ void Distributor::stop() {
 void Distributor::wait_idle() {
     std::unique_lock<std::mutex> lock(jobs_mutex_);
     jobs_cv_.wait(lock, [&] {
-        return stopping_ || (compose_queue_.empty() && analysis_queue_.empty() && !gc_pending_ &&
-                             running_jobs_ == 0);
+        return stopping_ || (compose_queue_.empty() && analysis_queue_.empty() &&
+                             fill_queue_.empty() && !gc_pending_ && running_jobs_ == 0);
     });
 }
 

@@ -15,33 +15,40 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// Cuts a frame into work units: tiles of `workunit` pixels grown by `overlap`, or one unit per
-// frame when workunit is 0 or covers the frame (coarse-grained, for animations).
-std::vector<UnitRecord> make_units(const std::string& project_id, const ProjectSettings& s) {
+// Work units per frame: tiles of `workunit` pixels, or one unit per frame when workunit is 0 or
+// covers the frame (coarse-grained, for animations).
+int64_t tiles_per_frame(const ProjectSettings& s) {
+    if (s.workunit <= 0 || (s.workunit >= s.width && s.workunit >= s.height)) return 1;
+    return ((int64_t(s.width) + s.workunit - 1) / s.workunit) *
+           ((int64_t(s.height) + s.workunit - 1) / s.workunit);
+}
+
+// The work units [begin, end) of a project cut into tiles, in order (frame by frame, each frame
+// by rows): tiles of `workunit` pixels grown by `overlap`, or whole frames. The unit of an index
+// is always the same, so a huge project's units can be made a batch at a time.
+std::vector<UnitRecord> make_units(const std::string& project_id, const ProjectSettings& s,
+                                   int64_t begin, int64_t end) {
     std::vector<UnitRecord> units;
-    for (int frame = s.frame_first; frame <= s.frame_last; ++frame) {
-        int size = s.workunit;
-        if (size <= 0 || (size >= s.width && size >= s.height)) {
-            UnitRecord u;
-            u.project_id = project_id;
-            u.frame = frame;
+    units.reserve(size_t(std::max<int64_t>(end - begin, 0)));
+    const int64_t per_frame = tiles_per_frame(s);
+    const int size = s.workunit;
+    const int64_t columns = per_frame == 1 ? 1 : (int64_t(s.width) + size - 1) / size;
+    for (int64_t k = begin; k < end; ++k) {
+        UnitRecord u;
+        u.project_id = project_id;
+        u.frame = int(s.frame_first + k / per_frame);
+        if (per_frame == 1) {
             u.region = u.core = Region{0, 0, s.width, s.height};
-            units.push_back(u);
-            continue;
+        } else {
+            const int64_t t = k % per_frame;
+            const int x = int(t % columns) * size, y = int(t / columns) * size;
+            u.core = Region{x, y, std::min(x + size, s.width), std::min(y + size, s.height)};
+            u.region =
+                Region{std::max(u.core.x0 - s.overlap, 0), std::max(u.core.y0 - s.overlap, 0),
+                       std::min(u.core.x1 + s.overlap, s.width),
+                       std::min(u.core.y1 + s.overlap, s.height)};
         }
-        for (int y = 0; y < s.height; y += size) {
-            for (int x = 0; x < s.width; x += size) {
-                UnitRecord u;
-                u.project_id = project_id;
-                u.frame = frame;
-                u.core = Region{x, y, std::min(x + size, s.width), std::min(y + size, s.height)};
-                u.region =
-                    Region{std::max(u.core.x0 - s.overlap, 0), std::max(u.core.y0 - s.overlap, 0),
-                           std::min(u.core.x1 + s.overlap, s.width),
-                           std::min(u.core.y1 + s.overlap, s.height)};
-                units.push_back(u);
-            }
-        }
+        units.push_back(std::move(u));
     }
     return units;
 }
@@ -133,10 +140,8 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
     int64_t per_frame = 1;
     if (!request.plan.empty()) {
         per_frame = int64_t(request.plan.size());
-    } else if (s.partition != "magarro" && s.workunit > 0 &&
-               (s.workunit < s.width || s.workunit < s.height)) {
-        per_frame = ((int64_t(s.width) + s.workunit - 1) / s.workunit) *
-                    ((int64_t(s.height) + s.workunit - 1) / s.workunit);
+    } else if (s.partition != "magarro") {
+        per_frame = tiles_per_frame(s);
     }
     if (s.partition != "magarro" && per_frame * frames > settings_.max_units_per_project)
         return make_error(
@@ -245,12 +250,23 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
     } else if (settings.partition == "magarro") {
         rest = {analysis_unit(p.id, settings)};
     } else {
-        rest = make_units(p.id, settings);
+        // A huge project answers at once: its first units are stored with it, the rest are
+        // added in batches by a job (Distributor::fill_project) while the first are rendered.
+        const int64_t total = tiles_per_frame(settings) * frames;
+        const int64_t now_made = std::min(total, kUnitsInline);
+        rest = make_units(p.id, settings, 0, now_made);
+        p.units_pending = total - now_made;
     }
     units.insert(units.end(), std::make_move_iterator(rest.begin()),
                  std::make_move_iterator(rest.end()));
     YAFRID_TRY(add_project(p, units));
-    spdlog::info("project {} '{}': {} work units", p.id, p.name, units.size());
+    if (p.units_pending > 0) {
+        spdlog::info("project {} '{}': {} work units, {} of them added in batches", p.id, p.name,
+                     int64_t(units.size()) + p.units_pending, p.units_pending);
+        schedule_fill(p.id);
+    } else {
+        spdlog::info("project {} '{}': {} work units", p.id, p.name, units.size());
+    }
     auto made = status_of(std::move(p), false);
     if (made.ok()) made->warnings = std::move(warnings);
     return made;
@@ -515,6 +531,41 @@ Result<Blob> Distributor::analysis_picture(const std::string& id) {
     auto png = encode_png(draw_partition(frame, zones));
     if (!png.ok()) return png.error();
     return Blob{"image/png", std::move(png.value())};
+}
+
+bool Distributor::fill_project(const std::string& id) {
+    auto p = context_.store.get_project(id);
+    if (!p.ok()) {
+        spdlog::error("project {}: adding its units: {}", id, p.error().message);
+        return false;  // the periodic resume tries again
+    }
+    if (!p->has_value() || is_final((*p)->state) || (*p)->units_pending <= 0) return false;
+    const ProjectRecord& project = **p;
+    auto s = settings_of(project);
+    if (!s.ok()) {
+        set_failed(id, "adding its units: " + s.error().message);
+        return false;
+    }
+    const int64_t total = tiles_per_frame(*s) * (int64_t(s->frame_last) - s->frame_first + 1);
+    const int64_t made = total - project.units_pending;
+    if (made < 0) {
+        set_failed(id, fmt::format("adding its units: {} pending of {} in all",
+                                   project.units_pending, total));
+        return false;
+    }
+    const int64_t n = std::min(kUnitsPerBatch, project.units_pending);
+    auto left = context_.store.add_pending_units(id, project.units_pending,
+                                                 make_units(id, *s, made, made + n), now());
+    if (!left.ok()) {
+        // Another server on the database added this batch: read the count again.
+        if (left.error().code == ErrorCode::kConflict) return true;
+        if (left.error().code != ErrorCode::kNotFound)
+            spdlog::error("project {}: adding its units: {}", id, left.error().message);
+        return false;
+    }
+    on_units_changed();
+    if (*left == 0) spdlog::info("project {}: all {} work units added", id, total);
+    return *left > 0;
 }
 
 }  // namespace yafrid

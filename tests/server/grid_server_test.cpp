@@ -1462,6 +1462,64 @@ TEST_P(GridServerTest, ProjectsAndProvidersAreListedInPages) {
     }
 }
 
+// A huge project answers at once with its first units stored; the rest are added in batches
+// off the request path, each unit once, in the order of the frame's tiles, while the first are
+// already handed out.
+TEST_P(GridServerTest, AHugeProjectsUnitsAreAddedInBatchesAfterItIsMade) {
+    configure_ = [](ServerOptions& o) {
+        o.distributor.max_units_per_project = 1'000'000;
+        o.distributor.max_queued_units_per_client = 1'000'000;
+    };
+    start();
+    const int kWidth = 64, kHeight = 80, kFrames = 2;  // in 8-px tiles: 10,240 units
+    const int64_t kTotal = int64_t(kWidth) * kHeight * kFrames;
+    json p = submit({{"width", 8 * kWidth},
+                     {"height", 8 * kHeight},
+                     {"spp", 1},
+                     {"workunit", 8},
+                     {"overlap", 0},
+                     {"frame_first", 3},
+                     {"frame_last", 3 + kFrames - 1}});
+    ASSERT_TRUE(p.contains("id")) << p.dump();
+    const std::string id = p["id"].get<std::string>();
+    EXPECT_EQ(p["units_total"].get<int64_t>(), kTotal);
+    EXPECT_GT(p["units_pending"].get<int64_t>(), 0);
+    EXPECT_LE(p["units_pending"].get<int64_t>(), kTotal - Distributor::kUnitsInline);
+    auto prov = register_provider("m");
+    auto work =
+        as_provider(prov, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", prov.first));
+    EXPECT_EQ(work.status, 200) << work.body;  // the first units are there at once
+    for (int i = 0; i < 600 && project(id)["units_pending"].get<int64_t>() > 0; ++i)
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    json done = project(id);
+    ASSERT_EQ(done["units_pending"].get<int64_t>(), 0) << done.dump();
+    EXPECT_EQ(done["units_total"].get<int64_t>(), kTotal);
+    std::vector<json> units;
+    int64_t after = 0;
+    for (;;) {
+        json page = json::parse(
+            call("GET", fmt::format("/api/v1/projects/{}/units?after={}", id, after)).body);
+        for (json& u : page["units"]) units.push_back(std::move(u));
+        if (!page.contains("next_after")) break;
+        after = page["next_after"].get<int64_t>();
+    }
+    ASSERT_EQ(int64_t(units.size()), kTotal);
+    int64_t last_id = 0, wrong = 0;
+    for (int64_t k = 0; k < kTotal; ++k) {
+        const json& u = units[size_t(k)];
+        EXPECT_GT(u["id"].get<int64_t>(), last_id);
+        last_id = u["id"].get<int64_t>();
+        const int64_t t = k % (kWidth * kHeight);
+        Region core = *region_from_json(u["core"], "core");
+        const int x = 8 * int(t % kWidth), y = 8 * int(t / kWidth);
+        Region expected{x, y, x + 8, y + 8};
+        if (u["frame"].get<int>() != 3 + int(k / (kWidth * kHeight)) ||
+            core.to_string() != expected.to_string())
+            ++wrong;
+    }
+    EXPECT_EQ(wrong, 0);
+}
+
 // /health says which database the server runs on and that it answers.
 TEST_P(GridServerTest, HealthNamesTheDatabaseAndWhetherItAnswers) {
     auto r = call("GET", "/api/v1/health");

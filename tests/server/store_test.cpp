@@ -525,6 +525,53 @@ TEST_P(StoreTest, TheUnitSummaryCountsWhatTheUnitsSay) {
     EXPECT_EQ(none->total, 0);
 }
 
+// The figures are kept by triggers on every change of a unit: after leases, results, failures,
+// expiries, releases, a re-queue, a cancel and a deletion they equal what the units say.
+TEST_P(StoreTest, TheUnitFiguresFollowEveryChangeOfAUnit) {
+    add_provider("a");
+    add_provider("b");
+    create(make_project("p", 0, 100), make_units(8));
+    auto expect_matches = [&](const std::string& id, const char* when) {
+        auto s = store_->unit_summary(id);
+        ASSERT_TRUE(s.ok()) << s.error().message;
+        int64_t queued = 0, leased = 0, done = 0, failed = 0;
+        double cpu = 0;
+        std::vector<UnitRecord> all = units(id);
+        for (const UnitRecord& u : all) {
+            queued += u.state == UnitState::kQueued;
+            leased += u.state == UnitState::kLeased;
+            done += u.state == UnitState::kDone;
+            failed += u.state == UnitState::kFailed;
+            if (u.state == UnitState::kDone) cpu += u.cpu_seconds;
+        }
+        EXPECT_EQ(s->total, int64_t(all.size())) << when;
+        EXPECT_EQ(s->queued, queued) << when;
+        EXPECT_EQ(s->leased, leased) << when;
+        EXPECT_EQ(s->done, done) << when;
+        EXPECT_EQ(s->failed, failed) << when;
+        EXPECT_NEAR(s->cpu_seconds, cpu, 1e-9) << when;
+    };
+    std::vector<UnitRecord> held;
+    for (int i = 0; i < 6; ++i) held.push_back(*lease(i % 2 ? "b" : "a", fmt::format("l{}", i)));
+    expect_matches("p", "after 6 leases");
+    complete(held[0].id, "a");
+    complete(held[1].id, "b");
+    expect_matches("p", "after 2 results");
+    fail(held[2]);
+    expect_matches("p", "after a failure");
+    ASSERT_TRUE(*store_->release_lease(held[3].id, held[3].lease));
+    expect_matches("p", "after a release");
+    EXPECT_GE(*store_->expire_leases(int64_t(1) << 40), 1);
+    expect_matches("p", "after the expiries");
+    ASSERT_TRUE(store_->requeue_units("p", {held[0].id}, 5000).ok());
+    expect_matches("p", "after a re-queue");
+    ASSERT_TRUE(*store_->cancel_project("p", 6000));
+    expect_matches("p", "after the cancel");
+    ASSERT_TRUE(*store_->delete_project("p"));
+    create(make_project("q", 0, 200), make_units(2));
+    expect_matches("q", "a new project after a deletion");
+}
+
 // A huge project's units come in batches: while some are pending the project is not finished
 // however many stored units are done, each batch is added once (a second server's try with the
 // same count is refused), and none is added to a cancelled project.

@@ -27,6 +27,90 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// A project's units in figures (migration 13): counts by state and kind, the done units' CPU
+// and photon seconds, and the span and cost of its render and analysis units.
+#define YAFRID_UNIT_COUNT_COLUMNS_SQL                                                           \
+    "ALTER TABLE projects ADD COLUMN n_units BIGINT NOT NULL DEFAULT 0; "                       \
+    "ALTER TABLE projects ADD COLUMN n_queued BIGINT NOT NULL DEFAULT 0; "                      \
+    "ALTER TABLE projects ADD COLUMN n_leased BIGINT NOT NULL DEFAULT 0; "                      \
+    "ALTER TABLE projects ADD COLUMN n_done BIGINT NOT NULL DEFAULT 0; "                        \
+    "ALTER TABLE projects ADD COLUMN n_failed BIGINT NOT NULL DEFAULT 0; "                      \
+    "ALTER TABLE projects ADD COLUMN n_analysis BIGINT NOT NULL DEFAULT 0; "                    \
+    "ALTER TABLE projects ADD COLUMN n_render BIGINT NOT NULL DEFAULT 0; "                      \
+    "ALTER TABLE projects ADD COLUMN done_cpu_seconds DOUBLE PRECISION NOT NULL DEFAULT 0; "    \
+    "ALTER TABLE projects ADD COLUMN done_photon_seconds DOUBLE PRECISION NOT NULL DEFAULT 0; " \
+    "ALTER TABLE projects ADD COLUMN render_first_ms BIGINT NOT NULL DEFAULT 0; "               \
+    "ALTER TABLE projects ADD COLUMN render_last_ms BIGINT NOT NULL DEFAULT 0; "                \
+    "ALTER TABLE projects ADD COLUMN analysis_ms BIGINT NOT NULL DEFAULT 0; "                   \
+    "ALTER TABLE projects ADD COLUMN analysis_cpu_seconds DOUBLE PRECISION NOT NULL DEFAULT 0; "
+// Adds (S "+") or takes away (S "-") the unit row R ("NEW" or "OLD") from its project's counts.
+#define YAFRID_UNIT_DELTA_SQL(R, S)                                                         \
+    "n_units = n_units " S                                                                  \
+    " 1, "                                                                                  \
+    "n_queued = n_queued " S " CASE WHEN " R                                                \
+    ".state = 'queued' THEN 1 ELSE 0 END, "                                                 \
+    "n_leased = n_leased " S " CASE WHEN " R                                                \
+    ".state = 'leased' THEN 1 ELSE 0 END, "                                                 \
+    "n_done = n_done " S " CASE WHEN " R                                                    \
+    ".state = 'done' THEN 1 ELSE 0 END, "                                                   \
+    "n_failed = n_failed " S " CASE WHEN " R                                                \
+    ".state = 'failed' THEN 1 ELSE 0 END, "                                                 \
+    "n_analysis = n_analysis " S " CASE WHEN " R                                            \
+    ".kind = 'analysis' THEN 1 ELSE 0 END, "                                                \
+    "n_render = n_render " S " CASE WHEN " R                                                \
+    ".kind = 'render' THEN 1 ELSE 0 END, "                                                  \
+    "done_cpu_seconds = done_cpu_seconds " S " CASE WHEN " R ".state = 'done' AND " R       \
+    ".kind <> 'analysis' THEN " R                                                           \
+    ".cpu_seconds ELSE 0 END, "                                                             \
+    "done_photon_seconds = done_photon_seconds " S " CASE WHEN " R ".state = 'done' AND " R \
+    ".kind = 'photons' THEN " R ".render_seconds ELSE 0 END"
+// A unit R that is done widens its project's span (the first lease and the last result of its
+// render units, ever) or gives its analysis figures.
+#define YAFRID_UNIT_SPAN_SQL(R)                                                                 \
+    "render_first_ms = CASE WHEN " R ".state = 'done' AND " R ".kind <> 'analysis' AND " R      \
+    ".leased_ms > 0 AND (render_first_ms = 0 OR " R ".leased_ms < render_first_ms) THEN " R     \
+    ".leased_ms ELSE render_first_ms END, "                                                     \
+    "render_last_ms = CASE WHEN " R ".state = 'done' AND " R ".kind <> 'analysis' AND " R       \
+    ".finished_ms > render_last_ms THEN " R                                                     \
+    ".finished_ms ELSE render_last_ms END, "                                                    \
+    "analysis_ms = CASE WHEN " R ".state = 'done' AND " R ".kind = 'analysis' THEN " R          \
+    ".finished_ms - " R                                                                         \
+    ".leased_ms ELSE analysis_ms END, "                                                         \
+    "analysis_cpu_seconds = CASE WHEN " R ".state = 'done' AND " R ".kind = 'analysis' THEN " R \
+    ".cpu_seconds ELSE analysis_cpu_seconds END"
+#define YAFRID_UNIT_CHANGED_SQL                                                             \
+    "OLD.state <> NEW.state OR OLD.kind <> NEW.kind OR OLD.cpu_seconds <> NEW.cpu_seconds " \
+    "OR OLD.render_seconds <> NEW.render_seconds"
+// The figures of the units a database has already.
+#define YAFRID_UNIT_COUNT_BACKFILL_SQL                                                         \
+    "UPDATE projects SET "                                                                     \
+    "n_units = (SELECT COUNT(*) FROM work_units u WHERE u.project_id = projects.id), "         \
+    "n_queued = (SELECT COUNT(*) FROM work_units u WHERE u.project_id = projects.id AND "      \
+    "u.state = 'queued'), "                                                                    \
+    "n_leased = (SELECT COUNT(*) FROM work_units u WHERE u.project_id = projects.id AND "      \
+    "u.state = 'leased'), "                                                                    \
+    "n_done = (SELECT COUNT(*) FROM work_units u WHERE u.project_id = projects.id AND "        \
+    "u.state = 'done'), "                                                                      \
+    "n_failed = (SELECT COUNT(*) FROM work_units u WHERE u.project_id = projects.id AND "      \
+    "u.state = 'failed'), "                                                                    \
+    "n_analysis = (SELECT COUNT(*) FROM work_units u WHERE u.project_id = projects.id AND "    \
+    "u.kind = 'analysis'), "                                                                   \
+    "n_render = (SELECT COUNT(*) FROM work_units u WHERE u.project_id = projects.id AND "      \
+    "u.kind = 'render'), "                                                                     \
+    "done_cpu_seconds = COALESCE((SELECT SUM(u.cpu_seconds) FROM work_units u WHERE "          \
+    "u.project_id = projects.id AND u.state = 'done' AND u.kind <> 'analysis'), 0), "          \
+    "done_photon_seconds = COALESCE((SELECT SUM(u.render_seconds) FROM work_units u WHERE "    \
+    "u.project_id = projects.id AND u.state = 'done' AND u.kind = 'photons'), 0), "            \
+    "render_first_ms = COALESCE((SELECT MIN(u.leased_ms) FROM work_units u WHERE "             \
+    "u.project_id = projects.id AND u.state = 'done' AND u.kind <> 'analysis' AND "            \
+    "u.leased_ms > 0), 0), "                                                                   \
+    "render_last_ms = COALESCE((SELECT MAX(u.finished_ms) FROM work_units u WHERE "            \
+    "u.project_id = projects.id AND u.state = 'done' AND u.kind <> 'analysis'), 0), "          \
+    "analysis_ms = COALESCE((SELECT MAX(u.finished_ms - u.leased_ms) FROM work_units u WHERE " \
+    "u.project_id = projects.id AND u.state = 'done' AND u.kind = 'analysis'), 0), "           \
+    "analysis_cpu_seconds = COALESCE((SELECT MAX(u.cpu_seconds) FROM work_units u WHERE "      \
+    "u.project_id = projects.id AND u.state = 'done' AND u.kind = 'analysis'), 0);"
+
 // Schema Migrations
 // Applied in order at open, each in its own transaction; schema_migrations holds the versions
 // applied. Append only: never edit a migration that has shipped. Types are the portable subset
@@ -242,7 +326,39 @@ CREATE INDEX work_units_by_kind ON work_units (project_id, kind, frame, state);
     R"sql(
 ALTER TABLE projects ADD COLUMN units_pending BIGINT NOT NULL DEFAULT 0;
 )sql",
+    // 13: each project's units in figures, kept by triggers on every insert, change and delete
+    // of a unit, so that a listing reads one row a project whatever its number of units.
+    // (SQLite's triggers here; PostgreSQL's in kPostgresUnitCounts.)
+    YAFRID_UNIT_COUNT_COLUMNS_SQL
+    "CREATE TRIGGER work_units_counted_insert AFTER INSERT ON work_units BEGIN "
+    "UPDATE projects SET " YAFRID_UNIT_DELTA_SQL("NEW", "+") ", " YAFRID_UNIT_SPAN_SQL("NEW")
+    " WHERE id = NEW.project_id; END; "
+    "CREATE TRIGGER work_units_counted_update AFTER UPDATE OF state, kind, cpu_seconds, "
+    "render_seconds ON work_units WHEN " YAFRID_UNIT_CHANGED_SQL " BEGIN "
+    "UPDATE projects SET " YAFRID_UNIT_DELTA_SQL("OLD", "-") " WHERE id = OLD.project_id; "
+    "UPDATE projects SET " YAFRID_UNIT_DELTA_SQL("NEW", "+") ", " YAFRID_UNIT_SPAN_SQL("NEW")
+    " WHERE id = NEW.project_id; END; "
+    "CREATE TRIGGER work_units_counted_delete AFTER DELETE ON work_units BEGIN "
+    "UPDATE projects SET " YAFRID_UNIT_DELTA_SQL("OLD", "-") " WHERE id = OLD.project_id; END; "
+    YAFRID_UNIT_COUNT_BACKFILL_SQL,
 };
+
+// Migration 13 on PostgreSQL: its triggers call a function.
+constexpr int kUnitCountsMigration = 13;
+const char* const kPostgresUnitCounts =
+    YAFRID_UNIT_COUNT_COLUMNS_SQL
+    "CREATE FUNCTION yafrid_count_units() RETURNS trigger LANGUAGE plpgsql AS $$ BEGIN "
+    "IF TG_OP <> 'INSERT' THEN UPDATE projects SET " YAFRID_UNIT_DELTA_SQL("OLD", "-")
+    " WHERE id = OLD.project_id; END IF; "
+    "IF TG_OP <> 'DELETE' THEN UPDATE projects SET " YAFRID_UNIT_DELTA_SQL("NEW", "+")
+    ", " YAFRID_UNIT_SPAN_SQL("NEW") " WHERE id = NEW.project_id; END IF; "
+    "RETURN NULL; END $$; "
+    "CREATE TRIGGER work_units_counted AFTER INSERT OR DELETE ON work_units FOR EACH ROW "
+    "EXECUTE FUNCTION yafrid_count_units(); "
+    "CREATE TRIGGER work_units_counted_update AFTER UPDATE OF state, kind, cpu_seconds, "
+    "render_seconds ON work_units FOR EACH ROW WHEN (" YAFRID_UNIT_CHANGED_SQL ") "
+    "EXECUTE FUNCTION yafrid_count_units(); "
+    YAFRID_UNIT_COUNT_BACKFILL_SQL;
 
 // A render unit `u` of a frame with a photon unit is taken only once that unit is done.
 #define YAFRID_PHOTONS_READY_SQL(u)                               \
@@ -789,7 +905,11 @@ Status SqlStore::migrate(std::string_view op) {
                                 version, latest));
             }
             if (version == latest) return false;
-            Status migrated = exec_script(op, db_->migration_sql(kMigrations[version]).c_str());
+            const char* sql = kMigrations[version];
+            if (version + 1 == kUnitCountsMigration &&
+                std::string_view(db_->engine()) == "postgresql")
+                sql = kPostgresUnitCounts;
+            Status migrated = exec_script(op, db_->migration_sql(sql).c_str());
             if (!migrated.ok()) {
                 return make_error(migrated.error().code, "{} (migration to schema version {})",
                                   migrated.error().message, version + 1);
@@ -819,19 +939,73 @@ Status SqlStore::create_project(const ProjectRecord& p, const std::vector<UnitRe
 
 Status SqlStore::insert_units(std::string_view op, const std::string& project_id,
                               const std::vector<UnitRecord>& units) {
-    for (const UnitRecord& u : units) {
-        // The unit belongs to this project whatever its project_id says; the id is assigned.
-        YAFRID_TRY(exec(op,
-                        "INSERT INTO work_units (" YAFRID_UNIT_DATA_COLUMNS
-                        ") VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, "
-                        "?, ?, ?, ?, ?, ?)",
-                        project_id, u.frame, u.region.x0, u.region.y0, u.region.x1, u.region.y1,
-                        u.core.x0, u.core.y0, u.core.x1, u.core.y1, unit_state_name(u.state),
-                        u.attempts, u.provider_id, u.lease, u.deadline_ms, u.result_hash,
-                        u.render_seconds, u.cpu_seconds, to_json(u.params).dump(), u.leased_ms,
-                        u.finished_ms, u.error, unit_kind_name(u.kind),
-                        scheduling_name(u.scheduling), u.work,
-                        u.used ? to_json(*u.used).dump() : std::string()));
+    // kRowsPerInsert units a statement (26 parameters each, under both engines' limits): a
+    // huge project's batch is 64 times fewer round trips to PostgreSQL than a row a statement.
+    constexpr size_t kColumns = 26, kRowsPerInsert = 64;
+    static const std::string many = [] {
+        std::string sql = "INSERT INTO work_units (" YAFRID_UNIT_DATA_COLUMNS ") VALUES ";
+        for (size_t r = 0; r < kRowsPerInsert; ++r) {
+            sql += r ? ", (" : "(";
+            for (size_t c = 0; c < kColumns; ++c) sql += c ? ", ?" : "?";
+            sql += ")";
+        }
+        return sql;
+    }();
+    static const std::string one = [] {
+        std::string sql = "INSERT INTO work_units (" YAFRID_UNIT_DATA_COLUMNS ") VALUES (";
+        for (size_t c = 0; c < kColumns; ++c) sql += c ? ", ?" : "?";
+        return sql + ")";
+    }();
+    // The JSON texts the parameters borrow, made before any is bound (no reallocation moves
+    // them).
+    std::vector<std::string> texts;
+    texts.reserve(kRowsPerInsert * 2);
+    std::vector<SqlValue> values;
+    values.reserve(kRowsPerInsert * kColumns);
+    for (size_t at = 0; at < units.size();) {
+        const size_t rows = units.size() - at >= kRowsPerInsert ? kRowsPerInsert : 1;
+        texts.clear();
+        values.clear();
+        for (size_t r = 0; r < rows; ++r) {
+            const UnitRecord& u = units[at + r];
+            texts.push_back(to_json(u.params).dump());
+            texts.push_back(u.used ? to_json(*u.used).dump() : std::string());
+        }
+        for (size_t r = 0; r < rows; ++r) {
+            const UnitRecord& u = units[at + r];
+            // The unit belongs to this project whatever its project_id says; the id is assigned.
+            for (SqlValue v :
+                 std::initializer_list<SqlValue>{std::string_view(project_id),
+                                                 int64_t(u.frame),
+                                                 int64_t(u.region.x0),
+                                                 int64_t(u.region.y0),
+                                                 int64_t(u.region.x1),
+                                                 int64_t(u.region.y1),
+                                                 int64_t(u.core.x0),
+                                                 int64_t(u.core.y0),
+                                                 int64_t(u.core.x1),
+                                                 int64_t(u.core.y1),
+                                                 std::string_view(unit_state_name(u.state)),
+                                                 int64_t(u.attempts),
+                                                 std::string_view(u.provider_id),
+                                                 std::string_view(u.lease),
+                                                 int64_t(u.deadline_ms),
+                                                 std::string_view(u.result_hash),
+                                                 u.render_seconds,
+                                                 u.cpu_seconds,
+                                                 std::string_view(texts[2 * r]),
+                                                 int64_t(u.leased_ms),
+                                                 int64_t(u.finished_ms),
+                                                 std::string_view(u.error),
+                                                 std::string_view(unit_kind_name(u.kind)),
+                                                 std::string_view(scheduling_name(u.scheduling)),
+                                                 u.work,
+                                                 std::string_view(texts[2 * r + 1])})
+                values.push_back(v);
+        }
+        Result<int64_t> ran = db_->run(op, rows == 1 ? one.c_str() : many.c_str(), values, {});
+        if (!ran.ok()) return ran.error();
+        at += rows;
     }
     return Status();
 }
@@ -985,31 +1159,14 @@ Result<std::vector<ProjectRecord>> SqlStore::list_projects_page(const ProjectQue
 
 Result<UnitSummary> SqlStore::unit_summary(const std::string& project_id) {
     constexpr std::string_view op = "unit_summary";
+    // The triggers' figures (migration 13): one row, however many units.
     return locked(op, [&]() -> Result<UnitSummary> {
         UnitSummary u;
         YAFRID_TRY(query(
             op,
-            "SELECT COUNT(*), "
-            "COALESCE(SUM(CASE WHEN state = 'queued' THEN 1 ELSE 0 END), 0), "
-            "COALESCE(SUM(CASE WHEN state = 'leased' THEN 1 ELSE 0 END), 0), "
-            "COALESCE(SUM(CASE WHEN state = 'done' THEN 1 ELSE 0 END), 0), "
-            "COALESCE(SUM(CASE WHEN state = 'failed' THEN 1 ELSE 0 END), 0), "
-            "COALESCE(SUM(CASE WHEN state = 'done' AND kind <> 'analysis' THEN cpu_seconds "
-            "ELSE 0 END), 0), "
-            "COALESCE(MIN(CASE WHEN state = 'done' AND kind <> 'analysis' AND leased_ms > 0 THEN "
-            "leased_ms END), 0), "
-            "COALESCE(MAX(CASE WHEN state = 'done' AND kind <> 'analysis' THEN finished_ms END), "
-            "0), "
-            "COALESCE(MAX(CASE WHEN state = 'done' AND kind = 'analysis' THEN finished_ms - "
-            "leased_ms END), 0), "
-            "COALESCE(MAX(CASE WHEN state = 'done' AND kind = 'analysis' THEN cpu_seconds END), "
-            "0), "
-            "COALESCE(SUM(CASE WHEN state = 'done' AND kind = 'photons' THEN render_seconds "
-            "ELSE 0 END), 0), "
-            "COALESCE(MAX(CASE WHEN kind = 'analysis' THEN 1 ELSE 0 END), 0), "
-            "COALESCE(MAX(CASE WHEN kind = 'render' THEN 1 ELSE 0 END), 0), "
-            "(SELECT units_pending FROM projects WHERE id = ?) "
-            "FROM work_units WHERE project_id = ?",
+            "SELECT n_units, n_queued, n_leased, n_done, n_failed, done_cpu_seconds, "
+            "render_first_ms, render_last_ms, analysis_ms, analysis_cpu_seconds, "
+            "done_photon_seconds, n_analysis, n_render, units_pending FROM projects WHERE id = ?",
             [&](const SqlRow& s) {
                 u.total = column_int64(s, 0);
                 u.queued = column_int64(s, 1);
@@ -1022,11 +1179,11 @@ Result<UnitSummary> SqlStore::unit_summary(const std::string& project_id) {
                 u.analysis_seconds = double(column_int64(s, 8)) / 1000.0;
                 u.analysis_cpu_seconds = column_double(s, 9);
                 u.photon_seconds = column_double(s, 10);
-                u.has_analysis = column_int64(s, 11) != 0;
-                u.has_render = column_int64(s, 12) != 0;
+                u.has_analysis = column_int64(s, 11) > 0;
+                u.has_render = column_int64(s, 12) > 0;
                 u.pending = column_int64(s, 13);
             },
-            project_id, project_id));
+            project_id));
         u.total += u.pending;
         return u;
     });

@@ -1,0 +1,104 @@
+#!/usr/bin/env bash
+# A huge project on a loaded server: a fresh `yafrid server` (SQLite, or PostgreSQL with
+# --postgres) under PROVIDERS machines heartbeating every 10 s (build/bench_load, WORKERS of them
+# taking work) for SECONDS twice: once alone, once with a project of WIDTHxWIDTH pixels in 8-px
+# units (16384: 4.19 million units) submitted 2 s in. Prints how long the submission took, how
+# long its units took to be added, the listings' latency with it, and bench_load's tables of both
+# runs (whether the other requests kept their latency while it was made).
+# Usage: bench/huge_project_bench.sh [--postgres] [WIDTH] [PROVIDERS] [WORKERS] [SECONDS]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+postgres=0
+if [ "${1:-}" = --postgres ]; then
+    postgres=1
+    shift
+fi
+width=${1:-16384}
+providers=${2:-1000}
+workers=${3:-16}
+seconds=${4:-30}
+yafrid=build/yafrid
+work=$(mktemp -d)
+chmod 755 "$work"
+pg_bin=$(find /usr/lib/postgresql -maxdepth 2 -name bin -type d 2> /dev/null | sort | tail -1)
+as_pg=()
+[ "$(id -u)" -eq 0 ] && as_pg=(runuser -u postgres --)
+server_pid=""
+cleanup() {
+    [ -n "$server_pid" ] && kill "$server_pid" 2> /dev/null && wait "$server_pid" 2> /dev/null
+    [ "$postgres" = 1 ] && "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$work/pg" -m immediate stop > /dev/null 2>&1
+    rm -rf "$work"
+}
+trap cleanup EXIT
+ms() { date +%s%3N; }
+median() { sort -n | awk '{a[NR] = $1} END {print a[int((NR + 1) / 2)]}'; }
+
+db=()
+if [ "$postgres" = 1 ]; then
+    mkdir -p "$work/sock" "$work/pg"
+    chmod 700 "$work/pg"
+    [ "$(id -u)" -eq 0 ] && chown postgres "$work/sock" "$work/pg"
+    "${as_pg[@]}" "$pg_bin/initdb" -D "$work/pg" -U yafrid -A trust -E UTF8 --no-locale --no-sync > /dev/null
+    "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$work/pg" -l "$work/sock/pg.log" -w \
+        -o "-c listen_addresses='' -k $work/sock -c max_connections=50" start > /dev/null
+    psql -q -h "$work/sock" -U yafrid -d postgres -c "CREATE DATABASE grid"
+    db=(--db "postgresql:///grid?host=$work/sock&user=yafrid")
+fi
+mkdir -p "$work/data"
+"$yafrid" admin create-user admin --role administrator --no-password --data "$work/data" "${db[@]}" > /dev/null
+"$yafrid" admin create-token admin --data "$work/data" "${db[@]}" -o "$work/token" > /dev/null
+export YAFRID_TOKEN_FILE=$work/token
+"$yafrid" server --listen 127.0.0.1:0 --data "$work/data" "${db[@]}" --threads 1 \
+    --registrations-per-hour 1000000 --max-connections $((providers + 256)) \
+    --max-connections-per-address $((providers + 256)) --poll-seconds 5 --lease-seconds 60 \
+    --online-seconds 30 --max-units-per-project 100000000 \
+    --max-queued-units-per-client 100000000 > "$work/server.log" 2>&1 &
+server_pid=$!
+url=""
+for _ in $(seq 1 100); do
+    url=$(grep -o 'http://127.0.0.1:[0-9]*' "$work/server.log" | head -1 || true)
+    [ -n "$url" ] && break
+    sleep 0.05
+done
+[ -n "$url" ] || { cat "$work/server.log"; exit 1; }
+auth=(-H "Authorization: Bearer $(cat "$work/token")")
+scene=build/examples/cornell-box/cornell-box.gltf
+# Work for the workers in both runs: 512x512 in 8-px tiles.
+for _ in 1 2 3 4; do
+    "$yafrid" submit "$scene" --server "$url" --width 512 --height 512 --spp 1 --workunit 8 --overlap 0 > /dev/null
+done
+load() {
+    build/bench_load --server "$url" --token-file "$work/token" --providers "$providers" \
+        --workers "$workers" --seconds "$seconds" --heartbeat-seconds 10 --poll-seconds 5
+}
+echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); store: $([ "$postgres" = 1 ] && echo PostgreSQL || echo SQLite)"
+echo
+echo "## alone"
+load
+echo
+echo "## with a ${width}x${width} project in 8-px units submitted 2 s in"
+load > "$work/load.txt" &
+load_pid=$!
+sleep 2
+t0=$(ms)
+id=$("$yafrid" submit "$scene" --server "$url" --width "$width" --height "$width" --spp 1 --workunit 8 --overlap 0)
+t1=$(ms)
+pending() { curl -s "${auth[@]}" "$url/api/v1/projects/$id" | sed -n 's/.*"units_pending":\([0-9]*\).*/\1/p'; }
+for _ in $(seq 1 5); do curl -s -o /dev/null -w '%{time_total}\n' "${auth[@]}" "$url/api/v1/projects"; done > "$work/list-during.txt"
+wait "$load_pid"
+cat "$work/load.txt"
+while [ "$(pending)" != 0 ]; do sleep 0.5; done
+t2=$(ms)
+for _ in $(seq 1 5); do curl -s -o /dev/null -w '%{time_total}\n' "${auth[@]}" "$url/api/v1/projects"; done > "$work/list-after.txt"
+for _ in $(seq 1 5); do curl -s -o /dev/null -w '%{time_total}\n' "${auth[@]}" "$url/api/v1/projects/$id"; done > "$work/one-after.txt"
+total=$(curl -s "${auth[@]}" "$url/api/v1/projects/$id" | sed -n 's/.*"units_total":\([0-9]*\).*/\1/p')
+echo
+echo "| huge project | value |"
+echo "|---|---:|"
+echo "| units | $total |"
+echo "| submission (scene upload and POST), s | $(awk -v a="$t0" -v b="$t1" 'BEGIN {printf "%.3f", (b - a) / 1000}') |"
+echo "| all units added, s after the answer | $(awk -v a="$t1" -v b="$t2" 'BEGIN {printf "%.1f", (b - a) / 1000}') |"
+echo "| units added per second | $(awk -v n="$total" -v a="$t1" -v b="$t2" 'BEGIN {printf "%.0f", n / ((b - a) / 1000)}') |"
+echo "| GET /projects while adding, median s | $(median < "$work/list-during.txt") |"
+echo "| GET /projects after, median s | $(median < "$work/list-after.txt") |"
+echo "| GET /projects/{id} after, median s | $(median < "$work/one-after.txt") |"
