@@ -2,9 +2,10 @@
 # A huge project on a loaded server: a fresh `yafrid server` (SQLite, or PostgreSQL with
 # --postgres) under PROVIDERS machines heartbeating every 10 s (build/bench_load, WORKERS of them
 # taking work) for SECONDS twice: once alone, once with a project of WIDTHxWIDTH pixels in 8-px
-# units (16384: 4.19 million units) submitted 2 s in. Prints how long the submission took, how
-# long its units took to be added, the listings' latency with it, and bench_load's tables of both
-# runs (whether the other requests kept their latency while it was made).
+# units (16384: 4.19 million units) submitted 2 s in. Its units are stored as the queue needs
+# them (Distributor::kQueuedAhead ahead of the providers). Prints how long the submission took,
+# how many of its units were stored by the end, the listings' latency with it, and bench_load's
+# tables of both runs (whether the other requests kept their latency while it was made).
 # Usage: bench/huge_project_bench.sh [--postgres] [WIDTH] [PROVIDERS] [WORKERS] [SECONDS]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -83,22 +84,20 @@ sleep 2
 t0=$(ms)
 id=$("$yafrid" submit "$scene" --server "$url" --width "$width" --height "$width" --spp 1 --workunit 8 --overlap 0)
 t1=$(ms)
-pending() { curl -s "${auth[@]}" "$url/api/v1/projects/$id" | sed -n 's/.*"units_pending":\([0-9]*\).*/\1/p'; }
+figure() { curl -s "${auth[@]}" "$url/api/v1/projects/$id" | sed -n "s/.*\"$1\":\([0-9]*\).*/\1/p"; }
 for _ in $(seq 1 5); do curl -s -o /dev/null -w '%{time_total}\n' "${auth[@]}" "$url/api/v1/projects"; done > "$work/list-during.txt"
+for _ in $(seq 1 5); do curl -s -o /dev/null -w '%{time_total}\n' "${auth[@]}" "$url/api/v1/projects/$id"; done > "$work/one-during.txt"
 wait "$load_pid"
-cat "$work/load.txt"
-while [ "$(pending)" != 0 ]; do sleep 0.5; done
 t2=$(ms)
-for _ in $(seq 1 5); do curl -s -o /dev/null -w '%{time_total}\n' "${auth[@]}" "$url/api/v1/projects"; done > "$work/list-after.txt"
-for _ in $(seq 1 5); do curl -s -o /dev/null -w '%{time_total}\n' "${auth[@]}" "$url/api/v1/projects/$id"; done > "$work/one-after.txt"
-total=$(curl -s "${auth[@]}" "$url/api/v1/projects/$id" | sed -n 's/.*"units_total":\([0-9]*\).*/\1/p')
+cat "$work/load.txt"
+total=$(figure units_total)
+pending=$(figure units_pending)
+done_units=$(figure units_done)
 echo
 echo "| huge project | value |"
 echo "|---|---:|"
 echo "| units | $total |"
 echo "| submission (scene upload and POST), s | $(awk -v a="$t0" -v b="$t1" 'BEGIN {printf "%.3f", (b - a) / 1000}') |"
-echo "| all units added, s after the answer | $(awk -v a="$t1" -v b="$t2" 'BEGIN {printf "%.1f", (b - a) / 1000}') |"
-echo "| units added per second | $(awk -v n="$total" -v a="$t1" -v b="$t2" 'BEGIN {printf "%.0f", n / ((b - a) / 1000)}') |"
+echo "| units stored $(awk -v a="$t1" -v b="$t2" 'BEGIN {printf "%.0f", (b - a) / 1000}') s after the answer (done $done_units) | $((total - pending)) |"
 echo "| GET /projects while adding, median s | $(median < "$work/list-during.txt") |"
-echo "| GET /projects after, median s | $(median < "$work/list-after.txt") |"
-echo "| GET /projects/{id} after, median s | $(median < "$work/one-after.txt") |"
+echo "| GET /projects/{id} while adding, median s | $(median < "$work/one-during.txt") |"

@@ -184,9 +184,12 @@ class Distributor {
     // Checks the scene (parsed once, so a bad one is refused with the engine's message), cuts the
     // project into units (tiles or frames, the client's plan, or MAgArRO's analysis unit).
     Result<ProjectStatus> create_project(const ProjectRequest& request);
-    // Tile units stored when a project is made; the rest are added in batches after it.
+    // Tile units stored when a project is made; the rest are added in batches after it, while
+    // fewer than kQueuedAhead of its units wait in the queue (the store holds what the
+    // providers will take in the next minute or more, not millions of rows at once).
     static constexpr int64_t kUnitsInline = 4096;
-    static constexpr int64_t kUnitsPerBatch = 4096;
+    static constexpr int64_t kUnitsPerBatch = 512;
+    static constexpr int64_t kQueuedAhead = 65536;
     // A project whose units are made already (the simulator's): stored and offered.
     Status add_project(const ProjectRecord& project, const std::vector<UnitRecord>& units);
     // Every project, or those of one owner and of the given groups (their units in figures).
@@ -316,7 +319,8 @@ class Distributor {
     // A huge project's pending units are added kUnitsPerBatch at a time, each batch a job of its
     // own (one transaction), so that other requests and jobs go on between them.
     void schedule_fill(const std::string& project_id);
-    // Adds the project's next batch; true when more remain.
+    // Adds the project's next batch; true when more remain to be added now (false too when the
+    // queue holds kQueuedAhead of its units: the periodic resume goes on later).
     bool fill_project(const std::string& id);
     // Analyses not planned yet (after a restart, a failed attempt), and compositions that another
     // server on the database left unfinished.

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <future>
 #include <set>
+#include <thread>
 
 #include "server/analyst.h"
 #include "server/compose.h"
@@ -189,7 +190,10 @@ bool Distributor::run_one(std::unique_lock<std::mutex>& lock) {
         fill_queue_.pop_front();
         ++running_jobs_;
         lock.unlock();
+        const auto start = std::chrono::steady_clock::now();
         bool more = fill_project(id);
+        // Half the store's time at most: the requests waiting for it go first.
+        if (more) std::this_thread::sleep_for(std::chrono::steady_clock::now() - start);
         lock.lock();
         if (more && !stopping_) {
             fill_queue_.push_back(id);

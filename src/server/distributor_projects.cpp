@@ -553,6 +553,12 @@ bool Distributor::fill_project(const std::string& id) {
                                    project.units_pending, total));
         return false;
     }
+    auto summary = context_.store.unit_summary(id);
+    if (!summary.ok()) {
+        spdlog::error("project {}: adding its units: {}", id, summary.error().message);
+        return false;
+    }
+    if (summary->queued >= kQueuedAhead) return false;  // enough to do: later
     const int64_t n = std::min(kUnitsPerBatch, project.units_pending);
     auto left = context_.store.add_pending_units(id, project.units_pending,
                                                  make_units(id, *s, made, made + n), now());

@@ -43,6 +43,10 @@ namespace fs = std::filesystem;
     "ALTER TABLE projects ADD COLUMN render_last_ms BIGINT NOT NULL DEFAULT 0; "                \
     "ALTER TABLE projects ADD COLUMN analysis_ms BIGINT NOT NULL DEFAULT 0; "                   \
     "ALTER TABLE projects ADD COLUMN analysis_cpu_seconds DOUBLE PRECISION NOT NULL DEFAULT 0; "
+// The blackboard reads the queued auction units on every change of the queue: by this index, not
+// by a walk over every queued unit (a huge project's tens of thousands).
+#define YAFRID_AUCTION_INDEX_SQL \
+    "CREATE INDEX work_units_by_scheduling ON work_units (scheduling, state, project_id, id); "
 // Adds (S "+") or takes away (S "-") the unit row R ("NEW" or "OLD") from its project's counts.
 #define YAFRID_UNIT_DELTA_SQL(R, S)                                                         \
     "n_units = n_units " S                                                                  \
@@ -326,13 +330,12 @@ CREATE INDEX work_units_by_kind ON work_units (project_id, kind, frame, state);
     R"sql(
 ALTER TABLE projects ADD COLUMN units_pending BIGINT NOT NULL DEFAULT 0;
 )sql",
-    // 13: each project's units in figures, kept by triggers on every insert, change and delete
-    // of a unit, so that a listing reads one row a project whatever its number of units.
-    // (SQLite's triggers here; PostgreSQL's in kPostgresUnitCounts.)
-    YAFRID_UNIT_COUNT_COLUMNS_SQL
-    "CREATE TRIGGER work_units_counted_insert AFTER INSERT ON work_units BEGIN "
-    "UPDATE projects SET " YAFRID_UNIT_DELTA_SQL("NEW", "+") ", " YAFRID_UNIT_SPAN_SQL("NEW")
-    " WHERE id = NEW.project_id; END; "
+    // 13: each project's units in figures, kept by triggers on every change and delete of a
+    // unit, so that a listing reads one row a project whatever its number of units. Inserts
+    // count themselves, one update a statement (SqlStore::insert_units): a trigger a row made
+    // a huge project's batches four times slower. (SQLite's triggers here; PostgreSQL's in
+    // kPostgresUnitCounts.)
+    YAFRID_UNIT_COUNT_COLUMNS_SQL YAFRID_AUCTION_INDEX_SQL
     "CREATE TRIGGER work_units_counted_update AFTER UPDATE OF state, kind, cpu_seconds, "
     "render_seconds ON work_units WHEN " YAFRID_UNIT_CHANGED_SQL " BEGIN "
     "UPDATE projects SET " YAFRID_UNIT_DELTA_SQL("OLD", "-") " WHERE id = OLD.project_id; "
@@ -346,14 +349,14 @@ ALTER TABLE projects ADD COLUMN units_pending BIGINT NOT NULL DEFAULT 0;
 // Migration 13 on PostgreSQL: its triggers call a function.
 constexpr int kUnitCountsMigration = 13;
 const char* const kPostgresUnitCounts =
-    YAFRID_UNIT_COUNT_COLUMNS_SQL
+    YAFRID_UNIT_COUNT_COLUMNS_SQL YAFRID_AUCTION_INDEX_SQL
     "CREATE FUNCTION yafrid_count_units() RETURNS trigger LANGUAGE plpgsql AS $$ BEGIN "
     "IF TG_OP <> 'INSERT' THEN UPDATE projects SET " YAFRID_UNIT_DELTA_SQL("OLD", "-")
     " WHERE id = OLD.project_id; END IF; "
     "IF TG_OP <> 'DELETE' THEN UPDATE projects SET " YAFRID_UNIT_DELTA_SQL("NEW", "+")
     ", " YAFRID_UNIT_SPAN_SQL("NEW") " WHERE id = NEW.project_id; END IF; "
     "RETURN NULL; END $$; "
-    "CREATE TRIGGER work_units_counted AFTER INSERT OR DELETE ON work_units FOR EACH ROW "
+    "CREATE TRIGGER work_units_counted AFTER DELETE ON work_units FOR EACH ROW "
     "EXECUTE FUNCTION yafrid_count_units(); "
     "CREATE TRIGGER work_units_counted_update AFTER UPDATE OF state, kind, cpu_seconds, "
     "render_seconds ON work_units FOR EACH ROW WHEN (" YAFRID_UNIT_CHANGED_SQL ") "
@@ -1007,6 +1010,44 @@ Status SqlStore::insert_units(std::string_view op, const std::string& project_id
         if (!ran.ok()) return ran.error();
         at += rows;
     }
+    // The units' figures (migration 13 keeps them on changes; inserts count here).
+    int64_t n[7] = {};  // queued, leased, done, failed, analysis, render, all
+    double cpu = 0, photons = 0, analysis_cpu = 0;
+    int64_t first = 0, last = 0, analysis_ms = 0;
+    for (const UnitRecord& u : units) {
+        ++n[6];
+        n[0] += u.state == UnitState::kQueued;
+        n[1] += u.state == UnitState::kLeased;
+        n[2] += u.state == UnitState::kDone;
+        n[3] += u.state == UnitState::kFailed;
+        n[4] += u.kind == UnitKind::kAnalysis;
+        n[5] += u.kind == UnitKind::kRender;
+        if (u.state != UnitState::kDone) continue;
+        if (u.kind == UnitKind::kAnalysis) {
+            analysis_ms = u.finished_ms - u.leased_ms;
+            analysis_cpu = u.cpu_seconds;
+            continue;
+        }
+        cpu += u.cpu_seconds;
+        if (u.kind == UnitKind::kPhotons) photons += u.render_seconds;
+        if (u.leased_ms > 0 && (first == 0 || u.leased_ms < first)) first = u.leased_ms;
+        last = std::max(last, u.finished_ms);
+    }
+    if (n[6] == 0) return Status();
+    Result<int> counted = exec(
+        op,
+        "UPDATE projects SET n_units = n_units + ?, n_queued = n_queued + ?, n_leased = n_leased "
+        "+ ?, n_done = n_done + ?, n_failed = n_failed + ?, n_analysis = n_analysis + ?, "
+        "n_render = n_render + ?, done_cpu_seconds = done_cpu_seconds + ?, done_photon_seconds = "
+        "done_photon_seconds + ?, render_first_ms = CASE WHEN ? > 0 AND (render_first_ms = 0 OR "
+        "? < render_first_ms) THEN ? ELSE render_first_ms END, render_last_ms = CASE WHEN ? > "
+        "render_last_ms THEN ? ELSE render_last_ms END, analysis_ms = CASE WHEN ? = 1 THEN ? ELSE "
+        "analysis_ms END, analysis_cpu_seconds = CASE WHEN ? = 1 THEN ? ELSE analysis_cpu_seconds "
+        "END WHERE id = ?",
+        n[6], n[0], n[1], n[2], n[3], n[4], n[5], cpu, photons, first, first, first, last, last,
+        analysis_ms != 0 || analysis_cpu != 0, analysis_ms, analysis_ms != 0 || analysis_cpu != 0,
+        analysis_cpu, project_id);
+    if (!counted.ok()) return counted.error();
     return Status();
 }
 
@@ -1446,11 +1487,16 @@ Result<std::optional<UnitRecord>> SqlStore::photon_unit(const std::string& proje
     constexpr std::string_view op = "photon_unit";
     return locked(op, [&]() -> Result<std::optional<UnitRecord>> {
         std::optional<int64_t> id;
+        // No ORDER BY: with it SQLite walks the project's units by id (millions in a huge
+        // project) instead of looking the frame's photon units up by their index; the first is
+        // taken here.
         YAFRID_TRY(query(
-            op,
-            "SELECT id FROM work_units WHERE project_id = ? AND kind = 'photons' AND frame = ? "
-            "ORDER BY id LIMIT 1",
-            [&](const SqlRow& s) { id = column_int64(s, 0); }, project_id, frame));
+            op, "SELECT id FROM work_units WHERE project_id = ? AND kind = 'photons' AND frame = ?",
+            [&](const SqlRow& s) {
+                const int64_t found = column_int64(s, 0);
+                if (!id || found < *id) id = found;
+            },
+            project_id, frame));
         if (!id) return std::optional<UnitRecord>();
         return read_unit_by_id(op, *id);
     });
