@@ -77,7 +77,7 @@ function(yafrid_library name)
     target_link_libraries(yafrid_${name} ${ARGN})
 endfunction()
 
-yafrid_library(util PUBLIC fmt::fmt spdlog::spdlog Threads::Threads PRIVATE PkgConfig::SODIUM)
+yafrid_library(util PUBLIC fmt::fmt spdlog::spdlog Threads::Threads PRIVATE PkgConfig::SODIUM OpenSSL::Crypto)
 yafrid_library(core PUBLIC yafrid_util PRIVATE OpenEXR::OpenEXR PNG::PNG)
 # Draco's codec in a shared library of its own, its dependencies' symbols kept local: libdraco
 # carries a private copy of tinygltf whose symbols would replace those of Debian's tinygltf (the
@@ -257,6 +257,9 @@ if(YAFRID_BUILD_BENCH)
     # Many provider machines against one server, over loopback (bench/load_bench.sh).
     add_executable(bench_load bench/load_bench.cpp)
     target_link_libraries(bench_load PRIVATE yafrid_grid Boost::headers CLI11::CLI11)
+    # Composition of an 8K frame from 2,040 tiles, streamed or with every tile held.
+    add_executable(bench_compose bench/compose_bench.cpp)
+    target_link_libraries(bench_compose PRIVATE yafrid_server CLI11::CLI11)
     add_executable(bench_photons bench/photon_bench.cpp)
     target_link_libraries(bench_photons PRIVATE yafrid_render CLI11::CLI11)
     target_compile_definitions(bench_photons PRIVATE YAFRID_EXAMPLES_DIR="${YAFRID_EXAMPLES_DIR}")

@@ -1,6 +1,11 @@
 // Tile composition with linear blend masks.
 #include "server/compose.h"
 
+#include <algorithm>
+#include <atomic>
+#include <optional>
+#include <thread>
+
 namespace yafrid {
 
 namespace {
@@ -28,43 +33,166 @@ float blend_weight(const ComposeTile& t, int x, int y) {
 }
 
 Image compose_frame(int width, int height, const std::vector<ComposeTile>& tiles) {
+    std::vector<StreamedTile> placed;
+    placed.reserve(tiles.size());
+    for (const ComposeTile& t : tiles) placed.push_back(StreamedTile{t.region, t.core});
+    auto out = compose_frame_streamed(
+        width, height, placed, [&](size_t i) -> Result<Image> { return *tiles[i].pixels; }, nullptr,
+        1);
+    return out.ok() ? std::move(out.value()) : Image(width, height);
+}
+
+namespace {
+
+// Runs f(i) for i in [0, n) on up to `threads` threads.
+void parallel_for(size_t n, int threads, const std::function<void(size_t)>& f) {
+    const size_t workers = std::min<size_t>(n, size_t(std::max(threads, 1)));
+    if (workers <= 1) {
+        for (size_t i = 0; i < n; ++i) f(i);
+        return;
+    }
+    std::atomic<size_t> next{0};
+    auto run = [&] {
+        for (size_t i; (i = next.fetch_add(1)) < n;) f(i);
+    };
+    std::vector<std::thread> pool;
+    for (size_t k = 1; k < workers; ++k) pool.emplace_back(run);
+    run();
+    for (std::thread& t : pool) t.join();
+}
+
+// One row's sums (compose_frame's per-pixel state, a row at a time), kept cleared between rows.
+struct RowSums {
+    std::vector<double> acc, wsum;
+    std::vector<int> count, seen;
+    std::vector<Rgb> first;
+    std::vector<uint8_t> all_equal;
+    explicit RowSums(int width)
+        : acc(size_t(width) * 3, 0.0),
+          wsum(size_t(width), 0.0),
+          count(size_t(width), 0),
+          seen(size_t(width), 0),
+          first(size_t(width)),
+          all_equal(size_t(width), 1) {}
+};
+
+}  // namespace
+
+Result<Image> compose_frame_streamed(int width, int height, const std::vector<StreamedTile>& tiles,
+                                     const std::function<Result<Image>(size_t)>& load,
+                                     ComposeStats* stats, int threads) {
+    if (threads <= 0) threads = int(std::max(1u, std::thread::hardware_concurrency()));
+    // Bands of rows: tall enough that a band's tiles are loaded side by side, short enough that
+    // few tile rows reach one.
+    constexpr int kBandRows = 32;
     Image out(width, height);
-    std::vector<double> acc(size_t(width) * height * 3, 0.0);
-    std::vector<double> wsum(size_t(width) * height, 0.0);
-    std::vector<int> count(size_t(width) * height, 0);
-    std::vector<Rgb> first(size_t(width) * height);
-    std::vector<bool> all_equal(size_t(width) * height, true);
-    for (const ComposeTile& t : tiles) {
-        for (int y = std::max(t.region.y0, 0); y < std::min(t.region.y1, height); ++y) {
-            for (int x = std::max(t.region.x0, 0); x < std::min(t.region.x1, width); ++x) {
-                size_t i = size_t(y) * width + x;
-                const Rgb& c = t.pixels->at(x - t.region.x0, y - t.region.y0);
-                if (count[i] == 0) {
-                    first[i] = c;
-                } else if (!(first[i] == c)) {
-                    all_equal[i] = false;
+    std::vector<size_t> by_top(tiles.size());
+    for (size_t i = 0; i < tiles.size(); ++i) by_top[i] = i;
+    std::stable_sort(by_top.begin(), by_top.end(),
+                     [&](size_t a, size_t b) { return tiles[a].region.y0 < tiles[b].region.y0; });
+    std::vector<std::optional<Image>> held(tiles.size());
+    std::vector<size_t> active;  // held, in the order of `tiles`
+    size_t next = 0, holding = 0;
+    ComposeStats counted;
+    for (int y0 = 0; y0 < height; y0 += kBandRows) {
+        const int y1 = std::min(height, y0 + kBandRows);
+        // Let go of the tiles the composition has passed.
+        std::erase_if(active, [&](size_t i) {
+            if (tiles[i].region.y1 > y0) return false;
+            held[i].reset();
+            --holding;
+            return true;
+        });
+        // Load those that begin before this band ends, side by side.
+        std::vector<size_t> loading;
+        while (next < by_top.size() && tiles[by_top[next]].region.y0 < y1) {
+            const size_t i = by_top[next++];
+            if (tiles[i].region.y1 > y0) loading.push_back(i);  // (one wholly above is skipped)
+        }
+        std::vector<std::optional<Error>> failed(loading.size());
+        parallel_for(loading.size(), threads, [&](size_t k) {
+            const size_t i = loading[k];
+            auto image = load(i);
+            if (!image.ok()) {
+                failed[k] = image.error();
+                return;
+            }
+            const Region& r = tiles[i].region;
+            if (image->width() != r.width() || image->height() != r.height()) {
+                failed[k] = make_error(ErrorCode::kInvalidArgument,
+                                       "tile {}: {}x{} pixels for the region {}", i, image->width(),
+                                       image->height(), r.to_string());
+                return;
+            }
+            held[i] = std::move(image.value());
+        });
+        for (const auto& f : failed)
+            if (f) return *f;
+        counted.loads += loading.size();
+        holding += loading.size();
+        counted.most_held = std::max(counted.most_held, holding);
+        active.insert(active.end(), loading.begin(), loading.end());
+        std::sort(active.begin(), active.end());
+        // Each row of the band: its tiles' weighted sums, in the order of `tiles`.
+        parallel_for(size_t(y1 - y0), threads, [&](size_t k) {
+            const int y = y0 + int(k);
+            thread_local RowSums row(0);
+            if (row.wsum.size() != size_t(width)) row = RowSums(width);
+            // How many tiles cover each pixel of the row first: a pixel of one tile only (most
+            // of a tile's core) is that tile's value, copied; the sums are for the bands.
+            std::fill(row.count.begin(), row.count.end(), 0);
+            for (size_t i : active) {
+                const StreamedTile& t = tiles[i];
+                if (y < t.region.y0 || y >= t.region.y1) continue;
+                const int xa = std::max(t.region.x0, 0), xb = std::min(t.region.x1, width);
+                for (int x = xa; x < xb; ++x) ++row.count[size_t(x)];
+            }
+            for (size_t i : active) {
+                const StreamedTile& t = tiles[i];
+                if (y < t.region.y0 || y >= t.region.y1) continue;
+                const Image& pixels = *held[i];
+                const ComposeTile placed{t.region, t.core, nullptr};
+                const int xa = std::max(t.region.x0, 0), xb = std::min(t.region.x1, width);
+                const Rgb* src = &pixels.at(0, y - t.region.y0) - t.region.x0;
+                for (int x = xa; x < xb; ++x) {
+                    const size_t j = size_t(x);
+                    const Rgb& c = src[x];
+                    if (row.count[j] == 1) {
+                        out.at(x, y) = c;
+                        continue;
+                    }
+                    if (row.seen[j] == 0) {
+                        row.first[j] = c;
+                    } else if (!(row.first[j] == c)) {
+                        row.all_equal[j] = 0;
+                    }
+                    ++row.seen[j];
+                    const double w = blend_weight(placed, x, y);
+                    row.acc[3 * j] += w * c.x;
+                    row.acc[3 * j + 1] += w * c.y;
+                    row.acc[3 * j + 2] += w * c.z;
+                    row.wsum[j] += w;
                 }
-                ++count[i];
-                double w = blend_weight(t, x, y);
-                acc[3 * i] += w * c.x;
-                acc[3 * i + 1] += w * c.y;
-                acc[3 * i + 2] += w * c.z;
-                wsum[i] += w;
             }
-        }
-    }
-    for (int y = 0; y < height; ++y) {
-        for (int x = 0; x < width; ++x) {
-            size_t i = size_t(y) * width + x;
-            if (count[i] == 0) continue;
-            if (all_equal[i] || wsum[i] <= 0) {
-                out.at(x, y) = first[i];
-            } else {
-                out.at(x, y) = Rgb(float(acc[3 * i] / wsum[i]), float(acc[3 * i + 1] / wsum[i]),
-                                   float(acc[3 * i + 2] / wsum[i]));
+            for (int x = 0; x < width; ++x) {
+                const size_t j = size_t(x);
+                if (row.count[j] < 2) continue;
+                if (row.all_equal[j] || row.wsum[j] <= 0) {
+                    out.at(x, y) = row.first[j];
+                } else {
+                    out.at(x, y) = Rgb(float(row.acc[3 * j] / row.wsum[j]),
+                                       float(row.acc[3 * j + 1] / row.wsum[j]),
+                                       float(row.acc[3 * j + 2] / row.wsum[j]));
+                }
+                // Cleared for the next row here, where they were used.
+                row.acc[3 * j] = row.acc[3 * j + 1] = row.acc[3 * j + 2] = 0;
+                row.wsum[j] = 0;
+                row.seen[j] = 0;
+                row.all_equal[j] = 1;
             }
-        }
+        });
     }
+    if (stats) *stats = counted;
     return out;
 }
 

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 #include <future>
+#include <mutex>
 #include <set>
 #include <thread>
 
@@ -507,12 +508,19 @@ Status Distributor::compose_project(const std::string& id) {
     // back to rendering rather than failing. Each tile is read once; once one is lost, the
     // remaining frames are only read, to find every lost tile, not composed.
     std::vector<int64_t> lost;
+    std::mutex lost_mutex;
     for (int frame = s->frame_first; frame <= s->frame_last; ++frame) {
-        std::vector<Image> images;
-        std::vector<ComposeTile> tiles;
-        images.reserve(units->size());  // no reallocation: tiles point into it
+        std::vector<const UnitRecord*> of_frame;
+        std::vector<StreamedTile> tiles;
         for (const UnitRecord& u : *units) {
             if (u.frame != frame || u.kind != UnitKind::kRender) continue;
+            of_frame.push_back(&u);
+            tiles.push_back(StreamedTile{u.region, u.core});
+        }
+        // Each tile is read from the pool when the composition reaches it (a band of rows at a
+        // time), not all at once: an 8K frame of 2,000 tiles holds a few dozen.
+        auto read = [&](size_t i) -> Result<Image> {
+            const UnitRecord& u = *of_frame[i];
             auto bytes = context_.pool.get(u.result_hash);
             if (!bytes.ok()) {
                 ErrorCode code = bytes.error().code;
@@ -521,17 +529,33 @@ Status Distributor::compose_project(const std::string& id) {
                 spdlog::error(
                     "project {}: the result of unit {} is lost ({}); it is rendered again", id,
                     u.id, bytes.error().message);
+                std::lock_guard<std::mutex> lock(lost_mutex);
                 lost.push_back(u.id);
-                continue;
+                return Image(u.region.width(), u.region.height());  // the frame is dropped
             }
-            if (!lost.empty()) continue;
+            bool composing;
+            {
+                std::lock_guard<std::mutex> lock(lost_mutex);
+                composing = lost.empty();
+            }
+            if (!composing) return Image(u.region.width(), u.region.height());
             auto img = decode_tile(*bytes, u.region.width(), u.region.height());
             if (!img.ok()) return img.error().with_context(fmt::format("unit {}", u.id));
-            images.push_back(std::move(img.value()));
-            tiles.push_back(ComposeTile{u.region, u.core, &images.back()});
+            return img;
+        };
+        if (!lost.empty()) {
+            // Only looking for every lost tile now.
+            for (size_t i = 0; i < tiles.size(); ++i) {
+                auto checked = read(i);
+                if (!checked.ok()) return checked.error();
+            }
+            continue;
         }
+        auto streamed = compose_frame_streamed(s->width, s->height, tiles, read);
+        if (!streamed.ok()) return streamed.error();
+        std::sort(lost.begin(), lost.end());
         if (!lost.empty()) continue;
-        Image composed = compose_frame(s->width, s->height, tiles);
+        const Image& composed = *streamed;
         FrameResult r;
         r.frame = frame;
         // The two encodings (~0.1 s each for 512x512) run side by side: composition is on the

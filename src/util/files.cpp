@@ -35,22 +35,29 @@ Result<std::string> read_text_file(const fs::path& path) {
         return make_error(ErrorCode::kNotFound, "{}: cannot open: {}", path.string(),
                           std::strerror(errno));
     }
-    std::string data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    // In one read of the file's size (a character at a time through istreambuf_iterator read a
+    // pool's tiles at a tenth of the disk's speed), then whatever it grew by since.
+    std::string data;
+    std::error_code ec;
+    const auto size = fs::file_size(path, ec);
+    if (!ec && size > 0) {
+        data.resize(size_t(size));
+        in.read(data.data(), std::streamsize(size));
+        data.resize(size_t(in.gcount()));
+    }
+    if (!in.bad() && in.good()) {
+        char buffer[65536];
+        while (in.read(buffer, sizeof buffer) || in.gcount() > 0)
+            data.append(buffer, size_t(in.gcount()));
+    }
     if (in.bad()) return make_error(ErrorCode::kIo, "{}: read failed", path.string());
     return data;
 }
 
 Result<std::vector<uint8_t>> read_binary_file(const fs::path& path) {
-    YAFRID_TRY(check_regular_file(path));
-    std::ifstream in(path, std::ios::binary);
-    if (!in) {
-        return make_error(ErrorCode::kNotFound, "{}: cannot open: {}", path.string(),
-                          std::strerror(errno));
-    }
-    std::vector<uint8_t> data((std::istreambuf_iterator<char>(in)),
-                              std::istreambuf_iterator<char>());
-    if (in.bad()) return make_error(ErrorCode::kIo, "{}: read failed", path.string());
-    return data;
+    auto text = read_text_file(path);
+    if (!text.ok()) return text.error();
+    return std::vector<uint8_t>(text->begin(), text->end());
 }
 
 Status write_binary_file(const fs::path& path, const void* data, size_t size) {

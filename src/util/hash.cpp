@@ -1,6 +1,10 @@
-// SHA-256, tokens and constant-time comparison via libsodium.
+// SHA-256 via OpenSSL (its SHA extensions: 1.8 GB/s here, where libsodium's portable code
+// made reading a frame's tiles from the pool take seconds); tokens and constant-time comparison
+// via libsodium.
 #include "util/hash.h"
 
+#include <openssl/evp.h>
+#include <openssl/sha.h>
 #include <sodium.h>
 
 #include <cstdio>
@@ -29,26 +33,26 @@ std::string to_hex(const unsigned char* bytes, size_t n) {
 }  // namespace
 
 std::string sha256_hex(const void* data, size_t size) {
-    ensure_sodium();
-    unsigned char out[crypto_hash_sha256_BYTES];
-    crypto_hash_sha256(out, static_cast<const unsigned char*>(data), size);
-    return to_hex(out, sizeof out);
+    unsigned char out[SHA256_DIGEST_LENGTH];
+    unsigned int n = 0;
+    if (EVP_Digest(data, size, out, &n, EVP_sha256(), nullptr) != 1) std::abort();
+    return to_hex(out, n);
 }
 
 std::string sha256_file_hex(const std::string& path) {
-    ensure_sodium();
     std::unique_ptr<FILE, int (*)(FILE*)> f(std::fopen(path.c_str(), "rb"), &std::fclose);
     if (!f) return "";
-    crypto_hash_sha256_state st;
-    crypto_hash_sha256_init(&st);
+    std::unique_ptr<EVP_MD_CTX, void (*)(EVP_MD_CTX*)> ctx(EVP_MD_CTX_new(), &EVP_MD_CTX_free);
+    if (!ctx || EVP_DigestInit_ex(ctx.get(), EVP_sha256(), nullptr) != 1) return "";
     unsigned char buf[1 << 16];
     size_t n;
     while ((n = std::fread(buf, 1, sizeof buf, f.get())) > 0)
-        crypto_hash_sha256_update(&st, buf, n);
+        if (EVP_DigestUpdate(ctx.get(), buf, n) != 1) return "";
     if (std::ferror(f.get())) return "";
-    unsigned char out[crypto_hash_sha256_BYTES];
-    crypto_hash_sha256_final(&st, out);
-    return to_hex(out, sizeof out);
+    unsigned char out[SHA256_DIGEST_LENGTH];
+    unsigned int size = 0;
+    if (EVP_DigestFinal_ex(ctx.get(), out, &size) != 1) return "";
+    return to_hex(out, size);
 }
 
 bool is_sha256_hex(std::string_view s) {

@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <random>
+
 namespace yafrid {
 namespace {
 
@@ -57,6 +59,96 @@ TEST(ComposeTest, WeightIsOneInTheCoreAndFallsToTheRegionEdge) {
     EXPECT_GT(blend_weight(t, 0, 5), 0.0f);
     EXPECT_EQ(blend_weight(t, 10, 5), 0.0f);
     EXPECT_NEAR(blend_weight(t, 0, 0), blend_weight(t, 0, 5) * blend_weight(t, 5, 0), 1e-7f);
+}
+
+// A frame cut into tiles of `size` grown by `band`, each tile of its own noise (as tiles with
+// different parameters are), so that the bands really blend.
+struct NoisyTiling {
+    std::vector<StreamedTile> tiles;
+    std::vector<Image> images;
+    NoisyTiling(int width, int height, int size, int band, uint32_t seed) {
+        std::mt19937 rng(seed);
+        std::uniform_real_distribution<float> u(0.0f, 4.0f);
+        for (int y = 0; y < height; y += size)
+            for (int x = 0; x < width; x += size) {
+                Region core{x, y, std::min(x + size, width), std::min(y + size, height)};
+                Region region{std::max(x - band, 0), std::max(y - band, 0),
+                              std::min(core.x1 + band, width), std::min(core.y1 + band, height)};
+                tiles.push_back({region, core});
+                Image img(region.width(), region.height());
+                for (Rgb& p : img.pixels()) p = Rgb(u(rng), u(rng), u(rng));
+                images.push_back(std::move(img));
+            }
+    }
+};
+
+// The blend as its definition says, pixel by pixel over every tile in order: the weighted mean
+// of the tiles covering a pixel, or their value where they all agree.
+Image reference_blend(int width, int height, const NoisyTiling& t) {
+    Image out(width, height);
+    for (int y = 0; y < height; ++y)
+        for (int x = 0; x < width; ++x) {
+            double acc[3] = {0, 0, 0}, wsum = 0;
+            int count = 0;
+            bool equal = true;
+            Rgb first;
+            for (size_t i = 0; i < t.tiles.size(); ++i) {
+                const StreamedTile& s = t.tiles[i];
+                if (!s.region.contains(x, y)) continue;
+                const Rgb& c = t.images[i].at(x - s.region.x0, y - s.region.y0);
+                if (count++ == 0)
+                    first = c;
+                else if (!(first == c))
+                    equal = false;
+                double w = blend_weight(ComposeTile{s.region, s.core, nullptr}, x, y);
+                acc[0] += w * c.x;
+                acc[1] += w * c.y;
+                acc[2] += w * c.z;
+                wsum += w;
+            }
+            out.at(x, y) = equal || wsum <= 0 ? first
+                                              : Rgb(float(acc[0] / wsum), float(acc[1] / wsum),
+                                                    float(acc[2] / wsum));
+        }
+    return out;
+}
+
+// Streamed composition holds the tiles of a band of rows, not all; loads each once; gives the
+// blend's definition bit for bit on any number of threads.
+TEST(ComposeTest, StreamedCompositionHoldsABandOfTilesAndEqualsTheBlend) {
+    const int width = 96, height = 1000;
+    NoisyTiling t(width, height, 16, 3, 7);  // 6 x 63 = 378 tiles
+    Image expected = reference_blend(width, height, t);
+    for (int threads : {1, 4}) {
+        ComposeStats stats;
+        auto out = compose_frame_streamed(
+            width, height, t.tiles, [&](size_t i) -> Result<Image> { return t.images[i]; }, &stats,
+            threads);
+        ASSERT_TRUE(out.ok()) << out.error().message;
+        EXPECT_EQ(stats.loads, t.tiles.size());
+        // A 32-row band reaches at most 4 tile rows (16 px, grown by 3): 24 of 378 tiles.
+        EXPECT_LE(stats.most_held, 4u * 6u) << threads;
+        size_t differ = 0;
+        for (int y = 0; y < height; ++y)
+            for (int x = 0; x < width; ++x) differ += !(out->at(x, y) == expected.at(x, y));
+        EXPECT_EQ(differ, 0u) << threads << " threads";
+    }
+}
+
+TEST(ComposeTest, AStreamedTileThatCannotBeLoadedOrHasTheWrongSizeIsAnError) {
+    NoisyTiling t(64, 64, 16, 2, 3);
+    auto failing = compose_frame_streamed(64, 64, t.tiles, [&](size_t i) -> Result<Image> {
+        if (i == 9) return make_error(ErrorCode::kNotFound, "unit 9: gone");
+        return t.images[i];
+    });
+    ASSERT_FALSE(failing.ok());
+    EXPECT_NE(failing.error().message.find("unit 9: gone"), std::string::npos);
+    auto wrong = compose_frame_streamed(64, 64, t.tiles, [&](size_t i) -> Result<Image> {
+        return i == 5 ? Image(3, 3) : t.images[i];
+    });
+    ASSERT_FALSE(wrong.ok());
+    EXPECT_NE(wrong.error().message.find("tile 5: 3x3 pixels"), std::string::npos)
+        << wrong.error().message;
 }
 
 }  // namespace
