@@ -2,8 +2,9 @@
 // keep-alive connection of its own (Boost.Asio coroutines, one thread): they register, heartbeat
 // every --heartbeat-seconds (the first at a random time in that period), and --workers of them
 // long-poll for work and upload a small result for each unit they get. It stops by itself after
-// --seconds and prints, per route, the answers' count, errors and p50/p99/p999 latency, and the
-// units leased and completed per second.
+// --seconds and prints, per route, the answers' count, errors and p50/p99/p999 latency, the
+// units leased and completed per second, and whether any unit was handed to two machines or any
+// leased unit was not completed (exit status 1 on a double assignment or a duplicate result).
 // Usage: bench_load --server http://127.0.0.1:PORT --token-file F [--providers N] [--workers W]
 //                   [--seconds S] [--heartbeat-seconds H] [--poll-seconds P]
 // (F: a provider or administrator account's token; the server needs --registrations-per-hour
@@ -56,6 +57,10 @@ struct Load {
     Clock::time_point start, stop;
     std::map<std::string, Route> routes;
     int64_t leased = 0, completed = 0, registered = 0, register_failures = 0;
+    // Each unit handed out, with how often, and each result the server called a duplicate:
+    // with leases longer than the run, a unit handed out twice is a unit given to two machines.
+    std::map<int64_t, int> handed_out;
+    int64_t duplicates = 0;
     bool running = false;  // all registered: the measured run began
     std::mt19937 rng{12345};
 };
@@ -159,12 +164,16 @@ awaitable<void> machine(Load& load, int index) {
                 std::vector<std::pair<std::string, std::string>> headers;
                 headers.emplace_back("X-Provider-Id", id);
                 headers.emplace_back("X-Checksum", yafrid::sha256_hex(tile));
-                const std::string target =
-                    "/api/v1/units/" + std::to_string(work["unit_id"].get<int64_t>()) + "/result";
+                const int64_t unit = work["unit_id"].get<int64_t>();
+                ++load.handed_out[unit];
+                const std::string target = "/api/v1/units/" + std::to_string(unit) + "/result";
                 Answer up = co_await request(load, stream, "PUT /api/v1/units/{id}/result",
                                              http::verb::put, target, token, tile,
                                              "application/octet-stream", std::move(headers));
-                if (up.status == 200) ++load.completed;
+                if (up.status == 200) {
+                    ++load.completed;
+                    if (up.body.find("\"duplicate\"") != std::string::npos) ++load.duplicates;
+                }
             }
         }
         if (Clock::now() >= next_beat || !worker) {
@@ -268,5 +277,11 @@ int main(int argc, char** argv) {
     std::printf(
         "units leased %lld, completed %lld: %.0f completed per second over the %.1f s run\n",
         (long long)load.leased, (long long)load.completed, double(load.completed) / took, took);
-    return 0;
+    int64_t twice = 0;
+    for (const auto& [unit, n] : load.handed_out) twice += n > 1;
+    std::printf(
+        "units handed out twice: %lld; results refused as duplicates: %lld; units leased and "
+        "not completed: %lld\n",
+        (long long)twice, (long long)load.duplicates, (long long)(load.leased - load.completed));
+    return twice == 0 && load.duplicates == 0 ? 0 : 1;
 }

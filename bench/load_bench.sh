@@ -2,7 +2,8 @@
 # One server under many provider machines (build/bench_load over loopback): a fresh `yafrid
 # server` (SQLite, or PostgreSQL with --postgres: a server of the bench's own), a project of
 # tiny 8-px units to work on, then PROVIDERS machines heartbeating every HEARTBEAT s of which
-# WORKERS take work, for SECONDS. Prints bench_load's table.
+# WORKERS take work, for SECONDS. Prints bench_load's table. Validation copies are off: each unit
+# is handed out once, so bench_load counts any unit handed out twice as given to two machines.
 # Usage: bench/load_bench.sh [--postgres] [PROVIDERS] [WORKERS] [SECONDS] [HEARTBEAT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,9 +36,10 @@ if [ "$postgres" = 1 ]; then
     chmod 700 "$work/pg"
     [ "$(id -u)" -eq 0 ] && chown postgres "$work/sock" "$work/pg"
     "${as_pg[@]}" "$pg_bin/initdb" -D "$work/pg" -U yafrid -A trust -E UTF8 --no-locale --no-sync > /dev/null
-    # A durable server, as a real one: fsync on, synchronous commits.
+    # A durable server, as a real one: fsync on, synchronous commits; autovacuum looks every
+    # second (the default minute lets the queue's dead rows pile up: README, PostgreSQL).
     "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$work/pg" -l "$work/sock/pg.log" -w \
-        -o "-c listen_addresses='' -k $work/sock -c max_connections=50" start > /dev/null
+        -o "-c listen_addresses='' -k $work/sock -c max_connections=50 -c autovacuum_naptime=1s" start > /dev/null
     psql -q -h "$work/sock" -U yafrid -d postgres -c "CREATE DATABASE grid"
     db=(--db "postgresql:///grid?host=$work/sock&user=yafrid")
 fi
@@ -47,7 +49,8 @@ mkdir -p "$work/data"
 "$yafrid" server --listen 127.0.0.1:0 --data "$work/data" "${db[@]}" --threads 1 \
     --registrations-per-hour 1000000 --max-connections $((providers + 256)) \
     --max-connections-per-address $((providers + 256)) --poll-seconds 5 --lease-seconds 60 \
-    --online-seconds $((heartbeat * 3)) > "$work/server.log" 2>&1 &
+    --online-seconds $((heartbeat * 3)) --max-open-projects-per-client 100000 \
+    --validate-first 0 --validate-fraction 0 > "$work/server.log" 2>&1 &
 server_pid=$!
 url=""
 for _ in $(seq 1 100); do
@@ -56,11 +59,17 @@ for _ in $(seq 1 100); do
     sleep 0.05
 done
 [ -n "$url" ] || { cat "$work/server.log"; exit 1; }
-# Work for the workers: 512x512 in 8-px tiles, 4096 units per project, as many as they need.
-for _ in 1 2 3 4; do
+# Work for the workers: 512x512 in 8-px tiles, 4096 units per project, enough for 8,000 units a
+# second (four projects, as this bench first had, ran out in 30 s at 578 a second).
+for _ in $(seq 1 $(((seconds * 8000 + 4095) / 4096))); do
     YAFRID_TOKEN_FILE=$work/token "$yafrid" submit build/examples/cornell-box/cornell-box.gltf \
         --server "$url" --width 512 --height 512 --spp 1 --workunit 8 --overlap 0 > /dev/null
 done
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); store: $([ "$postgres" = 1 ] && echo PostgreSQL || echo SQLite)"
 build/bench_load --server "$url" --token-file "$work/token" --providers "$providers" \
     --workers "$workers" --seconds "$seconds" --heartbeat-seconds "$heartbeat" --poll-seconds 5
+# The store's operations over the run, from /metrics: how many a completed unit costs.
+if [ "${LOAD_BENCH_STORE_OPS:-0}" = 1 ]; then
+    curl -s -H "Authorization: Bearer $(cat "$work/token")" "$url/metrics" |
+        grep '^yafrid_db_operation_duration_seconds_\(count\|sum\)' | sort -t' ' -k2 -g -r | head -40
+fi

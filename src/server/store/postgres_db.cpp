@@ -63,8 +63,8 @@ ErrorCode error_code_of(const char* sqlstate) {
     return ErrorCode::kInternal;
 }
 
-// The store's SQL is written for SQLite; PostgreSQL numbers its parameters ($1) and names two
-// functions otherwise.
+// The store's SQL is written for SQLite; PostgreSQL numbers its parameters ($1), names two
+// functions otherwise and takes no INDEXED BY.
 std::string to_postgres(const char* sql) {
     std::string out;
     int next = 0;
@@ -93,7 +93,10 @@ std::string to_postgres(const char* sql) {
         }
     }
     static const std::regex instr(R"(\binstr\()", std::regex::icase);
-    return std::regex_replace(out, instr, "strpos(");
+    // SQLite's planner is told which index walks the open projects in order; PostgreSQL's
+    // chooses by its statistics and has no such clause.
+    static const std::regex indexed_by(R"(\bINDEXED BY \w+)");
+    return std::regex_replace(std::regex_replace(out, instr, "strpos("), indexed_by, "");
 }
 
 class PgRow final : public SqlRow {

@@ -44,9 +44,12 @@ namespace fs = std::filesystem;
     "ALTER TABLE projects ADD COLUMN analysis_ms BIGINT NOT NULL DEFAULT 0; "                   \
     "ALTER TABLE projects ADD COLUMN analysis_cpu_seconds DOUBLE PRECISION NOT NULL DEFAULT 0; "
 // The blackboard reads the queued auction units on every change of the queue: by this index, not
-// by a walk over every queued unit (a huge project's tens of thousands).
-#define YAFRID_AUCTION_INDEX_SQL \
-    "CREATE INDEX work_units_by_scheduling ON work_units (scheduling, state, project_id, id); "
+// by a walk over every queued unit (a huge project's tens of thousands). The next unit to lease
+// walks the open projects in their order (kNextUnitSql).
+#define YAFRID_AUCTION_INDEX_SQL                                                                \
+    "CREATE INDEX work_units_by_scheduling ON work_units (scheduling, state, project_id, id); " \
+    "CREATE INDEX projects_open_by_order ON projects (priority DESC, created_ms ASC) WHERE "    \
+    "state IN ('queued', 'rendering'); "
 // Adds (S "+") or takes away (S "-") the unit row R ("NEW" or "OLD") from its project's counts.
 #define YAFRID_UNIT_DELTA_SQL(R, S)                                                         \
     "n_units = n_units " S                                                                  \
@@ -361,6 +364,15 @@ const char* const kPostgresUnitCounts =
     "CREATE TRIGGER work_units_counted_update AFTER UPDATE OF state, kind, cpu_seconds, "
     "render_seconds ON work_units FOR EACH ROW WHEN (" YAFRID_UNIT_CHANGED_SQL ") "
     "EXECUTE FUNCTION yafrid_count_units(); "
+    // A lease or a result leaves a dead row version and dead index entries behind; the next
+    // lease's walk to the first queued unit steps over them until a vacuum removes them. Vacuum
+    // and analyze these tables after a few thousand changes, not a fifth of the table.
+    "ALTER TABLE work_units SET (autovacuum_vacuum_scale_factor = 0, "
+    "autovacuum_vacuum_threshold = 2000, autovacuum_analyze_scale_factor = 0, "
+    "autovacuum_analyze_threshold = 2000, autovacuum_vacuum_cost_delay = 0); "
+    "ALTER TABLE projects SET (autovacuum_vacuum_scale_factor = 0, "
+    "autovacuum_vacuum_threshold = 500, autovacuum_analyze_scale_factor = 0, "
+    "autovacuum_analyze_threshold = 50, autovacuum_vacuum_cost_delay = 0); "
     YAFRID_UNIT_COUNT_BACKFILL_SQL;
 
 // A render unit `u` of a frame with a photon unit is taken only once that unit is done.
@@ -412,31 +424,33 @@ const char* const kPostgresUnitCounts =
     "                           AND m.state = 'active')"                                      \
     "      END)"
 
-constexpr const char* kNextUnitSql = R"sql(
-SELECT c.project_id, c.unit_id FROM (
-    SELECT p.id AS project_id, p.priority AS priority, p.created_ms AS created_ms,
-           -- ORDER BY ... LIMIT 1, not MIN(): PostgreSQL then walks the index in id order and
-           -- stops at the first unit that passes (MIN evaluated the filters of every queued
-           -- unit: 68 ms a lease with 4,096 queued)
-           (SELECT u.id FROM work_units u
-             WHERE u.state = 'queued' AND u.project_id = p.id
-               AND u.scheduling = 'queue'
-               AND )sql" YAFRID_PHOTONS_READY_SQL("u") R"sql(
-               -- a validation copy goes to a provider that has not rendered the unit, of the
-               -- same engine build as those that have
-               AND NOT EXISTS (SELECT 1 FROM unit_results r
-                                WHERE r.unit_id = u.id AND r.provider_id = ?1)
-               AND NOT EXISTS (SELECT 1 FROM unit_results r JOIN providers q
-                                   ON q.id = r.provider_id
-                                WHERE r.unit_id = u.id AND q.build <> ?2)
-             ORDER BY u.id LIMIT 1) AS unit_id
-      FROM projects p
-     WHERE p.state IN ('queued', 'rendering') AND )sql" YAFRID_MAY_TAKE_SQL("?1") R"sql(
-) c
-WHERE c.unit_id IS NOT NULL
-ORDER BY c.priority DESC, c.created_ms ASC, c.unit_id ASC
-LIMIT 1
-)sql";
+// The first queued unit (by id) a provider may take of a project `p`.
+#define YAFRID_FIRST_UNIT_SQL \
+    "(SELECT u.id FROM work_units u WHERE u.state = 'queued' AND u.project_id = p.id"          \
+    "   AND u.scheduling = 'queue' AND " YAFRID_PHOTONS_READY_SQL("u")                         \
+    /* a validation copy goes to a provider that has not rendered the unit, of the same */    \
+    /* engine build as those that have */                                                     \
+    "   AND NOT EXISTS (SELECT 1 FROM unit_results r WHERE r.unit_id = u.id"                   \
+    "                    AND r.provider_id = ?1)"                                               \
+    "   AND NOT EXISTS (SELECT 1 FROM unit_results r JOIN providers q ON q.id = r.provider_id" \
+    "                    WHERE r.unit_id = u.id AND q.build <> ?2)"                             \
+    /* ORDER BY ... LIMIT 1, not MIN(): PostgreSQL then walks the index in id order and */     \
+    /* stops at the first unit that passes (MIN evaluated the filters of every queued unit: */ \
+    /* 68 ms a lease with 4,096 queued) */                                                     \
+    " ORDER BY u.id LIMIT 1)"
+
+// The unit to lease: the first one of the first project (priority, then age, then the unit's
+// id) that has one for this provider. The open projects are walked in that order by an index
+// and the walk stops at the first with a unit (SQLite sorts only the projects of one priority
+// and age; PostgreSQL chooses by its statistics): where every open project's first unit was
+// computed before sorting, a lease cost 0.3 ms with 60 projects open.
+constexpr const char* kNextUnitSql =
+    "SELECT p.id, " YAFRID_FIRST_UNIT_SQL
+    " AS unit_id FROM projects p INDEXED BY projects_open_by_order"
+    " WHERE p.state IN ('queued', 'rendering') AND " YAFRID_MAY_TAKE_SQL(
+        "?1") " AND " YAFRID_FIRST_UNIT_SQL
+              " IS NOT NULL"
+              " ORDER BY p.priority DESC, p.created_ms ASC, unit_id ASC LIMIT 1";
 
 Error store_error(ErrorCode code, std::string_view op, std::string_view message) {
     return make_error(code, "store: {}: {}", op, message);
