@@ -381,12 +381,21 @@ paths:
         "422": {description: "the scene does not load (the engine's message: malformed, nested too deep, coordinates beyond 1e15)"}
         "429": {description: "over a per-client limit: open projects (--max-open-projects-per-client) or work units not done (--max-queued-units-per-client)"}
     get:
-      summary: "List projects (an administrator's: all; a client's: its own)"
+      summary: >
+        List projects (an administrator's: all; a client's: its own and its groups'), a page at a
+        time, by creation; each project's figures (units by state, CPU, spans) are kept per
+        project, so a page costs one query whatever the projects' sizes. A project of more than
+        4,096 units has units_pending: those not stored yet, added as the queue needs them
+      parameters:
+        - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 10000, default: 10000}}
+        - {name: after, in: query, description: "the projects after this project id (the previous page's next_after)", schema: {type: string}}
       x-access: client
       responses:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
         "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
-        "200": {description: "{\"projects\": [Project]}"}
+        "200": {description: "{\"projects\": [Project], \"next_after\"}: next_after is absent on the last page"}
+        "400": {description: "limit is not an integer in 1..10000"}
+        "404": {description: "after names no project (deleted: list from the first page again)"}
   /api/v1/projects/{id}:
     get:
       summary: A project with progress and statistics
@@ -541,12 +550,17 @@ paths:
         Provider machines with state (idle, busy, offline, blocked), figures, build, trust
         (agreed and disagreed validation copies) and what a busy one renders now ("rendering":
         {"unit_id", "project_id"}, or null): every machine for an administrator, a provider
-        account's own machines
+        account's own machines; a page at a time by registration (one query a page)
+      parameters:
+        - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 10000, default: 10000}}
+        - {name: after, in: query, description: "the machines after this machine id (the previous page's next_after)", schema: {type: string}}
       x-access: provider user
       responses:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
         "403": {description: "a role other than provider or administrator, or a session request without its X-CSRF-Token"}
-        "200": {description: "{\"providers\": [...]}"}
+        "200": {description: "{\"providers\": [...], \"next_after\"}: next_after is absent on the last page"}
+        "400": {description: "limit is not an integer in 1..10000"}
+        "404": {description: "after names no machine"}
   /api/v1/providers/{id}/heartbeat:
     post:
       summary: Heartbeat; renews the lease of the unit being rendered

@@ -9,6 +9,7 @@ let shownVersion = -1;  // of the preview on screen
 let editing = false;    // the settings form is being edited: do not overwrite it
 let edits = 0;          // changes typed into the settings form…
 let applied = 0;        // …and how many of them the provider has taken
+let changes = 0;        // settings and pause changes the provider has answered
 
 class FieldError extends Error {
   constructor(message, field) {
@@ -114,7 +115,11 @@ function renderStatus(s) {
 
 async function poll() {
   try {
-    renderStatus(await call('GET', '/api/status'));
+    // A status asked for before a change was answered is older than the change's own answer:
+    // it must not put the old settings back on the page.
+    const asked = changes;
+    const s = await call('GET', '/api/status');
+    if (asked === changes) renderStatus(s);
     $('reach').textContent = '';
     $('reach').className = 'notice';
   } catch (err) {
@@ -126,7 +131,9 @@ async function poll() {
 
 $('pause').addEventListener('click', async () => {
   try {
-    renderStatus(await call('POST', last?.paused ? '/api/resume' : '/api/pause'));
+    const s = await call('POST', last?.paused ? '/api/resume' : '/api/pause');
+    changes++;
+    renderStatus(s);
     toast(last.paused ? 'Paused: the unit in hand finishes, then no more work.' : 'Taking work again.');
   } catch (err) {
     toast(err.message);
@@ -156,6 +163,7 @@ onSubmit(form, async (data) => {
   // Show what was applied, unless the user typed more while it was sent: that is kept, and is
   // what the next submit sends (a poll must not put the old values back under the cursor).
   applied = typed;
+  changes++;
   if (edits === typed) editing = false;
   renderStatus(status);
   toast('Settings applied.');

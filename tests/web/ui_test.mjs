@@ -530,6 +530,9 @@ async function main() {
     await mine.click('#settings button[type="submit"]');
     await waitFor('the hours to apply', async () => (await status()).hours === '08:00-20:00', 10);
     check('settings_apply_from_the_page', true);
+    // The page has the first change's answer (the provider applies a change before it answers):
+    // the next change starts from a settled form.
+    await mine.waitForSelector('#settings button[type="submit"]:not([disabled])');
     await mine.fill('#f-hours', '');
     await mine.click('#settings button[type="submit"]');
     await waitFor('all day again', async () => (await status()).hours === '', 10).catch(async (e) => {
