@@ -6,6 +6,7 @@
 # them (Distributor::kQueuedAhead ahead of the providers). Prints how long the submission took,
 # how many of its units were stored by the end, the listings' latency with it, and bench_load's
 # tables of both runs (whether the other requests kept their latency while it was made).
+# Validation copies are off, as in bench/load_bench.sh.
 # Usage: bench/huge_project_bench.sh [--postgres] [WIDTH] [PROVIDERS] [WORKERS] [SECONDS]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -53,7 +54,8 @@ export YAFRID_TOKEN_FILE=$work/token
     --registrations-per-hour 1000000 --max-connections $((providers + 256)) \
     --max-connections-per-address $((providers + 256)) --poll-seconds 5 --lease-seconds 60 \
     --online-seconds 30 --max-units-per-project 100000000 \
-    --max-queued-units-per-client 100000000 > "$work/server.log" 2>&1 &
+    --max-queued-units-per-client 100000000 --validate-first 0 --validate-fraction 0 \
+    > "$work/server.log" 2>&1 &
 server_pid=$!
 url=""
 for _ in $(seq 1 100); do
