@@ -10,42 +10,16 @@
 # Usage: bench/huge_project_bench.sh [--postgres] [WIDTH] [PROVIDERS] [WORKERS] [SECONDS]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-postgres=0
-if [ "${1:-}" = --postgres ]; then
-    postgres=1
-    shift
-fi
-width=${1:-16384}
-providers=${2:-1000}
-workers=${3:-16}
-seconds=${4:-30}
+# shellcheck source=bench/lib.sh
+source bench/lib.sh
+load_setup "$@"
+width=${rest[0]:-16384}
+providers=${rest[1]:-1000}
+workers=${rest[2]:-16}
+seconds=${rest[3]:-30}
 yafrid=build/yafrid
-work=$(mktemp -d)
-chmod 755 "$work"
-pg_bin=$(find /usr/lib/postgresql -maxdepth 2 -name bin -type d 2> /dev/null | sort | tail -1)
-as_pg=()
-[ "$(id -u)" -eq 0 ] && as_pg=(runuser -u postgres --)
-server_pid=""
-cleanup() {
-    [ -n "$server_pid" ] && kill "$server_pid" 2> /dev/null && wait "$server_pid" 2> /dev/null
-    [ "$postgres" = 1 ] && "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$work/pg" -m immediate stop > /dev/null 2>&1
-    rm -rf "$work"
-}
-trap cleanup EXIT
 ms() { date +%s%3N; }
-median() { sort -n | awk '{a[NR] = $1} END {print a[int((NR + 1) / 2)]}'; }
 
-db=()
-if [ "$postgres" = 1 ]; then
-    mkdir -p "$work/sock" "$work/pg"
-    chmod 700 "$work/pg"
-    [ "$(id -u)" -eq 0 ] && chown postgres "$work/sock" "$work/pg"
-    "${as_pg[@]}" "$pg_bin/initdb" -D "$work/pg" -U yafrid -A trust -E UTF8 --no-locale --no-sync > /dev/null
-    "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$work/pg" -l "$work/sock/pg.log" -w \
-        -o "-c listen_addresses='' -k $work/sock -c max_connections=50" start > /dev/null
-    psql -q -h "$work/sock" -U yafrid -d postgres -c "CREATE DATABASE grid"
-    db=(--db "postgresql:///grid?host=$work/sock&user=yafrid")
-fi
 mkdir -p "$work/data"
 "$yafrid" admin create-user admin --role administrator --no-password --data "$work/data" "${db[@]}" > /dev/null
 "$yafrid" admin create-token admin --data "$work/data" "${db[@]}" -o "$work/token" > /dev/null

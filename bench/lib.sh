@@ -56,3 +56,41 @@ grid_trace() {
     wait "${provs[@]}" "$server" 2>/dev/null || true
     echo "$trace"
 }
+
+# load_setup [--postgres] ARGS...: what the load benchmarks share. Sets $work (a scratch folder),
+# $postgres (1 with --postgres, which it takes off the arguments: the rest are in $rest), $db (the
+# server's --db flags: a durable PostgreSQL 15 server of the bench's own on a Unix socket, fsync
+# and synchronous commits on, autovacuum looking every second, or none for SQLite) and the
+# cleanup on exit (the server in $server_pid, PostgreSQL, the folder).
+load_setup() {
+    postgres=0
+    if [ "${1:-}" = --postgres ]; then
+        postgres=1
+        shift
+    fi
+    rest=("$@")
+    work=$(mktemp -d)
+    chmod 755 "$work"
+    pg_bin=$(find /usr/lib/postgresql -maxdepth 2 -name bin -type d 2> /dev/null | sort | tail -1)
+    as_pg=()
+    [ "$(id -u)" -eq 0 ] && as_pg=(runuser -u postgres --)
+    server_pid=""
+    trap load_cleanup EXIT
+    db=()
+    [ "$postgres" = 1 ] || return 0
+    mkdir -p "$work/sock" "$work/pg"
+    chmod 700 "$work/pg"
+    [ "$(id -u)" -eq 0 ] && chown postgres "$work/sock" "$work/pg"
+    "${as_pg[@]}" "$pg_bin/initdb" -D "$work/pg" -U yafrid -A trust -E UTF8 --no-locale --no-sync > /dev/null
+    # Autovacuum every second: the default minute lets the queue's dead rows pile up (README).
+    "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$work/pg" -l "$work/sock/pg.log" -w \
+        -o "-c listen_addresses='' -k $work/sock -c max_connections=50 -c autovacuum_naptime=1s" start > /dev/null
+    psql -q -h "$work/sock" -U yafrid -d postgres -c "CREATE DATABASE grid"
+    # shellcheck disable=SC2034  # the caller's, named above
+    db=(--db "postgresql:///grid?host=$work/sock&user=yafrid")
+}
+load_cleanup() {
+    [ -n "$server_pid" ] && kill "$server_pid" 2> /dev/null && wait "$server_pid" 2> /dev/null
+    [ "$postgres" = 1 ] && "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$work/pg" -m immediate stop > /dev/null 2>&1
+    rm -rf "$work"
+}

@@ -441,26 +441,26 @@ for _ in $(seq 1 100); do
     sleep 0.05
 done
 check a_low_descriptor_limit_lowers_the_connection_cap grep -q 'at most 44 connections are taken instead of 1000' "$work/server.log"
-served=0
+# ask_on_a_new_connection: opens a connection (kept open, in fds, until the end of the section:
+# so not in a subshell), asks for /health on it and sets $answer to the status line.
 fds=()
-for _ in $(seq 1 44); do
-    exec {fd}<>"/dev/tcp/127.0.0.1/$port" || break
+ask_on_a_new_connection() {
+    local fd
+    answer=
+    exec {fd}<>"/dev/tcp/127.0.0.1/$port" || return 1
     fds+=("$fd")
     printf 'GET /api/v1/health HTTP/1.1\r\nHost: x\r\n\r\n' >&"$fd"
-    line=
-    read -r -t 10 line <&"$fd"
-    [[ $line == "HTTP/1.1 200"* ]] && served=$((served + 1))
+    read -r -t 10 answer <&"$fd"
+}
+served=0
+for _ in $(seq 1 44); do
+    ask_on_a_new_connection && [[ $answer == "HTTP/1.1 200"* ]] && served=$((served + 1))
 done
 check the_capped_server_serves_44_connections_at_once test "$served" -eq 44
 # 256 more, past the process's own limit: every one is told 503 (none waits on a failed accept).
 refused=0
 for _ in $(seq 1 256); do
-    exec {fd}<>"/dev/tcp/127.0.0.1/$port" || break
-    fds+=("$fd")
-    printf 'GET /api/v1/health HTTP/1.1\r\nHost: x\r\n\r\n' >&"$fd"
-    line=
-    read -r -t 10 line <&"$fd"
-    [[ $line == "HTTP/1.1 503"* ]] && refused=$((refused + 1))
+    ask_on_a_new_connection && [[ $answer == "HTTP/1.1 503"* ]] && refused=$((refused + 1))
 done
 check connections_over_the_cap_are_answered_503 test "$refused" -eq 256
 for fd in "${fds[@]}"; do exec {fd}>&-; done

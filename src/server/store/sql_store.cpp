@@ -742,6 +742,11 @@ class SqlStore final : public Store {
     void rollback_if_open() { db_->rollback_if_open(); }
     Status migrate(std::string_view op);
     Result<std::optional<UnitRecord>> read_unit_by_id(std::string_view op, int64_t id);
+    // Where a page of a listing by (created_ms, id) starts: the created_ms of the row `after`
+    // that `sql` reads (-1 when `after` is empty: the first page); kNotFound with `missing`
+    // (a format with {} for the id) when there is no such row.
+    Result<int64_t> page_start(std::string_view op, const char* sql, const std::string& after,
+                               const char* missing);
     // Marks the unit done with the result of `provider_id` (from unit_results) and, if that was
     // the project's last unit, moves the project to composing: true then.
     Result<bool> finish_unit_locked(std::string_view op, int64_t unit_id,
@@ -886,6 +891,18 @@ Result<std::optional<UnitRecord>> SqlStore::read_unit_by_id(std::string_view op,
         },
         id));
     return unit;
+}
+
+Result<int64_t> SqlStore::page_start(std::string_view op, const char* sql, const std::string& after,
+                                     const char* missing) {
+    if (after.empty()) return int64_t(-1);
+    std::optional<int64_t> at;
+    YAFRID_TRY(query(
+        op, sql, [&](const SqlRow& s) { at = column_int64(s, 0); }, after));
+    if (!at)
+        return store_error(ErrorCode::kNotFound, op,
+                           "after: " + fmt::format(fmt::runtime(missing), after));
+    return *at;
 }
 
 // SqlStore Opening and Migrations
@@ -1177,23 +1194,10 @@ Result<std::vector<ProjectRecord>> SqlStore::list_projects_page(const ProjectQue
     for (const std::string& g : q.groups) groups += g + ",";
     const int64_t limit = q.limit > 0 ? int64_t(q.limit) : int64_t(1) << 62;
     return locked(op, [&]() -> Result<std::vector<ProjectRecord>> {
-        int64_t after_ms = -1;
-        if (!q.after.empty()) {
-            bool found = false;
-            YAFRID_TRY(query(
-                op, "SELECT created_ms FROM projects WHERE id = ?",
-                [&](const SqlRow& s) {
-                    after_ms = column_int64(s, 0);
-                    found = true;
-                },
-                q.after));
-            if (!found) {
-                return store_error(ErrorCode::kNotFound, op,
-                                   fmt::format("after: no project '{}' (it may have been deleted: "
-                                               "list from the first page again)",
-                                               q.after));
-            }
-        }
+        auto after_ms = page_start(
+            op, "SELECT created_ms FROM projects WHERE id = ?", q.after,
+            "no project '{}' (it may have been deleted: list from the first page again)");
+        if (!after_ms.ok()) return after_ms.error();
         std::vector<ProjectRecord> projects;
         YAFRID_TRY(query(
             op,
@@ -1207,7 +1211,7 @@ Result<std::vector<ProjectRecord>> SqlStore::list_projects_page(const ProjectQue
                 projects.push_back(std::move(*p));
                 return Status();
             },
-            q.all, q.owner_id, groups, after_ms, after_ms, q.after, limit));
+            q.all, q.owner_id, groups, *after_ms, *after_ms, q.after, limit));
         return projects;
     });
 }
@@ -2153,20 +2157,9 @@ Result<std::vector<ProviderListing>> SqlStore::list_providers_page(const std::st
     constexpr std::string_view op = "list_providers_page";
     const int64_t cap = limit > 0 ? int64_t(limit) : int64_t(1) << 62;
     return locked(op, [&]() -> Result<std::vector<ProviderListing>> {
-        int64_t after_ms = -1;
-        if (!after.empty()) {
-            bool found = false;
-            YAFRID_TRY(query(
-                op, "SELECT created_ms FROM providers WHERE id = ?",
-                [&](const SqlRow& s) {
-                    after_ms = column_int64(s, 0);
-                    found = true;
-                },
-                after));
-            if (!found)
-                return store_error(ErrorCode::kNotFound, op,
-                                   fmt::format("after: no provider '{}'", after));
-        }
+        auto after_ms = page_start(op, "SELECT created_ms FROM providers WHERE id = ?", after,
+                                   "no provider '{}'");
+        if (!after_ms.ok()) return after_ms.error();
         std::vector<ProviderListing> out;
         // The unit each holds, by the same index as leased_unit_of (provider, state): one
         // statement for the page, not two per machine.
@@ -2187,7 +2180,7 @@ Result<std::vector<ProviderListing>> SqlStore::list_providers_page(const std::st
                 }
                 out.push_back(std::move(l));
             },
-            owner_id, owner_id, after_ms, after_ms, after, cap));
+            owner_id, owner_id, *after_ms, *after_ms, after, cap));
         return out;
     });
 }
