@@ -7,7 +7,6 @@
 // the process held before, the most tiles held at once, and the median EXR + PNG encoding time
 // of the frame (side by side, as the server does).
 #include <fmt/format.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
@@ -138,29 +137,16 @@ int main(int argc, char** argv) {
         std::vector<double> compose, encode, peak;
         size_t held = 0;
         for (int run = 0; run < runs; ++run) {
-            int fds[2];
-            if (pipe(fds) != 0) return 1;
-            const pid_t child = fork();
-            if (child == 0) {
-                close(fds[0]);
-                Measurement m = measure(pool, t, width, height, streamed);
-                if (write(fds[1], &m, sizeof m) != ssize_t(sizeof m)) _exit(1);
-                _exit(m.ok ? 0 : 1);
-            }
-            close(fds[1]);
-            Measurement m;
-            const bool got = read(fds[0], &m, sizeof m) == ssize_t(sizeof m);
-            close(fds[0]);
-            int status = 0;
-            waitpid(child, &status, 0);
-            if (!got || !m.ok) {
+            auto m =
+                yafrid_bench::in_child([&] { return measure(pool, t, width, height, streamed); });
+            if (!m) {
                 fmt::print(stderr, "error: a run failed\n");
                 return 1;
             }
-            compose.push_back(m.compose_s);
-            encode.push_back(m.encode_s);
-            peak.push_back(m.peak_mb);
-            held = m.most_held;
+            compose.push_back(m->compose_s);
+            encode.push_back(m->encode_s);
+            peak.push_back(m->peak_mb);
+            held = m->most_held;
         }
         fmt::print("| {} | {:.3f} | {:.0f} | {} | {:.3f} |\n",
                    streamed ? "streamed (the server's)" : "every tile read first", median(compose),

@@ -3,8 +3,6 @@
 // flattened into world-space copies. Prints, per configuration, the median load + BVH build
 // time, the peak memory above what the process held before, and the median render time.
 #include <fmt/format.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
@@ -203,29 +201,15 @@ int main(int argc, char** argv) {
             size_t triangles = 0;
             for (int run = 0; run < runs; ++run) {
                 // Each run in a child process of its own, so that its peak is its own.
-                int fds[2];
-                if (pipe(fds) != 0) return 1;
-                const pid_t child = fork();
-                if (child == 0) {
-                    close(fds[0]);
-                    Measurement m = measure(file, s, instancing);
-                    if (write(fds[1], &m, sizeof m) != ssize_t(sizeof m)) _exit(1);
-                    _exit(m.ok ? 0 : 1);
-                }
-                close(fds[1]);
-                Measurement m;
-                const bool got = read(fds[0], &m, sizeof m) == ssize_t(sizeof m);
-                close(fds[0]);
-                int status = 0;
-                waitpid(child, &status, 0);
-                if (!got || !m.ok) {
+                auto m = yafrid_bench::in_child([&] { return measure(file, s, instancing); });
+                if (!m) {
                     fmt::print(stderr, "error: the run of {} instances failed\n", count);
                     return 1;
                 }
-                triangles = m.triangles;
-                build.push_back(m.build_s);
-                render.push_back(m.render_s);
-                peak.push_back(m.peak_mb);
+                triangles = m->triangles;
+                build.push_back(m->build_s);
+                render.push_back(m->render_s);
+                peak.push_back(m->peak_mb);
             }
             fmt::print("| {} | {} | {} | {:.3f} | {:.0f} | {:.3f} |\n", count,
                        instancing ? "instanced" : "flattened", triangles, median(build),
