@@ -252,7 +252,7 @@ Result<ProjectStatus> Distributor::create_project(const ProjectRequest& request)
     } else {
         // A huge project answers at once: its first units are stored with it, the rest are
         // added in batches by a job (Distributor::fill_project) while the first are rendered.
-        const int64_t total = tiles_per_frame(settings) * frames;
+        const int64_t total = per_frame * frames;  // tiles_per_frame, checked above
         const int64_t now_made = std::min(total, kUnitsInline);
         rest = make_units(p.id, settings, 0, now_made);
         p.units_pending = total - now_made;

@@ -102,10 +102,10 @@ void add_project_routes(RouteTable& table, Distributor& d, Groups& groups, Offlo
             }
         });
     });
-    // Administrators list every project; a client its own.
+    // Administrators list every project; a client its own and its groups'.
     // Pages of at most ?limit= projects (10,000 by default) by creation, after the project
     // ?after=; "next_after" is the next page's ?after=, absent on the last page. Each project's
-    // figures are one aggregate query, not a reading of its units.
+    // figures are kept in its row, so a page reads none of its units.
     table.add("GET", projects, Access::kClient, [&d, &groups](Call& call) {
         auto limit = query_integer(call.request, "limit", 1, kMaxListPage, kMaxListPage);
         if (!limit.ok()) return call.respond(HttpResponse::from_error(limit.error()));

@@ -62,7 +62,7 @@ struct ProjectRecord {
     int64_t units_pending = 0;
 };
 
-// A project's units in figures, as one SQL aggregate (listings do not read every unit).
+// A project's units in figures, kept in its row as its units change (listings read no unit).
 struct UnitSummary {
     int64_t total = 0;  // stored units and pending ones
     int64_t queued = 0, leased = 0, done = 0, failed = 0;
@@ -290,7 +290,7 @@ class Store {
     // A page of projects by creation (created_ms, then id), as the query says. kNotFound when
     // q.after names no project.
     virtual Result<std::vector<ProjectRecord>> list_projects_page(const ProjectQuery& q) = 0;
-    // The project's units in figures (one aggregate query).
+    // The project's units in figures (one row, whatever the number of units).
     virtual Result<UnitSummary> unit_summary(const std::string& project_id) = 0;
     // Adds the next batch of a project's pending units in one transaction, if the project is
     // open and still has exactly `pending` units pending (so that two servers cannot both add
