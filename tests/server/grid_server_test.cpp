@@ -1451,7 +1451,8 @@ TEST_P(GridServerTest, ProjectsAndProvidersAreListedInPages) {
     EXPECT_EQ(pages("/api/v1/providers", "providers", 1, &count), machines);
     EXPECT_EQ(count, 4);  // 1 + 1 + 1 and an empty last page
     for (const char* path : {"/api/v1/projects", "/api/v1/providers"}) {
-        for (const char* q : {"?limit=0", "?limit=10001", "?limit=x"}) {
+        for (const char* q : {"?limit=0", "?limit=-3", "?limit=10001", "?limit=x", "?limit=NaN",
+                              "?limit=99999999999999999999999"}) {
             auto bad = call("GET", std::string(path) + q);
             EXPECT_EQ(bad.status, 400) << path << q;
             EXPECT_NE(bad.body.find("limit"), std::string::npos) << bad.body;
@@ -1459,6 +1460,12 @@ TEST_P(GridServerTest, ProjectsAndProvidersAreListedInPages) {
         auto gone = call("GET", std::string(path) + "?after=p-nothing");
         EXPECT_EQ(gone.status, 404) << path;
         EXPECT_NE(gone.body.find("after"), std::string::npos) << gone.body;
+        // A cursor of 30 KB, or of SQL (' OR 1=1 --), is only an id that names nothing.
+        for (const std::string& after :
+             {std::string(30000, 'x'), std::string("%27%20OR%201%3D1%20--")}) {
+            auto odd = call("GET", std::string(path) + "?after=" + after);
+            EXPECT_EQ(odd.status, 404) << path << " " << odd.body.substr(0, 200);
+        }
     }
 }
 
