@@ -9,8 +9,10 @@
 # one. The median relMSE of the runs is printed too: the error of a typical image, which a single
 # very bright sample in one run does not move. Cycles' ratio to yafrid's is how many times
 # faster yafrid reaches the same error. yafrid's seconds are the whole process (load, BVH,
-# render); Cycles' only its render call. The mirror-glass scene is also rendered by yafrid with a
-# photon map (--photons), against the same path-traced reference.
+# render); Cycles' only its render call. Each scene is also rendered by yafrid with the pixel
+# filter importance-sampled (--pixel-filter importance, as Cycles does; yafrid's default splats),
+# against a reference of its own; and the mirror-glass scene with a photon map (--photons),
+# against the same path-traced reference.
 # Usage: bench/cycles_bench.sh [RUNS] [REF_FACTOR] [SCENES]   (needs build/yafrid; installs
 # blender; SCENES: cornell, mirror-glass or both, the default)
 set -euo pipefail
@@ -62,7 +64,7 @@ measure() {
             e=$(relmse "$work/c.exr" "$work/c-ref.exr")
         else
             t=$(yafrid_render "$work/y.exr" "$spp" "$seed" "$@")
-            e=$(relmse "$work/y.exr" "$work/y-ref.exr")
+            e=$(relmse "$work/y.exr" "$work/$yref.exr")
         fi
         echo "$t $e"
     done > "$work/runs"
@@ -79,7 +81,9 @@ for entry in "${entries[@]}"; do
     largest=${spps[${#spps[@]} - 1]}
     ref_spp=$((largest * factor))
     yafrid_render "$work/y-ref.exr" "$ref_spp" 1000 > /dev/null
+    yafrid_render "$work/fis-ref.exr" "$ref_spp" 1000 --pixel-filter importance > /dev/null
     cycles_render "$work/c-ref.exr" "$ref_spp" 1000 > /dev/null
+    yref=y-ref
     echo
     echo "### ${entry%%/*} (references: $ref_spp spp; Cycles' mean over yafrid's: $(mean_ratio "$work/c-ref.exr" "$work/y-ref.exr"))"
     echo
@@ -97,6 +101,22 @@ for entry in "${entries[@]}"; do
     done
     echo
     echo "median ratio: $(printf '%s\n' "${ratios[@]}" | median) (mean relMSE), $(printf '%s\n' "${medians[@]}" | median) (median relMSE)"
+    echo
+    echo "yafrid with the pixel filter importance-sampled (\`--pixel-filter importance\`), against its own reference:"
+    echo
+    echo "| spp | seconds | relMSE: mean, median | relMSE x s, importance-sampled / splatted: mean, median | Cycles / yafrid importance-sampled: mean, median |"
+    echo "|---:|---:|---:|---:|---:|"
+    ratios=() medians=()
+    yref=fis-ref
+    for spp in "${spps[@]}"; do
+        read -r fs fe fm < <(measure yafrid "$spp" --pixel-filter importance)
+        ratios+=("$(ratio "${c_e[$spp]}" "${c_s[$spp]}" "$fe" "$fs")")
+        medians+=("$(ratio "${c_m[$spp]}" "${c_s[$spp]}" "$fm" "$fs")")
+        echo "| $spp | $fs | $fe, $fm | $(ratio "$fe" "$fs" "${y_e[$spp]}" "${y_s[$spp]}"), $(ratio "$fm" "$fs" "${y_m[$spp]}" "${y_s[$spp]}") | ${ratios[-1]}, ${medians[-1]} |"
+    done
+    yref=y-ref
+    echo
+    echo "median ratio importance-sampled: $(printf '%s\n' "${ratios[@]}" | median) (mean relMSE), $(printf '%s\n' "${medians[@]}" | median) (median relMSE)"
     if [[ $scene == *mirror-glass* ]]; then
         echo
         echo "yafrid with a photon map (200,000 photons), against the same path-traced reference:"

@@ -118,7 +118,7 @@ Status run_bench(const BenchOptions& o) {
     ImportanceMap map = importance_map_from_analysis(analysis);
     std::vector<Zone> zones = partition(map, PartitionOptions{}, 3);
     const TaskParams user{s.light_samples, s.max_depth};
-    FrameCosts costs(analysis, pre.spp, s.width, s.height, s.spp, user);
+    FrameCosts costs(analysis, pre.spp, s.width, s.height, s.spp, user, s.pixel_filter);
 
     std::vector<LevelResult> levels;
     for (int li = 0; li <= 5; ++li) {

@@ -86,6 +86,9 @@ export async function render(main, [againId]) {
       number('Width', 'width', 640), number('Height', 'height', 480),
       number('Samples per pixel', 'spp', 64), number('Light samples', 'light_samples', 1),
       number('Maximum depth', 'max_depth', 8),
+      field('Pixel filter', 'pixel_filter', { tag: 'select', value: 'splat', options:
+        [['splat', 'splat (less noise)'], ['importance', 'importance sampled']] },
+        'Splat: each sample counts in the 3×3 pixels around it; a work unit traces one pixel more around it. Importance sampled: each sample in its own pixel, independent noise.'),
       field('Frames', 'frames', { placeholder: 'e.g. 0-23 (empty: the first)' }, 'An animation: first-last.')),
     h('fieldset', {}, h('legend', {}, 'Caustics'),
       number('Photons per frame', 'photons', 0, 'Light through mirrors and glass from a photon map (0: none; e.g. 200000).'),
@@ -132,6 +135,7 @@ export async function render(main, [againId]) {
       else if (wu === 'frame') s.workunit = 0;
       else if (wu !== '') s.workunit = /^\d+$/.test(wu) ? Number(wu) : wu;
       s.optimization = d.get('optimization');
+      s.pixel_filter = d.get('pixel_filter');
       const deadline = String(d.get('deadline_seconds') || '').trim();
       if (deadline) {
         s.deadline_seconds = Number(deadline);
@@ -173,6 +177,7 @@ export async function render(main, [againId]) {
     if (st.frame_last > st.frame_first || st.frame_first) set('frames', `${st.frame_first}-${st.frame_last}`);
     set('workunit', st.partition === 'magarro' ? 'auto' : st.workunit === 0 ? 'frame' : st.workunit);
     set('optimization', st.optimization);
+    set('pixel_filter', st.pixel_filter);
     set('group', p.group);
     showFiles();
     entry.value = scene.entry;

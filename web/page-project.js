@@ -158,7 +158,8 @@ export async function render(main, [id]) {
       ['Speed-up', p.speedup ? `${p.speedup.toFixed(2)}×` : '—'],
       ['Settings', `${s.width}×${s.height}, ${s.spp} spp, ${s.light_samples} light samples, depth ${s.max_depth}, ` +
         `${s.partition === 'magarro' ? `MAgArRO (${s.optimization})` : `tiles of ${s.workunit || 'a frame'}`}` +
-        (s.photons ? `, ${s.photons} photons per frame` : '')],
+        (s.photons ? `, ${s.photons} photons per frame` : '') +
+        (s.pixel_filter === 'importance' ? ', pixel filter importance-sampled' : '')],
       ['Created', when(p.created_ms)],
     ];
     // The deadline mode: what the Analyst chose for the time given, and its re-plans.

@@ -64,6 +64,12 @@ void add_settings_flags(CLI::App* cmd, SettingsFlags* f) {
     cmd->add_option("--photon-radius", s.photon_radius,
                     "Radius of the photon density estimate, scene units (0: automatic)")
         ->check(CLI::Range(0.0, 1e30));
+    cmd->add_option("--pixel-filter", s.pixel_filter,
+                    "How samples become pixels: splat (each sample counts in the 3x3 pixels "
+                    "around it, less noise; a unit traces a 1-pixel ring around it) or "
+                    "importance (each in its own pixel: independent noise, no ring)")
+        ->transform(CLI::CheckedTransformer(std::map<std::string, PixelFilter>{
+            {"splat", PixelFilter::kSplat}, {"importance", PixelFilter::kImportance}}));
     cmd->add_option("--seed", s.seed, "Sampling seed");
     cmd->add_option("--frames", f->frames, "Frame or range of frames: N or A-B");
     cmd->add_option("--fps", s.fps, "Frames per second, for animation time");

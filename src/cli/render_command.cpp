@@ -387,6 +387,7 @@ void add_render_command(CLI::App& app) {
         o->settings.max_depth = s.max_depth;
         o->settings.photons = s.photons;
         o->settings.photon_radius = float(s.photon_radius);
+        o->settings.pixel_filter = s.pixel_filter;
         o->settings.seed = s.seed;
         o->settings.frame = s.frame_first;
         o->settings.threads = o->threads;

@@ -25,8 +25,9 @@ struct SimulateFlags {
     double speed = 0;       // each virtual provider's speed (0: the trace's median)
     int workunit = -1;      // re-cut in uniform tiles of this size (0: whole frames)
     int overlap = 0;
-    int levels = -1;                   // re-cut with MAgArRO's partition at this level (1..3)
-    std::string scheduling = "trace";  // trace | queue | auction
+    int levels = -1;  // re-cut with MAgArRO's partition at this level (1..3)
+    std::optional<PixelFilter> pixel_filter;  // of the re-cut tasks (default: the trace's)
+    std::string scheduling = "trace";         // trace | queue | auction
     double latency_ms = 0.5, bandwidth_mbps = 1000, overhead_ms = -1, setup_ms = -1, scene_mb = 0;
     std::vector<std::string> fails, joins;
     bool json_out = false;
@@ -110,6 +111,7 @@ int run_simulate(const SimulateFlags& f) {
     if (!trace.ok()) return fail(trace.error());
     const ProjectSettings& s = trace->settings;
     int frames = s.frame_last - s.frame_first + 1;
+    const PixelFilter filter = f.pixel_filter.value_or(s.pixel_filter);
 
     // The tasks: the measured ones, or the frame cut again from their cost density.
     std::vector<SimTask> tasks = trace->tasks;
@@ -118,12 +120,12 @@ int run_simulate(const SimulateFlags& f) {
         return fail(
             Error(ErrorCode::kInvalidArgument, "--workunit and --levels exclude each other"));
     if (f.workunit >= 0) {
-        tasks = uniform_tasks(cost_density(*trace), f.workunit, f.overlap, frames);
+        tasks = uniform_tasks(cost_density(*trace), f.workunit, f.overlap, frames, filter);
         cut = f.workunit == 0 ? "whole frames" : fmt::format("uniform {} px", f.workunit);
     } else if (f.levels >= 0) {
         if (f.levels < 1 || f.levels > 3)
             return fail(Error(ErrorCode::kInvalidArgument, "--levels: 1, 2 or 3"));
-        tasks = partition_tasks(cost_density(*trace), f.levels, frames);
+        tasks = partition_tasks(cost_density(*trace), f.levels, frames, filter);
         cut = fmt::format("MAgArRO partition, level {}", f.levels);
         if (f.levels == 3)
             cut += fmt::format(", at least {} zones per provider", kTasksPerProvider);
@@ -204,7 +206,7 @@ int run_simulate(const SimulateFlags& f) {
         // The partition is cut for the providers online, as the Analyst does (those who join
         // later are not known when it plans).
         if (f.levels >= 1)
-            tasks = partition_tasks(cost_density(*trace), f.levels, frames, int(online));
+            tasks = partition_tasks(cost_density(*trace), f.levels, frames, filter, int(online));
         auto r = simulate(tasks, providers, o);
         if (!r.ok()) return fail(r.error());
         double measured = as_measured && cut == "as measured" ? trace->measured_makespan_s : 0;
@@ -243,6 +245,11 @@ void add_simulate_command(CLI::App& app) {
                     "Cut the frame again in tiles of this size (0: whole frames)");
     cmd->add_option("--overlap", f->overlap, "Overlap band of the new tiles");
     cmd->add_option("--levels", f->levels, "Cut the frame again with MAgArRO's partition (1-3)");
+    cmd->add_option("--pixel-filter", f->pixel_filter,
+                    "Pixel filter of the tasks cut again: splat (a ring of one pixel more per "
+                    "task) or importance (default: the trace's)")
+        ->transform(CLI::CheckedTransformer(std::map<std::string, PixelFilter>{
+            {"splat", PixelFilter::kSplat}, {"importance", PixelFilter::kImportance}}));
     cmd->add_option("--scheduling", f->scheduling, "trace (as the project), queue or auction");
     cmd->add_option("--latency-ms", f->latency_ms, "One-way network latency");
     cmd->add_option("--bandwidth-mbps", f->bandwidth_mbps, "Network bandwidth");

@@ -28,6 +28,16 @@ namespace yafrid {
 
 std::string Region::to_string() const { return fmt::format("{},{},{},{}", x0, y0, x1, y1); }
 
+const char* pixel_filter_name(PixelFilter f) {
+    return f == PixelFilter::kImportance ? "importance" : "splat";
+}
+
+std::optional<PixelFilter> parse_pixel_filter(std::string_view name) {
+    if (name == "splat") return PixelFilter::kSplat;
+    if (name == "importance") return PixelFilter::kImportance;
+    return std::nullopt;
+}
+
 Result<Region> parse_region(const std::string& text) {
     Region r;
     char extra = 0;

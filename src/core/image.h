@@ -1,8 +1,11 @@
 // Float RGB images, pixel regions, and the EXR/PNG writers.
 #pragma once
 
+#include <algorithm>
 #include <filesystem>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -25,6 +28,24 @@ struct Region {
 
 // Parses "X0,Y0,X1,Y1".
 Result<Region> parse_region(const std::string& text);
+
+// `r` grown by `by` pixels on every side, within a width x height frame.
+inline Region grow_region(const Region& r, int by, int width, int height) {
+    return {std::max(0, r.x0 - by), std::max(0, r.y0 - by), std::min(width, r.x1 + by),
+            std::min(height, r.y1 + by)};
+}
+
+// How a render's samples become pixels (render/sampling.h): splatted into the 3 x 3 pixels
+// around each (the default), or importance sampled, each sample in its own pixel.
+enum class PixelFilter { kSplat, kImportance };
+const char* pixel_filter_name(PixelFilter f);  // "splat", "importance"
+std::optional<PixelFilter> parse_pixel_filter(std::string_view name);
+
+// The pixels a render of `r` traces: with splatting, r and the ring of one pixel around it, whose
+// samples reach r's pixels through the filter; else r.
+inline Region traced_region(const Region& r, int width, int height, PixelFilter f) {
+    return grow_region(r, f == PixelFilter::kSplat ? 1 : 0, width, height);
+}
 
 // Linear float RGB pixels, row-major, top row first.
 class Image {

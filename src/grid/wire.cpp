@@ -65,6 +65,7 @@ json to_json(const ProjectSettings& s) {
            {"predicted_providers", s.predicted_providers},
            {"photons", s.photons},
            {"photon_radius", s.photon_radius},
+           {"pixel_filter", pixel_filter_name(s.pixel_filter)},
            {"quote", s.quote},
            {"deadline_seconds", s.deadline_seconds}};
     if (s.requested_spp > 0) {
@@ -138,6 +139,15 @@ Result<ProjectSettings> project_settings_from_json(const json& j) {
     YAFRID_TRY(r.integer("predicted_providers", &s.predicted_providers, 0, 1 << 24, false));
     YAFRID_TRY(r.integer("photons", &s.photons, 0, 100'000'000, false));
     YAFRID_TRY(read_seconds(j, "photon_radius", &s.photon_radius));  // finite, non-negative
+    if (j.contains("pixel_filter")) {
+        const json& v = j["pixel_filter"];
+        std::optional<PixelFilter> f;
+        if (v.is_string()) f = parse_pixel_filter(v.get<std::string>());
+        if (!f)
+            return make_error(ErrorCode::kInvalidArgument,
+                              "settings.pixel_filter: expected \"splat\" or \"importance\"");
+        s.pixel_filter = *f;
+    }
     if (j.contains("partition")) {
         if (!j["partition"].is_string() ||
             (j["partition"] != "uniform" && j["partition"] != "magarro")) {

@@ -57,6 +57,9 @@ struct ProjectSettings {
     // density estimate's radius in scene units (0: automatic).
     int photons = 0;
     double photon_radius = 0;
+    // How samples become pixels: splatted into the 3 x 3 pixels around them (a ring of one pixel
+    // around every unit is traced too), or importance sampled, each in its own pixel.
+    PixelFilter pixel_filter = PixelFilter::kSplat;
     // Quote only (MAgArRO): the analysis unit runs, the Analyst predicts every optimization
     // level into `quotes`, nothing is rendered and the project ends in state "quoted".
     bool quote = false;

@@ -73,8 +73,8 @@ void allocate_samples(std::vector<PlannedTask>& tasks, const std::vector<double>
 }
 
 FrameCosts::FrameCosts(const Image& analysis, int analysis_spp, int width, int height, int spp,
-                       const TaskParams& user)
-    : spp_(spp), analysis_spp_(analysis_spp), user_(user) {
+                       const TaskParams& user, PixelFilter filter)
+    : spp_(spp), analysis_spp_(analysis_spp), user_(user), filter_(filter) {
     ImportanceMap micros(analysis.width(), analysis.height()), rays(micros), noise(micros);
     for (int y = 0; y < micros.height(); ++y) {
         for (int x = 0; x < micros.width(); ++x) {
@@ -100,8 +100,8 @@ double FrameCosts::rays_per_path(const Region& r) const {
 
 double FrameCosts::cpu_seconds(const Region& r, const TaskParams& params, int spp) const {
     double sample_ratio = double(spp > 0 ? spp : spp_) / analysis_spp_;
-    return micros_.sum(r) * 1e-6 * sample_ratio * pixel_ratio_ *
-           cost_factor(rays_per_path(r), user_, params);
+    return micros_.sum(traced_region(r, micros_.width(), micros_.height(), filter_)) * 1e-6 *
+           sample_ratio * pixel_ratio_ * cost_factor(rays_per_path(r), user_, params);
 }
 
 void allocate_samples(std::vector<PlannedTask>& tasks, const FrameCosts& costs,

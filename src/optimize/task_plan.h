@@ -70,8 +70,9 @@ void allocate_samples(std::vector<PlannedTask>& tasks, const std::vector<double>
 class FrameCosts {
   public:
     FrameCosts(const Image& analysis, int analysis_spp, int width, int height, int spp,
-               const TaskParams& user);
-    // CPU seconds of the region at `spp` samples per pixel (0: the frame's) and these parameters.
+               const TaskParams& user, PixelFilter filter);
+    // CPU seconds of a render of the region at `spp` samples per pixel (0: the frame's) and these
+    // parameters, with the ring of one pixel around it that the render traces too.
     double cpu_seconds(const Region& r, const TaskParams& params, int spp = 0) const;
     // Rays per path the pre-render traced in the region (the cost model's input).
     double rays_per_path(const Region& r) const;
@@ -85,6 +86,7 @@ class FrameCosts {
     int spp_ = 1, analysis_spp_ = 1;
     double pixel_ratio_ = 1;  // frame pixels per analysis pixel
     TaskParams user_;
+    PixelFilter filter_ = PixelFilter::kSplat;
 };
 
 // allocate_samples on the tasks' zones as the analysis measured them, at their parameters; level

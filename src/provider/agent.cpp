@@ -208,6 +208,7 @@ class Agent : public UnitRenderer {
         s.max_depth = w.settings.max_depth;
         s.photons = w.settings.photons;
         s.photon_radius = float(w.settings.photon_radius);
+        s.pixel_filter = w.settings.pixel_filter;
         // A photon unit's settings are the project's; a render unit takes the frame's map.
         s.photon_depth = w.settings.max_depth;
         s.seed = w.settings.seed;

@@ -23,6 +23,7 @@ namespace {
 
 constexpr int kTileSize = 16;
 constexpr int kRouletteDepth = 3;
+constexpr SplatWeights kOwnPixelOnly = {{0.0f, 1.0f, 0.0f}};
 
 struct RayCounts {
     uint64_t camera = 0, bounce = 0, shadow = 0;
@@ -283,12 +284,64 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
     }
     Image image(region.width(), region.height());
     if (analysis) *analysis = Image(region.width(), region.height());
-    // Tiles are aligned to the frame's tile grid; that only affects scheduling, not pixels.
-    int tx0 = region.x0 / kTileSize, ty0 = region.y0 / kTileSize;
-    int tx1 = (region.x1 + kTileSize - 1) / kTileSize,
-        ty1 = (region.y1 + kTileSize - 1) / kTileSize;
-    int tiles_x = tx1 - tx0, tiles_y = ty1 - ty0;
-    int total = tiles_x * tiles_y;
+    // Splatted, samples count in the 3 x 3 pixels around them (sampling.h), so the pixels traced
+    // are the region's and, inside the frame, a ring of one more around it (importance sampled,
+    // a sample counts in its own pixel: no ring, and a tile needs no other). They are traced in
+    // tiles of the frame's 16-pixel grid; every tile sums its samples' weighted light and weights
+    // into a buffer over its pixels and the ring around them. A pixel is the sum of the buffers of
+    // the tiles around it, taken in the grid's order: each buffer sums the same samples in the same
+    // order whatever the region, so a pixel is the same bits in any region and on any thread
+    // count. A tile's pixels are made once the tiles around it are traced, and its buffer is let
+    // go once the tiles around it are made.
+    const bool splat = s.pixel_filter == PixelFilter::kSplat;
+    const int reach = splat ? 1 : 0;  // how far a sample's light reaches, in pixels (and tiles)
+    const Region traced = traced_region(region, s.width, s.height, s.pixel_filter);
+    const int tx0 = traced.x0 / kTileSize, ty0 = traced.y0 / kTileSize;
+    const int tiles_x = (traced.x1 + kTileSize - 1) / kTileSize - tx0,
+              tiles_y = (traced.y1 + kTileSize - 1) / kTileSize - ty0;
+    const int count = tiles_x * tiles_y;
+    struct TileState {
+        Region cell;               // the grid cell, in the frame
+        Region sources;            // the pixels it traces: cell ∩ traced
+        Region target;             // the pixels it makes: cell ∩ region (maybe empty)
+        Region buffer;             // the pixels its samples reach: cell grown by one, in the frame
+        std::vector<double> sums;  // per buffer pixel: light (3) and weight
+        std::atomic<int> untraced{0};  // tiles around it (itself too) not traced yet
+        std::atomic<int> readers{0};   // tiles around it (itself too) not made yet
+    };
+    std::vector<TileState> tiles(static_cast<size_t>(count));
+    auto tile_at = [&](int i, int j) -> TileState* {  // grid column i, row j (relative)
+        return i < 0 || j < 0 || i >= tiles_x || j >= tiles_y ? nullptr
+                                                              : &tiles[size_t(j * tiles_x + i)];
+    };
+    int targets = 0;
+    for (int j = 0; j < tiles_y; ++j) {
+        for (int i = 0; i < tiles_x; ++i) {
+            TileState& t = *tile_at(i, j);
+            const int cx = (tx0 + i) * kTileSize, cy = (ty0 + j) * kTileSize;
+            t.cell = {cx, cy, std::min(s.width, cx + kTileSize),
+                      std::min(s.height, cy + kTileSize)};
+            t.sources = {std::max(t.cell.x0, traced.x0), std::max(t.cell.y0, traced.y0),
+                         std::min(t.cell.x1, traced.x1), std::min(t.cell.y1, traced.y1)};
+            t.target = {std::max(t.cell.x0, region.x0), std::max(t.cell.y0, region.y0),
+                        std::min(t.cell.x1, region.x1), std::min(t.cell.y1, region.y1)};
+            t.buffer = grow_region(t.cell, reach, s.width, s.height);
+            if (!t.target.empty()) ++targets;
+        }
+    }
+    for (int j = 0; j < tiles_y; ++j) {
+        for (int i = 0; i < tiles_x; ++i) {
+            TileState& t = *tile_at(i, j);
+            for (int dj = -reach; dj <= reach; ++dj) {
+                for (int di = -reach; di <= reach; ++di) {
+                    TileState* n = tile_at(i + di, j + dj);
+                    if (!n) continue;
+                    if (!t.target.empty()) t.untraced.fetch_add(1, std::memory_order_relaxed);
+                    if (!n->target.empty()) t.readers.fetch_add(1, std::memory_order_relaxed);
+                }
+            }
+        }
+    }
     std::atomic<int> done{0};
     std::atomic<uint64_t> camera_rays{0}, bounce_rays{0}, shadow_rays{0};
     std::atomic<bool> cancelled{false};
@@ -296,38 +349,92 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
     const RenderScene& scene = *scene_;
     auto start = std::chrono::steady_clock::now();
 
-    auto render_tile = [&](int tile) {
+    auto release = [&](TileState& t) {
+        if (t.readers.fetch_sub(1, std::memory_order_acq_rel) == 1)
+            std::vector<double>().swap(t.sums);
+    };
+    // Makes the pixels of tile (i, j) from the buffers around it, once all of them are traced.
+    auto make_tile = [&](int i, int j) {
+        TileState& t = *tile_at(i, j);
+        for (int y = t.target.y0; y < t.target.y1; ++y) {
+            for (int x = t.target.x0; x < t.target.x1; ++x) {
+                double sum[4] = {0, 0, 0, 0};
+                for (int dj = -reach; dj <= reach; ++dj) {
+                    for (int di = -reach; di <= reach; ++di) {
+                        const TileState* n = tile_at(i + di, j + dj);
+                        if (!n || !n->buffer.contains(x, y)) continue;
+                        const double* v =
+                            &n->sums[(size_t(y - n->buffer.y0) * size_t(n->buffer.width()) +
+                                      size_t(x - n->buffer.x0)) *
+                                     4];
+                        for (int c = 0; c < 4; ++c) sum[c] += v[c];
+                    }
+                }
+                // A pixel's own samples always weigh (the window is positive over its pixel):
+                // none counts only where every sample around it was dropped.
+                image.at(x - region.x0, y - region.y0) =
+                    sum[3] > 0 ? Rgb(float(sum[0] / sum[3]), float(sum[1] / sum[3]),
+                                     float(sum[2] / sum[3]))
+                               : Rgb(0.0f);
+            }
+        }
+        for (int dj = -reach; dj <= reach; ++dj)
+            for (int di = -reach; di <= reach; ++di)
+                if (TileState* n = tile_at(i + di, j + dj)) release(*n);
+        if (progress || on_tile) {
+            std::lock_guard<std::mutex> lock(progress_mutex);
+            if (on_tile) on_tile(t.target, image);
+            if (progress) progress(++done, targets);  // under the lock, so reports arrive in order
+        }
+    };
+
+    auto trace_tile = [&](int tile) {
         if (cancel && cancel->load(std::memory_order_relaxed)) {
             cancelled = true;
             return;
         }
-        int tx = tx0 + tile % tiles_x, ty = ty0 + tile / tiles_x;
-        int x0 = std::max(region.x0, tx * kTileSize),
-            x1 = std::min(region.x1, (tx + 1) * kTileSize);
-        int y0 = std::max(region.y0, ty * kTileSize),
-            y1 = std::min(region.y1, (ty + 1) * kTileSize);
+        const int ti = tile % tiles_x, tj = tile / tiles_x;
+        TileState& t = tiles[size_t(tile)];
+        t.sums.assign(size_t(t.buffer.area()) * 4, 0.0);
+        const size_t stride = size_t(t.buffer.width());
         RayCounts counts;
         const double tile_cpu_start = analysis ? thread_cpu_micros() : 0.0;
         double tile_pixel_micros = 0;
-        for (int y = y0; y < y1; ++y) {
-            for (int x = x0; x < x1; ++x) {
+        for (int y = t.sources.y0; y < t.sources.y1; ++y) {
+            for (int x = t.sources.x0; x < t.sources.x1; ++x) {
                 PixelSampler sampler(x, y, uint32_t(s.frame), s.seed);
-                double acc[3] = {0, 0, 0};
                 uint64_t rays_before = counts.camera + counts.bounce + counts.shadow;
                 double pixel_start = analysis ? monotonic_micros() : 0.0;
                 double lum_sum = 0, lum_sq = 0;
+                // The pixels this one's samples reach (3 x 3 when splatted), in the frame.
+                const int bx0 = x > 0 ? -reach : 0, bx1 = x + 1 < s.width ? reach : 0;
+                const int by0 = y > 0 ? -reach : 0, by1 = y + 1 < s.height ? reach : 0;
+                double* base =
+                    &t.sums[(size_t(y - t.buffer.y0) * stride + size_t(x - t.buffer.x0)) * 4];
                 for (int i = 0; i < s.spp; ++i) {
                     sampler.start_sample(uint32_t(i));
-                    Vec2f filter = sample_blackman_harris_filter(sampler.get_2d());
-                    Ray ray = scene.camera_ray(x + 0.5f + filter.x, y + 0.5f + filter.y, s.width,
-                                               s.height);
+                    const Vec2f u = sampler.get_2d();
+                    const Vec2f at =
+                        splat ? u : Vec2f(0.5f, 0.5f) + sample_blackman_harris_filter(u);
+                    Ray ray = scene.camera_ray(float(x) + at.x, float(y) + at.y, s.width, s.height);
                     Rgb l = trace_path(scene, s, ray, sampler, counts, caustics.get());
-                    // A non-finite sample would poison the pixel: drop it (it is a bug or an
+                    // A non-finite sample would poison the pixels: drop it (it is a bug or an
                     // overflow, never light).
                     if (!is_finite(l)) continue;
-                    acc[0] += l.x;
-                    acc[1] += l.y;
-                    acc[2] += l.z;
+                    // Importance sampled, a sample weighs 1 in its own pixel (w[1]).
+                    const SplatWeights wx = splat ? blackman_harris_splat(u.x) : kOwnPixelOnly;
+                    const SplatWeights wy = splat ? blackman_harris_splat(u.y) : kOwnPixelOnly;
+                    for (int dy = by0; dy <= by1; ++dy) {
+                        double* row = base + ptrdiff_t(dy) * ptrdiff_t(stride) * 4;
+                        for (int dx = bx0; dx <= bx1; ++dx) {
+                            const double w = double(wy.w[dy + 1]) * double(wx.w[dx + 1]);
+                            double* v = row + ptrdiff_t(dx) * 4;
+                            v[0] += w * l.x;
+                            v[1] += w * l.y;
+                            v[2] += w * l.z;
+                            v[3] += w;
+                        }
+                    }
                     // The noise as displayed: a sample brighter than white shows as white, and
                     // the pre-render's few samples must not let one firefly decide a zone.
                     double lum = std::clamp(double(luminance(l)), 0.0, 1.0);
@@ -335,6 +442,9 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
                     lum_sq += lum * lum;
                 }
                 if (analysis) {
+                    double micros = std::max(0.0, monotonic_micros() - pixel_start);
+                    tile_pixel_micros += micros;
+                    if (!region.contains(x, y)) continue;  // the ring's: not the region's cost
                     double rays =
                         double(counts.camera + counts.bounce + counts.shadow - rays_before);
                     double mean = lum_sum / s.spp;
@@ -342,13 +452,9 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
                         s.spp > 1 ? std::max(0.0, (lum_sq - lum_sum * mean) / (s.spp - 1)) : 0.0;
                     // Relative, as the benchmarks' relMSE weighs errors.
                     var /= mean * mean + kRelMseFloor;
-                    double micros = std::max(0.0, monotonic_micros() - pixel_start);
-                    tile_pixel_micros += micros;
                     analysis->at(x - region.x0, y - region.y0) =
                         Rgb(float(micros), float(rays), float(var));
                 }
-                image.at(x - region.x0, y - region.y0) =
-                    Rgb(float(acc[0] / s.spp), float(acc[1] / s.spp), float(acc[2] / s.spp));
             }
         }
         if (analysis && tile_pixel_micros > 0) {
@@ -356,26 +462,31 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
             // CPU time, shared out in proportion, does not (it is the lesser of the two).
             const double scale =
                 std::min(1.0, (thread_cpu_micros() - tile_cpu_start) / tile_pixel_micros);
-            for (int y = y0; y < y1; ++y)
-                for (int x = x0; x < x1; ++x)
+            for (int y = t.target.y0; y < t.target.y1; ++y)
+                for (int x = t.target.x0; x < t.target.x1; ++x)
                     analysis->at(x - region.x0, y - region.y0).x *= float(scale);
         }
         camera_rays += counts.camera;
         bounce_rays += counts.bounce;
         shadow_rays += counts.shadow;
-        if (progress || on_tile) {
-            std::lock_guard<std::mutex> lock(progress_mutex);
-            if (on_tile) on_tile(Region{x0, y0, x1, y1}, image);
-            if (progress) progress(++done, total);  // under the lock, so reports arrive in order
+        for (int dj = -reach; dj <= reach; ++dj) {
+            for (int di = -reach; di <= reach; ++di) {
+                TileState* n = tile_at(ti + di, tj + dj);
+                if (n && !n->target.empty() &&
+                    n->untraced.fetch_sub(1, std::memory_order_acq_rel) == 1)
+                    make_tile(ti + di, tj + dj);
+            }
         }
+        // Its buffer is let go by the last of the tiles around it to be made (there is at least
+        // one: every pixel traced touches the region).
     };
 
     int threads = s.threads > 0 ? s.threads : tbb::info::default_concurrency();
     tbb::task_arena arena(threads);
     arena.execute([&] {
-        tbb::parallel_for(tbb::blocked_range<int>(0, total, 1),
+        tbb::parallel_for(tbb::blocked_range<int>(0, count, 1),
                           [&](const tbb::blocked_range<int>& r) {
-                              for (int t = r.begin(); t < r.end(); ++t) render_tile(t);
+                              for (int t = r.begin(); t < r.end(); ++t) trace_tile(t);
                           });
     });
     if (cancelled) return make_error(ErrorCode::kInvalidArgument, "render cancelled");
@@ -385,7 +496,7 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
         stats->camera_rays = camera_rays;
         stats->bounce_rays = bounce_rays;
         stats->shadow_rays = shadow_rays;
-        stats->paths = uint64_t(region.area()) * uint64_t(s.spp);
+        stats->paths = uint64_t(traced.area()) * uint64_t(s.spp);
         stats->seconds =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     }

@@ -34,6 +34,9 @@ struct RenderSettings {
     int photons = 0;
     float photon_radius = 0;
     int photon_depth = -1;  // delta bounces a photon may take (-1: max_depth)
+    // Samples splatted into the 3 x 3 pixels around them, or importance sampled, each in its own
+    // pixel (render/sampling.h).
+    PixelFilter pixel_filter = PixelFilter::kSplat;
 };
 
 struct RenderStats {
@@ -42,7 +45,7 @@ struct RenderStats {
     uint64_t camera_rays = 0;
     uint64_t bounce_rays = 0;
     uint64_t shadow_rays = 0;
-    uint64_t paths = 0;  // pixels * spp
+    uint64_t paths = 0;  // pixels traced * spp
     double seconds = 0;
     uint64_t rays() const { return camera_rays + bounce_rays + shadow_rays; }
     double mrays_per_second() const { return seconds > 0 ? rays() / seconds * 1e-6 : 0; }

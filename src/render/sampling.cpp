@@ -54,16 +54,6 @@ Vec2f sample_uniform_triangle(Vec2f u) {
 }
 
 namespace {
-float sample_tent(float u) {
-    // Inverse CDF of the tent on [-1, 1].
-    if (u < 0.5f) return -1 + std::sqrt(2 * u);
-    return 1 - std::sqrt(2 - 2 * u);
-}
-}  // namespace
-
-Vec2f sample_tent_filter(Vec2f u) { return {sample_tent(u.x), sample_tent(u.y)}; }
-
-namespace {
 
 constexpr int kBlackmanHarrisTable = 1024;
 
@@ -107,18 +97,47 @@ float sample_blackman_harris(float u) {
     return (t - 0.5f) * kBlackmanHarrisWidth;
 }
 
+constexpr int kSplatTable = 1024;
+
+// The weights at u = i / kSplatTable, from the deterministic cosine (the same table on every
+// machine).
+const std::array<SplatWeights, kSplatTable + 1>& splat_table() {
+    static const std::array<SplatWeights, kSplatTable + 1> table = [] {
+        std::array<SplatWeights, kSplatTable + 1> t{};
+        for (int i = 0; i <= kSplatTable; ++i) {
+            const float u = float(i) / kSplatTable;
+            t[size_t(i)] = {{blackman_harris_filter(u + 0.5f), blackman_harris_filter(u - 0.5f),
+                             blackman_harris_filter(u - 1.5f)}};
+        }
+        return t;
+    }();
+    return table;
+}
+
 }  // namespace
 
 float blackman_harris_filter(float x) {
     if (!(std::abs(x) <= 0.5f * kBlackmanHarrisWidth)) return 0;
     constexpr float k2Pi = 2 * kPi;
     const float t = x / kBlackmanHarrisWidth + 0.5f;
-    return 0.35875f - 0.48829f * det::cos(k2Pi * t) + 0.14128f * det::cos(2 * k2Pi * t) -
-           0.01168f * det::cos(3 * k2Pi * t);
+    return std::max(0.0f, 0.35875f - 0.48829f * det::cos(k2Pi * t) +
+                              0.14128f * det::cos(2 * k2Pi * t) -
+                              0.01168f * det::cos(3 * k2Pi * t));
 }
 
 Vec2f sample_blackman_harris_filter(Vec2f u) {
     return {sample_blackman_harris(u.x), sample_blackman_harris(u.y)};
+}
+
+SplatWeights blackman_harris_splat(float u) {
+    const auto& table = splat_table();
+    const float pos = clamp(u, 0.0f, 1.0f) * kSplatTable;
+    const int i = std::min(int(pos), kSplatTable - 1);
+    const float f = pos - float(i);
+    const SplatWeights& a = table[size_t(i)];
+    const SplatWeights& b = table[size_t(i) + 1];
+    return {{a.w[0] * (1 - f) + b.w[0] * f, a.w[1] * (1 - f) + b.w[1] * f,
+             a.w[2] * (1 - f) + b.w[2] * f}};
 }
 
 Distribution1D::Distribution1D(std::vector<float> weights) : weights_(std::move(weights)) {

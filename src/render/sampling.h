@@ -14,18 +14,32 @@ Vec3f sample_uniform_sphere(Vec2f u);
 constexpr float kUniformSpherePdf = 1.0f / (4.0f * kPi);
 // Barycentrics (b0, b1) of a uniformly distributed point in a triangle.
 Vec2f sample_uniform_triangle(Vec2f u);
-// Offset of a sample from the pixel centre for a tent filter of radius 1 (filter importance
-// sampling: every sample weighs 1, so each pixel is computed on its own).
-Vec2f sample_tent_filter(Vec2f u);
 // The pixel filter: Blackman-Harris as Cycles' default "1.5 px" one, which spans 3 pixels (Cycles
-// doubles the width it is given), separable in x and y, importance sampled through a tabulated
-// inverse CDF. Its standard deviation (0.43 px) is close to the old radius-1 tent's (0.41 px), and
-// its shifted copies sum to within 7 % of a constant, so a sharp bright edge keeps nearly its total
+// doubles the width it is given), separable in x and y. Its standard deviation is 0.43 px, and its
+// shifted copies sum to within 7 % of a constant, so a sharp bright edge keeps nearly its total
 // whatever its sub-pixel position (with a 1.5-pixel span they vary ninefold, and 2.3 % of the
 // Cornell box's light, its lamp's edges, went missing).
+//
+// Two ways to apply it (RenderSettings::pixel_filter):
+// - splatted (the default): a sample falls uniformly in its pixel and counts, with the window's
+//   weight, in the 3 x 3 pixels whose windows reach it; a pixel is the weighted mean of the
+//   samples of its 3 x 3 neighbourhood. Every sample serves 9 pixels, and the Cornell box's relMSE
+//   at 64 spp is 2.3 times lower (bench/RESULTS.md). A render of a region traces a ring of one
+//   pixel around it too.
+// - importance sampled: a sample falls as the window says and counts in its own pixel only. The
+//   pixels' noise is independent, and a region traces nothing outside it: for very small work
+//   units, where the ring would cost more than it gives.
 inline constexpr float kBlackmanHarrisWidth = 3.0f;
 float blackman_harris_filter(float x);  // the window at x pixels from the centre (unnormalized)
+// An offset from the pixel centre, in x and y, distributed as the window (a tabulated inverse CDF).
 Vec2f sample_blackman_harris_filter(Vec2f u);
+// A sample at u in [0, 1) across its pixel (x or y): its weights in the pixel before (w[0]), its
+// own (w[1]) and the next (w[2]), the window at u + 0.5, u - 0.5 and u - 1.5 pixels from their
+// centres, interpolated from a table.
+struct SplatWeights {
+    float w[3];
+};
+SplatWeights blackman_harris_splat(float u);
 
 inline float power_heuristic(float pdf_a, float pdf_b) {
     float a = pdf_a * pdf_a, b = pdf_b * pdf_b;

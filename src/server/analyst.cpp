@@ -51,7 +51,7 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
     std::vector<PlannedTask> tasks = plan_tasks(map, s.width, s.height, tuner, *level, user, po);
 
     // Costs at frame resolution, and samples where they are needed (every level but none).
-    FrameCosts costs(analysis, a.spp, s.width, s.height, s.spp, user);
+    FrameCosts costs(analysis, a.spp, s.width, s.height, s.spp, user, s.pixel_filter);
     allocate_samples(tasks, costs, *level, s.spp);
 
     // Each zone is cut into pieces of its parameters when the providers online need more tasks

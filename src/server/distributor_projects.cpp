@@ -395,7 +395,7 @@ bool same_picture(const ProjectSettings& a, const ProjectSettings& b) {
            a.light_samples == b.light_samples && a.max_depth == b.max_depth && a.seed == b.seed &&
            a.frame_first == b.frame_first && a.frame_last == b.frame_last && a.fps == b.fps &&
            a.camera == b.camera && a.view == b.view && a.photons == b.photons &&
-           a.photon_radius == b.photon_radius;
+           a.photon_radius == b.photon_radius && a.pixel_filter == b.pixel_filter;
 }
 
 }  // namespace

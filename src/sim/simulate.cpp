@@ -562,7 +562,9 @@ ImportanceMap cost_density(const SimTrace& trace) {
     ImportanceMap map(s.width, s.height);
     int frames = s.frame_last - s.frame_first + 1;
     for (const SimTask& t : trace.tasks) {
-        double per_pixel = t.work / double(std::max<long long>(1, t.region.area())) / frames;
+        // The unit traced the ring around its region too (traced_region).
+        const long long traced = traced_region(t.region, s.width, s.height, s.pixel_filter).area();
+        double per_pixel = t.work / double(std::max<long long>(1, traced)) / frames;
         for (int y = t.core.y0; y < t.core.y1; ++y)
             for (int x = t.core.x0; x < t.core.x1; ++x) map.at(x, y) += float(per_pixel);
     }
@@ -570,8 +572,8 @@ ImportanceMap cost_density(const SimTrace& trace) {
     return map;
 }
 
-std::vector<SimTask> uniform_tasks(const ImportanceMap& density, int size, int overlap,
-                                   int frames) {
+std::vector<SimTask> uniform_tasks(const ImportanceMap& density, int size, int overlap, int frames,
+                                   PixelFilter filter) {
     std::vector<SimTask> tasks;
     int w = density.width(), h = density.height();
     if (size <= 0) size = std::max(w, h);
@@ -581,17 +583,15 @@ std::vector<SimTask> uniform_tasks(const ImportanceMap& density, int size, int o
                 SimTask t;
                 t.frame = f;
                 t.core = Region{x, y, std::min(x + size, w), std::min(y + size, h)};
-                t.region =
-                    Region{std::max(t.core.x0 - overlap, 0), std::max(t.core.y0 - overlap, 0),
-                           std::min(t.core.x1 + overlap, w), std::min(t.core.y1 + overlap, h)};
-                t.work = t.estimated_work = density.sum(t.region);
+                t.region = grow_region(t.core, overlap, w, h);
+                t.work = t.estimated_work = density.sum(traced_region(t.region, w, h, filter));
                 tasks.push_back(t);
             }
     return tasks;
 }
 
 std::vector<SimTask> partition_tasks(const ImportanceMap& density, int levels, int frames,
-                                     int providers) {
+                                     PixelFilter filter, int providers) {
     PartitionOptions o;
     o.min_tasks = kTasksPerProvider * std::max(providers, 0);
     std::vector<Region> zones;
@@ -604,7 +604,8 @@ std::vector<SimTask> partition_tasks(const ImportanceMap& density, int levels, i
             SimTask t;
             t.frame = f;
             t.core = t.region = p.region;
-            t.work = t.estimated_work = density.sum(p.region);
+            t.work = t.estimated_work =
+                density.sum(traced_region(p.region, density.width(), density.height(), filter));
             tasks.push_back(t);
         }
     return tasks;

@@ -114,16 +114,18 @@ struct SimTrace {
 // Builds a trace from the three JSON answers; errors name the field.
 Result<SimTrace> trace_from_json(const json& project, const json& units, const json& providers);
 
-// The trace's measured cost spread over the pixels (cost per pixel of each unit's region, put on
-// its core), for cutting the frame again: uniform tiles or MAgArRO's partition.
+// The trace's measured cost spread over the pixels (cost per pixel of the pixels each unit traced,
+// put on its core), for cutting the frame again: uniform tiles or MAgArRO's partition.
 ImportanceMap cost_density(const SimTrace& trace);
-// Uniform tiles of `size` pixels grown by `overlap` (0 or >= the frame: whole frames).
-std::vector<SimTask> uniform_tasks(const ImportanceMap& density, int size, int overlap, int frames);
+// Uniform tiles of `size` pixels grown by `overlap` (0 or >= the frame: whole frames). A task's
+// work is that of the pixels it traces with `filter` (traced_region: a ring more when splatted).
+std::vector<SimTask> uniform_tasks(const ImportanceMap& density, int size, int overlap, int frames,
+                                   PixelFilter filter);
 // MAgArRO's partition of the density at `levels` (1: split, 2: + join, 3: + balance, with at
 // least kTasksPerProvider zones per provider), its zones cut into pieces for `providers` online
 // as the Analyst cuts them (split_for_agents: kPiecesPerProvider each; 0 providers: the zones
 // alone); each task's estimate is its cost on the density (a perfect Analyst).
 std::vector<SimTask> partition_tasks(const ImportanceMap& density, int levels, int frames,
-                                     int providers = 0);
+                                     PixelFilter filter, int providers = 0);
 
 }  // namespace yafrid

@@ -118,6 +118,17 @@ expect local_grid_renders_with_providers 0 'rendered 32x24 at 2 spp on 2 provide
     "$yafrid" render "$cornell" -o "$work/grid.png" --exr "$work/grid.exr" --width 32 --height 24 --spp 2 \
     --providers 2 --workunit 16 --overlap 2
 expect local_grid_equals_direct_render 0 'identical' -- "$yafrid" compare "$work/grid.exr" "$work/out.exr"
+# The importance-sampled pixel filter: other pixels than the splatted ones, the same on the grid.
+"$yafrid" render "$cornell" --direct --exr "$work/fis.exr" --width 32 --height 24 --spp 2 -q \
+    --pixel-filter importance
+expect the_pixel_filters_differ nonzero 'differ' -- "$yafrid" compare "$work/fis.exr" "$work/out.exr"
+expect local_grid_with_the_importance_filter_renders 0 'rendered 32x24' -- \
+    "$yafrid" render "$cornell" -o "$work/fis-grid.png" --exr "$work/fis-grid.exr" --width 32 \
+    --height 24 --spp 2 --providers 2 --workunit 16 --overlap 2 --pixel-filter importance
+expect local_grid_with_the_importance_filter_equals_direct_render 0 'identical' -- \
+    "$yafrid" compare "$work/fis-grid.exr" "$work/fis.exr"
+expect a_pixel_filter_that_is_not_one_is_refused nonzero 'pixel-filter' -- \
+    "$yafrid" render "$cornell" --direct -o "$work/x.png" --pixel-filter gaussian
 expect a_view_renders_on_the_grid 0 'rendered 8x8 at 1 spp on 1 provider' -- \
     "$yafrid" render "$cornell" -o "$work/view-grid.exr" --width 8 --height 8 --spp 1 --providers 1 \
     --workunit 8 --look-from 0.278,0.5,-1.2 --look-at 0.278,0.273,0.28 --fov 50

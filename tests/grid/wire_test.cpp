@@ -75,6 +75,27 @@ TEST(WireTest, PhotonSettingsRoundTripAndBadOnesNameTheirField) {
               std::string::npos);
 }
 
+// The pixel filter: splat unless the settings say otherwise; anything but its two names is refused.
+TEST(WireTest, PixelFilterRoundTripsAndABadOneNamesItsField) {
+    EXPECT_EQ(ProjectSettings().pixel_filter, PixelFilter::kSplat);
+    EXPECT_EQ(to_json(ProjectSettings())["pixel_filter"], "splat");
+    for (PixelFilter f : {PixelFilter::kSplat, PixelFilter::kImportance}) {
+        ProjectSettings s;
+        s.pixel_filter = f;
+        auto back = project_settings_from_json(to_json(s));
+        ASSERT_TRUE(back.ok()) << back.error().message;
+        EXPECT_EQ(back->pixel_filter, f);
+    }
+    auto missing = project_settings_from_json(json::object());
+    ASSERT_TRUE(missing.ok());
+    EXPECT_EQ(missing->pixel_filter, PixelFilter::kSplat);
+    for (const json& bad : {json("gaussian"), json(1), json(nullptr)}) {
+        auto r = project_settings_from_json({{"pixel_filter", bad}});
+        ASSERT_FALSE(r.ok()) << bad;
+        EXPECT_EQ(r.error().message, "settings.pixel_filter: expected \"splat\" or \"importance\"");
+    }
+}
+
 // MAgArRO's quote and deadline settings round-trip; what a client may send wrong there is refused
 // naming the field.
 TEST(WireTest, QuoteAndDeadlineSettingsRoundTripAndBadOnesNameTheirField) {

@@ -5,6 +5,7 @@
 
 #include <cstring>
 
+#include "render/sampling.h"
 #include "test_scenes.h"
 
 namespace yafrid {
@@ -360,29 +361,58 @@ void expect_bitwise_equal(const Image& a, const Image& b) {
 
 TEST(RenderTest, TileRenderMatchesFullFrameBitwise) {
     SceneDesc scene = make_mixed_scene();
-    RenderSettings s;
-    s.width = 72;
-    s.height = 56;
-    s.spp = 6;
-    s.max_depth = 6;
-    s.threads = 2;
-    auto two = make_renderer(scene, 2);
-    auto full = two->render(s);
-    ASSERT_TRUE(full.ok());
-    EXPECT_GT(full->mean().x, 0.01f);  // the scene is lit
-    Region region{13, 7, 45, 38};
-    for (int threads : {1, 2}) {
-        auto renderer = make_renderer(scene, threads);
-        RenderSettings st = s;
-        st.threads = threads;
-        auto tile = renderer->render(st, region);
-        ASSERT_TRUE(tile.ok());
-        SCOPED_TRACE(::testing::Message() << threads << " threads");
-        expect_bitwise_equal(*tile, full->crop(region));
-        auto whole = renderer->render(st);
+    for (PixelFilter filter : {PixelFilter::kSplat, PixelFilter::kImportance}) {
+        SCOPED_TRACE(pixel_filter_name(filter));
+        RenderSettings s;
+        s.width = 72;
+        s.height = 56;
+        s.spp = 6;
+        s.max_depth = 6;
+        s.threads = 2;
+        s.pixel_filter = filter;
+        auto two = make_renderer(scene, 2);
+        auto full = two->render(s);
+        ASSERT_TRUE(full.ok());
+        EXPECT_GT(full->mean().x, 0.01f);  // the scene is lit
+        // Regions on and off the renderer's 16-pixel grid, at the frame's edges and inside it,
+        // down to a single pixel.
+        for (Region region : {Region{13, 7, 45, 38}, Region{16, 16, 32, 48}, Region{0, 0, 72, 9},
+                              Region{71, 55, 72, 56}, Region{31, 15, 33, 17}}) {
+            for (int threads : {1, 2}) {
+                auto renderer = make_renderer(scene, threads);
+                RenderSettings st = s;
+                st.threads = threads;
+                RenderStats stats;
+                auto tile = renderer->render(st, region, &stats);
+                ASSERT_TRUE(tile.ok());
+                SCOPED_TRACE(::testing::Message()
+                             << region.to_string() << ", " << threads << " threads");
+                expect_bitwise_equal(*tile, full->crop(region));
+                // Splatted, the ring of one pixel around the region is traced too.
+                EXPECT_EQ(stats.paths,
+                          uint64_t(traced_region(region, s.width, s.height, filter).area()) *
+                              uint64_t(s.spp));
+            }
+        }
+        auto whole = make_renderer(scene, 1)->render(s);
         ASSERT_TRUE(whole.ok());
         expect_bitwise_equal(*whole, *full);
     }
+    // The two filters make different pixels of the same picture.
+    RenderSettings s;
+    s.width = 32;
+    s.height = 32;
+    s.spp = 64;
+    s.max_depth = 4;
+    auto renderer = make_renderer(scene, 2);
+    auto splat = renderer->render(s);
+    s.pixel_filter = PixelFilter::kImportance;
+    auto importance = renderer->render(s);
+    ASSERT_TRUE(splat.ok() && importance.ok());
+    EXPECT_NE(std::memcmp(splat->pixels().data(), importance->pixels().data(),
+                          splat->pixels().size() * sizeof(Rgb)),
+              0);
+    EXPECT_NEAR(splat->mean().x, importance->mean().x, 0.03 * importance->mean().x);
 }
 
 // A live preview copies each finished tile out while the others render: every pixel of the
@@ -477,6 +507,56 @@ TEST(RenderTest, AnalysisRecordsCostPerPixelWithoutChangingTheImage) {
     for (size_t i = 0; i < part.pixels().size(); ++i) {
         EXPECT_EQ(part.pixels()[i].y, full.pixels()[i].y);
         EXPECT_EQ(part.pixels()[i].z, full.pixels()[i].z);
+    }
+}
+
+// Samples are splatted: a pixel is the window-weighted mean of the samples of its 3 x 3
+// neighbourhood. An emitter fills the left half of the frame, its edge on the boundary between
+// columns 7 and 8. Column 7 then holds the emitter's radiance times the share of the window that
+// falls on the lit side, 1 - T (T the share beyond half a pixel from the centre), column 8 holds
+// T, and every column further from the edge holds the radiance or nothing, exactly (the frame's
+// first column too, whose neighbours outside the frame have no samples).
+TEST(RenderTest, APixelIsTheWindowWeightedMeanOfItsNeighboursSamples) {
+    SceneDesc scene;
+    MaterialDesc glow = lambert(Rgb(0.0f));
+    glow.emissive = Rgb(2.0f, 1.0f, 0.5f);
+    scene.materials.push_back(glow);
+    scene.meshes.push_back(
+        make_quad(Vec3f(-10, -10, 0), Vec3f(10, 0, 0), Vec3f(0, 20, 0), 0));  // faces +z
+    add_root(scene);
+    add_camera(scene, Vec3f(0, 0, 3), Vec3f(0.0f), 0.5f);
+    auto renderer = make_renderer(scene, 2);
+    RenderSettings s;
+    s.width = 16;
+    s.height = 8;
+    s.spp = 1024;
+    s.max_depth = 0;
+    auto image = renderer->render(s);
+    ASSERT_TRUE(image.ok());
+    double beyond = 0, whole = 0;
+    constexpr int kSteps = 1 << 16;
+    for (int i = 0; i < kSteps; ++i) {
+        const double x = -0.5 * kBlackmanHarrisWidth + kBlackmanHarrisWidth * (i + 0.5) / kSteps;
+        const double w = blackman_harris_filter(float(x));
+        whole += w;
+        if (x > 0.5) beyond += w;
+    }
+    const double t = beyond / whole;
+    EXPECT_GT(t, 0.01);
+    for (int y = 0; y < s.height; ++y) {
+        for (int x = 0; x < s.width; ++x) {
+            const Rgb p = image->at(x, y);
+            SCOPED_TRACE(::testing::Message() << "pixel " << x << "," << y);
+            if (x < 7) {
+                EXPECT_EQ(p, glow.emissive);
+            } else if (x > 8) {
+                EXPECT_EQ(p, Rgb(0.0f));
+            } else {
+                const double share = x == 7 ? 1 - t : t;
+                for (int c = 0; c < 3; ++c)
+                    EXPECT_NEAR(p[c], glow.emissive[c] * share, 0.003 * glow.emissive[c]);
+            }
+        }
     }
 }
 

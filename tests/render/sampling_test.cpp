@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -49,6 +50,29 @@ TEST(PixelFilterTest, BlackmanHarrisSamplesFollowTheWindow) {
     }
     EXPECT_NEAR(std::sqrt(var), std::sqrt(window_var / window), 0.002);
     EXPECT_NEAR(std::sqrt(var), 0.43, 0.02);
+}
+
+// A sample's weights in the pixels before, at and after it are the window at its distance from
+// their centres (to the table's interpolation, 1e-5 of the peak), mirror images for u and 1 - u,
+// and never negative; its own pixel's weight is at least the window a third of the way out.
+TEST(PixelFilterTest, SplatWeightsAreTheWindowAtTheThreePixelCentres) {
+    const float peak = blackman_harris_filter(0);
+    EXPECT_NEAR(peak, 1.0f, 1e-6f);
+    const float least_own = blackman_harris_filter(0.5f);
+    EXPECT_GT(least_own, 0.4f);
+    constexpr int kSteps = 1 << 14;
+    for (int i = 0; i <= kSteps; ++i) {
+        const float u = std::min(float(i) / kSteps, 0x1.fffffep-1f);
+        const SplatWeights w = blackman_harris_splat(u);
+        ASSERT_NEAR(w.w[0], blackman_harris_filter(u + 0.5f), 1e-5f * peak) << u;
+        ASSERT_NEAR(w.w[1], blackman_harris_filter(u - 0.5f), 1e-5f * peak) << u;
+        ASSERT_NEAR(w.w[2], blackman_harris_filter(u - 1.5f), 1e-5f * peak) << u;
+        for (float v : w.w) ASSERT_GE(v, 0.0f) << u;
+        ASSERT_GE(w.w[1], least_own - 1e-5f) << u;
+        const SplatWeights m = blackman_harris_splat(1 - u);
+        ASSERT_NEAR(w.w[0], m.w[2], 2e-5f * peak) << u;
+        ASSERT_NEAR(w.w[1], m.w[1], 2e-5f * peak) << u;
+    }
 }
 
 // Copies of the window one pixel apart sum to nearly the same everywhere (within 7 % peak to

@@ -50,7 +50,9 @@ TEST(AnalystTest, LevelNoneGivesTheUsersParametersAndNoBands) {
 
 TEST(AnalystTest, CostsAndPredictionsFollowTheMeasuredImage) {
     auto t = tuner();
-    auto plan = plan_from_analysis("p", settings("none"), cost_image(3), *t, 2.0, {1.0, 1.0});
+    ProjectSettings s = settings("none");
+    s.pixel_filter = PixelFilter::kImportance;
+    auto plan = plan_from_analysis("p", s, cost_image(3), *t, 2.0, {1.0, 1.0});
     ASSERT_TRUE(plan.ok());
     // 16x12 pixels of 100 or 300 us at 4 spp, for a 64x48 frame (16x the pixels) at 16 spp.
     double expected = (96 * 100.0 + 96 * 300.0) * 1e-6 * 16 * 4;
@@ -61,6 +63,22 @@ TEST(AnalystTest, CostsAndPredictionsFollowTheMeasuredImage) {
     // Two providers of speed 1 take at least half the work each.
     EXPECT_GE(plan->predicted_wall_seconds, work / 2 - 1e-9);
     EXPECT_LT(plan->predicted_wall_seconds, work);
+
+    // Splatted, each unit traces the ring of one pixel around it too, and costs it: a frame
+    // pixel costs its analysis pixel's microseconds x 4 (16 spp over 4) / 16 (pixels) x 16.
+    s.pixel_filter = PixelFilter::kSplat;
+    auto splat = plan_from_analysis("p", s, cost_image(3), *t, 2.0, {1.0, 1.0});
+    ASSERT_TRUE(splat.ok());
+    ASSERT_GT(splat->units.size(), 1u);
+    const Image costs = cost_image(3);
+    double ringed = 0;
+    for (const UnitRecord& u : splat->units) {
+        const Region r = grow_region(u.region, 1, s.width, s.height);
+        for (int y = r.y0; y < r.y1; ++y)
+            for (int x = r.x0; x < r.x1; ++x) ringed += costs.at(x / 4, y / 4).x * 4e-6;
+    }
+    EXPECT_GT(ringed, expected * 1.01);
+    EXPECT_NEAR(splat->predicted_cpu_seconds, ringed, ringed * 1e-3);
 }
 
 TEST(AnalystTest, BandsGrowTheCoreWhereParametersDiffer) {
@@ -204,9 +222,16 @@ TEST(AnalystTest, ManyProvidersGetPiecesOfTheZonesWithTheirParameters) {
             }
         if (std::string(level) == "none") {
             EXPECT_EQ(seams, 0);
-            // The same frame, cut finer: the same predicted CPU time.
-            EXPECT_NEAR(many->predicted_cpu_seconds, one->predicted_cpu_seconds,
-                        1e-6 * one->predicted_cpu_seconds);
+            // The same frame, cut finer: more pixels of ring traced, more CPU time (splatted).
+            EXPECT_GT(many->predicted_cpu_seconds, one->predicted_cpu_seconds * 1.01);
+            EXPECT_LT(many->predicted_cpu_seconds, one->predicted_cpu_seconds * 1.6);
+            // Importance sampled, nothing outside a unit is traced: the same CPU time.
+            s.pixel_filter = PixelFilter::kImportance;
+            auto many_fis = plan_from_analysis("p", s, big_cost_image(20), *t, 1.0, forty);
+            auto one_fis = plan_from_analysis("p", s, big_cost_image(20), *t, 1.0, {1.0});
+            ASSERT_TRUE(many_fis.ok() && one_fis.ok());
+            EXPECT_NEAR(many_fis->predicted_cpu_seconds, one_fis->predicted_cpu_seconds,
+                        1e-6 * one_fis->predicted_cpu_seconds);
         } else {
             EXPECT_GT(seams, 0);
         }

@@ -121,7 +121,9 @@ TEST(SimulateTest, DeadAgentsAwardsAreAuctionedAgain) {
 }
 
 TEST(SimulateTest, TraceGivesWorkFromMeasuredSecondsAndTheOverhead) {
-    json project = {{"settings", {{"width", 32}, {"height", 16}, {"workunit", 16}}}};
+    json project = {
+        {"settings",
+         {{"width", 32}, {"height", 16}, {"workunit", 16}, {"pixel_filter", "importance"}}}};
     json units = {{"units",
                    {{{"id", 1},
                      {"kind", "render"},
@@ -150,14 +152,29 @@ TEST(SimulateTest, TraceGivesWorkFromMeasuredSecondsAndTheOverhead) {
     EXPECT_DOUBLE_EQ(t->tasks[0].work, 3.0);
     EXPECT_DOUBLE_EQ(t->measured_makespan_s, 3.25);
     EXPECT_NEAR(t->unit_overhead_s, 0.1 + 0.05, 1e-9);  // on the unit + between units
-    // Cut again: the density keeps the total, whatever the tiles.
+    // Cut again: the density keeps the total, whatever the tiles, with the importance-sampled
+    // filter. Splatted, a tile traces the ring of one pixel around it too: smaller tiles cost more.
     ImportanceMap density = cost_density(*t);
-    for (int size : {4, 8, 32}) {
-        std::vector<SimTask> tiles = uniform_tasks(density, size, 0, 1);
+    double previous = 1e9;
+    for (int size : {4, 8, 16}) {
+        std::vector<SimTask> tiles = uniform_tasks(density, size, 0, 1, PixelFilter::kImportance);
         double total = 0;
         for (const SimTask& s : tiles) total += s.work;
         EXPECT_NEAR(total, 4.5, 1e-4) << size;
+        double splatted = 0;
+        for (const SimTask& s : uniform_tasks(density, size, 0, 1, PixelFilter::kSplat)) {
+            EXPECT_NEAR(s.work, density.sum(grow_region(s.region, 1, 32, 16)), 1e-6);
+            splatted += s.work;
+        }
+        EXPECT_GT(splatted, total) << size;
+        EXPECT_LT(splatted, previous) << size;
+        previous = splatted;
     }
+    // A splatted unit traced the ring too: its measured seconds are spread over those pixels.
+    project["settings"]["pixel_filter"] = "splat";
+    auto splat = trace_from_json(project, units, providers);
+    ASSERT_TRUE(splat.ok());
+    EXPECT_NEAR(cost_density(*splat).total(), 4.5 * 256 / (17 * 16), 1e-4);
     // Replaying the trace on its own provider gives the measured span back (no overhead lost).
     SimOptions o = quiet_network();
     o.unit_overhead_s = t->unit_overhead_s;
@@ -253,7 +270,7 @@ TEST(SimulateTest, PartitionLevelsTileTheFrameAndKeepTheCost) {
         for (int x = 0; x < 64; ++x) density.at(x, y) = x < 16 ? 10.0f : 1.0f;
     density.build_summed_table();
     for (int level = 1; level <= 3; ++level) {
-        std::vector<SimTask> tasks = partition_tasks(density, level, 1);
+        std::vector<SimTask> tasks = partition_tasks(density, level, 1, PixelFilter::kImportance);
         long long area = 0;
         double total = 0;
         for (const SimTask& t : tasks) {
@@ -262,6 +279,9 @@ TEST(SimulateTest, PartitionLevelsTileTheFrameAndKeepTheCost) {
         }
         EXPECT_EQ(area, 64 * 48) << level;
         EXPECT_NEAR(total, density.total(), 1e-3) << level;
+        // Splatted, each task costs its pixels and the ring around them.
+        for (const SimTask& t : partition_tasks(density, level, 1, PixelFilter::kSplat))
+            EXPECT_NEAR(t.work, density.sum(grow_region(t.region, 1, 64, 48)), 1e-3) << level;
     }
 }
 

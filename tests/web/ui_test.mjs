@@ -285,6 +285,7 @@ async function main() {
     await page.setInputFiles('#f-files', tri);
     for (const [id, value] of [['f-width', '16'], ['f-height', '16'], ['f-spp', '2'], ['f-photons', '5000'], ['f-photon_radius', '0.05']])
       await page.fill(`#${id}`, value);
+    await page.selectOption('#f-pixel_filter', 'importance');
     await page.click('form button[type="submit"]');
     await page.waitForURL(/#\/projects\/p-[\w-]+$/, { timeout: 30000 });
     const id = page.url().split('/').pop();
@@ -294,12 +295,14 @@ async function main() {
     await page.waitForSelector('.page-head [data-state="done"]', { timeout: 120000 });
     const settings = await page.textContent('[data-figure="Settings"]');
     check('the_photon_count_is_in_the_settings', settings.includes('5000 photons per frame'), settings);
+    check('the_pixel_filter_is_in_the_settings', settings.includes('pixel filter importance-sampled'), settings);
     const p = await apiCall(admin, 'GET', `/api/v1/projects/${id}/units`);
     const kinds = p.units.map((u) => u.kind);
     check('the_form_makes_a_photon_unit', kinds.filter((k) => k === 'photons').length === 1, JSON.stringify(kinds));
     const q = await apiCall(admin, 'GET', `/api/v1/projects/${id}`);
     check('the_form_sends_the_photon_settings', q.settings.photons === 5000 && q.settings.photon_radius === 0.05,
       JSON.stringify(q.settings));
+    check('the_form_sends_the_pixel_filter', q.settings.pixel_filter === 'importance', JSON.stringify(q.settings));
     await page.reload();
     await page.waitForSelector('.page-head [data-state="done"]');
     check('import_warnings_are_shown_once', await page.locator('[data-testid="warnings"]').count() === 0);
