@@ -5,10 +5,12 @@
 # density of a measured trace of the paper-like example. The providers' speed is scaled so that
 # one provider takes about TARGET seconds (the paper's job took 121 min); the per-unit overhead
 # and scene setup stay as measured. T1 is each row's own one-provider time.
-# Usage: bench/scaling_bench.sh [TARGET_SECONDS] [TRACE] [COUNTS]
+# Usage: bench/scaling_bench.sh [TARGET_SECONDS] [TRACE] [COUNTS] [PIXEL_FILTER]
 #   TRACE: a saved trace (yafrid simulate --save-trace); without one, a project is measured on a
 #   local grid: 512x384, 16 spp, 4 light samples, depth 8, uniform 16-px tiles, one provider.
 #   COUNTS: provider counts, default 1,2,4,...,1024.
+#   PIXEL_FILTER: splat or importance, the filter of the tasks cut again (default: the trace's);
+#   splatted, a task traces the ring of one pixel around it too.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # shellcheck source=bench/lib.sh
@@ -16,6 +18,9 @@ source bench/lib.sh
 target=${1:-7000}
 trace=${2:-}
 counts=${3:-1,2,4,8,16,32,64,128,256,512,1024}
+filter=()
+filter_name=${4:-as in the trace}
+[ -n "${4:-}" ] && filter=(--pixel-filter "$4")
 yafrid=$PWD/build/yafrid
 scene=$PWD/build/examples/mirror-glass/mirror-glass.glb
 settings=(--width 512 --height 384 --spp 16 --light-samples 4 --max-depth 8)
@@ -39,14 +44,15 @@ at() { times "$("$yafrid" simulate --trace "$trace" --workunit 16 --scheduling q
 one=$(at "$speed")
 twice=$(at "$(awk -v s="$speed" 'BEGIN {print 2 * s}')")
 scaled=$(awk -v s="$speed" -v a="$one" -v b="$twice" -v g="$target" 'BEGIN {printf "%.6g", s * 2 * (a - b) / g}')
-echo "machine: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc) cores; trace: ${settings[*]}, one provider ${one} s at speed ${speed} (${twice} s at twice it); scaled to speed ${scaled} (one provider's render time ${target} s)"
+echo "machine: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc) cores; trace: ${settings[*]}, one provider ${one} s at speed ${speed} (${twice} s at twice it); scaled to speed ${scaled} (one provider's render time ${target} s); pixel filter of the tasks: $filter_name"
 echo
 
 declare -A out
 run() {  # NAME SIMULATE-FLAGS...
     local name=$1
     shift
-    out[$name]=$("$yafrid" simulate --trace "$trace" --speed "$scaled" --providers "$counts" --json "$@")
+    out[$name]=$("$yafrid" simulate --trace "$trace" --speed "$scaled" --providers "$counts" --json \
+        "${filter[@]}" "$@")
 }
 run level1 --levels 1 --scheduling auction
 run level2 --levels 2 --scheduling auction

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <atomic>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <string>
 #include <thread>
@@ -1033,6 +1034,8 @@ INSERT INTO work_units (project_id, frame, region_x0, region_y0, region_x1, regi
     auto project = store_->get_project("old");
     ASSERT_TRUE(project.ok() && project->has_value());
     EXPECT_EQ((*project)->owner_id, "");  // from before accounts: only administrators see it
+    // and from before the splatted pixel filter: rendered with the window importance-sampled
+    EXPECT_EQ((*project)->settings_json, R"({"pixel_filter":"importance"})");
     add_provider("a");
     EXPECT_TRUE(lease("a", "t").has_value());  // still in the queue
 }
@@ -1056,6 +1059,34 @@ TEST_P(StoreTest, ANewerSchemaIsRefusedOnEitherEngine) {
     EXPECT_EQ(refused.error().code, ErrorCode::kUnsupported);
     EXPECT_NE(refused.error().message.find("schema version 999"), std::string::npos)
         << refused.error().message;
+}
+
+// Projects made before the splatted pixel filter became the default were rendered with it
+// importance-sampled: migration 14 says so in their settings, on either engine, and leaves the
+// projects that name a filter as they are.
+TEST_P(StoreTest, ProjectsFromBeforeTheSplattedFilterKeepTheImportanceSampledOne) {
+    ProjectRecord old = make_project("old", 0, 10), named = make_project("named", 0, 11);
+    named.settings_json = R"({"width":64,"height":64,"pixel_filter":"splat"})";
+    create(old, make_units(1));
+    create(named, make_units(1));
+    store_.reset();
+    const std::string back = "DELETE FROM schema_migrations WHERE version = 14";
+    if (GetParam() == Backend::kPostgres) {
+        auto db = open_postgres_db(uri_);
+        ASSERT_TRUE(db.ok()) << db.error().message;
+        ASSERT_TRUE((*db)->exec_script("test", back.c_str()).ok());
+    } else {
+        auto db = open_sqlite_db(db_path());
+        ASSERT_TRUE(db.ok()) << db.error().message;
+        ASSERT_TRUE((*db)->exec_script("test", back.c_str()).ok());
+    }
+    store_ = open();
+    ASSERT_NE(store_, nullptr);
+    const nlohmann::json migrated = nlohmann::json::parse(project("old").settings_json);
+    EXPECT_EQ(migrated.value("pixel_filter", ""), "importance") << migrated.dump();
+    EXPECT_EQ(migrated.value("width", 0), 64);
+    EXPECT_EQ(nlohmann::json::parse(project("named").settings_json).value("pixel_filter", ""),
+              "splat");
 }
 
 // A server that is not there is a clear error naming the connection, not a crash.

@@ -347,6 +347,13 @@ ALTER TABLE projects ADD COLUMN units_pending BIGINT NOT NULL DEFAULT 0;
     "CREATE TRIGGER work_units_counted_delete AFTER DELETE ON work_units BEGIN "
     "UPDATE projects SET " YAFRID_UNIT_DELTA_SQL("OLD", "-") " WHERE id = OLD.project_id; END; "
     YAFRID_UNIT_COUNT_BACKFILL_SQL,
+    // 14: the pixel filter is splatted by default now (settings.pixel_filter). Projects made
+    // before were rendered with it importance-sampled, and their remaining units, validation
+    // copies and re-renders must be too. (PostgreSQL: kPostgresPixelFilter.)
+    R"sql(
+UPDATE projects SET settings_json = json_set(settings_json, '$.pixel_filter', 'importance')
+WHERE json_extract(settings_json, '$.pixel_filter') IS NULL;
+)sql",
 };
 
 // Migration 13 on PostgreSQL: its triggers call a function.
@@ -374,6 +381,14 @@ const char* const kPostgresUnitCounts =
     "autovacuum_vacuum_threshold = 500, autovacuum_analyze_scale_factor = 0, "
     "autovacuum_analyze_threshold = 50, autovacuum_vacuum_cost_delay = 0); "
     YAFRID_UNIT_COUNT_BACKFILL_SQL;
+
+// Migration 14 on PostgreSQL, where the settings are read as jsonb.
+constexpr int kPixelFilterMigration = 14;
+const char* const kPostgresPixelFilter = R"sql(
+UPDATE projects
+SET settings_json = (settings_json::jsonb || '{"pixel_filter": "importance"}'::jsonb)::text
+WHERE settings_json::jsonb -> 'pixel_filter' IS NULL;
+)sql";
 
 // A render unit `u` of a frame with a photon unit is taken only once that unit is done.
 #define YAFRID_PHOTONS_READY_SQL(u)                               \
@@ -940,9 +955,10 @@ Status SqlStore::migrate(std::string_view op) {
             }
             if (version == latest) return false;
             const char* sql = kMigrations[version];
-            if (version + 1 == kUnitCountsMigration &&
-                std::string_view(db_->engine()) == "postgresql")
-                sql = kPostgresUnitCounts;
+            if (std::string_view(db_->engine()) == "postgresql") {
+                if (version + 1 == kUnitCountsMigration) sql = kPostgresUnitCounts;
+                if (version + 1 == kPixelFilterMigration) sql = kPostgresPixelFilter;
+            }
             Status migrated = exec_script(op, db_->migration_sql(sql).c_str());
             if (!migrated.ok()) {
                 return make_error(migrated.error().code, "{} (migration to schema version {})",
