@@ -388,18 +388,13 @@ int Distributor::max_spp_of(const ProjectSettings& s) const {
 }
 
 void Distributor::replan_deadlines(int64_t t) {
-    auto projects = context_.store.list_projects();
+    // Only the open projects the Analyst planned to a deadline: the others are not read.
+    auto projects = context_.store.open_deadline_projects();
     if (!projects.ok()) {
         spdlog::error("deadline re-plan: {}", projects.error().message);
         return;
     }
-    std::vector<ProjectRecord> due;
-    for (ProjectRecord& p : *projects) {
-        if (p.state != ProjectState::kQueued && p.state != ProjectState::kRendering) continue;
-        // Cheap test first: only deadline projects the Analyst has planned.
-        if (p.settings_json.find("\"requested_spp\"") == std::string::npos) continue;
-        due.push_back(std::move(p));
-    }
+    const std::vector<ProjectRecord>& due = *projects;
     if (due.empty()) return;
     auto providers = context_.store.list_providers();
     if (!providers.ok()) return;

@@ -1061,6 +1061,26 @@ TEST_P(StoreTest, ANewerSchemaIsRefusedOnEitherEngine) {
         << refused.error().message;
 }
 
+// The deadline re-plan reads only the open projects planned to a deadline.
+TEST_P(StoreTest, OpenDeadlineProjectsAreTheOpenOnesWithADeadlinePlan) {
+    ProjectRecord planned = make_project("planned", 0, 10), plain = make_project("plain", 0, 11),
+                  done = make_project("done", 0, 12), later = make_project("later", 0, 13);
+    const std::string deadline =
+        R"({"width":64,"height":64,"deadline_seconds":60,"requested_spp":16})";
+    planned.settings_json = deadline;
+    done.settings_json = deadline;
+    later.settings_json = deadline;
+    for (const ProjectRecord& p : {planned, plain, done, later}) create(p, make_units(1));
+    ASSERT_TRUE(*store_->set_project_state("done", ProjectState::kDone, "", 20));
+    ASSERT_TRUE(*store_->set_project_state("later", ProjectState::kRendering, "", 20));
+    auto due = store_->open_deadline_projects();
+    ASSERT_TRUE(due.ok()) << due.error().message;
+    std::vector<std::string> ids;
+    for (const ProjectRecord& p : *due) ids.push_back(p.id);
+    EXPECT_EQ(ids, (std::vector<std::string>{"planned", "later"}));
+    EXPECT_EQ(due->front().settings_json, deadline);
+}
+
 // Projects made before the splatted pixel filter became the default were rendered with it
 // importance-sampled: migration 14 says so in their settings, on either engine, and leaves the
 // projects that name a filter as they are.

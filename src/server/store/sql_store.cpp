@@ -640,6 +640,7 @@ class SqlStore final : public Store {
                           const std::vector<UnitRecord>& units) override;
     Result<std::optional<ProjectRecord>> get_project(const std::string& id) override;
     Result<std::vector<ProjectRecord>> list_projects() override;
+    Result<std::vector<ProjectRecord>> open_deadline_projects() override;
     Result<std::vector<ProjectRecord>> list_projects_page(const ProjectQuery& q) override;
     Result<UnitSummary> unit_summary(const std::string& project_id) override;
     Result<int64_t> add_pending_units(const std::string& project_id, int64_t pending,
@@ -1169,6 +1170,26 @@ Result<std::optional<ProjectRecord>> SqlStore::get_project(const std::string& id
             },
             id));
         return project;
+    });
+}
+
+Result<std::vector<ProjectRecord>> SqlStore::open_deadline_projects() {
+    constexpr std::string_view op = "open_deadline_projects";
+    return locked(op, [&]() -> Result<std::vector<ProjectRecord>> {
+        std::vector<ProjectRecord> projects;
+        YAFRID_TRY(query(
+            op,
+            "SELECT " YAFRID_PROJECT_COLUMNS
+            " FROM projects WHERE state IN ('queued', "
+            "'rendering') AND settings_json LIKE ? ORDER BY created_ms ASC, id ASC",
+            [&](const SqlRow& s) -> Status {
+                Result<ProjectRecord> p = read_project(s);
+                if (!p.ok()) return p.error();
+                projects.push_back(std::move(*p));
+                return Status();
+            },
+            std::string("%\"requested_spp\"%")));
+        return projects;
     });
 }
 

@@ -287,6 +287,9 @@ class Store {
                                   const std::vector<UnitRecord>& units) = 0;
     virtual Result<std::optional<ProjectRecord>> get_project(const std::string& id) = 0;
     virtual Result<std::vector<ProjectRecord>> list_projects() = 0;
+    // The queued or rendering projects a deadline plan was made for (settings hold
+    // requested_spp), by creation: what the re-plan looks at every 2 s, reading no other.
+    virtual Result<std::vector<ProjectRecord>> open_deadline_projects() = 0;
     // A page of projects by creation (created_ms, then id), as the query says. kNotFound when
     // q.after names no project.
     virtual Result<std::vector<ProjectRecord>> list_projects_page(const ProjectQuery& q) = 0;
