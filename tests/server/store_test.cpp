@@ -94,6 +94,19 @@ class StoreTest : public ::testing::TestWithParam<Backend> {
         return store.ok() ? std::move(*store) : nullptr;
     }
 
+    // Runs SQL on the database itself, past the store (the store must be closed).
+    void exec_on_database(const std::string& sql) {
+        if (GetParam() == Backend::kPostgres) {
+            auto db = open_postgres_db(uri_);
+            ASSERT_TRUE(db.ok()) << db.error().message;
+            ASSERT_TRUE((*db)->exec_script("test", sql.c_str()).ok());
+        } else {
+            auto db = open_sqlite_db(db_path());
+            ASSERT_TRUE(db.ok()) << db.error().message;
+            ASSERT_TRUE((*db)->exec_script("test", sql.c_str()).ok());
+        }
+    }
+
     void create(const ProjectRecord& p, const std::vector<UnitRecord>& units) {
         Status s = store_->create_project(p, units);
         ASSERT_TRUE(s.ok()) << s.error().message;
@@ -1043,16 +1056,7 @@ INSERT INTO work_units (project_id, frame, region_x0, region_y0, region_x1, regi
 // A newer yafrid's PostgreSQL schema is refused as a newer SQLite file is.
 TEST_P(StoreTest, ANewerSchemaIsRefusedOnEitherEngine) {
     store_.reset();
-    const std::string insert = "INSERT INTO schema_migrations (version) VALUES (999)";
-    if (GetParam() == Backend::kPostgres) {
-        auto db = open_postgres_db(uri_);
-        ASSERT_TRUE(db.ok()) << db.error().message;
-        ASSERT_TRUE((*db)->exec_script("test", insert.c_str()).ok());
-    } else {
-        auto db = open_sqlite_db(db_path());
-        ASSERT_TRUE(db.ok()) << db.error().message;
-        ASSERT_TRUE((*db)->exec_script("test", insert.c_str()).ok());
-    }
+    exec_on_database("INSERT INTO schema_migrations (version) VALUES (999)");
     auto refused =
         GetParam() == Backend::kPostgres ? open_postgres_store(uri_) : open_sqlite_store(db_path());
     ASSERT_FALSE(refused.ok());
@@ -1090,16 +1094,7 @@ TEST_P(StoreTest, ProjectsFromBeforeTheSplattedFilterKeepTheImportanceSampledOne
     create(old, make_units(1));
     create(named, make_units(1));
     store_.reset();
-    const std::string back = "DELETE FROM schema_migrations WHERE version = 14";
-    if (GetParam() == Backend::kPostgres) {
-        auto db = open_postgres_db(uri_);
-        ASSERT_TRUE(db.ok()) << db.error().message;
-        ASSERT_TRUE((*db)->exec_script("test", back.c_str()).ok());
-    } else {
-        auto db = open_sqlite_db(db_path());
-        ASSERT_TRUE(db.ok()) << db.error().message;
-        ASSERT_TRUE((*db)->exec_script("test", back.c_str()).ok());
-    }
+    exec_on_database("DELETE FROM schema_migrations WHERE version = 14");
     store_ = open();
     ASSERT_NE(store_, nullptr);
     const nlohmann::json migrated = nlohmann::json::parse(project("old").settings_json);

@@ -753,6 +753,20 @@ class SqlStore final : public Store {
     // Runs a query and calls on_row(row) for each row (on_row returns void or Status).
     template <typename F, typename... Args>
     Status query(std::string_view op, const char* sql, F&& on_row, const Args&... args);
+    // Runs a query of YAFRID_PROJECT_COLUMNS and appends its projects to *out.
+    template <typename... Args>
+    Status query_projects(std::string_view op, const char* sql, std::vector<ProjectRecord>* out,
+                          const Args&... args) {
+        return query(
+            op, sql,
+            [&](const SqlRow& s) -> Status {
+                Result<ProjectRecord> p = read_project(s);
+                if (!p.ok()) return p.error();
+                out->push_back(std::move(*p));
+                return Status();
+            },
+            args...);
+    }
     // Constant SQL without parameters (transaction control, migrations).
     Status exec_script(std::string_view op, const char* sql) { return db_->exec_script(op, sql); }
     void rollback_if_open() { db_->rollback_if_open(); }
@@ -1177,18 +1191,12 @@ Result<std::vector<ProjectRecord>> SqlStore::open_deadline_projects() {
     constexpr std::string_view op = "open_deadline_projects";
     return locked(op, [&]() -> Result<std::vector<ProjectRecord>> {
         std::vector<ProjectRecord> projects;
-        YAFRID_TRY(query(
-            op,
-            "SELECT " YAFRID_PROJECT_COLUMNS
-            " FROM projects WHERE state IN ('queued', "
-            "'rendering') AND settings_json LIKE ? ORDER BY created_ms ASC, id ASC",
-            [&](const SqlRow& s) -> Status {
-                Result<ProjectRecord> p = read_project(s);
-                if (!p.ok()) return p.error();
-                projects.push_back(std::move(*p));
-                return Status();
-            },
-            std::string("%\"requested_spp\"%")));
+        YAFRID_TRY(
+            query_projects(op,
+                           "SELECT " YAFRID_PROJECT_COLUMNS " FROM projects WHERE state IN "
+                           "('queued', 'rendering') AND settings_json LIKE ? ORDER BY created_ms "
+                           "ASC, id ASC",
+                           &projects, std::string("%\"requested_spp\"%")));
         return projects;
     });
 }
@@ -1197,14 +1205,9 @@ Result<std::vector<ProjectRecord>> SqlStore::list_projects() {
     constexpr std::string_view op = "list_projects";
     return locked(op, [&]() -> Result<std::vector<ProjectRecord>> {
         std::vector<ProjectRecord> projects;
-        YAFRID_TRY(query(
+        YAFRID_TRY(query_projects(
             op, "SELECT " YAFRID_PROJECT_COLUMNS " FROM projects ORDER BY created_ms ASC, id ASC",
-            [&](const SqlRow& s) -> Status {
-                Result<ProjectRecord> p = read_project(s);
-                if (!p.ok()) return p.error();
-                projects.push_back(std::move(*p));
-                return Status();
-            }));
+            &projects));
         return projects;
     });
 }
@@ -1236,19 +1239,13 @@ Result<std::vector<ProjectRecord>> SqlStore::list_projects_page(const ProjectQue
             "no project '{}' (it may have been deleted: list from the first page again)");
         if (!after_ms.ok()) return after_ms.error();
         std::vector<ProjectRecord> projects;
-        YAFRID_TRY(query(
+        YAFRID_TRY(query_projects(
             op,
             "SELECT " YAFRID_PROJECT_COLUMNS
             " FROM projects WHERE (? = 1 OR owner_id = ? OR (group_id <> '' AND "
             "instr(?, ',' || group_id || ',') > 0)) AND (created_ms > ? OR (created_ms = ? AND "
             "id > ?)) ORDER BY created_ms ASC, id ASC LIMIT ?",
-            [&](const SqlRow& s) -> Status {
-                Result<ProjectRecord> p = read_project(s);
-                if (!p.ok()) return p.error();
-                projects.push_back(std::move(*p));
-                return Status();
-            },
-            q.all, q.owner_id, groups, *after_ms, *after_ms, q.after, limit));
+            &projects, q.all, q.owner_id, groups, *after_ms, *after_ms, q.after, limit));
         return projects;
     });
 }
