@@ -51,6 +51,30 @@ Result<std::unique_ptr<HttpClient>> connect(const ServerFlags& f, int timeout_se
     return c;
 }
 
+namespace {
+
+// Only the names: the transformer alone would take the filters' numbers too.
+template <typename T>
+CLI::Option* pixel_filter_option(CLI::App* cmd, T* out, const std::string& help) {
+    std::map<std::string, PixelFilter> names;
+    for (PixelFilter f : {PixelFilter::kSplat, PixelFilter::kImportance})
+        names[pixel_filter_name(f)] = f;
+    return cmd->add_option("--pixel-filter", *out, help)
+        ->transform(CLI::CheckedTransformer(names))
+        ->transform(CLI::IsMember(names));  // a transform goes first: this one before the other
+}
+
+}  // namespace
+
+CLI::Option* add_pixel_filter_option(CLI::App* cmd, PixelFilter* out, const std::string& help) {
+    return pixel_filter_option(cmd, out, help);
+}
+
+CLI::Option* add_pixel_filter_option(CLI::App* cmd, std::optional<PixelFilter>* out,
+                                     const std::string& help) {
+    return pixel_filter_option(cmd, out, help);
+}
+
 void add_settings_flags(CLI::App* cmd, SettingsFlags* f) {
     ProjectSettings& s = f->settings;
     cmd->add_option("--width", s.width, "Image width in pixels")->check(CLI::Range(1, 16384));
@@ -64,12 +88,11 @@ void add_settings_flags(CLI::App* cmd, SettingsFlags* f) {
     cmd->add_option("--photon-radius", s.photon_radius,
                     "Radius of the photon density estimate, scene units (0: automatic)")
         ->check(CLI::Range(0.0, 1e30));
-    cmd->add_option("--pixel-filter", s.pixel_filter,
-                    "How samples become pixels: splat (each sample counts in the 3x3 pixels "
-                    "around it, less noise; a unit traces a 1-pixel ring around it) or "
-                    "importance (each in its own pixel: independent noise, no ring)")
-        ->transform(CLI::CheckedTransformer(std::map<std::string, PixelFilter>{
-            {"splat", PixelFilter::kSplat}, {"importance", PixelFilter::kImportance}}));
+    add_pixel_filter_option(
+        cmd, &s.pixel_filter,
+        "How samples become pixels: splat (each sample counts in the 3x3 pixels "
+        "around it, less noise; a unit traces a 1-pixel ring around it) or "
+        "importance (each in its own pixel: independent noise, no ring)");
     cmd->add_option("--seed", s.seed, "Sampling seed");
     cmd->add_option("--frames", f->frames, "Frame or range of frames: N or A-B");
     cmd->add_option("--fps", s.fps, "Frames per second, for animation time");

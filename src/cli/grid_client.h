@@ -41,6 +41,10 @@ struct SettingsFlags {
     std::string deadline;  // MAgArRO's deadline mode: a duration (parse_duration)
 };
 void add_settings_flags(CLI::App* cmd, SettingsFlags* flags);
+// An option --pixel-filter that takes the filters' names (pixel_filter_name), and only those.
+CLI::Option* add_pixel_filter_option(CLI::App* cmd, PixelFilter* out, const std::string& help);
+CLI::Option* add_pixel_filter_option(CLI::App* cmd, std::optional<PixelFilter>* out,
+                                     const std::string& help);
 // Applies frames/workunit text to settings; errors name the flag.
 Status finish_settings(SettingsFlags* flags);
 

@@ -245,11 +245,10 @@ void add_simulate_command(CLI::App& app) {
                     "Cut the frame again in tiles of this size (0: whole frames)");
     cmd->add_option("--overlap", f->overlap, "Overlap band of the new tiles");
     cmd->add_option("--levels", f->levels, "Cut the frame again with MAgArRO's partition (1-3)");
-    cmd->add_option("--pixel-filter", f->pixel_filter,
-                    "Pixel filter of the tasks cut again: splat (a ring of one pixel more per "
-                    "task) or importance (default: the trace's)")
-        ->transform(CLI::CheckedTransformer(std::map<std::string, PixelFilter>{
-            {"splat", PixelFilter::kSplat}, {"importance", PixelFilter::kImportance}}));
+    add_pixel_filter_option(
+        cmd, &f->pixel_filter,
+        "Pixel filter of the tasks cut again: splat (a ring of one pixel more per "
+        "task) or importance (default: the trace's)");
     cmd->add_option("--scheduling", f->scheduling, "trace (as the project), queue or auction");
     cmd->add_option("--latency-ms", f->latency_ms, "One-way network latency");
     cmd->add_option("--bandwidth-mbps", f->bandwidth_mbps, "Network bandwidth");

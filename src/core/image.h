@@ -29,6 +29,11 @@ struct Region {
 // Parses "X0,Y0,X1,Y1".
 Result<Region> parse_region(const std::string& text);
 
+// The pixels in both (empty when they do not overlap).
+inline Region intersect_regions(const Region& a, const Region& b) {
+    return {std::max(a.x0, b.x0), std::max(a.y0, b.y0), std::min(a.x1, b.x1), std::min(a.y1, b.y1)};
+}
+
 // `r` grown by `by` pixels on every side, within a width x height frame.
 inline Region grow_region(const Region& r, int by, int width, int height) {
     return {std::max(0, r.x0 - by), std::max(0, r.y0 - by), std::min(width, r.x1 + by),

@@ -319,12 +319,10 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
         for (int i = 0; i < tiles_x; ++i) {
             TileState& t = *tile_at(i, j);
             const int cx = (tx0 + i) * kTileSize, cy = (ty0 + j) * kTileSize;
-            t.cell = {cx, cy, std::min(s.width, cx + kTileSize),
-                      std::min(s.height, cy + kTileSize)};
-            t.sources = {std::max(t.cell.x0, traced.x0), std::max(t.cell.y0, traced.y0),
-                         std::min(t.cell.x1, traced.x1), std::min(t.cell.y1, traced.y1)};
-            t.target = {std::max(t.cell.x0, region.x0), std::max(t.cell.y0, region.y0),
-                        std::min(t.cell.x1, region.x1), std::min(t.cell.y1, region.y1)};
+            t.cell = intersect_regions({cx, cy, cx + kTileSize, cy + kTileSize},
+                                       {0, 0, s.width, s.height});
+            t.sources = intersect_regions(t.cell, traced);
+            t.target = intersect_regions(t.cell, region);
             t.buffer = grow_region(t.cell, reach, s.width, s.height);
             if (!t.target.empty()) ++targets;
         }

@@ -43,10 +43,7 @@ std::vector<UnitRecord> make_units(const std::string& project_id, const ProjectS
             const int64_t t = k % per_frame;
             const int x = int(t % columns) * size, y = int(t / columns) * size;
             u.core = Region{x, y, std::min(x + size, s.width), std::min(y + size, s.height)};
-            u.region =
-                Region{std::max(u.core.x0 - s.overlap, 0), std::max(u.core.y0 - s.overlap, 0),
-                       std::min(u.core.x1 + s.overlap, s.width),
-                       std::min(u.core.y1 + s.overlap, s.height)};
+            u.region = grow_region(u.core, s.overlap, s.width, s.height);
         }
         units.push_back(std::move(u));
     }

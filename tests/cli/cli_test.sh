@@ -129,6 +129,10 @@ expect local_grid_with_the_importance_filter_equals_direct_render 0 'identical' 
     "$yafrid" compare "$work/fis-grid.exr" "$work/fis.exr"
 expect a_pixel_filter_that_is_not_one_is_refused nonzero 'pixel-filter' -- \
     "$yafrid" render "$cornell" --direct -o "$work/x.png" --pixel-filter gaussian
+expect a_pixel_filters_number_is_refused nonzero 'pixel-filter: 1 not in' -- \
+    "$yafrid" render "$cornell" --direct -o "$work/x.png" --pixel-filter 1
+expect simulate_refuses_a_pixel_filter_that_is_not_one nonzero 'pixel-filter: box not in' -- \
+    "$yafrid" simulate --trace "$work/none.json" --pixel-filter box
 expect a_view_renders_on_the_grid 0 'rendered 8x8 at 1 spp on 1 provider' -- \
     "$yafrid" render "$cornell" -o "$work/view-grid.exr" --width 8 --height 8 --spp 1 --providers 1 \
     --workunit 8 --look-from 0.278,0.5,-1.2 --look-at 0.278,0.273,0.28 --fov 50
