@@ -60,9 +60,18 @@ components:
             how samples become pixels, both with a 3-pixel Blackman-Harris window. splat: each
             sample counts in the 3x3 pixels around it (a pixel is the weighted mean of its
             neighbourhood's samples; about 2.3 times less relMSE in the Cornell box at the same
-            samples), and a unit traces the ring of one pixel around its region too. importance:
-            each sample falls as the window says and counts in its own pixel only (independent
-            noise per pixel, nothing traced outside a unit).
+            samples). importance: each sample falls as the window says and counts in its own
+            pixel only (independent noise per pixel).
+        edge_sums:
+          type: boolean
+          default: true
+          description: >
+            splatted tiles without blend bands trace only their own pixels and hand in, after
+            their pixels, the fixed-point sums their samples gave the pixels at their edges and
+            the ring around them (zigzag LEB128 varints, four per pixel: light R, G, B and
+            weight, in 2^-32 units); the server adds every tile's into those pixels. false: each
+            tile traces the ring of one pixel around it too and hands in pixels only (projects
+            made before edge sums). The same pixels either way.
         seed: {type: integer, minimum: 0}
         frame_first: {type: integer, minimum: 0, default: 0}
         frame_last: {type: integer, minimum: 0, default: 0}
@@ -198,6 +207,13 @@ components:
           description: >
             A render unit of a frame with photons: the SHA-256 of the frame's photon map (GET
             /api/v1/blobs/{hash}), to render with instead of building one; empty otherwise
+        edge_sums:
+          type: boolean
+          default: false
+          description: >
+            A render unit that traces only its own pixels and uploads, after its float32 RGB
+            pixels, its edge sums (Settings.edge_sums): the server refuses a result without them
+            (or with them where they were not asked for), naming what is wrong.
           description: MAgArRO's tasks; null otherwise
     TaskTuning:
       type: object
@@ -671,7 +687,7 @@ paths:
         "409": {description: the machine is not blocked}
   /api/v1/units/{id}/result:
     put:
-      summary: Upload a rendered tile (float32 RGB), an analysis cost image or a photon map; idempotent
+      summary: Upload a rendered tile (float32 RGB, then its edge sums where the assignment asked for them), an analysis cost image or a photon map; idempotent
       parameters:
         - {name: X-Checksum, in: header, required: true, schema: {type: string}}
         - {name: X-Render-Seconds, in: header, schema: {type: number}}

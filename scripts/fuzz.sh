@@ -12,7 +12,7 @@ seconds=${1:-10}
 shift || true
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
-    targets=(fuzz_gltf fuzz_obj fuzz_ply fuzz_texture fuzz_http fuzz_requests)
+    targets=(fuzz_gltf fuzz_obj fuzz_ply fuzz_texture fuzz_http fuzz_requests fuzz_results)
 fi
 ./scripts/install-deps.sh
 dir=build-fuzz

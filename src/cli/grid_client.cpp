@@ -91,8 +91,13 @@ void add_settings_flags(CLI::App* cmd, SettingsFlags* f) {
     add_pixel_filter_option(
         cmd, &s.pixel_filter,
         "How samples become pixels: splat (each sample counts in the 3x3 pixels "
-        "around it, less noise; a unit traces a 1-pixel ring around it) or "
-        "importance (each in its own pixel: independent noise, no ring)");
+        "around it: less noise) or importance (each in its own pixel: independent noise)");
+    cmd->add_option_function<std::string>(
+           "--tile-edges", [&s](const std::string& v) { s.edge_sums = v == "sums"; },
+           "How splatted tiles make the pixels they share: sums (each traces its own pixels and "
+           "hands in the sums of its edges; default) or ring (each traces the ring of one pixel "
+           "around it too). The same pixels either way")
+        ->check(CLI::IsMember({"sums", "ring"}));
     cmd->add_option("--seed", s.seed, "Sampling seed");
     cmd->add_option("--frames", f->frames, "Frame or range of frames: N or A-B");
     cmd->add_option("--fps", s.fps, "Frames per second, for animation time");

@@ -27,7 +27,8 @@ struct SimulateFlags {
     int overlap = 0;
     int levels = -1;  // re-cut with MAgArRO's partition at this level (1..3)
     std::optional<PixelFilter> pixel_filter;  // of the re-cut tasks (default: the trace's)
-    std::string scheduling = "trace";         // trace | queue | auction
+    std::string tile_edges;  // of the re-cut tasks: "sums" or "ring" (default: the trace's)
+    std::string scheduling = "trace";  // trace | queue | auction
     double latency_ms = 0.5, bandwidth_mbps = 1000, overhead_ms = -1, setup_ms = -1, scene_mb = 0;
     std::vector<std::string> fails, joins;
     bool json_out = false;
@@ -112,6 +113,7 @@ int run_simulate(const SimulateFlags& f) {
     const ProjectSettings& s = trace->settings;
     int frames = s.frame_last - s.frame_first + 1;
     const PixelFilter filter = f.pixel_filter.value_or(s.pixel_filter);
+    const bool edge_sums = f.tile_edges.empty() ? s.edge_sums : f.tile_edges == "sums";
 
     // The tasks: the measured ones, or the frame cut again from their cost density.
     std::vector<SimTask> tasks = trace->tasks;
@@ -120,12 +122,14 @@ int run_simulate(const SimulateFlags& f) {
         return fail(
             Error(ErrorCode::kInvalidArgument, "--workunit and --levels exclude each other"));
     if (f.workunit >= 0) {
-        tasks = uniform_tasks(cost_density(*trace), f.workunit, f.overlap, frames, filter);
+        tasks = uniform_tasks(cost_density(*trace), f.workunit, f.overlap, frames,
+                              traces_ring(filter, edge_sums, f.overlap > 0));
         cut = f.workunit == 0 ? "whole frames" : fmt::format("uniform {} px", f.workunit);
     } else if (f.levels >= 0) {
         if (f.levels < 1 || f.levels > 3)
             return fail(Error(ErrorCode::kInvalidArgument, "--levels: 1, 2 or 3"));
-        tasks = partition_tasks(cost_density(*trace), f.levels, frames, filter);
+        tasks = partition_tasks(cost_density(*trace), f.levels, frames,
+                                traces_ring(filter, edge_sums, false));
         cut = fmt::format("MAgArRO partition, level {}", f.levels);
         if (f.levels == 3)
             cut += fmt::format(", at least {} zones per provider", kTasksPerProvider);
@@ -206,7 +210,8 @@ int run_simulate(const SimulateFlags& f) {
         // The partition is cut for the providers online, as the Analyst does (those who join
         // later are not known when it plans).
         if (f.levels >= 1)
-            tasks = partition_tasks(cost_density(*trace), f.levels, frames, filter, int(online));
+            tasks = partition_tasks(cost_density(*trace), f.levels, frames,
+                                    traces_ring(filter, edge_sums, false), int(online));
         auto r = simulate(tasks, providers, o);
         if (!r.ok()) return fail(r.error());
         double measured = as_measured && cut == "as measured" ? trace->measured_makespan_s : 0;
@@ -247,8 +252,13 @@ void add_simulate_command(CLI::App& app) {
     cmd->add_option("--levels", f->levels, "Cut the frame again with MAgArRO's partition (1-3)");
     add_pixel_filter_option(
         cmd, &f->pixel_filter,
-        "Pixel filter of the tasks cut again: splat (a ring of one pixel more per "
-        "task) or importance (default: the trace's)");
+        "Pixel filter of the tasks cut again: splat (into the 3 x 3 pixels around "
+        "each sample) or importance (default: the trace's)");
+    cmd->add_option("--tile-edges", f->tile_edges,
+                    "How splatted tasks cut again make their edge pixels: sums (they hand in "
+                    "edge sums) or ring (they trace a ring of one pixel more; default: the "
+                    "trace's)")
+        ->check(CLI::IsMember({"sums", "ring"}));
     cmd->add_option("--scheduling", f->scheduling, "trace (as the project), queue or auction");
     cmd->add_option("--latency-ms", f->latency_ms, "One-way network latency");
     cmd->add_option("--bandwidth-mbps", f->bandwidth_mbps, "Network bandwidth");

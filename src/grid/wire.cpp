@@ -66,6 +66,7 @@ json to_json(const ProjectSettings& s) {
            {"photons", s.photons},
            {"photon_radius", s.photon_radius},
            {"pixel_filter", pixel_filter_name(s.pixel_filter)},
+           {"edge_sums", s.edge_sums},
            {"quote", s.quote},
            {"deadline_seconds", s.deadline_seconds}};
     if (s.requested_spp > 0) {
@@ -148,6 +149,9 @@ Result<ProjectSettings> project_settings_from_json(const json& j) {
                               "settings.pixel_filter: expected \"splat\" or \"importance\"");
         s.pixel_filter = *f;
     }
+    std::optional<bool> edge_sums;
+    YAFRID_TRY(r.boolean("edge_sums", &edge_sums, false));
+    s.edge_sums = edge_sums.value_or(true);
     if (j.contains("partition")) {
         if (!j["partition"].is_string() ||
             (j["partition"] != "uniform" && j["partition"] != "magarro")) {
@@ -396,6 +400,7 @@ json to_json(const UnitParams& p) {
     if (p.max_depth) j["max_depth"] = *p.max_depth;
     if (p.spp) j["spp"] = *p.spp;
     if (p.tuning) j["tuning"] = tuning_json(*p.tuning);
+    if (p.trace_ring) j["trace_ring"] = true;
     return j;
 }
 
@@ -411,6 +416,9 @@ Result<UnitParams> unit_params_from_json(const json& j, const std::string& where
         if (!t.ok()) return t.error();
         p.tuning = *t;
     }
+    std::optional<bool> ring;
+    YAFRID_TRY(r.boolean("trace_ring", &ring, false));
+    p.trace_ring = ring.value_or(false);
     return p;
 }
 
@@ -575,7 +583,8 @@ json to_json(const WorkAssignment& w) {
                 {"region", to_json(w.region)},
                 {"kind", work_kind_name(w.kind)},
                 {"tuning", w.tuning ? tuning_json(*w.tuning) : json()},
-                {"photon_map", w.photon_map}};
+                {"photon_map", w.photon_map},
+                {"edge_sums", w.edge_sums}};
 }
 
 Result<WorkAssignment> work_assignment_from_json(const json& j) {
@@ -616,6 +625,9 @@ Result<WorkAssignment> work_assignment_from_json(const json& j) {
             return make_error(ErrorCode::kParse,
                               "work assignment.photon_map: expected a SHA-256 (64 lower-case hex "
                               "digits)");
+        std::optional<bool> edge_sums;
+        YAFRID_TRY(r.boolean("edge_sums", &edge_sums, false));
+        w.edge_sums = edge_sums.value_or(false);
         return w;
     } catch (const json::exception& e) {
         return make_error(ErrorCode::kParse, "work assignment: {}", e.what());
@@ -651,6 +663,41 @@ Result<Image> decode_tile(const std::string& bytes, int width, int height) {
     Image img(width, height);
     std::memcpy(img.pixels().data(), bytes.data(), expected);
     return img;
+}
+
+bool hands_in_edge_sums(const ProjectSettings& s, const Region& region, const Region& core,
+                        const UnitParams& params) {
+    return s.edge_sums && s.pixel_filter == PixelFilter::kSplat && !params.trace_ring &&
+           region == core && !(region == Region{0, 0, s.width, s.height});
+}
+
+std::string encode_tile_result(const Image& tile, const EdgeSums* edges) {
+    std::string out = encode_tile(tile);
+    if (edges) out += encode_edge_sums(*edges);
+    return out;
+}
+
+Result<TileResult> decode_tile_result(const std::string& bytes, const Region& region,
+                                      int frame_width, int frame_height, bool edge_sums) {
+    if (!edge_sums) {
+        auto pixels = decode_tile(bytes, region.width(), region.height());
+        if (!pixels.ok()) return pixels.error();
+        return TileResult{std::move(pixels.value()), {}};
+    }
+    const size_t pixel_bytes = size_t(region.area()) * sizeof(Rgb);
+    if (bytes.size() < pixel_bytes)
+        return make_error(ErrorCode::kInvalidArgument,
+                          "tile: {} bytes, but a {}x{} tile's pixels alone are {} (then its edge "
+                          "sums)",
+                          bytes.size(), region.width(), region.height(), pixel_bytes);
+    auto pixels = decode_tile(bytes.substr(0, pixel_bytes), region.width(), region.height());
+    if (!pixels.ok()) return pixels.error();
+    auto edges = decode_edge_sums(std::string_view(bytes).substr(pixel_bytes), region, frame_width,
+                                  frame_height);
+    if (!edges.ok())
+        return edges.error().with_context(
+            fmt::format("tile {} (after its {} bytes of pixels)", region.to_string(), pixel_bytes));
+    return TileResult{std::move(pixels.value()), std::move(edges.value())};
 }
 
 }  // namespace yafrid

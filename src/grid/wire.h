@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "core/edge_sums.h"
 #include "core/image.h"
 #include "core/view.h"
 #include "util/error.h"
@@ -60,6 +61,11 @@ struct ProjectSettings {
     // How samples become pixels: splatted into the 3 x 3 pixels around them (a ring of one pixel
     // around every unit is traced too), or importance sampled, each in its own pixel.
     PixelFilter pixel_filter = PixelFilter::kSplat;
+    // Splatted tiles trace their own pixels only and hand in the sums of their samples' light at
+    // their edges (core/edge_sums.h), which composition adds to their neighbours', instead of
+    // tracing a ring of pixels around them too (hands_in_edge_sums). The same pixels either way;
+    // false for projects from before edge sums.
+    bool edge_sums = true;
     // Quote only (MAgArRO): the analysis unit runs, the Analyst predicts every optimization
     // level into `quotes`, nothing is rendered and the project ends in state "quoted".
     bool quote = false;
@@ -124,6 +130,9 @@ struct UnitParams {
     std::optional<int> light_samples, max_depth;
     std::optional<int> spp;            // MAgArRO's samples where they are needed
     std::optional<TaskTuning> tuning;  // MAgArRO's tasks
+    // A tile of a frame whose tiles are blended at seams (some have a band): it traces the ring
+    // around it and hands in pixels, as every tile of such a frame must (hands_in_edge_sums).
+    bool trace_ring = false;
     bool operator==(const UnitParams&) const = default;
 };
 
@@ -228,6 +237,8 @@ struct WorkAssignment {
     // A render unit of a frame with photons: the SHA-256 of the frame's photon map, made by its
     // photon unit (GET /api/v1/blobs/{hash}); empty otherwise.
     std::string photon_map;
+    // The unit hands in edge sums with its pixels (hands_in_edge_sums, encode_tile_result).
+    bool edge_sums = false;
 };
 
 json to_json(const WorkAssignment& w);
@@ -242,5 +253,17 @@ Result<json> parse_json(const std::string& text, const std::string& where);
 // Float tiles on the wire: little-endian float32 RGB, row-major, top row first.
 std::string encode_tile(const Image& tile);
 Result<Image> decode_tile(const std::string& bytes, int width, int height);
+
+// Whether a render unit of `region` (grown to `region` from `core` by a blend band, if any) in a
+// frame of these settings traces its own pixels only and hands in edge sums with them: splatted,
+// asked for by the project, no band of its own or in its frame (params.trace_ring), and not the
+// whole frame (which has no neighbours to share edges with).
+bool hands_in_edge_sums(const ProjectSettings& s, const Region& region, const Region& core,
+                        const UnitParams& params);
+// A render unit's result: its float pixels (encode_tile), then, for one with edge sums, those
+// (encode_edge_sums). Decoding checks both against the unit's region in the frame.
+std::string encode_tile_result(const Image& tile, const EdgeSums* edges);
+Result<TileResult> decode_tile_result(const std::string& bytes, const Region& region,
+                                      int frame_width, int frame_height, bool edge_sums);
 
 }  // namespace yafrid

@@ -98,10 +98,12 @@ double FrameCosts::rays_per_path(const Region& r) const {
     return paths > 0 ? rays_.sum(r) / paths : 0.0;
 }
 
-double FrameCosts::cpu_seconds(const Region& r, const TaskParams& params, int spp) const {
+double FrameCosts::cpu_seconds(const Region& r, const TaskParams& params, int spp,
+                               bool ring) const {
     double sample_ratio = double(spp > 0 ? spp : spp_) / analysis_spp_;
-    return micros_.sum(traced_region(r, micros_.width(), micros_.height(), filter_)) * 1e-6 *
-           sample_ratio * pixel_ratio_ * cost_factor(rays_per_path(r), user_, params);
+    const Region traced = ring ? traced_region(r, micros_.width(), micros_.height(), filter_) : r;
+    return micros_.sum(traced) * 1e-6 * sample_ratio * pixel_ratio_ *
+           cost_factor(rays_per_path(r), user_, params);
 }
 
 void allocate_samples(std::vector<PlannedTask>& tasks, const FrameCosts& costs,

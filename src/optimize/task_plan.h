@@ -72,8 +72,10 @@ class FrameCosts {
     FrameCosts(const Image& analysis, int analysis_spp, int width, int height, int spp,
                const TaskParams& user, PixelFilter filter);
     // CPU seconds of a render of the region at `spp` samples per pixel (0: the frame's) and these
-    // parameters, with the ring of one pixel around it that the render traces too.
-    double cpu_seconds(const Region& r, const TaskParams& params, int spp = 0) const;
+    // parameters, with the ring of one pixel around it that the render traces too (splatted,
+    // unless `ring` is false: a tile that hands in edge sums traces its own pixels only).
+    double cpu_seconds(const Region& r, const TaskParams& params, int spp = 0,
+                       bool ring = true) const;
     // Rays per path the pre-render traced in the region (the cost model's input).
     double rays_per_path(const Region& r) const;
     // The region's summed relative variance per sample (at the frame's resolution).

@@ -348,11 +348,16 @@ class Agent : public UnitRenderer {
             auto img = renderer.render(s, w.region, &stats, progress, &cancel, &out.tile, preview);
             if (!img.ok()) return img.error();
         } else {
-            auto img = renderer.render(s, w.region, &stats, progress, &cancel, nullptr, preview);
+            // A tile with edge sums traces its own pixels only and hands in, after them, the sums
+            // for its edges (wire.h: hands_in_edge_sums).
+            EdgeSums edges;
+            auto img = renderer.render(s, w.region, &stats, progress, &cancel, nullptr, preview,
+                                       w.edge_sums ? &edges : nullptr);
             if (!img.ok()) return img.error();
             out.tile = std::move(img.value());
+            if (!o_.lie.empty()) lie(w, &out.tile, &edges);
+            if (w.edge_sums) out.bytes = encode_tile_result(out.tile, &edges);
         }
-        if (!o_.lie.empty() && w.kind == WorkKind::kRender) lie(w, &out.tile);
         out.report.render_seconds = stats.seconds;
         out.report.cpu_seconds = process_cpu_seconds() - cpu0;
         out.report.used = UsedParams{s.spp, s.light_samples, s.max_depth, s.threads};
@@ -360,9 +365,10 @@ class Agent : public UnitRenderer {
     }
 
     // A liar's result (validation tests): what a broken or malicious provider could send.
-    void lie(const WorkAssignment& w, Image* tile) {
+    void lie(const WorkAssignment& w, Image* tile, EdgeSums* edges) {
         if (o_.lie == "black") {
             for (Rgb& c : tile->pixels()) c = Rgb(0.0f);
+            for (FixedPixel& p : edges->values()) p.v[0] = p.v[1] = p.v[2] = 0;
         } else if (o_.lie == "ulp") {
             float& v = tile->pixels()[0].x;
             v = std::nextafter(v, 1e30f);

@@ -12,6 +12,7 @@
 #include <mutex>
 
 #include "core/detmath.h"
+#include "core/edge_sums.h"
 #include "render/photon_map.h"
 #include "render/render.h"
 #include "render/render_scene.h"
@@ -257,7 +258,8 @@ Status Renderer::use_photon_map(std::shared_ptr<const PhotonMap> map) const {
 
 Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in, RenderStats* stats,
                                const ProgressCallback& progress, const std::atomic<bool>* cancel,
-                               Image* analysis, const TileCallback& on_tile) const {
+                               Image* analysis, const TileCallback& on_tile,
+                               EdgeSums* edge_sums) const {
     if (s.width <= 0 || s.height <= 0) {
         return make_error(ErrorCode::kInvalidArgument, "image size {}x{} is not positive", s.width,
                           s.height);
@@ -292,20 +294,25 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
     // the tiles around it, taken in the grid's order: each buffer sums the same samples in the same
     // order whatever the region, so a pixel is the same bits in any region and on any thread
     // count. A tile's pixels are made once the tiles around it are traced, and its buffer is let
-    // go once the tiles around it are made.
+    // go once the tiles around it are made. The sums are fixed point (core/edge_sums.h): integers,
+    // which a tile of the grid that traces only its own pixels can hand in for its edges, to be
+    // added to its neighbours' in any order.
     const bool splat = s.pixel_filter == PixelFilter::kSplat;
     const int reach = splat ? 1 : 0;  // how far a sample's light reaches, in pixels (and tiles)
-    const Region traced = traced_region(region, s.width, s.height, s.pixel_filter);
+    const Region traced =
+        edge_sums ? region : traced_region(region, s.width, s.height, s.pixel_filter);
+    if (edge_sums) *edge_sums = EdgeSums(region, s.width, s.height);
+    std::mutex edge_mutex;
     const int tx0 = traced.x0 / kTileSize, ty0 = traced.y0 / kTileSize;
     const int tiles_x = (traced.x1 + kTileSize - 1) / kTileSize - tx0,
               tiles_y = (traced.y1 + kTileSize - 1) / kTileSize - ty0;
     const int count = tiles_x * tiles_y;
     struct TileState {
-        Region cell;               // the grid cell, in the frame
-        Region sources;            // the pixels it traces: cell ∩ traced
-        Region target;             // the pixels it makes: cell ∩ region (maybe empty)
-        Region buffer;             // the pixels its samples reach: cell grown by one, in the frame
-        std::vector<double> sums;  // per buffer pixel: light (3) and weight
+        Region cell;     // the grid cell, in the frame
+        Region sources;  // the pixels it traces: cell ∩ traced
+        Region target;   // the pixels it makes: cell ∩ region (maybe empty)
+        Region buffer;   // the pixels its samples reach: cell grown by one, in the frame
+        std::vector<FixedPixel> sums;  // per buffer pixel: light (3) and weight
         std::atomic<int> untraced{0};  // tiles around it (itself too) not traced yet
         std::atomic<int> readers{0};   // tiles around it (itself too) not made yet
     };
@@ -349,31 +356,25 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
 
     auto release = [&](TileState& t) {
         if (t.readers.fetch_sub(1, std::memory_order_acq_rel) == 1)
-            std::vector<double>().swap(t.sums);
+            std::vector<FixedPixel>().swap(t.sums);
     };
     // Makes the pixels of tile (i, j) from the buffers around it, once all of them are traced.
     auto make_tile = [&](int i, int j) {
         TileState& t = *tile_at(i, j);
         for (int y = t.target.y0; y < t.target.y1; ++y) {
             for (int x = t.target.x0; x < t.target.x1; ++x) {
-                double sum[4] = {0, 0, 0, 0};
+                FixedPixel sum;
                 for (int dj = -reach; dj <= reach; ++dj) {
                     for (int di = -reach; di <= reach; ++di) {
                         const TileState* n = tile_at(i + di, j + dj);
                         if (!n || !n->buffer.contains(x, y)) continue;
-                        const double* v =
-                            &n->sums[(size_t(y - n->buffer.y0) * size_t(n->buffer.width()) +
-                                      size_t(x - n->buffer.x0)) *
-                                     4];
-                        for (int c = 0; c < 4; ++c) sum[c] += v[c];
+                        sum += n->sums[size_t(y - n->buffer.y0) * size_t(n->buffer.width()) +
+                                       size_t(x - n->buffer.x0)];
                     }
                 }
                 // A pixel's own samples always weigh (the window is positive over its pixel):
                 // none counts only where every sample around it was dropped.
-                image.at(x - region.x0, y - region.y0) =
-                    sum[3] > 0 ? Rgb(float(sum[0] / sum[3]), float(sum[1] / sum[3]),
-                                     float(sum[2] / sum[3]))
-                               : Rgb(0.0f);
+                image.at(x - region.x0, y - region.y0) = pixel_from_sums(sum);
             }
         }
         for (int dj = -reach; dj <= reach; ++dj)
@@ -393,7 +394,7 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
         }
         const int ti = tile % tiles_x, tj = tile / tiles_x;
         TileState& t = tiles[size_t(tile)];
-        t.sums.assign(size_t(t.buffer.area()) * 4, 0.0);
+        t.sums.assign(size_t(t.buffer.area()), FixedPixel{});
         const size_t stride = size_t(t.buffer.width());
         RayCounts counts;
         const double tile_cpu_start = analysis ? thread_cpu_micros() : 0.0;
@@ -407,8 +408,8 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
                 // The pixels this one's samples reach (3 x 3 when splatted), in the frame.
                 const int bx0 = x > 0 ? -reach : 0, bx1 = x + 1 < s.width ? reach : 0;
                 const int by0 = y > 0 ? -reach : 0, by1 = y + 1 < s.height ? reach : 0;
-                double* base =
-                    &t.sums[(size_t(y - t.buffer.y0) * stride + size_t(x - t.buffer.x0)) * 4];
+                FixedPixel* base =
+                    &t.sums[size_t(y - t.buffer.y0) * stride + size_t(x - t.buffer.x0)];
                 for (int i = 0; i < s.spp; ++i) {
                     sampler.start_sample(uint32_t(i));
                     const Vec2f u = sampler.get_2d();
@@ -423,14 +424,14 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
                     const SplatWeights wx = splat ? blackman_harris_splat(u.x) : kOwnPixelOnly;
                     const SplatWeights wy = splat ? blackman_harris_splat(u.y) : kOwnPixelOnly;
                     for (int dy = by0; dy <= by1; ++dy) {
-                        double* row = base + ptrdiff_t(dy) * ptrdiff_t(stride) * 4;
+                        FixedPixel* row = base + ptrdiff_t(dy) * ptrdiff_t(stride);
                         for (int dx = bx0; dx <= bx1; ++dx) {
                             const double w = double(wy.w[dy + 1]) * double(wx.w[dx + 1]);
-                            double* v = row + ptrdiff_t(dx) * 4;
-                            v[0] += w * l.x;
-                            v[1] += w * l.y;
-                            v[2] += w * l.z;
-                            v[3] += w;
+                            FixedSum* v = row[dx].v;
+                            v[0] += to_fixed(w * l.x);
+                            v[1] += to_fixed(w * l.y);
+                            v[2] += to_fixed(w * l.z);
+                            v[3] += to_fixed(w);
                         }
                     }
                     // The noise as displayed: a sample brighter than white shows as white, and
@@ -467,6 +468,20 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
         camera_rays += counts.camera;
         bounce_rays += counts.bounce;
         shadow_rays += counts.shadow;
+        if (edge_sums) {
+            // Only the tiles at the region's edge reach pixels it cannot make alone.
+            const Region inner = edge_sums->interior();
+            const Region reached = grow_region(t.sources, reach, s.width, s.height);
+            if (!(inner.x0 <= reached.x0 && inner.y0 <= reached.y0 && reached.x1 <= inner.x1 &&
+                  reached.y1 <= inner.y1)) {
+                std::lock_guard<std::mutex> lock(edge_mutex);
+                for (int y = reached.y0; y < reached.y1; ++y)
+                    for (int x = reached.x0; x < reached.x1; ++x)
+                        if (edge_sums->contains(x, y))
+                            edge_sums->at(x, y) +=
+                                t.sums[size_t(y - t.buffer.y0) * stride + size_t(x - t.buffer.x0)];
+            }
+        }
         for (int dj = -reach; dj <= reach; ++dj) {
             for (int di = -reach; di <= reach; ++di) {
                 TileState* n = tile_at(ti + di, tj + dj);

@@ -62,6 +62,7 @@ using TileCallback = std::function<void(const Region& tile, const Image& image)>
 
 class RenderScene;
 class PhotonMap;
+class EdgeSums;
 
 struct SceneOptions {
     float time = 0;  // seconds: animations are evaluated here
@@ -94,10 +95,15 @@ class Renderer {
     // is measured, so not deterministic), G = rays traced, B = relative variance of the samples'
     // luminance clamped to [0, 1] as displayed (their variance over mean² + kRelMseFloor: the
     // noise MAgArRO spends samples on).
+    // `edge_sums`, if non-null, makes this a tile that traces its own pixels only, not the ring
+    // around it: it receives the sums of the tile's samples over the pixels they reach that the
+    // tile cannot make alone (EdgeSums(region, width, height)), and the image holds the
+    // interior's pixels exactly and the edge pixels from the tile's samples alone. With the
+    // neighbours' edge sums added, the edge pixels are the direct render's (core/edge_sums.h).
     Result<Image> render(const RenderSettings& settings, const Region& region = {},
                          RenderStats* stats = nullptr, const ProgressCallback& progress = {},
                          const std::atomic<bool>* cancel = nullptr, Image* analysis = nullptr,
-                         const TileCallback& on_tile = {}) const;
+                         const TileCallback& on_tile = {}, EdgeSums* edge_sums = nullptr) const;
 
     const RenderScene& scene() const { return *scene_; }
     size_t triangle_count() const;  // in the world: each instance's counted

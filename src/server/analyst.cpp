@@ -72,28 +72,41 @@ Result<AnalystPlan> plan_from_analysis(const std::string& project_id, const Proj
     std::vector<int> bands;
     for (size_t i = 0; i < tasks.size(); ++i) bands.push_back(blend_band(tasks, i, s.overlap));
 
+    // Tasks whose parameters differ from a neighbour's get the rules' blend band; with equal
+    // parameters the pixels agree and none is needed. A piece has it only on the sides it shares
+    // with its zone's edge: inside the zone its neighbours are of its parameters.
+    auto piece_region = [&](const Piece& piece) {
+        const PlannedTask& t = tasks[piece.zone];
+        const int band = bands[piece.zone];
+        Region r = piece.region;
+        if (r.x0 == t.core.x0) r.x0 = std::max(r.x0 - band, 0);
+        if (r.y0 == t.core.y0) r.y0 = std::max(r.y0 - band, 0);
+        if (r.x1 == t.core.x1) r.x1 = std::min(r.x1 + band, s.width);
+        if (r.y1 == t.core.y1) r.y1 = std::min(r.y1 + band, s.height);
+        return r;
+    };
+    // A frame blended at seams has every tile trace the ring around it and hand in pixels; one
+    // without bands has its tiles hand in edge sums instead (wire.h: hands_in_edge_sums).
+    bool blended = false;
+    for (const Piece& piece : pieces) blended = blended || !(piece_region(piece) == piece.region);
+
     AnalystPlan plan;
     std::vector<UnitRecord> frame_units;
     std::vector<double> works;
     for (const Piece& piece : pieces) {
         const PlannedTask& t = tasks[piece.zone];
-        // Tasks whose parameters differ from a neighbour's get the rules' blend band; with
-        // equal parameters the pixels agree and none is needed. A piece has it only on the sides
-        // it shares with its zone's edge: inside the zone its neighbours are of its parameters.
         const int band = bands[piece.zone];
         UnitRecord u;
         u.project_id = project_id;
         u.core = piece.region;
-        u.region = u.core;
-        if (u.core.x0 == t.core.x0) u.region.x0 = std::max(u.core.x0 - band, 0);
-        if (u.core.y0 == t.core.y0) u.region.y0 = std::max(u.core.y0 - band, 0);
-        if (u.core.x1 == t.core.x1) u.region.x1 = std::min(u.core.x1 + band, s.width);
-        if (u.core.y1 == t.core.y1) u.region.y1 = std::min(u.core.y1 + band, s.height);
+        u.region = piece_region(piece);
+        u.params.trace_ring = blended;
         u.kind = UnitKind::kRender;
         u.scheduling = Scheduling::kAuction;
         // The map's pixels stand for pixel_ratio frame pixels each; resized() spread them.
         const int spp = t.spp > 0 ? t.spp : s.spp;
-        double cpu = costs.cpu_seconds(u.region, t.params, spp);
+        double cpu = costs.cpu_seconds(u.region, t.params, spp,
+                                       !hands_in_edge_sums(s, u.region, u.core, u.params));
         u.work = cpu * per_thread_speed;
         u.params.light_samples = t.params.light_samples;
         u.params.max_depth = t.params.max_depth;

@@ -81,16 +81,37 @@ struct RowSums {
 Result<Image> compose_frame_streamed(int width, int height, const std::vector<StreamedTile>& tiles,
                                      const std::function<Result<Image>(size_t)>& load,
                                      ComposeStats* stats, int threads) {
+    return compose_frame_streamed(
+        width, height, tiles,
+        [&](size_t i) -> Result<TileResult> {
+            auto image = load(i);
+            if (!image.ok()) return image.error();
+            return TileResult{std::move(image.value()), {}};
+        },
+        stats, threads);
+}
+
+Result<Image> compose_frame_streamed(int width, int height, const std::vector<StreamedTile>& tiles,
+                                     const std::function<Result<TileResult>(size_t)>& load,
+                                     ComposeStats* stats, int threads) {
     if (threads <= 0) threads = int(std::max(1u, std::thread::hardware_concurrency()));
     // Bands of rows: tall enough that a band's tiles are loaded side by side, short enough that
     // few tile rows reach one.
     constexpr int kBandRows = 32;
     Image out(width, height);
+    // The rows a tile reaches: its region's, and the ring's for one with edge sums.
+    std::vector<Region> reach(tiles.size());
+    bool any_edge_sums = false;
+    for (size_t i = 0; i < tiles.size(); ++i) {
+        reach[i] =
+            tiles[i].edge_sums ? grow_region(tiles[i].region, 1, width, height) : tiles[i].region;
+        any_edge_sums = any_edge_sums || tiles[i].edge_sums;
+    }
     std::vector<size_t> by_top(tiles.size());
     for (size_t i = 0; i < tiles.size(); ++i) by_top[i] = i;
     std::stable_sort(by_top.begin(), by_top.end(),
-                     [&](size_t a, size_t b) { return tiles[a].region.y0 < tiles[b].region.y0; });
-    std::vector<std::optional<Image>> held(tiles.size());
+                     [&](size_t a, size_t b) { return reach[a].y0 < reach[b].y0; });
+    std::vector<std::optional<TileResult>> held(tiles.size());
     std::vector<size_t> active;  // held, in the order of `tiles`
     size_t next = 0, holding = 0;
     ComposeStats counted;
@@ -98,33 +119,42 @@ Result<Image> compose_frame_streamed(int width, int height, const std::vector<St
         const int y1 = std::min(height, y0 + kBandRows);
         // Let go of the tiles the composition has passed.
         std::erase_if(active, [&](size_t i) {
-            if (tiles[i].region.y1 > y0) return false;
+            if (reach[i].y1 > y0) return false;
             held[i].reset();
             --holding;
             return true;
         });
         // Load those that begin before this band ends, side by side.
         std::vector<size_t> loading;
-        while (next < by_top.size() && tiles[by_top[next]].region.y0 < y1) {
+        while (next < by_top.size() && reach[by_top[next]].y0 < y1) {
             const size_t i = by_top[next++];
-            if (tiles[i].region.y1 > y0) loading.push_back(i);  // (one wholly above is skipped)
+            if (reach[i].y1 > y0) loading.push_back(i);  // (one wholly above is skipped)
         }
         std::vector<std::optional<Error>> failed(loading.size());
         parallel_for(loading.size(), threads, [&](size_t k) {
             const size_t i = loading[k];
-            auto image = load(i);
-            if (!image.ok()) {
-                failed[k] = image.error();
+            auto loaded = load(i);
+            if (!loaded.ok()) {
+                failed[k] = loaded.error();
                 return;
             }
             const Region& r = tiles[i].region;
-            if (image->width() != r.width() || image->height() != r.height()) {
+            const Image& image = loaded->pixels;
+            if (image.width() != r.width() || image.height() != r.height()) {
                 failed[k] = make_error(ErrorCode::kInvalidArgument,
-                                       "tile {}: {}x{} pixels for the region {}", i, image->width(),
-                                       image->height(), r.to_string());
+                                       "tile {}: {}x{} pixels for the region {}", i, image.width(),
+                                       image.height(), r.to_string());
                 return;
             }
-            held[i] = std::move(image.value());
+            if (tiles[i].edge_sums &&
+                !(loaded->edges.area() == reach[i] &&
+                  loaded->edges.interior() == edge_sums_interior(r, width, height))) {
+                failed[k] = make_error(ErrorCode::kInvalidArgument,
+                                       "tile {}: edge sums over {} for the region {}", i,
+                                       loaded->edges.area().to_string(), r.to_string());
+                return;
+            }
+            held[i] = std::move(loaded.value());
         });
         for (const auto& f : failed)
             if (f) return *f;
@@ -150,7 +180,7 @@ Result<Image> compose_frame_streamed(int width, int height, const std::vector<St
             for (size_t i : active) {
                 const StreamedTile& t = tiles[i];
                 if (y < t.region.y0 || y >= t.region.y1) continue;
-                const Image& pixels = *held[i];
+                const Image& pixels = held[i]->pixels;
                 const ComposeTile placed{t.region, t.core, nullptr};
                 const int xa = std::max(t.region.x0, 0), xb = std::min(t.region.x1, width);
                 const Rgb* src = &pixels.at(0, y - t.region.y0) - t.region.x0;
@@ -190,6 +220,26 @@ Result<Image> compose_frame_streamed(int width, int height, const std::vector<St
                 row.seen[j] = 0;
                 row.all_equal[j] = 1;
             }
+            if (!any_edge_sums) return;
+            // The pixels that edge sums hold: the sums of every tile that holds them.
+            thread_local std::vector<FixedPixel> sums;
+            thread_local std::vector<uint8_t> held_here;
+            sums.assign(size_t(width), FixedPixel{});
+            held_here.assign(size_t(width), 0);
+            for (size_t i : active) {
+                if (!tiles[i].edge_sums || y < reach[i].y0 || y >= reach[i].y1) continue;
+                const EdgeSums& e = held[i]->edges;
+                for (int x = e.area().x0; x < e.area().x1; ++x) {
+                    if (e.interior().contains(x, y)) {
+                        x = e.interior().x1 - 1;
+                        continue;
+                    }
+                    sums[size_t(x)] += e.at(x, y);
+                    held_here[size_t(x)] = 1;
+                }
+            }
+            for (int x = 0; x < width; ++x)
+                if (held_here[size_t(x)]) out.at(x, y) = pixel_from_sums(sums[size_t(x)]);
         });
     }
     if (stats) *stats = counted;

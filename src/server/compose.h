@@ -5,6 +5,7 @@
 #include <functional>
 #include <vector>
 
+#include "core/edge_sums.h"
 #include "core/image.h"
 #include "util/error.h"
 
@@ -24,10 +25,13 @@ struct ComposeTile {
 Image compose_frame(int width, int height, const std::vector<ComposeTile>& tiles);
 
 // A tile of a streamed composition: where it lies; its pixels come from the loader when the
-// composition reaches its first row.
+// composition reaches its first row. A tile with edge sums (a splatted tile that traced only its
+// own pixels: region == core) reaches one pixel further, and the frame's pixels that edge sums
+// hold are made from the sums of every tile that holds them (core/edge_sums.h), not blended.
 struct StreamedTile {
     Region region;
     Region core;
+    bool edge_sums = false;
 };
 struct ComposeStats {
     size_t loads = 0;      // tiles loaded (each once)
@@ -41,6 +45,9 @@ struct ComposeStats {
 // frame is bit-identical to compose_frame's. The first load error is returned.
 Result<Image> compose_frame_streamed(int width, int height, const std::vector<StreamedTile>& tiles,
                                      const std::function<Result<Image>(size_t)>& load,
+                                     ComposeStats* stats = nullptr, int threads = 0);
+Result<Image> compose_frame_streamed(int width, int height, const std::vector<StreamedTile>& tiles,
+                                     const std::function<Result<TileResult>(size_t)>& load,
                                      ComposeStats* stats = nullptr, int threads = 0);
 
 // The weight of a pixel (x, y) of the frame in a tile: product of the ramps in x and y.

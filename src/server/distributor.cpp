@@ -106,6 +106,7 @@ Result<WorkAssignment> Distributor::assignment_for(const UnitRecord& u) {
     if (u.params.max_depth) w.settings.max_depth = *u.params.max_depth;
     if (u.params.spp) w.settings.spp = *u.params.spp;
     w.tuning = u.params.tuning;
+    w.edge_sums = hands_in_edge_sums(*settings, u.region, u.core, u.params);
     return w;
 }
 
@@ -491,7 +492,22 @@ Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
         if (!h.ok()) return h.error();
         return complete(upload.provider_id, upload.unit_id, *h, upload.report, "");
     }
-    auto tile = decode_tile(upload.bytes, (*u)->region.width(), (*u)->region.height());
+    const UnitRecord& unit = **u;
+    Result<Image> tile = Image();
+    if (unit.kind == UnitKind::kRender) {
+        // A splatted tile may hand in edge sums after its pixels (wire.h: hands_in_edge_sums):
+        // both are checked against its place in the frame.
+        auto fixed = fixed_settings(unit.project_id);
+        if (!fixed.ok()) return fixed.error();
+        auto result =
+            decode_tile_result(upload.bytes, unit.region, fixed->width, fixed->height,
+                               hands_in_edge_sums(*fixed, unit.region, unit.core, unit.params));
+        if (!result.ok())
+            return result.error().with_context(fmt::format("result of unit {}", unit.id));
+        tile = std::move(result->pixels);
+    } else {
+        tile = decode_tile(upload.bytes, unit.region.width(), unit.region.height());
+    }
     if (!tile.ok()) return tile.error();
     if ((*u)->kind == UnitKind::kRender) {
         // Light is finite: a NaN or an infinity would spread through the blend into the image.
@@ -527,6 +543,25 @@ Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
         agreement = *key;
     }
     return complete(upload.provider_id, upload.unit_id, *h, upload.report, agreement);
+}
+
+Result<ProjectSettings> Distributor::fixed_settings(const std::string& project_id) {
+    {
+        std::lock_guard<std::mutex> lock(fixed_mutex_);
+        auto it = fixed_settings_.find(project_id);
+        if (it != fixed_settings_.end()) return it->second;
+    }
+    auto p = context_.store.get_project(project_id);
+    if (!p.ok()) return p.error();
+    if (!p->has_value()) return make_error(ErrorCode::kNotFound, "project {} is gone", project_id);
+    auto sj = parse_json((*p)->settings_json, "settings");
+    if (!sj.ok()) return sj.error();
+    auto s = project_settings_from_json(*sj);
+    if (!s.ok()) return s.error();
+    std::lock_guard<std::mutex> lock(fixed_mutex_);
+    if (fixed_settings_.size() >= 4096) fixed_settings_.clear();  // bounded: re-read when needed
+    fixed_settings_.emplace(project_id, *s);
+    return *s;
 }
 
 // A photon unit's upload must be a photon map of its frame, made with the project's settings; a

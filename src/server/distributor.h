@@ -18,6 +18,7 @@
 #include <set>
 #include <shared_mutex>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "core/image.h"
@@ -287,6 +288,10 @@ class Distributor {
     struct Waiter;
     // The key an analysis result is compared by (Store::complete_unit's `agreement`).
     // Whether a photon unit's map, or the map a render unit's tile used, is the right one.
+    // A project's settings as created, cached (every upload needs them): only the fields that
+    // never change after creation may be read from it (the frame's size, the pixel filter,
+    // edge_sums), not those the Analyst re-plans.
+    Result<ProjectSettings> fixed_settings(const std::string& project_id);
     Status check_photons(const UnitRecord& unit, const UnitUpload& upload);
     Result<std::string> analysis_agreement(const UnitRecord& unit, const std::string& provider_id,
                                            const Image& result, const std::string& result_hash);
@@ -360,6 +365,8 @@ class Distributor {
 
     std::mutex jobs_mutex_;
     std::condition_variable jobs_cv_;
+    std::mutex fixed_mutex_;
+    std::unordered_map<std::string, ProjectSettings> fixed_settings_;
     std::deque<std::string> compose_queue_;
     std::set<std::string> compose_pending_;
     std::deque<int64_t> analysis_queue_;

@@ -510,11 +510,19 @@ Status Distributor::compose_project(const std::string& id) {
         for (const UnitRecord& u : *units) {
             if (u.frame != frame || u.kind != UnitKind::kRender) continue;
             of_frame.push_back(&u);
-            tiles.push_back(StreamedTile{u.region, u.core});
+            tiles.push_back(
+                StreamedTile{u.region, u.core, hands_in_edge_sums(*s, u.region, u.core, u.params)});
         }
+        // A stand-in of the right shape for a tile that is not composed.
+        auto lost_tile = [&](size_t i) {
+            const Region& r = tiles[i].region;
+            TileResult t{Image(r.width(), r.height()), {}};
+            if (tiles[i].edge_sums) t.edges = EdgeSums(r, s->width, s->height);
+            return t;
+        };
         // Each tile is read from the pool when the composition reaches it (a band of rows at a
         // time), not all at once: an 8K frame of 2,000 tiles holds a few dozen.
-        auto read = [&](size_t i) -> Result<Image> {
+        auto read = [&](size_t i) -> Result<TileResult> {
             const UnitRecord& u = *of_frame[i];
             auto bytes = context_.pool.get(u.result_hash);
             if (!bytes.ok()) {
@@ -526,17 +534,18 @@ Status Distributor::compose_project(const std::string& id) {
                     u.id, bytes.error().message);
                 std::lock_guard<std::mutex> lock(lost_mutex);
                 lost.push_back(u.id);
-                return Image(u.region.width(), u.region.height());  // the frame is dropped
+                return lost_tile(i);  // the frame is dropped
             }
             bool composing;
             {
                 std::lock_guard<std::mutex> lock(lost_mutex);
                 composing = lost.empty();
             }
-            if (!composing) return Image(u.region.width(), u.region.height());
-            auto img = decode_tile(*bytes, u.region.width(), u.region.height());
-            if (!img.ok()) return img.error().with_context(fmt::format("unit {}", u.id));
-            return img;
+            if (!composing) return lost_tile(i);
+            auto tile =
+                decode_tile_result(*bytes, u.region, s->width, s->height, tiles[i].edge_sums);
+            if (!tile.ok()) return tile.error().with_context(fmt::format("unit {}", u.id));
+            return tile;
         };
         if (!lost.empty()) {
             // Only looking for every lost tile now.

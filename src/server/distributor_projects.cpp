@@ -105,6 +105,10 @@ Result<std::vector<UnitRecord>> units_from_plan(const std::string& project_id,
             return make_error(ErrorCode::kInvalidArgument,
                               "units: pixel {},{} is in no task's core", int(i % s.width),
                               int(i / s.width));
+    // A plan with blend bands has every tile trace the ring around it (hands_in_edge_sums).
+    bool blended = false;
+    for (const UnitRecord& u : tasks) blended = blended || !(u.region == u.core);
+    for (UnitRecord& u : tasks) u.params.trace_ring = blended;
     std::vector<UnitRecord> units;
     for (int frame = s.frame_first; frame <= s.frame_last; ++frame)
         for (UnitRecord u : tasks) {
@@ -490,9 +494,14 @@ Result<Blob> Distributor::unit_image(const std::string& id, int64_t unit_id) {
                           unit_state_name(unit.state));
     auto bytes = context_.pool.get(unit.result_hash);
     if (!bytes.ok()) return bytes.error();
-    auto image = decode_tile(*bytes, unit.region.width(), unit.region.height());
-    if (!image.ok()) return image.error();
-    auto png = encode_png(*image);
+    auto s = fixed_settings(id);
+    if (!s.ok()) return s.error();
+    // A tile with edge sums shows its pixels as it made them: its edge pixels from its own
+    // samples alone (the frame's are made with its neighbours').
+    auto tile = decode_tile_result(*bytes, unit.region, s->width, s->height,
+                                   hands_in_edge_sums(*s, unit.region, unit.core, unit.params));
+    if (!tile.ok()) return tile.error();
+    auto png = encode_png(tile->pixels);
     if (!png.ok()) return png.error();
     return Blob{"image/png", std::move(png.value())};
 }

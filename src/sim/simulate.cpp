@@ -561,9 +561,16 @@ ImportanceMap cost_density(const SimTrace& trace) {
     const ProjectSettings& s = trace.settings;
     ImportanceMap map(s.width, s.height);
     int frames = s.frame_last - s.frame_first + 1;
+    bool blended = false;
+    for (const SimTask& t : trace.tasks) blended = blended || !(t.region == t.core);
+    const Region frame{0, 0, s.width, s.height};
     for (const SimTask& t : trace.tasks) {
-        // The unit traced the ring around its region too (traced_region).
-        const long long traced = traced_region(t.region, s.width, s.height, s.pixel_filter).area();
+        // The unit traced the ring around its region too, unless it handed in edge sums (and a
+        // whole frame has no ring).
+        const bool ring = traces_ring(s.pixel_filter, s.edge_sums, blended);
+        const long long traced = (ring ? grow_region(t.region, 1, s.width, s.height)
+                                       : intersect_regions(t.region, frame))
+                                     .area();
         double per_pixel = t.work / double(std::max<long long>(1, traced)) / frames;
         for (int y = t.core.y0; y < t.core.y1; ++y)
             for (int x = t.core.x0; x < t.core.x1; ++x) map.at(x, y) += float(per_pixel);
@@ -572,8 +579,12 @@ ImportanceMap cost_density(const SimTrace& trace) {
     return map;
 }
 
+bool traces_ring(PixelFilter filter, bool edge_sums, bool blended) {
+    return filter == PixelFilter::kSplat && (!edge_sums || blended);
+}
+
 std::vector<SimTask> uniform_tasks(const ImportanceMap& density, int size, int overlap, int frames,
-                                   PixelFilter filter) {
+                                   bool ring) {
     std::vector<SimTask> tasks;
     int w = density.width(), h = density.height();
     if (size <= 0) size = std::max(w, h);
@@ -584,14 +595,14 @@ std::vector<SimTask> uniform_tasks(const ImportanceMap& density, int size, int o
                 t.frame = f;
                 t.core = Region{x, y, std::min(x + size, w), std::min(y + size, h)};
                 t.region = grow_region(t.core, overlap, w, h);
-                t.work = t.estimated_work = density.sum(traced_region(t.region, w, h, filter));
+                t.work = t.estimated_work = density.sum(grow_region(t.region, ring ? 1 : 0, w, h));
                 tasks.push_back(t);
             }
     return tasks;
 }
 
 std::vector<SimTask> partition_tasks(const ImportanceMap& density, int levels, int frames,
-                                     PixelFilter filter, int providers) {
+                                     bool ring, int providers) {
     PartitionOptions o;
     o.min_tasks = kTasksPerProvider * std::max(providers, 0);
     std::vector<Region> zones;
@@ -605,7 +616,7 @@ std::vector<SimTask> partition_tasks(const ImportanceMap& density, int levels, i
             t.frame = f;
             t.core = t.region = p.region;
             t.work = t.estimated_work =
-                density.sum(traced_region(p.region, density.width(), density.height(), filter));
+                density.sum(grow_region(p.region, ring ? 1 : 0, density.width(), density.height()));
             tasks.push_back(t);
         }
     return tasks;

@@ -117,15 +117,19 @@ Result<SimTrace> trace_from_json(const json& project, const json& units, const j
 // The trace's measured cost spread over the pixels (cost per pixel of the pixels each unit traced,
 // put on its core), for cutting the frame again: uniform tiles or MAgArRO's partition.
 ImportanceMap cost_density(const SimTrace& trace);
+// Whether the tasks of a frame trace the ring of one pixel around them: splatted, when they do
+// not hand in edge sums instead (wire.h: hands_in_edge_sums; a blended frame's tiles never do).
+bool traces_ring(PixelFilter filter, bool edge_sums, bool blended);
 // Uniform tiles of `size` pixels grown by `overlap` (0 or >= the frame: whole frames). A task's
-// work is that of the pixels it traces with `filter` (traced_region: a ring more when splatted).
+// work is that of the pixels it traces: its region and, with `ring`, the ring of one pixel
+// around it.
 std::vector<SimTask> uniform_tasks(const ImportanceMap& density, int size, int overlap, int frames,
-                                   PixelFilter filter);
+                                   bool ring);
 // MAgArRO's partition of the density at `levels` (1: split, 2: + join, 3: + balance, with at
 // least kTasksPerProvider zones per provider), its zones cut into pieces for `providers` online
 // as the Analyst cuts them (split_for_agents: kPiecesPerProvider each; 0 providers: the zones
 // alone); each task's estimate is its cost on the density (a perfect Analyst).
 std::vector<SimTask> partition_tasks(const ImportanceMap& density, int levels, int frames,
-                                     PixelFilter filter, int providers = 0);
+                                     bool ring, int providers = 0);
 
 }  // namespace yafrid

@@ -118,6 +118,20 @@ expect local_grid_renders_with_providers 0 'rendered 32x24 at 2 spp on 2 provide
     "$yafrid" render "$cornell" -o "$work/grid.png" --exr "$work/grid.exr" --width 32 --height 24 --spp 2 \
     --providers 2 --workunit 16 --overlap 2
 expect local_grid_equals_direct_render 0 'identical' -- "$yafrid" compare "$work/grid.exr" "$work/out.exr"
+# Tiles without a band hand in edge sums (tracing only their own pixels), off the renderer's
+# 16-pixel grid too; or trace the ring around them: the direct render's pixels either way.
+expect local_grid_with_edge_sums_renders 0 'rendered 32x24 at 2 spp on 2 provider\(s\) .* 12 work units' -- \
+    "$yafrid" render "$cornell" -o "$work/sums.png" --exr "$work/sums.exr" --width 32 --height 24 \
+    --spp 2 --providers 2 --workunit 9
+expect local_grid_with_edge_sums_equals_direct_render 0 'identical' -- \
+    "$yafrid" compare "$work/sums.exr" "$work/out.exr"
+expect local_grid_tracing_the_ring_renders 0 'rendered 32x24' -- \
+    "$yafrid" render "$cornell" -o "$work/ring.png" --exr "$work/ring.exr" --width 32 --height 24 \
+    --spp 2 --providers 2 --workunit 9 --tile-edges ring
+expect local_grid_tracing_the_ring_equals_direct_render 0 'identical' -- \
+    "$yafrid" compare "$work/ring.exr" "$work/out.exr"
+expect tile_edges_that_are_not_a_way_are_refused nonzero 'tile-edges: both not in' -- \
+    "$yafrid" render "$cornell" -o "$work/x.png" --tile-edges both
 # The importance-sampled pixel filter: other pixels than the splatted ones, the same on the grid.
 "$yafrid" render "$cornell" --direct --exr "$work/fis.exr" --width 32 --height 24 --spp 2 -q \
     --pixel-filter importance

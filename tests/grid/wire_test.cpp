@@ -96,6 +96,80 @@ TEST(WireTest, PixelFilterRoundTripsAndABadOneNamesItsField) {
     }
 }
 
+// Edge sums: asked for by default, carried by the settings, the unit's parameters and the work
+// assignment; which units hand them in; and a result that does not fit its unit is refused,
+// naming what is wrong.
+TEST(WireTest, EdgeSumsRoundTripAndAResultThatDoesNotFitIsRefused) {
+    EXPECT_TRUE(ProjectSettings().edge_sums);
+    auto missing = project_settings_from_json(json::object());
+    ASSERT_TRUE(missing.ok());
+    EXPECT_TRUE(missing->edge_sums);
+    ProjectSettings off;
+    off.edge_sums = false;
+    auto back = project_settings_from_json(to_json(off));
+    ASSERT_TRUE(back.ok());
+    EXPECT_FALSE(back->edge_sums);
+    auto bad = project_settings_from_json({{"edge_sums", "yes"}});
+    ASSERT_FALSE(bad.ok());
+    EXPECT_NE(bad.error().message.find("edge_sums"), std::string::npos) << bad.error().message;
+
+    UnitParams ring;
+    ring.trace_ring = true;
+    EXPECT_EQ(to_json(ring)["trace_ring"], true);
+    EXPECT_FALSE(to_json(UnitParams()).contains("trace_ring"));
+    auto params = unit_params_from_json(to_json(ring), "params");
+    ASSERT_TRUE(params.ok());
+    EXPECT_TRUE(params->trace_ring);
+
+    // Splatted tiles without a band, in a frame without bands, that are not the whole frame.
+    ProjectSettings s;
+    s.width = 64;
+    s.height = 32;
+    const Region tile{16, 0, 32, 16};
+    EXPECT_TRUE(hands_in_edge_sums(s, tile, tile, {}));
+    EXPECT_FALSE(hands_in_edge_sums(s, Region{14, 0, 34, 18}, tile, {}));
+    EXPECT_FALSE(hands_in_edge_sums(s, tile, tile, ring));
+    EXPECT_FALSE(hands_in_edge_sums(s, Region{0, 0, 64, 32}, Region{0, 0, 64, 32}, {}));
+    EXPECT_FALSE(hands_in_edge_sums(off, tile, tile, {}));
+    ProjectSettings importance = s;
+    importance.pixel_filter = PixelFilter::kImportance;
+    EXPECT_FALSE(hands_in_edge_sums(importance, tile, tile, {}));
+
+    WorkAssignment w = assignment();
+    w.region = tile;
+    w.edge_sums = true;
+    auto wb = work_assignment_from_json(to_json(w));
+    ASSERT_TRUE(wb.ok()) << wb.error().message;
+    EXPECT_TRUE(wb->edge_sums);
+    json old_server = to_json(w);
+    old_server.erase("edge_sums");
+    auto ob = work_assignment_from_json(old_server);
+    ASSERT_TRUE(ob.ok());
+    EXPECT_FALSE(ob->edge_sums);
+
+    Image pixels(tile.width(), tile.height());
+    pixels.at(3, 4) = Rgb(0.5f, 0.25f, 1.0f);
+    EdgeSums edges(tile, s.width, s.height);
+    edges.values()[7].v[2] = 12345;
+    const std::string bytes = encode_tile_result(pixels, &edges);
+    auto result = decode_tile_result(bytes, tile, s.width, s.height, true);
+    ASSERT_TRUE(result.ok()) << result.error().message;
+    EXPECT_TRUE(result->pixels.pixels() == pixels.pixels());
+    EXPECT_TRUE(result->edges.values() == edges.values());
+    // A provider that traced the ring and sent pixels only, where edge sums were asked for.
+    auto pixels_only = decode_tile_result(encode_tile(pixels), tile, s.width, s.height, true);
+    ASSERT_FALSE(pixels_only.ok());
+    EXPECT_NE(pixels_only.error().message.find("edge sums: the data ends in value 1"),
+              std::string::npos)
+        << pixels_only.error().message;
+    auto short_bytes = decode_tile_result(bytes.substr(0, 100), tile, s.width, s.height, true);
+    ASSERT_FALSE(short_bytes.ok());
+    EXPECT_NE(short_bytes.error().message.find("pixels alone are 3072"), std::string::npos)
+        << short_bytes.error().message;
+    // Where pixels only were asked for, edge sums after them are too many bytes.
+    EXPECT_FALSE(decode_tile_result(bytes, tile, s.width, s.height, false).ok());
+}
+
 // MAgArRO's quote and deadline settings round-trip; what a client may send wrong there is refused
 // naming the field.
 TEST(WireTest, QuoteAndDeadlineSettingsRoundTripAndBadOnesNameTheirField) {

@@ -5,6 +5,7 @@
 
 #include <cstring>
 
+#include "core/edge_sums.h"
 #include "render/sampling.h"
 #include "test_scenes.h"
 
@@ -413,6 +414,73 @@ TEST(RenderTest, TileRenderMatchesFullFrameBitwise) {
                           splat->pixels().size() * sizeof(Rgb)),
               0);
     EXPECT_NEAR(splat->mean().x, importance->mean().x, 0.03 * importance->mean().x);
+}
+
+// Tiles that trace only their own pixels and hand in edge sums: a tile's interior is the direct
+// render's already; its edge pixels, made from the sums of every tile that reaches them, are the
+// direct render's too, for any tiling (on and off the 16-pixel grid, down to 1-pixel strips) and
+// thread count. No tile traces a pixel outside itself.
+TEST(RenderTest, TilesWithEdgeSumsComposeToTheFullFrameBitwise) {
+    SceneDesc scene = make_mixed_scene();
+    RenderSettings s;
+    s.width = 72;
+    s.height = 56;
+    s.spp = 6;
+    s.max_depth = 6;
+    s.threads = 2;
+    auto full = make_renderer(scene, 2)->render(s);
+    ASSERT_TRUE(full.ok());
+    for (int size : {7, 16, 23, 1000}) {
+        for (int threads : {1, 2}) {
+            SCOPED_TRACE(::testing::Message() << size << " px tiles, " << threads << " threads");
+            auto renderer = make_renderer(scene, threads);
+            RenderSettings st = s;
+            st.threads = threads;
+            Image frame(s.width, s.height);
+            std::vector<FixedPixel> sums(size_t(s.width) * s.height);
+            std::vector<uint8_t> summed(sums.size(), 0);
+            int edge_pixels_alone_differ = 0;
+            // One-pixel strips too: a tile of width 1 has no interior.
+            std::vector<Region> tiles;
+            for (int y = 0; y < s.height; y += size)
+                for (int x = 0; x < s.width; x += size)
+                    tiles.push_back(
+                        Region{x, y, std::min(x + size, s.width), std::min(y + size, s.height)});
+            if (size == 7) {
+                tiles.erase(tiles.begin());
+                tiles.push_back(Region{0, 0, 1, 7});
+                tiles.push_back(Region{1, 0, 7, 7});
+            }
+            for (const Region& r : tiles) {
+                EdgeSums edges;
+                RenderStats stats;
+                auto tile = renderer->render(st, r, &stats, {}, nullptr, nullptr, {}, &edges);
+                ASSERT_TRUE(tile.ok()) << tile.error().message;
+                EXPECT_EQ(stats.paths, uint64_t(r.area()) * uint64_t(s.spp)) << r.to_string();
+                EXPECT_EQ(edges.area(), grow_region(r, 1, s.width, s.height));
+                for (int y = r.y0; y < r.y1; ++y)
+                    for (int x = r.x0; x < r.x1; ++x) {
+                        frame.at(x, y) = tile->at(x - r.x0, y - r.y0);
+                        if (edges.contains(x, y) && !(frame.at(x, y) == full->at(x, y)))
+                            ++edge_pixels_alone_differ;
+                    }
+                edges.for_each([&](int x, int y, const FixedPixel& p) {
+                    sums[size_t(y) * s.width + x] += p;
+                    summed[size_t(y) * s.width + x] = 1;
+                });
+            }
+            for (int y = 0; y < s.height; ++y)
+                for (int x = 0; x < s.width; ++x)
+                    if (summed[size_t(y) * s.width + x])
+                        frame.at(x, y) = pixel_from_sums(sums[size_t(y) * s.width + x]);
+            expect_bitwise_equal(frame, *full);
+            // Alone, a tile's edge pixels lack their neighbours' samples (the whole frame has
+            // no edge).
+            if (size < 1000) {
+                EXPECT_GT(edge_pixels_alone_differ, 0);
+            }
+        }
+    }
 }
 
 // A live preview copies each finished tile out while the others render: every pixel of the

@@ -64,9 +64,19 @@ TEST(AnalystTest, CostsAndPredictionsFollowTheMeasuredImage) {
     EXPECT_GE(plan->predicted_wall_seconds, work / 2 - 1e-9);
     EXPECT_LT(plan->predicted_wall_seconds, work);
 
-    // Splatted, each unit traces the ring of one pixel around it too, and costs it: a frame
-    // pixel costs its analysis pixel's microseconds x 4 (16 spp over 4) / 16 (pixels) x 16.
+    // Splatted, units that hand in edge sums trace their own pixels only: the same cost.
     s.pixel_filter = PixelFilter::kSplat;
+    auto sums = plan_from_analysis("p", s, cost_image(3), *t, 2.0, {1.0, 1.0});
+    ASSERT_TRUE(sums.ok());
+    EXPECT_NEAR(sums->predicted_cpu_seconds, expected, expected * 1e-3);
+    for (const UnitRecord& u : sums->units) {
+        EXPECT_FALSE(u.params.trace_ring);
+        EXPECT_TRUE(hands_in_edge_sums(s, u.region, u.core, u.params)) << u.core.to_string();
+    }
+    // Without edge sums (a project from before them), each unit traces the ring of one pixel
+    // around it too, and costs it: a frame pixel costs its analysis pixel's microseconds x 4
+    // (16 spp over 4) / 16 (pixels) x 16.
+    s.edge_sums = false;
     auto splat = plan_from_analysis("p", s, cost_image(3), *t, 2.0, {1.0, 1.0});
     ASSERT_TRUE(splat.ok());
     ASSERT_GT(splat->units.size(), 1u);
@@ -222,9 +232,19 @@ TEST(AnalystTest, ManyProvidersGetPiecesOfTheZonesWithTheirParameters) {
             }
         if (std::string(level) == "none") {
             EXPECT_EQ(seams, 0);
-            // The same frame, cut finer: more pixels of ring traced, more CPU time (splatted).
-            EXPECT_GT(many->predicted_cpu_seconds, one->predicted_cpu_seconds * 1.01);
-            EXPECT_LT(many->predicted_cpu_seconds, one->predicted_cpu_seconds * 1.6);
+            for (const UnitRecord& u : many->units) EXPECT_FALSE(u.params.trace_ring);
+            // The same frame, cut finer: with edge sums, nothing outside a unit is traced, so
+            // the same CPU time.
+            EXPECT_NEAR(many->predicted_cpu_seconds, one->predicted_cpu_seconds,
+                        1e-6 * one->predicted_cpu_seconds);
+            // Tracing the ring instead, more pixels of ring, more CPU time.
+            ProjectSettings ringed = s;
+            ringed.edge_sums = false;
+            auto many_ring = plan_from_analysis("p", ringed, big_cost_image(20), *t, 1.0, forty);
+            auto one_ring = plan_from_analysis("p", ringed, big_cost_image(20), *t, 1.0, {1.0});
+            ASSERT_TRUE(many_ring.ok() && one_ring.ok());
+            EXPECT_GT(many_ring->predicted_cpu_seconds, one_ring->predicted_cpu_seconds * 1.01);
+            EXPECT_LT(many_ring->predicted_cpu_seconds, one_ring->predicted_cpu_seconds * 1.6);
             // Importance sampled, nothing outside a unit is traced: the same CPU time.
             s.pixel_filter = PixelFilter::kImportance;
             auto many_fis = plan_from_analysis("p", s, big_cost_image(20), *t, 1.0, forty);
@@ -234,6 +254,11 @@ TEST(AnalystTest, ManyProvidersGetPiecesOfTheZonesWithTheirParameters) {
                         1e-6 * one_fis->predicted_cpu_seconds);
         } else {
             EXPECT_GT(seams, 0);
+            // A frame blended at seams: every tile traces the ring, bands or not.
+            for (const UnitRecord& u : many->units) {
+                EXPECT_TRUE(u.params.trace_ring);
+                EXPECT_FALSE(hands_in_edge_sums(s, u.region, u.core, u.params));
+            }
         }
         // And the finish time falls with the providers.
         EXPECT_LT(many->predicted_wall_seconds, one->predicted_wall_seconds / 8);

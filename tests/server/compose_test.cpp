@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <random>
 
 namespace yafrid {
@@ -148,6 +149,88 @@ TEST(ComposeTest, AStreamedTileThatCannotBeLoadedOrHasTheWrongSizeIsAnError) {
     });
     ASSERT_FALSE(wrong.ok());
     EXPECT_NE(wrong.error().message.find("tile 5: 3x3 pixels"), std::string::npos)
+        << wrong.error().message;
+}
+
+// A frame of splatted tiles with edge sums, as a renderer would hand them in: every source pixel
+// gives random fixed-point light to its 3 x 3 neighbours; each tile's pixels are its own sums'
+// (exact inside, partial at its edges) and its edge sums hold what it gave outside its interior.
+struct SplatTiling {
+    int width, height;
+    std::vector<StreamedTile> tiles;
+    std::vector<TileResult> results;
+    Image truth;
+    SplatTiling(int w, int h, int size, uint32_t seed) : width(w), height(h), truth(w, h) {
+        std::mt19937_64 rng(seed);
+        // gift[source][k]: what source pixel gives to its k-th neighbour (dy, dx in -1..1).
+        std::vector<std::array<FixedPixel, 9>> gift(size_t(w) * h);
+        std::vector<FixedPixel> total(size_t(w) * h);
+        for (int y = 0; y < h; ++y)
+            for (int x = 0; x < w; ++x)
+                for (int k = 0; k < 9; ++k) {
+                    const int nx = x + k % 3 - 1, ny = y + k / 3 - 1;
+                    if (nx < 0 || ny < 0 || nx >= w || ny >= h) continue;
+                    FixedPixel& g = gift[size_t(y) * w + x][size_t(k)];
+                    for (int c = 0; c < 4; ++c) g.v[c] = FixedSum(rng() >> 20);
+                    total[size_t(ny) * w + nx] += g;
+                }
+        for (int y = 0; y < h; ++y)
+            for (int x = 0; x < w; ++x) truth.at(x, y) = pixel_from_sums(total[size_t(y) * w + x]);
+        for (int y0 = 0; y0 < h; y0 += size)
+            for (int x0 = 0; x0 < w; x0 += size) {
+                const Region r{x0, y0, std::min(x0 + size, w), std::min(y0 + size, h)};
+                const Region area = grow_region(r, 1, w, h);
+                std::vector<FixedPixel> own(size_t(area.area()));
+                for (int y = r.y0; y < r.y1; ++y)
+                    for (int x = r.x0; x < r.x1; ++x)
+                        for (int k = 0; k < 9; ++k) {
+                            const int nx = x + k % 3 - 1, ny = y + k / 3 - 1;
+                            if (!area.contains(nx, ny)) continue;
+                            own[size_t(ny - area.y0) * area.width() + (nx - area.x0)] +=
+                                gift[size_t(y) * w + x][size_t(k)];
+                        }
+                TileResult t{Image(r.width(), r.height()), EdgeSums(r, w, h)};
+                for (int y = r.y0; y < r.y1; ++y)
+                    for (int x = r.x0; x < r.x1; ++x)
+                        t.pixels.at(x - r.x0, y - r.y0) = pixel_from_sums(
+                            own[size_t(y - area.y0) * area.width() + (x - area.x0)]);
+                for (int y = area.y0; y < area.y1; ++y)
+                    for (int x = area.x0; x < area.x1; ++x)
+                        if (t.edges.contains(x, y))
+                            t.edges.at(x, y) =
+                                own[size_t(y - area.y0) * area.width() + (x - area.x0)];
+                tiles.push_back(StreamedTile{r, r, true});
+                results.push_back(std::move(t));
+            }
+    }
+};
+
+// The edge pixels are made from every tile's sums, the rest copied: the frame is the truth bit
+// for bit, a band of rows at a time, on any threads; a tile's ring reaches the band above it.
+TEST(ComposeTest, TilesWithEdgeSumsComposeToTheWholeSumsExactly) {
+    for (int size : {5, 16, 40}) {
+        SplatTiling t(97, 70, size, uint32_t(size));
+        for (int threads : {1, 3}) {
+            auto out = compose_frame_streamed(
+                t.width, t.height, t.tiles,
+                [&](size_t i) -> Result<TileResult> { return t.results[i]; }, nullptr, threads);
+            ASSERT_TRUE(out.ok()) << out.error().message;
+            size_t differ = 0;
+            for (int y = 0; y < t.height; ++y)
+                for (int x = 0; x < t.width; ++x) differ += !(out->at(x, y) == t.truth.at(x, y));
+            EXPECT_EQ(differ, 0u) << size << " px, " << threads << " threads";
+        }
+    }
+    // Edge sums of another shape than the tile's are an error, not a wrong frame.
+    SplatTiling t(40, 40, 16, 1);
+    auto wrong =
+        compose_frame_streamed(t.width, t.height, t.tiles, [&](size_t i) -> Result<TileResult> {
+            TileResult r = t.results[i];
+            if (i == 4) r.edges = EdgeSums(Region{0, 0, 3, 3}, 40, 40);
+            return r;
+        });
+    ASSERT_FALSE(wrong.ok());
+    EXPECT_NE(wrong.error().message.find("tile 4: edge sums over"), std::string::npos)
         << wrong.error().message;
 }
 

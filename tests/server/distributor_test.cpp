@@ -9,6 +9,7 @@
 #include "core/photon_data.h"
 #include "server/http/routes.h"
 #include "test_postgres.h"
+#include "test_tiles.h"
 #include "util/hash.h"
 
 namespace yafrid {
@@ -481,11 +482,13 @@ TEST_P(DistributorTest, ResultsAreCheckedBeforeAnythingIsStored) {
     auto w = ask(a);
     ASSERT_TRUE(w->work);
     Image tile(8, 8);
-    std::string bytes = encode_tile(tile);
+    std::string bytes = test::result_bytes(tile, *w->work);
     UnitUpload wrong_size{a, w->work->unit_id, "short", sha256_hex("short"), {}};
     auto r = d().submit_result(wrong_size);
     ASSERT_FALSE(r.ok());
-    EXPECT_NE(r.error().message.find("RGB float tile"), std::string::npos);
+    EXPECT_NE(r.error().message.find(w->work->edge_sums ? "pixels alone are" : "RGB float tile"),
+              std::string::npos)
+        << r.error().message;
     UnitUpload unknown{a, 424242, bytes, sha256_hex(bytes), {}};
     r = d().submit_result(unknown);
     ASSERT_FALSE(r.ok());
@@ -707,7 +710,7 @@ TEST_P(DistributorTest, AFramesTilesWaitForItsPhotonMapAndNameIt) {
     std::string c = provider("c");
     EXPECT_FALSE(d().scene_blob(c, sha256_hex(map)).ok());
 
-    const std::string tile = encode_tile(Image(8, 8));
+    const std::string tile = test::result_bytes(Image(8, 8), *wb->work);
     RenderReport other;
     other.photon_map = std::string(64, 'e');
     auto wrong = d().submit_result(UnitUpload{b, wb->work->unit_id, tile, sha256_hex(tile), other});
@@ -722,7 +725,9 @@ TEST_P(DistributorTest, AFramesTilesWaitForItsPhotonMapAndNameIt) {
     auto last = ask(a);
     ASSERT_TRUE(last->work);
     EXPECT_EQ(last->work->photon_map, sha256_hex(map));
-    auto done = d().submit_result(UnitUpload{a, last->work->unit_id, tile, sha256_hex(tile), used});
+    const std::string last_tile = test::result_bytes(Image(8, 8), *last->work);
+    auto done = d().submit_result(
+        UnitUpload{a, last->work->unit_id, last_tile, sha256_hex(last_tile), used});
     ASSERT_TRUE(done.ok()) << done.error().message;
     EXPECT_EQ(d().project(p)->project.state, ProjectState::kComposing);
     d().run_pending();
@@ -857,7 +862,7 @@ TEST_P(DistributorTest, ALiarsPhotonMapIsMadeAgainWithEveryTileOfItsFrame) {
     auto tile_of_early = ask(a);
     ASSERT_TRUE(tile_of_early->work);
     ASSERT_EQ(tile_of_early->work->photon_map, sha256_hex(bad));
-    const std::string tile = encode_tile(Image(8, 8));
+    const std::string tile = test::result_bytes(Image(8, 8), *tile_of_early->work);
     RenderReport with_bad;
     with_bad.photon_map = sha256_hex(bad);
     ASSERT_EQ(*d().submit_result(
@@ -937,7 +942,7 @@ TEST_P(DistributorTest, StatisticsKeepTheFiguresOverTimeWithWhatEachIntervalSaw)
     auto w = ask(a);
     ASSERT_TRUE(w->work);
     Image tile(8, 8);
-    std::string bytes = encode_tile(tile);
+    std::string bytes = test::result_bytes(tile, *w->work);
     ASSERT_TRUE(d().submit_result({a, w->work->unit_id, bytes, sha256_hex(bytes), {}}).ok());
     auto lost = ask(a);  // taken, then a is silent past its lease
     ASSERT_TRUE(lost->work);
@@ -979,10 +984,10 @@ TEST_P(DistributorTest, AMachinesHistoryCountsItsUnitsByHour) {
     project(3);
     std::string a = provider("a"), b = provider("b");
     Image tile(8, 8);
-    std::string bytes = encode_tile(tile);
     auto finish = [&](const std::string& who) {
         auto w = ask(who);
         ASSERT_TRUE(w->work);
+        const std::string bytes = test::result_bytes(tile, *w->work);
         RenderReport report;
         report.cpu_seconds = 2.5;
         ASSERT_TRUE(

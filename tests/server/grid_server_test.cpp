@@ -20,6 +20,7 @@
 #include "grid/wire.h"
 #include "server/analyst.h"
 #include "test_postgres.h"
+#include "test_tiles.h"
 #include "util/hash.h"
 
 namespace yafrid {
@@ -128,10 +129,16 @@ class GridServerTest : public ::testing::TestWithParam<test::StoreBackend> {
         client_->set_bearer_token(admin_token_);
         return r;
     }
+    // A made-up tile's bytes as a provider would hand them in for `work` (test_tiles.h).
+    static std::string tile_bytes(const json& work, const Image& image) {
+        auto w = work_assignment_from_json(work);
+        EXPECT_TRUE(w.ok()) << (w.ok() ? "" : w.error().message);
+        return w.ok() ? test::result_bytes(image, *w) : encode_tile(image);
+    }
     // Uploads `image` as the result of the work unit `work` names.
     ClientResponse upload_result(const std::pair<std::string, std::string>& p, const json& work,
                                  const Image& image) {
-        std::string bytes = encode_tile(image);
+        std::string bytes = tile_bytes(work, image);
         return as_provider(p, "PUT",
                            fmt::format("/api/v1/units/{}/result", work["unit_id"].get<int64_t>()),
                            bytes, "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}});
@@ -600,7 +607,7 @@ TEST_P(GridServerTest, ATileCorruptOnDiskBeforeCompositionIsRenderedAgain) {
     Region r = *region_from_json(first["region"], "region");
     Image tile(r.width(), r.height());
     for (Rgb& c : tile.pixels()) c = Rgb(float(first["unit_id"].get<int>()));
-    std::string tile_hash = sha256_hex(encode_tile(tile));
+    std::string tile_hash = sha256_hex(tile_bytes(first, tile));
     ASSERT_TRUE(fs::exists(pool_file(dir_.path / "data", tile_hash)));
     overwrite(pool_file(dir_.path / "data", tile_hash), "garbage");
     ASSERT_EQ(upload_tile(prov, next()).status, 200);
@@ -695,7 +702,7 @@ TEST_P(GridServerTest, HostileNumbersAndHeadersAreRefusedNamingTheField) {
     EXPECT_EQ(as_provider(prov, "POST", beat, "NaN").status, 400);
 
     json w = json::parse(as_provider(prov, "POST", work + "?wait=0").body);
-    std::string bytes = encode_tile(Image(16, 16));
+    std::string bytes = tile_bytes(w, Image(16, 16));
     auto put = [&](const std::string& unit, std::map<std::string, std::string> headers) {
         headers["X-Checksum"] = sha256_hex(bytes);
         return as_provider(prov, "PUT", "/api/v1/units/" + unit + "/result", bytes,

@@ -1047,8 +1047,9 @@ INSERT INTO work_units (project_id, frame, region_x0, region_y0, region_x1, regi
     auto project = store_->get_project("old");
     ASSERT_TRUE(project.ok() && project->has_value());
     EXPECT_EQ((*project)->owner_id, "");  // from before accounts: only administrators see it
-    // and from before the splatted pixel filter: rendered with the window importance-sampled
-    EXPECT_EQ((*project)->settings_json, R"({"pixel_filter":"importance"})");
+    // and from before the splatted pixel filter (rendered with the window importance-sampled)
+    // and edge sums
+    EXPECT_EQ((*project)->settings_json, R"({"pixel_filter":"importance","edge_sums":false})");
     add_provider("a");
     EXPECT_TRUE(lease("a", "t").has_value());  // still in the queue
 }
@@ -1094,7 +1095,7 @@ TEST_P(StoreTest, ProjectsFromBeforeTheSplattedFilterKeepTheImportanceSampledOne
     create(old, make_units(1));
     create(named, make_units(1));
     store_.reset();
-    exec_on_database("DELETE FROM schema_migrations WHERE version = 14");
+    exec_on_database("DELETE FROM schema_migrations WHERE version >= 14");
     store_ = open();
     ASSERT_NE(store_, nullptr);
     const nlohmann::json migrated = nlohmann::json::parse(project("old").settings_json);
@@ -1102,6 +1103,25 @@ TEST_P(StoreTest, ProjectsFromBeforeTheSplattedFilterKeepTheImportanceSampledOne
     EXPECT_EQ(migrated.value("width", 0), 64);
     EXPECT_EQ(nlohmann::json::parse(project("named").settings_json).value("pixel_filter", ""),
               "splat");
+}
+
+// Projects made before splatted tiles handed in edge sums have tiles that traced the ring around
+// them: migration 15 says so in their settings (edge_sums false), on either engine, and leaves
+// the projects that say how as they are.
+TEST_P(StoreTest, ProjectsFromBeforeEdgeSumsKeepTracingTheRing) {
+    ProjectRecord old = make_project("old", 0, 10), named = make_project("named", 0, 11);
+    named.settings_json = R"({"width":64,"height":64,"edge_sums":true})";
+    create(old, make_units(1));
+    create(named, make_units(1));
+    store_.reset();
+    exec_on_database("DELETE FROM schema_migrations WHERE version = 15");
+    store_ = open();
+    ASSERT_NE(store_, nullptr);
+    const nlohmann::json migrated = nlohmann::json::parse(project("old").settings_json);
+    ASSERT_TRUE(migrated.contains("edge_sums")) << migrated.dump();
+    EXPECT_EQ(migrated["edge_sums"], false) << migrated.dump();
+    EXPECT_EQ(migrated.value("width", 0), 64);
+    EXPECT_EQ(nlohmann::json::parse(project("named").settings_json)["edge_sums"], true);
 }
 
 // A server that is not there is a clear error naming the connection, not a crash.

@@ -18,6 +18,7 @@
 #include "grid/wire.h"
 #include "net/web_assets.h"
 #include "server/grid_server.h"
+#include "test_tiles.h"
 #include "util/hash.h"
 
 namespace yafrid {
@@ -280,7 +281,9 @@ TEST_F(WebTest, AProjectStreamShowsItsUnitsAsTheyAreLeasedAndDone) {
     Region r = *region_from_json(w["region"], "region");
     Image tile(r.width(), r.height());
     for (Rgb& c : tile.pixels()) c = Rgb(0.5f);
-    std::string bytes = encode_tile(tile);
+    auto assignment = work_assignment_from_json(w);
+    ASSERT_TRUE(assignment.ok()) << assignment.error().message;
+    std::string bytes = test::result_bytes(tile, *assignment);
     auto up =
         call(machine_token, "PUT", fmt::format("/api/v1/units/{}/result", int64_t(w["unit_id"])),
              bytes, "application/octet-stream",

@@ -157,12 +157,12 @@ TEST(SimulateTest, TraceGivesWorkFromMeasuredSecondsAndTheOverhead) {
     ImportanceMap density = cost_density(*t);
     double previous = 1e9;
     for (int size : {4, 8, 16}) {
-        std::vector<SimTask> tiles = uniform_tasks(density, size, 0, 1, PixelFilter::kImportance);
+        std::vector<SimTask> tiles = uniform_tasks(density, size, 0, 1, false);
         double total = 0;
         for (const SimTask& s : tiles) total += s.work;
         EXPECT_NEAR(total, 4.5, 1e-4) << size;
         double splatted = 0;
-        for (const SimTask& s : uniform_tasks(density, size, 0, 1, PixelFilter::kSplat)) {
+        for (const SimTask& s : uniform_tasks(density, size, 0, 1, true)) {
             EXPECT_NEAR(s.work, density.sum(grow_region(s.region, 1, 32, 16)), 1e-6);
             splatted += s.work;
         }
@@ -170,11 +170,20 @@ TEST(SimulateTest, TraceGivesWorkFromMeasuredSecondsAndTheOverhead) {
         EXPECT_LT(splatted, previous) << size;
         previous = splatted;
     }
-    // A splatted unit traced the ring too: its measured seconds are spread over those pixels.
+    // A splatted unit that handed in edge sums traced its own pixels only; one of a project from
+    // before edge sums traced the ring too: its measured seconds are spread over those pixels.
     project["settings"]["pixel_filter"] = "splat";
+    auto sums = trace_from_json(project, units, providers);
+    ASSERT_TRUE(sums.ok());
+    EXPECT_NEAR(cost_density(*sums).total(), 4.5, 1e-4);
+    project["settings"]["edge_sums"] = false;
     auto splat = trace_from_json(project, units, providers);
     ASSERT_TRUE(splat.ok());
     EXPECT_NEAR(cost_density(*splat).total(), 4.5 * 256 / (17 * 16), 1e-4);
+    EXPECT_TRUE(traces_ring(PixelFilter::kSplat, false, false));
+    EXPECT_TRUE(traces_ring(PixelFilter::kSplat, true, true));  // a blended frame's tiles do
+    EXPECT_FALSE(traces_ring(PixelFilter::kSplat, true, false));
+    EXPECT_FALSE(traces_ring(PixelFilter::kImportance, false, true));
     // Replaying the trace on its own provider gives the measured span back (no overhead lost).
     SimOptions o = quiet_network();
     o.unit_overhead_s = t->unit_overhead_s;
@@ -270,7 +279,7 @@ TEST(SimulateTest, PartitionLevelsTileTheFrameAndKeepTheCost) {
         for (int x = 0; x < 64; ++x) density.at(x, y) = x < 16 ? 10.0f : 1.0f;
     density.build_summed_table();
     for (int level = 1; level <= 3; ++level) {
-        std::vector<SimTask> tasks = partition_tasks(density, level, 1, PixelFilter::kImportance);
+        std::vector<SimTask> tasks = partition_tasks(density, level, 1, false);
         long long area = 0;
         double total = 0;
         for (const SimTask& t : tasks) {
@@ -280,7 +289,7 @@ TEST(SimulateTest, PartitionLevelsTileTheFrameAndKeepTheCost) {
         EXPECT_EQ(area, 64 * 48) << level;
         EXPECT_NEAR(total, density.total(), 1e-3) << level;
         // Splatted, each task costs its pixels and the ring around them.
-        for (const SimTask& t : partition_tasks(density, level, 1, PixelFilter::kSplat))
+        for (const SimTask& t : partition_tasks(density, level, 1, true))
             EXPECT_NEAR(t.work, density.sum(grow_region(t.region, 1, 64, 48)), 1e-3) << level;
     }
 }

@@ -354,6 +354,14 @@ ALTER TABLE projects ADD COLUMN units_pending BIGINT NOT NULL DEFAULT 0;
 UPDATE projects SET settings_json = json_set(settings_json, '$.pixel_filter', 'importance')
 WHERE json_extract(settings_json, '$.pixel_filter') IS NULL;
 )sql",
+    // 15: splatted tiles hand in edge sums by default now (settings.edge_sums). Projects made
+    // before have tiles that traced the ring around them and handed in pixels only, which their
+    // remaining units, validation copies and re-renders must match. (PostgreSQL:
+    // kPostgresEdgeSums.)
+    R"sql(
+UPDATE projects SET settings_json = json_set(settings_json, '$.edge_sums', json('false'))
+WHERE json_extract(settings_json, '$.edge_sums') IS NULL;
+)sql",
 };
 
 // Migration 13 on PostgreSQL: its triggers call a function.
@@ -388,6 +396,14 @@ const char* const kPostgresPixelFilter = R"sql(
 UPDATE projects
 SET settings_json = (settings_json::jsonb || '{"pixel_filter": "importance"}'::jsonb)::text
 WHERE settings_json::jsonb -> 'pixel_filter' IS NULL;
+)sql";
+
+// Migration 15 on PostgreSQL.
+constexpr int kEdgeSumsMigration = 15;
+const char* const kPostgresEdgeSums = R"sql(
+UPDATE projects
+SET settings_json = (settings_json::jsonb || '{"edge_sums": false}'::jsonb)::text
+WHERE settings_json::jsonb -> 'edge_sums' IS NULL;
 )sql";
 
 // A render unit `u` of a frame with a photon unit is taken only once that unit is done.
@@ -973,6 +989,7 @@ Status SqlStore::migrate(std::string_view op) {
             if (std::string_view(db_->engine()) == "postgresql") {
                 if (version + 1 == kUnitCountsMigration) sql = kPostgresUnitCounts;
                 if (version + 1 == kPixelFilterMigration) sql = kPostgresPixelFilter;
+                if (version + 1 == kEdgeSumsMigration) sql = kPostgresEdgeSums;
             }
             Status migrated = exec_script(op, db_->migration_sql(sql).c_str());
             if (!migrated.ok()) {
