@@ -5,12 +5,14 @@
 # density of a measured trace of the paper-like example. The providers' speed is scaled so that
 # one provider takes about TARGET seconds (the paper's job took 121 min); the per-unit overhead
 # and scene setup stay as measured. T1 is each row's own one-provider time.
-# Usage: bench/scaling_bench.sh [TARGET_SECONDS] [TRACE] [COUNTS] [PIXEL_FILTER]
+# Usage: bench/scaling_bench.sh [TARGET_SECONDS] [TRACE] [COUNTS] [PIXEL_FILTER] [TILE_EDGES]
 #   TRACE: a saved trace (yafrid simulate --save-trace); without one, a project is measured on a
 #   local grid: 512x384, 16 spp, 4 light samples, depth 8, uniform 16-px tiles, one provider.
 #   COUNTS: provider counts, default 1,2,4,...,1024.
 #   PIXEL_FILTER: splat or importance, the filter of the tasks cut again (default: the trace's);
-#   splatted, a task traces the ring of one pixel around it too.
+#   TILE_EDGES: sums or ring, how splatted tasks cut again make their edge pixels (default: the
+#   trace's): with sums they trace their own pixels only, with ring the ring of one pixel around
+#   them too.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # shellcheck source=bench/lib.sh
@@ -21,6 +23,10 @@ counts=${3:-1,2,4,8,16,32,64,128,256,512,1024}
 filter=()
 filter_name=${4:-as in the trace}
 [ -n "${4:-}" ] && filter=(--pixel-filter "$4")
+if [ -n "${5:-}" ]; then
+    filter+=(--tile-edges "$5")
+    filter_name="$filter_name, tile edges: $5"
+fi
 yafrid=$PWD/build/yafrid
 scene=$PWD/build/examples/mirror-glass/mirror-glass.glb
 settings=(--width 512 --height 384 --spp 16 --light-samples 4 --max-depth 8)
