@@ -132,6 +132,8 @@ expect local_grid_tracing_the_ring_equals_direct_render 0 'identical' -- \
     "$yafrid" compare "$work/ring.exr" "$work/out.exr"
 expect tile_edges_that_are_not_a_way_are_refused nonzero 'tile-edges: both not in' -- \
     "$yafrid" render "$cornell" -o "$work/x.png" --tile-edges both
+expect the_server_refuses_a_database_it_does_not_speak nonzero "the scheme 'mysql' is not one" -- \
+    "$yafrid" server --listen 127.0.0.1:0 --data "$work/mysql-data" --db mysql://root@localhost/x
 # The importance-sampled pixel filter: other pixels than the splatted ones, the same on the grid.
 "$yafrid" render "$cornell" --direct --exr "$work/fis.exr" --width 32 --height 24 --spp 2 -q \
     --pixel-filter importance

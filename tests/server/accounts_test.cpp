@@ -1,6 +1,6 @@
-// Accounts against a real SQLite store on a test clock: users and roles, Argon2id passwords,
-// tokens that expire and are revoked, web sessions with their CSRF token, an administrator's
-// changes, and a disabled owner's provider machines.
+// Accounts against a real store (SQLite and PostgreSQL) on a test clock: users and roles, Argon2id
+// passwords, tokens that expire and are revoked, web sessions with their CSRF token, an
+// administrator's changes, and a disabled owner's provider machines.
 #include "server/accounts.h"
 
 #include <gtest/gtest.h>
@@ -8,6 +8,7 @@
 #include <filesystem>
 
 #include "server/identifier.h"
+#include "test_postgres.h"
 #include "util/hash.h"
 
 namespace yafrid {
@@ -15,12 +16,16 @@ namespace {
 
 namespace fs = std::filesystem;
 
-class AccountsTest : public ::testing::Test {
+// Each test runs on SQLite and on PostgreSQL (tests/server/test_postgres.h).
+class AccountsTest : public ::testing::TestWithParam<test::StoreBackend> {
   protected:
     void SetUp() override {
         dir_ = fs::temp_directory_path() / ("yafrid-accounts-test-" + random_token(6));
         fs::create_directories(dir_);
-        auto s = open_sqlite_store(dir_ / "store.db");
+        test::TestPostgres* pg = nullptr;
+        if (GetParam() == test::StoreBackend::kPostgres) YAFRID_REQUIRE_POSTGRES(pg);
+        auto s =
+            pg ? open_postgres_store(pg->fresh_database()) : open_sqlite_store(dir_ / "store.db");
         ASSERT_TRUE(s.ok()) << s.error().message;
         store_ = std::move(s.value());
         AccountSettings settings;
@@ -63,7 +68,7 @@ TEST(PasswordHashTest, Argon2idHashesVerifyOnlyTheirPassword) {
     EXPECT_NE(password_hash("correct horse"), h);  // salted
 }
 
-TEST_F(AccountsTest, UsersHaveUniqueValidNamesAndPasswordsOfAtLeastEightCharacters) {
+TEST_P(AccountsTest, UsersHaveUniqueValidNamesAndPasswordsOfAtLeastEightCharacters) {
     UserRecord a = user("alice", Role::kClient, "correct horse");
     EXPECT_EQ(a.role, Role::kClient);
     EXPECT_EQ(a.password_hash.rfind("$argon2id$", 0), 0u);
@@ -83,7 +88,7 @@ TEST_F(AccountsTest, UsersHaveUniqueValidNamesAndPasswordsOfAtLeastEightCharacte
     EXPECT_EQ((*users)[0].name, "alice");
 }
 
-TEST_F(AccountsTest, LoginGivesATokenThatNamesTheUserAndWrongAnswersLookTheSame) {
+TEST_P(AccountsTest, LoginGivesATokenThatNamesTheUserAndWrongAnswersLookTheSame) {
     UserRecord a = user("alice", Role::kAdministrator, "correct horse");
     auto t = accounts_->login("alice", "correct horse");
     ASSERT_TRUE(t.ok()) << t.error().message;
@@ -111,7 +116,7 @@ TEST_F(AccountsTest, LoginGivesATokenThatNamesTheUserAndWrongAnswersLookTheSame)
 }
 
 // Guessing passwords is slow: ten attempts a minute per address and per name.
-TEST_F(AccountsTest, SignInAttemptsAreLimitedPerAddressAndPerName) {
+TEST_P(AccountsTest, SignInAttemptsAreLimitedPerAddressAndPerName) {
     user("alice", Role::kClient, "correct horse");
     for (int i = 0; i < 10; ++i) {
         auto r = accounts_->login("alice", "guess " + std::to_string(i), false, "l", "10.0.0.1");
@@ -131,7 +136,7 @@ TEST_F(AccountsTest, SignInAttemptsAreLimitedPerAddressAndPerName) {
     EXPECT_TRUE(accounts_->login("alice", "correct horse", false, "l", "10.0.0.1").ok());
 }
 
-TEST_F(AccountsTest, TokensExpireAndCanBeListedAndRevoked) {
+TEST_P(AccountsTest, TokensExpireAndCanBeListedAndRevoked) {
     UserRecord a = user("alice", Role::kClient);
     auto t1 = accounts_->issue_token(a.id, "ci");
     auto t2 = accounts_->issue_token(a.id, "laptop", 60'000);
@@ -165,7 +170,7 @@ TEST_F(AccountsTest, TokensExpireAndCanBeListedAndRevoked) {
     EXPECT_FALSE(accounts_->authenticate(tb->token.substr(4)).ok());
 }
 
-TEST_F(AccountsTest, ASessionCarriesACsrfTokenAndLivesShorter) {
+TEST_P(AccountsTest, ASessionCarriesACsrfTokenAndLivesShorter) {
     user("alice", Role::kClient, "correct horse");
     auto s = accounts_->login("alice", "correct horse", true);
     ASSERT_TRUE(s.ok()) << s.error().message;
@@ -180,7 +185,7 @@ TEST_F(AccountsTest, ASessionCarriesACsrfTokenAndLivesShorter) {
     EXPECT_FALSE(accounts_->authenticate(s->token).ok());
 }
 
-TEST_F(AccountsTest, DisablingAUserOrResettingItsPasswordRevokesItsTokens) {
+TEST_P(AccountsTest, DisablingAUserOrResettingItsPasswordRevokesItsTokens) {
     UserRecord a = user("alice", Role::kClient, "correct horse");
     auto t = accounts_->issue_token(a.id, "t");
     Accounts::Change role;
@@ -214,7 +219,7 @@ TEST_F(AccountsTest, DisablingAUserOrResettingItsPasswordRevokesItsTokens) {
     expect_error(accounts_->change("user-none", on).error(), ErrorCode::kNotFound, "no user");
 }
 
-TEST_F(AccountsTest, ADisabledOwnersMachinesAreRefused) {
+TEST_P(AccountsTest, ADisabledOwnersMachinesAreRefused) {
     UserRecord pat = user("pat", Role::kProvider);
     int n = 0;
     Identifier identifier(
@@ -231,7 +236,7 @@ TEST_F(AccountsTest, ADisabledOwnersMachinesAreRefused) {
     EXPECT_NE(refused.error().message.find("disabled"), std::string::npos);
 }
 
-TEST_F(AccountsTest, AnAccountWhoseMachinesWereCaughtLyingRegistersNoMore) {
+TEST_P(AccountsTest, AnAccountWhoseMachinesWereCaughtLyingRegistersNoMore) {
     UserRecord pat = user("pat", Role::kProvider);
     UserRecord pia = user("pia", Role::kProvider);
     int n = 0;
@@ -255,7 +260,7 @@ TEST_F(AccountsTest, AnAccountWhoseMachinesWereCaughtLyingRegistersNoMore) {
         identifier.register_provider(ProviderRegistration{"m", 1, 1.0, false, ""}, pia.id).ok());
 }
 
-TEST_F(AccountsTest, MachinesOfAnOlderBuildThanTheServersMinimumAreRefused) {
+TEST_P(AccountsTest, MachinesOfAnOlderBuildThanTheServersMinimumAreRefused) {
     UserRecord pat = user("pat", Role::kProvider);
     int n = 0;
     Identifier identifier(
@@ -298,6 +303,9 @@ TEST(VersionTest, DottedVersionsCompareByNumber) {
     EXPECT_FALSE(compare_versions("0.1-rc1", "0.1"));
     EXPECT_FALSE(compare_versions("0..1", "0.1"));
 }
+
+INSTANTIATE_TEST_SUITE_P(Sqlite, AccountsTest, ::testing::Values(test::StoreBackend::kSqlite));
+INSTANTIATE_TEST_SUITE_P(Postgres, AccountsTest, ::testing::Values(test::StoreBackend::kPostgres));
 
 }  // namespace
 }  // namespace yafrid

@@ -1124,6 +1124,32 @@ TEST_P(StoreTest, ProjectsFromBeforeEdgeSumsKeepTracingTheRing) {
     EXPECT_EQ(nlohmann::json::parse(project("named").settings_json)["edge_sums"], true);
 }
 
+// A database URI yafrid does not speak, or a PostgreSQL URI libpq cannot parse, is a clear error
+// naming it, not a SQLite file made under that name; no password is shown.
+TEST(PostgresStoreOpenTest, AnUnknownOrUnparsableDatabaseUriIsAClearError) {
+    const fs::path dir = fs::temp_directory_path() / ("yafrid-uri-test-" + random_token(6));
+    fs::create_directories(dir);
+    const fs::path cwd = fs::current_path();
+    fs::current_path(dir);
+    auto other = open_store("mysql://root:secret@localhost/yafrid");
+    fs::current_path(cwd);
+    ASSERT_FALSE(other.ok());
+    EXPECT_EQ(other.error().code, ErrorCode::kInvalidArgument);
+    EXPECT_NE(other.error().message.find("the scheme 'mysql' is not one yafrid speaks"),
+              std::string::npos)
+        << other.error().message;
+    EXPECT_EQ(other.error().message.find("secret"), std::string::npos) << other.error().message;
+    EXPECT_TRUE(fs::is_empty(dir));  // no file made
+    fs::remove_all(dir);
+    for (const char* bad : {"postgresql://%zz@localhost/db", "postgresql://host:notaport/db",
+                            "postgresql://localhost/db?sslmode=sometimes"}) {
+        auto unparsable = open_store(bad);
+        ASSERT_FALSE(unparsable.ok()) << bad;
+        EXPECT_NE(unparsable.error().message.find("store: open PostgreSQL"), std::string::npos)
+            << bad << ": " << unparsable.error().message;
+    }
+}
+
 // A server that is not there is a clear error naming the connection, not a crash.
 TEST(PostgresStoreOpenTest, NoServerIsAClearError) {
     auto refused = open_store("postgresql:///nothing?host=/nonexistent-folder&port=1&user=x");

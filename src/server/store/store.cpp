@@ -1,6 +1,9 @@
 // Names of project and work-unit states, as stored in the database and shown by the API.
 #include "server/store/store.h"
 
+#include <algorithm>
+#include <cctype>
+
 namespace yafrid {
 
 const char* project_state_name(ProjectState s) {
@@ -139,6 +142,16 @@ std::string redacted_database(const std::string& where) {
 
 Result<std::unique_ptr<Store>> open_store(const std::string& where) {
     if (is_postgres_uri(where)) return open_postgres_store(where);
+    // A URI of another engine (or a mistyped one) is not a file name to create.
+    const size_t scheme = where.find("://");
+    if (scheme != std::string::npos && scheme > 0 &&
+        std::all_of(where.begin(), where.begin() + ptrdiff_t(scheme), [](char c) {
+            return std::isalnum(static_cast<unsigned char>(c)) || c == '+' || c == '-' || c == '.';
+        }))
+        return make_error(ErrorCode::kInvalidArgument,
+                          "database {}://...: the scheme '{}' is not one yafrid speaks (expected "
+                          "postgresql://... or the path of a SQLite file)",
+                          where.substr(0, scheme), where.substr(0, scheme));
     return open_sqlite_store(where);
 }
 
