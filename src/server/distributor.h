@@ -191,6 +191,8 @@ class Distributor {
     static constexpr int64_t kUnitsInline = 4096;
     static constexpr int64_t kUnitsPerBatch = 512;
     static constexpr int64_t kQueuedAhead = 65536;
+    // A deleted project's units are deleted this many per job (Distributor::remove).
+    static constexpr int kUnitsPerDeleteBatch = 5000;
     // A project whose units are made already (the simulator's): stored and offered.
     Status add_project(const ProjectRecord& project, const std::vector<UnitRecord>& units);
     // Every project, or those of one owner and of the given groups (their units in figures).
@@ -324,6 +326,9 @@ class Distributor {
     // A huge project's pending units are added kUnitsPerBatch at a time, each batch a job of its
     // own (one transaction), so that other requests and jobs go on between them.
     void schedule_fill(const std::string& project_id);
+    // A deleted project's units go kUnitsPerDeleteBatch at a time, each batch a job of its own
+    // (one transaction), then the project: the request that deleted it returns at once.
+    void schedule_delete(const std::string& project_id);
     // Adds the project's next batch; true when more remain to be added now (false too when the
     // queue holds kQueuedAhead of its units: the periodic resume goes on later).
     bool fill_project(const std::string& id);
@@ -373,6 +378,8 @@ class Distributor {
     std::set<int64_t> analysis_pending_;
     std::deque<std::string> fill_queue_;
     std::set<std::string> fill_pending_;
+    std::deque<std::string> delete_queue_;
+    std::set<std::string> delete_pending_;
     int running_jobs_ = 0;
     bool stopping_ = false;
     bool gc_pending_ = false;

@@ -39,6 +39,14 @@ void Distributor::schedule_fill(const std::string& project_id) {
     }
 }
 
+void Distributor::schedule_delete(const std::string& project_id) {
+    std::lock_guard<std::mutex> lock(jobs_mutex_);
+    if (delete_pending_.insert(project_id).second) {
+        delete_queue_.push_back(project_id);
+        jobs_cv_.notify_all();
+    }
+}
+
 void Distributor::schedule_gc() {
     std::lock_guard<std::mutex> lock(jobs_mutex_);
     gc_pending_ = true;
@@ -115,6 +123,13 @@ void Distributor::resume_analyses() {
         return;
     }
     for (int64_t id : *ids) schedule_analyst(id);
+    // Projects whose deletion a server began and did not finish.
+    auto deleting = context_.store.projects_being_deleted();
+    if (deleting.ok()) {
+        for (const std::string& id : *deleting) schedule_delete(id);
+    } else {
+        spdlog::error("looking for projects being deleted: {}", deleting.error().message);
+    }
     // Huge projects whose units were being added when a server stopped (this one or another).
     auto filling = context_.store.projects_with_pending_units();
     if (filling.ok()) {
@@ -201,6 +216,27 @@ bool Distributor::run_one(std::unique_lock<std::mutex>& lock) {
         } else {
             fill_pending_.erase(id);
         }
+    } else if (!delete_queue_.empty()) {
+        // One batch of a deleted project's units, then other jobs and requests.
+        std::string id = delete_queue_.front();
+        delete_queue_.pop_front();
+        ++running_jobs_;
+        lock.unlock();
+        const auto start = std::chrono::steady_clock::now();
+        auto more = context_.store.delete_project_batch(id, kUnitsPerDeleteBatch);
+        if (!more.ok()) spdlog::error("deleting project {}: {}", id, more.error().message);
+        const bool again = more.ok() && *more;
+        if (again) std::this_thread::sleep_for(std::chrono::steady_clock::now() - start);
+        if (more.ok() && !*more) {
+            spdlog::info("project {} deleted", id);
+            schedule_gc();  // its files and results, unless another project shares them
+        }
+        lock.lock();
+        if (again && !stopping_) {
+            delete_queue_.push_back(id);
+        } else {
+            delete_pending_.erase(id);
+        }
     } else {
         return false;
     }
@@ -220,7 +256,7 @@ void Distributor::run_background() {
     for (;;) {
         jobs_cv_.wait(lock, [&] {
             return stopping_ || !compose_queue_.empty() || !analysis_queue_.empty() ||
-                   !fill_queue_.empty() || gc_pending_;
+                   !fill_queue_.empty() || !delete_queue_.empty() || gc_pending_;
         });
         if (stopping_) return;
         run_one(lock);
@@ -236,8 +272,9 @@ void Distributor::stop() {
 void Distributor::wait_idle() {
     std::unique_lock<std::mutex> lock(jobs_mutex_);
     jobs_cv_.wait(lock, [&] {
-        return stopping_ || (compose_queue_.empty() && analysis_queue_.empty() &&
-                             fill_queue_.empty() && !gc_pending_ && running_jobs_ == 0);
+        return stopping_ ||
+               (compose_queue_.empty() && analysis_queue_.empty() && fill_queue_.empty() &&
+                delete_queue_.empty() && !gc_pending_ && running_jobs_ == 0);
     });
 }
 

@@ -355,14 +355,14 @@ Status Distributor::cancel(const std::string& id) {
 Status Distributor::remove(const std::string& id) {
     auto p = project_record(id);
     if (!p.ok()) return p.error();
-    if (!is_final(p->state)) {
-        auto c = context_.store.cancel_project(id, now());
-        if (!c.ok()) return c.error();
-    }
-    auto d = context_.store.delete_project(id);
+    // Gone at once for every request (no listing shows it, none of its units is leased); its
+    // rows go a batch at a time off the request path (a huge project has millions).
+    auto d = context_.store.start_deleting_project(id, now());
     if (!d.ok()) return d.error();
+    if (!*d) return make_error(ErrorCode::kNotFound, "no project {}", id);
     on_units_changed();
-    schedule_gc();  // its files and results, unless another project shares them
+    notify_changed();
+    schedule_delete(id);
     return {};
 }
 

@@ -1012,6 +1012,38 @@ TEST_P(DistributorTest, AMachinesHistoryCountsItsUnitsByHour) {
     EXPECT_EQ(other->front().units_done, 1);
 }
 
+// A deleted project is gone at once for every request, and no unit of it is leased; its units
+// go a batch per job (5,000), off the request path; a server that stopped half-way goes on.
+TEST_P(DistributorTest, ADeletedProjectIsGoneAtOnceAndItsUnitsGoInBatches) {
+    const std::string huge = project(12'000), other = project(2);
+    std::string a = provider("a");
+    auto w = ask(a);
+    ASSERT_TRUE(w->work);
+    EXPECT_EQ(w->work->project_id, huge);
+    const int64_t held = w->work->unit_id;
+    ASSERT_TRUE(d().remove(huge).ok());
+    EXPECT_EQ(d().project(huge).error().code, ErrorCode::kNotFound);
+    EXPECT_EQ(d().remove(huge).error().code, ErrorCode::kNotFound);
+    auto listed = store_->list_projects();
+    ASSERT_TRUE(listed.ok());
+    ASSERT_EQ(listed->size(), 1u);
+    EXPECT_EQ(listed->front().id, other);
+    EXPECT_EQ((*store_->get_unit(held))->state, UnitState::kFailed);  // its lease is over
+    auto next = ask(a);
+    ASSERT_TRUE(next->work);
+    EXPECT_EQ(next->work->project_id, other);
+    // One batch, as if the server stopped then: another one finds the deletion and finishes it.
+    ASSERT_TRUE(*store_->delete_project_batch(huge, Distributor::kUnitsPerDeleteBatch));
+    EXPECT_EQ(*store_->projects_being_deleted(), std::vector<std::string>{huge});
+    make({});
+    d().recover();
+    d().run_pending();
+    EXPECT_TRUE(store_->projects_being_deleted()->empty());
+    EXPECT_FALSE(store_->get_unit(held)->has_value());
+    EXPECT_TRUE(store_->list_units(huge)->empty());
+    EXPECT_EQ(store_->list_units(other)->size(), 2u);
+}
+
 INSTANTIATE_TEST_SUITE_P(Sqlite, DistributorTest, ::testing::Values(test::StoreBackend::kSqlite));
 INSTANTIATE_TEST_SUITE_P(Postgres, DistributorTest,
                          ::testing::Values(test::StoreBackend::kPostgres));

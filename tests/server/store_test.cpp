@@ -725,6 +725,29 @@ TEST_P(StoreTest, DeleteProjectRemovesEverythingAndIdsAreNotReused) {
     EXPECT_EQ(complete(before[1].id, "prov").outcome, CompleteOutcome::kUnknownUnit);
 }
 
+// A project of more units than one batch (5,000) is cancelled and deleted a batch per
+// transaction: every unit is failed, then gone, and another project's are untouched.
+TEST_P(StoreTest, AHugeProjectIsCancelledAndDeletedInBatches) {
+    constexpr int kUnits = 12'345;
+    create(make_project("huge", 0, 100), make_units(kUnits));
+    create(make_project("other", 0, 200), make_units(3));
+    auto held = lease("prov", "l1");  // the first unit of the older project: leased
+    ASSERT_TRUE(held.has_value());
+    ASSERT_TRUE(*store_->cancel_project("huge", 4000));
+    const std::vector<UnitRecord> failed = units("huge");
+    ASSERT_EQ(failed.size(), size_t(kUnits));
+    EXPECT_EQ(std::count_if(failed.begin(), failed.end(),
+                            [](const UnitRecord& u) { return u.state == UnitState::kFailed; }),
+              kUnits);
+    EXPECT_EQ(project("huge").units_pending, 0);
+    EXPECT_EQ(lease("prov2", "l2")->project_id, "other");
+    ASSERT_TRUE(*store_->delete_project("huge"));
+    EXPECT_FALSE(store_->get_project("huge")->has_value());
+    EXPECT_TRUE(units("huge").empty());
+    EXPECT_FALSE(store_->get_unit(failed.back().id)->has_value());
+    EXPECT_EQ(units("other").size(), 3u);
+}
+
 TEST_P(StoreTest, FrameResultsAreUpserted) {
     create(make_project("p", 0, 100), make_units(1));
     ASSERT_TRUE(store_->set_frame_result("p", FrameResult{2, "exr2", "png2"}).ok());

@@ -667,6 +667,9 @@ class SqlStore final : public Store {
                                    const std::string& error, int64_t now_ms) override;
     Result<bool> cancel_project(const std::string& id, int64_t now_ms) override;
     Result<bool> delete_project(const std::string& id) override;
+    Result<bool> start_deleting_project(const std::string& id, int64_t now_ms) override;
+    Result<bool> delete_project_batch(const std::string& id, int limit) override;
+    Result<std::vector<std::string>> projects_being_deleted() override;
     Status set_frame_result(const std::string& project_id, const FrameResult& r) override;
     Result<std::vector<FrameResult>> frame_results(const std::string& project_id) override;
     Result<std::vector<std::string>> projects_to_compose() override;
@@ -1192,7 +1195,8 @@ Result<std::optional<ProjectRecord>> SqlStore::get_project(const std::string& id
     return locked(op, [&]() -> Result<std::optional<ProjectRecord>> {
         std::optional<ProjectRecord> project;
         YAFRID_TRY(query(
-            op, "SELECT " YAFRID_PROJECT_COLUMNS " FROM projects WHERE id = ?",
+            op,
+            "SELECT " YAFRID_PROJECT_COLUMNS " FROM projects WHERE id = ? AND state <> 'deleting'",
             [&](const SqlRow& s) -> Status {
                 Result<ProjectRecord> p = read_project(s);
                 if (!p.ok()) return p.error();
@@ -1223,7 +1227,9 @@ Result<std::vector<ProjectRecord>> SqlStore::list_projects() {
     return locked(op, [&]() -> Result<std::vector<ProjectRecord>> {
         std::vector<ProjectRecord> projects;
         YAFRID_TRY(query_projects(
-            op, "SELECT " YAFRID_PROJECT_COLUMNS " FROM projects ORDER BY created_ms ASC, id ASC",
+            op,
+            "SELECT " YAFRID_PROJECT_COLUMNS
+            " FROM projects WHERE state <> 'deleting' ORDER BY created_ms ASC, id ASC",
             &projects));
         return projects;
     });
@@ -1237,7 +1243,8 @@ Result<bool> SqlStore::set_project_state(const std::string& id, ProjectState sta
             Result<int> changed =
                 exec(op,
                      "UPDATE projects SET state = ?, error = ?, updated_ms = ?, "
-                     "finished_ms = CASE WHEN ? = 1 THEN ? ELSE finished_ms END WHERE id = ?",
+                     "finished_ms = CASE WHEN ? = 1 THEN ? ELSE finished_ms END WHERE id = ? "
+                     "AND state <> 'deleting'",
                      project_state_name(state), error, now_ms, is_final(state) ? 1 : 0, now_ms, id);
             if (!changed.ok()) return changed.error();
             return *changed > 0;
@@ -1259,9 +1266,9 @@ Result<std::vector<ProjectRecord>> SqlStore::list_projects_page(const ProjectQue
         YAFRID_TRY(query_projects(
             op,
             "SELECT " YAFRID_PROJECT_COLUMNS
-            " FROM projects WHERE (? = 1 OR owner_id = ? OR (group_id <> '' AND "
-            "instr(?, ',' || group_id || ',') > 0)) AND (created_ms > ? OR (created_ms = ? AND "
-            "id > ?)) ORDER BY created_ms ASC, id ASC LIMIT ?",
+            " FROM projects WHERE state <> 'deleting' AND (? = 1 OR owner_id = ? OR (group_id "
+            "<> '' AND instr(?, ',' || group_id || ',') > 0)) AND (created_ms > ? OR (created_ms "
+            "= ? AND id > ?)) ORDER BY created_ms ASC, id ASC LIMIT ?",
             &projects, q.all, q.owner_id, groups, *after_ms, *after_ms, q.after, limit));
         return projects;
     });
@@ -1346,9 +1353,13 @@ Result<std::vector<std::string>> SqlStore::projects_with_pending_units() {
     });
 }
 
+// A huge project's units are failed, or deleted, a batch per transaction: the other requests,
+// which wait for the store, wait for one batch (tens of milliseconds), not for millions of rows.
+constexpr int kUnitBatch = 5000;
+
 Result<bool> SqlStore::cancel_project(const std::string& id, int64_t now_ms) {
     constexpr std::string_view op = "cancel_project";
-    return transaction(op, [&]() -> Result<bool> {
+    Result<bool> cancelled = transaction(op, [&]() -> Result<bool> {
         Result<int> changed = exec(op,
                                    "UPDATE projects SET state = 'cancelled', updated_ms = ?, "
                                    "finished_ms = ?, units_pending = 0 WHERE id = ? AND state IN "
@@ -1356,23 +1367,100 @@ Result<bool> SqlStore::cancel_project(const std::string& id, int64_t now_ms) {
                                    now_ms, now_ms, id);
         if (!changed.ok()) return changed.error();
         if (*changed == 0) return false;
+        // The leased ones at once (a machine's heartbeat or result for one must find it over).
         YAFRID_TRY(exec(op,
                         "UPDATE work_units SET state = 'failed', lease = '', deadline_ms = 0, "
-                        "finished_ms = ? WHERE project_id = ? AND state IN ('queued', 'leased')",
+                        "finished_ms = ? WHERE project_id = ? AND state = 'leased'",
+                        now_ms, id));
+        return true;
+    });
+    if (!cancelled.ok() || !*cancelled) return cancelled;
+    // The queued ones a batch at a time: no one leases a unit of a cancelled project meanwhile.
+    for (;;) {
+        Result<int> failed = transaction(op, [&]() -> Result<int> {
+            return exec(op,
+                        "UPDATE work_units SET state = 'failed', lease = '', deadline_ms = 0, "
+                        "finished_ms = ? WHERE id IN (SELECT id FROM work_units WHERE state = "
+                        "'queued' AND project_id = ? ORDER BY id LIMIT ?)",
+                        now_ms, id, kUnitBatch);
+        });
+        if (!failed.ok()) return failed.error();
+        if (*failed < kUnitBatch) break;
+    }
+    return true;
+}
+
+Result<bool> SqlStore::delete_project(const std::string& id) {
+    constexpr std::string_view op = "delete_project";
+    // The units first, a batch at a time (with what goes with them: ON DELETE CASCADE).
+    for (;;) {
+        Result<int> deleted = transaction(op, [&]() -> Result<int> {
+            return exec(op,
+                        "DELETE FROM work_units WHERE id IN (SELECT id FROM work_units WHERE "
+                        "project_id = ? ORDER BY id LIMIT ?)",
+                        id, kUnitBatch);
+        });
+        if (!deleted.ok()) return deleted.error();
+        if (*deleted < kUnitBatch) break;
+    }
+    return announce(op, locked(op, [&]() -> Result<bool> {
+                        // The blocklist and frame results go with it (ON DELETE CASCADE).
+                        Result<int> changed = exec(op, "DELETE FROM projects WHERE id = ?", id);
+                        if (!changed.ok()) return changed.error();
+                        return *changed > 0;
+                    }));
+}
+
+Result<bool> SqlStore::start_deleting_project(const std::string& id, int64_t now_ms) {
+    constexpr std::string_view op = "start_deleting_project";
+    return transaction(op, [&]() -> Result<bool> {
+        Result<int> changed = exec(op,
+                                   "UPDATE projects SET state = 'deleting', updated_ms = ?, "
+                                   "units_pending = 0 WHERE id = ? AND state <> 'deleting'",
+                                   now_ms, id);
+        if (!changed.ok()) return changed.error();
+        if (*changed == 0) return false;
+        // A machine's heartbeat or result for one of its units must find it over.
+        YAFRID_TRY(exec(op,
+                        "UPDATE work_units SET state = 'failed', lease = '', deadline_ms = 0, "
+                        "finished_ms = ? WHERE project_id = ? AND state = 'leased'",
                         now_ms, id));
         return true;
     });
 }
 
-Result<bool> SqlStore::delete_project(const std::string& id) {
-    constexpr std::string_view op = "delete_project";
-    return announce(op, locked(op, [&]() -> Result<bool> {
-                        // Units, their failures, the blocklist and frame results go with it (ON
-                        // DELETE CASCADE).
-                        Result<int> changed = exec(op, "DELETE FROM projects WHERE id = ?", id);
-                        if (!changed.ok()) return changed.error();
-                        return *changed > 0;
-                    }));
+Result<bool> SqlStore::delete_project_batch(const std::string& id, int limit) {
+    constexpr std::string_view op = "delete_project_batch";
+    Result<int> deleted = transaction(op, [&]() -> Result<int> {
+        return exec(op,
+                    "DELETE FROM work_units WHERE id IN (SELECT id FROM work_units WHERE "
+                    "project_id = ? ORDER BY id LIMIT ?)",
+                    id, limit);
+    });
+    if (!deleted.ok()) return deleted.error();
+    if (*deleted >= limit) return true;
+    Result<bool> gone = announce(op, locked(op, [&]() -> Result<bool> {
+                                     Result<int> changed =
+                                         exec(op,
+                                              "DELETE FROM projects WHERE id = ? AND state = "
+                                              "'deleting' AND NOT EXISTS (SELECT 1 FROM work_units "
+                                              "WHERE project_id = ?)",
+                                              id, id);
+                                     if (!changed.ok()) return changed.error();
+                                     return *changed > 0;
+                                 }));
+    if (!gone.ok()) return gone.error();
+    return false;
+}
+
+Result<std::vector<std::string>> SqlStore::projects_being_deleted() {
+    constexpr std::string_view op = "projects_being_deleted";
+    return locked(op, [&]() -> Result<std::vector<std::string>> {
+        std::vector<std::string> ids;
+        YAFRID_TRY(query(op, "SELECT id FROM projects WHERE state = 'deleting' ORDER BY id",
+                         [&](const SqlRow& s) { ids.push_back(column_text(s, 0)); }));
+        return ids;
+    });
 }
 
 Status SqlStore::set_frame_result(const std::string& project_id, const FrameResult& r) {

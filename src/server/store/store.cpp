@@ -22,14 +22,17 @@ const char* project_state_name(ProjectState s) {
             return "cancelled";
         case ProjectState::kQuoted:
             return "quoted";
+        case ProjectState::kDeleting:
+            return "deleting";
     }
     return "unknown";
 }
 
 std::optional<ProjectState> parse_project_state(const std::string& s) {
-    for (ProjectState state : {ProjectState::kQueued, ProjectState::kRendering,
-                               ProjectState::kComposing, ProjectState::kDone, ProjectState::kFailed,
-                               ProjectState::kCancelled, ProjectState::kQuoted}) {
+    for (ProjectState state :
+         {ProjectState::kQueued, ProjectState::kRendering, ProjectState::kComposing,
+          ProjectState::kDone, ProjectState::kFailed, ProjectState::kCancelled,
+          ProjectState::kQuoted, ProjectState::kDeleting}) {
         if (s == project_state_name(state)) return state;
     }
     return std::nullopt;

@@ -21,7 +21,17 @@
 namespace yafrid {
 
 // kQuoted: a quote-only project (settings.quote) whose Analyst has predicted every level.
-enum class ProjectState { kQueued, kRendering, kComposing, kDone, kFailed, kCancelled, kQuoted };
+// kDeleting: being deleted (delete_project_batch): no lookup or listing shows it any more.
+enum class ProjectState {
+    kQueued,
+    kRendering,
+    kComposing,
+    kDone,
+    kFailed,
+    kCancelled,
+    kQuoted,
+    kDeleting
+};
 enum class UnitState { kQueued, kLeased, kDone, kFailed };
 // What a unit computes: pixels of the frame, MAgArRO's analysis (a fast pre-render of the whole
 // frame whose result is the cost of every pixel, from which the Analyst plans the render units),
@@ -42,7 +52,8 @@ const char* scheduling_name(Scheduling s);  // "queue", "auction"
 std::optional<Scheduling> parse_scheduling(const std::string& s);
 inline bool is_final(ProjectState s) {
     return s == ProjectState::kDone || s == ProjectState::kFailed ||
-           s == ProjectState::kCancelled || s == ProjectState::kQuoted;
+           s == ProjectState::kCancelled || s == ProjectState::kQuoted ||
+           s == ProjectState::kDeleting;
 }
 
 struct ProjectRecord {
@@ -309,7 +320,17 @@ class Store {
                                            const std::string& error, int64_t now_ms) = 0;
     // Cancels a project that is not final; its queued and leased units become failed.
     virtual Result<bool> cancel_project(const std::string& id, int64_t now_ms) = 0;
+    // Deletes a project and everything of it at once (a huge one: start_deleting_project, then
+    // delete_project_batch).
     virtual Result<bool> delete_project(const std::string& id) = 0;
+    // Hides a project at once: state deleting, so that no lookup or listing shows it and none of
+    // its units is leased; its leased units are failed. False if there is no such project.
+    virtual Result<bool> start_deleting_project(const std::string& id, int64_t now_ms) = 0;
+    // Deletes up to `limit` units of a project being deleted (with what goes with them), and the
+    // project itself once it has none left: true while some remain.
+    virtual Result<bool> delete_project_batch(const std::string& id, int limit) = 0;
+    // Projects being deleted (to go on after a restart).
+    virtual Result<std::vector<std::string>> projects_being_deleted() = 0;
     virtual Status set_frame_result(const std::string& project_id, const FrameResult& r) = 0;
     virtual Result<std::vector<FrameResult>> frame_results(const std::string& project_id) = 0;
     // Projects in state composing (to resume composition after a restart).
