@@ -433,11 +433,12 @@ paths:
         "200": {description: Project}
         "404": {description: no such project}
     delete:
-      summary: Cancel (if needed) and delete a project
+      summary: Delete a project (and stop it); it is gone at once for every request, its units are deleted in the background, 5,000 per job
       x-access: client
       responses:
         "401": {description: "no valid token or session: sign in (POST /api/v1/login, yafrid login)"}
         "403": {description: "a role other than client or administrator, or a session request without its X-CSRF-Token"}
+        "404": {description: no such project (or one already deleted)}
         "200": {description: deleted}
   /api/v1/projects/{id}/units:
     get:
