@@ -17,10 +17,13 @@
 namespace yafrid {
 
 // A sum of fixed-point values: 2^-32 of a unit each (light and filter weights), 128 bits wide.
+// The renderer sums each pixel's own samples in double (in sample order: the same bits in any
+// unit, since a unit traces all of a pixel's samples) and adds those per-pixel sums, one per
+// pixel they reach, in fixed point.
 using FixedSum = __int128;
 inline constexpr double kFixedScale = 4294967296.0;  // 2^32
-// A single contribution is clamped to +-2^62 (about 1.07e9 in light): no light is that bright,
-// and a sum of 2^64 of them still fits.
+// A single contribution (a pixel's samples' sum) is clamped to +-2^62 (about 1.07e9 in light): no
+// light is that bright, and a sum of 2^64 of them still fits.
 inline constexpr double kFixedLimit = 4611686018427387904.0;  // 2^62
 
 // v in fixed point, rounded to the nearest (the same bits on every machine). v must not be NaN.

@@ -408,8 +408,11 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
                 // The pixels this one's samples reach (3 x 3 when splatted), in the frame.
                 const int bx0 = x > 0 ? -reach : 0, bx1 = x + 1 < s.width ? reach : 0;
                 const int by0 = y > 0 ? -reach : 0, by1 = y + 1 < s.height ? reach : 0;
-                FixedPixel* base =
-                    &t.sums[size_t(y - t.buffer.y0) * stride + size_t(x - t.buffer.x0)];
+                // This pixel's samples' light and weights for each pixel they reach, summed in
+                // sample order: whichever unit traces the pixel, it traces all of its samples in
+                // that order, so these are the same bits in every unit. Only the sums of the
+                // pixels around a pixel come from several units: those are fixed point.
+                double acc[3][3][4] = {};
                 for (int i = 0; i < s.spp; ++i) {
                     sampler.start_sample(uint32_t(i));
                     const Vec2f u = sampler.get_2d();
@@ -424,14 +427,13 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
                     const SplatWeights wx = splat ? blackman_harris_splat(u.x) : kOwnPixelOnly;
                     const SplatWeights wy = splat ? blackman_harris_splat(u.y) : kOwnPixelOnly;
                     for (int dy = by0; dy <= by1; ++dy) {
-                        FixedPixel* row = base + ptrdiff_t(dy) * ptrdiff_t(stride);
                         for (int dx = bx0; dx <= bx1; ++dx) {
                             const double w = double(wy.w[dy + 1]) * double(wx.w[dx + 1]);
-                            FixedSum* v = row[dx].v;
-                            v[0] += to_fixed(w * l.x);
-                            v[1] += to_fixed(w * l.y);
-                            v[2] += to_fixed(w * l.z);
-                            v[3] += to_fixed(w);
+                            double* v = acc[dy + 1][dx + 1];
+                            v[0] += w * l.x;
+                            v[1] += w * l.y;
+                            v[2] += w * l.z;
+                            v[3] += w;
                         }
                     }
                     // The noise as displayed: a sample brighter than white shows as white, and
@@ -439,6 +441,14 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
                     double lum = std::clamp(double(luminance(l)), 0.0, 1.0);
                     lum_sum += lum;
                     lum_sq += lum * lum;
+                }
+                FixedPixel* base =
+                    &t.sums[size_t(y - t.buffer.y0) * stride + size_t(x - t.buffer.x0)];
+                for (int dy = by0; dy <= by1; ++dy) {
+                    FixedPixel* row = base + ptrdiff_t(dy) * ptrdiff_t(stride);
+                    for (int dx = bx0; dx <= bx1; ++dx)
+                        for (int c = 0; c < 4; ++c)
+                            row[dx].v[c] += to_fixed(acc[dy + 1][dx + 1][c]);
                 }
                 if (analysis) {
                     double micros = std::max(0.0, monotonic_micros() - pixel_start);

@@ -191,7 +191,8 @@ class Distributor {
     static constexpr int64_t kUnitsInline = 4096;
     static constexpr int64_t kUnitsPerBatch = 512;
     static constexpr int64_t kQueuedAhead = 65536;
-    // A deleted project's units are deleted this many per job (Distributor::remove).
+    // A deleted project's units are deleted, a cancelled one's queued units failed, this many
+    // per job (Distributor::remove, cancel).
     static constexpr int kUnitsPerDeleteBatch = 5000;
     // A project whose units are made already (the simulator's): stored and offered.
     Status add_project(const ProjectRecord& project, const std::vector<UnitRecord>& units);
@@ -329,6 +330,11 @@ class Distributor {
     // A deleted project's units go kUnitsPerDeleteBatch at a time, each batch a job of its own
     // (one transaction), then the project: the request that deleted it returns at once.
     void schedule_delete(const std::string& project_id);
+    // A cancelled project's queued units are failed kUnitsPerDeleteBatch at a time likewise.
+    void schedule_cancel(const std::string& project_id);
+    template <typename F>
+    void run_batch(std::unique_lock<std::mutex>& lock, std::deque<std::string>& queue,
+                   std::set<std::string>& pending, F&& one);
     // Adds the project's next batch; true when more remain to be added now (false too when the
     // queue holds kQueuedAhead of its units: the periodic resume goes on later).
     bool fill_project(const std::string& id);
@@ -380,6 +386,8 @@ class Distributor {
     std::set<std::string> fill_pending_;
     std::deque<std::string> delete_queue_;
     std::set<std::string> delete_pending_;
+    std::deque<std::string> cancel_queue_;
+    std::set<std::string> cancel_pending_;
     int running_jobs_ = 0;
     bool stopping_ = false;
     bool gc_pending_ = false;

@@ -47,6 +47,14 @@ void Distributor::schedule_delete(const std::string& project_id) {
     }
 }
 
+void Distributor::schedule_cancel(const std::string& project_id) {
+    std::lock_guard<std::mutex> lock(jobs_mutex_);
+    if (cancel_pending_.insert(project_id).second) {
+        cancel_queue_.push_back(project_id);
+        jobs_cv_.notify_all();
+    }
+}
+
 void Distributor::schedule_gc() {
     std::lock_guard<std::mutex> lock(jobs_mutex_);
     gc_pending_ = true;
@@ -123,6 +131,13 @@ void Distributor::resume_analyses() {
         return;
     }
     for (int64_t id : *ids) schedule_analyst(id);
+    // Cancelled projects whose queued units a server had not failed yet.
+    auto cancelling = context_.store.final_projects_with_queued_units();
+    if (cancelling.ok()) {
+        for (const std::string& id : *cancelling) schedule_cancel(id);
+    } else {
+        spdlog::error("looking for cancelled projects: {}", cancelling.error().message);
+    }
     // Projects whose deletion a server began and did not finish.
     auto deleting = context_.store.projects_being_deleted();
     if (deleting.ok()) {
@@ -201,48 +216,55 @@ bool Distributor::run_one(std::unique_lock<std::mutex>& lock) {
         lock.lock();
         compose_pending_.erase(id);
     } else if (!fill_queue_.empty()) {
-        // One batch, then the project goes to the back: jobs of other projects run between.
-        std::string id = fill_queue_.front();
-        fill_queue_.pop_front();
-        ++running_jobs_;
-        lock.unlock();
-        const auto start = std::chrono::steady_clock::now();
-        bool more = fill_project(id);
-        // Half the store's time at most: the requests waiting for it go first.
-        if (more) std::this_thread::sleep_for(std::chrono::steady_clock::now() - start);
-        lock.lock();
-        if (more && !stopping_) {
-            fill_queue_.push_back(id);
-        } else {
-            fill_pending_.erase(id);
-        }
+        run_batch(lock, fill_queue_, fill_pending_,
+                  [&](const std::string& id) { return fill_project(id); });
     } else if (!delete_queue_.empty()) {
-        // One batch of a deleted project's units, then other jobs and requests.
-        std::string id = delete_queue_.front();
-        delete_queue_.pop_front();
-        ++running_jobs_;
-        lock.unlock();
-        const auto start = std::chrono::steady_clock::now();
-        auto more = context_.store.delete_project_batch(id, kUnitsPerDeleteBatch);
-        if (!more.ok()) spdlog::error("deleting project {}: {}", id, more.error().message);
-        const bool again = more.ok() && *more;
-        if (again) std::this_thread::sleep_for(std::chrono::steady_clock::now() - start);
-        if (more.ok() && !*more) {
-            spdlog::info("project {} deleted", id);
-            schedule_gc();  // its files and results, unless another project shares them
-        }
-        lock.lock();
-        if (again && !stopping_) {
-            delete_queue_.push_back(id);
-        } else {
-            delete_pending_.erase(id);
-        }
+        run_batch(lock, delete_queue_, delete_pending_, [&](const std::string& id) {
+            auto more = context_.store.delete_project_batch(id, kUnitsPerDeleteBatch);
+            if (!more.ok()) {
+                spdlog::error("deleting project {}: {}", id, more.error().message);
+                return false;
+            }
+            if (!*more) {
+                spdlog::info("project {} deleted", id);
+                schedule_gc();  // its files and results, unless another project shares them
+            }
+            return *more;
+        });
+    } else if (!cancel_queue_.empty()) {
+        run_batch(lock, cancel_queue_, cancel_pending_, [&](const std::string& id) {
+            auto more = context_.store.fail_queued_units(id, now(), kUnitsPerDeleteBatch);
+            if (!more.ok()) spdlog::error("cancelling project {}: {}", id, more.error().message);
+            return more.ok() && *more;
+        });
     } else {
         return false;
     }
     --running_jobs_;
     jobs_cv_.notify_all();
     return true;
+}
+
+// One batch of a huge project's job (`one` says whether more remain), then the project goes to
+// the back of its queue: other jobs and requests run between. Called with jobs_mutex_ held;
+// releases it while the batch runs.
+template <typename F>
+void Distributor::run_batch(std::unique_lock<std::mutex>& lock, std::deque<std::string>& queue,
+                            std::set<std::string>& pending, F&& one) {
+    std::string id = queue.front();
+    queue.pop_front();
+    ++running_jobs_;
+    lock.unlock();
+    const auto start = std::chrono::steady_clock::now();
+    const bool more = one(id);
+    // Half the store's time at most: the requests waiting for it go first.
+    if (more) std::this_thread::sleep_for(std::chrono::steady_clock::now() - start);
+    lock.lock();
+    if (more && !stopping_) {
+        queue.push_back(id);
+    } else {
+        pending.erase(id);
+    }
 }
 
 void Distributor::run_pending() {
@@ -256,7 +278,8 @@ void Distributor::run_background() {
     for (;;) {
         jobs_cv_.wait(lock, [&] {
             return stopping_ || !compose_queue_.empty() || !analysis_queue_.empty() ||
-                   !fill_queue_.empty() || !delete_queue_.empty() || gc_pending_;
+                   !fill_queue_.empty() || !delete_queue_.empty() || !cancel_queue_.empty() ||
+                   gc_pending_;
         });
         if (stopping_) return;
         run_one(lock);

@@ -346,9 +346,12 @@ Status Distributor::cancel(const std::string& id) {
     if (is_final(p->state))
         return make_error(ErrorCode::kConflict, "project {} is already {}", id,
                           project_state_name(p->state));
-    auto c = context_.store.cancel_project(id, now());
+    // Final at once (none of its units is leased any more); its queued units are failed a batch
+    // per job, off the request path.
+    auto c = context_.store.cancel_project(id, now(), true);
     if (!c.ok()) return c.error();
     on_units_changed();  // its auctioned tasks leave the board
+    schedule_cancel(id);
     return {};
 }
 

@@ -1044,6 +1044,30 @@ TEST_P(DistributorTest, ADeletedProjectIsGoneAtOnceAndItsUnitsGoInBatches) {
     EXPECT_EQ(store_->list_units(other)->size(), 2u);
 }
 
+// A cancelled project is final at once (nothing of it is leased); its queued units are failed a
+// batch per job; a server that stopped before the last one goes on.
+TEST_P(DistributorTest, ACancelledProjectsQueuedUnitsAreFailedInBatches) {
+    const std::string huge = project(12'000), other = project(1);
+    std::string a = provider("a");
+    auto w = ask(a);
+    ASSERT_TRUE(w->work);
+    ASSERT_TRUE(d().cancel(huge).ok());
+    EXPECT_EQ(d().project(huge)->project.state, ProjectState::kCancelled);
+    EXPECT_EQ((*store_->get_unit(w->work->unit_id))->state, UnitState::kFailed);
+    auto next = ask(a);
+    ASSERT_TRUE(next->work);
+    EXPECT_EQ(next->work->project_id, other);
+    EXPECT_EQ(*store_->final_projects_with_queued_units(), std::vector<std::string>{huge});
+    make({});  // stopped before any batch: another server goes on
+    d().recover();
+    d().run_pending();
+    EXPECT_TRUE(store_->final_projects_with_queued_units()->empty());
+    auto units = store_->list_units(huge);
+    ASSERT_TRUE(units.ok());
+    ASSERT_EQ(units->size(), 12'000u);
+    for (const UnitRecord& u : *units) ASSERT_EQ(u.state, UnitState::kFailed);
+}
+
 INSTANTIATE_TEST_SUITE_P(Sqlite, DistributorTest, ::testing::Values(test::StoreBackend::kSqlite));
 INSTANTIATE_TEST_SUITE_P(Postgres, DistributorTest,
                          ::testing::Values(test::StoreBackend::kPostgres));

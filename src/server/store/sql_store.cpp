@@ -665,7 +665,9 @@ class SqlStore final : public Store {
     Result<std::vector<std::string>> projects_with_pending_units() override;
     Result<bool> set_project_state(const std::string& id, ProjectState state,
                                    const std::string& error, int64_t now_ms) override;
-    Result<bool> cancel_project(const std::string& id, int64_t now_ms) override;
+    Result<bool> cancel_project(const std::string& id, int64_t now_ms, bool queued_later) override;
+    Result<bool> fail_queued_units(const std::string& id, int64_t now_ms, int limit) override;
+    Result<std::vector<std::string>> final_projects_with_queued_units() override;
     Result<bool> delete_project(const std::string& id) override;
     Result<bool> start_deleting_project(const std::string& id, int64_t now_ms) override;
     Result<bool> delete_project_batch(const std::string& id, int limit) override;
@@ -1357,7 +1359,7 @@ Result<std::vector<std::string>> SqlStore::projects_with_pending_units() {
 // which wait for the store, wait for one batch (tens of milliseconds), not for millions of rows.
 constexpr int kUnitBatch = 5000;
 
-Result<bool> SqlStore::cancel_project(const std::string& id, int64_t now_ms) {
+Result<bool> SqlStore::cancel_project(const std::string& id, int64_t now_ms, bool queued_later) {
     constexpr std::string_view op = "cancel_project";
     Result<bool> cancelled = transaction(op, [&]() -> Result<bool> {
         Result<int> changed = exec(op,
@@ -1374,20 +1376,41 @@ Result<bool> SqlStore::cancel_project(const std::string& id, int64_t now_ms) {
                         now_ms, id));
         return true;
     });
-    if (!cancelled.ok() || !*cancelled) return cancelled;
+    if (!cancelled.ok() || !*cancelled || queued_later) return cancelled;
     // The queued ones a batch at a time: no one leases a unit of a cancelled project meanwhile.
     for (;;) {
-        Result<int> failed = transaction(op, [&]() -> Result<int> {
-            return exec(op,
-                        "UPDATE work_units SET state = 'failed', lease = '', deadline_ms = 0, "
-                        "finished_ms = ? WHERE id IN (SELECT id FROM work_units WHERE state = "
-                        "'queued' AND project_id = ? ORDER BY id LIMIT ?)",
-                        now_ms, id, kUnitBatch);
-        });
-        if (!failed.ok()) return failed.error();
-        if (*failed < kUnitBatch) break;
+        Result<bool> more = fail_queued_units(id, now_ms, kUnitBatch);
+        if (!more.ok()) return more.error();
+        if (!*more) break;
     }
     return true;
+}
+
+Result<bool> SqlStore::fail_queued_units(const std::string& id, int64_t now_ms, int limit) {
+    constexpr std::string_view op = "fail_queued_units";
+    Result<int> failed = transaction(op, [&]() -> Result<int> {
+        return exec(op,
+                    "UPDATE work_units SET state = 'failed', lease = '', deadline_ms = 0, "
+                    "finished_ms = ? WHERE id IN (SELECT u.id FROM work_units u JOIN projects p "
+                    "ON p.id = u.project_id WHERE u.state = 'queued' AND u.project_id = ? AND "
+                    "p.state NOT IN ('queued', 'rendering', 'composing') ORDER BY u.id LIMIT ?)",
+                    now_ms, id, limit);
+    });
+    if (!failed.ok()) return failed.error();
+    return *failed >= limit;
+}
+
+Result<std::vector<std::string>> SqlStore::final_projects_with_queued_units() {
+    constexpr std::string_view op = "final_projects_with_queued_units";
+    return locked(op, [&]() -> Result<std::vector<std::string>> {
+        std::vector<std::string> ids;
+        YAFRID_TRY(query(op,
+                         "SELECT p.id FROM projects p WHERE p.state = 'cancelled' AND EXISTS "
+                         "(SELECT 1 FROM work_units u WHERE u.state = 'queued' AND "
+                         "u.project_id = p.id) ORDER BY p.id",
+                         [&](const SqlRow& s) { ids.push_back(column_text(s, 0)); }));
+        return ids;
+    });
 }
 
 Result<bool> SqlStore::delete_project(const std::string& id) {

@@ -318,8 +318,15 @@ class Store {
     // Sets state (and error; finished_ms when final). Returns false if the project is unknown.
     virtual Result<bool> set_project_state(const std::string& id, ProjectState state,
                                            const std::string& error, int64_t now_ms) = 0;
-    // Cancels a project that is not final; its queued and leased units become failed.
-    virtual Result<bool> cancel_project(const std::string& id, int64_t now_ms) = 0;
+    // Cancels a project that is not final; its leased units become failed, and its queued ones
+    // too (a batch per transaction) unless `queued_later`: then fail_queued_units does (none of
+    // them is leased meanwhile: the project is final).
+    virtual Result<bool> cancel_project(const std::string& id, int64_t now_ms,
+                                        bool queued_later = false) = 0;
+    // Fails up to `limit` queued units of a final project: true while some remain.
+    virtual Result<bool> fail_queued_units(const std::string& id, int64_t now_ms, int limit) = 0;
+    // Cancelled projects that still have queued units (a cancel a server did not finish).
+    virtual Result<std::vector<std::string>> final_projects_with_queued_units() = 0;
     // Deletes a project and everything of it at once (a huge one: start_deleting_project, then
     // delete_project_batch).
     virtual Result<bool> delete_project(const std::string& id) = 0;
