@@ -15,21 +15,13 @@ width=${rest[0]:-16384}
 runs=${rest[1]:-3}
 yafrid=build/yafrid
 ms() { date +%s%3N; }
-mkdir -p "$work/data"
-"$yafrid" admin create-user admin --role administrator --no-password --data "$work/data" "${db[@]}" > /dev/null
-"$yafrid" admin create-token admin --data "$work/data" "${db[@]}" -o "$work/token" > /dev/null
+load_admin
 export YAFRID_TOKEN_FILE=$work/token
 "$yafrid" server --listen 127.0.0.1:0 --data "$work/data" "${db[@]}" --threads 1 \
     --max-units-per-project 100000000 --max-queued-units-per-client 100000000 \
     > "$work/server.log" 2>&1 &
 server_pid=$!
-url=""
-for _ in $(seq 1 100); do
-    url=$(grep -o 'http://127.0.0.1:[0-9]*' "$work/server.log" | head -1 || true)
-    [ -n "$url" ] && break
-    sleep 0.05
-done
-[ -n "$url" ] || { cat "$work/server.log"; exit 1; }
+load_server_url
 auth=(-H "Authorization: Bearer $(cat "$work/token")")
 scene=build/examples/cornell-box/cornell-box.gltf
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); store: $([ "$postgres" = 1 ] && echo PostgreSQL || echo SQLite)"

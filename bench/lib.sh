@@ -89,6 +89,25 @@ load_setup() {
     # shellcheck disable=SC2034  # the caller's, named above
     db=(--db "postgresql:///grid?host=$work/sock&user=yafrid")
 }
+# load_admin: an administrator and its token ($work/token) in the database of a server to be
+# started on $work/data with ${db[@]}, for the caller's $yafrid.
+# shellcheck disable=SC2154  # the caller's $yafrid
+load_admin() {
+    mkdir -p "$work/data"
+    "$yafrid" admin create-user admin --role administrator --no-password --data "$work/data" "${db[@]}" > /dev/null
+    "$yafrid" admin create-token admin --data "$work/data" "${db[@]}" -o "$work/token" > /dev/null
+}
+# load_server_url: waits for the server whose log is $work/server.log to listen and sets $url;
+# without an address after 5 s, prints the log and exits.
+load_server_url() {
+    url=""
+    for _ in $(seq 1 100); do
+        url=$(grep -o 'http://127.0.0.1:[0-9]*' "$work/server.log" | head -1 || true)
+        [ -n "$url" ] && break
+        sleep 0.05
+    done
+    [ -n "$url" ] || { cat "$work/server.log"; exit 1; }
+}
 load_cleanup() {
     [ -n "$server_pid" ] && kill "$server_pid" 2> /dev/null && wait "$server_pid" 2> /dev/null
     [ "$postgres" = 1 ] && "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$work/pg" -m immediate stop > /dev/null 2>&1

@@ -159,8 +159,18 @@ awaitable<void> machine(Load& load, int index) {
                 json work = json::parse(w.body, nullptr, false);
                 auto region = yafrid::region_from_json(work["region"], "region");
                 if (!region.ok()) continue;
-                std::string tile =
-                    yafrid::encode_tile(yafrid::Image(region->width(), region->height()));
+                // A splatted tile hands in its edge sums after its pixels (zeros here), as a
+                // provider does when the assignment asks for them.
+                const yafrid::Image pixels(region->width(), region->height());
+                std::string tile;
+                if (work.value("edge_sums", false)) {
+                    const json& settings = work["settings"];
+                    const yafrid::EdgeSums edges(*region, settings.value("width", 0),
+                                                 settings.value("height", 0));
+                    tile = yafrid::encode_tile_result(pixels, &edges);
+                } else {
+                    tile = yafrid::encode_tile(pixels);
+                }
                 std::vector<std::pair<std::string, std::string>> headers;
                 headers.emplace_back("X-Provider-Id", id);
                 headers.emplace_back("X-Checksum", yafrid::sha256_hex(tile));

@@ -16,22 +16,14 @@ seconds=${rest[2]:-30}
 heartbeat=${rest[3]:-10}
 yafrid=build/yafrid
 
-mkdir -p "$work/data"
-"$yafrid" admin create-user admin --role administrator --no-password --data "$work/data" "${db[@]}" > /dev/null
-"$yafrid" admin create-token admin --data "$work/data" "${db[@]}" -o "$work/token" > /dev/null
+load_admin
 "$yafrid" server --listen 127.0.0.1:0 --data "$work/data" "${db[@]}" --threads 1 \
     --registrations-per-hour 1000000 --max-connections $((providers + 256)) \
     --max-connections-per-address $((providers + 256)) --poll-seconds 5 --lease-seconds 60 \
     --online-seconds $((heartbeat * 3)) --max-open-projects-per-client 100000 \
     --validate-first 0 --validate-fraction 0 > "$work/server.log" 2>&1 &
 server_pid=$!
-url=""
-for _ in $(seq 1 100); do
-    url=$(grep -o 'http://127.0.0.1:[0-9]*' "$work/server.log" | head -1 || true)
-    [ -n "$url" ] && break
-    sleep 0.05
-done
-[ -n "$url" ] || { cat "$work/server.log"; exit 1; }
+load_server_url
 # Work for the workers: 512x512 in 8-px tiles, 4096 units per project, enough for 8,000 units a
 # second (four projects, as this bench first had, ran out in 30 s at 578 a second).
 for _ in $(seq 1 $(((seconds * 8000 + 4095) / 4096))); do

@@ -812,6 +812,9 @@ class SqlStore final : public Store {
                              const std::string& settings_json, int64_t now_ms);
     Status insert_units(std::string_view op, const std::string& project_id,
                         const std::vector<UnitRecord>& units);
+    // Fails a project's leased units (inside a transaction): cancelled or being deleted.
+    Status fail_leased_units_locked(std::string_view op, const std::string& project_id,
+                                    int64_t now_ms);
     // Marks a queued unit leased and its project rendering (inside a transaction).
     Result<std::optional<UnitRecord>> lease_locked(std::string_view op, int64_t unit_id,
                                                    const std::string& project_id,
@@ -1355,6 +1358,16 @@ Result<std::vector<std::string>> SqlStore::projects_with_pending_units() {
     });
 }
 
+Status SqlStore::fail_leased_units_locked(std::string_view op, const std::string& project_id,
+                                          int64_t now_ms) {
+    Result<int> failed = exec(op,
+                              "UPDATE work_units SET state = 'failed', lease = '', deadline_ms = "
+                              "0, finished_ms = ? WHERE project_id = ? AND state = 'leased'",
+                              now_ms, project_id);
+    if (!failed.ok()) return failed.error();
+    return Status();
+}
+
 // A huge project's units are failed, or deleted, a batch per transaction: the other requests,
 // which wait for the store, wait for one batch (tens of milliseconds), not for millions of rows.
 constexpr int kUnitBatch = 5000;
@@ -1370,10 +1383,7 @@ Result<bool> SqlStore::cancel_project(const std::string& id, int64_t now_ms, boo
         if (!changed.ok()) return changed.error();
         if (*changed == 0) return false;
         // The leased ones at once (a machine's heartbeat or result for one must find it over).
-        YAFRID_TRY(exec(op,
-                        "UPDATE work_units SET state = 'failed', lease = '', deadline_ms = 0, "
-                        "finished_ms = ? WHERE project_id = ? AND state = 'leased'",
-                        now_ms, id));
+        YAFRID_TRY(fail_leased_units_locked(op, id, now_ms));
         return true;
     });
     if (!cancelled.ok() || !*cancelled || queued_later) return cancelled;
@@ -1444,10 +1454,7 @@ Result<bool> SqlStore::start_deleting_project(const std::string& id, int64_t now
         if (!changed.ok()) return changed.error();
         if (*changed == 0) return false;
         // A machine's heartbeat or result for one of its units must find it over.
-        YAFRID_TRY(exec(op,
-                        "UPDATE work_units SET state = 'failed', lease = '', deadline_ms = 0, "
-                        "finished_ms = ? WHERE project_id = ? AND state = 'leased'",
-                        now_ms, id));
+        YAFRID_TRY(fail_leased_units_locked(op, id, now_ms));
         return true;
     });
 }
