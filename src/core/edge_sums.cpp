@@ -15,15 +15,19 @@ EdgeSums::EdgeSums(const Region& tile, int frame_width, int frame_height)
       interior_(edge_sums_interior(tile, frame_width, frame_height)),
       values_(size_t(area_.area() - interior_.area())) {}
 
-size_t EdgeSums::index(int x, int y) const {
+size_t EdgeSums::row_start(int y) const {
     const size_t aw = size_t(area_.width());
-    if (interior_.empty()) return size_t(y - area_.y0) * aw + size_t(x - area_.x0);
+    if (interior_.empty()) return size_t(y - area_.y0) * aw;
     const size_t rest = aw - size_t(interior_.width());  // pixels held in a row beside it
     const size_t above = size_t(std::min(y, interior_.y0) - area_.y0);
     const size_t beside = size_t(std::clamp(y, interior_.y0, interior_.y1) - interior_.y0);
     const size_t below = size_t(std::max(y, interior_.y1) - interior_.y1);
-    size_t i = (above + below) * aw + beside * rest;
-    if (y < interior_.y0 || y >= interior_.y1) return i + size_t(x - area_.x0);
+    return (above + below) * aw + beside * rest;
+}
+
+size_t EdgeSums::index(int x, int y) const {
+    const size_t i = row_start(y);
+    if (interior_.empty() || y < interior_.y0 || y >= interior_.y1) return i + size_t(x - area_.x0);
     return i + (x < interior_.x0 ? size_t(x - area_.x0)
                                  : size_t(interior_.x0 - area_.x0) + size_t(x - interior_.x1));
 }

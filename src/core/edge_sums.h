@@ -68,21 +68,27 @@ class EdgeSums {
     const FixedPixel& at(int x, int y) const { return values_[index(x, y)]; }
     std::vector<FixedPixel>& values() { return values_; }
     const std::vector<FixedPixel>& values() const { return values_; }
+    // Calls f(x, sums) for every pixel held in row y (of the area), in order.
+    template <typename F>
+    void for_each_in_row(int y, F&& f) const {
+        if (y < area_.y0 || y >= area_.y1) return;
+        const bool split = y >= interior_.y0 && y < interior_.y1;  // the interior is in this row
+        const FixedPixel* v = values_.data() + row_start(y);
+        for (int x = area_.x0; x < area_.x1; ++x) {
+            if (split && x == interior_.x0) x = interior_.x1;
+            if (x >= area_.x1) break;
+            f(x, *v++);
+        }
+    }
     // Calls f(x, y, sums) for every pixel held, in order.
     template <typename F>
     void for_each(F&& f) const {
-        size_t i = 0;
         for (int y = area_.y0; y < area_.y1; ++y)
-            for (int x = area_.x0; x < area_.x1; ++x) {
-                if (interior_.contains(x, y)) {
-                    x = interior_.x1 - 1;
-                    continue;
-                }
-                f(x, y, values_[i++]);
-            }
+            for_each_in_row(y, [&](int x, const FixedPixel& p) { f(x, y, p); });
     }
 
   private:
+    size_t row_start(int y) const;  // the index of row y's first pixel held
     size_t index(int x, int y) const;
 
     Region area_, interior_;

@@ -653,7 +653,7 @@ std::string encode_tile(const Image& tile) {
     return out;
 }
 
-Result<Image> decode_tile(const std::string& bytes, int width, int height) {
+Result<Image> decode_tile(std::string_view bytes, int width, int height) {
     size_t expected = size_t(width) * size_t(height) * sizeof(Rgb);
     if (bytes.size() != expected) {
         return make_error(ErrorCode::kInvalidArgument,
@@ -690,10 +690,10 @@ Result<TileResult> decode_tile_result(const std::string& bytes, const Region& re
                           "tile: {} bytes, but a {}x{} tile's pixels alone are {} (then its edge "
                           "sums)",
                           bytes.size(), region.width(), region.height(), pixel_bytes);
-    auto pixels = decode_tile(bytes.substr(0, pixel_bytes), region.width(), region.height());
+    const std::string_view all(bytes);
+    auto pixels = decode_tile(all.substr(0, pixel_bytes), region.width(), region.height());
     if (!pixels.ok()) return pixels.error();
-    auto edges = decode_edge_sums(std::string_view(bytes).substr(pixel_bytes), region, frame_width,
-                                  frame_height);
+    auto edges = decode_edge_sums(all.substr(pixel_bytes), region, frame_width, frame_height);
     if (!edges.ok())
         return edges.error().with_context(
             fmt::format("tile {} (after its {} bytes of pixels)", region.to_string(), pixel_bytes));

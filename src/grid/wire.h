@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/edge_sums.h"
@@ -252,7 +253,7 @@ Result<json> parse_json(const std::string& text, const std::string& where);
 
 // Float tiles on the wire: little-endian float32 RGB, row-major, top row first.
 std::string encode_tile(const Image& tile);
-Result<Image> decode_tile(const std::string& bytes, int width, int height);
+Result<Image> decode_tile(std::string_view bytes, int width, int height);
 
 // Whether a render unit of `region` (grown to `region` from `core` by a blend band, if any) in a
 // frame of these settings traces its own pixels only and hands in edge sums with them: splatted,

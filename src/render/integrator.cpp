@@ -482,8 +482,7 @@ Result<Image> Renderer::render(const RenderSettings& s, const Region& region_in,
             // Only the tiles at the region's edge reach pixels it cannot make alone.
             const Region inner = edge_sums->interior();
             const Region reached = grow_region(t.sources, reach, s.width, s.height);
-            if (!(inner.x0 <= reached.x0 && inner.y0 <= reached.y0 && reached.x1 <= inner.x1 &&
-                  reached.y1 <= inner.y1)) {
+            if (!(intersect_regions(reached, inner) == reached)) {
                 std::lock_guard<std::mutex> lock(edge_mutex);
                 for (int y = reached.y0; y < reached.y1; ++y)
                     for (int x = reached.x0; x < reached.x1; ++x)

@@ -228,15 +228,10 @@ Result<Image> compose_frame_streamed(int width, int height, const std::vector<St
             held_here.assign(size_t(width), 0);
             for (size_t i : active) {
                 if (!tiles[i].edge_sums || y < reach[i].y0 || y >= reach[i].y1) continue;
-                const EdgeSums& e = held[i]->edges;
-                for (int x = e.area().x0; x < e.area().x1; ++x) {
-                    if (e.interior().contains(x, y)) {
-                        x = e.interior().x1 - 1;
-                        continue;
-                    }
-                    sums[size_t(x)] += e.at(x, y);
+                held[i]->edges.for_each_in_row(y, [&](int x, const FixedPixel& p) {
+                    sums[size_t(x)] += p;
                     held_here[size_t(x)] = 1;
-                }
+                });
             }
             for (int x = 0; x < width; ++x)
                 if (held_here[size_t(x)]) out.at(x, y) = pixel_from_sums(sums[size_t(x)]);

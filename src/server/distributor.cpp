@@ -54,6 +54,12 @@ Distributor::~Distributor() {
     stop();
 }
 
+Result<ProjectSettings> settings_of(const ProjectRecord& p) {
+    auto sj = parse_json(p.settings_json, "settings");
+    if (!sj.ok()) return sj.error();
+    return project_settings_from_json(*sj);
+}
+
 // Distributor Leases
 
 Result<WorkAssignment> Distributor::assignment_for(const UnitRecord& u) {
@@ -66,9 +72,7 @@ Result<WorkAssignment> Distributor::assignment_for(const UnitRecord& u) {
     if (!mj.ok()) return mj.error();
     auto manifest = scene_manifest_from_json(*mj);
     if (!manifest.ok()) return manifest.error();
-    auto sj = parse_json((*p)->settings_json, "settings");
-    if (!sj.ok()) return sj.error();
-    auto settings = project_settings_from_json(*sj);
+    auto settings = settings_of(**p);
     if (!settings.ok()) return settings.error();
     WorkAssignment w;
     w.unit_id = u.id;
@@ -554,9 +558,7 @@ Result<ProjectSettings> Distributor::fixed_settings(const std::string& project_i
     auto p = context_.store.get_project(project_id);
     if (!p.ok()) return p.error();
     if (!p->has_value()) return make_error(ErrorCode::kNotFound, "project {} is gone", project_id);
-    auto sj = parse_json((*p)->settings_json, "settings");
-    if (!sj.ok()) return sj.error();
-    auto s = project_settings_from_json(*sj);
+    auto s = settings_of(**p);
     if (!s.ok()) return s.error();
     std::lock_guard<std::mutex> lock(fixed_mutex_);
     if (fixed_settings_.size() >= 4096) fixed_settings_.clear();  // bounded: re-read when needed
@@ -587,9 +589,7 @@ Status Distributor::check_photons(const UnitRecord& unit, const UnitUpload& uplo
     if (!p.ok()) return p.error();
     if (!p->has_value())
         return make_error(ErrorCode::kNotFound, "project {} is gone", unit.project_id);
-    auto sj = parse_json((*p)->settings_json, "settings");
-    if (!sj.ok()) return sj.error();
-    auto s = project_settings_from_json(*sj);
+    auto s = settings_of(**p);
     if (!s.ok()) return s.error();
     auto map = decode_photon_map(upload.bytes);
     if (!map.ok())

@@ -151,6 +151,9 @@ struct DistributorContext {
     std::function<void()> changed;
 };
 
+// A project's settings, as stored with it (errors name the field).
+Result<ProjectSettings> settings_of(const ProjectRecord& p);
+
 class Distributor {
   public:
     // Called once with a provider's work, or nullopt when its wait ends empty.
@@ -332,6 +335,8 @@ class Distributor {
     void schedule_delete(const std::string& project_id);
     // A cancelled project's queued units are failed kUnitsPerDeleteBatch at a time likewise.
     void schedule_cancel(const std::string& project_id);
+    void enqueue(std::deque<std::string>& queue, std::set<std::string>& pending,
+                 const std::string& project_id);
     template <typename F>
     void run_batch(std::unique_lock<std::mutex>& lock, std::deque<std::string>& queue,
                    std::set<std::string>& pending, F&& one);

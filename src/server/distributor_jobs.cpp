@@ -23,36 +23,30 @@ namespace yafrid {
 
 namespace fs = std::filesystem;
 
-void Distributor::schedule_compose(const std::string& project_id) {
+// Queues a project's job unless it is queued already.
+void Distributor::enqueue(std::deque<std::string>& queue, std::set<std::string>& pending,
+                          const std::string& project_id) {
     std::lock_guard<std::mutex> lock(jobs_mutex_);
-    if (compose_pending_.insert(project_id).second) {
-        compose_queue_.push_back(project_id);
+    if (pending.insert(project_id).second) {
+        queue.push_back(project_id);
         jobs_cv_.notify_all();
     }
+}
+
+void Distributor::schedule_compose(const std::string& project_id) {
+    enqueue(compose_queue_, compose_pending_, project_id);
 }
 
 void Distributor::schedule_fill(const std::string& project_id) {
-    std::lock_guard<std::mutex> lock(jobs_mutex_);
-    if (fill_pending_.insert(project_id).second) {
-        fill_queue_.push_back(project_id);
-        jobs_cv_.notify_all();
-    }
+    enqueue(fill_queue_, fill_pending_, project_id);
 }
 
 void Distributor::schedule_delete(const std::string& project_id) {
-    std::lock_guard<std::mutex> lock(jobs_mutex_);
-    if (delete_pending_.insert(project_id).second) {
-        delete_queue_.push_back(project_id);
-        jobs_cv_.notify_all();
-    }
+    enqueue(delete_queue_, delete_pending_, project_id);
 }
 
 void Distributor::schedule_cancel(const std::string& project_id) {
-    std::lock_guard<std::mutex> lock(jobs_mutex_);
-    if (cancel_pending_.insert(project_id).second) {
-        cancel_queue_.push_back(project_id);
-        jobs_cv_.notify_all();
-    }
+    enqueue(cancel_queue_, cancel_pending_, project_id);
 }
 
 void Distributor::schedule_gc() {
@@ -131,27 +125,21 @@ void Distributor::resume_analyses() {
         return;
     }
     for (int64_t id : *ids) schedule_analyst(id);
-    // Cancelled projects whose queued units a server had not failed yet.
-    auto cancelling = context_.store.final_projects_with_queued_units();
-    if (cancelling.ok()) {
-        for (const std::string& id : *cancelling) schedule_cancel(id);
-    } else {
-        spdlog::error("looking for cancelled projects: {}", cancelling.error().message);
-    }
-    // Projects whose deletion a server began and did not finish.
-    auto deleting = context_.store.projects_being_deleted();
-    if (deleting.ok()) {
-        for (const std::string& id : *deleting) schedule_delete(id);
-    } else {
-        spdlog::error("looking for projects being deleted: {}", deleting.error().message);
-    }
-    // Huge projects whose units were being added when a server stopped (this one or another).
-    auto filling = context_.store.projects_with_pending_units();
-    if (filling.ok()) {
-        for (const std::string& id : *filling) schedule_fill(id);
-    } else {
-        spdlog::error("looking for projects with units to add: {}", filling.error().message);
-    }
+    // A huge project's batched jobs that a server stopped in (this one or another).
+    auto resume = [&](const Result<std::vector<std::string>>& ids, const char* what,
+                      void (Distributor::*schedule)(const std::string&)) {
+        if (!ids.ok()) {
+            spdlog::error("looking for {}: {}", what, ids.error().message);
+            return;
+        }
+        for (const std::string& id : *ids) (this->*schedule)(id);
+    };
+    resume(context_.store.final_projects_with_queued_units(), "cancelled projects",
+           &Distributor::schedule_cancel);
+    resume(context_.store.projects_being_deleted(), "projects being deleted",
+           &Distributor::schedule_delete);
+    resume(context_.store.projects_with_pending_units(), "projects with units to add",
+           &Distributor::schedule_fill);
     // A composition that another server on the database began and did not finish (it was
     // killed): composing again gives the same frames.
     auto composing = context_.store.projects_to_compose();
@@ -295,9 +283,9 @@ void Distributor::stop() {
 void Distributor::wait_idle() {
     std::unique_lock<std::mutex> lock(jobs_mutex_);
     jobs_cv_.wait(lock, [&] {
-        return stopping_ ||
-               (compose_queue_.empty() && analysis_queue_.empty() && fill_queue_.empty() &&
-                delete_queue_.empty() && !gc_pending_ && running_jobs_ == 0);
+        return stopping_ || (compose_queue_.empty() && analysis_queue_.empty() &&
+                             fill_queue_.empty() && delete_queue_.empty() &&
+                             cancel_queue_.empty() && !gc_pending_ && running_jobs_ == 0);
     });
 }
 
@@ -310,9 +298,7 @@ Status Distributor::plan_project(const UnitRecord& unit) {
     if (!units.ok()) return units.error();
     for (const UnitRecord& u : *units)
         if (u.kind == UnitKind::kRender) return {};  // planned already (a restart replayed it)
-    auto sj = parse_json((*p)->settings_json, "settings");
-    if (!sj.ok()) return sj.error();
-    auto s = project_settings_from_json(*sj);
+    auto s = settings_of(**p);
     if (!s.ok()) return s.error();
     auto bytes = context_.pool.get(unit.result_hash);
     if (!bytes.ok()) return bytes.error();
@@ -553,9 +539,7 @@ Status Distributor::compose_project(const std::string& id) {
     auto p = context_.store.get_project(id);
     if (!p.ok()) return p.error();
     if (!p->has_value() || (*p)->state != ProjectState::kComposing) return {};
-    auto sj = parse_json((*p)->settings_json, "settings");
-    if (!sj.ok()) return sj.error();
-    auto s = project_settings_from_json(*sj);
+    auto s = settings_of(**p);
     if (!s.ok()) return s.error();
     auto units = context_.store.list_units(id);
     if (!units.ok()) return units.error();

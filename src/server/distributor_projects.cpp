@@ -118,12 +118,6 @@ Result<std::vector<UnitRecord>> units_from_plan(const std::string& project_id,
     return units;
 }
 
-Result<ProjectSettings> settings_of(const ProjectRecord& p) {
-    auto sj = parse_json(p.settings_json, "settings");
-    if (!sj.ok()) return sj.error();
-    return project_settings_from_json(*sj);
-}
-
 }  // namespace
 
 // Distributor Projects

@@ -15,7 +15,7 @@ TEST(EdgeSumsTest, HoldsTheAreaLessTheInteriorEachPixelOnceInRowOrder) {
     const int w = 40, h = 30;
     for (Region tile :
          {Region{10, 10, 20, 18}, Region{0, 0, 12, 9}, Region{30, 25, 40, 30}, Region{0, 0, 40, 30},
-          Region{5, 5, 6, 20}, Region{5, 5, 7, 7}, Region{0, 4, 40, 5}}) {
+          Region{5, 5, 6, 20}, Region{5, 5, 7, 7}, Region{0, 4, 40, 5}, Region{0, 4, 40, 10}}) {
         SCOPED_TRACE(tile.to_string());
         EdgeSums e(tile, w, h);
         EXPECT_EQ(e.area(), grow_region(tile, 1, w, h));
