@@ -120,6 +120,10 @@ TEST(WireTest, EdgeSumsRoundTripAndAResultThatDoesNotFitIsRefused) {
     auto params = unit_params_from_json(to_json(ring), "params");
     ASSERT_TRUE(params.ok());
     EXPECT_TRUE(params->trace_ring);
+    auto bad_ring = unit_params_from_json({{"trace_ring", 1}}, "params");
+    ASSERT_FALSE(bad_ring.ok());
+    EXPECT_NE(bad_ring.error().message.find("trace_ring"), std::string::npos)
+        << bad_ring.error().message;
 
     // Splatted tiles without a band, in a frame without bands, that are not the whole frame.
     ProjectSettings s;
@@ -146,6 +150,11 @@ TEST(WireTest, EdgeSumsRoundTripAndAResultThatDoesNotFitIsRefused) {
     auto ob = work_assignment_from_json(old_server);
     ASSERT_TRUE(ob.ok());
     EXPECT_FALSE(ob->edge_sums);
+    json bad_server = to_json(w);
+    bad_server["edge_sums"] = "yes";
+    auto bb = work_assignment_from_json(bad_server);
+    ASSERT_FALSE(bb.ok());
+    EXPECT_NE(bb.error().message.find("edge_sums"), std::string::npos) << bb.error().message;
 
     Image pixels(tile.width(), tile.height());
     pixels.at(3, 4) = Rgb(0.5f, 0.25f, 1.0f);
