@@ -14,7 +14,10 @@
 # against a reference of its own; and the mirror-glass scene with a photon map (--photons),
 # against the same path-traced reference.
 # Usage: bench/cycles_bench.sh [RUNS] [REF_FACTOR] [SCENES]   (needs build/yafrid; installs
-# blender; SCENES: cornell, mirror-glass or both, the default)
+# blender; SCENES: cornell, mirror-glass or both, the default). SPPS="64 128" replaces the sample
+# counts of every scene; IMPORTANCE=0 leaves out the importance-sampled filter's renders (many
+# seeds of the few that matter, when rare fireflies decide the mean).
+
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # shellcheck source=bench/lib.sh
@@ -77,11 +80,12 @@ entries=()
 [ "$only" != cornell ] && entries+=("mirror-glass/mirror-glass.glb:64 128 256 512")
 for entry in "${entries[@]}"; do
     scene=build/examples/${entry%%:*}
-    read -r -a spps <<< "${entry#*:}"
+    read -r -a spps <<< "${SPPS:-${entry#*:}}"
     largest=${spps[${#spps[@]} - 1]}
     ref_spp=$((largest * factor))
     yafrid_render "$work/y-ref.exr" "$ref_spp" 1000 > /dev/null
-    yafrid_render "$work/fis-ref.exr" "$ref_spp" 1000 --pixel-filter importance > /dev/null
+    [ "${IMPORTANCE:-1}" = 0 ] ||
+        yafrid_render "$work/fis-ref.exr" "$ref_spp" 1000 --pixel-filter importance > /dev/null
     cycles_render "$work/c-ref.exr" "$ref_spp" 1000 > /dev/null
     yref=y-ref
     echo
@@ -101,22 +105,24 @@ for entry in "${entries[@]}"; do
     done
     echo
     echo "median ratio: $(printf '%s\n' "${ratios[@]}" | median) (mean relMSE), $(printf '%s\n' "${medians[@]}" | median) (median relMSE)"
-    echo
-    echo "yafrid with the pixel filter importance-sampled (\`--pixel-filter importance\`), against its own reference:"
-    echo
-    echo "| spp | seconds | relMSE: mean, median | relMSE x s, importance-sampled / splatted: mean, median | Cycles / yafrid importance-sampled: mean, median |"
-    echo "|---:|---:|---:|---:|---:|"
-    ratios=() medians=()
-    yref=fis-ref
-    for spp in "${spps[@]}"; do
-        read -r fs fe fm < <(measure yafrid "$spp" --pixel-filter importance)
-        ratios+=("$(ratio "${c_e[$spp]}" "${c_s[$spp]}" "$fe" "$fs")")
-        medians+=("$(ratio "${c_m[$spp]}" "${c_s[$spp]}" "$fm" "$fs")")
-        echo "| $spp | $fs | $fe, $fm | $(ratio "$fe" "$fs" "${y_e[$spp]}" "${y_s[$spp]}"), $(ratio "$fm" "$fs" "${y_m[$spp]}" "${y_s[$spp]}") | ${ratios[-1]}, ${medians[-1]} |"
-    done
-    yref=y-ref
-    echo
-    echo "median ratio importance-sampled: $(printf '%s\n' "${ratios[@]}" | median) (mean relMSE), $(printf '%s\n' "${medians[@]}" | median) (median relMSE)"
+    if [ "${IMPORTANCE:-1}" != 0 ]; then
+        echo
+        echo "yafrid with the pixel filter importance-sampled (\`--pixel-filter importance\`), against its own reference:"
+        echo
+        echo "| spp | seconds | relMSE: mean, median | relMSE x s, importance-sampled / splatted: mean, median | Cycles / yafrid importance-sampled: mean, median |"
+        echo "|---:|---:|---:|---:|---:|"
+        ratios=() medians=()
+        yref=fis-ref
+        for spp in "${spps[@]}"; do
+            read -r fs fe fm < <(measure yafrid "$spp" --pixel-filter importance)
+            ratios+=("$(ratio "${c_e[$spp]}" "${c_s[$spp]}" "$fe" "$fs")")
+            medians+=("$(ratio "${c_m[$spp]}" "${c_s[$spp]}" "$fm" "$fs")")
+            echo "| $spp | $fs | $fe, $fm | $(ratio "$fe" "$fs" "${y_e[$spp]}" "${y_s[$spp]}"), $(ratio "$fm" "$fs" "${y_m[$spp]}" "${y_s[$spp]}") | ${ratios[-1]}, ${medians[-1]} |"
+        done
+        yref=y-ref
+        echo
+        echo "median ratio importance-sampled: $(printf '%s\n' "${ratios[@]}" | median) (mean relMSE), $(printf '%s\n' "${medians[@]}" | median) (median relMSE)"
+    fi
     if [[ $scene == *mirror-glass* ]]; then
         echo
         echo "yafrid with a photon map (200,000 photons), against the same path-traced reference:"

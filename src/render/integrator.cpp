@@ -244,7 +244,7 @@ std::shared_ptr<const PhotonMap> Renderer::photon_map_in_use() const {
 Status Renderer::use_photon_map(std::shared_ptr<const PhotonMap> map) const {
     const PhotonMapSettings& ps = map->settings();
     const float radius =
-        ps.radius > 0 ? ps.radius : PhotonMap::automatic_radius(scene_->scene_radius(), ps.photons);
+        ps.radius > 0 ? ps.radius : PhotonMap::automatic_radius(*scene_, ps.photons);
     if (map->radius() != radius)
         return make_error(ErrorCode::kInvalidArgument,
                           "photon map: radius {} is not this scene's ({} for {} photons)",

@@ -89,9 +89,9 @@ int cell_coordinate(float v, float origin, float cell) {
 
 }  // namespace
 
-float PhotonMap::automatic_radius(float scene_radius, int photons) {
-    const float n = float(std::max(photons, 1));
-    return 0.005f * (2 * scene_radius) * std::sqrt(200000.0f / n);
+float PhotonMap::automatic_radius(const RenderScene& scene, int photons) {
+    const float n = float(std::max(photons, 1)) * scene.photon_density_gain();
+    return 0.005f * (2 * scene.scene_radius()) * std::sqrt(200000.0f / n);
 }
 
 Result<PhotonMap> PhotonMap::build(const RenderScene& scene, const PhotonMapSettings& settings,
@@ -108,9 +108,9 @@ Result<PhotonMap> PhotonMap::build(const RenderScene& scene, const PhotonMapSett
     PhotonMap map;
     map.shot_ = settings.photons;
     map.settings_ = settings;
-    map.radius_ = settings.radius > 0 ? settings.radius
-                                      : automatic_radius(scene.scene_radius(), settings.photons);
-    if (settings.photons == 0) {
+    map.radius_ = settings.radius > 0 ? settings.radius : automatic_radius(scene, settings.photons);
+    // Without a surface that turns photons none would be kept: none is shot.
+    if (settings.photons == 0 || scene.caustic_casters().empty()) {
         map.build_grid();
         return map;
     }

@@ -25,9 +25,10 @@ class PhotonMap {
   public:
     // The most photons one map may shoot.
     static constexpr int kMaxPhotons = kMaxMapPhotons;
-    // What `radius = 0` gives: 0.5 % of the scene's bounding-sphere diameter at 200,000 photons,
-    // falling as 1/sqrt(photons) (the density of photons grows with their number).
-    static float automatic_radius(float scene_radius, int photons);
+    // What `radius = 0` gives: 0.5 % of the scene's bounding-sphere diameter at 200,000 photons
+    // shot without aiming, falling as 1/sqrt(photons x the scene's aiming gain) (the density of
+    // photons on the casters grows with both: RenderScene::photon_density_gain).
+    static float automatic_radius(const RenderScene& scene, int photons);
 
     // Shoots the photons (on `threads` threads, 0: all) and builds the map.
     static Result<PhotonMap> build(const RenderScene& scene, const PhotonMapSettings& settings,

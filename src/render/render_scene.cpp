@@ -2,6 +2,7 @@
 #include "render/render_scene.h"
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <cstring>
 #include <map>
@@ -75,6 +76,66 @@ Vec3f equirect_to_direction(Vec2f uv) {
     det::sincos(theta, &s, &c);
     det::sincos(phi, &sp, &cp);
     return {s * sp, c, -s * cp};
+}
+
+// A cone of directions from a light's point that holds a caster's sphere.
+struct AimCone {
+    Vec3f axis;           // unit, towards the sphere's centre
+    float one_minus = 0;  // 1 - the cosine of its half-angle
+    float solid_angle = 0;
+};
+using AimCones = std::array<AimCone, RenderScene::kMaxCasters>;
+
+// The cones from q that hold the casters' spheres, and their total solid angle. With a normal n
+// (single-sided emitters), cones wholly behind the plane are left out. -1: q lies inside (or on) a
+// sphere, which no cone holds.
+int caster_cones(const std::vector<CausticCaster>& casters, const Vec3f& q, const Vec3f* n,
+                 AimCones* cones, float* total) {
+    int count = 0;
+    float sum = 0;
+    for (const CausticCaster& c : casters) {
+        const Vec3f v = c.center - q;
+        const float d2 = dot(v, v);
+        const float r2 = c.radius * c.radius;
+        if (!(d2 > r2 * 1.0001f)) return -1;
+        const float d = std::sqrt(d2);
+        const float sin2 = r2 / d2;
+        const Vec3f axis = v * (1 / d);
+        if (n && dot(axis, *n) < -std::sqrt(sin2)) continue;  // behind the emitter
+        const float one_minus = sin2 / (1 + std::sqrt(std::max(0.0f, 1 - sin2)));
+        AimCone& cone = (*cones)[size_t(count++)];
+        cone.axis = axis;
+        cone.one_minus = one_minus;
+        cone.solid_angle = 2 * kPi * one_minus;
+        sum += cone.solid_angle;
+    }
+    *total = sum;
+    return count;
+}
+
+// A direction uniform within one of the cones (chosen by u_pick in proportion to its solid
+// angle), and its density over all of them: the cones that hold it over their total.
+Vec3f sample_cones(const AimCones& cones, int count, float total, float u_pick, Vec2f u,
+                   float* pdf) {
+    int k = 0;
+    float below = 0;
+    const float target = u_pick * total;
+    for (; k < count - 1; ++k) {
+        if (target < below + cones[size_t(k)].solid_angle) break;
+        below += cones[size_t(k)].solid_angle;
+    }
+    const AimCone& c = cones[size_t(k)];
+    const float a = u.x * c.one_minus;  // 1 - cos
+    const float cos_t = 1 - a;
+    const float sin_t = std::sqrt(std::max(0.0f, a * (2 - a)));
+    float sp, cp;
+    det::sincos(2 * kPi * u.y, &sp, &cp);
+    const Vec3f d = normalize(Frame(c.axis).to_world(Vec3f(sin_t * cp, sin_t * sp, cos_t)));
+    int holding = 1;
+    for (int j = 0; j < count; ++j)
+        if (j != k && 1 - dot(d, cones[size_t(j)].axis) <= cones[size_t(j)].one_minus) ++holding;
+    *pdf = float(holding) / total;
+    return d;
 }
 
 }  // namespace
@@ -355,11 +416,124 @@ void RenderScene::build_lights(const SceneDesc& desc, const FlatScene& flat) {
         lights_.push_back(l);
         power.push_back(kPi * kPi * scene_radius_ * scene_radius_ * env_lum);
     }
-    // Photons leave every light but the environment (its caustics stay path traced).
+    // Photons leave every light but the environment (its caustics stay path traced), chosen by
+    // the power they aim at the casters (at least kMinAimShare of the largest share, as a share is
+    // measured from one point of a light).
+    // Photons of every light then fall on the casters as densely, 1 / sum(pmf * share) times as
+    // densely as without aiming.
     std::vector<float> photon_power = power;
     if (env_index_ >= 0) photon_power[size_t(env_index_)] = 0;
+    std::vector<float> shares(photon_power.size(), 0.0f);
+    float most = 0;
+    for (size_t i = 0; i < photon_power.size(); ++i) {
+        if (photon_power[i] > 0) shares[i] = aim_share(lights_[i]);
+        most = std::max(most, shares[i]);
+    }
+    double all = 0, aimed = 0;
+    for (size_t i = 0; i < photon_power.size(); ++i) {
+        if (!(photon_power[i] > 0)) continue;
+        const float share = std::max(shares[i], kMinAimShare * most);
+        all += photon_power[i];
+        aimed += double(photon_power[i]) * share;
+        photon_power[i] *= share;
+    }
+    photon_gain_ = aimed > 0 ? float(std::max(1.0, all / aimed)) : 1.0f;
     photon_distribution_ = Distribution1D(std::move(photon_power));
     light_distribution_ = Distribution1D(std::move(power));
+}
+
+bool RenderScene::turns_photons(const MaterialDesc& mat) {
+    // The least roughness any texel may give (a texture scales the factor by [0, 1]).
+    auto least = [](float factor, const TextureRef& texture) {
+        return texture.valid() ? 0.0f : clamp(factor, 0.0f, 1.0f);
+    };
+    const float rough = least(mat.roughness, mat.metallic_roughness_texture);
+    if (rough * rough < kSharpAlpha) return true;
+    const bool coat = mat.clearcoat > 0;
+    const float coat_rough = least(mat.clearcoat_roughness, mat.clearcoat_roughness_texture);
+    return coat && coat_rough * coat_rough < kSharpAlpha;
+}
+
+void RenderScene::build_casters() {
+    std::vector<Bounds3f> boxes;
+    for (const RenderMesh& m : meshes_) {
+        if (m.object_space || !turns_photons(materials_[size_t(m.material)])) continue;
+        Bounds3f box;
+        for (const Vec3f& p : m.p) box.extend(p);
+        if (!box.empty()) boxes.push_back(box);
+    }
+    for (const RenderInstance& in : instances_) {
+        const RenderMesh& m = meshes_[size_t(in.mesh)];
+        const Bounds3f& object = object_bounds_[size_t(in.mesh)];
+        if (object.empty() || !turns_photons(materials_[size_t(m.material)])) continue;
+        Bounds3f box;
+        for (int c = 0; c < 8; ++c) box.extend(in.to_world.transform_point(object.corner(c)));
+        boxes.push_back(box);
+    }
+    if (boxes.size() > size_t(kMaxCasters)) {
+        // Neighbours merged: sorted along the axis their centres spread most on, cut into
+        // kMaxCasters runs of (nearly) equal length.
+        Bounds3f centres;
+        for (const Bounds3f& b : boxes) centres.extend(b.center());
+        const Vec3f spread = centres.diagonal();
+        const int axis =
+            spread.x >= spread.y && spread.x >= spread.z ? 0 : (spread.y >= spread.z ? 1 : 2);
+        std::stable_sort(boxes.begin(), boxes.end(), [axis](const Bounds3f& a, const Bounds3f& b) {
+            return a.center()[axis] < b.center()[axis];
+        });
+        std::vector<Bounds3f> merged(static_cast<size_t>(kMaxCasters), Bounds3f{});
+        for (size_t i = 0; i < boxes.size(); ++i) {
+            Bounds3f& into = merged[i * size_t(kMaxCasters) / boxes.size()];
+            into.extend(boxes[i].lo);
+            into.extend(boxes[i].hi);
+        }
+        boxes = std::move(merged);
+    }
+    casters_.clear();
+    for (const Bounds3f& b : boxes) {
+        // A margin of a millionth of the scene, so rounding never leaves a corner outside.
+        const float r = 0.5f * length(b.diagonal()) * 1.0001f + 1e-6f * scene_radius_;
+        casters_.push_back(CausticCaster{b.center(), r});
+    }
+}
+
+float RenderScene::aim_share(const Light& l) const {
+    if (casters_.empty()) return 1;
+    AimCones cones;
+    float total = 0;
+    switch (l.kind) {
+        case LightKind::kTriangle: {
+            const Vec3f q = l.p0 + (l.e1 + l.e2) * (1.0f / 3);
+            const int n =
+                caster_cones(casters_, q, l.double_sided ? nullptr : &l.normal, &cones, &total);
+            if (n < 0 || total > kPi) return 1;
+            // The cosine-weighted emission's share in each (small) cone: its solid angle times
+            // the cosine at its axis over pi, per side.
+            float share = 0;
+            for (int k = 0; k < n; ++k) {
+                const float c = dot(cones[size_t(k)].axis, l.normal);
+                share += cones[size_t(k)].solid_angle *
+                         (l.double_sided ? std::abs(c) * 0.5f : std::max(c, 0.0f));
+            }
+            return clamp(share / kPi, 0.0f, 1.0f);
+        }
+        case LightKind::kPoint:
+        case LightKind::kSpot: {
+            const float full = l.kind == LightKind::kPoint ? 4 * kPi : 2 * kPi * (1 - l.cos_outer);
+            const int n = caster_cones(casters_, l.position, nullptr, &cones, &total);
+            if (n < 0 || total >= full) return 1;
+            return clamp(total / full, 0.0f, 1.0f);
+        }
+        case LightKind::kDirectional: {
+            float area = 0;
+            for (const CausticCaster& c : casters_) area += c.radius * c.radius;
+            const float full = scene_radius_ * scene_radius_;
+            return area >= full ? 1 : area / full;
+        }
+        case LightKind::kEnvironment:
+            return 1;
+    }
+    return 1;
 }
 
 Result<std::unique_ptr<RenderScene>> RenderScene::build(const SceneDesc& desc,
@@ -446,6 +620,7 @@ Result<std::unique_ptr<RenderScene>> RenderScene::build(const SceneDesc& desc,
     if (s->bounds_.empty()) s->bounds_.extend(Vec3f(0.0f));
     s->scene_center_ = s->bounds_.center();
     s->scene_radius_ = std::max(0.5f * length(s->bounds_.diagonal()), 1e-3f);
+    s->build_casters();
     s->build_lights(desc, flat);
 
     // Camera: an explicit view, else by name or "#index", else the first, else the default view.
@@ -1012,6 +1187,8 @@ bool RenderScene::triangle_emission(const Light& l, Vec2f b, float cos_l, Rgb* o
 }
 
 bool RenderScene::sample_photon(float u_select, Vec2f u_pos, Vec2f u_dir, PhotonStart* out) const {
+    // No surface can turn a photon: none would ever be kept.
+    if (casters_.empty()) return false;
     if (photon_distribution_.size() == 0 || !(photon_distribution_.total() > 0)) return false;
     float pmf;
     float u_side = 0;
@@ -1019,12 +1196,33 @@ bool RenderScene::sample_photon(float u_select, Vec2f u_pos, Vec2f u_dir, Photon
     if (!(pmf > 0)) return false;
     const Light& l = lights_[index];
     out->range = 0;
+    AimCones cones;
+    float total = 0;
     switch (l.kind) {
         case LightKind::kTriangle: {
-            // A uniform point, a cosine-weighted direction on the front (or on either side of a
-            // double-sided emitter, chosen by what is left of u_select).
             Vec2f b = sample_uniform_triangle(u_pos);
             Vec3f q = l.p0 + l.e1 * b.x + l.e2 * b.y;
+            const int aimed =
+                caster_cones(casters_, q, l.double_sided ? nullptr : &l.normal, &cones, &total);
+            if (aimed == 0) return false;  // every caster is behind this point
+            if (aimed > 0 && total <= kPi) {
+                // Within the cones: the side the direction leaves by, the cosine there, and
+                // radiance x cos x area / (pmf x density).
+                float pdf;
+                const Vec3f d = sample_cones(cones, aimed, total, u_side, u_dir, &pdf);
+                const float c = dot(d, l.normal);
+                if (!(c > 0) && !(l.double_sided && c < 0)) return false;
+                const Vec3f n = c > 0 ? l.normal : -l.normal;
+                Rgb e;
+                if (!triangle_emission(l, b, std::abs(c), &e)) return false;
+                out->ray.o = offset_ray_origin(q, n);
+                out->ray.d = d;
+                out->ray.tmax = kInfinity;
+                out->flux = e * (std::abs(c) * l.area / (pmf * pdf));
+                return is_finite(out->flux) && !is_black(out->flux);
+            }
+            // As it emits: a cosine-weighted direction on the front (or on either side of a
+            // double-sided emitter, chosen by what is left of u_select).
             Vec3f local = sample_cosine_hemisphere(u_dir);
             Vec3f n = l.normal;
             float sides = 1;
@@ -1046,36 +1244,79 @@ bool RenderScene::sample_photon(float u_select, Vec2f u_pos, Vec2f u_dir, Photon
             Vec3f d;
             float solid_angle;
             if (l.kind == LightKind::kPoint) {
-                d = sample_uniform_sphere(u_dir);
                 solid_angle = 4 * kPi;
             } else {
-                // Uniform in the outer cone.
-                float cos_t = 1 - u_dir.x * (1 - l.cos_outer);
-                float sin_t = std::sqrt(std::max(0.0f, 1 - cos_t * cos_t));
-                float sp, cp;
-                det::sincos(2 * kPi * u_dir.y, &sp, &cp);
-                d = normalize(Frame(l.direction).to_world(Vec3f(sin_t * cp, sin_t * sp, cos_t)));
                 solid_angle = 2 * kPi * (1 - l.cos_outer);
             }
-            Rgb flux = l.intensity * (solid_angle / pmf);
+            const int aimed = caster_cones(casters_, l.position, nullptr, &cones, &total);
+            Rgb flux;
+            if (aimed > 0 && total < solid_angle) {
+                float pdf;
+                d = sample_cones(cones, aimed, total, u_side, u_dir, &pdf);
+                flux = l.intensity * (1 / (pdf * pmf));
+            } else {
+                if (l.kind == LightKind::kPoint) {
+                    d = sample_uniform_sphere(u_dir);
+                } else {
+                    // Uniform in the outer cone.
+                    float cos_t = 1 - u_dir.x * (1 - l.cos_outer);
+                    float sin_t = std::sqrt(std::max(0.0f, 1 - cos_t * cos_t));
+                    float sp, cp;
+                    det::sincos(2 * kPi * u_dir.y, &sp, &cp);
+                    d = normalize(
+                        Frame(l.direction).to_world(Vec3f(sin_t * cp, sin_t * sp, cos_t)));
+                }
+                flux = l.intensity * (solid_angle / pmf);
+            }
             if (l.kind == LightKind::kSpot) flux *= spot_attenuation(l, d);
             out->ray.o = l.position;
             out->ray.d = d;
             out->ray.tmax = kInfinity;
             out->flux = flux;
             out->range = l.range;
-            return !is_black(flux);
+            return is_finite(flux) && !is_black(flux);
         }
         case LightKind::kDirectional: {
-            // From a disk as wide as the scene's bounding sphere, before it.
-            Vec2f disk = sample_uniform_disk_concentric(u_pos) * scene_radius_;
+            // From before the scene, within the casters' disks as the light sees them (a disk
+            // chosen by its area; the flux divides by the density of points over all of them),
+            // or from a disk as wide as the scene's bounding sphere where those cover more.
             Frame f(l.direction);
+            float area = 0;
+            for (const CausticCaster& c : casters_) area += c.radius * c.radius;
+            Vec2f at;
+            float pdf_area;
+            if (area < scene_radius_ * scene_radius_) {
+                const float target = u_side * area;
+                float below = 0;
+                size_t k = 0;
+                for (; k + 1 < casters_.size(); ++k) {
+                    const float a = casters_[k].radius * casters_[k].radius;
+                    if (target < below + a) break;
+                    below += a;
+                }
+                auto centre_of = [&](const CausticCaster& c) {
+                    const Vec3f v = c.center - scene_center_;
+                    return Vec2f(dot(v, f.s), dot(v, f.t));
+                };
+                at = centre_of(casters_[k]) +
+                     sample_uniform_disk_concentric(u_pos) * casters_[k].radius;
+                int holding = 1;
+                for (size_t j = 0; j < casters_.size(); ++j) {
+                    if (j == k) continue;
+                    const Vec2f v = at - centre_of(casters_[j]);
+                    if (v.x * v.x + v.y * v.y <= casters_[j].radius * casters_[j].radius) ++holding;
+                }
+                pdf_area = float(holding) / (kPi * area);
+            } else {
+                at = sample_uniform_disk_concentric(u_pos) * scene_radius_;
+                pdf_area = 1 / (kPi * scene_radius_ * scene_radius_);
+            }
             out->ray.o =
-                scene_center_ - l.direction * (2 * scene_radius_) + f.s * disk.x + f.t * disk.y;
+                scene_center_ - l.direction * (2 * scene_radius_) + f.s * at.x + f.t * at.y;
             out->ray.d = l.direction;
             out->ray.tmax = kInfinity;
-            out->flux = l.intensity * (kPi * scene_radius_ * scene_radius_ / pmf);
-            return !is_black(out->flux);
+            out->flux = l.intensity * (1 / (pdf_area * pmf));
+            return is_finite(out->flux) && !is_black(out->flux);
         }
         case LightKind::kEnvironment:
             return false;

@@ -103,6 +103,15 @@ struct PhotonStart {
     float range = 0;
 };
 
+// A sphere around geometry that can turn a photon onto a caustic path: a material with a smooth
+// or sharp lobe somewhere (RenderScene::turns_photons). A caustic photon's first hit is on one, so
+// photons are aimed at these spheres (Jensen's projection maps, with bounding cones), and none is
+// shot where it could only land on a rough surface first and be lost.
+struct CausticCaster {
+    Vec3f center;
+    float radius = 0;
+};
+
 struct Camera {
     Mat4 to_world;
     float tan_half_fov = 0.35f;
@@ -143,9 +152,28 @@ class RenderScene {
     // emissive triangle of `hit`, or escapes to the environment in `dir`.
     float light_pdf_hit(const Vec3f& p, const SurfaceHit& hit) const;
     float light_pdf_environment(const Vec3f& dir) const;
-    // A photon from a light chosen by power (every light but the environment), with its first
-    // ray. False if the chosen sample carries nothing.
+    // A photon from a light (every light but the environment), with its first ray, aimed at the
+    // caustic casters: the direction is drawn within the cones that bound them as seen from the
+    // light's point (uniformly, a cone chosen by its solid angle; the flux divides by that
+    // density), or as the light emits where no cone helps (the point lies inside a caster's
+    // sphere, or the cones cover more than the emission would). A light is chosen in proportion to
+    // its power times the share of it that the cones take (at least kMinAimShare of the largest
+    // light's share). False if the
+    // sample carries nothing or misses every cone's front.
     bool sample_photon(float u_select, Vec2f u_pos, Vec2f u_dir, PhotonStart* out) const;
+    // How many times denser caustic photons fall than they would shot without aiming (>= 1): the
+    // automatic photon radius shrinks by its square root.
+    float photon_density_gain() const { return photon_gain_; }
+    const std::vector<CausticCaster>& caustic_casters() const { return casters_; }
+    // The most casters aimed at: more are merged, in groups of neighbours, into this many.
+    static constexpr int kMaxCasters = 64;
+    // The least share of a light's power photons are chosen by, as a part of the largest share
+    // (its cones, seen from its centre, may miss casters that other points of it see).
+    static constexpr float kMinAimShare = 0.02f;
+    // Whether a material can turn a photon onto a caustic path somewhere on it (a lobe that may
+    // be smooth or sharp at some texel: roughness, or a clear coat's, that may fall below
+    // Bsdf's sharp limit).
+    static bool turns_photons(const MaterialDesc& mat);
     // Whether the light a BSDF ray found at `hit` is one that photons leave (a triangle light).
     bool emits_photons(const SurfaceHit& hit) const {
         return meshes_[size_t(hit.mesh)].light_offset >= 0;
@@ -182,6 +210,11 @@ class RenderScene {
     int material_of(const MeshDesc& mesh) const;
     Status choose_camera(const SceneDesc& desc, const FlatScene& flat, const SceneOptions& options);
     void build_lights(const SceneDesc& desc, const FlatScene& flat);
+    // The casters' spheres, from every mesh and instance whose material turns photons.
+    void build_casters();
+    // The share of light `l`'s photons (as it emits them) that start within the casters' cones,
+    // seen from its centre; 1 where it is not aimed.
+    float aim_share(const Light& l) const;
     // Whether a ray stops at a hit on an alpha-tested mesh (mesh, prim and barycentrics set; fills
     // the hit's texture coordinates and colour): not at a cut-out texel or at a blended surface
     // that the ray's hash lets through.
@@ -223,7 +256,9 @@ class RenderScene {
 
     std::vector<Light> lights_;
     Distribution1D light_distribution_;
-    Distribution1D photon_distribution_;  // the same powers, the environment's 0
+    Distribution1D photon_distribution_;  // power times aim share, the environment's 0
+    std::vector<CausticCaster> casters_;
+    float photon_gain_ = 1;
     int env_index_ = -1;
     Rgb env_color_{0.0f};
     int env_texture_ = -1;

@@ -27,9 +27,11 @@ UnitRecord analysis_unit(const std::string& project_id, const ProjectSettings& p
 
 // A frame's photon pass in benchmark Mpaths (its CPU seconds on a provider are this over the
 // provider's speed per thread): kPhotonWork benchmark paths per photon shot, measured on the
-// example scenes (1.3 for mirror-glass, 1.6 for the Cornell box; bench/RESULTS.md, "Photon pass
-// cost"). 0 without photons.
-constexpr double kPhotonWork = 1.5;
+// mirror-glass example (4.1: photons are aimed at its mirror and glass, and most go through
+// them; bench/RESULTS.md, "Photon pass cost"). A scene with nothing that turns photons (the
+// Cornell box) shoots none, which the server, not reading scenes, cannot know: it predicts the
+// pass anyway. 0 without photons.
+constexpr double kPhotonWork = 4.0;
 double photon_pass_work(const ProjectSettings& s);
 
 struct AnalystPlan {

@@ -159,6 +159,88 @@ TEST(PhotonMapTest, MapAndPathTracingAgreeOnANearMirrorsCaustic) {
     expect_map_and_path_tracing_to_agree(near_mirror_scene());
 }
 
+// The mirror scene with a small mirror instead (0.3 x 0.3, x = 1, y 0.1-0.4, z -0.15-0.15, facing
+// -x), far from the light: photons are aimed at it, not shot over the whole sphere of directions.
+// It still holds the reflection of kPoint towards the light images below.
+SceneDesc small_mirror_scene() {
+    SceneDesc scene = mirror_scene();
+    scene.meshes[1] = make_quad(Vec3f(1, 0.1f, -0.15f), Vec3f(0, 0, 0.3f), Vec3f(0, 0.3f, 0), 1);
+    return scene;
+}
+
+// A point light's caustic in a small mirror seen from afar (under 1 % of the light's directions
+// meet it): aimed photons land on the floor by the tens of thousands, and their estimate is the
+// mirror image's light, as with a mirror that fills half the sky.
+TEST(PhotonMapTest, PhotonsAreAimedAtASmallMirrorAndItsCausticIsTheMirrorImagesLight) {
+    SceneDesc scene = small_mirror_scene();
+    testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
+    auto renderer = Renderer::create(scene, SceneOptions{});
+    ASSERT_TRUE(renderer.ok()) << renderer.error().message;
+    ASSERT_EQ((*renderer)->scene().caustic_casters().size(), 1u);  // the mirror, not the floor
+    EXPECT_GT((*renderer)->scene().photon_density_gain(), 50.0f);
+    auto radiance = [](Vec3f light) {
+        Vec3f d = light - kPoint;
+        float dist = length(d);
+        return kAlbedo / kPi * 10 * (d.y / dist) / (dist * dist);
+    };
+    const float direct = radiance(Vec3f(0, 1, 0));
+    const float caustic = radiance(Vec3f(2, 1, 0));
+    RenderSettings s = small(4);
+    s.photons = 100000;
+    s.photon_radius = 0.1f;
+    RenderStats stats;
+    auto with_map = (*renderer)->render(s, {}, &stats);
+    ASSERT_TRUE(with_map.ok()) << with_map.error().message;
+    // Shot over the whole sphere, 0.4 % of them would reach the mirror.
+    EXPECT_GT(stats.photons_stored, 20000u);
+    const float found = with_map->mean().x - direct;
+    std::printf("caustic: %.5f found, %.5f expected (%.2f %%), %llu photons kept\n", found, caustic,
+                100 * (found / caustic - 1), static_cast<unsigned long long>(stats.photons_stored));
+    EXPECT_NEAR(found, caustic, 0.03f * caustic);
+}
+
+// Sunlight (a directional light, 2 lux, going down at 45 degrees towards +x) reflected by the
+// small mirror onto the floor at kPoint: the mirror turns it down at 45 degrees the other way, so
+// the caustic equals the direct light there. Photons start within the mirror's disk as the light
+// sees it, not over the whole scene's.
+TEST(PhotonMapTest, SunlightIsAimedAtASmallMirrorAndItsCausticEqualsTheDirectLight) {
+    SceneDesc scene = small_mirror_scene();
+    LightDesc sun;
+    sun.type = LightType::kDirectional;
+    sun.intensity = 2;
+    scene.lights.push_back(sun);
+    NodeDesc node;
+    const Vec3f from(-1, 3, 0);
+    node.matrix = Mat4::look_at(from, from + Vec3f(1, -1, 0), Vec3f(0, 0, 1));
+    node.light = int(scene.lights.size()) - 1;
+    scene.nodes.push_back(node);
+    scene.roots.push_back(int(scene.nodes.size()) - 1);
+    auto renderer = Renderer::create(scene, SceneOptions{});
+    ASSERT_TRUE(renderer.ok()) << renderer.error().message;
+    EXPECT_GT((*renderer)->scene().photon_density_gain(), 50.0f);
+    auto plain = (*renderer)->render(small(4));
+    ASSERT_TRUE(plain.ok());
+    const float direct = kAlbedo / kPi * 2 * std::sqrt(0.5f);
+    EXPECT_NEAR(plain->mean().x, direct, 1e-3f * direct);
+    RenderSettings s = small(4);
+    s.photons = 100000;
+    s.photon_radius = 0.05f;  // the caustic ends at x = 0.6
+    RenderStats stats;
+    auto with_map = (*renderer)->render(s, {}, &stats);
+    ASSERT_TRUE(with_map.ok()) << with_map.error().message;
+    EXPECT_GT(stats.photons_stored, 20000u);
+    const float found = with_map->mean().x - direct;
+    std::printf("caustic: %.5f found, %.5f expected (%.2f %%), %llu photons kept\n", found, direct,
+                100 * (found / direct - 1), static_cast<unsigned long long>(stats.photons_stored));
+    EXPECT_NEAR(found, direct, 0.03f * direct);
+}
+
+// An area light's caustic in the small mirror: the cones are drawn from each photon's own point
+// of the light, and map and path tracing agree.
+TEST(PhotonMapTest, MapAndPathTracingAgreeOnASmallMirrorsCausticFromAnAreaLight) {
+    expect_map_and_path_tracing_to_agree(small_mirror_scene());
+}
+
 // The map is a function of its settings alone: built on one thread or two, the same photons in
 // the same order; and a tile of a render with photons equals the same pixels of the whole frame.
 TEST(PhotonMapTest, MapAndTilesAreTheSameForAnyThreadCount) {
