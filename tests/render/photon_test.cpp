@@ -235,6 +235,74 @@ TEST(PhotonMapTest, SunlightIsAimedAtASmallMirrorAndItsCausticEqualsTheDirectLig
     EXPECT_NEAR(found, direct, 0.03f * direct);
 }
 
+// The small mirror's caustic of a spot light (at the point light's place, aimed between the mirror
+// and kPoint, whose inner cone holds both): the cones are cut to the spot's, and the caustic is the
+// point light's. And of a mirror cut into 100 pieces: more casters than are aimed at one by one
+// (RenderScene::kMaxCasters), merged into neighbours' spheres, give the same caustic.
+TEST(PhotonMapTest, SpotLightsAndManyPieceMirrorsAreAimedAtToo) {
+    auto radiance = [](Vec3f light) {
+        Vec3f d = light - kPoint;
+        float dist = length(d);
+        return kAlbedo / kPi * 10 * (d.y / dist) / (dist * dist);
+    };
+    const float direct = radiance(Vec3f(0, 1, 0));
+    const float caustic = radiance(Vec3f(2, 1, 0));
+    auto expect_caustic = [&](SceneDesc scene, const char* what) {
+        SCOPED_TRACE(what);
+        auto renderer = Renderer::create(scene, SceneOptions{});
+        ASSERT_TRUE(renderer.ok()) << renderer.error().message;
+        EXPECT_GT((*renderer)->scene().photon_density_gain(), 10.0f);
+        auto plain = (*renderer)->render(small(4));
+        ASSERT_TRUE(plain.ok());
+        EXPECT_NEAR(plain->mean().x, direct, 1e-3f * direct);
+        RenderSettings s = small(4);
+        s.photons = 100000;
+        s.photon_radius = 0.1f;
+        RenderStats stats;
+        auto with_map = (*renderer)->render(s, {}, &stats);
+        ASSERT_TRUE(with_map.ok()) << with_map.error().message;
+        EXPECT_GT(stats.photons_stored, 20000u);
+        const float found = with_map->mean().x - direct;
+        std::printf("%s: caustic %.5f found, %.5f expected (%.2f %%), %llu photons kept\n", what,
+                    found, caustic, 100 * (found / caustic - 1),
+                    static_cast<unsigned long long>(stats.photons_stored));
+        EXPECT_NEAR(found, caustic, 0.03f * caustic);
+    };
+
+    SceneDesc spot = small_mirror_scene();
+    LightDesc light;
+    light.type = LightType::kSpot;
+    light.intensity = 10;
+    light.inner_cone_angle = 30 * kPi / 180;
+    light.outer_cone_angle = 40 * kPi / 180;
+    spot.lights.push_back(light);
+    NodeDesc node;
+    const Vec3f at(0, 1, 0);
+    node.matrix = Mat4::look_at(at, at + Vec3f(0.8f, -0.6f, 0), Vec3f(0, 0, 1));
+    node.light = int(spot.lights.size()) - 1;
+    spot.nodes.push_back(node);
+    spot.roots.push_back(int(spot.nodes.size()) - 1);
+    expect_caustic(spot, "spot light");
+
+    SceneDesc pieces = small_mirror_scene();
+    pieces.meshes.resize(1);
+    pieces.nodes[0].meshes = {0};
+    for (int i = 0; i < 10; ++i)
+        for (int j = 0; j < 10; ++j) {
+            pieces.meshes.push_back(
+                make_quad(Vec3f(1, 0.1f + 0.03f * float(j), -0.15f + 0.03f * float(i)),
+                          Vec3f(0, 0, 0.03f), Vec3f(0, 0.03f, 0), 1));
+            pieces.nodes[0].meshes.push_back(int(pieces.meshes.size()) - 1);
+        }
+    testing::add_point_light(pieces, Vec3f(0, 1, 0), 10);
+    {
+        auto renderer = Renderer::create(pieces, SceneOptions{});
+        ASSERT_TRUE(renderer.ok());
+        EXPECT_EQ((*renderer)->scene().caustic_casters().size(), size_t(RenderScene::kMaxCasters));
+    }
+    expect_caustic(pieces, "a mirror in 100 pieces");
+}
+
 // An area light's caustic in the small mirror: the cones are drawn from each photon's own point
 // of the light, and map and path tracing agree.
 TEST(PhotonMapTest, MapAndPathTracingAgreeOnASmallMirrorsCausticFromAnAreaLight) {
