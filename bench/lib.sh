@@ -113,3 +113,23 @@ load_cleanup() {
     [ "$postgres" = 1 ] && "${as_pg[@]}" "$pg_bin/pg_ctl" -D "$work/pg" -m immediate stop > /dev/null 2>&1
     rm -rf "$work"
 }
+
+# scale_speed TRACE TARGET_SECONDS: sets $speed (the trace's median provider speed), $one and
+# $twice (one provider's simulated time on 16-px tiles at that speed and at twice it: the
+# difference is half the render time, the rest overhead per unit and scene setup, which do not
+# scale with the speed) and $scaled (the speed at which one provider's render time is TARGET).
+# shellcheck disable=SC2034  # the variables are the function's results
+scale_speed() {
+    speed=$(python3 -c 'import json, statistics, sys
+p = json.load(open(sys.argv[1]))["providers"]
+p = p["providers"] if isinstance(p, dict) else p
+print(statistics.median_low([x["speed"] for x in p if x.get("speed")]))' "$1")
+    at_speed() {
+        "$yafrid" simulate --trace "$1" --workunit 16 --scheduling queue --providers 1 \
+            --speed "$2" --json | grep -o '"simulated_s":[0-9.e+-]*' | cut -d: -f2
+    }
+    one=$(at_speed "$1" "$speed")
+    twice=$(at_speed "$1" "$(awk -v s="$speed" 'BEGIN {print 2 * s}')")
+    scaled=$(awk -v s="$speed" -v a="$one" -v b="$twice" -v g="$2" \
+        'BEGIN {printf "%.6g", s * 2 * (a - b) / g}')
+}

@@ -39,17 +39,7 @@ fi
 times() { grep -o '"simulated_s":[0-9.e+-]*' <<<"$1" | cut -d: -f2; }
 ntasks() { grep -o '"tasks":[0-9]*' <<<"$1" | cut -d: -f2 | head -n -1; }
 
-# The speed that makes one provider take TARGET seconds on 16-px tiles.
-speed=$(python3 -c 'import json, statistics, sys
-p = json.load(open(sys.argv[1]))["providers"]
-p = p["providers"] if isinstance(p, dict) else p
-print(statistics.median_low([x["speed"] for x in p if x.get("speed")]))' "$trace")
-# One provider at the trace's speed and at twice it: the difference is half the render time, the
-# rest is overhead (per unit, scene setup), which does not scale with the speed.
-at() { times "$("$yafrid" simulate --trace "$trace" --workunit 16 --scheduling queue --providers 1 --speed "$1" --json)"; }
-one=$(at "$speed")
-twice=$(at "$(awk -v s="$speed" 'BEGIN {print 2 * s}')")
-scaled=$(awk -v s="$speed" -v a="$one" -v b="$twice" -v g="$target" 'BEGIN {printf "%.6g", s * 2 * (a - b) / g}')
+scale_speed "$trace" "$target"
 echo "machine: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc) cores; trace: ${settings[*]}, one provider ${one} s at speed ${speed} (${twice} s at twice it); scaled to speed ${scaled} (one provider's render time ${target} s); pixel filter of the tasks: $filter_name"
 echo
 

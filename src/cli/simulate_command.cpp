@@ -31,6 +31,7 @@ struct SimulateFlags {
     std::string scheduling = "trace";  // trace | queue | auction
     double latency_ms = 0.5, bandwidth_mbps = 1000, overhead_ms = -1, setup_ms = -1, scene_mb = 0;
     std::vector<std::string> fails, joins;
+    std::string deadlines;  // "0.5,1,2": MAgArRO's deadline mode at these fractions of T0
     bool json_out = false;
 };
 
@@ -167,8 +168,25 @@ int run_simulate(const SimulateFlags& f) {
         sets.push_back(trace->speeds);
     }
 
+    std::vector<double> fractions;
+    if (!f.deadlines.empty()) {
+        auto fr = parse_numbers(f.deadlines, "--deadline-fractions");
+        if (!fr.ok()) return fail(fr.error());
+        fractions = *fr;
+    }
     json rows = json::array();
-    if (!f.json_out) {
+    if (!f.json_out && !fractions.empty()) {
+        fmt::print(
+            "# {}; {}; per-unit overhead {:.1f} ms, scene setup {:.0f} ms per "
+            "provider; latency {:.2f} ms; deadlines as fractions of T0, the predicted finish at "
+            "the trace's {} spp\n",
+            cut, o.auction ? "auctions" : "queue", o.unit_overhead_s * 1000.0,
+            o.scene_setup_s * 1000.0, f.latency_ms, s.spp);
+        fmt::print(
+            "| providers | tasks | T0 (s) | fraction | deadline (s) | spp | predicted (s) | "
+            "simulated (s) | simulated / deadline |\n");
+        fmt::print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    } else if (!f.json_out) {
         fmt::print(
             "# {} task(s), {}; {}; per-unit overhead {:.1f} ms, scene setup {:.0f} ms per "
             "provider{}; latency {:.2f} ms\n",
@@ -212,6 +230,30 @@ int run_simulate(const SimulateFlags& f) {
         if (f.levels >= 1)
             tasks = partition_tasks(cost_density(*trace), f.levels, frames,
                                     traces_ring(filter, edge_sums, false), int(online));
+        if (!fractions.empty()) {
+            const double t0 = predicted_finish(tasks, providers);
+            for (double fraction : fractions) {
+                auto d = simulate_deadline(tasks, std::max(1, s.spp), providers, o, fraction * t0);
+                if (!d.ok()) return fail(d.error());
+                const double late = d->run.finished_s / (fraction * t0);
+                rows.push_back({{"providers", providers.size()},
+                                {"tasks", tasks.size()},
+                                {"t0_s", t0},
+                                {"fraction", fraction},
+                                {"deadline_s", fraction * t0},
+                                {"spp", d->spp},
+                                {"on_time_predicted", d->on_time},
+                                {"predicted_s", d->predicted_s},
+                                {"simulated_s", d->run.finished_s},
+                                {"simulated_over_deadline", late}});
+                if (!f.json_out)
+                    fmt::print(
+                        "| {} | {} | {:.2f} | {} | {:.2f} | {} | {:.2f} | {:.2f} | {:.3f} |\n",
+                        providers.size(), tasks.size(), t0, fraction, fraction * t0, d->spp,
+                        d->predicted_s, d->run.finished_s, late);
+            }
+            continue;
+        }
         auto r = simulate(tasks, providers, o);
         if (!r.ok()) return fail(r.error());
         double measured = as_measured && cut == "as measured" ? trace->measured_makespan_s : 0;
@@ -269,6 +311,10 @@ void add_simulate_command(CLI::App& app) {
                     "Each provider's scene setup before its first unit (default: measured)");
     cmd->add_option("--fail", f->fails, "SECONDS:K: provider K is killed at that time");
     cmd->add_option("--join", f->joins, "SECONDS:N: N more providers join at that time");
+    cmd->add_option("--deadline-fractions", f->deadlines,
+                    "MAgArRO's deadline mode: for each fraction F (e.g. 0.5,1,2) the samples per "
+                    "pixel that the Analyst would plan to finish by F x T0 (T0: the predicted "
+                    "finish at the trace's samples), simulated against that deadline");
     cmd->add_flag("--json", f->json_out, "Print JSON instead of a table");
     cmd->callback([f] { set_exit_code(run_simulate(*f)); });
 }

@@ -11,6 +11,7 @@
 #include "grid/bid_model.h"
 #include "optimize/partition.h"
 #include "server/distributor.h"
+#include "server/sched/blackboard.h"
 #include "server/store/store.h"
 #include "util/hash.h"
 
@@ -412,6 +413,54 @@ SimProject sim_project(const std::vector<SimTask>& tasks, bool auction) {
         p.units.push_back(u);
     }
     return p;
+}
+
+double predicted_finish(const std::vector<SimTask>& tasks,
+                        const std::vector<SimProvider>& providers, double scale) {
+    std::vector<double> works, speeds;
+    for (const SimTask& t : tasks)
+        works.push_back((t.estimated_work > 0 ? t.estimated_work : t.work) * scale);
+    for (const SimProvider& p : providers)
+        if (p.join_s <= 0) speeds.push_back(p.speed);
+    return predict_makespan(std::move(works), speeds);
+}
+
+Result<SimDeadlineResult> simulate_deadline(const std::vector<SimTask>& tasks, int spp,
+                                            const std::vector<SimProvider>& providers,
+                                            const SimOptions& options, double deadline_s,
+                                            int max_spp) {
+    if (spp < 1)
+        return make_error(ErrorCode::kInvalidArgument,
+                          "deadline: the tasks' spp must be at least 1");
+    if (!(deadline_s > 0) || !std::isfinite(deadline_s))
+        return make_error(ErrorCode::kInvalidArgument, "deadline: {} s is not a positive time",
+                          deadline_s);
+    auto finish = [&](int n) { return predicted_finish(tasks, providers, double(n) / spp); };
+    SimDeadlineResult out;
+    // The predicted finish grows with the samples: the most that fit, by bisection.
+    int lo = 1, hi = std::max(1, max_spp);
+    if (finish(lo) <= deadline_s) {  // else even one sample is late: the plan takes one
+        out.on_time = true;
+        while (lo < hi) {
+            const int mid = lo + (hi - lo + 1) / 2;
+            if (finish(mid) <= deadline_s)
+                lo = mid;
+            else
+                hi = mid - 1;
+        }
+    }
+    out.spp = lo;
+    out.predicted_s = finish(lo);
+    std::vector<SimTask> scaled = tasks;
+    const double k = double(lo) / spp;
+    for (SimTask& t : scaled) {
+        t.work *= k;
+        t.estimated_work *= k;
+    }
+    auto run = simulate(scaled, providers, options);
+    if (!run.ok()) return run.error();
+    out.run = std::move(*run);
+    return out;
 }
 
 Result<SimResult> simulate(const std::vector<SimTask>& tasks,

@@ -99,6 +99,27 @@ SimProject sim_project(const std::vector<SimTask>& tasks, bool auction);
 Result<SimResult> simulate(const std::vector<SimTask>& tasks,
                            const std::vector<SimProvider>& providers, const SimOptions& options);
 
+// MAgArRO's deadline mode on virtual providers. The tasks' work is that of `spp` samples per pixel;
+// the plan gives the frame the most samples per pixel (1 to max_spp) whose finish, predicted as the
+// Analyst predicts it (predict_makespan of the tasks' estimates on the speeds of the providers
+// online at time 0), is within `deadline_s`; then the plan is simulated, and its finish (time 0
+// to the last result) is what the deadline is held against. Samples scale every task's work and
+// estimate alike (a sample costs the same throughout a task); the Analyst's choice of level is not
+// simulated.
+struct SimDeadlineResult {
+    int spp = 1;             // the plan's samples per pixel
+    double predicted_s = 0;  // its predicted finish
+    bool on_time = false;    // predicted within the deadline (false: even 1 sample is late)
+    SimResult run;
+};
+Result<SimDeadlineResult> simulate_deadline(const std::vector<SimTask>& tasks, int spp,
+                                            const std::vector<SimProvider>& providers,
+                                            const SimOptions& options, double deadline_s,
+                                            int max_spp = 1 << 16);
+// The finish the Analyst predicts for the tasks on the providers online at time 0.
+double predicted_finish(const std::vector<SimTask>& tasks,
+                        const std::vector<SimProvider>& providers, double scale = 1);
+
 // A measured project, as the server reports it: the units (GET /projects/{id}/units), the
 // providers' speeds (GET /providers) and the project (GET /projects/{id}).
 struct SimTrace {

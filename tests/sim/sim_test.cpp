@@ -35,6 +35,35 @@ TEST(SimulateTest, OneProviderTakesTheSumOfItsTasks) {
     EXPECT_EQ(r->leases, 10);
 }
 
+// The deadline mode: 64 tasks of 16 samples a pixel (work 1 each) on 8 providers of speed 1 take
+// 8 s; twice that time affords twice the samples, half of it half, and the simulated render
+// finishes by its deadline (within the network's few milliseconds). A deadline that not even one
+// sample meets is planned at one sample, and said late.
+TEST(SimulateTest, DeadlinePlansTheSamplesThatFillTheTimeAndFinishesByIt) {
+    std::vector<SimProvider> providers;
+    for (int i = 0; i < 8; ++i) providers.push_back(SimProvider{fmt::format("p{}", i), 1.0});
+    SimOptions o;  // the default network: 0.5 ms each way
+    const std::vector<SimTask> tasks = row_of_tasks(64, 1.0);
+    EXPECT_NEAR(predicted_finish(tasks, providers), 8.0, 1e-9);
+    for (auto [deadline, spp] : {std::pair{16.0, 32}, std::pair{4.0, 8}, std::pair{8.0, 16}}) {
+        SCOPED_TRACE(deadline);
+        auto r = simulate_deadline(tasks, 16, providers, o, deadline);
+        ASSERT_TRUE(r.ok()) << r.error().message;
+        EXPECT_EQ(r->spp, spp);
+        EXPECT_TRUE(r->on_time);
+        EXPECT_NEAR(r->predicted_s, deadline, 1e-9);
+        EXPECT_EQ(r->run.units, 64);
+        EXPECT_GE(r->run.finished_s, deadline);
+        EXPECT_LT(r->run.finished_s, deadline * 1.01);
+    }
+    auto late = simulate_deadline(tasks, 16, providers, o, 0.1);
+    ASSERT_TRUE(late.ok());
+    EXPECT_EQ(late->spp, 1);
+    EXPECT_FALSE(late->on_time);
+    EXPECT_FALSE(simulate_deadline(tasks, 16, providers, o, -1).ok());
+    EXPECT_FALSE(simulate_deadline(tasks, 0, providers, o, 10).ok());
+}
+
 TEST(SimulateTest, OverheadAndLatencyAddPerUnit) {
     SimOptions o = quiet_network();
     o.unit_overhead_s = 0.1;
