@@ -494,6 +494,10 @@ Result<SimTrace> trace_from_json(const json& project, const json& units, const j
         auto s = project_settings_from_json(project.at("settings"));
         if (!s.ok()) return s.error();
         trace.settings = *s;
+        // A project saved by a server from before edge sums says nothing of them: its tiles
+        // traced the ring (the store's migration 15 says the same of such projects).
+        if (project.at("settings").is_object() && !project.at("settings").contains("edge_sums"))
+            trace.settings.edge_sums = false;
         std::map<std::string, double> speed;
         for (const json& p : providers.at("providers"))
             speed[p.at("id").get<std::string>()] = p.at("speed").get<double>();

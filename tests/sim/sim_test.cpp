@@ -199,16 +199,24 @@ TEST(SimulateTest, TraceGivesWorkFromMeasuredSecondsAndTheOverhead) {
         EXPECT_LT(splatted, previous) << size;
         previous = splatted;
     }
-    // A splatted unit that handed in edge sums traced its own pixels only; one of a project from
-    // before edge sums traced the ring too: its measured seconds are spread over those pixels.
+    // A splatted unit that handed in edge sums traced its own pixels only; one of a project that
+    // did not (or from before edge sums: the settings do not name them) traced the ring too: its
+    // measured seconds are spread over those pixels.
     project["settings"]["pixel_filter"] = "splat";
+    project["settings"]["edge_sums"] = true;
     auto sums = trace_from_json(project, units, providers);
     ASSERT_TRUE(sums.ok());
     EXPECT_NEAR(cost_density(*sums).total(), 4.5, 1e-4);
-    project["settings"]["edge_sums"] = false;
-    auto splat = trace_from_json(project, units, providers);
-    ASSERT_TRUE(splat.ok());
-    EXPECT_NEAR(cost_density(*splat).total(), 4.5 * 256 / (17 * 16), 1e-4);
+    for (bool older : {false, true}) {
+        if (older)
+            project["settings"].erase("edge_sums");
+        else
+            project["settings"]["edge_sums"] = false;
+        auto splat = trace_from_json(project, units, providers);
+        ASSERT_TRUE(splat.ok());
+        EXPECT_FALSE(splat->settings.edge_sums);
+        EXPECT_NEAR(cost_density(*splat).total(), 4.5 * 256 / (17 * 16), 1e-4) << older;
+    }
     EXPECT_TRUE(traces_ring(PixelFilter::kSplat, false, false));
     EXPECT_TRUE(traces_ring(PixelFilter::kSplat, true, true));  // a blended frame's tiles do
     EXPECT_FALSE(traces_ring(PixelFilter::kSplat, true, false));
