@@ -19,15 +19,7 @@ trace=${2:-}
 counts=${3:-1,2,4,8,64,256,1024}
 fractions=${4:-0.5,1,2}
 edges=${5:-sums}
-yafrid=$PWD/build/yafrid
-scene=$PWD/build/examples/mirror-glass/mirror-glass.glb
-settings=(--width 512 --height 384 --spp 16 --light-samples 4 --max-depth 8)
-grid_scratch
-if [ -z "$trace" ]; then
-    trace=${TMPDIR:-/tmp}/yafrid-scaling-trace.json
-    cp "$(grid_trace 1 --workunit 16)" "$trace"
-    echo "measured trace kept in $trace (pass it as TRACE to run again without measuring)"
-fi
+paper_trace "$trace"
 scale_speed "$trace" "$target"
 echo "machine: $(lscpu | sed -n 's/^Model name: *//p'), $(nproc) cores; trace: ${settings[*]}, one provider ${one} s at speed ${speed}; scaled to speed ${scaled} (one provider's render time ${target} s); tile edges: $edges"
 for cut in "--levels 3 --scheduling auction" "--workunit 16 --scheduling queue"; do

@@ -133,3 +133,21 @@ print(statistics.median_low([x["speed"] for x in p if x.get("speed")]))' "$1")
     scaled=$(awk -v s="$speed" -v a="$one" -v b="$twice" -v g="$2" \
         'BEGIN {printf "%.6g", s * 2 * (a - b) / g}')
 }
+
+# paper_trace TRACE: the trace of the paper-like example that the scaling benchmarks simulate:
+# TRACE if given, else one measured now on a local grid (512x384, 16 spp, 4 light samples, depth
+# 8, uniform 16-px tiles, one provider) and kept in $TMPDIR/yafrid-scaling-trace.json. Sets
+# $yafrid, $scene, $settings, $work and $pids (grid_scratch) and $trace.
+# shellcheck disable=SC2034  # the variables are the function's results
+paper_trace() {
+    yafrid=$PWD/build/yafrid
+    scene=$PWD/build/examples/mirror-glass/mirror-glass.glb
+    settings=(--width 512 --height 384 --spp 16 --light-samples 4 --max-depth 8)
+    grid_scratch
+    trace=$1
+    if [ -z "$trace" ]; then
+        trace=${TMPDIR:-/tmp}/yafrid-scaling-trace.json
+        cp "$(grid_trace 1 --workunit 16)" "$trace"
+        echo "measured trace kept in $trace (pass it as TRACE to run again without measuring)"
+    fi
+}

@@ -27,15 +27,7 @@ if [ -n "${5:-}" ]; then
     filter+=(--tile-edges "$5")
     filter_name="$filter_name, tile edges: $5"
 fi
-yafrid=$PWD/build/yafrid
-scene=$PWD/build/examples/mirror-glass/mirror-glass.glb
-settings=(--width 512 --height 384 --spp 16 --light-samples 4 --max-depth 8)
-grid_scratch
-if [ -z "$trace" ]; then
-    trace=${TMPDIR:-/tmp}/yafrid-scaling-trace.json
-    cp "$(grid_trace 1 --workunit 16)" "$trace"
-    echo "measured trace kept in $trace (pass it as TRACE to run again without measuring)"
-fi
+paper_trace "$trace"
 times() { grep -o '"simulated_s":[0-9.e+-]*' <<<"$1" | cut -d: -f2; }
 ntasks() { grep -o '"tasks":[0-9]*' <<<"$1" | cut -d: -f2 | head -n -1; }
 

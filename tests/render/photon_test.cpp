@@ -68,6 +68,13 @@ SceneDesc near_mirror_scene() {
     return scene;
 }
 
+// The radiance at kPoint from a point light of 10 cd at `light` (or at its mirror image).
+float point_light_radiance(Vec3f light) {
+    Vec3f d = light - kPoint;
+    float dist = length(d);
+    return kAlbedo / kPi * 10 * (d.y / dist) / (dist * dist);
+}
+
 // A point light of intensity I at (0, 1, 0): the floor at kPoint receives I cos / d^2 directly
 // and, through the mirror, I cos' / d'^2 from the light's image at (2, 1, 0). Checks that the
 // map adds that caustic, once, to path tracing of `max_depth` (1: direct light only; 2: path
@@ -76,13 +83,8 @@ void expect_point_light_caustic(SceneDesc scene, int max_depth) {
     testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
     auto renderer = Renderer::create(scene, SceneOptions{});
     ASSERT_TRUE(renderer.ok()) << renderer.error().message;
-    auto radiance = [](Vec3f light) {
-        Vec3f d = light - kPoint;
-        float dist = length(d);
-        return kAlbedo / kPi * 10 * (d.y / dist) / (dist * dist);
-    };
-    const float direct = radiance(Vec3f(0, 1, 0));
-    const float caustic = radiance(Vec3f(2, 1, 0));
+    const float direct = point_light_radiance(Vec3f(0, 1, 0));
+    const float caustic = point_light_radiance(Vec3f(2, 1, 0));
 
     auto plain = (*renderer)->render(small(4));
     ASSERT_TRUE(plain.ok());
@@ -168,6 +170,41 @@ SceneDesc small_mirror_scene() {
     return scene;
 }
 
+// A light on a root node placed by `to_world` (a spot or directional light points along its -z).
+void add_light(SceneDesc& scene, const LightDesc& light, const Mat4& to_world) {
+    scene.lights.push_back(light);
+    NodeDesc node;
+    node.matrix = to_world;
+    node.light = int(scene.lights.size()) - 1;
+    scene.nodes.push_back(node);
+    scene.roots.push_back(int(scene.nodes.size()) - 1);
+}
+
+// Renders `scene` directly, then with 100,000 photons within `radius`: kPoint must get `direct`
+// without the map, `direct + caustic` with it (within 3 %), the aiming's density gain must exceed
+// `min_gain` and at least 20,000 photons must be kept (shot over the whole sphere, well under 1 %
+// of them would reach the small mirror).
+void expect_aimed_caustic(const SceneDesc& scene, float direct, float caustic, float radius,
+                          float min_gain) {
+    auto renderer = Renderer::create(scene, SceneOptions{});
+    ASSERT_TRUE(renderer.ok()) << renderer.error().message;
+    EXPECT_GT((*renderer)->scene().photon_density_gain(), min_gain);
+    auto plain = (*renderer)->render(small(4));
+    ASSERT_TRUE(plain.ok());
+    EXPECT_NEAR(plain->mean().x, direct, 1e-3f * direct);
+    RenderSettings s = small(4);
+    s.photons = 100000;
+    s.photon_radius = radius;
+    RenderStats stats;
+    auto with_map = (*renderer)->render(s, {}, &stats);
+    ASSERT_TRUE(with_map.ok()) << with_map.error().message;
+    EXPECT_GT(stats.photons_stored, 20000u);
+    const float found = with_map->mean().x - direct;
+    std::printf("caustic: %.5f found, %.5f expected (%.2f %%), %llu photons kept\n", found, caustic,
+                100 * (found / caustic - 1), static_cast<unsigned long long>(stats.photons_stored));
+    EXPECT_NEAR(found, caustic, 0.03f * caustic);
+}
+
 // A point light's caustic in a small mirror seen from afar (under 1 % of the light's directions
 // meet it): aimed photons land on the floor by the tens of thousands, and their estimate is the
 // mirror image's light, as with a mirror that fills half the sky.
@@ -177,26 +214,8 @@ TEST(PhotonMapTest, PhotonsAreAimedAtASmallMirrorAndItsCausticIsTheMirrorImagesL
     auto renderer = Renderer::create(scene, SceneOptions{});
     ASSERT_TRUE(renderer.ok()) << renderer.error().message;
     ASSERT_EQ((*renderer)->scene().caustic_casters().size(), 1u);  // the mirror, not the floor
-    EXPECT_GT((*renderer)->scene().photon_density_gain(), 50.0f);
-    auto radiance = [](Vec3f light) {
-        Vec3f d = light - kPoint;
-        float dist = length(d);
-        return kAlbedo / kPi * 10 * (d.y / dist) / (dist * dist);
-    };
-    const float direct = radiance(Vec3f(0, 1, 0));
-    const float caustic = radiance(Vec3f(2, 1, 0));
-    RenderSettings s = small(4);
-    s.photons = 100000;
-    s.photon_radius = 0.1f;
-    RenderStats stats;
-    auto with_map = (*renderer)->render(s, {}, &stats);
-    ASSERT_TRUE(with_map.ok()) << with_map.error().message;
-    // Shot over the whole sphere, 0.4 % of them would reach the mirror.
-    EXPECT_GT(stats.photons_stored, 20000u);
-    const float found = with_map->mean().x - direct;
-    std::printf("caustic: %.5f found, %.5f expected (%.2f %%), %llu photons kept\n", found, caustic,
-                100 * (found / caustic - 1), static_cast<unsigned long long>(stats.photons_stored));
-    EXPECT_NEAR(found, caustic, 0.03f * caustic);
+    expect_aimed_caustic(scene, point_light_radiance(Vec3f(0, 1, 0)),
+                         point_light_radiance(Vec3f(2, 1, 0)), 0.1f, 50);
 }
 
 // Sunlight (a directional light, 2 lux, going down at 45 degrees towards +x) reflected by the
@@ -208,31 +227,10 @@ TEST(PhotonMapTest, SunlightIsAimedAtASmallMirrorAndItsCausticEqualsTheDirectLig
     LightDesc sun;
     sun.type = LightType::kDirectional;
     sun.intensity = 2;
-    scene.lights.push_back(sun);
-    NodeDesc node;
     const Vec3f from(-1, 3, 0);
-    node.matrix = Mat4::look_at(from, from + Vec3f(1, -1, 0), Vec3f(0, 0, 1));
-    node.light = int(scene.lights.size()) - 1;
-    scene.nodes.push_back(node);
-    scene.roots.push_back(int(scene.nodes.size()) - 1);
-    auto renderer = Renderer::create(scene, SceneOptions{});
-    ASSERT_TRUE(renderer.ok()) << renderer.error().message;
-    EXPECT_GT((*renderer)->scene().photon_density_gain(), 50.0f);
-    auto plain = (*renderer)->render(small(4));
-    ASSERT_TRUE(plain.ok());
+    add_light(scene, sun, Mat4::look_at(from, from + Vec3f(1, -1, 0), Vec3f(0, 0, 1)));
     const float direct = kAlbedo / kPi * 2 * std::sqrt(0.5f);
-    EXPECT_NEAR(plain->mean().x, direct, 1e-3f * direct);
-    RenderSettings s = small(4);
-    s.photons = 100000;
-    s.photon_radius = 0.05f;  // the caustic ends at x = 0.6
-    RenderStats stats;
-    auto with_map = (*renderer)->render(s, {}, &stats);
-    ASSERT_TRUE(with_map.ok()) << with_map.error().message;
-    EXPECT_GT(stats.photons_stored, 20000u);
-    const float found = with_map->mean().x - direct;
-    std::printf("caustic: %.5f found, %.5f expected (%.2f %%), %llu photons kept\n", found, direct,
-                100 * (found / direct - 1), static_cast<unsigned long long>(stats.photons_stored));
-    EXPECT_NEAR(found, direct, 0.03f * direct);
+    expect_aimed_caustic(scene, direct, direct, 0.05f, 50);  // the caustic ends at x = 0.6
 }
 
 // The small mirror's caustic of a spot light (at the point light's place, aimed between the mirror
@@ -240,49 +238,20 @@ TEST(PhotonMapTest, SunlightIsAimedAtASmallMirrorAndItsCausticEqualsTheDirectLig
 // point light's. And of a mirror cut into 100 pieces: more casters than are aimed at one by one
 // (RenderScene::kMaxCasters), merged into neighbours' spheres, give the same caustic.
 TEST(PhotonMapTest, SpotLightsAndManyPieceMirrorsAreAimedAtToo) {
-    auto radiance = [](Vec3f light) {
-        Vec3f d = light - kPoint;
-        float dist = length(d);
-        return kAlbedo / kPi * 10 * (d.y / dist) / (dist * dist);
-    };
-    const float direct = radiance(Vec3f(0, 1, 0));
-    const float caustic = radiance(Vec3f(2, 1, 0));
-    auto expect_caustic = [&](SceneDesc scene, const char* what) {
-        SCOPED_TRACE(what);
-        auto renderer = Renderer::create(scene, SceneOptions{});
-        ASSERT_TRUE(renderer.ok()) << renderer.error().message;
-        EXPECT_GT((*renderer)->scene().photon_density_gain(), 10.0f);
-        auto plain = (*renderer)->render(small(4));
-        ASSERT_TRUE(plain.ok());
-        EXPECT_NEAR(plain->mean().x, direct, 1e-3f * direct);
-        RenderSettings s = small(4);
-        s.photons = 100000;
-        s.photon_radius = 0.1f;
-        RenderStats stats;
-        auto with_map = (*renderer)->render(s, {}, &stats);
-        ASSERT_TRUE(with_map.ok()) << with_map.error().message;
-        EXPECT_GT(stats.photons_stored, 20000u);
-        const float found = with_map->mean().x - direct;
-        std::printf("%s: caustic %.5f found, %.5f expected (%.2f %%), %llu photons kept\n", what,
-                    found, caustic, 100 * (found / caustic - 1),
-                    static_cast<unsigned long long>(stats.photons_stored));
-        EXPECT_NEAR(found, caustic, 0.03f * caustic);
-    };
-
+    const float direct = point_light_radiance(Vec3f(0, 1, 0));
+    const float caustic = point_light_radiance(Vec3f(2, 1, 0));
     SceneDesc spot = small_mirror_scene();
     LightDesc light;
     light.type = LightType::kSpot;
     light.intensity = 10;
     light.inner_cone_angle = 30 * kPi / 180;
     light.outer_cone_angle = 40 * kPi / 180;
-    spot.lights.push_back(light);
-    NodeDesc node;
     const Vec3f at(0, 1, 0);
-    node.matrix = Mat4::look_at(at, at + Vec3f(0.8f, -0.6f, 0), Vec3f(0, 0, 1));
-    node.light = int(spot.lights.size()) - 1;
-    spot.nodes.push_back(node);
-    spot.roots.push_back(int(spot.nodes.size()) - 1);
-    expect_caustic(spot, "spot light");
+    add_light(spot, light, Mat4::look_at(at, at + Vec3f(0.8f, -0.6f, 0), Vec3f(0, 0, 1)));
+    {
+        SCOPED_TRACE("spot light");
+        expect_aimed_caustic(spot, direct, caustic, 0.1f, 10);
+    }
 
     SceneDesc pieces = small_mirror_scene();
     pieces.meshes.resize(1);
@@ -295,12 +264,11 @@ TEST(PhotonMapTest, SpotLightsAndManyPieceMirrorsAreAimedAtToo) {
             pieces.nodes[0].meshes.push_back(int(pieces.meshes.size()) - 1);
         }
     testing::add_point_light(pieces, Vec3f(0, 1, 0), 10);
-    {
-        auto renderer = Renderer::create(pieces, SceneOptions{});
-        ASSERT_TRUE(renderer.ok());
-        EXPECT_EQ((*renderer)->scene().caustic_casters().size(), size_t(RenderScene::kMaxCasters));
-    }
-    expect_caustic(pieces, "a mirror in 100 pieces");
+    auto renderer = Renderer::create(pieces, SceneOptions{});
+    ASSERT_TRUE(renderer.ok());
+    EXPECT_EQ((*renderer)->scene().caustic_casters().size(), size_t(RenderScene::kMaxCasters));
+    SCOPED_TRACE("a mirror in 100 pieces");
+    expect_aimed_caustic(pieces, direct, caustic, 0.1f, 10);
 }
 
 // An area light's caustic in the small mirror: the cones are drawn from each photon's own point
