@@ -172,12 +172,9 @@ SceneDesc small_mirror_scene() {
 
 // A light on a root node placed by `to_world` (a spot or directional light points along its -z).
 void add_light(SceneDesc& scene, const LightDesc& light, const Mat4& to_world) {
-    scene.lights.push_back(light);
     NodeDesc node;
     node.matrix = to_world;
-    node.light = int(scene.lights.size()) - 1;
-    scene.nodes.push_back(node);
-    scene.roots.push_back(int(scene.nodes.size()) - 1);
+    testing::add_light(scene, light, node);
 }
 
 // Renders `scene` directly, then with 100,000 photons within `radius`: kPoint must get `direct`

@@ -64,17 +64,23 @@ inline void add_root(SceneDesc& scene) {
     scene.roots = {int(scene.nodes.size()) - 1};
 }
 
+// `light` on a new root node placed as `node` says (a spot or directional light points along
+// the node's -z).
+inline void add_light(SceneDesc& scene, const LightDesc& light, NodeDesc node) {
+    scene.lights.push_back(light);
+    node.light = int(scene.lights.size()) - 1;
+    scene.nodes.push_back(node);
+    scene.roots.push_back(int(scene.nodes.size()) - 1);
+}
+
 // A point light of `candela` (colour white) on a root node at `position`.
 inline void add_point_light(SceneDesc& scene, Vec3f position, float candela) {
     LightDesc light;
     light.type = LightType::kPoint;
     light.intensity = candela;
-    scene.lights.push_back(light);
     NodeDesc node;
     node.translation = position;
-    node.light = int(scene.lights.size()) - 1;
-    scene.nodes.push_back(node);
-    scene.roots.push_back(int(scene.nodes.size()) - 1);
+    add_light(scene, light, node);
 }
 
 // A root node holding `cam` with its world transform.
