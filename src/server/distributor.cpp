@@ -66,11 +66,7 @@ Result<WorkAssignment> Distributor::assignment_for(const UnitRecord& u) {
     auto p = context_.store.get_project(u.project_id);
     if (!p.ok()) return p.error();
     if (!p->has_value()) return make_error(ErrorCode::kNotFound, "project vanished");
-    auto manifest_text = context_.pool.get((*p)->manifest_hash);
-    if (!manifest_text.ok()) return manifest_text.error();
-    auto mj = parse_json(*manifest_text, "manifest");
-    if (!mj.ok()) return mj.error();
-    auto manifest = scene_manifest_from_json(*mj);
+    auto manifest = manifest_of((*p)->manifest_hash);
     if (!manifest.ok()) return manifest.error();
     auto settings = settings_of(**p);
     if (!settings.ok()) return settings.error();
@@ -81,7 +77,7 @@ Result<WorkAssignment> Distributor::assignment_for(const UnitRecord& u) {
     w.deadline_ms = u.deadline_ms;
     w.lease_seconds = settings_.lease_seconds;
     w.manifest_hash = (*p)->manifest_hash;
-    w.manifest = std::move(manifest.value());
+    w.manifest = **manifest;
     w.settings = *settings;
     w.frame = u.frame;
     w.region = u.region;
@@ -549,6 +545,25 @@ Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
     return complete(upload.provider_id, upload.unit_id, *h, upload.report, agreement);
 }
 
+Result<std::shared_ptr<const SceneManifest>> Distributor::manifest_of(const std::string& hash) {
+    {
+        std::lock_guard<std::mutex> lock(manifest_mutex_);
+        auto it = manifests_.find(hash);
+        if (it != manifests_.end()) return it->second;
+    }
+    auto text = context_.pool.get(hash);
+    if (!text.ok()) return text.error();
+    auto mj = parse_json(*text, "manifest");
+    if (!mj.ok()) return mj.error();
+    auto manifest = scene_manifest_from_json(*mj);
+    if (!manifest.ok()) return manifest.error();
+    auto shared = std::make_shared<const SceneManifest>(std::move(*manifest));
+    std::lock_guard<std::mutex> lock(manifest_mutex_);
+    if (manifests_.size() >= 1024) manifests_.clear();  // bounded: read again when needed
+    manifests_.emplace(hash, shared);
+    return shared;
+}
+
 Result<ProjectSettings> Distributor::fixed_settings(const std::string& project_id) {
     {
         std::lock_guard<std::mutex> lock(fixed_mutex_);
@@ -571,8 +586,11 @@ Result<ProjectSettings> Distributor::fixed_settings(const std::string& project_i
 // wrong and replaced while the tile was rendered).
 Status Distributor::check_photons(const UnitRecord& unit, const UnitUpload& upload) {
     if (unit.kind == UnitKind::kRender) {
-        // A frame has photons exactly when it has a photon unit (made with the project): one
-        // indexed lookup, no settings to read for every tile.
+        // A frame has photons exactly when it has a photon unit, made with the project when its
+        // settings ask for photons (fixed at creation): no lookup for a project without them.
+        auto fixed = fixed_settings(unit.project_id);
+        if (!fixed.ok()) return fixed.error();
+        if (fixed->photons <= 0) return {};
         auto photons = context_.store.photon_unit(unit.project_id, unit.frame);
         if (!photons.ok()) return photons.error();
         if (!photons->has_value()) return {};

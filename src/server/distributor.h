@@ -296,8 +296,11 @@ class Distributor {
     // Whether a photon unit's map, or the map a render unit's tile used, is the right one.
     // A project's settings as created, cached (every upload needs them): only the fields that
     // never change after creation may be read from it (the frame's size, the pixel filter,
-    // edge_sums), not those the Analyst re-plans.
+    // edge_sums, photons), not those the Analyst re-plans.
     Result<ProjectSettings> fixed_settings(const std::string& project_id);
+    // The scene manifest stored under `hash` in the pool, parsed (cached: a hash names one
+    // content).
+    Result<std::shared_ptr<const SceneManifest>> manifest_of(const std::string& hash);
     Status check_photons(const UnitRecord& unit, const UnitUpload& upload);
     Result<std::string> analysis_agreement(const UnitRecord& unit, const std::string& provider_id,
                                            const Image& result, const std::string& result_hash);
@@ -383,6 +386,10 @@ class Distributor {
     std::condition_variable jobs_cv_;
     std::mutex fixed_mutex_;
     std::unordered_map<std::string, ProjectSettings> fixed_settings_;
+    // Scene manifests by their hash (content-addressed, so never stale), read and parsed once
+    // instead of at every lease.
+    std::mutex manifest_mutex_;
+    std::unordered_map<std::string, std::shared_ptr<const SceneManifest>> manifests_;
     std::deque<std::string> compose_queue_;
     std::set<std::string> compose_pending_;
     std::deque<int64_t> analysis_queue_;
