@@ -78,6 +78,11 @@ Vec3f equirect_to_direction(Vec2f uv) {
     return {s * sp, c, -s * cp};
 }
 
+// The solid angle a point or spot light emits into: the sphere, or the spot's outer cone.
+float punctual_solid_angle(const Light& l) {
+    return l.kind == LightKind::kPoint ? 4 * kPi : 2 * kPi * (1 - l.cos_outer);
+}
+
 // A cone of directions from a light's point that holds a caster's sphere.
 struct AimCone {
     Vec3f axis;           // unit, towards the sphere's centre
@@ -519,7 +524,7 @@ float RenderScene::aim_share(const Light& l) const {
         }
         case LightKind::kPoint:
         case LightKind::kSpot: {
-            const float full = l.kind == LightKind::kPoint ? 4 * kPi : 2 * kPi * (1 - l.cos_outer);
+            const float full = punctual_solid_angle(l);
             const int n = caster_cones(casters_, l.position, nullptr, &cones, &total);
             if (n < 0 || total >= full) return 1;
             return clamp(total / full, 0.0f, 1.0f);
@@ -1242,12 +1247,7 @@ bool RenderScene::sample_photon(float u_select, Vec2f u_pos, Vec2f u_dir, Photon
         case LightKind::kPoint:
         case LightKind::kSpot: {
             Vec3f d;
-            float solid_angle;
-            if (l.kind == LightKind::kPoint) {
-                solid_angle = 4 * kPi;
-            } else {
-                solid_angle = 2 * kPi * (1 - l.cos_outer);
-            }
+            const float solid_angle = punctual_solid_angle(l);
             const int aimed = caster_cones(casters_, l.position, nullptr, &cones, &total);
             Rgb flux;
             if (aimed > 0 && total < solid_angle) {

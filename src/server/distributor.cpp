@@ -546,11 +546,7 @@ Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
 }
 
 Result<std::shared_ptr<const SceneManifest>> Distributor::manifest_of(const std::string& hash) {
-    {
-        std::lock_guard<std::mutex> lock(manifest_mutex_);
-        auto it = manifests_.find(hash);
-        if (it != manifests_.end()) return it->second;
-    }
+    if (auto cached = manifests_.find(hash)) return *cached;
     auto text = context_.pool.get(hash);
     if (!text.ok()) return text.error();
     auto mj = parse_json(*text, "manifest");
@@ -558,26 +554,18 @@ Result<std::shared_ptr<const SceneManifest>> Distributor::manifest_of(const std:
     auto manifest = scene_manifest_from_json(*mj);
     if (!manifest.ok()) return manifest.error();
     auto shared = std::make_shared<const SceneManifest>(std::move(*manifest));
-    std::lock_guard<std::mutex> lock(manifest_mutex_);
-    if (manifests_.size() >= 1024) manifests_.clear();  // bounded: read again when needed
-    manifests_.emplace(hash, shared);
+    manifests_.put(hash, shared);
     return shared;
 }
 
 Result<ProjectSettings> Distributor::fixed_settings(const std::string& project_id) {
-    {
-        std::lock_guard<std::mutex> lock(fixed_mutex_);
-        auto it = fixed_settings_.find(project_id);
-        if (it != fixed_settings_.end()) return it->second;
-    }
+    if (auto cached = fixed_settings_.find(project_id)) return *cached;
     auto p = context_.store.get_project(project_id);
     if (!p.ok()) return p.error();
     if (!p->has_value()) return make_error(ErrorCode::kNotFound, "project {} is gone", project_id);
     auto s = settings_of(**p);
     if (!s.ok()) return s.error();
-    std::lock_guard<std::mutex> lock(fixed_mutex_);
-    if (fixed_settings_.size() >= 4096) fixed_settings_.clear();  // bounded: re-read when needed
-    fixed_settings_.emplace(project_id, *s);
+    fixed_settings_.put(project_id, *s);
     return *s;
 }
 

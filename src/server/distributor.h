@@ -135,6 +135,31 @@ struct Comparison {
     std::string png;  // the difference picture
 };
 
+// Values that never go stale (a project's fixed settings, a content-addressed manifest), shared
+// between threads; emptied when it holds `limit` of them, after which they are read again as
+// needed.
+template <typename V>
+class StableCache {
+  public:
+    explicit StableCache(size_t limit) : limit_(limit) {}
+    std::optional<V> find(const std::string& key) const {
+        std::lock_guard<std::mutex> lock(mu_);
+        auto it = map_.find(key);
+        if (it == map_.end()) return std::nullopt;
+        return it->second;
+    }
+    void put(const std::string& key, V value) {
+        std::lock_guard<std::mutex> lock(mu_);
+        if (map_.size() >= limit_) map_.clear();
+        map_.emplace(key, std::move(value));
+    }
+
+  private:
+    mutable std::mutex mu_;
+    std::unordered_map<std::string, V> map_;
+    size_t limit_;
+};
+
 struct DistributorContext {
     Store& store;
     Pool& pool;
@@ -292,8 +317,6 @@ class Distributor {
 
   private:
     struct Waiter;
-    // The key an analysis result is compared by (Store::complete_unit's `agreement`).
-    // Whether a photon unit's map, or the map a render unit's tile used, is the right one.
     // A project's settings as created, cached (every upload needs them): only the fields that
     // never change after creation may be read from it (the frame's size, the pixel filter,
     // edge_sums, photons), not those the Analyst re-plans.
@@ -301,7 +324,9 @@ class Distributor {
     // The scene manifest stored under `hash` in the pool, parsed (cached: a hash names one
     // content).
     Result<std::shared_ptr<const SceneManifest>> manifest_of(const std::string& hash);
+    // Whether a photon unit's map, or the map a render unit's tile used, is the right one.
     Status check_photons(const UnitRecord& unit, const UnitUpload& upload);
+    // The key an analysis result is compared by (Store::complete_unit's `agreement`).
     Result<std::string> analysis_agreement(const UnitRecord& unit, const std::string& provider_id,
                                            const Image& result, const std::string& result_hash);
     Result<int> copies_for(const std::string& provider_id, int64_t unit_id,
@@ -384,12 +409,9 @@ class Distributor {
 
     std::mutex jobs_mutex_;
     std::condition_variable jobs_cv_;
-    std::mutex fixed_mutex_;
-    std::unordered_map<std::string, ProjectSettings> fixed_settings_;
-    // Scene manifests by their hash (content-addressed, so never stale), read and parsed once
-    // instead of at every lease.
-    std::mutex manifest_mutex_;
-    std::unordered_map<std::string, std::shared_ptr<const SceneManifest>> manifests_;
+    StableCache<ProjectSettings> fixed_settings_{4096};
+    // Scene manifests by their hash, read and parsed once instead of at every lease.
+    StableCache<std::shared_ptr<const SceneManifest>> manifests_{1024};
     std::deque<std::string> compose_queue_;
     std::set<std::string> compose_pending_;
     std::deque<int64_t> analysis_queue_;
