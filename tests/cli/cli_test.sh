@@ -233,6 +233,23 @@ echo '{"project": ' > "$work/broken-trace.json"
 expect simulate_names_the_malformed_trace_file nonzero 'broken-trace.json: malformed JSON' -- \
     "$yafrid" simulate --trace "$work/broken-trace.json"
 expect simulate_needs_a_trace_or_a_project nonzero 'give --trace FILE' -- "$yafrid" simulate
+# A trace of one finished unit: deadline fractions that are not positive finite numbers are
+# refused, naming the flag, and an endless one names the time.
+cat > "$work/one-unit-trace.json" <<'JSON'
+{"project": {"settings": {"width": 16, "height": 16, "workunit": 16, "spp": 4}},
+ "units": {"units": [{"id": 1, "kind": "render", "state": "done", "frame": 0,
+   "core": [0, 0, 16, 16], "region": [0, 0, 16, 16], "render_seconds": 1.0,
+   "provider_id": "p", "leased_ms": 1000, "finished_ms": 2100}]},
+ "providers": {"providers": [{"id": "p", "speed": 1.0}]}}
+JSON
+expect simulate_plays_a_deadline 0 'simulated / deadline' -- \
+    "$yafrid" simulate --trace "$work/one-unit-trace.json" --deadline-fractions 0.5,2
+for bad in 0,1 -1 nan abc; do
+    expect "simulate_refuses_deadline_fractions_$bad" nonzero "deadline-fractions" -- \
+        "$yafrid" simulate --trace "$work/one-unit-trace.json" --deadline-fractions "$bad"
+done
+expect simulate_refuses_an_endless_deadline nonzero 'inf s is not a positive time' -- \
+    "$yafrid" simulate --trace "$work/one-unit-trace.json" --deadline-fractions inf
 
 # An installed binary finds its rule base under PREFIX/share/yafrid, not in the source tree.
 build=$(dirname "$yafrid")

@@ -1,6 +1,7 @@
 // `yafrid simulate` on the real scheduler: replays, speed-ups, failures, joins, auctions, traces.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <numeric>
 
 #include "sim/simulate.h"
@@ -61,6 +62,11 @@ TEST(SimulateTest, DeadlinePlansTheSamplesThatFillTheTimeAndFinishesByIt) {
     EXPECT_EQ(late->spp, 1);
     EXPECT_FALSE(late->on_time);
     EXPECT_FALSE(simulate_deadline(tasks, 16, providers, o, -1).ok());
+    EXPECT_FALSE(simulate_deadline(tasks, 16, providers, o, 0).ok());
+    EXPECT_FALSE(simulate_deadline(tasks, 16, providers, o, std::nan("")).ok());
+    auto endless = simulate_deadline(tasks, 16, providers, o, HUGE_VAL);
+    ASSERT_FALSE(endless.ok());
+    EXPECT_NE(endless.error().message.find("not a positive time"), std::string::npos);
     EXPECT_FALSE(simulate_deadline(tasks, 0, providers, o, 10).ok());
 }
 
