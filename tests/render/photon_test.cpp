@@ -75,34 +75,53 @@ float point_light_radiance(Vec3f light) {
     return kAlbedo / kPi * 10 * (d.y / dist) / (dist * dist);
 }
 
+// How expect_map_caustic renders with the map and what it asks of it.
+struct MapRun {
+    int photons = 0;
+    float radius = 0;
+    int max_depth = 1;        // path tracing's (1: direct light only: the caustic is the map's)
+    uint64_t min_stored = 0;  // photons the map must keep at least
+    float min_gain = 0;       // the aiming's density gain must exceed it (0: not checked)
+};
+
+// Renders `scene` directly, then with the map: kPoint must get `direct` without it (no caustic),
+// `direct + caustic` with it (within 3 %).
+void expect_map_caustic(const SceneDesc& scene, float direct, float caustic, const MapRun& run) {
+    auto renderer = Renderer::create(scene, SceneOptions{});
+    ASSERT_TRUE(renderer.ok()) << renderer.error().message;
+    if (run.min_gain > 0) {
+        EXPECT_GT((*renderer)->scene().photon_density_gain(), run.min_gain);
+    }
+    auto plain = (*renderer)->render(small(4));
+    ASSERT_TRUE(plain.ok());
+    EXPECT_NEAR(plain->mean().x, direct, 1e-3f * direct);
+    RenderSettings s = small(4);
+    s.max_depth = run.max_depth;
+    s.photons = run.photons;
+    s.photon_radius = run.radius;
+    RenderStats stats;
+    auto with_map = (*renderer)->render(s, {}, &stats);
+    ASSERT_TRUE(with_map.ok()) << with_map.error().message;
+    EXPECT_GT(stats.photons_stored, run.min_stored);
+    const float found = with_map->mean().x - direct;
+    std::printf("caustic: %.5f found, %.5f expected (%.2f %%), %llu photons kept\n", found, caustic,
+                100 * (found / caustic - 1), static_cast<unsigned long long>(stats.photons_stored));
+    EXPECT_NEAR(found, caustic, 0.03f * caustic);
+}
+
 // A point light of intensity I at (0, 1, 0): the floor at kPoint receives I cos / d^2 directly
 // and, through the mirror, I cos' / d'^2 from the light's image at (2, 1, 0). Checks that the
 // map adds that caustic, once, to path tracing of `max_depth` (1: direct light only; 2: path
 // tracing could also reach the light through the mirror, and must leave it to the map).
 void expect_point_light_caustic(SceneDesc scene, int max_depth) {
     testing::add_point_light(scene, Vec3f(0, 1, 0), 10);
-    auto renderer = Renderer::create(scene, SceneOptions{});
-    ASSERT_TRUE(renderer.ok()) << renderer.error().message;
-    const float direct = point_light_radiance(Vec3f(0, 1, 0));
-    const float caustic = point_light_radiance(Vec3f(2, 1, 0));
-
-    auto plain = (*renderer)->render(small(4));
-    ASSERT_TRUE(plain.ok());
-    EXPECT_NEAR(plain->mean().x, direct, 1e-3f * direct);  // no caustic without the map
-
-    RenderSettings s = small(4);
-    s.max_depth = max_depth;
-    s.photons = 400000;
-    s.photon_radius = 0.1f;
-    RenderStats stats;
-    auto with_map = (*renderer)->render(s, {}, &stats);
-    ASSERT_TRUE(with_map.ok()) << with_map.error().message;
-    EXPECT_GT(stats.photons_stored, 10000u);
-    const float found = with_map->mean().x - direct;
-    std::printf("caustic: %.5f found, %.5f expected (%.2f %%), %llu photons kept\n", found, caustic,
-                100 * (found / caustic - 1), static_cast<unsigned long long>(stats.photons_stored));
-    EXPECT_NEAR(found, caustic, 0.03f * caustic);
+    expect_map_caustic(scene, point_light_radiance(Vec3f(0, 1, 0)),
+                       point_light_radiance(Vec3f(2, 1, 0)), {400000, 0.1f, max_depth, 10000});
 }
+
+// With 100,000 photons aimed at the small mirror below: at least 20,000 kept (shot over the
+// whole sphere, well under 1 % of them would reach it) and a density gain over `min_gain`.
+MapRun aimed(float radius, float min_gain) { return {100000, radius, 1, 20000, min_gain}; }
 
 // With an area light the path tracer finds the same caustic (floor, mirror, light), noisily; with
 // the map those paths come from the map instead. Checks that both agree: counted twice, the
@@ -177,31 +196,6 @@ void add_light(SceneDesc& scene, const LightDesc& light, const Mat4& to_world) {
     testing::add_light(scene, light, node);
 }
 
-// Renders `scene` directly, then with 100,000 photons within `radius`: kPoint must get `direct`
-// without the map, `direct + caustic` with it (within 3 %), the aiming's density gain must exceed
-// `min_gain` and at least 20,000 photons must be kept (shot over the whole sphere, well under 1 %
-// of them would reach the small mirror).
-void expect_aimed_caustic(const SceneDesc& scene, float direct, float caustic, float radius,
-                          float min_gain) {
-    auto renderer = Renderer::create(scene, SceneOptions{});
-    ASSERT_TRUE(renderer.ok()) << renderer.error().message;
-    EXPECT_GT((*renderer)->scene().photon_density_gain(), min_gain);
-    auto plain = (*renderer)->render(small(4));
-    ASSERT_TRUE(plain.ok());
-    EXPECT_NEAR(plain->mean().x, direct, 1e-3f * direct);
-    RenderSettings s = small(4);
-    s.photons = 100000;
-    s.photon_radius = radius;
-    RenderStats stats;
-    auto with_map = (*renderer)->render(s, {}, &stats);
-    ASSERT_TRUE(with_map.ok()) << with_map.error().message;
-    EXPECT_GT(stats.photons_stored, 20000u);
-    const float found = with_map->mean().x - direct;
-    std::printf("caustic: %.5f found, %.5f expected (%.2f %%), %llu photons kept\n", found, caustic,
-                100 * (found / caustic - 1), static_cast<unsigned long long>(stats.photons_stored));
-    EXPECT_NEAR(found, caustic, 0.03f * caustic);
-}
-
 // A point light's caustic in a small mirror seen from afar (under 1 % of the light's directions
 // meet it): aimed photons land on the floor by the tens of thousands, and their estimate is the
 // mirror image's light, as with a mirror that fills half the sky.
@@ -211,8 +205,8 @@ TEST(PhotonMapTest, PhotonsAreAimedAtASmallMirrorAndItsCausticIsTheMirrorImagesL
     auto renderer = Renderer::create(scene, SceneOptions{});
     ASSERT_TRUE(renderer.ok()) << renderer.error().message;
     ASSERT_EQ((*renderer)->scene().caustic_casters().size(), 1u);  // the mirror, not the floor
-    expect_aimed_caustic(scene, point_light_radiance(Vec3f(0, 1, 0)),
-                         point_light_radiance(Vec3f(2, 1, 0)), 0.1f, 50);
+    expect_map_caustic(scene, point_light_radiance(Vec3f(0, 1, 0)),
+                       point_light_radiance(Vec3f(2, 1, 0)), aimed(0.1f, 50));
 }
 
 // Sunlight (a directional light, 2 lux, going down at 45 degrees towards +x) reflected by the
@@ -227,7 +221,7 @@ TEST(PhotonMapTest, SunlightIsAimedAtASmallMirrorAndItsCausticEqualsTheDirectLig
     const Vec3f from(-1, 3, 0);
     add_light(scene, sun, Mat4::look_at(from, from + Vec3f(1, -1, 0), Vec3f(0, 0, 1)));
     const float direct = kAlbedo / kPi * 2 * std::sqrt(0.5f);
-    expect_aimed_caustic(scene, direct, direct, 0.05f, 50);  // the caustic ends at x = 0.6
+    expect_map_caustic(scene, direct, direct, aimed(0.05f, 50));  // the caustic ends at x = 0.6
 }
 
 // The small mirror's caustic of a spot light (at the point light's place, aimed between the mirror
@@ -247,7 +241,7 @@ TEST(PhotonMapTest, SpotLightsAndManyPieceMirrorsAreAimedAtToo) {
     add_light(spot, light, Mat4::look_at(at, at + Vec3f(0.8f, -0.6f, 0), Vec3f(0, 0, 1)));
     {
         SCOPED_TRACE("spot light");
-        expect_aimed_caustic(spot, direct, caustic, 0.1f, 10);
+        expect_map_caustic(spot, direct, caustic, aimed(0.1f, 10));
     }
 
     SceneDesc pieces = small_mirror_scene();
@@ -265,7 +259,7 @@ TEST(PhotonMapTest, SpotLightsAndManyPieceMirrorsAreAimedAtToo) {
     ASSERT_TRUE(renderer.ok());
     EXPECT_EQ((*renderer)->scene().caustic_casters().size(), size_t(RenderScene::kMaxCasters));
     SCOPED_TRACE("a mirror in 100 pieces");
-    expect_aimed_caustic(pieces, direct, caustic, 0.1f, 10);
+    expect_map_caustic(pieces, direct, caustic, aimed(0.1f, 10));
 }
 
 // An area light's caustic in the small mirror: the cones are drawn from each photon's own point
