@@ -43,9 +43,13 @@ Distributor::Distributor(DistributorContext context, DistributorSettings setting
       identifier_(context_.store, context_.clock, context_.token, settings.registrations_per_hour,
                   settings.min_provider_version, settings.max_convicted_machines),
       statistics_(context_.store, context_.clock, int64_t(settings.online_seconds) * 1000),
-      scheduler_(context_.store, scheduler_options(settings)) {
+      scheduler_(context_.store, scheduler_options(settings)) {}
+
+void Distributor::hear_other_servers() {
     // Another server on the same database (PostgreSQL) handed out work, took results or made
-    // projects: the waiting providers, the auctions and the live pages here see it at once.
+    // projects: the waiting providers, the auctions and the live pages here see it at once. Not
+    // in the constructor: the listening thread calls context_.changed, whose owner (the server's
+    // composition root) may still be building what it reaches.
     context_.store.on_external_change([this] { on_units_changed(); });
 }
 

@@ -308,6 +308,10 @@ class Distributor {
     void stop();
     // After a restart: compositions and Analyst plans that were interrupted are queued again.
     void recover();
+    // From now on, changes another server makes in the shared database wake this one's waiting
+    // providers, auctions and live pages (PostgreSQL's LISTEN; nothing for SQLite). Call once
+    // everything context.changed reaches is built.
+    void hear_other_servers();
     // Blocks until no job is queued or running.
     void wait_idle();
     // Providers (and agents) parked now.

@@ -275,6 +275,9 @@ void Distributor::run_background() {
 }
 
 void Distributor::stop() {
+    // Other servers' changes are heard no more (waits for a call under way, so not under
+    // jobs_mutex_, which that call may take): what context.changed reaches may be torn down next.
+    context_.store.on_external_change(nullptr);
     std::lock_guard<std::mutex> lock(jobs_mutex_);
     stopping_ = true;
     jobs_cv_.notify_all();

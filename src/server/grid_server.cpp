@@ -171,6 +171,7 @@ Result<int> GridServer::start() {
     auto port = m.http.listen(m.options.host, m.options.port);
     if (!port.ok()) return port.error();
     m.port = *port;
+    m.distributor->hear_other_servers();
     m.distributor->recover();  // compositions and plans a restart interrupted
     m.jobs = std::thread([&m] { m.distributor->run_background(); });
     if (m.options.timers) {
