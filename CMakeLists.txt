@@ -1,6 +1,6 @@
 # Yafrid: a distributed render grid. Top-level build.
 cmake_minimum_required(VERSION 3.25)
-project(yafrid VERSION 0.3.0 LANGUAGES CXX)
+project(yafrid VERSION 0.3.1 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

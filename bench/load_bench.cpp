@@ -1,12 +1,14 @@
 // A load generator for one `yafrid server`: plays many provider machines over loopback, each on a
 // keep-alive connection of its own (Boost.Asio coroutines, one thread): they register, heartbeat
 // every --heartbeat-seconds (the first at a random time in that period), and --workers of them
-// long-poll for work and upload a small result for each unit they get. It stops by itself after
+// long-poll for work and upload a small result for each unit they get, asking for their next unit
+// in the upload's answer (?next=1; --separate-requests: not). It stops by itself after
 // --seconds and prints, per route, the answers' count, errors and p50/p99/p999 latency, the
 // units leased and completed per second, and whether any unit was handed to two machines or any
 // leased unit was not completed (exit status 1 on a double assignment or a duplicate result).
 // Usage: bench_load --server http://127.0.0.1:PORT --token-file F [--providers N] [--workers W]
 //                   [--seconds S] [--heartbeat-seconds H] [--poll-seconds P]
+//                   [--separate-requests]
 // (F: a provider or administrator account's token; the server needs --registrations-per-hour
 // and --max-connections-per-address above N.)
 #include <sys/resource.h>
@@ -43,6 +45,7 @@ struct Options {
     int providers = 1000, workers = 16;
     double seconds = 30, heartbeat_seconds = 10;
     int poll_seconds = 5;
+    bool separate_requests = false;  // no ?next=1: a work request for every unit
 };
 
 struct Route {
@@ -57,6 +60,7 @@ struct Load {
     Clock::time_point start, stop;
     std::map<std::string, Route> routes;
     int64_t leased = 0, completed = 0, registered = 0, register_failures = 0;
+    int64_t next_with_upload = 0;  // units leased by an upload's answer
     // Each unit handed out, with how often, and each result the server called a duplicate:
     // with leases longer than the run, a unit handed out twice is a unit given to two machines.
     std::map<int64_t, int> handed_out;
@@ -149,42 +153,64 @@ awaitable<void> machine(Load& load, int index) {
     std::uniform_real_distribution<double> first(0.0, load.o.heartbeat_seconds);
     auto next_beat = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                         std::chrono::duration<double>(first(load.rng)));
-    while (Clock::now() < load.stop) {
-        if (worker) {
+    json work;  // a unit in hand: leased by the work route or by the last upload's answer
+    bool holding = false;
+    while (Clock::now() < load.stop || holding) {
+        if (worker && !holding) {
             Answer w = co_await request(
                 load, stream, "POST /api/v1/providers/{id}/work", http::verb::post,
                 base + "/work?wait=" + std::to_string(load.o.poll_seconds), token, "{}");
             if (w.status == 200) {
                 ++load.leased;
-                json work = json::parse(w.body, nullptr, false);
-                auto region = yafrid::region_from_json(work["region"], "region");
-                if (!region.ok()) continue;
-                // A splatted tile hands in its edge sums after its pixels (zeros here), as a
-                // provider does when the assignment asks for them.
-                const yafrid::Image pixels(region->width(), region->height());
-                std::string tile;
-                if (work.value("edge_sums", false)) {
-                    const json& settings = work["settings"];
-                    const yafrid::EdgeSums edges(*region, settings.value("width", 0),
-                                                 settings.value("height", 0));
-                    tile = yafrid::encode_tile_result(pixels, &edges);
-                } else {
-                    tile = yafrid::encode_tile(pixels);
-                }
-                std::vector<std::pair<std::string, std::string>> headers;
-                headers.emplace_back("X-Provider-Id", id);
-                headers.emplace_back("X-Checksum", yafrid::sha256_hex(tile));
-                const int64_t unit = work["unit_id"].get<int64_t>();
-                ++load.handed_out[unit];
-                const std::string target = "/api/v1/units/" + std::to_string(unit) + "/result";
-                Answer up = co_await request(load, stream, "PUT /api/v1/units/{id}/result",
-                                             http::verb::put, target, token, tile,
-                                             "application/octet-stream", std::move(headers));
-                if (up.status == 200) {
-                    ++load.completed;
-                    if (up.body.find("\"duplicate\"") != std::string::npos) ++load.duplicates;
+                work = json::parse(w.body, nullptr, false);
+                holding = true;
+            }
+        }
+        if (holding) {
+            holding = false;
+            auto region = yafrid::region_from_json(work["region"], "region");
+            if (!region.ok()) continue;
+            // A splatted tile hands in its edge sums after its pixels (zeros here), as a
+            // provider does when the assignment asks for them.
+            const yafrid::Image pixels(region->width(), region->height());
+            std::string tile;
+            if (work.value("edge_sums", false)) {
+                const json& settings = work["settings"];
+                const yafrid::EdgeSums edges(*region, settings.value("width", 0),
+                                             settings.value("height", 0));
+                tile = yafrid::encode_tile_result(pixels, &edges);
+            } else {
+                tile = yafrid::encode_tile(pixels);
+            }
+            std::vector<std::pair<std::string, std::string>> headers;
+            headers.emplace_back("X-Provider-Id", id);
+            headers.emplace_back("X-Checksum", yafrid::sha256_hex(tile));
+            const int64_t unit = work["unit_id"].get<int64_t>();
+            ++load.handed_out[unit];
+            // The next unit comes in the upload's answer (one request a unit), unless the run
+            // is over or --separate-requests asks for the work route every time.
+            const bool ask_next = !load.o.separate_requests && Clock::now() < load.stop;
+            const std::string target =
+                "/api/v1/units/" + std::to_string(unit) + "/result" + (ask_next ? "?next=1" : "");
+            Answer up = co_await request(load, stream, "PUT /api/v1/units/{id}/result",
+                                         http::verb::put, target, token, tile,
+                                         "application/octet-stream", std::move(headers));
+            if (up.status == 200) {
+                ++load.completed;
+                if (up.body.find("\"duplicate\"") != std::string::npos) ++load.duplicates;
+                json answer = json::parse(up.body, nullptr, false);
+                if (ask_next && answer.is_object() && answer.contains("next") &&
+                    answer["next"].is_object()) {
+                    ++load.leased;
+                    ++load.next_with_upload;
+                    work = std::move(answer["next"]);
+                    holding = true;
                 }
             }
+        }
+        if (Clock::now() >= load.stop) {
+            if (holding) continue;  // a unit leased by the last answer is completed, not left
+            break;
         }
         if (Clock::now() >= next_beat || !worker) {
             if (!worker) {
@@ -226,6 +252,8 @@ int main(int argc, char** argv) {
         ->check(CLI::Range(0.1, 600.0));
     app.add_option("--poll-seconds", o.poll_seconds, "The workers' long-poll wait")
         ->check(CLI::Range(0, 600));
+    app.add_flag("--separate-requests", o.separate_requests,
+                 "Ask the work route for every unit (no next unit in the upload's answer)");
     CLI11_PARSE(app, argc, argv);
 
     Load load;
@@ -287,6 +315,7 @@ int main(int argc, char** argv) {
     std::printf(
         "units leased %lld, completed %lld: %.0f completed per second over the %.1f s run\n",
         (long long)load.leased, (long long)load.completed, double(load.completed) / took, took);
+    std::printf("units leased by an upload's answer: %lld\n", (long long)load.next_with_upload);
     int64_t twice = 0;
     for (const auto& [unit, n] : load.handed_out) twice += n > 1;
     std::printf(

@@ -4,6 +4,8 @@
 # tiny 8-px units to work on, then PROVIDERS machines heartbeating every HEARTBEAT s of which
 # WORKERS take work, for SECONDS. Prints bench_load's table. Validation copies are off: each unit
 # is handed out once, so bench_load counts any unit handed out twice as given to two machines.
+# The workers get their next unit in each upload's answer; LOAD_BENCH_SEPARATE=1 makes them ask the
+# work route for every unit instead (as providers before 0.3.1 do).
 # Usage: bench/load_bench.sh [--postgres] [PROVIDERS] [WORKERS] [SECONDS] [HEARTBEAT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -31,8 +33,11 @@ for _ in $(seq 1 $(((seconds * 8000 + 4095) / 4096))); do
         --server "$url" --width 512 --height 512 --spp 1 --workunit 8 --overlap 0 > /dev/null
 done
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); store: $([ "$postgres" = 1 ] && echo PostgreSQL || echo SQLite)"
+separate=()
+[ "${LOAD_BENCH_SEPARATE:-0}" = 1 ] && separate=(--separate-requests)
 build/bench_load --server "$url" --token-file "$work/token" --providers "$providers" \
-    --workers "$workers" --seconds "$seconds" --heartbeat-seconds "$heartbeat" --poll-seconds 5
+    --workers "$workers" --seconds "$seconds" --heartbeat-seconds "$heartbeat" --poll-seconds 5 \
+    "${separate[@]}"
 # The store's operations over the run, from /metrics: how many a completed unit costs.
 if [ "${LOAD_BENCH_STORE_OPS:-0}" = 1 ]; then
     curl -s -H "Authorization: Bearer $(cat "$work/token")" "$url/metrics" |

@@ -695,11 +695,12 @@ paths:
         - {name: X-Cpu-Seconds, in: header, schema: {type: number}}
         - {name: X-Render-Params, in: header, schema: {type: string}}
         - {name: X-Photon-Map, in: header, schema: {type: string}, description: "a tile of a frame with photons: the SHA-256 of the photon map it was rendered with"}
+        - {name: next, in: query, schema: {type: integer, enum: [0, 1], default: 0}, description: "1: lease the machine its next unit and give it in the answer, as POST /api/v1/providers/{id}/work?wait=0 would (one request a unit instead of two)"}
       x-access: provider machine
       responses:
         "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
         "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
-        "200": {description: "{\"status\": \"accepted\" | \"duplicate\"}"}
+        "200": {description: "{\"status\": \"accepted\" | \"duplicate\"}; with ?next=1 also \"next\": the next work assignment (leased to the machine) or null when there is none now (then long-poll the work route). The result is stored either way."}
         "400": {description: "checksum or size mismatch, a pixel that is NaN or infinite (named), or a photon map that is malformed or made with other settings (what is wrong)"}
         "409": {description: "the unit was never leased to this provider, or its tile was rendered with a photon map that is not the frame's (one found wrong and made again)"}
   /api/v1/units/{id}/fail:

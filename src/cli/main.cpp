@@ -12,7 +12,7 @@ int main(int argc, char** argv) {
     spdlog::default_logger_raw();
     CLI::App app{"Yafrid: a distributed render grid with its own path tracer"};
     app.require_subcommand(1);
-    app.set_version_flag("--version", "yafrid 0.3.0");
+    app.set_version_flag("--version", "yafrid 0.3.1");
     yafrid::cli::add_render_command(app);
     yafrid::cli::add_grid_commands(app);
     yafrid::cli::add_account_commands(app);

@@ -1,6 +1,8 @@
 // The provider's GridPort over HTTP (see http_port.h).
 #include "provider/http_port.h"
 
+#include <spdlog/spdlog.h>
+
 #include "util/hash.h"
 
 namespace yafrid {
@@ -90,16 +92,32 @@ Result<std::pair<PortReply, std::optional<WorkAssignment>>> HttpGridPort::reques
     return std::make_pair(*reply, std::optional<WorkAssignment>(std::move(w.value())));
 }
 
-Result<PortReply> HttpGridPort::upload(const WorkAssignment& w, const std::string& tile,
-                                       const RenderReport& report) {
+Result<std::pair<PortReply, std::optional<WorkAssignment>>> HttpGridPort::upload(
+    const WorkAssignment& w, const std::string& tile, const RenderReport& report, bool want_next) {
     std::map<std::string, std::string> headers = {
         {"X-Checksum", sha256_hex(tile)},
         {"X-Render-Seconds", fmt::format("{:.6f}", report.render_seconds)},
         {"X-Cpu-Seconds", fmt::format("{:.6f}", report.cpu_seconds)}};
     if (report.used) headers["X-Render-Params"] = to_json(*report.used).dump();
     if (!report.photon_map.empty()) headers["X-Photon-Map"] = report.photon_map;
-    return call(client_, "PUT", fmt::format("/api/v1/units/{}/result", w.unit_id), tile,
-                "application/octet-stream", headers);
+    auto reply =
+        call(client_, "PUT",
+             fmt::format("/api/v1/units/{}/result{}", w.unit_id, want_next ? "?next=1" : ""), tile,
+             "application/octet-stream", headers);
+    if (!reply.ok()) return reply.error();
+    std::optional<WorkAssignment> next;
+    if (!want_next || reply->status / 100 != 2) return std::make_pair(*reply, next);
+    // The result is in; a next unit the answer garbles is the server's fault, not the result's:
+    // the machine is told the upload succeeded and long-polls (the lease runs out).
+    auto j = parse_json(last_body_, "upload answer");
+    if (j.ok() && j->is_object() && j->contains("next") && !(*j)["next"].is_null()) {
+        auto n = work_assignment_from_json((*j)["next"]);
+        if (n.ok())
+            next = std::move(n.value());
+        else
+            spdlog::warn("the next unit in the upload's answer: {}", n.error().message);
+    }
+    return std::make_pair(*reply, std::move(next));
 }
 
 Result<PortReply> HttpGridPort::report_failure(const WorkAssignment& w, const std::string& error) {

@@ -23,8 +23,10 @@ class HttpGridPort : public GridPort {
     Result<std::pair<PortReply, std::optional<Registered>>> register_provider(
         const ProviderRegistration& registration) override;
     Result<std::pair<PortReply, std::optional<WorkAssignment>>> request_work(int wait_s) override;
-    Result<PortReply> upload(const WorkAssignment& w, const std::string& tile,
-                             const RenderReport& report) override;
+    Result<std::pair<PortReply, std::optional<WorkAssignment>>> upload(const WorkAssignment& w,
+                                                                       const std::string& tile,
+                                                                       const RenderReport& report,
+                                                                       bool want_next) override;
     Result<PortReply> report_failure(const WorkAssignment& w, const std::string& error) override;
     Result<std::optional<bool>> heartbeat(const WorkAssignment& w, double speed) override;
     Result<PortReply> leave() override;

@@ -121,6 +121,11 @@ ProviderState ProviderMachine::registering() {
     return back_off(ProviderState::kRegistering);
 }
 
+bool ProviderMachine::takes_more() const {
+    return !stop_ && (o_.max_units <= 0 || units_taken_ < o_.max_units) &&
+           (!o_.may_work || o_.may_work());
+}
+
 ProviderState ProviderMachine::idle() {
     if (stop_ || (o_.max_units > 0 && units_taken_ >= o_.max_units)) return ProviderState::kLeaving;
     bool may = !o_.may_work || o_.may_work();
@@ -215,7 +220,8 @@ ProviderState ProviderMachine::rendering() {
 ProviderState ProviderMachine::uploading() {
     const WorkAssignment& w = *work_;
     std::string bytes = rendered_->bytes.empty() ? encode_tile(rendered_->tile) : rendered_->bytes;
-    auto r = port_.upload(w, bytes, rendered_->report);
+    auto answer = port_.upload(w, bytes, rendered_->report, takes_more());
+    auto r = answer.ok() ? Result<PortReply>(answer->first) : Result<PortReply>(answer.error());
     auto done = [&] {
         work_.reset();
         rendered_.reset();
@@ -225,7 +231,13 @@ ProviderState ProviderMachine::uploading() {
     if (r.ok() && r->status / 100 == 2) {
         ++units_done_;
         spdlog::info("unit {} uploaded ({:.2f} s)", w.unit_id, rendered_->report.render_seconds);
-        return done();
+        std::optional<WorkAssignment> next = std::move(answer->second);
+        done();
+        if (!next) return ProviderState::kIdle;
+        // The answer leased us the next unit. Stopped meanwhile: leaving hands it back.
+        work_ = std::move(next);
+        ++units_taken_;
+        return stop_ ? ProviderState::kLeaving : ProviderState::kRendering;
     }
     if (r.ok() && (r->status == 400 || r->status == 404 || r->status == 409)) {
         // Refused for good: a cancelled or deleted project, or a result the server will not take.

@@ -42,8 +42,12 @@ class GridPort {
     // know this provider.
     virtual Result<std::pair<PortReply, std::optional<WorkAssignment>>> request_work(
         int wait_s) = 0;
-    virtual Result<PortReply> upload(const WorkAssignment& w, const std::string& tile,
-                                     const RenderReport& report) = 0;
+    // A result. With `want_next`, a 2xx answer may carry the machine's next unit, already leased
+    // to it (one request a unit instead of two); nullopt: none now (or a server from before
+    // 0.3.1, which ignores the question), so the machine asks for work as usual.
+    virtual Result<std::pair<PortReply, std::optional<WorkAssignment>>> upload(
+        const WorkAssignment& w, const std::string& tile, const RenderReport& report,
+        bool want_next) = 0;
     virtual Result<PortReply> report_failure(const WorkAssignment& w, const std::string& error) = 0;
     // Whether the lease on w is still ours (nullopt: the server did not say).
     virtual Result<std::optional<bool>> heartbeat(const WorkAssignment& w, double speed) = 0;
@@ -128,6 +132,8 @@ class ProviderMachine {
   private:
     ProviderState back_off(ProviderState retry);
     ProviderState registering();
+    // Whether another unit would be taken now (not stopping, under --max-units, may work).
+    bool takes_more() const;
     ProviderState idle();
     ProviderState rendering();
     ProviderState uploading();

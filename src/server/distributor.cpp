@@ -391,9 +391,26 @@ Result<std::string> Distributor::scene_blob(const std::string& provider_id,
                       hash);
 }
 
+Status Distributor::touch_sign(const std::string& provider_id) {
+    const int64_t t = now();
+    {
+        std::lock_guard<std::mutex> lock(touched_mutex_);
+        auto it = touched_ms_.find(provider_id);
+        if (it != touched_ms_.end() && t >= it->second && t - it->second < kTouchEveryMs) return {};
+        if (touched_ms_.size() >= 100000) touched_ms_.clear();  // machines come and go
+        touched_ms_[provider_id] = t;
+    }
+    auto touched = context_.store.touch_provider(provider_id, t, 0);
+    if (!touched.ok()) {
+        std::lock_guard<std::mutex> lock(touched_mutex_);
+        touched_ms_.erase(provider_id);  // written next time
+        return touched.error();
+    }
+    return {};
+}
+
 void Distributor::request_work(const std::string& provider_id, int64_t wait_ms, WorkCallback done) {
-    auto touched = context_.store.touch_provider(provider_id, now(), 0);
-    if (!touched.ok()) return done(touched.error());
+    if (Status touched = touch_sign(provider_id); !touched.ok()) return done(touched.error());
     auto a = try_lease(provider_id);
     if (!a.ok() || a->has_value() || wait_ms <= 0) return done(std::move(a));
     auto w = park(work_waiters_, provider_id, wait_ms, std::move(done), nullptr);
@@ -403,8 +420,8 @@ void Distributor::request_work(const std::string& provider_id, int64_t wait_ms, 
 }
 
 void Distributor::request_call(const std::string& agent, int64_t wait_ms, CallCallback done) {
-    auto touched = context_.store.touch_provider(agent, now(), 0);
-    if (!touched.ok()) spdlog::warn("provider {}: {}", agent, touched.error().message);
+    if (Status touched = touch_sign(agent); !touched.ok())
+        spdlog::warn("provider {}: {}", agent, touched.error().message);
     scheduler_.subscribe(agent, now());  // asking for proposals is what subscribes an agent
     if (auto r = scheduler_.call_for(agent, now())) {
         done(call_for_proposals(*r, agent));
@@ -443,6 +460,10 @@ Result<LeaveOutcome> Distributor::leave(const std::string& provider_id) {
     auto released = context_.store.release_provider_units(provider_id);
     if (!released.ok()) return released.error();
     YAFRID_TRY(context_.store.set_provider_left(provider_id, true));
+    {
+        std::lock_guard<std::mutex> lock(touched_mutex_);
+        touched_ms_.erase(provider_id);  // its next request for work clears `left` at once
+    }
     // Its parked requests end first, so none of them counts it in again.
     end_waits_of(provider_id);
     LeaveOutcome out;

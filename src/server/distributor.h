@@ -355,6 +355,10 @@ class Distributor {
     void on_awards(const std::vector<Award>& awards);
     void on_units_changed();
     void notify_changed();  // context_.changed, if set
+    // A request for work is a sign of life: the machine's last_seen is written (and `left`
+    // cleared) at most once every kTouchEveryMs, not at every request (thousands a second; each
+    // a commit). A heartbeat, or a leave, writes at once.
+    Status touch_sign(const std::string& provider_id);
     void set_failed(const std::string& project_id, const std::string& why);
     void schedule_compose(const std::string& project_id);
     void schedule_gc();
@@ -416,6 +420,10 @@ class Distributor {
     StableCache<ProjectSettings> fixed_settings_{4096};
     // Scene manifests by their hash, read and parsed once instead of at every lease.
     StableCache<std::shared_ptr<const SceneManifest>> manifests_{1024};
+    // When each machine's last request for work was written as its sign of life (touch_sign).
+    std::mutex touched_mutex_;
+    std::unordered_map<std::string, int64_t> touched_ms_;
+    static constexpr int64_t kTouchEveryMs = 1000;
     std::deque<std::string> compose_queue_;
     std::set<std::string> compose_pending_;
     std::deque<int64_t> analysis_queue_;

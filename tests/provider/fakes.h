@@ -42,10 +42,25 @@ class FakeServer : public GridPort {
         units.pop_front();
         return std::make_pair(*a, std::optional<WorkAssignment>(w));
     }
-    Result<PortReply> upload(const WorkAssignment& w, const std::string& tile,
-                             const RenderReport&) override {
+    // With next_with_uploads, a 2xx upload that asks for the next unit gets the next of `units`
+    // (as a server of 0.3.1 does); without, uploads answer as an older server (no next).
+    bool next_with_uploads = false;
+    std::function<void()> before_upload;  // runs at each upload, before it answers
+    std::vector<bool> uploads_wanting_next;
+    Result<std::pair<PortReply, std::optional<WorkAssignment>>> upload(const WorkAssignment& w,
+                                                                       const std::string& tile,
+                                                                       const RenderReport&,
+                                                                       bool want_next) override {
+        if (before_upload) before_upload();
         uploads.emplace_back(w.unit_id, tile);
-        return next(upload_answers);
+        uploads_wanting_next.push_back(want_next);
+        auto a = next(upload_answers);
+        if (!a.ok()) return a.error();
+        if (!want_next || !next_with_uploads || a->status / 100 != 2 || units.empty())
+            return std::make_pair(*a, no_work());
+        WorkAssignment n = units.front();
+        units.pop_front();
+        return std::make_pair(*a, std::optional<WorkAssignment>(n));
     }
     Result<PortReply> report_failure(const WorkAssignment& w, const std::string& error) override {
         failures.emplace_back(w.unit_id, error);

@@ -256,5 +256,69 @@ TEST_F(MachineTest, AFinishedTileIsStillUploadedWhenTheServerIsBackAfterAStop) {
     EXPECT_EQ(server_.leaves, 1);
 }
 
+TEST_F(MachineTest, AnUploadsAnswerThatLeasesTheNextUnitIsRenderedWithoutAskingForWork) {
+    server_.next_with_uploads = true;
+    server_.units = {unit(1), unit(2), unit(3)};
+    server_.work_answers = {PortReply{200, ""}};  // asked for work once: the rest come with uploads
+    auto m = machine(3);
+    EXPECT_EQ(m->run(), 0);
+    ASSERT_EQ(server_.uploads.size(), 3u);
+    EXPECT_EQ(server_.uploads[1].first, 2);
+    EXPECT_EQ(server_.uploads[2].first, 3);
+    // The last upload does not ask: --max-units 3 is reached, and a unit leased then would sit
+    // on the server until the leave hands it back.
+    EXPECT_EQ(server_.uploads_wanting_next, (std::vector<bool>{true, true, false}));
+    EXPECT_TRUE(server_.work_answers.empty());
+    EXPECT_EQ(m->units_done(), 3);
+    std::vector<ProviderState> expected = {ProviderState::kIdle,      ProviderState::kRendering,
+                                           ProviderState::kUploading, ProviderState::kRendering,
+                                           ProviderState::kUploading, ProviderState::kRendering,
+                                           ProviderState::kUploading, ProviderState::kIdle,
+                                           ProviderState::kLeaving,   ProviderState::kStopped};
+    EXPECT_EQ(m->history(), expected);
+}
+
+TEST_F(MachineTest, AnUploadWithoutANextUnitGoesBackToAskingForWork) {
+    // An older server ignores the question; a newer one may have nothing now.
+    server_.units = {unit(1), unit(2)};
+    server_.work_answers = {PortReply{200, ""}, PortReply{200, ""}};
+    auto m = machine(2);
+    EXPECT_EQ(m->run(), 0);
+    EXPECT_EQ(server_.uploads.size(), 2u);
+    EXPECT_EQ(server_.uploads_wanting_next, (std::vector<bool>{true, false}));
+    EXPECT_TRUE(server_.work_answers.empty());  // both came from asking
+}
+
+TEST_F(MachineTest, ARefusedUploadLeasesNothingAndAPausedMachineDoesNotAsk) {
+    server_.next_with_uploads = true;
+    server_.units = {unit(1), unit(2), unit(3)};
+    server_.work_answers = {PortReply{200, ""}, PortReply{200, ""}};
+    server_.upload_answers = {PortReply{409, "cancelled"}};
+    bool may = true;
+    auto m = machine(0, [&] { return may; });
+    ASSERT_TRUE(run_until(*m, ProviderState::kUploading));
+    EXPECT_EQ(m->step(), ProviderState::kIdle);  // refused: no next unit from that answer
+    EXPECT_EQ(server_.units.size(), 2u);
+    ASSERT_TRUE(run_until(*m, ProviderState::kUploading));
+    may = false;  // paused while rendering unit 2
+    EXPECT_EQ(m->step(), ProviderState::kIdle);
+    EXPECT_EQ(server_.uploads_wanting_next, (std::vector<bool>{true, false}));
+    EXPECT_EQ(server_.units.size(), 1u);  // unit 3 stays on the server
+}
+
+TEST_F(MachineTest, AStopDuringAnUploadThatLeasedTheNextUnitLeavesWithoutRenderingIt) {
+    server_.next_with_uploads = true;
+    server_.units = {unit(1), unit(2)};
+    server_.work_answers = {PortReply{200, ""}};
+    auto m = machine();
+    ASSERT_TRUE(run_until(*m, ProviderState::kUploading));
+    server_.before_upload = [&] { stop_ = true; };
+    EXPECT_EQ(m->step(), ProviderState::kLeaving);
+    EXPECT_EQ(m->run(), 0);
+    EXPECT_EQ(server_.uploads.size(), 1u);
+    EXPECT_EQ(server_.leaves, 1);  // the leave hands unit 2 back
+    EXPECT_EQ(m->units_done(), 1);
+}
+
 }  // namespace
 }  // namespace yafrid

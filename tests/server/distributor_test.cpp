@@ -323,6 +323,31 @@ TEST_P(DistributorTest, LeavingEndsTheProvidersWaitsAndHandsBackItsLease) {
     EXPECT_TRUE(ask(b)->work);
 }
 
+TEST_P(DistributorTest, RequestsForWorkKeepAMachineSeenAndAReturnAfterLeavingCountsAtOnce) {
+    std::string a = provider("a");
+    auto seen = [&] {
+        auto p = store_->get_provider(a);
+        EXPECT_TRUE(p.ok() && p->has_value());
+        return p.ok() && p->has_value() ? **p : ProviderRecord{};
+    };
+    EXPECT_FALSE(ask(a)->work);
+    EXPECT_EQ(seen().last_seen_ms, now_);
+    const int64_t first = now_;
+    now_ += 400;  // within a second: not written again (a busy machine asks thousands of times)
+    EXPECT_FALSE(ask(a)->work);
+    EXPECT_EQ(seen().last_seen_ms, first);
+    now_ += 700;  // 1.1 s after the first: written
+    EXPECT_FALSE(ask(a)->work);
+    EXPECT_EQ(seen().last_seen_ms, now_);
+    // It leaves and comes back at once: the request clears `left` without waiting the second.
+    ASSERT_TRUE(d().leave(a).ok());
+    EXPECT_TRUE(seen().left);
+    now_ += 10;
+    EXPECT_FALSE(ask(a)->work);
+    EXPECT_FALSE(seen().left);
+    EXPECT_EQ(seen().last_seen_ms, now_);
+}
+
 TEST_P(DistributorTest, FailureThresholdsAreTheDistributorsPolicy) {
     DistributorSettings s;
     s.failures.failures_before_blocklist = 1;

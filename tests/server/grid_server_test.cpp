@@ -319,6 +319,55 @@ TEST_P(GridServerTest, AgentFirstInLineDoesNotHoldBackAProviderThatDoesNotBid) {
     EXPECT_EQ(agent_status, 204);
 }
 
+TEST_P(GridServerTest, AnUploadAskingForTheNextUnitGetsItLeasedInTheSameAnswer) {
+    json p = submit({{"width", 16}, {"height", 8}, {"workunit", 8}});
+    ASSERT_EQ(p["units_total"], 2);
+    auto a = register_provider("a"), b = register_provider("b");
+    auto first = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", a.first));
+    ASSERT_EQ(first.status, 200);
+    json w1 = json::parse(first.body);
+    auto put = [&](const json& work, const std::string& query) {
+        Region r = *region_from_json(work["region"], "region");
+        std::string bytes = tile_bytes(work, Image(r.width(), r.height()));
+        return as_provider(
+            a, "PUT",
+            fmt::format("/api/v1/units/{}/result{}", work["unit_id"].get<int64_t>(), query), bytes,
+            "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}});
+    };
+    // A question other than 0 or 1 is refused before anything is stored.
+    auto bad = put(w1, "?next=2");
+    EXPECT_EQ(bad.status, 400) << bad.body;
+    EXPECT_NE(bad.body.find("next"), std::string::npos) << bad.body;
+    EXPECT_EQ(project(p["id"])["units_done"], 0);
+    auto up = put(w1, "?next=1");
+    ASSERT_EQ(up.status, 200) << up.body;
+    json answer = json::parse(up.body);
+    EXPECT_EQ(answer["status"], "accepted");
+    ASSERT_TRUE(answer["next"].is_object()) << up.body;
+    json w2 = answer["next"];
+    EXPECT_NE(w2["unit_id"], w1["unit_id"]);
+    // Leased to a: nobody else gets it, and a's lease on it is the one its heartbeat renews.
+    EXPECT_EQ(
+        as_provider(b, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", b.first)).status,
+        204);
+    auto hb = as_provider(a, "POST", fmt::format("/api/v1/providers/{}/heartbeat", a.first),
+                          json{{"unit_id", w2["unit_id"]}, {"lease", w2["lease"]}}.dump());
+    EXPECT_EQ(json::parse(hb.body)["lease_valid"], true) << hb.body;
+    // The last unit: nothing is left to lease, so next is null (and the project is done).
+    auto last = put(w2, "?next=1");
+    ASSERT_EQ(last.status, 200) << last.body;
+    json end = json::parse(last.body);
+    EXPECT_EQ(end["status"], "accepted");
+    EXPECT_TRUE(end.contains("next") && end["next"].is_null()) << last.body;
+    EXPECT_EQ(project(p["id"])["units_done"], 2);
+    // A result refused (here: one sent again for a unit not leased to b) leases nothing.
+    auto refused = as_provider(
+        b, "PUT", fmt::format("/api/v1/units/{}/result?next=1", w1["unit_id"].get<int64_t>()), "x",
+        "application/octet-stream", {{"X-Checksum", sha256_hex("x")}});
+    EXPECT_GE(refused.status, 400) << refused.body;
+    EXPECT_EQ(json::parse(refused.body).count("next"), 0u) << refused.body;
+}
+
 TEST_P(GridServerTest, HeartbeatsKeepTheLease) {
     submit({{"width", 16}, {"height", 16}, {"workunit", 0}});
     auto a = register_provider("a"), b = register_provider("b");

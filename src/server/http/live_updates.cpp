@@ -91,8 +91,12 @@ size_t LiveUpdates::open_streams_of(const std::string& user_id) const {
 
 void LiveUpdates::changed() {
     std::lock_guard<std::mutex> lock(mutex_);
+    // Every lease and every result lands here (thousands a second on a busy server): the thread
+    // is woken only on the first change since its last pass, and only if a stream is open
+    // (add() wakes it for a new one). A wake is a system call, and this VM's dearest kind.
+    if (dirty_) return;
     dirty_ = true;
-    cv_.notify_all();
+    if (!subscribers_.empty()) cv_.notify_all();
 }
 
 void LiveUpdates::stop() {

@@ -1,5 +1,7 @@
 // Routes: a provider's result for a work unit (the float tile, with what it measured) and its
 // report that it could not render one.
+#include <spdlog/spdlog.h>
+
 #include "server/http/codecs.h"
 #include "server/http/routes.h"
 #include "util/hash.h"
@@ -55,12 +57,27 @@ void add_unit_routes(RouteTable& table, Distributor& d) {
                 return call.respond(
                     HttpResponse::error(400, "invalid_argument",
                                         "header X-Checksum: expected the SHA-256 of the body"));
+            auto next = query_integer(call.request, "next", 0, 1, 0);
+            if (!next.ok()) return call.respond(HttpResponse::from_error(next.error()));
             UnitUpload upload{call.provider.id, *unit, std::move(call.request.body), checksum,
                               *report};
             auto c = d.submit_result(upload);
             if (!c.ok()) return call.respond(HttpResponse::from_error(c.error()));
-            call.respond(
-                ok_json({{"status", *c == CompleteOutcome::kAccepted ? "accepted" : "duplicate"}}));
+            json answer = {{"status", *c == CompleteOutcome::kAccepted ? "accepted" : "duplicate"}};
+            if (*next == 0) return call.respond(ok_json(answer));
+            // ?next=1: the machine's next unit in the same answer (one request a unit, not two),
+            // or null (it then long-polls). The result is stored whatever the lease does.
+            d.request_work(
+                call.provider.id, 0,
+                [respond = call.respond, answer = std::move(answer),
+                 provider = call.provider.id](Result<std::optional<WorkAssignment>> work) mutable {
+                    if (!work.ok())
+                        spdlog::warn("provider {}: no next unit with its result: {}", provider,
+                                     work.error().message);
+                    answer["next"] =
+                        work.ok() && work->has_value() ? to_json(**work) : json(nullptr);
+                    respond(ok_json(answer));
+                });
         });
     table.add("POST", "/api/v1/units/{id}/fail", Access::kProviderInHeader, [&d](Call& call) {
         auto unit = unit_id_of(call.request);
