@@ -275,6 +275,10 @@ if(YAFRID_BUILD_BENCH)
     target_compile_definitions(bench_optimization PRIVATE
                                YAFRID_EXAMPLES_DIR="${YAFRID_EXAMPLES_DIR}")
     add_dependencies(bench_optimization examples)
+    add_executable(bench_knobs bench/knob_bench.cpp)
+    target_link_libraries(bench_knobs PRIVATE yafrid_render CLI11::CLI11)
+    target_compile_definitions(bench_knobs PRIVATE YAFRID_EXAMPLES_DIR="${YAFRID_EXAMPLES_DIR}")
+    add_dependencies(bench_knobs examples)
     add_executable(bench_analysis_tolerance bench/analysis_tolerance_bench.cpp)
     target_link_libraries(bench_analysis_tolerance PRIVATE yafrid_render yafrid_optimize
                                                            CLI11::CLI11)

@@ -126,9 +126,12 @@ Rgb trace_path(const RenderScene& scene, const RenderSettings& s, Ray ray, Pixel
         // photons are the map's.
         const bool map_lights = caustics && sharp && rough_bounces > 0;
         if (nee && sp.bsdf.has_non_delta()) {
+            // One block of dimensions for all of the vertex's light samples (sampler.h).
+            const uint32_t block = sampler.reserve(3);
+            const uint32_t first = sampler.index() * uint32_t(s.light_samples);
             for (int i = 0; i < s.light_samples; ++i) {
-                float u_select = sampler.get_1d();
-                Vec2f u_light = sampler.get_2d();
+                float u_select = sampler.get_1d_at(block, first + uint32_t(i));
+                Vec2f u_light = sampler.get_2d_at(block + 1, first + uint32_t(i));
                 LightSample ls;
                 if (!scene.sample_light(hit.p, u_select, u_light, &ls)) continue;
                 if (map_lights && ls.photons) continue;

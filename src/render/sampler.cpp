@@ -73,22 +73,19 @@ PixelSampler::PixelSampler(int px, int py, uint32_t frame, uint32_t seed)
     }
 }
 
-float PixelSampler::get_1d() {
-    uint32_t dim = dimension_++;
-    if (dim >= kSobolDimensions) return to_unit_float(random_bits(pixel_seed_, index_, dim));
-    uint32_t index = nested_uniform_scramble(index_, seeds_[dim][0]);
+float PixelSampler::get_1d_at(uint32_t dim, uint32_t sample) const {
+    if (dim >= kSobolDimensions) return to_unit_float(random_bits(pixel_seed_, sample, dim));
+    uint32_t index = nested_uniform_scramble(sample, seeds_[dim][0]);
     // Sobol dimension 0 is the bit-reversed index, so scrambling it needs one reversal.
     return to_unit_float(reverse_bits(laine_karras_permutation(index, seeds_[dim][1])));
 }
 
-Vec2f PixelSampler::get_2d() {
-    uint32_t dim = dimension_;
-    dimension_ += 2;
+Vec2f PixelSampler::get_2d_at(uint32_t dim, uint32_t sample) const {
     if (dim >= kSobolDimensions) {
-        return {to_unit_float(random_bits(pixel_seed_, index_, dim)),
-                to_unit_float(random_bits(pixel_seed_, index_, dim + 1))};
+        return {to_unit_float(random_bits(pixel_seed_, sample, dim)),
+                to_unit_float(random_bits(pixel_seed_, sample, dim + 1))};
     }
-    uint32_t index = nested_uniform_scramble(index_, seeds_[dim][0]);
+    uint32_t index = nested_uniform_scramble(sample, seeds_[dim][0]);
     uint32_t x = reverse_bits(laine_karras_permutation(index, seeds_[dim][1]));
     uint32_t y = nested_uniform_scramble(sobol_dim1(index), seeds_[dim][2]);
     return {to_unit_float(x), to_unit_float(y)};

@@ -37,8 +37,26 @@ class PixelSampler {
         index_ = index;
         dimension_ = 0;
     }
-    float get_1d();
-    Vec2f get_2d();
+    float get_1d() { return get_1d_at(dimension_++, index_); }
+    Vec2f get_2d() {
+        const uint32_t dim = dimension_;
+        dimension_ += 2;
+        return get_2d_at(dim, index_);
+    }
+
+    // Several draws of one kind at one path vertex (its n light samples): they take `count`
+    // dimensions once, not once each, and draw i of n reads them at index index·n + i, so that the
+    // n·spp points of the pixel are one stratified (0,2)-sequence. One draw (n = 1) is exactly
+    // get_1d/get_2d. Without this, light samples past the first pushed the first bounce's
+    // direction out of the Sobol dimensions: 2 or 4 light samples gave a noisier image than 1.
+    uint32_t reserve(uint32_t count) {
+        const uint32_t first = dimension_;
+        dimension_ += count;
+        return first;
+    }
+    uint32_t index() const { return index_; }
+    float get_1d_at(uint32_t dim, uint32_t index) const;
+    Vec2f get_2d_at(uint32_t dim, uint32_t index) const;
 
   private:
     uint32_t pixel_seed_;

@@ -360,6 +360,48 @@ void expect_bitwise_equal(const Image& a, const Image& b) {
                 ADD_FAILURE() << "pixel " << x << "," << y << " differs";
 }
 
+// More light samples at a vertex must lower the error at the same samples per pixel: the light
+// samples of a vertex share one block of sampler dimensions (render/sampler.h). When each took
+// dimensions of its own, the first bounce's direction fell out of the stratified ones, and on
+// this box 4 light samples gave a higher relMSE than 1 (as on the Cornell box example, by 24 %).
+TEST(RenderTest, MoreLightSamplesLowerTheErrorAtTheSameSamplesPerPixel) {
+    // The box with Lambertian spheres: its noise is the lamp's direct light and one diffuse
+    // bounce (the mirror and glass spheres' caustics would drown the light samples' effect).
+    SceneDesc scene = make_mixed_scene();
+    scene.materials[2] = lambert(Rgb(0.7f));
+    scene.materials[3] = lambert(Rgb(0.4f, 0.5f, 0.7f));
+    auto renderer = make_renderer(scene, 2);
+    RenderSettings s;
+    s.width = s.height = 32;
+    s.spp = 16;
+    s.max_depth = 4;
+    s.threads = 2;
+    RenderSettings ref = s;
+    ref.spp = 1024;
+    ref.light_samples = 4;
+    ref.seed = 1000;
+    auto reference = renderer->render(ref);
+    ASSERT_TRUE(reference.ok());
+    auto error_at = [&](int light_samples) {
+        double sum = 0;
+        for (uint32_t seed = 1; seed <= 4; ++seed) {
+            RenderSettings r = s;
+            r.light_samples = light_samples;
+            r.seed = seed;
+            auto image = renderer->render(r);
+            EXPECT_TRUE(image.ok());
+            if (!image.ok()) return 0.0;
+            const DisplayedDifference d = compare_displayed(*image, *reference);
+            sum += d.rel_mse / 4;
+        }
+        return sum;
+    };
+    const double one = error_at(1), two = error_at(2), four = error_at(4);
+    EXPECT_GT(one, 0);
+    EXPECT_LT(two, one * 0.97) << "1: " << one << ", 2: " << two;
+    EXPECT_LT(four, two * 0.97) << "2: " << two << ", 4: " << four;
+}
+
 TEST(RenderTest, TileRenderMatchesFullFrameBitwise) {
     SceneDesc scene = make_mixed_scene();
     for (PixelFilter filter : {PixelFilter::kSplat, PixelFilter::kImportance}) {
