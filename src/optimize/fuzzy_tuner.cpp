@@ -36,10 +36,10 @@ double clamp01(double v) {
     return std::clamp(v, 0.0, 1.0);
 }
 
-// A fraction from the engine: NaN (no rule fired) keeps the user's setting; never below one half.
-double output_fraction(double v) {
+// A fraction from the engine: NaN (no rule fired) keeps the user's setting; never below `floor`.
+double output_fraction(double v, double floor) {
     if (std::isnan(v)) return 1.0;
-    return std::clamp(v, 0.5, 1.0);
+    return std::clamp(v, floor, 1.0);
 }
 
 int scale(int user, double fraction) {
@@ -194,7 +194,8 @@ TuneFractions FuzzyTuner::fractions(double complexity01, double size01, Optimiza
         // A loaded, ready engine should not throw; if it does, keep the user's settings.
     }
     double band_fraction = std::isfinite(band) ? std::clamp(band, 0.25, 1.0) : 1.0;
-    return {output_fraction(light), output_fraction(recursion), band_fraction};
+    return {output_fraction(light, kMinLightSampleFraction),
+            output_fraction(recursion, kMinRecursionFraction), band_fraction};
 }
 
 TaskParams FuzzyTuner::tune(double complexity01, double size01, OptimizationLevel level,

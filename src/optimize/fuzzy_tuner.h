@@ -34,8 +34,12 @@ struct TaskParams {
     bool operator==(const TaskParams&) const = default;
 };
 
-// The fractions of the user's settings a task keeps, each in [0.5, 1], and the fraction of the
-// largest blend band it gets where its parameters differ from a neighbour's, in [0.25, 1].
+// The fractions of the user's settings a task keeps (light samples in [1/8, 1], recursion level in
+// [1/2, 1]), and the fraction of the largest blend band it gets where its parameters differ from a
+// neighbour's, in [0.25, 1]. The original kept at least half of both; light samples may go lower
+// because bench_knobs measured them as the knob that buys least (rules/pathtracing.fll).
+inline constexpr double kMinLightSampleFraction = 0.125;
+inline constexpr double kMinRecursionFraction = 0.5;
 struct TuneFractions {
     double light_samples = 1.0;
     double recursion_level = 1.0;
@@ -72,7 +76,7 @@ class FuzzyTuner {
     FuzzyTuner& operator=(const FuzzyTuner&) = delete;
 
     // The fractions for a task: inputs are clamped to [0,1]; kNone gives exactly {1, 1}; an output
-    // no rule fired for keeps 1. Results are clamped to [0.5, 1].
+    // no rule fired for keeps 1. Results are clamped to the ranges above.
     TuneFractions fractions(double complexity01, double size01, OptimizationLevel level,
                             double neighbours01 = 0.0) const;
     double light_fraction(double complexity01, double size01, OptimizationLevel level) const {

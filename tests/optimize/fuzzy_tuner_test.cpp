@@ -61,14 +61,14 @@ TEST(FuzzyTunerTest, LevelNoneReturnsUserParametersExactly) {
     }
 }
 
-TEST(FuzzyTunerTest, FractionsStayWithinHalfAndOne) {
+TEST(FuzzyTunerTest, FractionsStayWithinTheirFloorsAndOne) {
     auto tuner = default_tuner();
     ASSERT_TRUE(tuner);
     for (OptimizationLevel level : kCuttingLevels) {
         for (int i = -1; i <= 21; ++i) {
             for (int j = -1; j <= 21; ++j) {
                 const TuneFractions f = tuner->fractions(i / 20.0, j / 20.0, level);
-                EXPECT_GE(f.light_samples, 0.5);
+                EXPECT_GE(f.light_samples, kMinLightSampleFraction);
                 EXPECT_LE(f.light_samples, 1.0);
                 EXPECT_GE(f.recursion_level, 0.5);
                 EXPECT_LE(f.recursion_level, 1.0);
@@ -111,17 +111,21 @@ TEST(FuzzyTunerTest, ComplexBigTaskIsCutMoreThanSimpleSmallOne) {
     EXPECT_LT(h.max_depth, l.max_depth);
 }
 
-TEST(FuzzyTunerTest, PaperRuleR1CutsBothOutputsToVerySmall) {
+// The paper's R1 antecedent (a complex, large task at very big): light samples to VS, as in the
+// paper, but on the re-derived scale (about a fifth); depth to N, not VS (rules/pathtracing.fll:
+// a depth cut loses light that no samples bring back, and saves little time).
+TEST(FuzzyTunerTest, PaperRuleR1CutsLightSamplesToVerySmallAndDepthToNormal) {
     auto tuner = default_tuner();
     ASSERT_TRUE(tuner);
     const TuneFractions f = tuner->fractions(0.9, 0.7, OptimizationLevel::kVeryBig);
-    EXPECT_LE(f.light_samples, 0.65);
-    EXPECT_LE(f.recursion_level, 0.65);
+    EXPECT_LE(f.light_samples, 0.25);
+    EXPECT_GE(f.recursion_level, 0.7);
+    EXPECT_LE(f.recursion_level, 0.8);
     const TaskParams t = tuner->tune(0.9, 0.7, OptimizationLevel::kVeryBig, TaskParams{100, 10});
-    EXPECT_GE(t.light_samples, 50);
-    EXPECT_LE(t.light_samples, 65);
-    EXPECT_GE(t.max_depth, 5);
-    EXPECT_LE(t.max_depth, 7);
+    EXPECT_GE(t.light_samples, 13);
+    EXPECT_LE(t.light_samples, 25);
+    EXPECT_GE(t.max_depth, 7);
+    EXPECT_LE(t.max_depth, 8);
 }
 
 TEST(FuzzyTunerTest, TunedSettingsStayAtLeastOne) {

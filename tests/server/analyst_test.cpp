@@ -94,8 +94,9 @@ TEST(AnalystTest, CostsAndPredictionsFollowTheMeasuredImage) {
 TEST(AnalystTest, BandsGrowTheCoreWhereParametersDiffer) {
     auto t = tuner();
     auto band_of = [&](float ratio) {
-        auto plan =
-            plan_from_analysis("p", settings("very-big"), cost_image(ratio), *t, 1.0, {1.0});
+        // normal: the cheap half keeps 2 of its 4 light samples, the dear zones 1, so their
+        // parameters differ (at very-big both would keep 1 and the same depth).
+        auto plan = plan_from_analysis("p", settings("normal"), cost_image(ratio), *t, 1.0, {1.0});
         EXPECT_TRUE(plan.ok());
         int widest = 0;
         for (const UnitRecord& u : plan->units) {
@@ -140,10 +141,13 @@ TEST(AnalystTest, NoisyZonesGetMoreSamplesForTheSameTime) {
     Image noisy = cost_image(1);
     for (int y = 0; y < noisy.height(); ++y)
         for (int x = 0; x < noisy.width(); ++x) noisy.at(x, y).z = x < 8 ? 0.1f : 1.6f;
-    auto none = plan_from_analysis("p", settings("none"), noisy, *t, 1.0, {1.0});
+    // One light sample: the rules have none to cut, and very-small cuts no depth.
+    ProjectSettings plain = settings("none"), tuned = settings("very-small");
+    plain.light_samples = tuned.light_samples = 1;
+    auto none = plan_from_analysis("p", plain, noisy, *t, 1.0, {1.0});
     ASSERT_TRUE(none.ok()) << none.error().message;
     for (const UnitRecord& u : none->units) EXPECT_FALSE(u.params.spp) << u.core.to_string();
-    auto plan = plan_from_analysis("p", settings("very-small"), noisy, *t, 1.0, {1.0});
+    auto plan = plan_from_analysis("p", tuned, noisy, *t, 1.0, {1.0});
     ASSERT_TRUE(plan.ok()) << plan.error().message;
     int left = 0, right = 0;
     for (const UnitRecord& u : plan->units) {
@@ -288,9 +292,9 @@ TEST(AnalystTest, ADeadlineChoosesTheSamplesThatFillTheTime) {
                                                                 : t16 / 2);
         for (const UnitRecord& u : d->plan.units) EXPECT_EQ(u.params.tuning->level, d->level);
     }
-    // Levels above none run faster per sample, so they may afford a few more.
+    // Levels above none run faster per sample (fewer light samples), so they may afford more.
     EXPECT_GE(same.spp, 14);
-    EXPECT_LE(same.spp, 24);
+    EXPECT_LE(same.spp, 32);
     EXPECT_NEAR(twice.spp, 2.0 * same.spp, 0.25 * same.spp);
     EXPECT_NEAR(half.spp, 0.5 * same.spp, 0.25 * same.spp);
     // What the samples do not change (a photon pass) comes off the time first.

@@ -1196,7 +1196,9 @@ TEST_P(GridServerTest, AnalystPlansWithTheRuleBaseItIsGiven) {
     for (const json& u : units["units"]) {
         if (u["kind"] != "render") continue;
         ++render_units;
-        EXPECT_EQ(u["params"]["light_samples"], 2) << u.dump();
+        // VS is an eighth to a quarter of the user's 4: one (the shipped rules keep 2 in the
+        // cheap half at normal).
+        EXPECT_EQ(u["params"]["light_samples"], 1) << u.dump();
         EXPECT_EQ(u["params"]["tuning"]["level"], "normal") << u.dump();
     }
     EXPECT_GT(render_units, 2);
