@@ -214,9 +214,9 @@ kill -9 "$pa" "$pb" "$server_pid" 2>/dev/null
 wait 2>/dev/null
 
 # 5. An agent with its own rule base tunes the tasks it renders that have a blend band: these
-# rules always choose the fewest light samples (half of the user's), where the shipped ones keep
-# more for some tasks. The server's Analyst gets its own rule base too, one that keeps all light
-# samples in the simplest task and half in the most complex, so that the plan always has tasks
+# rules always choose the fewest light samples (VS: one of the user's 4), where the shipped ones
+# keep more for some tasks. The server's Analyst gets its own rule base too, one that keeps all
+# light samples in the simplest task and VS in the most complex, so that the plan always has tasks
 # whose parameters differ from a neighbour's (with the shipped rules a frame whose costliest zone
 # is also its smallest gets one parameter set everywhere, and no bands, in about 1 run in 100).
 rules=$(dirname "$0")/../../rules/pathtracing.fll
@@ -231,14 +231,14 @@ start_provider F --rules "$work/frugal.fll"; pa=$provider_pid
 id=$("$yafrid" submit "$cornell" --server "$url" "${settings[@]}" --light-samples 4 --partition magarro --optimization very-big)
 check magarro_project_with_own_rules_completes wait_state "$id" "done" 120
 units_json=$(api "/api/v1/projects/$id/units")
-# Tasks with a blend band, and of them those the agent rendered with 2 light samples.
+# Tasks with a blend band, and of them those the agent rendered with 1 light sample.
 read -r banded halved < <(python3 -c '
 import json, sys
 units = [u for u in json.load(sys.stdin)["units"]
          if ((u["params"].get("tuning") or {}).get("band") or 0) > 0]
-print(len(units), sum(1 for u in units if (u["used"] or {}).get("light_samples") == 2))
+print(len(units), sum(1 for u in units if (u["used"] or {}).get("light_samples") == 1))
 ' <<<"$units_json")
-echo "$halved of $banded tasks with a blend band rendered with 2 light samples"
+echo "$halved of $banded tasks with a blend band rendered with 1 light sample"
 check agent_tuned_every_banded_task_with_its_own_rules test "$banded" -gt 0 -a "$halved" -eq "$banded"
 printf 'Engine: broken\nInputVariable: Complexity\n  range: 0 1\nRuleBlock:\n  rule: if Complexity is Nope then LightSamples is X\n' > "$work/bad.fll"
 "$yafrid" provider --server "$url" --rules "$work/bad.fll" > "$work/bad-rules.log" 2>&1
