@@ -334,10 +334,13 @@ TEST_P(GridServerTest, AnUploadAskingForTheNextUnitGetsItLeasedInTheSameAnswer) 
             fmt::format("/api/v1/units/{}/result{}", work["unit_id"].get<int64_t>(), query), bytes,
             "application/octet-stream", {{"X-Checksum", sha256_hex(bytes)}});
     };
-    // A question other than 0 or 1 is refused before anything is stored.
-    auto bad = put(w1, "?next=2");
-    EXPECT_EQ(bad.status, 400) << bad.body;
-    EXPECT_NE(bad.body.find("next"), std::string::npos) << bad.body;
+    // A question other than 0 or 1 is refused, naming it, before anything is stored.
+    for (const char* query : {"?next=2", "?next=-1", "?next=abc", "?next=nan", "?next=1e400",
+                              "?next=99999999999999999999", "?next="}) {
+        auto bad = put(w1, query);
+        EXPECT_EQ(bad.status, 400) << query << ": " << bad.body;
+        EXPECT_NE(bad.body.find("next"), std::string::npos) << query << ": " << bad.body;
+    }
     EXPECT_EQ(project(p["id"])["units_done"], 0);
     auto up = put(w1, "?next=1");
     ASSERT_EQ(up.status, 200) << up.body;
