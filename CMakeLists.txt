@@ -22,9 +22,12 @@ endif()
 # UndefinedBehaviorSanitizer) or "thread" (ThreadSanitizer).
 set(YAFRID_SANITIZE "" CACHE STRING "Sanitizers: address (ASan + UBSan), thread (TSan) or empty")
 if(YAFRID_SANITIZE STREQUAL "address")
-    add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined
-                        -fno-omit-frame-pointer)
-    add_link_options(-fsanitize=address,undefined)
+    # Without UBSan's vptr check: it tests that an object's memory is readable by writing it to a
+    # pipe, and a process out of descriptors (a server at its limit, which grid_faults_test
+    # makes) cannot open one, so the check reports a valid object as having an invalid vptr.
+    add_compile_options(-fsanitize=address,undefined -fno-sanitize=vptr
+                        -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+    add_link_options(-fsanitize=address,undefined -fno-sanitize=vptr)
     # GCC's flow analysis under ASan reports Boost.Beast's optionals as maybe-uninitialized
     # (false positives in the library's headers, not in our code).
     add_compile_options(-Wno-maybe-uninitialized)
@@ -119,11 +122,28 @@ target_compile_definitions(yafrid_provider PRIVATE YAFRID_VERSION_STRING="${PROJ
 # `yafrid simulate`: discrete events on the server's real scheduler (never links render).
 yafrid_library(sim PUBLIC yafrid_server)
 
+# Precompiled headers for the targets whose sources mostly include these (a third to a half of
+# such a source's compile time went to parsing them): CI builds the tree four times.
+option(YAFRID_PCH "Precompile the common headers" ON)
+set(YAFRID_PCH_HEADERS <algorithm> <chrono> <cstdint> <filesystem> <functional> <map> <memory>
+                       <mutex> <optional> <string> <string_view> <vector> <fmt/format.h>
+                       <spdlog/spdlog.h>)
+function(yafrid_pch target)
+    if(YAFRID_PCH)
+        target_precompile_headers(${target} PRIVATE ${YAFRID_PCH_HEADERS} ${ARGN})
+    endif()
+endfunction()
+foreach(_lib server provider grid sim)
+    yafrid_pch(yafrid_${_lib} <nlohmann/json.hpp>)
+endforeach()
+yafrid_pch(yafrid_scene <nlohmann/json.hpp>)
+
 add_executable(yafrid src/cli/main.cpp)
 file(GLOB _cli_srcs CONFIGURE_DEPENDS src/cli/*.cpp)
 target_sources(yafrid PRIVATE ${_cli_srcs})
 target_link_libraries(yafrid PRIVATE yafrid_render yafrid_server yafrid_provider yafrid_optimize
                                      yafrid_sim CLI11::CLI11)
+yafrid_pch(yafrid <nlohmann/json.hpp> <CLI/CLI.hpp>)
 # The Draco codec library goes beside the binary's lib folder, which the installed binary's
 # RUNPATH names relative to itself (the prefix can move).
 include(GNUInstallDirs)
@@ -195,6 +215,11 @@ if(YAFRID_BUILD_TESTS)
         if(_tests)
             add_executable(${folder}_test ${_tests})
             target_link_libraries(${folder}_test PRIVATE yafrid_${folder} GTest::gtest GTest::gtest_main)
+            if(folder MATCHES "^(scene|grid|net|server|provider|sim)$")
+                yafrid_pch(${folder}_test <gtest/gtest.h> <nlohmann/json.hpp>)
+            else()
+                yafrid_pch(${folder}_test <gtest/gtest.h>)
+            endif()
             target_compile_definitions(${folder}_test PRIVATE
                 YAFRID_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/tests/data"
                 YAFRID_EXAMPLES_DIR="${YAFRID_EXAMPLES_DIR}"
