@@ -5,7 +5,8 @@
 # WORKERS take work, for SECONDS. Prints bench_load's table. Validation copies are off: each unit
 # is handed out once, so bench_load counts any unit handed out twice as given to two machines.
 # The workers get their next unit in each upload's answer; LOAD_BENCH_SEPARATE=1 makes them ask the
-# work route for every unit instead (as providers before 0.3.1 do).
+# work route for every unit instead (as providers before 0.3.1 do). LOAD_BENCH_SERVER_THREADS sets
+# the server's io threads (default 1).
 # Usage: bench/load_bench.sh [--postgres] [PROVIDERS] [WORKERS] [SECONDS] [HEARTBEAT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,11 +20,11 @@ heartbeat=${rest[3]:-10}
 yafrid=build/yafrid
 
 load_admin
-"$yafrid" server --listen 127.0.0.1:0 --data "$work/data" "${db[@]}" --threads 1 \
-    --registrations-per-hour 1000000 --max-connections $((providers + 256)) \
-    --max-connections-per-address $((providers + 256)) --poll-seconds 5 --lease-seconds 60 \
-    --online-seconds $((heartbeat * 3)) --max-open-projects-per-client 100000 \
-    --validate-first 0 --validate-fraction 0 > "$work/server.log" 2>&1 &
+"$yafrid" server --listen 127.0.0.1:0 --data "$work/data" "${db[@]}" \
+    --threads "${LOAD_BENCH_SERVER_THREADS:-1}" --registrations-per-hour 1000000 \
+    --max-connections $((providers + 256)) --max-connections-per-address $((providers + 256)) \
+    --poll-seconds 5 --lease-seconds 60 --online-seconds $((heartbeat * 3)) \
+    --max-open-projects-per-client 100000 --validate-first 0 --validate-fraction 0 > "$work/server.log" 2>&1 &
 server_pid=$!
 load_server_url
 # Work for the workers: 512x512 in 8-px tiles, 4096 units per project, enough for 8,000 units a
@@ -41,5 +42,5 @@ build/bench_load --server "$url" --token-file "$work/token" --providers "$provid
 # The store's operations over the run, from /metrics: how many a completed unit costs.
 if [ "${LOAD_BENCH_STORE_OPS:-0}" = 1 ]; then
     curl -s -H "Authorization: Bearer $(cat "$work/token")" "$url/metrics" |
-        grep '^yafrid_db_operation_duration_seconds_\(count\|sum\)' | sort -t' ' -k2 -g -r | head -40
+        grep '^yafrid_db_operation_duration_seconds_\(count\|sum\)\|^yafrid_database_' | sort -t' ' -k2 -g -r | head -40
 fi

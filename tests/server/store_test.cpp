@@ -8,6 +8,7 @@
 #include <sqlite3.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -832,6 +833,42 @@ TEST_P(StoreTest, StoreReopensWithEverythingKept) {
     EXPECT_EQ(complete(held->id, "prov").outcome, CompleteOutcome::kAccepted);
 }
 
+// What only PostgreSQL does: a failed statement ends the transaction it is in.
+class PostgresStoreTest : public StoreTest {};
+
+// PostgreSQL answers COMMIT of a transaction that a failed statement ended as if it committed
+// (it rolls it back): the engine says so as an error, so what was written is not lost unsaid.
+TEST_P(PostgresStoreTest, ACommitAfterAFailedStatementIsAnErrorAndWritesNothing) {
+    auto opened = open_postgres_db(uri_);
+    ASSERT_TRUE(opened.ok()) << opened.error().message;
+    SqlDb& db = **opened;
+    ASSERT_TRUE(db.exec_script("test", "CREATE TABLE notes (n BIGINT)").ok());
+    const std::array<SqlValue, 1> one{int64_t(1)};
+    ASSERT_TRUE(db.begin("test").ok());
+    ASSERT_TRUE(db.run("test", "INSERT INTO notes (n) VALUES (?)", one, {}).ok());
+    EXPECT_FALSE(db.run("test", "SELECT 1 / 0", {}, {}).ok());
+    Status committed = db.commit("test");
+    ASSERT_FALSE(committed.ok());
+    EXPECT_EQ(committed.error().code, ErrorCode::kIo);
+    EXPECT_NE(committed.error().message.find("rolled back"), std::string::npos)
+        << committed.error().message;
+    int64_t rows = -1;
+    auto count = [&] {
+        return db.run("test", "SELECT COUNT(*) FROM notes", {}, [&](const SqlRow& r) {
+            rows = r.int64(0);
+            return Status();
+        });
+    };
+    ASSERT_TRUE(count().ok());
+    EXPECT_EQ(rows, 0);
+    // The connection goes on: the next transaction commits.
+    ASSERT_TRUE(db.begin("test").ok());
+    ASSERT_TRUE(db.run("test", "INSERT INTO notes (n) VALUES (?)", one, {}).ok());
+    ASSERT_TRUE(db.commit("test").ok());
+    ASSERT_TRUE(count().ok());
+    EXPECT_EQ(rows, 1);
+}
+
 TEST_P(SqliteStoreTest, NewerSchemaIsRefused) {
     store_.reset();
     sqlite3* db = nullptr;
@@ -1237,6 +1274,7 @@ INSTANTIATE_TEST_SUITE_P(Postgres, StoreTest, ::testing::Values(Backend::kPostgr
 INSTANTIATE_TEST_SUITE_P(Sqlite, AuctionStoreTest, ::testing::Values(Backend::kSqlite));
 INSTANTIATE_TEST_SUITE_P(Postgres, AuctionStoreTest, ::testing::Values(Backend::kPostgres));
 INSTANTIATE_TEST_SUITE_P(Sqlite, SqliteStoreTest, ::testing::Values(Backend::kSqlite));
+INSTANTIATE_TEST_SUITE_P(Postgres, PostgresStoreTest, ::testing::Values(Backend::kPostgres));
 INSTANTIATE_TEST_SUITE_P(Sqlite, SqliteAuctionStoreTest, ::testing::Values(Backend::kSqlite));
 
 }  // namespace

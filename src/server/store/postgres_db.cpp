@@ -235,6 +235,13 @@ class PostgresDb final : public SqlDb {
     }
     // The other servers hear of it once it is committed (NOTIFY is sent at COMMIT).
     Status commit(std::string_view op) override {
+        // COMMIT of a transaction that a failed statement ended rolls it back and answers as if
+        // it committed: what the caller wrote would be lost without a word.
+        if (PQstatus(conn_) == CONNECTION_OK && PQtransactionStatus(conn_) == PQTRANS_INERROR) {
+            rollback_if_open();
+            return store_error(ErrorCode::kIo, op,
+                               "a statement of the transaction failed, so it was rolled back");
+        }
         Status st = exec_script(op, commit_sql_.c_str());
         in_transaction_ = false;
         return st;
