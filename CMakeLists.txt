@@ -122,28 +122,11 @@ target_compile_definitions(yafrid_provider PRIVATE YAFRID_VERSION_STRING="${PROJ
 # `yafrid simulate`: discrete events on the server's real scheduler (never links render).
 yafrid_library(sim PUBLIC yafrid_server)
 
-# Precompiled headers for the targets whose sources mostly include these (a third to a half of
-# such a source's compile time went to parsing them): CI builds the tree four times.
-option(YAFRID_PCH "Precompile the common headers" ON)
-set(YAFRID_PCH_HEADERS <algorithm> <chrono> <cstdint> <filesystem> <functional> <map> <memory>
-                       <mutex> <optional> <string> <string_view> <vector> <fmt/format.h>
-                       <spdlog/spdlog.h>)
-function(yafrid_pch target)
-    if(YAFRID_PCH)
-        target_precompile_headers(${target} PRIVATE ${YAFRID_PCH_HEADERS} ${ARGN})
-    endif()
-endfunction()
-foreach(_lib server provider grid sim)
-    yafrid_pch(yafrid_${_lib} <nlohmann/json.hpp>)
-endforeach()
-yafrid_pch(yafrid_scene <nlohmann/json.hpp>)
-
 add_executable(yafrid src/cli/main.cpp)
 file(GLOB _cli_srcs CONFIGURE_DEPENDS src/cli/*.cpp)
 target_sources(yafrid PRIVATE ${_cli_srcs})
 target_link_libraries(yafrid PRIVATE yafrid_render yafrid_server yafrid_provider yafrid_optimize
                                      yafrid_sim CLI11::CLI11)
-yafrid_pch(yafrid <nlohmann/json.hpp> <CLI/CLI.hpp>)
 # The Draco codec library goes beside the binary's lib folder, which the installed binary's
 # RUNPATH names relative to itself (the prefix can move).
 include(GNUInstallDirs)
@@ -215,11 +198,6 @@ if(YAFRID_BUILD_TESTS)
         if(_tests)
             add_executable(${folder}_test ${_tests})
             target_link_libraries(${folder}_test PRIVATE yafrid_${folder} GTest::gtest GTest::gtest_main)
-            if(folder MATCHES "^(scene|grid|net|server|provider|sim)$")
-                yafrid_pch(${folder}_test <gtest/gtest.h> <nlohmann/json.hpp>)
-            else()
-                yafrid_pch(${folder}_test <gtest/gtest.h>)
-            endif()
             target_compile_definitions(${folder}_test PRIVATE
                 YAFRID_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/tests/data"
                 YAFRID_EXAMPLES_DIR="${YAFRID_EXAMPLES_DIR}"

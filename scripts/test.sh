@@ -41,9 +41,12 @@ npm ci --prefix tests/web --no-audit --no-fund --loglevel=error
 sanitized_ctest --test-dir build-asan --output-on-failure --parallel "$(nproc)" --timeout 900 -E web_ui_firefox_test
 no_reports "AddressSanitizer + UndefinedBehaviorSanitizer"
 BUILD_DIR=build-tsan YAFRID_SANITIZE=thread ./scripts/build.sh
-# The browser tests' driver, playwright-core, at the version package-lock.json pins.
-npm ci --prefix tests/web --no-audit --no-fund --loglevel=error
-sanitized_ctest --test-dir build-tsan --output-on-failure --parallel "$(nproc)" --timeout 900 -E web_ui_firefox_test
+# Not here: the pages in a browser and the CLI's script. They reach the server's threads through
+# the routes and live-update streams that the server suites test under TSan (WebTest,
+# GridServerTest, the multi-server and fault scripts), and the ASan phase runs them; they took a
+# third of this phase's test time (web_ui 153 s, cli 61 s).
+sanitized_ctest --test-dir build-tsan --output-on-failure --parallel "$(nproc)" --timeout 900 \
+    -E 'web_ui_test|web_ui_firefox_test|cli_test'
 no_reports ThreadSanitizer
 # libFuzzer: the inputs that once crashed, then 10 s of fuzzing of each importer and decoder.
 unset ASAN_OPTIONS UBSAN_OPTIONS
