@@ -24,7 +24,8 @@ load_admin
     --threads "${LOAD_BENCH_SERVER_THREADS:-1}" --registrations-per-hour 1000000 \
     --max-connections $((providers + 256)) --max-connections-per-address $((providers + 256)) \
     --poll-seconds 5 --lease-seconds 60 --online-seconds $((heartbeat * 3)) \
-    --max-open-projects-per-client 100000 --validate-first 0 --validate-fraction 0 > "$work/server.log" 2>&1 &
+    --max-open-projects-per-client 100000 --validate-first 0 --validate-fraction 0 \
+    > "$work/server.log" 2>&1 &
 server_pid=$!
 load_server_url
 # Work for the workers: 512x512 in 8-px tiles, 4096 units per project, enough for 8,000 units a
@@ -42,5 +43,6 @@ build/bench_load --server "$url" --token-file "$work/token" --providers "$provid
 # The store's operations over the run, from /metrics: how many a completed unit costs.
 if [ "${LOAD_BENCH_STORE_OPS:-0}" = 1 ]; then
     curl -s -H "Authorization: Bearer $(cat "$work/token")" "$url/metrics" |
-        grep '^yafrid_db_operation_duration_seconds_\(count\|sum\)\|^yafrid_database_' | sort -t' ' -k2 -g -r | head -40
+        grep '^yafrid_db_operation_duration_seconds_\(count\|sum\)\|^yafrid_database_' |
+        sort -t' ' -k2 -g -r | head -40
 fi

@@ -1266,15 +1266,13 @@ TEST_F(GltfTest, RejectsMalformedJson) {
 // tinygltf walks extras and extensions recursively: a file nested 20,000 deep used to overflow
 // the stack of whatever loaded it (the server too, which parses every uploaded scene).
 TEST_F(GltfTest, RejectsJsonNestedThousandsOfLevelsDeep) {
-    // Appended, not `"..." + std::string(...)`: GCC 12 warns of that pattern (-Warray-bounds, a
-    // false positive of its string inlining).
-    std::string deep = R"({"asset": {"version": "2.0"}, "extras": )";
-    deep.append(20000, '[').append(20000, ']').append("}");
+    std::string deep = R"({"asset": {"version": "2.0"}, "extras": )" + std::string(20000, '[') +
+                       std::string(20000, ']') + "}";
     auto r = load_gltf(write("scene.gltf", deep));
     EXPECT_TRUE(fails_with(r, ErrorCode::kParse, {"scene.gltf: ", "nested 20001 levels deep"}));
     // A bracket inside a string is not nesting.
-    std::string text = R"({"asset": {"version": "2.0", "generator": ")";
-    text.append(5000, '[').append(R"("}})");
+    std::string text =
+        R"({"asset": {"version": "2.0", "generator": ")" + std::string(5000, '[') + R"("}})";
     EXPECT_TRUE(load_gltf(write("strings.gltf", text)).ok());
 }
 
