@@ -2,13 +2,15 @@
 // keep-alive connection of its own (Boost.Asio coroutines, one thread): they register, heartbeat
 // every --heartbeat-seconds (the first at a random time in that period), and --workers of them
 // long-poll for work and upload a small result for each unit they get, asking for their next unit
-// in the upload's answer (?next=1; --separate-requests: not). It stops by itself after
+// in the upload's answer (?next=1; --separate-requests: not); with --batch N they lease N units
+// at once (the work route's count=N) and return them in one request (the results route, which
+// leases the next N in its answer). It stops by itself after
 // --seconds and prints, per route, the answers' count, errors and p50/p99/p999 latency, the
 // units leased and completed per second, and whether any unit was handed to two machines or any
 // leased unit was not completed (exit status 1 on a double assignment or a duplicate result).
 // Usage: bench_load --server http://127.0.0.1:PORT --token-file F [--providers N] [--workers W]
 //                   [--seconds S] [--heartbeat-seconds H] [--poll-seconds P]
-//                   [--separate-requests]
+//                   [--separate-requests] [--batch N]
 // (F: a provider or administrator account's token; the server needs --registrations-per-hour
 // and --max-connections-per-address above N.)
 #include <sys/resource.h>
@@ -46,6 +48,7 @@ struct Options {
     double seconds = 30, heartbeat_seconds = 10;
     int poll_seconds = 5;
     bool separate_requests = false;  // no ?next=1: a work request for every unit
+    int batch = 1;  // units a worker leases and returns at once (count=, the results route)
 };
 
 struct Route {
@@ -153,43 +156,49 @@ awaitable<void> machine(Load& load, int index) {
     std::uniform_real_distribution<double> first(0.0, load.o.heartbeat_seconds);
     auto next_beat = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                         std::chrono::duration<double>(first(load.rng)));
-    json work;  // a unit in hand: leased by the work route or by the last upload's answer
-    bool holding = false;
-    while (Clock::now() < load.stop || holding) {
-        if (worker && !holding) {
-            Answer w = co_await request(
-                load, stream, "POST /api/v1/providers/{id}/work", http::verb::post,
-                base + "/work?wait=" + std::to_string(load.o.poll_seconds), token, "{}");
+    std::vector<json> works;  // units in hand: leased by the work route or by the last answer
+    const int batch = load.o.batch;
+    // A unit's result as a provider makes it (zeros): with its edge sums after its pixels when
+    // the assignment asks for them. Empty if the assignment has no usable region.
+    auto result_of = [](const json& work) -> std::string {
+        auto region = yafrid::region_from_json(work["region"], "region");
+        if (!region.ok()) return {};
+        const yafrid::Image pixels(region->width(), region->height());
+        if (!work.value("edge_sums", false)) return yafrid::encode_tile(pixels);
+        const json& settings = work["settings"];
+        const yafrid::EdgeSums edges(*region, settings.value("width", 0),
+                                     settings.value("height", 0));
+        return yafrid::encode_tile_result(pixels, &edges);
+    };
+    while (Clock::now() < load.stop || !works.empty()) {
+        if (worker && works.empty()) {
+            const std::string target = base + "/work?wait=" + std::to_string(load.o.poll_seconds) +
+                                       (batch > 1 ? "&count=" + std::to_string(batch) : "");
+            Answer w = co_await request(load, stream, "POST /api/v1/providers/{id}/work",
+                                        http::verb::post, target, token, "{}");
             if (w.status == 200) {
-                ++load.leased;
-                work = json::parse(w.body, nullptr, false);
-                holding = true;
+                json answer = json::parse(w.body, nullptr, false);
+                if (batch == 1) {
+                    works.push_back(std::move(answer));
+                } else if (answer.is_object() && answer["units"].is_array()) {
+                    for (json& u : answer["units"]) works.push_back(std::move(u));
+                }
+                load.leased += int64_t(works.size());
             }
         }
-        if (holding) {
-            holding = false;
-            auto region = yafrid::region_from_json(work["region"], "region");
-            if (!region.ok()) continue;
-            // A splatted tile hands in its edge sums after its pixels (zeros here), as a
-            // provider does when the assignment asks for them.
-            const yafrid::Image pixels(region->width(), region->height());
-            std::string tile;
-            if (work.value("edge_sums", false)) {
-                const json& settings = work["settings"];
-                const yafrid::EdgeSums edges(*region, settings.value("width", 0),
-                                             settings.value("height", 0));
-                tile = yafrid::encode_tile_result(pixels, &edges);
-            } else {
-                tile = yafrid::encode_tile(pixels);
-            }
+        // The next units come in the upload's answer, unless the run is over or
+        // --separate-requests asks for the work route every time.
+        const bool ask_next = !load.o.separate_requests && Clock::now() < load.stop;
+        if (!works.empty() && batch == 1) {
+            const json work = std::move(works.front());
+            works.clear();
+            const std::string tile = result_of(work);
+            if (tile.empty()) continue;
             std::vector<std::pair<std::string, std::string>> headers;
             headers.emplace_back("X-Provider-Id", id);
             headers.emplace_back("X-Checksum", yafrid::sha256_hex(tile));
             const int64_t unit = work["unit_id"].get<int64_t>();
             ++load.handed_out[unit];
-            // The next unit comes in the upload's answer (one request a unit), unless the run
-            // is over or --separate-requests asks for the work route every time.
-            const bool ask_next = !load.o.separate_requests && Clock::now() < load.stop;
             const std::string target =
                 "/api/v1/units/" + std::to_string(unit) + "/result" + (ask_next ? "?next=1" : "");
             Answer up = co_await request(load, stream, "PUT /api/v1/units/{id}/result",
@@ -203,11 +212,51 @@ awaitable<void> machine(Load& load, int index) {
                     answer["next"].is_object()) {
                     ++load.leased;
                     ++load.next_with_upload;
-                    work = std::move(answer["next"]);
-                    holding = true;
+                    works.push_back(std::move(answer["next"]));
+                }
+            }
+        } else if (!works.empty()) {
+            // All of them in one request: a line of JSON, then each result's bytes.
+            json entries = json::array();
+            std::string bytes;
+            for (const json& work : works) {
+                const std::string tile = result_of(work);
+                const int64_t unit = work["unit_id"].get<int64_t>();
+                ++load.handed_out[unit];
+                json e = json::object();
+                e["unit"] = unit;
+                e["size"] = tile.size();
+                e["checksum"] = yafrid::sha256_hex(tile);
+                entries.push_back(std::move(e));
+                bytes += tile;
+            }
+            works.clear();
+            json head = json::object();
+            head["results"] = std::move(entries);
+            const std::string body = head.dump() + "\n" + bytes;
+            const std::string target =
+                base + "/results" + (ask_next ? "?next=" + std::to_string(batch) : "");
+            Answer up =
+                co_await request(load, stream, "POST /api/v1/providers/{id}/results",
+                                 http::verb::post, target, token, body, "application/octet-stream");
+            if (up.status == 200) {
+                json answer = json::parse(up.body, nullptr, false);
+                if (answer.is_object() && answer["results"].is_array()) {
+                    for (const json& r : answer["results"]) {
+                        const std::string status = r.value("status", "");
+                        if (status == "accepted" || status == "duplicate") ++load.completed;
+                        if (status == "duplicate") ++load.duplicates;
+                        if (status == "error") ++load.routes["result in a batch"].errors;
+                    }
+                }
+                if (ask_next && answer.is_object() && answer["next"].is_array()) {
+                    for (json& u : answer["next"]) works.push_back(std::move(u));
+                    load.leased += int64_t(answer["next"].size());
+                    load.next_with_upload += int64_t(answer["next"].size());
                 }
             }
         }
+        const bool holding = !works.empty();
         if (Clock::now() >= load.stop) {
             if (holding) continue;  // a unit leased by the last answer is completed, not left
             break;
@@ -252,6 +301,10 @@ int main(int argc, char** argv) {
         ->check(CLI::Range(0.1, 600.0));
     app.add_option("--poll-seconds", o.poll_seconds, "The workers' long-poll wait")
         ->check(CLI::Range(0, 600));
+    app.add_option("--batch", o.batch,
+                   "Units a worker leases and returns at once (the work route's count=, the "
+                   "results route)")
+        ->check(CLI::Range(1, 64));
     app.add_flag("--separate-requests", o.separate_requests,
                  "Ask the work route for every unit (no next unit in the upload's answer)");
     CLI11_PARSE(app, argc, argv);

@@ -6,7 +6,8 @@
 # is handed out once, so bench_load counts any unit handed out twice as given to two machines.
 # The workers get their next unit in each upload's answer; LOAD_BENCH_SEPARATE=1 makes them ask the
 # work route for every unit instead (as providers before 0.3.1 do). LOAD_BENCH_SERVER_THREADS sets
-# the server's io threads (default 1).
+# the server's io threads (default 1). LOAD_BENCH_BATCH=N makes each worker lease N units at once
+# and return them in one request (the results route). LOAD_BENCH_YAFRID runs another build.
 # Usage: bench/load_bench.sh [--postgres] [PROVIDERS] [WORKERS] [SECONDS] [HEARTBEAT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,7 +18,7 @@ providers=${rest[0]:-1000}
 workers=${rest[1]:-64}
 seconds=${rest[2]:-30}
 heartbeat=${rest[3]:-10}
-yafrid=build/yafrid
+yafrid=${LOAD_BENCH_YAFRID:-build/yafrid}
 
 load_admin
 "$yafrid" server --listen 127.0.0.1:0 --data "$work/data" "${db[@]}" \
@@ -37,6 +38,7 @@ done
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); store: $([ "$postgres" = 1 ] && echo PostgreSQL || echo SQLite)"
 separate=()
 [ "${LOAD_BENCH_SEPARATE:-0}" = 1 ] && separate=(--separate-requests)
+separate+=(--batch "${LOAD_BENCH_BATCH:-1}")
 build/bench_load --server "$url" --token-file "$work/token" --providers "$providers" \
     --workers "$workers" --seconds "$seconds" --heartbeat-seconds "$heartbeat" --poll-seconds 5 \
     "${separate[@]}"

@@ -602,12 +602,32 @@ paths:
       summary: Ask for a work unit (long poll up to ?wait= seconds, capped by --poll-seconds; each poll ends at a random moment in the last quarter of its wait)
       parameters:
         - {name: wait, in: query, schema: {type: integer}}
+        - {name: count, in: query, schema: {type: integer, minimum: 0, maximum: 64, default: 0}, description: "1 to 64: up to that many units at once, answered {\"units\": [WorkAssignment, ...]} (the first as without it: awards, then the queue, then open auction tasks; the others from the queue, leased in one transaction); an empty list after the wait when there is none. For machines that take small units: return them with POST /api/v1/providers/{id}/results."}
       x-access: provider machine
       responses:
         "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
         "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
-        "200": {description: WorkAssignment}
-        "204": {description: no work within the wait}
+        "200": {description: "WorkAssignment; with ?count= {\"units\": [WorkAssignment, ...]}"}
+        "204": {description: "no work within the wait (without ?count=)"}
+        "400": {description: "wait or count out of range"}
+  /api/v1/providers/{id}/results:
+    post:
+      summary: >
+        Several results at once (1 to 64), recorded in one transaction, and the machine's next
+        units in the answer. The body is one line of JSON, {"results": [{"unit": ID, "size":
+        BYTES, "checksum": SHA-256, "render_seconds": S, "cpu_seconds": S, "photon_map":
+        SHA-256, "render_params": {...}}, ...]} (unit, size and checksum required; the others
+        what PUT /api/v1/units/{id}/result's headers say), a newline, then each result's bytes in
+        that order. Each result is checked as that route checks it; one that is refused does not
+        stop the others.
+      parameters:
+        - {name: next, in: query, schema: {type: integer, minimum: 0, maximum: 64, default: 0}, description: "lease up to this many next units to the machine and give them in the answer (as POST /api/v1/providers/{id}/work?count= would, without waiting)"}
+      x-access: provider machine
+      responses:
+        "401": {description: "no 'Authorization: Bearer TOKEN' (the machine's token from its registration)"}
+        "403": {description: "the token is not this provider machine's, or its owner's account is disabled"}
+        "200": {description: "{\"results\": [{\"unit\", \"status\": \"accepted\" | \"duplicate\" | \"error\", \"error\": {\"code\", \"message\"} (an error's, as the single upload would answer it)}] in the body's order, \"next\": [WorkAssignment, ...] (empty when there is none now, or without ?next=)}. If the transaction's commit fails, every result has that error and no unit is leased."}
+        "400": {description: "the body is not a batch: no first line of JSON, no \"results\" array, more than 64 results, a result without unit, size or checksum, a unit twice, or sizes that do not add up to the bytes after the first line (which result and field); or next out of range"}
   /api/v1/providers/{id}/cfp:
     post:
       summary: >

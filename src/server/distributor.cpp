@@ -129,11 +129,7 @@ Result<std::optional<WorkAssignment>> Distributor::try_lease(const std::string& 
         if (!u->has_value()) return std::optional<WorkAssignment>();
         auto w = assignment_for(**u);
         if (w.ok()) {
-            ++leases_;
-            notify_changed();  // a unit is leased: the web interface shows who renders it
-            // An agent that leased an award has room for another: an open round counts on its
-            // bid, so its parked call must hear of the round now, not at the next one.
-            if ((*u)->scheduling == Scheduling::kAuction) notify_agent(provider_id);
+            after_lease(**u, provider_id);
             return std::optional<WorkAssignment>(std::move(w.value()));
         }
         // The project's data is unusable: fail it rather than hand out broken work.
@@ -141,6 +137,67 @@ Result<std::optional<WorkAssignment>> Distributor::try_lease(const std::string& 
         set_failed((*u)->project_id, w.error().message);
     }
     return std::optional<WorkAssignment>();
+}
+
+void Distributor::after_lease(const UnitRecord& u, const std::string& provider_id) {
+    ++leases_;
+    notify_changed();  // a unit is leased: the web interface shows who renders it
+    // An agent that leased an award has room for another: an open round counts on its bid, so
+    // its parked call must hear of the round now, not at the next one.
+    if (u.scheduling == Scheduling::kAuction) notify_agent(provider_id);
+}
+
+Result<std::vector<WorkAssignment>> Distributor::lease_several(const std::string& provider_id,
+                                                               int count) {
+    std::vector<WorkAssignment> out;
+    if (count <= 0) return out;
+    auto first = try_lease(provider_id);
+    if (!first.ok()) return first.error();
+    if (!first->has_value()) return out;
+    out.push_back(std::move(**first));
+    auto more = lease_queued(provider_id, count - 1);
+    if (!more.ok()) {
+        // The first unit stands; the others were not leased (their batch wrote nothing).
+        spdlog::warn("provider {}: one unit leased of {}: {}", provider_id, count,
+                     more.error().message);
+        return out;
+    }
+    for (WorkAssignment& w : *more) out.push_back(std::move(w));
+    return out;
+}
+
+Result<std::vector<WorkAssignment>> Distributor::lease_queued(const std::string& provider_id,
+                                                              int count) {
+    std::vector<WorkAssignment> out;
+    if (count <= 0) return out;
+    // From the queue, by the store alone (the Scheduler's board is not touched while
+    // the batch holds the store: its own lock is taken before the store's elsewhere).
+    std::vector<UnitRecord> units;
+    const int64_t t = now();
+    const int64_t lease_ms = int64_t(settings_.lease_seconds) * 1000;
+    Status leased = context_.store.batch([&]() -> Status {
+        while (int(units.size()) < count) {
+            auto u = context_.store.lease_next_unit(provider_id, context_.token(16), t, lease_ms);
+            if (!u.ok()) return u.error();
+            if (!u->has_value()) break;
+            units.push_back(std::move(**u));
+        }
+        return {};
+    });
+    if (!leased.ok()) return leased.error();
+    for (const UnitRecord& u : units) {
+        auto w = assignment_for(u);
+        if (!w.ok()) {
+            // As try_lease does: broken project data fails the project rather than go out.
+            spdlog::error("project {}: {}", u.project_id, w.error().message);
+            (void)context_.store.release_lease(u.id, u.lease);
+            set_failed(u.project_id, w.error().message);
+            continue;
+        }
+        after_lease(u, provider_id);
+        out.push_back(std::move(*w));
+    }
+    return out;
 }
 
 // Distributor Waiting Providers
@@ -491,6 +548,59 @@ Status Distributor::unblock_provider(const std::string& provider_id) {
 }
 
 Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
+    auto checked = check_result(upload);
+    if (!checked.ok()) return checked.error();
+    return complete(checked->provider_id, checked->unit_id, checked->result_hash, checked->report,
+                    checked->agreement);
+}
+
+Result<BatchOutcome> Distributor::submit_results(const std::vector<UnitUpload>& uploads, int next) {
+    BatchOutcome out;
+    std::vector<Result<CheckedResult>> checked;
+    checked.reserve(uploads.size());
+    for (const UnitUpload& upload : uploads) checked.push_back(check_result(upload));
+    std::vector<std::optional<Result<CompleteResult>>> recorded(uploads.size());
+    std::vector<char> photons(uploads.size(), 0);
+    Status batch = context_.store.batch([&]() -> Status {
+        for (size_t i = 0; i < uploads.size(); ++i) {
+            if (!checked[i].ok()) continue;
+            const CheckedResult& c = *checked[i];
+            bool made_map = false;
+            recorded[i] = record_result(c.provider_id, c.unit_id, c.result_hash, c.report,
+                                        c.agreement, made_map);
+            photons[i] = made_map;
+        }
+        return {};
+    });
+    for (size_t i = 0; i < uploads.size(); ++i) {
+        if (!checked[i].ok()) {
+            out.results.push_back(checked[i].error());
+        } else if (!batch.ok()) {
+            out.results.push_back(batch.error());
+        } else if (!recorded[i]->ok()) {
+            out.results.push_back(recorded[i]->error());
+        } else {
+            out.results.push_back(after_record(**recorded[i], uploads[i].unit_id, photons[i]));
+        }
+    }
+    if (!batch.ok() || next <= 0 || uploads.empty()) return out;
+    const std::string& provider_id = uploads.front().provider_id;
+    if (Status touched = touch_sign(provider_id); !touched.ok()) {
+        spdlog::warn("provider {}: no next units with its results: {}", provider_id,
+                     touched.error().message);
+        return out;
+    }
+    auto leased = lease_several(provider_id, next);
+    if (!leased.ok()) {
+        spdlog::warn("provider {}: no next units with its results: {}", provider_id,
+                     leased.error().message);
+        return out;
+    }
+    out.next = std::move(*leased);
+    return out;
+}
+
+Result<Distributor::CheckedResult> Distributor::check_result(const UnitUpload& upload) {
     auto u = context_.store.get_unit(upload.unit_id);
     if (!u.ok()) return u.error();
     if (!u->has_value()) return make_error(ErrorCode::kNotFound, "no work unit {}", upload.unit_id);
@@ -515,7 +625,7 @@ Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
     if ((*u)->kind == UnitKind::kPhotons) {
         auto h = context_.pool.put(upload.bytes, upload.checksum);
         if (!h.ok()) return h.error();
-        return complete(upload.provider_id, upload.unit_id, *h, upload.report, "");
+        return CheckedResult{upload.provider_id, upload.unit_id, *h, upload.report, ""};
     }
     const UnitRecord& unit = **u;
     Result<Image> tile = Image();
@@ -567,7 +677,7 @@ Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
         if (!key.ok()) return key.error();
         agreement = *key;
     }
-    return complete(upload.provider_id, upload.unit_id, *h, upload.report, agreement);
+    return CheckedResult{upload.provider_id, upload.unit_id, *h, upload.report, agreement};
 }
 
 Result<std::shared_ptr<const SceneManifest>> Distributor::manifest_of(const std::string& hash) {
@@ -728,8 +838,18 @@ Result<CompleteOutcome> Distributor::complete(const std::string& provider_id, in
                                               const std::string& result_hash,
                                               const RenderReport& report,
                                               const std::string& agreement) {
+    bool photons = false;
+    auto c = record_result(provider_id, unit_id, result_hash, report, agreement, photons);
+    if (!c.ok()) return c.error();
+    return after_record(*c, unit_id, photons);
+}
+
+Result<CompleteResult> Distributor::record_result(const std::string& provider_id, int64_t unit_id,
+                                                  const std::string& result_hash,
+                                                  const RenderReport& report,
+                                                  const std::string& agreement, bool& photons) {
     int copies = 1;
-    bool photons = false;  // a frame's map: its tiles may be leased once it is done
+    photons = false;  // a frame's map: its tiles may be leased once it is done
     if (auto u = context_.store.get_unit(unit_id); u.ok() && u->has_value()) {
         photons = (*u)->kind == UnitKind::kPhotons;
         if ((*u)->attempts > 0) {
@@ -743,28 +863,32 @@ Result<CompleteOutcome> Distributor::complete(const std::string& provider_id, in
     if (!c.ok()) return c.error();
     if (c->outcome == CompleteOutcome::kUnknownUnit)
         return make_error(ErrorCode::kNotFound, "no work unit {}", unit_id);
-    ++(c->outcome == CompleteOutcome::kAccepted    ? accepted_
-       : c->outcome == CompleteOutcome::kDuplicate ? duplicates_
-                                                   : awaiting_copy_);
-    for (const std::string& liar : c->liars)
+    return c;
+}
+
+CompleteOutcome Distributor::after_record(const CompleteResult& c, int64_t unit_id, bool photons) {
+    ++(c.outcome == CompleteOutcome::kAccepted    ? accepted_
+       : c.outcome == CompleteOutcome::kDuplicate ? duplicates_
+                                                  : awaiting_copy_);
+    for (const std::string& liar : c.liars)
         spdlog::error(
             "provider {} delivered a result that other providers' copies contradict: it is "
             "blocklisted, and {} unit(s) go back to the queue (those it rendered alone, and "
             "the tiles made with a photon map of its)",
-            liar, c->units_reset);
-    for (const std::string& p : c->outvoted)
+            liar, c.units_reset);
+    for (const std::string& p : c.outvoted)
         spdlog::warn(
             "provider {}: its analysis of unit {} was outvoted on its measured times (not "
             "blamed: times are not reproducible)",
             p, unit_id);
-    if (c->outcome == CompleteOutcome::kAwaitingCopy || !c->liars.empty() ||
-        (photons && c->outcome == CompleteOutcome::kAccepted))
+    if (c.outcome == CompleteOutcome::kAwaitingCopy || !c.liars.empty() ||
+        (photons && c.outcome == CompleteOutcome::kAccepted))
         on_units_changed();
     else
         notify_changed();
-    if (c->project_ready) schedule_compose(c->project_id);
-    if (c->analysis_ready) schedule_analyst(unit_id);
-    return c->outcome;
+    if (c.project_ready) schedule_compose(c.project_id);
+    if (c.analysis_ready) schedule_analyst(unit_id);
+    return c.outcome;
 }
 
 Result<FailOutcome> Distributor::fail(const std::string& provider_id, int64_t unit_id,

@@ -114,6 +114,13 @@ struct UnitUpload {
     RenderReport report;   // seconds and the parameters it used
 };
 
+// A batch of one machine's results (Distributor::submit_results): each result's outcome or
+// error, in the uploads' order, and the next units leased to it.
+struct BatchOutcome {
+    std::vector<Result<CompleteOutcome>> results;
+    std::vector<WorkAssignment> next;
+};
+
 struct LeaveOutcome {
     int released = 0;  // leases handed back
     size_t orphaned_awards = 0;
@@ -288,6 +295,19 @@ class Distributor {
     Status unblock_provider(const std::string& provider_id);
     // A result: checked (size, checksum; an analysis's costs finite and >= 0), stored, recorded.
     Result<CompleteOutcome> submit_result(const UnitUpload& upload);
+    // Several results of one machine, each checked as submit_result checks it, recorded in one
+    // store batch (one commit for them all), then up to `next` units leased to the machine
+    // (lease_several). A result that fails its checks or its recording has its own error and
+    // the others are recorded; if the batch's commit fails, every result recorded in it has that
+    // error (none is kept) and no unit is leased.
+    Result<BatchOutcome> submit_results(const std::vector<UnitUpload>& uploads, int next);
+    // Up to `count` units for the machine now (no wait): the first as request_work leases one
+    // (awards first, then the queue, then open auction tasks), the others from the queue in one
+    // store batch. Empty when there is nothing for it.
+    Result<std::vector<WorkAssignment>> lease_several(const std::string& provider_id, int count);
+    // Up to `count` units of the queue for the machine, in one store batch (awards and auction
+    // tasks come only by request_work). If the batch fails, none is leased.
+    Result<std::vector<WorkAssignment>> lease_queued(const std::string& provider_id, int count);
     // A result already checked and stored in the pool (the simulator's); `agreement` as in
     // Store::complete_unit.
     Result<CompleteOutcome> complete(const std::string& provider_id, int64_t unit_id,
@@ -339,6 +359,25 @@ class Distributor {
     Result<ProjectStatus> status_of(ProjectRecord project, bool with_units);
     Result<WorkAssignment> assignment_for(const UnitRecord& unit);
     Result<std::optional<WorkAssignment>> try_lease(const std::string& provider_id);
+    // A result checked and its bytes in the pool, to be recorded (submit_result's first half).
+    struct CheckedResult {
+        std::string provider_id;
+        int64_t unit_id = 0;
+        std::string result_hash;
+        RenderReport report;
+        std::string agreement;
+    };
+    Result<CheckedResult> check_result(const UnitUpload& upload);
+    // complete() in two halves: the store's record (copies_for and Store::complete_unit; only
+    // store calls, so it may run in a Store::batch), then what follows from it (counts, logs,
+    // waking waiters, composition, the Analyst), once it is committed. `photons`: the unit
+    // made a frame's photon map.
+    Result<CompleteResult> record_result(const std::string& provider_id, int64_t unit_id,
+                                         const std::string& result_hash, const RenderReport& report,
+                                         const std::string& agreement, bool& photons);
+    CompleteOutcome after_record(const CompleteResult& c, int64_t unit_id, bool photons);
+    // What a lease leads to (try_lease's): counted, the live view told, an agent called.
+    void after_lease(const UnitRecord& u, const std::string& provider_id);
     bool offer_work(const std::shared_ptr<Waiter>& w);
     bool finish(const std::shared_ptr<Waiter>& w, Result<std::optional<WorkAssignment>> work,
                 std::optional<CallForProposals> call);

@@ -234,6 +234,9 @@ std::map<std::string, Sample> samples() {
         Access::kProviderInHeader,
         [](const World& w) { return fmt::format("/api/v1/units/{}/result", w.unit); },
         [](const World&) { return "not a tile"; });
+    m["POST /api/v1/providers/{id}/results"] =
+        sample(Access::kProviderInPath, machine("/results"),
+               [](const World&) { return "not a batch of results"; });
     m["POST /api/v1/units/{id}/fail"] = sample(
         Access::kProviderInHeader,
         [](const World& w) { return fmt::format("/api/v1/units/{}/fail", w.unit); },

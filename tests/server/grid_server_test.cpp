@@ -371,6 +371,209 @@ TEST_P(GridServerTest, AnUploadAskingForTheNextUnitGetsItLeasedInTheSameAnswer) 
     EXPECT_EQ(json::parse(refused.body).count("next"), 0u) << refused.body;
 }
 
+// A batch of results as POST /api/v1/providers/{id}/results takes it: a line of JSON, then the
+// results' bytes. `entries` are its results' JSON (size and checksum added when absent).
+std::string batch_body(std::vector<std::pair<json, std::string>> results) {
+    json list = json::array();
+    std::string bytes;
+    for (auto& [entry, data] : results) {
+        if (!entry.contains("size")) entry["size"] = data.size();
+        if (!entry.contains("checksum")) entry["checksum"] = sha256_hex(data);
+        list.push_back(entry);
+        bytes += data;
+    }
+    return json{{"results", list}}.dump() + "\n" + bytes;
+}
+
+TEST_P(GridServerTest, AMachineLeasesSeveralUnitsAtOnceAndReturnsThemInOneRequest) {
+    json p = submit({{"width", 48}, {"height", 8}, {"workunit", 8}});
+    ASSERT_EQ(p["units_total"], 6);
+    auto a = register_provider("a"), b = register_provider("b");
+    const std::string work_a = fmt::format("/api/v1/providers/{}/work?wait=0", a.first);
+    for (const char* query : {"&count=65", "&count=-1", "&count=abc", "&count="}) {
+        auto bad = as_provider(a, "POST", work_a + query);
+        EXPECT_EQ(bad.status, 400) << query << ": " << bad.body;
+        EXPECT_NE(bad.body.find("count"), std::string::npos) << query << ": " << bad.body;
+    }
+    auto got = as_provider(a, "POST", work_a + "&count=3");
+    ASSERT_EQ(got.status, 200) << got.body;
+    json units = json::parse(got.body)["units"];
+    ASSERT_EQ(units.size(), 3u) << got.body;
+    std::set<int64_t> ids;
+    for (const json& u : units) ids.insert(u["unit_id"].get<int64_t>());
+    EXPECT_EQ(ids.size(), 3u);
+    // All three are a's: b gets the other three and then none (an empty list, not 204).
+    auto other =
+        as_provider(b, "POST", fmt::format("/api/v1/providers/{}/work?wait=0&count=5", b.first));
+    ASSERT_EQ(other.status, 200) << other.body;
+    json b_units = json::parse(other.body)["units"];
+    ASSERT_EQ(b_units.size(), 3u) << other.body;
+    for (const json& u : b_units) EXPECT_EQ(ids.count(u["unit_id"].get<int64_t>()), 0u);
+    auto none =
+        as_provider(b, "POST", fmt::format("/api/v1/providers/{}/work?wait=0&count=2", b.first));
+    ASSERT_EQ(none.status, 200) << none.body;
+    EXPECT_TRUE(json::parse(none.body)["units"].empty()) << none.body;
+    // Each lease is the machine's: its heartbeat renews it.
+    auto hb =
+        as_provider(a, "POST", fmt::format("/api/v1/providers/{}/heartbeat", a.first),
+                    json{{"unit_id", units[2]["unit_id"]}, {"lease", units[2]["lease"]}}.dump());
+    EXPECT_EQ(json::parse(hb.body)["lease_valid"], true) << hb.body;
+
+    const std::string results_a = fmt::format("/api/v1/providers/{}/results", a.first);
+    auto result_of = [&](const json& work) {
+        Region r = *region_from_json(work["region"], "region");
+        return tile_bytes(work, Image(r.width(), r.height()));
+    };
+    const std::string t0 = result_of(units[0]), t1 = result_of(units[1]), t2 = result_of(units[2]);
+    // A body that is not a batch is refused as a whole, saying what is wrong, and nothing is
+    // stored.
+    const json u0 = {{"unit", units[0]["unit_id"]}}, u1 = {{"unit", units[1]["unit_id"]}};
+    std::vector<std::pair<std::string, std::string>> bad_bodies = {
+        {"newline", json{{"results", json::array()}}.dump()},
+        {"first line", "not json\n"},
+        {"results", "{\"units\": []}\n"},
+        {"1 to 64", "{\"results\": []}\n"},
+        {"results[0].size",
+         json{{"results", {{{"unit", 1}, {"checksum", sha256_hex("")}}}}}.dump() + "\n"},
+        {"results[0].unit",
+         json{{"results", {{{"size", 0}, {"checksum", sha256_hex("")}}}}}.dump() + "\n"},
+        {"results[0].checksum", json{{"results", {{{"unit", 1}, {"size", 0}}}}}.dump() + "\n"},
+        {"results[1].unit", batch_body({{u0, t0}, {u0, t0}})},
+        {"results[1].size",
+         batch_body({{u0, t0}, {{{"unit", units[1]["unit_id"]}, {"size", 1e9}}, t1}})},
+        {"whole numbers", batch_body({{{{"unit", 1.5}}, t0}})},
+        {"follow", batch_body({{u0, t0}}) + "extra"},
+        {"results[0].render_seconds",
+         batch_body({{{{"unit", units[0]["unit_id"]}, {"render_seconds", -1}}, t0}})},
+        {"results[0].photon_map",
+         batch_body({{{{"unit", units[0]["unit_id"]}, {"photon_map", "x"}}, t0}})},
+    };
+    json many = json::array();
+    for (int i = 0; i < 65; ++i)
+        many.push_back({{"unit", i + 1}, {"size", 0}, {"checksum", sha256_hex("")}});
+    bad_bodies.emplace_back("1 to 64", json{{"results", many}}.dump() + "\n");
+    for (const auto& [what, body] : bad_bodies) {
+        auto bad = as_provider(a, "POST", results_a, body, "application/octet-stream");
+        EXPECT_EQ(bad.status, 400) << what << ": " << bad.body;
+        EXPECT_NE(bad.body.find(what), std::string::npos) << what << ": " << bad.body;
+    }
+    auto bad_next = as_provider(a, "POST", results_a + "?next=65", batch_body({{u0, t0}}),
+                                "application/octet-stream");
+    EXPECT_EQ(bad_next.status, 400) << bad_next.body;
+    EXPECT_EQ(project(p["id"])["units_done"], 0);
+
+    // One result refused (its checksum is another's), one not a's (b's unit): each has its own
+    // error, the others are recorded.
+    json wrong_sum = {{"unit", units[1]["unit_id"]}, {"checksum", sha256_hex("other bytes")}};
+    const std::string tb = result_of(b_units[0]);
+    auto up = as_provider(
+        a, "POST", results_a,
+        batch_body(
+            {{u0, t0},
+             {wrong_sum, t1},
+             {{{"unit", b_units[0]["unit_id"]}}, tb},
+             {{{"unit", units[2]["unit_id"]}, {"render_seconds", 0.5}, {"cpu_seconds", 1}}, t2}}),
+        "application/octet-stream");
+    ASSERT_EQ(up.status, 200) << up.body;
+    json answer = json::parse(up.body);
+    ASSERT_EQ(answer["results"].size(), 4u) << up.body;
+    EXPECT_EQ(answer["results"][0]["status"], "accepted") << up.body;
+    EXPECT_EQ(answer["results"][1]["status"], "error") << up.body;
+    EXPECT_EQ(answer["results"][1]["error"]["code"], "invalid_argument") << up.body;
+    EXPECT_NE(answer["results"][1]["error"]["message"].get<std::string>().find("checksum"),
+              std::string::npos)
+        << up.body;
+    EXPECT_EQ(answer["results"][2]["status"], "error") << up.body;
+    EXPECT_EQ(answer["results"][2]["error"]["code"], "conflict") << up.body;
+    EXPECT_EQ(answer["results"][3]["status"], "accepted") << up.body;
+    EXPECT_EQ(answer["results"][3]["unit"], units[2]["unit_id"]) << up.body;
+    EXPECT_TRUE(answer["next"].empty()) << up.body;  // no ?next=
+    EXPECT_EQ(project(p["id"])["units_done"], 2);
+    // Sent again: duplicates, and with ?next= the units nobody holds (none: b holds three, a one).
+    auto again = as_provider(a, "POST", results_a + "?next=4", batch_body({{u0, t0}, {u1, t1}}),
+                             "application/octet-stream");
+    ASSERT_EQ(again.status, 200) << again.body;
+    json second = json::parse(again.body);
+    EXPECT_EQ(second["results"][0]["status"], "duplicate") << again.body;
+    EXPECT_EQ(second["results"][1]["status"], "accepted") << again.body;
+    EXPECT_TRUE(second["next"].empty()) << again.body;
+    // b hands back one of its three by failing it (requeued); its batch of the other two gets
+    // that one as its next unit, leased to it again.
+    auto failed = as_provider(
+        b, "POST", fmt::format("/api/v1/units/{}/fail", b_units[2]["unit_id"].get<int64_t>()),
+        json{{"lease", b_units[2]["lease"]}, {"error", "out of memory"}}.dump());
+    ASSERT_EQ(failed.status, 200) << failed.body;
+    const std::string results_b = fmt::format("/api/v1/providers/{}/results", b.first);
+    auto b_up =
+        as_provider(b, "POST", results_b + "?next=3",
+                    batch_body({{{{"unit", b_units[0]["unit_id"]}}, tb},
+                                {{{"unit", b_units[1]["unit_id"]}}, result_of(b_units[1])}}),
+                    "application/octet-stream");
+    ASSERT_EQ(b_up.status, 200) << b_up.body;
+    json b_answer = json::parse(b_up.body);
+    EXPECT_EQ(b_answer["results"][0]["status"], "accepted") << b_up.body;
+    EXPECT_EQ(b_answer["results"][1]["status"], "accepted") << b_up.body;
+    ASSERT_EQ(b_answer["next"].size(), 1u) << b_up.body;
+    const json last = b_answer["next"][0];
+    EXPECT_EQ(last["unit_id"], b_units[2]["unit_id"]);
+    EXPECT_NE(last["lease"], b_units[2]["lease"]);
+    // Leased to b: a is offered nothing.
+    auto a_none = as_provider(a, "POST", work_a + "&count=2");
+    ASSERT_EQ(a_none.status, 200) << a_none.body;
+    EXPECT_TRUE(json::parse(a_none.body)["units"].empty()) << a_none.body;
+    auto end = as_provider(b, "POST", results_b + "?next=2",
+                           batch_body({{{{"unit", last["unit_id"]}}, result_of(last)}}),
+                           "application/octet-stream");
+    ASSERT_EQ(end.status, 200) << end.body;
+    EXPECT_EQ(json::parse(end.body)["results"][0]["status"], "accepted") << end.body;
+    EXPECT_TRUE(json::parse(end.body)["next"].empty()) << end.body;
+    EXPECT_EQ(project(p["id"])["units_done"], 6);
+}
+
+TEST_P(GridServerTest, ResultsReturnedTogetherGetTheNextUnitsLeasedInTheAnswer) {
+    json p = submit({{"width", 64}, {"height", 8}, {"workunit", 8}});
+    ASSERT_EQ(p["units_total"], 8);
+    auto a = register_provider("a"), b = register_provider("b");
+    auto got =
+        as_provider(a, "POST", fmt::format("/api/v1/providers/{}/work?wait=0&count=2", a.first));
+    ASSERT_EQ(got.status, 200) << got.body;
+    json held = json::parse(got.body)["units"];
+    ASSERT_EQ(held.size(), 2u);
+    // 2, then 3, 3 and none: each answer leases what is left, up to ?next=, to a alone.
+    std::set<int64_t> seen;
+    std::vector<size_t> sizes;
+    while (!held.empty() && sizes.size() < 8) {
+        sizes.push_back(held.size());
+        std::vector<std::pair<json, std::string>> results;
+        for (const json& w : held) {
+            EXPECT_TRUE(seen.insert(w["unit_id"].get<int64_t>()).second) << "handed out twice";
+            Region r = *region_from_json(w["region"], "region");
+            results.emplace_back(json{{"unit", w["unit_id"]}},
+                                 tile_bytes(w, Image(r.width(), r.height())));
+        }
+        auto up =
+            as_provider(a, "POST", fmt::format("/api/v1/providers/{}/results?next=3", a.first),
+                        batch_body(results), "application/octet-stream");
+        ASSERT_EQ(up.status, 200) << up.body;
+        json answer = json::parse(up.body);
+        for (const json& r : answer["results"]) EXPECT_EQ(r["status"], "accepted") << up.body;
+        held = answer["next"];
+        if (!held.empty())
+            EXPECT_EQ(
+                as_provider(b, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", b.first))
+                    .status,
+                seen.size() + held.size() == 8 ? 204 : 200);
+        if (seen.size() + held.size() < 8 && !held.empty()) {
+            // b took one: give it back at once, so that a's next answer can have it.
+            auto left = as_provider(b, "POST", fmt::format("/api/v1/providers/{}/leave", b.first));
+            ASSERT_EQ(left.status, 200) << left.body;
+        }
+    }
+    EXPECT_EQ(sizes, (std::vector<size_t>{2, 3, 3})) << "the answers' sizes";
+    EXPECT_EQ(seen.size(), 8u);
+    EXPECT_EQ(project(p["id"])["units_done"], 8);
+}
+
 TEST_P(GridServerTest, HeartbeatsKeepTheLease) {
     submit({{"width", 16}, {"height", 16}, {"workunit", 0}});
     auto a = register_provider("a"), b = register_provider("b");

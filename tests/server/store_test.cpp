@@ -218,6 +218,63 @@ TEST_P(StoreTest, DuplicateProjectIsRefusedAndNothingIsWritten) {
     EXPECT_EQ(units("p1").size(), 2u);
 }
 
+TEST_P(StoreTest, ABatchCommitsItsCallsTogetherAndACallThatFailsUndoesOnlyItsOwnWrites) {
+    create(make_project("p1", 0, 100), make_units(4));
+    add_provider("a");
+    // Two units leased and one completed in one batch; a call in it that fails (a lease with no
+    // token) writes nothing and does not stop the others.
+    std::optional<UnitRecord> first, second;
+    Status batch = store_->batch([&]() -> Status {
+        first = lease("a", "lease-1");
+        auto refused = store_->lease_next_unit("a", "", 1000, kLeaseMs);
+        EXPECT_FALSE(refused.ok());
+        second = lease("a", "lease-2");
+        if (!first || !second) return make_error(ErrorCode::kInternal, "nothing to lease");
+        auto done =
+            store_->complete_unit(first->id, "a", std::string(64, 'c'), RenderReport{}, 2000);
+        if (!done.ok()) return done.error();
+        // A batch in the batch is part of it.
+        return store_->batch([&]() -> Status {
+            auto again =
+                store_->complete_unit(first->id, "a", std::string(64, 'c'), RenderReport{}, 2000);
+            if (!again.ok()) return again.error();
+            EXPECT_EQ(again->outcome, CompleteOutcome::kDuplicate);  // it sees its own writes
+            return Status();
+        });
+    });
+    ASSERT_TRUE(batch.ok()) << batch.error().message;
+    ASSERT_TRUE(first && second);
+    EXPECT_EQ(unit(first->id).state, UnitState::kDone);
+    EXPECT_EQ(unit(second->id).state, UnitState::kLeased);
+    EXPECT_EQ(unit(second->id).lease, "lease-2");
+    // A batch whose body fails keeps nothing it wrote, the savepoints its calls released
+    // included; the store goes on.
+    std::optional<UnitRecord> third;
+    Status failed = store_->batch([&]() -> Status {
+        third = lease("a", "lease-3");
+        auto done =
+            store_->complete_unit(second->id, "a", std::string(64, 'c'), RenderReport{}, 2000);
+        EXPECT_TRUE(done.ok());
+        return make_error(ErrorCode::kConflict, "the caller changed its mind");
+    });
+    ASSERT_FALSE(failed.ok());
+    EXPECT_EQ(failed.error().code, ErrorCode::kConflict);
+    ASSERT_TRUE(third);
+    EXPECT_EQ(unit(third->id).state, UnitState::kQueued);
+    EXPECT_EQ(unit(second->id).state, UnitState::kLeased);
+    EXPECT_EQ(provider("a").units_done, 1);
+    auto again = lease("a", "lease-4");
+    ASSERT_TRUE(again);
+    EXPECT_EQ(again->id, third->id);
+    // What a batch committed is on disk: the store opened again sees it.
+    store_.reset();
+    store_ = open();
+    ASSERT_NE(store_, nullptr);
+    EXPECT_EQ(unit(first->id).state, UnitState::kDone);
+    EXPECT_EQ(unit(second->id).state, UnitState::kLeased);
+    EXPECT_EQ(unit(third->id).lease, "lease-4");
+}
+
 TEST_P(StoreTest, LeaseOrderIsPriorityThenAgeThenId) {
     create(make_project("old-low", 0, 100), make_units(2));
     create(make_project("new-high", 5, 300), make_units(2));

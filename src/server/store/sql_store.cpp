@@ -641,6 +641,8 @@ class SqlStore final : public Store {
                          st.error().message);
     }
 
+    Status batch(const std::function<Status()>& body) override;
+
     StoreHealth health() override {
         std::lock_guard lock(mu_);
         StoreHealth h;
@@ -846,8 +848,9 @@ class SqlStore final : public Store {
     auto in_transaction(std::string_view op, F&& body) -> decltype(body());
 
     std::unique_ptr<SqlDb> db_;
-    std::mutex mu_;
-    std::mutex callback_mu_;  // guards callback_ and listening_
+    std::recursive_mutex mu_;  // recursive: a batch's body calls the store again
+    bool in_batch_ = false;    // a batch's transaction is open (guarded by mu_)
+    std::mutex callback_mu_;   // guards callback_ and listening_
     std::function<void()> callback_;
     bool listening_ = false;
     std::function<void(std::string_view, double)> observer_;
@@ -914,6 +917,17 @@ auto SqlStore::locked(std::string_view op, F&& body) -> decltype(body()) {
 
 template <typename F>
 auto SqlStore::in_transaction(std::string_view op, F&& body) -> decltype(body()) {
+    if (in_batch_) {
+        // A savepoint of the batch's transaction: undone alone if the body fails.
+        YAFRID_TRY(db_->exec_script(op, "SAVEPOINT call"));
+        auto result = body();
+        if (!result.ok()) {
+            Status undone = db_->exec_script(op, "ROLLBACK TO SAVEPOINT call");
+            if (!undone.ok()) return undone.error();  // the batch then fails as a whole
+        }
+        YAFRID_TRY(db_->exec_script(op, "RELEASE SAVEPOINT call"));
+        return result;
+    }
     YAFRID_TRY(db_->begin(op));
     auto result = body();
     if (!result.ok()) {
@@ -931,6 +945,31 @@ auto SqlStore::in_transaction(std::string_view op, F&& body) -> decltype(body())
 template <typename F>
 auto SqlStore::transaction(std::string_view op, F&& body) -> decltype(body()) {
     return locked(op, [&] { return in_transaction(op, body); });
+}
+
+Status SqlStore::batch(const std::function<Status()>& body) {
+    constexpr std::string_view op = "batch";
+    return locked(op, [&]() -> Status {
+        if (in_batch_) return body();
+        YAFRID_TRY(db_->begin(op));
+        in_batch_ = true;
+        struct Ended {
+            bool& flag;
+            ~Ended() { flag = false; }  // also when body throws (locked() then rolls back)
+        } ended{in_batch_};
+        Status st = body();
+        in_batch_ = false;
+        if (!st.ok()) {
+            rollback_if_open();
+            return st;
+        }
+        Status committed = db_->commit(op);
+        if (!committed.ok()) {
+            rollback_if_open();
+            return committed.error();
+        }
+        return {};
+    });
 }
 
 Result<std::optional<UnitRecord>> SqlStore::read_unit_by_id(std::string_view op, int64_t id) {

@@ -157,6 +157,9 @@ class SqliteDb final : public SqlDb {
             return store_error(ErrorCode::kUnsupported, op,
                                "this SQLite library does not enforce foreign keys");
         }
+        // Statement and savepoint journals in memory, not in temporary files: a batch's
+        // savepoints (Store::batch) wrote every page they changed to one (20 % of a batch's time).
+        YAFRID_TRY(exec_script(op, "PRAGMA temp_store = MEMORY"));
         return exec_script(op, "PRAGMA synchronous = NORMAL");
     }
 

@@ -286,6 +286,12 @@ class Store {
     virtual ~Store() = default;
 
     virtual StoreHealth health() = 0;
+    // Runs `body` with every store call this thread makes in it in one database transaction,
+    // committed once at the end: a machine's results and its next units cost one commit, not one
+    // each. Each call's own transaction is a savepoint in it (a call that fails undoes only its
+    // own writes). If `body` fails, or the commit does, nothing it wrote is kept. Other threads'
+    // calls wait until it ends. A batch in a batch is part of the outer one.
+    virtual Status batch(const std::function<Status()>& body) = 0;
     // Calls `f` (from a thread of the store's) when another server on the same database has
     // changed something: new work, results, states. Only PostgreSQL tells; elsewhere never.
     virtual void on_external_change(std::function<void()> f) = 0;
