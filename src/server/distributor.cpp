@@ -170,22 +170,14 @@ Result<std::vector<WorkAssignment>> Distributor::lease_queued(const std::string&
                                                               int count) {
     std::vector<WorkAssignment> out;
     if (count <= 0) return out;
-    // From the queue, by the store alone (the Scheduler's board is not touched while
-    // the batch holds the store: its own lock is taken before the store's elsewhere).
-    std::vector<UnitRecord> units;
-    const int64_t t = now();
-    const int64_t lease_ms = int64_t(settings_.lease_seconds) * 1000;
-    Status leased = context_.store.batch([&]() -> Status {
-        while (int(units.size()) < count) {
-            auto u = context_.store.lease_next_unit(provider_id, context_.token(16), t, lease_ms);
-            if (!u.ok()) return u.error();
-            if (!u->has_value()) break;
-            units.push_back(std::move(**u));
-        }
-        return {};
-    });
-    if (!leased.ok()) return leased.error();
-    for (const UnitRecord& u : units) {
+    // From the queue, by the store alone, in one transaction (the Scheduler's board is not
+    // touched: its own lock is taken before the store's elsewhere).
+    std::vector<std::string> leases;
+    for (int i = 0; i < count; ++i) leases.push_back(context_.token(16));
+    auto units = context_.store.lease_next_units(provider_id, leases, now(),
+                                                 int64_t(settings_.lease_seconds) * 1000);
+    if (!units.ok()) return units.error();
+    for (const UnitRecord& u : *units) {
         auto w = assignment_for(u);
         if (!w.ok()) {
             // As try_lease does: broken project data fails the project rather than go out.
@@ -550,8 +542,11 @@ Status Distributor::unblock_provider(const std::string& provider_id) {
 Result<CompleteOutcome> Distributor::submit_result(const UnitUpload& upload) {
     auto checked = check_result(upload);
     if (!checked.ok()) return checked.error();
-    return complete(checked->provider_id, checked->unit_id, checked->result_hash, checked->report,
-                    checked->agreement);
+    bool photons = false;
+    auto c = record_result(checked->provider_id, checked->unit_id, checked->result_hash,
+                           checked->report, checked->agreement, photons, &checked->unit);
+    if (!c.ok()) return c.error();
+    return after_record(*c, checked->unit_id, photons);
 }
 
 Result<BatchOutcome> Distributor::submit_results(const std::vector<UnitUpload>& uploads, int next) {
@@ -567,7 +562,7 @@ Result<BatchOutcome> Distributor::submit_results(const std::vector<UnitUpload>& 
             const CheckedResult& c = *checked[i];
             bool made_map = false;
             recorded[i] = record_result(c.provider_id, c.unit_id, c.result_hash, c.report,
-                                        c.agreement, made_map);
+                                        c.agreement, made_map, &c.unit);
             photons[i] = made_map;
         }
         return {};
@@ -625,7 +620,7 @@ Result<Distributor::CheckedResult> Distributor::check_result(const UnitUpload& u
     if ((*u)->kind == UnitKind::kPhotons) {
         auto h = context_.pool.put(upload.bytes, upload.checksum);
         if (!h.ok()) return h.error();
-        return CheckedResult{upload.provider_id, upload.unit_id, *h, upload.report, ""};
+        return CheckedResult{upload.provider_id, upload.unit_id, *h, upload.report, "", **u};
     }
     const UnitRecord& unit = **u;
     Result<Image> tile = Image();
@@ -677,7 +672,7 @@ Result<Distributor::CheckedResult> Distributor::check_result(const UnitUpload& u
         if (!key.ok()) return key.error();
         agreement = *key;
     }
-    return CheckedResult{upload.provider_id, upload.unit_id, *h, upload.report, agreement};
+    return CheckedResult{upload.provider_id, upload.unit_id, *h, upload.report, agreement, **u};
 }
 
 Result<std::shared_ptr<const SceneManifest>> Distributor::manifest_of(const std::string& hash) {
@@ -847,13 +842,19 @@ Result<CompleteOutcome> Distributor::complete(const std::string& provider_id, in
 Result<CompleteResult> Distributor::record_result(const std::string& provider_id, int64_t unit_id,
                                                   const std::string& result_hash,
                                                   const RenderReport& report,
-                                                  const std::string& agreement, bool& photons) {
+                                                  const std::string& agreement, bool& photons,
+                                                  const UnitRecord* known) {
     int copies = 1;
     photons = false;  // a frame's map: its tiles may be leased once it is done
-    if (auto u = context_.store.get_unit(unit_id); u.ok() && u->has_value()) {
-        photons = (*u)->kind == UnitKind::kPhotons;
-        if ((*u)->attempts > 0) {
-            auto c = copies_for(provider_id, unit_id, (*u)->lease);
+    std::optional<UnitRecord> read;
+    if (known == nullptr) {
+        if (auto u = context_.store.get_unit(unit_id); u.ok() && u->has_value()) read = **u;
+        if (read) known = &*read;
+    }
+    if (known != nullptr) {
+        photons = known->kind == UnitKind::kPhotons;
+        if (known->attempts > 0) {
+            auto c = copies_for(provider_id, unit_id, known->lease);
             if (!c.ok()) return c.error();
             copies = *c;
         }

@@ -366,15 +366,18 @@ class Distributor {
         std::string result_hash;
         RenderReport report;
         std::string agreement;
+        UnitRecord unit;  // as it was read for the checks
     };
     Result<CheckedResult> check_result(const UnitUpload& upload);
     // complete() in two halves: the store's record (copies_for and Store::complete_unit; only
     // store calls, so it may run in a Store::batch), then what follows from it (counts, logs,
     // waking waiters, composition, the Analyst), once it is committed. `photons`: the unit
     // made a frame's photon map.
+    // `known`: the unit as the caller read it (else it is read here).
     Result<CompleteResult> record_result(const std::string& provider_id, int64_t unit_id,
                                          const std::string& result_hash, const RenderReport& report,
-                                         const std::string& agreement, bool& photons);
+                                         const std::string& agreement, bool& photons,
+                                         const UnitRecord* known = nullptr);
     CompleteOutcome after_record(const CompleteResult& c, int64_t unit_id, bool photons);
     // What a lease leads to (try_lease's): counted, the live view told, an agent called.
     void after_lease(const UnitRecord& u, const std::string& provider_id);

@@ -682,6 +682,9 @@ class SqlStore final : public Store {
     Result<std::vector<UnitRecord>> list_units_page(const std::string& project_id, int64_t after_id,
                                                     int limit) override;
     Result<std::optional<UnitRecord>> get_unit(int64_t id) override;
+    Result<std::vector<UnitRecord>> lease_next_units(const std::string& provider_id,
+                                                     const std::vector<std::string>& leases,
+                                                     int64_t now_ms, int64_t lease_ms) override;
     Result<std::optional<UnitRecord>> lease_next_unit(const std::string& provider_id,
                                                       const std::string& lease, int64_t now_ms,
                                                       int64_t lease_ms) override;
@@ -1619,27 +1622,46 @@ Result<std::optional<UnitRecord>> SqlStore::get_unit(int64_t id) {
 Result<std::optional<UnitRecord>> SqlStore::lease_next_unit(const std::string& provider_id,
                                                             const std::string& lease,
                                                             int64_t now_ms, int64_t lease_ms) {
+    auto leased = lease_next_units(provider_id, {lease}, now_ms, lease_ms);
+    if (!leased.ok()) return leased.error();
+    if (leased->empty()) return std::optional<UnitRecord>();
+    return std::optional<UnitRecord>(std::move(leased->front()));
+}
+
+Result<std::vector<UnitRecord>> SqlStore::lease_next_units(const std::string& provider_id,
+                                                           const std::vector<std::string>& leases,
+                                                           int64_t now_ms, int64_t lease_ms) {
     constexpr std::string_view op = "lease_next_unit";
-    if (provider_id.empty() || lease.empty()) {
+    if (provider_id.empty() ||
+        std::any_of(leases.begin(), leases.end(), [](const std::string& l) { return l.empty(); })) {
         return store_error(ErrorCode::kInvalidArgument, op,
                            "a lease needs a provider id and a lease token");
     }
-    return transaction(op, [&]() -> Result<std::optional<UnitRecord>> {
-        std::optional<int64_t> unit_id;
-        std::string project_id;
+    return transaction(op, [&]() -> Result<std::vector<UnitRecord>> {
+        std::vector<UnitRecord> out;
         std::string build;
         YAFRID_TRY(query(
             op, "SELECT build FROM providers WHERE id = ?",
             [&](const SqlRow& s) { build = column_text(s, 0); }, provider_id));
-        YAFRID_TRY(query(
-            op, kNextUnitSql,
-            [&](const SqlRow& s) {
-                project_id = column_text(s, 0);
-                unit_id = column_int64(s, 1);
-            },
-            provider_id, build));
-        if (!unit_id) return std::optional<UnitRecord>();
-        return lease_locked(op, *unit_id, project_id, provider_id, lease, now_ms, lease_ms);
+        for (const std::string& lease : leases) {
+            std::optional<int64_t> unit_id;
+            std::string project_id;
+            YAFRID_TRY(query(
+                op, kNextUnitSql,
+                [&](const SqlRow& s) {
+                    project_id = column_text(s, 0);
+                    unit_id = column_int64(s, 1);
+                },
+                provider_id, build));
+            if (!unit_id) break;
+            auto u = lease_locked(op, *unit_id, project_id, provider_id, lease, now_ms, lease_ms);
+            if (!u.ok()) return u.error();
+            if (!u->has_value())
+                return store_error(ErrorCode::kInternal, op,
+                                   fmt::format("work unit {} vanished as it was leased", *unit_id));
+            out.push_back(std::move(**u));
+        }
+        return out;
     });
 }
 

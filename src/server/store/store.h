@@ -363,6 +363,11 @@ class Store {
     virtual Result<std::optional<UnitRecord>> lease_next_unit(const std::string& provider_id,
                                                               const std::string& lease,
                                                               int64_t now_ms, int64_t lease_ms) = 0;
+    // Up to leases.size() units as lease_next_unit leases one, in one transaction, the i-th
+    // with leases[i]: fewer when the queue has fewer for the provider.
+    virtual Result<std::vector<UnitRecord>> lease_next_units(const std::string& provider_id,
+                                                             const std::vector<std::string>& leases,
+                                                             int64_t now_ms, int64_t lease_ms) = 0;
     // Leases one given unit (an auction's award) like lease_next_unit: only if it is queued, its
     // project is queued or rendering and has not blocklisted the provider, and its frame's
     // photon unit (if any) is done. nullopt otherwise.
