@@ -1,6 +1,6 @@
-// Fuzzes the JSON request decoding: parse_json (with its nesting limit) and then every decoder of
-// a request body or a server answer, each from the same document. The first byte picks nothing:
-// all decoders see every input.
+// Fuzzes the request decoding: a batch of results (a line of JSON, then bytes), parse_json (with
+// its nesting limit) and then every decoder of a request body or a server answer, each from the
+// same document. The first byte picks nothing: all decoders see every input.
 #include <string>
 
 #include "fuzz_util.h"
@@ -11,6 +11,7 @@
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     (void)yafrid::fuzz::work_dir();  // logging off
     std::string text(reinterpret_cast<const char*>(data), size);
+    (void)yafrid::result_batch_from_body("prov-fuzz", text);  // a line of JSON, then bytes
     auto j = yafrid::parse_json(text, "request body");
     if (!j.ok()) return 0;
     (void)yafrid::project_request_from_json(*j);

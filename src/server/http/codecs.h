@@ -52,4 +52,15 @@ struct NewUser {
 Result<NewUser> new_user_from_json(const json& j);
 Result<Accounts::Change> user_change_from_json(const json& j);
 
+// A batch of one machine's results (POST /api/v1/providers/{id}/results): one line of JSON,
+// {"results": [{"unit": ID, "size": BYTES, "checksum": SHA-256, "render_seconds": S,
+// "cpu_seconds": S, "photon_map": SHA-256, "render_params": {...}}, ...]} (1 to
+// kMaxResultBatch; unit, size and checksum required, the others what a single upload's headers
+// say), a newline, then each result's bytes in that order. Errors name the result and field; a
+// unit twice, or sizes that do not add up to the bytes after the line, refuse the whole body.
+constexpr int kMaxResultBatch = 64;
+constexpr double kMaxReportedSeconds = 1e7;  // a render of more than ~4 months is a lie
+Result<std::vector<UnitUpload>> result_batch_from_body(const std::string& provider_id,
+                                                       const std::string& body);
+
 }  // namespace yafrid

@@ -2,9 +2,6 @@
 // report that it could not render one.
 #include <spdlog/spdlog.h>
 
-#include <cmath>
-#include <set>
-
 #include "server/http/codecs.h"
 #include "server/http/routes.h"
 #include "util/hash.h"
@@ -13,8 +10,6 @@
 namespace yafrid {
 
 namespace {
-
-constexpr double kMaxSeconds = 1e7;  // a render of more than ~4 months is a lie
 
 Result<int64_t> unit_id_of(HttpRequest& req) {
     return parse_integer(req.params["id"], "unit id (path)", 1, int64_t(1) << 53);
@@ -26,7 +21,7 @@ Result<RenderReport> report_of(const HttpRequest& req) {
                                std::pair{"x-cpu-seconds", &r.cpu_seconds}}) {
         std::string v = req.header(header);
         if (v.empty()) continue;
-        auto x = parse_number(v, fmt::format("header {}", header), 0, kMaxSeconds);
+        auto x = parse_number(v, fmt::format("header {}", header), 0, kMaxReportedSeconds);
         if (!x.ok()) return x.error();
         *out = *x;
     }
@@ -44,105 +39,6 @@ Result<RenderReport> report_of(const HttpRequest& req) {
         r.used = *p;
     }
     return r;
-}
-
-// A batch of results (POST /api/v1/providers/{id}/results): one line of JSON,
-// {"results": [{"unit": ID, "size": BYTES, "checksum": SHA-256, "render_seconds": S,
-// "cpu_seconds": S, "photon_map": SHA-256, "render_params": {...}}, ...]}, then each result's
-// bytes, one after another in that order. Each entry says what the single upload's headers say.
-constexpr int kMaxBatch = 64;
-
-Result<std::vector<UnitUpload>> batch_of(const std::string& provider_id, std::string& body) {
-    const size_t eol = body.find('\n');
-    if (eol == std::string::npos)
-        return make_error(ErrorCode::kInvalidArgument,
-                          "body: expected a line of JSON ({{\"results\": [...]}}) and a newline "
-                          "before the results' bytes");
-    auto j = parse_json(body.substr(0, eol), "body's first line");
-    if (!j.ok()) return j.error();
-    if (!j->is_object() || !j->contains("results") || !(*j)["results"].is_array())
-        return make_error(ErrorCode::kInvalidArgument,
-                          "body's first line: expected an object with an array \"results\"");
-    const json& list = (*j)["results"];
-    if (list.empty() || list.size() > size_t(kMaxBatch))
-        return make_error(ErrorCode::kInvalidArgument, "results: expected 1 to {} results, got {}",
-                          kMaxBatch, list.size());
-    std::vector<UnitUpload> out;
-    size_t at = eol + 1;
-    std::set<int64_t> seen;
-    for (size_t i = 0; i < list.size(); ++i) {
-        const json& r = list[i];
-        const std::string where = fmt::format("results[{}]", i);
-        if (!r.is_object())
-            return make_error(ErrorCode::kInvalidArgument, "{}: expected an object", where);
-        auto number = [&](const char* key, double lo, double hi,
-                          bool required) -> Result<std::optional<double>> {
-            if (!r.contains(key)) {
-                if (required)
-                    return make_error(ErrorCode::kInvalidArgument, "{}.{}: missing", where, key);
-                return std::optional<double>();
-            }
-            const json& v = r[key];
-            if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < lo ||
-                v.get<double>() > hi)
-                return make_error(ErrorCode::kInvalidArgument,
-                                  "{}.{}: expected a number from {} to {}", where, key, lo, hi);
-            return std::optional<double>(v.get<double>());
-        };
-        auto unit = number("unit", 1, double(int64_t(1) << 53), true);
-        if (!unit.ok()) return unit.error();
-        auto size = number("size", 0, double(body.size()), true);
-        if (!size.ok()) return size.error();
-        if (**unit != std::floor(**unit) || **size != std::floor(**size))
-            return make_error(ErrorCode::kInvalidArgument,
-                              "{}: unit and size must be whole numbers", where);
-        UnitUpload u;
-        u.provider_id = provider_id;
-        u.unit_id = int64_t(**unit);
-        if (!seen.insert(u.unit_id).second)
-            return make_error(ErrorCode::kInvalidArgument, "{}.unit: unit {} is in the batch twice",
-                              where, u.unit_id);
-        if (!r.contains("checksum") || !r["checksum"].is_string() ||
-            !is_sha256_hex(r["checksum"].get<std::string>()))
-            return make_error(ErrorCode::kInvalidArgument,
-                              "{}.checksum: expected the SHA-256 of the result's bytes (64 "
-                              "lower-case hex digits)",
-                              where);
-        u.checksum = r["checksum"].get<std::string>();
-        for (auto [key, out_field] : {std::pair{"render_seconds", &u.report.render_seconds},
-                                      std::pair{"cpu_seconds", &u.report.cpu_seconds}}) {
-            auto x = number(key, 0, kMaxSeconds, false);
-            if (!x.ok()) return x.error();
-            if (*x) *out_field = **x;
-        }
-        if (r.contains("photon_map")) {
-            if (!r["photon_map"].is_string() || !is_sha256_hex(r["photon_map"].get<std::string>()))
-                return make_error(ErrorCode::kInvalidArgument,
-                                  "{}.photon_map: expected the SHA-256 of a photon map (64 "
-                                  "lower-case hex digits)",
-                                  where);
-            u.report.photon_map = r["photon_map"].get<std::string>();
-        }
-        if (r.contains("render_params")) {
-            auto used = used_params_from_json(r["render_params"], where + ".render_params");
-            if (!used.ok()) return used.error();
-            u.report.used = *used;
-        }
-        const size_t n = size_t(**size);
-        if (n > body.size() - at)
-            return make_error(ErrorCode::kInvalidArgument,
-                              "{}.size: {} bytes, but only {} are left in the body", where, n,
-                              body.size() - at);
-        u.bytes = body.substr(at, n);
-        at += n;
-        out.push_back(std::move(u));
-    }
-    if (at != body.size())
-        return make_error(ErrorCode::kInvalidArgument,
-                          "body: {} bytes follow the results' {} (their sizes must add up to the "
-                          "bytes after the first line)",
-                          body.size() - at, at - eol - 1);
-    return out;
 }
 
 // One result's answer in a batch: its status, or its error as an error answer would say it.
@@ -167,9 +63,9 @@ void add_unit_routes(RouteTable& table, Distributor& d) {
     // take small units, one request and one commit for many.
     table.add_upload(
         "POST", "/api/v1/providers/{id}/results", Access::kProviderInPath, [&d](Call& call) {
-            auto next = query_integer(call.request, "next", 0, kMaxBatch, 0);
+            auto next = query_integer(call.request, "next", 0, kMaxResultBatch, 0);
             if (!next.ok()) return call.respond(HttpResponse::from_error(next.error()));
-            auto uploads = batch_of(call.provider.id, call.request.body);
+            auto uploads = result_batch_from_body(call.provider.id, call.request.body);
             if (!uploads.ok()) return call.respond(HttpResponse::from_error(uploads.error()));
             call.request.body.clear();
             auto done = d.submit_results(*uploads, int(*next));
