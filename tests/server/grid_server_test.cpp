@@ -558,11 +558,12 @@ TEST_P(GridServerTest, ResultsReturnedTogetherGetTheNextUnitsLeasedInTheAnswer) 
         json answer = json::parse(up.body);
         for (const json& r : answer["results"]) EXPECT_EQ(r["status"], "accepted") << up.body;
         held = answer["next"];
-        if (!held.empty())
+        if (!held.empty()) {
             EXPECT_EQ(
                 as_provider(b, "POST", fmt::format("/api/v1/providers/{}/work?wait=0", b.first))
                     .status,
                 seen.size() + held.size() == 8 ? 204 : 200);
+        }
         if (seen.size() + held.size() < 8 && !held.empty()) {
             // b took one: give it back at once, so that a's next answer can have it.
             auto left = as_provider(b, "POST", fmt::format("/api/v1/providers/{}/leave", b.first));
