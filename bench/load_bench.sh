@@ -36,12 +36,11 @@ for _ in $(seq 1 $(((seconds * 8000 + 4095) / 4096))); do
         --server "$url" --width 512 --height 512 --spp 1 --workunit 8 --overlap 0 > /dev/null
 done
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); store: $([ "$postgres" = 1 ] && echo PostgreSQL || echo SQLite)"
-separate=()
-[ "${LOAD_BENCH_SEPARATE:-0}" = 1 ] && separate=(--separate-requests)
-separate+=(--batch "${LOAD_BENCH_BATCH:-1}")
+flags=(--batch "${LOAD_BENCH_BATCH:-1}")
+[ "${LOAD_BENCH_SEPARATE:-0}" = 1 ] && flags+=(--separate-requests)
 build/bench_load --server "$url" --token-file "$work/token" --providers "$providers" \
     --workers "$workers" --seconds "$seconds" --heartbeat-seconds "$heartbeat" --poll-seconds 5 \
-    "${separate[@]}"
+    "${flags[@]}"
 # The store's operations over the run, from /metrics: how many a completed unit costs.
 if [ "${LOAD_BENCH_STORE_OPS:-0}" = 1 ]; then
     curl -s -H "Authorization: Bearer $(cat "$work/token")" "$url/metrics" |

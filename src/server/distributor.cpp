@@ -155,28 +155,25 @@ Result<std::vector<WorkAssignment>> Distributor::lease_several(const std::string
     if (!first.ok()) return first.error();
     if (!first->has_value()) return out;
     out.push_back(std::move(**first));
-    auto more = lease_queued(provider_id, count - 1);
-    if (!more.ok()) {
-        // The first unit stands; the others were not leased (their batch wrote nothing).
-        spdlog::warn("provider {}: one unit leased of {}: {}", provider_id, count,
-                     more.error().message);
-        return out;
-    }
-    for (WorkAssignment& w : *more) out.push_back(std::move(w));
+    lease_queued(provider_id, count - 1, out);
     return out;
 }
 
-Result<std::vector<WorkAssignment>> Distributor::lease_queued(const std::string& provider_id,
-                                                              int count) {
-    std::vector<WorkAssignment> out;
-    if (count <= 0) return out;
+void Distributor::lease_queued(const std::string& provider_id, int count,
+                               std::vector<WorkAssignment>& out) {
+    if (count <= 0) return;
     // From the queue, by the store alone, in one transaction (the Scheduler's board is not
     // touched: its own lock is taken before the store's elsewhere).
     std::vector<std::string> leases;
     for (int i = 0; i < count; ++i) leases.push_back(context_.token(16));
     auto units = context_.store.lease_next_units(provider_id, leases, now(),
                                                  int64_t(settings_.lease_seconds) * 1000);
-    if (!units.ok()) return units.error();
+    if (!units.ok()) {
+        // What the caller holds stands; these were not leased (their transaction wrote nothing).
+        spdlog::warn("provider {}: {} more unit(s) not leased: {}", provider_id, count,
+                     units.error().message);
+        return;
+    }
     for (const UnitRecord& u : *units) {
         auto w = assignment_for(u);
         if (!w.ok()) {
@@ -189,7 +186,6 @@ Result<std::vector<WorkAssignment>> Distributor::lease_queued(const std::string&
         after_lease(u, provider_id);
         out.push_back(std::move(*w));
     }
-    return out;
 }
 
 // Distributor Waiting Providers

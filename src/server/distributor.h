@@ -305,9 +305,10 @@ class Distributor {
     // (awards first, then the queue, then open auction tasks), the others from the queue in one
     // store batch. Empty when there is nothing for it.
     Result<std::vector<WorkAssignment>> lease_several(const std::string& provider_id, int count);
-    // Up to `count` units of the queue for the machine, in one store batch (awards and auction
-    // tasks come only by request_work). If the batch fails, none is leased.
-    Result<std::vector<WorkAssignment>> lease_queued(const std::string& provider_id, int count);
+    // Up to `count` more units of the queue for the machine, in one transaction, appended to
+    // `out` (awards and auction tasks come only by request_work). If the transaction fails, none
+    // is leased (and the log says why).
+    void lease_queued(const std::string& provider_id, int count, std::vector<WorkAssignment>& out);
     // A result already checked and stored in the pool (the simulator's); `agreement` as in
     // Store::complete_unit.
     Result<CompleteOutcome> complete(const std::string& provider_id, int64_t unit_id,

@@ -1,7 +1,5 @@
 // Routes: the Identifier (registration), provider figures, heartbeats, leaving, and the long
 // poll for work.
-#include <spdlog/spdlog.h>
-
 #include "server/http/codecs.h"
 #include "server/http/routes.h"
 
@@ -93,7 +91,7 @@ void add_provider_routes(RouteTable& table, Distributor& d) {
         if (!wait.ok()) return call.respond(HttpResponse::from_error(wait.error()));
         // ?count=N (1 to 64): up to N units at once, answered {"units": [...]} (empty after the
         // wait when there is none); the first comes as without it, the others from the queue.
-        auto count = query_integer(call.request, "count", 0, 64, 0);
+        auto count = query_integer(call.request, "count", 0, kMaxResultBatch, 0);
         if (!count.ok()) return call.respond(HttpResponse::from_error(count.error()));
         if (*count > 0) {
             return d.request_work(
@@ -101,16 +99,13 @@ void add_provider_routes(RouteTable& table, Distributor& d) {
                 [&d, respond = call.respond, count = int(*count),
                  provider = call.provider.id](Result<std::optional<WorkAssignment>> work) {
                     if (!work.ok()) return respond(HttpResponse::from_error(work.error()));
-                    json units = json::array();
+                    std::vector<WorkAssignment> leased;
                     if (work->has_value()) {
-                        units.push_back(to_json(**work));
-                        auto more = d.lease_queued(provider, count - 1);
-                        if (!more.ok())
-                            spdlog::warn("provider {}: one unit leased of {}: {}", provider, count,
-                                         more.error().message);
-                        else
-                            for (const WorkAssignment& w : *more) units.push_back(to_json(w));
+                        leased.push_back(std::move(**work));
+                        d.lease_queued(provider, count - 1, leased);
                     }
+                    json units = json::array();
+                    for (const WorkAssignment& w : leased) units.push_back(to_json(w));
                     respond(ok_json({{"units", std::move(units)}}));
                 });
         }

@@ -951,27 +951,15 @@ auto SqlStore::transaction(std::string_view op, F&& body) -> decltype(body()) {
 }
 
 Status SqlStore::batch(const std::function<Status()>& body) {
-    constexpr std::string_view op = "batch";
-    return locked(op, [&]() -> Status {
-        if (in_batch_) return body();
-        YAFRID_TRY(db_->begin(op));
+    // in_transaction's transaction; the calls in `body` see in_batch_ and make savepoints.
+    return transaction("batch", [&]() -> Status {
+        if (in_batch_) return body();  // a batch in a batch: in a savepoint of the outer one
         in_batch_ = true;
         struct Ended {
             bool& flag;
-            ~Ended() { flag = false; }  // also when body throws (locked() then rolls back)
+            ~Ended() { flag = false; }  // before the commit, and also when body throws
         } ended{in_batch_};
-        Status st = body();
-        in_batch_ = false;
-        if (!st.ok()) {
-            rollback_if_open();
-            return st;
-        }
-        Status committed = db_->commit(op);
-        if (!committed.ok()) {
-            rollback_if_open();
-            return committed.error();
-        }
-        return {};
+        return body();
     });
 }
 
